@@ -1,0 +1,33 @@
+# The two commands of the README: `make demo` and `make test`.
+# Both set up .venv themselves through `make install`.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: install demo test fmus bench clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+demo: install
+	$(BIN)/toolbox demo --out studies/out/demo
+
+# pytest exits 5 when it collects no test; that is reported as a failure.
+test: install
+	@$(BIN)/python -m pytest -q; s=$$?; \
+	if [ $$s -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$s
+
+fmus: install
+	$(BIN)/toolbox build-fmus --out fmus
+
+bench: install
+	$(BIN)/python studies/benchmarks/master_overhead.py
+
+clean:
+	rm -rf studies/out fmus/*.fmu fmus/build .pytest_cache

@@ -1,0 +1,72 @@
+"""Results: time-first shapes, CSV and npz round trips, atomic writes."""
+import os
+
+import numpy as np
+import pytest
+
+from toolbox.core import Diagram, Master, Result
+from toolbox.core.library import Constant, Source
+from toolbox.core.result import atomic_write
+from toolbox.errors import ToolboxError
+
+
+def _result():
+    d = Diagram()
+    d.add(Source("s", lambda t: t * t, unit="m"),
+          Source("v", lambda t: np.array([t, 2 * t, 3 * t]), shape=(3,), unit="m/s"),
+          Constant("m", np.eye(2)))
+    return Master(d, 0.1).run(1.0)
+
+
+def test_signals_are_time_first_and_never_squeezed():
+    res = _result()
+    assert res["s.y"].shape == (11,)
+    assert res["v.y"].shape == (11, 3)
+    assert res["m.y"].shape == (11, 2, 2)
+    assert res.units["v.y"] == "m/s"
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz"])
+def test_save_and_load_round_trip(tmp_path, suffix):
+    res = _result()
+    path = res.save(tmp_path / f"run{suffix}")
+    back = Result.load(path)
+    assert back.status == res.status and back.reason == res.reason
+    np.testing.assert_array_equal(back.time, res.time)
+    for k in res.signals:
+        assert back[k].shape == res[k].shape
+        np.testing.assert_array_equal(back[k], res[k])
+    assert back.units == res.units
+
+
+def test_csv_has_a_time_column_and_one_column_per_element(tmp_path):
+    path = _result().save(tmp_path / "r.csv")
+    header = path.read_text().splitlines()[1].split(",")
+    assert header[:2] == ["time", "s.y"]
+    assert "v.y[2]" in header and "m.y[1][1]" in header
+
+
+def test_failed_write_leaves_neither_file_nor_temporary(tmp_path, monkeypatch):
+    target = tmp_path / "out.csv"
+
+    def broken(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", broken)
+    with pytest.raises(OSError):
+        atomic_write(target, "data")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unsupported_suffix_and_foreign_file(tmp_path):
+    with pytest.raises(ToolboxError, match="use a .csv or .npz"):
+        _result().save(tmp_path / "r.txt")
+    (tmp_path / "x.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(ToolboxError, match="not a toolbox result"):
+        Result.load(tmp_path / "x.csv")
+
+
+def test_plot_has_one_axis_per_signal():
+    fig = _result().plot(["s.y", "v.y"])
+    assert len(fig.axes) == 2
+    assert fig.axes[0].get_ylabel() == "s.y [m]"

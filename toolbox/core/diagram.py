@@ -1,0 +1,345 @@
+"""Diagrams: blocks and the connections between their ports.
+
+Connections are written with port paths, ``"ctrl.u" -> "plant.u"``:
+``diagram.connect("ctrl.u", "plant.u")``. ``build()`` checks the wiring and
+returns a :class:`System`: the leaf blocks of every nested diagram, flattened,
+in an order along their direct-feedthrough edges.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+from toolbox.core.block import Block
+from toolbox.core.ports import Port, units_compatible
+from toolbox.errors import AlgebraicLoopError, ConfigurationError, UnitError, WiringError
+
+__all__ = ["Diagram", "System"]
+
+
+def _split(path: str) -> tuple[str, str]:
+    if not isinstance(path, str) or "." not in path:
+        raise WiringError(f"{path!r} is not a port path: write 'block.port'")
+    block, _, port = path.rpartition(".")
+    return block, port
+
+
+class Diagram(Block):
+    """Blocks wired together; itself a block, so diagrams nest.
+
+    Examples
+    --------
+    >>> d = Diagram("loop")
+    >>> plant, ctrl = d.add(Plant("plant"), Controller("ctrl"))   # doctest: +SKIP
+    >>> d.connect("plant.y", "ctrl.y")                            # doctest: +SKIP
+    >>> d.connect("ctrl.u", "plant.u")                            # doctest: +SKIP
+
+    A diagram's own inputs and outputs are declared with :meth:`expose_input`
+    and :meth:`expose_output`; a diagram run by the master directly has none,
+    or only inputs with a default.
+    """
+
+    def __init__(self, name: str = "diagram"):
+        self.blocks: dict[str, Block] = {}
+        self._wires: dict[str, str] = {}          # destination path -> source path
+        self._in_map: dict[str, list[str]] = {}   # exposed input -> inner paths
+        self._out_map: dict[str, str] = {}        # exposed output -> inner path
+        self.inputs = ()
+        self.outputs = ()
+        super().__init__(name)
+        self._system: System | None = None
+
+    # --------------------------------------------------------------- building
+    def add(self, *blocks: Block):
+        """Add blocks; returns the block (or a tuple of them)."""
+        for b in blocks:
+            if not isinstance(b, Block):
+                raise WiringError(f"diagram '{self.name}': {b!r} is not a Block")
+            if b.name in self.blocks:
+                raise WiringError(f"diagram '{self.name}' already has a block named "
+                                  f"'{b.name}': give each block a unique name")
+            self.blocks[b.name] = b
+        self._system = None
+        return blocks[0] if len(blocks) == 1 else blocks
+
+    def _port(self, path: str, want: str) -> tuple[Block, Port]:
+        bname, pname = _split(path)
+        if bname not in self.blocks:
+            raise WiringError(f"diagram '{self.name}': no block '{bname}' (in '{path}'); "
+                              f"blocks: {', '.join(self.blocks) or '(none)'}")
+        blk = self.blocks[bname]
+        return blk, (blk.input(pname) if want == "input" else blk.output_port(pname))
+
+    def connect(self, source: str, *destinations: str) -> None:
+        """Connect output ``source`` (``"block.port"``) to one or more inputs."""
+        if not destinations:
+            raise WiringError(f"connect('{source}'): name at least one destination input")
+        self._port(source, "output")
+        for dst in destinations:
+            self._port(dst, "input")
+            if dst in self._wires:
+                raise WiringError(f"input '{dst}' is fed twice: by '{self._wires[dst]}' and "
+                                  f"by '{source}'; an input takes exactly one connection")
+            if any(dst in targets for targets in self._in_map.values()):
+                raise WiringError(f"input '{dst}' is already fed by an exposed input of "
+                                  f"diagram '{self.name}'")
+            self._wires[dst] = source
+        self._system = None
+
+    def expose_input(self, name: str, *targets: str, default: Any = None) -> None:
+        """Make ``name`` an input of this diagram that feeds the inner inputs
+        ``targets``; its shape and unit are those of the first target."""
+        if not targets:
+            raise WiringError(f"expose_input('{name}'): name the inner inputs it feeds")
+        first = None
+        for dst in targets:
+            _, port = self._port(dst, "input")
+            if dst in self._wires:
+                raise WiringError(f"input '{dst}' is fed twice: by '{self._wires[dst]}' and "
+                                  f"by the exposed input '{name}'")
+            first = first or port
+        self._in_map[name] = list(targets)
+        self.inputs = self.inputs + (Port(name, first.shape, first.unit, first.doc, first.kind,
+                                          default if default is not None else first.default),)
+        self._system = None
+
+    def expose_output(self, name: str, source: str) -> None:
+        """Make ``name`` an output of this diagram, the value of inner ``source``."""
+        _, port = self._port(source, "output")
+        self._out_map[name] = source
+        self.outputs = self.outputs + (Port(name, port.shape, port.unit, port.doc, port.kind),)
+        self._system = None
+
+    # ------------------------------------------------------------- flattening
+    def _flatten(self, prefix: str = ""):
+        """Leaf blocks by qualified name, wires between leaf ports, and the map
+        of this diagram's exposed ports to leaf ports."""
+        leaves: dict[str, Block] = {}
+        in_res: dict[str, list[str]] = {}   # local input path -> leaf input paths
+        out_res: dict[str, str] = {}        # local output path -> leaf output path
+        wires: dict[str, str] = {}
+        for bname, blk in self.blocks.items():
+            q = prefix + bname
+            if isinstance(blk, Diagram):
+                sub_leaves, sub_wires, sub_in, sub_out = blk._flatten(q + ".")
+                leaves.update(sub_leaves)
+                wires.update(sub_wires)
+                for n, targets in sub_in.items():
+                    in_res[f"{bname}.{n}"] = targets
+                for n, src in sub_out.items():
+                    out_res[f"{bname}.{n}"] = src
+            else:
+                leaves[q] = blk
+                for p in blk.inputs:
+                    in_res[f"{bname}.{p.name}"] = [f"{q}.{p.name}"]
+                for p in blk.outputs:
+                    out_res[f"{bname}.{p.name}"] = f"{q}.{p.name}"
+        for dst, src in self._wires.items():
+            for leaf_dst in in_res[dst]:
+                wires[leaf_dst] = out_res[src]
+        exposed_in = {n: [t for tgt in targets for t in in_res[tgt]]
+                      for n, targets in self._in_map.items()}
+        exposed_out = {n: out_res[src] for n, src in self._out_map.items()}
+        return leaves, wires, exposed_in, exposed_out
+
+    def build(self) -> "System":
+        """Check the wiring and return the flat, ordered :class:`System`.
+
+        Raises
+        ------
+        WiringError
+            An input fed by nothing and without a default.
+        UnitError
+            Two connected ports with incompatible units.
+        AlgebraicLoopError
+            A cycle of direct-feedthrough connections; the message names the
+            blocks and ports along it.
+        """
+        leaves, wires, exposed_in, exposed_out = self._flatten()
+        defaults = {p.name: p.default for p in self.inputs}
+        return System(self.name, leaves, wires, exposed_in, exposed_out, defaults)
+
+    # ------------------------------------------- a diagram used as a block
+    @property
+    def feedthrough(self):  # computed from the inner paths
+        if not self.blocks:
+            return {}
+        sys_ = self._system or self.build()
+        return sys_.exposed_feedthrough()
+
+    @feedthrough.setter
+    def feedthrough(self, value):  # Block.__init__ assigns nothing; keep it read-only
+        if value is not None:
+            raise ConfigurationError("a diagram's feedthrough is computed from its blocks")
+
+    def _start(self, t0: float) -> None:
+        self._system = self.build()
+        for blk in self._system.blocks.values():
+            if blk.sample_period is not None:
+                raise ConfigurationError(
+                    f"diagram '{self.name}' run as a block cannot schedule the sampled block "
+                    f"'{blk.name}': run the diagram through a Master, which flattens it")
+            blk.start(t0)
+        self._values: dict[str, Any] = {}
+
+    def _output(self, t, u):
+        s = self._system
+        vals = self._values
+        for name, targets in s.exposed_in.items():
+            for tgt in targets:
+                vals[("in", tgt)] = u[name]
+        for q, blk in s.blocks.items():
+            ins = {}
+            for p in blk.inputs:
+                path = f"{q}.{p.name}"
+                if path in s.wires:
+                    ins[p.name] = vals[s.wires[path]]
+                elif ("in", path) in vals:
+                    ins[p.name] = vals[("in", path)]
+                else:
+                    ins[p.name] = p.default
+            y = blk._output(t, ins)
+            for p in blk.outputs:
+                vals[f"{q}.{p.name}"] = y[p.name]
+        return {n: vals[src] for n, src in s.exposed_out.items()}
+
+    def _advance(self, t, dt, u):
+        s = self._system
+        self._output(t, u)  # the inputs of every inner block at t, in order
+        vals = self._values
+        for q, blk in s.blocks.items():
+            ins = {}
+            for p in blk.inputs:
+                path = f"{q}.{p.name}"
+                ins[p.name] = (vals[s.wires[path]] if path in s.wires
+                               else vals.get(("in", path), p.default))
+            blk._advance(t, dt, ins)
+
+    def _stop(self) -> None:
+        if self._system is not None:
+            for blk in self._system.blocks.values():
+                blk.stop()
+
+
+class System:
+    """A checked, flattened diagram: leaf blocks in execution order.
+
+    Attributes
+    ----------
+    blocks : dict of str to Block
+        Leaf blocks by qualified name (``"sub.plant"``), in an order where
+        every block comes after the sources of its feedthrough inputs.
+    wires : dict of str to str
+        Leaf input path to the leaf output path that feeds it.
+    """
+
+    def __init__(self, name, leaves, wires, exposed_in, exposed_out, exposed_defaults=None):
+        self.name = name
+        self.exposed_defaults = dict(exposed_defaults or {})
+        self.wires = wires
+        self.exposed_in = exposed_in
+        self.exposed_out = exposed_out
+        fed_by_exposed = {t for targets in exposed_in.values() for t in targets}
+        self._check(leaves, fed_by_exposed)
+        self.blocks = {q: leaves[q] for q in self._order(leaves)}
+
+    @staticmethod
+    def _port(leaves, path, kind):
+        q, pname = path.rsplit(".", 1)
+        blk = leaves[q]
+        return blk.input(pname) if kind == "input" else blk.output_port(pname)
+
+    def _check(self, leaves, fed_by_exposed):
+        for q, blk in leaves.items():
+            for p in blk.inputs:
+                path = f"{q}.{p.name}"
+                if path in fed_by_exposed or path in self.wires:
+                    continue
+                if p.default is None:
+                    raise WiringError(
+                        f"input '{path}' is not connected and has no default: connect an "
+                        f"output to it, e.g. diagram.connect('<block>.<output>', '{path}')")
+        for dst, src in self.wires.items():
+            pd, ps = self._port(leaves, dst, "input"), self._port(leaves, src, "output")
+            if pd.shape != ps.shape:
+                raise WiringError(f"shape mismatch: '{src}' has shape {ps.shape} but '{dst}' "
+                                  f"expects {pd.shape}")
+            if not units_compatible(ps.unit, pd.unit):
+                raise UnitError(f"unit mismatch: '{src}' is in [{ps.unit}] but '{dst}' expects "
+                                f"[{pd.unit}]; convert with a Gain block or fix the unit of "
+                                "one of the ports")
+            if ps.kind == "float" and pd.kind != "float":
+                raise WiringError(f"type mismatch: '{src}' is a {ps.kind} signal but '{dst}' "
+                                  f"takes {pd.kind}")
+
+    def _order(self, leaves) -> list[str]:
+        """Kahn's algorithm over the block graph of feedthrough edges, keeping
+        the order in which blocks were added where there is a choice."""
+        # edges[a] = {b: (src_path, dst_path)}: b must run after a
+        edges: dict[str, dict[str, tuple[str, str]]] = {q: {} for q in leaves}
+        indeg = {q: 0 for q in leaves}
+        for dst, src in self.wires.items():
+            qd, pd = dst.rsplit(".", 1)
+            qs = src.rsplit(".", 1)[0]
+            blk = leaves[qd]
+            if any(pd in blk.depends_on(o.name) for o in blk.outputs):
+                if qd not in edges[qs]:
+                    edges[qs][qd] = (src, dst)
+                    indeg[qd] += 1
+        ready = [q for q in leaves if indeg[q] == 0]
+        order = []
+        while ready:
+            q = ready.pop(0)
+            order.append(q)
+            for nxt in edges[q]:
+                indeg[nxt] -= 1
+                if indeg[nxt] == 0:
+                    ready.append(nxt)
+            ready.sort(key=list(leaves).index)
+        if len(order) < len(leaves):
+            raise self._loop_error(leaves, edges, set(leaves) - set(order))
+        return order
+
+    @staticmethod
+    def _loop_error(leaves, edges, remaining):
+        # walk forward inside the remaining blocks until a block repeats
+        start = next(q for q in leaves if q in remaining)
+        path, seen = [start], {start: 0}
+        while True:
+            nxt = next(b for b in edges[path[-1]] if b in remaining)
+            if nxt in seen:
+                cyc = path[seen[nxt]:] + [nxt]
+                break
+            seen[nxt] = len(path)
+            path.append(nxt)
+        links = [edges[a][b] for a, b in zip(cyc, cyc[1:])]
+        ports = [p for link in links for p in link]
+        text = " -> ".join(f"{s} -> {d}" for s, d in links)
+        return AlgebraicLoopError(
+            f"algebraic loop through blocks {', '.join(cyc[:-1])}: {text}; every block on it "
+            "feeds its input straight through to its output. Break the loop with a block "
+            "without direct feedthrough (a delay, or a state-space block with D = 0)",
+            cycle=ports)
+
+    def exposed_feedthrough(self) -> dict[str, set[str]]:
+        """Which exposed inputs each exposed output depends on directly."""
+        # reachability along feedthrough: leaf output path -> exposed inputs
+        deps: dict[str, set[str]] = {}
+        source_of = {t: n for n, targets in self.exposed_in.items() for t in targets}
+        for q, blk in self.blocks.items():
+            for o in blk.outputs:
+                acc: set[str] = set()
+                for i in blk.depends_on(o.name):
+                    path = f"{q}.{i}"
+                    if path in source_of:
+                        acc.add(source_of[path])
+                    elif path in self.wires:
+                        acc |= deps.get(self.wires[path], set())
+                deps[f"{q}.{o.name}"] = acc
+        return {n: deps[src] for n, src in self.exposed_out.items()}
+
+    def signals(self) -> dict[str, Port]:
+        """Every leaf output by path, with its port."""
+        return {f"{q}.{p.name}": p for q, b in self.blocks.items() for p in b.outputs}
+
+    def __repr__(self):
+        return f"<System '{self.name}': {', '.join(self.blocks)}>"

@@ -1,0 +1,354 @@
+"""The fixed-step co-simulation master.
+
+The master integrates nothing: continuous blocks integrate themselves over
+each macro step. At every communication point ``t_k = t0 + k h`` it
+
+1. asks each block for its outputs, in the order of the built
+   :class:`~toolbox.core.diagram.System`;
+2. records every output;
+3. advances each block from ``t_k`` to ``t_k + dt`` with its inputs held.
+
+Coupling methods
+----------------
+``"gauss-seidel"`` (default)
+    A block's inputs at ``t_k`` are its sources' outputs at ``t_k``: the
+    outputs are evaluated along the feedthrough order, so direct feedthrough
+    propagates within the step.
+``"jacobi"``
+    A block's inputs at ``t_k`` are its sources' outputs at ``t_{k-1}``:
+    every connection lags exactly one step (as if all blocks ran in
+    parallel). At ``t_0`` there is no earlier value, so the first step uses
+    a Gauss-Seidel pass for consistent initial values.
+
+Multi-rate
+----------
+A block with ``sample_period = m h`` (m a whole number) is evaluated and
+advanced (by ``m h``) at the steps ``k`` that are multiples of ``m``; between
+them its outputs hold their last value. Any other period is an error.
+
+Stop time
+---------
+``stop_time - t0`` must be a whole number of steps (to within 1e-9 of a step);
+otherwise the run is refused, so the last sample is always at ``stop_time``.
+
+Errors
+------
+A block that raises, or produces NaN or inf on a float output, ends the run:
+the error names the block, the port and the time, and carries the
+:class:`Result` up to the last good step as ``error.result``. All blocks are
+stopped (FMU instances freed) whatever happens.
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+from collections.abc import Mapping
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from toolbox.core.diagram import Diagram, System
+from toolbox.core.result import Result
+from toolbox.errors import (BlockError, ConfigurationError, NonFiniteSignalError, PortError,
+                            ToolboxError)
+
+__all__ = ["Master"]
+
+_CHUNK = 512  # steps between finiteness checks of the recorded signals
+
+
+class _Values(Mapping):
+    """Read-only view of the current signal values, for ``stop_when``."""
+
+    def __init__(self, index: dict[str, int], vals: list):
+        self._index, self._vals = index, vals
+
+    def __getitem__(self, key):
+        try:
+            return self._vals[self._index[key]]
+        except KeyError:
+            raise KeyError(f"no signal '{key}'; signals: {', '.join(self._index)}") from None
+
+    def __iter__(self):
+        return iter(self._index)
+
+    def __len__(self):
+        return len(self._index)
+
+
+class Master:
+    """Runs a diagram with a fixed communication step.
+
+    Parameters
+    ----------
+    diagram : Diagram or System
+        What to run; a Diagram is built (checked) here.
+    step : float
+        The communication step h, in s.
+    method : {"gauss-seidel", "jacobi"}
+        How outputs reach inputs within a step (see the module notes).
+    t0 : float
+        Start time in s.
+    """
+
+    def __init__(self, diagram: Diagram | System, step: float, *,
+                 method: str = "gauss-seidel", t0: float = 0.0):
+        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+            raise ConfigurationError(f"step {step!r} must be a positive number of seconds")
+        if method not in ("gauss-seidel", "jacobi"):
+            raise ConfigurationError(f"method {method!r} is not one of 'gauss-seidel', 'jacobi'")
+        self.system = diagram.build() if isinstance(diagram, Diagram) else diagram
+        missing = [n for n in self.system.exposed_in if self.system.exposed_defaults.get(n) is None]
+        if missing:
+            raise ConfigurationError(
+                f"diagram '{self.system.name}' has exposed inputs without defaults "
+                f"({', '.join(missing)}): the master has nothing to feed them; connect them "
+                "inside the diagram or give them a default")
+        self.step = float(step)
+        self.method = method
+        self.t0 = float(t0)
+        self._ratios = {}
+        for q, blk in self.system.blocks.items():
+            if blk.sample_period is None:
+                self._ratios[q] = 1
+                continue
+            m = blk.sample_period / self.step
+            if abs(m - round(m)) > 1e-9 * max(1.0, m) or round(m) < 1:
+                raise ConfigurationError(
+                    f"block '{q}' has sample_period {blk.sample_period:g} s, which is not a "
+                    f"whole multiple of the master step {self.step:g} s: choose a step that "
+                    "divides every sample period")
+            self._ratios[q] = int(round(m))
+
+    # ------------------------------------------------------------------ plan
+    def _plan(self):
+        sys_ = self.system
+        index: dict[str, int] = {}
+        ports = {}
+        for q, blk in sys_.blocks.items():
+            for p in blk.outputs:
+                index[f"{q}.{p.name}"] = len(index)
+                ports[f"{q}.{p.name}"] = p
+        vals: list[Any] = [None] * len(index)
+        exposed = {t: sys_.exposed_defaults[n] for n, targets in sys_.exposed_in.items()
+                   for t in targets}
+        plan = []
+        for q, blk in sys_.blocks.items():
+            ins = []
+            for p in blk.inputs:
+                path = f"{q}.{p.name}"
+                if path in sys_.wires:
+                    ins.append((p.name, index[sys_.wires[path]]))
+                else:  # a constant slot with the default value
+                    vals.append(p.coerce(exposed[path]) if path in exposed else p.default)
+                    ins.append((p.name, len(vals) - 1))
+            outs = [(p.name, index[f"{q}.{p.name}"]) for p in blk.outputs]
+            plan.append((q, blk, self._ratios[q], tuple(ins), tuple(outs)))
+        return index, ports, vals, plan
+
+    # ------------------------------------------------------------------- run
+    def run(self, stop_time: float, *, record: Iterable[str] | None = None,
+            stop_when: Callable[[float, Mapping[str, Any]], bool] | None = None,
+            progress: bool = False) -> Result:
+        """Run from ``t0`` to ``stop_time`` (s) and return the :class:`Result`.
+
+        Parameters
+        ----------
+        stop_time : float
+            ``t0`` plus a whole number of steps.
+        record : iterable of str, optional
+            Signal paths (``"plant.pos"``) to keep; all outputs by default.
+        stop_when : callable, optional
+            ``stop_when(t, values) -> bool``, called after the outputs at each
+            communication point; ``values["plant.pos"]`` is the current value.
+            True ends the run with status ``"stopped"``.
+        progress : bool
+            Show a progress bar (tqdm) on the terminal.
+        """
+        n_steps = (float(stop_time) - self.t0) / self.step
+        if not math.isfinite(n_steps) or n_steps < 0 or \
+                abs(n_steps - round(n_steps)) > 1e-9 * max(1.0, n_steps):
+            raise ConfigurationError(
+                f"stop_time {stop_time!r} s is not t0 + a whole number of steps of "
+                f"{self.step:g} s: use {self.t0 + math.ceil(n_steps) * self.step:.10g} s or "
+                "another step")
+        n_steps = int(round(n_steps))
+        index, ports, vals, plan = self._plan()
+        if record is None:
+            recorded = list(index)
+        else:
+            recorded = list(record)
+            for r in recorded:
+                if r not in index:
+                    raise PortError(f"cannot record '{r}': no such output; outputs: "
+                                    f"{', '.join(index)}")
+        rec_idx = [index[r] for r in recorded]
+        check = [i for r, i in zip(recorded, rec_idx) if ports[r].kind == "float"]
+        unrecorded_float = [i for r, i in index.items()
+                            if r not in set(recorded) and ports[r].kind == "float"]
+        # chunk buffers: one per signal (recorded or checked)
+        watch = sorted(set(rec_idx) | set(unrecorded_float))
+        paths = {i: p for p, i in index.items()}
+        chunk = max(1, min(_CHUNK, n_steps + 1))
+        bufs = {i: np.zeros((chunk, *ports[paths[i]].shape), dtype=ports[paths[i]].dtype)
+                for i in watch}
+        stored: dict[int, list[np.ndarray]] = {i: [] for i in rec_idx}
+        buf_items = list(bufs.items())
+        float_watch = [i for i in watch if ports[paths[i]].kind == "float"]
+
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n_steps, unit="step", leave=False, mininterval=0.5)
+
+        h, t0 = self.step, self.t0
+        jacobi = self.method == "jacobi"
+        done_rows = 0       # rows flushed to `stored`
+        j = 0               # row in the chunk
+        k = 0
+        status, reason = "finished", f"reached stop_time {t0 + n_steps * h:g} s"
+        where = ("", "start")
+        prev = None
+        values_view = _Values(index, vals)
+
+        def flush(rows: int):
+            """Check rows [0, rows) of the chunk and move the recorded ones out;
+            returns (first bad row, signal index) or None."""
+            nonlocal done_rows
+            bad = None
+            if rows == 0:
+                return None
+            for i in float_watch:
+                block = bufs[i][:rows]
+                ok = np.isfinite(block.reshape(rows, -1)).all(axis=1)
+                if not ok.all():
+                    r = int(np.argmin(ok))
+                    if bad is None or r < bad[0]:
+                        bad = (r, i)
+            keep = rows if bad is None else bad[0]
+            for i in rec_idx:
+                stored[i].append(bufs[i][:keep].copy())
+            first = done_rows
+            done_rows += keep
+            return None if bad is None else (first + bad[0], bad[1])
+
+        def partial(status_, reason_):
+            n = done_rows
+            time = t0 + np.arange(n) * h
+            sig = {r: (np.concatenate(stored[i]) if stored[i] else
+                       np.zeros((0, *ports[r].shape), ports[r].dtype))
+                   for r, i in zip(recorded, rec_idx)}
+            return Result(time, sig, status_, reason_,
+                          units={r: ports[r].unit for r in recorded if ports[r].unit},
+                          meta={"step": h, "method": self.method, "t0": t0,
+                                "blocks": list(self.system.blocks)})
+
+        def nonfinite_error(bad, cause=None):
+            r, i = bad
+            tb = t0 + r * h
+            q, pname = paths[i].rsplit(".", 1)
+            msg = (f"block '{q}' produced a non-finite value (NaN or inf) on output "
+                   f"'{pname}' at t = {tb:g} s; the run stopped there. Check the block's "
+                   "inputs, parameters and step; error.result holds the run up to the last "
+                   "good step")
+            err = NonFiniteSignalError(msg, block=q, port=pname, time=tb)
+            err.result = partial("error", msg)
+            if cause is not None:
+                err.__cause__ = cause
+            return err
+
+        wall = _time.perf_counter()
+        started = []
+        try:
+            for q, blk, *_ in plan:
+                where = (q, "start")
+                blk._start(t0)
+                started.append(blk)
+            while True:
+                t = t0 + k * h
+                if jacobi and k > 0:
+                    prev = list(vals)
+                src = prev if (jacobi and k > 0) else vals
+                for q, blk, m, ins, outs in plan:
+                    if k % m:
+                        continue
+                    where = (q, "output")
+                    y = blk._output(t, {n: src[i] for n, i in ins})
+                    if k == 0:  # names, shapes and values checked once in full
+                        y = blk._check_outputs(y, t)
+                    for n, i in outs:
+                        vals[i] = y[n]
+                for i, b in buf_items:
+                    b[j] = vals[i]
+                j += 1
+                if j == chunk:
+                    bad = flush(j)
+                    j = 0
+                    if bad is not None:
+                        raise nonfinite_error(bad)
+                    if bar is not None:
+                        bar.update(chunk if k < n_steps else 0)
+                if stop_when is not None and stop_when(t, values_view):
+                    status, reason = "stopped", f"stop_when returned True at t = {t:g} s"
+                    break
+                if k == n_steps:
+                    break
+                for q, blk, m, ins, outs in plan:
+                    if k % m:
+                        continue
+                    where = (q, "advance")
+                    blk._advance(t, m * h, {n: src[i] for n, i in ins})
+                k += 1
+            bad = flush(j)
+            j = 0
+            if bad is not None:
+                raise nonfinite_error(bad)
+        except ToolboxError as exc:
+            if exc.result is not None:  # already ours
+                raise
+            bad = flush(j) if j else None
+            if bad is not None:
+                raise nonfinite_error(bad, exc) from exc
+            t = t0 + k * h
+            exc.block = exc.block or where[0]
+            exc.time = t if exc.time is None else exc.time
+            exc.result = partial("error", f"{type(exc).__name__} in block '{where[0]}' "
+                                          f"({where[1]}) at t = {t:g} s: {exc}")
+            raise
+        except (KeyError, ValueError, TypeError) as exc:
+            # a wrong output dict: name the port where we can
+            bad = flush(j) if j else None
+            if bad is not None:
+                raise nonfinite_error(bad, exc) from exc
+            raise self._block_error(where, k, exc, partial) from exc
+        except Exception as exc:
+            bad = flush(j) if j else None
+            if bad is not None:
+                raise nonfinite_error(bad, exc) from exc
+            raise self._block_error(where, k, exc, partial) from exc
+        finally:
+            if bar is not None:
+                bar.close()
+            for blk in started:
+                try:
+                    blk._stop()
+                except Exception:  # stopping must not hide the first error
+                    pass
+        res = partial(status, reason)
+        res.meta["wall_time"] = _time.perf_counter() - wall
+        return res
+
+    def _block_error(self, where, k, exc, partial):
+        q, phase = where
+        t = self.t0 + k * self.step
+        blk = self.system.blocks.get(q)
+        detail = f"{type(exc).__name__}: {exc}"
+        if isinstance(exc, KeyError) and blk is not None and phase == "output":
+            detail = (f"its _output did not return output {exc}; it must return every "
+                      f"output: {', '.join(p.name for p in blk.outputs)}")
+        elif isinstance(exc, (ValueError, TypeError)) and "broadcast" in str(exc):
+            detail = f"an output has the wrong shape ({exc})"
+        msg = f"block '{q}' failed in {phase} at t = {t:g} s: {detail}"
+        err = BlockError(msg, block=q, time=t)
+        err.result = partial("error", msg)
+        return err

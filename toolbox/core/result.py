@@ -1,0 +1,190 @@
+"""The record of a run: time-first arrays, an exit status, save and load.
+
+``result.signals["plant.pos"]`` has shape ``(N, *port_shape)``, time first and
+never squeezed (a scalar signal is ``(N,)``). Files are written atomically:
+to a temporary file beside the target, then renamed over it, so a failed
+write never leaves a half-written file.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from toolbox.errors import ToolboxError
+
+__all__ = ["Result", "atomic_write"]
+
+_FORMAT = "toolbox-result-1"
+
+
+def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(raw)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _columns(name: str, shape: tuple) -> list[str]:
+    if not shape:
+        return [name]
+    return [name + "".join(f"[{i}]" for i in idx) for idx in np.ndindex(*shape)]
+
+
+class Result:
+    """Signals recorded by the master.
+
+    Parameters
+    ----------
+    time : array_like, shape (N,)
+        Communication points in s.
+    signals : mapping of str to array
+        Each of shape ``(N, *shape)``.
+    status : {"finished", "stopped", "error"}
+        ``"stopped"`` when a ``stop_when`` predicate ended the run early.
+    reason : str
+        Why the run ended, in words.
+    units : mapping of str to str, optional
+    meta : mapping, optional
+        JSON-serialisable facts about the run (step, method, ...).
+    """
+
+    def __init__(self, time, signals: Mapping[str, Any], status: str = "finished",
+                 reason: str = "", units: Mapping[str, str] | None = None,
+                 meta: Mapping[str, Any] | None = None):
+        self.time = np.asarray(time, dtype=float)
+        n = self.time.shape[0]
+        self.signals: dict[str, np.ndarray] = {}
+        for k, v in signals.items():
+            arr = np.asarray(v)
+            if arr.ndim == 0 or arr.shape[0] != n:
+                raise ToolboxError(f"signal '{k}' has {arr.shape[:1]} samples, time has {n}")
+            self.signals[k] = arr
+        self.status = status
+        self.reason = reason
+        self.units = dict(units or {})
+        self.meta = dict(meta or {})
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no signal '{name}' in the result; recorded: "
+                           f"{', '.join(self.signals) or '(none)'}") from None
+
+    def __len__(self) -> int:
+        return self.time.shape[0]
+
+    def __repr__(self) -> str:
+        span = f"{self.time[0]:g}..{self.time[-1]:g} s" if len(self) else "empty"
+        return f"<Result {self.status}: {len(self)} samples, {span}, {len(self.signals)} signals>"
+
+    # ------------------------------------------------------------- saving
+    def _header(self) -> dict:
+        return {"format": _FORMAT, "status": self.status, "reason": self.reason,
+                "shapes": {k: list(v.shape[1:]) for k, v in self.signals.items()},
+                "dtypes": {k: v.dtype.str for k, v in self.signals.items()},
+                "units": self.units, "meta": self.meta}
+
+    def to_csv(self) -> str:
+        """The result as CSV text: a ``# {json}`` header line, then a ``time``
+        column and one column per scalar element (``pos[0]``, ``R[0][1]``...)."""
+        buf = io.StringIO()
+        buf.write("# " + json.dumps(self._header()) + "\n")
+        w = csv.writer(buf, lineterminator="\n")
+        cols = ["time"]
+        blocks = [self.time.reshape(-1, 1)]
+        for k, v in self.signals.items():
+            cols += _columns(k, v.shape[1:])
+            blocks.append(v.reshape(len(self), -1).astype(float))
+        w.writerow(cols)
+        data = np.hstack(blocks) if blocks else np.zeros((0, 1))
+        for row in data:
+            w.writerow([repr(float(x)) for x in row])
+        return buf.getvalue()
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Save as ``.csv`` or ``.npz`` (chosen by the suffix), atomically."""
+        path = Path(path)
+        if path.suffix == ".csv":
+            return atomic_write(path, self.to_csv())
+        if path.suffix == ".npz":
+            buf = io.BytesIO()
+            arrays = {f"s:{k}": v for k, v in self.signals.items()}
+            np.savez_compressed(buf, time=self.time,
+                                header=np.array(json.dumps(self._header())), **arrays)
+            return atomic_write(path, buf.getvalue())
+        raise ToolboxError(f"cannot save a result as '{path.name}': use a .csv or .npz file")
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Result":
+        """Load a result saved by :meth:`save` (no pickle involved)."""
+        path = Path(path)
+        if not path.is_file():
+            raise ToolboxError(f"no result file at '{path}'")
+        if path.suffix == ".npz":
+            with np.load(path, allow_pickle=False) as z:
+                head = json.loads(str(z["header"]))
+                signals = {k[2:]: z[k] for k in z.files if k.startswith("s:")}
+                time = z["time"]
+        elif path.suffix == ".csv":
+            with open(path, newline="") as fh:
+                first = fh.readline()
+                if not first.startswith("# "):
+                    raise ToolboxError(f"'{path}' is not a toolbox result: its first line "
+                                       "should be the '# {...}' header")
+                head = json.loads(first[2:])
+                rows = list(csv.reader(fh))
+            data = np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(rows[0]))
+            time, col, signals = data[:, 0], 1, {}
+            for k, shape in head["shapes"].items():
+                size = int(np.prod(shape)) if shape else 1
+                arr = data[:, col:col + size].reshape((len(time), *shape))
+                signals[k] = arr.astype(np.dtype(head["dtypes"][k]))
+                col += size
+        else:
+            raise ToolboxError(f"cannot load '{path.name}': use a .csv or .npz file")
+        if head.get("format") != _FORMAT:
+            raise ToolboxError(f"'{path}' has format {head.get('format')!r}, not {_FORMAT}")
+        return cls(time, signals, head["status"], head["reason"], head["units"], head["meta"])
+
+    # ----------------------------------------------------------- plotting
+    def plot(self, names: Iterable[str] | None = None, *, fig=None, sharex: bool = True):
+        """One subplot per signal (all of them by default); returns the figure."""
+        import matplotlib
+        if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo") \
+                and not os.environ.get("DISPLAY"):
+            matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        names = list(names) if names is not None else list(self.signals)
+        for n in names:
+            self[n]
+        if fig is None:
+            fig = plt.figure(figsize=(8, 1.8 * max(1, len(names)) + 0.6))
+        axes = fig.subplots(max(1, len(names)), 1, sharex=sharex, squeeze=False)[:, 0]
+        for ax, n in zip(axes, names):
+            v = self.signals[n].reshape(len(self), -1)
+            ax.plot(self.time, v)
+            unit = self.units.get(n, "")
+            ax.set_ylabel(f"{n}" + (f" [{unit}]" if unit else ""), fontsize=8)
+            ax.grid(True, alpha=0.3)
+        axes[-1].set_xlabel("time [s]")
+        fig.tight_layout()
+        return fig
