@@ -22,11 +22,20 @@ def _shape_of(value) -> tuple:
     return np.shape(value)
 
 
+def _kind_of(value) -> str:
+    arr = np.asarray(value)
+    if arr.dtype == np.bool_:
+        return "bool"
+    return "int" if np.issubdtype(arr.dtype, np.integer) and arr.ndim == 0 and \
+        not isinstance(value, float) and isinstance(value, (int, np.integer)) else "float"
+
+
 class Constant(Block):
-    """Output ``y`` = ``value`` at every instant."""
+    """Output ``y`` = ``value`` at every instant; a Python bool or int gives
+    a bool or int signal (an int signal may feed a float input)."""
 
     def __init__(self, name: str, value, *, unit: str = ""):
-        self.outputs = (Port("y", _shape_of(value), unit),)
+        self.outputs = (Port("y", _shape_of(value), unit, kind=_kind_of(value)),)
         super().__init__(name)
         self.value = self.outputs[0].coerce(value)
 

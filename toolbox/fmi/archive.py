@@ -1,0 +1,95 @@
+"""Opening an FMU from outside: checks and a safe extraction.
+
+An FMU is a zip archive that may come from anywhere, so extraction refuses
+members whose path would land outside the target folder (zip-slip), links,
+and archives that expand beyond a size limit (a zip bomb); it counts the
+bytes actually written, not the sizes the archive claims.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import tempfile
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from toolbox.errors import FmuError
+
+__all__ = ["extract_fmu", "MAX_EXTRACTED_BYTES", "MAX_MEMBERS"]
+
+MAX_EXTRACTED_BYTES = 2 * 1024 ** 3   # 2 GiB
+MAX_MEMBERS = 100_000
+
+
+def _check_member(path: str, info: zipfile.ZipInfo) -> None:
+    name = info.filename
+    p = PurePosixPath(name.replace("\\", "/"))
+    if p.is_absolute() or ".." in p.parts or (p.parts and ":" in p.parts[0]):
+        raise FmuError(f"'{path}' is unsafe: member '{name}' would be written outside the "
+                       "extraction folder (zip-slip); the FMU was not extracted", path=path)
+    mode = info.external_attr >> 16
+    if stat.S_ISLNK(mode):
+        raise FmuError(f"'{path}' is unsafe: member '{name}' is a symbolic link; the FMU was not "
+                       "extracted", path=path)
+
+
+def check_archive(path: str | os.PathLike) -> Path:
+    """Check that ``path`` is a readable zip file; return it as a Path."""
+    p = Path(path)
+    if not p.exists():
+        raise FmuError(f"no FMU at '{p}': the file does not exist", path=str(p))
+    if not p.is_file():
+        raise FmuError(f"'{p}' is not a file: give the path of an .fmu archive", path=str(p))
+    if not zipfile.is_zipfile(p):
+        raise FmuError(f"'{p}' is not a zip archive, so it is not an FMU", path=str(p))
+    return p
+
+
+def extract_fmu(path: str | os.PathLike, dest: str | os.PathLike | None = None, *,
+                max_bytes: int = MAX_EXTRACTED_BYTES) -> Path:
+    """Extract an FMU safely into ``dest`` (a new temporary folder by
+    default) and return that folder. On any refusal nothing is left behind."""
+    p = check_archive(path)
+    own = dest is None
+    target = Path(tempfile.mkdtemp(prefix="toolbox-fmu-")) if own else Path(dest)
+    target.mkdir(parents=True, exist_ok=True)
+    root = target.resolve()
+    try:
+        with zipfile.ZipFile(p) as zf:
+            infos = zf.infolist()
+            if len(infos) > MAX_MEMBERS:
+                raise FmuError(f"'{p}' has {len(infos)} members, more than {MAX_MEMBERS}: "
+                               "refusing to extract it", path=str(p))
+            claimed = sum(i.file_size for i in infos)
+            if claimed > max_bytes:
+                raise FmuError(f"'{p}' would expand to {claimed} bytes, more than the limit of "
+                               f"{max_bytes}: refusing to extract it", path=str(p))
+            written = 0
+            for info in infos:
+                _check_member(str(p), info)
+                out = (root / info.filename).resolve()
+                if root not in out.parents and out != root:
+                    raise FmuError(f"'{p}' is unsafe: member '{info.filename}' would be written "
+                                   "outside the extraction folder (zip-slip)", path=str(p))
+                if info.is_dir():
+                    out.mkdir(parents=True, exist_ok=True)
+                    continue
+                out.parent.mkdir(parents=True, exist_ok=True)
+                with zf.open(info) as src, open(out, "wb") as dst:
+                    while True:
+                        chunk = src.read(1 << 20)
+                        if not chunk:
+                            break
+                        written += len(chunk)
+                        if written > max_bytes:
+                            raise FmuError(f"'{p}' expands to more than {max_bytes} bytes: "
+                                           "refusing to extract it", path=str(p))
+                        dst.write(chunk)
+    except FmuError:
+        shutil.rmtree(target, ignore_errors=True) if own else None
+        raise
+    except (zipfile.BadZipFile, OSError, RuntimeError) as exc:
+        shutil.rmtree(target, ignore_errors=True) if own else None
+        raise FmuError(f"'{p}' could not be extracted: {exc}", path=str(p)) from None
+    return target

@@ -1,0 +1,423 @@
+"""Build FMI 2.0 and FMI 3.0 co-simulation FMUs from C model code.
+
+A model is C code written against ``c/fmu_model.h`` (four functions over the
+instance's variable arrays) plus a list of :class:`Variable`. This module
+writes the model description, generates ``model_config.h`` (sizes, start
+values, index macros ``V_<name>``), compiles the toolbox's own FMI wrapper
+with the model using the system C compiler, and zips the FMU atomically, with
+``sources/`` included. The built FMU needs no Python to run.
+
+The FMI headers come from FMPy (``fmpy/c-code``); stubs for the FMI functions
+the wrapper does not support are generated from those headers, so that every
+symbol an importer looks up exists and returns an error when called.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+from xml.sax.saxutils import quoteattr
+
+from toolbox.core.ports import parse_unit
+from toolbox.errors import FmuError
+
+__all__ = ["Variable", "FmuSpec", "build_fmu", "find_compiler", "fmi_headers"]
+
+_C_DIR = Path(__file__).with_name("c")
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+\])*$")
+_CAUSALITIES = ("parameter", "input", "output", "local")
+_SI_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One scalar variable of an FMU.
+
+    Parameters
+    ----------
+    name : str
+        An identifier, optionally with indices (``pos[0]``).
+    kind : {"float", "int", "bool"}
+    causality : {"parameter", "input", "output", "local"}
+    start : float, int or bool
+        Required for parameters and inputs; for locals it is the initial value.
+    unit : str
+        SI unit (written into ``UnitDefinitions``).
+    variability : str, optional
+        Defaults: parameters ``"tunable"``, float signals ``"continuous"``,
+        int and bool signals ``"discrete"``.
+    depends_on : sequence of str, optional
+        For an output: the inputs it depends on directly. ``None`` means every
+        input; ``()`` means none (no direct feedthrough).
+    """
+
+    name: str
+    kind: str = "float"
+    causality: str = "local"
+    start: float | int | bool | None = None
+    unit: str = ""
+    description: str = ""
+    variability: str | None = None
+    depends_on: Sequence[str] | None = None
+
+    @property
+    def var(self) -> str:
+        if self.variability:
+            return self.variability
+        if self.causality == "parameter":
+            return "tunable"
+        return "continuous" if self.kind == "float" else "discrete"
+
+
+@dataclass
+class FmuSpec:
+    """What to build: the model's identity, variables and C code."""
+
+    model_identifier: str
+    variables: list[Variable]
+    model_c: str
+    description: str = ""
+    extra_sources: dict[str, str] = field(default_factory=dict)
+    start_time: float = 0.0
+    stop_time: float = 1.0
+    step_size: float = 1e-3
+    work_size: int = 0
+    generation_tool: str = "toolbox"
+    cflags: tuple[str, ...] = ("-O2",)
+
+
+def fmi_headers() -> Path:
+    """The folder of FMI C headers shipped with FMPy."""
+    import fmpy
+
+    path = Path(fmpy.__file__).with_name("c-code")
+    if not (path / "fmi2Functions.h").is_file():
+        raise FmuError(f"FMPy's FMI headers are missing from '{path}': reinstall fmpy")
+    return path
+
+
+def find_compiler(cc: str | None = None) -> str:
+    """The C compiler to use: ``cc``, else ``$CC``, else ``gcc``."""
+    name = cc or os.environ.get("CC") or "gcc"
+    exe = shutil.which(name)
+    if exe is None:
+        raise FmuError(f"no C compiler '{name}' on this machine: building an FMU compiles C code; "
+                       "install gcc (for example 'apt-get install gcc') or set CC to a compiler")
+    return exe
+
+
+def _check(spec: FmuSpec) -> None:
+    if not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", spec.model_identifier or ""):
+        raise FmuError(f"model identifier {spec.model_identifier!r} must be a C identifier")
+    seen = set()
+    macros = set()
+    for v in spec.variables:
+        if not v.name or not _NAME.match(v.name):
+            raise FmuError(f"variable name {v.name!r} is not allowed: use an identifier, "
+                           "optionally with [index] suffixes")
+        if v.name in seen:
+            raise FmuError(f"variable '{v.name}' is declared twice: names must be unique")
+        seen.add(v.name)
+        m = _macro(v.name)
+        if m in macros:
+            raise FmuError(f"variable '{v.name}' clashes with another after C name mangling")
+        macros.add(m)
+        if v.kind not in ("float", "int", "bool"):
+            raise FmuError(f"variable '{v.name}': kind {v.kind!r} is not float, int or bool")
+        if v.causality not in _CAUSALITIES:
+            raise FmuError(f"variable '{v.name}': causality {v.causality!r} is not one of "
+                           f"{_CAUSALITIES}")
+        if v.causality in ("parameter", "input") and v.start is None:
+            raise FmuError(f"{v.causality} '{v.name}' needs a start value")
+        if v.start is not None and v.kind == "float" and not math.isfinite(float(v.start)):
+            raise FmuError(f"variable '{v.name}': start value {v.start!r} is not finite; "
+                           "give a finite number")
+        if v.depends_on is not None:
+            inputs = {w.name for w in spec.variables if w.causality == "input"}
+            bad = set(v.depends_on) - inputs
+            if bad:
+                raise FmuError(f"output '{v.name}' depends on {sorted(bad)}, which are not inputs")
+    if not (spec.step_size > 0 and spec.stop_time > spec.start_time):
+        raise FmuError("the default experiment needs step_size > 0 and stop_time > start_time")
+
+
+def _macro(name: str) -> str:
+    return "V_" + re.sub(r"[^A-Za-z0-9_]", "_", name)
+
+
+def _ordered(spec: FmuSpec) -> list[Variable]:
+    """Reals first, then integers, then booleans (this is the value-reference
+    order), with the independent variable ``time`` as the last real."""
+    reals = [v for v in spec.variables if v.kind == "float"]
+    reals.append(Variable("time", "float", "independent", None, "s", "simulation time"))
+    return (reals + [v for v in spec.variables if v.kind == "int"]
+            + [v for v in spec.variables if v.kind == "bool"])
+
+
+def _c_list(values: Iterable, fmt) -> str:
+    items = [fmt(v) for v in values]
+    return "{" + (", ".join(items) if items else "0") + "}"
+
+
+def _config_h(spec: FmuSpec, ordered: list[Variable], token: str) -> str:
+    reals = [v for v in ordered if v.kind == "float"]
+    ints = [v for v in ordered if v.kind == "int"]
+    bools = [v for v in ordered if v.kind == "bool"]
+
+    def settable(v):
+        return 1 if v.causality == "input" or (v.causality == "parameter" and v.var == "tunable") else 0
+
+    lines = ["/* generated by toolbox.fmi.build: do not edit */",
+             "#ifndef TOOLBOX_MODEL_CONFIG_H", "#define TOOLBOX_MODEL_CONFIG_H",
+             f'#define INSTANTIATION_TOKEN "{token}"',
+             f"#define NR {len(reals)}", f"#define NI {len(ints)}", f"#define NB {len(bools)}",
+             f"#define NWORK {spec.work_size}",
+             f"#define TB_TIME_INDEX {len(reals) - 1}"]
+    for group in (reals, ints, bools):
+        for k, v in enumerate(group):
+            if v.name != "time":
+                lines.append(f"#define {_macro(v.name)} {k}")
+    lines += [
+        "#define START_R_VALUES " + _c_list(reals, lambda v: repr(float(v.start or 0.0))),
+        "#define START_I_VALUES " + _c_list(ints, lambda v: str(int(v.start or 0))),
+        "#define START_B_VALUES " + _c_list(bools, lambda v: "1" if v.start else "0"),
+        "#define SETTABLE_R_VALUES " + _c_list(reals, lambda v: str(settable(v))),
+        "#define SETTABLE_I_VALUES " + _c_list(ints, lambda v: str(settable(v))),
+        "#define SETTABLE_B_VALUES " + _c_list(bools, lambda v: str(settable(v))),
+        "#endif", ""]
+    return "\n".join(lines)
+
+
+def _stubs(version: int, implemented: str) -> str:
+    """C definitions, returning an error, of every FMI function the wrapper
+    does not define, generated from FMPy's function-type header."""
+    text = (fmi_headers() / f"fmi{version}FunctionTypes.h").read_text()
+    text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+    have = set(re.findall(rf"\b(fmi{version}\w+)\b", implemented))
+    out = [f'#include "fmi{version}Functions.h"', ""]
+    for ret, name, args in re.findall(
+            rf"typedef\s+([\w\s\*]+?)\s*(fmi{version}\w+)TYPE\s*\(([^;]*?)\)\s*;", text, re.S):
+        if name in have:
+            continue
+        ret = " ".join(ret.split())
+        args = " ".join(args.split())
+        names = [re.sub(r"\[\]", "", a.strip()).split()[-1].lstrip("*")
+                 for a in args.split(",") if a.strip() and a.strip() != "void"]
+        body = "".join(f"(void){n}; " for n in names)
+        if ret.endswith("Status"):
+            body += f"return fmi{version}Error;"
+        elif ret == "void":
+            body += "return;"
+        else:
+            body += "return 0;"
+        out.append(f"{ret} {name}({args}) {{ {body} }}")
+    return "\n".join(out) + "\n"
+
+
+def _unit_defs(ordered: list[Variable]) -> str:
+    units = sorted({v.unit for v in ordered if v.unit})
+    if not units:
+        return ""
+    rows = ["  <UnitDefinitions>"]
+    for u in units:
+        parsed = parse_unit(u)
+        if parsed is None:
+            rows.append(f"    <Unit name={quoteattr(u)}/>")
+            continue
+        scale, dims = parsed
+        attrs = " ".join(f'{k}="{dims[k]}"' for k in _SI_BASE if dims.get(k))
+        if scale != 1.0:
+            attrs += f' factor="{scale!r}"'
+        rows.append(f"    <Unit name={quoteattr(u)}><BaseUnit {attrs}/></Unit>")
+    rows.append("  </UnitDefinitions>")
+    return "\n".join(rows) + "\n"
+
+
+def _fmt_start(v: Variable) -> str:
+    if v.kind == "bool":
+        return "true" if v.start else "false"
+    if v.kind == "int":
+        return str(int(v.start))
+    return repr(float(v.start))
+
+
+def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, version: int,
+                       sources: list[str]) -> str:
+    vr = {v.name: k for k, v in enumerate(ordered)}
+    inputs = [v.name for v in ordered if v.causality == "input"]
+    outputs = [v for v in ordered if v.causality == "output"]
+    head = [f'<?xml version="1.0" encoding="UTF-8"?>']
+    desc = quoteattr(spec.description)
+    if version == 2:
+        head.append(
+            f'<fmiModelDescription fmiVersion="2.0" modelName="{spec.model_identifier}" '
+            f'guid="{token}" description={desc} generationTool="{spec.generation_tool}" '
+            f'variableNamingConvention="structured" numberOfEventIndicators="0">')
+        files = "".join(f'<File name="{s}"/>' for s in sources if s.endswith(".c"))
+        head.append(
+            f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
+            'canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" '
+            'canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true">'
+            f'<SourceFiles>{files}</SourceFiles></CoSimulation>')
+    else:
+        head.append(
+            f'<fmiModelDescription fmiVersion="3.0" modelName="{spec.model_identifier}" '
+            f'instantiationToken="{token}" description={desc} '
+            f'generationTool="{spec.generation_tool}" variableNamingConvention="structured">')
+        head.append(
+            f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
+            'canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" '
+            'canSerializeFMUState="true" hasEventMode="false"/>')
+    body = [_unit_defs(ordered).rstrip("\n")] if _unit_defs(ordered) else []
+    body.append(f'  <DefaultExperiment startTime="{spec.start_time!r}" '
+                f'stopTime="{spec.stop_time!r}" stepSize="{spec.step_size!r}"/>')
+    body.append("  <ModelVariables>")
+    scalars = [v for v in ordered if not (version == 2 and v.causality == "independent")]
+    index2 = {v.name: k + 1 for k, v in enumerate(scalars)}
+    for v in scalars:
+        attrs = [f"name={quoteattr(v.name)}", f'valueReference="{vr[v.name]}"']
+        if v.description:
+            attrs.append(f"description={quoteattr(v.description)}")
+        attrs.append(f'causality="{v.causality}"')
+        attrs.append(f'variability="{v.var}"' if v.causality != "independent"
+                     else 'variability="continuous"')
+        has_start = v.start is not None and v.causality != "output"
+        if v.causality == "output" or (v.causality == "local" and v.start is None):
+            attrs.append('initial="calculated"')
+        elif v.causality == "local":
+            attrs.append('initial="exact"')
+        unit = f" unit={quoteattr(v.unit)}" if v.unit and v.kind == "float" else ""
+        start = f' start="{_fmt_start(v)}"' if has_start else ""
+        if version == 2:
+            tag = {"float": "Real", "int": "Integer", "bool": "Boolean"}[v.kind]
+            body.append(f"    <ScalarVariable {' '.join(attrs)}><{tag}{unit}{start}/>"
+                        "</ScalarVariable>")
+        else:
+            tag = {"float": "Float64", "int": "Int32", "bool": "Boolean"}[v.kind]
+            body.append(f"    <{tag} {' '.join(attrs)}{unit}{start}/>")
+    body.append("  </ModelVariables>")
+    body.append("  <ModelStructure>")
+
+    def deps(o: Variable) -> list[str]:
+        return inputs if o.depends_on is None else list(o.depends_on)
+
+    if version == 2:
+        if outputs:
+            body.append("    <Outputs>")
+            for o in outputs:
+                d = " ".join(str(index2[n]) for n in deps(o))
+                kinds = " ".join("dependent" for _ in deps(o))
+                body.append(f'      <Unknown index="{index2[o.name]}" dependencies="{d}"'
+                            + (f' dependenciesKind="{kinds}"' if kinds else "") + "/>")
+            body.append("    </Outputs>")
+            body.append("    <InitialUnknowns>")
+            for o in outputs:
+                d = " ".join(str(index2[n]) for n in deps(o))
+                body.append(f'      <Unknown index="{index2[o.name]}" dependencies="{d}"/>')
+            body.append("    </InitialUnknowns>")
+    else:
+        for o in outputs:
+            d = " ".join(str(vr[n]) for n in deps(o))
+            kinds = " ".join("dependent" for _ in deps(o))
+            body.append(f'    <Output valueReference="{vr[o.name]}" dependencies="{d}"'
+                        + (f' dependenciesKind="{kinds}"' if kinds else "") + "/>")
+        for o in outputs:
+            d = " ".join(str(vr[n]) for n in deps(o))
+            body.append(f'    <InitialUnknown valueReference="{vr[o.name]}" dependencies="{d}"/>')
+    body.append("  </ModelStructure>")
+    return "\n".join(head + body + ["</fmiModelDescription>", ""])
+
+
+def _build_description(spec: FmuSpec, sources: list[str]) -> str:
+    files = "\n".join(f'      <SourceFile name="{s}"/>' for s in sources if s.endswith(".c"))
+    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiBuildDescription fmiVersion="3.0">\n'
+            f'  <BuildConfiguration modelIdentifier="{spec.model_identifier}">\n'
+            f'    <SourceFileSet language="C99">\n{files}\n    </SourceFileSet>\n'
+            '    <Library name="m"/>\n  </BuildConfiguration>\n</fmiBuildDescription>\n')
+
+
+def _platform(version: int) -> str:
+    import fmpy
+
+    return fmpy.platform if version == 2 else fmpy.platform_tuple
+
+
+def build_fmu(spec: FmuSpec, path: str | os.PathLike, *, fmi_version: int = 2,
+              cc: str | None = None) -> Path:
+    """Build a co-simulation FMU and write it to ``path`` (atomically).
+
+    Raises
+    ------
+    FmuError
+        Duplicate or malformed variables, non-finite start values, no C
+        compiler, or C code that does not compile (with the compiler's output).
+    """
+    if fmi_version not in (2, 3):
+        raise FmuError(f"FMI version {fmi_version!r} is not supported: use 2 or 3")
+    _check(spec)
+    compiler = find_compiler(cc)
+    path = Path(path)
+    ordered = _ordered(spec)
+    wrapper_name = f"fmi{fmi_version}_cs.c"
+    wrapper = (_C_DIR / wrapper_name).read_text()
+    digest = hashlib.sha256()
+    for part in (spec.model_identifier, spec.model_c, repr(spec.variables), str(fmi_version),
+                 wrapper, *spec.extra_sources.values()):
+        digest.update(part.encode())
+    token = "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}"
+    files = {
+        "model_config.h": _config_h(spec, ordered, token),
+        "fmu_model.h": (_C_DIR / "fmu_model.h").read_text(),
+        "fmu_common.c.inc": (_C_DIR / "fmu_common.c").read_text(),
+        wrapper_name: wrapper.replace('#include "fmu_common.c"', '#include "fmu_common.c.inc"'),
+        f"fmi{fmi_version}_stubs.c": _stubs(fmi_version, wrapper),
+        "model.c": spec.model_c,
+        **spec.extra_sources,
+    }
+    hdr = fmi_headers()
+    for h in hdr.glob(f"fmi{fmi_version}*.h"):
+        files[h.name] = h.read_text()
+    sources = sorted(files)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="toolbox-fmu-") as tmp:
+        root = Path(tmp) / "fmu"
+        src = root / "sources"
+        src.mkdir(parents=True)
+        for name, text in files.items():
+            (src / name).write_text(text)
+        bindir = root / "binaries" / _platform(fmi_version)
+        bindir.mkdir(parents=True)
+        lib = bindir / f"{spec.model_identifier}.so"
+        c_files = [str(src / n) for n in sources if n.endswith(".c")]
+        cmd = [compiler, "-shared", "-fPIC", "-std=c99", "-D_POSIX_C_SOURCE=200809L",
+               *spec.cflags, "-Wall", "-Werror=implicit-function-declaration", f"-I{src}", "-o", str(lib), *c_files, "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise FmuError(f"compiling FMU '{spec.model_identifier}' failed:\n{proc.stderr.strip()}",
+                           path=str(path))
+        (root / "modelDescription.xml").write_text(
+            _model_description(spec, ordered, token, fmi_version, sources))
+        if fmi_version == 3:
+            (src / "buildDescription.xml").write_text(_build_description(spec, sources))
+        fd, tmpzip = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+        try:
+            with zipfile.ZipFile(tmpzip, "w", zipfile.ZIP_DEFLATED) as zf:
+                for f in sorted(root.rglob("*")):
+                    if f.is_file():
+                        zf.write(f, f.relative_to(root).as_posix())
+            os.replace(tmpzip, path)
+        except BaseException:
+            if os.path.exists(tmpzip):
+                os.unlink(tmpzip)
+            raise
+    return path

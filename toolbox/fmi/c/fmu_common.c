@@ -1,0 +1,38 @@
+/* Value access shared by the FMI 2.0 and FMI 3.0 wrappers. Included by them. */
+#include <string.h>
+#include <stdio.h>
+#include <math.h>
+#include "fmu_model.h"
+
+static const double START_R[NR > 0 ? NR : 1] = START_R_VALUES;
+static const int START_I[NI > 0 ? NI : 1] = START_I_VALUES;
+static const int START_B[NB > 0 ? NB : 1] = START_B_VALUES;
+/* 1 where a variable may be set in step mode (inputs, tunable parameters) */
+static const unsigned char SETTABLE_R[NR > 0 ? NR : 1] = SETTABLE_R_VALUES;
+static const unsigned char SETTABLE_I[NI > 0 ? NI : 1] = SETTABLE_I_VALUES;
+static const unsigned char SETTABLE_B[NB > 0 ? NB : 1] = SETTABLE_B_VALUES;
+
+static void tb_load_start(ModelInstance *m) {
+    memset(m, 0, sizeof(*m));
+    if (NR > 0) memcpy(m->r, START_R, sizeof(double) * NR);
+    if (NI > 0) memcpy(m->i, START_I, sizeof(int) * NI);
+    if (NB > 0) memcpy(m->b, START_B, sizeof(int) * NB);
+    m->dirty = 1;
+}
+
+/* index of vr in array kind 0 (r), 1 (i), 2 (b), or -1 */
+static int tb_index(unsigned int vr, int kind) {
+    long off = kind == 0 ? 0 : kind == 1 ? NR : NR + NI;
+    long n = kind == 0 ? NR : kind == 1 ? NI : NB;
+    long k = (long)vr - off;
+    return (k >= 0 && k < n) ? (int)k : -1;
+}
+
+static int tb_refresh(ModelInstance *m) {
+    if (m->dirty) {
+        int s = model_outputs(m);
+        if (s > TB_WARNING) return s;
+        m->dirty = 0;
+    }
+    return TB_OK;
+}
