@@ -47,14 +47,21 @@ def read_description(folder: Path, path: str):
     if not (folder / "modelDescription.xml").is_file():
         raise FmuError(f"'{path}' has no modelDescription.xml at its top level, so it is not an "
                        "FMU", path=path)
+    import xml.etree.ElementTree as ET
+
+    try:
+        version = ET.parse(folder / "modelDescription.xml").getroot().get("fmiVersion")
+    except ET.ParseError as exc:
+        raise FmuError(f"'{path}': modelDescription.xml could not be read: {exc}",
+                       path=path) from None
+    if version != "2.0" and not str(version).startswith("3."):
+        raise FmuError(f"'{path}' is an FMI {version} FMU; FmuBlock runs FMI 2.0 and 3.0 "
+                       "co-simulation FMUs (convert it with its exporting tool)", path=path)
     try:
         md = read_model_description(str(folder), validate=False)
     except Exception as exc:
         raise FmuError(f"'{path}': modelDescription.xml could not be read: {exc}",
                        path=path) from None
-    if md.fmiVersion not in ("2.0",) and not str(md.fmiVersion).startswith("3."):
-        raise FmuError(f"'{path}' is an FMI {md.fmiVersion} FMU; FmuBlock runs FMI 2.0 and 3.0 "
-                       "co-simulation FMUs (convert it with its exporting tool)", path=path)
     return md
 
 

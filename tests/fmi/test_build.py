@@ -1,0 +1,69 @@
+"""The FMU builder: FMPy's validator finds no problem; bad specs are refused
+with clear errors."""
+import zipfile
+
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from toolbox.errors import FmuError
+from toolbox.fmi.build import FmuSpec, Variable, build_fmu
+from toolbox.fmi.examples import EXAMPLES, example_spec
+
+
+@pytest.mark.parametrize("name", list(EXAMPLES))
+def test_validator_reports_no_problem(fmus, version, name):
+    assert validate_fmu(str(fmus[name, version])) == []
+
+
+def test_archive_layout_and_description(fmus, version):
+    path = fmus["msd", version]
+    with zipfile.ZipFile(path) as zf:
+        names = set(zf.namelist())
+    plat = "linux64" if version == 2 else "x86_64-linux"
+    assert f"binaries/{plat}/msd.so" in names
+    assert "sources/model.c" in names and f"sources/fmi{version}_cs.c" in names
+    md = read_model_description(str(path))
+    assert float(md.defaultExperiment.stopTime) == 10.0
+    assert float(md.defaultExperiment.stepSize) == 0.01
+    units = {u.name for u in md.unitDefinitions}
+    assert {"N", "m", "m/s", "kg"} <= units
+    deps = {u.variable.name: [d.name for d in u.dependencies] for u in md.outputs}
+    assert deps == {"x": [], "v": []}
+
+
+def test_builds_are_reproducible(tmp_path):
+    a = build_fmu(example_spec("lag"), tmp_path / "a.fmu")
+    b = build_fmu(example_spec("lag"), tmp_path / "b.fmu")
+    assert read_model_description(str(a)).guid == read_model_description(str(b)).guid
+
+
+def _spec(variables, code="int x;"):
+    return FmuSpec("m", variables, code)
+
+
+@pytest.mark.parametrize("variables,match", [
+    ([Variable("a", causality="output"), Variable("a", causality="output")], "declared twice"),
+    ([Variable("", causality="output")], "is not allowed"),
+    ([Variable("a b", causality="output")], "is not allowed"),
+    ([Variable("p", causality="parameter", start=float("nan"))], "not finite"),
+    ([Variable("p", causality="parameter")], "needs a start value"),
+    ([Variable("y", causality="output", depends_on=("u",))], "not inputs"),
+])
+def test_bad_variables_are_refused(tmp_path, variables, match):
+    with pytest.raises(FmuError, match=match):
+        build_fmu(_spec(variables), tmp_path / "m.fmu")
+    assert not (tmp_path / "m.fmu").exists()
+
+
+def test_no_compiler_is_a_clear_error(tmp_path):
+    with pytest.raises(FmuError, match="no C compiler 'no-such-cc'.*install gcc"):
+        build_fmu(example_spec("lag"), tmp_path / "m.fmu", cc="no-such-cc")
+
+
+def test_compile_errors_are_reported_and_leave_no_file(tmp_path):
+    spec = example_spec("lag")
+    spec.model_c = spec.model_c.replace("return TB_OK;", "return TB_OK", 1)
+    with pytest.raises(FmuError, match="compiling FMU 'lag' failed"):
+        build_fmu(spec, tmp_path / "m.fmu")
+    assert list(tmp_path.iterdir()) == []
