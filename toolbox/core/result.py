@@ -102,11 +102,14 @@ class Result:
                 "dtypes": {k: v.dtype.str for k, v in self.signals.items()},
                 "units": self.units, "meta": self.meta}
 
-    def to_csv(self) -> str:
-        """The result as CSV text: a ``# {json}`` header line, then a ``time``
-        column and one column per scalar element (``pos[0]``, ``R[0][1]``...)."""
+    def to_csv(self, *, header: bool = True) -> str:
+        """The result as CSV text: a ``# {json}`` header line (which
+        :meth:`load` needs; ``header=False`` leaves it out for other tools),
+        then a ``time`` column and one column per scalar element (``pos[0]``,
+        ``R[0][1]``...)."""
         buf = io.StringIO()
-        buf.write("# " + json.dumps(self._header()) + "\n")
+        if header:
+            buf.write("# " + json.dumps(self._header()) + "\n")
         w = csv.writer(buf, lineterminator="\n")
         cols = ["time"]
         blocks = [self.time.reshape(-1, 1)]
@@ -119,11 +122,12 @@ class Result:
             w.writerow([repr(float(x)) for x in row])
         return buf.getvalue()
 
-    def save(self, path: str | os.PathLike) -> Path:
-        """Save as ``.csv`` or ``.npz`` (chosen by the suffix), atomically."""
+    def save(self, path: str | os.PathLike, *, header: bool = True) -> Path:
+        """Save as ``.csv`` or ``.npz`` (chosen by the suffix), atomically.
+        ``header=False`` writes a plain CSV without the metadata line."""
         path = Path(path)
         if path.suffix == ".csv":
-            return atomic_write(path, self.to_csv())
+            return atomic_write(path, self.to_csv(header=header))
         if path.suffix == ".npz":
             buf = io.BytesIO()
             arrays = {f"s:{k}": v for k, v in self.signals.items()}

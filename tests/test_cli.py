@@ -1,0 +1,57 @@
+"""The toolbox command: fmu info and fmu simulate."""
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from toolbox.cli import main
+from toolbox.fmi.examples import build_example
+
+
+@pytest.fixture(scope="module")
+def lag_fmu(tmp_path_factory):
+    return build_example("lag", tmp_path_factory.mktemp("cli"), 2)
+
+
+def test_fmu_info_lists_variables_and_default_experiment(lag_fmu, capsys):
+    assert main(["fmu", "info", str(lag_fmu)]) == 0
+    out = capsys.readouterr().out
+    assert "FMI 2.0, co-simulation" in out
+    assert "stop 10.0 s, step 0.01 s" in out
+    rows = {line.split()[0]: line.split() for line in out.splitlines()
+            if line.startswith("  ") and not line.startswith("  name")}
+    assert rows["u"][:3] == ["u", "input", "Real"]
+    assert rows["T"][:5] == ["T", "parameter", "Real", "s", "1.0"]
+    assert rows["y"][1] == "output"
+
+
+def test_fmu_simulate_writes_time_and_outputs(lag_fmu, tmp_path):
+    out = tmp_path / "lag.csv"
+    assert main(["fmu", "simulate", str(lag_fmu), "--stop", "2", "--step", "0.05",
+                 "--start", "T=0.5", "u=2.0", "--out", str(out)]) == 0
+    with open(out) as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["time", "y"]
+    data = np.array(rows[1:], dtype=float)
+    assert data[-1, 0] == pytest.approx(2.0) and len(data) == 41
+    np.testing.assert_allclose(data[:, 1], 2 * (1 - np.exp(-data[:, 0] / 0.5)), atol=1e-12)
+
+
+def test_fmu_simulate_uses_the_default_experiment(lag_fmu, capsys):
+    assert main(["fmu", "simulate", str(lag_fmu), "--start", "u=1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 1 + 1001
+    t, y = map(float, lines[-1].split(","))
+    assert t == pytest.approx(10.0) and y == pytest.approx(1 - math.exp(-10), rel=1e-12)
+
+
+def test_cli_errors_are_one_clear_line(lag_fmu, tmp_path, capsys):
+    assert main(["fmu", "simulate", str(lag_fmu), "--start", "tau=1"]) == 2
+    err = capsys.readouterr().err
+    assert "no parameter or input of that name" in err and "Traceback" not in err
+    (tmp_path / "x.fmu").write_text("not a zip")
+    assert main(["fmu", "info", str(tmp_path / "x.fmu")]) == 2
+    assert "is not a zip archive" in capsys.readouterr().err
+    assert main(["fmu", "simulate", str(lag_fmu), "--stop", "1.003", "--step", "0.01"]) == 2
+    assert "whole number of steps" in capsys.readouterr().err

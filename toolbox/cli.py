@@ -1,0 +1,185 @@
+"""The ``toolbox`` command.
+
+Sub-commands:
+
+- ``toolbox fmu info PATH``: the variables of an FMU and its default experiment.
+- ``toolbox fmu simulate PATH [--stop T] [--step H] [--start NAME=VALUE ...]
+  [--out FILE.csv]``: run one FMU through the master.
+- ``toolbox demo --out DIR``: the most complete study available.
+- ``toolbox build-fmus --out DIR``: the FMUs the toolbox exports.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from toolbox.errors import ToolboxError
+
+__all__ = ["main"]
+
+
+def _fail(msg: str) -> int:
+    print(f"toolbox: error: {msg}", file=sys.stderr)
+    return 2
+
+
+# ----------------------------------------------------------------- fmu info
+def _fmu_info(args) -> int:
+    from toolbox.fmi.archive import extract_fmu
+    from toolbox.fmi.block import read_description
+    import shutil
+
+    folder = extract_fmu(args.path)
+    try:
+        md = read_description(folder, str(args.path))
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    kinds = [k for k, v in (("co-simulation", md.coSimulation),
+                            ("model exchange", md.modelExchange)) if v is not None]
+    ident = (md.coSimulation or md.modelExchange).modelIdentifier if kinds else "?"
+    print(f"FMU          {args.path}")
+    print(f"model        {md.modelName} (identifier '{ident}'), FMI {md.fmiVersion}, "
+          f"{' and '.join(kinds) or 'no interface'}")
+    if md.description:
+        print(f"description  {md.description}")
+    de = md.defaultExperiment
+    if de is not None:
+        parts = [f"{k} {getattr(de, a)} s" for k, a in (("start", "startTime"),
+                 ("stop", "stopTime"), ("step", "stepSize")) if getattr(de, a) is not None]
+        print(f"experiment   {', '.join(parts) or '(none)'}")
+    else:
+        print("experiment   (none declared)")
+    rows = [("name", "causality", "type", "unit", "start", "description")]
+    for v in md.modelVariables:
+        unit = v.unit or (getattr(v.declaredType, "unit", None) if v.declaredType else None) or ""
+        rows.append((v.name, v.causality or "", v.type, unit, "" if v.start is None else
+                     str(v.start), v.description or ""))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    print(f"variables    {len(rows) - 1}")
+    for r in rows:
+        print("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[5])
+    return 0
+
+
+# ------------------------------------------------------------- fmu simulate
+def _parse_start(items):
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ToolboxError(f"--start {item!r}: write NAME=VALUE")
+        v = value.strip()
+        if v.lower() in ("true", "false"):
+            out[name] = v.lower() == "true"
+        else:
+            try:
+                out[name] = int(v) if v.lstrip("+-").isdigit() else float(v)
+            except ValueError:
+                raise ToolboxError(f"--start {item!r}: {value!r} is not a number or a boolean") \
+                    from None
+    return out
+
+
+def _fmu_simulate(args) -> int:
+    from toolbox.core import Diagram, Master, Result
+    from toolbox.core.library import Constant
+    from toolbox.fmi import FmuBlock
+
+    starts = _parse_start(args.start)
+    blk = FmuBlock(args.path, "fmu")
+    try:
+        params = {k: v for k, v in starts.items() if k in blk.p}
+        inputs = {k: v for k, v in starts.items() if k not in blk.p}
+        names = {p.name for p in blk.inputs}
+        unknown = set(inputs) - names
+        if unknown:
+            raise ToolboxError(f"--start {sorted(unknown)[0]}: the FMU has no parameter or input "
+                               f"of that name; parameters: {', '.join(blk.p) or '(none)'}; "
+                               f"inputs: {', '.join(names) or '(none)'}")
+        for k, v in params.items():
+            blk.set_param(k, v)
+        d = Diagram("simulate")
+        d.add(blk)
+        for k, v in inputs.items():
+            port = blk.input(k)
+            d.add(Constant(f"in_{k}", port.coerce(v), unit=port.unit))
+            d.connect(f"in_{k}.y", f"fmu.{k}")
+        de = blk.model_description.defaultExperiment
+        start = float(de.startTime) if de is not None and de.startTime is not None else 0.0
+        stop = args.stop if args.stop is not None else (
+            float(de.stopTime) if de is not None and de.stopTime is not None else 1.0)
+        step = args.step if args.step is not None else (
+            float(de.stepSize) if de is not None and de.stepSize is not None else
+            (stop - start) / 500)
+        master = Master(d, step, t0=start)
+        n = round((stop - start) / step)
+        res = master.run(stop, progress=n >= 10_000)
+        plain = Result(res.time, {k.split(".", 1)[1]: v for k, v in res.signals.items()
+                                  if k.startswith("fmu.")},
+                       res.status, res.reason,
+                       {k.split(".", 1)[1]: u for k, u in res.units.items()})
+        if args.out:
+            path = plain.save(args.out, header=False)
+            print(f"wrote {len(plain)} samples of {len(plain.signals)} outputs to {path}")
+        else:
+            sys.stdout.write(plain.to_csv(header=False))
+    finally:
+        blk.close()
+    return 0
+
+
+# ------------------------------------------------------------------- demo
+def _demo(args) -> int:
+    from toolbox.demo import run_demo
+
+    summary = run_demo(Path(args.out))
+    print(json.dumps(summary, indent=2))
+    print(f"\noutputs in {Path(args.out).resolve()}")
+    return 0
+
+
+def _build_fmus(args) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print("toolbox build-fmus: no exported models yet (the quad-rotor export comes with "
+          "toolbox.fmi.export); nothing to build")
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="toolbox", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    fmu = sub.add_parser("fmu", help="inspect and run FMUs").add_subparsers(dest="fmu_command",
+                                                                           required=True)
+    info = fmu.add_parser("info", help="variables and default experiment of an FMU")
+    info.add_argument("path", type=Path)
+    info.set_defaults(func=_fmu_info)
+    sim = fmu.add_parser("simulate", help="run one FMU through the master, write a CSV")
+    sim.add_argument("path", type=Path)
+    sim.add_argument("--stop", type=float, help="stop time in s (default experiment)")
+    sim.add_argument("--step", type=float, help="communication step in s (default experiment)")
+    sim.add_argument("--start", nargs="*", metavar="NAME=VALUE",
+                     help="start values of parameters, or constant values of inputs")
+    sim.add_argument("--out", type=Path, help="CSV file (default: standard output)")
+    sim.set_defaults(func=_fmu_simulate)
+    demo = sub.add_parser("demo", help="run the most complete study available")
+    demo.add_argument("--out", type=Path, default=Path("studies/out/demo"))
+    demo.set_defaults(func=_demo)
+    bf = sub.add_parser("build-fmus", help="build the FMUs the toolbox exports")
+    bf.add_argument("--out", type=Path, default=Path("fmus"))
+    bf.set_defaults(func=_build_fmus)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ToolboxError as exc:
+        return _fail(str(exc))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

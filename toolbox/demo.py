@@ -1,0 +1,80 @@
+"""The demo behind ``make demo``: the most complete study available.
+
+Until the navigation mission exists it is a co-simulation check: a
+mass-spring-damper FMU of our own C source, built for FMI 2.0 and FMI 3.0,
+under a step force, run through the master, against the analytic step
+response and against FMPy's ``simulate_fmu`` on the same FMU.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from toolbox.core import Diagram, Master
+from toolbox.core.library import Step
+from toolbox.core.result import atomic_write
+from toolbox.fmi import FmuBlock
+from toolbox.fmi.examples import build_example
+
+__all__ = ["run_demo", "msd_step_response"]
+
+
+def msd_step_response(t, m, c, k, force):
+    """Analytic x(t) of ``m x'' + c x' + k x = force`` from rest (underdamped)."""
+    wn = math.sqrt(k / m)
+    zeta = c / (2 * math.sqrt(k * m))
+    wd = wn * math.sqrt(1 - zeta ** 2)
+    return force / k * (1 - np.exp(-zeta * wn * t) * (np.cos(wd * t)
+                                                      + zeta * wn / wd * np.sin(wd * t)))
+
+
+def run_demo(out: Path) -> dict:
+    """Run the demo, write its outputs to ``out`` and return its summary."""
+    from fmpy import simulate_fmu
+
+    out.mkdir(parents=True, exist_ok=True)
+    m, c, k, force, stop, h = 1.0, 0.4, 4.0, 4.0, 10.0, 0.01
+    summary = {"study": "mass-spring-damper FMU step response (FMI 2.0 and 3.0)",
+               "parameters": {"m_kg": m, "c_N_s_per_m": c, "k_N_per_m": k, "force_N": force,
+                              "stop_s": stop, "step_s": h}, "runs": {}}
+    figs = []
+    for version in (2, 3):
+        path = build_example("msd", out / "fmus", version)
+        d = Diagram(f"msd_fmi{version}")
+        d.add(Step("F", 0.0, 0.0, force, unit="N"),
+              FmuBlock(path, "msd", {"x0": 0.0, "v0": 0.0, "m": m, "c": c, "k": k}))
+        d.connect("F.y", "msd.F")
+        wall = time.perf_counter()
+        res = Master(d, h).run(stop)
+        wall = time.perf_counter() - wall
+        exact = msd_step_response(res.time, m, c, k, force)
+        ref = simulate_fmu(str(path), stop_time=stop, output_interval=h, output=["x"],
+                           start_values={"x0": 0.0, "v0": 0.0},
+                           input=np.array([(0.0, force), (stop, force)],
+                                          dtype=[("time", float), ("F", float)]))
+        res.save(out / f"msd_fmi{version}.csv")
+        res.save(out / f"msd_fmi{version}.npz")
+        summary["runs"][f"fmi{version}"] = {
+            "fmu": str(path),
+            "samples": len(res),
+            "max_abs_error_vs_analytic_m": float(np.max(np.abs(res["msd.x"] - exact))),
+            "max_abs_difference_vs_fmpy_m": float(np.max(np.abs(res["msd.x"] - ref["x"]))),
+            "overshoot_percent": float((res["msd.x"].max() / (force / k) - 1) * 100),
+            "overshoot_analytic_percent": float(100 * math.exp(
+                -(c / (2 * math.sqrt(k * m))) * math.pi / math.sqrt(1 - c * c / (4 * k * m)))),
+            "wall_time_s": wall,
+        }
+        fig = res.plot(["F.y", "msd.x", "msd.v"])
+        fig.axes[1].plot(res.time, exact, "k--", lw=0.8, label="analytic")
+        fig.axes[1].legend(fontsize=8)
+        fig.suptitle(f"mass-spring-damper FMU, FMI {version}.0", fontsize=9)
+        figs.append((fig, out / f"msd_fmi{version}.png"))
+    for fig, p in figs:
+        fig.savefig(p.with_suffix(".tmp.png"), dpi=110)
+        p.with_suffix(".tmp.png").replace(p)
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return summary
