@@ -167,3 +167,33 @@ def test_block_checks_its_inputs_in_the_public_api():
         g.output(0.0, {"v": [1.0, 2.0]})
     with pytest.raises(ConfigurationError, match="dt"):
         g.advance(0.0, 0.0, {"u": [1.0, 2.0]})
+
+
+class PartialPlant(Block):
+    """x' = u; outputs x (no feedthrough) and echo = u (feedthrough)."""
+    inputs = (Port("u"),)
+    outputs = (Port("x"), Port("echo"))
+    feedthrough = {"x": (), "echo": ("u",)}
+
+    def _start(self, t0):
+        self.x = 1.0
+
+    def _output(self, t, u):
+        return {"x": self.x, "echo": u["u"]}
+
+    def _advance(self, t, dt, u):
+        self.x += dt * u["u"]
+
+
+def test_partial_feedthrough_in_a_loop_is_not_an_algebraic_loop():
+    # plant.x -> ctrl (feedthrough) -> plant.u; plant.echo follows plant.u
+    d = Diagram()
+    d.add(PartialPlant("plant"), Gain("ctrl", -2.0))
+    d.connect("plant.x", "ctrl.u")
+    d.connect("ctrl.y", "plant.u")
+    res = Master(d, 0.1).run(1.0)
+    k = np.arange(len(res))
+    np.testing.assert_allclose(res["plant.x"], (1 - 0.2) ** k, rtol=1e-12)
+    # the echo is this step's control, not last step's
+    np.testing.assert_allclose(res["plant.echo"], -2.0 * res["plant.x"], rtol=1e-12)
+    assert d.build().events == [("plant", "free"), ("ctrl", "all"), ("plant", "all")]

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from toolbox.core.block import Block
 from toolbox.core.ports import Port, units_compatible
 from toolbox.errors import AlgebraicLoopError, ConfigurationError, UnitError, WiringError
@@ -187,12 +189,13 @@ class Diagram(Block):
         for name, targets in s.exposed_in.items():
             for tgt in targets:
                 vals[("in", tgt)] = u[name]
-        for q, blk in s.blocks.items():
+        for q, kind in s.events:
+            blk = s.blocks[q]
             ins = {}
             for p in blk.inputs:
                 path = f"{q}.{p.name}"
                 if path in s.wires:
-                    ins[p.name] = vals[s.wires[path]]
+                    ins[p.name] = vals.get(s.wires[path], p.coerce(np.zeros(p.shape)))
                 elif ("in", path) in vals:
                     ins[p.name] = vals[("in", path)]
                 else:
@@ -271,38 +274,82 @@ class System:
                 raise WiringError(f"type mismatch: '{src}' is a {ps.kind} signal but '{dst}' "
                                   f"takes {pd.kind}")
 
-    def _order(self, leaves) -> list[str]:
-        """Kahn's algorithm over the block graph of feedthrough edges, keeping
-        the order in which blocks were added where there is a choice."""
-        # edges[a] = {b: (src_path, dst_path)}: b must run after a
-        edges: dict[str, dict[str, tuple[str, str]]] = {q: {} for q in leaves}
-        indeg = {q: 0 for q in leaves}
+    def _order(self, leaves):
+        """Order the output evaluations along feedthrough.
+
+        Each block is one or two evaluation nodes: ``(q, "free")`` gives the
+        outputs that depend on no input (so it needs no input), ``(q, "all")``
+        gives every output and needs the inputs that feed through. A block
+        with both kinds of outputs is evaluated twice only when a loop through
+        it needs its free outputs first (a plant whose thrust output follows
+        its thrust input, inside a control loop). Kahn's algorithm keeps the
+        order in which blocks were added where there is a choice. Returns the
+        event list and the block order (for advancing).
+        """
+        names = list(leaves)
+        pos = {q: i for i, q in enumerate(names)}
+        free, needs = {}, {}
+        for q, blk in leaves.items():
+            free[q] = {o.name for o in blk.outputs if not blk.depends_on(o.name)}
+            needs[q] = set().union(*(blk.depends_on(o.name) for o in blk.outputs)) \
+                if blk.outputs else set()
+        nodes = []
+        for q, blk in leaves.items():
+            if free[q]:
+                nodes.append((q, "free"))
+            if len(free[q]) < len(blk.outputs) or not blk.outputs:
+                nodes.append((q, "all"))
+        node_set = set(nodes)
+
+        def provider(path):
+            q, o = path.rsplit(".", 1)
+            return (q, "free") if o in free[q] else (q, "all")
+
+        edges: dict[tuple, dict[tuple, tuple[str, str]]] = {n: {} for n in nodes}
+        indeg = {n: 0 for n in nodes}
         for dst, src in self.wires.items():
             qd, pd = dst.rsplit(".", 1)
-            qs = src.rsplit(".", 1)[0]
-            blk = leaves[qd]
-            if any(pd in blk.depends_on(o.name) for o in blk.outputs):
-                if qd not in edges[qs]:
-                    edges[qs][qd] = (src, dst)
-                    indeg[qd] += 1
-        ready = [q for q in leaves if indeg[q] == 0]
+            if pd not in needs[qd] or (qd, "all") not in node_set:
+                continue
+            a, b = provider(src), (qd, "all")
+            if b not in edges[a]:
+                edges[a][b] = (src, dst)
+                indeg[b] += 1
+        key = {n: (pos[n[0]], 0 if n[1] == "free" else 1) for n in nodes}
+        ready = sorted((n for n in nodes if indeg[n] == 0), key=key.get)
         order = []
         while ready:
-            q = ready.pop(0)
-            order.append(q)
-            for nxt in edges[q]:
+            n = ready.pop(0)
+            order.append(n)
+            for nxt in edges[n]:
                 indeg[nxt] -= 1
                 if indeg[nxt] == 0:
                     ready.append(nxt)
-            ready.sort(key=list(leaves).index)
-        if len(order) < len(leaves):
-            raise self._loop_error(leaves, edges, set(leaves) - set(order))
-        return order
+            ready.sort(key=key.get)
+        if len(order) < len(nodes):
+            raise self._loop_error(nodes, edges, set(nodes) - set(order))
+        # drop a "free" node when nothing reads its outputs before the "all" one
+        where = {n: i for i, n in enumerate(order)}
+        events = []
+        for n in order:
+            q, kind = n
+            if kind == "free" and (q, "all") in node_set:
+                early = [b for b in edges[n] if where[b] < where[(q, "all")]]
+                if not early:
+                    continue
+            events.append(n)
+        self.events = events
+        seen, block_order = set(), []
+        for q, _ in events:
+            if q not in seen:
+                seen.add(q)
+                block_order.append(q)
+        return block_order
 
     @staticmethod
-    def _loop_error(leaves, edges, remaining):
-        # walk forward inside the remaining blocks until a block repeats
-        start = next(q for q in leaves if q in remaining)
+    def _loop_error(nodes, edges, remaining):
+        # walk forward inside the remaining nodes until one repeats
+        start = next(n for n in nodes if n in remaining)
         path, seen = [start], {start: 0}
         while True:
             nxt = next(b for b in edges[path[-1]] if b in remaining)
@@ -313,9 +360,10 @@ class System:
             path.append(nxt)
         links = [edges[a][b] for a, b in zip(cyc, cyc[1:])]
         ports = [p for link in links for p in link]
+        blocks = list(dict.fromkeys(n[0] for n in cyc))
         text = " -> ".join(f"{s} -> {d}" for s, d in links)
         return AlgebraicLoopError(
-            f"algebraic loop through blocks {', '.join(cyc[:-1])}: {text}; every block on it "
+            f"algebraic loop through blocks {', '.join(blocks)}: {text}; every block on it "
             "feeds its input straight through to its output. Break the loop with a block "
             "without direct feedthrough (a delay, or a state-space block with D = 0)",
             cycle=ports)

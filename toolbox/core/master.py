@@ -122,6 +122,8 @@ class Master:
 
     # ------------------------------------------------------------------ plan
     def _plan(self):
+        """Signal slots, and the evaluation and advance plans as tuples of
+        (name, block, ratio, inputs as (port, slot), outputs as (port, slot))."""
         sys_ = self.system
         index: dict[str, int] = {}
         ports = {}
@@ -129,10 +131,12 @@ class Master:
             for p in blk.outputs:
                 index[f"{q}.{p.name}"] = len(index)
                 ports[f"{q}.{p.name}"] = p
-        vals: list[Any] = [None] * len(index)
+        # every slot starts at zero of its port's type, so that an early
+        # ("free") evaluation of a block can read its not-yet-computed inputs
+        vals: list[Any] = [p.coerce(np.zeros(p.shape)) for p in ports.values()]
         exposed = {t: sys_.exposed_defaults[n] for n, targets in sys_.exposed_in.items()
                    for t in targets}
-        plan = []
+        inputs = {}
         for q, blk in sys_.blocks.items():
             ins = []
             for p in blk.inputs:
@@ -142,9 +146,15 @@ class Master:
                 else:  # a constant slot with the default value
                     vals.append(p.coerce(exposed[path]) if path in exposed else p.default)
                     ins.append((p.name, len(vals) - 1))
-            outs = [(p.name, index[f"{q}.{p.name}"]) for p in blk.outputs]
-            plan.append((q, blk, self._ratios[q], tuple(ins), tuple(outs)))
-        return index, ports, vals, plan
+            inputs[q] = tuple(ins)
+        evals = []
+        for q, kind in sys_.events:
+            blk = sys_.blocks[q]
+            outs = tuple((p.name, index[f"{q}.{p.name}"]) for p in blk.outputs
+                         if kind == "all" or not blk.depends_on(p.name))
+            evals.append((q, blk, self._ratios[q], inputs[q], outs))
+        advances = [(q, blk, self._ratios[q], inputs[q], ()) for q, blk in sys_.blocks.items()]
+        return index, ports, vals, evals, advances
 
     # ------------------------------------------------------------------- run
     def run(self, stop_time: float, *, record: Iterable[str] | None = None,
@@ -173,7 +183,7 @@ class Master:
                 f"{self.step:g} s: use {self.t0 + math.ceil(n_steps) * self.step:.10g} s or "
                 "another step")
         n_steps = int(round(n_steps))
-        index, ports, vals, plan = self._plan()
+        index, ports, vals, plan, advances = self._plan()
         if record is None:
             recorded = list(index)
         else:
@@ -260,7 +270,7 @@ class Master:
         wall = _time.perf_counter()
         started = []
         try:
-            for q, blk, *_ in plan:
+            for q, blk, *_ in advances:
                 where = (q, "start")
                 blk._start(t0)
                 started.append(blk)
@@ -275,7 +285,7 @@ class Master:
                     where = (q, "output")
                     y = blk._output(t, {n: src[i] for n, i in ins})
                     if k == 0:  # names, shapes and values checked once in full
-                        y = blk._check_outputs(y, t)
+                        y = blk._check_outputs(y, t) if len(outs) == len(blk.outputs) else y
                     for n, i in outs:
                         vals[i] = y[n]
                 for i, b in buf_items:
@@ -293,7 +303,7 @@ class Master:
                     break
                 if k == n_steps:
                     break
-                for q, blk, m, ins, outs in plan:
+                for q, blk, m, ins, outs in advances:
                     if k % m:
                         continue
                     where = (q, "advance")

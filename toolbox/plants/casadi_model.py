@@ -1,0 +1,493 @@
+"""Plants written as CasADi expressions.
+
+A :class:`CasadiModel` holds named symbols for the states x, inputs u and
+parameters p, the right-hand side ``xdot = f(x, u, p)`` and grouped outputs
+``y = h(x, u, p)``, each with units and descriptions. From it come
+
+- :class:`CasadiBlock`: a block advancing the state with a fixed-step RK4
+  step built once as a CasADi ``Function`` (``substeps`` RK4 steps per macro
+  step), evaluated through preallocated buffers;
+- :meth:`CasadiModel.linearize`: the exact Jacobians (``casadi.jacobian``) at
+  an operating point, as a python-control ``StateSpace`` with named states,
+  inputs and outputs;
+- :meth:`CasadiModel.trim`: a steady state (``f = 0``) near a guess, with
+  chosen states and inputs held fixed, by CasADi's ``nlpsol`` (IPOPT);
+- :func:`toolbox.fmi.export.export_fmu`: C code of the same step and outputs.
+
+Build one with :class:`ModelBuilder`::
+
+    mb = ModelBuilder("tank")
+    h = mb.state("h", unit="m", start=1.0)
+    q = mb.input("q", unit="m3/s")
+    a = mb.param("area", 2.0, unit="m2")
+    mb.derivative(h, q / a)
+    mb.output("level", h, unit="m")
+    model = mb.build()
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from toolbox.core.block import Block
+from toolbox.core.ports import Param, Port
+from toolbox.errors import ConfigurationError, ToolboxError
+
+__all__ = ["Group", "ParamSpec", "ModelBuilder", "CasadiModel", "CasadiBlock", "rk4_step"]
+
+_IDENT_CHARS = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_")
+
+
+@dataclass
+class Group:
+    """A named group of scalar variables (a port of the block).
+
+    ``names`` are the scalar names (``pos`` of size 3 has ``pos[0]``...
+    unless named, e.g. ``("x", "y", "z")``).
+    """
+
+    name: str
+    sym: ca.SX
+    unit: str = ""
+    doc: str = ""
+    names: tuple[str, ...] = ()
+    start: np.ndarray | None = None
+
+    @property
+    def size(self) -> int:
+        return int(self.sym.numel())
+
+    @property
+    def shape(self) -> tuple:
+        return () if self.size == 1 else (self.size,)
+
+
+@dataclass
+class ParamSpec:
+    """A scalar parameter with its default value, unit, description and source."""
+
+    name: str
+    sym: ca.SX
+    value: float
+    unit: str = ""
+    doc: str = ""
+    source: str = ""
+
+
+def _check_name(name: str, what: str) -> None:
+    if not isinstance(name, str) or not name or not set(name) <= _IDENT_CHARS or name[0].isdigit():
+        raise ConfigurationError(f"{what} name {name!r} must be an identifier (letters, digits, _)")
+
+
+class ModelBuilder:
+    """Collects symbols and expressions, then :meth:`build` checks them."""
+
+    def __init__(self, name: str, description: str = ""):
+        _check_name(name, "model")
+        self.name, self.description = name, description
+        self._states: list[Group] = []
+        self._inputs: list[Group] = []
+        self._params: list[ParamSpec] = []
+        self._outputs: list[tuple[str, ca.SX, str, str, tuple]] = []
+        self._deriv: dict[int, ca.SX] = {}
+        self._taken: set[str] = set()
+
+    def _claim(self, name: str, names: Sequence[str]):
+        for n in [name, *names]:
+            if n in self._taken:
+                raise ConfigurationError(f"model '{self.name}': the name '{n}' is used twice")
+        self._taken.update([name, *names])
+
+    def _group(self, name, size, unit, doc, names, start=None) -> Group:
+        _check_name(name, "variable")
+        if names is None:
+            names = (name,) if size == 1 else tuple(f"{name}[{i}]" for i in range(size))
+        names = tuple(names)
+        if len(names) != size:
+            raise ConfigurationError(f"'{name}': {len(names)} names for {size} elements")
+        for n in names:
+            _check_name(n.split("[")[0], "variable")
+        self._claim(name, [n for n in names if n != name])
+        sym = ca.SX.sym(name, size)
+        st = None
+        if start is not None:
+            st = np.broadcast_to(np.asarray(start, dtype=float), (size,)).copy()
+            if not np.all(np.isfinite(st)):
+                raise ConfigurationError(f"'{name}': start value {start!r} is not finite")
+        return Group(name, sym, unit, doc, names, st)
+
+    def state(self, name: str, size: int = 1, *, unit: str = "", doc: str = "",
+              names: Sequence[str] | None = None, start=0.0) -> ca.SX:
+        """Declare a state group; returns its symbol."""
+        g = self._group(name, size, unit, doc, names, start)
+        self._states.append(g)
+        return g.sym
+
+    def input(self, name: str, size: int = 1, *, unit: str = "", doc: str = "",
+              names: Sequence[str] | None = None, start=0.0) -> ca.SX:
+        """Declare an input group; returns its symbol."""
+        g = self._group(name, size, unit, doc, names, start)
+        self._inputs.append(g)
+        return g.sym
+
+    def param(self, name: str, value: float, *, unit: str = "", doc: str = "",
+              source: str = "") -> ca.SX:
+        """Declare a scalar parameter; returns its symbol."""
+        _check_name(name, "parameter")
+        self._claim(name, [])
+        v = float(value)
+        if not math.isfinite(v):
+            raise ConfigurationError(f"parameter '{name}' = {value!r} is not finite")
+        sym = ca.SX.sym(name)
+        self._params.append(ParamSpec(name, sym, v, unit, doc, source))
+        return sym
+
+    def derivative(self, state: ca.SX, expr) -> None:
+        """Set ``d state / dt = expr`` for a whole state group."""
+        for k, g in enumerate(self._states):
+            if g.sym is state or (g.sym.shape == state.shape and ca.is_equal(g.sym, state)):
+                e = ca.SX(ca.vertcat(*[expr])) if not isinstance(expr, ca.SX) else expr
+                e = ca.reshape(e, g.size, 1)
+                self._deriv[k] = e
+                return
+        raise ConfigurationError("derivative() takes the symbol returned by state()")
+
+    def output(self, name: str, expr, *, unit: str = "", doc: str = "",
+               names: Sequence[str] | None = None) -> None:
+        """Declare an output group ``name = expr``."""
+        _check_name(name, "output")
+        e = ca.SX(expr) if not isinstance(expr, ca.SX) else expr
+        e = ca.reshape(e, e.numel(), 1)
+        size = int(e.numel())
+        if names is None:
+            names = (name,) if size == 1 else tuple(f"{name}[{i}]" for i in range(size))
+        self._claim(name, [n for n in names if n != name])
+        self._outputs.append((name, e, unit, doc, tuple(names)))
+
+    def build(self) -> "CasadiModel":
+        missing = [g.name for k, g in enumerate(self._states) if k not in self._deriv]
+        if missing:
+            raise ConfigurationError(f"model '{self.name}': no derivative for states {missing}")
+        outs = [Group(n, e, u, d, names) for n, e, u, d, names in self._outputs]
+        f = ca.vertcat(*[self._deriv[k] for k in range(len(self._states))])
+        return CasadiModel(self.name, self._states, self._inputs, self._params, f, outs,
+                           self.description)
+
+
+class CasadiModel:
+    """A plant ``xdot = f(x, u, p)``, ``y = h(x, u, p)`` with named symbols.
+
+    Attributes
+    ----------
+    states, inputs : list of Group
+    params : list of ParamSpec
+    outputs : list of Group
+        Each output group's ``sym`` is its expression in x, u and p.
+    x, u, p : casadi.SX
+        The stacked symbols; ``f`` and ``h`` the stacked expressions.
+    """
+
+    def __init__(self, name, states, inputs, params, f, outputs, description=""):
+        self.name, self.description = name, description
+        self.states, self.inputs, self.params, self.outputs = states, inputs, params, outputs
+        self.x = ca.vertcat(*[g.sym for g in states]) if states else ca.SX(0, 1)
+        self.u = ca.vertcat(*[g.sym for g in inputs]) if inputs else ca.SX(0, 1)
+        self.p = ca.vertcat(*[q.sym for q in params]) if params else ca.SX(0, 1)
+        self.f = f
+        self.h = ca.vertcat(*[g.sym for g in outputs]) if outputs else ca.SX(0, 1)
+        free = ca.symvar(ca.vertcat(self.f, self.h))
+        known = {s.name() for s in ca.symvar(ca.vertcat(self.x, self.u, self.p))}
+        stray = [s.name() for s in free if s.name() not in known]
+        if stray:
+            raise ConfigurationError(f"model '{name}': expressions use symbols that are not "
+                                     f"states, inputs or parameters: {stray}")
+        self.f_fun = ca.Function("f", [self.x, self.u, self.p], [self.f],
+                                 ["x", "u", "p"], ["xdot"])
+        self.h_fun = ca.Function("h", [self.x, self.u, self.p], [self.h], ["x", "u", "p"], ["y"])
+
+    # ----------------------------------------------------------- names
+    @property
+    def state_names(self) -> list[str]:
+        return [n for g in self.states for n in g.names]
+
+    @property
+    def input_names(self) -> list[str]:
+        return [n for g in self.inputs for n in g.names]
+
+    @property
+    def output_names(self) -> list[str]:
+        return [n for g in self.outputs for n in g.names]
+
+    @property
+    def param_names(self) -> list[str]:
+        return [q.name for q in self.params]
+
+    @property
+    def nx(self) -> int:
+        return int(self.x.numel())
+
+    @property
+    def nu(self) -> int:
+        return int(self.u.numel())
+
+    @property
+    def ny(self) -> int:
+        return int(self.h.numel())
+
+    def x_start(self) -> np.ndarray:
+        return np.concatenate([g.start if g.start is not None else np.zeros(g.size)
+                               for g in self.states]) if self.states else np.zeros(0)
+
+    def p_values(self, overrides: Mapping[str, float] | None = None) -> np.ndarray:
+        """The parameter vector, defaults with ``overrides`` by name."""
+        vals = {q.name: q.value for q in self.params}
+        for k, v in (overrides or {}).items():
+            if k not in vals:
+                raise ToolboxError(f"model '{self.name}' has no parameter '{k}'; parameters: "
+                                   f"{', '.join(vals)}")
+            if not math.isfinite(float(v)):
+                raise ToolboxError(f"parameter '{k}' = {v!r} is not finite")
+            vals[k] = float(v)
+        return np.array([vals[q.name] for q in self.params], dtype=float)
+
+    def _vector(self, value, groups: list[Group], what: str) -> np.ndarray:
+        """A full x or u vector from an array or a mapping of group/scalar names."""
+        n = sum(g.size for g in groups)
+        if value is None:
+            return np.zeros(n)
+        if not isinstance(value, Mapping):
+            arr = np.asarray(value, dtype=float).reshape(-1)
+            if arr.size != n:
+                raise ToolboxError(f"{what} has {arr.size} elements; the model has {n}")
+            return arr
+        out = np.concatenate([g.start if (g.start is not None and what == "x") else np.zeros(g.size)
+                              for g in groups]) if groups else np.zeros(0)
+        index = {}
+        k = 0
+        for g in groups:
+            index[g.name] = slice(k, k + g.size)
+            for j, nm in enumerate(g.names):
+                index.setdefault(nm, slice(k + j, k + j + 1))
+            k += g.size
+        for key, v in value.items():
+            if key not in index:
+                raise ToolboxError(f"{what}: no variable '{key}'; known: {', '.join(index)}")
+            out[index[key]] = v
+        return out
+
+    # ------------------------------------------------------ analysis
+    def linearize(self, x0=None, u0=None, params: Mapping[str, float] | None = None):
+        """Exact linearisation at ``(x0, u0)`` as a python-control StateSpace.
+
+        ``x0`` and ``u0`` are arrays or mappings by name (group or scalar);
+        the Jacobians come from ``casadi.jacobian``, not finite differences.
+        """
+        import control
+
+        x0 = self._vector(x0, self.states, "x")
+        u0 = self._vector(u0, self.inputs, "u")
+        p = self.p_values(params)
+        jac = ca.Function("jac", [self.x, self.u, self.p],
+                          [ca.jacobian(self.f, self.x), ca.jacobian(self.f, self.u),
+                           ca.jacobian(self.h, self.x), ca.jacobian(self.h, self.u)])
+        A, B, C, D = (np.array(m, dtype=float) for m in jac(x0, u0, p))
+        return control.ss(A, B, C, D, states=self.state_names, inputs=self.input_names,
+                          outputs=self.output_names, name=self.name)
+
+    def trim(self, x_fixed: Mapping[str, Any] | None = None,
+             u_fixed: Mapping[str, Any] | None = None, *, x_guess=None, u_guess=None,
+             params: Mapping[str, float] | None = None, u_bounds=None, tol: float = 1e-10):
+        """A steady state ``f(x, u) = 0`` nearest the guess.
+
+        Minimises the distance to ``(x_guess, u_guess)`` subject to ``f = 0``,
+        with the states and inputs in ``x_fixed``/``u_fixed`` held at their
+        values. Returns ``(x, u)``; raises ToolboxError when no steady state
+        is found (the residual is reported).
+        """
+        p = self.p_values(params)
+        xg = self._vector(x_guess, self.states, "x") if x_guess is not None else self.x_start()
+        ug = self._vector(u_guess, self.inputs, "u") if u_guess is not None else np.zeros(self.nu)
+        xf = self._vector(x_fixed or {}, self.states, "x") if x_fixed else None
+        uf = self._vector(u_fixed or {}, self.inputs, "u") if u_fixed else None
+        fix_x = self._mask(x_fixed, self.states)
+        fix_u = self._mask(u_fixed, self.inputs)
+        z = ca.vertcat(self.x, self.u)
+        zg = np.concatenate([xg, ug])
+        lbz = -np.inf * np.ones(self.nx + self.nu)
+        ubz = np.inf * np.ones(self.nx + self.nu)
+        if u_bounds is not None:
+            lo, hi = u_bounds
+            lbz[self.nx:] = lo
+            ubz[self.nx:] = hi
+        for i in np.flatnonzero(fix_x):
+            lbz[i] = ubz[i] = zg[i] = xf[i]
+        for i in np.flatnonzero(fix_u):
+            j = self.nx + i
+            lbz[j] = ubz[j] = zg[j] = uf[i]
+        scale = np.maximum(1.0, np.abs(zg))
+        obj = ca.sumsqr((z - zg) / scale)
+        f_p = ca.substitute(self.f, self.p, p)
+        nlp = {"x": z, "f": obj, "g": f_p}
+        solver = ca.nlpsol("trim", "ipopt", nlp,
+                           {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                            "ipopt.tol": tol * 1e-2})
+        sol = solver(x0=zg, lbx=lbz, ubx=ubz, lbg=0.0, ubg=0.0)
+        zs = np.array(sol["x"], dtype=float).reshape(-1)
+        res = np.abs(np.array(self.f_fun(zs[:self.nx], zs[self.nx:], p), dtype=float)).max() \
+            if self.nx else 0.0
+        if not np.isfinite(res) or res > max(tol, 1e-8):
+            raise ToolboxError(f"trim of '{self.name}' found no steady state: the largest "
+                               f"|xdot| left is {res:.3g}; free more states or inputs, or "
+                               "give a better guess")
+        return zs[:self.nx], zs[self.nx:]
+
+    def _mask(self, fixed, groups):
+        n = sum(g.size for g in groups)
+        mask = np.zeros(n, dtype=bool)
+        if fixed:
+            k = 0
+            index = {}
+            for g in groups:
+                index[g.name] = slice(k, k + g.size)
+                for j, nm in enumerate(g.names):
+                    index.setdefault(nm, slice(k + j, k + j + 1))
+                k += g.size
+            for key in fixed:
+                mask[index[key]] = True
+        return mask
+
+    def output_depends_on_input(self) -> np.ndarray:
+        """Boolean (ny, nu): output element i depends directly on input j
+        (from the sparsity of the Jacobian of h with respect to u)."""
+        if self.nu == 0 or self.ny == 0:
+            return np.zeros((self.ny, self.nu), dtype=bool)
+        sp = ca.jacobian(self.h, self.u).sparsity()
+        out = np.zeros((self.ny, self.nu), dtype=bool)
+        for i, j in zip(*sp.get_triplet()):
+            out[i, j] = True
+        return out
+
+    def __repr__(self):
+        return (f"<CasadiModel '{self.name}': {self.nx} states, {self.nu} inputs, "
+                f"{len(self.params)} parameters, {self.ny} outputs>")
+
+
+def rk4_step(model: CasadiModel, substeps: int = 10) -> ca.Function:
+    """``step(x, u, p, dt) -> x_next``: ``substeps`` classical RK4 steps of
+    ``dt / substeps`` with the input held, as one CasADi Function."""
+    if int(substeps) < 1:
+        raise ConfigurationError(f"substeps = {substeps!r} must be a positive integer")
+    dt = ca.SX.sym("dt")
+    h = dt / int(substeps)
+    x = model.x
+    f = model.f_fun
+    for _ in range(int(substeps)):
+        k1 = f(x, model.u, model.p)
+        k2 = f(x + h / 2 * k1, model.u, model.p)
+        k3 = f(x + h / 2 * k2, model.u, model.p)
+        k4 = f(x + h * k3, model.u, model.p)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("step", [model.x, model.u, model.p, dt], [x], ["x", "u", "p", "dt"],
+                       ["x_next"])
+
+
+class CasadiBlock(Block):
+    """A :class:`CasadiModel` as a block, advanced by fixed-step RK4.
+
+    Parameters
+    ----------
+    model : CasadiModel
+    name : str
+    params : mapping, optional
+        Parameter values by name (defaults from the model).
+    substeps : int
+        RK4 steps per macro step (the step is ``dt / substeps``).
+    x0 : array or mapping, optional
+        Initial state (by group or scalar name); the model's start values
+        by default.
+
+    The ports are the model's input and output groups; feedthrough comes from
+    ``casadi.depends_on(h_group, u_group)``. The state is ``block.x`` (a copy
+    is returned by :meth:`state`).
+    """
+
+    def __init__(self, model: CasadiModel, name: str | None = None,
+                 params: Mapping[str, float] | None = None, *, substeps: int = 10,
+                 x0=None, sample_period: float | None = None):
+        self.model = model
+        self.inputs = tuple(Port(g.name, g.shape, g.unit, g.doc,
+                                 default=None) for g in model.inputs)
+        self.outputs = tuple(Port(g.name, g.shape, g.unit, g.doc) for g in model.outputs)
+        self.params = tuple(Param(q.name, q.value, q.unit, q.doc) for q in model.params)
+        self.feedthrough = {go.name: tuple(gi.name for gi in model.inputs
+                                           if ca.depends_on(go.sym, gi.sym))
+                            for go in model.outputs}
+        super().__init__(name or model.name, params, sample_period=sample_period)
+        self.substeps = int(substeps)
+        self._step_fun = rk4_step(model, self.substeps)
+        self.x0 = model._vector(x0, model.states, "x") if x0 is not None else model.x_start()
+        # preallocated buffers: the Functions write into these arrays
+        self.x = self.x0.copy()
+        self._x_next = np.zeros(model.nx)
+        self._u = np.zeros(model.nu)
+        self._y = np.zeros(model.ny)
+        self._dt = np.zeros(1)
+        self._p = model.p_values({k: v for k, v in self.p.items()})
+        self._sbuf, self._step_eval = self._step_fun.buffer()
+        for i, arr in enumerate((self.x, self._u, self._p, self._dt)):
+            self._sbuf.set_arg(i, memoryview(arr))
+        self._sbuf.set_res(0, memoryview(self._x_next))
+        self._hbuf, self._h_eval = model.h_fun.buffer()
+        for i, arr in enumerate((self.x, self._u, self._p)):
+            self._hbuf.set_arg(i, memoryview(arr))
+        self._hbuf.set_res(0, memoryview(self._y))
+        k = 0
+        self._in_slices = []
+        for g in model.inputs:
+            self._in_slices.append((g.name, k, k + g.size, g.size == 1))
+            k += g.size
+        k = 0
+        self._out_slices = []
+        for g in model.outputs:
+            self._out_slices.append((g.name, k, k + g.size, g.size == 1))
+            k += g.size
+
+    def _param_changed(self, name: str) -> None:
+        if hasattr(self, "_p"):
+            self._p[:] = self.model.p_values(self.p)
+
+    def state(self) -> np.ndarray:
+        """A copy of the current state vector."""
+        return self.x.copy()
+
+    def set_state(self, x) -> None:
+        """Set the current state (array or mapping by name)."""
+        self.x[:] = self.model._vector(x, self.model.states, "x")
+
+    def _start(self, t0):
+        self.x[:] = self.x0
+
+    def _load_u(self, u):
+        uu = self._u
+        for name, a, b, scalar in self._in_slices:
+            if scalar:
+                uu[a] = u[name]
+            else:
+                uu[a:b] = u[name]
+
+    def _output(self, t, u):
+        self._load_u(u)
+        self._h_eval()
+        y = self._y
+        return {name: (float(y[a]) if scalar else y[a:b].copy())
+                for name, a, b, scalar in self._out_slices}
+
+    def _advance(self, t, dt, u):
+        self._load_u(u)
+        self._dt[0] = dt
+        self._step_eval()
+        self.x[:] = self._x_next
