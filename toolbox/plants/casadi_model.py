@@ -95,12 +95,16 @@ class ModelBuilder:
         self._outputs: list[tuple[str, ca.SX, str, str, tuple]] = []
         self._deriv: dict[int, ca.SX] = {}
         self._taken: set[str] = set()
+        self._taken_out: set[str] = set()
 
-    def _claim(self, name: str, names: Sequence[str]):
+    def _claim(self, name: str, names: Sequence[str], space: str = "variables"):
+        """Names are unique among states, inputs and parameters, and among
+        outputs (an output may share the name of the state it shows)."""
+        taken = self._taken if space == "variables" else self._taken_out
         for n in [name, *names]:
-            if n in self._taken:
+            if n in taken:
                 raise ConfigurationError(f"model '{self.name}': the name '{n}' is used twice")
-        self._taken.update([name, *names])
+        taken.update([name, *names])
 
     def _group(self, name, size, unit, doc, names, start=None) -> Group:
         _check_name(name, "variable")
@@ -165,7 +169,7 @@ class ModelBuilder:
         size = int(e.numel())
         if names is None:
             names = (name,) if size == 1 else tuple(f"{name}[{i}]" for i in range(size))
-        self._claim(name, [n for n in names if n != name])
+        self._claim(name, [n for n in names if n != name], "outputs")
         self._outputs.append((name, e, unit, doc, tuple(names)))
 
     def build(self) -> "CasadiModel":
@@ -291,7 +295,7 @@ class CasadiModel:
         x0 = self._vector(x0, self.states, "x")
         u0 = self._vector(u0, self.inputs, "u")
         p = self.p_values(params)
-        jac = ca.Function("jac", [self.x, self.u, self.p],
+        jac = ca.Function("linearization", [self.x, self.u, self.p],
                           [ca.jacobian(self.f, self.x), ca.jacobian(self.f, self.u),
                            ca.jacobian(self.h, self.x), ca.jacobian(self.h, self.u)])
         A, B, C, D = (np.array(m, dtype=float) for m in jac(x0, u0, p))
@@ -313,30 +317,45 @@ class CasadiModel:
         ug = self._vector(u_guess, self.inputs, "u") if u_guess is not None else np.zeros(self.nu)
         xf = self._vector(x_fixed or {}, self.states, "x") if x_fixed else None
         uf = self._vector(u_fixed or {}, self.inputs, "u") if u_fixed else None
-        fix_x = self._mask(x_fixed, self.states)
-        fix_u = self._mask(u_fixed, self.inputs)
-        z = ca.vertcat(self.x, self.u)
+        fix = np.concatenate([self._mask(x_fixed, self.states), self._mask(u_fixed, self.inputs)])
         zg = np.concatenate([xg, ug])
-        lbz = -np.inf * np.ones(self.nx + self.nu)
-        ubz = np.inf * np.ones(self.nx + self.nu)
+        fixed_vals = np.concatenate([xf if xf is not None else xg, uf if uf is not None else ug])
+        free = np.flatnonzero(~fix)
+        zf = ca.SX.sym("z", len(free))
+        parts, j = [], 0
+        for i in range(self.nx + self.nu):
+            if fix[i]:
+                parts.append(ca.SX(float(fixed_vals[i])))
+            else:
+                parts.append(zf[j])
+                j += 1
+        z = ca.vertcat(*parts)
+        f_sub = self.f_fun(z[:self.nx], z[self.nx:], p)
+        # equations left after fixing: drop those that are identically zero
+        eqs = [f_sub[i] for i in range(self.nx) if not ca.SX(f_sub[i]).is_zero()]
+        g = ca.vertcat(*eqs) if eqs else ca.SX(0, 1)
+        lbz = -np.inf * np.ones(len(free))
+        ubz = np.inf * np.ones(len(free))
         if u_bounds is not None:
-            lo, hi = u_bounds
-            lbz[self.nx:] = lo
-            ubz[self.nx:] = hi
-        for i in np.flatnonzero(fix_x):
-            lbz[i] = ubz[i] = zg[i] = xf[i]
-        for i in np.flatnonzero(fix_u):
-            j = self.nx + i
-            lbz[j] = ubz[j] = zg[j] = uf[i]
-        scale = np.maximum(1.0, np.abs(zg))
-        obj = ca.sumsqr((z - zg) / scale)
-        f_p = ca.substitute(self.f, self.p, p)
-        nlp = {"x": z, "f": obj, "g": f_p}
-        solver = ca.nlpsol("trim", "ipopt", nlp,
-                           {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                            "ipopt.tol": tol * 1e-2})
-        sol = solver(x0=zg, lbx=lbz, ubx=ubz, lbg=0.0, ubg=0.0)
-        zs = np.array(sol["x"], dtype=float).reshape(-1)
+            lo = np.broadcast_to(np.asarray(u_bounds[0], float), (self.nu,))
+            hi = np.broadcast_to(np.asarray(u_bounds[1], float), (self.nu,))
+            for k, i in enumerate(free):
+                if i >= self.nx:
+                    lbz[k], ubz[k] = lo[i - self.nx], hi[i - self.nx]
+        scale = np.maximum(1.0, np.abs(zg[free]))
+        obj = ca.sumsqr((zf - zg[free]) / scale)
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.tol": tol * 1e-2}
+        if g.numel() <= len(free):
+            nlp = {"x": zf, "f": obj, "g": g}
+            bounds = {"lbg": 0.0, "ubg": 0.0}
+        else:  # more equations than unknowns: least squares, checked below
+            nlp = {"x": zf, "f": ca.sumsqr(g)}
+            bounds = {}
+        solver = ca.nlpsol("trim", "ipopt", nlp, opts)
+        sol = solver(x0=zg[free], lbx=lbz, ubx=ubz, **bounds)
+        zs = fixed_vals.copy()
+        zs[free] = np.array(sol["x"], dtype=float).reshape(-1)
         res = np.abs(np.array(self.f_fun(zs[:self.nx], zs[self.nx:], p), dtype=float)).max() \
             if self.nx else 0.0
         if not np.isfinite(res) or res > max(tol, 1e-8):
