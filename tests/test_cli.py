@@ -55,3 +55,33 @@ def test_cli_errors_are_one_clear_line(lag_fmu, tmp_path, capsys):
     assert "is not a zip archive" in capsys.readouterr().err
     assert main(["fmu", "simulate", str(lag_fmu), "--stop", "1.003", "--step", "0.01"]) == 2
     assert "whole number of steps" in capsys.readouterr().err
+
+
+def test_linearize_prints_named_matrices_and_writes_json(tmp_path, capsys):
+    import json
+
+    from toolbox.plants import build_model, hover
+
+    out = tmp_path / "lin.json"
+    assert main(["linearize", "quadrotor", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "A (12 x 12)" in text and "B (12 x 4)" in text and "thetadot" in text
+    doc = json.loads(out.read_text())
+    assert set(doc) >= {"A", "B", "C", "D", "states", "inputs", "outputs", "parameters"}
+    m = build_model()
+    ss = m.linearize(*hover(m))
+    np.testing.assert_allclose(np.array(doc["A"]), ss.A)
+    np.testing.assert_allclose(np.array(doc["B"]), ss.B)
+    assert doc["states"][4] == "theta" and doc["inputs"] == ["F1", "F2", "F3", "F4"]
+    assert doc["parameters"]["m"] == {"value": 0.65, "unit": "kg"}
+
+
+def test_export_writes_a_valid_fmu(tmp_path, capsys):
+    from fmpy.validation import validate_fmu
+
+    out = tmp_path / "q.fmu"
+    assert main(["export", "quadrotor", "--fmi", "3", "--out", str(out)]) == 0
+    assert "FMI 3.0 co-simulation, 12 states" in capsys.readouterr().out
+    assert validate_fmu(str(out)) == []
+    assert main(["export", "quadrotor", "--vehicle", "nosuch", "--out", str(out)]) == 2
+    assert "no vehicle file" in capsys.readouterr().err

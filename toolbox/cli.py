@@ -5,6 +5,8 @@ Sub-commands:
 - ``toolbox fmu info PATH``: the variables of an FMU and its default experiment.
 - ``toolbox fmu simulate PATH [--stop T] [--step H] [--start NAME=VALUE ...]
   [--out FILE.csv]``: run one FMU through the master.
+- ``toolbox export quadrotor [--vehicle NAME] [--fmi 2|3] --out PATH.fmu``.
+- ``toolbox linearize quadrotor [--vehicle NAME] [--at hover] [--out FILE.json]``.
 - ``toolbox demo --out DIR``: the most complete study available.
 - ``toolbox build-fmus --out DIR``: the FMUs the toolbox exports.
 """
@@ -140,11 +142,70 @@ def _demo(args) -> int:
     return 0
 
 
+def _model(name: str, vehicle: str, rotor_dynamics=False, rigid_body=False):
+    if name != "quadrotor":
+        raise ToolboxError(f"unknown model '{name}': the toolbox has 'quadrotor'")
+    from toolbox.plants import build_model
+
+    return build_model(vehicle, rotor_dynamics=rotor_dynamics, rigid_body=rigid_body)
+
+
+def _export(args) -> int:
+    from toolbox.fmi.export import export_fmu
+
+    if args.out.suffix != ".fmu":
+        raise ToolboxError(f"--out {args.out}: the file name must end in .fmu")
+    model = _model(args.model, args.vehicle, args.rotor_dynamics, args.rigid_body)
+    path = export_fmu(model, args.out, args.fmi, substeps=args.substeps, step_size=args.step)
+    print(f"wrote {path} (FMI {args.fmi}.0 co-simulation, {model.nx} states, "
+          f"{model.nu} inputs, {model.ny} outputs, {len(model.params)} parameters)")
+    return 0
+
+
+def _linearize(args) -> int:
+    import numpy as np
+
+    from toolbox.core.result import atomic_write
+    from toolbox.plants.quadrotor import hover
+
+    model = _model(args.model, args.vehicle)
+    if args.at != "hover":
+        raise ToolboxError(f"--at {args.at!r}: the operating points are: hover")
+    x0, u0 = hover(model)
+    ss = model.linearize(x0, u0)
+    names = {"A": (ss.state_labels, ss.state_labels), "B": (ss.state_labels, ss.input_labels),
+             "C": (ss.output_labels, ss.state_labels), "D": (ss.output_labels, ss.input_labels)}
+    np.set_printoptions(linewidth=200)
+    for key, (rows, cols) in names.items():
+        mat = getattr(ss, key)
+        print(f"{key} ({mat.shape[0]} x {mat.shape[1]})")
+        width = max(9, max(len(c) for c in cols) + 1)
+        print(" " * 11 + "".join(c.rjust(width) for c in cols))
+        for r, vals in zip(rows, mat):
+            print(r.ljust(11) + "".join(f"{v + 0.0:{width}.4g}" for v in vals))
+        print()
+    if args.out:
+        doc = {key: getattr(ss, key).tolist() for key in "ABCD"}
+        doc.update(states=list(ss.state_labels), inputs=list(ss.input_labels),
+                   outputs=list(ss.output_labels),
+                   parameters={q.name: {"value": v, "unit": q.unit}
+                               for q, v in zip(model.params, model.p_values())},
+                   operating_point={"x": dict(zip(ss.state_labels, x0.tolist())),
+                                    "u": dict(zip(ss.input_labels, u0.tolist()))},
+                   vehicle=args.vehicle)
+        atomic_write(args.out, json.dumps(doc, indent=1) + "\n")
+        print(f"wrote {args.out}")
+    return 0
+
+
 def _build_fmus(args) -> int:
+    from toolbox.fmi.export import export_fmu
+
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    print("toolbox build-fmus: no exported models yet (the quad-rotor export comes with "
-          "toolbox.fmi.export); nothing to build")
+    model = _model("quadrotor", "os4")
+    for version in (2, 3):
+        path = export_fmu(model, out / f"quadrotor_fmi{version}.fmu", version)
+        print(f"wrote {path}")
     return 0
 
 
@@ -167,6 +228,22 @@ def _parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="run the most complete study available")
     demo.add_argument("--out", type=Path, default=Path("studies/out/demo"))
     demo.set_defaults(func=_demo)
+    ex = sub.add_parser("export", help="export a model as a co-simulation FMU")
+    ex.add_argument("model", help="quadrotor")
+    ex.add_argument("--vehicle", default="os4", help="models/quadrotor/<vehicle>.toml")
+    ex.add_argument("--fmi", type=int, choices=(2, 3), default=2)
+    ex.add_argument("--out", type=Path, required=True)
+    ex.add_argument("--substeps", type=int, default=10, help="RK4 steps per communication step")
+    ex.add_argument("--step", type=float, default=1e-3, help="default experiment step (s)")
+    ex.add_argument("--rotor-dynamics", action="store_true")
+    ex.add_argument("--rigid-body", action="store_true")
+    ex.set_defaults(func=_export)
+    li = sub.add_parser("linearize", help="exact linearisation: A, B, C, D with names")
+    li.add_argument("model", help="quadrotor")
+    li.add_argument("--vehicle", default="os4")
+    li.add_argument("--at", default="hover")
+    li.add_argument("--out", type=Path, help="JSON file")
+    li.set_defaults(func=_linearize)
     bf = sub.add_parser("build-fmus", help="build the FMUs the toolbox exports")
     bf.add_argument("--out", type=Path, default=Path("fmus"))
     bf.set_defaults(func=_build_fmus)
@@ -179,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except ToolboxError as exc:
         return _fail(str(exc))
+    except BrokenPipeError:   # `toolbox ... | head`
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

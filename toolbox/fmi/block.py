@@ -17,11 +17,14 @@ naming the file, the call and the status, with the FMU's last log messages.
 from __future__ import annotations
 
 import ctypes
+import re
 import shutil
 import weakref
 from collections import deque
 from pathlib import Path
 from typing import Any, Mapping
+
+import numpy as np
 
 from toolbox.core.block import Block
 from toolbox.core.ports import Param, Port
@@ -34,6 +37,8 @@ _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _FLOAT = {"Real", "Float64"}
 _INT = {"Integer", "Int32", "Enumeration"}
 _BOOL = {"Boolean"}
+_ARRAY = re.compile(r"^(.+)\[(\d+)\]$")
+_NP = {"float": np.float64, "int": np.int64, "bool": np.bool_}
 
 
 def _status_name(s: int) -> str:
@@ -95,6 +100,11 @@ class FmuBlock(Block):
         The block name; the model identifier by default.
     params : mapping, optional
         Start values of parameters by name (unknown names are an error).
+    vectors : bool
+        Group inputs and outputs with FMI structured array names
+        (``pos[0]``, ``pos[1]``, ``pos[2]``, indices from 0 or 1, one unit)
+        into one vector port ``pos`` of shape (3,). Dots in names become
+        underscores in port names.
 
     Attributes
     ----------
@@ -106,7 +116,9 @@ class FmuBlock(Block):
         sized integer or 32-bit float variables).
     """
 
-    def __init__(self, path, name: str | None = None, params: Mapping[str, Any] | None = None):
+    def __init__(self, path, name: str | None = None, params: Mapping[str, Any] | None = None,
+                 *, vectors: bool = True):
+        self._vectors = vectors
         self.path = str(check_archive(path))
         self._fmu = None
         self._dir = extract_fmu(self.path)
@@ -139,8 +151,9 @@ class FmuBlock(Block):
                            "sources/ if it ships them", path=self.path)
         self._lib = lib
         self.skipped = []
-        ins, outs, prms = [], [], []
+        prms = []
         self._vars = {}
+        scalars = []            # (causality, kind, variable) of every port element
         for v in md.modelVariables:
             kind = ("float" if v.type in _FLOAT else "int" if v.type in _INT
                     else "bool" if v.type in _BOOL else None)
@@ -152,30 +165,66 @@ class FmuBlock(Block):
             self._vars[v.name] = v
             if v.causality == "parameter":
                 prms.append(Param(v.name, _start(v), _unit(v), v.description or ""))
-            elif v.causality == "input":
-                ins.append(Port(_portname(v.name), (), _unit(v), v.description or "", kind,
-                                default=_start(v)))
             else:
-                outs.append(Port(_portname(v.name), (), _unit(v), v.description or "", kind))
-        self._port_var = {_portname(n): v for n, v in self._vars.items()}
-        self.inputs, self.outputs, self.params = tuple(ins), tuple(outs), tuple(prms)
-        input_names = {p.name for p in ins}
+                scalars.append((v.causality, kind, v))
+        # ports: scalars, or vectors from structured names base[0], base[1], ...
+        self._elements: dict[str, list] = {}     # port name -> its variables, in order
+        ports = {"input": [], "output": []}
+        groups: dict[tuple, list] = {}
+        for caus, kind, v in scalars:
+            m = _ARRAY.match(v.name) if self._vectors else None
+            key = (caus, kind, m.group(1)) if m else (caus, kind, v.name, "scalar")
+            groups.setdefault(key, []).append((int(m.group(2)) if m else None, v))
+        for key, items in groups.items():
+            caus, kind, base = key[:3]
+            idx = [i for i, _ in items]
+            units = {_unit(v) for _, v in items}
+            if len(key) == 3 and len(units) == 1 and \
+                    sorted(idx) in (list(range(len(idx))), list(range(1, len(idx) + 1))):
+                items = sorted(items, key=lambda iv: iv[0])
+                pname, shape = _portname(base), (len(items),)
+            elif len(key) == 3:   # not a clean array: keep the elements as scalars
+                for i, v in items:
+                    groups_scalar = (caus, kind, v)
+                    self._add_port(ports, groups_scalar, [v], ())
+                continue
+            else:
+                pname, shape = _portname(base), ()
+            self._add_port(ports, (caus, kind, items[0][1]), [v for _, v in items], shape,
+                           pname)
+        self.inputs, self.outputs, self.params = (tuple(ports["input"]), tuple(ports["output"]),
+                                                  tuple(prms))
+        owner = {v.name: p.name for p in self.inputs for v in self._elements[p.name]}
         ft = {}
         declared = {u.variable.name: u for u in md.outputs}
-        for p in outs:
-            var = self._port_var[p.name]
-            unk = declared.get(var.name)
-            if unk is None or unk.dependencies is None:
-                ft[p.name] = tuple(input_names)          # not declared: assume direct
-            else:
-                ft[p.name] = tuple(_portname(d.name) for d in unk.dependencies
-                                   if _portname(d.name) in input_names)
+        for p in self.outputs:
+            deps: set[str] = set()
+            for v in self._elements[p.name]:
+                unk = declared.get(v.name)
+                if unk is None or unk.dependencies is None:
+                    deps |= set(owner.values())        # not declared: assume direct
+                else:
+                    deps |= {owner[d.name] for d in unk.dependencies if d.name in owner}
+            ft[p.name] = tuple(sorted(deps))
         self.feedthrough = ft
         super().__init__(name or self._ident, params)
-        self._fmu = None
         self._state = "new"
         self._log: deque[str] = deque(maxlen=20)
         self._prepare_arrays()
+
+    def _add_port(self, ports, head, variables, shape, pname=None):
+        caus, kind, v = head
+        pname = pname or _portname(v.name)
+        if pname in self._elements:
+            raise FmuError(f"FMU '{self.path}': two variables map to the port name '{pname}'; "
+                           "open it with vectors=False", path=self.path)
+        self._elements[pname] = variables
+        doc = v.description or ""
+        start = [_start(w) for w in variables]
+        default = None
+        if caus == "input" and all(s is not None for s in start):
+            default = start[0] if shape == () else np.array(start)
+        ports[caus].append(Port(pname, shape, _unit(v), doc, kind, default=default))
 
     # ------------------------------------------------------------ helpers
     def _prepare_arrays(self):
@@ -185,13 +234,21 @@ class FmuBlock(Block):
         ctype = {"float": ctypes.c_double, "int": c_int, "bool": c_bool}
 
         def group(ports):
+            """kind -> (ports as (name, offset, size, scalar), vrs, ctypes values,
+            a numpy view on them, n)"""
             out = {}
             for kind in ("float", "int", "bool"):
-                names = [p.name for p in ports if p.kind == kind]
-                if names:
-                    vrs = [self._port_var[n].valueReference for n in names]
-                    out[kind] = (names, (c_vr * len(vrs))(*vrs), (ctype[kind] * len(vrs))(),
-                                 len(vrs))
+                chosen = [p for p in ports if p.kind == kind]
+                if not chosen:
+                    continue
+                layout, vrs = [], []
+                for p in chosen:
+                    elems = self._elements[p.name]
+                    layout.append((p.name, len(vrs), len(elems), p.shape == ()))
+                    vrs += [v.valueReference for v in elems]
+                buf = (ctype[kind] * len(vrs))()
+                view = np.ctypeslib.as_array(buf)
+                out[kind] = (layout, (c_vr * len(vrs))(*vrs), buf, view, len(vrs))
             return out
 
         self._in = group(self.inputs)
@@ -270,13 +327,16 @@ class FmuBlock(Block):
             self._fail(name, s, t)
         return s
 
-    def _set_values(self, group: dict, values: Mapping[str, Any] | None, t=None):
-        for kind, (names, vrs, buf, n) in group.items():
-            if values is not None:
-                for k, name in enumerate(names):
-                    buf[k] = values[name]
-            args = (vrs, n, buf) if self.fmi_version == 2 else (vrs, n, buf, n)
-            s = self._set[kind](self._c, *args)
+    def _set_values(self, group: dict, values: Mapping[str, Any], t=None):
+        v2 = self.fmi_version == 2
+        for kind, (layout, vrs, buf, view, n) in group.items():
+            for name, off, size, scalar in layout:
+                if scalar:
+                    view[off] = values[name]
+                else:
+                    view[off:off + size] = values[name]
+            s = self._set[kind](self._c, vrs, n, buf) if v2 else \
+                self._set[kind](self._c, vrs, n, buf, n)
             if s > 1:
                 self._fail(self._set_name[kind], s, t)
 
@@ -328,24 +388,23 @@ class FmuBlock(Block):
 
     def _input_defaults(self):
         return {p.name: (p.default if p.default is not None else
-                         {"float": 0.0, "int": 0, "bool": False}[p.kind]) for p in self.inputs}
+                         p.coerce(np.zeros(p.shape))) for p in self.inputs}
 
     def _output(self, t: float, u: dict) -> dict:
         if self._direct:
             self._set_values(self._in, u, t)
         y = {}
         v2 = self.fmi_version == 2
-        for kind, (names, vrs, buf, n) in self._out.items():
+        for kind, (layout, vrs, buf, view, n) in self._out.items():
             s = self._get[kind](self._c, vrs, n, buf) if v2 else \
                 self._get[kind](self._c, vrs, n, buf, n)
             if s > 1:
                 self._fail(self._get_name[kind], s, t)
-            if kind == "bool":
-                for k, name in enumerate(names):
-                    y[name] = bool(buf[k])
-            else:
-                for k, name in enumerate(names):
-                    y[name] = buf[k]
+            for name, off, size, scalar in layout:
+                if scalar:
+                    y[name] = view[off].item() if kind != "bool" else bool(view[off])
+                else:
+                    y[name] = view[off:off + size].astype(_NP[kind])
         return y
 
     def _advance(self, t: float, dt: float, u: dict) -> None:

@@ -33,7 +33,8 @@ from toolbox.errors import FmuError
 __all__ = ["Variable", "FmuSpec", "build_fmu", "find_compiler", "fmi_headers"]
 
 _C_DIR = Path(__file__).with_name("c")
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+\])*$")
+_PART = r"[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+\])*"
+_NAME = re.compile(rf"^{_PART}(\.{_PART})*$")   # FMI structured names: a.b[2].c
 _CAUSALITIES = ("parameter", "input", "output", "local")
 _SI_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
@@ -122,8 +123,8 @@ def _check(spec: FmuSpec) -> None:
     macros = set()
     for v in spec.variables:
         if not v.name or not _NAME.match(v.name):
-            raise FmuError(f"variable name {v.name!r} is not allowed: use an identifier, "
-                           "optionally with [index] suffixes")
+            raise FmuError(f"variable name {v.name!r} is not allowed: use identifiers with "
+                           "optional [index] suffixes, joined by dots")
         if v.name in seen:
             raise FmuError(f"variable '{v.name}' is declared twice: names must be unique")
         seen.add(v.name)

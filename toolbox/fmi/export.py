@@ -1,0 +1,167 @@
+"""Export a :class:`~toolbox.plants.CasadiModel` as a native co-simulation FMU.
+
+The RK4 step (``substeps`` RK4 steps per communication step, the same
+Function the :class:`~toolbox.plants.CasadiBlock` evaluates) and the
+outputs are turned into C by CasADi's code generator; a short glue file maps
+them onto the toolbox's FMI wrapper (:mod:`toolbox.fmi.build`), and gcc
+compiles the lot. The FMU needs no Python to run.
+
+Variables of the FMU, with FMI structured names:
+
+- inputs: each input group element, ``F[0]`` ... (units from the model);
+- outputs: each output group element, ``pos[0]`` ...; ``ModelStructure``
+  declares the inputs each output depends on, from the sparsity of
+  ``jacobian(h, u)``;
+- tunable parameters: the model parameters;
+- locals: the states, ``state.x`` ... with their start values (settable
+  before initialisation).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from toolbox.errors import FmuError
+from toolbox.fmi.build import FmuSpec, Variable, build_fmu
+from toolbox.plants.casadi_model import CasadiModel, rk4_step
+
+__all__ = ["export_fmu", "fmu_spec"]
+
+
+def _element_names(group) -> list[str]:
+    return [group.name] if group.size == 1 else [f"{group.name}[{i}]" for i in range(group.size)]
+
+
+def fmu_spec(model: CasadiModel, *, substeps: int = 10, step_size: float = 1e-3,
+             stop_time: float = 10.0, x0=None) -> FmuSpec:
+    """The :class:`FmuSpec` (variables and C code) of ``model``."""
+    xs = model._vector(x0, model.states, "x") if x0 is not None else model.x_start()
+    p = model.p_values()
+    if not np.all(np.isfinite(xs)):
+        raise FmuError(f"model '{model.name}': the initial state is not finite")
+    variables: list[Variable] = []
+    for g in model.states:
+        for scalar in g.names:
+            variables.append(Variable(f"state.{scalar.replace('[', '_').replace(']', '')}",
+                                      causality="local", start=float(xs[len(variables)]),
+                                      unit=g.unit, description=f"state {scalar}: {g.doc}",
+                                      variability="continuous"))
+    input_names = []
+    for g in model.inputs:
+        start = g.start if g.start is not None else np.zeros(g.size)
+        for k, n in enumerate(_element_names(g)):
+            input_names.append(n)
+            variables.append(Variable(n, causality="input", start=float(start[k]), unit=g.unit,
+                                      description=f"{g.names[k]}: {g.doc}"))
+    for q, value in zip(model.params, p):
+        if not math.isfinite(value):
+            raise FmuError(f"parameter '{q.name}' = {value!r} is not finite; give a finite value")
+        variables.append(Variable(q.name, causality="parameter", start=float(value), unit=q.unit,
+                                  description=q.doc))
+    deps = model.output_depends_on_input()
+    row = 0
+    for g in model.outputs:
+        for k, n in enumerate(_element_names(g)):
+            variables.append(Variable(n, causality="output", unit=g.unit,
+                                      description=f"{g.names[k]}: {g.doc}",
+                                      depends_on=tuple(input_names[j] for j in
+                                                       np.flatnonzero(deps[row]))))
+            row += 1
+    step = rk4_step(model, substeps)
+    tb_step = ca.Function("tb_step", step.sx_in(), step.call(step.sx_in()))
+    tb_out = ca.Function("tb_out", [model.x, model.u, model.p], [model.h])
+    cg = ca.CodeGenerator("tb_casadi.c", {"with_header": False})
+    cg.add(tb_step)
+    cg.add(tb_out)
+    nx, nu, npar, ny = model.nx, model.nu, len(model.params), model.ny
+
+    def sizes(f):
+        return f.sz_arg(), f.sz_res(), f.sz_iw() + 1, f.sz_w() + 1
+
+    sa, sr, si, sw = sizes(tb_step)
+    oa, orr, oi, ow = sizes(tb_out)
+    state_names = ", ".join(f'"{n}"' for n in model.state_names)
+    glue = f"""
+/* ---- glue between the CasADi functions above and fmu_model.h ---- */
+#include "fmu_model.h"
+
+#define TB_NX {nx}
+#define TB_X0 0
+#define TB_U0 {nx}
+#define TB_P0 {nx + nu}
+#define TB_Y0 {nx + nu + npar}
+static const char *TB_STATE_NAMES[TB_NX > 0 ? TB_NX : 1] = {{{state_names or '""'}}};
+
+int model_initialize(ModelInstance *m) {{
+    for (int i = 0; i < TB_NX; i++) {{
+        if (!isfinite(m->r[TB_X0 + i])) {{
+            snprintf(m->message, sizeof m->message, "initial state %s is not finite",
+                     TB_STATE_NAMES[i]);
+            return TB_ERROR;
+        }}
+    }}
+    return TB_OK;
+}}
+
+int model_outputs(ModelInstance *m) {{
+    const casadi_real *arg[{oa}];
+    casadi_real *res[{orr}];
+    casadi_int iw[{oi}];
+    casadi_real w[{ow}];
+    arg[0] = &m->r[TB_X0]; arg[1] = &m->r[TB_U0]; arg[2] = &m->r[TB_P0];
+    res[0] = &m->r[TB_Y0];
+    if (tb_out(arg, res, iw, w, 0)) {{
+        snprintf(m->message, sizeof m->message, "evaluating the outputs failed");
+        return TB_ERROR;
+    }}
+    return TB_OK;
+}}
+
+int model_do_step(ModelInstance *m, double h) {{
+    const casadi_real *arg[{sa}];
+    casadi_real *res[{sr}];
+    casadi_int iw[{si}];
+    casadi_real w[{sw}];
+    casadi_real xn[TB_NX > 0 ? TB_NX : 1];
+    casadi_real dt = h;
+    arg[0] = &m->r[TB_X0]; arg[1] = &m->r[TB_U0]; arg[2] = &m->r[TB_P0]; arg[3] = &dt;
+    res[0] = xn;
+    if (tb_step(arg, res, iw, w, 0)) {{
+        snprintf(m->message, sizeof m->message, "the RK4 step failed");
+        return TB_ERROR;
+    }}
+    for (int i = 0; i < TB_NX; i++) {{
+        if (!isfinite(xn[i])) {{
+            snprintf(m->message, sizeof m->message,
+                     "state %s became non-finite in the step from t = %g s", TB_STATE_NAMES[i],
+                     m->time);
+            return TB_ERROR;
+        }}
+    }}
+    for (int i = 0; i < TB_NX; i++) m->r[TB_X0 + i] = xn[i];
+    return TB_OK;
+}}
+
+void model_terminate(ModelInstance *m) {{ (void)m; }}
+"""
+    code = cg.dump() + glue
+    return FmuSpec(model.name, variables, code, description=model.description or model.name,
+                   stop_time=float(stop_time), step_size=float(step_size),
+                   generation_tool=f"toolbox (CasADi {ca.__version__} code generation)",
+                   cflags=("-O2", "-fno-fast-math"))
+
+
+def export_fmu(model: CasadiModel, path, fmi_version: int = 2, *, substeps: int = 10,
+               step_size: float = 1e-3, stop_time: float = 10.0, x0=None,
+               cc: str | None = None) -> Path:
+    """Write ``model`` as an FMI 2.0 (or 3.0) co-simulation FMU to ``path``.
+
+    The FMU advances by ``substeps`` RK4 steps per communication step, like
+    ``CasadiBlock(model, substeps=substeps)``; ``step_size`` and
+    ``stop_time`` (s) form its default experiment.
+    """
+    spec = fmu_spec(model, substeps=substeps, step_size=step_size, stop_time=stop_time, x0=x0)
+    return build_fmu(spec, path, fmi_version=fmi_version, cc=cc)
