@@ -1,9 +1,14 @@
 """The demo behind ``make demo``: the most complete study available.
 
-Until the navigation mission exists it is a co-simulation check: a
-mass-spring-damper FMU of our own C source, built for FMI 2.0 and FMI 3.0,
-under a step force, run through the master, against the analytic step
-response and against FMPy's ``simulate_fmu`` on the same FMU.
+Until the navigation mission exists it has two parts:
+
+1. a co-simulation check: a mass-spring-damper FMU of our own C source,
+   built for FMI 2.0 and FMI 3.0, under a step force, run through the
+   master, against the analytic step response and against FMPy's
+   ``simulate_fmu`` on the same FMU;
+2. the quad-rotor of chapter 3: hover trim and exact linearisation, then
+   the same 10 s open-loop flight (time-varying rotor thrusts) through the
+   CasADi block and through its exported FMI 2.0 FMU, compared.
 """
 from __future__ import annotations
 
@@ -73,8 +78,62 @@ def run_demo(out: Path) -> dict:
         fig.axes[1].legend(fontsize=8)
         fig.suptitle(f"mass-spring-damper FMU, FMI {version}.0", fontsize=9)
         figs.append((fig, out / f"msd_fmi{version}.png"))
+    summary["quadrotor"] = quadrotor_part(out, figs)
     for fig, p in figs:
         fig.savefig(p.with_suffix(".tmp.png"), dpi=110)
         p.with_suffix(".tmp.png").replace(p)
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def quadrotor_part(out: Path, figs: list) -> dict:
+    """Trim, linearise, export and fly the quad-rotor; returns its figures."""
+    from toolbox.core.library import Source
+    from toolbox.fmi.export import export_fmu
+    from toolbox.plants import CasadiBlock, build_model, hover
+
+    model = build_model()
+    x0, u0 = hover(model, position=(0.0, 0.0, 10.0))
+    ss = model.linearize(x0, u0)
+    path = export_fmu(model, out / "fmus" / "quadrotor_fmi2.fmu", 2)
+    hover_f = float(u0[0])
+
+    def thrusts(t):
+        # a collective climb and sink, with a small differential part that
+        # tilts and turns the vehicle slowly (open loop, so kept small)
+        return hover_f + 0.1 * math.sin(1.3 * t) + 1e-4 * np.array(
+            [math.sin(2.1 * t), math.sin(1.7 * t + 1.0), -math.sin(2.1 * t),
+             math.sin(0.9 * t + 2.0)])
+
+    runs = {}
+    starts = {f"state.{n}": float(v) for n, v in zip(model.state_names, x0)}
+    for label, plant in (("casadi", CasadiBlock(model, "plant", x0=x0)),
+                         ("fmu", FmuBlock(path, "plant", start=starts))):
+        d = Diagram(f"quadrotor_{label}")
+        d.add(Source("cmd", thrusts, shape=(4,), unit="N"), plant)
+        d.connect("cmd.y", "plant.F")
+        wall = time.perf_counter()
+        runs[label] = Master(d, 1e-3).run(10.0)
+        runs[label].meta["wall"] = time.perf_counter() - wall
+        runs[label].save(out / f"quadrotor_{label}.csv")
+    diff = max(float(np.max(np.abs(runs["fmu"][f"plant.{g}"] - runs["casadi"][f"plant.{g}"])))
+               for g in ("pos", "vel", "att", "rates"))
+    fig = runs["casadi"].plot(["cmd.y", "plant.pos", "plant.att"])
+    fig.suptitle("quad-rotor open loop: CasADi block (FMU identical to "
+                 f"{diff:.1e})", fontsize=9)
+    figs.append((fig, out / "quadrotor_open_loop.png"))
+    eig = np.linalg.eigvals(ss.A)
+    return {
+        "vehicle": model.vehicle.name,
+        "hover_thrust_per_rotor_N": hover_f,
+        "hover_thrust_expected_m_g_over_4_N": 0.65 * 9.81 / 4,
+        "linearisation": {"d_xddot_d_theta": float(ss.A[6, 4]),
+                          "d_yddot_d_phi": float(ss.A[7, 3]),
+                          "d_zddot_d_F1": float(ss.B[8, 0]),
+                          "max_real_eigenvalue": float(eig.real.max())},
+        "fmu": str(path),
+        "max_abs_difference_fmu_vs_casadi": diff,
+        "final_position_m": runs["casadi"]["plant.pos"][-1].tolist(),
+        "wall_time_casadi_s": runs["casadi"].meta["wall"],
+        "wall_time_fmu_s": runs["fmu"].meta["wall"],
+    }

@@ -193,3 +193,20 @@ def test_export_errors(tmp_path):
     with pytest.raises(FmuError, match="no C compiler 'no-cc-here'.*install gcc"):
         export_fmu(m, tmp_path / "q.fmu", cc="no-cc-here")
     assert not (tmp_path / "q.fmu").exists()
+
+
+def test_start_values_of_states_reach_the_fmu(model, quad_fmus):
+    from toolbox.core.library import Constant
+
+    hover = np.full(4, 0.65 * 9.81 / 4)
+    blk = FmuBlock(quad_fmus[2], "plant", start={"state.z": 10.0, "state.psi": 0.5})
+    d = Diagram()
+    d.add(Constant("F", hover, unit="N"), blk)
+    d.connect("F.y", "plant.F")
+    res = Master(d, H).run(1.0)
+    np.testing.assert_allclose(res["plant.pos"][:, 2], 10.0, atol=1e-12)
+    np.testing.assert_allclose(res["plant.att"][:, 2], 0.5, atol=1e-12)
+    with pytest.raises(FmuError, match="'pos\\[0\\]' .*cannot be given a start value"):
+        FmuBlock(quad_fmus[2], "plant", start={"pos[0]": 1.0})
+    with pytest.raises(FmuError, match="start= names 'nothing'"):
+        FmuBlock(quad_fmus[2], "plant", start={"nothing": 1.0})

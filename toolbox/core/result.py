@@ -185,10 +185,14 @@ class Result:
         axes = fig.subplots(max(1, len(names)), 1, sharex=sharex, squeeze=False)[:, 0]
         for ax, n in zip(axes, names):
             v = self.signals[n].reshape(len(self), -1)
-            ax.plot(self.time, v)
+            lines = ax.plot(self.time, v)
+            if v.shape[1] > 1:
+                for i, line in enumerate(lines):
+                    line.set_label(f"[{i}]")
+                ax.legend(fontsize=6, loc="upper right", ncol=min(4, v.shape[1]))
             unit = self.units.get(n, "")
             ax.set_ylabel(f"{n}" + (f" [{unit}]" if unit else ""), fontsize=8)
             ax.grid(True, alpha=0.3)
         axes[-1].set_xlabel("time [s]")
-        fig.tight_layout()
+        fig.tight_layout(rect=(0, 0, 1, 0.97))
         return fig

@@ -105,6 +105,10 @@ class FmuBlock(Block):
         (``pos[0]``, ``pos[1]``, ``pos[2]``, indices from 0 or 1, one unit)
         into one vector port ``pos`` of shape (3,). Dots in names become
         underscores in port names.
+    start : mapping, optional
+        Start values, by FMI name, of other variables that may be set before
+        initialisation (for example the states ``state.x`` of an exported
+        model).
 
     Attributes
     ----------
@@ -117,8 +121,9 @@ class FmuBlock(Block):
     """
 
     def __init__(self, path, name: str | None = None, params: Mapping[str, Any] | None = None,
-                 *, vectors: bool = True):
+                 *, vectors: bool = True, start: Mapping[str, Any] | None = None):
         self._vectors = vectors
+        self._start_values = dict(start or {})
         self.path = str(check_archive(path))
         self._fmu = None
         self._dir = extract_fmu(self.path)
@@ -194,6 +199,19 @@ class FmuBlock(Block):
                            pname)
         self.inputs, self.outputs, self.params = (tuple(ports["input"]), tuple(ports["output"]),
                                                   tuple(prms))
+        by_name = {v.name: v for v in md.modelVariables}
+        self._start_vars = []
+        for key, value in self._start_values.items():
+            v = by_name.get(key)
+            if v is None or v.type not in _FLOAT | _INT | _BOOL:
+                raise FmuError(f"FMU '{self.path}': start= names '{key}', which is not a "
+                               "variable of a real, integer or boolean type", path=self.path)
+            if v.causality in ("input", "output", "independent") or \
+                    v.variability == "constant" or (v.initial == "calculated"):
+                raise FmuError(f"FMU '{self.path}': variable '{key}' ({v.causality}, initial "
+                               f"{v.initial}) cannot be given a start value", path=self.path)
+            kind = "float" if v.type in _FLOAT else "int" if v.type in _INT else "bool"
+            self._start_vars.append((kind, v.valueReference, value))
         owner = {v.name: p.name for p in self.inputs for v in self._elements[p.name]}
         ft = {}
         declared = {u.variable.name: u for u in md.outputs}
@@ -342,6 +360,10 @@ class FmuBlock(Block):
 
     def _apply_params(self):
         groups: dict[str, tuple[list, list]] = {}
+        for kind, vr, value in self._start_vars:
+            groups.setdefault(kind, ([], []))
+            groups[kind][0].append(vr)
+            groups[kind][1].append(value)
         for prm in self.params:
             v = self._vars[prm.name]
             value = self.p[prm.name]
@@ -384,7 +406,7 @@ class FmuBlock(Block):
             self._call("fmi3EnterInitializationMode", False, 0.0, t0, False, 0.0)
             self._call("fmi3ExitInitializationMode")
         self._state = "running"
-        self._t = t0
+        self._inputs_set_at = None
 
     def _input_defaults(self):
         return {p.name: (p.default if p.default is not None else
@@ -393,6 +415,7 @@ class FmuBlock(Block):
     def _output(self, t: float, u: dict) -> dict:
         if self._direct:
             self._set_values(self._in, u, t)
+            self._inputs_set_at = t   # the master advances next with the same inputs
         y = {}
         v2 = self.fmi_version == 2
         for kind, (layout, vrs, buf, view, n) in self._out.items():
@@ -407,9 +430,15 @@ class FmuBlock(Block):
                     y[name] = view[off:off + size].astype(_NP[kind])
         return y
 
+    def advance(self, t: float, dt: float, u: Mapping[str, Any] | None = None) -> None:
+        """Public advance: always sets the inputs given here."""
+        self._inputs_set_at = None
+        super().advance(t, dt, u)
+
     def _advance(self, t: float, dt: float, u: dict) -> None:
-        if self._in:
+        if self._in and self._inputs_set_at != t:
             self._set_values(self._in, u, t)
+        self._inputs_set_at = None
         if self.fmi_version == 2:
             s = self._do_step(self._c, t, dt, 1)
             if s > 1:
