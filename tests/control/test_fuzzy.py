@@ -1,0 +1,154 @@
+"""The Mamdani module against scikit-fuzzy, against numeric integration, and
+against exact values and symmetries of the dissertation's rule base."""
+import numpy as np
+import pytest
+
+from toolbox.control.fuzzy import (TABLE_4_1, TERMS, FuzzyError, MamdaniModule, RuleBase,
+                                   Variable, seed_module, seed_terms, trapezoid, triangle)
+
+RNG = np.random.default_rng(7)
+
+
+@pytest.fixture(scope="module")
+def module():
+    return seed_module()
+
+
+def _skfuzzy_simulation(n_in=6001, n_out=2001):
+    fuzz = pytest.importorskip("skfuzzy")
+    ctrl = pytest.importorskip("skfuzzy.control")
+    ue, uo = np.linspace(-1, 1, n_in), np.linspace(-1, 1, n_out)
+    e, de = ctrl.Antecedent(ue, "e"), ctrl.Antecedent(ue, "de")
+    u = ctrl.Consequent(uo, "u", defuzzify_method="centroid")
+    p = [k / 3 for k in range(-3, 4)]
+    for var, uni, shoulder in ((e, ue, True), (de, ue, True), (u, uo, False)):
+        for k, name in enumerate(TERMS):
+            if k == 0:
+                var[name] = (fuzz.trapmf(uni, [-2, -1.5, p[0], p[1]]) if shoulder
+                             else fuzz.trimf(uni, [p[0], p[0], p[1]]))
+            elif k == 6:
+                var[name] = (fuzz.trapmf(uni, [p[5], p[6], 1.5, 2]) if shoulder
+                             else fuzz.trimf(uni, [p[5], p[6], p[6]]))
+            else:
+                var[name] = fuzz.trimf(uni, [p[k - 1], p[k], p[k + 1]])
+    rules = [ctrl.Rule(e[TERMS[i]] & de[TERMS[j]], u[TABLE_4_1[i][j]])
+             for i in range(7) for j in range(7)]
+    # inputs outside the universe are clipped to it (clip_to_bounds)
+    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules), clip_to_bounds=True)
+
+
+def test_agrees_with_scikit_fuzzy_on_a_grid_including_outside_points(module):
+    sim = _skfuzzy_simulation()
+    worst = 0.0
+    for e in np.linspace(-1.3, 1.3, 9):
+        for de in np.linspace(-1.3, 1.3, 9):
+            sim.input["e"], sim.input["de"] = e, de
+            sim.compute()
+            worst = max(worst, abs(sim.output["u"] - module(e, de)))
+    assert worst < 1e-5
+
+
+def _sampled_centroid(module, e, de, h):
+    u = np.linspace(-1, 1, int(round(2 / h)) + 1)
+    mu = module.aggregate(e, de, u)
+    return np.trapezoid(u * mu, u) / np.trapezoid(mu, u)
+
+
+def test_numeric_integration_converges_to_it_with_the_square_of_the_step(module):
+    pts = RNG.uniform(-1, 1, size=(20, 2))
+    exact = module(pts[:, 0], pts[:, 1])
+    errors = []
+    for h in (0.02, 0.01, 0.005):
+        approx = np.array([_sampled_centroid(module, e, de, h) for e, de in pts])
+        errors.append(np.abs(approx - exact).mean())
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    assert np.all((ratios > 3.0) & (ratios < 5.0)), (errors, ratios)
+
+
+def test_exact_values(module):
+    assert module(1 / 3, 0.0) == pytest.approx(1 / 3, abs=1e-15)     # PS alone, symmetric
+    assert module(1.0, 0.0) == pytest.approx(8 / 9, abs=1e-15)       # PB half-triangle
+    assert module(5.0, 0.0) == pytest.approx(8 / 9, abs=1e-15)       # beyond: counts as 1
+    assert module(1 / 6, 0.0) == pytest.approx(1 / 6, abs=1e-15)     # ZO and PS at 1/2
+    assert module(0.0, 0.0) == pytest.approx(0.0, abs=1e-15)
+    assert module(-1.0, 1.0) == pytest.approx(0.0, abs=1e-15)        # Table 4.1 corner: ZO
+
+
+def test_odd_symmetry(module):
+    e, de = RNG.uniform(-1.5, 1.5, (2, 500))
+    np.testing.assert_allclose(module(-e, -de), -module(e, de), atol=1e-14)
+
+
+def test_shapes_follow_the_inputs(module):
+    assert isinstance(module(0.2, 0.1), float)
+    assert module(np.zeros((3, 4)), 0.1).shape == (3, 4)
+    assert module(np.zeros(5), np.zeros(5)).shape == (5,)
+
+
+def test_the_general_exact_path_equals_the_closed_form(module):
+    e, de = RNG.uniform(-1.2, 1.2, (2, 2000))
+    w = module.strengths(e, de)
+    np.testing.assert_allclose(module._general(w), module(e, de), atol=1e-13)
+
+
+def test_casadi_expression_equals_the_numpy_module(module):
+    import casadi as ca
+
+    e, de = ca.SX.sym("e"), ca.SX.sym("de")
+    f = ca.Function("fz", [e, de], [module.casadi(e, de)])
+    pts = RNG.uniform(-1.3, 1.3, (300, 2))
+    got = np.array(f.map(len(pts))(pts[:, 0], pts[:, 1])).ravel()
+    np.testing.assert_allclose(got, module(pts[:, 0], pts[:, 1]), atol=1e-14)
+
+
+def _fine(module, e, de, n=400001):
+    u = np.linspace(-1, 1, n)
+    return u, module.aggregate(e, de, u)
+
+
+@pytest.mark.parametrize("e,de", [(0.3, -0.1), (0.8, 0.5), (-0.45, 0.2)])
+def test_bisector_and_mean_of_maximum_against_a_fine_grid(e, de):
+    u, mu = _fine(seed_module(), e, de)
+    cum = np.concatenate([[0], np.cumsum(0.5 * (mu[1:] + mu[:-1]) * np.diff(u))])
+    bis = np.interp(cum[-1] / 2, cum, u)
+    assert seed_module(defuzz="bisector")(e, de) == pytest.approx(bis, abs=1e-5)
+    top = mu >= mu.max() - 1e-12
+    assert seed_module(defuzz="mom")(e, de) == pytest.approx(u[top].mean(), abs=1e-4)
+
+
+def test_malformed_rule_tables_are_refused():
+    e = Variable("e", (-1, 1), seed_terms(True))
+    u = Variable("u", (-1, 1), seed_terms(False))
+    with pytest.raises(FuzzyError, match="rule table has 6 rows but 'e' has 7 terms"):
+        RuleBase.from_table(TABLE_4_1[:6], e, e, u)
+    bad_row = [list(r) for r in TABLE_4_1]
+    bad_row[2] = bad_row[2][:5]
+    with pytest.raises(FuzzyError, match="row 2 \\(NS\\) has 5 entries"):
+        RuleBase.from_table(bad_row, e, e, u)
+    bad_term = [list(r) for r in TABLE_4_1]
+    bad_term[0][0] = "XL"
+    with pytest.raises(FuzzyError, match="'u' has no term 'XL'; its terms: NB, NM"):
+        RuleBase.from_table(bad_term, e, e, u)
+    with pytest.raises(FuzzyError, match="conflict"):
+        RuleBase.from_list([("ZO", "ZO", "ZO"), ("ZO", "ZO", "PS")], e, e, u)
+
+
+def test_nan_input_is_an_error(module):
+    with pytest.raises(FuzzyError, match="input 'e' is NaN"):
+        module(float("nan"), 0.0)
+    with pytest.raises(FuzzyError, match="input 'de' is NaN"):
+        module(np.zeros(3), np.array([0.0, np.nan, 0.0]))
+
+
+def test_where_no_rule_fires_the_output_is_the_default():
+    # input sets that leave (0.5, 1] uncovered
+    e = Variable("e", (-1, 1), {"N": triangle(-1, -0.5, 0), "Z": triangle(-0.5, 0, 0.5)})
+    u = Variable("u", (-1, 1), {"N": triangle(-1, -1, 0), "Z": trapezoid(-0.5, -0.1, 0.1, 0.5)})
+    rb = RuleBase.from_list([("N", "N", "N"), ("Z", "Z", "Z"), ("N", "Z", "N")], e, e, u)
+    mod = MamdaniModule(rb, default=0.25)
+    assert mod(0.8, 0.0) == 0.25 and not mod.fired(0.8, 0.0)
+    assert mod.fired(-0.2, 0.0)
+    # the general path is exact for trapezoids too
+    uu, mu = np.linspace(-1, 1, 200001), mod.aggregate(-0.3, -0.1, np.linspace(-1, 1, 200001))
+    assert mod(-0.3, -0.1) == pytest.approx(np.trapezoid(uu * mu, uu) / np.trapezoid(mu, uu),
+                                            abs=1e-8)

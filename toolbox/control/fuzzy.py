@@ -1,0 +1,500 @@
+"""Mamdani fuzzy inference with an exact centroid.
+
+Membership functions are piecewise linear (triangles, trapezoids and
+shoulders). A :class:`MamdaniModule` has two inputs (an error ``e`` and its
+rate ``de``) and one output, and infers with AND = min, implication = min
+(clipping) and aggregation = max. The centroid of the aggregated set is
+computed exactly, by integrating the piecewise-linear aggregated membership
+between all of its breakpoints, not by sampling a universe.
+
+Two exact paths compute it:
+
+- the general one (any piecewise-linear output sets): the breakpoints are
+  the sets' vertices, the points where a set's edges meet any clipping
+  level, and the crossings of edges of different sets; between two of
+  them the aggregate is linear, so trapezoid sums are exact;
+- a closed form for evenly spaced triangles whose feet are the
+  neighbouring peaks (the dissertation's sets): on each interval between
+  two peaks only the two neighbouring sets are non-zero, and
+  ``max(a, b) = a + b - min(a, b)`` gives the area and moment with min and
+  max only. The same formulas, written with CasADi, give the module as a
+  symbolic expression for code generation (:meth:`MamdaniModule.casadi`).
+
+Inputs beyond an input universe count as its edge value (the shoulders
+then hold). An input that is NaN raises :class:`FuzzyError`. If no rule
+fires (possible with user sets that leave gaps), the output is the
+module's ``default`` (0.0 unless given) and
+:meth:`MamdaniModule.fired` tells where it happened.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from toolbox.errors import ToolboxError
+
+__all__ = ["FuzzyError", "MF", "triangle", "trapezoid", "left_shoulder", "right_shoulder",
+           "Variable", "RuleBase", "MamdaniModule", "seed_module", "TERMS", "TABLE_4_1"]
+
+
+class FuzzyError(ToolboxError, ValueError):
+    """A malformed fuzzy set, variable, rule base, or a bad input value."""
+
+
+@dataclass(frozen=True)
+class MF:
+    """A piecewise-linear membership function: vertices ``xs`` (increasing)
+    with grades ``ys`` in [0, 1]; outside ``[xs[0], xs[-1]]`` it is ``left``
+    and ``right`` (by default the end grades, as for shoulders)."""
+
+    xs: tuple[float, ...]
+    ys: tuple[float, ...]
+    left: float | None = None
+    right: float | None = None
+
+    def __post_init__(self):
+        xs, ys = np.asarray(self.xs, float), np.asarray(self.ys, float)
+        if xs.ndim != 1 or xs.shape != ys.shape or len(xs) < 2:
+            raise FuzzyError("a membership function needs at least two vertices")
+        if np.any(np.diff(xs) <= 0) or not np.all(np.isfinite(xs)):
+            raise FuzzyError(f"membership vertices {self.xs} must be finite and increasing")
+        if np.any((ys < 0) | (ys > 1)):
+            raise FuzzyError(f"membership grades {self.ys} must lie in [0, 1]")
+
+    def __call__(self, x):
+        return np.interp(x, self.xs, self.ys, left=self.left, right=self.right)
+
+    @property
+    def outer(self) -> tuple[float, float]:
+        return (self.ys[0] if self.left is None else self.left,
+                self.ys[-1] if self.right is None else self.right)
+
+    @property
+    def peak(self) -> float:
+        """The middle of the points of largest grade."""
+        ys = np.asarray(self.ys)
+        idx = np.flatnonzero(ys == ys.max())
+        return float(np.mean([self.xs[idx[0]], self.xs[idx[-1]]]))
+
+
+def triangle(a: float, b: float, c: float) -> MF:
+    """0 at ``a``, 1 at ``b``, 0 at ``c`` (``a == b`` or ``b == c`` for a half-triangle)."""
+    if not a <= b <= c or a == c:
+        raise FuzzyError(f"triangle({a}, {b}, {c}) needs a <= b <= c and a < c")
+    if a == b:
+        return MF((a, c), (1.0, 0.0), left=0.0, right=0.0)
+    if b == c:
+        return MF((a, c), (0.0, 1.0), left=0.0, right=0.0)
+    return MF((a, b, c), (0.0, 1.0, 0.0))
+
+
+def trapezoid(a: float, b: float, c: float, d: float) -> MF:
+    """0 at ``a``, 1 from ``b`` to ``c``, 0 at ``d``."""
+    if not a <= b <= c <= d or a == d:
+        raise FuzzyError(f"trapezoid({a}, {b}, {c}, {d}) needs a <= b <= c <= d and a < d")
+    xs, ys = [a, b, c, d], [0.0, 1.0, 1.0, 0.0]
+    keep = [0] + [i for i in range(1, 4) if xs[i] > xs[i - 1]]
+    xs, ys = [xs[i] for i in keep], [ys[i] for i in keep]
+    if a == b:
+        ys[0] = 1.0
+    if c == d:
+        ys[-1] = 1.0
+    return MF(tuple(xs), tuple(ys), left=0.0, right=0.0)
+
+
+def left_shoulder(b: float, c: float) -> MF:
+    """1 up to ``b``, falling to 0 at ``c`` (and 1 for any input below)."""
+    if not b < c:
+        raise FuzzyError(f"left_shoulder({b}, {c}) needs b < c")
+    return MF((b, c), (1.0, 0.0))
+
+
+def right_shoulder(a: float, b: float) -> MF:
+    """0 up to ``a``, rising to 1 at ``b`` (and 1 for any input above)."""
+    if not a < b:
+        raise FuzzyError(f"right_shoulder({a}, {b}) needs a < b")
+    return MF((a, b), (0.0, 1.0))
+
+
+class Variable:
+    """A linguistic variable: a universe ``[lo, hi]`` and named terms."""
+
+    def __init__(self, name: str, universe: tuple[float, float], terms: Mapping[str, MF]):
+        lo, hi = (float(v) for v in universe)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise FuzzyError(f"variable '{name}': universe {universe} must be finite, lo < hi")
+        if not terms:
+            raise FuzzyError(f"variable '{name}' has no terms")
+        self.name, self.lo, self.hi = name, lo, hi
+        self.terms = dict(terms)
+        self.names = list(self.terms)
+
+    def grades(self, x) -> np.ndarray:
+        """Membership grades ``(..., n_terms)`` of ``x`` clipped to the universe."""
+        xc = np.clip(x, self.lo, self.hi)
+        return np.stack([mf(xc) for mf in self.terms.values()], axis=-1)
+
+    def index(self, term: str) -> int:
+        try:
+            return self.names.index(term)
+        except ValueError:
+            raise FuzzyError(f"variable '{self.name}' has no term '{term}'; its terms: "
+                             f"{', '.join(self.names)}") from None
+
+
+class RuleBase:
+    """Rules ``IF e is A AND de is B THEN u is C``, as an index table.
+
+    ``table[i, j]`` is the output term index for e-term i and de-term j, or
+    -1 where no rule is given.
+    """
+
+    def __init__(self, table: np.ndarray, e: Variable, de: Variable, out: Variable):
+        self.table = np.asarray(table, dtype=int)
+        self.e, self.de, self.out = e, de, out
+
+    @classmethod
+    def from_table(cls, rows: Sequence[Sequence[str]], e: Variable, de: Variable,
+                   out: Variable) -> "RuleBase":
+        """Rows indexed by the e-terms, columns by the de-terms (like Table 4.1);
+        an entry is an output term name, or ``None``/``""`` for no rule."""
+        if len(rows) != len(e.names):
+            raise FuzzyError(f"rule table has {len(rows)} rows but '{e.name}' has "
+                             f"{len(e.names)} terms ({', '.join(e.names)})")
+        table = -np.ones((len(e.names), len(de.names)), dtype=int)
+        for i, row in enumerate(rows):
+            if len(row) != len(de.names):
+                raise FuzzyError(f"rule table row {i} ({e.names[i]}) has {len(row)} entries "
+                                 f"but '{de.name}' has {len(de.names)} terms")
+            for j, term in enumerate(row):
+                if term:
+                    table[i, j] = out.index(term)
+        return cls(table, e, de, out)
+
+    @classmethod
+    def from_list(cls, rules: Sequence[tuple[str, str, str]], e: Variable, de: Variable,
+                  out: Variable) -> "RuleBase":
+        """Rules as ``(e_term, de_term, out_term)`` triples."""
+        table = -np.ones((len(e.names), len(de.names)), dtype=int)
+        for rule in rules:
+            if len(rule) != 3:
+                raise FuzzyError(f"rule {rule!r} is not (e_term, de_term, out_term)")
+            i, j, k = e.index(rule[0]), de.index(rule[1]), out.index(rule[2])
+            if table[i, j] >= 0 and table[i, j] != k:
+                raise FuzzyError(f"rules conflict for ({rule[0]}, {rule[1]}): "
+                                 f"{out.names[table[i, j]]} and {rule[2]}")
+            table[i, j] = k
+        return cls(table, e, de, out)
+
+    def as_list(self) -> list[tuple[str, str, str]]:
+        return [(self.e.names[i], self.de.names[j], self.out.names[k])
+                for (i, j), k in np.ndenumerate(self.table) if k >= 0]
+
+
+def _uniform_triangles(var: Variable):
+    """(peaks, spacing) when the terms are evenly spaced triangles with feet at
+    the neighbouring peaks and half-triangles at the universe's ends; else None."""
+    peaks = []
+    n = len(var.terms)
+    if n < 2:
+        return None
+    for mf in var.terms.values():
+        peaks.append(mf.peak)
+    peaks = np.array(peaks)
+    d = np.diff(peaks)
+    if np.any(d <= 0) or not np.allclose(d, d[0], rtol=1e-12, atol=1e-12):
+        return None
+    step = d[0]
+    if not (math.isclose(peaks[0], var.lo, abs_tol=1e-12)
+            and math.isclose(peaks[-1], var.hi, abs_tol=1e-12)):
+        return None
+    grid = np.linspace(var.lo, var.hi, 8 * (n - 1) + 1)
+    for k, mf in enumerate(var.terms.values()):
+        ideal = np.maximum(0.0, 1.0 - np.abs(grid - peaks[k]) / step)
+        if not np.allclose(mf(grid), ideal, atol=1e-12):
+            return None
+    return peaks, step
+
+
+class MamdaniModule:
+    """A two-input, one-output Mamdani module (min, min, max, centroid).
+
+    Calling it on scalars or arrays ``(e, de)`` (broadcast together) returns
+    ``u`` of the broadcast shape.
+
+    Parameters
+    ----------
+    rules : RuleBase
+    defuzz : {"centroid", "bisector", "mom"}
+        Centroid (exact), bisector (the point splitting the area in half,
+        exact), or mean of maximum (of the aggregated set).
+    default : float
+        The output where no rule fires.
+    """
+
+    def __init__(self, rules: RuleBase, *, defuzz: str = "centroid", default: float = 0.0):
+        if defuzz not in ("centroid", "bisector", "mom"):
+            raise FuzzyError(f"defuzz {defuzz!r} is not one of centroid, bisector, mom")
+        self.rules = rules
+        self.e, self.de, self.out = rules.e, rules.de, rules.out
+        self.defuzz = defuzz
+        self.default = float(default)
+        self._uniform = _uniform_triangles(self.out)
+        self._uni_e = _uniform_triangles(self.e) if self._shoulders(self.e) else None
+        self._uni_de = _uniform_triangles(self.de) if self._shoulders(self.de) else None
+        self._masks = [(self.rules.table == k) for k in range(len(self.out.names))]
+        self._prepare_general()
+
+    @staticmethod
+    def _shoulders(var: Variable) -> bool:
+        """Uniform input terms are evaluated in closed form; the end terms act
+        as shoulders because inputs are clipped to the universe."""
+        return True
+
+    # ------------------------------------------------------------ firing
+    def _grades(self, var, uni, x):
+        if uni is not None:
+            peaks, step = uni
+            xc = np.clip(x, var.lo, var.hi)[..., None]
+            return np.maximum(0.0, 1.0 - np.abs(xc - peaks) / step)
+        return var.grades(x)
+
+    def strengths(self, e, de) -> np.ndarray:
+        """Clipping level of each output term, shape ``(..., n_out)``."""
+        e, de = np.broadcast_arrays(np.asarray(e, float), np.asarray(de, float))
+        if np.isnan(e).any() or np.isnan(de).any():
+            bad = "e" if np.isnan(e).any() else "de"
+            raise FuzzyError(f"fuzzy module input '{bad}' is NaN: the module needs finite "
+                             "inputs (check the signal feeding it)")
+        ge = self._grades(self.e, self._uni_e, e)
+        gd = self._grades(self.de, self._uni_de, de)
+        fire = np.minimum(ge[..., :, None], gd[..., None, :])
+        out = np.zeros(e.shape + (len(self.out.names),))
+        for k, mask in enumerate(self._masks):
+            if mask.any():
+                out[..., k] = fire[..., mask].max(axis=-1)
+        return out
+
+    def fired(self, e, de) -> np.ndarray:
+        """True where at least one rule fires."""
+        return self.strengths(e, de).max(axis=-1) > 0
+
+    def aggregate(self, e, de, u) -> np.ndarray:
+        """The aggregated output membership at the points ``u`` (last axis)."""
+        w = self.strengths(e, de)
+        u = np.asarray(u, float)
+        grades = self.out.grades(u)                      # (M, n_out)
+        return np.minimum(grades, w[..., None, :]).max(axis=-1)
+
+    # -------------------------------------------------------- the output
+    def __call__(self, e, de):
+        w = self.strengths(e, de)
+        if self.defuzz == "centroid" and self._uniform is not None:
+            num, den = _uniform_centroid_parts(w, *self._uniform, np)
+        else:
+            return self._general(w)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(den > 0, num / np.where(den > 0, den, 1.0), self.default)
+        return u if u.ndim else float(u)
+
+    # ----------------------------------------------- general exact path
+    def _prepare_general(self):
+        segs = []                       # (slope, intercept, x0, x1, term index)
+        verts = []
+        for k, mf in enumerate(self.out.terms.values()):
+            xs, ys = np.asarray(mf.xs), np.asarray(mf.ys)
+            verts += list(xs)
+            # constant extensions to the universe ends
+            left, right = mf.outer
+            xs_ext = np.concatenate([[min(self.out.lo, xs[0])], xs, [max(self.out.hi, xs[-1])]])
+            ys_ext = np.concatenate([[left], ys, [right]])
+            for a in range(len(xs_ext) - 1):
+                x0, x1 = xs_ext[a], xs_ext[a + 1]
+                if x1 <= x0:
+                    continue
+                slope = (ys_ext[a + 1] - ys_ext[a]) / (x1 - x0)
+                segs.append((slope, ys_ext[a] - slope * x0, x0, x1, k))
+        self._segs = np.array(segs)
+        fixed = [self.out.lo, self.out.hi] + verts
+        # crossings of edges of different sets (independent of the input)
+        s = self._segs
+        for i in range(len(s)):
+            for j in range(i + 1, len(s)):
+                if s[i, 4] == s[j, 4] or s[i, 0] == s[j, 0]:
+                    continue
+                x = (s[j, 1] - s[i, 1]) / (s[i, 0] - s[j, 0])
+                if max(s[i, 2], s[j, 2]) <= x <= min(s[i, 3], s[j, 3]):
+                    fixed.append(x)
+        fixed = np.array(fixed)
+        self._fixed = np.unique(fixed[(fixed >= self.out.lo) & (fixed <= self.out.hi)])
+
+    def _general(self, w: np.ndarray):
+        """Exact defuzzification for any piecewise-linear output sets."""
+        shape = w.shape[:-1]
+        W = w.reshape(-1, w.shape[-1])                   # (N, K)
+        s = self._segs
+        sloped = s[s[:, 0] != 0]
+        # where each sloped edge meets each clipping level
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = (W[:, None, :] - sloped[None, :, 1, None]) / sloped[None, :, 0, None]
+        ok = (x >= sloped[None, :, 2, None]) & (x <= sloped[None, :, 3, None])
+        x = np.where(ok, x, self.out.lo).reshape(len(W), -1)
+        pts = np.concatenate([np.broadcast_to(self._fixed, (len(W), len(self._fixed))), x],
+                             axis=1)
+        pts = np.sort(np.clip(pts, self.out.lo, self.out.hi), axis=1)
+        grades = np.stack([mf(pts) for mf in self.out.terms.values()], axis=-1)
+        mu = np.minimum(grades, W[:, None, :]).max(axis=-1)          # (N, P)
+        dx = np.diff(pts, axis=1)
+        ma, mb, xa, xb = mu[:, :-1], mu[:, 1:], pts[:, :-1], pts[:, 1:]
+        area_seg = 0.5 * (ma + mb) * dx
+        area = area_seg.sum(axis=1)
+        if self.defuzz == "centroid":
+            moment = (dx / 6.0 * (xa * (2 * ma + mb) + xb * (ma + 2 * mb))).sum(axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                u = np.where(area > 0, moment / np.where(area > 0, area, 1.0), self.default)
+        elif self.defuzz == "bisector":
+            u = np.array([_bisect(p, m, a, self.default) for p, m, a in zip(pts, mu, area)])
+        else:  # mean of maximum
+            top = mu.max(axis=1, keepdims=True)
+            u = np.array([_mom(p, m, t[0], self.default) for p, m, t in zip(pts, mu, top)])
+        u = u.reshape(shape)
+        return u if u.ndim else float(u)
+
+    # ------------------------------------------------------------ CasADi
+    def casadi(self, e, de):
+        """The module as a CasADi expression of ``e`` and ``de`` (SX or MX
+        scalars): exact centroid with the closed form of uniform triangles."""
+        import casadi as ca
+
+        if self._uniform is None or self.defuzz != "centroid" or self._uni_e is None \
+                or self._uni_de is None:
+            raise FuzzyError("the CasADi form needs evenly spaced triangular sets on inputs "
+                             "and output (like the dissertation's) and centroid "
+                             "defuzzification")
+
+        def grades(x, var, uni):
+            peaks, step = uni
+            xc = ca.fmin(ca.fmax(x, var.lo), var.hi)
+            return [ca.fmax(0, 1 - ca.fabs(xc - p) / step) for p in peaks]
+
+        ge = grades(e, self.e, self._uni_e)
+        gd = grades(de, self.de, self._uni_de)
+        w = []
+        for mask in self._masks:
+            cells = [ca.fmin(ge[i], gd[j]) for i, j in zip(*np.nonzero(mask))]
+            if not cells:
+                w.append(ca.DM(0.0))
+                continue
+            acc = cells[0]
+            for c in cells[1:]:
+                acc = ca.fmax(acc, c)
+            w.append(acc)
+        num, den = _uniform_centroid_parts(w, *self._uniform, ca)
+        return ca.if_else(den > 0, num / ca.fmax(den, 1e-300), self.default)
+
+
+def _uniform_centroid_parts(w, peaks, step, lib):
+    """Moment and area of the aggregated set of evenly spaced triangles
+    clipped at levels ``w[..., k]``, in closed form (numpy or CasADi)."""
+    if lib is np:
+        fmin, fmax = np.minimum, np.maximum
+        wk = [w[..., k] for k in range(w.shape[-1])]
+    else:
+        fmin, fmax = lib.fmin, lib.fmax
+        wk = list(w)
+    D = step
+    num = 0.0
+    den = 0.0
+    for k in range(len(peaks) - 1):
+        wa, wb = wk[k], wk[k + 1]
+        va, vb = 1 - wa, 1 - wb
+        # falling edge of set k clipped at wa, rising edge of set k+1 at wb
+        A_a = D * (1 - va * va) / 2
+        M_a = D * D * (1 - va * va * va) / 6
+        A_b = D * (1 - vb * vb) / 2
+        M_b = D * A_b - D * D * (1 - vb * vb * vb) / 6
+        # their minimum: the tent of height 1/2 clipped at min(wa, wb)
+        c = fmin(fmin(wa, wb), 0.5)
+        A_m = D / 4 - D * (0.5 - c) * (0.5 - c)
+        M_m = A_m * D / 2
+        area = A_a + A_b - A_m
+        num = num + peaks[k] * area + (M_a + M_b - M_m)
+        den = den + area
+    return num, den
+
+
+def _bisect(pts, mu, area, default):
+    if area <= 0:
+        return default
+    half, acc = area / 2, 0.0
+    for a in range(len(pts) - 1):
+        x0, x1, m0, m1 = pts[a], pts[a + 1], mu[a], mu[a + 1]
+        seg = 0.5 * (m0 + m1) * (x1 - x0)
+        if acc + seg >= half and seg > 0:
+            # solve int_x0^x (m0 + s (x - x0)) = half - acc, s = slope
+            need, dx = half - acc, x1 - x0
+            s = (m1 - m0) / dx
+            if abs(s) < 1e-15:
+                return x0 + need / m0
+            t = (-m0 + math.sqrt(m0 * m0 + 2 * s * need)) / s
+            return x0 + t
+        acc += seg
+    return float(pts[-1])
+
+
+def _mom(pts, mu, top, default):
+    if top <= 0:
+        return default
+    # the maximum is reached on whole segments or at points; average the set
+    on = np.isclose(mu, top, rtol=0, atol=1e-12)
+    lengths, mids = [], []
+    for a in range(len(pts) - 1):
+        if on[a] and on[a + 1] and pts[a + 1] > pts[a]:
+            lengths.append(pts[a + 1] - pts[a])
+            mids.append(0.5 * (pts[a] + pts[a + 1]))
+    if lengths:
+        return float(np.average(mids, weights=lengths))
+    return float(np.mean(pts[on]))
+
+
+TERMS = ("NB", "NM", "NS", "ZO", "PS", "PM", "PB")
+
+#: The dissertation's rule base (Table 4.1): rows e, columns de.
+TABLE_4_1 = (
+    ("NB", "NB", "NB", "NB", "NM", "NS", "ZO"),
+    ("NB", "NB", "NB", "NM", "NS", "ZO", "PS"),
+    ("NB", "NB", "NM", "NS", "ZO", "PS", "PM"),
+    ("NB", "NM", "NS", "ZO", "PS", "PM", "PB"),
+    ("NM", "NS", "ZO", "PS", "PM", "PB", "PB"),
+    ("NS", "ZO", "PS", "PM", "PB", "PB", "PB"),
+    ("ZO", "PS", "PM", "PB", "PB", "PB", "PB"),
+)
+
+
+def seed_terms(shoulders: bool) -> dict[str, MF]:
+    """Seven evenly spaced sets on [-1, 1], peaks at k/3, feet at the
+    neighbouring peaks; NB and PB are shoulders (inputs) or half-triangles
+    (output)."""
+    peaks = [k / 3 for k in range(-3, 4)]
+    terms = {}
+    for k, name in enumerate(TERMS):
+        p = peaks[k]
+        if k == 0:
+            terms[name] = left_shoulder(p, peaks[1]) if shoulders else triangle(p, p, peaks[1])
+        elif k == 6:
+            terms[name] = right_shoulder(peaks[5], p) if shoulders else triangle(peaks[5], p, p)
+        else:
+            terms[name] = triangle(peaks[k - 1], p, peaks[k + 1])
+    return terms
+
+
+def seed_module(**kwargs) -> MamdaniModule:
+    """The dissertation's module: normalised universes [-1, 1], seven sets
+    NB..PB, the 49 rules of Table 4.1, Mamdani max-min, centroid."""
+    e = Variable("e", (-1, 1), seed_terms(True))
+    de = Variable("de", (-1, 1), seed_terms(True))
+    u = Variable("u", (-1, 1), seed_terms(False))
+    return MamdaniModule(RuleBase.from_table(TABLE_4_1, e, de, u), **kwargs)
