@@ -105,6 +105,9 @@ class FmuBlock(Block):
         (``pos[0]``, ``pos[1]``, ``pos[2]``, indices from 0 or 1, one unit)
         into one vector port ``pos`` of shape (3,). Dots in names become
         underscores in port names.
+    sample_period : float, optional
+        Step the FMU only every ``sample_period`` s (a whole multiple of the
+        master's step), for a sampled FMU such as an exported controller.
     start : mapping, optional
         Start values, by FMI name, of other variables that may be set before
         initialisation (for example the states ``state.x`` of an exported
@@ -121,8 +124,10 @@ class FmuBlock(Block):
     """
 
     def __init__(self, path, name: str | None = None, params: Mapping[str, Any] | None = None,
-                 *, vectors: bool = True, start: Mapping[str, Any] | None = None):
+                 *, vectors: bool = True, start: Mapping[str, Any] | None = None,
+                 sample_period: float | None = None):
         self._vectors = vectors
+        self._sample_period_arg = sample_period
         self._start_values = dict(start or {})
         self.path = str(check_archive(path))
         self._fmu = None
@@ -225,7 +230,7 @@ class FmuBlock(Block):
                     deps |= {owner[d.name] for d in unk.dependencies if d.name in owner}
             ft[p.name] = tuple(sorted(deps))
         self.feedthrough = ft
-        super().__init__(name or self._ident, params)
+        super().__init__(name or self._ident, params, sample_period=self._sample_period_arg)
         self._state = "new"
         self._log: deque[str] = deque(maxlen=20)
         self._prepare_arrays()

@@ -48,7 +48,8 @@ def fmu_spec(model: CasadiModel, *, substeps: int = 10, step_size: float = 1e-3,
             variables.append(Variable(f"state.{scalar.replace('[', '_').replace(']', '')}",
                                       causality="local", start=float(xs[len(variables)]),
                                       unit=g.unit, description=f"state {scalar}: {g.doc}",
-                                      variability="continuous"))
+                                      variability="discrete" if model.discrete
+                                      else "continuous"))
     input_names = []
     for g in model.inputs:
         start = g.start if g.start is not None else np.zeros(g.size)
@@ -93,6 +94,8 @@ def fmu_spec(model: CasadiModel, *, substeps: int = 10, step_size: float = 1e-3,
 #define TB_U0 {nx}
 #define TB_P0 {nx + nu}
 #define TB_Y0 {nx + nu + npar}
+#define TB_SAMPLE_PERIOD {repr(float(model.sample_period or 0.0))}
+static int tb_one_step(ModelInstance *m, double h);
 static const char *TB_STATE_NAMES[TB_NX > 0 ? TB_NX : 1] = {{{state_names or '""'}}};
 
 int model_initialize(ModelInstance *m) {{
@@ -121,6 +124,25 @@ int model_outputs(ModelInstance *m) {{
 }}
 
 int model_do_step(ModelInstance *m, double h) {{
+    int n_updates = 1;
+    if (TB_SAMPLE_PERIOD > 0) {{     /* discrete: one update per sample period */
+        double q = h / TB_SAMPLE_PERIOD;
+        n_updates = (int)floor(q + 0.5);
+        if (n_updates < 1 || fabs(q - n_updates) > 1e-9 * (q > 1 ? q : 1)) {{
+            snprintf(m->message, sizeof m->message,
+                     "this FMU is sampled every %g s: the communication step %g s must be a "
+                     "whole multiple of it", TB_SAMPLE_PERIOD, h);
+            return TB_ERROR;
+        }}
+    }}
+    for (int k = 0; k < n_updates; k++) {{
+        int s = tb_one_step(m, TB_SAMPLE_PERIOD > 0 ? TB_SAMPLE_PERIOD : h);
+        if (s != TB_OK) return s;
+    }}
+    return TB_OK;
+}}
+
+static int tb_one_step(ModelInstance *m, double h) {{
     const casadi_real *arg[{sa}];
     casadi_real *res[{sr}];
     casadi_int iw[{si}];
@@ -148,6 +170,8 @@ int model_do_step(ModelInstance *m, double h) {{
 void model_terminate(ModelInstance *m) {{ (void)m; }}
 """
     code = cg.dump() + glue
+    if model.discrete:
+        step_size = model.sample_period
     return FmuSpec(model.name, variables, code, description=model.description or model.name,
                    stop_time=float(stop_time), step_size=float(step_size),
                    generation_tool=f"toolbox (CasADi {ca.__version__} code generation)",

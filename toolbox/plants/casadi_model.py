@@ -56,6 +56,7 @@ class Group:
     doc: str = ""
     names: tuple[str, ...] = ()
     start: np.ndarray | None = None
+    default: object = None          # inputs: the value when left unconnected
 
     @property
     def size(self) -> int:
@@ -86,9 +87,16 @@ def _check_name(name: str, what: str) -> None:
 class ModelBuilder:
     """Collects symbols and expressions, then :meth:`build` checks them."""
 
-    def __init__(self, name: str, description: str = ""):
+    def __init__(self, name: str, description: str = "", *,
+                 sample_period: float | None = None):
+        """``sample_period`` (s) makes a discrete-time model: its states move
+        by :meth:`update` once per period instead of by :meth:`derivative`."""
         _check_name(name, "model")
         self.name, self.description = name, description
+        if sample_period is not None and not (math.isfinite(sample_period) and sample_period > 0):
+            raise ConfigurationError(f"model '{name}': sample_period {sample_period!r} must be "
+                                     "a positive number of seconds")
+        self.sample_period = sample_period
         self._states: list[Group] = []
         self._inputs: list[Group] = []
         self._params: list[ParamSpec] = []
@@ -132,9 +140,11 @@ class ModelBuilder:
         return g.sym
 
     def input(self, name: str, size: int = 1, *, unit: str = "", doc: str = "",
-              names: Sequence[str] | None = None, start=0.0) -> ca.SX:
-        """Declare an input group; returns its symbol."""
+              names: Sequence[str] | None = None, start=0.0, default=None) -> ca.SX:
+        """Declare an input group; returns its symbol. ``default`` is its value
+        when a diagram leaves it unconnected (None: it must be connected)."""
         g = self._group(name, size, unit, doc, names, start)
+        g.default = default
         self._inputs.append(g)
         return g.sym
 
@@ -150,8 +160,20 @@ class ModelBuilder:
         self._params.append(ParamSpec(name, sym, v, unit, doc, source))
         return sym
 
+    def update(self, state: ca.SX, expr) -> None:
+        """Discrete models: ``state`` at the next sample is ``expr``."""
+        if self.sample_period is None:
+            raise ConfigurationError(f"model '{self.name}' is continuous: give ModelBuilder a "
+                                     "sample_period to use update()")
+        self._set_rhs(state, expr)
+
     def derivative(self, state: ca.SX, expr) -> None:
         """Set ``d state / dt = expr`` for a whole state group."""
+        if self.sample_period is not None:
+            raise ConfigurationError(f"model '{self.name}' is discrete: use update()")
+        self._set_rhs(state, expr)
+
+    def _set_rhs(self, state: ca.SX, expr) -> None:
         for k, g in enumerate(self._states):
             if g.sym is state or (g.sym.shape == state.shape and ca.is_equal(g.sym, state)):
                 e = ca.SX(ca.vertcat(*[expr])) if not isinstance(expr, ca.SX) else expr
@@ -175,11 +197,13 @@ class ModelBuilder:
     def build(self) -> "CasadiModel":
         missing = [g.name for k, g in enumerate(self._states) if k not in self._deriv]
         if missing:
-            raise ConfigurationError(f"model '{self.name}': no derivative for states {missing}")
+            what = "update" if self.sample_period is not None else "derivative"
+            raise ConfigurationError(f"model '{self.name}': no {what} for states {missing}")
         outs = [Group(n, e, u, d, names) for n, e, u, d, names in self._outputs]
-        f = ca.vertcat(*[self._deriv[k] for k in range(len(self._states))])
+        f = ca.vertcat(*[self._deriv[k] for k in range(len(self._states))]) if self._states \
+            else ca.SX(0, 1)
         return CasadiModel(self.name, self._states, self._inputs, self._params, f, outs,
-                           self.description)
+                           self.description, sample_period=self.sample_period)
 
 
 class CasadiModel:
@@ -195,8 +219,10 @@ class CasadiModel:
         The stacked symbols; ``f`` and ``h`` the stacked expressions.
     """
 
-    def __init__(self, name, states, inputs, params, f, outputs, description=""):
+    def __init__(self, name, states, inputs, params, f, outputs, description="", *,
+                 sample_period: float | None = None):
         self.name, self.description = name, description
+        self.sample_period = sample_period
         self.states, self.inputs, self.params, self.outputs = states, inputs, params, outputs
         self.x = ca.vertcat(*[g.sym for g in states]) if states else ca.SX(0, 1)
         self.u = ca.vertcat(*[g.sym for g in inputs]) if inputs else ca.SX(0, 1)
@@ -229,6 +255,11 @@ class CasadiModel:
     @property
     def param_names(self) -> list[str]:
         return [q.name for q in self.params]
+
+    @property
+    def discrete(self) -> bool:
+        """True for a sampled model: ``f`` is then the next state, not xdot."""
+        return self.sample_period is not None
 
     @property
     def nx(self) -> int:
@@ -299,8 +330,9 @@ class CasadiModel:
                           [ca.jacobian(self.f, self.x), ca.jacobian(self.f, self.u),
                            ca.jacobian(self.h, self.x), ca.jacobian(self.h, self.u)])
         A, B, C, D = (np.array(m, dtype=float) for m in jac(x0, u0, p))
+        kw = {"dt": self.sample_period} if self.discrete else {}
         return control.ss(A, B, C, D, states=self.state_names, inputs=self.input_names,
-                          outputs=self.output_names, name=self.name)
+                          outputs=self.output_names, name=self.name, **kw)
 
     def trim(self, x_fixed: Mapping[str, Any] | None = None,
              u_fixed: Mapping[str, Any] | None = None, *, x_guess=None, u_guess=None,
@@ -331,6 +363,8 @@ class CasadiModel:
                 j += 1
         z = ca.vertcat(*parts)
         f_sub = self.f_fun(z[:self.nx], z[self.nx:], p)
+        if self.discrete:           # a fixed point: x_next - x = 0
+            f_sub = f_sub - z[:self.nx]
         # equations left after fixing: drop those that are identically zero
         eqs = [f_sub[i] for i in range(self.nx) if not ca.SX(f_sub[i]).is_zero()]
         g = ca.vertcat(*eqs) if eqs else ca.SX(0, 1)
@@ -356,8 +390,10 @@ class CasadiModel:
         sol = solver(x0=zg[free], lbx=lbz, ubx=ubz, **bounds)
         zs = fixed_vals.copy()
         zs[free] = np.array(sol["x"], dtype=float).reshape(-1)
-        res = np.abs(np.array(self.f_fun(zs[:self.nx], zs[self.nx:], p), dtype=float)).max() \
-            if self.nx else 0.0
+        fx = np.array(self.f_fun(zs[:self.nx], zs[self.nx:], p), dtype=float).ravel()
+        if self.discrete:
+            fx = fx - zs[:self.nx]
+        res = np.abs(fx).max() if self.nx else 0.0
         if not np.isfinite(res) or res > max(tol, 1e-8):
             raise ToolboxError(f"trim of '{self.name}' found no steady state: the largest "
                                f"|xdot| left is {res:.3g}; free more states or inputs, or "
@@ -397,10 +433,14 @@ class CasadiModel:
 
 def rk4_step(model: CasadiModel, substeps: int = 10) -> ca.Function:
     """``step(x, u, p, dt) -> x_next``: ``substeps`` classical RK4 steps of
-    ``dt / substeps`` with the input held, as one CasADi Function."""
+    ``dt / substeps`` with the input held, as one CasADi Function. For a
+    discrete model it is one update (``dt`` is then one sample period)."""
     if int(substeps) < 1:
         raise ConfigurationError(f"substeps = {substeps!r} must be a positive integer")
     dt = ca.SX.sym("dt")
+    if model.discrete:
+        return ca.Function("step", [model.x, model.u, model.p, dt], [model.f],
+                           ["x", "u", "p", "dt"], ["x_next"])
     h = dt / int(substeps)
     x = model.x
     f = model.f_fun
@@ -439,12 +479,18 @@ class CasadiBlock(Block):
                  x0=None, sample_period: float | None = None):
         self.model = model
         self.inputs = tuple(Port(g.name, g.shape, g.unit, g.doc,
-                                 default=None) for g in model.inputs)
+                                 default=g.default) for g in model.inputs)
         self.outputs = tuple(Port(g.name, g.shape, g.unit, g.doc) for g in model.outputs)
         self.params = tuple(Param(q.name, q.value, q.unit, q.doc) for q in model.params)
         self.feedthrough = {go.name: tuple(gi.name for gi in model.inputs
                                            if ca.depends_on(go.sym, gi.sym))
                             for go in model.outputs}
+        if model.discrete:
+            if sample_period is not None and abs(sample_period - model.sample_period) > 1e-12:
+                raise ConfigurationError(
+                    f"block '{name or model.name}': model '{model.name}' is sampled at "
+                    f"{model.sample_period} s, not {sample_period} s")
+            sample_period = model.sample_period
         super().__init__(name or model.name, params, sample_period=sample_period)
         self.substeps = int(substeps)
         self._step_fun = rk4_step(model, self.substeps)

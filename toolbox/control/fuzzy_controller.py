@@ -1,0 +1,281 @@
+"""The nine-module fuzzy controller of chapter 4, as a block.
+
+Three position modules give desired velocities; the z velocity module gives
+the thrust command around hover; the x and y velocity modules give desired
+accelerations, turned into desired pitch and roll through the yaw; three
+attitude modules give u2, u3 and u4; the mixer of Eq. 3.10 turns u1..u4
+into the rotor thrusts F1..F4. Every module is the dissertation's module
+(:func:`toolbox.control.fuzzy.seed_module`) between an input scaling and an
+output gain::
+
+    output = G * fuzzy(S_e * e, S_de * de)
+
+with ``de`` the error rate of Eq. 4.1 divided by the sample time (ERRATA),
+so that the scaling factors do not depend on the sample rate. At the first
+sample the rate is zero.
+
+Position modules work in units of the current step ("synchronised"): each
+axis' error is divided by that axis' span (the distance to the reference
+when the reference last changed, at least ``span_min``) and the output is
+multiplied by it. In the linear region this is the same proportional gain
+for every axis, so the small-signal behaviour is unchanged; for large steps
+the three axes follow the same normalised trajectory, so they arrive
+together and the path is the straight line between the two positions (the
+behaviour of Figs. 4.5 to 4.10).
+
+The gains come from :func:`design_gains`, a documented procedure (below),
+and are stored in ``models/fuzzy/<name>.toml``.
+
+Design procedure (:func:`design_gains`)
+---------------------------------------
+1. Linear targets on the plant linearised at hover (decoupled axes):
+   attitude loops critically damped at ``omega_att``; velocity loops with
+   proportional gain ``k_v`` and, for x and y, a derivative gain that makes
+   the velocity-attitude cascade critically damped (attitude loop taken as a
+   lag of ``2 / omega_att``); position loops with gain ``k_p`` and a
+   derivative gain for damping ``zeta_pos`` of the position-velocity
+   cascade.
+2. Output gains from the physical range: the module's largest output, 8/9,
+   maps to the acceleration limit (``a_max_z``, ``tilt_max``) or to the
+   torque share of the thrust headroom left at hover.
+3. Input scalings matching the small-signal slope ``sigma`` of the module
+   (d u / d e_n at 0, measured on the module itself):
+   ``S_e = k_p / (G sigma)``, ``S_de = k_d / (G sigma)``.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import casadi as ca
+import numpy as np
+
+from toolbox.control.fuzzy import seed_module
+from toolbox.errors import ToolboxError
+from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
+from toolbox.plants.quadrotor import MIX
+from toolbox.plants.vehicle import load_vehicle, models_dir
+
+__all__ = ["DesignTargets", "design_gains", "load_gains", "write_gains", "module_slope",
+           "controller_model", "FuzzyController", "MODULES"]
+
+#: module name -> (error, unit of e, unit of the output)
+MODULES = {
+    "pos_x": ("x position", "m", "m/s"), "pos_y": ("y position", "m", "m/s"),
+    "pos_z": ("z position", "m", "m/s"),
+    "vel_x": ("x velocity", "m/s", "m/s2"), "vel_y": ("y velocity", "m/s", "m/s2"),
+    "vel_z": ("z velocity", "m/s", "m/s2"),
+    "att_roll": ("roll", "rad", "N"), "att_pitch": ("pitch", "rad", "N"),
+    "att_yaw": ("yaw", "rad", "N"),
+}
+
+
+@dataclass(frozen=True)
+class DesignTargets:
+    """The choices of the design procedure, each with its unit."""
+
+    omega_att: float = 10.0      # rad/s, roll and pitch loops, critically damped
+    omega_yaw: float = 4.0       # rad/s, yaw loop, critically damped
+    k_v: float = 2.0             # 1/s, velocity loops
+    k_p: float = 0.5             # 1/s, position loops (small-signal)
+    zeta_pos: float = 1.2        # damping of the position-velocity cascade
+    a_max_z: float = 4.9         # m/s2, largest vertical acceleration command (g / 2)
+    tilt_max: float = 0.3        # rad, largest tilt the x, y velocity modules ask for
+    torque_share: float = 0.35   # fraction of the per-rotor headroom at hover for torques
+    span_min: float = 0.5        # m, smallest span of the synchronised position modules
+    sample_period: float = 0.01  # s, the controller's rate (100 Hz)
+
+
+def module_slope() -> float:
+    """Small-signal slope d u / d e_n (= d u / d de_n) of the seed module at 0."""
+    m = seed_module()
+    h = 1e-7
+    return (m(h, 0.0) - m(-h, 0.0)) / (2 * h)
+
+
+def design_gains(vehicle: str = "os4", targets: DesignTargets = DesignTargets()) -> dict:
+    """Scaling factors and output gains of the nine modules (the procedure in
+    the module docstring). Returns ``{module: {"S_e", "S_de", "G"}}``."""
+    p = load_vehicle(vehicle).values()
+    sigma = module_slope()
+    umax = 8.0 / 9.0                       # the seed module's largest output
+    t = targets
+    g, m, l = p["g"], p["m"], p["l"]
+    c = p["d"] / p["b"]
+    hover = m * g / 4
+    headroom = min(hover, p["F_max"] - hover)
+    gains = {}
+
+    def module(k_p, k_d, G):
+        return {"S_e": k_p / (G * sigma), "S_de": k_d / (G * sigma), "G": G}
+
+    # attitude: phi'' = (l / Ixx) u2 - (l K_rx / Ixx) phi'; PD for omega, zeta = 1
+    tau2 = 2 * t.torque_share * headroom          # u2 = F4 - F2
+    for name, I, K in (("att_roll", p["Ixx"], p["K_rx"]), ("att_pitch", p["Iyy"], p["K_ry"])):
+        kp = t.omega_att ** 2 * I / l
+        kd = max(0.0, 2 * t.omega_att * I / l - K)
+        gains[name] = module(kp, kd, tau2 / umax)
+    tau4 = 4 * t.torque_share * headroom          # u4 = F1 + F3 - F2 - F4, torque c u4
+    kp = t.omega_yaw ** 2 * p["Izz"] / c
+    kd = max(0.0, 2 * t.omega_yaw * p["Izz"] / c - p["K_rz"] / c)
+    gains["att_yaw"] = module(kp, kd, tau4 / umax)
+    # velocity: z directly through thrust; x, y through the attitude loop (lag 2/omega)
+    lag = 2.0 / t.omega_att
+    kdv = max(0.0, 2.0 * math.sqrt(t.k_v * lag) - 1.0)
+    a_xy = g * math.tan(t.tilt_max)
+    gains["vel_x"] = module(t.k_v, kdv, a_xy / umax)
+    gains["vel_y"] = module(t.k_v, kdv, a_xy / umax)
+    gains["vel_z"] = module(t.k_v, 0.0, t.a_max_z / umax)
+    # position (in units of the span): v = span G fz(e / span, S_de de / span)
+    kdp = max(0.0, 2.0 * t.zeta_pos * math.sqrt(t.k_p / t.k_v) - 1.0)
+    for name in ("pos_x", "pos_y", "pos_z"):
+        G = t.k_p / sigma                     # 1/s: the slope is G sigma = k_p
+        gains[name] = {"S_e": 1.0, "S_de": kdp, "G": G}
+    return gains
+
+
+def write_gains(path: str | Path, vehicle: str = "os4",
+                targets: DesignTargets = DesignTargets()) -> Path:
+    """Write the designed gains, with the targets that produced them, as TOML."""
+    from toolbox.core.result import atomic_write
+
+    gains = design_gains(vehicle, targets)
+    lines = ["# Gains of the nine-module fuzzy controller (chapter 4).",
+             "# Generated by toolbox.control.fuzzy_controller.design_gains from the",
+             "# [design] targets below; regenerate with",
+             "#   python -c 'from toolbox.control.fuzzy_controller import write_gains; "
+             "write_gains(\"models/fuzzy/seed.toml\")'",
+             "# Module: output = G * fuzzy(S_e * e, S_de * de), de in units of e per second.",
+             "# Position modules: e and de in units of the span (see the module docs).",
+             "", "[design]", f'vehicle = "{vehicle}"']
+    units = {"omega_att": "rad/s", "omega_yaw": "rad/s", "k_v": "1/s", "k_p": "1/s",
+             "zeta_pos": "1", "a_max_z": "m/s2", "tilt_max": "rad", "torque_share": "1",
+             "span_min": "m", "sample_period": "s"}
+    for k, v in asdict(targets).items():
+        lines.append(f"{k} = {v!r}  # {units[k]}")
+    for name, gm in gains.items():
+        what, eu, ou = MODULES[name]
+        if name.startswith("pos"):
+            eu, ou = "span", "span/s"
+        lines += ["", f"[modules.{name}]  # {what}: e in {eu}, output in {ou}",
+                  f"S_e = {gm['S_e']!r}  # 1/({eu})", f"S_de = {gm['S_de']!r}  # s/({eu})",
+                  f"G = {gm['G']!r}  # {ou}"]
+    return atomic_write(path, "\n".join(lines) + "\n")
+
+
+def load_gains(name: str | Path = "seed") -> tuple[dict, DesignTargets]:
+    """Gains and design targets from ``models/fuzzy/<name>.toml``."""
+    path = Path(name)
+    if path.suffix != ".toml":
+        path = models_dir() / "fuzzy" / f"{name}.toml"
+    if not path.is_file():
+        raise ToolboxError(f"no fuzzy gain file '{path}'")
+    data = tomllib.loads(path.read_text())
+    design = dict(data.get("design", {}))
+    design.pop("vehicle", None)
+    known = set(DesignTargets.__dataclass_fields__)
+    bad = set(design) - known
+    if bad:
+        raise ToolboxError(f"'{path}': unknown design key '{sorted(bad)[0]}'")
+    mods = data.get("modules", {})
+    missing = set(MODULES) - set(mods)
+    if missing:
+        raise ToolboxError(f"'{path}': missing modules {sorted(missing)}")
+    gains = {}
+    for k in MODULES:
+        entry = mods[k]
+        if set(entry) != {"S_e", "S_de", "G"}:
+            raise ToolboxError(f"'{path}': modules.{k} needs exactly S_e, S_de and G")
+        vals = {q: float(entry[q]) for q in ("S_e", "S_de", "G")}
+        if not all(math.isfinite(v) and v >= 0 for v in vals.values()):
+            raise ToolboxError(f"'{path}': modules.{k} values must be finite and >= 0")
+        gains[k] = vals
+    return gains, DesignTargets(**design)
+
+
+# ---------------------------------------------------------------- the cascade
+_N_STATE = 9 + 1 + 3 + 3          # previous errors, started flag, last ref, spans
+
+
+def controller_model(gains: Mapping | None = None, targets: DesignTargets | None = None,
+                     vehicle: str = "os4") -> CasadiModel:
+    """The controller as a discrete-time :class:`CasadiModel` (sampled at
+    ``targets.sample_period``), so that the same expressions run in the block
+    and in its exported FMU.
+
+    States ``z`` (16): the previous errors of the nine modules, a started
+    flag, the last reference and the spans of the position modules.
+    """
+    if gains is None or targets is None:
+        gains, targets = load_gains("seed")
+    veh = load_vehicle(vehicle).values()
+    mod = seed_module()
+    T = targets.sample_period
+    mb = ModelBuilder("fuzzy_controller", "nine-module fuzzy controller (Min, ch. 4)",
+                      sample_period=T)
+    z = mb.state("z", _N_STATE, unit="", doc="controller memory", start=0.0)
+    ref = mb.input("ref", 3, unit="m", doc="reference position")
+    yaw_ref = mb.input("yaw_ref", 1, unit="rad", doc="reference yaw", default=0.0)
+    pos = mb.input("pos", 3, unit="m", doc="measured position")
+    vel = mb.input("vel", 3, unit="m/s", doc="measured velocity")
+    att = mb.input("att", 3, unit="rad", doc="measured roll, pitch, yaw")
+    mass = mb.param("m", veh["m"], unit="kg", doc="vehicle mass")
+    grav = mb.param("g", veh["g"], unit="m/s2", doc="gravity")
+    prev, started, last_ref, span = z[0:9], z[9], z[10:13], z[13:16]
+
+    def fz(name, e, de):
+        gm = gains[name]
+        return gm["G"] * mod.casadi(gm["S_e"] * e, gm["S_de"] * de)
+
+    def rate(e, k):        # Eq. 4.1 divided by the sample time; zero at the first sample
+        return started * (e - prev[k]) / T
+
+    # spans: refreshed whenever the reference moves
+    moved = ca.fmax(ca.fmax(ca.fabs(ref[0] - last_ref[0]), ca.fabs(ref[1] - last_ref[1])),
+                    ca.fabs(ref[2] - last_ref[2])) > 1e-9
+    fresh = ca.fmax(ca.fabs(ref - pos), targets.span_min)
+    span_now = ca.if_else(ca.logic_or(moved, started < 0.5), fresh, span)
+    e_p = ref - pos
+    v_ref = ca.vertcat(*[span_now[k] * fz(name, e_p[k] / span_now[k],
+                                          rate(e_p[k], k) / span_now[k])
+                         for k, name in enumerate(("pos_x", "pos_y", "pos_z"))])
+    e_v = v_ref - vel
+    a = [fz(n, e_v[k], rate(e_v[k], 3 + k)) for k, n in enumerate(("vel_x", "vel_y", "vel_z"))]
+    phi, theta, psi = att[0], att[1], att[2]
+    cps, sps = ca.cos(psi), ca.sin(psi)
+    # small-angle inversion of Eq. 3.9: xddot = g (theta c_psi + phi s_psi), ...
+    theta_ref = (a[0] * cps + a[1] * sps) / grav
+    phi_ref = (a[0] * sps - a[1] * cps) / grav
+    u1 = mass * (grav + a[2]) / (ca.cos(phi) * ca.cos(theta))
+    att_ref = ca.vertcat(phi_ref, theta_ref, yaw_ref)
+    e_a = att_ref - att
+    e_yaw = ca.atan2(ca.sin(e_a[2]), ca.cos(e_a[2]))     # the short way round
+    e_a = ca.vertcat(e_a[0], e_a[1], e_yaw)
+    u = ca.vertcat(u1, fz("att_roll", e_a[0], rate(e_a[0], 6)),
+                   fz("att_pitch", e_a[1], rate(e_a[1], 7)),
+                   fz("att_yaw", e_a[2], rate(e_a[2], 8)))
+    F = ca.solve(ca.DM(MIX), u)
+    mb.update(z, ca.vertcat(e_p, e_v, e_a, 1.0, ref, span_now))
+    mb.output("F", F, unit="N", doc="rotor thrust commands F1..F4")
+    mb.output("vel_ref", v_ref, unit="m/s", doc="desired velocity (position modules)")
+    mb.output("att_ref", att_ref, unit="rad", doc="desired roll, pitch, yaw")
+    mb.output("u", u, unit="N", doc="u1..u4 of Eq. 3.10")
+    return mb.build()
+
+
+class FuzzyController(CasadiBlock):
+    """The nine-module fuzzy controller, sampled at the period its gains were
+    designed for (100 Hz by default).
+
+    Inputs: ``ref`` (3, m), ``yaw_ref`` (rad, default 0), and the measured
+    ``pos`` (3, m), ``vel`` (3, m/s), ``att`` (3, rad). Outputs: the rotor
+    thrust commands ``F`` (4, N), and for inspection ``vel_ref`` (3, m/s),
+    ``att_ref`` (3, rad) and ``u`` (u1..u4 of Eq. 3.10, N).
+    """
+
+    def __init__(self, name: str = "ctrl", gains: str | Path = "seed", vehicle: str = "os4"):
+        self.gains, self.targets = load_gains(gains)
+        super().__init__(controller_model(self.gains, self.targets, vehicle), name)
