@@ -3,7 +3,7 @@ against exact values and symmetries of the dissertation's rule base."""
 import numpy as np
 import pytest
 
-from toolbox.control.fuzzy import (TABLE_4_1, TERMS, FuzzyError, MamdaniModule, RuleBase,
+from toolbox.control.fuzzy import (TABLE_4_1, FuzzyError, MamdaniModule, RuleBase,
                                    Variable, seed_module, seed_terms, trapezoid, triangle)
 
 RNG = np.random.default_rng(7)
@@ -15,26 +15,11 @@ def module():
 
 
 def _skfuzzy_simulation(n_in=6001, n_out=2001):
-    fuzz = pytest.importorskip("skfuzzy")
-    ctrl = pytest.importorskip("skfuzzy.control")
-    ue, uo = np.linspace(-1, 1, n_in), np.linspace(-1, 1, n_out)
-    e, de = ctrl.Antecedent(ue, "e"), ctrl.Antecedent(ue, "de")
-    u = ctrl.Consequent(uo, "u", defuzzify_method="centroid")
-    p = [k / 3 for k in range(-3, 4)]
-    for var, uni, shoulder in ((e, ue, True), (de, ue, True), (u, uo, False)):
-        for k, name in enumerate(TERMS):
-            if k == 0:
-                var[name] = (fuzz.trapmf(uni, [-2, -1.5, p[0], p[1]]) if shoulder
-                             else fuzz.trimf(uni, [p[0], p[0], p[1]]))
-            elif k == 6:
-                var[name] = (fuzz.trapmf(uni, [p[5], p[6], 1.5, 2]) if shoulder
-                             else fuzz.trimf(uni, [p[5], p[6], p[6]]))
-            else:
-                var[name] = fuzz.trimf(uni, [p[k - 1], p[k], p[k + 1]])
-    rules = [ctrl.Rule(e[TERMS[i]] & de[TERMS[j]], u[TABLE_4_1[i][j]])
-             for i in range(7) for j in range(7)]
-    # inputs outside the universe are clipped to it (clip_to_bounds)
-    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules), clip_to_bounds=True)
+    pytest.importorskip("skfuzzy.control", reason="scikit-fuzzy is a test dependency: "
+                        "`make install` installs it")
+    from toolbox.control.fuzzy_reference import skfuzzy_seed_simulation
+
+    return skfuzzy_seed_simulation(n_in, n_out)
 
 
 def test_agrees_with_scikit_fuzzy_on_a_grid_including_outside_points(module):
@@ -77,6 +62,13 @@ def test_exact_values(module):
 def test_odd_symmetry(module):
     e, de = RNG.uniform(-1.5, 1.5, (2, 500))
     np.testing.assert_allclose(module(-e, -de), -module(e, de), atol=1e-14)
+
+
+def test_scalar_calls_take_the_compiled_path_with_the_same_result(module):
+    pts = RNG.uniform(-1.3, 1.3, (200, 2))
+    batch = module(pts[:, 0], pts[:, 1])
+    scalar = np.array([module(a, b) for a, b in pts])
+    np.testing.assert_allclose(scalar, batch, atol=1e-15)
 
 
 def test_shapes_follow_the_inputs(module):

@@ -247,6 +247,35 @@ class MamdaniModule:
         self._uni_de = _uniform_triangles(self.de) if self._shoulders(self.de) else None
         self._masks = [(self.rules.table == k) for k in range(len(self.out.names))]
         self._prepare_general()
+        self._scalar = None
+        if self._uniform is not None and self.defuzz == "centroid" and self._uni_e is not None \
+                and self._uni_de is not None:
+            self._build_scalar()
+
+    def _build_scalar(self):
+        """Scalar calls go through the CasADi form of the same closed formula,
+        evaluated into preallocated buffers (about a microsecond a call)."""
+        import casadi as ca
+
+        es, ds = ca.SX.sym("e"), ca.SX.sym("de")
+        f = ca.Function("fuzzy_module", [es, ds], [self.casadi(es, ds)])
+        buf, ev = f.buffer()
+        self._sargs = (np.zeros(1), np.zeros(1), np.zeros(1))
+        buf.set_arg(0, memoryview(self._sargs[0]))
+        buf.set_arg(1, memoryview(self._sargs[1]))
+        buf.set_res(0, memoryview(self._sargs[2]))
+        self._scalar = (f, buf, ev)
+
+    def _scalar_eval(self, e, de):
+        e, de = float(e), float(de)
+        if e != e or de != de:
+            bad = "e" if e != e else "de"
+            raise FuzzyError(f"fuzzy module input '{bad}' is NaN: the module needs finite "
+                             "inputs (check the signal feeding it)")
+        a, b, r = self._sargs
+        a[0], b[0] = e, de
+        self._scalar[2]()
+        return float(r[0])
 
     @staticmethod
     def _shoulders(var: Variable) -> bool:
@@ -291,6 +320,8 @@ class MamdaniModule:
 
     # -------------------------------------------------------- the output
     def __call__(self, e, de):
+        if self._scalar is not None and np.ndim(e) == 0 and np.ndim(de) == 0:
+            return self._scalar_eval(e, de)
         w = self.strengths(e, de)
         if self.defuzz == "centroid" and self._uniform is not None:
             num, den = _uniform_centroid_parts(w, *self._uniform, np)
