@@ -8,7 +8,11 @@ Until the navigation mission exists it has two parts:
    ``simulate_fmu`` on the same FMU;
 2. the quad-rotor of chapter 3: hover trim and exact linearisation, then
    the same 10 s open-loop flight (time-varying rotor thrusts) through the
-   CasADi block and through its exported FMI 2.0 FMU, compared.
+   CasADi block and through its exported FMI 2.0 FMU, compared;
+3. the nine-module fuzzy controller of chapter 4 on the quad-rotor: the
+   ascending and descending steps of Figs. 4.5 to 4.10, with overshoot and
+   settling time per axis and the plots of the dissertation (3D trace,
+   velocity and position per axis).
 """
 from __future__ import annotations
 
@@ -79,6 +83,7 @@ def run_demo(out: Path) -> dict:
         fig.suptitle(f"mass-spring-damper FMU, FMI {version}.0", fontsize=9)
         figs.append((fig, out / f"msd_fmi{version}.png"))
     summary["quadrotor"] = quadrotor_part(out, figs)
+    summary["fuzzy_steps"] = fuzzy_part(out, figs)
     for fig, p in figs:
         fig.savefig(p.with_suffix(".tmp.png"), dpi=110)
         p.with_suffix(".tmp.png").replace(p)
@@ -137,3 +142,62 @@ def quadrotor_part(out: Path, figs: list) -> dict:
         "wall_time_casadi_s": runs["casadi"].meta["wall"],
         "wall_time_fmu_s": runs["fmu"].meta["wall"],
     }
+
+
+def fuzzy_part(out: Path, figs: list) -> dict:
+    """The fuzzy controller's ascending and descending steps (Figs. 4.5-4.10)."""
+    import matplotlib.pyplot as plt
+
+    from toolbox.control.fuzzy_controller import FuzzyController
+    from toolbox.core.library import Constant
+    from toolbox.plants import CasadiBlock, build_model
+
+    cases = {"ascending": ((0.0, 0.0, 0.0), (2.0, 3.0, 10.0)),
+             "descending": ((2.0, 3.0, 10.0), (0.0, 0.0, 0.0))}
+    summary = {}
+    for label, (start, target) in cases.items():
+        d = Diagram(f"fuzzy_{label}")
+        d.add(Constant("ref", np.array(target), unit="m"), FuzzyController("ctrl"),
+              CasadiBlock(build_model(), "plant", x0={"pos": start}))
+        d.connect("ref.y", "ctrl.ref")
+        for sig in ("pos", "vel", "att"):
+            d.connect(f"plant.{sig}", f"ctrl.{sig}")
+        d.connect("ctrl.F", "plant.F")
+        wall = time.perf_counter()
+        res = Master(d, 1e-3).run(20.0)
+        wall = time.perf_counter() - wall
+        res.save(out / f"fuzzy_{label}.npz")
+        axes = {}
+        for k, axis in enumerate("xyz"):
+            y = (res["plant.pos"][:, k] - start[k]) / (target[k] - start[k])
+            outside = np.flatnonzero(np.abs(y - 1) > 0.02)
+            axes[axis] = {"overshoot_percent": float(max(0.0, y.max() - 1) * 100),
+                          "settling_time_2pct_s": float(res.time[outside[-1] + 1])
+                          if len(outside) else 0.0}
+        ts = [a["settling_time_2pct_s"] for a in axes.values()]
+        summary[label] = {"start_m": list(start), "target_m": list(target), "axes": axes,
+                          "settling_spread_percent": 100 * (max(ts) - min(ts)) / min(ts),
+                          "max_saturation_N": float(np.abs(res["plant.saturation"]).max()),
+                          "max_tilt_rad": float(np.abs(res["plant.att"][:, :2]).max()),
+                          "final_position_m": res["plant.pos"][-1].tolist(),
+                          "real_time_factor": 20.0 / wall}
+        fig = plt.figure(figsize=(12.5, 3.8))
+        ax3 = fig.add_subplot(1, 3, 1, projection="3d")
+        p = res["plant.pos"]
+        ax3.plot(p[::200, 0], p[::200, 1], p[::200, 2], "+", ms=4)
+        ax3.set_xlabel("x [m]")
+        ax3.set_ylabel("y [m]")
+        ax3.set_zlabel("z [m]")
+        ax3.set_title(f"trace, {label}", fontsize=9)
+        for j, (sig, name, unit) in enumerate((("plant.vel", "velocity", "m/s"),
+                                               ("plant.pos", "position", "m"))):
+            ax = fig.add_subplot(1, 3, 2 + j)
+            for k, axis in enumerate("xyz"):
+                ax.plot(res.time, res[sig][:, k], label=axis)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(f"{name} [{unit}]")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=7)
+        fig.subplots_adjust(left=0.03, right=0.98, bottom=0.15, wspace=0.35)
+        figs.append((fig, out / f"fuzzy_{label}.png"))
+    return summary
