@@ -7,6 +7,8 @@ Sub-commands:
   [--out FILE.csv]``: run one FMU through the master.
 - ``toolbox export quadrotor [--vehicle NAME] [--fmi 2|3] --out PATH.fmu``.
 - ``toolbox linearize quadrotor [--vehicle NAME] [--at hover] [--out FILE.json]``.
+- ``toolbox study step --controller fuzzy|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
+- ``toolbox study compare --out DIR [--scheduler tcp://HOST:PORT] [--workers N]``.
 - ``toolbox demo --out DIR``: the most complete study available.
 - ``toolbox build-fmus --out DIR``: the FMUs the toolbox exports.
 """
@@ -209,6 +211,23 @@ def _build_fmus(args) -> int:
     return 0
 
 
+def _study(args) -> int:
+    from toolbox.analysis import studies
+
+    out = Path(args.out)
+    if args.study_command == "step":
+        summary = studies.step_study(args.controller, args.axis, args.size, out)
+        for axis, f in summary["figures"].items():
+            print(f"{args.controller} step in {axis}: rise {f['rise_time_s']:.2f} s, settling "
+                  f"{f['settling_time_s']:.2f} s, overshoot {f['overshoot_percent']:.1f} %")
+    else:
+        summary = studies.compare_study(out, scheduler=args.scheduler, workers=args.workers,
+                                        progress=sys.stderr.isatty())
+        print(f"{len(summary['runs'])} runs in {summary['wall_time_s']:.1f} s")
+    print(f"outputs in {out.resolve()}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="toolbox", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -244,6 +263,20 @@ def _parser() -> argparse.ArgumentParser:
     li.add_argument("--at", default="hover")
     li.add_argument("--out", type=Path, help="JSON file")
     li.set_defaults(func=_linearize)
+    st = sub.add_parser("study", help="control-design studies").add_subparsers(
+        dest="study_command", required=True)
+    sp = st.add_parser("step", help="one step response")
+    sp.add_argument("--controller", default="fuzzy", help="fuzzy, pid or lqr")
+    sp.add_argument("--axis", default="xyz", help="x, y, z, yaw or xyz")
+    sp.add_argument("--size", type=float, default=1.0,
+                    help="step size in m (rad for yaw); xyz steps (0.2, 0.3, 1) times it")
+    sp.add_argument("--out", type=Path, default=Path("studies/out/step"))
+    sp.set_defaults(func=_study)
+    cp = st.add_parser("compare", help="fuzzy against PID and LQR, with robustness cases")
+    cp.add_argument("--out", type=Path, default=Path("studies/out/compare"))
+    cp.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
+    cp.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    cp.set_defaults(func=_study)
     bf = sub.add_parser("build-fmus", help="build the FMUs the toolbox exports")
     bf.add_argument("--out", type=Path, default=Path("fmus"))
     bf.set_defaults(func=_build_fmus)

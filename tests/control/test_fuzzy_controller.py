@@ -96,10 +96,11 @@ def test_small_signal_slopes_match_the_pd_targets():
     assert sigma == pytest.approx(1.5, rel=1e-5)
     ctrl = FuzzyController("ctrl")
     f = ctrl.model.h_fun
-    z = np.zeros(16)
+    z = np.zeros(25)
     z[9] = 1.0                     # started
     z[13:16] = 5.0                 # spans
-    hover = np.concatenate([[0.0, 0.0, 5.0], [0.0], [0.0, 0.0, 5.0], np.zeros(3), np.zeros(3)])
+    hover = np.concatenate([[0.0, 0.0, 5.0], [0.0], [0.0, 0.0, 5.0], np.zeros(3), np.zeros(3),
+                            np.zeros(3)])
     z[10:13] = hover[:3]
     p = ctrl.model.p_values()
 

@@ -11,8 +11,12 @@ output gain::
     output = G * fuzzy(S_e * e, S_de * de)
 
 with ``de`` the error rate of Eq. 4.1 divided by the sample time (ERRATA),
-so that the scaling factors do not depend on the sample rate. At the first
-sample the rate is zero.
+so that the scaling factors do not depend on the sample rate, then passed
+through a first-order low-pass of time constant ``rate_filter`` (backward
+Euler): the cascade differences references that are themselves outputs of
+the level above, and unfiltered differences of noisy measurements made the
+loop unstable under realistic sensor noise. At the first sample the rate
+is zero.
 
 Position modules work in units of the current step ("synchronised"): each
 axis' error is divided by that axis' span (the distance to the reference
@@ -53,10 +57,10 @@ from typing import Mapping
 import casadi as ca
 import numpy as np
 
+from toolbox.control.common import controller_io, finish_controller, wrap_angle
 from toolbox.control.fuzzy import seed_module
 from toolbox.errors import ToolboxError
 from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
-from toolbox.plants.quadrotor import MIX
 from toolbox.plants.vehicle import load_vehicle, models_dir
 
 __all__ = ["DesignTargets", "design_gains", "load_gains", "write_gains", "module_slope",
@@ -86,6 +90,7 @@ class DesignTargets:
     tilt_max: float = 0.3        # rad, largest tilt the x, y velocity modules ask for
     torque_share: float = 0.35   # fraction of the per-rotor headroom at hover for torques
     span_min: float = 0.5        # m, smallest span of the synchronised position modules
+    rate_filter: float = 0.03    # s, time constant of the low-pass on every error rate
     sample_period: float = 0.01  # s, the controller's rate (100 Hz)
 
 
@@ -153,7 +158,7 @@ def write_gains(path: str | Path, vehicle: str = "os4",
              "", "[design]", f'vehicle = "{vehicle}"']
     units = {"omega_att": "rad/s", "omega_yaw": "rad/s", "k_v": "1/s", "k_p": "1/s",
              "zeta_pos": "1", "a_max_z": "m/s2", "tilt_max": "rad", "torque_share": "1",
-             "span_min": "m", "sample_period": "s"}
+             "span_min": "m", "rate_filter": "s", "sample_period": "s"}
     for k, v in asdict(targets).items():
         lines.append(f"{k} = {v!r}  # {units[k]}")
     for name, gm in gains.items():
@@ -197,7 +202,7 @@ def load_gains(name: str | Path = "seed") -> tuple[dict, DesignTargets]:
 
 
 # ---------------------------------------------------------------- the cascade
-_N_STATE = 9 + 1 + 3 + 3          # previous errors, started flag, last ref, spans
+_N_STATE = 9 + 1 + 3 + 3 + 9      # previous errors, started flag, last ref, spans, rates
 
 
 def controller_model(gains: Mapping | None = None, targets: DesignTargets | None = None,
@@ -206,32 +211,32 @@ def controller_model(gains: Mapping | None = None, targets: DesignTargets | None
     ``targets.sample_period``), so that the same expressions run in the block
     and in its exported FMU.
 
-    States ``z`` (16): the previous errors of the nine modules, a started
-    flag, the last reference and the spans of the position modules.
+    States ``z`` (25): the previous errors of the nine modules, a started
+    flag, the last reference, the spans of the position modules and the
+    filtered error rates.
     """
     if gains is None or targets is None:
         gains, targets = load_gains("seed")
-    veh = load_vehicle(vehicle).values()
     mod = seed_module()
     T = targets.sample_period
     mb = ModelBuilder("fuzzy_controller", "nine-module fuzzy controller (Min, ch. 4)",
                       sample_period=T)
     z = mb.state("z", _N_STATE, unit="", doc="controller memory", start=0.0)
-    ref = mb.input("ref", 3, unit="m", doc="reference position")
-    yaw_ref = mb.input("yaw_ref", 1, unit="rad", doc="reference yaw", default=0.0)
-    pos = mb.input("pos", 3, unit="m", doc="measured position")
-    vel = mb.input("vel", 3, unit="m/s", doc="measured velocity")
-    att = mb.input("att", 3, unit="rad", doc="measured roll, pitch, yaw")
-    mass = mb.param("m", veh["m"], unit="kg", doc="vehicle mass")
-    grav = mb.param("g", veh["g"], unit="m/s2", doc="gravity")
-    prev, started, last_ref, span = z[0:9], z[9], z[10:13], z[13:16]
+    io = controller_io(mb, vehicle)
+    ref, yaw_ref, pos, vel, att = io.ref, io.yaw_ref, io.pos, io.vel, io.att
+    mass, grav = io.mass, io.grav
+    prev, started, last_ref, span, rates_f = z[0:9], z[9], z[10:13], z[13:16], z[16:25]
+    alpha = targets.rate_filter / (targets.rate_filter + T)
+    rate_next = [None] * 9
 
     def fz(name, e, de):
         gm = gains[name]
         return gm["G"] * mod.casadi(gm["S_e"] * e, gm["S_de"] * de)
 
-    def rate(e, k):        # Eq. 4.1 divided by the sample time; zero at the first sample
-        return started * (e - prev[k]) / T
+    def rate(e, k):        # Eq. 4.1 divided by the sample time, low-passed
+        raw = started * (e - prev[k]) / T
+        rate_next[k] = alpha * rates_f[k] + (1 - alpha) * raw
+        return rate_next[k]
 
     # spans: refreshed whenever the reference moves
     moved = ca.fmax(ca.fmax(ca.fabs(ref[0] - last_ref[0]), ca.fabs(ref[1] - last_ref[1])),
@@ -252,17 +257,12 @@ def controller_model(gains: Mapping | None = None, targets: DesignTargets | None
     u1 = mass * (grav + a[2]) / (ca.cos(phi) * ca.cos(theta))
     att_ref = ca.vertcat(phi_ref, theta_ref, yaw_ref)
     e_a = att_ref - att
-    e_yaw = ca.atan2(ca.sin(e_a[2]), ca.cos(e_a[2]))     # the short way round
-    e_a = ca.vertcat(e_a[0], e_a[1], e_yaw)
+    e_a = ca.vertcat(e_a[0], e_a[1], wrap_angle(e_a[2]))
     u = ca.vertcat(u1, fz("att_roll", e_a[0], rate(e_a[0], 6)),
                    fz("att_pitch", e_a[1], rate(e_a[1], 7)),
                    fz("att_yaw", e_a[2], rate(e_a[2], 8)))
-    F = ca.solve(ca.DM(MIX), u)
-    mb.update(z, ca.vertcat(e_p, e_v, e_a, 1.0, ref, span_now))
-    mb.output("F", F, unit="N", doc="rotor thrust commands F1..F4")
-    mb.output("vel_ref", v_ref, unit="m/s", doc="desired velocity (position modules)")
-    mb.output("att_ref", att_ref, unit="rad", doc="desired roll, pitch, yaw")
-    mb.output("u", u, unit="N", doc="u1..u4 of Eq. 3.10")
+    mb.update(z, ca.vertcat(e_p, e_v, e_a, 1.0, ref, span_now, *rate_next))
+    finish_controller(mb, u, v_ref, att_ref)
     return mb.build()
 
 
@@ -270,10 +270,8 @@ class FuzzyController(CasadiBlock):
     """The nine-module fuzzy controller, sampled at the period its gains were
     designed for (100 Hz by default).
 
-    Inputs: ``ref`` (3, m), ``yaw_ref`` (rad, default 0), and the measured
-    ``pos`` (3, m), ``vel`` (3, m/s), ``att`` (3, rad). Outputs: the rotor
-    thrust commands ``F`` (4, N), and for inspection ``vel_ref`` (3, m/s),
-    ``att_ref`` (3, rad) and ``u`` (u1..u4 of Eq. 3.10, N).
+    Its ports are those of every controller (:mod:`toolbox.control.common`);
+    it does not use ``rates``.
     """
 
     def __init__(self, name: str = "ctrl", gains: str | Path = "seed", vehicle: str = "os4"):

@@ -15,7 +15,7 @@ from toolbox.core.ports import Param, Port
 from toolbox.errors import ConfigurationError
 
 __all__ = ["Constant", "Source", "Step", "Gain", "Sum", "UnitDelay", "Integrator",
-           "FirstOrderLag", "Saturation"]
+           "FirstOrderLag", "Saturation", "GaussianNoise"]
 
 
 def _shape_of(value) -> tuple:
@@ -198,3 +198,30 @@ class Saturation(Block):
     def _output(self, t, u):
         y = np.clip(u["u"], self.lower, self.upper)
         return {"y": float(y) if not self.outputs[0].shape else y}
+
+
+class GaussianNoise(Block):
+    """``y = u + n`` with ``n`` Gaussian, of standard deviation ``std`` per
+    element, drawn at each sample from a generator seeded with ``seed``
+    (reproducible runs)."""
+
+    feedthrough = {"y": ("u",)}
+
+    def __init__(self, name: str, std, *, shape=(), unit: str = "", seed: int = 0,
+                 sample_period: float | None = None):
+        self.inputs = (Port("u", shape, unit),)
+        self.outputs = (Port("y", shape, unit),)
+        super().__init__(name, sample_period=sample_period)
+        self.std = np.broadcast_to(np.asarray(std, float), shape if shape else ()).copy()
+        self.seed = int(seed)
+
+    def _start(self, t0):
+        self.rng = np.random.default_rng(self.seed)
+        self.n = self.std * self.rng.standard_normal(self.std.shape)
+
+    def _output(self, t, u):
+        y = u["u"] + self.n
+        return {"y": float(y) if not self.outputs[0].shape else y}
+
+    def _advance(self, t, dt, u):
+        self.n = self.std * self.rng.standard_normal(self.std.shape)

@@ -334,6 +334,32 @@ class CasadiModel:
         return control.ss(A, B, C, D, states=self.state_names, inputs=self.input_names,
                           outputs=self.output_names, name=self.name, **kw)
 
+    def linearized(self, x0=None, u0=None, params: Mapping[str, float] | None = None
+                   ) -> "CasadiModel":
+        """A model with the same names and ports whose dynamics and outputs are
+        the exact linearisation at ``(x0, u0)``::
+
+            xdot = f0 + A (x - x0) + B (u - u0),   y = h0 + C (x - x0) + D (u - u0)
+
+        (``f0 = f(x0, u0)``, zero at a trim point), so a study can put the
+        linear plant where the nonlinear one was."""
+        x0 = self._vector(x0, self.states, "x")
+        u0 = self._vector(u0, self.inputs, "u")
+        ss = self.linearize(x0, u0, params)
+        p = self.p_values(params)
+        f0 = np.array(self.f_fun(x0, u0, p), dtype=float).ravel()
+        h0 = np.array(self.h_fun(x0, u0, p), dtype=float).ravel()
+        dx, du = self.x - x0, self.u - u0
+        f = ca.DM(f0) + ca.DM(ss.A) @ dx + ca.DM(ss.B) @ du
+        h = ca.DM(h0) + ca.DM(ss.C) @ dx + ca.DM(ss.D) @ du
+        outs, k = [], 0
+        for g in self.outputs:
+            outs.append(Group(g.name, h[k:k + g.size], g.unit, g.doc, g.names))
+            k += g.size
+        return CasadiModel(self.name + "_linear", self.states, self.inputs, self.params, f,
+                           outs, f"linearisation of {self.name}",
+                           sample_period=self.sample_period)
+
     def trim(self, x_fixed: Mapping[str, Any] | None = None,
              u_fixed: Mapping[str, Any] | None = None, *, x_guess=None, u_guess=None,
              params: Mapping[str, float] | None = None, u_bounds=None, tol: float = 1e-10):

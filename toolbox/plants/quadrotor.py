@@ -65,12 +65,13 @@ def mixer(u) -> np.ndarray:
 
 
 def build_model(vehicle: str = "os4", *, rotor_dynamics: bool = False,
-                rigid_body: bool = False,
+                rigid_body: bool = False, disturbance: bool = False,
                 params: Mapping[str, float] | None = None) -> CasadiModel:
     """The quad-rotor model with the parameters of ``models/quadrotor/<vehicle>.toml``.
 
     ``params`` overrides default values by name (they stay tunable on the
-    block and in exported FMUs).
+    block and in exported FMUs). ``disturbance=True`` adds an input
+    ``F_ext`` (3, N, world frame, default zero): a force such as wind.
     """
     veh = load_vehicle(vehicle)
     mb = ModelBuilder("quadrotor", f"quad-rotor of Min's dissertation, ch. 3 ({veh.name})")
@@ -93,6 +94,9 @@ def build_model(vehicle: str = "os4", *, rotor_dynamics: bool = False,
                      names=("phidot", "thetadot", "psidot"))
     F_cmd = mb.input("F", 4, unit="N", doc="commanded rotor thrusts F1..F4",
                      names=("F1", "F2", "F3", "F4"))
+    F_ext = (mb.input("F_ext", 3, unit="N", doc="external force, world frame (wind)",
+                      names=("Fx_ext", "Fy_ext", "Fz_ext"), default=np.zeros(3))
+             if disturbance else ca.SX.zeros(3))
     F_sat = ca.fmin(ca.fmax(F_cmd, 0), P["F_max"])
     if rotor_dynamics:
         F_rot = mb.state("F_rotor", 4, unit="N", doc="rotor thrusts (first-order lag)",
@@ -110,9 +114,9 @@ def build_model(vehicle: str = "os4", *, rotor_dynamics: bool = False,
     cph, sph, cth, sth, cps, sps = (ca.cos(phi), ca.sin(phi), ca.cos(theta), ca.sin(theta),
                                     ca.cos(psi), ca.sin(psi))
     m, g = P["m"], P["g"]
-    acc = ca.vertcat(((cph * sth * cps + sph * sps) * u1 - P["K_fx"] * vel[0]) / m,
-                     ((cph * sth * sps - sph * cps) * u1 - P["K_fy"] * vel[1]) / m,
-                     (cph * cth * u1 - P["K_fz"] * vel[2]) / m - g)
+    acc = ca.vertcat(((cph * sth * cps + sph * sps) * u1 - P["K_fx"] * vel[0] + F_ext[0]) / m,
+                     ((cph * sth * sps - sph * cps) * u1 - P["K_fy"] * vel[1] + F_ext[1]) / m,
+                     (cph * cth * u1 - P["K_fz"] * vel[2] + F_ext[2]) / m - g)
     if not rigid_body:
         ang_acc = ca.vertcat(P["l"] * (u2 - P["K_rx"] * rates[0]) / P["Ixx"],
                              P["l"] * (u3 - P["K_ry"] * rates[1]) / P["Iyy"],
@@ -160,13 +164,15 @@ def hover(model: CasadiModel, position=(0.0, 0.0, 0.0), yaw: float = 0.0):
              "phidot": 0.0, "thetadot": 0.0, "psidot": 0.0}
     p = dict(zip(model.param_names, model.p_values()))
     guess = {"F": np.full(4, p["m"] * p["g"] / 4)}
-    return model.trim(x_fixed=fixed, u_guess=guess)
+    u_fixed = {"F_ext": np.zeros(3)} if "F_ext" in [g.name for g in model.inputs] else None
+    return model.trim(x_fixed=fixed, u_fixed=u_fixed, u_guess=guess)
 
 
 def quadrotor_block(name: str = "plant", vehicle: str = "os4", *, substeps: int = 10,
                     x0=None, rotor_dynamics: bool = False, rigid_body: bool = False,
+                    disturbance: bool = False,
                     params: Mapping[str, float] | None = None) -> CasadiBlock:
     """The quad-rotor as a :class:`CasadiBlock`."""
     model = build_model(vehicle, rotor_dynamics=rotor_dynamics, rigid_body=rigid_body,
-                        params=params)
+                        disturbance=disturbance, params=params)
     return CasadiBlock(model, name, substeps=substeps, x0=x0)

@@ -1,0 +1,65 @@
+"""The comparison study: every controller on the same plant, reproducible,
+and the Dask path giving the same numbers as the local pool."""
+import json
+
+import numpy as np
+import pytest
+
+from toolbox.analysis.studies import Case, compare_cases, compare_study, run_case
+from toolbox.analysis.sweep import run_parallel
+from toolbox.cli import main
+
+
+def _figures(results):
+    return [(r["case"], r["figures"], {k: v for k, v in r["common"].items()
+                                       if k != "wall_time_s"}) for r in results]
+
+
+SMALL = [Case("fuzzy", "x", 1.0, stop=4.0), Case("pid", "yaw", 0.5, stop=4.0),
+         Case("lqr", "xyz", 10.0, "gust", stop=6.0), Case("pid", "xyz", 10.0, "noise", stop=4.0)]
+
+
+def test_runs_are_reproducible_and_pool_equals_serial():
+    serial = run_parallel(run_case, SMALL, workers=1, progress=False)
+    pooled = run_parallel(run_case, SMALL, workers=2, progress=False)
+    np.testing.assert_equal(_figures(serial), _figures(pooled))   # NaN equals NaN here
+
+
+def test_dask_path_gives_the_same_results_as_the_local_path():
+    distributed = pytest.importorskip("distributed", reason="dask.distributed is a test "
+                                      "dependency: `make install` installs it")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = run_parallel(run_case, SMALL[:2], client=client, progress=False)
+        by_address = run_parallel(run_case, SMALL[2:3], scheduler=cluster.scheduler_address,
+                                  progress=False)
+    local = run_parallel(run_case, SMALL[:3], workers=1, progress=False)
+    np.testing.assert_equal(_figures(remote + by_address), _figures(local))
+
+
+def test_compare_writes_every_output(tmp_path):
+    cases = [c for c in compare_cases() if c.variant in ("nominal", "wind")]
+    summary = compare_study(tmp_path, workers=2, progress=False, cases=cases)
+    assert len(summary["runs"]) == len(cases) == 3 * 5 + 3 + 3
+    for name in ("summary.json", "table.md", "figures.png", "step_x.png", "step_yaw.png"):
+        assert (tmp_path / name).is_file()
+    assert len(list((tmp_path / "responses").glob("*.csv"))) == len(set(c.label for c in cases))
+    data = json.loads((tmp_path / "summary.json").read_text())
+    run = next(r for r in data["runs"] if r["case"]["controller"] == "pid"
+               and r["case"]["axis"] == "x" and r["case"]["variant"] == "nominal")
+    assert set(run["figures"]["x"]) >= {"rise_time_s", "settling_time_s", "overshoot_percent",
+                                        "steady_state_error", "iae", "itae"}
+    assert set(run["common"]) >= {"control_effort_N2s", "peak_tilt_rad", "time_in_saturation_s"}
+    table = (tmp_path / "table.md").read_text()
+    assert "| fuzzy | xyz | wind |" in table
+
+
+def test_study_step_command(tmp_path, capsys):
+    assert main(["study", "step", "--controller", "lqr", "--axis", "z", "--size", "0.5",
+                 "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "summary.json").read_text())
+    assert data["case"]["controller"] == "lqr"
+    assert data["figures"]["z"]["steady_state_error"] < 0.05
+    assert main(["study", "step", "--controller", "nope", "--out", str(tmp_path)]) == 2
+    assert "unknown controller 'nope'" in capsys.readouterr().err

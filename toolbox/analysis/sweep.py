@@ -1,0 +1,82 @@
+"""Run many independent cases in parallel.
+
+A local process pool by default (with a progress bar); on a Dask
+distributed cluster when a scheduler address is given. The results come
+back in the order of the cases, whatever order they finished in, so both
+paths give the same list.
+"""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, Callable, Sequence
+
+__all__ = ["run_parallel"]
+
+
+def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
+                 scheduler: str | None = None, workers: int | None = None,
+                 progress: bool = True, client=None) -> list:
+    """``[fn(case) for case in cases]``, computed in parallel.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        ``"tcp://HOST:PORT"`` of a Dask distributed scheduler.
+    client : distributed.Client, optional
+        An existing Dask client (used instead of ``scheduler``).
+    workers : int, optional
+        Local processes (default: the number of cores); 1 runs in this process.
+    """
+    cases = list(cases)
+    if client is not None or scheduler is not None:
+        return _dask(fn, cases, scheduler, client, progress)
+    n = workers or os.cpu_count() or 1
+    bar = _bar(len(cases), progress)
+    try:
+        if n <= 1:
+            out = []
+            for c in cases:
+                out.append(fn(c))
+                bar.update(1)
+            return out
+        results: list = [None] * len(cases)
+        with ProcessPoolExecutor(max_workers=n) as pool:
+            futures = {pool.submit(fn, c): i for i, c in enumerate(cases)}
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.update(1)
+        return results
+    finally:
+        bar.close()
+
+
+def _bar(total, progress):
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="run", disable=not progress, leave=False)
+
+
+def _dask(fn, cases, scheduler, client, progress):
+    try:
+        from distributed import Client, as_completed as dask_completed
+    except ImportError:
+        from toolbox.errors import ToolboxError
+        raise ToolboxError("a Dask scheduler was named but dask.distributed is not installed: "
+                           "pip install 'toolbox[dist]'") from None
+    own = client is None
+    if own:
+        client = Client(scheduler)
+    try:
+        futures = client.map(fn, cases, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list = [None] * len(cases)
+        bar = _bar(len(cases), progress)
+        for fut in dask_completed(futures):
+            results[index[fut.key]] = fut.result()
+            bar.update(1)
+        bar.close()
+        return results
+    finally:
+        if own:
+            client.close()
