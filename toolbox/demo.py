@@ -12,7 +12,9 @@ Until the navigation mission exists it has two parts:
 3. the nine-module fuzzy controller of chapter 4 on the quad-rotor: the
    ascending and descending steps of Figs. 4.5 to 4.10, with overshoot and
    settling time per axis and the plots of the dissertation (3D trace,
-   velocity and position per axis).
+   velocity and position per axis);
+4. the comparison of the fuzzy controller against PID and LQR
+   (``toolbox study compare``) in ``compare/``.
 """
 from __future__ import annotations
 
@@ -84,6 +86,11 @@ def run_demo(out: Path) -> dict:
         figs.append((fig, out / f"msd_fmi{version}.png"))
     summary["quadrotor"] = quadrotor_part(out, figs)
     summary["fuzzy_steps"] = fuzzy_part(out, figs)
+    from toolbox.analysis.studies import compare_study
+
+    cmp = compare_study(out / "compare", progress=False)
+    summary["compare"] = {"runs": len(cmp["runs"]), "wall_time_s": cmp["wall_time_s"],
+                          "table": str(out / "compare" / "table.md")}
     for fig, p in figs:
         fig.savefig(p.with_suffix(".tmp.png"), dpi=110)
         p.with_suffix(".tmp.png").replace(p)
