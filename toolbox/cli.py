@@ -9,6 +9,7 @@ Sub-commands:
 - ``toolbox linearize quadrotor [--vehicle NAME] [--at hover] [--out FILE.json]``.
 - ``toolbox study step --controller fuzzy|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
 - ``toolbox study compare --out DIR [--scheduler tcp://HOST:PORT] [--workers N]``.
+- ``toolbox plan --scenario FILE --out DIR``: path planning (chapter 2).
 - ``toolbox demo --out DIR``: the most complete study available.
 - ``toolbox build-fmus --out DIR``: the FMUs the toolbox exports.
 """
@@ -228,6 +229,19 @@ def _study(args) -> int:
     return 0
 
 
+def _plan(args) -> int:
+    from toolbox.navigation.study import plan_scenario
+
+    summary = plan_scenario(args.scenario, args.out)
+    for i, p in enumerate(summary["paths"]):
+        print(f"path {i}: {p['path_length_m']:.2f} m (straight {p['straight_line_length_m']:.2f} "
+              f"m), choice {p['choice'] or '-'}, clearance "
+              f"{p['clearance_m'] if p['clearance_m'] is None else round(p['clearance_m'], 2)} m, "
+              f"{1e3 * p['planning_time_s']:.1f} ms")
+    print(f"outputs in {Path(args.out).resolve()}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="toolbox", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -277,6 +291,10 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
     cp.add_argument("--workers", type=int, help="local processes (default: all cores)")
     cp.set_defaults(func=_study)
+    pl = sub.add_parser("plan", help="plan a scenario file (studies/scenarios/*.toml)")
+    pl.add_argument("--scenario", type=Path, required=True)
+    pl.add_argument("--out", type=Path, default=Path("studies/out/plan"))
+    pl.set_defaults(func=_plan)
     bf = sub.add_parser("build-fmus", help="build the FMUs the toolbox exports")
     bf.add_argument("--out", type=Path, default=Path("fmus"))
     bf.set_defaults(func=_build_fmus)

@@ -1,0 +1,230 @@
+"""The 2D limit-cycle method, the 3D planner (properties on random
+scenarios, the analytic sphere optimum, the dissertation's scenarios) and
+dynamic obstacles with the rules of the air."""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from toolbox.navigation import (MovingSphere, PlanningError, Sphere, first_contact,
+                                plan_2d, plan_path)
+from toolbox.navigation.limit_cycle import field_direction
+from toolbox.navigation.scenario import ScenarioError, load_scenario
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "studies" / "scenarios"
+
+
+def sphere_optimum(P, G, C, R):
+    """Shortest path from P to G around a sphere: tangent, great-circle arc, tangent."""
+    a, b = P - C, G - C
+    dP, dG = np.linalg.norm(a), np.linalg.norm(b)
+    th = math.acos(np.clip(a @ b / (dP * dG), -1, 1))
+    arc = th - math.acos(R / dP) - math.acos(R / dG)
+    if arc <= 0:
+        return float(np.linalg.norm(G - P))
+    return math.sqrt(dP ** 2 - R ** 2) + math.sqrt(dG ** 2 - R ** 2) + R * arc
+
+
+# ---------------------------------------------------------------- 2D method
+def test_limit_cycle_field_winds_onto_the_circle():
+    # Eq. 2.10 (scaled): the radial part vanishes on the circle, points out inside
+    on = field_direction(np.array([3.0, 0.0]), (0.0, 0.0), 3.0, +1)
+    np.testing.assert_allclose(on, [0.0, -1.0], atol=1e-12)        # clockwise, tangent
+    inside = field_direction(np.array([1.0, 0.0]), (0.0, 0.0), 3.0, +1)
+    assert inside[0] > 0
+    outside = field_direction(np.array([9.0, 0.0]), (0.0, 0.0), 3.0, -1)
+    assert outside[0] < 0 and outside[1] > 0                        # counter-clockwise
+
+
+def test_2d_passes_on_the_side_away_from_the_centre():
+    # centre above the line: pass below, and the other way round
+    below = plan_2d((0, 0), (30, 0), [((15, 1.0), 4.0)], spacing=0.5, margin=0.5)
+    above = plan_2d((0, 0), (30, 0), [((15, -1.0), 4.0)], spacing=0.5, margin=0.5)
+    assert below.waypoints[:, 1].min() < -3 and below.waypoints[:, 1].max() < 0.5
+    assert above.waypoints[:, 1].max() > 3 and above.waypoints[:, 1].min() > -0.5
+    # dead ahead: turn right (travelling +x, right is -y)
+    ahead = plan_2d((0, 0), (30, 0), [((15, 0.0), 4.0)], spacing=0.5, margin=0.5)
+    assert ahead.waypoints[:, 1].min() < -3
+
+
+def test_2d_several_obstacles_nearest_first():
+    circles = [((30, 0.5), 3.0), ((12, -0.5), 3.0), ((50, 8.0), 2.0)]   # the last one: not
+    p = plan_2d((0, 0), (45, 0), circles, spacing=0.5, margin=0.5)        # disturbing
+    assert [k for k, _ in p.avoided] == [1, 0]
+    for c, r in circles:
+        assert np.linalg.norm(p.waypoints - c, axis=1).min() > r
+    np.testing.assert_allclose(p.waypoints[-1], (45, 0))
+    steps = np.linalg.norm(np.diff(p.waypoints, axis=0), axis=1)
+    assert steps.max() <= 0.5 + 1e-9
+
+
+def test_2d_bad_input():
+    with pytest.raises(PlanningError, match="the start .* is inside obstacle 0"):
+        plan_2d((0, 0), (10, 0), [((0, 0), 1.0)])
+    with pytest.raises(PlanningError, match="spacing 0 must be a positive number of metres"):
+        plan_2d((0, 0), (10, 0), [], spacing=0)
+    with pytest.raises(PlanningError, match="finite"):
+        plan_2d((0, float("nan")), (10, 0), [])
+
+
+# ------------------------------------------------------------- 3D planner
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2 ** 31 - 1), n=st.integers(1, 3))
+def test_random_scenarios_reach_the_goal_outside_every_obstacle(seed, n):
+    rng = np.random.default_rng(seed)
+    P = rng.uniform(0, 50, 3)
+    G = P + rng.uniform(30, 60) * (lambda d: d / np.linalg.norm(d))(rng.normal(size=3))
+    obs = []
+    for _ in range(n):
+        c = P + rng.uniform(0.25, 0.75) * (G - P) + rng.normal(scale=3.0, size=3)
+        r = rng.uniform(1.0, 5.0)
+        if min(np.linalg.norm(c - P), np.linalg.norm(c - G)) > r + 2.0 and \
+                all(np.linalg.norm(c - o.c) > r + o.radius + 3.0 for o in obs):
+            obs.append(Sphere(tuple(c), r))
+    try:
+        path = plan_path(P, G, obs, spacing=1.0, margin=0.5)
+    except PlanningError as exc:       # allowed: a clear refusal, never a loop
+        assert "no candidate" in str(exc) or "went around" in str(exc)
+        return
+    w = path.waypoints
+    np.testing.assert_allclose(w[0], P)
+    np.testing.assert_allclose(w[-1], G)
+    assert path.length >= np.linalg.norm(G - P) - 1e-9
+    assert path.clearance > 0.0                       # the polyline never enters one
+    assert len(w) < 20 * np.linalg.norm(G - P) + 5000  # bounded
+
+
+def test_length_is_close_to_the_geometric_optimum_around_a_sphere():
+    rng = np.random.default_rng(11)
+    ratios = []
+    while len(ratios) < 60:
+        P = rng.uniform(0, 100, 3)
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        G = P + rng.uniform(20, 80) * d
+        R, margin = rng.uniform(2, 8), 0.5
+        off = rng.normal(size=3)
+        off -= (off @ d) * d
+        off /= np.linalg.norm(off)
+        C = P + rng.uniform(0.3, 0.7) * (G - P) + off * rng.uniform(0, 0.9) * (R + margin)
+        if min(np.linalg.norm(P - C), np.linalg.norm(G - C)) < R + margin + 1:
+            continue
+        path = plan_path(P, G, [Sphere(tuple(C), R)], spacing=1.0, margin=margin)
+        ratios.append(path.length / sphere_optimum(P, G, C, R + margin))
+    ratios = np.array(ratios)
+    assert ratios.min() >= 1.0 - 1e-3        # nothing shorter than the optimum
+    assert ratios.mean() <= 1.10 and ratios.max() <= 1.25, (ratios.mean(), ratios.max())
+
+
+@pytest.mark.parametrize("name", ["fig2_11", "fig2_12", "fig2_13"])
+def test_dissertation_scenarios_keep_the_shorter_candidate(name):
+    sc = load_scenario(SCENARIOS / f"{name}.toml")
+    for s in sc.starts:
+        path = plan_path(s, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin)
+        assert path.clearance >= 0.95 * sc.margin
+        for k, lengths in path.candidates.items():
+            if lengths:
+                assert lengths[path.choice[k]] == min(lengths.values())
+    if name == "fig2_11":
+        # Sec. 2.6: going over the building is shorter than going beside it
+        assert path.choice == {0: "over"}
+        assert path.candidates[0]["over"] < path.candidates[0]["beside"]
+
+
+def test_start_or_goal_inside_an_obstacle_names_it():
+    with pytest.raises(PlanningError, match="the goal .* is inside obstacle 1 \\(Sphere"):
+        plan_path((0, 0, 0), (20, 0, 0), [Sphere((10, 5, 0), 1.0), Sphere((20, 0, 0), 2.0)])
+    with pytest.raises(PlanningError, match="within the margin of obstacle 0"):
+        plan_path((0, 0, 0), (20, 0, 0), [Sphere((0, 2.3, 0), 2.0)], margin=0.5)
+    with pytest.raises(PlanningError, match="spacing -1 must be a positive"):
+        plan_path((0, 0, 0), (20, 0, 0), [], spacing=-1)
+    with pytest.raises(PlanningError, match="the start must be three finite"):
+        plan_path((0, np.nan, 0), (20, 0, 0), [])
+
+
+# -------------------------------------------------------- dynamic obstacles
+def test_first_contact_is_the_smaller_root():
+    # A = P - O, relative velocity B; contact when |A + t B| = R
+    t = first_contact(np.array([-10.0, 0, 0]), np.array([2.0, 0, 0]), 2.0, 100.0)
+    assert t == pytest.approx(4.0)                       # (10 - 2) / 2, not (10 + 2) / 2
+    assert first_contact(np.array([-10.0, 5, 0]), np.array([2.0, 0, 0]), 2.0, 100.0) is None
+    assert first_contact(np.array([-10.0, 0, 0]), np.array([2.0, 0, 0]), 2.0, 3.0) is None
+    assert first_contact(np.array([-10.0, 0, 0]), np.zeros(3), 2.0, 100.0) is None
+
+
+def test_head_on_encounter_turns_right_and_clears():
+    sc = load_scenario(SCENARIOS / "fig2_17.toml")
+    path = plan_path(sc.starts[0], sc.goal, (), spacing=sc.spacing, margin=sc.margin,
+                     moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius)
+    rules = [c["rule"] for c in path.conflicts]
+    assert rules[0] == "turn right"
+    assert np.linalg.norm(np.array(path.conflicts[0]["point"][:2]) - (42, 52)) < 3.0
+    # travelling east, right is south: the path bends to y < 50
+    assert path.waypoints[:, 1].min() < 50 - 2.0 and path.waypoints[:, 1].max() <= 50 + 1e-9
+    _assert_separated(path, sc)
+
+
+def test_crossing_obstacle_makes_the_vehicle_wait_then_go():
+    sc = load_scenario(SCENARIOS / "fig4_18.toml")
+    path = plan_path(sc.starts[0], sc.goal, (), spacing=sc.spacing, margin=sc.margin,
+                     moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius)
+    assert [c["rule"] for c in path.conflicts] == ["wait"]
+    assert path.conflicts[0]["angle_deg"] < 90
+    (t0, t1, where), = path.waits
+    assert 10.0 < t1 - t0 < 30.0                        # about 20 s in the dissertation
+    _assert_separated(path, sc)
+
+
+def _assert_separated(path, sc):
+    """Sample the timed path finely: never closer than the two radii."""
+    t = np.linspace(0, path.times[-1], 20001)
+    pos = np.array([np.interp(t, path.times, path.waypoints[:, k]) for k in range(3)]).T
+    for ob in sc.moving:
+        d = np.linalg.norm(pos - np.array([ob.at(s) for s in t]), axis=1)
+        assert d.min() >= sc.uav_radius + ob.radius - 1e-6
+
+
+def test_moving_obstacles_need_a_speed():
+    with pytest.raises(PlanningError, match="need the vehicle's speed"):
+        plan_path((0, 0, 0), (10, 0, 0), moving=[MovingSphere((20, 0, 0), (-1, 0, 0), 1.0)])
+
+
+# -------------------------------------------------------------- scenarios
+def test_scenario_errors_name_the_file_and_the_key(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('goal = [1, 2, 3]\nstart = [0, 0, 0]\n[[obstacles]]\ntype = "sphere"\n'
+                 'center = [5, 5, 5]\nradius = -1\n')
+    with pytest.raises(ScenarioError, match="bad.toml'.*obstacles\\[0\\].radius.*positive"):
+        load_scenario(f)
+    f.write_text('goal = [1, 2, 3]\nstart = [0, 0, 0]\ncolour = "red"\n')
+    with pytest.raises(ScenarioError, match="colour: unknown key"):
+        load_scenario(f)
+    f.write_text('start = [0, 0, 0]\n')
+    with pytest.raises(ScenarioError, match="goal: missing"):
+        load_scenario(f)
+    f.write_text('goal = [1, 2]\nstart = [0, 0, 0]\n')
+    with pytest.raises(ScenarioError, match="goal: expected three finite numbers"):
+        load_scenario(f)
+    f.write_text('goal = [1, 2, 3]\nstart = [0, 0, 0]\n[[moving]]\np0 = [0, 0, 0]\n'
+                 'velocity = [1, 0, 0]\nradius = 1\n')
+    with pytest.raises(ScenarioError, match="dynamics.speed: missing"):
+        load_scenario(f)
+
+
+def test_plan_command_writes_its_outputs(tmp_path, capsys):
+    import json
+
+    from toolbox.cli import main
+
+    assert main(["plan", "--scenario", str(SCENARIOS / "fig2_11.toml"), "--out",
+                 str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "summary.json").read_text())
+    p = data["paths"][0]
+    assert p["choice"] == {"0": "over"} and p["path_length_m"] > p["straight_line_length_m"]
+    assert set(p) >= {"clearance_m", "planning_time_s", "candidate_lengths_m"}
+    rows = (tmp_path / "waypoints.csv").read_text().splitlines()
+    assert rows[0] == "start,x,y,z" and len(rows) == p["waypoints"] + 1
+    assert (tmp_path / "paths.png").stat().st_size > 10_000

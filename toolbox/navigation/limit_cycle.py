@@ -1,0 +1,155 @@
+"""The 2D limit-cycle navigation method (Sec. 2.2, Eqs. 2.8 to 2.10).
+
+The direction field around an obstacle circle of centre ``c`` and radius
+``r_v`` (the obstacle radius plus the safety margin) is Eq. 2.10 written in
+coordinates scaled by ``r_v`` (ERRATA: the radius term is ``r^2 - x^2 - y^2``;
+scaling makes the shape of the trajectories independent of the units)::
+
+    x' = s y + x (1 - x^2 - y^2),   y' = -s x + y (1 - x^2 - y^2)
+
+with ``x, y`` relative to the centre over ``r_v``. Every trajectory winds
+onto the circle; ``s = +1`` turns clockwise, ``s = -1`` counter-clockwise.
+The side is chosen so that the vehicle passes the obstacle on the side of
+the line away from its centre (the shorter detour); with the centre on the
+line it turns right (the rules of the air). Waypoints are taken at a fixed
+spacing along the normalised field; an obstacle stops being followed when
+the straight line to the goal no longer crosses its circle.
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+
+from toolbox.errors import ToolboxError
+
+__all__ = ["PlanningError", "field_direction", "rotation_sense", "follow_limit_cycle",
+           "plan_2d", "Path2D", "segment_crosses_circle"]
+
+
+class PlanningError(ToolboxError, ValueError):
+    """A planning problem with no answer, or bad input to the planner."""
+
+
+def field_direction(p, centre, radius: float, s: int) -> np.ndarray:
+    """The unit direction of the limit-cycle field at ``p`` (2D)."""
+    x = (p[0] - centre[0]) / radius
+    y = (p[1] - centre[1]) / radius
+    k = 1.0 - x * x - y * y
+    d = np.array([s * y + x * k, -s * x + y * k])
+    n = math.hypot(d[0], d[1])
+    if n == 0.0:              # the centre itself: leave along +x
+        return np.array([1.0, 0.0])
+    return d / n
+
+
+def rotation_sense(p, goal, centre) -> int:
+    """``+1`` (clockwise) or ``-1`` (counter-clockwise) so that the path
+    passes on the side of the line p-goal away from the centre; with the
+    centre on the line, pass on the right (``-1``: the obstacle then stays on
+    the vehicle's left, as when turning right)."""
+    u = np.asarray(goal, float) - np.asarray(p, float)
+    w = np.asarray(centre, float) - np.asarray(p, float)
+    cross = u[0] * w[1] - u[1] * w[0]
+    # centre left of the line (cross > 0): pass on the right, the obstacle on our
+    # left, counter-clockwise; centre right: clockwise; on the line: turn right
+    return 1 if cross < 0 else -1
+
+
+def segment_crosses_circle(a, b, centre, radius) -> bool:
+    a, b, c = (np.asarray(v, float) for v in (a, b, centre))
+    d, m = b - a, a - c
+    A, B, C = float(d @ d), 2 * float(m @ d), float(m @ m) - radius * radius
+    disc = B * B - 4 * A * C
+    if A == 0 or disc <= 0:
+        return False
+    s = math.sqrt(disc)
+    t1, t2 = (-B - s) / (2 * A), (-B + s) / (2 * A)
+    return t2 > 0 and t1 < 1
+
+
+def follow_limit_cycle(start, goal, centre, radius: float, s: int, spacing: float,
+                       clear: Callable[[np.ndarray], bool], max_steps: int) -> list[np.ndarray]:
+    """Waypoints from ``start`` along the field until ``clear(point)`` (the
+    line to the goal is free of this obstacle); the start is not included."""
+    p = np.asarray(start, float)
+    goal = np.asarray(goal, float)
+    out = []
+    # a chord of length `spacing` sags spacing^2 / (8 r) inside the circle
+    r = radius + spacing * spacing / (8 * radius)
+    for _ in range(max_steps):
+        if clear(p) and out:
+            return out
+        if np.linalg.norm(goal - p) <= spacing and clear(p):
+            return out
+        p = p + spacing * field_direction(p, centre, r, s)
+        out.append(p)
+    raise PlanningError(f"the limit cycle around the obstacle at {tuple(np.round(centre, 3))} "
+                        f"did not release the path within {max_steps} steps")
+
+
+class Path2D:
+    """Waypoints (N, 2) in m, the order in which obstacles were avoided and
+    the sense of rotation used for each."""
+
+    def __init__(self, waypoints, avoided):
+        self.waypoints = np.asarray(waypoints, float)
+        self.avoided = avoided
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1).sum())
+
+
+def plan_2d(start, goal, circles: Sequence[tuple], *, spacing: float = 1.0,
+            margin: float = 0.0, max_steps: int | None = None) -> Path2D:
+    """The 2D limit-cycle method among circular obstacles ``(centre, radius)``.
+
+    At each waypoint the nearest disturbing obstacle (its circle, grown by
+    ``margin``, crosses the line to the goal) is followed until the line
+    clears it; with none the vehicle heads straight for the goal.
+    """
+    p = np.asarray(start, float).reshape(-1)
+    g = np.asarray(goal, float).reshape(-1)
+    if p.shape != (2,) or g.shape != (2,) or not np.all(np.isfinite(np.r_[p, g])):
+        raise PlanningError("start and goal must be finite 2D points (m)")
+    if not (math.isfinite(spacing) and spacing > 0):
+        raise PlanningError(f"spacing {spacing!r} must be a positive number of metres")
+    obs = []
+    for k, (c, r) in enumerate(circles):
+        c = np.asarray(c, float)
+        if not (np.all(np.isfinite(c)) and math.isfinite(r) and r > 0):
+            raise PlanningError(f"obstacle {k}: centre {c} and radius {r} must be finite, r > 0")
+        rv = r + margin
+        for name, q in (("start", p), ("goal", g)):
+            if np.linalg.norm(q - c) < rv:
+                raise PlanningError(f"the {name} {tuple(q)} is inside obstacle {k} (centre "
+                                    f"{tuple(c)}, radius {r} m + margin {margin} m)")
+        obs.append((c, rv))
+    limit = max_steps or int(50 * np.linalg.norm(g - p) / spacing + 2000)
+    pts, avoided = [p], []
+    steps = 0
+    while True:
+        if np.linalg.norm(g - p) <= spacing and not any(
+                segment_crosses_circle(p, g, c, rv) for c, rv in obs):
+            pts.append(g)
+            return Path2D(pts, avoided)
+        disturbing = [(np.linalg.norm(c - p) - rv, k) for k, (c, rv) in enumerate(obs)
+                      if segment_crosses_circle(p, g, c, rv)]
+        if not disturbing:
+            n = int(math.ceil(np.linalg.norm(g - p) / spacing))
+            pts += [p + (g - p) * i / n for i in range(1, n + 1)]
+            return Path2D(pts, avoided)
+        _, k = min(disturbing)
+        c, rv = obs[k]
+        s = rotation_sense(p, g, c)
+        avoided.append((k, "clockwise" if s > 0 else "counter-clockwise"))
+        seg = follow_limit_cycle(p, g, c, rv, s, spacing,
+                                 lambda q: not segment_crosses_circle(q, g, c, rv),
+                                 limit - steps)
+        steps += len(seg)
+        pts += seg
+        p = pts[-1]
+        if steps >= limit:
+            raise PlanningError(f"the goal was not reached within {limit} steps")

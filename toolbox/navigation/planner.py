@@ -1,0 +1,278 @@
+"""The 3D planner (Secs. 2.3 to 2.5): ray tracing against the obstacles and
+limit cycles in planes through the line to the goal.
+
+From the current point P the line to the goal G is traced against every
+obstacle grown by the safety margin. The first one it enters is avoided by
+a limit cycle (:mod:`toolbox.navigation.limit_cycle`) in a plane through the
+line; the candidates are
+
+- ``over``: the vertical plane through the line, passing above;
+- ``beside``: the plane through the line and the horizontal perpendicular to
+  it, passing on the side away from the obstacle's centre (on the right when
+  the centre is on the line);
+- ``plane``: the plane through the line and the obstacle's centre, passing
+  on the side away from it (for a sphere, the plane of the shortest path).
+
+In each plane the circle is centred at the midpoint M of the chord Ia-Ib of
+the line through the grown obstacle (Sec. 2.5.2) and its radius is the
+largest distance from M to the obstacle's cross-section on the side the path
+passes, found by tracing rays from M (the shapes are convex). For a sphere
+this is the half chord the dissertation uses when the centre lies on the far
+side, and it grows to cover the obstacle when the centre is on the near
+side, so the path never enters it. Circles centred lower than M (on the far
+side of the line) are tried too: over a flat-topped shape such as a
+building's roof they give a flatter, shorter arc. The path follows the circle until the
+line to the goal clears the obstacle, then planning goes on from there. Each
+candidate's whole path to the goal is planned (several obstacles in
+sequence) and the shortest is kept (Sec. 2.6: 82.43 m over against 89.1 m
+beside).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from toolbox.navigation.geometry import GeometryError
+from toolbox.navigation.limit_cycle import PlanningError, follow_limit_cycle
+
+__all__ = ["Path", "plan_static", "CANDIDATES", "path_clearance"]
+
+CANDIDATES = ("over", "beside", "plane")
+_EZ = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass
+class Path:
+    """A planned path.
+
+    Attributes
+    ----------
+    waypoints : ndarray (N, 3)
+        From the start to the goal, in m.
+    choice : dict
+        Obstacle index -> the candidate kept for it (``over``, ``beside``,
+        ``plane``; ``virtual`` obstacles of the rules of the air are named
+        ``v0``, ``v1``...).
+    candidates : dict
+        Obstacle index -> {candidate: whole path length in m} of the first
+        decision about it.
+    clearance : float
+        Smallest distance from the polyline to any obstacle surface, m.
+    times : ndarray (N,), optional
+        Time stamps at the planned speed (dynamic planning), s.
+    waits : list of (t_start, t_end, position)
+        Where and when the vehicle holds for a crossing obstacle.
+    """
+
+    waypoints: np.ndarray
+    choice: dict = field(default_factory=dict)
+    candidates: dict = field(default_factory=dict)
+    clearance: float = math.inf
+    planning_time: float = 0.0
+    times: np.ndarray | None = None
+    waits: list = field(default_factory=list)
+    conflicts: list = field(default_factory=list)
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1).sum())
+
+
+def path_clearance(points: np.ndarray, obstacles) -> float:
+    """Smallest signed distance from the polyline to the obstacles' surfaces."""
+    best = math.inf
+    for a, b in zip(points[:-1], points[1:]):
+        for ob in obstacles:
+            best = min(best, ob.segment_distance(a, b))
+    return best
+
+
+def _unit(v):
+    n = np.linalg.norm(v)
+    return v / n if n > 1e-12 else None
+
+
+def _frames(P, G, ob, grown):
+    """Candidate planes as (name, u, v): the path passes on the +v side."""
+    u = _unit(G - P)
+    out = []
+    w = _unit(_EZ - (_EZ @ u) * u)
+    if w is not None:
+        out.append(("over", u, w))
+    h = _unit(np.cross(u, _EZ))           # the right-hand side of the direction of travel
+    c = ob.c
+    off = (P - c) - ((P - c) @ u) * u     # from the centre to the line
+    if h is not None:
+        side = h if (c - P) @ h <= 1e-9 * np.linalg.norm(G - P) else -h
+        out.append(("beside", u, side))
+    v = _unit(off)
+    if v is None:                         # centre on the line: turn right
+        v = h if h is not None else w
+    if v is not None:
+        out.append(("plane", u, v))
+    return out
+
+
+def _boundary(P, G, grown, u, v, t_in, t_out, n: int = 181) -> tuple[np.ndarray, np.ndarray]:
+    """The chord midpoint M and the boundary of the obstacle's cross-section
+    on the +v side of the line, as points traced by rays from M (which is
+    inside the convex shape)."""
+    M = P + 0.5 * (t_in + t_out) * (G - P)
+    reach = 10.0 * (np.linalg.norm(G - P) + np.linalg.norm(M - grown.c) + 1.0)
+    pts = []
+    for phi in np.linspace(0.0, math.pi, n):
+        d = math.cos(phi) * u + math.sin(phi) * v
+        hit = grown.segment_hit(M, M + reach * d)
+        if hit:
+            pts.append(M + hit[1] * reach * d)
+    return M, np.array(pts)
+
+
+def _circles(M, boundary, v, half_chord):
+    """Candidate circles (centre, radius) that hold the cross-section's +v
+    part: centred at M (Sec. 2.5.2) and lower, on the -v side, which gives a
+    flatter arc over flat-topped shapes (a building's roof)."""
+    out = []
+    for k in (0.0, 0.5, 1.0, 2.0, 4.0):
+        c = M - k * half_chord * v
+        r = float(np.linalg.norm(boundary - c, axis=1).max()) * (1 + 1e-6) + 1e-9
+        out.append((c, r))
+    return out
+
+
+def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps):
+    """Waypoints of one candidate detour around obstacle ``ob_index``: the
+    shortest (detour plus straight line to the goal) of its circles that
+    enters no obstacle."""
+    name, u, v = frame
+    g = grown[ob_index]
+    hit = g.segment_hit(P, G)
+    M, boundary = _boundary(P, G, g, u, v, hit[0], hit[1])
+    half = 0.5 * (hit[1] - hit[0]) * float(np.linalg.norm(G - P))
+    to2 = lambda q: np.array([(q - P) @ u, (q - P) @ v])      # noqa: E731
+    to3 = lambda q2: P + q2[0] * u + q2[1] * v                # noqa: E731
+    G2 = to2(G)
+
+    def clear(q2):
+        return g.segment_hit(to3(q2), G) is None
+
+    best = None
+    for c, r in _circles(M, boundary, v, half):
+        try:
+            pts2 = follow_limit_cycle(np.zeros(2), G2, to2(c), r, +1, spacing, clear,
+                                      max_steps)
+        except PlanningError:
+            continue
+        pts = [to3(q) for q in pts2]
+        if _enters([P] + pts, keep_out):
+            continue
+        est = float(np.linalg.norm(np.diff(np.vstack([P] + pts), axis=0), axis=1).sum()
+                    + np.linalg.norm(G - pts[-1]))
+        if best is None or est < best[0]:
+            best = (est, pts)
+    if best is None:
+        raise PlanningError(f"no {name} circle gets around obstacle {ob_index}")
+    return best[1]
+
+
+def _enters(points, real, exclude=()):
+    for a, b in zip(points[:-1], points[1:]):
+        for k, ob in enumerate(real):
+            if k in exclude:
+                continue
+            if ob.segment_hit(a, b) is not None:
+                return True
+    return False
+
+
+def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
+                margin: float = 0.5, candidates: Sequence[str] = CANDIDATES,
+                forced: dict | None = None, max_steps: int | None = None) -> Path:
+    """Plan among static obstacles (see the module docs); ``forced`` maps an
+    obstacle index to the only candidate allowed for it."""
+    wall = time.perf_counter()
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    for name, q in (("start", start), ("goal", goal)):
+        if q.shape != (3,) or not np.all(np.isfinite(q)):
+            raise PlanningError(f"the {name} must be three finite coordinates in m, got {q!r}")
+    if not (math.isfinite(spacing) and spacing > 0):
+        raise PlanningError(f"spacing {spacing!r} must be a positive number of metres")
+    if not (math.isfinite(margin) and margin >= 0):
+        raise PlanningError(f"margin {margin!r} must be a non-negative number of metres")
+    bad = [c for c in candidates if c not in CANDIDATES]
+    if bad or not candidates:
+        raise PlanningError(f"unknown candidates {bad}: use some of {', '.join(CANDIDATES)}")
+    obstacles = list(obstacles)
+    grown = [ob.inflated(margin) for ob in obstacles]
+    # candidates may not come closer than 95 % of the margin to any obstacle
+    # (the last 5 % absorbs the sag of chords and points on the grown surface)
+    keep_out = [ob.inflated(0.95 * margin) for ob in obstacles] if margin > 0 else obstacles
+    for k, g in enumerate(grown):
+        for name, q in (("start", start), ("goal", goal)):
+            if g.distance(q) < 0:
+                inside = "inside" if obstacles[k].distance(q) < 0 else "within the margin of"
+                raise PlanningError(f"the {name} {tuple(np.round(q, 3))} is {inside} obstacle "
+                                    f"{k} ({type(obstacles[k]).__name__}, margin {margin} m): "
+                                    "move it or the obstacle")
+    limit = max_steps or int(20 * np.linalg.norm(goal - start) / spacing + 5000)
+    forced = forced or {}
+    state = {"steps": 0}
+    record: dict = {}
+
+    def plan_from(P, depth, done):
+        """(points after P, choice) of the best whole path from P to the goal."""
+        hits = []
+        for k, g in enumerate(grown):
+            h = g.segment_hit(P, goal)
+            if h is not None and h[1] > h[0] + 1e-12 and h[1] > 1e-9:
+                hits.append((h[0], k))
+        if not hits:
+            n = max(1, int(math.ceil(np.linalg.norm(goal - P) / spacing)))
+            return [P + (goal - P) * i / n for i in range(1, n + 1)], {}
+        _, k = min(hits)
+        if depth > 3 * len(obstacles) + 3:
+            raise PlanningError("the planner went around the obstacles more times than there "
+                                "are obstacles: no path found (obstacles too close together?)")
+        best = None
+        lengths = {}
+        names = [forced[k]] if k in forced else list(candidates)
+        for frame in _frames(P, goal, obstacles[k], grown[k]):
+            if frame[0] not in names:
+                continue
+            try:
+                seg = _detour(P, goal, k, keep_out, grown, frame, spacing,
+                              max(10, limit - state["steps"]))
+            except PlanningError:
+                continue
+            state["steps"] += len(seg)
+            if state["steps"] > limit:
+                raise PlanningError(f"the goal was not reached within {limit} steps")
+            if _enters([P] + seg, keep_out):
+                continue
+            try:
+                rest, ch = plan_from(seg[-1], depth + 1, done | {k})
+            except PlanningError:
+                continue
+            pts = seg + rest
+            L = float(np.linalg.norm(np.diff(np.vstack([P] + pts), axis=0), axis=1).sum())
+            lengths[frame[0]] = L
+            if best is None or L < best[0]:
+                best = (L, pts, {**ch, k: frame[0]})
+        if k not in record:
+            record[k] = lengths
+        if best is None:
+            raise PlanningError(f"no candidate ({', '.join(names)}) gets around obstacle {k} "
+                                "without entering another obstacle")
+        return best[1], best[2]
+
+    pts, choice = plan_from(start, 0, frozenset())
+    wp = np.vstack([start] + pts)
+    wp[-1] = goal
+    path = Path(wp, dict(sorted(choice.items())), record)
+    path.clearance = path_clearance(wp, obstacles) if obstacles else math.inf
+    path.planning_time = time.perf_counter() - wall
+    return path

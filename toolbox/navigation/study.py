@@ -1,0 +1,101 @@
+"""``toolbox plan``: plan a scenario file and write its outputs.
+
+Writes ``waypoints.csv`` (a ``start`` index column, then ``t`` when timed,
+``x, y, z`` in m), ``summary.json`` (per start: path length, straight-line
+length, the choice per obstacle with every candidate's length, clearance,
+planning time, waits and conflicts) and ``paths.png``, a 3D plot with the
+obstacle surfaces (the covers the planner used, and the moving obstacles'
+tracks).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from toolbox.core.result import atomic_write
+from toolbox.navigation.dynamic import plan_path
+from toolbox.navigation.scenario import load_scenario
+
+__all__ = ["plan_scenario"]
+
+
+def plan_scenario(file, out) -> dict:
+    sc = load_scenario(file)
+    out = Path(out)
+    paths = []
+    for s in sc.starts:
+        paths.append(plan_path(s, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
+                               moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius,
+                               horizon=sc.horizon, candidates=sc.candidates))
+    timed = any(p.times is not None for p in paths)
+    rows = ["start," + ("t," if timed else "") + "x,y,z"]
+    for i, p in enumerate(paths):
+        for k, w in enumerate(p.waypoints):
+            t = f"{p.times[k]!r}," if timed and p.times is not None else ("," if timed else "")
+            rows.append(f"{i},{t}{w[0]!r},{w[1]!r},{w[2]!r}")
+    atomic_write(out / "waypoints.csv", "\n".join(rows) + "\n")
+    summary = {"scenario": sc.name, "file": sc.path, "description": sc.description,
+               "source": sc.source, "spacing_m": sc.spacing, "margin_m": sc.margin,
+               "obstacles": [type(s).__name__ for s in sc.shapes], "paths": []}
+    for s, p in zip(sc.starts, paths):
+        summary["paths"].append({
+            "start_m": s.tolist(), "goal_m": sc.goal.tolist(),
+            "path_length_m": p.length,
+            "straight_line_length_m": float(np.linalg.norm(sc.goal - s)),
+            "choice": {str(k): v for k, v in p.choice.items()},
+            "candidate_lengths_m": {str(k): v for k, v in p.candidates.items()},
+            "clearance_m": p.clearance if np.isfinite(p.clearance) else None,
+            "planning_time_s": p.planning_time,
+            "waypoints": len(p.waypoints),
+            "arrival_time_s": float(p.times[-1]) if p.times is not None else None,
+            "waits": [{"from_s": a, "to_s": b, "position_m": q} for a, b, q in p.waits],
+            "conflicts": [{k: (float(v) if isinstance(v, (np.floating, float)) else v)
+                           for k, v in c.items()} for c in p.conflicts]})
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    _plot(out / "paths.png", sc, paths)
+    return summary
+
+
+def _plot(path: Path, sc, paths) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    from toolbox.navigation.geometry import Capsule, Sphere
+
+    for shape in sc.shapes:
+        parts = [shape]
+        if isinstance(shape, Capsule):       # the two spheres and the cylinder
+            parts += [Sphere(shape.p0, shape.radius), Sphere(shape.p1, shape.radius)]
+        for part in parts:
+            X, Y, Z = part.surface()
+            ax.plot_surface(X, Y, Z, alpha=0.25, color="tab:gray", linewidth=0)
+    for mv in sc.moving:
+        T = paths[0].times[-1] if paths[0].times is not None else 30.0
+        tr = np.array([mv.at(t) for t in np.linspace(0, T, 50)])
+        ax.plot(tr[:, 0], tr[:, 1], tr[:, 2], "r--", lw=1, label="moving obstacle")
+    for i, p in enumerate(paths):
+        w = p.waypoints
+        line, = ax.plot(w[:, 0], w[:, 1], w[:, 2], "-", lw=1.2, label=f"path {i}")
+        ax.plot(w[::3, 0], w[::3, 1], w[::3, 2], ">", ms=3, color=line.get_color())
+    ax.scatter(*sc.goal, marker="*", s=80, color="k")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title(f"{sc.name}: {sc.description}", fontsize=9)
+    ax.legend(fontsize=7)
+    pts = np.vstack([p.waypoints for p in paths])
+    span = (pts.max(axis=0) - pts.min(axis=0)).max() / 2 + 5
+    mid = (pts.max(axis=0) + pts.min(axis=0)) / 2
+    ax.set_xlim(mid[0] - span, mid[0] + span)
+    ax.set_ylim(mid[1] - span, mid[1] + span)
+    ax.set_zlim(max(0.0, mid[2] - span), mid[2] + span)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    tmp.replace(path)
+    plt.close(fig)
