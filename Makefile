@@ -27,7 +27,11 @@ fmus: install
 	$(BIN)/toolbox build-fmus --out fmus
 
 bench: install
+	$(BIN)/python -m pip install --quiet -e '.[bench]' || echo "ompl did not install: planner.py runs without RRT*"
 	$(BIN)/python studies/benchmarks/master_overhead.py
+	$(BIN)/python studies/benchmarks/plant_step.py
+	$(BIN)/python studies/benchmarks/fuzzy_speed.py
+	$(BIN)/python studies/benchmarks/planner.py
 
 clean:
 	rm -rf studies/out fmus/*.fmu fmus/build .pytest_cache

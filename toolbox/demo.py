@@ -14,7 +14,8 @@ Until the navigation mission exists it has two parts:
    settling time per axis and the plots of the dissertation (3D trace,
    velocity and position per axis);
 4. the comparison of the fuzzy controller against PID and LQR
-   (``toolbox study compare``) in ``compare/``.
+   (``toolbox study compare``) in ``compare/``;
+5. the path-planning scenarios of chapter 2 (``toolbox plan``) in ``plan/``.
 """
 from __future__ import annotations
 
@@ -91,6 +92,16 @@ def run_demo(out: Path) -> dict:
     cmp = compare_study(out / "compare", progress=False)
     summary["compare"] = {"runs": len(cmp["runs"]), "wall_time_s": cmp["wall_time_s"],
                           "table": str(out / "compare" / "table.md")}
+    from toolbox.navigation.study import plan_scenario
+
+    scen = Path(__file__).resolve().parents[1] / "studies" / "scenarios"
+    summary["plan"] = {}
+    for f in sorted(scen.glob("*.toml")):
+        s = plan_scenario(f, out / "plan" / f.stem)
+        summary["plan"][f.stem] = [{"length_m": p["path_length_m"],
+                                    "straight_m": p["straight_line_length_m"],
+                                    "choice": p["choice"], "waits": p["waits"]}
+                                   for p in s["paths"]]
     for fig, p in figs:
         fig.savefig(p.with_suffix(".tmp.png"), dpi=110)
         p.with_suffix(".tmp.png").replace(p)
