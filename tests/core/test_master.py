@@ -212,3 +212,13 @@ def test_record_selects_signals_and_unknown_names_are_refused():
     assert list(res.signals) == ["b.y"] and res["b.y"].shape == (3, 3)
     with pytest.raises(PortError, match="cannot record 'c.y'"):
         Master(d, 0.5).run(1.0, record=["c.y"])
+
+
+def test_nan_on_an_unrecorded_output_is_still_caught():
+    d = Diagram()
+    d.add(Source("bad", lambda t: float("nan") if t >= 2.0 - 1e-12 else t), Gain("g", 2.0),
+          Constant("c", 1.0))
+    d.connect("bad.y", "g.u")
+    with pytest.raises(NonFiniteSignalError, match="'bad'.*not recorded") as info:
+        Master(d, 0.01).run(20.0, record=["c.y"])
+    assert info.value.time >= 2.0 and info.value.time <= 2.0 + 512 * 0.01

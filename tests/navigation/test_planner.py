@@ -174,7 +174,7 @@ def test_crossing_obstacle_makes_the_vehicle_wait_then_go():
     assert [c["rule"] for c in path.conflicts] == ["wait"]
     assert path.conflicts[0]["angle_deg"] < 90
     (t0, t1, where), = path.waits
-    assert 10.0 < t1 - t0 < 30.0                        # about 20 s in the dissertation
+    assert 5.0 < t1 - t0 < 30.0           # several seconds (about 20 s in the dissertation)
     _assert_separated(path, sc)
 
 

@@ -60,17 +60,17 @@ class Case:
         return f"{self.controller}_{self.axis}_{self.variant}"
 
 
-def make_controller(kind: str, name: str = "ctrl"):
+def make_controller(kind: str, name: str = "ctrl", *, jit: bool = False):
     """A controller block by name: ``fuzzy``, ``pid`` or ``lqr``."""
     if kind == "fuzzy":
         from toolbox.control.fuzzy_controller import FuzzyController
-        return FuzzyController(name)
+        return FuzzyController(name, jit=jit)
     if kind == "pid":
         from toolbox.control.pid import PidController
-        return PidController(name)
+        return PidController(name, jit=jit)
     if kind == "lqr":
         from toolbox.control.lqr import LqrController
-        return LqrController(name)
+        return LqrController(name, jit=jit)
     raise ToolboxError(f"unknown controller '{kind}': use one of {', '.join(CONTROLLERS)}")
 
 

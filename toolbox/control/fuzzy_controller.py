@@ -274,6 +274,7 @@ class FuzzyController(CasadiBlock):
     it does not use ``rates``.
     """
 
-    def __init__(self, name: str = "ctrl", gains: str | Path = "seed", vehicle: str = "os4"):
+    def __init__(self, name: str = "ctrl", gains: str | Path = "seed", vehicle: str = "os4",
+                 *, jit: bool = False):
         self.gains, self.targets = load_gains(gains)
-        super().__init__(controller_model(self.gains, self.targets, vehicle), name)
+        super().__init__(controller_model(self.gains, self.targets, vehicle), name, jit=jit)

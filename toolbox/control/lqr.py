@@ -136,7 +136,7 @@ class LqrController(CasadiBlock):
     """The LQR as a block, with the ports of every controller."""
 
     def __init__(self, name: str = "ctrl", weights: LqrWeights | str = "lqr",
-                 vehicle: str = "os4"):
+                 vehicle: str = "os4", *, jit: bool = False):
         self.weights = load_lqr_weights(weights) if isinstance(weights, str) else weights
         self.K = design_lqr(vehicle, self.weights)[0]
-        super().__init__(lqr_model(vehicle, self.weights), name)
+        super().__init__(lqr_model(vehicle, self.weights), name, jit=jit)

@@ -202,7 +202,7 @@ class PidController(CasadiBlock):
     """The cascaded PID as a block, with the ports of every controller."""
 
     def __init__(self, name: str = "ctrl", targets: PidTargets | str = "pid",
-                 vehicle: str = "os4"):
+                 vehicle: str = "os4", *, jit: bool = False):
         self.targets = load_pid_targets(targets) if isinstance(targets, str) else targets
         self.gains = design_pid(vehicle, self.targets)
-        super().__init__(pid_model(vehicle, self.targets), name)
+        super().__init__(pid_model(vehicle, self.targets), name, jit=jit)

@@ -219,6 +219,12 @@ class Block:
     def _advance(self, t: float, dt: float, u: dict[str, Any]) -> None:
         pass
 
+    def _output_free(self, t: float, u: dict[str, Any]) -> dict[str, Any]:
+        """The outputs that depend on no input (their feedthrough is empty);
+        the master calls it when it needs them before the block's inputs are
+        known. ``u`` may be stale. By default: ``_output``."""
+        return self._output(t, u)
+
     def _stop(self) -> None:
         pass
 

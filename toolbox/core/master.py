@@ -34,6 +34,8 @@ otherwise the run is refused, so the last sample is always at ``stop_time``.
 Errors
 ------
 A block that raises, or produces NaN or inf on a float output, ends the run:
+recorded signals are checked at every step (the error gives the exact time),
+signals left out of ``record`` once every 512 steps;
 the error names the block, the port and the time, and carries the
 :class:`Result` up to the last good step as ``error.result``. All blocks are
 stopped (FMU instances freed) whatever happens.
@@ -148,12 +150,28 @@ class Master:
                     ins.append((p.name, len(vals) - 1))
             inputs[q] = tuple(ins)
         evals = []
+        # the event after which each output slot holds this step's value
+        written_at = {}
+        for e, (q, kind) in enumerate(sys_.events):
+            blk = sys_.blocks[q]
+            for p in blk.outputs:
+                if kind == "all" or not blk.depends_on(p.name):
+                    written_at.setdefault(index[f"{q}.{p.name}"], e)
+        last_event = {q: e for e, (q, _) in enumerate(sys_.events)}
+        slot_of = {q: b for b, q in enumerate(sys_.blocks)}
         for q, kind in sys_.events:
             blk = sys_.blocks[q]
             outs = tuple((p.name, index[f"{q}.{p.name}"]) for p in blk.outputs
                          if kind == "all" or not blk.depends_on(p.name))
-            evals.append((q, blk, self._ratios[q], inputs[q], outs))
-        advances = [(q, blk, self._ratios[q], inputs[q], ()) for q, blk in sys_.blocks.items()]
+            fn = blk._output if kind == "all" else blk._output_free
+            evals.append((q, blk, self._ratios[q], inputs[q], outs, fn, slot_of[q]))
+        # a block whose every input is final before its last evaluation can be
+        # advanced with the very inputs that evaluation got (Gauss-Seidel; with
+        # Jacobi they are the previous step's anyway)
+        advances = []
+        for q, blk in sys_.blocks.items():
+            final = all(written_at.get(i, -1) < last_event[q] for _, i in inputs[q])
+            advances.append((q, blk, self._ratios[q], inputs[q], final, slot_of[q]))
         return index, ports, vals, evals, advances
 
     # ------------------------------------------------------------------- run
@@ -196,8 +214,10 @@ class Master:
         check = [i for r, i in zip(recorded, rec_idx) if ports[r].kind == "float"]
         unrecorded_float = [i for r, i in index.items()
                             if r not in set(recorded) and ports[r].kind == "float"]
-        # chunk buffers: one per signal (recorded or checked)
-        watch = sorted(set(rec_idx) | set(unrecorded_float))
+        # chunk buffers for the recorded signals, checked for NaN at every step;
+        # signals left out of `record` are checked once per chunk (their value
+        # then), which keeps a run that records little fast
+        watch = sorted(set(rec_idx))
         paths = {i: p for p, i in index.items()}
         chunk = max(1, min(_CHUNK, n_steps + 1))
         bufs = {i: np.zeros((chunk, *ports[paths[i]].shape), dtype=ports[paths[i]].dtype)
@@ -240,6 +260,10 @@ class Master:
                 stored[i].append(bufs[i][:keep].copy())
             first = done_rows
             done_rows += keep
+            if bad is None:
+                for i in unrecorded_float:
+                    if not np.all(np.isfinite(vals[i])):
+                        return (first + rows - 1, i, "unrecorded")
             return None if bad is None else (first + bad[0], bad[1])
 
         def partial(status_, reason_):
@@ -254,11 +278,13 @@ class Master:
                                 "blocks": list(self.system.blocks)})
 
         def nonfinite_error(bad, cause=None):
-            r, i = bad
+            r, i = bad[0], bad[1]
             tb = t0 + r * h
             q, pname = paths[i].rsplit(".", 1)
+            when = f"at t = {tb:g} s" if len(bad) == 2 else \
+                f"by t = {tb:g} s (it is not recorded, so it is checked every {chunk} steps)"
             msg = (f"block '{q}' produced a non-finite value (NaN or inf) on output "
-                   f"'{pname}' at t = {tb:g} s; the run stopped there. Check the block's "
+                   f"'{pname}' {when}; the run stopped there. Check the block's "
                    "inputs, parameters and step; error.result holds the run up to the last "
                    "good step")
             err = NonFiniteSignalError(msg, block=q, port=pname, time=tb)
@@ -269,6 +295,7 @@ class Master:
 
         wall = _time.perf_counter()
         started = []
+        last_u: list = [None] * len(advances)
         try:
             for q, blk, *_ in advances:
                 where = (q, "start")
@@ -279,11 +306,13 @@ class Master:
                 if jacobi and k > 0:
                     prev = list(vals)
                 src = prev if (jacobi and k > 0) else vals
-                for q, blk, m, ins, outs in plan:
+                for q, blk, m, ins, outs, fn, b in plan:
                     if k % m:
                         continue
                     where = (q, "output")
-                    y = blk._output(t, {n: src[i] for n, i in ins})
+                    u_now = {n: src[i] for n, i in ins}
+                    last_u[b] = u_now
+                    y = fn(t, u_now)
                     if k == 0:  # names, shapes and values checked once in full
                         y = blk._check_outputs(y, t) if len(outs) == len(blk.outputs) else y
                     for n, i in outs:
@@ -303,11 +332,12 @@ class Master:
                     break
                 if k == n_steps:
                     break
-                for q, blk, m, ins, outs in advances:
+                for q, blk, m, ins, final, b in advances:
                     if k % m:
                         continue
                     where = (q, "advance")
-                    blk._advance(t, m * h, {n: src[i] for n, i in ins})
+                    blk._advance(t, m * h, last_u[b] if (final or jacobi) else
+                                 {n: src[i] for n, i in ins})
                 k += 1
             bad = flush(j)
             j = 0

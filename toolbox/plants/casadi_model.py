@@ -480,6 +480,21 @@ def rk4_step(model: CasadiModel, substeps: int = 10) -> ca.Function:
                        ["x_next"])
 
 
+def _jit(f: ca.Function) -> ca.Function:
+    """``f`` compiled by CasADi's JIT with the system C compiler."""
+    import shutil
+
+    from toolbox.errors import ConfigurationError as _CE
+
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        raise _CE("jit=True needs a C compiler (gcc): install it or use jit=False")
+    opts = {"jit": True, "compiler": "shell",
+            "jit_options": {"compiler": "gcc" if shutil.which("gcc") else "cc",
+                            "flags": ["-O2"], "verbose": False}}
+    return ca.Function(f.name() + "_jit", f.sx_in(), f.call(f.sx_in()), f.name_in(),
+                       f.name_out(), opts)
+
+
 class CasadiBlock(Block):
     """A :class:`CasadiModel` as a block, advanced by fixed-step RK4.
 
@@ -494,6 +509,10 @@ class CasadiBlock(Block):
     x0 : array or mapping, optional
         Initial state (by group or scalar name); the model's start values
         by default.
+    jit : bool
+        Compile the step and output Functions to machine code with CasADi's
+        JIT and the system C compiler (about half a second to build; the
+        quad-rotor's step then costs 1.3 us instead of 6.5 us).
 
     The ports are the model's input and output groups; feedthrough comes from
     ``casadi.depends_on(h_group, u_group)``. The state is ``block.x`` (a copy
@@ -502,7 +521,7 @@ class CasadiBlock(Block):
 
     def __init__(self, model: CasadiModel, name: str | None = None,
                  params: Mapping[str, float] | None = None, *, substeps: int = 10,
-                 x0=None, sample_period: float | None = None):
+                 x0=None, sample_period: float | None = None, jit: bool = False):
         self.model = model
         self.inputs = tuple(Port(g.name, g.shape, g.unit, g.doc,
                                  default=g.default) for g in model.inputs)
@@ -520,6 +539,15 @@ class CasadiBlock(Block):
         super().__init__(name or model.name, params, sample_period=sample_period)
         self.substeps = int(substeps)
         self._step_fun = rk4_step(model, self.substeps)
+        h_fun = model.h_fun
+        # outputs and next state in one evaluation: the master advances a block
+        # with the inputs its outputs were computed from, so _advance then only
+        # copies the state computed by _output
+        xs, us, ps, dts = self._step_fun.sx_in()
+        both = ca.Function("h_step", [xs, us, ps, dts],
+                           [h_fun(xs, us, ps), self._step_fun(xs, us, ps, dts)])
+        if jit:
+            self._step_fun, h_fun, both = _jit(self._step_fun), _jit(h_fun), _jit(both)
         self.x0 = model._vector(x0, model.states, "x") if x0 is not None else model.x_start()
         # preallocated buffers: the Functions write into these arrays
         self.x = self.x0.copy()
@@ -532,10 +560,17 @@ class CasadiBlock(Block):
         for i, arr in enumerate((self.x, self._u, self._p, self._dt)):
             self._sbuf.set_arg(i, memoryview(arr))
         self._sbuf.set_res(0, memoryview(self._x_next))
-        self._hbuf, self._h_eval = model.h_fun.buffer()
+        self._hbuf, self._h_eval = h_fun.buffer()
         for i, arr in enumerate((self.x, self._u, self._p)):
             self._hbuf.set_arg(i, memoryview(arr))
         self._hbuf.set_res(0, memoryview(self._y))
+        self._x_both = np.zeros(model.nx)
+        self._bbuf, self._both_eval = both.buffer()
+        for i, arr in enumerate((self.x, self._u, self._p, self._dt)):
+            self._bbuf.set_arg(i, memoryview(arr))
+        self._bbuf.set_res(0, memoryview(self._y))
+        self._bbuf.set_res(1, memoryview(self._x_both))
+        self._cached_u = None
         k = 0
         self._in_slices = []
         for g in model.inputs:
@@ -546,6 +581,22 @@ class CasadiBlock(Block):
         for g in model.outputs:
             self._out_slices.append((g.name, k, k + g.size, g.size == 1))
             k += g.size
+        # the outputs with no feedthrough, as a Function of the state alone
+        free = [g for g in model.outputs if not self.feedthrough[g.name]]
+        self._free_slices, k = [], 0
+        for g in free:
+            self._free_slices.append((g.name, k, k + g.size, g.size == 1))
+            k += g.size
+        self._y_free = np.zeros(k)
+        if free:
+            f_free = ca.Function("h_free", [model.x, model.p],
+                                 [ca.vertcat(*[g.sym for g in free])])
+            if jit:
+                f_free = _jit(f_free)
+            self._fbuf, self._free_eval = f_free.buffer()
+            self._fbuf.set_arg(0, memoryview(self.x))
+            self._fbuf.set_arg(1, memoryview(self._p))
+            self._fbuf.set_res(0, memoryview(self._y_free))
 
     def _param_changed(self, name: str) -> None:
         if hasattr(self, "_p"):
@@ -561,6 +612,7 @@ class CasadiBlock(Block):
 
     def _start(self, t0):
         self.x[:] = self.x0
+        self._cached_u = None
 
     def _load_u(self, u):
         uu = self._u
@@ -572,13 +624,33 @@ class CasadiBlock(Block):
 
     def _output(self, t, u):
         self._load_u(u)
-        self._h_eval()
+        if self._dt[0] > 0:            # the step of the last advance: compute both
+            self._both_eval()
+            self._cached_u = u
+        else:
+            self._h_eval()
         y = self._y
         return {name: (float(y[a]) if scalar else y[a:b].copy())
                 for name, a, b, scalar in self._out_slices}
 
+    def _output_free(self, t, u):
+        if not self._free_slices:
+            return self._output(t, u)
+        self._free_eval()
+        y = self._y_free
+        return {name: (float(y[a]) if scalar else y[a:b].copy())
+                for name, a, b, scalar in self._free_slices}
+
     def _advance(self, t, dt, u):
-        self._load_u(u)
-        self._dt[0] = dt
-        self._step_eval()
-        self.x[:] = self._x_next
+        if u is self._cached_u and dt == self._dt[0]:
+            self.x[:] = self._x_both
+        else:
+            self._load_u(u)
+            self._dt[0] = dt
+            self._step_eval()
+            self.x[:] = self._x_next
+        self._cached_u = None
+
+    def set_param(self, name, value):
+        super().set_param(name, value)
+        self._cached_u = None

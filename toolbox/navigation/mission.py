@@ -1,0 +1,262 @@
+"""The navigation mission of chapter 4: plan, track, control, fly.
+
+One diagram: the waypoint sequencer (acceptance spheres, or stop-and-go),
+the controller (fuzzy by default; PID or LQR by name), the plant (the CasADi
+block, or its exported FMU) and the moving obstacles as a block. The path
+is planned once, before the run, by :func:`toolbox.navigation.plan_path`
+(head-on encounters shape it; crossing traffic is waited for during the
+flight by the sequencer). The master steps at the controller's 100 Hz and
+the plant integrates 10 RK4 steps of 1 ms in each.
+
+:func:`run_mission` returns (and writes) ``summary.json`` with ``reached``,
+``arrival_time_s``, ``path_length_flown_m``, the tracking error RMS and max
+against the planned path, ``min_separation_m`` to every obstacle and moving
+obstacle, the speed variation (std / mean of the speed while flying),
+``wait_intervals`` and ``real_time_factor``; CSVs, a 3D plot, and the
+position and velocity plots of the dissertation.
+"""
+from __future__ import annotations
+
+import json
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from toolbox.core import Diagram, Master
+from toolbox.core.result import atomic_write
+from toolbox.errors import ToolboxError
+from toolbox.navigation.dynamic import plan_path
+from toolbox.navigation.scenario import ScenarioError, load_scenario
+from toolbox.navigation.tracking import MovingObstacles, WaypointSequencer
+
+__all__ = ["build_mission", "run_mission", "MISSION_KEYS"]
+
+#: keys of a scenario's [mission] table: name -> (default, what)
+MISSION_KEYS = {
+    "radius": (3.0, "acceptance-sphere radius, m"),
+    "mode": ("spheres", "'spheres' or 'stop' (stop-and-go baseline)"),
+    "stop_tolerance": (0.3, "m, how close 'stop' mode comes to each waypoint"),
+    "stop_time": (300.0, "s, the longest the mission may take"),
+    "arrival_radius": (1.0, "m, within this of the goal counts as arrived"),
+    "cruise_speed": (1.5, "m/s, the speed the sequencer predicts conflicts with"),
+    "start_index": (0, "which of the scenario's starts to fly from"),
+}
+
+
+def _mission_settings(sc, overrides):
+    cfg = {k: v[0] for k, v in MISSION_KEYS.items()}
+    bad = set(sc.mission) - set(MISSION_KEYS)
+    if bad:
+        raise ScenarioError(f"scenario '{sc.path}': mission.{sorted(bad)[0]}: unknown key; "
+                            f"allowed: {', '.join(MISSION_KEYS)}")
+    cfg.update(sc.mission)
+    cfg.update({k: v for k, v in overrides.items() if v is not None})
+    if cfg["mode"] not in ("spheres", "stop"):
+        raise ScenarioError(f"scenario '{sc.path}': mission.mode: {cfg['mode']!r} is not "
+                            "'spheres' or 'stop'")
+    for k in ("radius", "stop_tolerance", "stop_time", "arrival_radius", "cruise_speed"):
+        v = cfg[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or v <= 0:
+            raise ScenarioError(f"scenario '{sc.path}': mission.{k}: expected a positive "
+                                f"number ({MISSION_KEYS[k][1]}), got {v!r}")
+    if not (0 <= int(cfg["start_index"]) < len(sc.starts)):
+        raise ScenarioError(f"scenario '{sc.path}': mission.start_index: {cfg['start_index']} "
+                            f"is not one of the {len(sc.starts)} starts")
+    return cfg
+
+
+def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
+                  fmu_dir: Path | None = None, jit: bool = True):
+    """The mission diagram and the planned path."""
+    from toolbox.analysis.studies import make_controller
+    from toolbox.plants import CasadiBlock, build_model
+
+    start = sc.starts[int(cfg["start_index"])]
+    path = plan_path(start, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
+                     moving=sc.moving, speed=sc.speed or cfg["cruise_speed"],
+                     uav_radius=sc.uav_radius, horizon=sc.horizon, candidates=sc.candidates)
+    ctrl = make_controller(controller, jit=jit)
+    T = ctrl.sample_period
+    model = build_model()
+    if plant == "native":
+        plant_block = CasadiBlock(model, "plant", substeps=10, x0={"pos": start}, jit=jit)
+    elif plant == "fmu":
+        from toolbox.fmi import FmuBlock
+        from toolbox.fmi.export import export_fmu
+
+        folder = Path(fmu_dir or tempfile.mkdtemp(prefix="toolbox-mission-"))
+        fmu = export_fmu(model, folder / "quadrotor.fmu", 2, substeps=10, step_size=T)
+        plant_block = FmuBlock(fmu, "plant", start={"state.x": start[0], "state.y": start[1],
+                                                    "state.z": start[2]})
+    else:
+        raise ToolboxError(f"unknown plant '{plant}': use 'native' or 'fmu'")
+    seq = WaypointSequencer("seq", path.waypoints, radius=cfg["radius"], mode=cfg["mode"],
+                            stop_tolerance=cfg["stop_tolerance"], moving=sc.moving,
+                            speed=cfg["cruise_speed"], uav_radius=sc.uav_radius,
+                            margin=sc.margin, sample_period=5 * T)
+    d = Diagram(f"mission_{sc.name}")
+    d.add(seq, ctrl, plant_block)
+    d.connect("seq.ref", "ctrl.ref")
+    d.connect("plant.pos", "seq.pos", "ctrl.pos")
+    for s in ("vel", "att", "rates"):
+        d.connect(f"plant.{s}", f"ctrl.{s}")
+    d.connect("ctrl.F", "plant.F")
+    if sc.moving:
+        d.add(MovingObstacles("traffic", sc.moving))
+        d.connect("traffic.pos", "seq.obstacles_pos")
+        d.connect("traffic.vel", "seq.obstacles_vel")
+    return d, path, T
+
+
+def _polyline_distances(P, pts):
+    """Distance from each row of P to the polyline ``pts`` (vectorised)."""
+    a, b = pts[:-1], pts[1:]
+    d = b - a
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+    t = np.clip(np.einsum("kij,ij->ki", P[:, None, :] - a[None], d) / dd, 0.0, 1.0)
+    foot = a[None] + t[..., None] * d[None]
+    return np.linalg.norm(P[:, None, :] - foot, axis=2).min(axis=1)
+
+
+def _intervals(t, flag):
+    out, on = [], None
+    for ti, f in zip(t, flag):
+        if f and on is None:
+            on = ti
+        elif not f and on is not None:
+            out.append((float(on), float(ti)))
+            on = None
+    if on is not None:
+        out.append((float(on), float(t[-1])))
+    return out
+
+
+def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
+                out: Path | None = None, progress: bool = False, jit: bool = True,
+                **overrides) -> dict:
+    """Fly a scenario's mission; see the module docs for the figures.
+    ``jit`` compiles the CasADi blocks to machine code (module docs)."""
+    sc = load_scenario(scenario)
+    cfg = _mission_settings(sc, overrides)
+    d, path, T = build_mission(sc, cfg, controller=controller, plant=plant,
+                               fmu_dir=(Path(out) / "fmus") if out else None, jit=jit)
+    goal = sc.goal
+    arrival_r = cfg["arrival_radius"]
+    settle = {"since": None}
+
+    def arrived(t, v):
+        close = np.linalg.norm(v["plant.pos"] - goal) < 0.25 * arrival_r and \
+            np.linalg.norm(v["plant.vel"]) < 0.1
+        return bool(close)
+
+    stop = T * math.ceil(cfg["stop_time"] / T - 1e-9)
+    wall = time.perf_counter()
+    res = Master(d, T).run(stop, stop_when=arrived, progress=progress,
+                           record=["plant.pos", "plant.vel", "seq.ref", "seq.index",
+                                   "seq.holding", "ctrl.F", "plant.saturation"])
+    wall = time.perf_counter() - wall
+    t, pos, vel = res.time, res["plant.pos"], res["plant.vel"]
+    dist_goal = np.linalg.norm(pos - goal, axis=1)
+    inside = np.flatnonzero(dist_goal < arrival_r)
+    arrival = float(t[inside[0]]) if len(inside) else None
+    upto = inside[0] + 1 if len(inside) else len(t)
+    flown = float(np.linalg.norm(np.diff(pos[:upto], axis=0), axis=1).sum())
+    wp = path.waypoints
+    track = _polyline_distances(pos[:upto:5], wp)
+    speed = np.linalg.norm(vel, axis=1)
+    holding = res["seq.holding"].astype(bool)
+    moving_mask = (~holding[:upto]) & (t[:upto] > 1.0)
+    sp = speed[:upto][moving_mask]
+    sep_static = {f"obstacle {k} ({type(s).__name__})":
+                  float(min(s.distance(p) for p in pos[::5])) for k, s in enumerate(sc.shapes)}
+    sep_moving = {}
+    for j, ob in enumerate(sc.moving):
+        centres = np.array([ob.at(ti) for ti in t])
+        sep_moving[f"moving {j}"] = float((np.linalg.norm(pos - centres, axis=1)
+                                           - ob.radius - sc.uav_radius).min())
+    summary = {
+        "scenario": sc.name, "controller": controller, "plant": plant, "mode": cfg["mode"],
+        "acceptance_radius_m": cfg["radius"], "start_m": wp[0].tolist(), "goal_m": goal.tolist(),
+        "reached": bool(dist_goal[-1] < arrival_r),
+        "final_distance_m": float(dist_goal[-1]),
+        "arrival_time_s": arrival,
+        "path_length_planned_m": path.length,
+        "path_length_flown_m": flown,
+        "tracking_error_rms_m": float(np.sqrt(np.mean(track ** 2))),
+        "tracking_error_max_m": float(track.max()),
+        "min_separation_m": {**sep_static, **sep_moving},
+        "speed_mean_m_s": float(sp.mean()) if len(sp) else 0.0,
+        "speed_variation": float(sp.std() / sp.mean()) if len(sp) and sp.mean() > 0 else None,
+        "wait_intervals_s": _intervals(t, holding),
+        "planner_choice": {str(k): v for k, v in path.choice.items()},
+        "planner_conflicts": [{k: (float(v) if isinstance(v, (float, np.floating)) else v)
+                               for k, v in c.items()} for c in path.conflicts],
+        "max_saturation_N": float(np.abs(res["plant.saturation"]).max()),
+        "simulated_s": float(t[-1]), "wall_s": wall,
+        "real_time_factor": float(t[-1] / wall) if wall > 0 else None,
+        "status": res.status,
+    }
+    if out is not None:
+        _write(Path(out), sc, path, res, summary)
+    return summary
+
+
+def _write(out: Path, sc, path, res, summary):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from toolbox.navigation.geometry import Capsule, Sphere
+
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    res.save(out / "trajectory.csv")
+    rows = ["x,y,z"] + [",".join(repr(float(v)) for v in w) for w in path.waypoints]
+    atomic_write(out / "waypoints.csv", "\n".join(rows) + "\n")
+    t, pos, vel = res.time, res["plant.pos"], res["plant.vel"]
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    for shape in sc.shapes:
+        parts = [shape] + ([Sphere(shape.p0, shape.radius), Sphere(shape.p1, shape.radius)]
+                           if isinstance(shape, Capsule) else [])
+        for part in parts:
+            X, Y, Z = part.surface()
+            ax.plot_surface(X, Y, Z, alpha=0.2, color="tab:gray", linewidth=0)
+    w = path.waypoints
+    ax.plot(w[:, 0], w[:, 1], w[:, 2], ">", ms=3, label="waypoints")
+    ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], "-", lw=1.2, label="flown")
+    for ob in sc.moving:
+        tr = np.array([ob.at(ti) for ti in t[::20]])
+        ax.plot(tr[:, 0], tr[:, 1], tr[:, 2], "r--", lw=1, label="moving obstacle")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=7)
+    ax.set_title(f"{sc.name}: {summary['controller']}, {summary['mode']}", fontsize=9)
+    _save(fig, out / "mission_3d.png")
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for k, a in enumerate("xyz"):
+        axes[0].plot(t, pos[:, k], label=a)
+        axes[1].plot(t, vel[:, k], label=a)
+    for a0, a1 in summary["wait_intervals_s"]:
+        for ax in axes:
+            ax.axvspan(a0, a1, color="tab:orange", alpha=0.15)
+    axes[0].set_ylabel("position [m]")
+    axes[1].set_ylabel("velocity [m/s]")
+    axes[1].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    _save(fig, out / "mission_time.png")
+    plt.close("all")
+
+
+def _save(fig, path):
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    tmp.replace(path)

@@ -1,0 +1,172 @@
+"""Waypoint tracking (Sec. 4.4) and the wait rule during flight (Sec. 4.5).
+
+:class:`WaypointSequencer` feeds the controller one waypoint at a time:
+
+- ``mode="spheres"``: the current target moves to the next waypoint as soon
+  as the vehicle enters the acceptance sphere of radius ``radius`` around
+  the current one (Fig. 4.14), so the vehicle keeps its speed;
+- ``mode="stop"``: the baseline of Figs. 4.12 and 4.13, the target moves on
+  only when the vehicle has come within ``stop_tolerance`` of the waypoint,
+  so it slows down at every waypoint.
+
+With moving obstacles connected, the sequencer applies the second rule of
+the air while flying: when carrying on along the waypoints at ``speed``
+would bring the vehicle within ``uav_radius + radius_O + margin`` of a
+moving obstacle inside ``horizon`` seconds, and the two headings are within
+90 degrees, it holds the vehicle where it is until the whole horizon is
+clear with the obstacles grown by ``release_extra`` (hysteresis, so that
+the hold does not chatter) at the cruise speed and at half of it (the
+vehicle starts from rest). It runs at 20 Hz by default.
+Head-on encounters are resolved by the planner (a virtual obstacle passed
+on the right), so the sequencer only holds for crossing traffic.
+
+:class:`MovingObstacles` is a source block for moving spheres.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from toolbox.core.block import Block
+from toolbox.core.ports import Port
+from toolbox.errors import ConfigurationError
+from toolbox.navigation.dynamic import MovingSphere, first_contact
+
+__all__ = ["WaypointSequencer", "MovingObstacles"]
+
+
+class MovingObstacles(Block):
+    """Positions ``pos`` (n, 3, m) and velocities ``vel`` (n, 3, m/s) of
+    moving spheres at time t."""
+
+    feedthrough = {"pos": (), "vel": ()}
+
+    def __init__(self, name: str, obstacles: Sequence[MovingSphere]):
+        self.obstacles = list(obstacles)
+        n = max(1, len(self.obstacles))
+        self.outputs = (Port("pos", (n, 3), "m", "centres"), Port("vel", (n, 3), "m/s"))
+        super().__init__(name)
+        self._p0 = np.array([o.p0 for o in self.obstacles] or [[1e9, 1e9, 1e9]])
+        self._v = np.array([o.velocity for o in self.obstacles] or [[0.0, 0.0, 0.0]])
+
+    def _output(self, t, u):
+        return {"pos": self._p0 + t * self._v, "vel": self._v.copy()}
+
+
+class WaypointSequencer(Block):
+    """The current target for the controller.
+
+    Inputs: ``pos`` (3, m), and optionally ``obstacles_pos`` / ``obstacles_vel``
+    (n, 3) from :class:`MovingObstacles`. Outputs: ``ref`` (3, m), ``index``
+    (the waypoint being flown to), ``holding`` (True while waiting for a
+    conflict to clear) and ``done`` (the last waypoint is the target and the
+    vehicle is within ``radius`` of it).
+    """
+
+    def __init__(self, name: str, waypoints, *, radius: float = 1.0, mode: str = "spheres",
+                 stop_tolerance: float = 0.1, moving: Sequence[MovingSphere] = (),
+                 speed: float = 1.0, uav_radius: float = 0.5, margin: float = 0.5,
+                 horizon: float = 15.0, release_extra: float = 1.0,
+                 sample_period: float = 0.05):
+        wp = np.asarray(waypoints, dtype=float)
+        if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) < 1 or not np.all(np.isfinite(wp)):
+            raise ConfigurationError(f"sequencer '{name}': waypoints must be an (N, 3) array "
+                                     "of finite positions in m")
+        if mode not in ("spheres", "stop"):
+            raise ConfigurationError(f"sequencer '{name}': mode {mode!r} is not 'spheres' or "
+                                     "'stop'")
+        if not (math.isfinite(radius) and radius > 0):
+            raise ConfigurationError(f"sequencer '{name}': radius {radius!r} must be positive")
+        self.waypoints = wp
+        self.radius, self.mode, self.tol = float(radius), mode, float(stop_tolerance)
+        self.moving = list(moving)
+        self.speed, self.rp, self.margin, self.horizon = speed, uav_radius, margin, horizon
+        self.release_extra = float(release_extra)
+        n = max(1, len(self.moving))
+        ins = [Port("pos", (3,), "m", "vehicle position")]
+        if self.moving:
+            ins += [Port("obstacles_pos", (n, 3), "m"), Port("obstacles_vel", (n, 3), "m/s")]
+        self.inputs = tuple(ins)
+        self.outputs = (Port("ref", (3,), "m", "current target"),
+                        Port("index", (), "", "waypoint being flown to", kind="int"),
+                        Port("holding", (), "", "waiting for a conflict", kind="bool"),
+                        Port("done", (), "", "arrived", kind="bool"))
+        super().__init__(name, sample_period=sample_period)
+
+    def _start(self, t0):
+        self.k = 1 if len(self.waypoints) > 1 else 0
+        self.hold_at = None
+
+    def _conflict(self, p, k, u, grow: float = 0.0, slow: float = 1.0) -> bool:
+        """Would flying on from ``p`` through the waypoints from ``k`` at
+        ``speed`` meet a moving obstacle (radius grown by ``grow``) within
+        ``horizon`` s, the headings within 90 degrees? All segments at once."""
+        pts = np.vstack([p, self.waypoints[k:]])
+        seg = np.diff(pts, axis=0)
+        L = np.linalg.norm(seg, axis=1)
+        keep = L > 1e-9
+        if not keep.any():
+            return False
+        q, seg, L = pts[:-1][keep], seg[keep], L[keep]
+        dt = L / (self.speed * slow)
+        t0 = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
+        live = t0 < self.horizon
+        q, seg, dt, t0 = q[live], seg[live], dt[live], t0[live]
+        vp = seg / dt[:, None]
+        for j, ob in enumerate(self.moving):
+            po, vo = u["obstacles_pos"][j], u["obstacles_vel"][j]
+            R = self.rp + ob.radius + self.margin + grow
+            A = q - (po + t0[:, None] * vo)
+            B = vp - vo
+            a = np.einsum("ij,ij->i", B, B)
+            b = np.einsum("ij,ij->i", A, B)
+            c = np.einsum("ij,ij->i", A, A) - R * R
+            disc = b * b - a * c
+            with np.errstate(invalid="ignore", divide="ignore"):
+                tc = np.where(c <= 0, 0.0, (-b - np.sqrt(np.maximum(disc, 0))) / a)
+            hit = (c <= 0) | ((a > 1e-18) & (disc >= 0) & (tc >= 0)
+                              & (tc <= np.minimum(dt, self.horizon - t0)))
+            if hit.any():
+                i = int(np.flatnonzero(hit)[0])
+                cosang = float(vp[i] @ vo) / max(np.linalg.norm(vp[i]) * np.linalg.norm(vo),
+                                                 1e-12)
+                if cosang >= 0.0:            # within 90 degrees: yield
+                    return True
+        return False
+
+    def _next_index(self, p) -> int:
+        k, last = self.k, len(self.waypoints) - 1
+        reach = self.radius if self.mode == "spheres" else self.tol
+        while k < last and np.linalg.norm(p - self.waypoints[k]) < reach:
+            k += 1
+        return k
+
+    def _decide(self, u):
+        """(index, hold position or None) from the state and the inputs, with
+        no side effect: the outputs and the advance share it."""
+        p = np.asarray(u["pos"], float)
+        k = self._next_index(p)
+        hold = None
+        if self.moving:
+            # hysteresis: a hold ends only when the horizon is clear with
+            # the obstacles grown by `release_extra`
+            held = self.hold_at is not None
+            grow = self.release_extra if held else 0.0
+            # released only when clear at the cruise speed and at half of it (the
+            # vehicle accelerates from rest, slower than predicted)
+            if self._conflict(p, k, u, grow) or (held and self._conflict(p, k, u, grow, 0.5)):
+                hold = self.hold_at if held else p.copy()
+        return p, k, hold
+
+    def _output(self, t, u):
+        p, k, hold = self._decide(u)
+        ref = hold if hold is not None else self.waypoints[k]
+        done = k == len(self.waypoints) - 1 and \
+            float(np.linalg.norm(p - self.waypoints[-1])) < self.radius
+        return {"ref": ref.copy(), "index": int(k), "holding": hold is not None,
+                "done": bool(done)}
+
+    def _advance(self, t, dt, u):
+        _, self.k, self.hold_at = self._decide(u)
