@@ -32,6 +32,7 @@ bench: install
 	$(BIN)/python studies/benchmarks/plant_step.py
 	$(BIN)/python studies/benchmarks/fuzzy_speed.py
 	$(BIN)/python studies/benchmarks/planner.py
+	$(BIN)/python studies/benchmarks/mission.py
 
 clean:
 	rm -rf studies/out fmus/*.fmu fmus/build .pytest_cache

@@ -10,6 +10,8 @@ Sub-commands:
 - ``toolbox study step --controller fuzzy|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
 - ``toolbox study compare --out DIR [--scheduler tcp://HOST:PORT] [--workers N]``.
 - ``toolbox plan --scenario FILE --out DIR``: path planning (chapter 2).
+- ``toolbox mission --scenario FILE [--controller fuzzy|pid|lqr] [--plant native|fmu]
+  --out DIR``: the navigation mission (chapter 4).
 - ``toolbox demo --out DIR``: the most complete study available.
 - ``toolbox build-fmus --out DIR``: the FMUs the toolbox exports.
 """
@@ -140,8 +142,16 @@ def _demo(args) -> int:
     from toolbox.demo import run_demo
 
     summary = run_demo(Path(args.out))
-    print(json.dumps(summary, indent=2))
-    print(f"\noutputs in {Path(args.out).resolve()}")
+    for name, m in summary["missions"].items():
+        arr = "-" if m["arrival_time_s"] is None else f"{m['arrival_time_s']:.1f} s"
+        print(f"mission {name}: reached {m['reached']}, arrival {arr}, waits "
+              f"{m['wait_intervals_s'] or '-'}, real-time factor {m['real_time_factor']:.0f}")
+    for label, q in summary["fuzzy_steps"].items():
+        ts = {a: round(v["settling_time_2pct_s"], 2) for a, v in q["axes"].items()}
+        print(f"fuzzy {label} step: settling {ts} s, overshoot "
+              f"{max(v['overshoot_percent'] for v in q['axes'].values()):.2f} %")
+    print(f"compare: {summary['compare']['runs']} runs, table {summary['compare']['table']}")
+    print(f"\noutputs in {Path(args.out).resolve()} (summary.json has every figure)")
     return 0
 
 
@@ -242,6 +252,22 @@ def _plan(args) -> int:
     return 0
 
 
+def _mission(args) -> int:
+    from toolbox.navigation.mission import run_mission
+
+    s = run_mission(args.scenario, controller=args.controller, plant=args.plant, out=args.out,
+                    progress=sys.stderr.isatty(), mode=args.mode, radius=args.radius,
+                    start_index=args.start_index)
+    arr = "-" if s["arrival_time_s"] is None else f"{s['arrival_time_s']:.1f} s"
+    print(f"{s['scenario']}: reached {s['reached']}, arrival {arr}, flown "
+          f"{s['path_length_flown_m']:.1f} m (planned {s['path_length_planned_m']:.1f} m), "
+          f"tracking RMS {s['tracking_error_rms_m']:.2f} m, speed variation "
+          f"{s['speed_variation']:.3f}, waits {s['wait_intervals_s'] or '-'}, "
+          f"real-time factor {s['real_time_factor']:.0f}")
+    print(f"outputs in {Path(args.out).resolve()}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="toolbox", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
@@ -295,6 +321,15 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--scenario", type=Path, required=True)
     pl.add_argument("--out", type=Path, default=Path("studies/out/plan"))
     pl.set_defaults(func=_plan)
+    mi = sub.add_parser("mission", help="fly a scenario: planner, sequencer, controller, plant")
+    mi.add_argument("--scenario", type=Path, required=True)
+    mi.add_argument("--controller", default="fuzzy", help="fuzzy, pid or lqr")
+    mi.add_argument("--plant", default="native", help="native (CasADi) or fmu (exported)")
+    mi.add_argument("--mode", help="spheres (acceptance spheres) or stop (stop-and-go)")
+    mi.add_argument("--radius", type=float, help="acceptance-sphere radius, m")
+    mi.add_argument("--start-index", type=int, help="which start of the scenario")
+    mi.add_argument("--out", type=Path, default=Path("studies/out/mission"))
+    mi.set_defaults(func=_mission)
     bf = sub.add_parser("build-fmus", help="build the FMUs the toolbox exports")
     bf.add_argument("--out", type=Path, default=Path("fmus"))
     bf.set_defaults(func=_build_fmus)

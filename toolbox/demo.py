@@ -1,6 +1,8 @@
-"""The demo behind ``make demo``: the most complete study available.
+"""The demo behind ``make demo``.
 
-Until the navigation mission exists it has two parts:
+First the navigation missions of chapter 4: Fig. 4.11 (three starts, one
+goal, a building; acceptance spheres) and Fig. 4.18 (waiting for crossing
+traffic), in ``mission_fig4_11_<start>/`` and ``mission_fig4_18/``. Then:
 
 1. a co-simulation check: a mass-spring-damper FMU of our own C source,
    built for FMI 2.0 and FMI 3.0, under a step force, run through the
@@ -49,6 +51,7 @@ def run_demo(out: Path) -> dict:
     from fmpy import simulate_fmu
 
     out.mkdir(parents=True, exist_ok=True)
+    missions = mission_part(out)
     m, c, k, force, stop, h = 1.0, 0.4, 4.0, 4.0, 10.0, 0.01
     summary = {"study": "mass-spring-damper FMU step response (FMI 2.0 and 3.0)",
                "parameters": {"m_kg": m, "c_N_s_per_m": c, "k_N_per_m": k, "force_N": force,
@@ -105,8 +108,24 @@ def run_demo(out: Path) -> dict:
     for fig, p in figs:
         fig.savefig(p.with_suffix(".tmp.png"), dpi=110)
         p.with_suffix(".tmp.png").replace(p)
+    summary = {"missions": missions, **summary}
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def mission_part(out: Path) -> dict:
+    """The missions of Figs. 4.11 and 4.18."""
+    from toolbox.navigation.mission import run_mission
+
+    scen = Path(__file__).resolve().parents[1] / "studies" / "scenarios"
+    res = {}
+    for i in range(3):
+        res[f"fig4_11_start{i}"] = run_mission(scen / "fig4_11.toml", start_index=i,
+                                               out=out / f"mission_fig4_11_{i}")
+    res["fig4_18"] = run_mission(scen / "fig4_18.toml", out=out / "mission_fig4_18")
+    keep = ("reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
+            "min_separation_m", "speed_variation", "wait_intervals_s", "real_time_factor")
+    return {k: {q: v[q] for q in keep} for k, v in res.items()}
 
 
 def quadrotor_part(out: Path, figs: list) -> dict:

@@ -276,6 +276,7 @@ class FmuBlock(Block):
 
         self._in = group(self.inputs)
         self._out = group(self.outputs)
+        self._out_free = group([p for p in self.outputs if not self.depends_on(p.name)])
         self._direct = self.has_feedthrough
         self._ctype = ctype
         self._c_vr = c_vr
@@ -417,13 +418,20 @@ class FmuBlock(Block):
         return {p.name: (p.default if p.default is not None else
                          p.coerce(np.zeros(p.shape))) for p in self.inputs}
 
+    def _output_free(self, t: float, u: dict) -> dict:
+        """Only the outputs that depend on no input; the inputs are not set."""
+        return self._get_outputs(self._out_free, t)
+
     def _output(self, t: float, u: dict) -> dict:
         if self._direct:
             self._set_values(self._in, u, t)
             self._inputs_set_at = t   # the master advances next with the same inputs
+        return self._get_outputs(self._out, t)
+
+    def _get_outputs(self, groups, t: float) -> dict:
         y = {}
         v2 = self.fmi_version == 2
-        for kind, (layout, vrs, buf, view, n) in self._out.items():
+        for kind, (layout, vrs, buf, view, n) in groups.items():
             s = self._get[kind](self._c, vrs, n, buf) if v2 else \
                 self._get[kind](self._c, vrs, n, buf, n)
             if s > 1:

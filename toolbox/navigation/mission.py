@@ -146,12 +146,15 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
                                fmu_dir=(Path(out) / "fmus") if out else None, jit=jit)
     goal = sc.goal
     arrival_r = cfg["arrival_radius"]
-    settle = {"since": None}
+    tick = {"k": 0}
 
     def arrived(t, v):
-        close = np.linalg.norm(v["plant.pos"] - goal) < 0.25 * arrival_r and \
-            np.linalg.norm(v["plant.vel"]) < 0.1
-        return bool(close)
+        """Arrived and nearly still; looked at every 10th step (0.1 s)."""
+        tick["k"] += 1
+        if tick["k"] % 10:
+            return False
+        p, w = v["plant.pos"] - goal, v["plant.vel"]
+        return bool(p @ p < (0.25 * arrival_r) ** 2 and w @ w < 0.01)
 
     stop = T * math.ceil(cfg["stop_time"] / T - 1e-9)
     wall = time.perf_counter()

@@ -629,16 +629,16 @@ class CasadiBlock(Block):
             self._cached_u = u
         else:
             self._h_eval()
-        y = self._y
-        return {name: (float(y[a]) if scalar else y[a:b].copy())
+        y = self._y.copy()            # one fresh array; the outputs are views of it
+        return {name: (float(y[a]) if scalar else y[a:b])
                 for name, a, b, scalar in self._out_slices}
 
     def _output_free(self, t, u):
         if not self._free_slices:
             return self._output(t, u)
         self._free_eval()
-        y = self._y_free
-        return {name: (float(y[a]) if scalar else y[a:b].copy())
+        y = self._y_free.copy()
+        return {name: (float(y[a]) if scalar else y[a:b])
                 for name, a, b, scalar in self._free_slices}
 
     def _advance(self, t, dt, u):

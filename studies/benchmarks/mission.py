@@ -1,0 +1,56 @@
+"""Real-time factor of the navigation mission (simulated s per wall s).
+
+The Fig. 4.11 mission (first start) through the master: the quad-rotor at
+1 kHz RK4 (10 sub-steps of 1 ms per 10 ms communication step), the fuzzy
+controller at 100 Hz, the sequencer at 20 Hz; once with the CasADi plant
+(JIT-compiled) and once with the exported FMI 2.0 plant FMU, in one run.
+Prints the median of repeats. Target: at least 500. Published figures for
+peers: gym-pybullet-drones about 16, safe-control-gym about 9.
+
+Run: ``.venv/bin/python studies/benchmarks/mission.py [--repeats 5]``
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from toolbox.core import Master
+from toolbox.navigation.mission import _mission_settings, build_mission
+from toolbox.navigation.scenario import load_scenario
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "fig4_11.toml"
+RECORD = ["plant.pos", "plant.vel", "seq.ref", "seq.index", "seq.holding", "ctrl.F",
+          "plant.saturation"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--stop", type=float, default=90.0, help="simulated seconds per run")
+    args = ap.parse_args()
+    sc = load_scenario(SCENARIO)
+    cfg = _mission_settings(sc, {})
+    rtf = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        masters = {}
+        for plant in ("native", "fmu"):
+            d, _, T = build_mission(sc, cfg, plant=plant, fmu_dir=Path(tmp))
+            masters[plant] = Master(d, T)
+        for plant in masters:
+            rtf[plant] = []
+        for _ in range(args.repeats):           # interleaved: load drifts hit both
+            for plant, m in masters.items():
+                t0 = time.perf_counter()
+                m.run(args.stop, record=RECORD)
+                rtf[plant].append(args.stop / (time.perf_counter() - t0))
+    print(f"mission {sc.name}, {args.stop:g} s simulated, median of {args.repeats}")
+    for plant, v in rtf.items():
+        print(f"  plant {plant:6s}: real-time factor {statistics.median(v):7.1f} "
+              f"(min {min(v):.1f}, max {max(v):.1f}; target 500)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,136 @@
+"""Waypoint tracking and the navigation mission: the sequencer's rules, the
+missions of Figs. 4.11 and 4.18, spheres against stop-and-go, the FMU plant,
+and bad scenario files."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from toolbox.core import run_block
+from toolbox.navigation import MovingSphere
+from toolbox.navigation.mission import run_mission
+from toolbox.navigation.scenario import ScenarioError
+from toolbox.navigation.tracking import WaypointSequencer
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "studies" / "scenarios"
+FIG4_11 = SCENARIOS / "fig4_11.toml"
+
+
+def test_acceptance_spheres_switch_on_entry_and_stop_mode_waits():
+    wp = np.array([[0, 0, 0], [10, 0, 0], [20, 0, 0], [30, 0, 0]], float)
+    xs = np.linspace(0, 30, 61)                        # the vehicle flies along x
+    pos = np.stack([xs, np.zeros_like(xs), np.zeros_like(xs)], axis=1)
+    seq = WaypointSequencer("s", wp, radius=3.0, sample_period=None)
+    idx = run_block(seq, {"pos": pos}, dt=0.1)["index"]
+    # the target moves on as soon as the vehicle is within 3 m of it
+    assert idx[xs.tolist().index(6.5)] == 1 and idx[xs.tolist().index(7.5)] == 2
+    stop = WaypointSequencer("s", wp, radius=3.0, mode="stop", stop_tolerance=0.3,
+                             sample_period=None)
+    idx = run_block(stop, {"pos": pos}, dt=0.1)["index"]
+    assert idx[xs.tolist().index(9.5)] == 1 and idx[xs.tolist().index(10.0)] == 2
+    assert idx.max() == 3
+
+
+def test_the_sequencer_holds_for_crossing_traffic_and_not_for_traffic_behind():
+    wp = np.array([[0, 0, 0], [40, 0, 0]], float)
+    crossing = MovingSphere((5.0, -10.0, 0.0), (0.5, 1.0, 0.0), 1.0)    # at (10, 0) at
+    # t = 10 s, when the vehicle would be there; 63 degrees between headings: yield
+    away = MovingSphere((-10.0, 0.0, 0.0), (-1.0, 0.0, 0.0), 1.0)       # behind, leaving
+    for ob, expect in ((crossing, True), (away, False)):
+        seq = WaypointSequencer("s", wp, moving=[ob], speed=1.0, uav_radius=0.5,
+                                sample_period=None)
+        seq.start(0.0)
+        p = np.zeros(3)
+        y = seq.output(0.0, {"pos": p, "obstacles_pos": np.array([ob.p0]),
+                             "obstacles_vel": np.array([ob.velocity])})
+        assert y["holding"] is expect
+        if expect:
+            np.testing.assert_allclose(y["ref"], p)        # hold where it is
+
+
+@pytest.fixture(scope="module")
+def fig4_11_runs():
+    return [run_mission(FIG4_11, start_index=i, jit=False) for i in range(3)]
+
+
+def test_fig_4_11_every_start_reaches_the_goal_outside_the_cover(fig4_11_runs):
+    for s in fig4_11_runs:
+        assert s["reached"] and s["final_distance_m"] < 1.0
+        assert min(s["min_separation_m"].values()) > 0.0      # the cover is the margin
+        assert s["max_saturation_N"] == 0.0
+        assert s["tracking_error_max_m"] < 2.0
+
+
+def test_acceptance_spheres_beat_stop_and_go(fig4_11_runs):
+    spheres = fig4_11_runs[0]
+    stop = run_mission(FIG4_11, start_index=0, mode="stop", stop_time=900.0, jit=False)
+    assert stop["reached"]
+    assert spheres["speed_variation"] < 0.5 * stop["speed_variation"]
+    assert spheres["arrival_time_s"] < 0.5 * stop["arrival_time_s"]
+
+
+def test_fig_4_18_waits_for_the_crossing_obstacle_then_arrives():
+    s = run_mission(SCENARIOS / "fig4_18.toml", jit=False)
+    assert s["reached"]
+    assert len(s["wait_intervals_s"]) >= 1
+    t0, t1 = s["wait_intervals_s"][0]
+    assert t1 - t0 > 3.0
+    assert s["min_separation_m"]["moving 0"] > 0.0
+
+
+def test_the_fmu_plant_flies_the_same_mission():
+    native = run_mission(FIG4_11, start_index=1, jit=False, stop_time=60.0)
+    fmu = run_mission(FIG4_11, start_index=1, jit=False, stop_time=60.0, plant="fmu")
+    assert fmu["path_length_flown_m"] == pytest.approx(native["path_length_flown_m"], abs=1e-6)
+    assert fmu["final_distance_m"] == pytest.approx(native["final_distance_m"], abs=1e-6)
+
+
+@pytest.mark.parametrize("controller", ["pid", "lqr"])
+def test_linear_controllers_fly_the_mission_by_name(controller):
+    s = run_mission(FIG4_11, start_index=0, controller=controller, jit=False)
+    assert s["reached"] and s["controller"] == controller
+
+
+def test_jit_blocks_equal_the_interpreted_ones():
+    from toolbox.core import Diagram, Master
+    from toolbox.core.library import Constant
+    from toolbox.plants import CasadiBlock, build_model
+
+    out = []
+    for jit in (False, True):
+        d = Diagram()
+        d.add(Constant("F", np.array([1.7, 1.5, 1.6, 1.58]), unit="N"),
+              CasadiBlock(build_model(), "plant", jit=jit))
+        d.connect("F.y", "plant.F")
+        out.append(Master(d, 0.01).run(3.0)["plant.pos"])
+    np.testing.assert_allclose(out[1], out[0], rtol=0, atol=1e-9)
+
+
+def test_bad_mission_settings_are_named(tmp_path):
+    base = FIG4_11.read_text()
+    f = tmp_path / "m.toml"
+    f.write_text(base.replace('mode = "spheres"', 'mode = "zigzag"'))
+    with pytest.raises(ScenarioError, match="m.toml'.*mission.mode.*'zigzag'"):
+        run_mission(f, jit=False)
+    f.write_text(base.replace("radius = 3.0", "radius = -3.0"))
+    with pytest.raises(ScenarioError, match="mission.radius: expected a positive number"):
+        run_mission(f, jit=False)
+    f.write_text(base + "speedy = true\n")
+    with pytest.raises(ScenarioError, match="mission.speedy: unknown key"):
+        run_mission(f, jit=False)
+
+
+def test_mission_command_writes_its_outputs(tmp_path, capsys):
+    from toolbox.cli import main
+
+    assert main(["mission", "--scenario", str(SCENARIOS / "fig4_18.toml"), "--out",
+                 str(tmp_path)]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
+                "tracking_error_max_m", "min_separation_m", "speed_variation",
+                "wait_intervals_s", "real_time_factor"):
+        assert key in s
+    for name in ("trajectory.csv", "waypoints.csv", "mission_3d.png", "mission_time.png"):
+        assert (tmp_path / name).is_file()
+    assert "reached True" in capsys.readouterr().out
