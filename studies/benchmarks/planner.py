@@ -21,38 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from toolbox.navigation import Sphere, plan_path
+from toolbox.navigation.geometry import shortest_length_around_sphere
 from toolbox.navigation.scenario import load_scenario
+from toolbox.navigation.study import random_sphere_scenarios
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
-
-
-def sphere_optimum(P, G, C, R):
-    a, b = P - C, G - C
-    dP, dG = np.linalg.norm(a), np.linalg.norm(b)
-    th = math.acos(np.clip(a @ b / (dP * dG), -1, 1))
-    arc = th - math.acos(R / dP) - math.acos(R / dG)
-    if arc <= 0:
-        return float(np.linalg.norm(G - P))
-    return math.sqrt(dP ** 2 - R ** 2) + math.sqrt(dG ** 2 - R ** 2) + R * arc
-
-
-def random_scenarios(n, seed=0):
-    rng = np.random.default_rng(seed)
-    out = []
-    while len(out) < n:
-        P = rng.uniform(0, 100, 3)
-        d = rng.normal(size=3)
-        d /= np.linalg.norm(d)
-        G = P + rng.uniform(20, 80) * d
-        R, margin = rng.uniform(2, 8), 0.5
-        off = rng.normal(size=3)
-        off -= (off @ d) * d
-        off /= np.linalg.norm(off)
-        C = P + rng.uniform(0.3, 0.7) * (G - P) + off * rng.uniform(0, 0.9) * (R + margin)
-        if min(np.linalg.norm(P - C), np.linalg.norm(G - C)) < R + margin + 1:
-            continue
-        out.append((P, G, C, R, margin))
-    return out
 
 
 def rrt_star(P, G, C, Rg, budget):
@@ -102,13 +75,13 @@ def main() -> None:
                 times.append(time.perf_counter() - t0)
             print(f"  {sc.name:8s} start {i}: {1e3 * statistics.median(times):7.1f} ms, "
                   f"length {p.length:6.2f} m, choice {p.choice or '-'}")
-    cases = random_scenarios(args.n)
+    cases = random_sphere_scenarios(args.n)
     ratios, times = [], []
     for P, G, C, R, m in cases:
         t0 = time.perf_counter()
         p = plan_path(P, G, [Sphere(tuple(C), R)], spacing=1.0, margin=m)
         times.append(time.perf_counter() - t0)
-        ratios.append(p.length / sphere_optimum(P, G, C, R + m))
+        ratios.append(p.length / shortest_length_around_sphere(P, G, C, R + m))
     r = np.array(ratios)
     print(f"\n{len(cases)} random sphere scenarios, length / geometric optimum:")
     print(f"  limit-cycle planner: mean {r.mean():.4f}, max {r.max():.4f} "
@@ -122,7 +95,7 @@ def main() -> None:
         rr = []
         for (P, G, C, R, m), t in zip(cases, times):
             L = rrt_star(P, G, C, R + m, max(0.01, factor * t))
-            rr.append(L / sphere_optimum(P, G, C, R + m))
+            rr.append(L / shortest_length_around_sphere(P, G, C, R + m))
         rr = np.array(rr)
         ok = np.isfinite(rr)
         print(f"  OMPL RRT*, {factor:2d}x our time: mean {np.nanmean(rr):.4f}, max "

@@ -11,21 +11,35 @@ from hypothesis import strategies as st
 
 from toolbox.navigation import (MovingSphere, PlanningError, Sphere, first_contact,
                                 plan_2d, plan_path)
+from toolbox.navigation.geometry import shortest_length_around_sphere
 from toolbox.navigation.limit_cycle import field_direction
 from toolbox.navigation.scenario import ScenarioError, load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "studies" / "scenarios"
 
 
-def sphere_optimum(P, G, C, R):
-    """Shortest path from P to G around a sphere: tangent, great-circle arc, tangent."""
-    a, b = P - C, G - C
-    dP, dG = np.linalg.norm(a), np.linalg.norm(b)
-    th = math.acos(np.clip(a @ b / (dP * dG), -1, 1))
-    arc = th - math.acos(R / dP) - math.acos(R / dG)
-    if arc <= 0:
-        return float(np.linalg.norm(G - P))
-    return math.sqrt(dP ** 2 - R ** 2) + math.sqrt(dG ** 2 - R ** 2) + R * arc
+def test_shortest_length_around_a_sphere_in_closed_form_cases():
+    # centred on the line, start and goal at distance L: 2 sqrt(L^2 - R^2) + R (pi - 2 acos(R/L))
+    L, R = 10.0, 3.0
+    expected = 2 * math.sqrt(L * L - R * R) + R * (math.pi - 2 * math.acos(R / L))
+    got = shortest_length_around_sphere((-L, 0, 0), (L, 0, 0), (0, 0, 0), R)
+    assert got == pytest.approx(expected, rel=1e-12)
+    # a line that misses: the straight line
+    assert shortest_length_around_sphere((-L, 5, 0), (L, 5, 0), (0, 0, 0), R) == \
+        pytest.approx(2 * L)
+    # in the plane: tangent points at angle phi +- acos(R/d); the shortest of the
+    # four tangent-arc-tangent paths
+    P, G = np.array([-8.0, 1.0]), np.array([9.0, -0.5])
+
+    def tangents(Q):
+        d, phi = np.linalg.norm(Q), math.atan2(Q[1], Q[0])
+        a = math.acos(R / d)
+        return [(phi + s * a, math.sqrt(d * d - R * R)) for s in (1, -1)]
+
+    best = min(lp + lg + R * abs((ap - ag + math.pi) % (2 * math.pi) - math.pi)
+               for ap, lp in tangents(P) for ag, lg in tangents(G))
+    got = shortest_length_around_sphere((*P, 0), (*G, 0), (0, 0, 0), R)
+    assert got == pytest.approx(best, rel=1e-12)
 
 
 # ---------------------------------------------------------------- 2D method
@@ -98,22 +112,13 @@ def test_random_scenarios_reach_the_goal_outside_every_obstacle(seed, n):
 
 
 def test_length_is_close_to_the_geometric_optimum_around_a_sphere():
-    rng = np.random.default_rng(11)
+    from toolbox.navigation.study import random_sphere_scenarios
+
     ratios = []
-    while len(ratios) < 60:
-        P = rng.uniform(0, 100, 3)
-        d = rng.normal(size=3)
-        d /= np.linalg.norm(d)
-        G = P + rng.uniform(20, 80) * d
-        R, margin = rng.uniform(2, 8), 0.5
-        off = rng.normal(size=3)
-        off -= (off @ d) * d
-        off /= np.linalg.norm(off)
-        C = P + rng.uniform(0.3, 0.7) * (G - P) + off * rng.uniform(0, 0.9) * (R + margin)
-        if min(np.linalg.norm(P - C), np.linalg.norm(G - C)) < R + margin + 1:
-            continue
+    for P, G, C, R, margin in random_sphere_scenarios(60, seed=11):
         path = plan_path(P, G, [Sphere(tuple(C), R)], spacing=1.0, margin=margin)
-        ratios.append(path.length / sphere_optimum(P, G, C, R + margin))
+        assert path.clearance > 0
+        ratios.append(path.length / shortest_length_around_sphere(P, G, C, R + margin))
     ratios = np.array(ratios)
     assert ratios.min() >= 1.0 - 1e-3        # nothing shorter than the optimum
     assert ratios.mean() <= 1.10 and ratios.max() <= 1.25, (ratios.mean(), ratios.max())

@@ -22,7 +22,8 @@ from toolbox.plants.casadi_model import ModelBuilder
 from toolbox.plants.quadrotor import MIX
 from toolbox.plants.vehicle import load_vehicle
 
-__all__ = ["ControllerIO", "controller_io", "finish_controller", "wrap_angle"]
+__all__ = ["ControllerIO", "controller_io", "finish_controller", "wrap_angle",
+           "load_section"]
 
 
 @dataclass
@@ -66,3 +67,27 @@ def finish_controller(mb: ModelBuilder, u, vel_ref, att_ref) -> None:
     mb.output("vel_ref", vel_ref, unit="m/s", doc="desired velocity")
     mb.output("att_ref", att_ref, unit="rad", doc="desired roll, pitch, yaw")
     mb.output("u", u, unit="N", doc="u1..u4 of Eq. 3.10")
+
+
+def load_section(name, section: str, cls):
+    """A dataclass ``cls`` of floats from ``[section]`` of
+    ``models/control/<name>.toml`` (or a path); unknown keys are errors."""
+    import tomllib
+    from dataclasses import fields
+    from pathlib import Path
+
+    from toolbox.errors import ToolboxError
+    from toolbox.plants.vehicle import models_dir
+
+    path = Path(name)
+    if path.suffix != ".toml":
+        path = models_dir() / "control" / f"{name}.toml"
+    if not path.is_file():
+        raise ToolboxError(f"no controller file '{path}'")
+    data = tomllib.loads(path.read_text()).get(section, {})
+    known = {f.name for f in fields(cls)}
+    bad = set(data) - known
+    if bad:
+        raise ToolboxError(f"'{path}': unknown [{section}] key '{sorted(bad)[0]}'; known: "
+                           f"{', '.join(sorted(known))}")
+    return cls(**{k: float(v) for k, v in data.items()})

@@ -20,18 +20,15 @@ a reference governor), and the integral clamped to ``integral_limit``.
 """
 from __future__ import annotations
 
-import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from toolbox.control.common import controller_io, finish_controller, wrap_angle
-from toolbox.errors import ToolboxError
+from toolbox.control.common import controller_io, finish_controller, load_section, wrap_angle
 from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
 from toolbox.plants.quadrotor import MIX
-from toolbox.plants.vehicle import models_dir
 
 __all__ = ["LqrWeights", "load_lqr_weights", "augmented_hover_model", "design_lqr",
            "lqr_model", "LqrController"]
@@ -54,18 +51,8 @@ class LqrWeights:
 
 
 def load_lqr_weights(name: str | Path = "lqr") -> LqrWeights:
-    path = Path(name)
-    if path.suffix != ".toml":
-        path = models_dir() / "control" / f"{name}.toml"
-    if not path.is_file():
-        raise ToolboxError(f"no controller file '{path}'")
-    data = tomllib.loads(path.read_text()).get("lqr", {})
-    known = {f.name for f in fields(LqrWeights)}
-    bad = set(data) - known
-    if bad:
-        raise ToolboxError(f"'{path}': unknown [lqr] key '{sorted(bad)[0]}'; known: "
-                           f"{', '.join(sorted(known))}")
-    return LqrWeights(**{k: float(v) for k, v in data.items()})
+    """Weights from ``models/control/<name>.toml`` (section ``[lqr]``)."""
+    return load_section(name, "lqr", LqrWeights)
 
 
 def augmented_hover_model(vehicle: str = "os4"):

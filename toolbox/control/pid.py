@@ -29,17 +29,14 @@ python-control.
 from __future__ import annotations
 
 import math
-import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from toolbox.control.common import controller_io, finish_controller, wrap_angle
-from toolbox.errors import ToolboxError
+from toolbox.control.common import controller_io, finish_controller, load_section, wrap_angle
 from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
-from toolbox.plants.vehicle import models_dir
 
 __all__ = ["PidTargets", "design_pid", "pid_margins", "pid_model", "PidController",
            "load_pid_targets"]
@@ -63,18 +60,7 @@ class PidTargets:
 
 def load_pid_targets(name: str | Path = "pid") -> PidTargets:
     """Targets from ``models/control/<name>.toml`` (section ``[pid]``)."""
-    path = Path(name)
-    if path.suffix != ".toml":
-        path = models_dir() / "control" / f"{name}.toml"
-    if not path.is_file():
-        raise ToolboxError(f"no controller file '{path}'")
-    data = tomllib.loads(path.read_text()).get("pid", {})
-    known = {f.name for f in fields(PidTargets)}
-    bad = set(data) - known
-    if bad:
-        raise ToolboxError(f"'{path}': unknown [pid] key '{sorted(bad)[0]}'; known: "
-                           f"{', '.join(sorted(known))}")
-    return PidTargets(**{k: float(v) for k, v in data.items()})
+    return load_section(name, "pid", PidTargets)
 
 
 def _plant_gains(vehicle: str) -> dict:

@@ -14,6 +14,7 @@ symbol an importer looks up exists and returns an error when called.
 from __future__ import annotations
 
 import hashlib
+import io
 import math
 import os
 import re
@@ -28,6 +29,7 @@ from typing import Iterable, Sequence
 from xml.sax.saxutils import quoteattr
 
 from toolbox.core.ports import parse_unit
+from toolbox.core.result import atomic_write
 from toolbox.errors import FmuError
 
 __all__ = ["Variable", "FmuSpec", "build_fmu", "find_compiler", "fmi_headers"]
@@ -409,16 +411,10 @@ def build_fmu(spec: FmuSpec, path: str | os.PathLike, *, fmi_version: int = 2,
             _model_description(spec, ordered, token, fmi_version, sources))
         if fmi_version == 3:
             (src / "buildDescription.xml").write_text(_build_description(spec, sources))
-        fd, tmpzip = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        os.close(fd)
-        try:
-            with zipfile.ZipFile(tmpzip, "w", zipfile.ZIP_DEFLATED) as zf:
-                for f in sorted(root.rglob("*")):
-                    if f.is_file():
-                        zf.write(f, f.relative_to(root).as_posix())
-            os.replace(tmpzip, path)
-        except BaseException:
-            if os.path.exists(tmpzip):
-                os.unlink(tmpzip)
-            raise
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+            for f in sorted(root.rglob("*")):
+                if f.is_file():
+                    zf.write(f, f.relative_to(root).as_posix())
+        atomic_write(path, buf.getvalue())
     return path

@@ -28,7 +28,7 @@ import numpy as np
 from toolbox.errors import ToolboxError
 
 __all__ = ["GeometryError", "Sphere", "Cylinder", "Capsule", "Box", "point_segment_distance",
-           "segment_segment_distance"]
+           "segment_segment_distance", "shortest_length_around_sphere"]
 
 
 class GeometryError(ToolboxError, ValueError):
@@ -78,6 +78,21 @@ def segment_segment_distance(p0, p1, q0, q1) -> float:
             elif t > 1:
                 t, s = 1.0, min(1.0, max(0.0, (b - c) / a))
     return float(np.linalg.norm((p0 + s * d1) - (q0 + t * d2)))
+
+
+def shortest_length_around_sphere(P, G, C, R: float) -> float:
+    """Length (m) of the shortest path from ``P`` to ``G`` outside the sphere
+    of centre ``C`` and radius ``R``: the straight line if it misses the
+    sphere, else tangent segment, great-circle arc, tangent segment (in the
+    plane of P, G and C)."""
+    P, G, C = (np.asarray(v, float) for v in (P, G, C))
+    a, b = P - C, G - C
+    dP, dG = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    th = math.acos(float(np.clip(a @ b / (dP * dG), -1.0, 1.0)))
+    arc = th - math.acos(R / dP) - math.acos(R / dG)
+    if arc <= 0:
+        return float(np.linalg.norm(G - P))
+    return math.sqrt(dP * dP - R * R) + math.sqrt(dG * dG - R * R) + R * arc
 
 
 def _quadratic_interval(a, b, c):

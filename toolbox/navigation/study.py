@@ -18,7 +18,29 @@ from toolbox.core.result import atomic_write
 from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import load_scenario
 
-__all__ = ["plan_scenario"]
+__all__ = ["plan_scenario", "random_sphere_scenarios"]
+
+
+def random_sphere_scenarios(n: int, seed: int = 0, margin: float = 0.5):
+    """``n`` scenarios ``(P, G, C, R, margin)`` with one sphere across the
+    straight line from P to G (its centre within 0.9 of the grown radius
+    from the line), for the quality figures of the planner."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        P = rng.uniform(0, 100, 3)
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        G = P + rng.uniform(20, 80) * d
+        R = rng.uniform(2, 8)
+        off = rng.normal(size=3)
+        off -= (off @ d) * d
+        off /= np.linalg.norm(off)
+        C = P + rng.uniform(0.3, 0.7) * (G - P) + off * rng.uniform(0, 0.9) * (R + margin)
+        if min(np.linalg.norm(P - C), np.linalg.norm(G - C)) < R + margin + 1:
+            continue
+        out.append((P, G, C, R, margin))
+    return out
 
 
 def plan_scenario(file, out) -> dict:
