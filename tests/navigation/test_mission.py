@@ -76,7 +76,7 @@ def test_fig_4_18_waits_for_the_crossing_obstacle_then_arrives():
     assert len(s["wait_intervals_s"]) >= 1
     t0, t1 = s["wait_intervals_s"][0]
     assert t1 - t0 > 3.0
-    assert s["min_separation_m"]["moving 0"] > 0.0
+    assert s["min_separation_m"]["moving 0"] > 0.5          # the scenario's margin
 
 
 def test_the_fmu_plant_flies_the_same_mission():

@@ -233,3 +233,17 @@ def test_plan_command_writes_its_outputs(tmp_path, capsys):
     rows = (tmp_path / "waypoints.csv").read_text().splitlines()
     assert rows[0] == "start,x,y,z" and len(rows) == p["waypoints"] + 1
     assert (tmp_path / "paths.png").stat().st_size > 10_000
+
+
+def test_crossing_in_2d_waits_and_two_moving_obstacles_are_resolved_pairwise():
+    from types import SimpleNamespace
+
+    # 2D (z = 0): one obstacle crosses at 60 degrees (wait), one meets head-on (turn right)
+    crossing = MovingSphere((15.0, -25.98, 0.0), (0.5, 0.866, 0.0), 1.0)   # at (30, 0) at 30 s
+    head_on = MovingSphere((110.0, 0.5, 0.0), (-1.0, 0.0, 0.0), 1.0)
+    path = plan_path((0, 0, 0), (60, 0, 0), (), spacing=1.0, margin=0.5,
+                     moving=[crossing, head_on], speed=1.0, uav_radius=0.5)
+    rules = {c["obstacle"]: c["rule"] for c in path.conflicts}
+    assert rules.get(0) == "wait" and rules.get(1) == "turn right"
+    assert path.waits and np.all(np.abs(path.waypoints[:, 2]) < 1e-9)
+    _assert_separated(path, SimpleNamespace(moving=[crossing, head_on], uav_radius=0.5))

@@ -167,14 +167,17 @@ def plan_path(start, goal, obstacles: Sequence = (), *, spacing: float = 1.0,
         # wait at waypoint i (or earlier) for the shortest time that clears it
         log.append({"obstacle": j, "time": tc, "point": where.tolist(), "angle_deg": angle,
                     "rule": angle_rule})
-        holds = _plan_wait(pts, speed, moving, rp, look, holds, i)
+        holds = _plan_wait(pts, speed, moving, rp, look, holds, i, j)
     raise PlanningError(f"conflicts with the moving obstacles remain after {max_rounds} rounds "
                         "of re-planning: lower the speed or widen the horizon")
 
 
-def _plan_wait(pts, speed, moving, rp, look, holds, i, dt: float = 0.1, t_max: float = 600.0):
+def _plan_wait(pts, speed, moving, rp, look, holds, i, j, dt: float = 0.1,
+               t_max: float = 600.0):
     """The holds after adding the shortest wait at a waypoint at or before
-    ``i`` that removes every conflict (the hold itself included)."""
+    ``i`` that removes the conflict with obstacle ``j`` (the hold itself must
+    be safe from every obstacle); conflicts with the others are the next
+    rounds' business."""
     for k in range(i, -1, -1):
         base = [h for h in holds if h[0] != k]
         extra = dict(holds).get(k, 0.0)
@@ -182,8 +185,8 @@ def _plan_wait(pts, speed, moving, rp, look, holds, i, dt: float = 0.1, t_max: f
         while d <= t_max:
             trial = sorted(base + [(k, d)])
             times = timestamps(pts, speed, trial)
-            if not _conflicts(pts, times, moving, rp, look + d) and \
-                    _hold_safe(pts[k], times[k], d, moving, rp):
+            left = [c for c in _conflicts(pts, times, moving, rp, look + d) if c[1] == j]
+            if not left and _hold_safe(pts[k], times[k], d, moving, rp):
                 return trial
             d += dt
     raise PlanningError("no wait at any waypoint before the conflict clears it")
