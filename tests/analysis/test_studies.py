@@ -52,7 +52,7 @@ def test_compare_writes_every_output(tmp_path):
                                         "steady_state_error", "iae", "itae"}
     assert set(run["common"]) >= {"control_effort_N2s", "peak_tilt_rad", "time_in_saturation_s"}
     table = (tmp_path / "table.md").read_text()
-    assert "| fuzzy | xyz | wind |" in table
+    assert "| fuzzy | xyz | 10 | wind |" in table
 
 
 def test_study_step_command(tmp_path, capsys):

@@ -245,13 +245,15 @@ def compare_study(out: Path, *, scheduler: str | None = None, workers: int | Non
 
 
 def _table(results) -> str:
-    head = ("| controller | axis | variant | axis | rise s | settle s | overshoot % | IAE | "
-            "effort N2s | peak tilt rad | sat s |")
-    lines = ["# Fuzzy against PID and LQR", "", head, "|" + "---|" * 11]
+    head = ("| controller | step | size | variant | axis | rise s | settle s | overshoot % | "
+            "IAE | effort N2s | peak tilt rad | sat s |")
+    lines = ["# Fuzzy against PID and LQR", "",
+             "Sizes in m (rad for yaw); an xyz step of size s goes to (0.2, 0.3, 1.0) s.", "",
+             head, "|" + "---|" * 12]
     for r in results:
         c, com = r["case"], r["common"]
         for ax, f in r["figures"].items():
-            lines.append(f"| {c['controller']} | {c['axis']} | {c['variant']} | {ax} | "
+            lines.append(f"| {c['controller']} | {c['axis']} | {c['size']:g} | {c['variant']} | {ax} | "
                          f"{f['rise_time_s']:.2f} | {f['settling_time_s']:.2f} | "
                          f"{f['overshoot_percent']:.1f} | {f['iae']:.3f} | "
                          f"{com['control_effort_N2s']:.3f} | {com['peak_tilt_rad']:.3f} | "
