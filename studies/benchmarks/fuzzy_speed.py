@@ -49,16 +49,19 @@ def main() -> None:
     t_casadi = per_call(ev, 20000)
     E, D = rng.uniform(-1.2, 1.2, (2, 10_000))
     t_batch = per_call(lambda: mod(E, D), 20) / len(E)
-    ctrl = FuzzyController("ctrl")
-    ctrl.start(0.0)
     u = {"ref": np.array([2.0, 3.0, 10.0]), "yaw_ref": 0.0, "pos": np.zeros(3),
-         "vel": np.zeros(3), "att": np.zeros(3)}
+         "vel": np.zeros(3), "att": np.zeros(3), "rates": np.zeros(3)}
+    t_step = {}
+    for jit in (False, True):
+        ctrl = FuzzyController("ctrl", jit=jit)
+        ctrl.start(0.0)
 
-    def control_step():
-        ctrl._output(0.0, u)
-        ctrl._advance(0.0, 0.01, u)
+        def control_step():
+            ctrl._output(0.0, u)
+            ctrl._advance(0.0, 0.01, u)
 
-    t_step = per_call(control_step, 5000)
+        control_step()
+        t_step[jit] = per_call(control_step, 5000)
     sim = skfuzzy_seed_simulation(n_in=2001, n_out=2001, cache=False)
     pairs = iter(rng.uniform(-1, 1, (1000, 2)))
 
@@ -76,8 +79,9 @@ def main() -> None:
     print(f"  toolbox, numpy path, one pair          {t_numpy * 1e6:10.2f} us   "
           f"x{t_sk / t_numpy:,.0f} faster")
     print(f"  toolbox, batch of 10,000 (numpy)       {t_batch * 1e6:10.3f} us / pair")
-    print(f"  nine-module control step (block)       {t_step * 1e6:10.2f} us   "
+    print(f"  nine-module control step (block)       {t_step[False] * 1e6:10.2f} us   "
           f"(target <= 50 us)")
+    print(f"  nine-module control step, JIT          {t_step[True] * 1e6:10.2f} us")
 
 
 if __name__ == "__main__":
