@@ -67,3 +67,50 @@ def test_compile_errors_are_reported_and_leave_no_file(tmp_path):
     with pytest.raises(FmuError, match="compiling FMU 'lag' failed"):
         build_fmu(spec, tmp_path / "m.fmu")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_fmu_state_can_be_saved_restored_and_serialised(fmus, version):
+    """Our wrappers declare canGetAndSetFMUstate: check it through FMPy's own
+    classes (an independent importer of the C API)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    path = fmus["msd", version]
+    md = read_model_description(str(path))
+    folder = extract(str(path))
+    cls = FMU2Slave if version == 2 else FMU3Slave
+    fmu = cls(guid=md.guid, unzipDirectory=folder,
+              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="s")
+    fmu.instantiate()
+    if version == 2:
+        fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    get = fmu.getReal if version == 2 else fmu.getFloat64
+    h = 0.01
+
+    def run(t0, n):
+        for k in range(n):
+            fmu.doStep(t0 + k * h, h)
+        return get([vr["x"], vr["v"]])
+
+    run(0.0, 100)
+    saved = fmu.getFMUstate() if version == 2 else fmu.getFMUState()
+    blob = fmu.serializeFMUstate(saved) if version == 2 else fmu.serializeFMUState(saved)
+    first = run(1.0, 50)
+    if version == 2:
+        fmu.setFMUstate(saved)
+    else:
+        fmu.setFMUState(saved)
+    again = run(1.0, 50)
+    restored = fmu.deSerializeFMUstate(blob) if version == 2 else fmu.deserializeFMUState(blob)
+    if version == 2:
+        fmu.setFMUstate(restored)
+    else:
+        fmu.setFMUState(restored)
+    third = run(1.0, 50)
+    assert first == again == third
+    fmu.terminate()
+    fmu.freeInstance()

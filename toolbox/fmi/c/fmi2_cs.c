@@ -176,22 +176,14 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 
 /* FMU state: a copy of the model instance */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    Comp *cc = (Comp *)c;
-    if (!cc) return fmi2Error;
-    if (*state == NULL) *state = malloc(sizeof(ModelInstance));
-    if (*state == NULL) return fmi2Error;
-    memcpy(*state, &cc->m, sizeof(ModelInstance));
-    return fmi2OK;
+    return c && !tb_state_get(&((Comp *)c)->m, state) ? fmi2OK : fmi2Error;
 }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    Comp *cc = (Comp *)c;
-    if (!cc || !state) return fmi2Error;
-    memcpy(&cc->m, state, sizeof(ModelInstance));
-    return fmi2OK;
+    return c && !tb_state_set(&((Comp *)c)->m, state) ? fmi2OK : fmi2Error;
 }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     (void)c;
-    if (state && *state) { free(*state); *state = NULL; }
+    tb_state_free(state);
     return fmi2OK;
 }
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
@@ -199,15 +191,9 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
 }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
     (void)c;
-    if (!state || size < sizeof(ModelInstance)) return fmi2Error;
-    memcpy(bytes, state, sizeof(ModelInstance));
-    return fmi2OK;
+    return tb_state_serialize(state, bytes, size) ? fmi2Error : fmi2OK;
 }
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
     (void)c;
-    if (size != sizeof(ModelInstance)) return fmi2Error;
-    if (*state == NULL) *state = malloc(sizeof(ModelInstance));
-    if (*state == NULL) return fmi2Error;
-    memcpy(*state, bytes, sizeof(ModelInstance));
-    return fmi2OK;
+    return tb_state_deserialize(bytes, size, state) ? fmi2Error : fmi2OK;
 }

@@ -165,22 +165,14 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
-    Comp *cc = (Comp *)c;
-    if (!cc) return fmi3Error;
-    if (*state == NULL) *state = malloc(sizeof(ModelInstance));
-    if (*state == NULL) return fmi3Error;
-    memcpy(*state, &cc->m, sizeof(ModelInstance));
-    return fmi3OK;
+    return c && !tb_state_get(&((Comp *)c)->m, state) ? fmi3OK : fmi3Error;
 }
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
-    Comp *cc = (Comp *)c;
-    if (!cc || !state) return fmi3Error;
-    memcpy(&cc->m, state, sizeof(ModelInstance));
-    return fmi3OK;
+    return c && !tb_state_set(&((Comp *)c)->m, state) ? fmi3OK : fmi3Error;
 }
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
     (void)c;
-    if (state && *state) { free(*state); *state = NULL; }
+    tb_state_free(state);
     return fmi3OK;
 }
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t *size) {
@@ -188,15 +180,9 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t
 }
 fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState state, fmi3Byte bytes[], size_t size) {
     (void)c;
-    if (!state || size < sizeof(ModelInstance)) return fmi3Error;
-    memcpy(bytes, state, sizeof(ModelInstance));
-    return fmi3OK;
+    return tb_state_serialize(state, bytes, size) ? fmi3Error : fmi3OK;
 }
 fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_t size, fmi3FMUState *state) {
     (void)c;
-    if (size != sizeof(ModelInstance)) return fmi3Error;
-    if (*state == NULL) *state = malloc(sizeof(ModelInstance));
-    if (*state == NULL) return fmi3Error;
-    memcpy(*state, bytes, sizeof(ModelInstance));
-    return fmi3OK;
+    return tb_state_deserialize(bytes, size, state) ? fmi3Error : fmi3OK;
 }

@@ -1,4 +1,5 @@
 /* Value access shared by the FMI 2.0 and FMI 3.0 wrappers. Included by them. */
+#include <stdlib.h>
 #include <string.h>
 #include <stdio.h>
 #include <math.h>
@@ -35,4 +36,29 @@ static int tb_refresh(ModelInstance *m) {
         m->dirty = 0;
     }
     return TB_OK;
+}
+
+/* FMU state: a copy of the model instance (shared by both wrappers; 0 = ok) */
+static int tb_state_get(const ModelInstance *m, void **state) {
+    if (*state == NULL) *state = malloc(sizeof(ModelInstance));
+    if (*state == NULL) return -1;
+    memcpy(*state, m, sizeof(ModelInstance));
+    return 0;
+}
+static int tb_state_set(ModelInstance *m, const void *state) {
+    if (!state) return -1;
+    memcpy(m, state, sizeof(ModelInstance));
+    return 0;
+}
+static void tb_state_free(void **state) {
+    if (state && *state) { free(*state); *state = NULL; }
+}
+static int tb_state_serialize(const void *state, void *bytes, size_t size) {
+    if (!state || size < sizeof(ModelInstance)) return -1;
+    memcpy(bytes, state, sizeof(ModelInstance));
+    return 0;
+}
+static int tb_state_deserialize(const void *bytes, size_t size, void **state) {
+    if (size != sizeof(ModelInstance)) return -1;
+    return tb_state_get((const ModelInstance *)bytes, state);
 }
