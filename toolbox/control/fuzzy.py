@@ -431,10 +431,10 @@ def _uniform_centroid_parts(w, peaks, step, lib):
     """Moment and area of the aggregated set of evenly spaced triangles
     clipped at levels ``w[..., k]``, in closed form (numpy or CasADi)."""
     if lib is np:
-        fmin, fmax = np.minimum, np.maximum
+        fmin = np.minimum
         wk = [w[..., k] for k in range(w.shape[-1])]
     else:
-        fmin, fmax = lib.fmin, lib.fmax
+        fmin = lib.fmin
         wk = list(w)
     D = step
     num = 0.0

@@ -50,12 +50,11 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Mapping
 
 import casadi as ca
-import numpy as np
 
 from toolbox.control.common import controller_io, finish_controller, wrap_angle
 from toolbox.control.fuzzy import seed_module

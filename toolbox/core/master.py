@@ -211,9 +211,9 @@ class Master:
                     raise PortError(f"cannot record '{r}': no such output; outputs: "
                                     f"{', '.join(index)}")
         rec_idx = [index[r] for r in recorded]
-        check = [i for r, i in zip(recorded, rec_idx) if ports[r].kind == "float"]
+        rec_set = set(recorded)
         unrecorded_float = [i for r, i in index.items()
-                            if r not in set(recorded) and ports[r].kind == "float"]
+                            if r not in rec_set and ports[r].kind == "float"]
         # chunk buffers for the recorded signals, checked for NaN at every step;
         # signals left out of `record` are checked once per chunk (their value
         # then), which keeps a run that records little fast

@@ -258,7 +258,7 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
     vr = {v.name: k for k, v in enumerate(ordered)}
     inputs = [v.name for v in ordered if v.causality == "input"]
     outputs = [v for v in ordered if v.causality == "output"]
-    head = [f'<?xml version="1.0" encoding="UTF-8"?>']
+    head = ['<?xml version="1.0" encoding="UTF-8"?>']
     desc = quoteattr(spec.description)
     if version == 2:
         head.append(

@@ -77,7 +77,7 @@ def fmu_spec(model: CasadiModel, *, substeps: int = 10, step_size: float = 1e-3,
     cg = ca.CodeGenerator("tb_casadi.c", {"with_header": False})
     cg.add(tb_step)
     cg.add(tb_out)
-    nx, nu, npar, ny = model.nx, model.nu, len(model.params), model.ny
+    nx, nu, npar = model.nx, model.nu, len(model.params)
 
     def sizes(f):
         return f.sz_arg(), f.sz_res(), f.sz_iw() + 1, f.sz_w() + 1

@@ -28,7 +28,7 @@ from typing import Sequence
 
 import numpy as np
 
-from toolbox.navigation.geometry import GeometryError, Sphere, _positive, _vec
+from toolbox.navigation.geometry import Sphere, _positive, _vec
 from toolbox.navigation.limit_cycle import PlanningError
 from toolbox.navigation.planner import CANDIDATES, Path, plan_static
 

@@ -36,7 +36,6 @@ from typing import Sequence
 
 import numpy as np
 
-from toolbox.navigation.geometry import GeometryError
 from toolbox.navigation.limit_cycle import PlanningError, follow_limit_cycle
 
 __all__ = ["Path", "plan_static", "CANDIDATES", "path_clearance"]

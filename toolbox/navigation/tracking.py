@@ -32,7 +32,7 @@ import numpy as np
 from toolbox.core.block import Block
 from toolbox.core.ports import Port
 from toolbox.errors import ConfigurationError
-from toolbox.navigation.dynamic import MovingSphere, first_contact
+from toolbox.navigation.dynamic import MovingSphere
 
 __all__ = ["WaypointSequencer", "MovingObstacles"]
 

@@ -27,7 +27,7 @@ Build one with :class:`ModelBuilder`::
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import casadi as ca
