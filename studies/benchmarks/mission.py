@@ -18,12 +18,10 @@ import time
 from pathlib import Path
 
 from toolbox.core import Master
-from toolbox.navigation.mission import _mission_settings, build_mission
+from toolbox.navigation.mission import RECORD, _mission_settings, build_mission
 from toolbox.navigation.scenario import load_scenario
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "fig4_11.toml"
-RECORD = ["plant.pos", "plant.vel", "seq.ref", "seq.index", "seq.holding", "ctrl.F",
-          "plant.saturation"]
 
 
 def main() -> None:

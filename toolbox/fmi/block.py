@@ -277,6 +277,8 @@ class FmuBlock(Block):
         self._in = group(self.inputs)
         self._out = group(self.outputs)
         self._out_free = group([p for p in self.outputs if not self.depends_on(p.name)])
+        self._out_dep = group([p for p in self.outputs if self.depends_on(p.name)])
+        self._free_cache = (None, None)
         self._direct = self.has_feedthrough
         self._ctype = ctype
         self._c_vr = c_vr
@@ -413,19 +415,28 @@ class FmuBlock(Block):
             self._call("fmi3ExitInitializationMode")
         self._state = "running"
         self._inputs_set_at = None
+        self._free_cache = (None, None)
 
     def _input_defaults(self):
         return {p.name: (p.default if p.default is not None else
                          p.coerce(np.zeros(p.shape))) for p in self.inputs}
 
     def _output_free(self, t: float, u: dict) -> dict:
-        """Only the outputs that depend on no input; the inputs are not set."""
-        return self._get_outputs(self._out_free, t)
+        """Only the outputs that depend on no input; the inputs are not set.
+        Kept until the full evaluation at the same t, which then reads only
+        the outputs that depend on the inputs."""
+        y = self._get_outputs(self._out_free, t)
+        self._free_cache = (t, y)
+        return y
 
     def _output(self, t: float, u: dict) -> dict:
         if self._direct:
             self._set_values(self._in, u, t)
             self._inputs_set_at = t   # the master advances next with the same inputs
+        t_free, free = self._free_cache
+        self._free_cache = (None, None)
+        if t_free == t and free is not None:
+            return {**free, **self._get_outputs(self._out_dep, t)}
         return self._get_outputs(self._out, t)
 
     def _get_outputs(self, groups, t: float) -> dict:
@@ -436,16 +447,18 @@ class FmuBlock(Block):
                 self._get[kind](self._c, vrs, n, buf, n)
             if s > 1:
                 self._fail(self._get_name[kind], s, t)
+            vals = view.astype(_NP[kind])       # one fresh array; ports are views of it
             for name, off, size, scalar in layout:
                 if scalar:
-                    y[name] = view[off].item() if kind != "bool" else bool(view[off])
+                    y[name] = vals[off].item()
                 else:
-                    y[name] = view[off:off + size].astype(_NP[kind])
+                    y[name] = vals[off:off + size]
         return y
 
     def advance(self, t: float, dt: float, u: Mapping[str, Any] | None = None) -> None:
         """Public advance: always sets the inputs given here."""
         self._inputs_set_at = None
+        self._free_cache = (None, None)
         super().advance(t, dt, u)
 
     def _advance(self, t: float, dt: float, u: dict) -> None:

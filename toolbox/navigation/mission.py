@@ -32,7 +32,10 @@ from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import ScenarioError, load_scenario
 from toolbox.navigation.tracking import MovingObstacles, WaypointSequencer
 
-__all__ = ["build_mission", "run_mission", "MISSION_KEYS"]
+__all__ = ["build_mission", "run_mission", "MISSION_KEYS", "RECORD"]
+
+#: the signals a mission records (the others are checked for NaN per chunk)
+RECORD = ["plant.pos", "plant.vel", "seq.ref", "seq.holding", "plant.saturation"]
 
 #: keys of a scenario's [mission] table: name -> (default, what)
 MISSION_KEYS = {
@@ -159,8 +162,7 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
     stop = T * math.ceil(cfg["stop_time"] / T - 1e-9)
     wall = time.perf_counter()
     res = Master(d, T).run(stop, stop_when=arrived, progress=progress,
-                           record=["plant.pos", "plant.vel", "seq.ref", "seq.index",
-                                   "seq.holding", "ctrl.F", "plant.saturation"])
+                           record=RECORD)
     wall = time.perf_counter() - wall
     t, pos, vel = res.time, res["plant.pos"], res["plant.vel"]
     dist_goal = np.linalg.norm(pos - goal, axis=1)
