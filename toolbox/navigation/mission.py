@@ -225,12 +225,14 @@ def _write(out: Path, sc, path, res, summary):
     t, pos, vel = res.time, res["plant.pos"], res["plant.vel"]
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
+    extent = []
     for shape in sc.shapes:
         parts = [shape] + ([Sphere(shape.p0, shape.radius), Sphere(shape.p1, shape.radius)]
                            if isinstance(shape, Capsule) else [])
         for part in parts:
             X, Y, Z = part.surface()
             ax.plot_surface(X, Y, Z, alpha=0.2, color="tab:gray", linewidth=0)
+            extent.append(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1))
     w = path.waypoints
     ax.plot(w[:, 0], w[:, 1], w[:, 2], ">", ms=3, label="waypoints")
     ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], "-", lw=1.2, label="flown")
@@ -242,6 +244,9 @@ def _write(out: Path, sc, path, res, summary):
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=7)
     ax.set_title(f"{sc.name}: {summary['controller']}, {summary['mode']}", fontsize=9)
+    from toolbox.navigation.study import equal_axes
+
+    equal_axes(ax, np.vstack([w, pos, *extent]))
     _save(fig, out / "mission_3d.png")
     fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for k, a in enumerate("xyz"):

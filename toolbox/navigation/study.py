@@ -80,6 +80,18 @@ def plan_scenario(file, out) -> dict:
     return summary
 
 
+def equal_axes(ax, pts: np.ndarray, pad: float = 5.0) -> None:
+    """The same scale on the three axes of a 3D plot, around ``pts``, so that
+    obstacles and paths are seen as they are."""
+    span = (pts.max(axis=0) - pts.min(axis=0)).max() / 2 + pad
+    mid = (pts.max(axis=0) + pts.min(axis=0)) / 2
+    lo = np.array([mid[0] - span, mid[1] - span, max(0.0, mid[2] - span)])
+    ax.set_xlim(lo[0], lo[0] + 2 * span)
+    ax.set_ylim(lo[1], lo[1] + 2 * span)
+    ax.set_zlim(lo[2], lo[2] + 2 * span)
+    ax.set_box_aspect((1, 1, 1))
+
+
 def _plot(path: Path, sc, paths) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -89,6 +101,7 @@ def _plot(path: Path, sc, paths) -> None:
     ax = fig.add_subplot(projection="3d")
     from toolbox.navigation.geometry import Capsule, Sphere
 
+    extent = []
     for shape in sc.shapes:
         parts = [shape]
         if isinstance(shape, Capsule):       # the two spheres and the cylinder
@@ -96,6 +109,7 @@ def _plot(path: Path, sc, paths) -> None:
         for part in parts:
             X, Y, Z = part.surface()
             ax.plot_surface(X, Y, Z, alpha=0.25, color="tab:gray", linewidth=0)
+            extent.append(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1))
     for mv in sc.moving:
         T = paths[0].times[-1] if paths[0].times is not None else 30.0
         tr = np.array([mv.at(t) for t in np.linspace(0, T, 50)])
@@ -110,12 +124,7 @@ def _plot(path: Path, sc, paths) -> None:
     ax.set_zlabel("z [m]")
     ax.set_title(f"{sc.name}: {sc.description}", fontsize=9)
     ax.legend(fontsize=7)
-    pts = np.vstack([p.waypoints for p in paths])
-    span = (pts.max(axis=0) - pts.min(axis=0)).max() / 2 + 5
-    mid = (pts.max(axis=0) + pts.min(axis=0)) / 2
-    ax.set_xlim(mid[0] - span, mid[0] + span)
-    ax.set_ylim(mid[1] - span, mid[1] + span)
-    ax.set_zlim(max(0.0, mid[2] - span), mid[2] + span)
+    equal_axes(ax, np.vstack([p.waypoints for p in paths] + extent))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.png")
     fig.savefig(tmp, dpi=110)
