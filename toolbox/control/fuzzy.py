@@ -243,8 +243,10 @@ class MamdaniModule:
         self.defuzz = defuzz
         self.default = float(default)
         self._uniform = _uniform_triangles(self.out)
-        self._uni_e = _uniform_triangles(self.e) if self._shoulders(self.e) else None
-        self._uni_de = _uniform_triangles(self.de) if self._shoulders(self.de) else None
+        # uniform input terms are evaluated in closed form; the end terms act as
+        # shoulders because inputs are clipped to the universe
+        self._uni_e = _uniform_triangles(self.e)
+        self._uni_de = _uniform_triangles(self.de)
         self._masks = [(self.rules.table == k) for k in range(len(self.out.names))]
         self._prepare_general()
         self._scalar = None
@@ -276,12 +278,6 @@ class MamdaniModule:
         a[0], b[0] = e, de
         self._scalar[2]()
         return float(r[0])
-
-    @staticmethod
-    def _shoulders(var: Variable) -> bool:
-        """Uniform input terms are evaluated in closed form; the end terms act
-        as shoulders because inputs are clipped to the universe."""
-        return True
 
     # ------------------------------------------------------------ firing
     def _grades(self, var, uni, x):

@@ -194,9 +194,8 @@ class FmuBlock(Block):
                 items = sorted(items, key=lambda iv: iv[0])
                 pname, shape = _portname(base), (len(items),)
             elif len(key) == 3:   # not a clean array: keep the elements as scalars
-                for i, v in items:
-                    groups_scalar = (caus, kind, v)
-                    self._add_port(ports, groups_scalar, [v], ())
+                for _, v in items:
+                    self._add_port(ports, (caus, kind, v), [v], ())
                 continue
             else:
                 pname, shape = _portname(base), ()

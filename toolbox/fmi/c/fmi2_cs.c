@@ -151,15 +151,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     (void)noSetPrior;
     Comp *cc = (Comp *)c;
     if (!cc || cc->phase != S_STEP) return fail2(cc, fmi2Error, "fmi2DoStep", "not in step mode");
-    if (!(h > 0)) return fail2(cc, fmi2Error, "fmi2DoStep", "communication step size must be positive");
-    if (fabs(t - cc->m.time) > 1e-9 * (1.0 + fabs(t)))
-        return fail2(cc, fmi2Error, "fmi2DoStep", "currentCommunicationPoint is not the FMU's time");
-    cc->m.message[0] = 0;
-    int s = model_do_step(&cc->m, h);
-    if (s > TB_WARNING) return fail2(cc, (fmi2Status)s, "fmi2DoStep", cc->m.message);
-    cc->m.time = t + h;
-    cc->m.dirty = 1;
-    return fmi2OK;
+    const char *why = "";
+    int s = tb_do_step(&cc->m, t, h, &why);
+    return s > TB_WARNING ? fail2(cc, (fmi2Status)s, "fmi2DoStep", why) : fmi2OK;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) { (void)c; return fmi2Error; }

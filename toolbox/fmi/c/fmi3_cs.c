@@ -151,17 +151,10 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     if (terminate) *terminate = fmi3False;
     if (early) *early = fmi3False;
     if (!cc || cc->phase != S_STEP) return fail3(cc, fmi3Error, "fmi3DoStep", "not in step mode");
+    const char *why = "";
+    int s = tb_do_step(&cc->m, t, h, &why);
     if (lastTime) *lastTime = cc->m.time;
-    if (!(h > 0)) return fail3(cc, fmi3Error, "fmi3DoStep", "communication step size must be positive");
-    if (fabs(t - cc->m.time) > 1e-9 * (1.0 + fabs(t)))
-        return fail3(cc, fmi3Error, "fmi3DoStep", "currentCommunicationPoint is not the FMU's time");
-    cc->m.message[0] = 0;
-    int s = model_do_step(&cc->m, h);
-    if (s > TB_WARNING) return fail3(cc, (fmi3Status)s, "fmi3DoStep", cc->m.message);
-    cc->m.time = t + h;
-    cc->m.dirty = 1;
-    if (lastTime) *lastTime = cc->m.time;
-    return fmi3OK;
+    return s > TB_WARNING ? fail3(cc, (fmi3Status)s, "fmi3DoStep", why) : fmi3OK;
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {

@@ -38,6 +38,22 @@ static int tb_refresh(ModelInstance *m) {
     return TB_OK;
 }
 
+/* One communication step from t to t + h: checks, the model's step, the
+ * clock. Returns a TB_ status; *why says what failed. */
+static int tb_do_step(ModelInstance *m, double t, double h, const char **why) {
+    if (!(h > 0)) { *why = "communication step size must be positive"; return TB_ERROR; }
+    if (fabs(t - m->time) > 1e-9 * (1.0 + fabs(t))) {
+        *why = "currentCommunicationPoint is not the FMU's time";
+        return TB_ERROR;
+    }
+    m->message[0] = 0;
+    int s = model_do_step(m, h);
+    if (s > TB_WARNING) { *why = m->message; return s; }
+    m->time = t + h;
+    m->dirty = 1;
+    return TB_OK;
+}
+
 /* FMU state: a copy of the model instance (shared by both wrappers; 0 = ok) */
 static int tb_state_get(const ModelInstance *m, void **state) {
     if (*state == NULL) *state = malloc(sizeof(ModelInstance));
