@@ -32,7 +32,7 @@ from toolbox.core.ports import parse_unit
 from toolbox.core.result import atomic_write
 from toolbox.errors import FmuError
 
-__all__ = ["Variable", "FmuSpec", "build_fmu", "find_compiler", "fmi_headers"]
+__all__ = ["Variable", "FmuSpec", "build_fmu", "package_fmu", "find_compiler", "fmi_headers"]
 
 _C_DIR = Path(__file__).with_name("c")
 _PART = r"[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+\])*"
@@ -212,9 +212,19 @@ def _stubs(version: int, implemented: str) -> str:
         if name in have:
             continue
         ret = " ".join(ret.split())
-        args = " ".join(args.split())
-        names = [re.sub(r"\[\]", "", a.strip()).split()[-1].lstrip("*")
-                 for a in args.split(",") if a.strip() and a.strip() != "void"]
+        parts, names = [], []
+        for k, a in enumerate(" ".join(args.split()).split(",")):
+            a = a.strip()
+            if not a or a == "void":
+                continue
+            words = [w for w in re.sub(r"\[\]", "", a).replace("*", " ").split()
+                     if w != "const"]
+            if len(words) == 1:          # an unnamed parameter: name it
+                a = a.replace("[]", f" arg{k}[]") if "[]" in a else f"{a} arg{k}"
+                words.append(f"arg{k}")
+            parts.append(a)
+            names.append(words[-1])
+        args = ", ".join(parts) or "void"
         body = "".join(f"(void){n}; " for n in names)
         if ret.endswith("Status"):
             body += f"return fmi{version}Error;"
@@ -382,16 +392,32 @@ def build_fmu(spec: FmuSpec, path: str | os.PathLike, *, fmi_version: int = 2,
         "fmu_model.h": (_C_DIR / "fmu_model.h").read_text(),
         "fmu_common.c.inc": (_C_DIR / "fmu_common.c").read_text(),
         wrapper_name: wrapper.replace('#include "fmu_common.c"', '#include "fmu_common.c.inc"'),
-        f"fmi{fmi_version}_stubs.c": _stubs(fmi_version, wrapper),
         "model.c": spec.model_c,
         **spec.extra_sources,
     }
-    hdr = fmi_headers()
-    for h in hdr.glob(f"fmi{fmi_version}*.h"):
+    return package_fmu(spec.model_identifier, files, fmi_version, path, compiler=compiler,
+                       cflags=spec.cflags,
+                       description=lambda sources: _model_description(
+                           spec, ordered, token, fmi_version, sources),
+                       build_description=(lambda sources: _build_description(spec, sources))
+                       if fmi_version == 3 else None)
+
+
+def package_fmu(identifier: str, files: dict[str, str], fmi_version: int, path,
+                *, compiler: str, cflags=("-O2",), description, build_description=None) -> Path:
+    """Compile the C files of ``files`` (with FMPy's FMI headers, and stubs
+    for every FMI function they leave out) into
+    ``binaries/<platform>/<identifier>.so`` and zip the FMU atomically, with
+    ``sources/``. ``description(sources)`` returns modelDescription.xml."""
+    path = Path(path)
+    files = dict(files)
+    implemented = "\n".join(t for n, t in files.items() if n.endswith((".c", ".inc")))
+    files[f"fmi{fmi_version}_stubs.c"] = _stubs(fmi_version, implemented)
+    for h in fmi_headers().glob(f"fmi{fmi_version}*.h"):
         files[h.name] = h.read_text()
     sources = sorted(files)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="toolbox-fmu-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="toolbox-build-") as tmp:
         root = Path(tmp) / "fmu"
         src = root / "sources"
         src.mkdir(parents=True)
@@ -399,18 +425,18 @@ def build_fmu(spec: FmuSpec, path: str | os.PathLike, *, fmi_version: int = 2,
             (src / name).write_text(text)
         bindir = root / "binaries" / _platform(fmi_version)
         bindir.mkdir(parents=True)
-        lib = bindir / f"{spec.model_identifier}.so"
+        lib = bindir / f"{identifier}.so"
         c_files = [str(src / n) for n in sources if n.endswith(".c")]
         cmd = [compiler, "-shared", "-fPIC", "-std=c99", "-D_POSIX_C_SOURCE=200809L",
-               *spec.cflags, "-Wall", "-Werror=implicit-function-declaration", f"-I{src}", "-o", str(lib), *c_files, "-lm"]
+               *cflags, "-Wall", "-Werror=implicit-function-declaration", f"-I{src}", "-o",
+               str(lib), *c_files, "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
-            raise FmuError(f"compiling FMU '{spec.model_identifier}' failed:\n{proc.stderr.strip()}",
+            raise FmuError(f"compiling FMU '{identifier}' failed:\n{proc.stderr.strip()}",
                            path=str(path))
-        (root / "modelDescription.xml").write_text(
-            _model_description(spec, ordered, token, fmi_version, sources))
-        if fmi_version == 3:
-            (src / "buildDescription.xml").write_text(_build_description(spec, sources))
+        (root / "modelDescription.xml").write_text(description(sources))
+        if build_description is not None:
+            (src / "buildDescription.xml").write_text(build_description(sources))
         buf = io.BytesIO()
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
             for f in sorted(root.rglob("*")):

@@ -9,14 +9,29 @@ toolbox's FMI wrapper:
 - ``vdp``: Van der Pol oscillator, no inputs (RK4 sub-steps).
 - ``counter``: integer and boolean ports.
 - ``faulty``: ``y = t``; doStep fails at ``fail_time`` with ``fail_status``.
+- ``crash``: ``y = t``; from ``crash_time`` on, doStep crashes the process as
+  ``mode`` says (1 segfault, 2 abort, 3 exit(3), 4 an endless loop).
+
+``build_standalone(name, out_dir, fmi_version)`` builds the standalone FMUs of
+``standalone/``: hand-written model descriptions over a generic C wrapper that
+gives each model both interfaces (model exchange, and co-simulation by an
+internal Euler solver with events), as FMUs of other tools do:
+
+- ``bouncing_ball``: state events (impacts) and a clock-like time event.
+- ``vanderpol``: smooth; a step event (completedIntegratorStep) at each sign
+  change of x0.
+- ``stair``: time events every second; asks to terminate at t = 9 s.
+- ``feedthrough``: every FMI type echoed from input to output (FMI 2: Real,
+  Integer, Boolean, String, Enumeration).
+- ``statespace`` (FMI 3 only): arrays sized by the structural parameter n.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-from toolbox.fmi.build import FmuSpec, Variable, build_fmu
+from toolbox.fmi.build import FmuSpec, Variable, build_fmu, find_compiler, package_fmu
 
-__all__ = ["EXAMPLES", "example_spec", "build_example"]
+__all__ = ["EXAMPLES", "STANDALONE", "example_spec", "build_example", "build_standalone"]
 
 _HERE = Path(__file__).parent
 P, I, O, L = "parameter", "input", "output", "local"
@@ -59,6 +74,12 @@ EXAMPLES: dict[str, tuple[str, list[Variable], float, float]] = {
         Variable("level", causality=O, depends_on=()),
         Variable("increment", kind="int", causality=P, start=1),
     ], 1.0, 0.1),
+    "crash": ("crashes the process on purpose", [
+        Variable("y", causality=O, unit="s", depends_on=()),
+        Variable("crash_time", causality=P, start=0.5, unit="s"),
+        Variable("mode", kind="int", causality=P, start=1,
+                 description="1 segfault, 2 abort, 3 exit(3), 4 endless loop"),
+    ], 1.0, 0.1),
     "faulty": ("fails on purpose", [
         Variable("y", causality=O, unit="s", depends_on=()),
         Variable("fail_time", causality=P, start=0.5, unit="s"),
@@ -80,3 +101,34 @@ def build_example(name: str, out_dir, fmi_version: int = 2) -> Path:
     """Build example ``name`` into ``out_dir/<name>_fmi<version>.fmu``."""
     return build_fmu(example_spec(name), Path(out_dir) / f"{name}_fmi{fmi_version}.fmu",
                      fmi_version=fmi_version)
+
+
+_STANDALONE = _HERE / "standalone"
+# name -> (model identifier, FMI versions it has)
+STANDALONE: dict[str, tuple[str, tuple[int, ...]]] = {
+    "bouncing_ball": ("BouncingBall", (2, 3)),
+    "vanderpol": ("VanDerPol", (2, 3)),
+    "stair": ("Stair", (2, 3)),
+    "feedthrough": ("Feedthrough", (2, 3)),
+    "statespace": ("StateSpace", (3,)),
+}
+
+
+def build_standalone(name: str, out_dir, fmi_version: int = 2) -> Path:
+    """Build standalone FMU ``name`` (model exchange and co-simulation) into
+    ``out_dir/<name>_fmi<version>.fmu``."""
+    if name not in STANDALONE:
+        raise KeyError(f"no standalone FMU '{name}'; they are: {', '.join(STANDALONE)}")
+    ident, versions = STANDALONE[name]
+    if fmi_version not in versions:
+        raise ValueError(f"standalone FMU '{name}' exists for FMI {versions} only")
+    files = {n: (_STANDALONE / n).read_text()
+             for n in ("tb_standalone.h", "tb_common.c.inc", f"tb_fmi{fmi_version}.c")
+             if n != "tb_common.c.inc"}
+    files["tb_common.c.inc"] = (_STANDALONE / "tb_common.c").read_text()
+    files[f"tb_fmi{fmi_version}.c"] = files[f"tb_fmi{fmi_version}.c"].replace(
+        '#include "tb_common.c"', '#include "tb_common.c.inc"')
+    files[f"{name}.c"] = (_STANDALONE / f"{name}.c").read_text()
+    xml = (_STANDALONE / f"{name}.fmi{fmi_version}.xml").read_text()
+    return package_fmu(ident, files, fmi_version, Path(out_dir) / f"{name}_fmi{fmi_version}.fmu",
+                       compiler=find_compiler(), description=lambda sources: xml)

@@ -1,0 +1,34 @@
+/* n first-order lags x' = u - x, y = k x, where n is a structural parameter
+ * (the size of the arrays u, x and y). FMI 3.0 only. */
+#include "tb_standalone.h"
+
+#define MAXN 8
+typedef struct { uint64_t n; double k, u[MAXN], x[MAXN], der_x[MAXN], y[MAXN]; } Model;
+
+const TbVar TB_VARS[] = {
+    VAR(1, T_U64, n, 1, -1, SET_INIT), VAR(2, T_F64, k, 1, -1, SET_ANY),
+    VAR(3, T_F64, u, MAXN, 1, SET_ANY), VAR(4, T_F64, x, MAXN, 1, SET_INIT),
+    VAR(5, T_F64, der_x, MAXN, 1, SET_NO), VAR(6, T_F64, y, MAXN, 1, SET_NO),
+};
+MODEL_SIZE
+const char *TB_TOKEN = "{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a05}";
+const double TB_CS_STEP = 1e-3;
+
+#define M ((Model *)in->m)
+#define N (M->n > MAXN ? MAXN : (size_t)M->n)
+
+void model_start(void *m) { Model *s = (Model *)m; s->n = 3; s->k = 2; }
+int model_init(Inst *in) {
+    if (M->n < 1 || M->n > MAXN) { snprintf(in->msg, sizeof in->msg, "n must be 1 to %d", MAXN); return 3; }
+    return 0;
+}
+void model_outputs(Inst *in) {
+    for (size_t i = 0; i < N; i++) { M->der_x[i] = M->u[i] - M->x[i]; M->y[i] = M->k * M->x[i]; }
+}
+size_t model_nx(Inst *in) { return N; }
+size_t model_nz(Inst *in) { (void)in; return 0; }
+void model_get_x(Inst *in, double *x) { for (size_t i = 0; i < N; i++) x[i] = M->x[i]; }
+void model_set_x(Inst *in, const double *x) { for (size_t i = 0; i < N; i++) M->x[i] = x[i]; }
+void model_derivatives(Inst *in, double *dx) { model_outputs(in); for (size_t i = 0; i < N; i++) dx[i] = M->der_x[i]; }
+void model_indicators(Inst *in, double *z) { (void)in; (void)z; }
+int model_event(Inst *in) { (void)in; return 0; }
