@@ -17,6 +17,7 @@ __all__ = [
     "BlockError",
     "NonFiniteSignalError",
     "FmuError",
+    "SimulationTerminated",
 ]
 
 
@@ -126,3 +127,23 @@ class FmuError(ToolboxError):
         self.path = path
         self.call = call
         self.status = status
+
+
+class SimulationTerminated(ToolboxError):
+    """A block asked to end the run before its stop time (an FMU's terminate
+    request). Not a failure: the master ends the run with status
+    ``"terminated"`` and keeps the result.
+
+    Attributes
+    ----------
+    time : float
+        Where the block stopped, in s.
+    completed : bool
+        True when the block completed the step it was asked for (its state
+        is at the end of the step, so the master records that last instant).
+    """
+
+    def __init__(self, message: str, *, time: float, completed: bool):
+        super().__init__(message)
+        self.time = time
+        self.completed = completed

@@ -117,10 +117,10 @@ def test_rerun_resets_the_instance_without_extracting_again(fmus, version):
     d.connect("u.y", "lag.u")
     m = Master(d, 0.01)
     first = m.run(1.0)
-    instance = blk._fmu
+    instance = blk._adapter
     blk.set_param("T", 0.25)        # a new value for the next run
     second = m.run(1.0)
-    assert blk._fmu is instance and blk.extracted_to == folder
+    assert blk._adapter is instance and blk.extracted_to == folder
     np.testing.assert_allclose(first["lag.y"][-1], 1 - math.exp(-2), rtol=1e-12)
     np.testing.assert_allclose(second["lag.y"][-1], 1 - math.exp(-4), rtol=1e-12)
     blk.close()

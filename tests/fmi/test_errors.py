@@ -57,15 +57,16 @@ def test_malformed_model_description(tmp_path):
 def test_unsupported_fmi_version(tmp_path):
     md = MD2.format(version="1.0", interface="").replace('guid="{1}"', 'guid="{1}" modelIdentifier="m"')
     p = _zip(tmp_path / "old.fmu", {"modelDescription.xml": md})
-    with pytest.raises(FmuError, match="FMI 1.0 FMU; FmuBlock runs FMI 2.0 and 3.0"):
+    with pytest.raises(FmuError, match="FMI 1.0 FMU; the toolbox runs FMI 2.0 and 3.0"):
         FmuBlock(p)
 
 
-def test_model_exchange_only_is_refused(tmp_path):
+def test_an_interface_the_fmu_lacks_is_refused(tmp_path):
     md = MD2.format(version="2.0", interface='<ModelExchange modelIdentifier="m"/>')
     p = _zip(tmp_path / "me.fmu", {"modelDescription.xml": md})
-    with pytest.raises(FmuError, match="model exchange only: FmuBlock runs co-simulation"):
-        FmuBlock(p)
+    with pytest.raises(FmuError, match=r"has no co-simulation interface \(it offers model "
+                                       r"exchange\); choose interface='me'"):
+        FmuBlock(p, interface="cs")
 
 
 def test_no_binary_for_this_platform(tmp_path, fmus):
@@ -123,7 +124,7 @@ def test_do_step_failure_stops_the_run_keeps_results_and_frees(fmus, version, st
     np.testing.assert_allclose(err.result.time, np.arange(6) * 0.1)
     np.testing.assert_allclose(err.result["f.y"], np.arange(6) * 0.1)
     assert err.result.status == "error"
-    assert blk._fmu is None                                 # the instance was freed
+    assert blk._adapter is None                                 # the instance was freed
     # and the block runs again after the fault is removed
     blk.set_param("fail_time", 10.0)
     assert len(Master(d, 0.1).run(1.0)) == 11

@@ -31,6 +31,13 @@ Stop time
 ``stop_time - t0`` must be a whole number of steps (to within 1e-9 of a step);
 otherwise the run is refused, so the last sample is always at ``stop_time``.
 
+Early end
+---------
+A block may ask to end the run (:class:`~toolbox.errors.SimulationTerminated`,
+an FMU's terminate request): the other blocks finish the step, the outputs at
+its end are recorded when the asking block completed the step, and the run
+ends with status ``"terminated"`` and the block's reason; it is not an error.
+
 Errors
 ------
 A block that raises, or produces NaN or inf on a float output, ends the run:
@@ -52,7 +59,7 @@ import numpy as np
 from toolbox.core.diagram import Diagram, System
 from toolbox.core.result import Result
 from toolbox.errors import (BlockError, ConfigurationError, NonFiniteSignalError, PortError,
-                            ToolboxError)
+                            SimulationTerminated, ToolboxError)
 
 __all__ = ["Master"]
 
@@ -239,6 +246,7 @@ class Master:
         status, reason = "finished", f"reached stop_time {t0 + n_steps * h:g} s"
         where = ("", "start")
         prev = None
+        ending = None       # a SimulationTerminated raised by a block's advance
         values_view = _Values(index, vals)
 
         def flush(rows: int):
@@ -327,6 +335,9 @@ class Master:
                         raise nonfinite_error(bad)
                     if bar is not None:
                         bar.update(chunk if k < n_steps else 0)
+                if ending is not None:     # a block asked to end; its last step completed
+                    status, reason = "terminated", str(ending)
+                    break
                 if stop_when is not None and stop_when(t, values_view):
                     status, reason = "stopped", f"stop_when returned True at t = {t:g} s"
                     break
@@ -336,8 +347,14 @@ class Master:
                     if k % m:
                         continue
                     where = (q, "advance")
-                    blk._advance(t, m * h, last_u[b] if (final or jacobi) else
-                                 {n: src[i] for n, i in ins})
+                    try:
+                        blk._advance(t, m * h, last_u[b] if (final or jacobi) else
+                                     {n: src[i] for n, i in ins})
+                    except SimulationTerminated as exc:
+                        ending = ending or exc
+                if ending is not None and not ending.completed:
+                    status, reason = "terminated", str(ending)
+                    break
                 k += 1
             bad = flush(j)
             j = 0

@@ -35,7 +35,9 @@ def _check_member(path: str, info: zipfile.ZipInfo) -> None:
 
 
 def check_archive(path: str | os.PathLike) -> Path:
-    """Check that ``path`` is a readable zip file; return it as a Path."""
+    """Check that ``path`` is a readable zip file whose members all stay
+    inside the folder it would be extracted into (no extraction); return it
+    as a Path."""
     p = Path(path)
     if not p.exists():
         raise FmuError(f"no FMU at '{p}': the file does not exist", path=str(p))
@@ -43,6 +45,12 @@ def check_archive(path: str | os.PathLike) -> Path:
         raise FmuError(f"'{p}' is not a file: give the path of an .fmu archive", path=str(p))
     if not zipfile.is_zipfile(p):
         raise FmuError(f"'{p}' is not a zip archive, so it is not an FMU", path=str(p))
+    try:
+        with zipfile.ZipFile(p) as zf:
+            for info in zf.infolist():
+                _check_member(str(p), info)
+    except zipfile.BadZipFile as exc:
+        raise FmuError(f"'{p}' is a damaged zip archive: {exc}", path=str(p)) from None
     return p
 
 

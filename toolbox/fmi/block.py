@@ -1,23 +1,47 @@
-"""FMUs as blocks: FMI 2.0 and FMI 3.0 co-simulation through FMPy.
+"""FMUs as blocks: FMI 2.0 and 3.0, co-simulation and model exchange.
 
 The FMU is extracted once, into a temporary folder removed by :meth:`close`
-(or when the block is garbage-collected, or at interpreter exit). Each run of
-the master calls ``start``: the first instantiates the FMU, later ones reset
-the same instance, so a study reruns it without extracting or loading again.
+(or when the block is garbage-collected, or at interpreter exit; folders of
+processes that died are swept at the next extraction). Each run of the master
+calls ``start``: the first instantiates the FMU, later ones reset the same
+instance, so a study reruns it without extracting or loading again.
 
-Model-exchange-only FMUs are refused with a clear error: the block would
-need an integrator and event handling of its own, and every FMU the toolbox
-exports is co-simulation.
+Co-simulation
+    The FMU's ``doStep`` advances it over each macro step. A terminate
+    request (FMI 2 ``fmi2Discard`` with ``fmi2Terminated``, FMI 3
+    ``terminateSimulation``) ends the run cleanly
+    (:class:`~toolbox.errors.SimulationTerminated`): the master keeps the
+    result up to there.
+Model exchange
+    The block integrates the FMU's continuous states inside its own step with
+    a fixed-step solver (``solver="euler"`` or ``"rk4"``, ``substeps`` steps
+    per macro step), stepping exactly to time events, detecting state events
+    (an event indicator that changes sign) at the end of the solver step in
+    which they happen, and step events (``completedIntegratorStep``); at each
+    event it runs the event iteration of the standard (``newDiscreteStates``
+    / ``updateDiscreteStates`` until no update is needed). With
+    ``solver="euler"`` the results equal FMPy's fixed-step ``Euler`` solver
+    at the same step, which keeps the indicators from before an event as the
+    reference for the next sign test; ``"rk4"`` refreshes them after the
+    event.
+
+Every FMI type has its own get and set (an FMI 3 Enumeration as Int64);
+FMI 3 arrays become vector (or matrix) ports whose dimensions may come from
+structural parameters; strings and binaries are read with :meth:`get` and set
+through ``start=``. The FMI 2 / 3 differences live in
+:mod:`toolbox.fmi.adapters`, the ports in :func:`toolbox.fmi.description.interface`.
 
 The hot path calls the FMI functions of the shared library directly with
-preallocated value-reference and value arrays (FMPy loads the library and
-declares the C signatures); a status above warning raises :class:`FmuError`
-naming the file, the call and the status, with the FMU's last log messages.
+preallocated value-reference and value arrays; a status above warning raises
+:class:`FmuError` naming the file, the call and the status, with the FMU's
+last log messages. ``isolate=True`` runs the FMU in a worker process of its
+own (:mod:`toolbox.fmi.isolated`), so a crash or a hang of the FMU becomes an
+error instead of the end of the Python process.
 """
 from __future__ import annotations
 
 import ctypes
-import re
+import math
 import shutil
 import weakref
 from collections import deque
@@ -27,70 +51,79 @@ from typing import Any, Mapping
 import numpy as np
 
 from toolbox.core.block import Block
-from toolbox.core.ports import Param, Port
-from toolbox.errors import FmuError
+from toolbox.errors import ConfigurationError, FmuError, SimulationTerminated
+from toolbox.fmi.adapters import adapter_for
 from toolbox.fmi.archive import check_archive, extract_fmu
+from toolbox.fmi.description import coerce_start, interface, read_description
 
-__all__ = ["FmuBlock", "read_description"]
+__all__ = ["FmuBlock", "read_description", "open_fmu"]
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
-_FLOAT = {"Real", "Float64"}
-_INT = {"Integer", "Int32", "Enumeration"}
-_BOOL = {"Boolean"}
-_ARRAY = re.compile(r"^(.+)\[(\d+)\]$")
 _NP = {"float": np.float64, "int": np.int64, "bool": np.bool_}
+SOLVERS = ("euler", "rk4")
 
 
 def _status_name(s: int) -> str:
     return _STATUS[s] if 0 <= s < len(_STATUS) else f"illegal status {s}"
 
 
-def read_description(folder: Path, path: str):
-    """Read and check the model description of an extracted FMU."""
-    from fmpy import read_model_description
-
-    if not (folder / "modelDescription.xml").is_file():
-        raise FmuError(f"'{path}' has no modelDescription.xml at its top level, so it is not an "
-                       "FMU", path=path)
-    import xml.etree.ElementTree as ET
-
-    try:
-        version = ET.parse(folder / "modelDescription.xml").getroot().get("fmiVersion")
-    except ET.ParseError as exc:
-        raise FmuError(f"'{path}': modelDescription.xml could not be read: {exc}",
-                       path=path) from None
-    if version != "2.0" and not str(version).startswith("3."):
-        raise FmuError(f"'{path}' is an FMI {version} FMU; FmuBlock runs FMI 2.0 and 3.0 "
-                       "co-simulation FMUs (convert it with its exporting tool)", path=path)
-    try:
-        md = read_model_description(str(folder), validate=False)
-    except Exception as exc:
-        raise FmuError(f"'{path}': modelDescription.xml could not be read: {exc}",
-                       path=path) from None
-    return md
+def open_fmu(path, interface_kind: str | None = None):
+    """Check an FMU archive and read its model description (nothing is
+    extracted); return ``(path, md, interface kind, model identifier)``."""
+    path = str(check_archive(path))
+    md = read_description(path)
+    have = {"cs": md.coSimulation, "me": md.modelExchange}
+    if interface_kind is None:
+        interface_kind = "cs" if have["cs"] is not None else "me"
+    if interface_kind not in have:
+        raise ConfigurationError(f"interface {interface_kind!r} is not 'cs' (co-simulation) or "
+                                 "'me' (model exchange)")
+    if have[interface_kind] is None:
+        names = {"cs": "co-simulation", "me": "model exchange"}
+        offered = [names[k] for k, v in have.items() if v is not None] or ["neither interface"]
+        raise FmuError(f"'{path}' has no {names[interface_kind]} interface (it offers "
+                       f"{' and '.join(offered)}); choose interface="
+                       f"{'me' if interface_kind == 'cs' else 'cs'!r}", path=path)
+    return path, md, interface_kind, have[interface_kind].modelIdentifier
 
 
-def _unit(v) -> str:
-    if v.unit:
-        return v.unit
-    dt = v.declaredType
-    return getattr(dt, "unit", None) or "" if dt is not None else ""
+class _Group:
+    """Values of one access type that move in one FMI call."""
+
+    __slots__ = ("access", "kind", "vrs", "n", "buf", "view", "layout", "nvalues", "get",
+                 "set", "args")
+
+    def __init__(self, adapter, access, kind, specs):
+        self.access, self.kind = access, kind
+        refs, layout, off = [], [], 0
+        for spec in specs:
+            refs += [e.vr for e in spec.elements]
+            size = spec.port.size
+            layout.append((spec.port.name, off, size, spec.port.shape))
+            off += size
+        self.vrs = adapter.vrs(refs)
+        self.n = len(refs)
+        self.nvalues = off
+        self.buf = adapter.buffer(access, off)
+        self.view = np.ctypeslib.as_array(self.buf)
+        self.layout = layout
+        self.get = adapter.function("Get", access)
+        self.set = adapter.function("Set", access)
+        self.args = None
+
+    def bind(self, adapter):
+        self.args = adapter.args(self.vrs, self.n, self.buf, self.nvalues)
 
 
-def _start(v):
-    if v.start is None:
-        return None
-    if v.type in _FLOAT:
-        return float(v.start)
-    if v.type in _INT:
-        return int(float(v.start))
-    if v.type in _BOOL:
-        return v.start in ("true", "1", True)
-    return v.start
+def _groups(adapter, specs) -> list[_Group]:
+    by_access: dict[str, list] = {}
+    for spec in specs:
+        by_access.setdefault(spec.access, []).append(spec)
+    return [_Group(adapter, a, s[0].port.kind, s) for a, s in by_access.items()]
 
 
 class FmuBlock(Block):
-    """A co-simulation FMU as a block.
+    """An FMU as a block.
 
     Parameters
     ----------
@@ -99,322 +132,283 @@ class FmuBlock(Block):
     name : str, optional
         The block name; the model identifier by default.
     params : mapping, optional
-        Start values of parameters by name (unknown names are an error).
+        Values of parameters by name (unknown names are an error).
+    interface : {"cs", "me"}, optional
+        Co-simulation or model exchange; co-simulation when the FMU has both.
+    solver : {"euler", "rk4"}
+        Model exchange: the fixed-step solver.
+    substeps : int
+        Model exchange: solver steps per macro step.
     vectors : bool
-        Group inputs and outputs with FMI structured array names
-        (``pos[0]``, ``pos[1]``, ``pos[2]``, indices from 0 or 1, one unit)
-        into one vector port ``pos`` of shape (3,). Dots in names become
-        underscores in port names.
+        Group structured array names (``pos[0]``, ``pos[1]``...) into one
+        vector port ``pos``. Dots in names become underscores in port names.
     sample_period : float, optional
         Step the FMU only every ``sample_period`` s (a whole multiple of the
-        master's step), for a sampled FMU such as an exported controller.
+        master's step).
     start : mapping, optional
-        Start values, by FMI name, of other variables that may be set before
-        initialisation (for example the states ``state.x`` of an exported
-        model).
+        Start values, by FMI name, of variables that are not ports:
+        structural parameters (which may size arrays), states, string and
+        binary inputs. Values are checked against the variable's type and
+        range.
+    isolate : bool
+        Run the FMU in a worker process of its own (see
+        :mod:`toolbox.fmi.isolated`); ``timeout`` (s) then bounds every FMI
+        call.
 
     Attributes
     ----------
     model_description : fmpy.model_description.ModelDescription
     fmi_version : int
         2 or 3.
+    interface : str
+        "cs" or "me".
     skipped : list of str
-        Variables not exposed as ports (string, binary, clock, array, and
-        sized integer or 32-bit float variables).
+        Variables not exposed as ports (strings, binaries, clocks, array
+        parameters); :meth:`get` reads them.
     """
 
+    def __new__(cls, *args, isolate: bool = False, **kwargs):
+        if isolate and cls is FmuBlock:
+            from toolbox.fmi.isolated import IsolatedFmuBlock
+
+            return IsolatedFmuBlock(*args, **kwargs)
+        return super().__new__(cls)
+
     def __init__(self, path, name: str | None = None, params: Mapping[str, Any] | None = None,
-                 *, vectors: bool = True, start: Mapping[str, Any] | None = None,
-                 sample_period: float | None = None):
-        self._vectors = vectors
-        self._sample_period_arg = sample_period
-        self._start_values = dict(start or {})
-        self.path = str(check_archive(path))
-        self._fmu = None
-        self._dir = extract_fmu(self.path)
-        self._cleanup = weakref.finalize(self, shutil.rmtree, str(self._dir), True)
+                 *, interface: str | None = None, solver: str = "euler", substeps: int = 1,
+                 vectors: bool = True, start: Mapping[str, Any] | None = None,
+                 sample_period: float | None = None, isolate: bool = False,
+                 extracted: str | None = None):
+        if solver not in SOLVERS:
+            raise ConfigurationError(f"solver {solver!r} is not one of {SOLVERS}")
+        if not (isinstance(substeps, int) and not isinstance(substeps, bool) and substeps >= 1):
+            raise ConfigurationError(f"substeps {substeps!r} must be a whole number >= 1")
+        self.path, md, self.interface, self._ident = open_fmu(path, interface)
+        self.model_description = md
+        self.fmi_version = 2 if md.fmiVersion == "2.0" else 3
+        self.solver, self.substeps = solver, substeps
+        self._adapter = None
+        if extracted is None:
+            self._dir = extract_fmu(self.path)
+            self._cleanup = weakref.finalize(self, shutil.rmtree, str(self._dir), True)
+        else:             # an isolated worker: the parent owns the folder
+            self._dir = Path(extracted)
+            self._cleanup = None
         try:
-            self._setup(name, params)
+            self._setup(name, params, dict(start or {}), vectors, sample_period)
         except BaseException:
             self.close()
             raise
 
-    def _setup(self, name, params):
-        md = read_description(self._dir, self.path)
-        self.model_description = md
-        self.fmi_version = 2 if md.fmiVersion == "2.0" else 3
-        if md.coSimulation is None:
-            kind = "model exchange only" if md.modelExchange is not None else "no interface"
-            raise FmuError(f"'{self.path}' is {kind}: FmuBlock runs co-simulation FMUs. Export "
-                           "it for co-simulation, or wrap it with a solver (for example FMPy's "
-                           "simulate_fmu)", path=self.path, call=None)
+    # ------------------------------------------------------------- set-up
+    def _setup(self, name, params, starts, vectors, sample_period):
+        md = self.model_description
         import fmpy
 
-        self._ident = md.coSimulation.modelIdentifier
         plat = fmpy.platform if self.fmi_version == 2 else fmpy.platform_tuple
-        lib = self._dir / "binaries" / plat / f"{self._ident}{fmpy.sharedLibraryExtension}"
+        root = self._dir.resolve()
+        lib = (root / "binaries" / plat / f"{self._ident}{fmpy.sharedLibraryExtension}")
+        if root not in lib.resolve().parents:
+            raise FmuError(f"'{self.path}' is refused: its binary would lie outside the FMU "
+                           "folder; nothing was loaded", path=self.path)
         if not lib.is_file():
-            have = sorted(p.name for p in (self._dir / "binaries").glob("*")) \
-                if (self._dir / "binaries").is_dir() else []
+            have = sorted(p.name for p in (root / "binaries").glob("*")) \
+                if (root / "binaries").is_dir() else []
             raise FmuError(f"'{self.path}' has no binary for this platform ({plat}); it has: "
                            f"{', '.join(have) or 'none'}. Rebuild it for {plat}, or from its "
                            "sources/ if it ships them", path=self.path)
         self._lib = lib
-        self.skipped = []
-        prms = []
-        self._vars = {}
-        scalars = []            # (causality, kind, variable) of every port element
-        for v in md.modelVariables:
-            kind = ("float" if v.type in _FLOAT else "int" if v.type in _INT
-                    else "bool" if v.type in _BOOL else None)
-            if v.causality not in ("input", "output", "parameter"):
-                continue
-            if kind is None or v.dimensions:
-                self.skipped.append(v.name)
-                continue
-            self._vars[v.name] = v
-            if v.causality == "parameter":
-                prms.append(Param(v.name, _start(v), _unit(v), v.description or ""))
-            else:
-                scalars.append((v.causality, kind, v))
-        # ports: scalars, or vectors from structured names base[0], base[1], ...
-        self._elements: dict[str, list] = {}     # port name -> its variables, in order
-        ports = {"input": [], "output": []}
-        groups: dict[tuple, list] = {}
-        for caus, kind, v in scalars:
-            m = _ARRAY.match(v.name) if self._vectors else None
-            key = (caus, kind, m.group(1)) if m else (caus, kind, v.name, "scalar")
-            groups.setdefault(key, []).append((int(m.group(2)) if m else None, v))
-        for key, items in groups.items():
-            caus, kind, base = key[:3]
-            idx = [i for i, _ in items]
-            units = {_unit(v) for _, v in items}
-            if len(key) == 3 and len(units) == 1 and \
-                    sorted(idx) in (list(range(len(idx))), list(range(1, len(idx) + 1))):
-                items = sorted(items, key=lambda iv: iv[0])
-                pname, shape = _portname(base), (len(items),)
-            elif len(key) == 3:   # not a clean array: keep the elements as scalars
-                for _, v in items:
-                    self._add_port(ports, (caus, kind, v), [v], ())
-                continue
-            else:
-                pname, shape = _portname(base), ()
-            self._add_port(ports, (caus, kind, items[0][1]), [v for _, v in items], shape,
-                           pname)
-        self.inputs, self.outputs, self.params = (tuple(ports["input"]), tuple(ports["output"]),
-                                                  tuple(prms))
-        by_name = {v.name: v for v in md.modelVariables}
+        self._iface = it = interface(md, vectors=vectors, start=starts, path=self.path)
+        self.skipped = it.skipped
+        self.inputs = tuple(s.port for s in it.inputs)
+        self.outputs = tuple(s.port for s in it.outputs)
+        self.params = tuple(p for p, _ in it.params)
+        self.feedthrough = it.feedthrough
+        self._param_el = {p.name: e for p, e in it.params}
+        md_vars = {v.name: v for v in md.modelVariables}
+        self._md_vars = md_vars
         self._start_vars = []
-        for key, value in self._start_values.items():
-            v = by_name.get(key)
-            if v is None or v.type not in _FLOAT | _INT | _BOOL:
+        for key, value in starts.items():
+            v = md_vars.get(key)
+            if v is None:
                 raise FmuError(f"FMU '{self.path}': start= names '{key}', which is not a "
-                               "variable of a real, integer or boolean type", path=self.path)
-            if v.causality in ("input", "output", "independent") or \
-                    v.variability == "constant" or (v.initial == "calculated"):
+                               "variable of the FMU", path=self.path)
+            port = it.port_of(key)
+            if port is not None:
+                raise FmuError(f"FMU '{self.path}': '{key}' is the port '{port}': connect it, "
+                               "or feed it a Constant, instead of a start value",
+                               path=self.path)
+            if v.causality in ("output", "independent", "calculatedParameter") or \
+                    v.variability == "constant" or v.initial == "calculated":
                 raise FmuError(f"FMU '{self.path}': variable '{key}' ({v.causality}, initial "
                                f"{v.initial}) cannot be given a start value", path=self.path)
-            kind = "float" if v.type in _FLOAT else "int" if v.type in _INT else "bool"
-            self._start_vars.append((kind, v.valueReference, value))
-        owner = {v.name: p.name for p in self.inputs for v in self._elements[p.name]}
-        ft = {}
-        declared = {u.variable.name: u for u in md.outputs}
-        for p in self.outputs:
-            deps: set[str] = set()
-            for v in self._elements[p.name]:
-                unk = declared.get(v.name)
-                if unk is None or unk.dependencies is None:
-                    deps |= set(owner.values())        # not declared: assume direct
-                else:
-                    deps |= {owner[d.name] for d in unk.dependencies if d.name in owner}
-            ft[p.name] = tuple(sorted(deps))
-        self.feedthrough = ft
-        super().__init__(name or self._ident, params, sample_period=self._sample_period_arg)
+            el = it.variables[key]
+            self._start_vars.append((el, coerce_start(v, el, value, self.path)))
+        for pname, value in (params or {}).items():
+            if pname in self._param_el:
+                coerce_start(md_vars[pname], self._param_el[pname], value, self.path)
+        super().__init__(name or self._ident, params, sample_period=sample_period)
         self._state = "new"
+        self._t = None
         self._log: deque[str] = deque(maxlen=20)
-        self._prepare_arrays()
+        if self.interface == "me":
+            self._nx = sum(it.variables[d.variable.name].count for d in md.derivatives)
+            nz = getattr(md, "eventIndicators", None)
+            self._nz = (sum(it.variables[u.variable.name].count for u in nz) if nz
+                        else md.numberOfEventIndicators)
+            self._needs_completed = bool(md.modelExchange.needsCompletedIntegratorStep)
 
-    def _add_port(self, ports, head, variables, shape, pname=None):
-        caus, kind, v = head
-        pname = pname or _portname(v.name)
-        if pname in self._elements:
-            raise FmuError(f"FMU '{self.path}': two variables map to the port name '{pname}'; "
-                           "open it with vectors=False", path=self.path)
-        self._elements[pname] = variables
-        doc = v.description or ""
-        start = [_start(w) for w in variables]
-        default = None
-        if caus == "input" and all(s is not None for s in start):
-            default = start[0] if shape == () else np.array(start)
-        ports[caus].append(Port(pname, shape, _unit(v), doc, kind, default=default))
+    def set_param(self, name: str, value: Any) -> None:
+        if name in getattr(self, "_param_el", {}):
+            coerce_start(self._md_vars[name], self._param_el[name], value, self.path)
+        super().set_param(name, value)
 
-    # ------------------------------------------------------------ helpers
-    def _prepare_arrays(self):
-        c_vr = ctypes.c_uint32 if self.fmi_version == 3 else ctypes.c_uint
-        c_int = ctypes.c_int32 if self.fmi_version == 3 else ctypes.c_int
-        c_bool = ctypes.c_bool if self.fmi_version == 3 else ctypes.c_int
-        ctype = {"float": ctypes.c_double, "int": c_int, "bool": c_bool}
-
-        def group(ports):
-            """kind -> (ports as (name, offset, size, scalar), vrs, ctypes values,
-            a numpy view on them, n)"""
-            out = {}
-            for kind in ("float", "int", "bool"):
-                chosen = [p for p in ports if p.kind == kind]
-                if not chosen:
-                    continue
-                layout, vrs = [], []
-                for p in chosen:
-                    elems = self._elements[p.name]
-                    layout.append((p.name, len(vrs), len(elems), p.shape == ()))
-                    vrs += [v.valueReference for v in elems]
-                buf = (ctype[kind] * len(vrs))()
-                view = np.ctypeslib.as_array(buf)
-                out[kind] = (layout, (c_vr * len(vrs))(*vrs), buf, view, len(vrs))
-            return out
-
-        self._in = group(self.inputs)
-        self._out = group(self.outputs)
-        self._out_free = group([p for p in self.outputs if not self.depends_on(p.name)])
-        self._out_dep = group([p for p in self.outputs if self.depends_on(p.name)])
-        self._free_cache = (None, None)
-        self._direct = self.has_feedthrough
-        self._ctype = ctype
-        self._c_vr = c_vr
-
+    # ---------------------------------------------------------- FMI calls
     def _fail(self, call: str, status: int, t: float | None = None):
         msgs = "; ".join(self._log) if self._log else "the FMU logged nothing"
+        t = self._t if t is None else t
         when = f" at t = {t:g} s" if t is not None else ""
         self._state = "failed"
         raise FmuError(f"FMU '{self.path}' (block '{self.name}'): {call} returned "
                        f"{_status_name(status)}{when}. FMU log: {msgs}",
                        path=self.path, call=call, status=_status_name(status))
 
-    def _logger2(self, env, instance, status, category, message):
-        self._log.append(f"[{_status_name(status)}] {message.decode('utf-8', 'replace')}")
-
-    def _logger3(self, env, status, category, message):
-        self._log.append(f"[{_status_name(status)}] {message.decode('utf-8', 'replace')}")
+    def _logged(self, status, message):
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        self._log.append(f"[{_status_name(status)}] {text}")
 
     def _instantiate(self):
-        md = self.model_description
+        ad = adapter_for(self.fmi_version)(self.model_description, str(self._dir), self._ident,
+                                           str(self._lib), self.interface, self.name,
+                                           lambda call, s: self._fail(call, s), self._logged)
         try:
-            if self.fmi_version == 2:
-                from fmpy import calloc, free
-                from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                                       fmi2CallbackLoggerTYPE)
-                from fmpy.logging import addLoggerProxy
-
-                fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(self._dir),
-                                modelIdentifier=self._ident, instanceName=self.name,
-                                libraryPath=str(self._lib))
-                cb = fmi2CallbackFunctions()
-                cb.logger = fmi2CallbackLoggerTYPE(self._logger2)
-                cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-                cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-                addLoggerProxy(ctypes.byref(cb))
-                self._callbacks = cb
-                fmu.instantiate(callbacks=cb)
-            else:
-                from fmpy.fmi3 import FMU3Slave
-
-                fmu = FMU3Slave(guid=md.guid, unzipDirectory=str(self._dir),
-                                modelIdentifier=self._ident, instanceName=self.name,
-                                libraryPath=str(self._lib))
-                fmu.instantiate(logMessage=self._logger3)
+            ad.instantiate()
         except FmuError:
             raise
         except Exception as exc:
             raise FmuError(f"FMU '{self.path}': could not load or instantiate it: {exc}. FMU log: "
                            f"{'; '.join(self._log) or 'nothing'}", path=self.path,
                            call="instantiate") from None
-        self._fmu = fmu
-        dll, c = fmu.dll, fmu.component
-        p = "fmi2" if self.fmi_version == 2 else "fmi3"
-        getter = {"float": "GetReal", "int": "GetInteger", "bool": "GetBoolean"} \
-            if self.fmi_version == 2 else {"float": "GetFloat64", "int": "GetInt32",
-                                          "bool": "GetBoolean"}
-        self._get_name = {k: p + n for k, n in getter.items()}
-        self._set_name = {k: p + n.replace("Get", "Set") for k, n in getter.items()}
-        self._get = {k: getattr(dll, n) for k, n in self._get_name.items()}
-        self._set = {k: getattr(dll, n) for k, n in self._set_name.items()}
-        self._c = c
-        self._do_step = getattr(dll, p + "DoStep")
-        if self.fmi_version == 3:
-            self._flags = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double())
-            self._flag_refs = tuple(ctypes.byref(f) for f in self._flags)
+        self._adapter = ad
+        it = self._iface
+        self._in = _groups(ad, it.inputs)
+        self._out = _groups(ad, it.outputs)
+        self._out_free = _groups(ad, [s for s in it.outputs if not self.feedthrough[s.port.name]])
+        self._out_dep = _groups(ad, [s for s in it.outputs if self.feedthrough[s.port.name]])
+        for g in self._in + self._out + self._out_free + self._out_dep:
+            g.bind(ad)
+        if self.interface == "me":
+            self._x = np.zeros(self._nx)
+            self._dx = np.zeros(self._nx)
+            self._z = np.zeros(self._nz)
+            self._zp = np.zeros(self._nz)
+            p = ctypes.POINTER(ctypes.c_double)
+            self._px, self._pdx, self._pz = (a.ctypes.data_as(p) for a in (self._x, self._dx,
+                                                                            self._z))
+            self._get_x = getattr(ad.dll, f"fmi{self.fmi_version}GetContinuousStates")
+            self._set_x = getattr(ad.dll, f"fmi{self.fmi_version}SetContinuousStates")
+            self._get_dx = ad.derivatives_fn()
+            self._get_z = getattr(ad.dll, f"fmi{self.fmi_version}GetEventIndicators")
+            self._discrete_in = {s.port.name for s in it.inputs if any(
+                self._md_vars[e.name].variability != "continuous" for e in s.elements)}
 
-    def _call(self, name: str, *args, t=None):
-        fn = getattr(self._fmu.dll, name)
-        s = fn(self._c, *args)
-        if s > 1:
-            self._fail(name, s, t)
-        return s
-
-    def _set_values(self, group: dict, values: Mapping[str, Any], t=None):
-        v2 = self.fmi_version == 2
-        for kind, (layout, vrs, buf, view, n) in group.items():
-            for name, off, size, scalar in layout:
-                if scalar:
+    def _set_groups(self, groups, values: Mapping[str, Any]):
+        for g in groups:
+            view = g.view
+            for name, off, size, shape in g.layout:
+                if shape == ():
                     view[off] = values[name]
                 else:
-                    view[off:off + size] = values[name]
-            s = self._set[kind](self._c, vrs, n, buf) if v2 else \
-                self._set[kind](self._c, vrs, n, buf, n)
+                    view[off:off + size] = np.ravel(values[name])
+            s = g.set(*g.args)
             if s > 1:
-                self._fail(self._set_name[kind], s, t)
+                self._fail(f"fmi{self.fmi_version}Set{g.access}", s)
 
-    def _apply_params(self):
-        groups: dict[str, tuple[list, list]] = {}
-        for kind, vr, value in self._start_vars:
-            groups.setdefault(kind, ([], []))
-            groups[kind][0].append(vr)
-            groups[kind][1].append(value)
-        for prm in self.params:
-            v = self._vars[prm.name]
-            value = self.p[prm.name]
-            if value is None:
-                continue
-            kind = "float" if v.type in _FLOAT else "int" if v.type in _INT else "bool"
-            groups.setdefault(kind, ([], []))
-            groups[kind][0].append(v.valueReference)
-            groups[kind][1].append(value)
-        for kind, (vrs, vals) in groups.items():
-            n = len(vrs)
-            arr_vr = (self._c_vr * n)(*vrs)
-            arr = (self._ctype[kind] * n)(*vals)
-            args = (arr_vr, n, arr) if self.fmi_version == 2 else (arr_vr, n, arr, n)
-            s = self._set[kind](self._c, *args)
+    def _get_groups(self, groups) -> dict:
+        y = {}
+        for g in groups:
+            s = g.get(*g.args)
             if s > 1:
-                self._fail(self._set_name[kind] + " (parameters)", s)
+                self._fail(f"fmi{self.fmi_version}Get{g.access}", s)
+            vals = g.view.astype(_NP[g.kind])      # one fresh array; ports are views of it
+            for name, off, size, shape in g.layout:
+                y[name] = vals[off].item() if shape == () else vals[off:off + size].reshape(shape)
+        return y
+
+    def _apply_starts(self):
+        ad = self._adapter
+        by_access: dict[str, tuple[list, list]] = {}
+        strings, binaries = ([], []), ([], [])
+        items = list(self._start_vars)
+        for prm in self.params:
+            if self.p[prm.name] is not None:
+                el = self._param_el[prm.name]
+                items.append((el, [self.p[prm.name]]))
+        for el, value in items:
+            if el.access == "String":
+                strings[0].append(el.vr)
+                strings[1].append(value)
+            elif el.access == "Binary":
+                binaries[0].append(el.vr)
+                binaries[1].append(value)
+            else:
+                refs, vals = by_access.setdefault(el.access, ([], []))
+                refs.append(el.vr)
+                vals.extend(value)
+        for access, (refs, vals) in by_access.items():
+            buf = ad.buffer(access, len(vals))
+            for k, v in enumerate(vals):
+                buf[k] = v
+            s = ad.function("Set", access)(*ad.args(ad.vrs(refs), len(refs), buf, len(vals)))
+            if s > 1:
+                self._fail(f"fmi{self.fmi_version}Set{access} (start values and parameters)", s)
+        if strings[0]:
+            ad.set_strings(*strings)
+        if binaries[0]:
+            ad.set_binaries(*binaries)
 
     # ---------------------------------------------------------- lifecycle
     def _start(self, t0: float) -> None:
-        if self._cleanup is None or not self._cleanup.alive:
+        if self._closed:
             raise FmuError(f"FMU block '{self.name}' was closed: create a new FmuBlock",
                            path=self.path)
         self._log.clear()
-        if self._fmu is not None and self._state in ("terminated", "ready"):
-            self._call(("fmi2" if self.fmi_version == 2 else "fmi3") + "Reset")
-        elif self._fmu is not None:
-            self._free()
-        if self._fmu is None:
+        self._t = t0
+        if self._adapter is not None and self._adapter.c is not None and \
+                self._state in ("terminated", "ready"):
+            self._adapter.call("Reset")
+        elif self._adapter is not None:
+            self._adapter.free()
+            self._adapter = None
+        if self._adapter is None:
             self._instantiate()
-        if self.fmi_version == 2:
-            self._call("fmi2SetupExperiment", 0, 0.0, t0, 0, 0.0)
-            self._apply_params()
-            self._set_values(self._in, self._input_defaults())
-            self._call("fmi2EnterInitializationMode")
-            self._call("fmi2ExitInitializationMode")
+        ad = self._adapter
+        if self.fmi_version == 3:
+            self._apply_starts()
+            self._set_groups(self._in, self._input_defaults())
+            ad.enter_initialization(t0)
         else:
-            self._apply_params()
-            self._set_values(self._in, self._input_defaults())
-            self._call("fmi3EnterInitializationMode", False, 0.0, t0, False, 0.0)
-            self._call("fmi3ExitInitializationMode")
+            ad.call("SetupExperiment", 0, 0.0, t0, 0, 0.0)
+            self._apply_starts()
+            self._set_groups(self._in, self._input_defaults())
+            ad.call("EnterInitializationMode")
+        ad.exit_initialization()
         self._state = "running"
+        if self.interface == "me":
+            self._next_event = None
+            if self._event_iteration(t0):
+                raise FmuError(f"FMU '{self.path}' asked to terminate during its initial event "
+                               "update", path=self.path, call="event iteration")
+            ad.enter_continuous_time_mode()
+            if self._nz:
+                self._get_z(ad.c, self._pz, self._nz)
+            self._last_discrete = None
         self._inputs_set_at = None
         self._free_cache = (None, None)
+
+    @property
+    def _closed(self) -> bool:
+        return self._cleanup is not None and not self._cleanup.alive
 
     def _input_defaults(self):
         return {p.name: (p.default if p.default is not None else
@@ -424,35 +418,37 @@ class FmuBlock(Block):
         """Only the outputs that depend on no input; the inputs are not set.
         Kept until the full evaluation at the same t, which then reads only
         the outputs that depend on the inputs."""
-        y = self._get_outputs(self._out_free, t)
+        y = self._get_groups(self._out_free)
         self._free_cache = (t, y)
         return y
 
     def _output(self, t: float, u: dict) -> dict:
-        if self._direct:
-            self._set_values(self._in, u, t)
+        if self.has_feedthrough:
+            self._set_inputs(u, t)
             self._inputs_set_at = t   # the master advances next with the same inputs
         t_free, free = self._free_cache
         self._free_cache = (None, None)
         if t_free == t and free is not None:
-            return {**free, **self._get_outputs(self._out_dep, t)}
-        return self._get_outputs(self._out, t)
+            return {**free, **self._get_groups(self._out_dep)}
+        return self._get_groups(self._out)
 
-    def _get_outputs(self, groups, t: float) -> dict:
-        y = {}
-        v2 = self.fmi_version == 2
-        for kind, (layout, vrs, buf, view, n) in groups.items():
-            s = self._get[kind](self._c, vrs, n, buf) if v2 else \
-                self._get[kind](self._c, vrs, n, buf, n)
-            if s > 1:
-                self._fail(self._get_name[kind], s, t)
-            vals = view.astype(_NP[kind])       # one fresh array; ports are views of it
-            for name, off, size, scalar in layout:
-                if scalar:
-                    y[name] = vals[off].item()
-                else:
-                    y[name] = vals[off:off + size]
-        return y
+    def _set_inputs(self, u: dict, t: float):
+        if self.interface == "me" and self._discrete_in:
+            now = {n: np.copy(u[n]) for n in self._discrete_in}
+            if self._last_discrete is not None and any(
+                    not np.array_equal(now[n], self._last_discrete[n]) for n in now):
+                # discrete inputs change only in event mode
+                self._adapter.enter_event_mode()
+                self._set_groups(self._in, u)
+                if self._event_iteration(t):
+                    raise SimulationTerminated(f"FMU '{self.path}' asked to terminate the "
+                                               f"simulation at t = {t:g} s", time=t,
+                                               completed=False)
+                self._adapter.enter_continuous_time_mode()
+                self._last_discrete = now
+                return
+            self._last_discrete = now
+        self._set_groups(self._in, u)
 
     def advance(self, t: float, dt: float, u: Mapping[str, Any] | None = None) -> None:
         """Public advance: always sets the inputs given here."""
@@ -461,51 +457,154 @@ class FmuBlock(Block):
         super().advance(t, dt, u)
 
     def _advance(self, t: float, dt: float, u: dict) -> None:
-        if self._in and self._inputs_set_at != t:
-            self._set_values(self._in, u, t)
+        self._t = t
+        if self.inputs and self._inputs_set_at != t:
+            self._set_inputs(u, t)
         self._inputs_set_at = None
-        if self.fmi_version == 2:
-            s = self._do_step(self._c, t, dt, 1)
-            if s > 1:
-                self._fail("fmi2DoStep", s, t)
+        if self.interface == "cs":
+            terminate, last = self._adapter.do_step(t, dt)
+            if terminate:
+                self._state = "terminated_by_fmu"
+                raise SimulationTerminated(
+                    f"FMU '{self.path}' (block '{self.name}') asked to end the simulation at "
+                    f"t = {last:g} s ({self._terminate_call()})", time=last,
+                    completed=math.isclose(last, t + dt, rel_tol=1e-9, abs_tol=1e-12))
         else:
-            s = self._do_step(self._c, t, dt, True, *self._flag_refs)
-            if s > 1:
-                self._fail("fmi3DoStep", s, t)
-            if self._flags[1].value:
-                self._state = "failed"
-                raise FmuError(f"FMU '{self.path}' (block '{self.name}') asked to terminate the "
-                               f"simulation at t = {t:g} s (fmi3DoStep terminateSimulation)",
-                               path=self.path, call="fmi3DoStep", status="terminate")
+            self._integrate(t, t + dt)
 
+    def _terminate_call(self) -> str:
+        return ("fmi2DoStep returned fmi2Discard with fmi2Terminated" if self.fmi_version == 2
+                else "fmi3DoStep set terminateSimulation")
+
+    # ------------------------------------------------------ model exchange
+    def _event_iteration(self, t: float) -> bool:
+        """Event mode until no more discrete updates; True if the FMU asks
+        to terminate. Leaves the FMU in event mode."""
+        ad = self._adapter
+        for _ in range(1000):
+            needed, terminate, changed, next_time = ad.update_discrete_states()
+            if terminate:
+                return True
+            self._next_event = next_time
+            if not needed:
+                return False
+        raise FmuError(f"FMU '{self.path}': the event iteration at t = {t:g} s did not settle "
+                       "in 1000 updates", path=self.path, call="event iteration")
+
+    def _derivatives(self, t, x):
+        c = self._adapter.c
+        self._adapter.set_time(t)
+        self._x[:] = x
+        self._set_x(c, self._px, self._nx)
+        self._get_dx(c, self._pdx, self._nx)
+        return self._dx.copy()
+
+    def _integrate(self, t: float, t_end: float) -> None:
+        ad, c = self._adapter, self._adapter.c
+        nx, nz = self._nx, self._nz
+        h = (t_end - t) / self.substeps
+        tc = t
+        for i in range(1, self.substeps + 1):
+            target = t_end if i == self.substeps else t + i * h
+            while tc < target and not math.isclose(tc, target):
+                tn = target
+                ne = self._next_event
+                if ne is not None and tn > ne and not math.isclose(tn, ne):
+                    tn = ne
+                time_event = ne is not None and math.isclose(tn, ne)
+                if nx:
+                    if self.solver == "euler":      # FMPy's ForwardEuler, call for call
+                        self._get_x(c, self._px, nx)
+                        self._get_dx(c, self._pdx, nx)
+                        self._x += (tn - tc) * self._dx
+                    else:
+                        self._get_x(c, self._px, nx)
+                        self._get_dx(c, self._pdx, nx)
+                        x0, dt, k1 = self._x.copy(), tn - tc, self._dx.copy()
+                        k2 = self._derivatives(tc + dt / 2, x0 + dt / 2 * k1)
+                        k3 = self._derivatives(tc + dt / 2, x0 + dt / 2 * k2)
+                        k4 = self._derivatives(tn, x0 + dt * k3)
+                        self._x[:] = x0 + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                    s = self._set_x(c, self._px, nx)
+                    if s > 1:
+                        self._fail(f"fmi{self.fmi_version}SetContinuousStates", s, tn)
+                state_event = False
+                if nz:
+                    self._zp[:] = self._z
+                    self._get_z(c, self._pz, nz)
+                    zp, z = self._zp, self._z
+                    state_event = bool(np.any(((zp < 0) & (z >= 0)) | ((zp > 0) & (z <= 0))))
+                ad.set_time(tn)
+                tc = tn
+                step_event = False
+                if self._needs_completed:
+                    step_event, terminate = ad.completed_step()
+                    if terminate:
+                        self._end(tn, t_end)
+                if time_event or state_event or step_event:
+                    ad.enter_event_mode()
+                    if self._event_iteration(tn):
+                        self._end(tn, t_end)
+                    ad.enter_continuous_time_mode()
+                    if nz and self.solver == "rk4":
+                        self._get_z(c, self._pz, nz)
+
+    def _end(self, t: float, t_end: float):
+        self._state = "terminated_by_fmu"
+        raise SimulationTerminated(
+            f"FMU '{self.path}' (block '{self.name}') asked to end the simulation at "
+            f"t = {t:g} s (in its event update)", time=t,
+            completed=math.isclose(t, t_end, rel_tol=1e-9, abs_tol=1e-12))
+
+    # ----------------------------------------------------------- reading
+    def get(self, name: str):
+        """The current value of any variable, by FMI name: a number, an
+        array, a str (String) or bytes (Binary). The FMU must be running."""
+        el = self._iface.variables.get(name)
+        if el is None:
+            raise FmuError(f"FMU '{self.path}' has no variable '{name}'", path=self.path)
+        if self._adapter is None or self._adapter.c is None:
+            raise FmuError(f"FMU block '{self.name}' is not running: get('{name}') needs a "
+                           "started FMU (run it in a Master first)", path=self.path)
+        ad = self._adapter
+        if el.access == "String":
+            return ad.get_strings([el.vr])[0]
+        if el.access == "Binary":
+            return ad.get_binaries([el.vr])[0]
+        if el.access == "Clock":
+            raise FmuError(f"FMU '{self.path}': '{name}' is a clock; clocks are not supported",
+                           path=self.path)
+        buf = ad.buffer(el.access, el.count)
+        s = ad.function("Get", el.access)(*ad.args(ad.vrs([el.vr]), 1, buf, el.count))
+        if s > 1:
+            self._fail(f"fmi{self.fmi_version}Get{el.access}", s)
+        arr = np.ctypeslib.as_array(buf).copy()
+        return arr[0].item() if el.shape == () else arr.reshape(el.shape)
+
+    # ------------------------------------------------------------ the end
     def _stop(self) -> None:
-        if self._fmu is None:
+        ad = self._adapter
+        if ad is None or ad.c is None:
             return
-        if self._state == "running":
-            p = "fmi2" if self.fmi_version == 2 else "fmi3"
-            s = getattr(self._fmu.dll, p + "Terminate")(self._c)
+        if self._state in ("running", "terminated_by_fmu"):
+            s = getattr(ad.dll, f"fmi{self.fmi_version}Terminate")(ad.c)
             self._state = "terminated" if s <= 1 else "failed"
         if self._state == "failed":
-            self._free()
-
-    def _free(self):
-        if self._fmu is not None:
-            try:
-                self._fmu.freeInstance()
-            except Exception:
-                pass
-            self._fmu = None
+            ad.free()
+            self._adapter = None
             self._state = "new"
 
     def reset(self) -> None:
         """Forget the current run; the next ``start`` resets the FMU instance
         (fmi2Reset / fmi3Reset) without extracting or loading it again."""
-        if self._fmu is not None and self._state == "running":
+        if self._adapter is not None and self._state == "running":
             self._stop()
 
     def close(self) -> None:
         """Free the instance and remove the extracted folder."""
-        self._free()
+        if getattr(self, "_adapter", None) is not None:
+            self._adapter.free()
+            self._adapter = None
         if getattr(self, "_cleanup", None) is not None:
             self._cleanup()
 
@@ -519,8 +618,3 @@ class FmuBlock(Block):
     def extracted_to(self) -> Path:
         """The temporary folder the FMU was extracted into."""
         return self._dir
-
-
-def _portname(name: str) -> str:
-    """FMI names may hold dots (``body.pos[1]``); port names may not."""
-    return name.replace(".", "_")
