@@ -4,7 +4,8 @@ Sub-commands:
 
 - ``toolbox fmu info PATH``: the variables of an FMU and its default experiment.
 - ``toolbox fmu simulate PATH [--stop T] [--step H] [--start NAME=VALUE ...]
-  [--out FILE.csv]``: run one FMU through the master.
+  [--interface cs|me] [--solver euler|rk4] [--input FILE.csv] [--isolate
+  [--timeout S]] [--out FILE.csv]``: run one FMU through the master.
 - ``toolbox export quadrotor [--vehicle NAME] [--fmi 2|3] --out PATH.fmu``.
 - ``toolbox linearize quadrotor [--vehicle NAME] [--at hover] [--out FILE.json]``.
 - ``toolbox study step --controller fuzzy|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
@@ -34,21 +35,15 @@ def _fail(msg: str) -> int:
 
 # ----------------------------------------------------------------- fmu info
 def _fmu_info(args) -> int:
-    from toolbox.fmi.archive import extract_fmu
-    from toolbox.fmi.block import read_description
-    import shutil
+    from toolbox.fmi.block import open_fmu
+    from toolbox.fmi.description import interface
 
-    folder = extract_fmu(args.path)
-    try:
-        md = read_description(folder, str(args.path))
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
-    kinds = [k for k, v in (("co-simulation", md.coSimulation),
-                            ("model exchange", md.modelExchange)) if v is not None]
-    ident = (md.coSimulation or md.modelExchange).modelIdentifier if kinds else "?"
+    path, md, _, _ = open_fmu(args.path)        # reads modelDescription.xml only
+    kinds = [f"{k} ('{v.modelIdentifier}')" for k, v in (("co-simulation", md.coSimulation),
+                                                         ("model exchange", md.modelExchange))
+             if v is not None]
     print(f"FMU          {args.path}")
-    print(f"model        {md.modelName} (identifier '{ident}'), FMI {md.fmiVersion}, "
-          f"{' and '.join(kinds) or 'no interface'}")
+    print(f"model        {md.modelName}, FMI {md.fmiVersion}, {' and '.join(kinds)}")
     if md.description:
         print(f"description  {md.description}")
     de = md.defaultExperiment
@@ -58,10 +53,13 @@ def _fmu_info(args) -> int:
         print(f"experiment   {', '.join(parts) or '(none)'}")
     else:
         print("experiment   (none declared)")
+    shapes = interface(md, path=path).variables
     rows = [("name", "causality", "type", "unit", "start", "description")]
     for v in md.modelVariables:
         unit = v.unit or (getattr(v.declaredType, "unit", None) if v.declaredType else None) or ""
-        rows.append((v.name, v.causality or "", v.type, unit, "" if v.start is None else
+        shape = shapes[v.name].shape
+        typ = v.type + (f"[{','.join(map(str, shape))}]" if shape else "")
+        rows.append((v.name, v.causality or "", typ, unit, "" if v.start is None else
                      str(v.start), v.description or ""))
     widths = [max(len(r[i]) for r in rows) for i in range(5)]
     print(f"variables    {len(rows) - 1}")
@@ -72,6 +70,9 @@ def _fmu_info(args) -> int:
 
 # ------------------------------------------------------------- fmu simulate
 def _parse_start(items):
+    """NAME=VALUE pairs: true/false, integers and numbers as such; anything
+    else stays a string (for String variables, enumeration items and hex
+    Binary values)."""
     out = {}
     for item in items or []:
         name, sep, value = item.partition("=")
@@ -80,39 +81,107 @@ def _parse_start(items):
         v = value.strip()
         if v.lower() in ("true", "false"):
             out[name] = v.lower() == "true"
-        else:
-            try:
-                out[name] = int(v) if v.lstrip("+-").isdigit() else float(v)
-            except ValueError:
-                raise ToolboxError(f"--start {item!r}: {value!r} is not a number or a boolean") \
-                    from None
+            continue
+        try:
+            out[name] = int(v) if v.lstrip("+-").isdigit() else float(v)
+        except ValueError:
+            out[name] = value
     return out
+
+
+def _table_for(blk, path):
+    """An InputTable feeding the FMU's inputs from a CSV file: columns named
+    after ports, FMI variables or port elements ``u[0]``."""
+    import numpy as np
+
+    from toolbox.core.table import InputTable, read_table
+
+    t, cols = read_table(path)
+    ports = {p.name: p for p in blk.inputs}
+    by_var = {e.name: s.port.name for s in blk._iface.inputs for e in s.elements
+              if s.port.shape == ()}
+    signals, seen = {}, {}
+    for col, values in cols.items():
+        name = by_var.get(col, col)
+        base, _, idx = name.partition("[")
+        if name in ports and ports[name].shape == ():
+            signals[name] = values
+            continue
+        if base in ports and idx.endswith("]") and idx[:-1].isdigit():
+            seen.setdefault(base, {})[int(idx[:-1])] = values
+            continue
+        raise ToolboxError(f"--input {path}: column '{col}' is not an input of the FMU; "
+                           f"inputs: {', '.join(ports) or '(none)'}")
+    for base, parts in seen.items():
+        n = ports[base].size
+        if sorted(parts) != list(range(n)):
+            raise ToolboxError(f"--input {path}: input '{base}' has {n} elements; give the "
+                               f"columns {base}[0] to {base}[{n - 1}]")
+        signals[base] = np.stack([parts[i] for i in range(n)], axis=1).reshape(
+            (len(t), *ports[base].shape))
+    md_vars = {v.name: v for v in blk.model_description.modelVariables}
+    discrete = [s.port.name for s in blk._iface.inputs if s.port.name in signals and any(
+        md_vars[e.name].variability != "continuous" for e in s.elements)]
+    return InputTable("input", t, signals, kinds={k: ports[k].kind for k in signals},
+                      discrete=discrete, units={k: ports[k].unit for k in signals})
 
 
 def _fmu_simulate(args) -> int:
     from toolbox.core import Diagram, Master, Result
     from toolbox.core.library import Constant
     from toolbox.fmi import FmuBlock
+    from toolbox.fmi.block import open_fmu
 
     starts = _parse_start(args.start)
-    blk = FmuBlock(args.path, "fmu")
+    _, md, _, _ = open_fmu(args.path, args.interface)
+    ports = {v.name for v in md.modelVariables if v.causality == "input"}
+    params = {v.name for v in md.modelVariables if v.causality == "parameter"}
+    kw = dict(interface=args.interface, solver=args.solver, substeps=args.substeps)
+    if args.isolate:
+        kw.update(isolate=True, timeout=args.timeout)
+    elif args.timeout is not None:
+        raise ToolboxError("--timeout needs --isolate: a call inside this process cannot be "
+                           "interrupted")
+    # numeric inputs become constant signals; everything else is a start value
+    blk = FmuBlock(args.path, "fmu", start={k: v for k, v in starts.items()
+                                            if k not in params and k not in ports}, **kw)
     try:
-        params = {k: v for k, v in starts.items() if k in blk.p}
-        inputs = {k: v for k, v in starts.items() if k not in blk.p}
+        inputs = {k: v for k, v in starts.items() if k in ports}
+        skipped = set(blk.skipped)
+        extra = {k: v for k, v in inputs.items() if k in skipped}
+        if extra:      # string and binary inputs are start values too
+            blk.close()
+            blk = FmuBlock(args.path, "fmu", start={**{k: v for k, v in starts.items()
+                                                       if k not in params and k not in ports},
+                                                    **extra}, **kw)
+            inputs = {k: v for k, v in inputs.items() if k not in skipped}
+        for k, v in starts.items():
+            if k in params:
+                blk.set_param(k, v)
         names = {p.name for p in blk.inputs}
-        unknown = set(inputs) - names
-        if unknown:
-            raise ToolboxError(f"--start {sorted(unknown)[0]}: the FMU has no parameter or input "
-                               f"of that name; parameters: {', '.join(blk.p) or '(none)'}; "
-                               f"inputs: {', '.join(names) or '(none)'}")
-        for k, v in params.items():
-            blk.set_param(k, v)
         d = Diagram("simulate")
         d.add(blk)
+        table = _table_for(blk, args.input) if args.input else None
+        if table is not None:
+            d.add(table)
+            for p in table.outputs:
+                d.connect(f"input.{p.name}", f"fmu.{p.name}")
         for k, v in inputs.items():
-            port = blk.input(k)
-            d.add(Constant(f"in_{k}", port.coerce(v), unit=port.unit))
-            d.connect(f"in_{k}.y", f"fmu.{k}")
+            pname = k.replace(".", "_")
+            if pname not in names:
+                raise ToolboxError(f"--start {k}: the FMU has no scalar input of that name; "
+                                   f"inputs: {', '.join(names) or '(none)'}")
+            if table is not None and pname in table.values:
+                raise ToolboxError(f"--start {k}: the input is also a column of --input")
+            port = blk.input(pname)
+            if port.shape != ():
+                raise ToolboxError(f"--start {k}: input '{pname}' has shape {port.shape}; "
+                                   "give it through --input columns")
+            value = blk.check_value(blk._iface.inputs[[s.port.name for s in
+                                                       blk._iface.inputs].index(pname)]
+                                    .elements[0].name, v)
+            d.add(Constant(f"in_{pname}", port.coerce(value), unit=port.unit))
+            d.connect(f"in_{pname}.y", f"fmu.{pname}")
         de = blk.model_description.defaultExperiment
         start = float(de.startTime) if de is not None and de.startTime is not None else 0.0
         stop = args.stop if args.stop is not None else (
@@ -122,19 +191,42 @@ def _fmu_simulate(args) -> int:
             (stop - start) / 500)
         master = Master(d, step, t0=start)
         n = round((stop - start) / step)
-        res = master.run(stop, progress=n >= 10_000)
-        plain = Result(res.time, {k.split(".", 1)[1]: v for k, v in res.signals.items()
-                                  if k.startswith("fmu.")},
-                       res.status, res.reason,
-                       {k.split(".", 1)[1]: u for k, u in res.units.items()})
+        try:
+            res = master.run(stop, progress=n >= 10_000 and sys.stderr.isatty(),
+                             record=[f"fmu.{p.name}" for p in blk.outputs])
+        except ToolboxError as exc:
+            if args.out and exc.result is not None and len(exc.result):
+                _plain(exc.result, Result).save(args.out, header=False)
+                print(f"toolbox: kept {len(exc.result)} samples up to the error in {args.out}",
+                      file=sys.stderr)
+            raise
+        plain = _plain(res, Result)
         if args.out:
             path = plain.save(args.out, header=False)
             print(f"wrote {len(plain)} samples of {len(plain.signals)} outputs to {path}")
         else:
             sys.stdout.write(plain.to_csv(header=False))
+        if res.status == "terminated":
+            print(f"toolbox: the FMU ended the simulation at t = {res.time[-1]:g} s: "
+                  f"{res.reason}", file=sys.stderr)
+        others = [v.name for v in blk.model_description.modelVariables
+                  if v.causality == "output" and v.name in skipped]
+        if others and res.status != "error":
+            print("toolbox: final values of outputs that are not numbers: " + ", ".join(
+                f"{k} = {_show(blk.get(k))}" for k in others), file=sys.stderr)
     finally:
         blk.close()
     return 0
+
+
+def _show(value) -> str:
+    return value.hex() if isinstance(value, bytes) else repr(value)
+
+
+def _plain(res, Result):
+    return Result(res.time, {k.split(".", 1)[1]: v for k, v in res.signals.items()
+                             if k.startswith("fmu.")}, res.status, res.reason,
+                  {k.split(".", 1)[1]: u for k, u in res.units.items()})
 
 
 # ------------------------------------------------------------------- demo
@@ -283,6 +375,18 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--start", nargs="*", metavar="NAME=VALUE",
                      help="start values of parameters, or constant values of inputs")
     sim.add_argument("--out", type=Path, help="CSV file (default: standard output)")
+    sim.add_argument("--interface", choices=("cs", "me"),
+                     help="co-simulation or model exchange (default: co-simulation if present)")
+    sim.add_argument("--solver", choices=("euler", "rk4"), default="euler",
+                     help="model exchange: fixed-step solver (default euler, as FMPy's Euler)")
+    sim.add_argument("--substeps", type=int, default=1,
+                     help="model exchange: solver steps per communication step")
+    sim.add_argument("--input", type=Path, metavar="FILE.csv",
+                     help="input signals: a time column and one column per input")
+    sim.add_argument("--isolate", action="store_true",
+                     help="run the FMU in a worker process: a crash becomes an error")
+    sim.add_argument("--timeout", type=float, metavar="SECONDS",
+                     help="with --isolate: the longest any FMI call may take")
     sim.set_defaults(func=_fmu_simulate)
     demo = sub.add_parser("demo", help="run the most complete study available")
     demo.add_argument("--out", type=Path, default=Path("studies/out/demo"))

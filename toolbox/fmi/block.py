@@ -316,10 +316,15 @@ class FmuBlock(Block):
         for g in groups:
             view = g.view
             for name, off, size, shape in g.layout:
-                if shape == ():
-                    view[off] = values[name]
-                else:
-                    view[off:off + size] = np.ravel(values[name])
+                try:
+                    if shape == ():
+                        view[off] = values[name]
+                    else:
+                        view[off:off + size] = np.ravel(values[name])
+                except OverflowError:
+                    raise FmuError(f"FMU '{self.path}' (block '{self.name}'): input '{name}' "
+                                   f"got {values[name]!r}, outside the range of its type "
+                                   f"{g.access}", path=self.path) from None
             s = g.set(*g.args)
             if s > 1:
                 self._fail(f"fmi{self.fmi_version}Set{g.access}", s)
@@ -555,6 +560,15 @@ class FmuBlock(Block):
             f"FMU '{self.path}' (block '{self.name}') asked to end the simulation at "
             f"t = {t:g} s (in its event update)", time=t,
             completed=math.isclose(t, t_end, rel_tol=1e-9, abs_tol=1e-12))
+
+    def check_value(self, name: str, value):
+        """``value`` checked against the type and range of variable ``name``
+        (an FMI name): a scalar, a flat list, a str or bytes, or an FmuError."""
+        el = self._iface.variables.get(name)
+        if el is None:
+            raise FmuError(f"FMU '{self.path}' has no variable '{name}'", path=self.path)
+        out = coerce_start(self._md_vars[name], el, value, self.path)
+        return out[0] if isinstance(out, list) and el.shape == () else out
 
     # ----------------------------------------------------------- reading
     def get(self, name: str):

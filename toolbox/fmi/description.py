@@ -28,6 +28,7 @@ from toolbox.errors import FmuError
 __all__ = ["Element", "PortSpec", "Interface", "read_description", "interface",
            "access_type", "coerce_start", "INT_RANGES"]
 
+MAX_ELEMENTS = 10 ** 7     # per array dimension
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _ARRAY = re.compile(r"^(.+)\[(\d+)\]$")
 FLOAT_TYPES = {"Real", "Float64", "Float32"}
@@ -223,9 +224,9 @@ def _shape(v, md_vars: dict, starts: Mapping[str, Any], path: str) -> tuple:
                 raise FmuError(f"'{path}': the size of '{v.name}' comes from '{ref.name}', "
                                f"which has no integer value ({n!r}): give it a start value",
                                path=path) from None
-        if n < 0:
-            raise FmuError(f"'{path}': variable '{v.name}' has a negative dimension {n}",
-                           path=path)
+        if not 0 <= n <= MAX_ELEMENTS:
+            raise FmuError(f"'{path}': variable '{v.name}' would have dimension {n}; "
+                           f"dimensions must be 0 to {MAX_ELEMENTS}", path=path)
         shape.append(n)
     return tuple(shape)
 
