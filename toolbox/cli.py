@@ -136,6 +136,12 @@ def _fmu_simulate(args) -> int:
     _, md, _, _ = open_fmu(args.path, args.interface)
     ports = {v.name for v in md.modelVariables if v.causality == "input"}
     params = {v.name for v in md.modelVariables if v.causality == "parameter"}
+    known = {v.name for v in md.modelVariables}
+    for k in starts:
+        if k not in known:
+            raise ToolboxError(f"--start {k}: the FMU has no parameter or input of that name; "
+                               f"parameters: {', '.join(sorted(params)) or '(none)'}; inputs: "
+                               f"{', '.join(sorted(ports)) or '(none)'}")
     kw = dict(interface=args.interface, solver=args.solver, substeps=args.substeps)
     if args.isolate:
         kw.update(isolate=True, timeout=args.timeout)
