@@ -446,14 +446,31 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _terminated(signum, frame):
+    raise SystemExit(128 + signum)      # unwinds: extracted FMUs and workers are cleaned up
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    import signal
+    import threading
+
+    own = threading.current_thread() is threading.main_thread() and \
+        signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    if own:
+        signal.signal(signal.SIGTERM, _terminated)
     try:
         return args.func(args)
     except ToolboxError as exc:
         return _fail(str(exc))
+    except KeyboardInterrupt:
+        print("toolbox: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:   # `toolbox ... | head`
         return 0
+    finally:
+        if own:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,5 +1,9 @@
 """Opening an FMU from outside: checks and a safe extraction.
 
+Each extraction folder is named after the process that made it
+(``toolbox-fmu-<pid>-*``), so that folders left by a process that was killed
+(SIGKILL, a crash) are removed by the next extraction (:func:`sweep_stale`).
+
 An FMU is a zip archive that may come from anywhere, so extraction refuses
 members whose path would land outside the target folder (zip-slip), links,
 and archives that expand beyond a size limit (a zip bomb); it counts the
@@ -16,7 +20,7 @@ from pathlib import Path, PurePosixPath
 
 from toolbox.errors import FmuError
 
-__all__ = ["extract_fmu", "MAX_EXTRACTED_BYTES", "MAX_MEMBERS"]
+__all__ = ["extract_fmu", "check_archive", "sweep_stale", "MAX_EXTRACTED_BYTES", "MAX_MEMBERS"]
 
 MAX_EXTRACTED_BYTES = 2 * 1024 ** 3   # 2 GiB
 MAX_MEMBERS = 100_000
@@ -32,6 +36,35 @@ def _check_member(path: str, info: zipfile.ZipInfo) -> None:
     if stat.S_ISLNK(mode):
         raise FmuError(f"'{path}' is unsafe: member '{name}' is a symbolic link; the FMU was not "
                        "extracted", path=path)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep_stale(tmp: str | None = None) -> list[Path]:
+    """Remove extraction folders (``toolbox-fmu-<pid>-*`` in the temporary
+    directory) whose process no longer runs: what a killed or crashed
+    process could not remove itself. Returns the folders removed."""
+    removed = []
+    root = Path(tmp or tempfile.gettempdir())
+    uid = os.getuid()
+    for d in root.glob("toolbox-fmu-*-*"):
+        pid = d.name.split("-")[2]
+        try:
+            if not pid.isdigit() or d.stat().st_uid != uid or _pid_alive(int(pid)):
+                continue
+        except OSError:
+            continue
+        shutil.rmtree(d, ignore_errors=True)
+        removed.append(d)
+    return removed
 
 
 def check_archive(path: str | os.PathLike) -> Path:
@@ -60,7 +93,9 @@ def extract_fmu(path: str | os.PathLike, dest: str | os.PathLike | None = None, 
     default) and return that folder. On any refusal nothing is left behind."""
     p = check_archive(path)
     own = dest is None
-    target = Path(tempfile.mkdtemp(prefix="toolbox-fmu-")) if own else Path(dest)
+    if own:
+        sweep_stale()
+    target = Path(tempfile.mkdtemp(prefix=f"toolbox-fmu-{os.getpid()}-")) if own else Path(dest)
     target.mkdir(parents=True, exist_ok=True)
     root = target.resolve()
     try:

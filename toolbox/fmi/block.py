@@ -178,7 +178,10 @@ class FmuBlock(Block):
                  *, interface: str | None = None, solver: str = "euler", substeps: int = 1,
                  vectors: bool = True, start: Mapping[str, Any] | None = None,
                  sample_period: float | None = None, isolate: bool = False,
-                 extracted: str | None = None):
+                 timeout: float | None = None, extracted: str | None = None):
+        if timeout is not None:
+            raise ConfigurationError("timeout= needs isolate=True: a call inside this process "
+                                     "cannot be interrupted")
         if solver not in SOLVERS:
             raise ConfigurationError(f"solver {solver!r} is not one of {SOLVERS}")
         if not (isinstance(substeps, int) and not isinstance(substeps, bool) and substeps >= 1):

@@ -1,0 +1,397 @@
+"""An FMU in a worker process of its own: the same block, over a pipe.
+
+``FmuBlock(path, ..., isolate=True)`` returns an :class:`IsolatedFmuBlock`.
+The parent reads the model description and extracts the FMU (so it owns,
+and always removes, the folder); a worker process (``python -m
+toolbox.fmi.worker``) loads the binary into an ordinary in-process
+:class:`~toolbox.fmi.FmuBlock` and runs it on the parent's orders.
+
+Protocol
+    A step's inputs and outputs travel through a shared-memory block (a
+    memfd both processes map): one float64, int64 and uint8 area each for
+    inputs and outputs, laid out port by port in the order of the ports, and
+    the time and step. A command is one byte on a pipe (plus a JSON payload
+    for the rare ones: start, get); the reply is one status byte (plus JSON
+    for an error, a terminate request, or a value). So a step is one round
+    trip: ``advance`` sets the inputs, steps, and writes the outputs that
+    depend on no input at the new time, which the next ``output`` then
+    reads without asking. Outputs with direct feedthrough cost a second
+    round trip (set inputs, get outputs).
+Crashes and hangs
+    A worker that dies (a segfault, ``abort()`` or ``exit()`` inside the FMU)
+    closes the pipe: the block raises :class:`~toolbox.errors.FmuError`
+    naming the FMU, the FMI call, the time and the signal or exit status, and
+    the master keeps the partial result. With ``timeout`` (s), a call that
+    takes longer kills the worker and raises the same kind of error. Ctrl-C
+    interrupts the wait at once and kills the worker. The next ``start``
+    launches a new worker. The worker ignores SIGINT and dies with its parent
+    (``PR_SET_PDEATHSIG``).
+"""
+from __future__ import annotations
+
+import json
+import math
+import mmap
+import os
+import select
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import weakref
+from typing import Any, Mapping
+
+import numpy as np
+
+from toolbox.core.block import Block
+from toolbox.errors import ConfigurationError, FmuError, SimulationTerminated
+from toolbox.fmi.archive import extract_fmu
+from toolbox.fmi.block import SOLVERS, open_fmu
+from toolbox.fmi.description import interface as describe
+
+__all__ = ["IsolatedFmuBlock", "Layout", "encode", "decode"]
+
+OK, ERROR, TERMINATED = 0, 1, 2
+_HEAD = 16          # t, dt: two float64 at the start of the shared block
+_KINDS = (("float", np.float64), ("int", np.int64), ("bool", np.uint8))
+
+
+def encode(value):
+    """JSON-able form of a start or parameter value (bytes as hex)."""
+    if isinstance(value, (bytes, bytearray)):
+        return {"hex": bytes(value).hex()}
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def decode(value):
+    if isinstance(value, dict) and set(value) == {"hex"}:
+        return bytes.fromhex(value["hex"])
+    return value
+
+
+class Layout:
+    """Where each port's values live in the shared block; both processes
+    build it from the same ports."""
+
+    def __init__(self, inputs, outputs):
+        self.size = _HEAD
+        self.areas = {}
+        self.ports = {}
+        for side, ports in (("in", inputs), ("out", outputs)):
+            for kind, dtype in _KINDS:
+                chosen = [p for p in ports if p.kind == kind]
+                n = sum(p.size for p in chosen)
+                off = self.size
+                self.areas[side, kind] = (off, n, dtype)
+                k = 0
+                for p in chosen:
+                    self.ports[side, p.name] = (kind, k, p.size, p.shape)
+                    k += p.size
+                self.size += -(-n * np.dtype(dtype).itemsize // 8) * 8
+        self.size = max(self.size, mmap.PAGESIZE)
+
+    def views(self, buf):
+        head = np.frombuffer(buf, np.float64, 2, 0)
+        areas = {key: np.frombuffer(buf, dtype, n, off) for key, (off, n, dtype) in
+                 self.areas.items()}
+        return head, areas
+
+
+def _write(areas, layout, side, names, values):
+    for name in names:
+        kind, off, size, shape = layout.ports[side, name]
+        area = areas[side, kind]
+        if shape == ():
+            area[off] = values[name]
+        else:
+            area[off:off + size] = np.ravel(values[name])
+
+
+def _read(areas, layout, side, names, dtypes):
+    y = {}
+    for name in names:
+        kind, off, size, shape = layout.ports[side, name]
+        v = areas[side, kind][off:off + size].astype(dtypes[kind])
+        y[name] = v[0].item() if shape == () else v.reshape(shape)
+    return y
+
+
+_DTYPES = {"float": np.float64, "int": np.int64, "bool": np.bool_}
+
+
+def _kill(proc):
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
+def _cleanup(folder, state):
+    _kill(state.get("proc"))
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+class IsolatedFmuBlock(Block):
+    """An :class:`~toolbox.fmi.FmuBlock` running in a worker process.
+
+    Takes the arguments of ``FmuBlock`` (without ``isolate``) and
+    ``timeout`` (s, the longest any call into the worker may take; None
+    waits for ever, and Ctrl-C still interrupts).
+    """
+
+    def __init__(self, path, name: str | None = None, params: Mapping[str, Any] | None = None,
+                 *, interface: str | None = None, solver: str = "euler", substeps: int = 1,
+                 vectors: bool = True, start: Mapping[str, Any] | None = None,
+                 sample_period: float | None = None, timeout: float | None = None):
+        if solver not in SOLVERS:
+            raise ConfigurationError(f"solver {solver!r} is not one of {SOLVERS}")
+        if timeout is not None and not (isinstance(timeout, (int, float)) and
+                                        math.isfinite(timeout) and timeout > 0):
+            raise ConfigurationError(f"timeout {timeout!r} must be a positive number of seconds")
+        self.path, md, self.interface, self._ident = open_fmu(path, interface)
+        self.model_description = md
+        self.fmi_version = 2 if md.fmiVersion == "2.0" else 3
+        self.timeout = timeout
+        self._dir = extract_fmu(self.path)
+        self._state = {"proc": None}
+        self._cleanup = weakref.finalize(self, _cleanup, str(self._dir), self._state)
+        try:
+            it = describe(md, vectors=vectors, start=start, path=self.path)
+            self._iface = it
+            self.skipped = it.skipped
+            self.inputs = tuple(s.port for s in it.inputs)
+            self.outputs = tuple(s.port for s in it.outputs)
+            self.params = tuple(p for p, _ in it.params)
+            self.feedthrough = it.feedthrough
+            super().__init__(name or self._ident, params, sample_period=sample_period)
+            self._options = {"path": self.path, "name": self.name, "interface": self.interface,
+                             "solver": solver, "substeps": substeps, "vectors": vectors,
+                             "start": {k: encode(v) for k, v in (start or {}).items()},
+                             "params": {k: encode(v) for k, v in (params or {}).items()},
+                             "extracted": str(self._dir)}
+            self._layout = Layout(self.inputs, self.outputs)
+            self._in_names = [p.name for p in self.inputs]
+            self._free_names = [p.name for p in self.outputs if not self.depends_on(p.name)]
+            self._all_names = [p.name for p in self.outputs]
+            self._t = None
+            self._spawn()       # loads the FMU: a broken one fails here, as in-process
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------ worker
+    def _spawn(self):
+        fd = os.memfd_create("toolbox-fmu")
+        os.ftruncate(fd, self._layout.size)
+        self._shm = mmap.mmap(fd, self._layout.size)
+        self._head, self._areas = self._layout.views(self._shm)
+        cmd_r, cmd_w = os.pipe()
+        rep_r, rep_w = os.pipe()
+        try:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "toolbox.fmi.worker", str(cmd_r), str(rep_w), str(fd),
+                 str(self._layout.size)],
+                pass_fds=(cmd_r, rep_w, fd), stdin=subprocess.DEVNULL, stdout=sys.stderr.fileno()
+                if _has_fileno(sys.stderr) else subprocess.DEVNULL, close_fds=True)
+        finally:
+            os.close(cmd_r)
+            os.close(rep_w)
+            os.close(fd)
+        self._state["proc"] = proc
+        self._cmd, self._rep = cmd_w, rep_r
+        self._prefetched = None
+        reply = self._ask(b"I", self._options, call="loading and instantiating the FMU")
+        expect = [[p.name, list(p.shape), p.kind] for p in self.inputs + self.outputs]
+        if reply.get("ports") != expect:
+            raise FmuError(f"FMU '{self.path}': the worker sees other ports than this process "
+                           f"({reply.get('ports')} against {expect})", path=self.path)
+
+    def _alive(self) -> bool:
+        proc = self._state.get("proc")
+        return proc is not None and proc.poll() is None
+
+    def _ask(self, op: bytes, payload=None, *, call: str):
+        data = b"" if payload is None else json.dumps(payload).encode()
+        try:
+            os.write(self._cmd, op + struct.pack("<I", len(data)) + data)
+            head = self._recv(5, call)
+            status, n = head[0], struct.unpack("<I", head[1:])[0]
+            body = json.loads(self._recv(n, call)) if n else {}
+        except BrokenPipeError:
+            raise self._died(call) from None
+        except BaseException:       # Ctrl-C, a timeout: the worker cannot be trusted any more
+            self._drop_worker()
+            raise
+        if status == OK:
+            return body
+        if status == TERMINATED:
+            raise SimulationTerminated(body["message"], time=body["time"],
+                                       completed=body["completed"])
+        self._prefetched = None
+        err = FmuError(body.get("message", "the worker failed"), path=self.path,
+                       call=body.get("call"), status=body.get("status"))
+        if body.get("type") != "FmuError":
+            err = FmuError(f"FMU '{self.path}' (block '{self.name}', isolated): "
+                           f"{body.get('type')}: {body.get('message')}", path=self.path,
+                           call=call)
+        raise err
+
+    def _recv(self, n: int, call: str) -> bytes:
+        out = b""
+        while len(out) < n:
+            ready, _, _ = select.select([self._rep], [], [], self.timeout)
+            if not ready:
+                raise self._timed_out(call)
+            chunk = os.read(self._rep, n - len(out))
+            if not chunk:
+                raise self._died(call)
+            out += chunk
+        return out
+
+    def _when(self) -> str:
+        return f" at t = {self._t:g} s" if self._t is not None else ""
+
+    def _died(self, call: str) -> FmuError:
+        proc = self._state.get("proc")
+        rc = proc.wait() if proc is not None else None
+        self._drop_worker()
+        if rc is not None and rc < 0:
+            sig = signal.Signals(-rc)
+            how = f"was killed by signal {sig.name} ({signal.strsignal(sig)})"
+        else:
+            how = f"exited with status {rc}"
+        return FmuError(f"FMU '{self.path}' (block '{self.name}', isolated) crashed its worker "
+                        f"process in {call}{self._when()}: the worker {how}. The run stopped "
+                        "there; the result up to the last good step is kept",
+                        path=self.path, call=call, status="crashed")
+
+    def _timed_out(self, call: str) -> FmuError:
+        self._drop_worker()
+        return FmuError(f"FMU '{self.path}' (block '{self.name}', isolated) did not return from "
+                        f"{call} within the timeout of {self.timeout:g} s{self._when()}; its "
+                        "worker process was killed", path=self.path, call=call,
+                        status="timeout")
+
+    def _drop_worker(self):
+        _kill(self._state.get("proc"))
+        self._state["proc"] = None
+        for fd in ("_cmd", "_rep"):
+            if getattr(self, fd, None) is not None:
+                try:
+                    os.close(getattr(self, fd))
+                except OSError:
+                    pass
+                setattr(self, fd, None)
+        self._prefetched = None
+
+    def _step_call(self) -> str:
+        v = self.fmi_version
+        return f"fmi{v}DoStep" if self.interface == "cs" else \
+            f"the model-exchange step (fmi{v}GetDerivatives and the event functions)"
+
+    # --------------------------------------------------------- lifecycle
+    def _start(self, t0: float) -> None:
+        if not self._cleanup.alive:
+            raise FmuError(f"FMU block '{self.name}' was closed: create a new FmuBlock",
+                           path=self.path)
+        self._t = t0
+        if not self._alive():
+            self._spawn()
+        self._ask(b"S", {"t0": t0, "params": {k: encode(v) for k, v in self.p.items()}},
+                  call="instantiation and initialisation")
+        self._prefetched = t0
+
+    def _output_free(self, t: float, u: dict) -> dict:
+        self._t = t
+        if self._prefetched is None or not math.isclose(t, self._prefetched, rel_tol=1e-12,
+                                                        abs_tol=1e-15):
+            self._head[0] = t
+            self._ask(b"F", call=f"getting the outputs (fmi{self.fmi_version}Get*)")
+            self._prefetched = t
+        return _read(self._areas, self._layout, "out", self._free_names, _DTYPES)
+
+    def _output(self, t: float, u: dict) -> dict:
+        self._t = t
+        if not self.has_feedthrough:
+            return self._output_free(t, u)
+        _write(self._areas, self._layout, "in", self._in_names, u)
+        self._head[0] = t
+        self._ask(b"O", call=f"setting inputs and getting outputs (fmi{self.fmi_version}Set* "
+                             f"and Get*)")
+        return _read(self._areas, self._layout, "out", self._all_names, _DTYPES)
+
+    def _advance(self, t: float, dt: float, u: dict) -> None:
+        self._t = t
+        _write(self._areas, self._layout, "in", self._in_names, u)
+        self._head[0], self._head[1] = t, dt
+        self._prefetched = None
+        self._ask(b"A", call=self._step_call())
+        self._prefetched = t + dt
+
+    def _stop(self) -> None:
+        if self._alive():
+            try:
+                self._ask(b"T", call=f"fmi{self.fmi_version}Terminate")
+            except FmuError:
+                pass
+
+    def get(self, name: str):
+        """The current value of any variable, by FMI name (see FmuBlock.get)."""
+        if not self._alive():
+            raise FmuError(f"FMU block '{self.name}' has no running worker: run it first",
+                           path=self.path)
+        return decode(self._ask(b"G", {"name": name}, call=f"reading '{name}'")["value"])
+
+    def check_value(self, name: str, value):
+        from toolbox.fmi.description import coerce_start
+
+        el = self._iface.variables.get(name)
+        if el is None:
+            raise FmuError(f"FMU '{self.path}' has no variable '{name}'", path=self.path)
+        md_var = next(v for v in self.model_description.modelVariables if v.name == name)
+        out = coerce_start(md_var, el, value, self.path)
+        return out[0] if isinstance(out, list) and el.shape == () else out
+
+    def reset(self) -> None:
+        pass
+
+    def close(self) -> None:
+        """End the worker and remove the extracted folder."""
+        if self._alive():
+            try:
+                os.write(self._cmd, b"Q" + struct.pack("<I", 0))
+                self._state["proc"].wait(timeout=2)
+            except Exception:
+                pass
+        if getattr(self, "_cmd", None) is not None or self._state.get("proc") is not None:
+            self._drop_worker()
+        if getattr(self, "_cleanup", None) is not None:
+            self._cleanup()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    @property
+    def extracted_to(self):
+        return self._dir
+
+    @property
+    def worker_pid(self) -> int | None:
+        """The worker process's id, or None when none runs."""
+        proc = self._state.get("proc")
+        return proc.pid if proc is not None and proc.poll() is None else None
+
+
+def _has_fileno(stream) -> bool:
+    try:
+        stream.fileno()
+        return True
+    except (AttributeError, OSError, ValueError):
+        return False
