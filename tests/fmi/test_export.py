@@ -206,7 +206,7 @@ def test_start_values_of_states_reach_the_fmu(model, quad_fmus):
     res = Master(d, H).run(1.0)
     np.testing.assert_allclose(res["plant.pos"][:, 2], 10.0, atol=1e-12)
     np.testing.assert_allclose(res["plant.att"][:, 2], 0.5, atol=1e-12)
-    with pytest.raises(FmuError, match="'pos\\[0\\]' is the port 'pos': connect it"):
+    with pytest.raises(FmuError, match=r"'pos\[0\]' \(output, initial calculated\) cannot be given"):
         FmuBlock(quad_fmus[2], "plant", start={"pos[0]": 1.0})
     with pytest.raises(FmuError, match="start= names 'nothing'"):
         FmuBlock(quad_fmus[2], "plant", start={"nothing": 1.0})

@@ -236,15 +236,15 @@ class FmuBlock(Block):
             if v is None:
                 raise FmuError(f"FMU '{self.path}': start= names '{key}', which is not a "
                                "variable of the FMU", path=self.path)
-            port = it.port_of(key)
-            if port is not None:
-                raise FmuError(f"FMU '{self.path}': '{key}' is the port '{port}': connect it, "
-                               "or feed it a Constant, instead of a start value",
-                               path=self.path)
             if v.causality in ("output", "independent", "calculatedParameter") or \
                     v.variability == "constant" or v.initial == "calculated":
                 raise FmuError(f"FMU '{self.path}': variable '{key}' ({v.causality}, initial "
                                f"{v.initial}) cannot be given a start value", path=self.path)
+            port = it.port_of(key)
+            if port is not None:
+                raise FmuError(f"FMU '{self.path}': '{key}' is the input port '{port}': "
+                               "connect it, or feed it a Constant, instead of a start value",
+                               path=self.path)
             el = it.variables[key]
             self._start_vars.append((el, coerce_start(v, el, value, self.path)))
         for pname, value in (params or {}).items():

@@ -250,6 +250,11 @@ def interface(md, *, vectors: bool = True, start: Mapping[str, Any] | None = Non
     version = 2 if md.fmiVersion == "2.0" else 3
     starts = dict(start or {})
     md_vars = {v.name: v for v in md.modelVariables}
+    for key, value in starts.items():      # scalars (structural parameters) before they size
+        v = md_vars.get(key)
+        if v is not None and not v.dimensions:
+            coerce_start(v, Element(key, v.valueReference, access_type(v.type, version), (),
+                                    v.type), value, path)
     variables: dict[str, Element] = {}
     skipped: list[str] = []
     scalars = []                 # (causality, element, variable)
