@@ -61,6 +61,42 @@ class _Adapter:
                 pass
             self.fmu = None
             self.c = None
+        _LOGGERS.pop(getattr(self, "_log_key", None), None)
+
+
+# FMPy formats FMI 2 log messages (printf-style variadic calls) in a native
+# proxy that forwards to ONE process-wide Python logger, the last registered.
+# So the toolbox registers one logger that lives as long as the process and
+# dispatches on the component environment; messages of other instances (FMPy's
+# own) are printed as FMPy prints them.
+_LOGGERS: dict[int, Callable] = {}
+_KEYS = iter(range(1, 1 << 62))
+_FMI2_LOGGER = None
+
+
+def _register(fn) -> int:
+    key = next(_KEYS)
+    _LOGGERS[key] = fn
+    return key
+
+
+def _dispatch(env, instance, status, category, message):
+    fn = _LOGGERS.get(env or 0)
+    if fn is not None:
+        fn(status, message)
+    else:
+        from fmpy.fmi2 import printLogMessage
+
+        printLogMessage(env, instance, status, category, message)
+
+
+def _fmi2_logger():
+    global _FMI2_LOGGER
+    if _FMI2_LOGGER is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        _FMI2_LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
+    return _FMI2_LOGGER
 
 
 class Fmi2(_Adapter):
@@ -71,16 +107,16 @@ class Fmi2(_Adapter):
     def instantiate(self):
         from fmpy import calloc, free
         from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
+                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions)
         from fmpy.logging import addLoggerProxy
 
         cls = FMU2Model if self.me else FMU2Slave
         fmu = cls(guid=self.md.guid, unzipDirectory=self.folder, modelIdentifier=self.ident,
                   instanceName=self.name, libraryPath=self.lib)
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(
-            lambda env, inst, status, cat, msg: self._log(status, msg))
+        cb.logger = _fmi2_logger()
+        self._log_key = _register(self._log)
+        cb.componentEnvironment = self._log_key
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(cb))

@@ -16,6 +16,7 @@ import shutil
 import stat
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path, PurePosixPath
 
 from toolbox.errors import FmuError
@@ -132,7 +133,9 @@ def extract_fmu(path: str | os.PathLike, dest: str | os.PathLike | None = None, 
     except FmuError:
         shutil.rmtree(target, ignore_errors=True) if own else None
         raise
-    except (zipfile.BadZipFile, OSError, RuntimeError) as exc:
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, RuntimeError,
+            NotImplementedError) as exc:
         shutil.rmtree(target, ignore_errors=True) if own else None
-        raise FmuError(f"'{p}' could not be extracted: {exc}", path=str(p)) from None
+        raise FmuError(f"'{p}' could not be extracted ({type(exc).__name__}: {exc}); the FMU "
+                       "file is damaged", path=str(p)) from None
     return target

@@ -1,0 +1,134 @@
+"""Isolated FMUs: a crash, an abort, an exit or an endless loop inside doStep
+becomes an FmuError with the partial result, never the end of the process;
+the extracted folder goes on every path; results equal the in-process block."""
+import glob
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+import pytest
+
+from tests.fmi.conftest import run_fmu
+from toolbox.core import Diagram, Master
+from toolbox.core.library import Constant
+from toolbox.errors import FmuError
+from toolbox.fmi import FmuBlock
+from toolbox.fmi.isolated import IsolatedFmuBlock
+
+CRASHES = [(1, "crashed", "was killed by signal SIGSEGV"),
+           (2, "crashed", "was killed by signal SIGABRT"),
+           (3, "crashed", "exited with status 3"),
+           (4, "timeout", "did not return from fmi2DoStep within the timeout of 1 s")]
+
+
+@pytest.mark.parametrize("mode,status,words", CRASHES, ids=["segfault", "abort", "exit", "hang"])
+def test_a_crash_in_do_step_is_an_error_with_the_partial_result(fmus, mode, status, words):
+    blk = FmuBlock(fmus["crash", 2], "c", {"mode": mode, "crash_time": 0.5}, isolate=True,
+                   timeout=1.0)
+    assert isinstance(blk, IsolatedFmuBlock)
+    folder, pid = blk.extracted_to, blk.worker_pid
+    d = Diagram()
+    d.add(blk)
+    t0 = time.perf_counter()
+    with pytest.raises(FmuError) as info:
+        Master(d, 0.1).run(1.0)
+    took = time.perf_counter() - t0
+    err = info.value
+    assert err.status == status and err.call == "fmi2DoStep" and words in str(err)
+    assert "crash_fmi2.fmu" in str(err) and "t = 0.5 s" in str(err)
+    assert took < (1.0 + 1.0 if mode == 4 else 1.0)              # within the timeout
+    np.testing.assert_allclose(err.result.time, np.arange(6) * 0.1)
+    np.testing.assert_allclose(err.result["c.y"], np.arange(6) * 0.1)
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)                                          # the worker is gone
+    # the block starts a new worker for the next run
+    blk.set_param("mode", 0)
+    assert len(Master(d, 0.1).run(1.0)) == 11
+    blk.close()
+    assert not folder.exists()
+
+
+@pytest.mark.parametrize("name,iface,h,stop", [("bouncing_ball", "me", 0.01, 3.0),
+                                               ("stair", "cs", 0.1, 10.0),
+                                               ("vanderpol", "cs", 0.01, 2.0)])
+def test_isolated_results_equal_in_process(standalone, version, name, iface, h, stop):
+    path = standalone[name, version]
+    a = run_fmu(path, h, stop, interface=iface)
+    b = run_fmu(path, h, stop, interface=iface, isolate=True)
+    assert a.status == b.status and a.reason == b.reason
+    for k in a.signals:
+        np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_feedthrough_and_values_through_the_worker(standalone):
+    blk = FmuBlock(standalone["feedthrough", 3], "f", isolate=True,
+                   start={"String_input": "über", "Binary_input": b"\x07"})
+    d = Diagram()
+    d.add(blk, Constant("a", -3), Constant("b", 2.5))
+    d.connect("a.y", "f.Int64_input")
+    d.connect("b.y", "f.Float32_input")
+    res = Master(d, 0.1).run(0.3)
+    assert np.all(res["f.Int64_output"] == -3) and np.all(res["f.Float32_output"] == 2.5)
+    assert blk.get("String_output") == "über" and blk.get("Binary_output") == b"\x07"
+    blk.close()
+
+
+def test_an_fmu_error_in_the_worker_keeps_its_message(fmus):
+    blk = FmuBlock(fmus["faulty", 3], "f", {"fail_time": 0.3, "fail_status": 3}, isolate=True)
+    d = Diagram()
+    d.add(blk)
+    with pytest.raises(FmuError, match="fmi3DoStep returned error.*injected failure") as info:
+        Master(d, 0.1).run(1.0)
+    assert len(info.value.result) == 4
+    blk.close()
+
+
+def _cli(args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "toolbox.cli", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+                            **kw)
+
+
+def _ours(before):
+    return set(glob.glob(os.path.join(tempfile.gettempdir(), "toolbox-fmu-*"))) - before
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
+                         ids=["ctrl-c", "sigterm"])
+def test_a_hanging_run_stops_at_once_on_a_signal_and_leaves_nothing(fmus, sig, code):
+    before = set(glob.glob(os.path.join(tempfile.gettempdir(), "toolbox-fmu-*")))
+    p = _cli(["fmu", "simulate", str(fmus["crash", 2]), "--start", "mode=4", "--isolate"])
+    deadline = time.time() + 30
+    while not _ours(before) and time.time() < deadline:      # it has extracted the FMU
+        time.sleep(0.05)
+    time.sleep(1.0)                                          # and is stuck in doStep
+    t0 = time.perf_counter()
+    p.send_signal(sig)
+    out, err = p.communicate(timeout=10)
+    assert time.perf_counter() - t0 < 1.0
+    assert p.returncode == code and "Traceback" not in err
+    assert not _ours(before)
+
+
+def test_the_cli_reports_a_crash_in_one_line_and_keeps_the_samples(fmus, tmp_path):
+    out = tmp_path / "c.csv"
+    p = _cli(["fmu", "simulate", str(fmus["crash", 3]), "--start", "mode=1", "--isolate",
+              "--out", str(out)])
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 2
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith("toolbox: error: FMU") and "SIGSEGV" in lines[-1]
+    assert "Traceback" not in err
+    assert out.read_text().splitlines()[-1] == "0.5,0.5"
+
+
+def test_without_isolation_a_timeout_is_refused(fmus):
+    from toolbox.errors import ConfigurationError
+
+    with pytest.raises(ConfigurationError, match="timeout= needs isolate=True"):
+        FmuBlock(fmus["lag", 2], timeout=1.0)
