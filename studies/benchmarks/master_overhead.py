@@ -6,6 +6,13 @@ FMPy's ``FMU2Slave`` (``doStep``, ``getReal``, ``setReal``), which records the
 same outputs into a list. Prints microseconds per step (median of repeats)
 and the ratio master / bare. Target: ratio <= 1.3.
 
+Isolated FMUs (``isolate=True``, each FMU in a worker process) are timed on
+the same systems, beside the floor of any design that talks to a worker over
+a pipe: one Python-to-Python round trip of a single byte, measured here too.
+libcosim's proxy FMUs (proxyfmu, a Thrift RPC per FMI call) are not on PyPI:
+the libcosimpy wheel does not ship the proxyfmu executable, so they cannot be
+timed here.
+
 Run: ``.venv/bin/python studies/benchmarks/master_overhead.py [--steps N]``
 """
 from __future__ import annotations
@@ -70,11 +77,11 @@ def bare_loop(paths: list[Path], n: int) -> float:
     return elapsed
 
 
-def master_loop(paths: list[Path], n: int) -> float:
+def master_loop(paths: list[Path], n: int, isolate: bool = False) -> float:
     d = Diagram()
-    blocks = [FmuBlock(paths[0], "vdp")]
+    blocks = [FmuBlock(paths[0], "vdp", isolate=isolate)]
     if len(paths) > 1:
-        blocks.append(FmuBlock(paths[1], "lag"))
+        blocks.append(FmuBlock(paths[1], "lag", isolate=isolate))
     d.add(*blocks)
     if len(paths) > 1:
         d.connect("vdp.x0", "lag.u")
@@ -84,6 +91,35 @@ def master_loop(paths: list[Path], n: int) -> float:
     elapsed = time.perf_counter() - t0
     for b in blocks:
         b.close()
+    return elapsed
+
+
+_ECHO = ("import os,sys\nr,w=int(sys.argv[1]),int(sys.argv[2])\n"
+         "while True:\n b=os.read(r,1)\n if not b: break\n os.write(w,b)\n")
+
+
+def pipe_round_trip(n: int) -> float:
+    """Seconds for n one-byte round trips to a Python process over pipes."""
+    import os
+    import subprocess
+    import sys
+
+    a_r, a_w = os.pipe()
+    b_r, b_w = os.pipe()
+    proc = subprocess.Popen([sys.executable, "-c", _ECHO, str(a_r), str(b_w)],
+                            pass_fds=(a_r, b_w))
+    os.close(a_r)
+    os.close(b_w)
+    os.write(a_w, b"x")
+    os.read(b_r, 1)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        os.write(a_w, b"x")
+        os.read(b_r, 1)
+    elapsed = time.perf_counter() - t0
+    os.close(a_w)
+    proc.wait()
+    os.close(b_r)
     return elapsed
 
 
@@ -105,6 +141,20 @@ def main() -> None:
                 mast.append(master_loop(paths, args.steps) / args.steps * 1e6)
             b, m = statistics.median(bare), statistics.median(mast)
             print(f"{label:<10}{b:>20.2f}{m:>18.2f}{m / b:>8.2f}")
+        n_iso = max(1000, args.steps // 5)
+        print(f"\nisolated (isolate=True, a worker process per FMU), {n_iso} steps")
+        print(f"{'system':<10}{'us/step':>12}{'x bare':>9}{'round trips per step':>22}")
+        floor = statistics.median(pipe_round_trip(n_iso) / n_iso * 1e6
+                                  for _ in range(args.repeats))
+        for label, paths, trips in (("one FMU", [vdp], 1), ("two FMUs", [vdp, lag], 3)):
+            iso, bare = [], []
+            for _ in range(args.repeats):
+                bare.append(bare_loop(paths, n_iso) / n_iso * 1e6)
+                iso.append(master_loop(paths, n_iso, isolate=True) / n_iso * 1e6)
+            i, b = statistics.median(iso), statistics.median(bare)
+            print(f"{label:<10}{i:>12.2f}{i / b:>9.1f}{trips:>22}")
+        print(f"floor: one 1-byte pipe round trip to a Python process {floor:.2f} us "
+              "(the lag's input feeds through, so its step needs two round trips)")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -132,3 +132,22 @@ def test_without_isolation_a_timeout_is_refused(fmus):
 
     with pytest.raises(ConfigurationError, match="timeout= needs isolate=True"):
         FmuBlock(fmus["lag", 2], timeout=1.0)
+
+
+def test_the_pipe_only_protocol_gives_the_same_results(standalone, fmus, monkeypatch):
+    """Where stores may be reordered (not x86) both sides wait on the pipe
+    alone; the results and the crash reports are the same."""
+    from toolbox.fmi import isolated
+
+    monkeypatch.setattr(isolated, "SPIN", 0)
+    monkeypatch.setenv("TOOLBOX_ISOLATED_SPIN", "0")
+    path = standalone["bouncing_ball", 3]
+    a = run_fmu(path, 0.01, 1.0, interface="me")
+    b = run_fmu(path, 0.01, 1.0, interface="me", isolate=True)
+    np.testing.assert_array_equal(a["fmu.h"], b["fmu.h"])
+    blk = FmuBlock(fmus["crash", 3], "c", {"mode": 2, "crash_time": 0.2}, isolate=True)
+    d = Diagram()
+    d.add(blk)
+    with pytest.raises(FmuError, match="SIGABRT"):
+        Master(d, 0.1).run(1.0)
+    blk.close()

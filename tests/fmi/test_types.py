@@ -109,3 +109,13 @@ def test_an_input_out_of_range_during_a_run_names_the_port(standalone):
                                        "type Int8") as info:
         _echo(standalone["feedthrough", 3], {"Int8": 300})
     assert info.value.result is not None
+
+
+def test_a_uint64_beyond_int64_is_an_error_not_a_wrapped_number(standalone):
+    path = standalone["feedthrough", 3]
+    ref = fmpy.simulate_fmu(str(path), start_values={"UInt64_input": 2 ** 64 - 1},
+                            output=["UInt64_output"], stop_time=0.1, output_interval=0.1)
+    assert int(ref["UInt64_output"][-1]) == 2 ** 64 - 1        # FMPy reads it as uint64
+    with pytest.raises(FmuError, match=r"output 'UInt64_output' \(UInt64\) is "
+                                       r"18446744073709551615, beyond"):
+        _echo(path, {"UInt64": 2 ** 64 - 1})

@@ -61,6 +61,7 @@ __all__ = ["FmuBlock", "read_description", "open_fmu"]
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _NP = {"float": np.float64, "int": np.int64, "bool": np.bool_}
 SOLVERS = ("euler", "rk4")
+_INT64_MAX = 2 ** 63 - 1
 
 
 def _status_name(s: int) -> str:
@@ -91,7 +92,7 @@ class _Group:
     """Values of one access type that move in one FMI call."""
 
     __slots__ = ("access", "kind", "vrs", "n", "buf", "view", "layout", "nvalues", "get",
-                 "set", "args")
+                 "set", "args", "scalars")
 
     def __init__(self, adapter, access, kind, specs):
         self.access, self.kind = access, kind
@@ -107,6 +108,9 @@ class _Group:
         self.buf = adapter.buffer(access, off)
         self.view = np.ctypeslib.as_array(self.buf)
         self.layout = layout
+        # all ports scalar: their names in buffer order (read with one tolist)
+        self.scalars = [name for name, _, _, shape in layout] \
+            if all(shape == () for *_, shape in layout) else None
         self.get = adapter.function("Get", access)
         self.set = adapter.function("Set", access)
         self.args = None
@@ -338,6 +342,20 @@ class FmuBlock(Block):
             s = g.get(*g.args)
             if s > 1:
                 self._fail(f"fmi{self.fmi_version}Get{g.access}", s)
+            if g.access == "UInt64" and g.nvalues and int(g.view.max()) > _INT64_MAX:
+                name = next(n for n, off, size, _ in g.layout
+                            if int(g.view[off:off + size].max()) > _INT64_MAX)
+                raise FmuError(f"FMU '{self.path}' (block '{self.name}'): output '{name}' "
+                               f"(UInt64) is {int(g.view.max())}, beyond the toolbox's 64-bit "
+                               "signed integer signals; read it with get()", path=self.path)
+            if g.scalars is not None:              # the common case: Python scalars at once
+                vals = g.view.tolist()
+                if g.kind == "bool":
+                    vals = [bool(v) for v in vals]
+                elif g.kind == "float" and g.access == "Float32":
+                    vals = [float(v) for v in vals]
+                y.update(zip(g.scalars, vals))
+                continue
             vals = g.view.astype(_NP[g.kind])      # one fresh array; ports are views of it
             for name, off, size, shape in g.layout:
                 y[name] = vals[off].item() if shape == () else vals[off:off + size].reshape(shape)

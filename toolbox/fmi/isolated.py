@@ -9,14 +9,18 @@ toolbox.fmi.worker``) loads the binary into an ordinary in-process
 Protocol
     A step's inputs and outputs travel through a shared-memory block (a
     memfd both processes map): one float64, int64 and uint8 area each for
-    inputs and outputs, laid out port by port in the order of the ports, and
-    the time and step. A command is one byte on a pipe (plus a JSON payload
-    for the rare ones: start, get); the reply is one status byte (plus JSON
-    for an error, a terminate request, or a value). So a step is one round
-    trip: ``advance`` sets the inputs, steps, and writes the outputs that
-    depend on no input at the new time, which the next ``output`` then
-    reads without asking. Outputs with direct feedthrough cost a second
-    round trip (set inputs, get outputs).
+    inputs and outputs, laid out port by port in the order of the ports, the
+    time and step, a few control words (command and reply sequence numbers,
+    the status) and a message area (JSON: an error, a terminate request).
+    Each side spins on the sequence numbers for a while and then sleeps on a
+    pipe, on which the other side writes a wake-up frame when it sees it
+    asleep; so a busy run never waits for the kernel's scheduler, and an idle
+    worker costs nothing. The rare commands (load, start, get, terminate)
+    go through the pipe with a JSON payload. A step is one round trip:
+    ``advance`` sets the inputs, steps, and writes the outputs that depend on
+    no input at the new time, which the next ``output`` then reads without
+    asking. Outputs with direct feedthrough cost a second round trip (set
+    inputs, get outputs).
 Crashes and hangs
     A worker that dies (a segfault, ``abort()`` or ``exit()`` inside the FMU)
     closes the pipe: the block raises :class:`~toolbox.errors.FmuError`
@@ -33,12 +37,14 @@ import json
 import math
 import mmap
 import os
+import platform
 import select
 import shutil
 import signal
 import struct
 import subprocess
 import sys
+import time
 import weakref
 from typing import Any, Mapping
 
@@ -50,10 +56,23 @@ from toolbox.fmi.archive import extract_fmu
 from toolbox.fmi.block import SOLVERS, open_fmu
 from toolbox.fmi.description import interface as describe
 
-__all__ = ["IsolatedFmuBlock", "Layout", "encode", "decode"]
+__all__ = ["IsolatedFmuBlock", "Layout", "encode", "decode", "put_message", "get_message"]
 
-OK, ERROR, TERMINATED = 0, 1, 2
-_HEAD = 16          # t, dt: two float64 at the start of the shared block
+OK, ERROR, TERMINATED, WAKE = 0, 1, 2, 255
+# the shared block: t, dt (float64); control words (int64); a message area
+CMD_SEQ, OP, REP_SEQ, STATUS, WORKER_SLEEPS, PARENT_SLEEPS, MSG_LEN = range(7)
+_CTL = 8
+_MSG = 1 << 14
+_HEAD = 16 + 8 * _CTL + _MSG
+# Waiting: spin on the shared block for a while (a wake-up through the kernel
+# costs tens of microseconds on a virtual machine), then sleep on the pipe.
+# Spinning relies on x86's ordered stores (outputs are written before the
+# sequence number); elsewhere every message also goes through the pipe, whose
+# system calls order memory.
+# sequence-number checks before sleeping (TOOLBOX_ISOLATED_SPIN overrides; 0: pipe only)
+SPIN = int(os.environ.get("TOOLBOX_ISOLATED_SPIN", 4000 if platform.machine().lower() in
+                          ("x86_64", "amd64", "i686", "x86") else 0))
+WAKE_FRAME = bytes([WAKE]) + struct.pack("<I", 0)
 _KINDS = (("float", np.float64), ("int", np.int64), ("bool", np.uint8))
 
 
@@ -97,9 +116,24 @@ class Layout:
 
     def views(self, buf):
         head = np.frombuffer(buf, np.float64, 2, 0)
+        ctl = np.frombuffer(buf, np.int64, _CTL, 16)
+        msg = np.frombuffer(buf, np.uint8, _MSG, 16 + 8 * _CTL)
         areas = {key: np.frombuffer(buf, dtype, n, off) for key, (off, n, dtype) in
                  self.areas.items()}
-        return head, areas
+        return head, ctl, msg, areas
+
+
+def put_message(ctl, msg, body: dict):
+    data = json.dumps(body).encode()[:_MSG]
+    msg[:len(data)] = np.frombuffer(data, np.uint8)
+    ctl[MSG_LEN] = len(data)
+
+
+def get_message(ctl, msg) -> dict:
+    try:
+        return json.loads(bytes(msg[:int(ctl[MSG_LEN])]).decode("utf-8", "replace"))
+    except ValueError:
+        return {"type": "ProtocolError", "message": "unreadable reply from the worker"}
 
 
 def _write(areas, layout, side, names, values):
@@ -188,7 +222,7 @@ class IsolatedFmuBlock(Block):
         fd = os.memfd_create("toolbox-fmu")
         os.ftruncate(fd, self._layout.size)
         self._shm = mmap.mmap(fd, self._layout.size)
-        self._head, self._areas = self._layout.views(self._shm)
+        self._head, self._ctl, self._msg, self._areas = self._layout.views(self._shm)
         cmd_r, cmd_w = os.pipe()
         rep_r, rep_w = os.pipe()
         try:
@@ -218,8 +252,10 @@ class IsolatedFmuBlock(Block):
         data = b"" if payload is None else json.dumps(payload).encode()
         try:
             os.write(self._cmd, op + struct.pack("<I", len(data)) + data)
-            head = self._recv(5, call)
-            status, n = head[0], struct.unpack("<I", head[1:])[0]
+            status = WAKE
+            while status == WAKE:
+                head = self._recv(5, call)
+                status, n = head[0], struct.unpack("<I", head[1:])[0]
             body = json.loads(self._recv(n, call)) if n else {}
         except BrokenPipeError:
             raise self._died(call) from None
@@ -239,6 +275,59 @@ class IsolatedFmuBlock(Block):
                            f"{body.get('type')}: {body.get('message')}", path=self.path,
                            call=call)
         raise err
+
+    def _hot(self, op: bytes, call: str) -> None:
+        """One step's command through the shared block: spin for the reply,
+        then sleep on the pipe (checking the worker and the timeout)."""
+        ctl = self._ctl
+        seq = int(ctl[CMD_SEQ]) + 1
+        ctl[OP] = op[0]
+        ctl[CMD_SEQ] = seq
+        try:
+            if not SPIN or ctl[WORKER_SLEEPS]:
+                os.write(self._cmd, WAKE_FRAME)
+            for k in range(SPIN):
+                if ctl[REP_SEQ] == seq:
+                    break
+                if k & 63 == 63:
+                    os.sched_yield()    # a busy core lets the worker (or another) run
+            else:
+                self._sleep_until(seq, call)
+        except BrokenPipeError:
+            raise self._died(call) from None
+        except BaseException:
+            self._drop_worker()
+            raise
+        status = int(ctl[STATUS])
+        if status == OK:
+            return
+        body = get_message(ctl, self._msg)
+        if status == TERMINATED:
+            raise SimulationTerminated(body["message"], time=body["time"],
+                                       completed=body["completed"])
+        self._prefetched = None
+        if body.get("type") == "FmuError":
+            raise FmuError(body["message"], path=self.path, call=body.get("call"),
+                           status=body.get("status"))
+        raise FmuError(f"FMU '{self.path}' (block '{self.name}', isolated): "
+                       f"{body.get('type')}: {body.get('message')}", path=self.path, call=call)
+
+    def _sleep_until(self, seq: int, call: str):
+        ctl = self._ctl
+        ctl[PARENT_SLEEPS] = 1
+        start = time.monotonic()
+        proc = self._state["proc"]
+        try:
+            while ctl[REP_SEQ] != seq:
+                ready, _, _ = select.select([self._rep], [], [], 0.001 if SPIN else 0.05)
+                if ready and not os.read(self._rep, 5):
+                    raise self._died(call)
+                if proc.poll() is not None and ctl[REP_SEQ] != seq:
+                    raise self._died(call)
+                if self.timeout is not None and time.monotonic() - start > self.timeout:
+                    raise self._timed_out(call)
+        finally:
+            ctl[PARENT_SLEEPS] = 0
 
     def _recv(self, n: int, call: str) -> bytes:
         out = b""
@@ -310,7 +399,7 @@ class IsolatedFmuBlock(Block):
         if self._prefetched is None or not math.isclose(t, self._prefetched, rel_tol=1e-12,
                                                         abs_tol=1e-15):
             self._head[0] = t
-            self._ask(b"F", call=f"getting the outputs (fmi{self.fmi_version}Get*)")
+            self._hot(b"F", f"getting the outputs (fmi{self.fmi_version}Get*)")
             self._prefetched = t
         return _read(self._areas, self._layout, "out", self._free_names, _DTYPES)
 
@@ -320,8 +409,8 @@ class IsolatedFmuBlock(Block):
             return self._output_free(t, u)
         _write(self._areas, self._layout, "in", self._in_names, u)
         self._head[0] = t
-        self._ask(b"O", call=f"setting inputs and getting outputs (fmi{self.fmi_version}Set* "
-                             f"and Get*)")
+        self._hot(b"O", f"setting inputs and getting outputs (fmi{self.fmi_version}Set* and "
+                        "Get*)")
         return _read(self._areas, self._layout, "out", self._all_names, _DTYPES)
 
     def _advance(self, t: float, dt: float, u: dict) -> None:
@@ -329,7 +418,7 @@ class IsolatedFmuBlock(Block):
         _write(self._areas, self._layout, "in", self._in_names, u)
         self._head[0], self._head[1] = t, dt
         self._prefetched = None
-        self._ask(b"A", call=self._step_call())
+        self._hot(b"A", self._step_call())
         self._prefetched = t + dt
 
     def _stop(self) -> None:

@@ -1,9 +1,9 @@
 """The worker process of an isolated FMU (see :mod:`toolbox.fmi.isolated`).
 
-``python -m toolbox.fmi.worker CMD_FD REPLY_FD SHM_FD SHM_SIZE``: reads
-commands from CMD_FD, answers on REPLY_FD, moves values through the shared
-block. It ignores SIGINT (the parent handles Ctrl-C and kills it) and dies
-with its parent.
+``python -m toolbox.fmi.worker CMD_FD REPLY_FD SHM_FD SHM_SIZE``: runs an
+in-process FmuBlock on the parent's commands: the step commands through the
+shared block, the rare ones through the pipe. It ignores SIGINT (the parent
+handles Ctrl-C and kills it) and dies with its parent.
 """
 from __future__ import annotations
 
@@ -11,11 +11,10 @@ import ctypes
 import json
 import mmap
 import os
+import select
 import signal
 import struct
 import sys
-
-OK, ERROR, TERMINATED = 0, 1, 2
 
 
 def _die_with_parent():
@@ -38,84 +37,135 @@ def _read_exact(fd, n):
     return out
 
 
+class Worker:
+    def __init__(self, cmd, rep, buf):
+        from toolbox.fmi import isolated as iso
+
+        self.iso = iso
+        self.cmd, self.rep, self.buf = cmd, rep, buf
+        self.blk = None
+        self.layout = iso.Layout((), ())
+        self.head, self.ctl, self.msg, self.areas = self.layout.views(buf)
+
+    # ------------------------------------------------------- the rare commands
+    def control(self, op, payload):
+        from toolbox.fmi.block import FmuBlock
+
+        iso, blk = self.iso, self.blk
+        if op == b"I":
+            o = payload
+            blk = self.blk = FmuBlock(
+                o["path"], o["name"], {k: iso.decode(v) for k, v in o["params"].items()},
+                interface=o["interface"], solver=o["solver"], substeps=o["substeps"],
+                vectors=o["vectors"], start={k: iso.decode(v) for k, v in o["start"].items()},
+                extracted=o["extracted"])
+            self.layout = iso.Layout(blk.inputs, blk.outputs)
+            self.head, self.ctl, self.msg, self.areas = self.layout.views(self.buf)
+            self.in_names = [p.name for p in blk.inputs]
+            self.free_names = [p.name for p in blk.outputs if not blk.depends_on(p.name)]
+            self.all_names = [p.name for p in blk.outputs]
+            return {"ports": [[p.name, list(p.shape), p.kind] for p in blk.inputs + blk.outputs]}
+        if op == b"S":
+            for k, v in payload["params"].items():
+                blk.set_param(k, iso.decode(v))
+            blk._start(payload["t0"])
+            iso._write(self.areas, self.layout, "out", self.free_names,
+                       blk._output_free(payload["t0"], {}))
+            return {}
+        if op == b"T":
+            blk._stop()
+            return {}
+        if op == b"G":
+            return {"value": iso.encode(blk.get(payload["name"]))}
+        raise ValueError(f"unknown command {op!r}")
+
+    # ------------------------------------------------------------ a step
+    def hot(self, op):
+        iso, blk, L, A = self.iso, self.blk, self.layout, self.areas
+        if op == ord("A"):
+            t, dt = float(self.head[0]), float(self.head[1])
+            blk._advance(t, dt, iso._read(A, L, "in", self.in_names, iso._DTYPES))
+            iso._write(A, L, "out", self.free_names, blk._output_free(t + dt, {}))
+        elif op == ord("F"):
+            iso._write(A, L, "out", self.free_names, blk._output_free(float(self.head[0]), {}))
+        elif op == ord("O"):
+            y = blk._output(float(self.head[0]), iso._read(A, L, "in", self.in_names,
+                                                          iso._DTYPES))
+            iso._write(A, L, "out", self.all_names, y)
+        else:
+            raise ValueError(f"unknown step command {op!r}")
+
+    @staticmethod
+    def failure(exc):
+        from toolbox.errors import SimulationTerminated, ToolboxError
+
+        if isinstance(exc, SimulationTerminated):
+            return 2, {"message": str(exc), "time": exc.time, "completed": exc.completed}
+        if isinstance(exc, ToolboxError):
+            return 1, {"type": "FmuError" if type(exc).__name__ == "FmuError" else
+                       type(exc).__name__, "message": str(exc),
+                       "call": getattr(exc, "call", None), "status": getattr(exc, "status", None)}
+        return 1, {"type": type(exc).__name__, "message": str(exc)}
+
+    # ------------------------------------------------------------- serving
+    def run(self):
+        iso = self.iso
+        last = 0
+        while True:
+            ctl = self.ctl
+            for k in range(iso.SPIN):
+                if ctl[iso.CMD_SEQ] != last:
+                    break
+                if k & 63 == 63:
+                    os.sched_yield()
+            else:
+                ctl[iso.WORKER_SLEEPS] = 1
+                try:
+                    while ctl[iso.CMD_SEQ] == last:
+                        ready, _, _ = select.select([self.cmd], [], [],
+                                                    0.001 if iso.SPIN else None)
+                        if not ready:
+                            continue
+                        header = _read_exact(self.cmd, 5)
+                        if header is None or header[:1] == b"Q":
+                            return
+                        op, n = header[:1], struct.unpack("<I", header[1:])[0]
+                        if op[0] == iso.WAKE:
+                            continue
+                        payload = json.loads(_read_exact(self.cmd, n)) if n else None
+                        try:
+                            body, status = self.control(op, payload), iso.OK
+                        except BaseException as exc:  # noqa: B902 - say it, keep serving
+                            status, body = self.failure(exc)
+                        data = json.dumps(body).encode()
+                        os.write(self.rep, bytes([status]) + struct.pack("<I", len(data)) + data)
+                        ctl = self.ctl           # the layout may have changed
+                finally:
+                    ctl[iso.WORKER_SLEEPS] = 0
+            seq = int(ctl[iso.CMD_SEQ])
+            try:
+                self.hot(int(ctl[iso.OP]))
+                ctl[iso.STATUS] = iso.OK
+            except Exception as exc:
+                status, body = self.failure(exc)
+                iso.put_message(ctl, self.msg, body)
+                ctl[iso.STATUS] = status
+            last = seq
+            ctl[iso.REP_SEQ] = seq
+            if not iso.SPIN or ctl[iso.PARENT_SLEEPS]:
+                os.write(self.rep, iso.WAKE_FRAME)
+
+
 def main(argv):
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
     cmd, rep, shm_fd, size = (int(a) for a in argv)
-    buf = mmap.mmap(shm_fd, size)
-
-    from toolbox.errors import SimulationTerminated, ToolboxError
-    from toolbox.fmi.block import FmuBlock
-    from toolbox.fmi.isolated import _DTYPES, Layout, _read, _write, decode, encode
-
-    def reply(status, body=None):
-        data = b"" if body is None else json.dumps(body).encode()
-        os.write(rep, bytes([status]) + struct.pack("<I", len(data)) + data)
-
-    blk = layout = head = areas = None
-    in_names = free_names = all_names = []
-    while True:
-        header = _read_exact(cmd, 5)
-        if header is None:                  # the parent is gone
-            break
-        op, n = header[:1], struct.unpack("<I", header[1:])[0]
-        payload = json.loads(_read_exact(cmd, n)) if n else None
-        if op == b"Q":
-            break
-        try:
-            if op == b"I":
-                o = payload
-                blk = FmuBlock(o["path"], o["name"], {k: decode(v) for k, v in
-                                                      o["params"].items()},
-                               interface=o["interface"], solver=o["solver"],
-                               substeps=o["substeps"], vectors=o["vectors"],
-                               start={k: decode(v) for k, v in o["start"].items()},
-                               extracted=o["extracted"])
-                layout = Layout(blk.inputs, blk.outputs)
-                head, areas = layout.views(buf)
-                in_names = [p.name for p in blk.inputs]
-                free_names = [p.name for p in blk.outputs if not blk.depends_on(p.name)]
-                all_names = [p.name for p in blk.outputs]
-                reply(OK, {"ports": [[p.name, list(p.shape), p.kind]
-                                     for p in blk.inputs + blk.outputs]})
-            elif op == b"S":
-                for k, v in payload["params"].items():
-                    blk.set_param(k, decode(v))
-                blk._start(payload["t0"])
-                _write(areas, layout, "out", free_names, blk._output_free(payload["t0"], {}))
-                reply(OK)
-            elif op == b"A":
-                t, dt = float(head[0]), float(head[1])
-                blk._advance(t, dt, _read(areas, layout, "in", in_names, _DTYPES))
-                _write(areas, layout, "out", free_names, blk._output_free(t + dt, {}))
-                reply(OK)
-            elif op == b"F":
-                _write(areas, layout, "out", free_names, blk._output_free(float(head[0]), {}))
-                reply(OK)
-            elif op == b"O":
-                t = float(head[0])
-                y = blk._output(t, _read(areas, layout, "in", in_names, _DTYPES))
-                _write(areas, layout, "out", all_names, y)
-                reply(OK)
-            elif op == b"T":
-                blk._stop()
-                reply(OK)
-            elif op == b"G":
-                reply(OK, {"value": encode(blk.get(payload["name"]))})
-            else:
-                reply(ERROR, {"type": "ProtocolError", "message": f"unknown command {op!r}"})
-        except SimulationTerminated as exc:
-            reply(TERMINATED, {"message": str(exc), "time": exc.time,
-                               "completed": exc.completed})
-        except ToolboxError as exc:
-            reply(ERROR, {"type": "FmuError" if type(exc).__name__ == "FmuError" else
-                          type(exc).__name__, "message": str(exc),
-                          "call": getattr(exc, "call", None),
-                          "status": getattr(exc, "status", None)})
-        except Exception as exc:      # a bug, or a bad value: say it, keep serving
-            reply(ERROR, {"type": type(exc).__name__, "message": str(exc)})
-    if blk is not None:
-        blk.close()
+    w = Worker(cmd, rep, mmap.mmap(shm_fd, size))
+    try:
+        w.run()
+    finally:
+        if w.blk is not None:
+            w.blk.close()
 
 
 if __name__ == "__main__":
