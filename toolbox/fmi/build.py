@@ -404,11 +404,13 @@ def build_fmu(spec: FmuSpec, path: str | os.PathLike, *, fmi_version: int = 2,
 
 
 def package_fmu(identifier: str, files: dict[str, str], fmi_version: int, path,
-                *, compiler: str, cflags=("-O2",), description, build_description=None) -> Path:
+                *, compiler: str, cflags=("-O2",), description, build_description=None,
+                resources: dict[str, bytes] | None = None) -> Path:
     """Compile the C files of ``files`` (with FMPy's FMI headers, and stubs
     for every FMI function they leave out) into
     ``binaries/<platform>/<identifier>.so`` and zip the FMU atomically, with
-    ``sources/``. ``description(sources)`` returns modelDescription.xml."""
+    ``sources/`` and ``resources/``. ``description(sources)`` returns
+    modelDescription.xml."""
     path = Path(path)
     files = dict(files)
     implemented = "\n".join(t for n, t in files.items() if n.endswith((".c", ".inc")))
@@ -435,6 +437,9 @@ def package_fmu(identifier: str, files: dict[str, str], fmi_version: int, path,
             raise FmuError(f"compiling FMU '{identifier}' failed:\n{proc.stderr.strip()}",
                            path=str(path))
         (root / "modelDescription.xml").write_text(description(sources))
+        for name, data in (resources or {}).items():
+            (root / "resources").mkdir(exist_ok=True)
+            (root / "resources" / name).write_bytes(data)
         if build_description is not None:
             (src / "buildDescription.xml").write_text(build_description(sources))
         buf = io.BytesIO()

@@ -24,6 +24,8 @@ internal Euler solver with events), as FMUs of other tools do:
 - ``feedthrough``: every FMI type echoed from input to output (FMI 2: Real,
   Integer, Boolean, String, Enumeration).
 - ``statespace`` (FMI 3 only): arrays sized by the structural parameter n.
+- ``resource``: reads its output (42) from ``resources/y.txt`` at
+  initialisation, as FMUs load their tables.
 """
 from __future__ import annotations
 
@@ -111,6 +113,7 @@ STANDALONE: dict[str, tuple[str, tuple[int, ...]]] = {
     "stair": ("Stair", (2, 3)),
     "feedthrough": ("Feedthrough", (2, 3)),
     "statespace": ("StateSpace", (3,)),
+    "resource": ("Resource", (2, 3)),
 }
 
 
@@ -130,5 +133,8 @@ def build_standalone(name: str, out_dir, fmi_version: int = 2) -> Path:
         '#include "tb_common.c"', '#include "tb_common.c.inc"')
     files[f"{name}.c"] = (_STANDALONE / f"{name}.c").read_text()
     xml = (_STANDALONE / f"{name}.fmi{fmi_version}.xml").read_text()
+    resources = {f.name[len(name) + 1:]: f.read_bytes()
+                 for f in _STANDALONE.glob(f"{name}.*.txt")}
     return package_fmu(ident, files, fmi_version, Path(out_dir) / f"{name}_fmi{fmi_version}.fmu",
-                       compiler=find_compiler(), description=lambda sources: xml)
+                       compiler=find_compiler(), description=lambda sources: xml,
+                       resources=resources)

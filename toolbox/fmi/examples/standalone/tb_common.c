@@ -3,6 +3,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <stdio.h>
 #include "tb_standalone.h"
 
 static size_t tb_type_size(TbType t) {
@@ -103,6 +104,24 @@ static void tb_copy(Inst *in, const unsigned vr[], size_t nvr, void *values, siz
 
 static void tb_refresh(Inst *in) {
     if (in->outputs_stale) { model_outputs(in); in->outputs_stale = 0; }
+}
+
+/* the resources folder from a file: URI (FMI 2) or a path (FMI 3) */
+static void tb_set_resources(Inst *in, const char *where) {
+    in->resources[0] = 0;
+    if (!where) return;
+    if (strncmp(where, "file://", 7) == 0) {
+        where += 7;
+        if (strncmp(where, "localhost", 9) == 0) where += 9;
+    }
+    size_t n = 0;
+    for (const char *c = where; *c && n + 2 < sizeof in->resources; c++) {   /* %XX decoded */
+        unsigned v;
+        if (c[0] == '%' && c[1] && c[2] && sscanf(c + 1, "%2x", &v) == 1) { in->resources[n++] = (char)v; c += 2; }
+        else in->resources[n++] = *c;
+    }
+    in->resources[n] = 0;
+    if (n && in->resources[n - 1] != '/' && n + 1 < sizeof in->resources) strcat(in->resources, "/");
 }
 
 static void tb_reset(Inst *in) {

@@ -35,7 +35,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                               fmi2String resources, const fmi2CallbackFunctions *cb,
                               fmi2Boolean visible, fmi2Boolean logging) {
-    (void)resources; (void)visible; (void)logging;
+    (void)visible; (void)logging;
     if (!guid || strcmp(guid, TB_TOKEN) != 0) {
         if (cb && cb->logger) cb->logger(cb->componentEnvironment, name, fmi2Error,
                                          "logStatusError", "fmi2Instantiate: wrong GUID");
@@ -48,6 +48,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
     if (cb) c->cb = *cb;
     snprintf(c->name, sizeof c->name, "%s", name ? name : "");
     c->type = type;
+    tb_set_resources(&c->in, resources);
     tb_reset(&c->in);
     c->phase = P_INSTANTIATED;
     return c;

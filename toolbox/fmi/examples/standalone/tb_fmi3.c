@@ -25,7 +25,8 @@ static fmi3Status fail3(Comp *c, fmi3Status s, const char *fn, const char *why) 
     return s;
 }
 
-static Comp *make(fmi3String token, fmi3InstanceEnvironment env, fmi3LogMessageCallback log, int me) {
+static Comp *make(fmi3String token, fmi3String res, fmi3InstanceEnvironment env,
+                  fmi3LogMessageCallback log, int me) {
     if (!token || strcmp(token, TB_TOKEN) != 0) {
         if (log) log(env, fmi3Error, "logStatusError", "instantiate: wrong instantiation token");
         return NULL;
@@ -37,6 +38,7 @@ static Comp *make(fmi3String token, fmi3InstanceEnvironment env, fmi3LogMessageC
     c->env = env;
     c->log = log;
     c->me = me;
+    tb_set_resources(&c->in, res);
     tb_reset(&c->in);
     c->phase = P_INSTANTIATED;
     return c;
@@ -51,8 +53,8 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n, const f
 fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi3String res,
         fmi3Boolean visible, fmi3Boolean logging, fmi3InstanceEnvironment env,
         fmi3LogMessageCallback log) {
-    (void)name; (void)res; (void)visible; (void)logging;
-    return make(token, env, log, 1);
+    (void)name; (void)visible; (void)logging;
+    return make(token, res, env, log, 1);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3String res,
@@ -60,13 +62,13 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
         fmi3Boolean earlyReturnAllowed, const fmi3ValueReference req[], size_t nReq,
         fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
         fmi3IntermediateUpdateCallback update) {
-    (void)name; (void)res; (void)visible; (void)logging; (void)earlyReturnAllowed; (void)req;
+    (void)name; (void)visible; (void)logging; (void)earlyReturnAllowed; (void)req;
     (void)nReq; (void)update;
     if (eventModeUsed) {
         if (log) log(env, fmi3Error, "logStatusError", "event mode is not supported");
         return NULL;
     }
-    return make(token, env, log, 0);
+    return make(token, res, env, log, 0);
 }
 
 void fmi3FreeInstance(fmi3Instance c) {

@@ -48,6 +48,7 @@ typedef struct Inst {
     int values_changed;         /* continuous states changed at the last event */
     int outputs_stale;
     char msg[256];
+    char resources[1024];       /* the FMU's resources/ folder, a path ending in '/' */
 } Inst;
 
 extern const TbVar TB_VARS[];
