@@ -5,7 +5,7 @@ import fmpy
 import numpy as np
 import pytest
 
-from tests.fmi.conftest import fmpy_rows_at, run_fmu
+from tests.fmi.conftest import fmpy_rows_at
 from toolbox.core import Diagram, Master
 from toolbox.core.library import Constant
 from toolbox.errors import FmuError

@@ -126,7 +126,58 @@ def _groups(adapter, specs) -> list[_Group]:
     return [_Group(adapter, a, s[0].port.kind, s) for a, s in by_access.items()]
 
 
-class FmuBlock(Block):
+class _FmuBase(Block):
+    """What an in-process and an isolated FMU block share: the description,
+    the ports, value checks."""
+
+    def _describe(self, path, interface_kind, solver, substeps):
+        if solver not in SOLVERS:
+            raise ConfigurationError(f"solver {solver!r} is not one of {SOLVERS}")
+        if not (isinstance(substeps, int) and not isinstance(substeps, bool) and substeps >= 1):
+            raise ConfigurationError(f"substeps {substeps!r} must be a whole number >= 1")
+        self.path, md, self.interface, self._ident = open_fmu(path, interface_kind)
+        self.model_description = md
+        self.fmi_version = 2 if md.fmiVersion == "2.0" else 3
+        self.solver, self.substeps = solver, substeps
+        self._md_vars = {v.name: v for v in md.modelVariables}
+
+    def _adopt(self, it):
+        """Take ports, parameters and feedthrough from an Interface."""
+        self._iface = it
+        self.skipped = it.skipped
+        self.inputs = tuple(s.port for s in it.inputs)
+        self.outputs = tuple(s.port for s in it.outputs)
+        self.params = tuple(p for p, _ in it.params)
+        self.feedthrough = it.feedthrough
+        self._param_el = {p.name: e for p, e in it.params}
+
+    def check_value(self, name: str, value):
+        """``value`` checked against the type and range of variable ``name``
+        (an FMI name): a scalar, a flat list, a str or bytes, or an FmuError."""
+        el = self._iface.variables.get(name)
+        if el is None:
+            raise FmuError(f"FMU '{self.path}' has no variable '{name}'", path=self.path)
+        out = coerce_start(self._md_vars[name], el, value, self.path)
+        return out[0] if isinstance(out, list) and el.shape == () else out
+
+    def set_param(self, name: str, value: Any) -> None:
+        if name in getattr(self, "_param_el", {}):
+            self.check_value(name, value)
+        super().set_param(name, value)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    @property
+    def extracted_to(self) -> Path:
+        """The temporary folder the FMU was extracted into."""
+        return self._dir
+
+
+class FmuBlock(_FmuBase):
     """An FMU as a block.
 
     Parameters
@@ -186,14 +237,7 @@ class FmuBlock(Block):
         if timeout is not None:
             raise ConfigurationError("timeout= needs isolate=True: a call inside this process "
                                      "cannot be interrupted")
-        if solver not in SOLVERS:
-            raise ConfigurationError(f"solver {solver!r} is not one of {SOLVERS}")
-        if not (isinstance(substeps, int) and not isinstance(substeps, bool) and substeps >= 1):
-            raise ConfigurationError(f"substeps {substeps!r} must be a whole number >= 1")
-        self.path, md, self.interface, self._ident = open_fmu(path, interface)
-        self.model_description = md
-        self.fmi_version = 2 if md.fmiVersion == "2.0" else 3
-        self.solver, self.substeps = solver, substeps
+        self._describe(path, interface, solver, substeps)
         self._adapter = None
         if extracted is None:
             self._dir = extract_fmu(self.path)
@@ -225,15 +269,9 @@ class FmuBlock(Block):
                            f"{', '.join(have) or 'none'}. Rebuild it for {plat}, or from its "
                            "sources/ if it ships them", path=self.path)
         self._lib = lib
-        self._iface = it = interface(md, vectors=vectors, start=starts, path=self.path)
-        self.skipped = it.skipped
-        self.inputs = tuple(s.port for s in it.inputs)
-        self.outputs = tuple(s.port for s in it.outputs)
-        self.params = tuple(p for p, _ in it.params)
-        self.feedthrough = it.feedthrough
-        self._param_el = {p.name: e for p, e in it.params}
-        md_vars = {v.name: v for v in md.modelVariables}
-        self._md_vars = md_vars
+        it = interface(md, vectors=vectors, start=starts, path=self.path)
+        self._adopt(it)
+        md_vars = self._md_vars
         self._start_vars = []
         for key, value in starts.items():
             v = md_vars.get(key)
@@ -253,7 +291,7 @@ class FmuBlock(Block):
             self._start_vars.append((el, coerce_start(v, el, value, self.path)))
         for pname, value in (params or {}).items():
             if pname in self._param_el:
-                coerce_start(md_vars[pname], self._param_el[pname], value, self.path)
+                self.check_value(pname, value)
         super().__init__(name or self._ident, params, sample_period=sample_period)
         self._state = "new"
         self._t = None
@@ -264,11 +302,6 @@ class FmuBlock(Block):
             self._nz = (sum(it.variables[u.variable.name].count for u in nz) if nz
                         else md.numberOfEventIndicators)
             self._needs_completed = bool(md.modelExchange.needsCompletedIntegratorStep)
-
-    def set_param(self, name: str, value: Any) -> None:
-        if name in getattr(self, "_param_el", {}):
-            coerce_start(self._md_vars[name], self._param_el[name], value, self.path)
-        super().set_param(name, value)
 
     # ---------------------------------------------------------- FMI calls
     def _fail(self, call: str, status: int, t: float | None = None):
@@ -582,15 +615,6 @@ class FmuBlock(Block):
             f"t = {t:g} s (in its event update)", time=t,
             completed=math.isclose(t, t_end, rel_tol=1e-9, abs_tol=1e-12))
 
-    def check_value(self, name: str, value):
-        """``value`` checked against the type and range of variable ``name``
-        (an FMI name): a scalar, a flat list, a str or bytes, or an FmuError."""
-        el = self._iface.variables.get(name)
-        if el is None:
-            raise FmuError(f"FMU '{self.path}' has no variable '{name}'", path=self.path)
-        out = coerce_start(self._md_vars[name], el, value, self.path)
-        return out[0] if isinstance(out, list) and el.shape == () else out
-
     # ----------------------------------------------------------- reading
     def get(self, name: str):
         """The current value of any variable, by FMI name: a number, an
@@ -642,14 +666,3 @@ class FmuBlock(Block):
             self._adapter = None
         if getattr(self, "_cleanup", None) is not None:
             self._cleanup()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-    @property
-    def extracted_to(self) -> Path:
-        """The temporary folder the FMU was extracted into."""
-        return self._dir

@@ -50,10 +50,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from toolbox.core.block import Block
 from toolbox.errors import ConfigurationError, FmuError, SimulationTerminated
 from toolbox.fmi.archive import extract_fmu
-from toolbox.fmi.block import SOLVERS, open_fmu
+from toolbox.fmi.block import _FmuBase
 from toolbox.fmi.description import interface as describe
 
 __all__ = ["IsolatedFmuBlock", "Layout", "encode", "decode", "put_message", "get_message"]
@@ -169,7 +168,7 @@ def _cleanup(folder, state):
     shutil.rmtree(folder, ignore_errors=True)
 
 
-class IsolatedFmuBlock(Block):
+class IsolatedFmuBlock(_FmuBase):
     """An :class:`~toolbox.fmi.FmuBlock` running in a worker process.
 
     Takes the arguments of ``FmuBlock`` (without ``isolate``) and
@@ -181,26 +180,20 @@ class IsolatedFmuBlock(Block):
                  *, interface: str | None = None, solver: str = "euler", substeps: int = 1,
                  vectors: bool = True, start: Mapping[str, Any] | None = None,
                  sample_period: float | None = None, timeout: float | None = None):
-        if solver not in SOLVERS:
-            raise ConfigurationError(f"solver {solver!r} is not one of {SOLVERS}")
         if timeout is not None and not (isinstance(timeout, (int, float)) and
                                         math.isfinite(timeout) and timeout > 0):
             raise ConfigurationError(f"timeout {timeout!r} must be a positive number of seconds")
-        self.path, md, self.interface, self._ident = open_fmu(path, interface)
-        self.model_description = md
-        self.fmi_version = 2 if md.fmiVersion == "2.0" else 3
+        self._describe(path, interface, solver, substeps)
         self.timeout = timeout
         self._dir = extract_fmu(self.path)
         self._state = {"proc": None}
         self._cleanup = weakref.finalize(self, _cleanup, str(self._dir), self._state)
         try:
-            it = describe(md, vectors=vectors, start=start, path=self.path)
-            self._iface = it
-            self.skipped = it.skipped
-            self.inputs = tuple(s.port for s in it.inputs)
-            self.outputs = tuple(s.port for s in it.outputs)
-            self.params = tuple(p for p, _ in it.params)
-            self.feedthrough = it.feedthrough
+            self._adopt(describe(self.model_description, vectors=vectors, start=start,
+                                 path=self.path))
+            for pname, value in (params or {}).items():
+                if pname in self._param_el:
+                    self.check_value(pname, value)
             super().__init__(name or self._ident, params, sample_period=sample_period)
             self._options = {"path": self.path, "name": self.name, "interface": self.interface,
                              "solver": solver, "substeps": substeps, "vectors": vectors,
@@ -435,16 +428,6 @@ class IsolatedFmuBlock(Block):
                            path=self.path)
         return decode(self._ask(b"G", {"name": name}, call=f"reading '{name}'")["value"])
 
-    def check_value(self, name: str, value):
-        from toolbox.fmi.description import coerce_start
-
-        el = self._iface.variables.get(name)
-        if el is None:
-            raise FmuError(f"FMU '{self.path}' has no variable '{name}'", path=self.path)
-        md_var = next(v for v in self.model_description.modelVariables if v.name == name)
-        out = coerce_start(md_var, el, value, self.path)
-        return out[0] if isinstance(out, list) and el.shape == () else out
-
     def reset(self) -> None:
         pass
 
@@ -460,16 +443,6 @@ class IsolatedFmuBlock(Block):
             self._drop_worker()
         if getattr(self, "_cleanup", None) is not None:
             self._cleanup()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-    @property
-    def extracted_to(self):
-        return self._dir
 
     @property
     def worker_pid(self) -> int | None:

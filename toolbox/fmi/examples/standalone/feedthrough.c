@@ -46,10 +46,3 @@ void model_outputs(Inst *in) {
     s->u32_out = s->u32_in; s->i64_out = s->i64_in; s->u64_out = s->u64_in; s->b_out = s->b_in;
     s->s_out = s->s_in; s->bin_out = s->bin_in; s->e_out = s->e_in;
 }
-size_t model_nx(Inst *in) { (void)in; return 0; }
-size_t model_nz(Inst *in) { (void)in; return 0; }
-void model_get_x(Inst *in, double *x) { (void)in; (void)x; }
-void model_set_x(Inst *in, const double *x) { (void)in; (void)x; }
-void model_derivatives(Inst *in, double *dx) { (void)in; (void)dx; }
-void model_indicators(Inst *in, double *z) { (void)in; (void)z; }
-int model_event(Inst *in) { (void)in; return 0; }

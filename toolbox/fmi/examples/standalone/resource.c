@@ -22,11 +22,3 @@ int model_init(Inst *in) {
     if (!ok) { snprintf(in->msg, sizeof in->msg, "%.200s holds no integer", path); return 3; }
     return 0;
 }
-void model_outputs(Inst *in) { (void)in; }
-size_t model_nx(Inst *in) { (void)in; return 0; }
-size_t model_nz(Inst *in) { (void)in; return 0; }
-void model_get_x(Inst *in, double *x) { (void)in; (void)x; }
-void model_set_x(Inst *in, const double *x) { (void)in; (void)x; }
-void model_derivatives(Inst *in, double *dx) { (void)in; (void)dx; }
-void model_indicators(Inst *in, double *z) { (void)in; (void)z; }
-int model_event(Inst *in) { (void)in; return 0; }

@@ -19,13 +19,6 @@ int model_init(Inst *in) {
     in->next_event = M->next_tick;
     return 0;
 }
-void model_outputs(Inst *in) { (void)in; }
-size_t model_nx(Inst *in) { (void)in; return 0; }
-size_t model_nz(Inst *in) { (void)in; return 0; }
-void model_get_x(Inst *in, double *x) { (void)in; (void)x; }
-void model_set_x(Inst *in, const double *x) { (void)in; (void)x; }
-void model_derivatives(Inst *in, double *dx) { (void)in; (void)dx; }
-void model_indicators(Inst *in, double *z) { (void)in; (void)z; }
 int model_event(Inst *in) {
     if (in->time >= M->next_tick - 1e-9 * (1.0 + fabs(in->time))) {
         M->counter += 1;

@@ -26,9 +26,6 @@ void model_outputs(Inst *in) {
     for (size_t i = 0; i < N; i++) { M->der_x[i] = M->u[i] - M->x[i]; M->y[i] = M->k * M->x[i]; }
 }
 size_t model_nx(Inst *in) { return N; }
-size_t model_nz(Inst *in) { (void)in; return 0; }
 void model_get_x(Inst *in, double *x) { for (size_t i = 0; i < N; i++) x[i] = M->x[i]; }
 void model_set_x(Inst *in, const double *x) { for (size_t i = 0; i < N; i++) M->x[i] = x[i]; }
 void model_derivatives(Inst *in, double *dx) { model_outputs(in); for (size_t i = 0; i < N; i++) dx[i] = M->der_x[i]; }
-void model_indicators(Inst *in, double *z) { (void)in; (void)z; }
-int model_event(Inst *in) { (void)in; return 0; }

@@ -6,6 +6,18 @@
 #include <stdio.h>
 #include "tb_standalone.h"
 
+/* Defaults for models without states, event indicators or events; a model
+ * defines the ones it needs. */
+__attribute__((weak)) void model_outputs(Inst *in) { (void)in; }
+__attribute__((weak)) size_t model_nx(Inst *in) { (void)in; return 0; }
+__attribute__((weak)) size_t model_nz(Inst *in) { (void)in; return 0; }
+__attribute__((weak)) void model_get_x(Inst *in, double *x) { (void)in; (void)x; }
+__attribute__((weak)) void model_set_x(Inst *in, const double *x) { (void)in; (void)x; }
+__attribute__((weak)) void model_derivatives(Inst *in, double *dx) { (void)in; (void)dx; }
+__attribute__((weak)) void model_indicators(Inst *in, double *z) { (void)in; (void)z; }
+__attribute__((weak)) int model_event(Inst *in) { (void)in; return 0; }
+__attribute__((weak)) int model_step_event(Inst *in) { (void)in; return 0; }
+
 static size_t tb_type_size(TbType t) {
     switch (t) {
     case T_F64: case T_I64: case T_U64: case T_ENUM: return 8;

@@ -5,8 +5,6 @@
 #include "fmi3Functions.h"
 #include "tb_common.c"
 
-__attribute__((weak)) int model_step_event(Inst *in) { (void)in; return 0; }
-
 typedef enum { P_INSTANTIATED, P_INIT, P_EVENT, P_CONT, P_STEP, P_TERMINATED, P_ERROR } Phase;
 
 typedef struct {

@@ -57,6 +57,8 @@ extern const size_t TB_MODEL_SIZE;
 extern const char *TB_TOKEN;    /* GUID / instantiation token */
 extern const double TB_CS_STEP; /* largest internal step of co-simulation, s */
 
+/* a model defines model_start and model_init; the others have defaults for a
+ * model without states, indicators or events (tb_common.c) */
 void model_start(void *m);                      /* start values */
 int model_init(Inst *in);                       /* end of initialisation (first time event) */
 void model_outputs(Inst *in);                   /* outputs from time, states and inputs */
@@ -67,6 +69,7 @@ void model_set_x(Inst *in, const double *x);
 void model_derivatives(Inst *in, double *dx);
 void model_indicators(Inst *in, double *z);
 int model_event(Inst *in);                      /* discrete update at an event; 0 = ok */
+int model_step_event(Inst *in);                 /* 1: completedIntegratorStep asks for an event */
 
 #define VAR(vr, type, field, count, count_vr, settable) \
     {vr, type, offsetof(Model, field), count, count_vr, settable}

@@ -23,10 +23,8 @@ void model_outputs(Inst *in) {
     M->der_x1 = M->mu * (1 - M->x0 * M->x0) * M->x1 - M->x0;
 }
 size_t model_nx(Inst *in) { (void)in; return 2; }
-size_t model_nz(Inst *in) { (void)in; return 0; }
 void model_get_x(Inst *in, double *x) { x[0] = M->x0; x[1] = M->x1; }
 void model_set_x(Inst *in, const double *x) { M->x0 = x[0]; M->x1 = x[1]; }
 void model_derivatives(Inst *in, double *dx) { model_outputs(in); dx[0] = M->der_x0; dx[1] = M->der_x1; }
-void model_indicators(Inst *in, double *z) { (void)in; (void)z; }
 int model_step_event(Inst *in) { return (M->x0 > 0) != M->positive; }
 int model_event(Inst *in) { M->positive = M->x0 > 0; return 0; }
