@@ -99,3 +99,20 @@ def test_the_interface_defaults_to_co_simulation_and_is_checked(standalone):
         FmuBlock(standalone["vanderpol", 2], interface="me", solver="heun")
     with pytest.raises(ConfigurationError, match="substeps 0 must be a whole number"):
         FmuBlock(standalone["vanderpol", 2], interface="me", substeps=0)
+
+
+def test_discrete_inputs_change_in_event_mode(standalone, version, tmp_path):
+    """A discrete input that changes is set in event mode, with an event
+    iteration; the FMU's output follows it at that communication point."""
+    from toolbox.cli import main
+
+    csv = tmp_path / "in.csv"
+    csv.write_text("time,Int32_input,Float64_input\n0,1,0\n0.5,1,1\n0.5,7,1\n1,7,2\n")
+    out = tmp_path / "out.csv"
+    assert main(["fmu", "simulate", str(standalone["feedthrough", version]), "--interface",
+                 "me", "--input", str(csv), "--stop", "1", "--step", "0.1",
+                 "--out", str(out)]) == 0
+    rows = np.genfromtxt(out, delimiter=",", names=True)
+    np.testing.assert_array_equal(rows["Int32_output"], np.where(rows["time"] < 0.5 - 1e-9, 1, 7))
+    np.testing.assert_allclose(rows["Float64_output"], np.interp(rows["time"], [0, 0.5, 1],
+                                                                 [0, 1, 2]), atol=1e-12)
