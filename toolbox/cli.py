@@ -10,6 +10,8 @@ Sub-commands:
 - ``toolbox linearize quadrotor [--vehicle NAME] [--at hover] [--out FILE.json]``.
 - ``toolbox study step --controller fuzzy|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
 - ``toolbox study compare --out DIR [--scheduler tcp://HOST:PORT] [--workers N]``.
+- ``toolbox test FILE.toml [--junit FILE.xml] [--out DIR] [--workers N]
+  [--scheduler ADDR]``: step-response requirements checked (exit 1 if any fails).
 - ``toolbox plan --scenario FILE --out DIR``: path planning (chapter 2).
 - ``toolbox mission --scenario FILE [--controller fuzzy|pid|lqr] [--plant native|fmu]
   --out DIR``: the navigation mission (chapter 4).
@@ -249,7 +251,12 @@ def _demo(args) -> int:
         print(f"fuzzy {label} step: settling {ts} s, overshoot "
               f"{max(v['overshoot_percent'] for v in q['axes'].values()):.2f} %")
     print(f"compare: {summary['compare']['runs']} runs, table {summary['compare']['table']}")
-    print(f"\noutputs in {Path(args.out).resolve()} (summary.json has every figure)")
+    for v, e in summary["external_fmus"].items():
+        print(f"bouncing ball FMU ({v}, model exchange): {e['impacts']} impacts, {e['ticks']} "
+              f"ticks, {e['max_abs_difference_vs_fmpy_euler_m']:.1e} m from FMPy's Euler")
+    req = summary["requirements"]
+    print(f"\nrequirements {req['file']}:\n{req['table']}")
+    print(f"outputs in {Path(args.out).resolve()} (summary.json has every figure)")
     return 0
 
 
@@ -335,6 +342,22 @@ def _study(args) -> int:
         print(f"{len(summary['runs'])} runs in {summary['wall_time_s']:.1f} s")
     print(f"outputs in {out.resolve()}")
     return 0
+
+
+def _test(args) -> int:
+    from toolbox import testing
+    from toolbox.core.result import atomic_write
+
+    specs = testing.load_spec(args.file)          # a bad file: exit 2 before running
+    results = testing.run_spec(args.file, workers=args.workers, scheduler=args.scheduler,
+                               progress=sys.stderr.isatty())
+    sys.stdout.write(testing.table(results))
+    if args.junit:
+        atomic_write(args.junit, testing.junit_xml(results, Path(args.file).stem))
+        print(f"JUnit XML in {args.junit}")
+    if args.out:
+        print(f"responses, plots and summary.json in {testing.write_outputs(results, args.file, args.out)}")
+    return 0 if all(testing.passed(r) for r in results) and len(results) == len(specs) else 1
 
 
 def _plan(args) -> int:
@@ -427,6 +450,13 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
     cp.add_argument("--workers", type=int, help="local processes (default: all cores)")
     cp.set_defaults(func=_study)
+    te = sub.add_parser("test", help="check step responses against a requirement file")
+    te.add_argument("file", type=Path, help="requirement file (TOML, [[test]] tables)")
+    te.add_argument("--junit", type=Path, help="write JUnit XML for CI")
+    te.add_argument("--out", type=Path, help="folder for responses, plots and summary.json")
+    te.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    te.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
+    te.set_defaults(func=_test)
     pl = sub.add_parser("plan", help="plan a scenario file (studies/scenarios/*.toml)")
     pl.add_argument("--scenario", type=Path, required=True)
     pl.add_argument("--out", type=Path, default=Path("studies/out/plan"))

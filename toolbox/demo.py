@@ -105,12 +105,57 @@ def run_demo(out: Path) -> dict:
                                     "straight_m": p["straight_line_length_m"],
                                     "choice": p["choice"], "waits": p["waits"]}
                                    for p in s["paths"]]
+    summary["requirements"] = requirements_part(out)
+    summary["external_fmus"] = external_part(out)
     for fig, p in figs:
         fig.savefig(p.with_suffix(".tmp.png"), dpi=110)
         p.with_suffix(".tmp.png").replace(p)
     summary = {"missions": missions, **summary}
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def requirements_part(out: Path) -> dict:
+    """The dissertation's claims for the fuzzy controller as a requirement
+    file (studies/specs/fuzzy.toml), checked, with JUnit XML."""
+    from toolbox import testing
+
+    spec = Path(__file__).resolve().parents[1] / "studies" / "specs" / "fuzzy.toml"
+    results = testing.run_spec(spec)
+    folder = testing.write_outputs(results, spec, out / "requirements")
+    atomic_write(folder / "junit.xml", testing.junit_xml(results, spec.stem))
+    return {"file": str(spec), "table": testing.table(results),
+            "passed": sum(testing.passed(r) for r in results), "tests": len(results)}
+
+
+def external_part(out: Path) -> dict:
+    """FMUs as other tools build them (our standalone examples): the
+    bouncing ball in model exchange, against FMPy's Euler at the same step."""
+    from toolbox.fmi.examples import build_standalone
+
+    res = {}
+    for version in (2, 3):
+        path = str(build_standalone("bouncing_ball", out / "fmus", version))
+        blk = FmuBlock(path, "ball", interface="me", solver="euler")
+        d = Diagram("ball")
+        d.add(blk)
+        ours = Master(d, 0.01).run(3.0)
+        blk.close()
+        ref = simulate_fmu_me(path, 0.01, 3.0)
+        last = [np.flatnonzero(np.isclose(ref["time"], t, atol=1e-12))[-1] for t in ours.time]
+        res[f"fmi{version}"] = {
+            "impacts": int(np.sum((ours["ball.v"][:-1] < 0) & (ours["ball.v"][1:] > 0))),
+            "ticks": int(ours["ball.ticks"][-1]),
+            "max_abs_difference_vs_fmpy_euler_m": float(np.max(np.abs(
+                ours["ball.h"] - ref["h"][last])))}
+    return res
+
+
+def simulate_fmu_me(path, h, stop):
+    from fmpy import simulate_fmu
+
+    return simulate_fmu(path, fmi_type="ModelExchange", solver="Euler", step_size=h,
+                        output_interval=h, stop_time=stop)
 
 
 def mission_part(out: Path) -> dict:

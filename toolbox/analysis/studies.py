@@ -47,21 +47,29 @@ VARIANTS = {
 class Case:
     """One run: a controller, a step along an axis, a variant."""
 
-    controller: str
+    controller: str              # fuzzy, pid, lqr, or the path of a controller FMU
     axis: str = "xyz"
     size: float = 1.0            # m (rad for the yaw axis)
     variant: str = "nominal"
     stop: float = 15.0           # s
     step: float = 0.001          # s, the master step (the plant's rate)
     seed: int = 1
+    plant: str = "native"        # native (CasADi), fmu (exported here), or an FMU's path
 
     @property
     def label(self) -> str:
-        return f"{self.controller}_{self.axis}_{self.variant}"
+        c = Path(self.controller).stem if self.controller.endswith(".fmu") else self.controller
+        return f"{c}_{self.axis}_{self.variant}"
 
 
 def make_controller(kind: str, name: str = "ctrl", *, jit: bool = False):
-    """A controller block by name: ``fuzzy``, ``pid`` or ``lqr``."""
+    """A controller block by name: ``fuzzy``, ``pid`` or ``lqr``, or a
+    controller FMU (a path ending in ``.fmu``) with the controllers' ports
+    (:mod:`toolbox.control.common`: inputs ``ref``, ``pos``, ``vel``, ``att``
+    and optionally ``yaw_ref`` and ``rates``; output ``F``), sampled at its
+    default experiment's step size."""
+    if str(kind).endswith(".fmu"):
+        return _controller_fmu(kind, name)
     if kind == "fuzzy":
         from toolbox.control.fuzzy_controller import FuzzyController
         return FuzzyController(name, jit=jit)
@@ -72,6 +80,61 @@ def make_controller(kind: str, name: str = "ctrl", *, jit: bool = False):
         from toolbox.control.lqr import LqrController
         return LqrController(name, jit=jit)
     raise ToolboxError(f"unknown controller '{kind}': use one of {', '.join(CONTROLLERS)}")
+
+
+def _controller_fmu(path: str, name: str):
+    from toolbox.fmi import FmuBlock
+
+    blk = FmuBlock(path, name)
+    de = blk.model_description.defaultExperiment
+    period = float(de.stepSize) if de is not None and de.stepSize is not None else None
+    blk.close()
+    blk = FmuBlock(path, name, sample_period=period)
+    ins, outs = {p.name for p in blk.inputs}, {p.name for p in blk.outputs}
+    missing = sorted(({"ref", "pos", "vel", "att"} - ins) | ({"F"} - outs))
+    if missing:
+        blk.close()
+        raise ToolboxError(f"controller FMU '{path}' lacks the port(s) {', '.join(missing)}: a "
+                           "controller FMU needs inputs ref, pos, vel, att (3 each; yaw_ref and "
+                           "rates optional) and output F (4 rotor thrusts, N)")
+    return blk
+
+
+def _plant_block(case: Case, model, variant_params: dict):
+    """The plant of a case: the CasADi block, its exported FMU, or an FMU file."""
+    from toolbox.plants import CasadiBlock
+
+    if case.plant == "native":
+        return CasadiBlock(model, "plant")
+    from toolbox.fmi import FmuBlock
+
+    if case.plant == "fmu":
+        import tempfile
+
+        from toolbox.fmi.export import export_fmu
+
+        folder = Path(tempfile.mkdtemp(prefix="toolbox-plant-"))
+        path = export_fmu(model, folder / "quadrotor.fmu", 2, substeps=10, step_size=case.step)
+        blk = FmuBlock(path, "plant")
+        import shutil
+        shutil.rmtree(folder, ignore_errors=True)      # the block has its own copy
+        return blk
+    if not case.plant.endswith(".fmu"):
+        raise ToolboxError(f"unknown plant '{case.plant}': use 'native', 'fmu' or the path of a "
+                           "plant FMU")
+    blk = FmuBlock(case.plant, "plant")
+    missing = sorted(({"F"} - {p.name for p in blk.inputs}) |
+                     ({"pos", "vel", "att", "rates"} - {p.name for p in blk.outputs}))
+    lacking = sorted(set(variant_params) - set(blk.p))
+    if missing or lacking:
+        blk.close()
+        raise ToolboxError(f"plant FMU '{case.plant}' lacks "
+                           + (f"the port(s) {', '.join(missing)}" if missing else
+                              f"the parameter(s) {', '.join(lacking)} of variant "
+                              f"'{case.variant}'"))
+    for k, v in variant_params.items():
+        blk.set_param(k, v)
+    return blk
 
 
 def _reference(case: Case):
@@ -103,24 +166,32 @@ def _plant_params(variant: str, p: dict) -> dict:
 
 def build_case(case: Case):
     """The diagram of a case, with its reference ``(ref, yaw)``."""
-    from toolbox.plants import CasadiBlock, build_model
+    from toolbox.plants import build_model
     from toolbox.plants.vehicle import load_vehicle
 
     if case.variant not in VARIANTS:
         raise ToolboxError(f"unknown variant '{case.variant}': use one of {', '.join(VARIANTS)}")
     p = load_vehicle("os4").values()
     ref, yaw = _reference(case)
-    model = build_model(disturbance=True, params=_plant_params(case.variant, p))
+    changes = _plant_params(case.variant, p)
+    model = build_model(disturbance=True, params=changes)
     ctrl = make_controller(case.controller)
+    plant = _plant_block(case, model, changes)
     d = Diagram(case.label)
-    d.add(Constant("ref", ref, unit="m"), Constant("yaw_ref", float(yaw), unit="rad"), ctrl,
-          CasadiBlock(model, "plant"))
+    d.add(Constant("ref", ref, unit="m"), ctrl, plant)
     d.connect("ref.y", "ctrl.ref")
-    d.connect("yaw_ref.y", "ctrl.yaw_ref")
+    if any(q.name == "yaw_ref" for q in ctrl.inputs):
+        d.add(Constant("yaw_ref", float(yaw), unit="rad"))
+        d.connect("yaw_ref.y", "ctrl.yaw_ref")
+    elif yaw != 0:
+        raise ToolboxError(f"controller '{case.controller}' has no yaw_ref input: it cannot "
+                           "take a yaw step")
     d.connect("ctrl.F", "plant.F")
     std = {"pos": 0.02, "vel": 0.05, "att": 0.005, "rates": 0.02}
     for k, (sig, unit) in enumerate((("pos", "m"), ("vel", "m/s"), ("att", "rad"),
                                      ("rates", "rad/s"))):
+        if not any(q.name == sig for q in ctrl.inputs):
+            continue                                  # an FMU controller without rates
         if case.variant == "noise":
             d.add(GaussianNoise(f"noise_{sig}", std[sig], shape=(3,), unit=unit,
                                 seed=case.seed * 10 + k, sample_period=ctrl.sample_period))
@@ -136,6 +207,9 @@ def build_case(case: Case):
             return np.array([a, 0.0, 0.0])
         d.add(Source("wind", gust, shape=(3,), unit="N"))
     if case.variant in ("wind", "gust"):
+        if not any(q.name == "F_ext" for q in plant.inputs):
+            raise ToolboxError(f"plant '{case.plant}' has no input F_ext: it cannot take the "
+                               f"'{case.variant}' variant")
         d.connect("wind.y", "plant.F_ext")
     return d, ref, yaw, p
 
@@ -151,6 +225,10 @@ def run_case(case: Case) -> dict:
         res = Master(d, case.step).run(case.stop)
     except SimulationError as exc:       # diverged: keep what was recorded
         res, status = exc.result, f"diverged: {exc}"
+    finally:
+        for blk in d.blocks.values():    # FMU blocks remove their extracted folders
+            if hasattr(blk, "close"):
+                blk.close()
     wall = time.perf_counter() - wall
     t = res.time
     pos, att = res["plant.pos"], res["plant.att"]

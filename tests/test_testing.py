@@ -1,0 +1,227 @@
+"""Scripted step-response tests: requirement files, the pytest API, JUnit.
+Metrics are checked against a first-order lag whose figures are analytic;
+pass and fail against responses whose outcome is known."""
+import json
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from toolbox import testing
+from toolbox.cli import main
+from toolbox.fmi.examples import build_example
+
+T = 0.5
+
+
+@pytest.fixture(scope="module")
+def lag(tmp_path_factory):
+    return str(build_example("lag", tmp_path_factory.mktemp("lag"), 2))
+
+
+@pytest.fixture(scope="module")
+def lag_response(lag):
+    return testing.step_response(fmu=lag, input="u", output="y", size=1.0, duration=5.0,
+                                 step=0.001, start={"T": T}, target=1.0, name="lag")
+
+
+def test_metrics_of_a_first_order_lag_are_analytic(lag_response):
+    m = lag_response.metrics["y"]
+    assert m["overshoot_percent"] == 0.0
+    assert m["rise_time_s"] == pytest.approx(T * math.log(9), abs=2e-3)       # 10-90 %
+    assert m["settling_time_s"] == pytest.approx(T * math.log(50), abs=2e-3)  # 2 % band
+    assert m["iae"] == pytest.approx(T * (1 - math.exp(-5.0 / T)), rel=1e-4)
+    assert m["steady_state_error"] == pytest.approx(math.exp(-5.0 / T), rel=1e-3)
+    assert lag_response.measured("final_value_min")[0] == pytest.approx(1 - math.exp(-10.0),
+                                                                          rel=1e-6)
+
+
+@pytest.mark.parametrize("key,ok,bad", [
+    ("overshoot_max_pct", 0.0, None),
+    ("rise_max_s", 1.1, 1.09),
+    ("settling_max_s", 1.96, 1.95),
+    ("iae_max", 0.5001, 0.499),
+    ("steady_state_error_max", 5e-5, 4e-5),
+    ("final_value_min", 0.9999, 0.99999),
+    ("final_value_max", 1.0, 0.999),
+])
+def test_each_requirement_passes_and_fails_where_the_analytic_value_says(lag_response, key,
+                                                                          ok, bad):
+    assert testing.check(lag_response, {key: ok})[0].passed
+    if bad is not None:
+        v = testing.check(lag_response, {key: bad})[0]
+        assert not v.passed and key in v.describe()
+
+
+def test_tilt_and_saturation_of_a_pure_climb_are_zero():
+    """A z step keeps roll and pitch at zero by symmetry, far from the limits."""
+    r = testing.step_response(controller="fuzzy", axis="z", size=1.0, duration=5.0)
+    assert r.peak_tilt_rad < 1e-12 and r.saturation_s == 0.0
+    assert testing.check(r, {"peak_tilt_max_rad": 1e-9, "saturation_max_s": 0.0})[0].passed
+
+
+def test_the_settling_spread_is_that_of_the_axes():
+    r = testing.step_response(controller="fuzzy", axis="xyz", size=10.0, duration=20.0)
+    ts = [r.metrics[a]["settling_time_s"] for a in "xyz"]
+    spread, _ = r.measured("settling_spread_max_pct")
+    assert spread == pytest.approx((max(ts) - min(ts)) / min(ts) * 100)
+    assert spread < 20 and r.metrics["x"]["overshoot_percent"] < 0.5   # Figs. 4.5-4.7
+
+
+def test_assert_step_names_every_violated_requirement(lag_response):
+    with pytest.raises(AssertionError) as info:
+        testing.assert_step(lag_response, overshoot_max_pct=1.0, settling_max_s=1.0,
+                            rise_max_s=0.5)
+    msg = str(info.value)
+    assert "misses 2 of 3" in msg
+    assert "settling_max_s: settling time (2 %) (y) 1.95" in msg and "required <= 1 s" in msg
+    assert "rise_max_s: rise time (10-90 %) (y) 1.09" in msg
+    assert "overshoot" not in msg.split("\n", 1)[1]
+    assert len(testing.assert_step(lag_response, overshoot_max_pct=0.0)) == 1
+    with pytest.raises(TypeError, match="unknown requirement 'overshoot'"):
+        testing.assert_step(lag_response, overshoot=1)
+
+
+SPEC = """
+[[test]]
+name = "lag"
+fmu = "example:lag"
+input = "u"
+output = "y"
+duration = 5.0
+step = 0.01
+start = {{ T = 0.5 }}
+target = 1.0
+[test.require]
+settling_max_s = {settling}
+overshoot_max_pct = 0.0
+
+[[test]]
+name = "climb"
+controller = "fuzzy"
+axis = "z"
+size = 1.0
+duration = 8.0
+[test.require]
+peak_tilt_max_rad = 0.01
+"""
+
+
+def test_a_passing_and_a_failing_file_with_junit(tmp_path, capsys):
+    good, bad = tmp_path / "good.toml", tmp_path / "bad.toml"
+    good.write_text(SPEC.format(settling=2.0))
+    bad.write_text(SPEC.format(settling=1.5))
+    assert main(["test", str(good), "--junit", str(tmp_path / "good.xml"), "--workers", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "2 passed, 0 failed" in out and "settling_max_s (y)" in out
+    assert main(["test", str(bad), "--junit", str(tmp_path / "bad.xml"),
+                 "--out", str(tmp_path / "out")]) == 1
+    assert "1 passed, 1 failed" in capsys.readouterr().out
+    g = ET.parse(tmp_path / "good.xml").getroot()
+    assert g.get("tests") == "2" and g.get("failures") == "0"
+    b = ET.parse(tmp_path / "bad.xml").getroot()
+    cases = {tc.get("name"): tc for tc in b.iter("testcase")}
+    assert set(cases) == {"lag", "climb"} and b.get("failures") == "1"
+    (fail,) = cases["lag"].findall("failure")
+    assert fail.get("message").startswith("settling_max_s: settling time (2 %) (y) 1.9")
+    assert "required <= 1.5 s" in fail.get("message")
+    assert not cases["climb"].findall("failure")
+    props = {p.get("name"): float(p.get("value")) for p in cases["lag"].iter("property")}
+    assert props["settling_max_s"] == pytest.approx(T * math.log(50), abs=0.011)
+    # the output folder: summary, a CSV and a plot per test
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["passed"] == 1 and s["failed"] == 1
+    assert len(list((tmp_path / "out" / "responses").glob("*.csv"))) == 2
+    assert len(list((tmp_path / "out" / "plots").glob("*.png"))) == 2
+    first = (tmp_path / "out" / "summary.json").read_bytes()
+    assert main(["test", str(bad), "--out", str(tmp_path / "out")]) == 1
+    assert (tmp_path / "out" / "summary.json").read_bytes() == first      # reruns identical
+
+
+BAD = [
+    ("[[test]]\nname = 'a'\ncontroller = 'fuzzy'\ncolour = 1\n", "test 'a': unknown key 'colour'"),
+    ("[[test]]\nname = 'a'\ncontroller = 'fuzy'\n", "test 'a': 'controller' is 'fuzy'; use one of"),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\naxis = 'w'\n", "'axis' is 'w'"),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\nsize = true\n", "'size' must be a finite number"),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\nduration = -1\n", "'duration' must be positive"),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\n[test.require]\nsettle = 1\n",
+     "unknown requirement 'settle'"),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\n[test.require]\nrise_max_s = -1\n",
+     "'rise_max_s' must be 0 or more"),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\naxis = 'x'\n[test.require]\n"
+     "settling_spread_max_pct = 5\n", "applies to xyz steps only"),
+    ("[[test]]\nname = 'a'\nfmu = 'example:lag'\ninput = 'u'\noutput = 'y'\n[test.require]\n"
+     "peak_tilt_max_rad = 1\n", "applies to quad-rotor loops only"),
+    ("[[test]]\nname = 'a'\nfmu = 'nope.fmu'\ninput = 'u'\noutput = 'y'\n", "FMU 'nope.fmu' does not exist"),
+    ("[[test]]\nname = 'a'\nfmu = 'example:lag'\ninput = 'u'\noutput = 'y'\nstep = 0.3\n"
+     "duration = 1.0\n", "not a whole number of steps"),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\n[[test]]\nname = 'a'\ncontroller = 'lqr'\n",
+     "test 'a': the name is used twice"),
+    ("title = 'x'\n", "no [[test]] tables"),
+    ("[[test]]\ncontroller = 'pid'\n", "test 1: 'name' must be a non-empty string"),
+    ("[[test]\n", "not valid TOML"),
+    ("tests = 1\n", "unknown top-level key 'tests'"),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\n[test.require]\nfinal_value_min = 2\n"
+     "final_value_max = 1\n", "final_value_min 2 is above final_value_max 1"),
+]
+
+
+@pytest.mark.parametrize("text,match", BAD, ids=[m for _, m in BAD])
+def test_a_bad_file_is_exit_2_naming_file_test_and_key(tmp_path, capsys, text, match):
+    f = tmp_path / "spec.toml"
+    f.write_text(text)
+    assert main(["test", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert f"requirement file '{f}'" in err and match in err and "Traceback" not in err
+
+
+def test_a_file_that_is_not_utf8(tmp_path, capsys):
+    f = tmp_path / "spec.toml"
+    f.write_bytes(b"[[test]]\nname = '\xff'\n")
+    assert main(["test", str(f)]) == 2
+    assert "not UTF-8 text" in capsys.readouterr().err
+
+
+def test_the_exported_fuzzy_controller_fmu_flies_as_the_native_block(tmp_path):
+    from toolbox.control.fuzzy_controller import FuzzyController
+    from toolbox.fmi.export import export_fmu
+
+    path = export_fmu(FuzzyController("ctrl").model, tmp_path / "fuzzy.fmu", 2)
+    native = testing.step_response(controller="fuzzy", axis="xyz", size=10.0, duration=12.0)
+    fmu = testing.step_response(controller=str(path), axis="xyz", size=10.0, duration=12.0)
+    for a in "xyz":
+        for k, v in native.metrics[a].items():
+            if isinstance(v, float) and math.isfinite(v):
+                assert fmu.metrics[a][k] == pytest.approx(v, abs=1e-9), (a, k)
+        np.testing.assert_allclose(fmu.y[a], native.y[a], rtol=0, atol=1e-9)
+    assert fmu.peak_tilt_rad == pytest.approx(native.peak_tilt_rad, abs=1e-9)
+    spec = tmp_path / "fmu.toml"
+    spec.write_text(f"[[test]]\nname = 'fuzzy FMU'\ncontroller = 'fuzzy.fmu'\naxis = 'z'\n"
+                    f"size = 1.0\nduration = 8.0\n[test.require]\novershoot_max_pct = 0.5\n")
+    assert main(["test", str(spec)]) == 0
+
+
+def test_the_exported_plant_fmu_in_the_loop_gives_the_native_figures():
+    a = testing.step_response(controller="pid", axis="z", size=1.0, duration=5.0)
+    b = testing.step_response(controller="pid", plant="fmu", axis="z", size=1.0, duration=5.0)
+    np.testing.assert_allclose(b.y["z"], a.y["z"], rtol=0, atol=1e-9)
+
+
+def test_a_controller_fmu_without_the_ports_is_refused(lag, tmp_path):
+    with pytest.raises(Exception, match="lacks the port"):
+        testing.step_response(controller=lag, axis="z")
+
+
+@pytest.mark.parametrize("spec", ["fmu_lag", "fuzzy", "linear"])
+def test_the_example_requirement_files_pass(tmp_path, spec, capsys):
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "studies" / "specs" / f"{spec}.toml"
+    junit = tmp_path / f"{spec}.xml"
+    assert main(["test", str(path), "--junit", str(junit)]) == 0, capsys.readouterr().out
+    root = ET.parse(junit).getroot()
+    cases = list(root.iter("testcase"))
+    assert len(cases) == len(testing.load_spec(path)) >= 2
+    assert root.get("failures") == "0" and root.get("errors") == "0"
+    assert all(not tc.findall("failure") for tc in cases)

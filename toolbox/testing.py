@@ -1,0 +1,640 @@
+"""Scripted step-response tests: what a design must meet, checked.
+
+Two ways in:
+
+- from pytest: :func:`step_response` runs one step (the quad-rotor loop with
+  any controller and plant, or a plain FMU) and returns a
+  :class:`StepResponse` with its metrics; :func:`assert_step` raises an
+  ``AssertionError`` naming every violated requirement with its measured
+  value;
+- from a requirement file: ``toolbox test FILE.toml`` (:func:`load_spec`,
+  :func:`run_spec`) runs every ``[[test]]`` in parallel, prints a table,
+  writes JUnit XML for CI and, with ``--out``, the responses, plots and a
+  ``summary.json``.
+
+Requirements (all optional; a test passes when every one given holds)
+----------------------------------------------------------------------
+``overshoot_max_pct``
+    Overshoot over the target, % of the step (python-control ``step_info``).
+``rise_max_s``, ``settling_max_s``
+    10-90 % rise time and 2 % settling time, s.
+``steady_state_error_max``
+    ``|target - final value|``, in the output's unit.
+``iae_max``
+    Integral of the absolute error ``|target - y|`` dt, unit times s.
+``final_value_min``, ``final_value_max``
+    The final value, in the output's unit (single-axis steps and FMUs).
+``peak_tilt_max_rad``, ``saturation_max_s``
+    Quad-rotor loops: the largest roll or pitch, rad; the time any rotor
+    spends at its thrust limit, s.
+``settling_spread_max_pct``
+    ``xyz`` steps: (slowest - fastest) / fastest settling time of the
+    three axes, % (the dissertation's axes arriving together).
+
+On an ``xyz`` step the per-axis requirements hold for every axis; the
+measured value reported is the worst axis's. The metrics are those of the
+comparison studies (:func:`toolbox.analysis.metrics.step_metrics`).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time as _time
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from toolbox.errors import ConfigurationError, ToolboxError
+
+__all__ = ["REQUIREMENTS", "StepResponse", "Verdict", "TestSpec", "step_response",
+           "assert_step", "check", "load_spec", "run_spec", "junit_xml", "table"]
+
+#: requirement -> (what is measured, unit, applies to: "any", "loop", "single", "xyz")
+REQUIREMENTS = {
+    "overshoot_max_pct": ("overshoot", "%", "any"),
+    "rise_max_s": ("rise time (10-90 %)", "s", "any"),
+    "settling_max_s": ("settling time (2 %)", "s", "any"),
+    "steady_state_error_max": ("steady-state error", "", "any"),
+    "iae_max": ("IAE", "", "any"),
+    "final_value_min": ("final value", "", "single"),
+    "final_value_max": ("final value", "", "single"),
+    "peak_tilt_max_rad": ("peak tilt", "rad", "loop"),
+    "saturation_max_s": ("time in saturation", "s", "loop"),
+    "settling_spread_max_pct": ("settling spread of the axes", "%", "xyz"),
+}
+_METRIC = {"overshoot_max_pct": "overshoot_percent", "rise_max_s": "rise_time_s",
+           "settling_max_s": "settling_time_s", "steady_state_error_max": "steady_state_error",
+           "iae_max": "iae"}
+
+
+# ------------------------------------------------------------------ results
+@dataclass
+class StepResponse:
+    """One step response and its metrics.
+
+    Attributes
+    ----------
+    name : str
+    kind : {"loop", "fmu"}
+    time : ndarray (N,), s
+    y : dict of str to ndarray (N,)
+        The responding signals: ``"x"``, ``"y"``, ``"z"`` or ``"yaw"`` for a
+        loop (the moving axes), the output's name for a plain FMU.
+    initial, target : dict of str to float
+    metrics : dict of str to dict
+        :func:`~toolbox.analysis.metrics.step_metrics` per signal.
+    peak_tilt_rad, saturation_s : float or None
+        Loops only.
+    status : str
+        ``"finished"``, or why the run ended early (a diverged loop).
+    unit : str
+    """
+
+    name: str
+    kind: str
+    time: np.ndarray
+    y: dict
+    initial: dict
+    target: dict
+    metrics: dict
+    peak_tilt_rad: float | None = None
+    saturation_s: float | None = None
+    status: str = "finished"
+    unit: str = ""
+    axis: str = ""
+
+    def measured(self, key: str) -> tuple[float, str]:
+        """The measured value of requirement ``key`` and where (the worst
+        signal's name); NaN when it cannot be measured (never reached)."""
+        if key in _METRIC:
+            vals = {s: m[_METRIC[key]] for s, m in self.metrics.items()}
+            worst = max(vals, key=lambda s: (math.inf if math.isnan(vals[s]) else vals[s]))
+            return float(vals[worst]), worst
+        if key in ("final_value_min", "final_value_max"):
+            (s, y), = self.y.items()
+            return float(y[-1]), s
+        if key == "peak_tilt_max_rad":
+            return float(self.peak_tilt_rad), ""
+        if key == "saturation_max_s":
+            return float(self.saturation_s), ""
+        if key == "settling_spread_max_pct":
+            ts = [m["settling_time_s"] for m in self.metrics.values()]
+            if any(math.isnan(t) for t in ts):
+                return math.nan, ""
+            return float((max(ts) - min(ts)) / min(ts) * 100), ""
+        raise KeyError(key)
+
+
+@dataclass
+class Verdict:
+    """One requirement checked."""
+
+    requirement: str
+    limit: float
+    measured: float
+    where: str
+    passed: bool
+
+    def describe(self) -> str:
+        what, unit, _ = REQUIREMENTS[self.requirement]
+        rel = ">=" if self.requirement == "final_value_min" else "<="
+        at = f" ({self.where})" if self.where else ""
+        u = "" if not unit else unit if unit == "%" else f" {unit}"
+        m = "not reached" if math.isnan(self.measured) else f"{self.measured:.6g}{u}"
+        return f"{self.requirement}: {what}{at} {m}, required {rel} {self.limit:g}{u}"
+
+
+def check(resp: StepResponse, requirements: Mapping[str, float]) -> list[Verdict]:
+    """Each requirement against the response (NaN measured: a failure)."""
+    out = []
+    for key, limit in requirements.items():
+        _applicable(key, resp.kind, resp.axis, where="check()")
+        value, where = resp.measured(key)
+        ok = (value >= limit) if key == "final_value_min" else (value <= limit)
+        out.append(Verdict(key, float(limit), value, where, bool(ok and not math.isnan(value))))
+    return out
+
+
+def assert_step(resp: StepResponse, **requirements: float) -> list[Verdict]:
+    """Raise an ``AssertionError`` naming every violated requirement with its
+    measured value; return the verdicts when all hold."""
+    for key in requirements:
+        if key not in REQUIREMENTS:
+            raise TypeError(f"assert_step: unknown requirement '{key}'; requirements: "
+                            f"{', '.join(REQUIREMENTS)}")
+    verdicts = check(resp, requirements)
+    bad = [v for v in verdicts if not v.passed]
+    if resp.status != "finished" or bad:
+        lines = [f"step response '{resp.name}' misses {len(bad)} of {len(verdicts)} "
+                 "requirement(s):"] + [f"  {v.describe()}" for v in bad]
+        if resp.status != "finished":
+            lines.append(f"  the run ended early: {resp.status}")
+        raise AssertionError("\n".join(lines))
+    return verdicts
+
+
+def _applicable(key, kind, axis, *, where):
+    scope = REQUIREMENTS[key][2]
+    if scope == "loop" and kind != "loop":
+        raise ConfigurationError(f"{where}: '{key}' applies to quad-rotor loops only")
+    if scope == "xyz" and axis != "xyz":
+        raise ConfigurationError(f"{where}: '{key}' applies to xyz steps only")
+    if scope == "single" and axis == "xyz":
+        raise ConfigurationError(f"{where}: '{key}' applies to single-axis steps and FMUs; "
+                                 "use steady_state_error_max on an xyz step")
+
+
+# --------------------------------------------------------------- the runs
+def step_response(*, controller: str | None = None, plant: str = "native", axis: str = "z",
+                  size: float = 1.0, variant: str = "nominal", duration: float = 15.0,
+                  fmu: str | None = None, input: str | None = None, output: str | None = None,
+                  step: float | None = None, start: Mapping[str, Any] | None = None,
+                  target: float | None = None, name: str = "step") -> StepResponse:
+    """Run one step and measure it.
+
+    Either a quad-rotor loop (``controller``: ``fuzzy``, ``pid``, ``lqr`` or
+    a controller FMU's path; ``plant``: ``native``, ``fmu`` or a plant FMU's
+    path; ``axis`` x, y, z, yaw or xyz; ``size`` m, rad for yaw; ``variant``
+    one of the comparison study's), or a plain FMU (``fmu``, with ``input``
+    stepped by ``size`` from its start value at t = 0, ``output`` measured,
+    the communication ``step`` in s, ``start`` values; the target is
+    ``target`` or the final value). ``duration`` in s.
+    """
+    if (controller is None) == (fmu is None):
+        raise ConfigurationError("step_response: give either controller= (a quad-rotor "
+                                 "loop) or fmu= (a plain FMU)")
+    if fmu is not None:
+        return _fmu_step(name, fmu, input, output, size, duration, step, start, target)
+    return _loop_step(name, controller, plant, axis, size, variant, duration)
+
+
+def _loop_step(name, controller, plant, axis, size, variant, duration):
+    from toolbox.analysis.studies import Case, run_case
+
+    r = run_case(Case(controller, axis, float(size), variant, stop=float(duration),
+                      plant=plant))
+    resp = r["responses"]
+    t = np.asarray(resp["time"])
+    pos, att = np.asarray(resp["pos"]), np.asarray(resp["att"])
+    y, target = {}, {}
+    for s in r["figures"]:
+        y[s] = att[:, 2] if s == "yaw" else pos[:, "xyz".index(s)]
+        target[s] = float(size) if s == "yaw" else _axis_target(axis, size, s)
+    com = r["common"]
+    return StepResponse(name, "loop", t, y, {s: 0.0 for s in y}, target, r["figures"],
+                        com["peak_tilt_rad"], com["time_in_saturation_s"], com["status"],
+                        "rad" if axis == "yaw" else "m", axis)
+
+
+def _axis_target(axis, size, s):
+    if axis == "xyz":
+        return float(size) * {"x": 0.2, "y": 0.3, "z": 1.0}[s]
+    return float(size)
+
+
+def _fmu_step(name, path, input, output, size, duration, step, start, target):
+    from toolbox.analysis.metrics import step_metrics
+    from toolbox.core import Diagram, Master
+    from toolbox.core.library import Constant
+    from toolbox.fmi import FmuBlock
+
+    start = dict(start or {})
+    blk = FmuBlock(path, "fmu")
+    params = {k: v for k, v in start.items() if k in blk.p}
+    others = {k: v for k, v in start.items() if k not in blk.p}
+    if others:
+        blk.close()
+        blk = FmuBlock(path, "fmu", start=others)
+    try:
+        for k, v in params.items():
+            blk.set_param(k, v)
+        names = {p.name: p for p in blk.inputs}
+        if input not in names or names[input].shape != ():
+            raise ConfigurationError(f"FMU '{path}' has no scalar input '{input}'; inputs: "
+                                     f"{', '.join(names) or '(none)'}")
+        outs = {p.name: p for p in blk.outputs}
+        if output not in outs or outs[output].shape != () or outs[output].kind == "bool":
+            raise ConfigurationError(f"FMU '{path}' has no scalar numeric output '{output}'; "
+                                     f"outputs: {', '.join(outs) or '(none)'}")
+        port = names[input]
+        u0 = port.default if port.default is not None else 0.0
+        de = blk.model_description.defaultExperiment
+        h = float(step if step is not None else (de.stepSize if de is not None and
+                                                 de.stepSize is not None else duration / 500))
+        d = Diagram(name)
+        d.add(blk, Constant("u", port.coerce(u0 + size), unit=port.unit))
+        d.connect("u.y", f"fmu.{input}")
+        res = Master(d, h).run(float(duration), record=[f"fmu.{output}"])
+    finally:
+        blk.close()
+    t, y = res.time, np.asarray(res[f"fmu.{output}"], float)
+    goal = float(target) if target is not None else float(y[-1])
+    if goal == y[0]:
+        raise ConfigurationError(f"{name}: output '{output}' does not move from {y[0]:g}: give "
+                                 "target= (or a step the output answers)")
+    return StepResponse(name, "fmu", t, {output: y}, {output: float(y[0])}, {output: goal},
+                        {output: step_metrics(t, y, float(y[0]), goal)}, status=res.status,
+                        unit=outs[output].unit)
+
+
+# ------------------------------------------------------- requirement files
+_LOOP_KEYS = {"name", "controller", "plant", "axis", "size", "variant", "duration", "require"}
+_FMU_KEYS = {"name", "fmu", "input", "output", "size", "duration", "step", "start", "target",
+             "require", "fmi"}
+
+
+@dataclass
+class TestSpec:
+    """One ``[[test]]`` of a requirement file."""
+
+    __test__ = False            # not a pytest test class
+
+    name: str
+    kind: str                                  # "loop" or "fmu"
+    args: dict = field(default_factory=dict)   # the keyword arguments of step_response
+    require: dict = field(default_factory=dict)
+
+
+def _err(path, msg):
+    return ConfigurationError(f"requirement file '{path}': {msg}")
+
+
+def _number(path, where, key, v, *, positive=False, nonneg=False, nonzero=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise _err(path, f"{where}: '{key}' must be a finite number, not {v!r}")
+    if positive and v <= 0 or nonneg and v < 0 or nonzero and v == 0:
+        kind = "positive" if positive else "0 or more" if nonneg else "non-zero"
+        raise _err(path, f"{where}: '{key}' must be {kind}, not {v!r}")
+    return float(v)
+
+
+def load_spec(path) -> list[TestSpec]:
+    """Read and check a requirement file; every error names the file, the
+    test and the key."""
+    from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS
+
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigurationError(f"requirement file '{p}' does not exist") from None
+    except UnicodeDecodeError as exc:
+        raise _err(p, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise _err(p, f"not valid TOML: {exc}") from None
+    extra = set(data) - {"test", "title"}
+    if extra:
+        raise _err(p, f"unknown top-level key '{sorted(extra)[0]}'; a file holds [[test]] "
+                      "tables (and an optional title)")
+    tests = data.get("test")
+    if not isinstance(tests, list) or not tests or not all(isinstance(t, dict) for t in tests):
+        raise _err(p, "no [[test]] tables: write at least one [[test]] with a name")
+    out, seen = [], set()
+    for i, t in enumerate(tests, start=1):
+        name = t.get("name")
+        if not isinstance(name, str) or not name.strip():
+            raise _err(p, f"test {i}: 'name' must be a non-empty string")
+        where = f"test '{name}'"
+        if name in seen:
+            raise _err(p, f"{where}: the name is used twice")
+        seen.add(name)
+        kind = "fmu" if "fmu" in t else "loop"
+        if kind == "loop" and "controller" not in t:
+            raise _err(p, f"{where}: give 'controller' (a quad-rotor loop) or 'fmu' "
+                          "(a plain FMU)")
+        allowed = _FMU_KEYS if kind == "fmu" else _LOOP_KEYS
+        bad = set(t) - allowed
+        if bad:
+            raise _err(p, f"{where}: unknown key '{sorted(bad)[0]}' for a "
+                          f"{'plain-FMU' if kind == 'fmu' else 'quad-rotor'} test; keys: "
+                          f"{', '.join(sorted(allowed))}")
+        args = {"name": name}
+        args["duration"] = _number(p, where, "duration", t.get("duration", 15.0), positive=True)
+        args["size"] = _number(p, where, "size", t.get("size", 1.0), nonzero=True)
+        if kind == "loop":
+            args["controller"] = _choice_or_fmu(p, where, "controller", t["controller"],
+                                                CONTROLLERS)
+            args["plant"] = _choice_or_fmu(p, where, "plant", t.get("plant", "native"),
+                                           ("native", "fmu"))
+            args["axis"] = _choice(p, where, "axis", t.get("axis", "z"), AXES)
+            args["variant"] = _choice(p, where, "variant", t.get("variant", "nominal"), VARIANTS)
+            if abs(args["size"]) > 100:
+                raise _err(p, f"{where}: 'size' {args['size']:g} is beyond 100 (m, rad for yaw)")
+            if args["duration"] > 600:
+                raise _err(p, f"{where}: 'duration' {args['duration']:g} s is beyond 600 s")
+        else:
+            args["fmu"] = _fmu_path(p, where, t["fmu"], t.get("fmi", 2))
+            for key in ("input", "output"):
+                if not isinstance(t.get(key), str) or not t[key]:
+                    raise _err(p, f"{where}: '{key}' must name a variable of the FMU")
+                args[key] = t[key]
+            if "step" in t:
+                args["step"] = _number(p, where, "step", t["step"], positive=True)
+                n = args["duration"] / args["step"]
+                if abs(n - round(n)) > 1e-9 * max(1.0, n):
+                    raise _err(p, f"{where}: 'duration' {args['duration']:g} s is not a whole "
+                                  f"number of steps of {args['step']:g} s")
+            if "target" in t:
+                args["target"] = _number(p, where, "target", t["target"])
+            start = t.get("start", {})
+            if not isinstance(start, dict):
+                raise _err(p, f"{where}: 'start' must be a table of NAME = value")
+            args["start"] = start
+        require = t.get("require", {})
+        if not isinstance(require, dict):
+            raise _err(p, f"{where}: 'require' must be a table ([test.require])")
+        req = {}
+        for key, v in require.items():
+            if key not in REQUIREMENTS:
+                raise _err(p, f"{where}: unknown requirement '{key}'; requirements: "
+                              f"{', '.join(REQUIREMENTS)}")
+            signed = key in ("final_value_min", "final_value_max")
+            req[key] = _number(p, where, key, v, nonneg=not signed)
+            try:
+                _applicable(key, kind, args.get("axis", ""), where=where)
+            except ConfigurationError as exc:
+                raise _err(p, str(exc)) from None
+        if req.get("final_value_min", -math.inf) > req.get("final_value_max", math.inf):
+            raise _err(p, f"{where}: final_value_min {req['final_value_min']:g} is above "
+                          f"final_value_max {req['final_value_max']:g}")
+        out.append(TestSpec(name, kind, args, req))
+    return out
+
+
+def _choice(path, where, key, v, choices):
+    if v not in choices:
+        raise _err(path, f"{where}: '{key}' is {v!r}; use one of {', '.join(choices)}")
+    return v
+
+
+def _choice_or_fmu(path, where, key, v, choices):
+    if isinstance(v, str) and v.endswith(".fmu"):
+        f = (Path(path).parent / v).resolve()
+        if not f.is_file():
+            raise _err(path, f"{where}: '{key}' FMU '{v}' does not exist (paths are relative "
+                             "to the requirement file)")
+        return str(f)
+    return _choice(path, where, key, v, tuple(choices) + ("PATH.fmu",))
+
+
+def _fmu_path(path, where, v, fmi):
+    """A path relative to the file, or ``example:NAME`` (one of the
+    toolbox's example FMUs, built on first use)."""
+    if not isinstance(v, str):
+        raise _err(path, f"{where}: 'fmu' must be a path or example:NAME")
+    if v.startswith("example:"):
+        from toolbox.fmi.examples import EXAMPLES
+
+        ex = v.split(":", 1)[1]
+        if ex not in EXAMPLES:
+            raise _err(path, f"{where}: no example FMU '{ex}'; examples: {', '.join(EXAMPLES)}")
+        if fmi not in (2, 3) or isinstance(fmi, bool):
+            raise _err(path, f"{where}: 'fmi' must be 2 or 3, not {fmi!r}")
+        return f"example:{ex}:{fmi}"
+    f = (Path(path).parent / v).resolve()
+    if not f.is_file():
+        raise _err(path, f"{where}: FMU '{v}' does not exist (paths are relative to the "
+                         "requirement file)")
+    return str(f)
+
+
+def _resolve_example(fmu: str) -> str:
+    if not fmu.startswith("example:"):
+        return fmu
+    import tempfile
+
+    from toolbox.fmi.examples import build_example
+
+    _, name, version = fmu.split(":")
+    folder = Path(tempfile.gettempdir()) / "toolbox-examples"
+    target = folder / f"{name}_fmi{version}.fmu"
+    return str(target if target.is_file() else build_example(name, folder, int(version)))
+
+
+def _run_one(spec: TestSpec) -> dict:
+    """Run one test (in a worker process): the response and the verdicts."""
+    wall = _time.perf_counter()
+    try:
+        args = dict(spec.args)
+        if "fmu" in args:
+            args["fmu"] = _resolve_example(args["fmu"])
+        resp = step_response(**args)
+        verdicts = check(resp, spec.require)
+        error = None if resp.status == "finished" else f"the run ended early: {resp.status}"
+    except ToolboxError as exc:
+        resp, verdicts, error = None, [], f"{type(exc).__name__}: {exc}"
+    return {"spec": spec, "response": resp, "verdicts": verdicts, "error": error,
+            "time_s": _time.perf_counter() - wall}
+
+
+def run_spec(path, *, workers: int | None = None, scheduler: str | None = None,
+             progress: bool = False) -> list[dict]:
+    """Run every test of a requirement file, in parallel; one dict per test
+    (``spec``, ``response``, ``verdicts``, ``error``, ``time_s``), in file
+    order."""
+    from toolbox.analysis.sweep import run_parallel
+
+    specs = load_spec(path)
+    return run_parallel(_run_one, specs, workers=workers, scheduler=scheduler,
+                        progress=progress)
+
+
+def passed(r: dict) -> bool:
+    return r["error"] is None and all(v.passed for v in r["verdicts"])
+
+
+# ----------------------------------------------------------------- reports
+def table(results: list[dict]) -> str:
+    """The terminal table: test, requirement, limit, measured, verdict."""
+    rows = [("test", "requirement", "limit", "measured", "result")]
+    for r in results:
+        name = r["spec"].name
+        if r["error"]:
+            rows.append((name, "(run)", "", r["error"][:60], "ERROR"))
+        for v in r["verdicts"]:
+            rel = ">=" if v.requirement == "final_value_min" else "<="
+            m = "not reached" if math.isnan(v.measured) else f"{v.measured:.4g}"
+            rows.append((name, v.requirement + (f" ({v.where})" if v.where else ""),
+                         f"{rel} {v.limit:g}", m, "pass" if v.passed else "FAIL"))
+        if not r["verdicts"] and not r["error"]:
+            rows.append((name, "(no requirement)", "", "", "pass"))
+    widths = [max(len(row[i]) for row in rows) for i in range(5)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    n_ok = sum(passed(r) for r in results)
+    lines.append(f"\n{n_ok} passed, {len(results) - n_ok} failed")
+    return "\n".join(lines) + "\n"
+
+
+def junit_xml(results: list[dict], suite: str) -> str:
+    """JUnit XML: one testcase per test; a failure element per violated
+    requirement with its measured value, an error element for a run that
+    could not be measured."""
+    import xml.etree.ElementTree as ET
+
+    failures = sum(1 for r in results if not r["error"] and not passed(r))
+    errors = sum(1 for r in results if r["error"])
+    root = ET.Element("testsuites", tests=str(len(results)), failures=str(failures),
+                      errors=str(errors))
+    ts = ET.SubElement(root, "testsuite", name=suite, tests=str(len(results)),
+                       failures=str(failures), errors=str(errors),
+                       time=f"{sum(r['time_s'] for r in results):.3f}")
+    for r in results:
+        tc = ET.SubElement(ts, "testcase", classname=suite, name=r["spec"].name,
+                           time=f"{r['time_s']:.3f}")
+        if r["error"]:
+            ET.SubElement(tc, "error", message=r["error"][:500], type="run").text = r["error"]
+        for v in r["verdicts"]:
+            if not v.passed:
+                ET.SubElement(tc, "failure", message=v.describe(),
+                              type="requirement").text = v.describe()
+        props = ET.SubElement(tc, "properties")
+        for v in r["verdicts"]:
+            ET.SubElement(props, "property", name=v.requirement,
+                          value="nan" if math.isnan(v.measured) else repr(v.measured))
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, "unicode") + "\n"
+
+
+def _json(obj):
+    if isinstance(obj, dict):
+        return {k: _json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, np.generic):
+        return _json(obj.item())
+    return obj
+
+
+def summary(results: list[dict], path) -> dict:
+    """The figures of a run as a JSON-able dict (no wall-clock times)."""
+    tests = []
+    for r in results:
+        s, resp = r["spec"], r["response"]
+        tests.append({"name": s.name, "kind": s.kind, "passed": passed(r), "error": r["error"],
+                      "setup": {k: v for k, v in s.args.items() if k != "name"},
+                      "requirements": [asdict(v) for v in r["verdicts"]],
+                      "metrics": resp.metrics if resp is not None else None,
+                      "peak_tilt_rad": resp.peak_tilt_rad if resp is not None else None,
+                      "time_in_saturation_s": resp.saturation_s if resp is not None else None})
+    return _json({"file": str(path), "passed": sum(t["passed"] for t in tests),
+                  "failed": sum(not t["passed"] for t in tests), "tests": tests})
+
+
+def write_outputs(results: list[dict], spec_path, out) -> Path:
+    """``summary.json``, one CSV and one plot per test, written into a
+    temporary sibling folder renamed into place at the end."""
+    import os
+    import shutil
+    import tempfile
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
+    try:
+        (tmp / "responses").mkdir()
+        (tmp / "plots").mkdir()
+        for k, r in enumerate(results):
+            resp = r["response"]
+            if resp is None:
+                continue
+            stem = f"{k:02d}_" + "".join(c if c.isalnum() else "_" for c in r["spec"].name)[:60]
+            cols = ["time"] + list(resp.y)
+            data = np.column_stack([resp.time] + [resp.y[s] for s in resp.y])
+            lines = [",".join(cols)] + [",".join(repr(float(v)) for v in row) for row in data]
+            (tmp / "responses" / f"{stem}.csv").write_text("\n".join(lines) + "\n")
+            _plot(resp, r["spec"].require, tmp / "plots" / f"{stem}.png")
+        (tmp / "summary.json").write_text(json.dumps(summary(results, spec_path), indent=2)
+                                          + "\n")
+        for f in tmp.rglob("*"):
+            os.chmod(f, 0o755 if f.is_dir() else 0o644)
+        os.chmod(tmp, 0o755)
+        old = out.with_name(f".{out.name}-old")
+        if out.exists():
+            shutil.rmtree(old, ignore_errors=True)
+            out.rename(old)
+        tmp.rename(out)
+        shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def _plot(resp: StepResponse, require: dict, path: Path) -> None:
+    """The response with the requirement bounds drawn: target, overshoot
+    line, settling band, rise and settling limits."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 3.6))
+    ax = fig.add_subplot()
+    for s, y in resp.y.items():
+        y0, goal = resp.initial[s], resp.target[s]
+        line, = ax.plot(resp.time, y, label=s)
+        c = line.get_color()
+        ax.axhline(goal, color=c, lw=0.8, ls=":")
+        band = 0.02 * abs(goal - y0)
+        ax.axhspan(goal - band, goal + band, color=c, alpha=0.12)
+        if "overshoot_max_pct" in require:
+            ax.axhline(goal + np.sign(goal - y0) * require["overshoot_max_pct"] / 100 *
+                       abs(goal - y0), color=c, lw=0.8, ls="--")
+        m = resp.metrics[s]
+        for key, style in (("settling_time_s", "-."), ("rise_time_s", ":")):
+            if not math.isnan(m[key]):
+                ax.axvline(m[key], color=c, lw=0.7, ls=style)
+    for key, color in (("settling_max_s", "red"), ("rise_max_s", "orange")):
+        if key in require:
+            ax.axvline(require[key], color=color, lw=1.2, label=f"{key} {require[key]:g} s")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"response [{resp.unit}]" if resp.unit else "response")
+    ax.set_title(f"{resp.name}: band 2 %, dashed overshoot limit, dash-dot settling, dotted "
+                 "rise", fontsize=8)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
