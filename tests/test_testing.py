@@ -225,3 +225,15 @@ def test_the_example_requirement_files_pass(tmp_path, spec, capsys):
     assert len(cases) == len(testing.load_spec(path)) >= 2
     assert root.get("failures") == "0" and root.get("errors") == "0"
     assert all(not tc.findall("failure") for tc in cases)
+
+
+def test_a_dask_scheduler_gives_the_same_table(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    spec = tmp_path / "lag.toml"
+    spec.write_text(SPEC.format(settling=2.0).split("[[test]]\nname = \"climb\"")[0])
+    assert main(["test", str(spec), "--workers", "1"]) == 0
+    local = capsys.readouterr().out
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        assert main(["test", str(spec), "--scheduler", cluster.scheduler_address]) == 0
+    assert capsys.readouterr().out == local

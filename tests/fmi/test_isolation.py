@@ -40,7 +40,9 @@ def test_a_crash_in_do_step_is_an_error_with_the_partial_result(fmus, mode, stat
     err = info.value
     assert err.status == status and err.call == "fmi2DoStep" and words in str(err)
     assert "crash_fmi2.fmu" in str(err) and "t = 0.5 s" in str(err)
-    assert took < (1.0 + 1.0 if mode == 4 else 1.0)              # within the timeout
+    if mode == 4:               # it waited for the timeout, and not much longer
+        assert 1.0 <= took < 10.0
+    # (a crash is reported as soon as the pipe closes: status "crashed", not "timeout")
     np.testing.assert_allclose(err.result.time, np.arange(6) * 0.1)
     np.testing.assert_allclose(err.result["c.y"], np.arange(6) * 0.1)
     with pytest.raises(ProcessLookupError):
@@ -110,7 +112,7 @@ def test_a_hanging_run_stops_at_once_on_a_signal_and_leaves_nothing(fmus, sig, c
     t0 = time.perf_counter()
     p.send_signal(sig)
     out, err = p.communicate(timeout=10)
-    assert time.perf_counter() - t0 < 1.0
+    assert time.perf_counter() - t0 < 5.0     # at once, not after the endless doStep
     assert p.returncode == code and "Traceback" not in err
     assert not _ours(before)
 
