@@ -12,6 +12,8 @@ Sub-commands:
 - ``toolbox study compare --out DIR [--scheduler tcp://HOST:PORT] [--workers N]``.
 - ``toolbox test FILE.toml [--junit FILE.xml] [--out DIR] [--workers N]
   [--scheduler ADDR]``: step-response requirements checked (exit 1 if any fails).
+- ``toolbox fuzzy export [--module seed|all|pos_x...] --format fis|fcl|fll --out PATH``
+  and ``toolbox fuzzy import PATH [--at E DE]``: fuzzy systems in other tools' formats.
 - ``toolbox plan --scenario FILE --out DIR``: path planning (chapter 2).
 - ``toolbox mission --scenario FILE [--controller fuzzy|pid|lqr] [--plant native|fmu]
   --out DIR``: the navigation mission (chapter 4).
@@ -360,6 +362,36 @@ def _test(args) -> int:
     return 0 if all(testing.passed(r) for r in results) and len(results) == len(specs) else 1
 
 
+def _fuzzy(args) -> int:
+    from toolbox.control import fuzzy_io
+    from toolbox.control.fuzzy import seed_module
+
+    if args.fuzzy_command == "export":
+        modules = {"seed": seed_module()}
+        if args.module != "seed":
+            modules = fuzzy_io.controller_modules(args.gains)
+            if args.module != "all":
+                if args.module not in modules:
+                    raise ToolboxError(f"--module {args.module}: use seed, all or one of "
+                                       f"{', '.join(modules)}")
+                modules = {args.module: modules[args.module]}
+        out = Path(args.out)
+        for name, m in modules.items():
+            target = out if len(modules) == 1 and out.suffix else out / f"{name}.{args.format}"
+            if target.suffix.lstrip(".") != args.format:
+                raise ToolboxError(f"--out {target}: the suffix must be .{args.format}")
+            print(f"wrote {fuzzy_io.export_module(m, target, name)}")
+        return 0
+    m = fuzzy_io.import_module(args.path)
+    print(f"{args.path}: Mamdani, {m.defuzz}, default {m.default:g}")
+    for v in (m.e, m.de, m.out):
+        print(f"  {v.name:<10} [{v.lo:g}, {v.hi:g}]  {' '.join(v.names)}")
+    print(f"  {len(m.rules.as_list())} rules")
+    for e, de in args.at or []:
+        print(f"  u({e:g}, {de:g}) = {float(m(e, de))!r}")
+    return 0
+
+
 def _plan(args) -> int:
     from toolbox.navigation.study import plan_scenario
 
@@ -457,6 +489,19 @@ def _parser() -> argparse.ArgumentParser:
     te.add_argument("--workers", type=int, help="local processes (default: all cores)")
     te.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
     te.set_defaults(func=_test)
+    fz = sub.add_parser("fuzzy", help="fuzzy systems as MATLAB FIS, IEC 61131-7 FCL, FLL"
+                        ).add_subparsers(dest="fuzzy_command", required=True)
+    fe = fz.add_parser("export", help="write the seed module or the controller's modules")
+    fe.add_argument("--module", default="seed", help="seed, all, or one of the nine (pos_x ...)")
+    fe.add_argument("--format", choices=("fis", "fcl", "fll"), default="fis")
+    fe.add_argument("--gains", default="seed", help="gain file of the nine modules")
+    fe.add_argument("--out", type=Path, required=True, help="a file, or a folder for 'all'")
+    fe.set_defaults(func=_fuzzy)
+    fi = fz.add_parser("import", help="read a .fis, .fcl or .fll file and describe it")
+    fi.add_argument("path", type=Path)
+    fi.add_argument("--at", type=float, nargs=2, action="append", metavar=("E", "DE"),
+                    help="evaluate the module at (e, de)")
+    fi.set_defaults(func=_fuzzy)
     pl = sub.add_parser("plan", help="plan a scenario file (studies/scenarios/*.toml)")
     pl.add_argument("--scenario", type=Path, required=True)
     pl.add_argument("--out", type=Path, default=Path("studies/out/plan"))

@@ -254,6 +254,37 @@ class MamdaniModule:
                 and self._uni_de is not None:
             self._build_scalar()
 
+    # exchange formats (toolbox.control.fuzzy_io)
+    def to_fis(self, path, name: str = "module"):
+        """Write as a MATLAB FIS file."""
+        from toolbox.control.fuzzy_io import to_fis
+        return to_fis(self, path, name)
+
+    def to_fcl(self, path, name: str = "module"):
+        """Write as an IEC 61131-7 FCL function block."""
+        from toolbox.control.fuzzy_io import to_fcl
+        return to_fcl(self, path, name)
+
+    def to_fll(self, path, name: str = "module", resolution: int = 100):
+        """Write in the fuzzylite language."""
+        from toolbox.control.fuzzy_io import to_fll
+        return to_fll(self, path, name, resolution)
+
+    @classmethod
+    def from_fis(cls, path) -> "MamdaniModule":
+        from toolbox.control.fuzzy_io import from_fis
+        return from_fis(path)
+
+    @classmethod
+    def from_fcl(cls, path) -> "MamdaniModule":
+        from toolbox.control.fuzzy_io import from_fcl
+        return from_fcl(path)
+
+    @classmethod
+    def from_fll(cls, path) -> "MamdaniModule":
+        from toolbox.control.fuzzy_io import from_fll
+        return from_fll(path)
+
     def _build_scalar(self):
         """Scalar calls go through the CasADi form of the same closed formula,
         evaluated into preallocated buffers (about a microsecond a call)."""
