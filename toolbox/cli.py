@@ -14,6 +14,8 @@ Sub-commands:
   [--scheduler ADDR]``: step-response requirements checked (exit 1 if any fails).
 - ``toolbox fuzzy export [--module seed|all|pos_x...] --format fis|fcl|fll --out PATH``
   and ``toolbox fuzzy import PATH [--at E DE]``: fuzzy systems in other tools' formats.
+- ``toolbox ssp simulate FILE.ssp [--stop T] [--step H] [--out FILE.csv]`` and
+  ``toolbox ssp export --out FILE.ssp``: systems of FMUs as SSP archives.
 - ``toolbox plan --scenario FILE --out DIR``: path planning (chapter 2).
 - ``toolbox mission --scenario FILE [--controller fuzzy|pid|lqr] [--plant native|fmu]
   --out DIR``: the navigation mission (chapter 4).
@@ -392,6 +394,57 @@ def _fuzzy(args) -> int:
     return 0
 
 
+def _ssp(args) -> int:
+    from toolbox.core import Master, Result
+    from toolbox.fmi.ssp import load_ssp, to_ssp
+
+    if args.ssp_command == "simulate":
+        system = load_ssp(args.path)
+        try:
+            start = system.start_time or 0.0
+            stop = args.stop if args.stop is not None else (system.stop_time or 1.0)
+            step = args.step if args.step is not None else (system.step or (stop - start) / 500)
+            res = Master(system.diagram, step, t0=start).run(stop)
+            out = Result(res.time, res.signals, res.status, res.reason, res.units)
+            if args.out:
+                print(f"wrote {len(out)} samples of {len(out.signals)} outputs to "
+                      f"{out.save(args.out, header=False)}")
+            else:
+                sys.stdout.write(out.to_csv(header=False))
+        finally:
+            system.close()
+        return 0
+    import tempfile
+
+    from toolbox.control.fuzzy_controller import FuzzyController
+    from toolbox.core import Diagram
+    from toolbox.fmi import FmuBlock
+    from toolbox.fmi.export import export_fmu
+
+    with tempfile.TemporaryDirectory(prefix="toolbox-ssp-") as tmp:
+        plant = export_fmu(_model("quadrotor", "os4"), Path(tmp) / "plant.fmu", 2)
+        ctrl_model = FuzzyController("ctrl").model
+        ctrl = export_fmu(ctrl_model, Path(tmp) / "ctrl.fmu", 2)
+        d = Diagram("quadrotor_fuzzy")
+        p = FmuBlock(plant, "plant", vectors=False)
+        c = FmuBlock(ctrl, "ctrl", vectors=False, sample_period=ctrl_model.sample_period)
+        d.add(p, c)
+        for i in range(4):
+            d.connect(f"ctrl.F[{i}]", f"plant.F[{i}]")
+        for sig in ("pos", "vel", "att", "rates"):
+            for i in range(3):
+                d.connect(f"plant.{sig}[{i}]", f"ctrl.{sig}[{i}]")
+        for i, axis in enumerate("xyz"):
+            d.expose_input(f"ref_{axis}", f"ctrl.ref[{i}]", default=[2.0, 3.0, 10.0][i])
+            d.expose_output(axis, f"plant.pos[{i}]")
+        path = to_ssp(d, args.out, stop_time=20.0)
+        p.close()
+        c.close()
+    print(f"wrote {path}: the quad-rotor plant and the fuzzy controller as FMUs, reference "
+          "inputs ref_x, ref_y, ref_z, outputs x, y, z")
+    return 0
+
+
 def _plan(args) -> int:
     from toolbox.navigation.study import plan_scenario
 
@@ -502,6 +555,17 @@ def _parser() -> argparse.ArgumentParser:
     fi.add_argument("--at", type=float, nargs=2, action="append", metavar=("E", "DE"),
                     help="evaluate the module at (e, de)")
     fi.set_defaults(func=_fuzzy)
+    ss = sub.add_parser("ssp", help="systems of FMUs as SSP files").add_subparsers(
+        dest="ssp_command", required=True)
+    sps = ss.add_parser("simulate", help="run an .ssp through the master, write a CSV")
+    sps.add_argument("path", type=Path)
+    sps.add_argument("--stop", type=float, help="stop time in s (default experiment)")
+    sps.add_argument("--step", type=float, help="master step in s (smallest component step)")
+    sps.add_argument("--out", type=Path, help="CSV file (default: standard output)")
+    sps.set_defaults(func=_ssp)
+    spe = ss.add_parser("export", help="the mission's plant and fuzzy controller as an .ssp")
+    spe.add_argument("--out", type=Path, required=True)
+    spe.set_defaults(func=_ssp)
     pl = sub.add_parser("plan", help="plan a scenario file (studies/scenarios/*.toml)")
     pl.add_argument("--scenario", type=Path, required=True)
     pl.add_argument("--out", type=Path, default=Path("studies/out/plan"))

@@ -111,6 +111,13 @@ class Diagram(Block):
         self.outputs = self.outputs + (Port(name, port.shape, port.unit, port.doc, port.kind),)
         self._system = None
 
+    def to_ssp(self, path, **kwargs):
+        """Write this diagram of FMU blocks as an SSP archive
+        (:func:`toolbox.fmi.ssp.to_ssp`)."""
+        from toolbox.fmi.ssp import to_ssp
+
+        return to_ssp(self, path, **kwargs)
+
     # ------------------------------------------------------------- flattening
     def _flatten(self, prefix: str = ""):
         """Leaf blocks by qualified name, wires between leaf ports, and the map
