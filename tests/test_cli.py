@@ -85,3 +85,26 @@ def test_export_writes_a_valid_fmu(tmp_path, capsys):
     assert validate_fmu(str(out)) == []
     assert main(["export", "quadrotor", "--vehicle", "nosuch", "--out", str(out)]) == 2
     assert "no vehicle file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args,match", [
+    (["--stop", "nan"], "--stop nan is not a finite number of seconds"),
+    (["--stop", "inf"], "--stop inf is not a finite number"),
+    (["--stop", "1e300"], "steps, more than 1e+08: shorten the run or take a larger step"),
+    (["--step", "0"], "--step 0.0 must be a positive number"),
+    (["--stop", "-1"], "--stop -1.0 must be after the start time"),
+])
+def test_fmu_simulate_refuses_impossible_runs(lag_fmu, capsys, args, match):
+    assert main(["fmu", "simulate", str(lag_fmu), *args]) == 2
+    err = capsys.readouterr().err
+    assert match in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_outputs_that_cannot_be_written_are_one_line(lag_fmu, tmp_path, capsys):
+    (tmp_path / "d.csv").mkdir()
+    assert main(["fmu", "simulate", str(lag_fmu), "--out", str(tmp_path / "d.csv")]) == 2
+    assert f"Is a directory, not a file: '{tmp_path / 'd.csv'}'" in capsys.readouterr().err
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["fmu", "simulate", str(lag_fmu), "--out", str(blocker / "r.csv")]) == 2
+    assert f"'{blocker / 'r.csv'}'" in capsys.readouterr().err

@@ -34,6 +34,27 @@ from toolbox.errors import ToolboxError
 __all__ = ["main"]
 
 
+MAX_STEPS = 10 ** 8      # a run longer than this is refused: it would not end in a session
+
+
+def _run_size(start: float, stop: float, step: float) -> None:
+    """Refuse a stop time or step that is not a finite positive number, or a
+    run of more than MAX_STEPS steps, before anything runs."""
+    import math
+
+    for name, v in (("--stop", stop), ("--step", step)):
+        if not math.isfinite(v):
+            raise ToolboxError(f"{name} {v!r} is not a finite number of seconds")
+    if step <= 0:
+        raise ToolboxError(f"--step {step!r} must be a positive number of seconds")
+    if stop <= start:
+        raise ToolboxError(f"--stop {stop!r} must be after the start time {start!r} s")
+    n = (stop - start) / step
+    if n > MAX_STEPS:
+        raise ToolboxError(f"--stop {stop:g} s with --step {step:g} s is {n:.3g} steps, more than "
+                           f"{MAX_STEPS:.0e}: shorten the run or take a larger step")
+
+
 def _fail(msg: str) -> int:
     print(f"toolbox: error: {msg}", file=sys.stderr)
     return 2
@@ -201,6 +222,7 @@ def _fmu_simulate(args) -> int:
         step = args.step if args.step is not None else (
             float(de.stepSize) if de is not None and de.stepSize is not None else
             (stop - start) / 500)
+        _run_size(start, stop, step)
         master = Master(d, step, t0=start)
         n = round((stop - start) / step)
         try:
@@ -404,6 +426,7 @@ def _ssp(args) -> int:
             start = system.start_time or 0.0
             stop = args.stop if args.stop is not None else (system.stop_time or 1.0)
             step = args.step if args.step is not None else (system.step or (stop - start) / 500)
+            _run_size(start, stop, step)
             res = Master(system.diagram, step, t0=start).run(stop)
             out = Result(res.time, res.signals, res.status, res.reason, res.units)
             if args.out:
@@ -605,6 +628,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("toolbox: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:     # a file or folder that cannot be read or written
+        if exc.filename is None:
+            raise
+        return _fail(f"{exc.strerror or exc}: '{exc.filename}'")
     except BrokenPipeError:   # `toolbox ... | head`
         return 0
     finally:

@@ -125,13 +125,13 @@ def build_standalone(name: str, out_dir, fmi_version: int = 2) -> Path:
     ident, versions = STANDALONE[name]
     if fmi_version not in versions:
         raise ValueError(f"standalone FMU '{name}' exists for FMI {versions} only")
-    files = {n: (_STANDALONE / n).read_text()
-             for n in ("tb_standalone.h", "tb_common.c.inc", f"tb_fmi{fmi_version}.c")
-             if n != "tb_common.c.inc"}
-    files["tb_common.c.inc"] = (_STANDALONE / "tb_common.c").read_text()
-    files[f"tb_fmi{fmi_version}.c"] = files[f"tb_fmi{fmi_version}.c"].replace(
-        '#include "tb_common.c"', '#include "tb_common.c.inc"')
-    files[f"{name}.c"] = (_STANDALONE / f"{name}.c").read_text()
+    wrapper = f"tb_fmi{fmi_version}.c"
+    # the shared part is included by the wrapper, so it must not compile on its own
+    files = {"tb_standalone.h": (_STANDALONE / "tb_standalone.h").read_text(),
+             "tb_common.c.inc": (_STANDALONE / "tb_common.c").read_text(),
+             wrapper: (_STANDALONE / wrapper).read_text().replace(
+                 '#include "tb_common.c"', '#include "tb_common.c.inc"'),
+             f"{name}.c": (_STANDALONE / f"{name}.c").read_text()}
     xml = (_STANDALONE / f"{name}.fmi{fmi_version}.xml").read_text()
     resources = {f.name[len(name) + 1:]: f.read_bytes()
                  for f in _STANDALONE.glob(f"{name}.*.txt")}
