@@ -568,7 +568,8 @@ def summary(results: list[dict], path) -> dict:
 
 def write_outputs(results: list[dict], spec_path, out) -> Path:
     """``summary.json``, one CSV and one plot per test, written into a
-    temporary sibling folder renamed into place at the end."""
+    temporary sibling folder renamed into place at the end (files 0666 and
+    folders 0777 less the umask)."""
     import os
     import shutil
     import tempfile
@@ -591,9 +592,10 @@ def write_outputs(results: list[dict], spec_path, out) -> Path:
             _plot(resp, r["spec"].require, tmp / "plots" / f"{stem}.png")
         (tmp / "summary.json").write_text(json.dumps(summary(results, spec_path), indent=2)
                                           + "\n")
-        for f in tmp.rglob("*"):
-            os.chmod(f, 0o755 if f.is_dir() else 0o644)
-        os.chmod(tmp, 0o755)
+        mask = os.umask(0)
+        os.umask(mask)
+        for f in [tmp, *tmp.rglob("*")]:      # mkdtemp makes 0700: the usual modes
+            os.chmod(f, (0o777 if f.is_dir() else 0o666) & ~mask)
         old = out.with_name(f".{out.name}-old")
         if out.exists():
             shutil.rmtree(old, ignore_errors=True)

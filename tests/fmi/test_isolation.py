@@ -153,3 +153,22 @@ def test_the_pipe_only_protocol_gives_the_same_results(standalone, fmus, monkeyp
     with pytest.raises(FmuError, match="SIGABRT"):
         Master(d, 0.1).run(1.0)
     blk.close()
+
+
+def test_an_isolated_fmu_made_on_a_thread_outlives_that_thread(standalone):
+    """prctl(2) ties the parent-death signal to the spawning thread, so a block
+    made on a worker thread asks for none; it runs after that thread ended."""
+    import threading
+
+    made = {}
+    th = threading.Thread(target=lambda: made.update(
+        blk=FmuBlock(standalone["vanderpol", 2], "v", isolate=True)))
+    th.start()
+    th.join()
+    blk = made["blk"]
+    d = Diagram()
+    d.add(blk)
+    time.sleep(0.2)
+    res = Master(d, 0.01).run(1.0)
+    assert len(res) == 101
+    blk.close()

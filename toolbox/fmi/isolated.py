@@ -28,8 +28,10 @@ Crashes and hangs
     the master keeps the partial result. With ``timeout`` (s), a call that
     takes longer kills the worker and raises the same kind of error. Ctrl-C
     interrupts the wait at once and kills the worker. The next ``start``
-    launches a new worker. The worker ignores SIGINT and dies with its parent
-    (``PR_SET_PDEATHSIG``).
+    launches a new worker. The worker ignores SIGINT, ends when the pipe
+    closes (its parent is gone), and is killed with its parent even inside a
+    hanging FMU call (``PR_SET_PDEATHSIG``, asked for when the block is
+    created on the main thread: prctl(2) ties it to the spawning thread).
 """
 from __future__ import annotations
 
@@ -44,6 +46,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 import weakref
 from typing import Any, Mapping
@@ -221,7 +224,11 @@ class IsolatedFmuBlock(_FmuBase):
         try:
             proc = subprocess.Popen(
                 [sys.executable, "-m", "toolbox.fmi.worker", str(cmd_r), str(rep_w), str(fd),
-                 str(self._layout.size)],
+                 str(self._layout.size),
+                 # the kernel's parent-death signal follows the spawning *thread*
+                 # (prctl(2)): only ask for it from the main thread; elsewhere the
+                 # pipe's end-of-file still ends an idle worker
+                 "1" if threading.current_thread() is threading.main_thread() else "0"],
                 pass_fds=(cmd_r, rep_w, fd), stdin=subprocess.DEVNULL, stdout=sys.stderr.fileno()
                 if _has_fileno(sys.stderr) else subprocess.DEVNULL, close_fds=True)
         finally:

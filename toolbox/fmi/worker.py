@@ -1,6 +1,6 @@
 """The worker process of an isolated FMU (see :mod:`toolbox.fmi.isolated`).
 
-``python -m toolbox.fmi.worker CMD_FD REPLY_FD SHM_FD SHM_SIZE``: runs an
+``python -m toolbox.fmi.worker CMD_FD REPLY_FD SHM_FD SHM_SIZE DIE_WITH_PARENT``: runs an
 in-process FmuBlock on the parent's commands: the step commands through the
 shared block, the rare ones through the pipe. It ignores SIGINT (the parent
 handles Ctrl-C and kills it) and dies with its parent.
@@ -158,8 +158,9 @@ class Worker:
 
 def main(argv):
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent()
-    cmd, rep, shm_fd, size = (int(a) for a in argv)
+    cmd, rep, shm_fd, size, with_parent = (int(a) for a in argv)
+    if with_parent:
+        _die_with_parent()
     w = Worker(cmd, rep, mmap.mmap(shm_fd, size))
     try:
         w.run()
