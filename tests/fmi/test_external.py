@@ -44,3 +44,11 @@ def test_the_cli_equals_fmpy(standalone, tmp_path, name, version, iface, capsys)
     assert compared >= 1
     if name == "stair":
         assert "the FMU ended the simulation at t = 9 s" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name,version", [(n, v) for n, (_, vs) in STANDALONE.items()
+                                          for v in vs])
+def test_the_standalone_fmus_are_valid_for_fmpy(standalone, name, version):
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(standalone[name, version])) == []
