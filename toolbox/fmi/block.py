@@ -337,6 +337,9 @@ class FmuBlock(_FmuBase):
         self._out_dep = _groups(ad, [s for s in it.outputs if self.feedthrough[s.port.name]])
         for g in self._in + self._out + self._out_free + self._out_dep:
             g.bind(ad)
+        self._direct = self.has_feedthrough       # asked at every output: computed once
+        self._cs = self.interface == "cs"
+        self._me_discrete = False
         if self.interface == "me":
             self._x = np.zeros(self._nx)
             self._dx = np.zeros(self._nx)
@@ -351,6 +354,7 @@ class FmuBlock(_FmuBase):
             self._get_z = getattr(ad.dll, f"fmi{self.fmi_version}GetEventIndicators")
             self._discrete_in = {s.port.name for s in it.inputs if any(
                 self._md_vars[e.name].variability != "continuous" for e in s.elements)}
+            self._me_discrete = bool(self._discrete_in)
 
     def _set_groups(self, groups, values: Mapping[str, Any]):
         for g in groups:
@@ -359,6 +363,8 @@ class FmuBlock(_FmuBase):
                 try:
                     if shape == ():
                         view[off] = values[name]
+                    elif len(shape) == 1:
+                        view[off:off + size] = values[name]
                     else:
                         view[off:off + size] = np.ravel(values[name])
                 except OverflowError:
@@ -391,7 +397,8 @@ class FmuBlock(_FmuBase):
                 continue
             vals = g.view.astype(_NP[g.kind])      # one fresh array; ports are views of it
             for name, off, size, shape in g.layout:
-                y[name] = vals[off].item() if shape == () else vals[off:off + size].reshape(shape)
+                y[name] = vals[off].item() if shape == () else vals[off:off + size] \
+                    if len(shape) == 1 else vals[off:off + size].reshape(shape)
         return y
 
     def _apply_starts(self):
@@ -482,7 +489,7 @@ class FmuBlock(_FmuBase):
         return y
 
     def _output(self, t: float, u: dict) -> dict:
-        if self.has_feedthrough:
+        if self._direct:
             self._set_inputs(u, t)
             self._inputs_set_at = t   # the master advances next with the same inputs
         t_free, free = self._free_cache
@@ -492,7 +499,7 @@ class FmuBlock(_FmuBase):
         return self._get_groups(self._out)
 
     def _set_inputs(self, u: dict, t: float):
-        if self.interface == "me" and self._discrete_in:
+        if self._me_discrete:
             now = {n: np.copy(u[n]) for n in self._discrete_in}
             if self._last_discrete is not None and any(
                     not np.array_equal(now[n], self._last_discrete[n]) for n in now):
@@ -520,7 +527,7 @@ class FmuBlock(_FmuBase):
         if self.inputs and self._inputs_set_at != t:
             self._set_inputs(u, t)
         self._inputs_set_at = None
-        if self.interface == "cs":
+        if self._cs:
             terminate, last = self._adapter.do_step(t, dt)
             if terminate:
                 self._state = "terminated_by_fmu"
