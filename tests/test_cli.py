@@ -108,3 +108,25 @@ def test_outputs_that_cannot_be_written_are_one_line(lag_fmu, tmp_path, capsys):
     blocker.write_text("x")
     assert main(["fmu", "simulate", str(lag_fmu), "--out", str(blocker / "r.csv")]) == 2
     assert f"'{blocker / 'r.csv'}'" in capsys.readouterr().err
+
+
+def test_ctrl_c_stops_a_sweep_at_once(tmp_path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) during
+    `study compare` cancels the queued runs: exit 130 in about a second, one
+    line, no traceback from the workers."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "toolbox.cli", "study", "compare", "--out",
+                          str(tmp_path / "cmp"), "--workers", "2"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(4.0)                       # imports done, runs under way
+    t0 = time.perf_counter()
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 130 and "Traceback" not in err, err[-2000:]
+    assert err.strip().splitlines()[-1] == "toolbox: interrupted"
+    assert time.perf_counter() - t0 < 5.0  # not the remaining runs (about 8 s)

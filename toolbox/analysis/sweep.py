@@ -41,14 +41,33 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
                 bar.update(1)
             return out
         results: list = [None] * len(cases)
-        with ProcessPoolExecutor(max_workers=n) as pool:
+        pool = ProcessPoolExecutor(max_workers=n, initializer=_quiet_worker)
+        try:
             futures = {pool.submit(fn, c): i for i, c in enumerate(cases)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
                 bar.update(1)
+        except BaseException:
+            # Ctrl-C, or a case that failed: drop the queued runs and stop the
+            # running ones now instead of waiting for every one of them
+            procs = list(getattr(pool, "_processes", {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                proc.terminate()
+            raise
+        pool.shutdown()
         return results
     finally:
         bar.close()
+
+
+def _quiet_worker():
+    """Workers leave Ctrl-C to the parent, which stops them with SIGTERM (its
+    default action: a forked worker may have inherited a Python handler)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _bar(total, progress):
