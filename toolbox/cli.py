@@ -8,7 +8,7 @@ Sub-commands:
   [--timeout S]] [--out FILE.csv]``: run one FMU through the master.
 - ``toolbox export quadrotor [--vehicle NAME] [--fmi 2|3] --out PATH.fmu``.
 - ``toolbox linearize quadrotor [--vehicle NAME] [--at hover] [--out FILE.json]``.
-- ``toolbox study step --controller fuzzy|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
+- ``toolbox study step --controller fuzzy|fuzzy_i|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
 - ``toolbox study compare --out DIR [--scheduler tcp://HOST:PORT] [--workers N]``.
 - ``toolbox test FILE.toml [--junit FILE.xml] [--out DIR] [--workers N]
   [--scheduler ADDR]``: step-response requirements checked (exit 1 if any fails).
@@ -17,7 +17,7 @@ Sub-commands:
 - ``toolbox ssp simulate FILE.ssp [--stop T] [--step H] [--out FILE.csv]`` and
   ``toolbox ssp export --out FILE.ssp``: systems of FMUs as SSP archives.
 - ``toolbox plan --scenario FILE --out DIR``: path planning (chapter 2).
-- ``toolbox mission --scenario FILE [--controller fuzzy|pid|lqr] [--plant native|fmu]
+- ``toolbox mission --scenario FILE [--controller fuzzy|fuzzy_i|pid|lqr] [--plant native|fmu]
   --out DIR``: the navigation mission (chapter 4).
 - ``toolbox demo --out DIR``: the most complete study available.
 - ``toolbox build-fmus --out DIR``: the FMUs the toolbox exports.
@@ -547,7 +547,7 @@ def _parser() -> argparse.ArgumentParser:
     st = sub.add_parser("study", help="control-design studies").add_subparsers(
         dest="study_command", required=True)
     sp = st.add_parser("step", help="one step response")
-    sp.add_argument("--controller", default="fuzzy", help="fuzzy, pid or lqr")
+    sp.add_argument("--controller", default="fuzzy", help="fuzzy, fuzzy_i, pid or lqr")
     sp.add_argument("--axis", default="xyz", help="x, y, z, yaw or xyz")
     sp.add_argument("--size", type=float, default=1.0,
                     help="step size in m (rad for yaw); xyz steps (0.2, 0.3, 1) times it")
@@ -595,7 +595,7 @@ def _parser() -> argparse.ArgumentParser:
     pl.set_defaults(func=_plan)
     mi = sub.add_parser("mission", help="fly a scenario: planner, sequencer, controller, plant")
     mi.add_argument("--scenario", type=Path, required=True)
-    mi.add_argument("--controller", default="fuzzy", help="fuzzy, pid or lqr")
+    mi.add_argument("--controller", default="fuzzy", help="fuzzy, fuzzy_i, pid or lqr")
     mi.add_argument("--plant", default="native", help="native (CasADi) or fmu (exported)")
     mi.add_argument("--mode", help="spheres (acceptance spheres) or stop (stop-and-go)")
     mi.add_argument("--radius", type=float, help="acceptance-sphere radius, m")

@@ -41,7 +41,7 @@ def test_dask_path_gives_the_same_results_as_the_local_path():
 def test_compare_writes_every_output(tmp_path):
     cases = [c for c in compare_cases() if c.variant in ("nominal", "wind")]
     summary = compare_study(tmp_path, workers=2, progress=False, cases=cases)
-    assert len(summary["runs"]) == len(cases) == 3 * 5 + 3 + 3
+    assert len(summary["runs"]) == len(cases) == 4 * 5 + 4 + 4      # fuzzy, fuzzy_i, pid, lqr
     for name in ("summary.json", "table.md", "figures.png", "step_x.png", "step_yaw.png"):
         assert (tmp_path / name).is_file()
     assert len(list((tmp_path / "responses").glob("*.csv"))) == len(set(c.label for c in cases))

@@ -131,3 +131,33 @@ def test_controller_exports_as_an_fmu_that_matches_the_block(tmp_path):
     wrong = FmuBlock(path, "ctrl")
     with pytest.raises(FmuError, match="sampled every 0.01 s"):
         closed_loop((0, 0, 0), (1, 1, 1), stop=0.01, ctrl=wrong)
+
+
+def test_integral_action_removes_the_offsets_and_keeps_no_overshoot():
+    """fuzzy_i (a PI velocity loop under the position modules): the plain
+    controller stalls under mass +30 % and drifts under wind; with the
+    integral both settle on the target, and the nominal step still has no
+    overshoot (the dissertation's property)."""
+    from toolbox.analysis.studies import Case, run_case
+
+    for variant in ("nominal", "mass+30%", "wind"):
+        plain = run_case(Case("fuzzy", "xyz", 10.0, variant, stop=25.0))["figures"]
+        with_i = run_case(Case("fuzzy_i", "xyz", 10.0, variant, stop=25.0))["figures"]
+        for axis, m in with_i.items():
+            assert m["overshoot_percent"] < 0.5, (variant, axis, m)
+            assert m["steady_state_error"] < 0.01, (variant, axis, m)
+            assert m["settling_time_s"] < 14.0, (variant, axis, m)
+        if variant != "nominal":       # what the integral is for
+            assert max(f["steady_state_error"] for f in plain.values()) > 0.5
+
+
+def test_the_integral_is_clamped_and_exports_like_the_block(tmp_path):
+    from toolbox.control.fuzzy_controller import FuzzyIController
+
+    native = FuzzyIController("ctrl")
+    assert native.model.nx == 25 + 3
+    path = export_fmu(native.model, tmp_path / "fuzzy_i.fmu", 2)
+    fmu = FmuBlock(path, "ctrl", sample_period=0.01)
+    a = closed_loop((0, 0, 0), (2, 3, 10), stop=6.0, ctrl=FuzzyIController("ctrl"))
+    b = closed_loop((0, 0, 0), (2, 3, 10), stop=6.0, ctrl=fmu)
+    np.testing.assert_allclose(b["plant.pos"], a["plant.pos"], rtol=0, atol=1e-9)

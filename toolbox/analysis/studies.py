@@ -27,7 +27,7 @@ from toolbox.errors import ToolboxError
 __all__ = ["Case", "CONTROLLERS", "AXES", "VARIANTS", "make_controller", "run_case",
            "step_study", "compare_cases", "compare_study"]
 
-CONTROLLERS = ("fuzzy", "pid", "lqr")
+CONTROLLERS = ("fuzzy", "fuzzy_i", "pid", "lqr")
 AXES = ("x", "y", "z", "yaw", "xyz")
 #: robustness variants of the comparison: plant changes, disturbances, noise
 VARIANTS = {
@@ -63,7 +63,8 @@ class Case:
 
 
 def make_controller(kind: str, name: str = "ctrl", *, jit: bool = False):
-    """A controller block by name: ``fuzzy``, ``pid`` or ``lqr``, or a
+    """A controller block by name: ``fuzzy``, ``fuzzy_i`` (with integral
+    action), ``pid`` or ``lqr``, or a
     controller FMU (a path ending in ``.fmu``) with the controllers' ports
     (:mod:`toolbox.control.common`: inputs ``ref``, ``pos``, ``vel``, ``att``
     and optionally ``yaw_ref`` and ``rates``; output ``F``), sampled at its
@@ -73,6 +74,9 @@ def make_controller(kind: str, name: str = "ctrl", *, jit: bool = False):
     if kind == "fuzzy":
         from toolbox.control.fuzzy_controller import FuzzyController
         return FuzzyController(name, jit=jit)
+    if kind == "fuzzy_i":
+        from toolbox.control.fuzzy_controller import FuzzyIController
+        return FuzzyIController(name, jit=jit)
     if kind == "pid":
         from toolbox.control.pid import PidController
         return PidController(name, jit=jit)
@@ -373,7 +377,7 @@ def _plot_chart(path: Path, results) -> None:
     present = {r["case"]["variant"] for r in results if r["case"]["axis"] == "xyz"}
     variants = [v for v in VARIANTS if v in present]
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    width = 0.27
+    width = 0.8 / len(CONTROLLERS)
     for i, c in enumerate(CONTROLLERS):
         ts, os_ = [], []
         for v in variants:
@@ -385,7 +389,7 @@ def _plot_chart(path: Path, results) -> None:
                 continue
             ts.append(max(f["settling_time_s"] for f in r["figures"].values()))
             os_.append(min(200.0, max(f["overshoot_percent"] for f in r["figures"].values())))
-        x = np.arange(len(variants)) + (i - 1) * width
+        x = np.arange(len(variants)) + (i - (len(CONTROLLERS) - 1) / 2) * width
         axes[0].bar(x, ts, width, label=c)
         axes[1].bar(x, os_, width, label=c)
     for ax, name in zip(axes, ("settling time (2 %) [s]", "overshoot [%]")):

@@ -63,7 +63,7 @@ from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
 from toolbox.plants.vehicle import load_vehicle, models_dir
 
 __all__ = ["DesignTargets", "design_gains", "load_gains", "write_gains", "module_slope",
-           "controller_model", "FuzzyController", "MODULES"]
+           "controller_model", "FuzzyController", "FuzzyIController", "MODULES"]
 
 #: module name -> (error, unit of e, unit of the output)
 MODULES = {
@@ -91,6 +91,7 @@ class DesignTargets:
     span_min: float = 0.5        # m, smallest span of the synchronised position modules
     rate_filter: float = 0.03    # s, time constant of the low-pass on every error rate
     sample_period: float = 0.01  # s, the controller's rate (100 Hz)
+    ti_vel: float = 1.0          # s, integral time of the velocity loops (fuzzy_i only)
 
 
 def module_slope() -> float:
@@ -157,7 +158,7 @@ def write_gains(path: str | Path, vehicle: str = "os4",
              "", "[design]", f'vehicle = "{vehicle}"']
     units = {"omega_att": "rad/s", "omega_yaw": "rad/s", "k_v": "1/s", "k_p": "1/s",
              "zeta_pos": "1", "a_max_z": "m/s2", "tilt_max": "rad", "torque_share": "1",
-             "span_min": "m", "rate_filter": "s", "sample_period": "s"}
+             "span_min": "m", "rate_filter": "s", "sample_period": "s", "ti_vel": "s"}
     for k, v in asdict(targets).items():
         lines.append(f"{k} = {v!r}  # {units[k]}")
     for name, gm in gains.items():
@@ -205,7 +206,7 @@ _N_STATE = 9 + 1 + 3 + 3 + 9      # previous errors, started flag, last ref, spa
 
 
 def controller_model(gains: Mapping | None = None, targets: DesignTargets | None = None,
-                     vehicle: str = "os4") -> CasadiModel:
+                     vehicle: str = "os4", *, integral: bool = False) -> CasadiModel:
     """The controller as a discrete-time :class:`CasadiModel` (sampled at
     ``targets.sample_period``), so that the same expressions run in the block
     and in its exported FMU.
@@ -213,6 +214,15 @@ def controller_model(gains: Mapping | None = None, targets: DesignTargets | None
     States ``z`` (25): the previous errors of the nine modules, a started
     flag, the last reference, the spans of the position modules and the
     filtered error rates.
+
+    ``integral=True`` (the controller ``fuzzy_i``) adds integral action to
+    the three velocity loops: ``a = G fuzzy(...) + K_i int(e_v) dt`` with
+    ``K_i = k_v / ti_vel`` (a PI velocity loop, integral time ``ti_vel``),
+    the integral clamped so that its share stays within the module's output
+    range (anti-windup) and frozen while the velocity module is at its
+    limit. At steady state the velocity error, hence the reference velocity,
+    hence the position error is zero whatever constant force (a mass change,
+    wind) the loop has to hold. Three more states: the integrals.
     """
     if gains is None or targets is None:
         gains, targets = load_gains("seed")
@@ -221,6 +231,8 @@ def controller_model(gains: Mapping | None = None, targets: DesignTargets | None
     mb = ModelBuilder("fuzzy_controller", "nine-module fuzzy controller (Min, ch. 4)",
                       sample_period=T)
     z = mb.state("z", _N_STATE, unit="", doc="controller memory", start=0.0)
+    if integral:
+        zi = mb.state("z_int", 3, unit="m", doc="integrals of the velocity errors", start=0.0)
     io = controller_io(mb, vehicle)
     ref, yaw_ref, pos, vel, att = io.ref, io.yaw_ref, io.pos, io.vel, io.att
     mass, grav = io.mass, io.grav
@@ -248,6 +260,17 @@ def controller_model(gains: Mapping | None = None, targets: DesignTargets | None
                          for k, name in enumerate(("pos_x", "pos_y", "pos_z"))])
     e_v = v_ref - vel
     a = [fz(n, e_v[k], rate(e_v[k], 3 + k)) for k, n in enumerate(("vel_x", "vel_y", "vel_z"))]
+    if integral:
+        k_i = targets.k_v / targets.ti_vel
+        umax = 8.0 / 9.0
+        nxt = []
+        for k, n in enumerate(("vel_x", "vel_y", "vel_z")):
+            lim = gains[n]["G"] * umax                 # the module's output range
+            at_limit = ca.fabs(a[k]) >= lim * (1 - 1e-9)
+            grow = ca.if_else(at_limit, 0.0, T * e_v[k])
+            nxt.append(ca.fmin(ca.fmax(zi[k] + grow, -lim / k_i), lim / k_i))
+            a[k] = a[k] + k_i * zi[k]
+        mb.update(zi, ca.vertcat(*nxt))
     phi, theta, psi = att[0], att[1], att[2]
     cps, sps = ca.cos(psi), ca.sin(psi)
     # small-angle inversion of Eq. 3.9: xddot = g (theta c_psi + phi s_psi), ...
@@ -273,7 +296,17 @@ class FuzzyController(CasadiBlock):
     it does not use ``rates``.
     """
 
+    integral = False
+
     def __init__(self, name: str = "ctrl", gains: str | Path = "seed", vehicle: str = "os4",
                  *, jit: bool = False):
         self.gains, self.targets = load_gains(gains)
-        super().__init__(controller_model(self.gains, self.targets, vehicle), name, jit=jit)
+        super().__init__(controller_model(self.gains, self.targets, vehicle,
+                                          integral=self.integral), name, jit=jit)
+
+
+class FuzzyIController(FuzzyController):
+    """The nine-module fuzzy controller with integral action in its velocity
+    loops (``controller_model(..., integral=True)``), named ``fuzzy_i``."""
+
+    integral = True
