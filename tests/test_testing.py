@@ -197,8 +197,8 @@ def test_the_exported_fuzzy_controller_fmu_flies_as_the_native_block(tmp_path):
         np.testing.assert_allclose(fmu.y[a], native.y[a], rtol=0, atol=1e-9)
     assert fmu.peak_tilt_rad == pytest.approx(native.peak_tilt_rad, abs=1e-9)
     spec = tmp_path / "fmu.toml"
-    spec.write_text(f"[[test]]\nname = 'fuzzy FMU'\ncontroller = 'fuzzy.fmu'\naxis = 'z'\n"
-                    f"size = 1.0\nduration = 8.0\n[test.require]\novershoot_max_pct = 0.5\n")
+    spec.write_text("[[test]]\nname = 'fuzzy FMU'\ncontroller = 'fuzzy.fmu'\naxis = 'z'\n"
+                    "size = 1.0\nduration = 8.0\n[test.require]\novershoot_max_pct = 0.5\n")
     assert main(["test", str(spec)]) == 0
 
 

@@ -53,6 +53,17 @@ class _Adapter:
         """The C function that gets or sets values of one access type."""
         return getattr(self.dll, f"{self.prefix}{verb}{access}")
 
+    def get_strings(self, refs):
+        n = len(refs)
+        out = (ctypes.c_char_p * n)()
+        self.call("GetString", *self.args(self.vrs(refs), n, out, n)[1:])
+        return [v.decode("utf-8", "replace") if v is not None else "" for v in out]
+
+    def set_strings(self, refs, values):
+        n = len(refs)
+        arr = (ctypes.c_char_p * n)(*[v.encode("utf-8") for v in values])
+        self.call("SetString", *self.args(self.vrs(refs), n, arr, n)[1:])
+
     def free(self):
         if self.fmu is not None:
             try:
@@ -185,17 +196,6 @@ class Fmi2(_Adapter):
     def derivatives_fn(self):
         return self.dll.fmi2GetDerivatives
 
-    def get_strings(self, refs):
-        vrs = self.vrs(refs)
-        out = (ctypes.c_char_p * len(refs))()
-        self.call("GetString", vrs, len(refs), out)
-        return [v.decode("utf-8", "replace") if v is not None else "" for v in out]
-
-    def set_strings(self, refs, values):
-        vrs = self.vrs(refs)
-        arr = (ctypes.c_char_p * len(refs))(*[v.encode("utf-8") for v in values])
-        self.call("SetString", vrs, len(refs), arr)
-
     def get_binaries(self, refs):
         raise NotImplementedError("FMI 2.0 has no Binary type")
 
@@ -264,17 +264,6 @@ class Fmi3(_Adapter):
 
     def derivatives_fn(self):
         return self.dll.fmi3GetContinuousStateDerivatives
-
-    def get_strings(self, refs):
-        vrs = self.vrs(refs)
-        out = (ctypes.c_char_p * len(refs))()
-        self.call("GetString", vrs, len(refs), out, len(refs))
-        return [v.decode("utf-8", "replace") if v is not None else "" for v in out]
-
-    def set_strings(self, refs, values):
-        vrs = self.vrs(refs)
-        arr = (ctypes.c_char_p * len(refs))(*[v.encode("utf-8") for v in values])
-        self.call("SetString", vrs, len(refs), arr, len(refs))
 
     def get_binaries(self, refs):
         n = len(refs)

@@ -264,17 +264,19 @@ class IsolatedFmuBlock(_FmuBase):
             raise
         if status == OK:
             return body
+        self._raise(status, body, call)
+
+    def _raise(self, status: int, body: dict, call: str):
+        """The worker's report of a failed command, raised here."""
         if status == TERMINATED:
             raise SimulationTerminated(body["message"], time=body["time"],
                                        completed=body["completed"])
         self._prefetched = None
-        err = FmuError(body.get("message", "the worker failed"), path=self.path,
-                       call=body.get("call"), status=body.get("status"))
-        if body.get("type") != "FmuError":
-            err = FmuError(f"FMU '{self.path}' (block '{self.name}', isolated): "
-                           f"{body.get('type')}: {body.get('message')}", path=self.path,
-                           call=call)
-        raise err
+        if body.get("type") == "FmuError":
+            raise FmuError(body["message"], path=self.path, call=body.get("call"),
+                           status=body.get("status"))
+        raise FmuError(f"FMU '{self.path}' (block '{self.name}', isolated): "
+                       f"{body.get('type')}: {body.get('message')}", path=self.path, call=call)
 
     def _hot(self, op: bytes, call: str) -> None:
         """One step's command through the shared block: spin for the reply,
@@ -301,16 +303,7 @@ class IsolatedFmuBlock(_FmuBase):
         status = int(ctl[STATUS])
         if status == OK:
             return
-        body = get_message(ctl, self._msg)
-        if status == TERMINATED:
-            raise SimulationTerminated(body["message"], time=body["time"],
-                                       completed=body["completed"])
-        self._prefetched = None
-        if body.get("type") == "FmuError":
-            raise FmuError(body["message"], path=self.path, call=body.get("call"),
-                           status=body.get("status"))
-        raise FmuError(f"FMU '{self.path}' (block '{self.name}', isolated): "
-                       f"{body.get('type')}: {body.get('message')}", path=self.path, call=call)
+        self._raise(status, get_message(ctl, self._msg), call)
 
     def _sleep_until(self, seq: int, call: str):
         ctl = self._ctl

@@ -152,7 +152,6 @@ def load_ssp(path, *, validate: bool = True) -> SspSystem:
     """Read an SSP archive (or an extracted folder) into a diagram of FMUs."""
     from lxml import etree
 
-    from toolbox.fmi import FmuBlock
     from toolbox.fmi.archive import extract_fmu
 
     src = Path(path)
@@ -177,14 +176,17 @@ def load_ssp(path, *, validate: bool = True) -> SspSystem:
                 validate_tree(root, "SystemStructureDescription.xsd")
             except Exception as exc:
                 raise FmuError(f"'{src}': {exc}", path=str(src)) from None
-        _build(system, root, folder, src, FmuBlock)
+        _build(system, root, folder, src)
         return system
     except BaseException:
         system.close()
         raise
 
 
-def _build(system, root, folder, src, FmuBlock):
+def _build(system, root, folder, src):
+    from toolbox.fmi.block import FmuBlock, open_fmu
+    from toolbox.fmi.description import interface
+
     path = str(src)
     sysel = root.find(_q("ssd:System"))
     for tag in ("ssd:SignalDictionaries",):
@@ -221,11 +223,10 @@ def _build(system, root, folder, src, FmuBlock):
                   if k.startswith(name + ".")}
         for b in el.findall(f"{_q('ssd:ParameterBindings')}/{_q('ssd:ParameterBinding')}"):
             params.update(_parameters(b, folder, path, f"component '{name}'"))
-        probe = FmuBlock(fmu, name, vectors=False)
-        pnames = set(probe.p)
-        de = probe.model_description.defaultExperiment
+        _, md, _, _ = open_fmu(fmu)            # the description only: nothing extracted
+        pnames = {p.name for p, _ in interface(md, vectors=False, path=str(fmu)).params}
+        de = md.defaultExperiment
         period = float(de.stepSize) if de is not None and de.stepSize is not None else None
-        probe.close()
         # SSP 1.0 gives no rate per component: each is stepped at its own
         # default experiment step (a sampled controller keeps its period)
         blk = FmuBlock(fmu, name, vectors=False, sample_period=period,
@@ -306,6 +307,15 @@ def _connector_unit(c) -> str:
 
 
 # ------------------------------------------------------------------ export
+def _ssv_parameter(name: str, kind: str, value) -> str:
+    """One ``ssv:Parameter`` element of a value of port kind ``kind``."""
+    tag = {"float": "Real", "int": "Integer", "bool": "Boolean"}[kind]
+    text = ("true" if value else "false") if kind == "bool" else \
+        repr(float(value)) if kind == "float" else str(int(value))
+    return (f'            <ssv:Parameter name={quoteattr(name)}><ssv:{tag} value="{text}"/>'
+            "</ssv:Parameter>")
+
+
 def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
            stop_time: float | None = None) -> Path:
     """Write a diagram of FMU blocks as an SSP archive (atomically)."""
@@ -355,13 +365,9 @@ def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
             v = blk.p[q.name]
             if v is None:
                 continue
-            el = blk._param_el[q.name]
-            tag = "Boolean" if isinstance(v, bool) else "Integer" if el.access not in (
-                "Real", "Float64", "Float32") else "Real"
-            sv = ("true" if v else "false") if tag == "Boolean" else repr(float(v)) \
-                if tag == "Real" else str(int(v))
-            pvals.append(f'                <ssv:Parameter name={quoteattr(q.name)}>'
-                         f'<ssv:{tag} value="{sv}"/></ssv:Parameter>')
+            kind = "bool" if isinstance(v, bool) else "float" if blk._param_el[q.name].access \
+                in ("Real", "Float64", "Float32") else "int"
+            pvals.append("    " + _ssv_parameter(q.name, kind, v))
         binding = ""
         if pvals:
             binding = ("        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>\n"
@@ -387,11 +393,7 @@ def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
         if port.shape != ():
             raise FmuError(f"exposed input '{name}' is a vector; expose scalars for SSP")
         if port.default is not None:          # the input's value when nothing feeds it
-            tag = {"float": "Real", "int": "Integer", "bool": "Boolean"}[port.kind]
-            sv = repr(float(port.default)) if tag == "Real" else str(port.default).lower() \
-                if tag == "Boolean" else str(int(port.default))
-            sys_vals.append(f'            <ssv:Parameter name={quoteattr(name)}>'
-                            f'<ssv:{tag} value="{sv}"/></ssv:Parameter>')
+            sys_vals.append(_ssv_parameter(name, port.kind, port.default))
         sys_conn.append(f'        <ssd:Connector name={quoteattr(name)} kind="input">'
                         f'{type_el(port.kind, port.unit)}</ssd:Connector>')
         for t in targets:
