@@ -273,7 +273,11 @@ class FmuBlock(_FmuBase):
         self._adopt(it)
         md_vars = self._md_vars
         self._start_vars = []
+        params = dict(params or {})
         for key, value in starts.items():
+            if key in self._param_el and key not in params:
+                params[key] = value         # a parameter's start value is its value
+                continue
             v = md_vars.get(key)
             if v is None:
                 raise FmuError(f"FMU '{self.path}': start= names '{key}', which is not a "

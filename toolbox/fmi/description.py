@@ -25,8 +25,8 @@ import numpy as np
 from toolbox.core.ports import Param, Port
 from toolbox.errors import FmuError
 
-__all__ = ["Element", "PortSpec", "Interface", "read_description", "interface",
-           "access_type", "coerce_start", "INT_RANGES"]
+__all__ = ["Element", "PortSpec", "Interface", "read_description", "read_xml_attributes",
+           "interface", "access_type", "coerce_start", "INT_RANGES"]
 
 MAX_ELEMENTS = 10 ** 7     # per array dimension
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -59,6 +59,38 @@ def access_type(fmi_type: str, version: int) -> str:
 
 
 # ----------------------------------------------------------------- reading
+def _xml_text(source: Path, path: str) -> bytes:
+    """The bytes of ``modelDescription.xml`` of an archive or a folder."""
+    try:
+        if source.is_dir():
+            xml_file = source / "modelDescription.xml"
+            if not xml_file.is_file():
+                raise FmuError(f"'{path}' has no modelDescription.xml at its top level, so it "
+                               "is not an FMU", path=path)
+            return xml_file.read_bytes()
+        with zipfile.ZipFile(source) as zf:
+            try:
+                return zf.read("modelDescription.xml")
+            except KeyError:
+                raise FmuError(f"'{path}' has no modelDescription.xml at its top level, so "
+                               "it is not an FMU", path=path) from None
+    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, NotImplementedError) as exc:
+        raise FmuError(f"'{path}': modelDescription.xml could not be read from the archive "
+                       f"({type(exc).__name__}: {exc}); the FMU file is damaged", path=path) \
+            from None
+
+
+def read_xml_attributes(source, tag: str) -> dict:
+    """The XML attributes of the element ``tag`` (``ModelExchange``...) of an
+    FMU's description, as written (FMPy maps some FMI 3 ones to FMI 2 names
+    and drops others)."""
+    import xml.etree.ElementTree as ET
+
+    source = Path(source)
+    el = ET.fromstring(_xml_text(source, str(source))).find(tag)
+    return dict(el.attrib) if el is not None else {}
+
+
 def read_description(source, path: str | None = None):
     """Read and check the model description of an FMU.
 
@@ -75,24 +107,7 @@ def read_description(source, path: str | None = None):
 
     source = Path(source)
     path = path or str(source)
-    try:
-        if source.is_dir():
-            xml_file = source / "modelDescription.xml"
-            if not xml_file.is_file():
-                raise FmuError(f"'{path}' has no modelDescription.xml at its top level, so it "
-                               "is not an FMU", path=path)
-            text = xml_file.read_bytes()
-        else:
-            with zipfile.ZipFile(source) as zf:
-                try:
-                    text = zf.read("modelDescription.xml")
-                except KeyError:
-                    raise FmuError(f"'{path}' has no modelDescription.xml at its top level, so "
-                                   "it is not an FMU", path=path) from None
-    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, NotImplementedError) as exc:
-        raise FmuError(f"'{path}': modelDescription.xml could not be read from the archive "
-                       f"({type(exc).__name__}: {exc}); the FMU file is damaged", path=path) \
-            from None
+    text = _xml_text(source, path)
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:

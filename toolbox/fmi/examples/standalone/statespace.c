@@ -29,3 +29,25 @@ size_t model_nx(Inst *in) { return N; }
 void model_get_x(Inst *in, double *x) { for (size_t i = 0; i < N; i++) x[i] = M->x[i]; }
 void model_set_x(Inst *in, const double *x) { for (size_t i = 0; i < N; i++) M->x[i] = x[i]; }
 void model_derivatives(Inst *in, double *dx) { model_outputs(in); for (size_t i = 0; i < N; i++) dx[i] = M->der_x[i]; }
+
+/* x' = u - x, y = k x: d der_x / d u = I, d der_x / d x = -I, d y / d x = k I,
+ * d y / d u = 0, block by block over the arrays */
+int model_directional(Inst *in, const unsigned *unknowns, size_t nu, const unsigned *knowns,
+                      size_t nk, const double *seed, double *out) {
+    size_t n = N, o = 0;
+    for (size_t i = 0; i < nu; i++, o += n) {
+        if (unknowns[i] != 5 && unknowns[i] != 6) {
+            snprintf(in->msg, sizeof in->msg, "vr %u is not der(x) or y", unknowns[i]);
+            return 1;
+        }
+        for (size_t e = 0; e < n; e++) out[o + e] = 0;
+        for (size_t k = 0, s = 0; k < nk; k++, s += n) {
+            double g;
+            if (knowns[k] == 3) g = unknowns[i] == 5 ? 1.0 : 0.0;
+            else if (knowns[k] == 4) g = unknowns[i] == 5 ? -1.0 : M->k;
+            else { snprintf(in->msg, sizeof in->msg, "vr %u is not u or x", knowns[k]); return 1; }
+            for (size_t e = 0; e < n; e++) out[o + e] += g * seed[s + e];
+        }
+    }
+    return 0;
+}

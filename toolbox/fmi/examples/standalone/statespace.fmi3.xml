@@ -2,8 +2,10 @@
 <fmiModelDescription fmiVersion="3.0" modelName="StateSpace" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a05}"
   description="n first-order lags x' = u - x, y = k x; n is a structural parameter"
   generationTool="hand-written" variableNamingConvention="flat">
-  <ModelExchange modelIdentifier="StateSpace" needsCompletedIntegratorStep="false"/>
-  <CoSimulation modelIdentifier="StateSpace" canHandleVariableCommunicationStepSize="true" hasEventMode="false"/>
+  <ModelExchange modelIdentifier="StateSpace" needsCompletedIntegratorStep="false"
+    providesDirectionalDerivatives="true" canGetAndSetFMUState="true"/>
+  <CoSimulation modelIdentifier="StateSpace" canHandleVariableCommunicationStepSize="true" hasEventMode="false"
+    providesDirectionalDerivatives="true" canGetAndSetFMUState="true"/>
   <DefaultExperiment startTime="0" stopTime="5" stepSize="0.01"/>
   <ModelVariables>
     <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>

@@ -17,6 +17,12 @@ __attribute__((weak)) void model_derivatives(Inst *in, double *dx) { (void)in; (
 __attribute__((weak)) void model_indicators(Inst *in, double *z) { (void)in; (void)z; }
 __attribute__((weak)) int model_event(Inst *in) { (void)in; return 0; }
 __attribute__((weak)) int model_step_event(Inst *in) { (void)in; return 0; }
+__attribute__((weak)) int model_directional(Inst *in, const unsigned *unknowns, size_t nu,
+                                            const unsigned *knowns, size_t nk,
+                                            const double *seed, double *out) {
+    (void)in; (void)unknowns; (void)nu; (void)knowns; (void)nk; (void)seed; (void)out;
+    return -1;
+}
 
 static size_t tb_type_size(TbType t) {
     switch (t) {

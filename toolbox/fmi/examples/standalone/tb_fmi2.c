@@ -255,3 +255,54 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     *value = cc->in.time;
     return fmi2OK;
 }
+
+/* FMU state: a snapshot of the instance and of the model's struct (the
+ * callbacks and the name stay those of the instance it is set into). */
+typedef struct { Comp c; unsigned char m[]; } Snap2;
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    Comp *cc = (Comp *)c;
+    if (!cc || !state) return fmi2Error;
+    Snap2 *s = (Snap2 *)(*state ? *state : malloc(sizeof(Snap2) + TB_MODEL_SIZE));
+    if (!s) return fail2(cc, fmi2Error, "fmi2GetFMUstate", "out of memory");
+    s->c = *cc;
+    memcpy(s->m, cc->in.m, TB_MODEL_SIZE);
+    *state = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    Comp *cc = (Comp *)c;
+    Snap2 *s = (Snap2 *)state;
+    if (!cc) return fmi2Error;
+    if (!s) return fail2(cc, fmi2Error, "fmi2SetFMUstate", "no FMU state given");
+    void *m = cc->in.m;
+    fmi2CallbackFunctions cb = cc->cb;
+    char name[sizeof cc->name];
+    memcpy(name, cc->name, sizeof name);
+    *cc = s->c;
+    cc->in.m = m;
+    cc->cb = cb;
+    memcpy(cc->name, name, sizeof name);
+    memcpy(m, s->m, TB_MODEL_SIZE);
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    if (state && *state) { free(*state); *state = NULL; }
+    return c ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
+        size_t nUnknown, const fmi2ValueReference vKnown[], size_t nKnown,
+        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    Comp *cc = (Comp *)c;
+    if (!cc) return fmi2Error;
+    model_outputs(&cc->in);
+    int r = model_directional(&cc->in, vUnknown, nUnknown, vKnown, nKnown, dvKnown, dvUnknown);
+    if (r < 0)
+        return fail2(cc, fmi2Error, "fmi2GetDirectionalDerivative",
+                     "this model provides no directional derivatives");
+    if (r > 0) return fail2(cc, fmi2Error, "fmi2GetDirectionalDerivative", cc->in.msg);
+    return fmi2OK;
+}

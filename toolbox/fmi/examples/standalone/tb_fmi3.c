@@ -311,3 +311,71 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     }
     return s ? fail3(cc, fmi3Error, "fmi3DoStep", cc->in.msg) : fmi3OK;
 }
+
+/* FMU state: a snapshot of the instance and of the model's struct (the
+ * logger and its environment stay those of the instance it is set into). */
+typedef struct { Comp c; unsigned char m[]; } Snap3;
+
+fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
+    Comp *cc = (Comp *)c;
+    if (!cc || !state) return fmi3Error;
+    Snap3 *s = (Snap3 *)(*state ? *state : malloc(sizeof(Snap3) + TB_MODEL_SIZE));
+    if (!s) return fail3(cc, fmi3Error, "fmi3GetFMUState", "out of memory");
+    s->c = *cc;
+    memcpy(s->m, cc->in.m, TB_MODEL_SIZE);
+    *state = s;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
+    Comp *cc = (Comp *)c;
+    Snap3 *s = (Snap3 *)state;
+    if (!cc) return fmi3Error;
+    if (!s) return fail3(cc, fmi3Error, "fmi3SetFMUState", "no FMU state given");
+    void *m = cc->in.m;
+    fmi3InstanceEnvironment env = cc->env;
+    fmi3LogMessageCallback log = cc->log;
+    *cc = s->c;
+    cc->in.m = m;
+    cc->env = env;
+    cc->log = log;
+    memcpy(m, s->m, TB_MODEL_SIZE);
+    return fmi3OK;
+}
+
+fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
+    if (state && *state) { free(*state); *state = NULL; }
+    return c ? fmi3OK : fmi3Error;
+}
+
+static size_t count_of(Inst *in, const fmi3ValueReference vr[], size_t n, int *bad) {
+    size_t total = 0;
+    for (size_t k = 0; k < n; k++) {
+        const TbVar *v = tb_find(vr[k]);
+        if (!v || v->type != T_F64) { *bad = 1; return 0; }
+        total += tb_count(in, v);
+    }
+    return total;
+}
+
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference unknowns[],
+        size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
+        const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
+    Comp *cc = (Comp *)c;
+    if (!cc) return fmi3Error;
+    int bad = 0;
+    size_t nu = count_of(&cc->in, unknowns, nUnknowns, &bad);
+    size_t nk = count_of(&cc->in, knowns, nKnowns, &bad);
+    if (bad) return fail3(cc, fmi3Error, "fmi3GetDirectionalDerivative",
+                          "a value reference is unknown or not a Float64 variable");
+    if (nu != nSensitivity || nk != nSeed)
+        return fail3(cc, fmi3Error, "fmi3GetDirectionalDerivative",
+                     "nSeed or nSensitivity is not the number of values of the variables");
+    model_outputs(&cc->in);
+    int r = model_directional(&cc->in, unknowns, nUnknowns, knowns, nKnowns, seed, sensitivity);
+    if (r < 0)
+        return fail3(cc, fmi3Error, "fmi3GetDirectionalDerivative",
+                     "this model provides no directional derivatives");
+    if (r > 0) return fail3(cc, fmi3Error, "fmi3GetDirectionalDerivative", cc->in.msg);
+    return fmi3OK;
+}

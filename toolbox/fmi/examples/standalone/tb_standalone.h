@@ -70,6 +70,11 @@ void model_derivatives(Inst *in, double *dx);
 void model_indicators(Inst *in, double *z);
 int model_event(Inst *in);                      /* discrete update at an event; 0 = ok */
 int model_step_event(Inst *in);                 /* 1: completedIntegratorStep asks for an event */
+/* directional derivatives: out = d unknowns / d knowns . seed, the values of
+ * the variables concatenated (arrays element by element); 0 = ok, 1 = error
+ * (in->msg says why), -1 = the model does not provide them (the default) */
+int model_directional(Inst *in, const unsigned *unknowns, size_t nu, const unsigned *knowns,
+                      size_t nk, const double *seed, double *out);
 
 #define VAR(vr, type, field, count, count_vr, settable) \
     {vr, type, offsetof(Model, field), count, count_vr, settable}

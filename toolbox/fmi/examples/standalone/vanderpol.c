@@ -28,3 +28,29 @@ void model_set_x(Inst *in, const double *x) { M->x0 = x[0]; M->x1 = x[1]; }
 void model_derivatives(Inst *in, double *dx) { model_outputs(in); dx[0] = M->der_x0; dx[1] = M->der_x1; }
 int model_step_event(Inst *in) { return (M->x0 > 0) != M->positive; }
 int model_event(Inst *in) { M->positive = M->x0 > 0; return 0; }
+
+/* d row / d col of the variables by value reference: the Jacobian of the
+ * derivatives (vr 2, 4) and of the outputs x0, x1 (vr 1, 3) by the states */
+static int vdp_jac(Inst *in, unsigned row, unsigned col, double *d) {
+    if (col != 1 && col != 3) { snprintf(in->msg, sizeof in->msg, "vr %u is not a state", col); return 1; }
+    switch (row) {
+    case 1: case 3: *d = row == col; return 0;
+    case 2: *d = col == 3; return 0;
+    case 4: *d = col == 1 ? -2 * M->mu * M->x0 * M->x1 - 1 : M->mu * (1 - M->x0 * M->x0); return 0;
+    }
+    snprintf(in->msg, sizeof in->msg, "vr %u is not a derivative or a continuous output", row);
+    return 1;
+}
+
+int model_directional(Inst *in, const unsigned *unknowns, size_t nu, const unsigned *knowns,
+                      size_t nk, const double *seed, double *out) {
+    for (size_t i = 0; i < nu; i++) {
+        out[i] = 0;
+        for (size_t k = 0; k < nk; k++) {
+            double d;
+            if (vdp_jac(in, unknowns[i], knowns[k], &d)) return 1;
+            out[i] += d * seed[k];
+        }
+    }
+    return 0;
+}
