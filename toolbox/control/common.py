@@ -23,7 +23,7 @@ from toolbox.plants.quadrotor import MIX
 from toolbox.plants.vehicle import load_vehicle
 
 __all__ = ["ControllerIO", "controller_io", "finish_controller", "wrap_angle",
-           "load_section"]
+           "load_section", "write_section"]
 
 
 @dataclass
@@ -91,3 +91,16 @@ def load_section(name, section: str, cls):
         raise ToolboxError(f"'{path}': unknown [{section}] key '{sorted(bad)[0]}'; known: "
                            f"{', '.join(sorted(known))}")
     return cls(**{k: float(v) for k, v in data.items()})
+
+
+def write_section(path, section: str, values, units: dict, header: list[str]):
+    """Write the dataclass ``values`` as ``[section]`` of a TOML file that
+    :func:`load_section` reads back, one ``key = value  # unit`` per field,
+    after the comment lines ``header``."""
+    from dataclasses import asdict
+
+    from toolbox.core.result import atomic_write
+
+    lines = [*header, f"[{section}]"]
+    lines += [f"{k} = {float(v)!r}  # {units[k]}" for k, v in asdict(values).items()]
+    return atomic_write(path, "\n".join(lines) + "\n")

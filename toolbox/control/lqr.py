@@ -30,7 +30,7 @@ from toolbox.control.common import controller_io, finish_controller, load_sectio
 from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
 from toolbox.plants.quadrotor import MIX
 
-__all__ = ["LqrWeights", "load_lqr_weights", "augmented_hover_model", "design_lqr",
+__all__ = ["LqrWeights", "LQR_UNITS", "load_lqr_weights", "augmented_hover_model", "design_lqr",
            "lqr_model", "LqrController"]
 
 
@@ -48,6 +48,11 @@ class LqrWeights:
     position_error_limit: float = 1.5   # m
     integral_limit: float = 2.0   # m s
     sample_period: float = 0.01   # s
+
+
+LQR_UNITS = {"pos_max": "m", "att_max": "rad", "yaw_max": "rad", "vel_max": "m/s",
+             "rates_max": "rad/s", "integral_max": "m s", "thrust_max": "N",
+             "position_error_limit": "m", "integral_limit": "m s", "sample_period": "s"}
 
 
 def load_lqr_weights(name: str | Path = "lqr") -> LqrWeights:

@@ -38,7 +38,7 @@ import numpy as np
 from toolbox.control.common import controller_io, finish_controller, load_section, wrap_angle
 from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
 
-__all__ = ["PidTargets", "design_pid", "pid_margins", "pid_model", "PidController",
+__all__ = ["PidTargets", "PID_UNITS", "design_pid", "pid_margins", "pid_model", "PidController",
            "load_pid_targets"]
 
 
@@ -56,6 +56,11 @@ class PidTargets:
     torque_share: float = 0.35   # fraction of the per-rotor headroom at hover for torques
     derivative_filter: float = 10.0   # N: Tf = Td / N
     sample_period: float = 0.01  # s
+
+
+PID_UNITS = {"omega_att": "rad/s", "omega_yaw": "rad/s", "omega_v": "rad/s",
+             "omega_p": "rad/s", "v_max": "m/s", "a_max_z": "m/s2", "tilt_max": "rad",
+             "torque_share": "1", "derivative_filter": "1", "sample_period": "s"}
 
 
 def load_pid_targets(name: str | Path = "pid") -> PidTargets:

@@ -1,0 +1,458 @@
+"""Linear analysis of the closed loop at hover: loops broken at the plant
+input and at every measurement, with their gain, phase and delay margins.
+
+:func:`hover_loop` linearises plant and controller at hover and closes the
+loop in discrete time at the controller's sample period (the plant's
+linearisation discretised with a zero-order hold, exact for a sampled
+controller). The result, a :class:`HoverLoop`, gives
+
+- :meth:`HoverLoop.closed`: the closed loop from the references to the
+  measured signals, a python-control ``StateSpace`` with named signals;
+- :meth:`HoverLoop.loop`: the loop transfer function ``L`` at a breaking
+  point, with every other loop closed, in the negative-feedback convention
+  of python-control (the loop closes as ``1 / (1 + L)``), so
+  :func:`loop_margins` gives its margins. Breaking points are
+  the plant inputs ``u1`` .. ``u4`` (thrust and the three torques of
+  Eq. 3.10, through the controller's output ``u`` and the mixer) and the
+  measurements at each level of the cascade: ``pos_x`` .. ``pos_z``,
+  ``vel_x`` ..., ``att_roll``, ``att_pitch``, ``att_yaw``, ``rates_roll`` ...
+  (only those the controller reads);
+- :meth:`HoverLoop.margins`: gain margin (factor and dB), phase margin,
+  delay margin (phase margin over the crossover frequency) and the
+  crossover frequencies of one loop.
+
+Jacobians: CasADi's exact Jacobians for the plant and the controllers. The
+fuzzy modules' exact centroid has no gradient at the origin (it depends on
+the direction: 4 along the diagonal, 1.5 along either axis), and one
+measurement moves both inputs of a module at once (the error and its
+rate), so neither CasADi's Jacobian nor finite differences of the fuzzy
+controller is its small-signal model; the fuzzy controllers are analysed
+with every module replaced by its slopes at the origin along each input
+(``controller_model(..., small_signal=True)``, ``module_slope``), the
+linearisation their design procedure matches. For any other model whose
+CasADi Jacobian disagrees with central differences (not differentiable at
+hover) the central differences are used, and ``jacobian`` says so.
+
+The operating point of the controller is found by running it at hover
+with a zero reference until its state stops changing (its started flags,
+spans and filters settle); states that only hold a value there (the fuzzy
+controller's last reference and spans, eigenvalue 1, feeding nothing back)
+are reported in ``holds`` and left out of :meth:`HoverLoop.eigenvalues`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from toolbox.errors import ToolboxError
+
+__all__ = ["HoverLoop", "hover_loop", "POINTS", "loop_margins", "margins_study"]
+
+_MEAS = ("pos", "vel", "att", "rates")
+_AXES = {"pos": ("x", "y", "z"), "vel": ("x", "y", "z"), "att": ("roll", "pitch", "yaw"),
+         "rates": ("roll", "pitch", "yaw")}
+#: every breaking point: plant inputs, then the measurements per cascade level
+POINTS = ("u1", "u2", "u3", "u4") + tuple(f"{g}_{a}" for g in _MEAS for a in _AXES[g])
+
+
+@dataclass
+class HoverLoop:
+    """Plant and controller linearised at hover, discrete at period ``T``.
+
+    Plant: ``x+ = Ad x + Bu u``, measurements ``m = Cm x`` (pos, vel, att,
+    rates: 12 rows). Controller: ``z+ = Ac z + Bm m + Br r``,
+    ``u = Cu z + Dm m + Dr r`` with ``r`` the references (ref, yaw_ref).
+    """
+
+    controller: str
+    T: float
+    Ad: np.ndarray
+    Bu: np.ndarray
+    Cm: np.ndarray
+    Ac: np.ndarray
+    Bm: np.ndarray
+    Br: np.ndarray
+    Cu: np.ndarray
+    Dm: np.ndarray
+    Dr: np.ndarray
+    state_names: list
+    holds: list = field(default_factory=list)
+    jacobian: str = "casadi"
+    used: tuple = ()            # the measurement channels the controller reads
+
+    @property
+    def points(self) -> tuple:
+        return ("u1", "u2", "u3", "u4") + tuple(p for i, p in enumerate(POINTS[4:])
+                                                if i in self.used)
+
+    def _closed_matrices(self):
+        A = np.block([[self.Ad + self.Bu @ self.Dm @ self.Cm, self.Bu @ self.Cu],
+                      [self.Bm @ self.Cm, self.Ac]])
+        B = np.vstack([self.Bu @ self.Dr, self.Br])
+        return A, B
+
+    def closed(self):
+        """The closed loop, references (ref x, y, z, yaw_ref) to the
+        measurements and the controller's ``u``, as a named discrete
+        ``StateSpace``."""
+        import control
+
+        A, B = self._closed_matrices()
+        nz = self.Ac.shape[0]
+        C = np.vstack([np.hstack([self.Cm, np.zeros((12, nz))]),
+                       np.hstack([self.Dm @ self.Cm, self.Cu])])
+        D = np.vstack([np.zeros((12, 4)), self.Dr])
+        outs = list(POINTS[4:]) + ["u1", "u2", "u3", "u4"]
+        return control.ss(A, B, C, D, self.T, inputs=["ref_x", "ref_y", "ref_z", "yaw_ref"],
+                          outputs=outs, states=self.state_names,
+                          name=f"{self.controller}_closed_loop")
+
+    def eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of the closed loop without the hold states."""
+        A, _ = self._closed_matrices()
+        n = self.Ad.shape[0]
+        keep = [i for i in range(A.shape[0]) if i < n or (i - n) not in set(self.holds)]
+        return np.linalg.eigvals(A[np.ix_(keep, keep)])
+
+    def loop(self, point: str):
+        """``L`` at ``point`` (one of :attr:`points`), every other loop closed:
+        a discrete SISO ``StateSpace`` with the negative-feedback convention
+        (the loop closes as ``1 / (1 + L)``)."""
+        import control
+
+        if point not in self.points:
+            raise ToolboxError(f"unknown breaking point '{point}' for controller "
+                               f"'{self.controller}': use one of {', '.join(self.points)}")
+        nz = self.Ac.shape[0]
+        if point.startswith("u"):
+            j = int(point[1]) - 1
+            keep = np.eye(4)
+            keep[j, j] = 0.0                      # the controller's u_j no longer reaches the plant
+            A = np.block([[self.Ad + self.Bu @ keep @ self.Dm @ self.Cm,
+                           self.Bu @ keep @ self.Cu],
+                          [self.Bm @ self.Cm, self.Ac]])
+            B = np.vstack([self.Bu[:, [j]], np.zeros((nz, 1))])
+            C = np.hstack([self.Dm[[j]] @ self.Cm, self.Cu[[j]]])
+        else:
+            k = POINTS.index(point) - 4           # the measurement channel
+            Cm = self.Cm.copy()
+            Cm[k] = 0.0                           # the controller no longer sees it
+            A = np.block([[self.Ad + self.Bu @ self.Dm @ Cm, self.Bu @ self.Cu],
+                          [self.Bm @ Cm, self.Ac]])
+            B = np.vstack([self.Bu @ self.Dm[:, [k]], self.Bm[:, [k]]])
+            C = np.hstack([self.Cm[[k]], np.zeros((1, nz))])
+        # the loop's output returns to its input as w = y: L = -G in 1 / (1 + L)
+        return control.ss(A, B, -C, np.zeros((1, 1)), self.T, inputs=[f"{point}_in"],
+                          outputs=[point], states=self.state_names,
+                          name=f"L_{self.controller}_{point}")
+
+    def margins(self, point: str) -> dict:
+        """The margins of the loop at ``point``, from its exact frequency
+        response on the unit circle (:func:`loop_margins`)."""
+        return loop_margins(self.loop(point))
+
+
+def _response(L, w):
+    """``L(e^{j w T})`` of a discrete SISO ``StateSpace``, exactly (one solve per w)."""
+    A, B, C, D = (np.asarray(m, float) for m in (L.A, L.B, L.C, L.D))
+    n = A.shape[0]
+    z = np.exp(1j * np.atleast_1d(w) * L.dt)
+    out = np.empty(z.shape, complex)
+    for i, zi in enumerate(z):
+        out[i] = (C @ np.linalg.solve(zi * np.eye(n) - A, B))[0, 0] + D[0, 0]
+    return out
+
+
+def loop_margins(L, *, points: int = 3000) -> dict:
+    """Every crossover of a discrete SISO loop ``L`` (negative-feedback
+    convention) between 1e-4 rad/s and the Nyquist frequency, found on a
+    logarithmic grid and refined with Brent's method on the exact response.
+
+    ``gain_margin``: the smallest factor above 1 that brings ``L`` onto -1
+    (at a phase crossover, ``1 / |L|``; infinite if none);
+    ``gain_margin_lower``: the largest factor below 1 that does (a loop that
+    is stable only above a gain, as a double integrator under PI; 0 if
+    none); ``phase_margin_deg``: at the gain crossover (``|L| = 1``) nearest
+    to instability, ``(arg L mod 360) - 180`` (python-control's convention; a
+    negative value at a low-frequency crossover of a conditionally stable
+    loop is a margin against phase *lead*); ``delay_margin_s``: the
+    smallest pure delay that destabilises the loop, ``(PM_i mod 360) / w_i``
+    over the gain crossovers; ``modulus_margin``: ``min |1 + L|``, the
+    distance of the Nyquist curve from -1. The lists of all crossovers
+    are kept. The same quantities as python-control's
+    ``stability_margins(..., returnall=True)``, which is not reliable on
+    loops of fifty states (its polynomial method loses crossovers and
+    warns)."""
+    from scipy.optimize import brentq, minimize_scalar
+
+    T = float(L.dt)
+    w_end = math.pi / T
+    w = np.logspace(-4, math.log10(w_end), points)
+    w[-1] = w_end
+    r = _response(L, w)
+
+    def one(x):
+        return complex(_response(L, x)[0])
+
+    gain_x, phase_x = [], []
+    mag = np.abs(r) - 1.0
+    for i in np.nonzero(np.sign(mag[:-1]) * np.sign(mag[1:]) < 0)[0]:
+        gain_x.append(brentq(lambda x: abs(one(x)) - 1.0, w[i], w[i + 1], xtol=1e-12))
+    im = r.imag
+    for i in np.nonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0)[0]:
+        x = brentq(lambda x: one(x).imag, w[i], w[i + 1], xtol=1e-12)
+        if one(x).real < 0:
+            phase_x.append(x)
+    if r[-1].real < 0 and abs(r[-1].imag) <= 1e-9 * abs(r[-1]) and \
+            (not phase_x or abs(phase_x[-1] - w_end) > 1e-9 * w_end):
+        phase_x.append(w_end)                  # L is real at the Nyquist frequency
+    gms = [1.0 / abs(one(x)) for x in phase_x]
+    # python-control's convention: PM = (arg L mod 360) - 180, in [-180, 180)
+    pms = [float(np.remainder(math.degrees(np.angle(one(x))), 360.0) - 180.0) for x in gain_x]
+    upper = [g for g in gms if g > 1.0]
+    lower = [g for g in gms if g < 1.0]
+    gm = min(upper, default=math.inf)
+    pm_i = int(np.argmin(np.abs(pms))) if pms else None
+    # the lag a delay adds before L reaches -1 at crossover i: PM_i mod 360
+    delays = [math.radians(p % 360.0) / x for p, x in zip(pms, gain_x)]
+    k = int(np.argmin(np.abs(1.0 + r)))
+    lo_w, hi_w = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
+    sm = minimize_scalar(lambda x: abs(1.0 + one(x)), bounds=(lo_w, hi_w), method="bounded",
+                         options={"xatol": 1e-10 * hi_w})
+    return {"gain_margin": gm,
+            "gain_margin_dB": 20 * math.log10(gm) if gm < math.inf else math.inf,
+            "gain_margin_lower": max(lower, default=0.0),
+            "phase_margin_deg": pms[pm_i] if pms else math.inf,
+            "delay_margin_s": min(delays, default=math.inf),
+            "modulus_margin": float(min(sm.fun, abs(1.0 + r[k]))),
+            "gain_crossover_rad_s": gain_x[pm_i] if pms else math.nan,
+            "phase_crossover_rad_s": phase_x[gms.index(gm)] if upper else math.nan,
+            "gain_crossovers_rad_s": gain_x, "phase_margins_deg": pms,
+            "phase_crossovers_rad_s": phase_x, "gain_margins": gms}
+
+
+def _settle(model, steps: int = 2000):
+    """The controller's state at hover with a zero reference (run to rest)."""
+    z = np.array(model.x_start(), float)
+    u = np.zeros(model.nu)
+    p = model.p_values()
+    for _ in range(steps):
+        nxt = np.array(model.f_fun(z, u, p), float).ravel()
+        if np.abs(nxt - z).max() <= 1e-13:
+            return nxt
+        z = nxt
+    raise ToolboxError(f"controller '{model.name}' does not come to rest at hover with a "
+                       f"zero reference (state still moving by {np.abs(nxt - z).max():.2e} "
+                       f"after {steps} steps): it has no operating point to linearise at")
+
+
+def _jacobians(model, z0, u0):
+    """Exact (CasADi) Jacobians where they agree with central differences,
+    central differences where they do not (not differentiable at the point)."""
+    from toolbox.analysis.linear import controller_jacobians
+
+    ss = model.linearize(z0, u0)
+    exact = [np.asarray(m, float) for m in (ss.A, ss.B, ss.C, ss.D)]
+    fd = controller_jacobians(model, z0, u0)
+    worst = max(float(np.abs(a - b).max()) if a.size else 0.0 for a, b in zip(exact, fd))
+    scale = max(1.0, max(float(np.abs(b).max()) if b.size else 0.0 for b in fd))
+    if worst <= 1e-5 * scale:
+        return exact, "casadi"
+    return list(fd), f"central differences (CasADi's Jacobian differs by {worst:.3g})"
+
+
+def hover_loop(controller="fuzzy", vehicle: str = "os4", *, gains: str = "",
+               design=(), plant=None, measurements=None) -> HoverLoop:
+    """The loop of ``controller`` (a name as in :func:`make_controller`, or
+    a discrete :class:`CasadiModel`) around the plant at hover.
+
+    ``plant``: the plant's continuous linearisation at hover as a
+    python-control ``StateSpace`` with the inputs F1..F4 (N), for example a
+    plant FMU's from :func:`toolbox.fmi.linearize.linearize_fmu`; default
+    the CasADi quad-rotor's. ``measurements``: the names of its 12 outputs
+    the controller reads, in the order pos (3), vel (3), att (3), rates (3)
+    (default: the CasADi plant's ``x, y, z, xdot, ..., psidot``)."""
+    import control
+
+    from toolbox.plants import build_model, hover
+    from toolbox.plants.quadrotor import MIX
+
+    if controller in ("fuzzy", "fuzzy_i"):
+        from toolbox.control.fuzzy_controller import apply_design, controller_model, load_gains
+
+        g, t = apply_design(*load_gains(gains or "seed"), dict(design))
+        model, name = controller_model(g, t, vehicle, integral=controller == "fuzzy_i",
+                                       small_signal=True), controller
+    elif isinstance(controller, str):
+        from toolbox.analysis.studies import make_controller
+
+        blk = make_controller(controller, gains=gains, design=design)
+        model, name = getattr(blk, "model", None), controller
+        if model is None:
+            if hasattr(blk, "close"):
+                blk.close()
+            raise ToolboxError(f"controller '{controller}' is not a CasADi model: hover_loop "
+                               "analyses the toolbox's controllers (fuzzy, fuzzy_i, pid, lqr)")
+    else:
+        model, name = controller, controller.name
+    if not model.discrete:
+        raise ToolboxError(f"controller '{name}' is continuous: hover_loop needs a sampled "
+                           "controller (sample_period set)")
+    ins = [g.name for g in model.inputs]
+    if ins[:2] != ["ref", "yaw_ref"] or not set(_MEAS[:3]) <= set(ins):
+        raise ToolboxError(f"controller '{name}' needs the inputs ref, yaw_ref, pos, vel, att "
+                           f"(and optionally rates); it has {', '.join(ins)}")
+    outs = [g.name for g in model.outputs]
+    if "u" not in outs:
+        raise ToolboxError(f"controller '{name}' has no output 'u' (u1..u4 of Eq. 3.10)")
+    T = model.sample_period
+    casadi_plant = build_model(vehicle)
+    if plant is None:
+        plant = casadi_plant.linearize(*hover(casadi_plant))
+    if measurements is None:
+        measurements = casadi_plant.output_names[:12]
+    if plant.ninputs != 4 or not plant.isctime():
+        raise ToolboxError(f"plant '{plant.name}': hover_loop needs a continuous-time plant with "
+                           f"the 4 inputs F1..F4; it has {plant.ninputs} inputs"
+                           + ("" if plant.isctime() else " and is discrete"))
+    names = list(plant.output_labels)
+    missing = [m for m in measurements if m not in names]
+    if missing or len(measurements) != 12:
+        raise ToolboxError(f"plant '{plant.name}' lacks the output(s) {', '.join(missing)}"
+                           if missing else "measurements: give the 12 names of pos, vel, att, "
+                           "rates in order")
+    d = control.c2d(control.ss(plant.A, plant.B, np.eye(plant.nstates),
+                               np.zeros((plant.nstates, 4))), T, method="zoh")
+    Ad, Bu = np.asarray(d.A), np.asarray(d.B) @ np.linalg.inv(MIX)   # inputs u1..u4
+    C = np.asarray(plant.C)
+    if np.abs(np.asarray(plant.D)[[names.index(m) for m in measurements]]).max() > 0:
+        raise ToolboxError(f"plant '{plant.name}': its measured outputs depend directly on "
+                           "the thrusts (D != 0), which would make an algebraic loop with a "
+                           "controller that has feedthrough")
+    Cm = C[[names.index(m) for m in measurements]]
+    z0 = _settle(model)
+    (Ac, Bc, Cc, Dc), how = _jacobians(model, z0, np.zeros(model.nu))
+    if name in ("fuzzy", "fuzzy_i") and how == "casadi":
+        how = "casadi, every module replaced by its slopes at the origin (small signal)"
+    # controller input columns: ref, yaw_ref, then the measurements present
+    cols, k = {}, 0
+    for g in model.inputs:
+        cols[g.name] = list(range(k, k + g.size))
+        k += g.size
+    meas = [cols[g] if g in cols else None for g in _MEAS]
+    nz = Ac.shape[0]
+
+    def gather(M):
+        out = np.zeros((M.shape[0], 12))       # 12 measurement channels
+        for i, c in enumerate(meas):
+            if c is not None:
+                out[:, 3 * i:3 * i + 3] = M[:, c]
+        return out
+
+    ko, k = {}, 0
+    for g in model.outputs:
+        ko[g.name] = slice(k, k + g.size)
+        k += g.size
+    Cu, Du = Cc[ko["u"]], Dc[ko["u"]]
+    Bm, Dm = gather(Bc), gather(Du)
+    ref_cols = cols["ref"] + cols["yaw_ref"]
+    used = tuple(i for i in range(12) if np.abs(Bm[:, i]).max(initial=0) > 0
+                 or np.abs(Dm[:, i]).max(initial=0) > 0)
+    holds = [i for i in range(nz)
+             if abs(Ac[i, i] - 1) < 1e-9 and np.abs(np.delete(Ac[i], i)).max(initial=0) < 1e-9
+             and np.abs(np.delete(Ac[:, i], i)).max(initial=0) < 1e-9
+             and np.abs(Cu[:, i]).max() < 1e-9 and np.abs(Bm[i]).max() < 1e-9]
+    znames = [f"{name}.{s}" for s in model.state_names]
+    return HoverLoop(name, T, Ad, Bu, Cm, Ac, Bm, Bc[:, ref_cols], Cu, Dm, Du[:, ref_cols],
+                     list(plant.state_labels) + znames, holds, how, used)
+
+
+def margins_study(out, controllers=("fuzzy", "fuzzy_i", "pid", "lqr"), *,
+                  gains: dict | None = None) -> dict:
+    """Margins of every loop of every controller: ``summary.json``,
+    ``table.md`` and Bode plots (``bode_plant_input.png``,
+    ``bode_measurements.png``) in ``out``."""
+    import json
+    from pathlib import Path
+
+    from toolbox.analysis.studies import _json_safe
+    from toolbox.core.result import atomic_write
+
+    out = Path(out)
+    loops, summary = {}, {"study": "loop margins at hover (loops broken one at a time, "
+                                   "every other loop closed)", "controllers": {}}
+    for c in controllers:
+        hl = hover_loop(c, gains=(gains or {}).get(c, ""))
+        loops[c] = hl
+        eig = hl.eigenvalues()
+        summary["controllers"][c] = {
+            "sample_period_s": hl.T, "jacobian": hl.jacobian,
+            "closed_loop_spectral_radius": float(np.abs(eig).max()),
+            "hold_states": [hl.state_names[hl.Ad.shape[0] + i] for i in hl.holds],
+            "loops": {p: hl.margins(p) for p in hl.points}}
+    atomic_write(out / "table.md", _margins_table(summary))
+    _bode(out / "bode_plant_input.png", loops, ("u1", "u2", "u3", "u4"))
+    _bode(out / "bode_measurements.png", loops, ("pos_x", "pos_z", "vel_x", "vel_z",
+                                                 "att_roll", "att_yaw"))
+    atomic_write(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
+    return summary
+
+
+def _fmt(v, spec):
+    return "inf" if v == math.inf else ("-inf" if v == -math.inf else format(v, spec))
+
+
+def _margins_table(summary) -> str:
+    lines = ["# Loop margins at hover", "",
+             "Each loop broken at one point with every other loop closed; discrete at the "
+             "controller's period. GM: gain margin, PM: phase margin, DM: delay margin "
+             "(smallest pure delay that destabilises). GM low: the gain reduction that "
+             "destabilises a conditionally stable loop (0: none). u1..u4: plant input (thrust, "
+             "roll, pitch, yaw torque); pos/vel/att/rates: measurements at each cascade level.",
+             "",
+             "| controller | loop | GM | GM dB | GM low | PM deg | DM ms | w_gc rad/s | "
+             "w_pc rad/s |", "|" + "---|" * 9]
+    for c, s in summary["controllers"].items():
+        for p, m in s["loops"].items():
+            lines.append(f"| {c} | {p} | {_fmt(m['gain_margin'], '.2f')} | "
+                         f"{_fmt(m['gain_margin_dB'], '.1f')} | "
+                         f"{_fmt(m['gain_margin_lower'], '.2f')} | "
+                         f"{_fmt(m['phase_margin_deg'], '.1f')} | "
+                         f"{_fmt(1e3 * m['delay_margin_s'], '.0f')} | "
+                         f"{_fmt(m['gain_crossover_rad_s'], '.2f')} | "
+                         f"{_fmt(m['phase_crossover_rad_s'], '.2f')} |")
+    return "\n".join(lines) + "\n"
+
+
+def _bode(path, loops, points):
+    import matplotlib.pyplot as plt
+
+    from toolbox.analysis.studies import _save
+
+    fig, axes = plt.subplots(2, len(points), figsize=(3.0 * len(points), 5.0), sharex=True,
+                             squeeze=False)
+    for j, p in enumerate(points):
+        for c, hl in loops.items():
+            if p not in hl.points:
+                continue
+            L = hl.loop(p)
+            w = np.logspace(-2, np.log10(math.pi / hl.T) - 1e-3, 400)
+            resp = _response(L, w)
+            axes[0][j].semilogx(w, 20 * np.log10(np.abs(resp) + 1e-300), label=c)
+            ph = np.degrees(np.unwrap(np.angle(resp)))
+            ph -= 360.0 * math.ceil(ph[0] / 360.0)      # start in (-360, 0]
+            axes[1][j].semilogx(w, ph, label=c)
+        axes[0][j].set_title(f"L at {p}", fontsize=9)
+        axes[0][j].axhline(0, color="k", lw=0.6)
+        axes[1][j].axhline(-180, color="k", lw=0.6)
+        axes[1][j].set_xlabel("w [rad/s]")
+        for a in axes[:, j]:
+            a.grid(True, which="both", alpha=0.3)
+    axes[0][0].set_ylabel("|L| [dB]")
+    axes[1][0].set_ylabel("arg L [deg]")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
