@@ -130,3 +130,17 @@ def test_ctrl_c_stops_a_sweep_at_once(tmp_path):
     assert p.returncode == 130 and "Traceback" not in err, err[-2000:]
     assert err.strip().splitlines()[-1] == "toolbox: interrupted"
     assert time.perf_counter() - t0 < 5.0  # not the remaining runs (about 8 s)
+
+
+def test_study_margins_prints_the_smallest_margins_and_writes_the_table(tmp_path, capsys):
+    from toolbox.analysis.margins import hover_loop
+
+    assert main(["study", "margins", "--controllers", "pid,lqr", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    hl = hover_loop("pid")
+    gm = min(hl.margins(p)["gain_margin"] for p in hl.points)
+    assert f"pid: smallest gain margin {gm:.2f}" in out
+    assert (tmp_path / "table.md").is_file() and (tmp_path / "bode_plant_input.png").is_file()
+    assert main(["study", "margins", "--controllers", "pid,nope", "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "unknown controller 'nope'" in capsys.readouterr().err

@@ -9,7 +9,11 @@ Sub-commands:
 - ``toolbox export quadrotor [--vehicle NAME] [--fmi 2|3] --out PATH.fmu``.
 - ``toolbox linearize quadrotor [--vehicle NAME] [--at hover] [--out FILE.json]``.
 - ``toolbox study step --controller fuzzy|fuzzy_i|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
-- ``toolbox study compare --out DIR [--scheduler tcp://HOST:PORT] [--workers N]``.
+- ``toolbox study compare --out DIR [--tuned [DIR]] [--scheduler tcp://HOST:PORT] [--workers N]``.
+- ``toolbox tune --controller fuzzy|fuzzy_i|pid|lqr [--objective FILE.toml]
+  [--max-evaluations N] --out DIR``: tune a controller on the common objective.
+- ``toolbox study margins [--controllers fuzzy,pid,...] [--tuned [DIR]] --out DIR``:
+  gain, phase and delay margins of every loop at hover, with Bode plots.
 - ``toolbox test FILE.toml [--junit FILE.xml] [--out DIR] [--workers N]
   [--scheduler ADDR]``: step-response requirements checked (exit 1 if any fails).
 - ``toolbox fuzzy export [--module seed|all|pos_x...] --format fis|fcl|fll --out PATH``
@@ -277,6 +281,19 @@ def _demo(args) -> int:
         print(f"fuzzy {label} step: settling {ts} s, overshoot "
               f"{max(v['overshoot_percent'] for v in q['axes'].values()):.2f} %")
     print(f"compare: {summary['compare']['runs']} runs, table {summary['compare']['table']}")
+    J = summary["compare"]["objective"]
+    for c in ("fuzzy", "fuzzy_i", "pid", "lqr"):
+        if c in J and f"{c} (tuned)" in J:
+            print(f"  {c}: common objective {J[c]:.1f} with the design rule, "
+                  f"{J[f'{c} (tuned)']:.1f} tuned")
+    t = summary["tune_pid"]
+    print(f"tune pid ({t['evaluations']} evaluations): objective {t['objective_before']:.1f} -> "
+          f"{t['objective_after']:.1f}")
+    for label, ms in summary["margins"].items():
+        print(f"margins ({label}): " + ", ".join(
+            f"{c} GM {m['plant_input']['u2']['gain_margin']:.1f} PM "
+            f"{m['plant_input']['u2']['phase_margin_deg']:.0f} deg" for c, m in ms.items())
+            + " (roll torque u2)")
     for v, e in summary["external_fmus"].items():
         print(f"bouncing ball FMU ({v}, model exchange): {e['impacts']} impacts, {e['ticks']} "
               f"ticks, {e['max_abs_difference_vs_fmpy_euler_m']:.1e} m from FMPy's Euler")
@@ -357,6 +374,18 @@ def _study(args) -> int:
     from toolbox.analysis import studies
 
     out = Path(args.out)
+    if args.study_command == "margins":
+        from toolbox.analysis.margins import margins_study
+
+        gains = studies.tuned_gains(args.tuned) if args.tuned is not None else {}
+        summary = margins_study(out, tuple(args.controllers.split(",")), gains=gains)
+        for c, s in summary["controllers"].items():
+            worst = min(s["loops"].items(), key=lambda kv: kv[1]["gain_margin"])
+            pm = min(s["loops"].items(), key=lambda kv: abs(kv[1]["phase_margin_deg"]))
+            print(f"{c}: smallest gain margin {worst[1]['gain_margin']:.2f} at {worst[0]}, "
+                  f"smallest phase margin {pm[1]['phase_margin_deg']:.1f} deg at {pm[0]}")
+        print(f"table {out.resolve() / 'table.md'}")
+        return 0
     if args.study_command == "step":
         summary = studies.step_study(args.controller, args.axis, args.size, out)
         for axis, f in summary["figures"].items():
@@ -364,9 +393,26 @@ def _study(args) -> int:
                   f"{f['settling_time_s']:.2f} s, overshoot {f['overshoot_percent']:.1f} %")
     else:
         summary = studies.compare_study(out, scheduler=args.scheduler, workers=args.workers,
-                                        progress=sys.stderr.isatty())
+                                        progress=sys.stderr.isatty(), tuned=args.tuned)
         print(f"{len(summary['runs'])} runs in {summary['wall_time_s']:.1f} s")
     print(f"outputs in {out.resolve()}")
+    return 0
+
+
+def _tune(args) -> int:
+    from toolbox.analysis.tuning import tune
+
+    if args.max_evaluations is not None and args.max_evaluations < 1:
+        return _fail(f"--max-evaluations {args.max_evaluations}: give at least 1")
+    s = tune(args.controller, args.out, args.objective, gains=args.gains or "",
+             workers=args.workers, max_evaluations=args.max_evaluations,
+             progress=lambda text: print(text, file=sys.stderr, flush=True))
+    print(f"{args.controller}: objective {s['objective_before']:.4f} -> "
+          f"{s['objective_after']:.4f} ({s['improvement_percent']:.1f} % lower) in "
+          f"{s['evaluations']} evaluations, {s['wall_time_s']:.0f} s")
+    for name, p in s["parameters"].items():
+        print(f"  {name}: {p['before']:.6g} -> {p['after']:.6g}")
+    print(f"gain file {s['gain_file']}; outputs in {Path(args.out).resolve()}")
     return 0
 
 
@@ -557,7 +603,26 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", type=Path, default=Path("studies/out/compare"))
     cp.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
     cp.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    cp.add_argument("--tuned", nargs="?", const="", metavar="DIR",
+                    help="add the tuned controllers: <controller>_tuned.toml in DIR "
+                         "(default: the ones in models/)")
     cp.set_defaults(func=_study)
+    mg = st.add_parser("margins", help="gain, phase and delay margins of every loop at hover")
+    mg.add_argument("--controllers", default="fuzzy,fuzzy_i,pid,lqr",
+                    help="comma-separated (default: all)")
+    mg.add_argument("--tuned", nargs="?", const="", metavar="DIR",
+                    help="analyse the tuned gains (DIR, default models/)")
+    mg.add_argument("--out", type=Path, default=Path("studies/out/margins"))
+    mg.set_defaults(func=_study)
+    tu = sub.add_parser("tune", help="tune a controller's design parameters on the common "
+                        "objective")
+    tu.add_argument("--controller", required=True, choices=("fuzzy", "fuzzy_i", "pid", "lqr"))
+    tu.add_argument("--objective", type=Path, help="objective file (default studies/tune.toml)")
+    tu.add_argument("--gains", help="gain file to start from (default: the controller's)")
+    tu.add_argument("--max-evaluations", type=int, help="budget (default: the objective's)")
+    tu.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    tu.add_argument("--out", type=Path, required=True)
+    tu.set_defaults(func=_tune)
     te = sub.add_parser("test", help="check step responses against a requirement file")
     te.add_argument("file", type=Path, help="requirement file (TOML, [[test]] tables)")
     te.add_argument("--junit", type=Path, help="write JUnit XML for CI")

@@ -16,7 +16,12 @@ traffic), in ``mission_fig4_11_<start>/`` and ``mission_fig4_18/``. Then:
    settling time per axis and the plots of the dissertation (3D trace,
    velocity and position per axis);
 4. the comparison of the fuzzy controller against PID and LQR
-   (``toolbox study compare``) in ``compare/``;
+   (``toolbox study compare --tuned``) in ``compare/``: the design-rule
+   controllers and the ones tuned on the common objective
+   (``models/*/*_tuned.toml``, made by ``toolbox tune``), each scored by that
+   objective; a short ``toolbox tune`` of the PID in ``tune_pid/``; the loop
+   margins at hover (``toolbox study margins``) in ``margins/`` and
+   ``margins/tuned/``;
 5. the path-planning scenarios of chapter 2 (``toolbox plan``) in ``plan/``.
 """
 from __future__ import annotations
@@ -92,9 +97,12 @@ def run_demo(out: Path) -> dict:
     summary["fuzzy_steps"] = fuzzy_part(out, figs)
     from toolbox.analysis.studies import compare_study
 
-    cmp = compare_study(out / "compare", progress=False)
+    cmp = compare_study(out / "compare", progress=False, tuned="")
     summary["compare"] = {"runs": len(cmp["runs"]), "wall_time_s": cmp["wall_time_s"],
-                          "table": str(out / "compare" / "table.md")}
+                          "table": str(out / "compare" / "table.md"),
+                          "objective": tuned_part(cmp["runs"])}
+    summary["tune_pid"] = tune_part(out / "tune_pid")
+    summary["margins"] = margins_part(out / "margins")
     from toolbox.navigation.study import plan_scenario
 
     scen = Path(__file__).resolve().parents[1] / "studies" / "scenarios"
@@ -113,6 +121,55 @@ def run_demo(out: Path) -> dict:
     summary = {"missions": missions, **summary}
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def tuned_part(runs) -> dict:
+    """The common objective of ``toolbox tune`` (``studies/tune.toml``) for
+    each controller, design rule against tuned, from the comparison's runs
+    (the same runs the tuner scored, so the tuned figures are the tuner's)."""
+    from toolbox.analysis.tuning import load_objective, margin_cost, plant_margins, run_cost
+
+    obj = load_objective()
+    wanted = {(a, float(s), v) for a, s, v in obj.runs}
+    out, gains = {}, {}
+    for r in runs:
+        c = r["case"]
+        if (c["axis"], float(c["size"]), c["variant"]) in wanted and c["stop"] == obj.stop:
+            out.setdefault(r["name"], 0.0)
+            out[r["name"]] += run_cost(r, obj)["cost"]
+            gains[r["name"]] = (c["controller"], c["gains"], tuple(map(tuple, c["design"])))
+    for name, task in gains.items():          # the margin terms, as the tuner adds them
+        out[name] += margin_cost(plant_margins(task), obj)["cost"]
+    return out
+
+
+def tune_part(out: Path) -> dict:
+    """A short ``toolbox tune --controller pid`` (8 evaluations)."""
+    from toolbox.analysis.tuning import tune
+
+    s = tune("pid", out, max_evaluations=8)
+    return {k: s[k] for k in ("objective_before", "objective_after", "evaluations",
+                              "wall_time_s", "gain_file")}
+
+
+def margins_part(out: Path) -> dict:
+    """Loop margins at hover of the design-rule and the tuned controllers."""
+    from toolbox.analysis.margins import margins_study
+    from toolbox.analysis.studies import tuned_gains
+
+    res = {}
+    for label, folder, gains in (("design", out, None), ("tuned", out / "tuned", tuned_gains())):
+        s = margins_study(folder, gains=gains)
+        res[label] = {c: {"smallest_gain_margin": min(m["gain_margin"]
+                                                      for m in v["loops"].values()),
+                          "smallest_phase_margin_deg": min(abs(m["phase_margin_deg"])
+                                                           for m in v["loops"].values()),
+                          "plant_input": {p: {"gain_margin": v["loops"][p]["gain_margin"],
+                                              "phase_margin_deg":
+                                                  v["loops"][p]["phase_margin_deg"]}
+                                          for p in ("u1", "u2", "u4")}}
+                      for c, v in s["controllers"].items()}
+    return res
 
 
 def requirements_part(out: Path) -> dict:

@@ -25,7 +25,7 @@ from toolbox.core.result import atomic_write
 from toolbox.errors import ToolboxError
 
 __all__ = ["Case", "CONTROLLERS", "AXES", "VARIANTS", "make_controller", "run_case",
-           "step_study", "compare_cases", "compare_study"]
+           "step_study", "compare_cases", "compare_study", "tuned_gains"]
 
 CONTROLLERS = ("fuzzy", "fuzzy_i", "pid", "lqr")
 AXES = ("x", "y", "z", "yaw", "xyz")
@@ -55,34 +55,64 @@ class Case:
     step: float = 0.001          # s, the master step (the plant's rate)
     seed: int = 1
     plant: str = "native"        # native (CasADi), fmu (exported here), or an FMU's path
+    gains: str = ""              # the controller's gain file (name or path); "" its default
+    design: tuple = ()           # ((parameter, value), ...) put into the gains (tuning)
+
+    @property
+    def name(self) -> str:
+        """The controller as tables show it: ``pid``, ``pid (tuned)``, ``pid [file]``."""
+        c = Path(self.controller).stem if self.controller.endswith(".fmu") else self.controller
+        if Path(self.gains).stem == f"{c}_tuned":
+            return f"{c} (tuned)"
+        return f"{c} [{Path(self.gains).stem}]" if self.gains else c
 
     @property
     def label(self) -> str:
         c = Path(self.controller).stem if self.controller.endswith(".fmu") else self.controller
-        return f"{c}_{self.axis}_{self.variant}"
+        g = f"_{Path(self.gains).stem.removeprefix(c + '_')}" if self.gains else ""
+        return f"{c}{g}_{self.axis}_{self.variant}"
 
 
-def make_controller(kind: str, name: str = "ctrl", *, jit: bool = False):
+def make_controller(kind: str, name: str = "ctrl", *, jit: bool = False, gains: str = "",
+                    design=()):
     """A controller block by name: ``fuzzy``, ``fuzzy_i`` (with integral
     action), ``pid`` or ``lqr``, or a
     controller FMU (a path ending in ``.fmu``) with the controllers' ports
     (:mod:`toolbox.control.common`: inputs ``ref``, ``pos``, ``vel``, ``att``
     and optionally ``yaw_ref`` and ``rates``; output ``F``), sampled at its
-    default experiment's step size."""
+    default experiment's step size.
+
+    ``gains`` names the gain file (``models/fuzzy/<gains>.toml`` for the
+    fuzzy controllers, ``models/control/<gains>.toml`` for PID and LQR, or a
+    path; default ``seed``, ``pid``, ``lqr``); ``design`` (a mapping or
+    ``(name, value)`` pairs) overrides design parameters of that file: the
+    PID targets, the LQR weights, the fuzzy modules' gains per group
+    (``vel_xy.S_e``...) or design targets (``ti_vel``)."""
+    from dataclasses import fields, replace
+
+    design = dict(design)
     if str(kind).endswith(".fmu"):
+        if gains or design:
+            raise ToolboxError(f"controller FMU '{kind}' takes no gain file or design "
+                               "parameters: set its parameters in the FMU")
         return _controller_fmu(kind, name)
-    if kind == "fuzzy":
-        from toolbox.control.fuzzy_controller import FuzzyController
-        return FuzzyController(name, jit=jit)
-    if kind == "fuzzy_i":
-        from toolbox.control.fuzzy_controller import FuzzyIController
-        return FuzzyIController(name, jit=jit)
-    if kind == "pid":
-        from toolbox.control.pid import PidController
-        return PidController(name, jit=jit)
-    if kind == "lqr":
-        from toolbox.control.lqr import LqrController
-        return LqrController(name, jit=jit)
+    if kind in ("fuzzy", "fuzzy_i"):
+        from toolbox.control.fuzzy_controller import FuzzyController, FuzzyIController
+        cls = FuzzyController if kind == "fuzzy" else FuzzyIController
+        return cls(name, gains or "seed", jit=jit, design=design)
+    if kind in ("pid", "lqr"):
+        from toolbox.control.lqr import LqrController, load_lqr_weights
+        from toolbox.control.pid import PidController, load_pid_targets
+        load, cls = ((load_pid_targets, PidController) if kind == "pid"
+                     else (load_lqr_weights, LqrController))
+        values = load(gains or kind)
+        known = {f.name for f in fields(values)}
+        bad = sorted(set(design) - known)
+        if bad:
+            raise ToolboxError(f"unknown {kind} design parameter '{bad[0]}': use one of "
+                               f"{', '.join(sorted(known))}")
+        values = replace(values, **{k: float(v) for k, v in design.items()})
+        return cls(name, values, jit=jit)
     raise ToolboxError(f"unknown controller '{kind}': use one of {', '.join(CONTROLLERS)}")
 
 
@@ -179,7 +209,7 @@ def build_case(case: Case):
     ref, yaw = _reference(case)
     changes = _plant_params(case.variant, p)
     model = build_model(disturbance=True, params=changes)
-    ctrl = make_controller(case.controller)
+    ctrl = make_controller(case.controller, gains=case.gains, design=case.design)
     plant = _plant_block(case, model, changes)
     d = Diagram(case.label)
     d.add(Constant("ref", ref, unit="m"), ctrl, plant)
@@ -254,7 +284,7 @@ def run_case(case: Case) -> dict:
     every = max(1, int(round(0.01 / case.step)))      # responses at 100 Hz
     responses = {"time": t[::every].tolist(), "pos": pos[::every].tolist(),
                  "att": att[::every].tolist(), "F": F[::every].tolist()}
-    return {"case": asdict(case), "figures": figures, "common": common,
+    return {"case": asdict(case), "name": case.name, "figures": figures, "common": common,
             "responses": responses}
 
 
@@ -293,19 +323,47 @@ def step_study(controller: str, axis: str, size: float, out: Path, **kw) -> dict
     return summary
 
 
-def compare_cases(size: float = 1.0) -> list[Case]:
+def compare_cases(size: float = 1.0, tuned: str | Path | None = None) -> list[Case]:
     """Every controller on every axis (nominal), and on the 3D step under
-    every robustness variant."""
+    every robustness variant. With ``tuned`` (a folder of ``<controller>_tuned.toml``
+    files as ``toolbox tune`` writes them, or ``""`` for the ones in ``models/``),
+    the tuned controllers too, on the 3D step under every variant."""
     cases = [Case(c, a, size if a != "yaw" else 0.5) for c in CONTROLLERS for a in AXES]
     cases += [Case(c, "xyz", 10.0, v) for c in CONTROLLERS for v in VARIANTS]
+    if tuned is not None:
+        cases += [Case(c, "xyz", 10.0, v, gains=g) for c, g in tuned_gains(tuned).items()
+                  for v in VARIANTS]
     return cases
 
 
+def tuned_gains(folder: str | Path = "") -> dict:
+    """``{controller: gain file}`` of the tuned controllers: the files
+    ``<controller>_tuned.toml`` in ``folder``, or by name in ``models/``
+    (``folder=""``). A missing file is an error that says how to make it."""
+    from toolbox.plants.vehicle import models_dir
+
+    out = {}
+    for c in CONTROLLERS:
+        if folder == "":
+            sub = "fuzzy" if c.startswith("fuzzy") else "control"
+            path, gains = models_dir() / sub / f"{c}_tuned.toml", f"{c}_tuned"
+        else:
+            path = Path(folder) / f"{c}_tuned.toml"
+            gains = str(path)
+        if not path.is_file():
+            raise ToolboxError(f"no tuned gains for '{c}': '{path}' does not exist; make it with "
+                               f"`toolbox tune --controller {c} --out DIR`")
+        out[c] = gains
+    return out
+
+
 def compare_study(out: Path, *, scheduler: str | None = None, workers: int | None = None,
-                  progress: bool = True, cases: list[Case] | None = None) -> dict:
-    """Run the comparison, write ``summary.json``, ``table.md``, CSVs and plots."""
+                  progress: bool = True, cases: list[Case] | None = None,
+                  tuned: str | Path | None = None) -> dict:
+    """Run the comparison, write ``summary.json``, ``table.md``, CSVs and plots
+    (``tuned``: as :func:`compare_cases`)."""
     out = Path(out)
-    cases = cases or compare_cases()
+    cases = cases or compare_cases(tuned=tuned)
     wall = time.perf_counter()
     results = run_parallel(run_case, cases, scheduler=scheduler, workers=workers,
                            progress=progress)
@@ -335,7 +393,7 @@ def _table(results) -> str:
     for r in results:
         c, com = r["case"], r["common"]
         for ax, f in r["figures"].items():
-            lines.append(f"| {c['controller']} | {c['axis']} | {c['size']:g} | {c['variant']} | {ax} | "
+            lines.append(f"| {r['name']} | {c['axis']} | {c['size']:g} | {c['variant']} | {ax} | "
                          f"{f['rise_time_s']:.2f} | {f['settling_time_s']:.2f} | "
                          f"{f['overshoot_percent']:.1f} | {f['iae']:.3f} | "
                          f"{com['control_effort_N2s']:.3f} | {com['peak_tilt_rad']:.3f} | "
@@ -361,7 +419,7 @@ def _plot_overlay(path: Path, results, axis: str) -> None:
             y = np.linalg.norm(np.array(r["responses"]["pos"]), axis=1)
         else:
             y = np.array(r["responses"]["pos"])[:, "xyz".index(axis)]
-        ax.plot(t, y, label=r["case"]["controller"])
+        ax.plot(t, y, label=r["name"], ls="--" if "(" in r["name"] else "-")
     ax.set_xlabel("t [s]")
     ax.set_ylabel({"yaw": "yaw [rad]", "xyz": "distance from start [m]"}.get(axis, f"{axis} [m]"))
     ax.set_title(f"step in {axis}", fontsize=9)
@@ -376,12 +434,13 @@ def _plot_chart(path: Path, results) -> None:
     plt = _mpl()
     present = {r["case"]["variant"] for r in results if r["case"]["axis"] == "xyz"}
     variants = [v for v in VARIANTS if v in present]
+    names = list(dict.fromkeys(r["name"] for r in results if r["case"]["axis"] == "xyz"))
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    width = 0.8 / len(CONTROLLERS)
-    for i, c in enumerate(CONTROLLERS):
+    width = 0.8 / len(names)
+    for i, c in enumerate(names):
         ts, os_ = [], []
         for v in variants:
-            r = next((r for r in results if r["case"]["controller"] == c
+            r = next((r for r in results if r["name"] == c
                       and r["case"]["axis"] == "xyz" and r["case"]["variant"] == v), None)
             if r is None:
                 ts.append(np.nan)
@@ -389,7 +448,7 @@ def _plot_chart(path: Path, results) -> None:
                 continue
             ts.append(max(f["settling_time_s"] for f in r["figures"].values()))
             os_.append(min(200.0, max(f["overshoot_percent"] for f in r["figures"].values())))
-        x = np.arange(len(variants)) + (i - (len(CONTROLLERS) - 1) / 2) * width
+        x = np.arange(len(variants)) + (i - (len(names) - 1) / 2) * width
         axes[0].bar(x, ts, width, label=c)
         axes[1].bar(x, os_, width, label=c)
     for ax, name in zip(axes, ("settling time (2 %) [s]", "overshoot [%]")):

@@ -11,12 +11,12 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Callable, Sequence
 
-__all__ = ["run_parallel"]
+__all__ = ["run_parallel", "local_pool"]
 
 
 def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
                  scheduler: str | None = None, workers: int | None = None,
-                 progress: bool = True, client=None) -> list:
+                 progress: bool = True, client=None, pool=None) -> list:
     """``[fn(case) for case in cases]``, computed in parallel.
 
     Parameters
@@ -27,11 +27,16 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
         An existing Dask client (used instead of ``scheduler``).
     workers : int, optional
         Local processes (default: the number of cores); 1 runs in this process.
+    pool : concurrent.futures.Executor, optional
+        A pool kept by the caller across calls (:func:`local_pool`): no
+        process start-up per call; it is left running.
     """
     cases = list(cases)
     if client is not None or scheduler is not None:
         return _dask(fn, cases, scheduler, client, progress)
     n = workers or os.cpu_count() or 1
+    if pool is not None:
+        n = max(n, 2)
     bar = _bar(len(cases), progress)
     try:
         if n <= 1:
@@ -41,7 +46,9 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
                 bar.update(1)
             return out
         results: list = [None] * len(cases)
-        pool = ProcessPoolExecutor(max_workers=n, initializer=_quiet_worker)
+        own = pool is None
+        if own:
+            pool = local_pool(n)
         try:
             futures = {pool.submit(fn, c): i for i, c in enumerate(cases)}
             for fut in as_completed(futures):
@@ -55,10 +62,17 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
             for proc in procs:
                 proc.terminate()
             raise
-        pool.shutdown()
+        if own:
+            pool.shutdown()
         return results
     finally:
         bar.close()
+
+
+def local_pool(workers: int | None = None) -> ProcessPoolExecutor:
+    """A process pool whose workers leave Ctrl-C to the parent."""
+    return ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1,
+                               initializer=_quiet_worker)
 
 
 def _quiet_worker():

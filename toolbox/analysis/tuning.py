@@ -1,0 +1,466 @@
+"""Tuning every controller on one objective (``toolbox tune``).
+
+The comparison study compares controllers designed by three different
+rules; this module gives them the same objective instead, read from a TOML
+file (``studies/tune.toml`` by default): over a set of runs (steps under
+robustness variants, :class:`toolbox.analysis.studies.Case`), a weighted sum
+of the ITAE of the normalised error and the control effort, plus penalties
+for overshoot, peak tilt and time in saturation beyond their limits. Each
+controller's design parameters (PID bandwidths, LQR weights, the fuzzy
+modules' scalings per group, ``ti_vel``) are searched between bounds in the
+log of their values.
+
+Why derivative-free (SciPy's Nelder-Mead): the objective is a simulation of
+the non-linear loop with saturations, limits, the fuzzy controller's span
+logic (a switch on the reference) and clamped integrators, scored by
+settling-type penalties that switch on and off; its gradient exists almost
+everywhere but jumps, and a gradient method needs a differentiated 15 s
+simulation of every run (15,000 RK4 steps through CasADi's adjoint) to get
+it. A few dozen simulations per controller of a derivative-free simplex,
+run in parallel across the objective's runs, cost less and cannot be misled
+by a kink. Every evaluation is printed (the optimiser's progress) and kept
+in ``summary.json`` and ``progress.png``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+import tomllib
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from toolbox.analysis.studies import CONTROLLERS, VARIANTS, AXES, Case, run_case
+from toolbox.core.result import atomic_write
+from toolbox.errors import ToolboxError
+
+__all__ = ["Objective", "load_objective", "default_objective", "start_values", "run_cost",
+           "margin_cost", "plant_margins", "evaluate", "tune"]
+
+
+def default_objective() -> Path:
+    """``studies/tune.toml`` of the repository."""
+    return Path(__file__).resolve().parents[2] / "studies" / "tune.toml"
+
+
+@dataclass(frozen=True)
+class Objective:
+    """The objective of :func:`tune` (the keys of ``studies/tune.toml``)."""
+
+    runs: tuple                 # ((axis, size, variant), ...)
+    stop: float = 15.0          # s
+    itae_weight: float = 1.0    # 1/s2
+    effort_weight: float = 1.0  # 1/(N2 s)
+    penalty_weight: float = 50.0
+    failure_cost: float = 1000.0
+    limits: tuple = (("overshoot_percent", 5.0), ("peak_tilt_rad", 0.4),
+                     ("time_in_saturation_s", 0.5))
+    parameters: tuple = ()      # ((controller, ((name, lower, upper), ...)), ...)
+    method: str = "Nelder-Mead"
+    max_evaluations: int = 60
+    initial_step: float = 0.3
+    path: str = ""
+
+    def bounds(self, controller: str) -> tuple:
+        for c, b in self.parameters:
+            if c == controller:
+                return b
+        raise ToolboxError(f"objective '{self.path}' has no [parameters.{controller}] table: "
+                           "add one with the parameters to tune and their bounds")
+
+
+_LIMITS = ("overshoot_percent", "peak_tilt_rad", "time_in_saturation_s")
+#: lower limits, on the loops broken at the plant inputs u1..u4 at hover
+_MARGINS = ("min_gain_margin", "min_phase_margin_deg")
+
+
+def _number(path, key, v, *, positive=True, integer=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ToolboxError(f"'{path}': {key} = {v!r}: expected a finite number")
+    if integer and (not isinstance(v, int) or v < 1):
+        raise ToolboxError(f"'{path}': {key} = {v!r}: expected a whole number >= 1")
+    if positive and v <= 0:
+        raise ToolboxError(f"'{path}': {key} = {v!r}: expected a number > 0")
+    return v if integer else float(v)
+
+
+def _keys(path, where, table, known):
+    if not isinstance(table, dict):
+        raise ToolboxError(f"'{path}': [{where}] must be a table")
+    bad = sorted(set(table) - set(known))
+    if bad:
+        raise ToolboxError(f"'{path}': unknown key '{bad[0]}' in [{where}]; known: "
+                           f"{', '.join(known)}")
+
+
+def load_objective(path: str | Path | None = None) -> Objective:
+    """The objective in a TOML file (default :func:`default_objective`);
+    every key checked, unknown keys refused."""
+    path = Path(path) if path is not None else default_objective()
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ToolboxError(f"no objective file '{path}'") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ToolboxError(f"'{path}' is not a valid TOML file: {exc}") from None
+    _keys(path, "top level", data, ("objective", "limits", "optimiser", "parameters"))
+    obj = dict(data.get("objective", {}))
+    _keys(path, "objective", obj, ("stop", "itae_weight", "effort_weight", "penalty_weight",
+                                   "failure_cost", "run"))
+    kw = {k: _number(path, f"objective.{k}", v, positive=k == "stop")
+          for k, v in obj.items() if k != "run"}
+    if any(v < 0 for v in kw.values()):
+        raise ToolboxError(f"'{path}': the weights and costs of [objective] must be >= 0")
+    runs = []
+    for i, r in enumerate(obj.get("run", [])):
+        _keys(path, f"objective.run {i + 1}", r, ("axis", "size", "variant"))
+        axis, variant = r.get("axis", "xyz"), r.get("variant", "nominal")
+        if axis not in AXES:
+            raise ToolboxError(f"'{path}': run {i + 1}: unknown axis {axis!r}; use one of "
+                               f"{', '.join(AXES)}")
+        if variant not in VARIANTS:
+            raise ToolboxError(f"'{path}': run {i + 1}: unknown variant {variant!r}; use one "
+                               f"of {', '.join(VARIANTS)}")
+        runs.append((axis, _number(path, f"run {i + 1} size", r.get("size", 1.0)), variant))
+    if not runs:
+        raise ToolboxError(f"'{path}': no [[objective.run]]: the objective needs at least one run")
+    kw["runs"] = tuple(runs)
+    limits = data.get("limits", {})
+    _keys(path, "limits", limits, _LIMITS + _MARGINS)
+    kw["limits"] = tuple((k, _number(path, f"limits.{k}", v)) for k, v in limits.items())
+    opt = data.get("optimiser", {})
+    _keys(path, "optimiser", opt, ("method", "max_evaluations", "initial_step"))
+    if opt.get("method", "Nelder-Mead") not in ("Nelder-Mead", "Powell"):
+        raise ToolboxError(f"'{path}': optimiser.method = {opt['method']!r}: use "
+                           "'Nelder-Mead' or 'Powell' (derivative-free, bounded)")
+    kw["method"] = opt.get("method", "Nelder-Mead")
+    if "max_evaluations" in opt:
+        kw["max_evaluations"] = _number(path, "optimiser.max_evaluations",
+                                        opt["max_evaluations"], integer=True)
+    if "initial_step" in opt:
+        kw["initial_step"] = _number(path, "optimiser.initial_step", opt["initial_step"])
+    params = []
+    tables = data.get("parameters", {})
+    _keys(path, "parameters", tables, CONTROLLERS)
+    for c, table in tables.items():
+        if not isinstance(table, dict) or not table:
+            raise ToolboxError(f"'{path}': [parameters.{c}] must be a table of NAME = "
+                               "[lower, upper]")
+        bounds = []
+        for name, b in table.items():
+            if not (isinstance(b, list) and len(b) == 2):
+                raise ToolboxError(f"'{path}': parameters.{c}.{name} = {b!r}: expected "
+                                   "[lower, upper]")
+            lo = _number(path, f"parameters.{c}.{name} lower", b[0])
+            hi = _number(path, f"parameters.{c}.{name} upper", b[1])
+            if not lo < hi:
+                raise ToolboxError(f"'{path}': parameters.{c}.{name}: lower {lo} must be "
+                                   f"below upper {hi}")
+            bounds.append((name, lo, hi))
+        params.append((c, tuple(bounds)))
+    kw["parameters"] = tuple(params)
+    return Objective(path=str(path), **kw)
+
+
+def start_values(controller: str, names, gains: str = "") -> dict:
+    """The current values of the design parameters ``names`` in the
+    controller's gain file (the start of the search); unknown names are
+    errors naming the known ones."""
+    if controller in ("pid", "lqr"):
+        from toolbox.control.lqr import load_lqr_weights
+        from toolbox.control.pid import load_pid_targets
+
+        values = asdict((load_pid_targets if controller == "pid" else load_lqr_weights)(
+            gains or controller))
+        out = {}
+        for n in names:
+            if n not in values:
+                raise ToolboxError(f"unknown {controller} design parameter '{n}': use one of "
+                                   f"{', '.join(values)}")
+            out[n] = float(values[n])
+        return out
+    if controller in ("fuzzy", "fuzzy_i"):
+        from toolbox.control.fuzzy_controller import GROUPS, load_gains
+
+        g, t = load_gains(gains or "seed")
+        targets = asdict(t)
+        out = {}
+        for n in names:
+            group, _, q = n.partition(".")
+            if q and group in GROUPS and q in ("S_e", "S_de", "G"):
+                vals = {g[m][q] for m in GROUPS[group]}
+                if len(vals) != 1:
+                    raise ToolboxError(f"the modules of group '{group}' have different {q} "
+                                       f"in the gain file: tune them one by one")
+                out[n] = float(vals.pop())
+            elif n in targets:
+                out[n] = float(targets[n])
+            else:
+                raise ToolboxError(f"unknown fuzzy design parameter '{n}': use GROUP.S_e, "
+                                   f"GROUP.S_de or GROUP.G (groups {', '.join(GROUPS)}) or a "
+                                   f"design target ({', '.join(targets)})")
+        return out
+    raise ToolboxError(f"unknown controller '{controller}': use one of {', '.join(CONTROLLERS)}")
+
+
+def run_cost(result: dict, objective: Objective) -> dict:
+    """The terms of the objective for one run's result (:func:`run_case`)."""
+    case, figs, com = result["case"], result["figures"], result["common"]
+    ref_sizes = {"x": 0.2, "y": 0.3, "z": 1.0} if case["axis"] == "xyz" else {}
+    itae = 0.0
+    reached = True
+    for ax, f in figs.items():
+        size = case["size"] * ref_sizes.get(ax, 1.0)
+        itae += f["itae"] / abs(size)
+        reached &= bool(f["reached"])
+    worst = {"overshoot_percent": max((f["overshoot_percent"] for f in figs.values()),
+                                      default=0.0),
+             "peak_tilt_rad": com["peak_tilt_rad"],
+             "time_in_saturation_s": com["time_in_saturation_s"]}
+    penalty = sum(max(0.0, worst[k] / lim - 1.0) for k, lim in objective.limits
+                  if k in _LIMITS)
+    terms = {"itae_s2": itae, "effort_N2s": com["control_effort_N2s"],
+             "penalty": penalty, **worst,
+             "failed": not reached or com["status"] != "finished"}
+    cost = (objective.itae_weight * itae + objective.effort_weight * terms["effort_N2s"]
+            + objective.penalty_weight * penalty)
+    if terms["failed"] or not math.isfinite(cost):
+        cost = objective.failure_cost
+    terms["cost"] = cost
+    return terms
+
+
+def margin_cost(margins: dict, objective: Objective) -> dict:
+    """The margin terms of the objective: ``margins`` as :func:`plant_margins`
+    gives them; a lower limit ``lim`` not met by ``value`` costs
+    ``penalty_weight * (lim - value) / lim``; an unstable loop costs
+    ``failure_cost``."""
+    limits = dict(objective.limits)
+    gm = min(m["gain_margin"] for m in margins["loops"].values())
+    pm = min(abs(m["phase_margin_deg"]) for m in margins["loops"].values())
+    penalty = 0.0
+    if "min_gain_margin" in limits:
+        penalty += max(0.0, (limits["min_gain_margin"] - gm) / limits["min_gain_margin"])
+    if "min_phase_margin_deg" in limits:
+        lim = limits["min_phase_margin_deg"]
+        penalty += max(0.0, (lim - pm) / lim)
+    stable = margins["spectral_radius"] < 1.0
+    cost = objective.penalty_weight * penalty if stable else objective.failure_cost
+    return {"smallest_gain_margin": gm, "smallest_phase_margin_deg": pm, "stable": stable,
+            "penalty": penalty, "cost": cost}
+
+
+def plant_margins(task) -> dict:
+    """Margins of the loops broken at u1..u4 of ``(controller, gains, design)``
+    at hover, and the closed loop's spectral radius."""
+    from toolbox.analysis.margins import hover_loop
+
+    controller, gains, design = task
+    hl = hover_loop(controller, gains=gains, design=design)
+    return {"spectral_radius": float(np.abs(hl.eigenvalues()).max()),
+            "loops": {p: {k: v for k, v in hl.margins(p).items() if not isinstance(v, list)}
+                      for p in ("u1", "u2", "u3", "u4")}}
+
+
+def _task(item):
+    return run_case(item) if isinstance(item, Case) else plant_margins(item)
+
+
+def evaluate(controller: str, design: dict, objective: Objective, *, gains: str = "",
+             pool=None, workers: int | None = None, keep: bool = False):
+    """``(J, runs)``: the objective for one set of design parameters; ``runs``
+    holds each run's terms (and, with ``keep``, its result with responses),
+    then, when the objective limits the margins, the margin terms."""
+    from toolbox.analysis.sweep import run_parallel
+
+    design = tuple(sorted(dict(design).items()))
+    items = [Case(controller, axis, size, variant, stop=objective.stop, gains=gains,
+                  design=design) for axis, size, variant in objective.runs]
+    if any(k in _MARGINS for k, _ in objective.limits):
+        items.append((controller, gains, design))
+    results = run_parallel(_task, items, pool=pool, workers=workers, progress=False)
+    runs = []
+    for item, r in zip(items, results):
+        if not isinstance(item, Case):
+            runs.append({"axis": "hover", "variant": "margins at u1..u4",
+                         **margin_cost(r, objective)})
+            continue
+        terms = {"axis": r["case"]["axis"], "variant": r["case"]["variant"],
+                 **run_cost(r, objective)}
+        if keep:
+            terms["result"] = r
+        runs.append(terms)
+    return float(sum(t["cost"] for t in runs)), runs
+
+
+def tune(controller: str, out: str | Path, objective: Objective | str | Path | None = None,
+         *, gains: str = "", workers: int | None = None, max_evaluations: int | None = None,
+         progress=None) -> dict:
+    """Tune ``controller`` on ``objective``; write ``<controller>_tuned.toml``
+    (the gain file the controller loads), ``summary.json`` (with
+    ``objective_before`` and ``objective_after``), ``history.csv``,
+    ``progress.png`` and ``steps.png`` to ``out``; return the summary.
+
+    ``progress(text)`` is called once per evaluation (default: nothing).
+    """
+    from scipy.optimize import minimize
+
+    from toolbox.analysis.sweep import local_pool
+
+    if controller not in CONTROLLERS:
+        raise ToolboxError(f"unknown controller '{controller}': use one of "
+                           f"{', '.join(CONTROLLERS)}")
+    if not isinstance(objective, Objective):
+        objective = load_objective(objective)
+    bounds = objective.bounds(controller)
+    names = [b[0] for b in bounds]
+    start = start_values(controller, names, gains)
+    for name, lo, hi in bounds:
+        if not lo <= start[name] <= hi:
+            raise ToolboxError(f"the start of '{name}' ({start[name]:g}, from the gain file) "
+                               f"is outside its bounds [{lo:g}, {hi:g}] in '{objective.path}': "
+                               "widen them")
+    budget = int(max_evaluations or objective.max_evaluations)
+    lo = np.log([b[1] for b in bounds])
+    hi = np.log([b[2] for b in bounds])
+    x0 = np.log([start[n] for n in names])
+    history = []
+    best = {"J": math.inf}
+    wall = time.perf_counter()
+    say = progress or (lambda text: None)
+
+    def design_of(x):
+        return {n: float(math.exp(v)) for n, v in zip(names, np.clip(x, lo, hi))}
+
+    def f(x):
+        d = design_of(x)
+        if len(history) >= budget:          # Powell may overrun maxfev: stop scoring
+            return best["J"] + 1.0
+        J, runs = evaluate(controller, d, objective, gains=gains, pool=pool, keep=True)
+        history.append({"evaluation": len(history) + 1, "objective": J, "design": d,
+                        "runs": [{k: v for k, v in r.items() if k != "result"}
+                                 for r in runs]})
+        if J < best["J"]:
+            best.update(J=J, design=d, runs=runs)
+        if len(history) == 1:
+            best["first"] = runs
+        say(f"{controller} {len(history):3d}/{budget}  J {J:9.3f}  best {best['J']:9.3f}  "
+            + "  ".join(f"{n} {v:.4g}" for n, v in d.items()))
+        return J
+
+    n = len(names)
+    pool = local_pool(workers)
+    try:
+        if objective.method == "Nelder-Mead":
+            simplex = [x0]
+            for i in range(n):
+                step = np.zeros(n)
+                step[i] = objective.initial_step if x0[i] + objective.initial_step <= hi[i] \
+                    else -objective.initial_step
+                simplex.append(x0 + step)
+            opt = {"maxfev": budget, "initial_simplex": np.array(simplex),
+                   "xatol": 1e-3, "fatol": 1e-4}
+        else:
+            opt = {"maxfev": budget, "xtol": 1e-3, "ftol": 1e-4}
+        minimize(f, x0, method=objective.method, bounds=list(zip(lo, hi)), options=opt)
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+    wall = time.perf_counter() - wall
+    before, after = history[0]["objective"], best["J"]
+    out = Path(out)
+    gain_file = _write_gains(controller, out / f"{controller}_tuned.toml", gains, best["design"],
+                             objective, before, after, len(history))
+    summary = {"controller": controller, "objective_file": objective.path,
+               "objective_before": before, "objective_after": after,
+               "improvement_percent": 100.0 * (before - after) / before if before else 0.0,
+               "evaluations": len(history), "method": objective.method,
+               "wall_time_s": wall, "gain_file": str(gain_file),
+               "parameters": {nm: {"before": start[nm], "after": best["design"][nm],
+                                   "lower": b_lo, "upper": b_hi}
+                              for nm, b_lo, b_hi in bounds},
+               "runs_before": history[0]["runs"],
+               "runs_after": [{k: v for k, v in r.items() if k != "result"}
+                              for r in best["runs"]],
+               "history": history}
+    rows = ["evaluation,objective," + ",".join(names)]
+    rows += [f"{h['evaluation']},{h['objective']!r}," + ",".join(repr(h["design"][nm])
+                                                                 for nm in names)
+             for h in history]
+    atomic_write(out / "history.csv", "\n".join(rows) + "\n")
+    _plot_progress(out / "progress.png", controller, history)
+    _plot_steps(out / "steps.png", controller, [r for r in best["first"] if "result" in r],
+                [r for r in best["runs"] if "result" in r])
+    atomic_write(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
+    return summary
+
+
+def _json_safe(obj):
+    from toolbox.analysis.studies import _json_safe as safe
+    return safe(obj)
+
+
+def _write_gains(controller, path, gains, design, objective, before, after, evaluations):
+    header = [f"# {controller}, tuned by `toolbox tune --controller {controller}` on the "
+              f"objective '{Path(objective.path).name}':",
+              f"# J from {before:.4f} to {after:.4f} in {evaluations} evaluations "
+              f"({objective.method}). Tuned: " + ", ".join(f"{k} = {v:.6g}"
+                                                           for k, v in design.items()),
+              "# Load it by name from models/ (copy it there) or by path."]
+    if controller in ("pid", "lqr"):
+        from toolbox.control.common import write_section
+        from toolbox.control.lqr import LQR_UNITS, load_lqr_weights
+        from toolbox.control.pid import PID_UNITS, load_pid_targets
+
+        load, units = ((load_pid_targets, PID_UNITS) if controller == "pid"
+                       else (load_lqr_weights, LQR_UNITS))
+        values = replace(load(gains or controller), **design)
+        return write_section(path, controller, values, units, header)
+    from toolbox.control.fuzzy_controller import apply_design, load_gains, write_gains
+
+    g, t = apply_design(*load_gains(gains or "seed"), design)
+    return write_gains(path, "os4", t, g, header)
+
+
+def _plot_progress(path, controller, history):
+    import matplotlib.pyplot as plt
+
+    from toolbox.analysis.studies import _save
+
+    J = np.array([h["objective"] for h in history])
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    k = np.arange(1, len(J) + 1)
+    ax.plot(k, J, ".", color="0.6", label="evaluation")
+    ax.plot(k, np.minimum.accumulate(J), "-", label="best so far")
+    ax.set_xlabel("evaluation")
+    ax.set_ylabel("objective J")
+    ax.set_yscale("log")
+    ax.set_title(f"tuning {controller}", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def _plot_steps(path, controller, first, best):
+    import matplotlib.pyplot as plt
+
+    from toolbox.analysis.studies import _save
+
+    fig, axes = plt.subplots(1, len(first), figsize=(3.2 * len(first), 3.0), squeeze=False)
+    for ax, r0, r1 in zip(axes[0], first, best):
+        for r, style, what in ((r0, "--", "before"), (r1, "-", "after")):
+            resp = r["result"]["responses"]
+            t = np.array(resp["time"])
+            ax.plot(t, np.linalg.norm(np.array(resp["pos"]), axis=1), style, label=what)
+        ax.set_title(f"{r0['axis']} {r0['variant']}", fontsize=8)
+        ax.set_xlabel("t [s]")
+        ax.grid(True, alpha=0.3)
+    axes[0][0].set_ylabel("distance from start [m]")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"{controller}: before and after tuning", fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
