@@ -7,6 +7,9 @@
 3. Where the ``ompl`` package installs (PyPI), RRT* on the same random
    scenarios with the same time budget as our planner took, and with ten
    times that budget, side by side.
+4. Scale: time per plan against the number of obstacles, for spheres in a
+   row on the straight line (1 to 10) and for random fields of 1,000 to
+   10,000 spheres (radius 1-3 m) between start and goal.
 
 Run: ``.venv/bin/python studies/benchmarks/planner.py [--n 50]``
 """
@@ -58,6 +61,39 @@ def rrt_star(P, G, C, Rg, budget):
     return ss.getSolutionPath().length()
 
 
+def _field(n, seed, size):
+    rng = np.random.default_rng(seed)
+    size = np.array(size)
+    P, G = np.array([5.0, 5.0, size[2] / 2]), np.array([size[0] - 5, size[1] - 5, size[2] / 2])
+    obs = []
+    while len(obs) < n:
+        c, r = rng.uniform(0, size), rng.uniform(1.0, 3.0)
+        if np.linalg.norm(c - P) > r + 3 and np.linalg.norm(c - G) > r + 3:
+            obs.append(Sphere(tuple(c), r))
+    return P, G, obs
+
+
+def scale() -> None:
+    print("\nscale: spheres of radius 5 m in a row, 36 m apart, on the straight line")
+    for n in (1, 2, 3, 4, 5, 10):
+        obs = [Sphere((36.0 * (k + 1), 0.0, 10.0), 5.0) for k in range(n)]
+        t0 = time.perf_counter()
+        p = plan_path((0.0, 0.0, 10.0), (36.0 * (n + 1), 0.0, 10.0), obs, spacing=1.0,
+                      margin=0.5)
+        print(f"  {n:2d} spheres: {time.perf_counter() - t0:6.2f} s, {len(p.choice)} avoided")
+    print("scale: random spheres (radius 1-3 m), median of 3 fields")
+    for n, size in ((1000, (120, 120, 60)), (3000, (300, 300, 100)), (10000, (300, 300, 100))):
+        ts, met = [], []
+        for seed in range(3):
+            P, G, obs = _field(n, seed, size)
+            t0 = time.perf_counter()
+            p = plan_path(P, G, obs, spacing=1.0, margin=0.5)
+            ts.append(time.perf_counter() - t0)
+            met.append(len(p.choice))
+        print(f"  {n:5d} obstacles in {size} m: {statistics.median(ts):6.2f} s per plan "
+              f"(max {max(ts):.2f}), {statistics.median(met):.0f} avoided")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=50)
@@ -75,6 +111,7 @@ def main() -> None:
                 times.append(time.perf_counter() - t0)
             print(f"  {sc.name:8s} start {i}: {1e3 * statistics.median(times):7.1f} ms, "
                   f"length {p.length:6.2f} m, choice {p.choice or '-'}")
+    scale()
     cases = random_sphere_scenarios(args.n)
     ratios, times = [], []
     for P, G, C, R, m in cases:

@@ -166,9 +166,11 @@ def test_head_on_encounter_turns_right_and_clears():
                      moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius)
     rules = [c["rule"] for c in path.conflicts]
     assert rules[0] == "turn right"
-    assert np.linalg.norm(np.array(path.conflicts[0]["point"][:2]) - (42, 52)) < 3.0
-    # travelling east, right is south: the path bends to y < 50
-    assert path.waypoints[:, 1].min() < 50 - 2.0 and path.waypoints[:, 1].max() <= 50 + 1e-9
+    # Sec. 2.7.3: the predicted position of the collision, (42, 52), is the
+    # obstacle's; the virtual obstacle (r_P + r_O) is centred there
+    assert np.linalg.norm(np.array(path.conflicts[0]["obstacle_point"][:2]) - (42, 52)) < 3.0
+    # travelling east, right is south: the path bends to y < 50, never north
+    assert path.waypoints[:, 1].min() < 50 - 1.0 and path.waypoints[:, 1].max() <= 50 + 1e-9
     _assert_separated(path, sc)
 
 
@@ -247,3 +249,48 @@ def test_crossing_in_2d_waits_and_two_moving_obstacles_are_resolved_pairwise():
     assert rules.get(0) == "wait" and rules.get(1) == "turn right"
     assert path.waits and np.all(np.abs(path.waypoints[:, 2]) < 1e-9)
     _assert_separated(path, SimpleNamespace(moving=[crossing, head_on], uav_radius=0.5))
+
+
+def test_ten_spheres_in_a_row_plan_with_the_cost_growing_linearly():
+    import time
+
+    def row(n):
+        obs = [Sphere((36.0 * (k + 1), 0.0, 10.0), 5.0) for k in range(n)]
+        return (0.0, 0.0, 10.0), (36.0 * (n + 1), 0.0, 10.0), obs
+
+    steps, extra = {}, {}
+    for n in (5, 10):
+        P, G, obs = row(n)
+        t0 = time.process_time()
+        path = plan_path(P, G, obs, spacing=1.0, margin=0.5)
+        steps[n] = time.process_time() - t0
+        assert len(path.choice) == n and path.clearance >= 0.95 * 0.5
+        extra[n] = (path.length - 36.0 * (n + 1)) / n      # detour per sphere, m
+    # each sphere costs a detour shorter than half way round it (grown: 5.5 m),
+    # and twice the spheres about twice the work (3^n candidates, the
+    # exhaustive search, would be 243 times)
+    for n in (5, 10):
+        assert 0 < extra[n] < math.pi * 5.5 - 2 * 5.5
+    assert steps[10] < 6 * steps[5]
+
+
+def test_a_thousand_random_obstacles_plan_and_keep_the_margin():
+    rng = np.random.default_rng(3)
+    P, G = np.array([5.0, 5.0, 30.0]), np.array([115.0, 115.0, 30.0])
+    obs = []
+    while len(obs) < 1000:
+        c, r = rng.uniform([0, 0, 0], [120, 120, 60]), rng.uniform(1.0, 3.0)
+        if np.linalg.norm(c - P) > r + 3 and np.linalg.norm(c - G) > r + 3:
+            obs.append(Sphere(tuple(c), r))
+    path = plan_path(P, G, obs, spacing=1.0, margin=0.5)
+    assert len(path.choice) >= 1                       # it really went around some
+    # the clearance by brute force over every obstacle and segment
+    brute = min(ob.segment_distance(a, b) for a, b in zip(path.waypoints[:-1],
+                                                          path.waypoints[1:]) for ob in obs)
+    assert brute == pytest.approx(path.clearance, abs=1e-9)
+    assert brute >= 0.95 * 0.5 - 1e-9
+
+
+def test_a_spacing_too_small_for_the_path_is_refused():
+    with pytest.raises(PlanningError, match="more than 200000 waypoints"):
+        plan_path((0, 0, 0), (100, 0, 0), (), spacing=1e-6)

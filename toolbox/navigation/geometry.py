@@ -160,6 +160,10 @@ class Sphere(_Shape):
         iv = _quadratic_interval(float(d @ d), 2 * float(m @ d), float(m @ m) - self.radius ** 2)
         return _clip01(*iv) if iv else None
 
+    def bounds(self) -> np.ndarray:
+        """``[lo, hi]``: the axis-aligned box around the shape (m)."""
+        return np.array([self.c - self.radius, self.c + self.radius])
+
     def inflated(self, margin: float) -> "Sphere":
         return Sphere(self.center, self.radius + margin)
 
@@ -219,6 +223,11 @@ class Cylinder(_Shape):
             t1, t2 = (0 - m[2]) / d[2], (self.height - m[2]) / d[2]
             cap = (min(t1, t2), max(t1, t2))
         return _clip01(max(lat[0], cap[0]), min(lat[1], cap[1]))
+
+    def bounds(self) -> np.ndarray:
+        """``[lo, hi]``: the axis-aligned box around the shape (m)."""
+        b, r = np.array(self.base_center), self.radius
+        return np.array([b - [r, r, 0.0], b + [r, r, self.height]])
 
     def inflated(self, margin: float) -> "Cylinder":
         b = np.array(self.base_center) - np.array([0, 0, margin])
@@ -284,6 +293,11 @@ class Capsule(_Shape):
         if not parts:
             return None
         return min(p[0] for p in parts), max(p[1] for p in parts)   # convex: one interval
+
+    def bounds(self) -> np.ndarray:
+        """``[lo, hi]``: the axis-aligned box around the shape (m)."""
+        a, b = np.array(self.p0), np.array(self.p1)
+        return np.array([np.minimum(a, b) - self.radius, np.maximum(a, b) + self.radius])
 
     def inflated(self, margin: float) -> "Capsule":
         return Capsule(self.p0, self.p1, self.radius + margin)

@@ -38,9 +38,15 @@ import numpy as np
 
 from toolbox.navigation.limit_cycle import PlanningError, follow_limit_cycle
 
-__all__ = ["Path", "plan_static", "CANDIDATES", "path_clearance"]
+__all__ = ["Path", "plan_static", "CANDIDATES", "path_clearance", "BoxIndex", "MAX_WAYPOINTS"]
+
+#: a path may have at most this many waypoints: a smaller spacing is refused
+MAX_WAYPOINTS = 200_000
 
 CANDIDATES = ("over", "beside", "plane")
+#: a candidate only ever forced: the beside plane on the right of the direction
+#: of travel whatever the obstacle's offset (the first rule of the air)
+FORCED_ONLY = ("right",)
 _EZ = np.array([0.0, 0.0, 1.0])
 
 
@@ -81,12 +87,65 @@ class Path:
         return float(np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1).sum())
 
 
-def path_clearance(points: np.ndarray, obstacles) -> float:
-    """Smallest signed distance from the polyline to the obstacles' surfaces."""
+class BoxIndex:
+    """The broad phase of the ray tests: the axis-aligned boxes of the shapes
+    in arrays, so that one numpy slab test over all of them picks the few a
+    segment can meet (thousands of obstacles cost one vector operation per
+    segment instead of a Python call each)."""
+
+    def __init__(self, shapes):
+        b = np.array([s.bounds() for s in shapes]) if len(shapes) else np.zeros((0, 2, 3))
+        self.lo, self.hi = b[:, 0], b[:, 1]
+
+    def along(self, a, b) -> np.ndarray:
+        """Indices of the boxes the segment ``a``-``b`` meets, in index order."""
+        if not len(self.lo):
+            return np.zeros(0, int)
+        a, d = np.asarray(a, float), np.asarray(b, float) - np.asarray(a, float)
+        zero = d == 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(zero, 0.0, 1.0 / np.where(zero, 1.0, d))
+            t1 = (self.lo - a) * inv
+            t2 = (self.hi - a) * inv
+        tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
+        if zero.any():                      # parallel to a slab: inside it or never
+            inside = (a >= self.lo) & (a <= self.hi)
+            tmin = np.where(zero, np.where(inside, -np.inf, np.inf), tmin)
+            tmax = np.where(zero, np.where(inside, np.inf, -np.inf), tmax)
+        t0 = np.maximum(tmin.max(axis=1), 0.0)
+        t1 = np.minimum(tmax.min(axis=1), 1.0)
+        return np.flatnonzero(t0 <= t1)
+
+    def overlapping(self, lo, hi) -> np.ndarray:
+        """Indices of the boxes that overlap the box ``lo``..``hi``."""
+        return np.flatnonzero(np.all((self.lo <= hi) & (self.hi >= lo), axis=1))
+
+    def subset(self, idx) -> "BoxIndex":
+        sub = BoxIndex(())
+        sub.lo, sub.hi = self.lo[idx], self.hi[idx]
+        return sub
+
+    def box_distance(self, a, b) -> np.ndarray:
+        """A lower bound of the distance from the segment to each shape: the
+        distance between the segment's box and the shape's."""
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        gap = np.maximum(0.0, np.maximum(self.lo - hi, lo - self.hi))
+        return np.sqrt((gap * gap).sum(axis=1))
+
+
+def path_clearance(points: np.ndarray, obstacles, index: BoxIndex | None = None) -> float:
+    """Smallest signed distance from the polyline to the obstacles' surfaces
+    (obstacles examined nearest first by their boxes, and only while their
+    box is nearer than the best distance so far)."""
+    obstacles = list(obstacles)
+    index = index or BoxIndex(obstacles)
     best = math.inf
     for a, b in zip(points[:-1], points[1:]):
-        for ob in obstacles:
-            best = min(best, ob.segment_distance(a, b))
+        lb = index.box_distance(a, b)
+        for k in np.argsort(lb, kind="stable"):
+            if lb[k] >= best:
+                break
+            best = min(best, obstacles[k].segment_distance(a, b))
     return best
 
 
@@ -108,6 +167,7 @@ def _frames(P, G, ob, grown):
     if h is not None:
         side = h if (c - P) @ h <= 1e-9 * np.linalg.norm(G - P) else -h
         out.append(("beside", u, side))
+        out.append(("right", u, h))
     v = _unit(off)
     if v is None:                         # centre on the line: turn right
         v = h if h is not None else w
@@ -143,7 +203,8 @@ def _circles(M, boundary, v, half_chord):
     return out
 
 
-def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps):
+def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps, index=None,
+            soft=frozenset()):
     """Waypoints of one candidate detour around obstacle ``ob_index``: the
     shortest (detour plus straight line to the goal) of its circles that
     enters no obstacle."""
@@ -160,14 +221,19 @@ def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps):
         return g.segment_hit(to3(q2), G) is None
 
     best = None
-    for c, r in _circles(M, boundary, v, half):
+    circles = _circles(M, boundary, v, half)
+    if name == "right":
+        # centred on the line: the field's pull towards a centre on the -v
+        # side would first take the vehicle left of its course
+        circles = circles[:1]
+    for c, r in circles:
         try:
             pts2 = follow_limit_cycle(np.zeros(2), G2, to2(c), r, +1, spacing, clear,
                                       max_steps)
         except PlanningError:
             continue
         pts = [to3(q) for q in pts2]
-        if _enters([P] + pts, keep_out):
+        if _enters([P] + pts, keep_out, exclude=soft, index=index):
             continue
         est = float(np.linalg.norm(np.diff(np.vstack([P] + pts), axis=0), axis=1).sum()
                     + np.linalg.norm(G - pts[-1]))
@@ -178,21 +244,36 @@ def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps):
     return best[1]
 
 
-def _enters(points, real, exclude=()):
+def _enters(points, real, exclude=(), index: BoxIndex | None = None):
+    """Whether the polyline enters one of the shapes ``real`` (``index``: the
+    boxes of shapes that hold them, for the broad phase)."""
+    if index is not None:        # only the shapes whose boxes overlap the polyline's box
+        pts = np.asarray(points, float)
+        near = index.overlapping(pts.min(axis=0), pts.max(axis=0))
+        if not len(near):
+            return False
+        sub = index.subset(near)
     for a, b in zip(points[:-1], points[1:]):
-        for k, ob in enumerate(real):
+        for k in (near[sub.along(a, b)] if index is not None else range(len(real))):
             if k in exclude:
                 continue
-            if ob.segment_hit(a, b) is not None:
+            if real[k].segment_hit(a, b) is not None:
                 return True
     return False
 
 
 def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                 margin: float = 0.5, candidates: Sequence[str] = CANDIDATES,
-                forced: dict | None = None, max_steps: int | None = None) -> Path:
+                forced: dict | None = None, max_steps: int | None = None,
+                lookahead: int = 2, soft=()) -> Path:
     """Plan among static obstacles (see the module docs); ``forced`` maps an
-    obstacle index to the only candidate allowed for it."""
+    obstacle index to the only candidate allowed for it. The candidates'
+    whole paths are compared for the first ``lookahead`` obstacles met;
+    after them the shortest-looking candidate that gets through is kept.
+    ``soft`` obstacles (the virtual ones of the rules of the air) are gone
+    around when the line to the goal meets them, but a detour may cross
+    them: they are not there, and the timed path is checked against the
+    moving obstacle itself."""
     wall = time.perf_counter()
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     for name, q in (("start", start), ("goal", goal)):
@@ -206,12 +287,22 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
     if bad or not candidates:
         raise PlanningError(f"unknown candidates {bad}: use some of {', '.join(CANDIDATES)}")
     obstacles = list(obstacles)
+    straight = float(np.linalg.norm(goal - start))
+    if straight / spacing > MAX_WAYPOINTS:
+        raise PlanningError(f"spacing {spacing!r} m gives more than {MAX_WAYPOINTS} waypoints "
+                            f"on the {straight:.3g} m from start to goal: use a spacing of at "
+                            f"least {straight / MAX_WAYPOINTS:.3g} m")
+    soft = frozenset(soft)
     grown = [ob.inflated(margin) for ob in obstacles]
+    index = BoxIndex(grown)         # the grown shapes' boxes hold the keep-out shapes too
     # candidates may not come closer than 95 % of the margin to any obstacle
     # (the last 5 % absorbs the sag of chords and points on the grown surface)
     keep_out = [ob.inflated(0.95 * margin) for ob in obstacles] if margin > 0 else obstacles
-    for k, g in enumerate(grown):
-        for name, q in (("start", start), ("goal", goal)):
+    for name, q in (("start", start), ("goal", goal)):
+        for k in index.along(q, q):
+            if k in soft:
+                continue
+            g = grown[k]
             if g.distance(q) < 0:
                 inside = "inside" if obstacles[k].distance(q) < 0 else "within the margin of"
                 raise PlanningError(f"the {name} {tuple(np.round(q, 3))} is {inside} obstacle "
@@ -222,11 +313,17 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
     state = {"steps": 0}
     record: dict = {}
 
-    def plan_from(P, depth, done):
-        """(points after P, choice) of the best whole path from P to the goal."""
+    def plan_from(P, depth, done, branch):
+        """(points after P, choice) of the best path from P to the goal: every
+        candidate's whole path is compared for the first ``branch``
+        decisions (Sec. 2.6); beyond them the candidates are tried in the
+        order of their detour plus the straight line from its end to the goal
+        (a lower bound of their whole path), the first that reaches the goal
+        kept, so the cost grows linearly with the obstacles met, not as
+        3^n."""
         hits = []
-        for k, g in enumerate(grown):
-            h = g.segment_hit(P, goal)
+        for k in index.along(P, goal).tolist():
+            h = grown[k].segment_hit(P, goal)
             if h is not None and h[1] > h[0] + 1e-12 and h[1] > 1e-9:
                 hits.append((h[0], k))
         if not hits:
@@ -236,31 +333,41 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
         if depth > 3 * len(obstacles) + 3:
             raise PlanningError("the planner went around the obstacles more times than there "
                                 "are obstacles: no path found (obstacles too close together?)")
-        best = None
-        lengths = {}
         names = [forced[k]] if k in forced else list(candidates)
+        segs = []
         for frame in _frames(P, goal, obstacles[k], grown[k]):
             if frame[0] not in names:
                 continue
             try:
                 seg = _detour(P, goal, k, keep_out, grown, frame, spacing,
-                              max(10, limit - state["steps"]))
+                              max(10, limit - state["steps"]), index, soft)
             except PlanningError:
                 continue
             state["steps"] += len(seg)
             if state["steps"] > limit:
                 raise PlanningError(f"the goal was not reached within {limit} steps")
-            if _enters([P] + seg, keep_out):
+            if _enters([P] + seg, keep_out, exclude=soft, index=index):
                 continue
+            bound = float(np.linalg.norm(np.diff(np.vstack([P] + seg), axis=0), axis=1).sum()
+                          + np.linalg.norm(goal - seg[-1]))
+            segs.append((bound, frame[0], seg))
+        # by the bound, equal bounds (to 1e-9 m) in the order of CANDIDATES
+        order = CANDIDATES + FORCED_ONLY
+        segs.sort(key=lambda item: (round(item[0], 9), order.index(item[1])))
+        best = None
+        lengths = {}
+        for bound, name, seg in segs:
             try:
-                rest, ch = plan_from(seg[-1], depth + 1, done | {k})
+                rest, ch = plan_from(seg[-1], depth + 1, done | {k}, max(0, branch - 1))
             except PlanningError:
                 continue
             pts = seg + rest
             L = float(np.linalg.norm(np.diff(np.vstack([P] + pts), axis=0), axis=1).sum())
-            lengths[frame[0]] = L
-            if best is None or L < best[0]:
-                best = (L, pts, {**ch, k: frame[0]})
+            lengths[name] = L
+            if best is None or L < best[0] - 1e-9:
+                best = (L, pts, {**ch, k: name})
+            if branch <= 0:
+                break                      # beyond the look-ahead: the first that works
         if k not in record:
             record[k] = lengths
         if best is None:
@@ -268,10 +375,11 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                                 "without entering another obstacle")
         return best[1], best[2]
 
-    pts, choice = plan_from(start, 0, frozenset())
+    pts, choice = plan_from(start, 0, frozenset(), lookahead)
     wp = np.vstack([start] + pts)
     wp[-1] = goal
     path = Path(wp, dict(sorted(choice.items())), record)
-    path.clearance = path_clearance(wp, obstacles) if obstacles else math.inf
+    real = [ob for k, ob in enumerate(obstacles) if k not in soft]
+    path.clearance = path_clearance(wp, real) if real else math.inf
     path.planning_time = time.perf_counter() - wall
     return path

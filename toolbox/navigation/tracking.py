@@ -32,7 +32,7 @@ import numpy as np
 from toolbox.core.block import Block
 from toolbox.core.ports import Port
 from toolbox.errors import ConfigurationError
-from toolbox.navigation.dynamic import MovingSphere
+from toolbox.navigation.dynamic import MovingSphere, predict_contacts
 
 __all__ = ["WaypointSequencer", "MovingObstacles"]
 
@@ -101,40 +101,22 @@ class WaypointSequencer(Block):
 
     def _conflict(self, p, k, u, grow: float = 0.0, slow: float = 1.0) -> bool:
         """Would flying on from ``p`` through the waypoints from ``k`` at
-        ``speed`` meet a moving obstacle (radius grown by ``grow``) within
-        ``horizon`` s, the headings within 90 degrees? All segments at once."""
+        ``speed`` (times ``slow``) meet a moving obstacle (radius grown by
+        ``margin + grow``) within ``horizon`` s, the headings within 90
+        degrees? The planner's prediction (:func:`predict_contacts`), from
+        the obstacles' positions and velocities now."""
         pts = np.vstack([p, self.waypoints[k:]])
-        seg = np.diff(pts, axis=0)
-        L = np.linalg.norm(seg, axis=1)
-        keep = L > 1e-9
-        if not keep.any():
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        keep = np.concatenate([[True], seg > 1e-9])
+        pts = pts[keep]
+        if len(pts) < 2:
             return False
-        q, seg, L = pts[:-1][keep], seg[keep], L[keep]
-        dt = L / (self.speed * slow)
-        t0 = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
-        live = t0 < self.horizon
-        q, seg, dt, t0 = q[live], seg[live], dt[live], t0[live]
-        vp = seg / dt[:, None]
-        for j, ob in enumerate(self.moving):
-            po, vo = u["obstacles_pos"][j], u["obstacles_vel"][j]
-            R = self.rp + ob.radius + self.margin + grow
-            A = q - (po + t0[:, None] * vo)
-            B = vp - vo
-            a = np.einsum("ij,ij->i", B, B)
-            b = np.einsum("ij,ij->i", A, B)
-            c = np.einsum("ij,ij->i", A, A) - R * R
-            disc = b * b - a * c
-            with np.errstate(invalid="ignore", divide="ignore"):
-                tc = np.where(c <= 0, 0.0, (-b - np.sqrt(np.maximum(disc, 0))) / a)
-            hit = (c <= 0) | ((a > 1e-18) & (disc >= 0) & (tc >= 0)
-                              & (tc <= np.minimum(dt, self.horizon - t0)))
-            if hit.any():
-                i = int(np.flatnonzero(hit)[0])
-                cosang = float(vp[i] @ vo) / max(np.linalg.norm(vp[i]) * np.linalg.norm(vo),
-                                                 1e-12)
-                if cosang >= 0.0:            # within 90 degrees: yield
-                    return True
-        return False
+        times = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))
+                                / (self.speed * slow)])
+        radii = [self.rp + ob.radius + self.margin + grow for ob in self.moving]
+        contacts = predict_contacts(pts, times, u["obstacles_pos"], u["obstacles_vel"], radii,
+                                    self.horizon)
+        return any(c.rule == "wait" for c in contacts)
 
     def _next_index(self, p) -> int:
         k, last = self.k, len(self.waypoints) - 1
