@@ -128,15 +128,27 @@ def test_length_is_close_to_the_geometric_optimum_around_a_sphere():
 def test_dissertation_scenarios_keep_the_shorter_candidate(name):
     sc = load_scenario(SCENARIOS / f"{name}.toml")
     for s in sc.starts:
-        path = plan_path(s, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin)
+        path = plan_path(s, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
+                         candidates=sc.candidates)
         assert path.clearance >= 0.95 * sc.margin
         for k, lengths in path.candidates.items():
-            if lengths:
+            if lengths and k in path.choice:      # decided on the path kept
                 assert lengths[path.choice[k]] == min(lengths.values())
     if name == "fig2_11":
-        # Sec. 2.6: going over the building is shorter than going beside it
-        assert path.choice == {0: "over"}
-        assert path.candidates[0]["over"] < path.candidates[0]["beside"]
+        # Sec. 2.6: over 82.43 m (kept), beside 89.1 m, within 2 %; the
+        # building's cover is a cylinder and a sphere on its roof, met first
+        assert [type(s).__name__ for s in sc.shapes] == ["Cylinder", "Sphere"]
+        first = min(path.candidates)
+        assert path.choice[first] == "over"
+        assert path.candidates[first]["over"] == pytest.approx(82.43, rel=0.02)
+        assert path.candidates[first]["beside"] == pytest.approx(89.1, rel=0.02)
+        assert path.length == pytest.approx(82.43, rel=0.02)
+    if name == "fig2_12":
+        # the dissertation's three paths all go round the building
+        for s in sc.starts:
+            p = plan_path(s, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
+                          candidates=sc.candidates)
+            assert p.choice, s
 
 
 def test_start_or_goal_inside_an_obstacle_names_it():
@@ -230,7 +242,7 @@ def test_plan_command_writes_its_outputs(tmp_path, capsys):
                  str(tmp_path)]) == 0
     data = json.loads((tmp_path / "summary.json").read_text())
     p = data["paths"][0]
-    assert p["choice"] == {"0": "over"} and p["path_length_m"] > p["straight_line_length_m"]
+    assert p["choice"] == {"1": "over"} and p["path_length_m"] > p["straight_line_length_m"]
     assert set(p) >= {"clearance_m", "planning_time_s", "candidate_lengths_m"}
     rows = (tmp_path / "waypoints.csv").read_text().splitlines()
     assert rows[0] == "start,x,y,z" and len(rows) == p["waypoints"] + 1

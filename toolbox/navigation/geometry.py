@@ -331,14 +331,26 @@ class Box:
         object.__setattr__(self, "lo", tuple(lo))
         object.__setattr__(self, "hi", tuple(hi))
 
-    def covering(self, margin: float = 0.0):
-        """The cover of the dissertation (Sec. 2.5.1, Fig. 2.13), grown by
-        ``margin``: a vertical cylinder for a box at least as tall as it is
-        wide, a capsule along the long side of a box more than twice as
-        long as its other sides, and a sphere otherwise."""
+    def covering(self, margin: float = 0.0, style: str = "auto"):
+        """The cover of the dissertation, grown by ``margin``.
+
+        ``style="auto"`` (Sec. 2.5.1, Fig. 2.13): a vertical cylinder for a
+        box at least as tall as it is wide, a capsule along the long side of
+        a box more than twice as long as its other sides, and a sphere
+        otherwise. ``style="sphere+cylinder"`` (Fig. 2.7(b), Sec. 2.6: "the
+        sphere and the cylinder covering the obstacle"): a tuple of a vertical
+        cylinder round the footprint from the ground to the roof and a sphere
+        centred on the roof that holds the roof's corners (the dome whose
+        top the over-path passes, "the top of the sphere" of Sec. 2.5.2)."""
         lo, hi = np.array(self.lo), np.array(self.hi)
         ext = hi - lo
         centre = (lo + hi) / 2
+        if style == "sphere+cylinder":
+            r = 0.5 * math.hypot(ext[0], ext[1]) + margin
+            cyl = Cylinder((centre[0], centre[1], lo[2] - margin), r, ext[2] + margin)
+            return cyl, Sphere((centre[0], centre[1], hi[2]), r)
+        if style != "auto":
+            raise GeometryError(f"box cover style {style!r}: use 'auto' or 'sphere+cylinder'")
         if ext[2] >= max(ext[0], ext[1]):
             r = 0.5 * math.hypot(ext[0], ext[1]) + margin
             return Cylinder((centre[0], centre[1], lo[2] - margin), r, ext[2] + 2 * margin)

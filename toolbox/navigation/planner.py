@@ -81,6 +81,7 @@ class Path:
     times: np.ndarray | None = None
     waits: list = field(default_factory=list)
     conflicts: list = field(default_factory=list)
+    candidate_paths: dict = field(default_factory=dict)   # obstacle -> {candidate: (N, 3)}
 
     @property
     def length(self) -> float:
@@ -312,6 +313,7 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
     forced = forced or {}
     state = {"steps": 0}
     record: dict = {}
+    shapes_of: dict = {}            # the first decision's candidate paths, per obstacle
 
     def plan_from(P, depth, done, branch):
         """(points after P, choice) of the best path from P to the goal: every
@@ -364,6 +366,8 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
             pts = seg + rest
             L = float(np.linalg.norm(np.diff(np.vstack([P] + pts), axis=0), axis=1).sum())
             lengths[name] = L
+            if k not in record:
+                shapes_of.setdefault(k, {})[name] = np.vstack([P] + pts)
             if best is None or L < best[0] - 1e-9:
                 best = (L, pts, {**ch, k: name})
             if branch <= 0:
@@ -379,6 +383,7 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
     wp = np.vstack([start] + pts)
     wp[-1] = goal
     path = Path(wp, dict(sorted(choice.items())), record)
+    path.candidate_paths = shapes_of
     real = [ob for k, ob in enumerate(obstacles) if k not in soft]
     path.clearance = path_clearance(wp, real) if real else math.inf
     path.planning_time = time.perf_counter() - wall

@@ -128,7 +128,7 @@ def load_scenario(file) -> Scenario:
         if kind not in _SHAPES:
             raise _err(path, f"{where}.type", f"{kind!r} is not one of {', '.join(_SHAPES)}")
         fields_ = _SHAPES[kind]
-        extra = {"name", "cover_margin"} if kind == "box" else {"name"}
+        extra = {"name", "cover_margin", "cover"} if kind == "box" else {"name"}
         _check_keys(path, where, ob, {"type", *fields_, *extra}, fields_)
         vals = {}
         for f in fields_:
@@ -142,9 +142,15 @@ def load_scenario(file) -> Scenario:
         except GeometryError as exc:
             raise _err(path, where, str(exc)) from None
         obstacles.append(shape)
-        shapes.append(shape.covering(_number(path, f"{where}.cover_margin",
-                                             ob.get("cover_margin", 0.0), positive=False))
-                      if kind == "box" else shape)
+        if kind != "box":
+            shapes.append(shape)
+            continue
+        style = ob.get("cover", "auto")
+        if style not in ("auto", "sphere+cylinder"):
+            raise _err(path, f"{where}.cover", f"{style!r} is not 'auto' or 'sphere+cylinder'")
+        cover = shape.covering(_number(path, f"{where}.cover_margin",
+                                       ob.get("cover_margin", 0.0), positive=False), style)
+        shapes.extend(cover if isinstance(cover, tuple) else [cover])
     moving = []
     for i, mv in enumerate(data.get("moving", [])):
         where = f"moving[{i}]"

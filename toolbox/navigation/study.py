@@ -5,7 +5,8 @@ Writes ``waypoints.csv`` (a ``start`` index column, then ``t`` when timed,
 length, the choice per obstacle with every candidate's length, clearance,
 planning time, waits and conflicts) and ``paths.png``, a 3D plot with the
 obstacle surfaces (the covers the planner used, and the moving obstacles'
-tracks).
+tracks), the candidate not kept dashed (Fig. 2.11), and ``views.png``, the
+xy, xz and yz views (Figs. 2.12(b), 2.17).
 """
 from __future__ import annotations
 
@@ -118,6 +119,9 @@ def _plot(path: Path, sc, paths) -> None:
         w = p.waypoints
         line, = ax.plot(w[:, 0], w[:, 1], w[:, 2], "-", lw=1.2, label=f"path {i}")
         ax.plot(w[::3, 0], w[::3, 1], w[::3, 2], ">", ms=3, color=line.get_color())
+        for name, q in _others(p):            # Fig. 2.11: the candidate not kept, dashed
+            ax.plot(q[:, 0], q[:, 1], q[:, 2], "--", lw=1.0, color=line.get_color(),
+                    label=f"path {i}: {name} (not kept)")
     ax.scatter(*sc.goal, marker="*", s=80, color="k")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -125,8 +129,56 @@ def _plot(path: Path, sc, paths) -> None:
     ax.set_title(f"{sc.name}: {sc.description}", fontsize=9)
     ax.legend(fontsize=7)
     equal_axes(ax, np.vstack([p.waypoints for p in paths] + extent))
+    _save(fig, path)
+    plt.close(fig)
+    _plot_views(path.with_name("views.png"), sc, paths)
+
+
+def _others(p):
+    """The candidates of the first obstacle met that were not kept."""
+    if not p.candidate_paths:
+        return []
+    first = next(iter(p.candidate_paths))
+    kept = p.choice.get(first)
+    return [(n, q) for n, q in p.candidate_paths[first].items() if n != kept]
+
+
+def _plot_views(path: Path, sc, paths) -> None:
+    """The three planar views (Fig. 2.12(b) is the yz one, Fig. 2.17 the xy
+    one): paths, the not-kept candidates dashed, the covers' outlines."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.3))
+    for ax, (a, b) in zip(axes, ((0, 1), (0, 2), (1, 2))):
+        for shape in sc.shapes:
+            X, Y, Z = shape.surface()
+            P = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+            ax.plot(P[:, a], P[:, b], ",", color="0.6", alpha=0.6)
+        for mv in sc.moving:
+            T = paths[0].times[-1] if paths[0].times is not None else 30.0
+            tr = np.array([mv.at(t) for t in np.linspace(0, T, 50)])
+            ax.plot(tr[:, a], tr[:, b], "r:", lw=1)
+        for i, p in enumerate(paths):
+            w = p.waypoints
+            line, = ax.plot(w[:, a], w[:, b], "-", lw=1.2, label=f"path {i}")
+            for name, q in _others(p):
+                ax.plot(q[:, a], q[:, b], "--", lw=1.0, color=line.get_color(),
+                        label=f"path {i}: {name} (not kept)")
+        ax.plot(sc.goal[a], sc.goal[b], "k*", ms=8)
+        ax.set_xlabel("xyz"[a] + " [m]")
+        ax.set_ylabel("xyz"[b] + " [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"{'xyz'[a]}{'xyz'[b]} view", fontsize=9)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{sc.name}: {sc.description}", fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def _save(fig, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.png")
     fig.savefig(tmp, dpi=110)
     tmp.replace(path)
-    plt.close(fig)
