@@ -532,12 +532,13 @@ def _mission(args) -> int:
 
     s = run_mission(args.scenario, controller=args.controller, plant=args.plant, out=args.out,
                     progress=sys.stderr.isatty(), mode=args.mode, radius=args.radius,
-                    start_index=args.start_index)
+                    start_index=args.start_index, cruise_speed=args.speed)
     arr = "-" if s["arrival_time_s"] is None else f"{s['arrival_time_s']:.1f} s"
     print(f"{s['scenario']}: reached {s['reached']}, arrival {arr}, flown "
           f"{s['path_length_flown_m']:.1f} m (planned {s['path_length_planned_m']:.1f} m), "
           f"tracking RMS {s['tracking_error_rms_m']:.2f} m, speed variation "
-          f"{s['speed_variation']:.3f}, waits {s['wait_intervals_s'] or '-'}, "
+          f"{s['speed_variation']:.3f} (mean {s['speed_mean_m_s']:.2f} m/s), waits "
+          f"{s['wait_intervals_s'] or '-'}, "
           f"real-time factor {s['real_time_factor']:.0f}")
     print(f"outputs in {Path(args.out).resolve()}")
     return 0
@@ -662,7 +663,10 @@ def _parser() -> argparse.ArgumentParser:
     mi.add_argument("--scenario", type=Path, required=True)
     mi.add_argument("--controller", default="fuzzy", help="fuzzy, fuzzy_i, pid or lqr")
     mi.add_argument("--plant", default="native", help="native (CasADi) or fmu (exported)")
-    mi.add_argument("--mode", help="spheres (acceptance spheres) or stop (stop-and-go)")
+    mi.add_argument("--mode", choices=("spheres", "stop", "cruise"),
+                    help="spheres (acceptance spheres), stop (stop-and-go) or cruise (a target "
+                         "moving along the path at --speed)")
+    mi.add_argument("--speed", type=float, help="cruise speed, m/s")
     mi.add_argument("--radius", type=float, help="acceptance-sphere radius, m")
     mi.add_argument("--start-index", type=int, help="which start of the scenario")
     mi.add_argument("--out", type=Path, default=Path("studies/out/mission"))

@@ -73,10 +73,28 @@ def test_acceptance_spheres_beat_stop_and_go(fig4_11_runs):
 def test_fig_4_18_waits_for_the_crossing_obstacle_then_arrives():
     s = run_mission(SCENARIOS / "fig4_18.toml", jit=False)
     assert s["reached"]
-    assert len(s["wait_intervals_s"]) >= 1
-    t0, t1 = s["wait_intervals_s"][0]
-    assert t1 - t0 > 3.0
+    # Fig. 4.21: one wait "from around 20 sec to 40 sec", at the predicted
+    # collision; (43, 58, 61) is 5.5 m off the straight path, the wait is
+    # within 3 m of the path's point nearest to it
+    (w,) = s["waits"]
+    assert 15.0 <= w["start_s"] <= 25.0 and 15.0 <= w["duration_s"] <= 25.0
+    assert np.linalg.norm(np.array(w["position_m"]) - (43.53, 60.40, 56.08)) < 3.0
     assert s["min_separation_m"]["moving 0"] > 0.5          # the scenario's margin
+    # the planner, with the same prediction and the vehicle's acceleration,
+    # plans the wait within 2.5 s of the flown one
+    (p,) = s["planned_waits"]
+    assert abs(p["start_s"] - w["start_s"]) < 2.5 and abs(p["end_s"] - w["end_s"]) < 2.5
+
+
+def test_cruise_mode_flies_the_cruise_speed_without_ripple(fig4_11_runs):
+    spheres = fig4_11_runs[0]
+    cruise = run_mission(FIG4_11, start_index=0, mode="cruise", cruise_speed=1.5, jit=False)
+    assert cruise["reached"]
+    # the middle of the flight: at the cruise speed, and a third of the
+    # acceptance spheres' ripple (their target jumps at every waypoint)
+    assert cruise["speed_cruise_m_s"] == pytest.approx(1.5, rel=0.03)
+    assert cruise["speed_ripple"] < 0.01 and cruise["speed_ripple"] < 0.5 * spheres["speed_ripple"]
+    assert cruise["arrival_time_s"] < 0.7 * spheres["arrival_time_s"]
 
 
 def test_the_fmu_plant_flies_the_same_mission():
@@ -131,6 +149,7 @@ def test_mission_command_writes_its_outputs(tmp_path, capsys):
                 "tracking_error_max_m", "min_separation_m", "speed_variation",
                 "wait_intervals_s", "real_time_factor"):
         assert key in s
-    for name in ("trajectory.csv", "waypoints.csv", "mission_3d.png", "mission_time.png"):
+    for name in ("trajectory.csv", "waypoints.csv", "mission_3d.png", "mission_time.png",
+                 "mission_traffic.png"):
         assert (tmp_path / name).is_file()
     assert "reached True" in capsys.readouterr().out

@@ -189,7 +189,8 @@ def test_head_on_encounter_turns_right_and_clears():
 def test_crossing_obstacle_makes_the_vehicle_wait_then_go():
     sc = load_scenario(SCENARIOS / "fig4_18.toml")
     path = plan_path(sc.starts[0], sc.goal, (), spacing=sc.spacing, margin=sc.margin,
-                     moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius)
+                     moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius,
+                     accel=sc.accel)
     assert [c["rule"] for c in path.conflicts] == ["wait"]
     assert path.conflicts[0]["angle_deg"] < 90
     (t0, t1, where), = path.waits

@@ -76,25 +76,49 @@ def first_contact(A, B, R: float, t_max: float) -> float | None:
     return t if 0.0 <= t <= t_max else None
 
 
-def timestamps(points: np.ndarray, speed: float, waits=()) -> np.ndarray:
+def leg_time(s, speed: float, accel: float | None = None, v0: float = 0.0):
+    """Time (s) to fly the distance ``s`` (m) starting at ``v0`` and
+    accelerating at ``accel`` (m/s², None: at once) up to ``speed``."""
+    s = np.asarray(s, float)
+    if accel is None or v0 >= speed:
+        return s / speed
+    ramp_t = (speed - v0) / accel
+    ramp_s = (speed * speed - v0 * v0) / (2 * accel)
+    with np.errstate(invalid="ignore"):
+        t_in = (np.sqrt(v0 * v0 + 2 * accel * np.maximum(s, 0.0)) - v0) / accel
+    return np.where(s <= ramp_s, t_in, ramp_t + (s - ramp_s) / speed)
+
+
+def timestamps(points: np.ndarray, speed: float, waits=(), accel: float | None = None,
+               v0: float = 0.0) -> np.ndarray:
     """Times (s) at the waypoints flying at ``speed``, each wait
     ``(index, duration)`` delaying the waypoints after ``index`` (the arrival
-    times; :func:`timed_path` has the holds as segments of their own)."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1) / speed
-    t = np.concatenate([[0.0], np.cumsum(seg)])
-    for idx, dur in waits:
-        t[idx + 1:] += dur
+    times; :func:`timed_path` has the holds as segments of their own). With
+    ``accel`` the vehicle starts at ``v0`` and, after every wait, from rest,
+    and reaches ``speed`` at that acceleration."""
+    points = np.asarray(points, float)
+    S = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    hold = sorted((int(i), float(d)) for i, d in waits if d > 0)
+    t = np.zeros(len(S))
+    start, t0, v_start = 0, 0.0, v0
+    for i, d in hold + [(len(S) - 1, 0.0)]:
+        # the leg from waypoint `start` (left at t0) to waypoint i; the arrival
+        # at `start` itself belongs to the leg before
+        t[start + 1:i + 1] = t0 + leg_time(S[start + 1:i + 1] - S[start], speed, accel,
+                                           v_start)
+        t0, start, v_start = t[i] + d, i, 0.0
     return t
 
 
-def timed_path(points: np.ndarray, speed: float, waits=()):
+def timed_path(points: np.ndarray, speed: float, waits=(), accel: float | None = None,
+               v0: float = 0.0):
     """``(points, times, source)``: the path flown at ``speed`` with every
     wait ``(index, duration)`` as a segment of its own, the vehicle at rest
     on waypoint ``index`` (a repeated point), so that a piecewise-linear
     interpolation in time is where the vehicle is; ``source[n]`` is the
     waypoint the n-th point repeats."""
     points = np.asarray(points, float)
-    arrive = timestamps(points, speed, waits)
+    arrive = timestamps(points, speed, waits, accel, v0)
     hold = {i: d for i, d in waits if d > 0}
     P, T, src = [], [], []
     for i, q in enumerate(points):
@@ -183,10 +207,15 @@ def _conflicts(points, times, moving, rp, horizon):
 def plan_path(start, goal, obstacles: Sequence = (), *, spacing: float = 1.0,
               margin: float = 0.5, moving: Sequence[MovingSphere] = (),
               speed: float | None = None, uav_radius: float = 0.5,
+              accel: float | None = None,
               horizon: float | None = None, candidates: Sequence[str] = CANDIDATES,
               max_rounds: int = 12, max_steps: int | None = None) -> Path:
     """Plan from ``start`` to ``goal`` (m) around static ``obstacles`` and,
     with ``speed`` (m/s), around ``moving`` obstacles.
+
+    ``accel`` (m/s², default: none) times the path with the vehicle
+    starting from rest and after every wait reaching ``speed`` at that
+    acceleration, as a controller flies it.
 
     Returns a :class:`Path`; with moving obstacles it has ``times`` (s),
     ``waits`` as ``(t_start, t_end, position)`` and ``conflicts``, one entry
@@ -214,13 +243,13 @@ def plan_path(start, goal, obstacles: Sequence = (), *, spacing: float = 1.0,
                            soft=range(len(static), len(static) + len(virtual)))
         pts = path.waypoints
         hold_list = [h for h in holds if h[0] < len(pts) - 1]
-        P, times, src = timed_path(pts, speed, hold_list)
+        P, times, src = timed_path(pts, speed, hold_list, accel)
         # the planner looks over the whole path: a shorter look-ahead (the
         # sequencer's, in flight) must not hide a contact it will meet
         look = max(horizon or 0.0, times[-1] + 1.0)
         found = _conflicts(P, times, moving, rp, look)
         if not found:
-            arrive = timestamps(pts, speed, hold_list)
+            arrive = timestamps(pts, speed, hold_list, accel)
             path.waypoints, path.times = P, times
             path.waits = [(float(arrive[i]), float(arrive[i] + d), pts[i].tolist())
                           for i, d in hold_list if d > 0]
@@ -267,25 +296,32 @@ def plan_path(start, goal, obstacles: Sequence = (), *, spacing: float = 1.0,
         # wait at the segment's first waypoint (or earlier) for the shortest
         # time that clears it
         log.append(entry)
-        holds = _plan_wait(pts, speed, moving, rp, holds, int(src[con.segment]), con.obstacle)
+        holds = _plan_wait(pts, speed, moving, rp, holds, int(src[con.segment]), con.obstacle,
+                           accel=accel)
     raise PlanningError(f"conflicts with the moving obstacles remain after {max_rounds} rounds "
                         "of re-planning: lower the speed or widen the horizon")
 
 
-def _plan_wait(pts, speed, moving, rp, holds, i, j, dt: float = 0.1, t_max: float = 600.0):
+def _plan_wait(pts, speed, moving, rp, holds, i, j, dt: float = 0.1, t_max: float = 600.0,
+               accel: float | None = None):
     """The holds after adding the shortest wait (a multiple of ``dt`` up to
     ``t_max``) at a waypoint at or before ``i`` that removes every contact
     with obstacle ``j`` from the rest of the path, the hold itself safe from
     every obstacle; conflicts with the others are the next rounds' business.
     All the waits are scored at once (numpy over waits and segments)."""
     ds = np.arange(0.0, t_max + dt / 2, dt)
+    # restarting from rest costs speed / (2 accel) beyond the ramp: the rest
+    # of the path is taken as shifted by the wait plus that (the next round
+    # checks the exact timing)
+    restart = speed / (2 * accel) if accel else 0.0
     for k in range(i, -1, -1):
         base = [h for h in holds if h[0] != k]
         extra = dict(holds).get(k, 0.0)
         cand = ds[ds >= extra - 1e-12]
-        P, T, src = timed_path(pts, speed, base)
+        P, T, src = timed_path(pts, speed, base, accel)
         at = int(np.flatnonzero(src == k)[0])     # waypoint k on the timed path
-        ok = _clear_after_hold(P, T, at, cand, moving[j], rp + moving[j].radius)
+        ok = _clear_after_hold(P, T, at, cand + restart * (cand > 0), moving[j],
+                               rp + moving[j].radius)
         for ob in moving:
             ok &= _hold_safe(P[at], T[at], cand, ob, rp + ob.radius)
         if ok.any():

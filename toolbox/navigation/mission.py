@@ -12,8 +12,12 @@ the plant integrates 10 RK4 steps of 1 ms in each.
 ``arrival_time_s``, ``path_length_flown_m``, the tracking error RMS and max
 against the planned path, ``min_separation_m`` to every obstacle and moving
 obstacle, the speed variation (std / mean of the speed while flying),
-``wait_intervals`` and ``real_time_factor``; CSVs, a 3D plot, and the
-position and velocity plots of the dissertation.
+``speed_cruise_m_s`` and ``speed_ripple`` (mean, and std / mean, over the
+middle half of the flight, waits left out), ``wait_intervals``, ``waits``
+(start, end, duration, where) and the planner's ``planned_waits``, and
+``real_time_factor``; CSVs, a 3D plot, and the position and velocity plots
+of the dissertation (with moving obstacles, Figs. 4.19-4.21 in
+``mission_traffic.png``).
 """
 from __future__ import annotations
 
@@ -40,11 +44,13 @@ RECORD = ["plant.pos", "plant.vel", "seq.ref", "seq.holding", "plant.saturation"
 #: keys of a scenario's [mission] table: name -> (default, what)
 MISSION_KEYS = {
     "radius": (3.0, "acceptance-sphere radius, m"),
-    "mode": ("spheres", "'spheres' or 'stop' (stop-and-go baseline)"),
+    "mode": ("spheres", "'spheres' (acceptance spheres), 'stop' (stop-and-go baseline) or "
+                        "'cruise' (a target moving along the path at cruise_speed)"),
     "stop_tolerance": (0.3, "m, how close 'stop' mode comes to each waypoint"),
     "stop_time": (300.0, "s, the longest the mission may take"),
     "arrival_radius": (1.0, "m, within this of the goal counts as arrived"),
-    "cruise_speed": (1.5, "m/s, the speed the sequencer predicts conflicts with"),
+    "cruise_speed": (1.5, "m/s, the speed flown in 'cruise' mode, and the one the sequencer "
+                          "predicts conflicts with"),
     "start_index": (0, "which of the scenario's starts to fly from"),
 }
 
@@ -57,9 +63,9 @@ def _mission_settings(sc, overrides):
                             f"allowed: {', '.join(MISSION_KEYS)}")
     cfg.update(sc.mission)
     cfg.update({k: v for k, v in overrides.items() if v is not None})
-    if cfg["mode"] not in ("spheres", "stop"):
+    if cfg["mode"] not in ("spheres", "stop", "cruise"):
         raise ScenarioError(f"scenario '{sc.path}': mission.mode: {cfg['mode']!r} is not "
-                            "'spheres' or 'stop'")
+                            "'spheres', 'stop' or 'cruise'")
     for k in ("radius", "stop_tolerance", "stop_time", "arrival_radius", "cruise_speed"):
         v = cfg[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
@@ -81,7 +87,8 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
     start = sc.starts[int(cfg["start_index"])]
     path = plan_path(start, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
                      moving=sc.moving, speed=sc.speed or cfg["cruise_speed"],
-                     uav_radius=sc.uav_radius, horizon=sc.horizon, candidates=sc.candidates)
+                     uav_radius=sc.uav_radius, horizon=sc.horizon, candidates=sc.candidates,
+                     accel=sc.accel)
     ctrl = make_controller(controller, jit=jit)
     T = ctrl.sample_period
     model = build_model()
@@ -100,7 +107,8 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
     seq = WaypointSequencer("seq", path.waypoints, radius=cfg["radius"], mode=cfg["mode"],
                             stop_tolerance=cfg["stop_tolerance"], moving=sc.moving,
                             speed=cfg["cruise_speed"], uav_radius=sc.uav_radius,
-                            margin=sc.margin, sample_period=5 * T)
+                            margin=sc.margin, sample_period=5 * T,
+                            horizon=sc.horizon if sc.horizon is not None else 15.0)
     d = Diagram(f"mission_{sc.name}")
     d.add(seq, ctrl, plant_block)
     d.connect("seq.ref", "ctrl.ref")
@@ -183,8 +191,18 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         centres = np.array([ob.at(ti) for ti in t])
         sep_moving[f"moving {j}"] = float((np.linalg.norm(pos - centres, axis=1)
                                            - ob.radius - sc.uav_radius).min())
+    # the cruise: the middle half of the flight, waits left out (no start, no arrival)
+    t_end = arrival if arrival is not None else float(t[-1])
+    mid = (t >= 0.25 * t_end) & (t <= 0.75 * t_end) & ~holding
+    sm = speed[mid]
+    waits = []
+    for a, b in _intervals(t, holding):
+        m = (t >= a) & (t <= b)
+        waits.append({"start_s": a, "end_s": b, "duration_s": b - a,
+                      "position_m": pos[m].mean(axis=0).tolist()})
     summary = {
         "scenario": sc.name, "controller": controller, "plant": plant, "mode": cfg["mode"],
+        "cruise_speed_m_s": cfg["cruise_speed"],
         "acceptance_radius_m": cfg["radius"], "start_m": wp[0].tolist(), "goal_m": goal.tolist(),
         "reached": bool(dist_goal[-1] < arrival_r),
         "final_distance_m": float(dist_goal[-1]),
@@ -196,7 +214,12 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         "min_separation_m": {**sep_static, **sep_moving},
         "speed_mean_m_s": float(sp.mean()) if len(sp) else 0.0,
         "speed_variation": float(sp.std() / sp.mean()) if len(sp) and sp.mean() > 0 else None,
+        "speed_cruise_m_s": float(sm.mean()) if len(sm) else None,
+        "speed_ripple": float(sm.std() / sm.mean()) if len(sm) and sm.mean() > 0 else None,
         "wait_intervals_s": _intervals(t, holding),
+        "waits": waits,
+        "planned_waits": [{"start_s": a, "end_s": b, "position_m": list(q)}
+                          for a, b, q in path.waits],
         "planner_choice": {str(k): v for k, v in path.choice.items()},
         "planner_conflicts": [{k: (float(v) if isinstance(v, (float, np.floating)) else v)
                                for k, v in c.items()} for c in path.conflicts],
@@ -263,7 +286,40 @@ def _write(out: Path, sc, path, res, summary):
         ax.legend(fontsize=7)
     fig.tight_layout()
     _save(fig, out / "mission_time.png")
+    plt.close(fig)
+    if sc.moving:
+        _plot_traffic(out / "mission_traffic.png", sc, t, pos, vel, summary)
     plt.close("all")
+
+
+def _plot_traffic(path, sc, t, pos, vel, summary):
+    """Figs. 4.19 to 4.21: the obstacle's velocity, the vehicle's, and both
+    positions over time, the waits shaded."""
+    import matplotlib.pyplot as plt
+
+    ob = sc.moving[0]
+    opos = np.array(ob.p0)[None] + t[:, None] * np.array(ob.velocity)[None]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for k, a in enumerate("xyz"):
+        axes[0].plot(t, np.full_like(t, ob.velocity[k]), label=f"obstacle v{a}")
+        axes[1].plot(t, vel[:, k], label=f"vehicle v{a}")
+        line, = axes[2].plot(t, pos[:, k], label=f"vehicle {a}")
+        axes[2].plot(t, opos[:, k], "--", color=line.get_color(), label=f"obstacle {a}")
+    for w in summary["waits"]:
+        for ax in axes:
+            ax.axvspan(w["start_s"], w["end_s"], color="tab:orange", alpha=0.15)
+    axes[0].set_ylabel("obstacle velocity [m/s]")
+    axes[1].set_ylabel("vehicle velocity [m/s]")
+    axes[2].set_ylabel("position [m]")
+    axes[2].set_xlabel("t [s]")
+    axes[0].set_title("Figs. 4.19-4.21: the obstacle at constant velocity, the vehicle waits "
+                      "(shaded)", fontsize=9)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
 
 
 def _save(fig, path):

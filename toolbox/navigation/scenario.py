@@ -8,7 +8,7 @@
     goal = [x, y, z]
     [[obstacles]]             # type = "sphere" | "cylinder" | "capsule" | "box"
     [[moving]]                # p0 (m), velocity (m/s), radius (m)
-    [dynamics]                # speed (m/s), uav_radius (m), horizon (s)
+    [dynamics]                # speed (m/s), uav_radius (m), horizon (s), accel (m/s2)
 
 Every key is checked: an unknown key, a missing field or an impossible
 value is a :class:`ScenarioError` naming the file, the key and what is
@@ -55,6 +55,7 @@ class Scenario:
     speed: float | None = None
     uav_radius: float = 0.5
     horizon: float | None = None
+    accel: float | None = None
     description: str = ""
     source: str = ""
     mission: dict = field(default_factory=dict)
@@ -160,7 +161,7 @@ def load_scenario(file) -> Scenario:
                                    tuple(_point(path, f"{where}.velocity", mv["velocity"])),
                                    _number(path, f"{where}.radius", mv["radius"])))
     dyn = data.get("dynamics", {})
-    _check_keys(path, "dynamics", dyn, {"speed", "uav_radius", "horizon"})
+    _check_keys(path, "dynamics", dyn, {"speed", "uav_radius", "horizon", "accel"})
     if moving and "speed" not in dyn:
         raise _err(path, "dynamics.speed", "missing: moving obstacles need the vehicle's speed")
     mission = data.get("mission", {})
@@ -171,4 +172,6 @@ def load_scenario(file) -> Scenario:
                     _number(path, "dynamics.speed", dyn["speed"]) if "speed" in dyn else None,
                     _number(path, "dynamics.uav_radius", dyn.get("uav_radius", 0.5)),
                     _number(path, "dynamics.horizon", dyn["horizon"]) if "horizon" in dyn
-                    else None, meta.get("description", ""), meta.get("source", ""), mission)
+                    else None,
+                    _number(path, "dynamics.accel", dyn["accel"]) if "accel" in dyn else None,
+                    meta.get("description", ""), meta.get("source", ""), mission)

@@ -51,7 +51,8 @@ def plan_scenario(file, out) -> dict:
     for s in sc.starts:
         paths.append(plan_path(s, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
                                moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius,
-                               horizon=sc.horizon, candidates=sc.candidates))
+                               horizon=sc.horizon, candidates=sc.candidates,
+                               accel=sc.accel))
     timed = any(p.times is not None for p in paths)
     rows = ["start," + ("t," if timed else "") + "x,y,z"]
     for i, p in enumerate(paths):

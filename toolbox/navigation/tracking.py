@@ -7,7 +7,11 @@
   the current one (Fig. 4.14), so the vehicle keeps its speed;
 - ``mode="stop"``: the baseline of Figs. 4.12 and 4.13, the target moves on
   only when the vehicle has come within ``stop_tolerance`` of the waypoint,
-  so it slows down at every waypoint.
+  so it slows down at every waypoint;
+- ``mode="cruise"``: the target is a point moving along the path at
+  ``cruise_speed`` (m/s), never more than ``lead`` metres (along the path)
+  ahead of the vehicle, so the vehicle flies at that speed with no ripple at
+  the waypoints; the acceptance spheres still count the waypoints passed.
 
 With moving obstacles connected, the sequencer applies the second rule of
 the air while flying: when carrying on along the waypoints at ``speed``
@@ -32,7 +36,7 @@ import numpy as np
 from toolbox.core.block import Block
 from toolbox.core.ports import Port
 from toolbox.errors import ConfigurationError
-from toolbox.navigation.dynamic import MovingSphere, predict_contacts
+from toolbox.navigation.dynamic import MovingSphere, predict_contacts, timestamps
 
 __all__ = ["WaypointSequencer", "MovingObstacles"]
 
@@ -69,14 +73,18 @@ class WaypointSequencer(Block):
                  stop_tolerance: float = 0.1, moving: Sequence[MovingSphere] = (),
                  speed: float = 1.0, uav_radius: float = 0.5, margin: float = 0.5,
                  horizon: float = 15.0, release_extra: float = 1.0,
-                 sample_period: float = 0.05):
+                 sample_period: float = 0.05, lead: float | None = None,
+                 accel: float | None = None):
         wp = np.asarray(waypoints, dtype=float)
         if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) < 1 or not np.all(np.isfinite(wp)):
             raise ConfigurationError(f"sequencer '{name}': waypoints must be an (N, 3) array "
                                      "of finite positions in m")
-        if mode not in ("spheres", "stop"):
-            raise ConfigurationError(f"sequencer '{name}': mode {mode!r} is not 'spheres' or "
-                                     "'stop'")
+        if mode not in ("spheres", "stop", "cruise"):
+            raise ConfigurationError(f"sequencer '{name}': mode {mode!r} is not 'spheres', "
+                                     "'stop' or 'cruise'")
+        if not (math.isfinite(speed) and speed > 0):
+            raise ConfigurationError(f"sequencer '{name}': speed {speed!r} must be a positive "
+                                     "number of m/s")
         if not (math.isfinite(radius) and radius > 0):
             raise ConfigurationError(f"sequencer '{name}': radius {radius!r} must be positive")
         self.waypoints = wp
@@ -84,6 +92,11 @@ class WaypointSequencer(Block):
         self.moving = list(moving)
         self.speed, self.rp, self.margin, self.horizon = speed, uav_radius, margin, horizon
         self.release_extra = float(release_extra)
+        self.accel = accel
+        # cruise: arc length at every waypoint, and the largest lead of the target
+        self._S = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0),
+                                                                  axis=1))])
+        self.lead = float(lead) if lead is not None else max(2 * self.radius, 6.0 * speed)
         n = max(1, len(self.moving))
         ins = [Port("pos", (3,), "m", "vehicle position")]
         if self.moving:
@@ -98,8 +111,42 @@ class WaypointSequencer(Block):
     def _start(self, t0):
         self.k = 1 if len(self.waypoints) > 1 else 0
         self.hold_at = None
+        self.s_ref = 0.0            # cruise: the target's arc length, m
+        self.s_veh = 0.0            # cruise: the vehicle's, projected on the path
+        self._p_prev = None
 
-    def _conflict(self, p, k, u, grow: float = 0.0, slow: float = 1.0) -> bool:
+    def _speed(self, p) -> float:
+        """The vehicle's speed, from its positions at the last two samples."""
+        if self._p_prev is None:
+            return 0.0
+        return float(np.linalg.norm(p - self._p_prev)) / self.sample_period
+
+    def _point_at(self, s: float) -> np.ndarray:
+        S, wp = self._S, self.waypoints
+        if len(wp) == 1 or s >= S[-1]:
+            return wp[-1].copy()
+        i = int(np.clip(np.searchsorted(S, s, side="right") - 1, 0, len(S) - 2))
+        L = S[i + 1] - S[i]
+        f = 0.0 if L <= 0 else (s - S[i]) / L
+        return wp[i] + f * (wp[i + 1] - wp[i])
+
+    def _project(self, p) -> float:
+        """The vehicle's arc length: its nearest point on the path, looked for
+        from a little behind its last one to a little past the target."""
+        S, wp = self._S, self.waypoints
+        if len(wp) == 1:
+            return 0.0
+        lo = max(0, int(np.searchsorted(S, self.s_veh - 2 * self.radius)) - 1)
+        hi = min(len(S) - 1, int(np.searchsorted(S, self.s_ref + self.lead)) + 1)
+        a, b = wp[lo:hi], wp[lo + 1:hi + 1]
+        d = b - a
+        dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+        f = np.clip(np.einsum("ij,ij->i", p - a, d) / dd, 0.0, 1.0)
+        dist = np.linalg.norm(a + f[:, None] * d - p, axis=1)
+        j = int(np.argmin(dist))
+        return float(S[lo + j] + f[j] * (S[lo + j + 1] - S[lo + j]))
+
+    def _conflict(self, p, k, u, grow: float = 0.0, slow: float = 1.0, v0: float = 0.0) -> bool:
         """Would flying on from ``p`` through the waypoints from ``k`` at
         ``speed`` (times ``slow``) meet a moving obstacle (radius grown by
         ``margin + grow``) within ``horizon`` s, the headings within 90
@@ -111,8 +158,7 @@ class WaypointSequencer(Block):
         pts = pts[keep]
         if len(pts) < 2:
             return False
-        times = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))
-                                / (self.speed * slow)])
+        times = timestamps(pts, self.speed * slow, (), self.accel, v0)
         radii = [self.rp + ob.radius + self.margin + grow for ob in self.moving]
         contacts = predict_contacts(pts, times, u["obstacles_pos"], u["obstacles_vel"], radii,
                                     self.horizon)
@@ -120,35 +166,64 @@ class WaypointSequencer(Block):
 
     def _next_index(self, p) -> int:
         k, last = self.k, len(self.waypoints) - 1
-        reach = self.radius if self.mode == "spheres" else self.tol
+        reach = self.tol if self.mode == "stop" else self.radius
         while k < last and np.linalg.norm(p - self.waypoints[k]) < reach:
             k += 1
         return k
 
     def _decide(self, u):
-        """(index, hold position or None) from the state and the inputs, with
-        no side effect: the outputs and the advance share it."""
+        """(index, hold position or None, the cruise target's next arc length)
+        from the state and the inputs, with no side effect: the outputs and
+        the advance share it."""
         p = np.asarray(u["pos"], float)
         k = self._next_index(p)
         hold = None
+        s_next = self.s_ref
+        if self.mode == "cruise":
+            s_veh = self._project(p)
+            # the target runs ahead at the cruise speed, at most `lead` ahead
+            s_next = min(self.s_ref + self.speed * self.sample_period, s_veh + self.lead,
+                         float(self._S[-1]))
+            s_next = max(s_next, self.s_ref)
+            k = max(k, min(int(np.searchsorted(self._S, self.s_ref, side="right")),
+                           len(self.waypoints) - 1))
         if self.moving:
             # hysteresis: a hold ends only when the horizon is clear with
             # the obstacles grown by `release_extra`
             held = self.hold_at is not None
             grow = self.release_extra if held else 0.0
+            if self.accel is not None:
+                # the planner's timing: from the speed now (from rest when held),
+                # reaching the cruise speed at `accel`
+                v0 = 0.0 if held else self._speed(p)
+                if self._conflict(p, k, u, grow, v0=v0):
+                    hold = self.hold_at if held else p.copy()
             # released only when clear at the cruise speed and at half of it (the
             # vehicle accelerates from rest, slower than predicted)
-            if self._conflict(p, k, u, grow) or (held and self._conflict(p, k, u, grow, 0.5)):
+            elif self._conflict(p, k, u, grow) or (held and self._conflict(p, k, u, grow, 0.5)):
                 hold = self.hold_at if held else p.copy()
-        return p, k, hold
+        return p, k, hold, s_next
 
     def _output(self, t, u):
-        p, k, hold = self._decide(u)
-        ref = hold if hold is not None else self.waypoints[k]
+        p, k, hold, _ = self._decide(u)
+        if hold is not None:
+            ref = hold
+        elif self.mode == "cruise":
+            ref = self._point_at(self.s_ref)
+        else:
+            ref = self.waypoints[k]
         done = k == len(self.waypoints) - 1 and \
             float(np.linalg.norm(p - self.waypoints[-1])) < self.radius
         return {"ref": ref.copy(), "index": int(k), "holding": hold is not None,
                 "done": bool(done)}
 
     def _advance(self, t, dt, u):
-        _, self.k, self.hold_at = self._decide(u)
+        p, self.k, hold, s_next = self._decide(u)
+        self._p_prev = p.copy()
+        if self.mode == "cruise":
+            self.s_veh = self._project(p)
+            if hold is not None:
+                self.s_ref = self.s_veh      # after the hold the target starts from here
+            else:
+                self.s_ref = s_next
+        self.hold_at = hold
