@@ -297,6 +297,12 @@ def _demo(args) -> int:
     for v, e in summary["external_fmus"].items():
         print(f"bouncing ball FMU ({v}, model exchange): {e['impacts']} impacts, {e['ticks']} "
               f"ticks, {e['max_abs_difference_vs_fmpy_euler_m']:.1e} m from FMPy's Euler")
+    for key, v in summary["planners"]["summary"].items():
+        print(f"planners ({key} scenarios): " + ", ".join(
+            f"{m} {a['planned']}/{a['of']} planned, length/straight "
+            + ("-" if a["mean_length_over_straight"] is None
+               else f"{a['mean_length_over_straight']:.3f}") for m, a in v.items()))
+    print(f"dissertation figures, published and reproduced: {summary['fidelity']}")
     req = summary["requirements"]
     print(f"\nrequirements {req['file']}:\n{req['table']}")
     print(f"outputs in {Path(args.out).resolve()} (summary.json has every figure)")

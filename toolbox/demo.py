@@ -113,12 +113,14 @@ def run_demo(out: Path) -> dict:
                                     "straight_m": p["straight_line_length_m"],
                                     "choice": p["choice"], "waits": p["waits"]}
                                    for p in s["paths"]]
+    summary["planners"] = planners_part(out)
     summary["requirements"] = requirements_part(out)
     summary["external_fmus"] = external_part(out)
     for fig, p in figs:
         fig.savefig(p.with_suffix(".tmp.png"), dpi=110)
         p.with_suffix(".tmp.png").replace(p)
     summary = {"missions": missions, **summary}
+    summary["fidelity"] = str(fidelity_part(out, summary))
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
@@ -224,10 +226,157 @@ def mission_part(out: Path) -> dict:
     for i in range(3):
         res[f"fig4_11_start{i}"] = run_mission(scen / "fig4_11.toml", start_index=i,
                                                out=out / f"mission_fig4_11_{i}")
+    # Figs. 4.12-4.17: the stop-and-go baseline beside the acceptance spheres,
+    # and the cruise mode (a target moving at cruise_speed)
+    res["fig4_11_start0_stop"] = run_mission(scen / "fig4_11.toml", start_index=0, mode="stop",
+                                             stop_time=1500.0, out=out / "mission_fig4_11_stop")
+    res["fig4_11_start0_cruise"] = run_mission(scen / "fig4_11.toml", start_index=0,
+                                               mode="cruise", cruise_speed=1.5,
+                                               out=out / "mission_fig4_11_cruise")
     res["fig4_18"] = run_mission(scen / "fig4_18.toml", out=out / "mission_fig4_18")
-    keep = ("reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
-            "min_separation_m", "speed_variation", "wait_intervals_s", "real_time_factor")
+    keep = ("mode", "reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
+            "min_separation_m", "speed_mean_m_s", "speed_variation", "speed_cruise_m_s",
+            "speed_ripple", "wait_intervals_s", "waits", "planned_waits", "real_time_factor")
     return {k: {q: v[q] for q in keep} for k, v in res.items()}
+
+
+def planners_part(out: Path) -> dict:
+    """The ray-tracing planner (Secs. 2.5-2.6) against the extended
+    limit-cycle method it improves on (Sec. 2.3), on the chapter's scenarios
+    and on random spheres across the line: lengths, clearance, failures;
+    ``planners.md``."""
+    from toolbox.navigation import PlanningError, Sphere, plan_extended, plan_path
+    from toolbox.navigation.scenario import load_scenario
+    from toolbox.navigation.study import random_sphere_scenarios
+
+    scen = Path(__file__).resolve().parents[1] / "studies" / "scenarios"
+    cases = []
+    for name in ("fig2_5", "fig2_11", "fig2_12", "fig2_13"):
+        sc = load_scenario(scen / f"{name}.toml")
+        for i, st in enumerate(sc.starts):
+            cases.append((f"{name} start {i}", st, sc.goal, sc.shapes, sc.spacing, sc.margin,
+                          sc.candidates))
+    for k, (P, G, C, R, m) in enumerate(random_sphere_scenarios(40, seed=5)):
+        cases.append((f"random {k}", P, G, [Sphere(tuple(C), R)], 1.0, m,
+                      ("over", "beside", "plane")))
+    rows, totals = [], {"proposed": [], "extended": []}
+    for label, P, G, shapes, spacing, margin, cands in cases:
+        row = {"case": label, "straight_m": float(np.linalg.norm(np.asarray(G) - P))}
+        for method, fn in (("proposed", lambda: plan_path(P, G, shapes, spacing=spacing,
+                                                          margin=margin, candidates=cands)),
+                           ("extended", lambda: plan_extended(P, G, shapes, spacing=spacing,
+                                                              margin=margin))):
+            try:
+                path = fn()
+                row[method] = {"length_m": path.length, "clearance_m": path.clearance,
+                               "collides": bool(path.clearance < 0)}
+            except PlanningError as exc:
+                row[method] = {"failed": str(exc)}
+            totals[method].append(row[method])
+        rows.append(row)
+
+    lines = ["# The ray-tracing planner against the extended limit-cycle method", "",
+             "Sec. 2.3's extended limit-cycle method goes round every obstacle's widest "
+             "horizontal section, the altitude following the angle Psi; the proposed method "
+             "(Secs. 2.5-2.6) traces the line to the goal and compares going over and beside. "
+             "Lengths in m; clearance to the obstacles (not to the margin) in m.", "",
+             "| case | straight | proposed length | proposed clearance | extended length | "
+             "extended clearance |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        def cell(m):
+            x = r[m]
+            return ("failed", "-") if "failed" in x else (f"{x['length_m']:.2f}",
+                                                          f"{x['clearance_m']:.2f}")
+        (pl, pc), (el, ec) = cell("proposed"), cell("extended")
+        lines.append(f"| {r['case']} | {r['straight_m']:.2f} | {pl} | {pc} | {el} | {ec} |")
+    summary = {}
+    for chapter in (True, False):
+        key = "chapter" if chapter else "random"
+        sel = [(r, c) for r, c in zip(rows, cases) if c[0].startswith("fig") == chapter]
+        out_ = {}
+        for m in ("proposed", "extended"):
+            ok = [(r[m], r["straight_m"]) for r, _ in sel if "length_m" in r[m]]
+            out_[m] = {"planned": len(ok), "of": len(sel),
+                       "collisions": sum(x["collides"] for x, _ in ok),
+                       "mean_length_over_straight": float(np.mean([x["length_m"] / L
+                                                                   for x, L in ok]))
+                       if ok else None}
+        summary[key] = out_
+    lines += ["", "| cases | method | planned | collisions | mean length / straight |",
+              "|---|---|---|---|---|"]
+    for key, v in summary.items():
+        for m, a in v.items():
+            ratio = "-" if a["mean_length_over_straight"] is None else \
+                f"{a['mean_length_over_straight']:.4f}"
+            lines.append(f"| {key} | {m} | {a['planned']}/{a['of']} | {a['collisions']} | "
+                         f"{ratio} |")
+    atomic_write(out / "planners.md", "\n".join(lines) + "\n")
+    return {"summary": summary, "table": str(out / "planners.md")}
+
+
+def fidelity_part(out: Path, s: dict) -> str:
+    """``fidelity.md``: every simulated figure of the dissertation, its
+    published number and ours (from this demo's summary ``s``)."""
+    import json as _json
+
+    plan = s["plan"]
+    m = s["missions"]
+    f = s["fuzzy_steps"]
+    p211 = _json.loads((out / "plan" / "fig2_11" / "summary.json").read_text())["paths"][0]
+    c211 = next(iter(p211["candidate_lengths_m"].values()))
+    p217 = _json.loads((out / "plan" / "fig2_17" / "summary.json").read_text())["paths"][0]
+    con = p217["conflicts"][0] if p217["conflicts"] else {}
+    w418 = m["fig4_18"]["waits"][0] if m["fig4_18"]["waits"] else None
+    asc, desc = f["ascending"], f["descending"]
+    lengths_212 = ", ".join(f"{p['length_m']:.1f}" for p in plan["fig2_12"])
+    sph, stop = m["fig4_11_start0"], m["fig4_11_start0_stop"]
+    rows = [
+        ("Fig. 2.11, Sec. 2.6", "path over the building, kept", "82.43 m",
+         f"{c211.get('over', float('nan')):.2f} m, kept: {p211['choice']}"),
+        ("Fig. 2.11, Sec. 2.6", "path beside the building", "89.1 m",
+         f"{c211.get('beside', float('nan')):.2f} m"),
+        ("Fig. 2.12", "three starts, every path round the building, no gap",
+         "3 of 3", f"{sum(1 for p in plan['fig2_12'] if p['choice'])} of 3 go round it, "
+                   f"lengths {lengths_212} m"),
+        ("Fig. 2.17, Sec. 2.7.3", "predicted collision position, head-on: turn right",
+         "(42, 52)", f"({con.get('obstacle_point', [float('nan')] * 2)[0]:.1f}, "
+                     f"{con.get('obstacle_point', [float('nan')] * 2)[1]:.1f}), rule "
+                     f"'{con.get('rule', '-')}'"),
+        ("Figs. 4.5-4.7", "ascending 3D step: overshoot, axes arrive together",
+         "none; together",
+         f"{max(a['overshoot_percent'] for a in asc['axes'].values()):.2f} %; settling "
+         f"spread {asc['settling_spread_percent']:.1f} %"),
+        ("Figs. 4.8-4.10", "descending 3D step", "none; together",
+         f"{max(a['overshoot_percent'] for a in desc['axes'].values()):.2f} %; spread "
+         f"{desc['settling_spread_percent']:.1f} %"),
+        ("Fig. 4.11", "three starts reach the goal through the waypoints", "3 of 3",
+         f"{sum(m[f'fig4_11_start{i}']['reached'] for i in range(3))} of 3, arrivals "
+         + ", ".join(f"{m[f'fig4_11_start{i}']['arrival_time_s']:.1f}" for i in range(3))
+         + " s"),
+        ("Figs. 4.12-4.17", "acceptance spheres remove the stop-and-go",
+         "smoother, faster (no figure)",
+         f"speed variation {sph['speed_variation']:.3f} (spheres) against "
+         f"{stop['speed_variation']:.3f} (stop); arrival {sph['arrival_time_s']:.1f} s "
+         f"against {stop['arrival_time_s'] or float('nan'):.1f} s"),
+        ("Figs. 4.18-4.21, Sec. 4.5", "wait for crossing traffic: start, duration",
+         "about 20 s, about 20 s",
+         f"{w418['start_s']:.1f} s, {w418['duration_s']:.1f} s" if w418 else "no wait"),
+        ("Figs. 4.18-4.21, Sec. 4.5", "where the vehicle waits", "(43, 58, 61)",
+         "(" + ", ".join(f"{v:.1f}" for v in w418["position_m"]) + ") m, "
+         f"{float(np.linalg.norm(np.array(w418['position_m']) - (43, 58, 61))):.1f} m away "
+         "(the straight path passes 5.5 m from the published point)" if w418 else "-"),
+        ("Figs. 4.18-4.21", "reaches the destination (80, 30, 50)", "yes",
+         f"{m['fig4_18']['reached']}, at {m['fig4_18']['arrival_time_s']:.1f} s"),
+    ]
+    lines = ["# The dissertation's simulated figures: published and reproduced", "",
+             "Every number from `make demo` (this folder's summary.json). Geometry the "
+             "dissertation does not give (the building, the moving obstacles) is fitted or "
+             "chosen in the scenario files, which say how.", "",
+             "| figure | what | published | here |", "|---|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    return atomic_write(out / "fidelity.md", "\n".join(lines) + "\n")
+
+
 
 
 def quadrotor_part(out: Path, figs: list) -> dict:

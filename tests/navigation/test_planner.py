@@ -307,3 +307,35 @@ def test_a_thousand_random_obstacles_plan_and_keep_the_margin():
 def test_a_spacing_too_small_for_the_path_is_refused():
     with pytest.raises(PlanningError, match="more than 200000 waypoints"):
         plan_path((0, 0, 0), (100, 0, 0), (), spacing=1e-6)
+
+
+def test_the_extended_limit_cycle_method_goes_round_the_side_at_the_lines_altitude():
+    from toolbox.navigation import plan_extended
+    from toolbox.navigation.limit_cycle import plan_2d
+
+    # one sphere across the line: the horizontal path is the 2D limit cycle's,
+    # the altitude climbs steadily by the angle Psi (Fig. 2.3)
+    P, G, ob = (0.0, 0.0, 10.0), (60.0, 0.0, 22.0), Sphere((30.0, 1.0, 16.0), 5.0)
+    e = plan_extended(P, G, [ob], spacing=1.0, margin=0.5)
+    flat = plan_2d(P[:2], G[:2], [((30.0, 1.0), 5.0)], spacing=1.0, margin=0.5)
+    np.testing.assert_allclose(e.waypoints[:-1, :2], flat.waypoints[:-1], atol=1e-12)
+    z = e.waypoints[:, 2]
+    assert np.all(np.diff(z) >= -1e-12) and z[-1] == 22.0
+    # each step climbs its horizontal length times tan Psi = BC / AB
+    xy = e.waypoints[:, :2]
+    step = np.linalg.norm(np.diff(xy, axis=0), axis=1)[:-1]
+    AB = np.linalg.norm(np.asarray(G[:2]) - xy, axis=1)[:-2]
+    np.testing.assert_allclose(np.diff(z)[:-1], step * (22.0 - z[:-2]) / AB, rtol=1e-12)
+    assert e.clearance > 0 and abs(e.waypoints[:, 1]).max() > 4.0   # round the side
+
+
+def test_fig_2_5_going_over_beats_the_extended_methods_side_path():
+    from toolbox.navigation import plan_extended
+
+    sc = load_scenario(SCENARIOS / "fig2_5.toml")
+    over = plan_path(sc.starts[0], sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin)
+    side = plan_extended(sc.starts[0], sc.goal, sc.shapes, spacing=sc.spacing,
+                         margin=sc.margin)
+    straight = float(np.linalg.norm(sc.goal - sc.starts[0]))
+    assert over.length == pytest.approx(straight, rel=1e-3)        # over the roof
+    assert side.length > 1.15 * straight and side.clearance > sc.margin
