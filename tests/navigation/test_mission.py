@@ -153,3 +153,46 @@ def test_mission_command_writes_its_outputs(tmp_path, capsys):
                  "mission_traffic.png"):
         assert (tmp_path / name).is_file()
     assert "reached True" in capsys.readouterr().out
+
+
+def test_head_on_traffic_the_plan_did_not_know_is_re_planned_in_flight():
+    """The path is planned with no traffic; an intruder comes head-on, 1 m to
+    the left of the line. The sequencer predicts the head-on contact in
+    flight, re-plans with the intruder where it is, and the vehicle passes
+    it on its right, keeping r_P + r_O apart."""
+    from toolbox.analysis.studies import make_controller
+    from toolbox.core import Diagram, Master
+    from toolbox.navigation import MovingSphere, plan_path
+    from toolbox.navigation.tracking import MovingObstacles, WaypointSequencer
+    from toolbox.plants import CasadiBlock, build_model
+
+    start, goal = np.array([0.0, 0.0, 10.0]), np.array([60.0, 0.0, 10.0])
+    intruder = MovingSphere((70.0, 1.0, 10.0), (-1.5, 0.0, 0.0), 1.5)
+    rp = 1.0
+    path = plan_path(start, goal, (), spacing=1.0, margin=0.5)      # no traffic known
+    ctrl = make_controller("fuzzy")
+    seq = WaypointSequencer("seq", path.waypoints, radius=3.0, mode="spheres", speed=0.9,
+                            moving=[intruder], uav_radius=rp, margin=0.5, horizon=10.0,
+                            sample_period=5 * ctrl.sample_period,
+                            replan={"goal": goal, "obstacles": (), "spacing": 1.0,
+                                    "margin": 0.5})
+    d = Diagram("head_on")
+    d.add(seq, ctrl, CasadiBlock(build_model(), "plant", substeps=10, x0={"pos": start}),
+          MovingObstacles("traffic", [intruder]))
+    d.connect("seq.ref", "ctrl.ref")
+    d.connect("plant.pos", "seq.pos", "ctrl.pos")
+    for s in ("vel", "att", "rates"):
+        d.connect(f"plant.{s}", f"ctrl.{s}")
+    d.connect("ctrl.F", "plant.F")
+    d.connect("traffic.pos", "seq.obstacles_pos")
+    d.connect("traffic.vel", "seq.obstacles_vel")
+    res = Master(d, ctrl.sample_period).run(100.0)
+    t, pos = res.time, res["plant.pos"]
+    assert len(seq.replans) >= 1
+    gap = np.linalg.norm(pos - (np.array(intruder.p0) + t[:, None] * np.array(intruder.velocity)),
+                         axis=1) - intruder.radius - rp
+    assert gap.min() > 0.0
+    # heading +x, right is -y: it swerved right, never left of the line by more
+    # than the tracking error
+    assert pos[:, 1].min() < -1.0 and pos[:, 1].max() < 0.3
+    assert np.linalg.norm(pos[-1] - goal) < 3.0

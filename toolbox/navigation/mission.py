@@ -108,7 +108,10 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
                             stop_tolerance=cfg["stop_tolerance"], moving=sc.moving,
                             speed=cfg["cruise_speed"], uav_radius=sc.uav_radius,
                             margin=sc.margin, sample_period=5 * T,
-                            horizon=sc.horizon if sc.horizon is not None else 15.0)
+                            horizon=sc.horizon if sc.horizon is not None else 15.0,
+                            replan={"goal": sc.goal, "obstacles": sc.shapes,
+                                    "spacing": sc.spacing, "margin": sc.margin,
+                                    "candidates": sc.candidates})
     d = Diagram(f"mission_{sc.name}")
     d.add(seq, ctrl, plant_block)
     d.connect("seq.ref", "ctrl.ref")
@@ -221,6 +224,7 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         "planned_waits": [{"start_s": a, "end_s": b, "position_m": list(q)}
                           for a, b, q in path.waits],
         "planner_choice": {str(k): v for k, v in path.choice.items()},
+        "replans_in_flight_s": [t_ for t_, _ in d.blocks["seq"].replans],
         "planner_conflicts": [{k: (float(v) if isinstance(v, (float, np.floating)) else v)
                                for k, v in c.items()} for c in path.conflicts],
         "max_saturation_N": float(np.abs(res["plant.saturation"]).max()),

@@ -22,7 +22,12 @@ clear with the obstacles grown by ``release_extra`` (hysteresis, so that
 the hold does not chatter) at the cruise speed and at half of it (the
 vehicle starts from rest). It runs at 20 Hz by default.
 Head-on encounters are resolved by the planner (a virtual obstacle passed
-on the right), so the sequencer only holds for crossing traffic.
+on the right); with ``replan`` (a mapping of the planner's settings and
+``goal``, ``obstacles``) the sequencer re-checks them in flight: a head-on
+contact predicted within the horizon on the waypoints still ahead (traffic
+the plan did not know, or that is not where it was predicted) re-plans from
+the vehicle's position with the obstacles where they are now, at most once
+a second, and flies the new path (``replans`` counts them).
 
 :class:`MovingObstacles` is a source block for moving spheres.
 """
@@ -74,7 +79,7 @@ class WaypointSequencer(Block):
                  speed: float = 1.0, uav_radius: float = 0.5, margin: float = 0.5,
                  horizon: float = 15.0, release_extra: float = 1.0,
                  sample_period: float = 0.05, lead: float | None = None,
-                 accel: float | None = None):
+                 accel: float | None = None, replan: dict | None = None):
         wp = np.asarray(waypoints, dtype=float)
         if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) < 1 or not np.all(np.isfinite(wp)):
             raise ConfigurationError(f"sequencer '{name}': waypoints must be an (N, 3) array "
@@ -87,7 +92,9 @@ class WaypointSequencer(Block):
                                      "number of m/s")
         if not (math.isfinite(radius) and radius > 0):
             raise ConfigurationError(f"sequencer '{name}': radius {radius!r} must be positive")
-        self.waypoints = wp
+        self.waypoints = self._planned = wp
+        self.replan = dict(replan) if replan else None
+        self.replans = []                # (time, waypoints) of the in-flight re-plans
         self.radius, self.mode, self.tol = float(radius), mode, float(stop_tolerance)
         self.moving = list(moving)
         self.speed, self.rp, self.margin, self.horizon = speed, uav_radius, margin, horizon
@@ -109,11 +116,49 @@ class WaypointSequencer(Block):
         super().__init__(name, sample_period=sample_period)
 
     def _start(self, t0):
+        self._set_path(self._planned)
+        self.replans = []
+        self._last_replan = -math.inf
         self.k = 1 if len(self.waypoints) > 1 else 0
         self.hold_at = None
         self.s_ref = 0.0            # cruise: the target's arc length, m
         self.s_veh = 0.0            # cruise: the vehicle's, projected on the path
         self._p_prev = None
+
+    def _set_path(self, wp):
+        self.waypoints = np.asarray(wp, float)
+        self._S = np.concatenate([[0.0], np.cumsum(np.linalg.norm(
+            np.diff(self.waypoints, axis=0), axis=1))])
+
+    def _head_on_ahead(self, p, k, u) -> bool:
+        """A head-on contact predicted within the horizon on the way ahead."""
+        pts = np.vstack([p, self.waypoints[k:]])
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
+        pts = pts[keep]
+        if len(pts) < 2:
+            return False
+        times = timestamps(pts, self.speed, (), self.accel, self._speed(p))
+        radii = [self.rp + ob.radius for ob in self.moving]
+        return any(c.rule == "turn right" for c in predict_contacts(
+            pts, times, u["obstacles_pos"], u["obstacles_vel"], radii, self.horizon))
+
+    def _replan(self, t, p, u) -> None:
+        from toolbox.navigation.dynamic import plan_path
+        from toolbox.navigation.limit_cycle import PlanningError
+
+        cfg = dict(self.replan)
+        goal, static = cfg.pop("goal"), cfg.pop("obstacles", ())
+        now = [MovingSphere(tuple(u["obstacles_pos"][j]), tuple(u["obstacles_vel"][j]),
+                            ob.radius) for j, ob in enumerate(self.moving)]
+        try:
+            path = plan_path(p, goal, static, moving=now, speed=self.speed,
+                             uav_radius=self.rp, accel=self.accel, **cfg)
+        except PlanningError:
+            return                          # keep the path; the hold rule still applies
+        self._set_path(path.waypoints)
+        self.replans.append((float(t), path.waypoints))
+        self.k = 1 if len(self.waypoints) > 1 else 0
+        self.s_ref = self.s_veh = 0.0
 
     def _speed(self, p) -> float:
         """The vehicle's speed, from its positions at the last two samples."""
@@ -219,6 +264,13 @@ class WaypointSequencer(Block):
 
     def _advance(self, t, dt, u):
         p, self.k, hold, s_next = self._decide(u)
+        if self.replan and self.moving and hold is None and t - self._last_replan >= 1.0 \
+                and self._head_on_ahead(p, self.k, u):
+            self._last_replan = t
+            self._replan(t, p, u)
+            self._p_prev = p.copy()
+            self.hold_at = None
+            return
         self._p_prev = p.copy()
         if self.mode == "cruise":
             self.s_veh = self._project(p)
