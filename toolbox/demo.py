@@ -251,7 +251,7 @@ def planners_part(out: Path) -> dict:
 
     scen = Path(__file__).resolve().parents[1] / "studies" / "scenarios"
     cases = []
-    for name in ("fig2_5", "fig2_11", "fig2_12", "fig2_13"):
+    for name in ("fig2_4", "fig2_5", "fig2_11", "fig2_12", "fig2_13"):
         sc = load_scenario(scen / f"{name}.toml")
         for i, st in enumerate(sc.starts):
             cases.append((f"{name} start {i}", st, sc.goal, sc.shapes, sc.spacing, sc.margin,

@@ -339,3 +339,16 @@ def test_fig_2_5_going_over_beats_the_extended_methods_side_path():
     straight = float(np.linalg.norm(sc.goal - sc.starts[0]))
     assert over.length == pytest.approx(straight, rel=1e-3)        # over the roof
     assert side.length > 1.15 * straight and side.clearance > sc.margin
+
+
+def test_fig_2_4_the_extended_method_leaves_a_gap_the_proposed_one_does_not():
+    from toolbox.navigation import plan_extended
+
+    sc = load_scenario(SCENARIOS / "fig2_4.toml")
+    args = dict(spacing=sc.spacing, margin=sc.margin)
+    proposed = plan_path(sc.starts[0], sc.goal, sc.shapes, **args)
+    extended = plan_extended(sc.starts[0], sc.goal, sc.shapes, **args)
+    # the proposed path hugs the margin; the extended one goes round the
+    # sphere's equator at an altitude where the sphere is much narrower
+    assert proposed.clearance == pytest.approx(sc.margin, abs=0.3)
+    assert extended.clearance > 3 * sc.margin and extended.length > 1.05 * proposed.length
