@@ -423,6 +423,13 @@ def _plot_overlay(path: Path, results, axis: str) -> None:
     ax.set_xlabel("t [s]")
     ax.set_ylabel({"yaw": "yaw [rad]", "xyz": "distance from start [m]"}.get(axis, f"{axis} [m]"))
     ax.set_title(f"step in {axis}", fontsize=9)
+    _finish(fig, ax, path)
+
+
+def _finish(fig, ax, path) -> None:
+    """Grid, legend, layout; the figure written (atomically) and closed."""
+    import matplotlib.pyplot as plt
+
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

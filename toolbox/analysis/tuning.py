@@ -426,7 +426,7 @@ def _write_gains(controller, path, gains, design, objective, before, after, eval
 def _plot_progress(path, controller, history):
     import matplotlib.pyplot as plt
 
-    from toolbox.analysis.studies import _save
+    from toolbox.analysis.studies import _finish
 
     J = np.array([h["objective"] for h in history])
     fig, ax = plt.subplots(figsize=(6, 3.2))
@@ -437,11 +437,7 @@ def _plot_progress(path, controller, history):
     ax.set_ylabel("objective J")
     ax.set_yscale("log")
     ax.set_title(f"tuning {controller}", fontsize=9)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    _finish(fig, ax, path)
 
 
 def _plot_steps(path, controller, first, best):

@@ -230,27 +230,8 @@ class _Linearizer:
     def differences(self, h: float, has_state: bool):
         fmu_state = self._get_state() if has_state else None
         try:
-            cols_x, cols_u = [], []
-            for i in range(self.nx):
-                d = h * max(1.0, abs(self.x0[i]))
-                f = []
-                for sign in (1.0, -1.0):
-                    x = self.x0.copy()
-                    x[i] += sign * d
-                    self._set_x(x)
-                    f.append(np.concatenate([self._dx(), self._read(self.outs, self.ny)]))
-                    self._restore(fmu_state)
-                cols_x.append((f[0] - f[1]) / (2 * d))
-            for i in range(self.nu):
-                d = h * max(1.0, abs(self.u0[i]))
-                f = []
-                for sign in (1.0, -1.0):
-                    u = self.u0.copy()
-                    u[i] += sign * d
-                    self._write(self.ins, u)
-                    f.append(np.concatenate([self._dx(), self._read(self.outs, self.ny)]))
-                    self._restore(fmu_state)
-                cols_u.append((f[0] - f[1]) / (2 * d))
+            cols_x = self._central(self.x0, self._set_x, fmu_state, h)
+            cols_u = self._central(self.u0, lambda u: self._write(self.ins, u), fmu_state, h)
         finally:
             if fmu_state is not None:
                 self._free_state(fmu_state)
@@ -259,6 +240,23 @@ class _Linearizer:
         Ju = np.array(cols_u).T if cols_u else np.zeros((n, 0))
         nx = self.nx
         return Jx[:nx], Ju[:nx], Jx[nx:], Ju[nx:]
+
+    def _central(self, base, apply, fmu_state, h):
+        """Columns d(derivatives, outputs) / d base[i] by central differences,
+        ``apply`` putting a moved ``base`` into the FMU, which is restored
+        after every evaluation."""
+        cols = []
+        for i in range(len(base)):
+            d = h * max(1.0, abs(base[i]))
+            f = []
+            for sign in (1.0, -1.0):
+                v = base.copy()
+                v[i] += sign * d
+                apply(v)
+                f.append(np.concatenate([self._dx(), self._read(self.outs, self.ny)]))
+                self._restore(fmu_state)
+            cols.append((f[0] - f[1]) / (2 * d))
+        return cols
 
     def _state_fn(self, verb):
         return getattr(self.ad.dll, f"fmi{self.version}{verb}"
