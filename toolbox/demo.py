@@ -38,6 +38,7 @@ from toolbox.core.library import Step
 from toolbox.core.result import atomic_write
 from toolbox.fmi import FmuBlock
 from toolbox.fmi.examples import build_example
+from toolbox.resources import studies_dir
 
 __all__ = ["run_demo", "msd_step_response"]
 
@@ -105,7 +106,7 @@ def run_demo(out: Path) -> dict:
     summary["margins"] = margins_part(out / "margins")
     from toolbox.navigation.study import plan_scenario
 
-    scen = Path(__file__).resolve().parents[1] / "studies" / "scenarios"
+    scen = studies_dir() / "scenarios"
     summary["plan"] = {}
     for f in sorted(scen.glob("*.toml")):
         s = plan_scenario(f, out / "plan" / f.stem)
@@ -179,7 +180,7 @@ def requirements_part(out: Path) -> dict:
     file (studies/specs/fuzzy.toml), checked, with JUnit XML."""
     from toolbox import testing
 
-    spec = Path(__file__).resolve().parents[1] / "studies" / "specs" / "fuzzy.toml"
+    spec = studies_dir() / "specs" / "fuzzy.toml"
     results = testing.run_spec(spec)
     folder = testing.write_outputs(results, spec, out / "requirements")
     atomic_write(folder / "junit.xml", testing.junit_xml(results, spec.stem))
@@ -221,7 +222,7 @@ def mission_part(out: Path) -> dict:
     """The missions of Figs. 4.11 and 4.18."""
     from toolbox.navigation.mission import run_mission
 
-    scen = Path(__file__).resolve().parents[1] / "studies" / "scenarios"
+    scen = studies_dir() / "scenarios"
     res = {}
     for i in range(3):
         res[f"fig4_11_start{i}"] = run_mission(scen / "fig4_11.toml", start_index=i,
@@ -249,7 +250,7 @@ def planners_part(out: Path) -> dict:
     from toolbox.navigation.scenario import load_scenario
     from toolbox.navigation.study import random_sphere_scenarios
 
-    scen = Path(__file__).resolve().parents[1] / "studies" / "scenarios"
+    scen = studies_dir() / "scenarios"
     cases = []
     for name in ("fig2_4", "fig2_5", "fig2_11", "fig2_12", "fig2_13"):
         sc = load_scenario(scen / f"{name}.toml")

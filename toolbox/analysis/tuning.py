@@ -41,8 +41,10 @@ __all__ = ["Objective", "load_objective", "default_objective", "start_values", "
 
 
 def default_objective() -> Path:
-    """``studies/tune.toml`` of the repository."""
-    return Path(__file__).resolve().parents[2] / "studies" / "tune.toml"
+    """``studies/tune.toml`` (:func:`toolbox.resources.studies_dir`)."""
+    from toolbox.resources import studies_dir
+
+    return studies_dir() / "tune.toml"
 
 
 @dataclass(frozen=True)

@@ -93,10 +93,17 @@ def _check_keys(path, where, table, allowed, required=()):
 
 
 def load_scenario(file) -> Scenario:
-    """Read and check a scenario file."""
-    path = Path(file)
+    """Read and check a scenario file (a path, or a packaged scenario's name
+    such as ``fig4_11``)."""
+    from toolbox.resources import scenario_path
+
+    path = scenario_path(file)
     if not path.is_file():
-        raise ScenarioError(f"no scenario file '{path}'")
+        from toolbox.resources import studies_dir
+
+        have = sorted(q.stem for q in (studies_dir() / "scenarios").glob("*.toml"))
+        raise ScenarioError(f"no scenario file '{path}'; packaged scenarios (by name): "
+                            f"{', '.join(have) or 'none'}")
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:

@@ -53,8 +53,10 @@ class Vehicle:
 
 
 def models_dir() -> Path:
-    """The repository's ``models/`` folder."""
-    return Path(__file__).resolve().parents[2] / "models"
+    """``models/`` (:func:`toolbox.resources.models_dir`)."""
+    from toolbox.resources import models_dir as folder
+
+    return folder()
 
 
 def load_vehicle(vehicle: str | Path = "os4",
