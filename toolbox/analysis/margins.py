@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from toolbox.errors import ToolboxError
+from toolbox.plotting import save, subplots
 
 __all__ = ["HoverLoop", "hover_loop", "POINTS", "loop_margins", "margins_study"]
 
@@ -427,11 +428,8 @@ def _margins_table(summary) -> str:
 
 
 def _bode(path, loops, points):
-    import matplotlib.pyplot as plt
 
-    from toolbox.analysis.studies import _save
-
-    fig, axes = plt.subplots(2, len(points), figsize=(3.0 * len(points), 5.0), sharex=True,
+    fig, axes = subplots(2, len(points), figsize=(3.0 * len(points), 5.0), sharex=True,
                              squeeze=False)
     for j, p in enumerate(points):
         for c, hl in loops.items():
@@ -454,5 +452,4 @@ def _bode(path, loops, points):
     axes[1][0].set_ylabel("arg L [deg]")
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    save(fig, path)

@@ -23,6 +23,7 @@ from toolbox.core import Diagram, Master
 from toolbox.core.library import Constant, GaussianNoise, Source
 from toolbox.core.result import atomic_write
 from toolbox.errors import ToolboxError
+from toolbox.plotting import save, subplots
 
 __all__ = ["Case", "CONTROLLERS", "AXES", "VARIANTS", "make_controller", "run_case",
            "step_study", "compare_cases", "compare_study", "tuned_gains"]
@@ -401,16 +402,8 @@ def _table(results) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _mpl():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _plot_overlay(path: Path, results, axis: str) -> None:
-    plt = _mpl()
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, ax = subplots(figsize=(7, 3.5))
     for r in results:
         t = np.array(r["responses"]["time"])
         if axis == "yaw":
@@ -428,21 +421,18 @@ def _plot_overlay(path: Path, results, axis: str) -> None:
 
 def _finish(fig, ax, path) -> None:
     """Grid, legend, layout; the figure written (atomically) and closed."""
-    import matplotlib.pyplot as plt
 
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    save(fig, path)
 
 
 def _plot_chart(path: Path, results) -> None:
-    plt = _mpl()
     present = {r["case"]["variant"] for r in results if r["case"]["axis"] == "xyz"}
     variants = [v for v in VARIANTS if v in present]
     names = list(dict.fromkeys(r["name"] for r in results if r["case"]["axis"] == "xyz"))
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig, axes = subplots(1, 2, figsize=(11, 3.8))
     width = 0.8 / len(names)
     for i, c in enumerate(names):
         ts, os_ = [], []
@@ -465,12 +455,4 @@ def _plot_chart(path: Path, results) -> None:
         ax.legend(fontsize=7)
     fig.suptitle("3D step (2, 3, 10) m under the robustness variants", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
-
-
-def _save(fig, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    tmp.replace(path)
+    save(fig, path)

@@ -35,6 +35,7 @@ import numpy as np
 from toolbox.analysis.studies import CONTROLLERS, VARIANTS, AXES, Case, run_case
 from toolbox.core.result import atomic_write
 from toolbox.errors import ToolboxError
+from toolbox.plotting import save, subplots
 
 __all__ = ["Objective", "load_objective", "default_objective", "start_values", "run_cost",
            "margin_cost", "plant_margins", "evaluate", "tune"]
@@ -426,12 +427,11 @@ def _write_gains(controller, path, gains, design, objective, before, after, eval
 
 
 def _plot_progress(path, controller, history):
-    import matplotlib.pyplot as plt
 
     from toolbox.analysis.studies import _finish
 
     J = np.array([h["objective"] for h in history])
-    fig, ax = plt.subplots(figsize=(6, 3.2))
+    fig, ax = subplots(figsize=(6, 3.2))
     k = np.arange(1, len(J) + 1)
     ax.plot(k, J, ".", color="0.6", label="evaluation")
     ax.plot(k, np.minimum.accumulate(J), "-", label="best so far")
@@ -443,11 +443,8 @@ def _plot_progress(path, controller, history):
 
 
 def _plot_steps(path, controller, first, best):
-    import matplotlib.pyplot as plt
 
-    from toolbox.analysis.studies import _save
-
-    fig, axes = plt.subplots(1, len(first), figsize=(3.2 * len(first), 3.0), squeeze=False)
+    fig, axes = subplots(1, len(first), figsize=(3.2 * len(first), 3.0), squeeze=False)
     for ax, r0, r1 in zip(axes[0], first, best):
         for r, style, what in ((r0, "--", "before"), (r1, "-", "after")):
             resp = r["result"]["responses"]
@@ -460,5 +457,4 @@ def _plot_steps(path, controller, first, best):
     axes[0][0].legend(fontsize=8)
     fig.suptitle(f"{controller}: before and after tuning", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    save(fig, path)

@@ -35,6 +35,7 @@ from toolbox.errors import ToolboxError
 from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import ScenarioError, load_scenario
 from toolbox.navigation.tracking import MovingObstacles, WaypointSequencer
+from toolbox.plotting import figure, save, subplots
 
 __all__ = ["build_mission", "run_mission", "MISSION_KEYS", "RECORD"]
 
@@ -238,9 +239,6 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
 
 
 def _write(out: Path, sc, path, res, summary):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     from toolbox.navigation.geometry import Capsule, Sphere
 
@@ -250,7 +248,7 @@ def _write(out: Path, sc, path, res, summary):
     rows = ["x,y,z"] + [",".join(repr(float(v)) for v in w) for w in path.waypoints]
     atomic_write(out / "waypoints.csv", "\n".join(rows) + "\n")
     t, pos, vel = res.time, res["plant.pos"], res["plant.vel"]
-    fig = plt.figure(figsize=(7, 6))
+    fig = figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     extent = []
     for shape in sc.shapes:
@@ -274,8 +272,8 @@ def _write(out: Path, sc, path, res, summary):
     from toolbox.navigation.study import equal_axes
 
     equal_axes(ax, np.vstack([w, pos, *extent]))
-    _save(fig, out / "mission_3d.png")
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    save(fig, out / "mission_3d.png")
+    fig, axes = subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for k, a in enumerate("xyz"):
         axes[0].plot(t, pos[:, k], label=a)
         axes[1].plot(t, vel[:, k], label=a)
@@ -289,21 +287,18 @@ def _write(out: Path, sc, path, res, summary):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, out / "mission_time.png")
-    plt.close(fig)
+    save(fig, out / "mission_time.png")
     if sc.moving:
         _plot_traffic(out / "mission_traffic.png", sc, t, pos, vel, summary)
-    plt.close("all")
 
 
 def _plot_traffic(path, sc, t, pos, vel, summary):
     """Figs. 4.19 to 4.21: the obstacle's velocity, the vehicle's, and both
     positions over time, the waits shaded."""
-    import matplotlib.pyplot as plt
 
     ob = sc.moving[0]
     opos = np.array(ob.p0)[None] + t[:, None] * np.array(ob.velocity)[None]
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fig, axes = subplots(3, 1, figsize=(8, 8), sharex=True)
     for k, a in enumerate("xyz"):
         axes[0].plot(t, np.full_like(t, ob.velocity[k]), label=f"obstacle v{a}")
         axes[1].plot(t, vel[:, k], label=f"vehicle v{a}")
@@ -322,11 +317,4 @@ def _plot_traffic(path, sc, t, pos, vel, summary):
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, ncol=3)
     fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
-
-
-def _save(fig, path):
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    tmp.replace(path)
+    save(fig, path)

@@ -18,6 +18,7 @@ import numpy as np
 from toolbox.core.result import atomic_write
 from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import load_scenario
+from toolbox.plotting import figure, save, subplots
 
 __all__ = ["plan_scenario", "random_sphere_scenarios"]
 
@@ -95,11 +96,8 @@ def equal_axes(ax, pts: np.ndarray, pad: float = 5.0) -> None:
 
 
 def _plot(path: Path, sc, paths) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(7, 6))
+    fig = figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     from toolbox.navigation.geometry import Capsule, Sphere
 
@@ -130,8 +128,7 @@ def _plot(path: Path, sc, paths) -> None:
     ax.set_title(f"{sc.name}: {sc.description}", fontsize=9)
     ax.legend(fontsize=7)
     equal_axes(ax, np.vstack([p.waypoints for p in paths] + extent))
-    _save(fig, path)
-    plt.close(fig)
+    save(fig, path)
     _plot_views(path.with_name("views.png"), sc, paths)
 
 
@@ -147,9 +144,8 @@ def _others(p):
 def _plot_views(path: Path, sc, paths) -> None:
     """The three planar views (Fig. 2.12(b) is the yz one, Fig. 2.17 the xy
     one): paths, the not-kept candidates dashed, the covers' outlines."""
-    import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.3))
+    fig, axes = subplots(1, 3, figsize=(13, 4.3))
     for ax, (a, b) in zip(axes, ((0, 1), (0, 2), (1, 2))):
         for shape in sc.shapes:
             X, Y, Z = shape.surface()
@@ -174,12 +170,4 @@ def _plot_views(path: Path, sc, paths) -> None:
     axes[0].legend(fontsize=7)
     fig.suptitle(f"{sc.name}: {sc.description}", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
-
-
-def _save(fig, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    tmp.replace(path)
+    save(fig, path)

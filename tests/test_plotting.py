@@ -1,0 +1,24 @@
+"""Writing a study's plots leaves the user's matplotlib alone: the backend
+is not switched and the user's open figures are not closed (a notebook
+keeps its own), and the plots are still written."""
+import matplotlib
+import matplotlib.pyplot as plt
+
+from toolbox.analysis.margins import margins_study
+from toolbox.navigation.study import plan_scenario
+
+
+def test_plots_neither_switch_the_backend_nor_close_the_users_figures(tmp_path):
+    old = matplotlib.get_backend()
+    plt.switch_backend("svg")                  # the user's own choice
+    try:
+        mine = plt.figure()
+        plan_scenario("fig2_11", tmp_path / "plan")
+        margins_study(tmp_path / "margins", ("pid",))
+        assert matplotlib.get_backend() == "svg"
+        assert plt.fignum_exists(mine.number) and plt.get_fignums() == [mine.number]
+        for f in ("plan/paths.png", "plan/views.png", "margins/bode_plant_input.png"):
+            assert (tmp_path / f).stat().st_size > 1000
+        plt.close(mine)
+    finally:
+        plt.switch_backend(old)
