@@ -144,3 +144,42 @@ def test_study_margins_prints_the_smallest_margins_and_writes_the_table(tmp_path
     assert main(["study", "margins", "--controllers", "pid,nope", "--out",
                  str(tmp_path / "x")]) == 2
     assert "unknown controller 'nope'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, message", [
+    (["study", "step", "--size", "nan"], "--size nan: give a non-zero step"),
+    (["study", "step", "--size", "inf"], "--size inf: give a non-zero step"),
+    (["study", "step", "--size", "1e6"], "at most 1000 m"),
+    (["study", "step", "--axis", "yaw", "--size", "7"], "at most 3.14159 rad"),
+    (["study", "compare", "--scheduler", "notaurl"], "give it as tcp://HOST:PORT"),
+])
+def test_study_arguments_that_cannot_run_are_one_line(tmp_path, capsys, args, message):
+    assert main([*args, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_missions_and_plans_that_cannot_be_are_refused_before_anything_is_written(tmp_path,
+                                                                                  capsys):
+    same = tmp_path / "same.toml"
+    same.write_text('start = [10.0, 10.0, 10.0]\ngoal = [10.0, 10.0, 10.0]\n')
+    assert main(["mission", "--scenario", str(same), "--out", str(tmp_path / "m")]) == 2
+    assert "nothing to fly" in capsys.readouterr().err
+    cap = tmp_path / "cap.toml"
+    cap.write_text('start = [0.0, 0.0, 10.0]\ngoal = [50.0, 0.0, 10.0]\n[[obstacles]]\n'
+                   'type = "capsule"\np0 = [25.0, 0.0, 10.0]\np1 = [25.0, 0.0, 10.0]\n'
+                   'radius = 3.0\n')
+    assert main(["plan", "--scenario", str(cap), "--out", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err
+    assert "capsule ends p0 = p1 = (25.0, 0.0, 10.0)" in err and "Traceback" not in err
+    assert not (tmp_path / "m").exists() and not (tmp_path / "p").exists()
+
+
+def test_a_mission_too_short_to_fly_prints_dashes_not_a_traceback(tmp_path, capsys):
+    short = tmp_path / "short.toml"
+    short.write_text('start = [0.0, 0.0, 10.0]\ngoal = [50.0, 0.0, 10.0]\n[mission]\n'
+                     'stop_time = 0.05\n')
+    assert main(["mission", "--scenario", str(short), "--out", str(tmp_path / "m")]) == 0
+    out = capsys.readouterr().out
+    assert "reached False, arrival - s" in out and "speed variation -" in out

@@ -376,6 +376,11 @@ def _build_fmus(args) -> int:
     return 0
 
 
+def _num(v, spec: str) -> str:
+    """A figure for the printout: ``-`` where there is none (NaN, None)."""
+    return "-" if v is None or (isinstance(v, float) and v != v) else format(v, spec)
+
+
 def _study(args) -> int:
     from toolbox.analysis import studies
 
@@ -393,10 +398,17 @@ def _study(args) -> int:
         print(f"table {out.resolve() / 'table.md'}")
         return 0
     if args.study_command == "step":
+        import math
+
+        limit = math.pi if args.axis == "yaw" else 1000.0
+        if not (math.isfinite(args.size) and 0 < abs(args.size) <= limit):
+            return _fail(f"--size {args.size}: give a non-zero step of at most {limit:g} "
+                         f"{'rad' if args.axis == 'yaw' else 'm'}")
         summary = studies.step_study(args.controller, args.axis, args.size, out)
         for axis, f in summary["figures"].items():
-            print(f"{args.controller} step in {axis}: rise {f['rise_time_s']:.2f} s, settling "
-                  f"{f['settling_time_s']:.2f} s, overshoot {f['overshoot_percent']:.1f} %")
+            print(f"{args.controller} step in {axis}: rise {_num(f['rise_time_s'], '.2f')} s, "
+                  f"settling {_num(f['settling_time_s'], '.2f')} s, overshoot "
+                  f"{_num(f['overshoot_percent'], '.1f')} %")
     else:
         summary = studies.compare_study(out, scheduler=args.scheduler, workers=args.workers,
                                         progress=sys.stderr.isatty(), tuned=args.tuned)
@@ -539,13 +551,13 @@ def _mission(args) -> int:
     s = run_mission(args.scenario, controller=args.controller, plant=args.plant, out=args.out,
                     progress=sys.stderr.isatty(), mode=args.mode, radius=args.radius,
                     start_index=args.start_index, cruise_speed=args.speed)
-    arr = "-" if s["arrival_time_s"] is None else f"{s['arrival_time_s']:.1f} s"
-    print(f"{s['scenario']}: reached {s['reached']}, arrival {arr}, flown "
-          f"{s['path_length_flown_m']:.1f} m (planned {s['path_length_planned_m']:.1f} m), "
-          f"tracking RMS {s['tracking_error_rms_m']:.2f} m, speed variation "
-          f"{s['speed_variation']:.3f} (mean {s['speed_mean_m_s']:.2f} m/s), waits "
-          f"{s['wait_intervals_s'] or '-'}, "
-          f"real-time factor {s['real_time_factor']:.0f}")
+    print(f"{s['scenario']}: reached {s['reached']}, arrival {_num(s['arrival_time_s'], '.1f')}"
+          f" s, flown {_num(s['path_length_flown_m'], '.1f')} m (planned "
+          f"{_num(s['path_length_planned_m'], '.1f')} m), tracking RMS "
+          f"{_num(s['tracking_error_rms_m'], '.2f')} m, speed variation "
+          f"{_num(s['speed_variation'], '.3f')} (mean {_num(s['speed_mean_m_s'], '.2f')} m/s), "
+          f"waits {s['wait_intervals_s'] or '-'}, real-time factor "
+          f"{_num(s['real_time_factor'], '.0f')}")
     print(f"outputs in {Path(args.out).resolve()}")
     return 0
 

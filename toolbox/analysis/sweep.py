@@ -99,7 +99,18 @@ def _dask(fn, cases, scheduler, client, progress):
                            "pip install 'toolbox[dist]'") from None
     own = client is None
     if own:
-        client = Client(scheduler)
+        import re
+
+        from toolbox.errors import ToolboxError
+        if not re.fullmatch(r"(tcp|tls|inproc|ws|wss)://[^\s:/]+:\d+", str(scheduler)):
+            raise ToolboxError(f"scheduler address {scheduler!r}: give it as tcp://HOST:PORT "
+                               "(the address `dask scheduler` prints)")
+        try:
+            client = Client(scheduler, timeout=10)
+        except (OSError, TimeoutError) as exc:
+            raise ToolboxError(f"no Dask scheduler answered at {scheduler} within 10 s "
+                               f"({type(exc).__name__}): start one with `dask scheduler`, or "
+                               "leave --scheduler out to run on local processes") from None
     try:
         futures = client.map(fn, cases, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}

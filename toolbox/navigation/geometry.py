@@ -252,6 +252,10 @@ class Capsule(_Shape):
         object.__setattr__(self, "p0", tuple(_vec(self.p0, "capsule end p0")))
         object.__setattr__(self, "p1", tuple(_vec(self.p1, "capsule end p1")))
         object.__setattr__(self, "radius", _positive(self.radius, "capsule radius"))
+        if np.linalg.norm(np.subtract(self.p1, self.p0)) < 1e-9:
+            raise GeometryError(f"capsule ends p0 = p1 = {tuple(map(float, self.p0))}: a "
+                                "capsule needs two "
+                                "distinct ends; for a ball use a sphere")
 
     @property
     def c(self) -> np.ndarray:

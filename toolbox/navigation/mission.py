@@ -73,6 +73,13 @@ def _mission_settings(sc, overrides):
                 or v <= 0:
             raise ScenarioError(f"scenario '{sc.path}': mission.{k}: expected a positive "
                                 f"number ({MISSION_KEYS[k][1]}), got {v!r}")
+    start = sc.starts[int(cfg["start_index"])] if 0 <= int(cfg["start_index"]) < len(sc.starts) \
+        else None
+    if start is not None and np.linalg.norm(sc.goal - start) < cfg["arrival_radius"]:
+        raise ScenarioError(f"scenario '{sc.path}': the start {tuple(map(float, start))} is "
+                            "within the "
+                            f"arrival radius ({cfg['arrival_radius']} m) of the goal: there is "
+                            "nothing to fly")
     if not (0 <= int(cfg["start_index"]) < len(sc.starts)):
         raise ScenarioError(f"scenario '{sc.path}': mission.start_index: {cfg['start_index']} "
                             f"is not one of the {len(sc.starts)} starts")
