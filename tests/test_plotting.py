@@ -13,10 +13,12 @@ def test_plots_neither_switch_the_backend_nor_close_the_users_figures(tmp_path):
     plt.switch_backend("svg")                  # the user's own choice
     try:
         mine = plt.figure()
+        open_before = plt.get_fignums()
         plan_scenario("fig2_11", tmp_path / "plan")
         margins_study(tmp_path / "margins", ("pid",))
         assert matplotlib.get_backend() == "svg"
-        assert plt.fignum_exists(mine.number) and plt.get_fignums() == [mine.number]
+        # none of the user's figures closed, none of ours left open in pyplot
+        assert plt.fignum_exists(mine.number) and plt.get_fignums() == open_before
         for f in ("plan/paths.png", "plan/views.png", "margins/bode_plant_input.png"):
             assert (tmp_path / f).stat().st_size > 1000
         plt.close(mine)

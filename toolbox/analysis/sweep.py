@@ -102,7 +102,10 @@ def _dask(fn, cases, scheduler, client, progress):
         import re
 
         from toolbox.errors import ToolboxError
-        if not re.fullmatch(r"(tcp|tls|inproc|ws|wss)://[^\s:/]+:\d+", str(scheduler)):
+        addr = str(scheduler)
+        m = re.fullmatch(r"([a-z]+)://(\S+)", addr)
+        if m is None or (m.group(1) in ("tcp", "tls") and
+                         not re.fullmatch(r"[^\s/]+:\d+", m.group(2))):
             raise ToolboxError(f"scheduler address {scheduler!r}: give it as tcp://HOST:PORT "
                                "(the address `dask scheduler` prints)")
         try:
