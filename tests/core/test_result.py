@@ -70,3 +70,43 @@ def test_plot_has_one_axis_per_signal():
     fig = _result().plot(["s.y", "v.y"])
     assert len(fig.axes) == 2
     assert fig.axes[0].get_ylabel() == "s.y [m]"
+
+
+def test_atomic_writes_get_the_mode_of_an_ordinary_write(tmp_path):
+    import os
+
+    from toolbox.core.result import atomic_write
+
+    mask = os.umask(0o022)
+    try:
+        new = atomic_write(tmp_path / "new.txt", "a")
+        assert new.stat().st_mode & 0o777 == 0o644              # 0666 & ~umask, not 0600
+        old = tmp_path / "old.txt"
+        old.write_text("x")
+        old.chmod(0o640)
+        atomic_write(old, "y")
+        assert old.stat().st_mode & 0o777 == 0o640 and old.read_text() == "y"
+    finally:
+        os.umask(mask)
+
+
+def test_a_mission_folder_never_holds_a_new_summary_beside_old_outputs(tmp_path, monkeypatch):
+    """summary.json is written last and removed first: a run stopped while
+    writing leaves no summary at all, not an old one or a new one beside the
+    other run's plots."""
+    import toolbox.navigation.mission as mission
+
+    out = tmp_path / "m"
+    mission.run_mission("fig4_11", out=out, stop_time=5.0, jit=False)
+    assert (out / "summary.json").is_file()
+
+    def stopped(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(mission, "_plot_traffic", stopped)
+    monkeypatch.setattr(mission, "equal_axes", stopped, raising=False)
+    import toolbox.navigation.study as study
+    monkeypatch.setattr(study, "equal_axes", stopped)
+    with pytest.raises(KeyboardInterrupt):
+        mission.run_mission("fig4_11", out=out, stop_time=5.0, jit=False)
+    assert not (out / "summary.json").exists()

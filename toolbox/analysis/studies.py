@@ -317,6 +317,7 @@ def step_study(controller: str, axis: str, size: float, out: Path, **kw) -> dict
     case = Case(controller, axis, size, **kw)
     r = run_case(case)
     out = Path(out)
+    (out / "summary.json").unlink(missing_ok=True)      # written last: none = unfinished
     _write_case_csv(out, r)
     _plot_overlay(out / f"step_{axis}.png", [r], axis)
     summary = _strip(r)
@@ -369,6 +370,7 @@ def compare_study(out: Path, *, scheduler: str | None = None, workers: int | Non
     results = run_parallel(run_case, cases, scheduler=scheduler, workers=workers,
                            progress=progress)
     wall = time.perf_counter() - wall
+    (out / "summary.json").unlink(missing_ok=True)      # written last: none = unfinished
     for r in results:
         _write_case_csv(out, r)
     summary = {"study": "fuzzy against PID and LQR on the quad-rotor (OS4)",

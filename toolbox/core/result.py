@@ -24,8 +24,21 @@ __all__ = ["Result", "atomic_write"]
 _FORMAT = "toolbox-result-1"
 
 
+def _file_mode(path: Path) -> int:
+    """The mode a new file gets from the umask (0666 & ~umask), or the mode
+    of the file it replaces."""
+    try:
+        return path.stat().st_mode & 0o7777
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
+
+
 def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
-    """Write ``data`` to ``path`` through a temporary file and a rename."""
+    """Write ``data`` to ``path`` through a temporary file and a rename; the
+    file gets the mode an ordinary write would give it (the umask's, or that
+    of the file it replaces), not the temporary file's 0600."""
     path = Path(path)
     raw = data.encode("utf-8") if isinstance(data, str) else data
     if path.is_dir():
@@ -38,6 +51,7 @@ def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(raw)
+        os.chmod(tmp, _file_mode(path))
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -250,7 +250,9 @@ def _write(out: Path, sc, path, res, summary):
     from toolbox.navigation.geometry import Capsule, Sphere
 
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    # summary.json last: a folder without it holds an unfinished run, never a
+    # new summary beside an older run's files
+    (out / "summary.json").unlink(missing_ok=True)
     res.save(out / "trajectory.csv")
     rows = ["x,y,z"] + [",".join(repr(float(v)) for v in w) for w in path.waypoints]
     atomic_write(out / "waypoints.csv", "\n".join(rows) + "\n")
@@ -297,6 +299,7 @@ def _write(out: Path, sc, path, res, summary):
     save(fig, out / "mission_time.png")
     if sc.moving:
         _plot_traffic(out / "mission_traffic.png", sc, t, pos, vel, summary)
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
 
 
 def _plot_traffic(path, sc, t, pos, vel, summary):

@@ -60,6 +60,7 @@ def plan_scenario(file, out) -> dict:
         for k, w in enumerate(p.waypoints):
             t = f"{p.times[k]!r}," if timed and p.times is not None else ("," if timed else "")
             rows.append(f"{i},{t}{w[0]!r},{w[1]!r},{w[2]!r}")
+    (out / "summary.json").unlink(missing_ok=True)   # written last (see toolbox.navigation.mission)
     atomic_write(out / "waypoints.csv", "\n".join(rows) + "\n")
     summary = {"scenario": sc.name, "file": sc.path, "description": sc.description,
                "source": sc.source, "spacing_m": sc.spacing, "margin_m": sc.margin,
@@ -78,8 +79,8 @@ def plan_scenario(file, out) -> dict:
             "waits": [{"from_s": a, "to_s": b, "position_m": q} for a, b, q in p.waits],
             "conflicts": [{k: (float(v) if isinstance(v, (np.floating, float)) else v)
                            for k, v in c.items()} for c in p.conflicts]})
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     _plot(out / "paths.png", sc, paths)
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
 
