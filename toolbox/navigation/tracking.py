@@ -79,7 +79,7 @@ class WaypointSequencer(Block):
                  speed: float = 1.0, uav_radius: float = 0.5, margin: float = 0.5,
                  horizon: float = 15.0, release_extra: float = 1.0,
                  sample_period: float = 0.05, lead: float | None = None,
-                 accel: float | None = None, replan: dict | None = None):
+                 replan: dict | None = None):
         wp = np.asarray(waypoints, dtype=float)
         if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) < 1 or not np.all(np.isfinite(wp)):
             raise ConfigurationError(f"sequencer '{name}': waypoints must be an (N, 3) array "
@@ -99,7 +99,6 @@ class WaypointSequencer(Block):
         self.moving = list(moving)
         self.speed, self.rp, self.margin, self.horizon = speed, uav_radius, margin, horizon
         self.release_extra = float(release_extra)
-        self.accel = accel
         # cruise: arc length at every waypoint, and the largest lead of the target
         self._S = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0),
                                                                   axis=1))])
@@ -123,7 +122,6 @@ class WaypointSequencer(Block):
         self.hold_at = None
         self.s_ref = 0.0            # cruise: the target's arc length, m
         self.s_veh = 0.0            # cruise: the vehicle's, projected on the path
-        self._p_prev = None
 
     def _set_path(self, wp):
         self.waypoints = np.asarray(wp, float)
@@ -137,7 +135,7 @@ class WaypointSequencer(Block):
         pts = pts[keep]
         if len(pts) < 2:
             return False
-        times = timestamps(pts, self.speed, (), self.accel, self._speed(p))
+        times = timestamps(pts, self.speed)
         radii = [self.rp + ob.radius for ob in self.moving]
         return any(c.rule == "turn right" for c in predict_contacts(
             pts, times, u["obstacles_pos"], u["obstacles_vel"], radii, self.horizon))
@@ -152,19 +150,13 @@ class WaypointSequencer(Block):
                             ob.radius) for j, ob in enumerate(self.moving)]
         try:
             path = plan_path(p, goal, static, moving=now, speed=self.speed,
-                             uav_radius=self.rp, accel=self.accel, **cfg)
+                             uav_radius=self.rp, **cfg)
         except PlanningError:
             return                          # keep the path; the hold rule still applies
         self._set_path(path.waypoints)
         self.replans.append((float(t), path.waypoints))
         self.k = 1 if len(self.waypoints) > 1 else 0
         self.s_ref = self.s_veh = 0.0
-
-    def _speed(self, p) -> float:
-        """The vehicle's speed, from its positions at the last two samples."""
-        if self._p_prev is None:
-            return 0.0
-        return float(np.linalg.norm(p - self._p_prev)) / self.sample_period
 
     def _point_at(self, s: float) -> np.ndarray:
         S, wp = self._S, self.waypoints
@@ -191,7 +183,7 @@ class WaypointSequencer(Block):
         j = int(np.argmin(dist))
         return float(S[lo + j] + f[j] * (S[lo + j + 1] - S[lo + j]))
 
-    def _conflict(self, p, k, u, grow: float = 0.0, slow: float = 1.0, v0: float = 0.0) -> bool:
+    def _conflict(self, p, k, u, grow: float = 0.0, slow: float = 1.0) -> bool:
         """Would flying on from ``p`` through the waypoints from ``k`` at
         ``speed`` (times ``slow``) meet a moving obstacle (radius grown by
         ``margin + grow``) within ``horizon`` s, the headings within 90
@@ -203,7 +195,7 @@ class WaypointSequencer(Block):
         pts = pts[keep]
         if len(pts) < 2:
             return False
-        times = timestamps(pts, self.speed * slow, (), self.accel, v0)
+        times = timestamps(pts, self.speed * slow)
         radii = [self.rp + ob.radius + self.margin + grow for ob in self.moving]
         contacts = predict_contacts(pts, times, u["obstacles_pos"], u["obstacles_vel"], radii,
                                     self.horizon)
@@ -237,15 +229,9 @@ class WaypointSequencer(Block):
             # the obstacles grown by `release_extra`
             held = self.hold_at is not None
             grow = self.release_extra if held else 0.0
-            if self.accel is not None:
-                # the planner's timing: from the speed now (from rest when held),
-                # reaching the cruise speed at `accel`
-                v0 = 0.0 if held else self._speed(p)
-                if self._conflict(p, k, u, grow, v0=v0):
-                    hold = self.hold_at if held else p.copy()
             # released only when clear at the cruise speed and at half of it (the
             # vehicle accelerates from rest, slower than predicted)
-            elif self._conflict(p, k, u, grow) or (held and self._conflict(p, k, u, grow, 0.5)):
+            if self._conflict(p, k, u, grow) or (held and self._conflict(p, k, u, grow, 0.5)):
                 hold = self.hold_at if held else p.copy()
         return p, k, hold, s_next
 
@@ -268,10 +254,8 @@ class WaypointSequencer(Block):
                 and self._head_on_ahead(p, self.k, u):
             self._last_replan = t
             self._replan(t, p, u)
-            self._p_prev = p.copy()
             self.hold_at = None
             return
-        self._p_prev = p.copy()
         if self.mode == "cruise":
             self.s_veh = self._project(p)
             if hold is not None:
