@@ -260,7 +260,7 @@ def planners_part(out: Path) -> dict:
     for k, (P, G, C, R, m) in enumerate(random_sphere_scenarios(40, seed=5)):
         cases.append((f"random {k}", P, G, [Sphere(tuple(C), R)], 1.0, m,
                       ("over", "beside", "plane")))
-    rows, totals = [], {"proposed": [], "extended": []}
+    rows = []
     for label, P, G, shapes, spacing, margin, cands in cases:
         row = {"case": label, "straight_m": float(np.linalg.norm(np.asarray(G) - P))}
         for method, fn in (("proposed", lambda: plan_path(P, G, shapes, spacing=spacing,
@@ -273,7 +273,6 @@ def planners_part(out: Path) -> dict:
                                "collides": bool(path.clearance < 0)}
             except PlanningError as exc:
                 row[method] = {"failed": str(exc)}
-            totals[method].append(row[method])
         rows.append(row)
 
     lines = ["# The ray-tracing planner against the extended limit-cycle method", "",

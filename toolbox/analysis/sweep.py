@@ -35,11 +35,9 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
     if client is not None or scheduler is not None:
         return _dask(fn, cases, scheduler, client, progress)
     n = workers or os.cpu_count() or 1
-    if pool is not None:
-        n = max(n, 2)
     bar = _bar(len(cases), progress)
     try:
-        if n <= 1:
+        if pool is None and n <= 1:
             out = []
             for c in cases:
                 out.append(fn(c))

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox.analysis.studies import CONTROLLERS, VARIANTS, AXES, Case, run_case
+from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, _json_safe, run_case
 from toolbox.core.result import atomic_write
 from toolbox.errors import ToolboxError
 from toolbox.plotting import save, subplots
@@ -397,11 +397,6 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
                 [r for r in best["runs"] if "result" in r])
     atomic_write(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
     return summary
-
-
-def _json_safe(obj):
-    from toolbox.analysis.studies import _json_safe as safe
-    return safe(obj)
 
 
 def _write_gains(controller, path, gains, design, objective, before, after, evaluations):

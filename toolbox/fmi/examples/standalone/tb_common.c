@@ -202,3 +202,28 @@ static int tb_cs_advance(Inst *in, double tend) {
     in->time = tend;
     return 0;
 }
+
+/* FMU state (both wrappers): a snapshot of the instance's Inst, the model's
+ * struct and the wrapper's phase and flag; the callbacks, names and
+ * environment stay those of the instance a snapshot is set into. */
+typedef struct { Inst in; int phase, flag; unsigned char m[]; } TbSnap;
+
+static void *tb_snap_take(const Inst *in, int phase, int flag, void *reuse) {
+    TbSnap *s = (TbSnap *)(reuse ? reuse : malloc(sizeof(TbSnap) + TB_MODEL_SIZE));
+    if (!s) return NULL;
+    s->in = *in;
+    s->phase = phase;
+    s->flag = flag;
+    memcpy(s->m, in->m, TB_MODEL_SIZE);
+    return s;
+}
+
+static void tb_snap_put(Inst *in, int *phase, int *flag, const void *state) {
+    const TbSnap *s = (const TbSnap *)state;
+    void *m = in->m;
+    *in = s->in;
+    in->m = m;
+    memcpy(m, s->m, TB_MODEL_SIZE);
+    *phase = s->phase;
+    *flag = s->flag;
+}

@@ -256,35 +256,23 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     return fmi2OK;
 }
 
-/* FMU state: a snapshot of the instance and of the model's struct (the
- * callbacks and the name stay those of the instance it is set into). */
-typedef struct { Comp c; unsigned char m[]; } Snap2;
-
+/* FMU state: tb_snap_take / tb_snap_put (tb_common.c) */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
     Comp *cc = (Comp *)c;
     if (!cc || !state) return fmi2Error;
-    Snap2 *s = (Snap2 *)(*state ? *state : malloc(sizeof(Snap2) + TB_MODEL_SIZE));
+    void *s = tb_snap_take(&cc->in, (int)cc->phase, cc->terminated, *state);
     if (!s) return fail2(cc, fmi2Error, "fmi2GetFMUstate", "out of memory");
-    s->c = *cc;
-    memcpy(s->m, cc->in.m, TB_MODEL_SIZE);
     *state = s;
     return fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
     Comp *cc = (Comp *)c;
-    Snap2 *s = (Snap2 *)state;
     if (!cc) return fmi2Error;
-    if (!s) return fail2(cc, fmi2Error, "fmi2SetFMUstate", "no FMU state given");
-    void *m = cc->in.m;
-    fmi2CallbackFunctions cb = cc->cb;
-    char name[sizeof cc->name];
-    memcpy(name, cc->name, sizeof name);
-    *cc = s->c;
-    cc->in.m = m;
-    cc->cb = cb;
-    memcpy(cc->name, name, sizeof name);
-    memcpy(m, s->m, TB_MODEL_SIZE);
+    if (!state) return fail2(cc, fmi2Error, "fmi2SetFMUstate", "no FMU state given");
+    int phase;
+    tb_snap_put(&cc->in, &phase, &cc->terminated, state);
+    cc->phase = (Phase)phase;
     return fmi2OK;
 }
 

@@ -312,34 +312,23 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     return s ? fail3(cc, fmi3Error, "fmi3DoStep", cc->in.msg) : fmi3OK;
 }
 
-/* FMU state: a snapshot of the instance and of the model's struct (the
- * logger and its environment stay those of the instance it is set into). */
-typedef struct { Comp c; unsigned char m[]; } Snap3;
-
+/* FMU state: tb_snap_take / tb_snap_put (tb_common.c) */
 fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
     Comp *cc = (Comp *)c;
     if (!cc || !state) return fmi3Error;
-    Snap3 *s = (Snap3 *)(*state ? *state : malloc(sizeof(Snap3) + TB_MODEL_SIZE));
+    void *s = tb_snap_take(&cc->in, (int)cc->phase, cc->me, *state);
     if (!s) return fail3(cc, fmi3Error, "fmi3GetFMUState", "out of memory");
-    s->c = *cc;
-    memcpy(s->m, cc->in.m, TB_MODEL_SIZE);
     *state = s;
     return fmi3OK;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
     Comp *cc = (Comp *)c;
-    Snap3 *s = (Snap3 *)state;
     if (!cc) return fmi3Error;
-    if (!s) return fail3(cc, fmi3Error, "fmi3SetFMUState", "no FMU state given");
-    void *m = cc->in.m;
-    fmi3InstanceEnvironment env = cc->env;
-    fmi3LogMessageCallback log = cc->log;
-    *cc = s->c;
-    cc->in.m = m;
-    cc->env = env;
-    cc->log = log;
-    memcpy(m, s->m, TB_MODEL_SIZE);
+    if (!state) return fail3(cc, fmi3Error, "fmi3SetFMUState", "no FMU state given");
+    int phase;
+    tb_snap_put(&cc->in, &phase, &cc->me, state);
+    cc->phase = (Phase)phase;
     return fmi3OK;
 }
 
