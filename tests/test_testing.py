@@ -140,30 +140,41 @@ def test_a_passing_and_a_failing_file_with_junit(tmp_path, capsys):
 
 
 BAD = [
-    ("[[test]]\nname = 'a'\ncontroller = 'fuzzy'\ncolour = 1\n", "test 'a': unknown key 'colour'"),
-    ("[[test]]\nname = 'a'\ncontroller = 'fuzy'\n", "test 'a': 'controller' is 'fuzy'; use one of"),
-    ("[[test]]\nname = 'a'\ncontroller = 'pid'\naxis = 'w'\n", "'axis' is 'w'"),
-    ("[[test]]\nname = 'a'\ncontroller = 'pid'\nsize = true\n", "'size' must be a finite number"),
-    ("[[test]]\nname = 'a'\ncontroller = 'pid'\nduration = -1\n", "'duration' must be positive"),
+    ("[[test]]\nname = 'a'\ncontroller = 'fuzzy'\ncolour = 1\n",
+     "test 'a'.colour: unknown key; the keys here are: name, require, controller"),
+    ("[[test]]\nname = 'a'\ncontroller = 'fuzy'\n",
+     "test 'a'.controller: expected one of \"fuzzy\", \"fuzzy_i\", \"pid\", \"lqr\" or PATH.fmu; "
+     "given \"fuzy\""),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\naxis = 'w'\n",
+     "test 'a'.axis: expected one of \"x\", \"y\", \"z\", \"yaw\", \"xyz\"; given \"w\""),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\nsize = true\n",
+     "test 'a'.size: expected a finite number >= -100 and <= 100 and not 0 [m, rad for yaw]; "
+     "given true"),
+    ("[[test]]\nname = 'a'\ncontroller = 'pid'\nduration = -1\n",
+     "test 'a'.duration: expected a finite number > 0 and <= 600 [s]; given -1"),
     ("[[test]]\nname = 'a'\ncontroller = 'pid'\n[test.require]\nsettle = 1\n",
-     "unknown requirement 'settle'"),
+     "test 'a'.require.settle: unknown key; the keys here are: overshoot_max_pct"),
     ("[[test]]\nname = 'a'\ncontroller = 'pid'\n[test.require]\nrise_max_s = -1\n",
-     "'rise_max_s' must be 0 or more"),
+     "test 'a'.require.rise_max_s: expected a finite number >= 0 [s]; given -1"),
     ("[[test]]\nname = 'a'\ncontroller = 'pid'\naxis = 'x'\n[test.require]\n"
      "settling_spread_max_pct = 5\n", "applies to xyz steps only"),
     ("[[test]]\nname = 'a'\nfmu = 'example:lag'\ninput = 'u'\noutput = 'y'\n[test.require]\n"
      "peak_tilt_max_rad = 1\n", "applies to quad-rotor loops only"),
-    ("[[test]]\nname = 'a'\nfmu = 'nope.fmu'\ninput = 'u'\noutput = 'y'\n", "FMU 'nope.fmu' does not exist"),
+    ("[[test]]\nname = 'a'\nfmu = 'nope.fmu'\ninput = 'u'\noutput = 'y'\n",
+     "test 'a'.fmu: expected an FMU that exists"),
     ("[[test]]\nname = 'a'\nfmu = 'example:lag'\ninput = 'u'\noutput = 'y'\nstep = 0.3\n"
-     "duration = 1.0\n", "not a whole number of steps"),
+     "duration = 1.0\n", "test 'a'.duration: expected a whole number of steps of 0.3 s; given 1"),
     ("[[test]]\nname = 'a'\ncontroller = 'pid'\n[[test]]\nname = 'a'\ncontroller = 'lqr'\n",
-     "test 'a': the name is used twice"),
-    ("title = 'x'\n", "no [[test]] tables"),
-    ("[[test]]\ncontroller = 'pid'\n", "test 1: 'name' must be a non-empty string"),
-    ("[[test]\n", "not valid TOML"),
-    ("tests = 1\n", "unknown top-level key 'tests'"),
+     "test 'a'.name: expected a name no other test has"),
+    ("title = 'x'\n", "test: expected a list of at least 1 tables; given nothing (missing)"),
+    ("[[test]]\ncontroller = 'pid'\n", "test[0].name: expected a non-empty string; given nothing"),
+    ("[[test]\n", "spec.toml, line 1: not valid TOML"),
+    ("tests = 1\n", "tests: unknown key; the keys here are: title, test"),
     ("[[test]]\nname = 'a'\ncontroller = 'pid'\n[test.require]\nfinal_value_min = 2\n"
-     "final_value_max = 1\n", "final_value_min 2 is above final_value_max 1"),
+     "final_value_max = 1\n", "test 'a'.require: expected final_value_min <= final_value_max; "
+     "given 2 > 1"),
+    ("[[test]]\nname = 'a'\nfmu = 'example:lag'\ninput = 'u'\noutput = 'y'\nfmi = 2.0\n",
+     "test 'a'.fmi: expected a whole number >= 2 and <= 3; given 2.0"),
 ]
 
 
@@ -173,14 +184,15 @@ def test_a_bad_file_is_exit_2_naming_file_test_and_key(tmp_path, capsys, text, m
     f.write_text(text)
     assert main(["test", str(f)]) == 2
     err = capsys.readouterr().err
-    assert f"requirement file '{f}'" in err and match in err and "Traceback" not in err
+    assert err.startswith(f"toolbox: error: {f}") and match in err and "Traceback" not in err
+    assert err.count("\n") == 1
 
 
 def test_a_file_that_is_not_utf8(tmp_path, capsys):
     f = tmp_path / "spec.toml"
     f.write_bytes(b"[[test]]\nname = '\xff'\n")
     assert main(["test", str(f)]) == 2
-    assert "not UTF-8 text" in capsys.readouterr().err
+    assert f"{f}, line 2: not UTF-8 text (byte 0xff)" in capsys.readouterr().err
 
 
 def test_the_exported_fuzzy_controller_fmu_flies_as_the_native_block(tmp_path):

@@ -59,6 +59,32 @@ def _run_size(start: float, stop: float, step: float) -> None:
                            f"{MAX_STEPS:.0e}: shorten the run or take a larger step")
 
 
+def _named(registry: str, fmu: bool = True):
+    """An argparse type: a name of the registry ``registry`` (controllers or
+    plants), or the path of an FMU when ``fmu``; anything else is a usage
+    error (exit 2) listing the names."""
+    def kind(value: str) -> str:
+        if registry == "controllers":
+            from toolbox.control import CONTROLLERS as names
+        else:
+            from toolbox.plants import PLANTS as names
+        if value in names or (fmu and value.endswith(".fmu")):
+            return value
+        raise argparse.ArgumentTypeError(
+            f"{value!r} is not one of {', '.join(names)}" + (" or a PATH.fmu" if fmu else ""))
+
+    kind.__name__ = registry[:-1]
+    return kind
+
+
+def _choices(registry: str) -> str:
+    if registry == "controllers":
+        from toolbox.control import CONTROLLERS as names
+    else:
+        from toolbox.plants import PLANTS as names
+    return "{" + ",".join(names) + "}"
+
+
 def _fail(msg: str) -> int:
     print(f"toolbox: error: {msg}", file=sys.stderr)
     return 2
@@ -404,7 +430,8 @@ def _study(args) -> int:
         if not (math.isfinite(args.size) and 0 < abs(args.size) <= limit):
             return _fail(f"--size {args.size}: give a non-zero step of at most {limit:g} "
                          f"{'rad' if args.axis == 'yaw' else 'm'}")
-        summary = studies.step_study(args.controller, args.axis, args.size, out)
+        summary = studies.step_study(args.controller, args.axis, args.size, out,
+                                     gains=args.gains or "", plant=args.plant)
         for axis, f in summary["figures"].items():
             print(f"{args.controller} step in {axis}: rise {_num(f['rise_time_s'], '.2f')} s, "
                   f"settling {_num(f['settling_time_s'], '.2f')} s, overshoot "
@@ -562,8 +589,18 @@ def _mission(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a usage error on one line (exit status 2)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="toolbox", description=__doc__.split("\n")[0])
+    from toolbox.analysis.studies import AXES
+    from toolbox.navigation.scenario import MODES
+
+    ap = _Parser(prog="toolbox", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
     fmu = sub.add_parser("fmu", help="inspect and run FMUs").add_subparsers(dest="fmu_command",
                                                                            required=True)
@@ -612,10 +649,15 @@ def _parser() -> argparse.ArgumentParser:
     st = sub.add_parser("study", help="control-design studies").add_subparsers(
         dest="study_command", required=True)
     sp = st.add_parser("step", help="one step response")
-    sp.add_argument("--controller", default="fuzzy", help="fuzzy, fuzzy_i, pid or lqr")
-    sp.add_argument("--axis", default="xyz", help="x, y, z, yaw or xyz")
+    sp.add_argument("--controller", default="fuzzy", type=_named("controllers"),
+                    metavar=_choices("controllers") + "|PATH.fmu")
+    sp.add_argument("--plant", default="native", type=_named("plants"),
+                    metavar=_choices("plants") + "|PATH.fmu")
+    sp.add_argument("--axis", default="xyz", choices=AXES)
     sp.add_argument("--size", type=float, default=1.0,
                     help="step size in m (rad for yaw); xyz steps (0.2, 0.3, 1) times it")
+    sp.add_argument("--gains", help="the controller's gain file (a name in models/ or a path; "
+                    "default: the design rule's)")
     sp.add_argument("--out", type=Path, default=Path("studies/out/step"))
     sp.set_defaults(func=_study)
     cp = st.add_parser("compare", help="fuzzy against PID and LQR, with robustness cases")
@@ -635,7 +677,8 @@ def _parser() -> argparse.ArgumentParser:
     mg.set_defaults(func=_study)
     tu = sub.add_parser("tune", help="tune a controller's design parameters on the common "
                         "objective")
-    tu.add_argument("--controller", required=True, choices=("fuzzy", "fuzzy_i", "pid", "lqr"))
+    tu.add_argument("--controller", required=True, type=_named("controllers", fmu=False),
+                    metavar=_choices("controllers"))
     tu.add_argument("--objective", type=Path, help="objective file (default studies/tune.toml)")
     tu.add_argument("--gains", help="gain file to start from (default: the controller's)")
     tu.add_argument("--max-evaluations", type=int, help="budget (default: the objective's)")
@@ -679,9 +722,12 @@ def _parser() -> argparse.ArgumentParser:
     pl.set_defaults(func=_plan)
     mi = sub.add_parser("mission", help="fly a scenario: planner, sequencer, controller, plant")
     mi.add_argument("--scenario", type=Path, required=True)
-    mi.add_argument("--controller", default="fuzzy", help="fuzzy, fuzzy_i, pid or lqr")
-    mi.add_argument("--plant", default="native", help="native (CasADi) or fmu (exported)")
-    mi.add_argument("--mode", choices=("spheres", "stop", "cruise"),
+    mi.add_argument("--controller", default="fuzzy", type=_named("controllers"),
+                    metavar=_choices("controllers") + "|PATH.fmu")
+    mi.add_argument("--plant", default="native", type=_named("plants"),
+                    metavar=_choices("plants") + "|PATH.fmu",
+                    help="native (the CasADi block) or fmu (exported here)")
+    mi.add_argument("--mode", choices=MODES,
                     help="spheres (acceptance spheres), stop (stop-and-go) or cruise (a target "
                          "moving along the path at --speed)")
     mi.add_argument("--speed", type=float, help="cruise speed, m/s")
@@ -700,7 +746,10 @@ def _terminated(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:        # a usage error (2) or --help (0)
+        return exc.code if isinstance(exc.code, int) else 2
     import signal
     import threading
 

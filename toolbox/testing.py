@@ -40,13 +40,13 @@ from __future__ import annotations
 import json
 import math
 import time as _time
-import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from toolbox import config
 from toolbox.errors import ConfigurationError, ToolboxError
 
 __all__ = ["REQUIREMENTS", "StepResponse", "Verdict", "TestSpec", "step_response",
@@ -298,146 +298,114 @@ class TestSpec:
     require: dict = field(default_factory=dict)
 
 
-def _err(path, msg):
-    return ConfigurationError(f"requirement file '{path}': {msg}")
+def spec_schema() -> dict:
+    """The schemas of a requirement file's ``[[test]]`` tables: ``"loop"``
+    (a quad-rotor loop: ``controller`` given) and ``"fmu"`` (a plain FMU:
+    ``fmu`` given)."""
+    from toolbox.analysis.studies import AXES, VARIANTS
 
-
-def _number(path, where, key, v, *, positive=False, nonneg=False, nonzero=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise _err(path, f"{where}: '{key}' must be a finite number, not {v!r}")
-    if positive and v <= 0 or nonneg and v < 0 or nonzero and v == 0:
-        kind = "positive" if positive else "0 or more" if nonneg else "non-zero"
-        raise _err(path, f"{where}: '{key}' must be {kind}, not {v!r}")
-    return float(v)
+    require = config.Table({k: config.Number(unit, default=config.OMIT,
+                                             **({} if k.startswith("final_value") else
+                                                {"min": 0}))
+                            for k, (_, unit, _) in REQUIREMENTS.items()}, default=dict)
+    common = {"name": config.Text(nonempty=True), "require": require}
+    loop = config.Table({
+        **common, "controller": config.Text(nonempty=True, doc="fuzzy, fuzzy_i, pid, lqr or "
+                                            "PATH.fmu"),
+        "plant": config.Text(nonempty=True, default="native"),
+        "axis": config.Text(AXES, default="z"),
+        "size": config.Number("m, rad for yaw", nonzero=True, min=-100, max=100, default=1.0),
+        "variant": config.Text(tuple(VARIANTS), default="nominal"),
+        "duration": config.Number("s", gt=0, max=600, default=15.0)})
+    fmu = config.Table({
+        **common, "fmu": config.Text(nonempty=True, doc="a path or example:NAME"),
+        "input": config.Text(nonempty=True), "output": config.Text(nonempty=True),
+        "size": config.Number(nonzero=True, default=1.0),
+        "duration": config.Number("s", gt=0, default=15.0),
+        "step": config.Number("s", gt=0, default=config.OMIT),
+        "start": config.Table(rest=config.Value(), default=dict),
+        "target": config.Number(default=config.OMIT),
+        "fmi": config.Number(integer=True, min=2, max=3, default=2)})
+    return {"loop": loop, "fmu": fmu}
 
 
 def load_spec(path) -> list[TestSpec]:
-    """Read and check a requirement file; every error names the file, the
-    test and the key."""
-    from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS
+    """Read and check a requirement file (:mod:`toolbox.config`); every
+    error names the file, the test and the key."""
+    from toolbox.analysis.studies import CONTROLLERS
 
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigurationError(f"requirement file '{p}' does not exist") from None
-    except UnicodeDecodeError as exc:
-        raise _err(p, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise _err(p, f"not valid TOML: {exc}") from None
-    extra = set(data) - {"test", "title"}
-    if extra:
-        raise _err(p, f"unknown top-level key '{sorted(extra)[0]}'; a file holds [[test]] "
-                      "tables (and an optional title)")
-    tests = data.get("test")
-    if not isinstance(tests, list) or not tests or not all(isinstance(t, dict) for t in tests):
-        raise _err(p, "no [[test]] tables: write at least one [[test]] with a name")
+    data = config.load(p, config.Table({"title": config.Text(default=""),
+                                        "test": config.ListOf(config.Table(rest=config.Raw()),
+                                                              min_len=1)}),
+                       "requirement")
+    schemas = spec_schema()
     out, seen = [], set()
-    for i, t in enumerate(tests, start=1):
+    for i, t in enumerate(data["test"]):
         name = t.get("name")
-        if not isinstance(name, str) or not name.strip():
-            raise _err(p, f"test {i}: 'name' must be a non-empty string")
-        where = f"test '{name}'"
-        if name in seen:
-            raise _err(p, f"{where}: the name is used twice")
-        seen.add(name)
+        where = f"test '{name}'" if isinstance(name, str) and name.strip() else f"test[{i}]"
         kind = "fmu" if "fmu" in t else "loop"
         if kind == "loop" and "controller" not in t:
-            raise _err(p, f"{where}: give 'controller' (a quad-rotor loop) or 'fmu' "
-                          "(a plain FMU)")
-        allowed = _FMU_KEYS if kind == "fmu" else _LOOP_KEYS
-        bad = set(t) - allowed
-        if bad:
-            raise _err(p, f"{where}: unknown key '{sorted(bad)[0]}' for a "
-                          f"{'plain-FMU' if kind == 'fmu' else 'quad-rotor'} test; keys: "
-                          f"{', '.join(sorted(allowed))}")
-        args = {"name": name}
-        args["duration"] = _number(p, where, "duration", t.get("duration", 15.0), positive=True)
-        args["size"] = _number(p, where, "size", t.get("size", 1.0), nonzero=True)
+            raise config.ConfigError(p, where, "give 'controller' (a quad-rotor loop) or 'fmu' "
+                                     "(a plain FMU)")
+        args = schemas[kind].check(t, str(p), where)
+        if name in seen:
+            raise config.ConfigError(p, f"{where}.name", "a name no other test has", "a "
+                                     "name used twice")
+        seen.add(name)
+        req = args.pop("require")
         if kind == "loop":
-            args["controller"] = _choice_or_fmu(p, where, "controller", t["controller"],
+            args["controller"] = _choice_or_fmu(p, where, "controller", args["controller"],
                                                 CONTROLLERS)
-            args["plant"] = _choice_or_fmu(p, where, "plant", t.get("plant", "native"),
-                                           ("native", "fmu"))
-            args["axis"] = _choice(p, where, "axis", t.get("axis", "z"), AXES)
-            args["variant"] = _choice(p, where, "variant", t.get("variant", "nominal"), VARIANTS)
-            if abs(args["size"]) > 100:
-                raise _err(p, f"{where}: 'size' {args['size']:g} is beyond 100 (m, rad for yaw)")
-            if args["duration"] > 600:
-                raise _err(p, f"{where}: 'duration' {args['duration']:g} s is beyond 600 s")
+            args["plant"] = _choice_or_fmu(p, where, "plant", args["plant"], ("native", "fmu"))
         else:
-            args["fmu"] = _fmu_path(p, where, t["fmu"], t.get("fmi", 2))
-            for key in ("input", "output"):
-                if not isinstance(t.get(key), str) or not t[key]:
-                    raise _err(p, f"{where}: '{key}' must name a variable of the FMU")
-                args[key] = t[key]
-            if "step" in t:
-                args["step"] = _number(p, where, "step", t["step"], positive=True)
+            args["fmu"] = _fmu_path(p, where, args["fmu"], args.pop("fmi"))
+            if "step" in args:
                 n = args["duration"] / args["step"]
                 if abs(n - round(n)) > 1e-9 * max(1.0, n):
-                    raise _err(p, f"{where}: 'duration' {args['duration']:g} s is not a whole "
-                                  f"number of steps of {args['step']:g} s")
-            if "target" in t:
-                args["target"] = _number(p, where, "target", t["target"])
-            start = t.get("start", {})
-            if not isinstance(start, dict):
-                raise _err(p, f"{where}: 'start' must be a table of NAME = value")
-            args["start"] = start
-        require = t.get("require", {})
-        if not isinstance(require, dict):
-            raise _err(p, f"{where}: 'require' must be a table ([test.require])")
-        req = {}
-        for key, v in require.items():
-            if key not in REQUIREMENTS:
-                raise _err(p, f"{where}: unknown requirement '{key}'; requirements: "
-                              f"{', '.join(REQUIREMENTS)}")
-            signed = key in ("final_value_min", "final_value_max")
-            req[key] = _number(p, where, key, v, nonneg=not signed)
+                    raise config.ConfigError(p, f"{where}.duration", "a whole number of steps "
+                                             f"of {args['step']:g} s", f"{args['duration']:g}")
+        for key in req:
             try:
                 _applicable(key, kind, args.get("axis", ""), where=where)
             except ConfigurationError as exc:
-                raise _err(p, str(exc)) from None
+                raise config.ConfigError(p, f"{where}.require.{key}", str(exc).split(": ", 1)[1]
+                                         ) from None
         if req.get("final_value_min", -math.inf) > req.get("final_value_max", math.inf):
-            raise _err(p, f"{where}: final_value_min {req['final_value_min']:g} is above "
-                          f"final_value_max {req['final_value_max']:g}")
+            raise config.ConfigError(p, f"{where}.require", "final_value_min <= final_value_max",
+                                     f"{req['final_value_min']:g} > {req['final_value_max']:g}")
         out.append(TestSpec(name, kind, args, req))
     return out
 
 
-def _choice(path, where, key, v, choices):
-    if v not in choices:
-        raise _err(path, f"{where}: '{key}' is {v!r}; use one of {', '.join(choices)}")
-    return v
-
-
 def _choice_or_fmu(path, where, key, v, choices):
-    if isinstance(v, str) and v.endswith(".fmu"):
+    if v.endswith(".fmu"):
         f = (Path(path).parent / v).resolve()
         if not f.is_file():
-            raise _err(path, f"{where}: '{key}' FMU '{v}' does not exist (paths are relative "
-                             "to the requirement file)")
+            raise config.ConfigError(path, f"{where}.{key}", "an FMU that exists (paths are "
+                                     "relative to the requirement file)", config.show(v))
         return str(f)
-    return _choice(path, where, key, v, tuple(choices) + ("PATH.fmu",))
+    if v not in choices:
+        raise config.ConfigError(path, f"{where}.{key}", "one of " + ", ".join(
+            config.show(c) for c in choices) + " or PATH.fmu", config.show(v))
+    return v
 
 
 def _fmu_path(path, where, v, fmi):
     """A path relative to the file, or ``example:NAME`` (one of the
     toolbox's example FMUs, built on first use)."""
-    if not isinstance(v, str):
-        raise _err(path, f"{where}: 'fmu' must be a path or example:NAME")
     if v.startswith("example:"):
         from toolbox.fmi.examples import EXAMPLES
 
         ex = v.split(":", 1)[1]
         if ex not in EXAMPLES:
-            raise _err(path, f"{where}: no example FMU '{ex}'; examples: {', '.join(EXAMPLES)}")
-        if fmi not in (2, 3) or isinstance(fmi, bool):
-            raise _err(path, f"{where}: 'fmi' must be 2 or 3, not {fmi!r}")
+            raise config.ConfigError(path, f"{where}.fmu", "example:NAME with NAME one of "
+                                     + ", ".join(EXAMPLES), config.show(v))
         return f"example:{ex}:{fmi}"
     f = (Path(path).parent / v).resolve()
     if not f.is_file():
-        raise _err(path, f"{where}: FMU '{v}' does not exist (paths are relative to the "
-                         "requirement file)")
+        raise config.ConfigError(path, f"{where}.fmu", "an FMU that exists (paths are relative "
+                                 "to the requirement file) or example:NAME", config.show(v))
     return str(f)
 
 

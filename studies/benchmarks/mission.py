@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
 from toolbox.core import Master
-from toolbox.navigation.mission import RECORD, _mission_settings, build_mission
+from toolbox.navigation.mission import RECORD, build_mission, mission_settings
 from toolbox.navigation.scenario import load_scenario
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "fig4_11.toml"
@@ -30,20 +29,19 @@ def main() -> None:
     ap.add_argument("--stop", type=float, default=90.0, help="simulated seconds per run")
     args = ap.parse_args()
     sc = load_scenario(SCENARIO)
-    cfg = _mission_settings(sc, {})
+    cfg = mission_settings(sc)
     rtf = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        masters = {}
-        for plant in ("native", "fmu"):
-            d, _, T = build_mission(sc, cfg, plant=plant, fmu_dir=Path(tmp))
-            masters[plant] = Master(d, T)
-        for plant in masters:
-            rtf[plant] = []
-        for _ in range(args.repeats):           # interleaved: load drifts hit both
-            for plant, m in masters.items():
-                t0 = time.perf_counter()
-                m.run(args.stop, record=RECORD)
-                rtf[plant].append(args.stop / (time.perf_counter() - t0))
+    masters = {}
+    for plant in ("native", "fmu"):
+        d, _, T = build_mission(sc, cfg, plant=plant)
+        masters[plant] = Master(d, T)
+    for plant in masters:
+        rtf[plant] = []
+    for _ in range(args.repeats):           # interleaved: load drifts hit both
+        for plant, m in masters.items():
+            t0 = time.perf_counter()
+            m.run(args.stop, record=RECORD)
+            rtf[plant].append(args.stop / (time.perf_counter() - t0))
     print(f"mission {sc.name}, {args.stop:g} s simulated, median of {args.repeats}")
     for plant, v in rtf.items():
         print(f"  plant {plant:6s}: real-time factor {statistics.median(v):7.1f} "

@@ -62,4 +62,6 @@ def test_study_step_command(tmp_path, capsys):
     assert data["case"]["controller"] == "lqr"
     assert data["figures"]["z"]["steady_state_error"] < 0.05
     assert main(["study", "step", "--controller", "nope", "--out", str(tmp_path)]) == 2
-    assert "unknown controller 'nope'" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err == "toolbox study step: error: argument --controller: 'nope' is not one of " \
+                  "fuzzy, fuzzy_i, pid, lqr or a PATH.fmu (see toolbox study step --help)\n"

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from toolbox.analysis.metrics import integral_errors
-from toolbox.analysis.studies import Case, compare_cases, make_controller, run_case
+from toolbox.analysis.studies import Case, compare_cases, run_case
+from toolbox.control import make_controller
 from toolbox.analysis.tuning import evaluate, load_objective, run_cost, start_values, tune
 from toolbox.cli import main
 from toolbox.control.fuzzy_controller import GROUPS, apply_design, load_gains
@@ -95,20 +96,39 @@ def test_fuzzy_design_parameters_set_every_module_of_their_group():
     assert ctrl.gains["vel_y"]["S_e"] == 0.5
     pid = make_controller("pid", design={"omega_p": 1.0})
     assert pid.targets == replace(load_pid_targets("pid"), omega_p=1.0)
-    with pytest.raises(ToolboxError, match="unknown pid design parameter 'omega_q'"):
+    with pytest.raises(ToolboxError, match="pid design parameters: omega_q: unknown key; the keys "
+                                           "here are: omega_att"):
         make_controller("pid", design={"omega_q": 1.0})
+    with pytest.raises(ToolboxError, match=r"pid design parameters: omega_p: expected a finite "
+                                           r"number > 0 \[rad/s\] \(position loops\); given true"):
+        make_controller("pid", design={"omega_p": True})
     with pytest.raises(ToolboxError, match="unknown fuzzy design parameter 'vel.S_e'"):
         make_controller("fuzzy", design={"vel.S_e": 1.0})
+    for bad in (True, -1.0, float("nan")):
+        with pytest.raises(ToolboxError, match="fuzzy design parameters: vel_xy.S_e: expected a "
+                                               "finite number >= 0"):
+            make_controller("fuzzy", design={"vel_xy.S_e": bad})
+    with pytest.raises(ToolboxError, match=r"fuzzy design parameters: ti_vel: expected a finite "
+                                           r"number > 0 \[s\]"):
+        make_controller("fuzzy", design={"ti_vel": 0})
 
 
 @pytest.mark.parametrize("edit, message", [
-    (("stop = 6.0", "stop = true"), "objective.stop = True: expected a finite number"),
-    (("stop = 6.0", "stopp = 6.0"), "unknown key 'stopp' in \\[objective\\]"),
-    (('variant = "nominal"', 'variant = "storm"'), "unknown variant 'storm'"),
-    (("omega_p = [0.2, 2.0]", "omega_p = [2.0, 0.2]"), "lower 2.0 must be below upper 0.2"),
-    (("omega_p = [0.2, 2.0]", "omega_p = 0.2"), "expected \\[lower, upper\\]"),
-    (("max_evaluations = 7", "max_evaluations = 0"), "expected a whole number >= 1"),
-    (("[parameters.pid]", "[parameters.pdi]"), "unknown key 'pdi' in \\[parameters\\]"),
+    (("stop = 6.0", "stop = true"), r"objective.stop: expected a finite number > 0 and <= 600 "
+                                    r"\[s\]; given true"),
+    (("stop = 6.0", "stopp = 6.0"), "objective.stopp: unknown key; the keys here are: stop, "),
+    (('variant = "nominal"', 'variant = "storm"'),
+     r'objective.run\[0\].variant: expected one of "nominal", .*; given "storm"'),
+    (("omega_p = [0.2, 2.0]", "omega_p = [2.0, 0.2]"),
+     r"parameters.pid.omega_p: expected \[lower, upper\] with lower < upper; given \[2.0, 0.2\]"),
+    (("omega_p = [0.2, 2.0]", "omega_p = 0.2"),
+     r"parameters.pid.omega_p: expected a list of 2 finite numbers > 0; given 0.2"),
+    (("max_evaluations = 7", "max_evaluations = 0"),
+     "optimiser.max_evaluations: expected a whole number >= 1; given 0"),
+    (("max_evaluations = 7", "max_evaluations = 7.5"),
+     "optimiser.max_evaluations: expected a whole number >= 1; given 7.5"),
+    (("[parameters.pid]", "[parameters.pdi]"), "parameters.pdi: unknown key; the keys here are: "
+                                               "fuzzy, fuzzy_i, pid, lqr"),
 ])
 def test_bad_objective_files_name_the_file_and_the_key(tmp_path, edit, message):
     path = tmp_path / "bad.toml"
@@ -129,7 +149,7 @@ def test_a_start_outside_the_bounds_is_refused(tmp_path, capsys):
     path.write_bytes(b"\xff\xfe stop")
     assert main(["tune", "--controller", "pid", "--objective", str(path), "--out",
                  str(tmp_path / "o")]) == 2
-    assert "not a valid TOML file" in capsys.readouterr().err
+    assert "o.toml, line 1: not UTF-8 text (byte 0xff)" in capsys.readouterr().err
 
 
 def test_compare_takes_the_tuned_gain_files_of_a_folder(tmp_path):

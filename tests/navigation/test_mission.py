@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from toolbox.config import ConfigError
 from toolbox.core import run_block
 from toolbox.navigation import MovingSphere
 from toolbox.navigation.mission import run_mission
-from toolbox.navigation.scenario import ScenarioError
 from toolbox.navigation.tracking import WaypointSequencer
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "studies" / "scenarios"
@@ -129,14 +129,20 @@ def test_bad_mission_settings_are_named(tmp_path):
     base = FIG4_11.read_text()
     f = tmp_path / "m.toml"
     f.write_text(base.replace('mode = "spheres"', 'mode = "zigzag"'))
-    with pytest.raises(ScenarioError, match="m.toml'.*mission.mode.*'zigzag'"):
+    with pytest.raises(ConfigError, match='m.toml: mission.mode: expected one of "spheres", '
+                                          '"stop", "cruise"; given "zigzag"'):
         run_mission(f, jit=False)
     f.write_text(base.replace("radius = 3.0", "radius = -3.0"))
-    with pytest.raises(ScenarioError, match="mission.radius: expected a positive number"):
+    with pytest.raises(ConfigError, match=r"mission.radius: expected a finite number > 0 \[m\] "
+                                          r"\(acceptance-sphere radius\); given -3.0"):
         run_mission(f, jit=False)
     f.write_text(base + "speedy = true\n")
-    with pytest.raises(ScenarioError, match="mission.speedy: unknown key"):
+    with pytest.raises(ConfigError, match="mission.speedy: unknown key; the keys here are: "
+                                          "radius, mode"):
         run_mission(f, jit=False)
+    with pytest.raises(ConfigError, match=r"--radius: expected a finite number > 0 \[m\] "
+                                          r"\(acceptance-sphere radius\); given 0"):
+        run_mission(FIG4_11, jit=False, radius=0)
 
 
 def test_mission_command_writes_its_outputs(tmp_path, capsys):
@@ -160,7 +166,7 @@ def test_head_on_traffic_the_plan_did_not_know_is_re_planned_in_flight():
     the left of the line. The sequencer predicts the head-on contact in
     flight, re-plans with the intruder where it is, and the vehicle passes
     it on its right, keeping r_P + r_O apart."""
-    from toolbox.analysis.studies import make_controller
+    from toolbox.control import make_controller
     from toolbox.core import Diagram, Master
     from toolbox.navigation import MovingSphere, plan_path
     from toolbox.navigation.tracking import MovingObstacles, WaypointSequencer

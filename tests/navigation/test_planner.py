@@ -9,11 +9,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from toolbox.config import ConfigError
 from toolbox.navigation import (MovingSphere, PlanningError, Sphere, first_contact,
                                 plan_2d, plan_path)
 from toolbox.navigation.geometry import shortest_length_around_sphere
 from toolbox.navigation.limit_cycle import field_direction
-from toolbox.navigation.scenario import ScenarioError, load_scenario
+from toolbox.navigation.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "studies" / "scenarios"
 
@@ -217,20 +218,26 @@ def test_scenario_errors_name_the_file_and_the_key(tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text('goal = [1, 2, 3]\nstart = [0, 0, 0]\n[[obstacles]]\ntype = "sphere"\n'
                  'center = [5, 5, 5]\nradius = -1\n')
-    with pytest.raises(ScenarioError, match="bad.toml'.*obstacles\\[0\\].radius.*positive"):
+    with pytest.raises(ConfigError, match=r"bad.toml: obstacles\[0\].radius: expected a finite "
+                                          r"number > 0 \[m\]; given -1$"):
         load_scenario(f)
     f.write_text('goal = [1, 2, 3]\nstart = [0, 0, 0]\ncolour = "red"\n')
-    with pytest.raises(ScenarioError, match="colour: unknown key"):
+    with pytest.raises(ConfigError, match="colour: unknown key; the keys here are: scenario, "):
         load_scenario(f)
     f.write_text('start = [0, 0, 0]\n')
-    with pytest.raises(ScenarioError, match="goal: missing"):
+    with pytest.raises(ConfigError, match=r"goal: expected a list of 3 finite numbers \[m\]; "
+                                          "given nothing"):
         load_scenario(f)
     f.write_text('goal = [1, 2]\nstart = [0, 0, 0]\n')
-    with pytest.raises(ScenarioError, match="goal: expected three finite numbers"):
+    with pytest.raises(ConfigError, match=r"goal: expected a list of 3 finite numbers \[m\]; "
+                                          r"given \[1, 2\]"):
         load_scenario(f)
     f.write_text('goal = [1, 2, 3]\nstart = [0, 0, 0]\n[[moving]]\np0 = [0, 0, 0]\n'
                  'velocity = [1, 0, 0]\nradius = 1\n')
-    with pytest.raises(ScenarioError, match="dynamics.speed: missing"):
+    with pytest.raises(ConfigError, match="dynamics.speed: expected the vehicle's speed"):
+        load_scenario(f)
+    f.write_text('goal = [1, 2, 3]\n')
+    with pytest.raises(ConfigError, match="bad.toml: start: give start = .*; given neither"):
         load_scenario(f)
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from toolbox.config import ConfigError
 from toolbox.core import Diagram, Master
 from toolbox.core.library import Constant
 from toolbox.plants import CasadiBlock, build_model, hover
@@ -177,15 +178,19 @@ def test_vehicle_file_errors(tmp_path):
     text = open(good).read()
     bad_unit = tmp_path / "a.toml"
     bad_unit.write_text(text.replace('unit = "kg"\ndoc = "mass"', 'unit = "g"\ndoc = "mass"'))
-    with pytest.raises(VehicleError, match=r"params.m is in \[g\] but the model expects \[kg\]"):
+    with pytest.raises(ConfigError, match=r"a.toml: params.m.unit: expected the model's unit "
+                                          r"\[kg\].*; given \[g\]"):
         load_vehicle(bad_unit)
     extra = tmp_path / "b.toml"
     extra.write_text(text + '\n[params.wingspan]\nvalue = 1.0\nunit = "m"\nsource = "x"\n')
-    with pytest.raises(VehicleError, match="unknown parameter 'wingspan'"):
+    with pytest.raises(ConfigError, match="params.wingspan: unknown key; the keys here are: m, l"):
         load_vehicle(extra)
-    neg = tmp_path / "c.toml"
-    neg.write_text(text.replace("value = 0.65", "value = -0.65"))
-    with pytest.raises(VehicleError, match="params.m.value = -0.65 must be a finite, positive"):
-        load_vehicle(neg)
+    for value, given in (("-0.65", "-0.65"), ("true", "true"), ('"0.65"', '"0.65"'),
+                         ("nan", "nan")):
+        neg = tmp_path / "c.toml"
+        neg.write_text(text.replace("value = 0.65", f"value = {value}"))
+        with pytest.raises(ConfigError, match=r"c.toml: params.m.value: expected a finite number "
+                                              rf"> 0 \[kg\]; given {given}$"):
+            load_vehicle(neg)
     with pytest.raises(VehicleError, match="no vehicle file .*vehicles: os4"):
         load_vehicle("nope")

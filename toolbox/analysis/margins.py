@@ -287,7 +287,7 @@ def hover_loop(controller="fuzzy", vehicle: str = "os4", *, gains: str = "",
         model, name = controller_model(g, t, vehicle, integral=controller == "fuzzy_i",
                                        small_signal=True), controller
     elif isinstance(controller, str):
-        from toolbox.analysis.studies import make_controller
+        from toolbox.control import make_controller
 
         blk = make_controller(controller, gains=gains, design=design)
         model, name = getattr(blk, "model", None), controller

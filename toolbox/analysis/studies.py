@@ -14,34 +14,83 @@ import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Callable, Mapping
 
 import numpy as np
 
 from toolbox.analysis.metrics import step_metrics
 from toolbox.analysis.sweep import run_parallel
+from toolbox.control import CONTROLLERS, make_controller
 from toolbox.core import Diagram, Master
 from toolbox.core.library import Constant, GaussianNoise, Source
 from toolbox.core.result import atomic_write
 from toolbox.errors import ToolboxError
 from toolbox.plotting import save, subplots
 
-__all__ = ["Case", "CONTROLLERS", "AXES", "VARIANTS", "make_controller", "run_case",
+__all__ = ["Case", "CONTROLLERS", "AXES", "Variant", "VARIANTS", "make_controller", "run_case",
            "step_study", "compare_cases", "compare_study", "tuned_gains"]
 
-CONTROLLERS = ("fuzzy", "fuzzy_i", "pid", "lqr")
 AXES = ("x", "y", "z", "yaw", "xyz")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A robustness variant of the comparison: what it changes, as data.
+
+    Attributes
+    ----------
+    name, doc : str
+    scale : tuple of (parameter, factor)
+        Plant parameters multiplied by a factor (``("m", 1.3)``).
+    thrust_limit : float or None
+        ``F_max`` set to this multiple of the hover thrust per rotor.
+    force : callable or None
+        ``force(t) -> (3,)`` external force in N (world frame) into the
+        plant's ``F_ext``.
+    noise : tuple of (signal, standard deviation)
+        Gaussian noise on the measured signals (m, m/s, rad, rad/s), seeded.
+    """
+
+    name: str
+    doc: str
+    scale: tuple = ()
+    thrust_limit: float | None = None
+    force: Callable | None = None
+    noise: tuple = ()
+
+    def plant_params(self, p: Mapping) -> dict:
+        """The plant parameters this variant changes, from the nominal ``p``."""
+        out = {k: f * p[k] for k, f in self.scale}
+        if self.thrust_limit is not None:
+            out["F_max"] = self.thrust_limit * p["m"] * p["g"] / 4
+        return out
+
+
+def _wind(t):
+    return np.array([0.5, 0.3, 0.0])
+
+
+def _gust(t):
+    a = 0.0 if not 4.0 <= t <= 6.0 else 0.5 * (1 - math.cos(math.pi * (t - 4.0)))
+    return np.array([a, 0.0, 0.0])
+
+
 #: robustness variants of the comparison: plant changes, disturbances, noise
-VARIANTS = {
-    "nominal": "the design plant",
-    "mass+30%": "mass 1.3 times the design value",
-    "mass-20%": "mass 0.8 times the design value",
-    "inertia+30%": "Ixx, Iyy, Izz 1.3 times",
-    "inertia-30%": "Ixx, Iyy, Izz 0.7 times",
-    "wind": "constant 0.5 N force along +x and 0.3 N along +y (world frame)",
-    "gust": "1-cos gust of 1.0 N peak along +x from t = 4 s to t = 6 s",
-    "noise": "Gaussian sensor noise: 0.02 m, 0.05 m/s, 0.005 rad, 0.02 rad/s (seeded)",
-    "thrust-limit": "rotor thrust limited to 1.5 times hover",
-}
+VARIANTS = {v.name: v for v in (
+    Variant("nominal", "the design plant"),
+    Variant("mass+30%", "mass 1.3 times the design value", scale=(("m", 1.3),)),
+    Variant("mass-20%", "mass 0.8 times the design value", scale=(("m", 0.8),)),
+    Variant("inertia+30%", "Ixx, Iyy, Izz 1.3 times",
+            scale=(("Ixx", 1.3), ("Iyy", 1.3), ("Izz", 1.3))),
+    Variant("inertia-30%", "Ixx, Iyy, Izz 0.7 times",
+            scale=(("Ixx", 0.7), ("Iyy", 0.7), ("Izz", 0.7))),
+    Variant("wind", "constant 0.5 N force along +x and 0.3 N along +y (world frame)",
+            force=_wind),
+    Variant("gust", "1-cos gust of 1.0 N peak along +x from t = 4 s to t = 6 s", force=_gust),
+    Variant("noise", "Gaussian sensor noise: 0.02 m, 0.05 m/s, 0.005 rad, 0.02 rad/s (seeded)",
+            noise=(("pos", 0.02), ("vel", 0.05), ("att", 0.005), ("rates", 0.02))),
+    Variant("thrust-limit", "rotor thrust limited to 1.5 times hover", thrust_limit=1.5),
+)}
 
 
 @dataclass(frozen=True)
@@ -74,104 +123,6 @@ class Case:
         return f"{c}{g}_{self.axis}_{self.variant}"
 
 
-def make_controller(kind: str, name: str = "ctrl", *, jit: bool = False, gains: str = "",
-                    design=()):
-    """A controller block by name: ``fuzzy``, ``fuzzy_i`` (with integral
-    action), ``pid`` or ``lqr``, or a
-    controller FMU (a path ending in ``.fmu``) with the controllers' ports
-    (:mod:`toolbox.control.common`: inputs ``ref``, ``pos``, ``vel``, ``att``
-    and optionally ``yaw_ref`` and ``rates``; output ``F``), sampled at its
-    default experiment's step size.
-
-    ``gains`` names the gain file (``models/fuzzy/<gains>.toml`` for the
-    fuzzy controllers, ``models/control/<gains>.toml`` for PID and LQR, or a
-    path; default ``seed``, ``pid``, ``lqr``); ``design`` (a mapping or
-    ``(name, value)`` pairs) overrides design parameters of that file: the
-    PID targets, the LQR weights, the fuzzy modules' gains per group
-    (``vel_xy.S_e``...) or design targets (``ti_vel``)."""
-    from dataclasses import fields, replace
-
-    design = dict(design)
-    if str(kind).endswith(".fmu"):
-        if gains or design:
-            raise ToolboxError(f"controller FMU '{kind}' takes no gain file or design "
-                               "parameters: set its parameters in the FMU")
-        return _controller_fmu(kind, name)
-    if kind in ("fuzzy", "fuzzy_i"):
-        from toolbox.control.fuzzy_controller import FuzzyController, FuzzyIController
-        cls = FuzzyController if kind == "fuzzy" else FuzzyIController
-        return cls(name, gains or "seed", jit=jit, design=design)
-    if kind in ("pid", "lqr"):
-        from toolbox.control.lqr import LqrController, load_lqr_weights
-        from toolbox.control.pid import PidController, load_pid_targets
-        load, cls = ((load_pid_targets, PidController) if kind == "pid"
-                     else (load_lqr_weights, LqrController))
-        values = load(gains or kind)
-        known = {f.name for f in fields(values)}
-        bad = sorted(set(design) - known)
-        if bad:
-            raise ToolboxError(f"unknown {kind} design parameter '{bad[0]}': use one of "
-                               f"{', '.join(sorted(known))}")
-        values = replace(values, **{k: float(v) for k, v in design.items()})
-        return cls(name, values, jit=jit)
-    raise ToolboxError(f"unknown controller '{kind}': use one of {', '.join(CONTROLLERS)}")
-
-
-def _controller_fmu(path: str, name: str):
-    from toolbox.fmi import FmuBlock
-
-    blk = FmuBlock(path, name)
-    de = blk.model_description.defaultExperiment
-    period = float(de.stepSize) if de is not None and de.stepSize is not None else None
-    blk.close()
-    blk = FmuBlock(path, name, sample_period=period)
-    ins, outs = {p.name for p in blk.inputs}, {p.name for p in blk.outputs}
-    missing = sorted(({"ref", "pos", "vel", "att"} - ins) | ({"F"} - outs))
-    if missing:
-        blk.close()
-        raise ToolboxError(f"controller FMU '{path}' lacks the port(s) {', '.join(missing)}: a "
-                           "controller FMU needs inputs ref, pos, vel, att (3 each; yaw_ref and "
-                           "rates optional) and output F (4 rotor thrusts, N)")
-    return blk
-
-
-def _plant_block(case: Case, model, variant_params: dict):
-    """The plant of a case: the CasADi block, its exported FMU, or an FMU file."""
-    from toolbox.plants import CasadiBlock
-
-    if case.plant == "native":
-        return CasadiBlock(model, "plant")
-    from toolbox.fmi import FmuBlock
-
-    if case.plant == "fmu":
-        import tempfile
-
-        from toolbox.fmi.export import export_fmu
-
-        folder = Path(tempfile.mkdtemp(prefix="toolbox-plant-"))
-        path = export_fmu(model, folder / "quadrotor.fmu", 2, substeps=10, step_size=case.step)
-        blk = FmuBlock(path, "plant")
-        import shutil
-        shutil.rmtree(folder, ignore_errors=True)      # the block has its own copy
-        return blk
-    if not case.plant.endswith(".fmu"):
-        raise ToolboxError(f"unknown plant '{case.plant}': use 'native', 'fmu' or the path of a "
-                           "plant FMU")
-    blk = FmuBlock(case.plant, "plant")
-    missing = sorted(({"F"} - {p.name for p in blk.inputs}) |
-                     ({"pos", "vel", "att", "rates"} - {p.name for p in blk.outputs}))
-    lacking = sorted(set(variant_params) - set(blk.p))
-    if missing or lacking:
-        blk.close()
-        raise ToolboxError(f"plant FMU '{case.plant}' lacks "
-                           + (f"the port(s) {', '.join(missing)}" if missing else
-                              f"the parameter(s) {', '.join(lacking)} of variant "
-                              f"'{case.variant}'"))
-    for k, v in variant_params.items():
-        blk.set_param(k, v)
-    return blk
-
-
 def _reference(case: Case):
     if case.axis not in AXES:
         raise ToolboxError(f"unknown axis '{case.axis}': use one of {', '.join(AXES)}")
@@ -186,32 +137,21 @@ def _reference(case: Case):
     return ref, yaw
 
 
-def _plant_params(variant: str, p: dict) -> dict:
-    if variant == "mass+30%":
-        return {"m": 1.3 * p["m"]}
-    if variant == "mass-20%":
-        return {"m": 0.8 * p["m"]}
-    if variant in ("inertia+30%", "inertia-30%"):
-        f = 1.3 if variant == "inertia+30%" else 0.7
-        return {k: f * p[k] for k in ("Ixx", "Iyy", "Izz")}
-    if variant == "thrust-limit":
-        return {"F_max": 1.5 * p["m"] * p["g"] / 4}
-    return {}
-
-
 def build_case(case: Case):
     """The diagram of a case, with its reference ``(ref, yaw)``."""
-    from toolbox.plants import build_model
+    from toolbox.plants import build_model, make_plant
     from toolbox.plants.vehicle import load_vehicle
 
     if case.variant not in VARIANTS:
         raise ToolboxError(f"unknown variant '{case.variant}': use one of {', '.join(VARIANTS)}")
+    variant = VARIANTS[case.variant]
     p = load_vehicle("os4").values()
     ref, yaw = _reference(case)
-    changes = _plant_params(case.variant, p)
+    changes = variant.plant_params(p)
     model = build_model(disturbance=True, params=changes)
     ctrl = make_controller(case.controller, gains=case.gains, design=case.design)
-    plant = _plant_block(case, model, changes)
+    plant = make_plant(case.plant, model, step=case.step,
+                       params=changes if case.plant.endswith(".fmu") else None)
     d = Diagram(case.label)
     d.add(Constant("ref", ref, unit="m"), ctrl, plant)
     d.connect("ref.y", "ctrl.ref")
@@ -222,29 +162,23 @@ def build_case(case: Case):
         raise ToolboxError(f"controller '{case.controller}' has no yaw_ref input: it cannot "
                            "take a yaw step")
     d.connect("ctrl.F", "plant.F")
-    std = {"pos": 0.02, "vel": 0.05, "att": 0.005, "rates": 0.02}
+    noise = dict(variant.noise)
     for k, (sig, unit) in enumerate((("pos", "m"), ("vel", "m/s"), ("att", "rad"),
                                      ("rates", "rad/s"))):
         if not any(q.name == sig for q in ctrl.inputs):
             continue                                  # an FMU controller without rates
-        if case.variant == "noise":
-            d.add(GaussianNoise(f"noise_{sig}", std[sig], shape=(3,), unit=unit,
+        if sig in noise:
+            d.add(GaussianNoise(f"noise_{sig}", noise[sig], shape=(3,), unit=unit,
                                 seed=case.seed * 10 + k, sample_period=ctrl.sample_period))
             d.connect(f"plant.{sig}", f"noise_{sig}.u")
             d.connect(f"noise_{sig}.y", f"ctrl.{sig}")
         else:
             d.connect(f"plant.{sig}", f"ctrl.{sig}")
-    if case.variant == "wind":
-        d.add(Constant("wind", np.array([0.5, 0.3, 0.0]), unit="N"))
-    elif case.variant == "gust":
-        def gust(t):
-            a = 0.0 if not 4.0 <= t <= 6.0 else 0.5 * (1 - math.cos(math.pi * (t - 4.0)))
-            return np.array([a, 0.0, 0.0])
-        d.add(Source("wind", gust, shape=(3,), unit="N"))
-    if case.variant in ("wind", "gust"):
+    if variant.force is not None:
         if not any(q.name == "F_ext" for q in plant.inputs):
             raise ToolboxError(f"plant '{case.plant}' has no input F_ext: it cannot take the "
                                f"'{case.variant}' variant")
+        d.add(Source("wind", variant.force, shape=(3,), unit="N"))
         d.connect("wind.y", "plant.F_ext")
     return d, ref, yaw, p
 
@@ -342,13 +276,10 @@ def tuned_gains(folder: str | Path = "") -> dict:
     """``{controller: gain file}`` of the tuned controllers: the files
     ``<controller>_tuned.toml`` in ``folder``, or by name in ``models/``
     (``folder=""``). A missing file is an error that says how to make it."""
-    from toolbox.plants.vehicle import models_dir
-
     out = {}
-    for c in CONTROLLERS:
+    for c, kind in CONTROLLERS.items():
         if folder == "":
-            sub = "fuzzy" if c.startswith("fuzzy") else "control"
-            path, gains = models_dir() / sub / f"{c}_tuned.toml", f"{c}_tuned"
+            path, gains = kind.gains_path(f"{c}_tuned"), f"{c}_tuned"
         else:
             path = Path(folder) / f"{c}_tuned.toml"
             gains = str(path)
@@ -374,7 +305,7 @@ def compare_study(out: Path, *, scheduler: str | None = None, workers: int | Non
     for r in results:
         _write_case_csv(out, r)
     summary = {"study": "fuzzy against PID and LQR on the quad-rotor (OS4)",
-               "variants": VARIANTS, "wall_time_s": wall,
+               "variants": {k: v.doc for k, v in VARIANTS.items()}, "wall_time_s": wall,
                "runs": [_strip(r) for r in results]}
     for axis in AXES:
         rs = [r for r in results if r["case"]["axis"] == axis

@@ -26,13 +26,14 @@ from __future__ import annotations
 import json
 import math
 import time
-import tomllib
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from toolbox import config
 from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, _json_safe, run_case
+from toolbox.control import controller_kind
 from toolbox.core.result import atomic_write
 from toolbox.errors import ToolboxError
 from toolbox.plotting import save, subplots
@@ -79,90 +80,54 @@ _LIMITS = ("overshoot_percent", "peak_tilt_rad", "time_in_saturation_s")
 _MARGINS = ("min_gain_margin", "min_phase_margin_deg")
 
 
-def _number(path, key, v, *, positive=True, integer=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ToolboxError(f"'{path}': {key} = {v!r}: expected a finite number")
-    if integer and (not isinstance(v, int) or v < 1):
-        raise ToolboxError(f"'{path}': {key} = {v!r}: expected a whole number >= 1")
-    if positive and v <= 0:
-        raise ToolboxError(f"'{path}': {key} = {v!r}: expected a number > 0")
-    return v if integer else float(v)
+_LIMIT_UNITS = {"overshoot_percent": "%", "peak_tilt_rad": "rad", "time_in_saturation_s": "s",
+                "min_gain_margin": "1", "min_phase_margin_deg": "deg"}
 
 
-def _keys(path, where, table, known):
-    if not isinstance(table, dict):
-        raise ToolboxError(f"'{path}': [{where}] must be a table")
-    bad = sorted(set(table) - set(known))
-    if bad:
-        raise ToolboxError(f"'{path}': unknown key '{bad[0]}' in [{where}]; known: "
-                           f"{', '.join(known)}")
+def objective_schema() -> config.Table:
+    """The schema of an objective file (``studies/tune.toml``)."""
+    weight = dict(min=0, default=config.OMIT)
+    run = config.Table({"axis": config.Text(AXES, default="xyz"),
+                        "size": config.Number("m (rad for yaw)", gt=0, default=1.0),
+                        "variant": config.Text(tuple(VARIANTS), default="nominal")})
+    bound = config.Vector(2, item=config.Number(gt=0))
+    return config.Table({
+        "objective": config.Table({
+            "stop": config.Number("s", gt=0, max=600, default=config.OMIT),
+            "itae_weight": config.Number("1/s2", **weight),
+            "effort_weight": config.Number("1/(N2 s)", **weight),
+            "penalty_weight": config.Number(**weight),
+            "failure_cost": config.Number(**weight),
+            "run": config.ListOf(run, min_len=1)}),
+        "limits": config.Table({k: config.Number(u, gt=0, default=config.OMIT)
+                                for k, u in _LIMIT_UNITS.items()}, default=dict),
+        "optimiser": config.Table({
+            "method": config.Text(("Nelder-Mead", "Powell"), default=config.OMIT),
+            "max_evaluations": config.Number(integer=True, min=1, default=config.OMIT),
+            "initial_step": config.Number(gt=0, default=config.OMIT)}, default=dict),
+        "parameters": config.Table({c: config.Table(rest=bound, default=config.OMIT)
+                                    for c in CONTROLLERS}, default=dict)})
 
 
 def load_objective(path: str | Path | None = None) -> Objective:
     """The objective in a TOML file (default :func:`default_objective`);
-    every key checked, unknown keys refused."""
+    every key checked (:mod:`toolbox.config`), unknown keys refused."""
     path = Path(path) if path is not None else default_objective()
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ToolboxError(f"no objective file '{path}'") from None
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ToolboxError(f"'{path}' is not a valid TOML file: {exc}") from None
-    _keys(path, "top level", data, ("objective", "limits", "optimiser", "parameters"))
-    obj = dict(data.get("objective", {}))
-    _keys(path, "objective", obj, ("stop", "itae_weight", "effort_weight", "penalty_weight",
-                                   "failure_cost", "run"))
-    kw = {k: _number(path, f"objective.{k}", v, positive=k == "stop")
-          for k, v in obj.items() if k != "run"}
-    if any(v < 0 for v in kw.values()):
-        raise ToolboxError(f"'{path}': the weights and costs of [objective] must be >= 0")
-    runs = []
-    for i, r in enumerate(obj.get("run", [])):
-        _keys(path, f"objective.run {i + 1}", r, ("axis", "size", "variant"))
-        axis, variant = r.get("axis", "xyz"), r.get("variant", "nominal")
-        if axis not in AXES:
-            raise ToolboxError(f"'{path}': run {i + 1}: unknown axis {axis!r}; use one of "
-                               f"{', '.join(AXES)}")
-        if variant not in VARIANTS:
-            raise ToolboxError(f"'{path}': run {i + 1}: unknown variant {variant!r}; use one "
-                               f"of {', '.join(VARIANTS)}")
-        runs.append((axis, _number(path, f"run {i + 1} size", r.get("size", 1.0)), variant))
-    if not runs:
-        raise ToolboxError(f"'{path}': no [[objective.run]]: the objective needs at least one run")
-    kw["runs"] = tuple(runs)
-    limits = data.get("limits", {})
-    _keys(path, "limits", limits, _LIMITS + _MARGINS)
-    kw["limits"] = tuple((k, _number(path, f"limits.{k}", v)) for k, v in limits.items())
-    opt = data.get("optimiser", {})
-    _keys(path, "optimiser", opt, ("method", "max_evaluations", "initial_step"))
-    if opt.get("method", "Nelder-Mead") not in ("Nelder-Mead", "Powell"):
-        raise ToolboxError(f"'{path}': optimiser.method = {opt['method']!r}: use "
-                           "'Nelder-Mead' or 'Powell' (derivative-free, bounded)")
-    kw["method"] = opt.get("method", "Nelder-Mead")
-    if "max_evaluations" in opt:
-        kw["max_evaluations"] = _number(path, "optimiser.max_evaluations",
-                                        opt["max_evaluations"], integer=True)
-    if "initial_step" in opt:
-        kw["initial_step"] = _number(path, "optimiser.initial_step", opt["initial_step"])
+    data = config.load(path, objective_schema(), "objective")
+    kw = {k: v for k, v in data["objective"].items() if k != "run"}
+    kw["runs"] = tuple((r["axis"], r["size"], r["variant"]) for r in data["objective"]["run"])
+    kw["limits"] = tuple(data["limits"].items())
+    kw.update(data["optimiser"])
     params = []
-    tables = data.get("parameters", {})
-    _keys(path, "parameters", tables, CONTROLLERS)
-    for c, table in tables.items():
-        if not isinstance(table, dict) or not table:
-            raise ToolboxError(f"'{path}': [parameters.{c}] must be a table of NAME = "
-                               "[lower, upper]")
-        bounds = []
-        for name, b in table.items():
-            if not (isinstance(b, list) and len(b) == 2):
-                raise ToolboxError(f"'{path}': parameters.{c}.{name} = {b!r}: expected "
-                                   "[lower, upper]")
-            lo = _number(path, f"parameters.{c}.{name} lower", b[0])
-            hi = _number(path, f"parameters.{c}.{name} upper", b[1])
+    for c, table in data["parameters"].items():
+        if not table:
+            raise config.ConfigError(path, f"parameters.{c}", "a table of NAME = [lower, upper]",
+                                     "an empty table")
+        for name, (lo, hi) in table.items():
             if not lo < hi:
-                raise ToolboxError(f"'{path}': parameters.{c}.{name}: lower {lo} must be "
-                                   f"below upper {hi}")
-            bounds.append((name, lo, hi))
-        params.append((c, tuple(bounds)))
+                raise config.ConfigError(path, f"parameters.{c}.{name}", "[lower, upper] with "
+                                         "lower < upper", config.show([lo, hi]))
+        params.append((c, tuple((name, lo, hi) for name, (lo, hi) in table.items())))
     kw["parameters"] = tuple(params)
     return Objective(path=str(path), **kw)
 
@@ -171,41 +136,13 @@ def start_values(controller: str, names, gains: str = "") -> dict:
     """The current values of the design parameters ``names`` in the
     controller's gain file (the start of the search); unknown names are
     errors naming the known ones."""
-    if controller in ("pid", "lqr"):
-        from toolbox.control.lqr import load_lqr_weights
-        from toolbox.control.pid import load_pid_targets
-
-        values = asdict((load_pid_targets if controller == "pid" else load_lqr_weights)(
-            gains or controller))
-        out = {}
-        for n in names:
-            if n not in values:
-                raise ToolboxError(f"unknown {controller} design parameter '{n}': use one of "
-                                   f"{', '.join(values)}")
-            out[n] = float(values[n])
-        return out
-    if controller in ("fuzzy", "fuzzy_i"):
-        from toolbox.control.fuzzy_controller import GROUPS, load_gains
-
-        g, t = load_gains(gains or "seed")
-        targets = asdict(t)
-        out = {}
-        for n in names:
-            group, _, q = n.partition(".")
-            if q and group in GROUPS and q in ("S_e", "S_de", "G"):
-                vals = {g[m][q] for m in GROUPS[group]}
-                if len(vals) != 1:
-                    raise ToolboxError(f"the modules of group '{group}' have different {q} "
-                                       f"in the gain file: tune them one by one")
-                out[n] = float(vals.pop())
-            elif n in targets:
-                out[n] = float(targets[n])
-            else:
-                raise ToolboxError(f"unknown fuzzy design parameter '{n}': use GROUP.S_e, "
-                                   f"GROUP.S_de or GROUP.G (groups {', '.join(GROUPS)}) or a "
-                                   f"design target ({', '.join(targets)})")
-        return out
-    raise ToolboxError(f"unknown controller '{controller}': use one of {', '.join(CONTROLLERS)}")
+    kind = controller_kind(controller)
+    values = kind.design_values(gains or kind.default_gains)
+    bad = [n for n in names if n not in values]
+    if bad:
+        raise ToolboxError(f"unknown {controller} design parameter '{bad[0]}': use one of "
+                           f"{', '.join(values)}")
+    return {n: float(values[n]) for n in names}
 
 
 def run_cost(result: dict, objective: Objective) -> dict:
@@ -406,19 +343,8 @@ def _write_gains(controller, path, gains, design, objective, before, after, eval
               f"({objective.method}). Tuned: " + ", ".join(f"{k} = {v:.6g}"
                                                            for k, v in design.items()),
               "# Load it by name from models/ (copy it there) or by path."]
-    if controller in ("pid", "lqr"):
-        from toolbox.control.common import write_section
-        from toolbox.control.lqr import LQR_UNITS, load_lqr_weights
-        from toolbox.control.pid import PID_UNITS, load_pid_targets
-
-        load, units = ((load_pid_targets, PID_UNITS) if controller == "pid"
-                       else (load_lqr_weights, LQR_UNITS))
-        values = replace(load(gains or controller), **design)
-        return write_section(path, controller, values, units, header)
-    from toolbox.control.fuzzy_controller import apply_design, load_gains, write_gains
-
-    g, t = apply_design(*load_gains(gains or "seed"), design)
-    return write_gains(path, "os4", t, g, header)
+    kind = controller_kind(controller)
+    return kind.write_gains(path, gains or kind.default_gains, design, header)
 
 
 def _plot_progress(path, controller, history):

@@ -70,12 +70,13 @@ def finish_controller(mb: ModelBuilder, u, vel_ref, att_ref) -> None:
 
 
 def load_section(name, section: str, cls):
-    """A dataclass ``cls`` of floats from ``[section]`` of
-    ``models/control/<name>.toml`` (or a path); unknown keys are errors."""
-    import tomllib
-    from dataclasses import fields
+    """The dataclass ``cls`` (fields made with :func:`toolbox.config.setting`)
+    from ``[section]`` of ``models/control/<name>.toml`` (or a path): every
+    value checked for type, sign and bounds, unknown keys refused, a key
+    left out takes its default."""
     from pathlib import Path
 
+    from toolbox import config
     from toolbox.errors import ToolboxError
     from toolbox.plants.vehicle import models_dir
 
@@ -83,14 +84,11 @@ def load_section(name, section: str, cls):
     if path.suffix != ".toml":
         path = models_dir() / "control" / f"{name}.toml"
     if not path.is_file():
-        raise ToolboxError(f"no controller file '{path}'")
-    data = tomllib.loads(path.read_text()).get(section, {})
-    known = {f.name for f in fields(cls)}
-    bad = set(data) - known
-    if bad:
-        raise ToolboxError(f"'{path}': unknown [{section}] key '{sorted(bad)[0]}'; known: "
-                           f"{', '.join(sorted(known))}")
-    return cls(**{k: float(v) for k, v in data.items()})
+        have = sorted(p.stem for p in (models_dir() / "control").glob("*.toml"))
+        raise ToolboxError(f"no controller file '{path}'; controller files (by name): "
+                           f"{', '.join(have) or '(none)'}")
+    data = config.load(path, config.Table({section: config.schema_of(cls)}), "controller")
+    return config.build(cls, data[section])
 
 
 def write_section(path, section: str, values, units: dict, header: list[str]):

@@ -49,13 +49,14 @@ Design procedure (:func:`design_gains`)
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Mapping
 
 import casadi as ca
 
+from toolbox import config
+from toolbox.config import setting
 from toolbox.control.common import controller_io, finish_controller, wrap_angle
 from toolbox.control.fuzzy import seed_module
 from toolbox.errors import ToolboxError
@@ -86,18 +87,22 @@ GROUPS = {"pos": ("pos_x", "pos_y", "pos_z"), "vel_xy": ("vel_x", "vel_y"),
 class DesignTargets:
     """The choices of the design procedure, each with its unit."""
 
-    omega_att: float = 10.0      # rad/s, roll and pitch loops, critically damped
-    omega_yaw: float = 4.0       # rad/s, yaw loop, critically damped
-    k_v: float = 2.0             # 1/s, velocity loops
-    k_p: float = 0.5             # 1/s, position loops (small-signal)
-    zeta_pos: float = 1.2        # damping of the position-velocity cascade
-    a_max_z: float = 4.9         # m/s2, largest vertical acceleration command (g / 2)
-    tilt_max: float = 0.3        # rad, largest tilt the x, y velocity modules ask for
-    torque_share: float = 0.35   # fraction of the per-rotor headroom at hover for torques
-    span_min: float = 0.5        # m, smallest span of the synchronised position modules
-    rate_filter: float = 0.03    # s, time constant of the low-pass on every error rate
-    sample_period: float = 0.01  # s, the controller's rate (100 Hz)
-    ti_vel: float = 1.0          # s, integral time of the velocity loops (fuzzy_i only)
+    omega_att: float = setting(10.0, "rad/s", "roll and pitch loops, critically damped", gt=0)
+    omega_yaw: float = setting(4.0, "rad/s", "yaw loop, critically damped", gt=0)
+    k_v: float = setting(2.0, "1/s", "velocity loops", gt=0)
+    k_p: float = setting(0.5, "1/s", "position loops (small-signal)", gt=0)
+    zeta_pos: float = setting(1.2, "1", "damping of the position-velocity cascade", gt=0)
+    a_max_z: float = setting(4.9, "m/s2", "largest vertical acceleration command", gt=0)
+    tilt_max: float = setting(0.3, "rad", "largest tilt the x, y velocity modules ask for",
+                              gt=0, lt=1.5707963267948966)
+    torque_share: float = setting(0.35, "1", "fraction of the per-rotor headroom at hover for "
+                                  "torques", gt=0, max=1)
+    span_min: float = setting(0.5, "m", "smallest span of the synchronised position modules",
+                              gt=0)
+    rate_filter: float = setting(0.03, "s", "time constant of the low-pass on every error rate",
+                                 min=0)
+    sample_period: float = setting(0.01, "s", "the controller's period", gt=0, max=1)
+    ti_vel: float = setting(1.0, "s", "integral time of the velocity loops (fuzzy_i only)", gt=0)
 
 
 def module_slope(axis: int = 0) -> float:
@@ -172,9 +177,7 @@ def write_gains(path: str | Path, vehicle: str = "os4",
     lines += ["# Module: output = G * fuzzy(S_e * e, S_de * de), de in units of e per second.",
               "# Position modules: e and de in units of the span (see the module docs).",
               "", "[design]", f'vehicle = "{vehicle}"']
-    units = {"omega_att": "rad/s", "omega_yaw": "rad/s", "k_v": "1/s", "k_p": "1/s",
-             "zeta_pos": "1", "a_max_z": "m/s2", "tilt_max": "rad", "torque_share": "1",
-             "span_min": "m", "rate_filter": "s", "sample_period": "s", "ti_vel": "s"}
+    units = config.units_of(DesignTargets)
     for k, v in asdict(targets).items():
         lines.append(f"{k} = {v!r}  # {units[k]}")
     for name, gm in gains.items():
@@ -205,47 +208,41 @@ def apply_design(gains: Mapping, targets: DesignTargets, design: Mapping) -> tup
                 raise ToolboxError(f"unknown fuzzy design parameter '{key}': use "
                                    f"GROUP.S_e, GROUP.S_de or GROUP.G with GROUP one of "
                                    f"{', '.join(GROUPS)}, or a design target")
-            if not (math.isfinite(value) and value >= 0):
-                raise ToolboxError(f"fuzzy design parameter '{key}' = {value}: it must be "
-                                   "finite and >= 0")
+            value = config.check(value, config.Number(min=0), "fuzzy design parameters", key)
             for m in GROUPS[group]:
-                gains[m][q] = float(value)
+                gains[m][q] = value
         elif key in fields:
-            plain[key] = float(value)
+            plain[key] = config.check(value, config.schema_of(DesignTargets).fields[key],
+                                      "fuzzy design parameters", key)
         else:
             raise ToolboxError(f"unknown fuzzy design parameter '{key}': use GROUP.S_e, "
                                f"GROUP.S_de or GROUP.G, or one of {', '.join(sorted(fields))}")
     return gains, replace(targets, **plain)
 
 
+def gains_schema() -> config.Table:
+    """The schema of a fuzzy gain file: ``[design]`` (the targets and the
+    vehicle) and ``[modules.<name>]`` with S_e, S_de and G for each of the
+    nine modules."""
+    module = config.Table({q: config.Number(doc=d, min=0) for q, d in
+                           (("S_e", "1/(unit of e)"), ("S_de", "s/(unit of e)"),
+                            ("G", "unit of the output"))})
+    return config.Table({
+        "design": config.schema_of(DesignTargets, extra={"vehicle": config.Text(default="os4")}),
+        "modules": config.Table({m: module for m in MODULES})})
+
+
 def load_gains(name: str | Path = "seed") -> tuple[dict, DesignTargets]:
-    """Gains and design targets from ``models/fuzzy/<name>.toml``."""
+    """Gains and design targets from ``models/fuzzy/<name>.toml`` (or a path)."""
     path = Path(name)
     if path.suffix != ".toml":
         path = models_dir() / "fuzzy" / f"{name}.toml"
     if not path.is_file():
-        raise ToolboxError(f"no fuzzy gain file '{path}'")
-    data = tomllib.loads(path.read_text())
-    design = dict(data.get("design", {}))
-    design.pop("vehicle", None)
-    known = set(DesignTargets.__dataclass_fields__)
-    bad = set(design) - known
-    if bad:
-        raise ToolboxError(f"'{path}': unknown design key '{sorted(bad)[0]}'")
-    mods = data.get("modules", {})
-    missing = set(MODULES) - set(mods)
-    if missing:
-        raise ToolboxError(f"'{path}': missing modules {sorted(missing)}")
-    gains = {}
-    for k in MODULES:
-        entry = mods[k]
-        if set(entry) != {"S_e", "S_de", "G"}:
-            raise ToolboxError(f"'{path}': modules.{k} needs exactly S_e, S_de and G")
-        vals = {q: float(entry[q]) for q in ("S_e", "S_de", "G")}
-        if not all(math.isfinite(v) and v >= 0 for v in vals.values()):
-            raise ToolboxError(f"'{path}': modules.{k} values must be finite and >= 0")
-        gains[k] = vals
-    return gains, DesignTargets(**design)
+        have = sorted(p.stem for p in (models_dir() / "fuzzy").glob("*.toml"))
+        raise ToolboxError(f"no fuzzy gain file '{path}'; gain files (by name): "
+                           f"{', '.join(have) or '(none)'}")
+    data = config.load(path, gains_schema(), "fuzzy gain")
+    return data["modules"], config.build(DesignTargets, data["design"])
 
 
 # ---------------------------------------------------------------- the cascade

@@ -26,6 +26,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from toolbox.config import setting, units_of
 from toolbox.control.common import controller_io, finish_controller, load_section, wrap_angle
 from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
 from toolbox.plants.quadrotor import MIX
@@ -38,21 +39,20 @@ __all__ = ["LqrWeights", "LQR_UNITS", "load_lqr_weights", "augmented_hover_model
 class LqrWeights:
     """Bryson's-rule maxima, each with its unit, and the law's limits."""
 
-    pos_max: float = 1.0          # m
-    att_max: float = 0.3          # rad (roll, pitch)
-    yaw_max: float = 0.3          # rad
-    vel_max: float = 1.0          # m/s
-    rates_max: float = 3.0        # rad/s
-    integral_max: float = 2.0     # m s
-    thrust_max: float = 1.0       # N, per rotor deviation from hover
-    position_error_limit: float = 1.5   # m
-    integral_limit: float = 2.0   # m s
-    sample_period: float = 0.01   # s
+    pos_max: float = setting(1.0, "m", "largest acceptable position error", gt=0)
+    att_max: float = setting(0.3, "rad", "roll and pitch", gt=0)
+    yaw_max: float = setting(0.3, "rad", "yaw", gt=0)
+    vel_max: float = setting(1.0, "m/s", "velocity", gt=0)
+    rates_max: float = setting(3.0, "rad/s", "angular rates", gt=0)
+    integral_max: float = setting(2.0, "m s", "integral of the position error", gt=0)
+    thrust_max: float = setting(1.0, "N", "per-rotor deviation from hover", gt=0)
+    position_error_limit: float = setting(1.5, "m", "the error the law sees is limited to this",
+                                          gt=0)
+    integral_limit: float = setting(2.0, "m s", "anti-windup clamp of the integral", gt=0)
+    sample_period: float = setting(0.01, "s", "controller period", gt=0, max=1)
 
 
-LQR_UNITS = {"pos_max": "m", "att_max": "rad", "yaw_max": "rad", "vel_max": "m/s",
-             "rates_max": "rad/s", "integral_max": "m s", "thrust_max": "N",
-             "position_error_limit": "m", "integral_limit": "m s", "sample_period": "s"}
+LQR_UNITS = units_of(LqrWeights)
 
 
 def load_lqr_weights(name: str | Path = "lqr") -> LqrWeights:

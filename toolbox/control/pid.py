@@ -35,6 +35,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from toolbox.config import setting, units_of
 from toolbox.control.common import controller_io, finish_controller, load_section, wrap_angle
 from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
 
@@ -46,21 +47,20 @@ __all__ = ["PidTargets", "PID_UNITS", "design_pid", "pid_margins", "pid_model", 
 class PidTargets:
     """Design choices, each with its unit."""
 
-    omega_att: float = 10.0      # rad/s, roll and pitch (triple pole)
-    omega_yaw: float = 4.0       # rad/s, yaw (triple pole)
-    omega_v: float = 2.0         # rad/s, velocity loops (double pole)
-    omega_p: float = 0.5         # rad/s, position loops
-    v_max: float = 3.0           # m/s, velocity reference limit
-    a_max_z: float = 4.9         # m/s2, vertical acceleration limit
-    tilt_max: float = 0.3        # rad, tilt limit
-    torque_share: float = 0.35   # fraction of the per-rotor headroom at hover for torques
-    derivative_filter: float = 10.0   # N: Tf = Td / N
-    sample_period: float = 0.01  # s
+    omega_att: float = setting(10.0, "rad/s", "roll and pitch loops (triple pole)", gt=0)
+    omega_yaw: float = setting(4.0, "rad/s", "yaw loop (triple pole)", gt=0)
+    omega_v: float = setting(2.0, "rad/s", "velocity loops (double pole)", gt=0)
+    omega_p: float = setting(0.5, "rad/s", "position loops", gt=0)
+    v_max: float = setting(3.0, "m/s", "velocity reference limit", gt=0)
+    a_max_z: float = setting(4.9, "m/s2", "vertical acceleration limit", gt=0)
+    tilt_max: float = setting(0.3, "rad", "tilt limit", gt=0, lt=1.5707963267948966)
+    torque_share: float = setting(0.35, "1", "fraction of the per-rotor headroom at hover for "
+                                  "torques", gt=0, max=1)
+    derivative_filter: float = setting(10.0, "1", "N of the derivative filter Tf = Td / N", gt=0)
+    sample_period: float = setting(0.01, "s", "controller period", gt=0, max=1)
 
 
-PID_UNITS = {"omega_att": "rad/s", "omega_yaw": "rad/s", "omega_v": "rad/s",
-             "omega_p": "rad/s", "v_max": "m/s", "a_max_z": "m/s2", "tilt_max": "rad",
-             "torque_share": "1", "derivative_filter": "1", "sample_period": "s"}
+PID_UNITS = units_of(PidTargets)
 
 
 def load_pid_targets(name: str | Path = "pid") -> PidTargets:

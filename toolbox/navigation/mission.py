@@ -23,98 +23,68 @@ from __future__ import annotations
 
 import json
 import math
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from toolbox import config
 from toolbox.core import Diagram, Master
 from toolbox.core.result import atomic_write
 from toolbox.errors import ToolboxError
 from toolbox.navigation.dynamic import plan_path
-from toolbox.navigation.scenario import ScenarioError, load_scenario
+from toolbox.navigation.scenario import MissionSettings, ScenarioError, load_scenario
 from toolbox.navigation.tracking import MovingObstacles, WaypointSequencer
 from toolbox.plotting import figure, save, subplots
 
-__all__ = ["build_mission", "run_mission", "MISSION_KEYS", "RECORD"]
+__all__ = ["build_mission", "run_mission", "mission_settings", "RECORD"]
 
 #: the signals a mission records (the others are checked for NaN per chunk)
 RECORD = ["plant.pos", "plant.vel", "seq.ref", "seq.holding", "plant.saturation"]
 
-#: keys of a scenario's [mission] table: name -> (default, what)
-MISSION_KEYS = {
-    "radius": (3.0, "acceptance-sphere radius, m"),
-    "mode": ("spheres", "'spheres' (acceptance spheres), 'stop' (stop-and-go baseline) or "
-                        "'cruise' (a target moving along the path at cruise_speed)"),
-    "stop_tolerance": (0.3, "m, how close 'stop' mode comes to each waypoint"),
-    "stop_time": (300.0, "s, the longest the mission may take"),
-    "arrival_radius": (1.0, "m, within this of the goal counts as arrived"),
-    "cruise_speed": (1.5, "m/s, the speed flown in 'cruise' mode, and the one the sequencer "
-                          "predicts conflicts with"),
-    "start_index": (0, "which of the scenario's starts to fly from"),
-}
+def mission_settings(sc, overrides=None) -> MissionSettings:
+    """The mission's settings: the defaults, then the scenario's
+    ``[mission]`` table, then ``overrides`` (keyword arguments or options;
+    None leaves a setting alone), each checked by the same schema."""
+    from dataclasses import asdict
 
-
-def _mission_settings(sc, overrides):
-    cfg = {k: v[0] for k, v in MISSION_KEYS.items()}
-    bad = set(sc.mission) - set(MISSION_KEYS)
-    if bad:
-        raise ScenarioError(f"scenario '{sc.path}': mission.{sorted(bad)[0]}: unknown key; "
-                            f"allowed: {', '.join(MISSION_KEYS)}")
-    cfg.update(sc.mission)
-    cfg.update({k: v for k, v in overrides.items() if v is not None})
-    if cfg["mode"] not in ("spheres", "stop", "cruise"):
-        raise ScenarioError(f"scenario '{sc.path}': mission.mode: {cfg['mode']!r} is not "
-                            "'spheres', 'stop' or 'cruise'")
-    for k in ("radius", "stop_tolerance", "stop_time", "arrival_radius", "cruise_speed"):
-        v = cfg[k]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or v <= 0:
-            raise ScenarioError(f"scenario '{sc.path}': mission.{k}: expected a positive "
-                                f"number ({MISSION_KEYS[k][1]}), got {v!r}")
-    start = sc.starts[int(cfg["start_index"])] if 0 <= int(cfg["start_index"]) < len(sc.starts) \
-        else None
-    if start is not None and np.linalg.norm(sc.goal - start) < cfg["arrival_radius"]:
+    schema = config.schema_of(MissionSettings, partial=True)
+    given = {k: v for k, v in (overrides or {}).items() if v is not None}
+    for k, v in given.items():
+        if k not in schema.fields:
+            raise ToolboxError(f"unknown mission setting '{k}': use one of "
+                               f"{', '.join(schema.fields)}")
+        given[k] = config.check(v, schema.fields[k], f"--{k.replace('_', '-')}")
+    cfg = MissionSettings(**{**asdict(MissionSettings()), **sc.mission, **given})
+    if cfg.start_index >= len(sc.starts):
+        raise config.ConfigError(sc.path, "mission.start_index", f"one of the {len(sc.starts)} "
+                                 f"starts (0 to {len(sc.starts) - 1})", str(cfg.start_index))
+    start = sc.starts[cfg.start_index]
+    if np.linalg.norm(sc.goal - start) < cfg.arrival_radius:
         raise ScenarioError(f"scenario '{sc.path}': the start {tuple(map(float, start))} is "
-                            "within the "
-                            f"arrival radius ({cfg['arrival_radius']} m) of the goal: there is "
-                            "nothing to fly")
-    if not (0 <= int(cfg["start_index"]) < len(sc.starts)):
-        raise ScenarioError(f"scenario '{sc.path}': mission.start_index: {cfg['start_index']} "
-                            f"is not one of the {len(sc.starts)} starts")
+                            f"within the arrival radius ({cfg.arrival_radius} m) of the goal: "
+                            "there is nothing to fly")
     return cfg
 
 
 def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
-                  fmu_dir: Path | None = None, jit: bool = True):
+                  jit: bool = True):
     """The mission diagram and the planned path."""
-    from toolbox.analysis.studies import make_controller
-    from toolbox.plants import CasadiBlock, build_model
+    from toolbox.control import make_controller
+    from toolbox.plants import build_model, make_plant
 
-    start = sc.starts[int(cfg["start_index"])]
+    start = sc.starts[cfg.start_index]
     path = plan_path(start, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
-                     moving=sc.moving, speed=sc.speed or cfg["cruise_speed"],
+                     moving=sc.moving, speed=sc.speed or cfg.cruise_speed,
                      uav_radius=sc.uav_radius, horizon=sc.horizon, candidates=sc.candidates,
                      accel=sc.accel)
     ctrl = make_controller(controller, jit=jit)
     T = ctrl.sample_period
-    model = build_model()
-    if plant == "native":
-        plant_block = CasadiBlock(model, "plant", substeps=10, x0={"pos": start}, jit=jit)
-    elif plant == "fmu":
-        from toolbox.fmi import FmuBlock
-        from toolbox.fmi.export import export_fmu
-
-        folder = Path(fmu_dir or tempfile.mkdtemp(prefix="toolbox-mission-"))
-        fmu = export_fmu(model, folder / "quadrotor.fmu", 2, substeps=10, step_size=T)
-        plant_block = FmuBlock(fmu, "plant", start={"state.x": start[0], "state.y": start[1],
-                                                    "state.z": start[2]})
-    else:
-        raise ToolboxError(f"unknown plant '{plant}': use 'native' or 'fmu'")
-    seq = WaypointSequencer("seq", path.waypoints, radius=cfg["radius"], mode=cfg["mode"],
-                            stop_tolerance=cfg["stop_tolerance"], moving=sc.moving,
-                            speed=cfg["cruise_speed"], uav_radius=sc.uav_radius,
+    plant_block = make_plant(plant, build_model(), substeps=10, step=T, jit=jit,
+                             x0=dict(zip("xyz", map(float, start))))
+    seq = WaypointSequencer("seq", path.waypoints, radius=cfg.radius, mode=cfg.mode,
+                            stop_tolerance=cfg.stop_tolerance, moving=sc.moving,
+                            speed=cfg.cruise_speed, uav_radius=sc.uav_radius,
                             margin=sc.margin, sample_period=5 * T,
                             horizon=sc.horizon if sc.horizon is not None else 15.0,
                             replan={"goal": sc.goal, "obstacles": sc.shapes,
@@ -163,11 +133,11 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
     """Fly a scenario's mission; see the module docs for the figures.
     ``jit`` compiles the CasADi blocks to machine code (module docs)."""
     sc = load_scenario(scenario)
-    cfg = _mission_settings(sc, overrides)
+    cfg = mission_settings(sc, overrides)
     d, path, T = build_mission(sc, cfg, controller=controller, plant=plant,
-                               fmu_dir=(Path(out) / "fmus") if out else None, jit=jit)
+                               jit=jit)
     goal = sc.goal
-    arrival_r = cfg["arrival_radius"]
+    arrival_r = cfg.arrival_radius
     tick = {"k": 0}
 
     def arrived(t, v):
@@ -178,7 +148,7 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         p, w = v["plant.pos"] - goal, v["plant.vel"]
         return bool(p @ p < (0.25 * arrival_r) ** 2 and w @ w < 0.01)
 
-    stop = T * math.ceil(cfg["stop_time"] / T - 1e-9)
+    stop = T * math.ceil(cfg.stop_time / T - 1e-9)
     wall = time.perf_counter()
     res = Master(d, T).run(stop, stop_when=arrived, progress=progress,
                            record=RECORD)
@@ -212,9 +182,9 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         waits.append({"start_s": a, "end_s": b, "duration_s": b - a,
                       "position_m": pos[m].mean(axis=0).tolist()})
     summary = {
-        "scenario": sc.name, "controller": controller, "plant": plant, "mode": cfg["mode"],
-        "cruise_speed_m_s": cfg["cruise_speed"],
-        "acceptance_radius_m": cfg["radius"], "start_m": wp[0].tolist(), "goal_m": goal.tolist(),
+        "scenario": sc.name, "controller": controller, "plant": plant, "mode": cfg.mode,
+        "cruise_speed_m_s": cfg.cruise_speed,
+        "acceptance_radius_m": cfg.radius, "start_m": wp[0].tolist(), "goal_m": goal.tolist(),
         "reached": bool(dist_goal[-1] < arrival_r),
         "final_distance_m": float(dist_goal[-1]),
         "arrival_time_s": arrival,

@@ -10,33 +10,88 @@
     [[moving]]                # p0 (m), velocity (m/s), radius (m)
     [dynamics]                # speed (m/s), uav_radius (m), horizon (s), accel (m/s2)
 
-Every key is checked: an unknown key, a missing field or an impossible
-value is a :class:`ScenarioError` naming the file, the key and what is
-expected.
+Every key is checked (:mod:`toolbox.config`): an unknown key, a missing
+field or an impossible value is a :class:`toolbox.config.ConfigError`
+naming the file, the key, what is expected and what was given.
 """
 from __future__ import annotations
 
-import math
-import tomllib
 from dataclasses import dataclass, field
+from dataclasses import field as dataclass_field
 
 import numpy as np
 
+from toolbox import config
+from toolbox.config import setting
 from toolbox.errors import ToolboxError
 from toolbox.navigation.dynamic import MovingSphere
 from toolbox.navigation.geometry import Box, Capsule, Cylinder, GeometryError, Sphere
+from toolbox.navigation.planner import CANDIDATES
 
-__all__ = ["ScenarioError", "Scenario", "load_scenario"]
+__all__ = ["ScenarioError", "Scenario", "MissionSettings", "MODES", "SCHEMA", "load_scenario"]
+
+#: how the sequencer flies the path
+MODES = ("spheres", "stop", "cruise")
 
 
 class ScenarioError(ToolboxError, ValueError):
-    """A scenario file that cannot be used."""
+    """A scenario that cannot be flown (a bad file is a
+    :class:`toolbox.config.ConfigError`)."""
 
 
-_SHAPES = {"sphere": ("center", "radius"), "cylinder": ("base_center", "radius", "height"),
-           "capsule": ("p0", "p1", "radius"), "box": ("lo", "hi")}
-_TOP = {"scenario", "planner", "start", "starts", "goal", "obstacles", "moving", "dynamics",
-        "mission"}
+@dataclass(frozen=True)
+class MissionSettings:
+    """The ``[mission]`` table of a scenario (and the mission's options)."""
+
+    radius: float = setting(3.0, "m", "acceptance-sphere radius", gt=0)
+    #: "spheres" (acceptance spheres), "stop" (the stop-and-go baseline) or
+    #: "cruise" (a target moving along the path at cruise_speed)
+    mode: str = dataclass_field(default="spheres", metadata={"choices": MODES})
+    stop_tolerance: float = setting(0.3, "m", "how close 'stop' mode comes to each waypoint",
+                                    gt=0)
+    stop_time: float = setting(300.0, "s", "the longest the mission may take", gt=0, max=1e6)
+    arrival_radius: float = setting(1.0, "m", "within this of the goal counts as arrived", gt=0)
+    cruise_speed: float = setting(1.5, "m/s", "the speed flown in 'cruise' mode, and the one "
+                                  "the sequencer predicts conflicts with", gt=0, max=50)
+    start_index: int = setting(0, "", "which of the scenario's starts to fly from", min=0)
+
+
+_POINT = config.Vector(3, "m")
+_LENGTH = config.Number("m", gt=0)
+_NAME = config.Text(default="")
+_SHAPES = {
+    "sphere": config.Table({"center": _POINT, "radius": _LENGTH, "name": _NAME}),
+    "cylinder": config.Table({"base_center": _POINT, "radius": _LENGTH, "height": _LENGTH,
+                              "name": _NAME}),
+    "capsule": config.Table({"p0": _POINT, "p1": _POINT, "radius": _LENGTH, "name": _NAME}),
+    "box": config.Table({"lo": _POINT, "hi": _POINT, "name": _NAME,
+                         "cover_margin": config.Number("m", min=0, default=0.0),
+                         "cover": config.Text(("auto", "sphere+cylinder"), default="auto")}),
+}
+_CLASSES = {"sphere": Sphere, "cylinder": Cylinder, "capsule": Capsule, "box": Box}
+
+#: the schema of a scenario file
+SCHEMA = config.Table({
+    "scenario": config.Table({"name": _NAME, "description": _NAME, "source": _NAME,
+                              "notes": _NAME}, default=dict),
+    "planner": config.Table({
+        "spacing": config.Number("m", gt=0, default=1.0, doc="waypoint spacing"),
+        "margin": config.Number("m", min=0, default=0.5, doc="clearance kept from obstacles"),
+        "candidates": config.ListOf(config.Text(CANDIDATES), min_len=1,
+                                    default=lambda: list(CANDIDATES))}, default=dict),
+    "start": config.Vector(3, "m", default=None),
+    "starts": config.ListOf(_POINT, min_len=1, default=None),
+    "goal": _POINT,
+    "obstacles": config.ListOf(config.Tagged("type", _SHAPES), default=list),
+    "moving": config.ListOf(config.Table({"p0": _POINT, "velocity": config.Vector(3, "m/s"),
+                                          "radius": _LENGTH, "name": _NAME}), default=list),
+    "dynamics": config.Table({
+        "speed": config.Number("m/s", gt=0, default=None, doc="the vehicle's speed"),
+        "uav_radius": config.Number("m", gt=0, default=0.5),
+        "horizon": config.Number("s", gt=0, default=None),
+        "accel": config.Number("m/s2", gt=0, default=None)}, default=dict),
+    "mission": config.schema_of(MissionSettings, partial=True),
+})
 
 
 @dataclass
@@ -50,45 +105,14 @@ class Scenario:
     moving: list
     spacing: float = 1.0
     margin: float = 0.5
-    candidates: tuple = ("over", "beside", "plane")
+    candidates: tuple = CANDIDATES
     speed: float | None = None
     uav_radius: float = 0.5
     horizon: float | None = None
     accel: float | None = None
     description: str = ""
     source: str = ""
-    mission: dict = field(default_factory=dict)
-
-
-def _err(path, key, what):
-    return ScenarioError(f"scenario '{path}': {key}: {what}")
-
-
-def _point(path, key, v):
-    a = np.asarray(v, dtype=float) if isinstance(v, list) else None
-    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise _err(path, key, f"expected three finite numbers in m, got {v!r}")
-    return a
-
-
-def _number(path, key, v, positive=True):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or \
-            (positive and v <= 0) or v < 0:
-        raise _err(path, key, f"expected a {'positive' if positive else 'non-negative'} "
-                              f"number, got {v!r}")
-    return float(v)
-
-
-def _check_keys(path, where, table, allowed, required=()):
-    if not isinstance(table, dict):
-        raise _err(path, where, "expected a table")
-    bad = set(table) - set(allowed)
-    if bad:
-        raise _err(path, f"{where}.{sorted(bad)[0]}" if where else sorted(bad)[0],
-                   f"unknown key; allowed: {', '.join(sorted(allowed))}")
-    for r in required:
-        if r not in table:
-            raise _err(path, f"{where}.{r}" if where else r, "missing")
+    mission: dict = field(default_factory=dict)   # the keys the file gives
 
 
 def load_scenario(file) -> Scenario:
@@ -97,87 +121,40 @@ def load_scenario(file) -> Scenario:
     from toolbox.resources import scenario_path
 
     path = scenario_path(file)
-    if not path.is_file():
+    if not path.exists():
         from toolbox.resources import studies_dir
 
         have = sorted(q.stem for q in (studies_dir() / "scenarios").glob("*.toml"))
         raise ScenarioError(f"no scenario file '{path}'; packaged scenarios (by name): "
                             f"{', '.join(have) or 'none'}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario '{path}' is not valid TOML: {exc}") from None
-    _check_keys(path, "", data, _TOP, ("goal",))
-    meta = data.get("scenario", {})
-    _check_keys(path, "scenario", meta, {"name", "description", "source", "notes"})
-    if "start" in data and "starts" in data:
-        raise _err(path, "start", "give start or starts, not both")
-    if "start" in data:
-        starts = [_point(path, "start", data["start"])]
-    elif "starts" in data:
-        starts = [_point(path, f"starts[{i}]", s) for i, s in enumerate(data["starts"])]
-        if not starts:
-            raise _err(path, "starts", "expected at least one start")
-    else:
-        raise _err(path, "start", "missing (or give starts)")
-    goal = _point(path, "goal", data["goal"])
-    planner = data.get("planner", {})
-    _check_keys(path, "planner", planner, {"spacing", "margin", "candidates"})
-    spacing = _number(path, "planner.spacing", planner.get("spacing", 1.0))
-    margin = _number(path, "planner.margin", planner.get("margin", 0.5), positive=False)
-    cands = tuple(planner.get("candidates", ("over", "beside", "plane")))
+    data = config.load(path, SCHEMA, "scenario")
+    if (data["start"] is None) == (data["starts"] is None):
+        raise config.ConfigError(path, "start", "give start = [x, y, z] or starts = [[x, y, z], "
+                                 "...], one of the two", "both" if data["start"] else "neither")
+    starts = [np.array(data["start"])] if data["start"] is not None else \
+        [np.array(s) for s in data["starts"]]
     obstacles, shapes = [], []
-    for i, ob in enumerate(data.get("obstacles", [])):
-        where = f"obstacles[{i}]"
-        if not isinstance(ob, dict) or "type" not in ob:
-            raise _err(path, f"{where}.type", f"missing; one of {', '.join(_SHAPES)}")
+    for i, ob in enumerate(data["obstacles"]):
         kind = ob["type"]
-        if kind not in _SHAPES:
-            raise _err(path, f"{where}.type", f"{kind!r} is not one of {', '.join(_SHAPES)}")
-        fields_ = _SHAPES[kind]
-        extra = {"name", "cover_margin", "cover"} if kind == "box" else {"name"}
-        _check_keys(path, where, ob, {"type", *fields_, *extra}, fields_)
-        vals = {}
-        for f in fields_:
-            if f in ("radius", "height"):
-                vals[f] = _number(path, f"{where}.{f}", ob[f])
-            else:
-                vals[f] = tuple(_point(path, f"{where}.{f}", ob[f]))
+        vals = {k: v for k, v in ob.items() if k not in ("type", "name", "cover", "cover_margin")}
         try:
-            shape = {"sphere": Sphere, "cylinder": Cylinder, "capsule": Capsule,
-                     "box": Box}[kind](**vals)
+            shape = _CLASSES[kind](**vals)
         except GeometryError as exc:
-            raise _err(path, where, str(exc)) from None
+            raise config.ConfigError(path, f"obstacles[{i}]", f"a {kind} that exists",
+                                     str(exc)) from None
         obstacles.append(shape)
         if kind != "box":
             shapes.append(shape)
             continue
-        style = ob.get("cover", "auto")
-        if style not in ("auto", "sphere+cylinder"):
-            raise _err(path, f"{where}.cover", f"{style!r} is not 'auto' or 'sphere+cylinder'")
-        cover = shape.covering(_number(path, f"{where}.cover_margin",
-                                       ob.get("cover_margin", 0.0), positive=False), style)
+        cover = shape.covering(ob["cover_margin"], ob["cover"])
         shapes.extend(cover if isinstance(cover, tuple) else [cover])
-    moving = []
-    for i, mv in enumerate(data.get("moving", [])):
-        where = f"moving[{i}]"
-        _check_keys(path, where, mv, {"p0", "velocity", "radius", "name"},
-                    ("p0", "velocity", "radius"))
-        moving.append(MovingSphere(tuple(_point(path, f"{where}.p0", mv["p0"])),
-                                   tuple(_point(path, f"{where}.velocity", mv["velocity"])),
-                                   _number(path, f"{where}.radius", mv["radius"])))
-    dyn = data.get("dynamics", {})
-    _check_keys(path, "dynamics", dyn, {"speed", "uav_radius", "horizon", "accel"})
-    if moving and "speed" not in dyn:
-        raise _err(path, "dynamics.speed", "missing: moving obstacles need the vehicle's speed")
-    mission = data.get("mission", {})
-    if not isinstance(mission, dict):
-        raise _err(path, "mission", "expected a table")
-    return Scenario(meta.get("name", path.stem), str(path), starts, goal, obstacles, shapes,
-                    moving, spacing, margin, cands,
-                    _number(path, "dynamics.speed", dyn["speed"]) if "speed" in dyn else None,
-                    _number(path, "dynamics.uav_radius", dyn.get("uav_radius", 0.5)),
-                    _number(path, "dynamics.horizon", dyn["horizon"]) if "horizon" in dyn
-                    else None,
-                    _number(path, "dynamics.accel", dyn["accel"]) if "accel" in dyn else None,
-                    meta.get("description", ""), meta.get("source", ""), mission)
+    moving = [MovingSphere(mv["p0"], mv["velocity"], mv["radius"]) for mv in data["moving"]]
+    dyn, planner, meta = data["dynamics"], data["planner"], data["scenario"]
+    if moving and dyn["speed"] is None:
+        raise config.ConfigError(path, "dynamics.speed", "the vehicle's speed in m/s: moving "
+                                 "obstacles need it", "nothing (missing)")
+    return Scenario(meta["name"] or path.stem, str(path), starts, np.array(data["goal"]),
+                    obstacles, shapes, moving, planner["spacing"], planner["margin"],
+                    tuple(planner["candidates"]), dyn["speed"], dyn["uav_radius"],
+                    dyn["horizon"], dyn["accel"], meta["description"], meta["source"],
+                    data["mission"])

@@ -6,11 +6,10 @@ unit against the expected one, and every value for finiteness and sign.
 """
 from __future__ import annotations
 
-import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from toolbox import config
 from toolbox.core.ports import units_compatible
 from toolbox.errors import ToolboxError
 
@@ -28,7 +27,8 @@ QUADROTOR_PARAMS: dict[str, tuple[str, bool]] = {
 
 
 class VehicleError(ToolboxError):
-    """A vehicle parameter file that cannot be used."""
+    """A vehicle that does not exist (a bad file is a
+    :class:`toolbox.config.ConfigError`)."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,22 @@ def models_dir() -> Path:
     return folder()
 
 
+def _param_schema(unit: str, positive: bool):
+    return config.Table({"value": config.Number(unit, **({"gt": 0} if positive else {"min": 0})),
+                         "unit": config.Text(nonempty=True), "doc": config.Text(default=""),
+                         "source": config.Text()})
+
+
+def vehicle_schema(expected: dict[str, tuple[str, bool]] = QUADROTOR_PARAMS) -> config.Table:
+    """The schema of a vehicle file: ``[vehicle]`` (name, description,
+    reference) and one ``[params.<name>]`` table per parameter."""
+    return config.Table({
+        "vehicle": config.Table({"name": config.Text(default=""),
+                                 "description": config.Text(default=""),
+                                 "reference": config.Text(default="")}, default=dict),
+        "params": config.Table({k: _param_schema(*v) for k, v in expected.items()})})
+
+
 def load_vehicle(vehicle: str | Path = "os4",
                  expected: dict[str, tuple[str, bool]] = QUADROTOR_PARAMS) -> Vehicle:
     """Load ``models/quadrotor/<vehicle>.toml`` (or a path to a TOML file)."""
@@ -68,50 +84,15 @@ def load_vehicle(vehicle: str | Path = "os4",
     if not path.is_file():
         have = sorted(p.stem for p in (models_dir() / "quadrotor").glob("*.toml"))
         raise VehicleError(f"no vehicle file '{path}'; vehicles: {', '.join(have) or '(none)'}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise VehicleError(f"'{path}' is not valid TOML: {exc}") from None
-    unknown_top = set(data) - {"vehicle", "params"}
-    if unknown_top:
-        raise VehicleError(f"'{path}': unknown table '{sorted(unknown_top)[0]}'; expected "
-                           "[vehicle] and [params.<name>]")
-    meta = data.get("vehicle", {})
-    raw = data.get("params", {})
-    unknown = set(raw) - set(expected)
-    if unknown:
-        raise VehicleError(f"'{path}': unknown parameter '{sorted(unknown)[0]}'; expected: "
-                           f"{', '.join(expected)}")
-    missing = [k for k in expected if k not in raw]
-    if missing:
-        raise VehicleError(f"'{path}': missing parameters {missing}; each needs value, unit "
-                           "and source")
+    data = config.load(path, vehicle_schema(expected), "vehicle")
     params = {}
-    for name, (unit, positive) in expected.items():
-        entry = raw[name]
-        if not isinstance(entry, dict):
-            raise VehicleError(f"'{path}': params.{name} must be a table with value, unit, "
-                               "doc and source")
-        extra = set(entry) - {"value", "unit", "doc", "source"}
-        if extra:
-            raise VehicleError(f"'{path}': params.{name} has an unknown key "
-                               f"'{sorted(extra)[0]}'; allowed: value, unit, doc, source")
-        for key in ("value", "unit", "source"):
-            if key not in entry:
-                raise VehicleError(f"'{path}': params.{name} has no '{key}'")
-        try:
-            value = float(entry["value"])
-        except (TypeError, ValueError):
-            raise VehicleError(f"'{path}': params.{name}.value = {entry['value']!r} is not a "
-                               "number") from None
-        if not math.isfinite(value) or (positive and value <= 0) or value < 0:
-            need = "positive" if positive else "non-negative"
-            raise VehicleError(f"'{path}': params.{name}.value = {value!r} must be a finite, "
-                               f"{need} number")
-        if not units_compatible(entry["unit"], unit) or not entry["unit"].strip():
-            raise VehicleError(f"'{path}': params.{name} is in [{entry['unit']}] but the model "
-                               f"expects [{unit}]")
-        params[name] = VehicleParam(name, value, entry["unit"], entry.get("doc", ""),
+    for name, (unit, _) in expected.items():
+        entry = data["params"][name]
+        if not units_compatible(entry["unit"], unit):
+            raise config.ConfigError(path, f"params.{name}.unit", f"the model's unit [{unit}] "
+                                     "(or one it converts)", f"[{entry['unit']}]")
+        params[name] = VehicleParam(name, entry["value"], entry["unit"], entry["doc"],
                                     entry["source"])
-    return Vehicle(meta.get("name", path.stem), meta.get("description", ""),
-                   meta.get("reference", ""), str(path), params)
+    meta = data["vehicle"]
+    return Vehicle(meta["name"] or path.stem, meta["description"], meta["reference"], str(path),
+                   params)
