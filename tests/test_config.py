@@ -41,7 +41,7 @@ SCENARIOS = [
      "mission.start_index: expected a whole number >= 0 (which of the scenario's starts to fly "
      "from); given 0.7"),
     (FIG4_11.replace("stop_time = 400.0", "stop_time = 1e300"),
-     "mission.stop_time: expected a finite number > 0 and <= 1e+06 [s] (the longest the mission "
+     "mission.stop_time: expected a finite number > 0 and <= 36000 [s] (the longest the mission "
      "may take); given 1e+300"),
     (FIG4_11.replace("spacing = 1.0", "spacing = true"),
      "planner.spacing: expected a finite number > 0 [m] (waypoint spacing); given true"),

@@ -5,6 +5,7 @@ import matplotlib
 import matplotlib.pyplot as plt
 
 from toolbox.analysis.margins import margins_study
+from toolbox.navigation.mission import run_mission
 from toolbox.navigation.study import plan_scenario
 
 
@@ -16,10 +17,12 @@ def test_plots_neither_switch_the_backend_nor_close_the_users_figures(tmp_path):
         open_before = plt.get_fignums()
         plan_scenario("fig2_11", tmp_path / "plan")
         margins_study(tmp_path / "margins", ("pid",))
+        run_mission("fig4_18", out=tmp_path / "mission", stop_time=3.0, jit=False)
         assert matplotlib.get_backend() == "svg"
         # none of the user's figures closed, none of ours left open in pyplot
         assert plt.fignum_exists(mine.number) and plt.get_fignums() == open_before
-        for f in ("plan/paths.png", "plan/views.png", "margins/bode_plant_input.png"):
+        for f in ("plan/paths.png", "plan/views.png", "margins/bode_plant_input.png",
+                  "mission/mission_3d.png", "mission/mission_traffic.png"):
             assert (tmp_path / f).stat().st_size > 1000
         plt.close(mine)
     finally:

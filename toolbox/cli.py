@@ -57,6 +57,23 @@ def _run_size(start: float, stop: float, step: float) -> None:
     if n > MAX_STEPS:
         raise ToolboxError(f"--stop {stop:g} s with --step {step:g} s is {n:.3g} steps, more than "
                            f"{MAX_STEPS:.0e}: shorten the run or take a larger step")
+    return int(math.ceil(n - 1e-9))
+
+
+def _memory_check(steps: int, values: int) -> None:
+    """Refuse a run whose recorded result (``values`` numbers per step,
+    8 bytes each) would not fit in half the memory available now."""
+    import os
+
+    need = (steps + 1) * (values + 1) * 8.0
+    try:
+        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):      # not on this system
+        return
+    if need > 0.5 * free:
+        raise ToolboxError(f"the run records {steps + 1:.3g} samples of {values} values, "
+                           f"{need / 1e9:.3g} GB, more than half the memory available "
+                           f"({free / 1e9:.3g} GB): shorten the run or take a larger step")
 
 
 def _named(registry: str, fmu: bool = True):
@@ -252,7 +269,8 @@ def _fmu_simulate(args) -> int:
         step = args.step if args.step is not None else (
             float(de.stepSize) if de is not None and de.stepSize is not None else
             (stop - start) / 500)
-        _run_size(start, stop, step)
+        steps = _run_size(start, stop, step)
+        _memory_check(steps, sum(p.size for p in blk.outputs))
         master = Master(d, step, t0=start)
         n = round((stop - start) / step)
         try:
@@ -303,7 +321,7 @@ def _demo(args) -> int:
         print(f"mission {name}: reached {m['reached']}, arrival {arr}, waits "
               f"{m['wait_intervals_s'] or '-'}, real-time factor {m['real_time_factor']:.0f}")
     for label, q in summary["fuzzy_steps"].items():
-        ts = {a: round(v["settling_time_2pct_s"], 2) for a, v in q["axes"].items()}
+        ts = {a: round(v["settling_time_s"], 2) for a, v in q["axes"].items()}
         print(f"fuzzy {label} step: settling {ts} s, overshoot "
               f"{max(v['overshoot_percent'] for v in q['axes'].values()):.2f} %")
     print(f"compare: {summary['compare']['runs']} runs, table {summary['compare']['table']}")
@@ -432,14 +450,14 @@ def _study(args) -> int:
                          f"{'rad' if args.axis == 'yaw' else 'm'}")
         summary = studies.step_study(args.controller, args.axis, args.size, out,
                                      gains=args.gains or "", plant=args.plant)
-        for axis, f in summary["figures"].items():
+        for axis, f in summary.figures.items():
             print(f"{args.controller} step in {axis}: rise {_num(f['rise_time_s'], '.2f')} s, "
                   f"settling {_num(f['settling_time_s'], '.2f')} s, overshoot "
                   f"{_num(f['overshoot_percent'], '.1f')} %")
     else:
         summary = studies.compare_study(out, scheduler=args.scheduler, workers=args.workers,
                                         progress=sys.stderr.isatty(), tuned=args.tuned)
-        print(f"{len(summary['runs'])} runs in {summary['wall_time_s']:.1f} s")
+        print(f"{len(summary.runs)} runs in {summary.wall_time_s:.1f} s")
     print(f"outputs in {out.resolve()}")
     return 0
 
@@ -577,14 +595,15 @@ def _mission(args) -> int:
 
     s = run_mission(args.scenario, controller=args.controller, plant=args.plant, out=args.out,
                     progress=sys.stderr.isatty(), mode=args.mode, radius=args.radius,
-                    start_index=args.start_index, cruise_speed=args.speed)
-    print(f"{s['scenario']}: reached {s['reached']}, arrival {_num(s['arrival_time_s'], '.1f')}"
-          f" s, flown {_num(s['path_length_flown_m'], '.1f')} m (planned "
-          f"{_num(s['path_length_planned_m'], '.1f')} m), tracking RMS "
-          f"{_num(s['tracking_error_rms_m'], '.2f')} m, speed variation "
-          f"{_num(s['speed_variation'], '.3f')} (mean {_num(s['speed_mean_m_s'], '.2f')} m/s), "
-          f"waits {s['wait_intervals_s'] or '-'}, real-time factor "
-          f"{_num(s['real_time_factor'], '.0f')}")
+                    start_index=args.start_index, cruise_speed=args.speed,
+                    stop_time=args.stop_time)
+    print(f"{s.scenario}: reached {s.reached}, arrival {_num(s.arrival_time_s, '.1f')}"
+          f" s, flown {_num(s.path_length_flown_m, '.1f')} m (planned "
+          f"{_num(s.path_length_planned_m, '.1f')} m), tracking RMS "
+          f"{_num(s.tracking_error_rms_m, '.2f')} m, speed variation "
+          f"{_num(s.speed_variation, '.3f')} (mean {_num(s.speed_mean_m_s, '.2f')} m/s), "
+          f"waits {s.wait_intervals_s or '-'}, real-time factor "
+          f"{_num(s.real_time_factor, '.0f')}")
     print(f"outputs in {Path(args.out).resolve()}")
     return 0
 
@@ -733,6 +752,7 @@ def _parser() -> argparse.ArgumentParser:
     mi.add_argument("--speed", type=float, help="cruise speed, m/s")
     mi.add_argument("--radius", type=float, help="acceptance-sphere radius, m")
     mi.add_argument("--start-index", type=int, help="which start of the scenario")
+    mi.add_argument("--stop-time", type=float, help="the longest the flight may take, s")
     mi.add_argument("--out", type=Path, default=Path("studies/out/mission"))
     mi.set_defaults(func=_mission)
     bf = sub.add_parser("build-fmus", help="build the FMUs the toolbox exports")

@@ -26,7 +26,6 @@ traffic), in ``mission_fig4_11_<start>/`` and ``mission_fig4_18/``. Then:
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -38,6 +37,7 @@ from toolbox.core.library import Step
 from toolbox.core.result import atomic_write
 from toolbox.fmi import FmuBlock
 from toolbox.fmi.examples import build_example
+from toolbox.report import save
 from toolbox.resources import studies_dir
 
 __all__ = ["run_demo", "msd_step_response"]
@@ -53,10 +53,31 @@ def msd_step_response(t, m, c, k, force):
 
 
 def run_demo(out: Path) -> dict:
-    """Run the demo, write its outputs to ``out`` and return its summary."""
+    """Run the demo, write its outputs to ``out`` (as a whole: see
+    :func:`toolbox.report.output_folder`) and return its summary."""
+    from toolbox.report import output_folder, write_summary
+
+    with output_folder(out) as folder:
+        summary = _relocated(_run(folder), str(folder), str(Path(out)))
+        write_summary(folder, summary)
+    return summary
+
+
+def _relocated(obj, old: str, new: str):
+    """The summary with the paths inside the temporary folder ``old`` given
+    where they end up (``new``)."""
+    if isinstance(obj, dict):
+        return {k: _relocated(v, old, new) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_relocated(v, old, new) for v in obj]
+    if isinstance(obj, str) and obj.startswith(old):
+        return new + obj[len(old):]
+    return obj
+
+
+def _run(out: Path) -> dict:
     from fmpy import simulate_fmu
 
-    out.mkdir(parents=True, exist_ok=True)
     missions = mission_part(out)
     m, c, k, force, stop, h = 1.0, 0.4, 4.0, 4.0, 10.0, 0.01
     summary = {"study": "mass-spring-damper FMU step response (FMI 2.0 and 3.0)",
@@ -99,9 +120,9 @@ def run_demo(out: Path) -> dict:
     from toolbox.analysis.studies import compare_study
 
     cmp = compare_study(out / "compare", progress=False, tuned="")
-    summary["compare"] = {"runs": len(cmp["runs"]), "wall_time_s": cmp["wall_time_s"],
+    summary["compare"] = {"runs": len(cmp.runs), "wall_time_s": cmp.wall_time_s,
                           "table": str(out / "compare" / "table.md"),
-                          "objective": tuned_part(cmp["runs"])}
+                          "objective": tuned_part(cmp.runs)}
     summary["tune_pid"] = tune_part(out / "tune_pid")
     summary["margins"] = margins_part(out / "margins")
     from toolbox.navigation.study import plan_scenario
@@ -118,11 +139,9 @@ def run_demo(out: Path) -> dict:
     summary["requirements"] = requirements_part(out)
     summary["external_fmus"] = external_part(out)
     for fig, p in figs:
-        fig.savefig(p.with_suffix(".tmp.png"), dpi=110)
-        p.with_suffix(".tmp.png").replace(p)
+        save(fig, p)
     summary = {"missions": missions, **summary}
     summary["fidelity"] = str(fidelity_part(out, summary))
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
 
@@ -136,11 +155,11 @@ def tuned_part(runs) -> dict:
     wanted = {(a, float(s), v) for a, s, v in obj.runs}
     out, gains = {}, {}
     for r in runs:
-        c = r["case"]
-        if (c["axis"], float(c["size"]), c["variant"]) in wanted and c["stop"] == obj.stop:
-            out.setdefault(r["name"], 0.0)
-            out[r["name"]] += run_cost(r, obj)["cost"]
-            gains[r["name"]] = (c["controller"], c["gains"], tuple(map(tuple, c["design"])))
+        c = r.case
+        if (c.axis, float(c.size), c.variant) in wanted and c.stop == obj.stop:
+            out.setdefault(r.name, 0.0)
+            out[r.name] += run_cost(r, obj)["cost"]
+            gains[r.name] = (c.controller, c.gains, tuple(map(tuple, c.design)))
     for name, task in gains.items():          # the margin terms, as the tuner adds them
         out[name] += margin_cost(plant_margins(task), obj)["cost"]
     return out
@@ -238,7 +257,7 @@ def mission_part(out: Path) -> dict:
     keep = ("mode", "reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
             "min_separation_m", "speed_mean_m_s", "speed_variation", "speed_cruise_m_s",
             "speed_ripple", "wait_intervals_s", "waits", "planned_waits", "real_time_factor")
-    return {k: {q: v[q] for q in keep} for k, v in res.items()}
+    return {k: {q: getattr(v, q) for q in keep} for k, v in res.items()}
 
 
 def planners_part(out: Path) -> dict:
@@ -434,9 +453,9 @@ def quadrotor_part(out: Path, figs: list) -> dict:
 
 def fuzzy_part(out: Path, figs: list) -> dict:
     """The fuzzy controller's ascending and descending steps (Figs. 4.5-4.10)."""
-    import matplotlib.pyplot as plt
-
+    from toolbox.analysis.metrics import step_metrics
     from toolbox.control.fuzzy_controller import FuzzyController
+    from toolbox.report import figure
     from toolbox.core.library import Constant
     from toolbox.plants import CasadiBlock, build_model
 
@@ -455,21 +474,16 @@ def fuzzy_part(out: Path, figs: list) -> dict:
         res = Master(d, 1e-3).run(20.0)
         wall = time.perf_counter() - wall
         res.save(out / f"fuzzy_{label}.npz")
-        axes = {}
-        for k, axis in enumerate("xyz"):
-            y = (res["plant.pos"][:, k] - start[k]) / (target[k] - start[k])
-            outside = np.flatnonzero(np.abs(y - 1) > 0.02)
-            axes[axis] = {"overshoot_percent": float(max(0.0, y.max() - 1) * 100),
-                          "settling_time_2pct_s": float(res.time[outside[-1] + 1])
-                          if len(outside) else 0.0}
-        ts = [a["settling_time_2pct_s"] for a in axes.values()]
+        axes = {axis: step_metrics(res.time, res["plant.pos"][:, k], start[k], target[k])
+                for k, axis in enumerate("xyz")}
+        ts = [a["settling_time_s"] for a in axes.values()]
         summary[label] = {"start_m": list(start), "target_m": list(target), "axes": axes,
                           "settling_spread_percent": 100 * (max(ts) - min(ts)) / min(ts),
                           "max_saturation_N": float(np.abs(res["plant.saturation"]).max()),
                           "max_tilt_rad": float(np.abs(res["plant.att"][:, :2]).max()),
                           "final_position_m": res["plant.pos"][-1].tolist(),
                           "real_time_factor": 20.0 / wall}
-        fig = plt.figure(figsize=(12.5, 3.8))
+        fig = figure(figsize=(12.5, 3.8))
         ax3 = fig.add_subplot(1, 3, 1, projection="3d")
         p = res["plant.pos"]
         ax3.plot(p[::200, 0], p[::200, 1], p[::200, 2], "+", ms=4)

@@ -37,7 +37,6 @@ comparison studies (:func:`toolbox.analysis.metrics.step_metrics`).
 """
 from __future__ import annotations
 
-import json
 import math
 import time as _time
 from dataclasses import asdict, dataclass, field
@@ -47,6 +46,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from toolbox import config
+from toolbox.report import json_safe
 from toolbox.errors import ConfigurationError, ToolboxError
 
 __all__ = ["REQUIREMENTS", "StepResponse", "Verdict", "TestSpec", "step_response",
@@ -216,16 +216,16 @@ def _loop_step(name, controller, plant, axis, size, variant, duration):
 
     r = run_case(Case(controller, axis, float(size), variant, stop=float(duration),
                       plant=plant))
-    resp = r["responses"]
+    resp = r.responses
     t = np.asarray(resp["time"])
     pos, att = np.asarray(resp["pos"]), np.asarray(resp["att"])
     y, target = {}, {}
-    for s in r["figures"]:
+    for s in r.figures:
         y[s] = att[:, 2] if s == "yaw" else pos[:, "xyz".index(s)]
         target[s] = float(size) if s == "yaw" else _axis_target(axis, size, s)
-    com = r["common"]
-    return StepResponse(name, "loop", t, y, {s: 0.0 for s in y}, target, r["figures"],
-                        com["peak_tilt_rad"], com["time_in_saturation_s"], com["status"],
+    com = r.common
+    return StepResponse(name, "loop", t, y, {s: 0.0 for s in y}, target, r.figures,
+                        com.peak_tilt_rad, com.time_in_saturation_s, com.status,
                         "rad" if axis == "yaw" else "m", axis)
 
 
@@ -507,18 +507,6 @@ def junit_xml(results: list[dict], suite: str) -> str:
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, "unicode") + "\n"
 
 
-def _json(obj):
-    if isinstance(obj, dict):
-        return {k: _json(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, np.generic):
-        return _json(obj.item())
-    return obj
-
-
 def summary(results: list[dict], path) -> dict:
     """The figures of a run as a JSON-able dict (no wall-clock times)."""
     tests = []
@@ -530,24 +518,19 @@ def summary(results: list[dict], path) -> dict:
                       "metrics": resp.metrics if resp is not None else None,
                       "peak_tilt_rad": resp.peak_tilt_rad if resp is not None else None,
                       "time_in_saturation_s": resp.saturation_s if resp is not None else None})
-    return _json({"file": str(path), "passed": sum(t["passed"] for t in tests),
+    return json_safe({"file": str(path), "passed": sum(t["passed"] for t in tests),
                   "failed": sum(not t["passed"] for t in tests), "tests": tests})
 
 
 def write_outputs(results: list[dict], spec_path, out) -> Path:
-    """``summary.json``, one CSV and one plot per test, written into a
-    temporary sibling folder renamed into place at the end (files 0666 and
-    folders 0777 less the umask)."""
-    import os
-    import shutil
-    import tempfile
+    """``summary.json``, one CSV and one plot per test, written as a whole
+    (:func:`toolbox.report.output_folder`)."""
+    from toolbox.report import output_folder, write_json
 
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
-    try:
-        (tmp / "responses").mkdir()
-        (tmp / "plots").mkdir()
+    with output_folder(out) as folder:
+        (folder / "responses").mkdir()
+        (folder / "plots").mkdir()
         for k, r in enumerate(results):
             resp = r["response"]
             if resp is None:
@@ -556,23 +539,9 @@ def write_outputs(results: list[dict], spec_path, out) -> Path:
             cols = ["time"] + list(resp.y)
             data = np.column_stack([resp.time] + [resp.y[s] for s in resp.y])
             lines = [",".join(cols)] + [",".join(repr(float(v)) for v in row) for row in data]
-            (tmp / "responses" / f"{stem}.csv").write_text("\n".join(lines) + "\n")
-            _plot(resp, r["spec"].require, tmp / "plots" / f"{stem}.png")
-        (tmp / "summary.json").write_text(json.dumps(summary(results, spec_path), indent=2)
-                                          + "\n")
-        mask = os.umask(0)
-        os.umask(mask)
-        for f in [tmp, *tmp.rglob("*")]:      # mkdtemp makes 0700: the usual modes
-            os.chmod(f, (0o777 if f.is_dir() else 0o666) & ~mask)
-        old = out.with_name(f".{out.name}-old")
-        if out.exists():
-            shutil.rmtree(old, ignore_errors=True)
-            out.rename(old)
-        tmp.rename(out)
-        shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+            (folder / "responses" / f"{stem}.csv").write_text("\n".join(lines) + "\n")
+            _plot(resp, r["spec"].require, folder / "plots" / f"{stem}.png")
+        write_json(folder / "summary.json", summary(results, spec_path))
     return out
 
 

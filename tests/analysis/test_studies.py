@@ -1,6 +1,7 @@
 """The comparison study: every controller on the same plant, reproducible,
 and the Dask path giving the same numbers as the local pool."""
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,8 +12,7 @@ from toolbox.cli import main
 
 
 def _figures(results):
-    return [(r["case"], r["figures"], {k: v for k, v in r["common"].items()
-                                       if k != "wall_time_s"}) for r in results]
+    return [(r.case, r.figures, replace(r.common, wall_time_s=0.0)) for r in results]
 
 
 SMALL = [Case("fuzzy", "x", 1.0, stop=4.0), Case("pid", "yaw", 0.5, stop=4.0),
@@ -41,7 +41,7 @@ def test_dask_path_gives_the_same_results_as_the_local_path():
 def test_compare_writes_every_output(tmp_path):
     cases = [c for c in compare_cases() if c.variant in ("nominal", "wind")]
     summary = compare_study(tmp_path, workers=2, progress=False, cases=cases)
-    assert len(summary["runs"]) == len(cases) == 4 * 5 + 4 + 4      # fuzzy, fuzzy_i, pid, lqr
+    assert len(summary.runs) == len(cases) == 4 * 5 + 4 + 4      # fuzzy, fuzzy_i, pid, lqr
     for name in ("summary.json", "table.md", "figures.png", "step_x.png", "step_yaw.png"):
         assert (tmp_path / name).is_file()
     assert len(list((tmp_path / "responses").glob("*.csv"))) == len(set(c.label for c in cases))
@@ -51,6 +51,9 @@ def test_compare_writes_every_output(tmp_path):
     assert set(run["figures"]["x"]) >= {"rise_time_s", "settling_time_s", "overshoot_percent",
                                         "steady_state_error", "iae", "itae"}
     assert set(run["common"]) >= {"control_effort_N2s", "peak_tilt_rad", "time_in_saturation_s"}
+    assert "wall_time_s" not in run["common"] and "responses" not in run
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["wall_time_s"] > 0 and timing["runs"]["0"]["common"]["wall_time_s"] > 0
     table = (tmp_path / "table.md").read_text()
     assert "| fuzzy | xyz | 10 | wind |" in table
 

@@ -51,12 +51,12 @@ def small(tmp_path):
 def test_the_objective_is_the_weighted_sum_the_file_describes(small):
     r = run_case(Case("pid", "z", 1.0, stop=6.0))
     terms = run_cost(r, small)
-    t = np.array(r["responses"]["time"])
-    z = np.array(r["responses"]["pos"])[:, 2]
+    t = np.array(r.responses["time"])
+    z = np.array(r.responses["pos"])[:, 2]
     _, itae = integral_errors(t, 1.0 - z)                    # 100 Hz copy of the response
     assert terms["itae_s2"] == pytest.approx(itae, rel=2e-3)
     over = max(0.0, z.max() - 1.0) * 100
-    expected = itae + 0.5 * r["common"]["control_effort_N2s"] + 10.0 * max(0.0, over / 5 - 1)
+    expected = itae + 0.5 * r.common.control_effort_N2s + 10.0 * max(0.0, over / 5 - 1)
     assert terms["cost"] == pytest.approx(expected, rel=2e-3)
 
 

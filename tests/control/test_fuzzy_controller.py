@@ -141,8 +141,8 @@ def test_integral_action_removes_the_offsets_and_keeps_no_overshoot():
     from toolbox.analysis.studies import Case, run_case
 
     for variant in ("nominal", "mass+30%", "wind"):
-        plain = run_case(Case("fuzzy", "xyz", 10.0, variant, stop=25.0))["figures"]
-        with_i = run_case(Case("fuzzy_i", "xyz", 10.0, variant, stop=25.0))["figures"]
+        plain = run_case(Case("fuzzy", "xyz", 10.0, variant, stop=25.0)).figures
+        with_i = run_case(Case("fuzzy_i", "xyz", 10.0, variant, stop=25.0)).figures
         for axis, m in with_i.items():
             assert m["overshoot_percent"] < 0.5, (variant, axis, m)
             assert m["steady_state_error"] < 0.01, (variant, axis, m)

@@ -90,23 +90,23 @@ def test_atomic_writes_get_the_mode_of_an_ordinary_write(tmp_path):
         os.umask(mask)
 
 
-def test_a_mission_folder_never_holds_a_new_summary_beside_old_outputs(tmp_path, monkeypatch):
-    """summary.json is written last and removed first: a run stopped while
-    writing leaves no summary at all, not an old one or a new one beside the
-    other run's plots."""
+def test_an_interrupted_mission_leaves_the_previous_output_whole(tmp_path, monkeypatch):
+    """The outputs are written into a temporary sibling folder put in place
+    at the end: a run stopped while writing its plots leaves the previous
+    run's folder as it was, and no temporary folder."""
     import toolbox.navigation.mission as mission
 
     out = tmp_path / "m"
     mission.run_mission("fig4_11", out=out, stop_time=5.0, jit=False)
-    assert (out / "summary.json").is_file()
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert "summary.json" in before and "mission_3d.png" in before
 
     def stopped(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(mission, "_plot_traffic", stopped)
-    monkeypatch.setattr(mission, "equal_axes", stopped, raising=False)
     import toolbox.navigation.study as study
     monkeypatch.setattr(study, "equal_axes", stopped)
     with pytest.raises(KeyboardInterrupt):
-        mission.run_mission("fig4_11", out=out, stop_time=5.0, jit=False)
-    assert not (out / "summary.json").exists()
+        mission.run_mission("fig4_11", out=out, stop_time=6.0, jit=False)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir()] == ["m"]

@@ -56,58 +56,58 @@ def fig4_11_runs():
 
 def test_fig_4_11_every_start_reaches_the_goal_outside_the_cover(fig4_11_runs):
     for s in fig4_11_runs:
-        assert s["reached"] and s["final_distance_m"] < 1.0
-        assert min(s["min_separation_m"].values()) > 0.0      # the cover is the margin
-        assert s["max_saturation_N"] == 0.0
-        assert s["tracking_error_max_m"] < 2.0
+        assert s.reached and s.final_distance_m < 1.0
+        assert min(s.min_separation_m.values()) > 0.0      # the cover is the margin
+        assert s.max_saturation_N == 0.0
+        assert s.tracking_error_max_m < 2.0
 
 
 def test_acceptance_spheres_beat_stop_and_go(fig4_11_runs):
     spheres = fig4_11_runs[0]
     stop = run_mission(FIG4_11, start_index=0, mode="stop", stop_time=900.0, jit=False)
-    assert stop["reached"]
-    assert spheres["speed_variation"] < 0.5 * stop["speed_variation"]
-    assert spheres["arrival_time_s"] < 0.5 * stop["arrival_time_s"]
+    assert stop.reached
+    assert spheres.speed_variation < 0.5 * stop.speed_variation
+    assert spheres.arrival_time_s < 0.5 * stop.arrival_time_s
 
 
 def test_fig_4_18_waits_for_the_crossing_obstacle_then_arrives():
     s = run_mission(SCENARIOS / "fig4_18.toml", jit=False)
-    assert s["reached"]
+    assert s.reached
     # Fig. 4.21: one wait "from around 20 sec to 40 sec", at the predicted
     # collision; (43, 58, 61) is 5.5 m off the straight path, the wait is
     # within 3 m of the path's point nearest to it
-    (w,) = s["waits"]
+    (w,) = s.waits
     assert 15.0 <= w["start_s"] <= 25.0 and 15.0 <= w["duration_s"] <= 25.0
     assert np.linalg.norm(np.array(w["position_m"]) - (43.53, 60.40, 56.08)) < 3.0
-    assert s["min_separation_m"]["moving 0"] > 0.5          # the scenario's margin
+    assert s.min_separation_m["moving 0"] > 0.5          # the scenario's margin
     # the planner, with the same prediction and the vehicle's acceleration,
     # plans the wait within 2.5 s of the flown one
-    (p,) = s["planned_waits"]
+    (p,) = s.planned_waits
     assert abs(p["start_s"] - w["start_s"]) < 2.5 and abs(p["end_s"] - w["end_s"]) < 2.5
 
 
 def test_cruise_mode_flies_the_cruise_speed_without_ripple(fig4_11_runs):
     spheres = fig4_11_runs[0]
     cruise = run_mission(FIG4_11, start_index=0, mode="cruise", cruise_speed=1.5, jit=False)
-    assert cruise["reached"]
+    assert cruise.reached
     # the middle of the flight: at the cruise speed, and a third of the
     # acceptance spheres' ripple (their target jumps at every waypoint)
-    assert cruise["speed_cruise_m_s"] == pytest.approx(1.5, rel=0.03)
-    assert cruise["speed_ripple"] < 0.01 and cruise["speed_ripple"] < 0.5 * spheres["speed_ripple"]
-    assert cruise["arrival_time_s"] < 0.7 * spheres["arrival_time_s"]
+    assert cruise.speed_cruise_m_s == pytest.approx(1.5, rel=0.03)
+    assert cruise.speed_ripple < 0.01 and cruise.speed_ripple < 0.5 * spheres.speed_ripple
+    assert cruise.arrival_time_s < 0.7 * spheres.arrival_time_s
 
 
 def test_the_fmu_plant_flies_the_same_mission():
     native = run_mission(FIG4_11, start_index=1, jit=False, stop_time=60.0)
     fmu = run_mission(FIG4_11, start_index=1, jit=False, stop_time=60.0, plant="fmu")
-    assert fmu["path_length_flown_m"] == pytest.approx(native["path_length_flown_m"], abs=1e-6)
-    assert fmu["final_distance_m"] == pytest.approx(native["final_distance_m"], abs=1e-6)
+    assert fmu.path_length_flown_m == pytest.approx(native.path_length_flown_m, abs=1e-6)
+    assert fmu.final_distance_m == pytest.approx(native.final_distance_m, abs=1e-6)
 
 
 @pytest.mark.parametrize("controller", ["pid", "lqr"])
 def test_linear_controllers_fly_the_mission_by_name(controller):
     s = run_mission(FIG4_11, start_index=0, controller=controller, jit=False)
-    assert s["reached"] and s["controller"] == controller
+    assert s.reached and s.controller == controller
 
 
 def test_jit_blocks_equal_the_interpreted_ones():
@@ -153,8 +153,10 @@ def test_mission_command_writes_its_outputs(tmp_path, capsys):
     s = json.loads((tmp_path / "summary.json").read_text())
     for key in ("reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
                 "tracking_error_max_m", "min_separation_m", "speed_variation",
-                "wait_intervals_s", "real_time_factor"):
+                "wait_intervals_s"):
         assert key in s
+    assert "real_time_factor" not in s          # wall-clock figures: timing.json
+    assert json.loads((tmp_path / "timing.json").read_text())["real_time_factor"] > 1
     for name in ("trajectory.csv", "waypoints.csv", "mission_3d.png", "mission_time.png",
                  "mission_traffic.png"):
         assert (tmp_path / name).is_file()

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from toolbox.errors import ToolboxError
-from toolbox.plotting import save, subplots
+from toolbox.report import output_folder, save, subplots, write_summary
 
 __all__ = ["HoverLoop", "hover_loop", "POINTS", "loop_margins", "margins_study"]
 
@@ -375,13 +375,6 @@ def margins_study(out, controllers=("fuzzy", "fuzzy_i", "pid", "lqr"), *,
     """Margins of every loop of every controller: ``summary.json``,
     ``table.md`` and Bode plots (``bode_plant_input.png``,
     ``bode_measurements.png``) in ``out``."""
-    import json
-    from pathlib import Path
-
-    from toolbox.analysis.studies import _json_safe
-    from toolbox.core.result import atomic_write
-
-    out = Path(out)
     loops, summary = {}, {"study": "loop margins at hover (loops broken one at a time, "
                                    "every other loop closed)", "controllers": {}}
     for c in controllers:
@@ -393,12 +386,19 @@ def margins_study(out, controllers=("fuzzy", "fuzzy_i", "pid", "lqr"), *,
             "closed_loop_spectral_radius": float(np.abs(eig).max()),
             "hold_states": [hl.state_names[hl.Ad.shape[0] + i] for i in hl.holds],
             "loops": {p: hl.margins(p) for p in hl.points}}
+    with output_folder(out) as folder:
+        _write_margins(folder, summary, loops)
+    return summary
+
+
+def _write_margins(out, summary, loops):
+    from toolbox.core.result import atomic_write
+
     atomic_write(out / "table.md", _margins_table(summary))
     _bode(out / "bode_plant_input.png", loops, ("u1", "u2", "u3", "u4"))
     _bode(out / "bode_measurements.png", loops, ("pos_x", "pos_z", "vel_x", "vel_z",
                                                  "att_roll", "att_yaw"))
-    atomic_write(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
-    return summary
+    write_summary(out, summary)
 
 
 def _fmt(v, spec):

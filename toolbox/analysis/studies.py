@@ -9,10 +9,9 @@ and gives the same numbers on every rerun (fixed seeds).
 """
 from __future__ import annotations
 
-import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping
 
@@ -25,10 +24,10 @@ from toolbox.core import Diagram, Master
 from toolbox.core.library import Constant, GaussianNoise, Source
 from toolbox.core.result import atomic_write
 from toolbox.errors import ToolboxError
-from toolbox.plotting import save, subplots
+from toolbox.report import output_folder, save, subplots, write_summary
 
-__all__ = ["Case", "CONTROLLERS", "AXES", "Variant", "VARIANTS", "make_controller", "run_case",
-           "step_study", "compare_cases", "compare_study", "tuned_gains"]
+__all__ = ["Case", "CaseFigures", "CaseResult", "CompareResult", "CONTROLLERS", "AXES",
+           "Variant", "VARIANTS", "make_controller", "run_case", "step_study", "compare_cases", "compare_study", "tuned_gains"]
 
 AXES = ("x", "y", "z", "yaw", "xyz")
 
@@ -183,8 +182,34 @@ def build_case(case: Case):
     return d, ref, yaw, p
 
 
-def run_case(case: Case) -> dict:
-    """Run one case; the figures per axis and the responses (time-first lists)."""
+@dataclass(frozen=True)
+class CaseFigures:
+    """The figures of a run that are not per axis (units in the names)."""
+
+    control_effort_N2s: float           # int sum_i (F_i - F_hover)^2 dt
+    peak_tilt_rad: float                # largest |roll| or |pitch|
+    time_in_saturation_s: float         # any rotor at its limit
+    final_position_m: list
+    max_position_error_m: float
+    status: str                         # "finished" or "diverged: ..."
+    wall_time_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """One run of a :class:`Case`: the step figures per moving axis
+    (:func:`toolbox.analysis.metrics.step_metrics`), the common figures and
+    the responses at 100 Hz (time-first lists; not in ``summary.json``)."""
+
+    case: Case
+    name: str
+    figures: dict
+    common: CaseFigures
+    responses: dict = field(default_factory=dict, metadata={"summary": False}, repr=False)
+
+
+def run_case(case: Case) -> CaseResult:
+    """Run one case; the figures per axis and the responses."""
     from toolbox.errors import SimulationError
 
     d, ref, yaw, p = build_case(case)
@@ -210,53 +235,35 @@ def run_case(case: Case) -> dict:
     hover = p["m"] * p["g"] / 4
     F = res["plant.thrust"]
     sat = np.any(np.abs(res["plant.saturation"]) > 1e-9, axis=1)
-    common = {"control_effort_N2s": float(np.trapezoid(((F - hover) ** 2).sum(axis=1), t)),
-              "peak_tilt_rad": float(np.abs(att[:, :2]).max()),
-              "time_in_saturation_s": float(sat.sum() * case.step),
-              "final_position_m": pos[-1].tolist(),
-              "max_position_error_m": float(np.abs(pos - ref).max()),
-              "status": status, "wall_time_s": wall}
+    common = CaseFigures(
+        control_effort_N2s=float(np.trapezoid(((F - hover) ** 2).sum(axis=1), t)),
+        peak_tilt_rad=float(np.abs(att[:, :2]).max()),
+        time_in_saturation_s=float(sat.sum() * case.step),
+        final_position_m=pos[-1].tolist(),
+        max_position_error_m=float(np.abs(pos - ref).max()),
+        status=status, wall_time_s=wall)
     every = max(1, int(round(0.01 / case.step)))      # responses at 100 Hz
     responses = {"time": t[::every].tolist(), "pos": pos[::every].tolist(),
                  "att": att[::every].tolist(), "F": F[::every].tolist()}
-    return {"case": asdict(case), "name": case.name, "figures": figures, "common": common,
-            "responses": responses}
+    return CaseResult(case, case.name, figures, common, responses)
 
 
-def _write_case_csv(out: Path, r: dict) -> None:
-    resp = r["responses"]
-    rows = ["time,x,y,z,phi,theta,psi,F1,F2,F3,F4"]
+def _write_case_csv(out: Path, r: CaseResult) -> None:
+    resp = r.responses
+    rows = ["time,pos.x,pos.y,pos.z,att.roll,att.pitch,att.yaw,F.F1,F.F2,F.F3,F.F4"]
     for t, p, a, f in zip(resp["time"], resp["pos"], resp["att"], resp["F"]):
         rows.append(",".join(repr(float(v)) for v in [t, *p, *a, *f]))
-    atomic_write(out / "responses" / f"{Case(**r['case']).label}.csv", "\n".join(rows) + "\n")
+    atomic_write(out / "responses" / f"{r.case.label}.csv", "\n".join(rows) + "\n")
 
 
-def _strip(r: dict) -> dict:
-    return _json_safe({k: v for k, v in r.items() if k != "responses"})
-
-
-def _json_safe(obj):
-    """NaN and infinity become null (JSON has no NaN)."""
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def step_study(controller: str, axis: str, size: float, out: Path, **kw) -> dict:
+def step_study(controller: str, axis: str, size: float, out: Path, **kw) -> CaseResult:
     """One step response: figures to ``summary.json``, a CSV and a plot."""
-    case = Case(controller, axis, size, **kw)
-    r = run_case(case)
-    out = Path(out)
-    (out / "summary.json").unlink(missing_ok=True)      # written last: none = unfinished
-    _write_case_csv(out, r)
-    _plot_overlay(out / f"step_{axis}.png", [r], axis)
-    summary = _strip(r)
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    return summary
+    r = run_case(Case(controller, axis, size, **kw))
+    with output_folder(out) as folder:
+        _write_case_csv(folder, r)
+        _plot_overlay(folder / f"step_{axis}.png", [r], axis)
+        write_summary(folder, r)
+    return r
 
 
 def compare_cases(size: float = 1.0, tuned: str | Path | None = None) -> list[Case]:
@@ -290,31 +297,38 @@ def tuned_gains(folder: str | Path = "") -> dict:
     return out
 
 
+@dataclass(frozen=True)
+class CompareResult:
+    """The comparison: every run, and the variants it used."""
+
+    study: str
+    variants: dict
+    runs: list
+    wall_time_s: float = 0.0
+
+
 def compare_study(out: Path, *, scheduler: str | None = None, workers: int | None = None,
                   progress: bool = True, cases: list[Case] | None = None,
-                  tuned: str | Path | None = None) -> dict:
+                  tuned: str | Path | None = None) -> CompareResult:
     """Run the comparison, write ``summary.json``, ``table.md``, CSVs and plots
     (``tuned``: as :func:`compare_cases`)."""
-    out = Path(out)
     cases = cases or compare_cases(tuned=tuned)
     wall = time.perf_counter()
     results = run_parallel(run_case, cases, scheduler=scheduler, workers=workers,
                            progress=progress)
     wall = time.perf_counter() - wall
-    (out / "summary.json").unlink(missing_ok=True)      # written last: none = unfinished
-    for r in results:
-        _write_case_csv(out, r)
-    summary = {"study": "fuzzy against PID and LQR on the quad-rotor (OS4)",
-               "variants": {k: v.doc for k, v in VARIANTS.items()}, "wall_time_s": wall,
-               "runs": [_strip(r) for r in results]}
-    for axis in AXES:
-        rs = [r for r in results if r["case"]["axis"] == axis
-              and r["case"]["variant"] == "nominal"]
-        if rs:
-            _plot_overlay(out / f"step_{axis}.png", rs, axis)
-    _plot_chart(out / "figures.png", results)
-    atomic_write(out / "table.md", _table(results))
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    summary = CompareResult("fuzzy against PID and LQR on the quad-rotor (OS4)",
+                            {k: v.doc for k, v in VARIANTS.items()}, results, wall)
+    with output_folder(out) as folder:
+        for r in results:
+            _write_case_csv(folder, r)
+        for axis in AXES:
+            rs = [r for r in results if r.case.axis == axis and r.case.variant == "nominal"]
+            if rs:
+                _plot_overlay(folder / f"step_{axis}.png", rs, axis)
+        _plot_chart(folder / "figures.png", results)
+        atomic_write(folder / "table.md", _table(results))
+        write_summary(folder, summary)
     return summary
 
 
@@ -325,27 +339,27 @@ def _table(results) -> str:
              "Sizes in m (rad for yaw); an xyz step of size s goes to (0.2, 0.3, 1.0) s.", "",
              head, "|" + "---|" * 12]
     for r in results:
-        c, com = r["case"], r["common"]
-        for ax, f in r["figures"].items():
-            lines.append(f"| {r['name']} | {c['axis']} | {c['size']:g} | {c['variant']} | {ax} | "
+        c, com = r.case, r.common
+        for ax, f in r.figures.items():
+            lines.append(f"| {r.name} | {c.axis} | {c.size:g} | {c.variant} | {ax} | "
                          f"{f['rise_time_s']:.2f} | {f['settling_time_s']:.2f} | "
                          f"{f['overshoot_percent']:.1f} | {f['iae']:.3f} | "
-                         f"{com['control_effort_N2s']:.3f} | {com['peak_tilt_rad']:.3f} | "
-                         f"{com['time_in_saturation_s']:.2f} |")
+                         f"{com.control_effort_N2s:.3f} | {com.peak_tilt_rad:.3f} | "
+                         f"{com.time_in_saturation_s:.2f} |")
     return "\n".join(lines) + "\n"
 
 
 def _plot_overlay(path: Path, results, axis: str) -> None:
     fig, ax = subplots(figsize=(7, 3.5))
     for r in results:
-        t = np.array(r["responses"]["time"])
+        t = np.array(r.responses["time"])
         if axis == "yaw":
-            y = np.array(r["responses"]["att"])[:, 2]
+            y = np.array(r.responses["att"])[:, 2]
         elif axis == "xyz":
-            y = np.linalg.norm(np.array(r["responses"]["pos"]), axis=1)
+            y = np.linalg.norm(np.array(r.responses["pos"]), axis=1)
         else:
-            y = np.array(r["responses"]["pos"])[:, "xyz".index(axis)]
-        ax.plot(t, y, label=r["name"], ls="--" if "(" in r["name"] else "-")
+            y = np.array(r.responses["pos"])[:, "xyz".index(axis)]
+        ax.plot(t, y, label=r.name, ls="--" if "(" in r.name else "-")
     ax.set_xlabel("t [s]")
     ax.set_ylabel({"yaw": "yaw [rad]", "xyz": "distance from start [m]"}.get(axis, f"{axis} [m]"))
     ax.set_title(f"step in {axis}", fontsize=9)
@@ -362,22 +376,22 @@ def _finish(fig, ax, path) -> None:
 
 
 def _plot_chart(path: Path, results) -> None:
-    present = {r["case"]["variant"] for r in results if r["case"]["axis"] == "xyz"}
+    present = {r.case.variant for r in results if r.case.axis == "xyz"}
     variants = [v for v in VARIANTS if v in present]
-    names = list(dict.fromkeys(r["name"] for r in results if r["case"]["axis"] == "xyz"))
+    names = list(dict.fromkeys(r.name for r in results if r.case.axis == "xyz"))
     fig, axes = subplots(1, 2, figsize=(11, 3.8))
     width = 0.8 / len(names)
     for i, c in enumerate(names):
         ts, os_ = [], []
         for v in variants:
-            r = next((r for r in results if r["name"] == c
-                      and r["case"]["axis"] == "xyz" and r["case"]["variant"] == v), None)
+            r = next((r for r in results if r.name == c
+                      and r.case.axis == "xyz" and r.case.variant == v), None)
             if r is None:
                 ts.append(np.nan)
                 os_.append(np.nan)
                 continue
-            ts.append(max(f["settling_time_s"] for f in r["figures"].values()))
-            os_.append(min(200.0, max(f["overshoot_percent"] for f in r["figures"].values())))
+            ts.append(max(f["settling_time_s"] for f in r.figures.values()))
+            os_.append(min(200.0, max(f["overshoot_percent"] for f in r.figures.values())))
         x = np.arange(len(variants)) + (i - (len(names) - 1) / 2) * width
         axes[0].bar(x, ts, width, label=c)
         axes[1].bar(x, os_, width, label=c)

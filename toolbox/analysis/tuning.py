@@ -23,7 +23,6 @@ in ``summary.json`` and ``progress.png``.
 """
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass
@@ -32,11 +31,11 @@ from pathlib import Path
 import numpy as np
 
 from toolbox import config
-from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, _json_safe, run_case
+from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, run_case
 from toolbox.control import controller_kind
 from toolbox.core.result import atomic_write
 from toolbox.errors import ToolboxError
-from toolbox.plotting import save, subplots
+from toolbox.report import output_folder, save, subplots, write_summary
 
 __all__ = ["Objective", "load_objective", "default_objective", "start_values", "run_cost",
            "margin_cost", "plant_margins", "evaluate", "tune"]
@@ -145,25 +144,25 @@ def start_values(controller: str, names, gains: str = "") -> dict:
     return {n: float(values[n]) for n in names}
 
 
-def run_cost(result: dict, objective: Objective) -> dict:
-    """The terms of the objective for one run's result (:func:`run_case`)."""
-    case, figs, com = result["case"], result["figures"], result["common"]
-    ref_sizes = {"x": 0.2, "y": 0.3, "z": 1.0} if case["axis"] == "xyz" else {}
+def run_cost(result, objective: Objective) -> dict:
+    """The terms of the objective for one run's :class:`CaseResult`."""
+    case, figs, com = result.case, result.figures, result.common
+    ref_sizes = {"x": 0.2, "y": 0.3, "z": 1.0} if case.axis == "xyz" else {}
     itae = 0.0
     reached = True
     for ax, f in figs.items():
-        size = case["size"] * ref_sizes.get(ax, 1.0)
+        size = case.size * ref_sizes.get(ax, 1.0)
         itae += f["itae"] / abs(size)
         reached &= bool(f["reached"])
     worst = {"overshoot_percent": max((f["overshoot_percent"] for f in figs.values()),
                                       default=0.0),
-             "peak_tilt_rad": com["peak_tilt_rad"],
-             "time_in_saturation_s": com["time_in_saturation_s"]}
+             "peak_tilt_rad": com.peak_tilt_rad,
+             "time_in_saturation_s": com.time_in_saturation_s}
     penalty = sum(max(0.0, worst[k] / lim - 1.0) for k, lim in objective.limits
                   if k in _LIMITS)
-    terms = {"itae_s2": itae, "effort_N2s": com["control_effort_N2s"],
+    terms = {"itae_s2": itae, "effort_N2s": com.control_effort_N2s,
              "penalty": penalty, **worst,
-             "failed": not reached or com["status"] != "finished"}
+             "failed": not reached or com.status != "finished"}
     cost = (objective.itae_weight * itae + objective.effort_weight * terms["effort_N2s"]
             + objective.penalty_weight * penalty)
     if terms["failed"] or not math.isfinite(cost):
@@ -227,7 +226,7 @@ def evaluate(controller: str, design: dict, objective: Objective, *, gains: str 
             runs.append({"axis": "hover", "variant": "margins at u1..u4",
                          **margin_cost(r, objective)})
             continue
-        terms = {"axis": r["case"]["axis"], "variant": r["case"]["variant"],
+        terms = {"axis": r.case.axis, "variant": r.case.variant,
                  **run_cost(r, objective)}
         if keep:
             terms["result"] = r
@@ -310,8 +309,7 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
     wall = time.perf_counter() - wall
     before, after = history[0]["objective"], best["J"]
     out = Path(out)
-    gain_file = _write_gains(controller, out / f"{controller}_tuned.toml", gains, best["design"],
-                             objective, before, after, len(history))
+    gain_file = out / f"{controller}_tuned.toml"
     summary = {"controller": controller, "objective_file": objective.path,
                "objective_before": before, "objective_after": after,
                "improvement_percent": 100.0 * (before - after) / before if before else 0.0,
@@ -328,11 +326,14 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
     rows += [f"{h['evaluation']},{h['objective']!r}," + ",".join(repr(h["design"][nm])
                                                                  for nm in names)
              for h in history]
-    atomic_write(out / "history.csv", "\n".join(rows) + "\n")
-    _plot_progress(out / "progress.png", controller, history)
-    _plot_steps(out / "steps.png", controller, [r for r in best["first"] if "result" in r],
-                [r for r in best["runs"] if "result" in r])
-    atomic_write(out / "summary.json", json.dumps(_json_safe(summary), indent=2) + "\n")
+    with output_folder(out) as folder:
+        _write_gains(controller, folder / gain_file.name, gains, best["design"], objective,
+                     before, after, len(history))
+        atomic_write(folder / "history.csv", "\n".join(rows) + "\n")
+        _plot_progress(folder / "progress.png", controller, history)
+        _plot_steps(folder / "steps.png", controller, [r for r in best["first"] if "result" in r],
+                    [r for r in best["runs"] if "result" in r])
+        write_summary(folder, summary)
     return summary
 
 
@@ -368,7 +369,7 @@ def _plot_steps(path, controller, first, best):
     fig, axes = subplots(1, len(first), figsize=(3.2 * len(first), 3.0), squeeze=False)
     for ax, r0, r1 in zip(axes[0], first, best):
         for r, style, what in ((r0, "--", "before"), (r1, "-", "after")):
-            resp = r["result"]["responses"]
+            resp = r["result"].responses
             t = np.array(resp["time"])
             ax.plot(t, np.linalg.norm(np.array(resp["pos"]), axis=1), style, label=what)
         ax.set_title(f"{r0['axis']} {r0['variant']}", fontsize=8)

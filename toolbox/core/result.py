@@ -190,17 +190,13 @@ class Result:
     # ----------------------------------------------------------- plotting
     def plot(self, names: Iterable[str] | None = None, *, fig=None, sharex: bool = True):
         """One subplot per signal (all of them by default); returns the figure."""
-        import matplotlib
-        if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo") \
-                and not os.environ.get("DISPLAY"):
-            matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from toolbox.report import figure
 
         names = list(names) if names is not None else list(self.signals)
         for n in names:
             self[n]
         if fig is None:
-            fig = plt.figure(figsize=(8, 1.8 * max(1, len(names)) + 0.6))
+            fig = figure(figsize=(8, 1.8 * max(1, len(names)) + 0.6))
         axes = fig.subplots(max(1, len(names)), 1, sharex=sharex, squeeze=False)[:, 0]
         for ax, n in zip(axes, names):
             v = self.signals[n].reshape(len(self), -1)

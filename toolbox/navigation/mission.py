@@ -21,9 +21,9 @@ of the dissertation (with moving obstacles, Figs. 4.19-4.21 in
 """
 from __future__ import annotations
 
-import json
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,9 +35,9 @@ from toolbox.errors import ToolboxError
 from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import MissionSettings, ScenarioError, load_scenario
 from toolbox.navigation.tracking import MovingObstacles, WaypointSequencer
-from toolbox.plotting import figure, save, subplots
+from toolbox.report import figure, output_folder, save, subplots, write_summary
 
-__all__ = ["build_mission", "run_mission", "mission_settings", "RECORD"]
+__all__ = ["build_mission", "run_mission", "mission_settings", "MissionResult", "RECORD"]
 
 #: the signals a mission records (the others are checked for NaN per chunk)
 RECORD = ["plant.pos", "plant.vel", "seq.ref", "seq.holding", "plant.saturation"]
@@ -127,9 +127,47 @@ def _intervals(t, flag):
     return out
 
 
+@dataclass
+class MissionResult:
+    """What :func:`run_mission` measured (units in the names); ``summary.json``
+    holds these, ``timing.json`` the wall-clock ones."""
+
+    scenario: str
+    controller: str
+    plant: str
+    mode: str
+    cruise_speed_m_s: float
+    acceptance_radius_m: float
+    start_m: list
+    goal_m: list
+    reached: bool
+    final_distance_m: float
+    arrival_time_s: float | None
+    path_length_planned_m: float
+    path_length_flown_m: float
+    tracking_error_rms_m: float
+    tracking_error_max_m: float
+    min_separation_m: dict
+    speed_mean_m_s: float
+    speed_variation: float | None
+    speed_cruise_m_s: float | None
+    speed_ripple: float | None
+    wait_intervals_s: list
+    waits: list
+    planned_waits: list
+    planner_choice: dict
+    replans_in_flight_s: list
+    planner_conflicts: list
+    max_saturation_N: float
+    simulated_s: float
+    status: str
+    wall_s: float = 0.0
+    real_time_factor: float | None = None
+
+
 def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
                 out: Path | None = None, progress: bool = False, jit: bool = True,
-                **overrides) -> dict:
+                **overrides) -> MissionResult:
     """Fly a scenario's mission; see the module docs for the figures.
     ``jit`` compiles the CasADi blocks to machine code (module docs)."""
     sc = load_scenario(scenario)
@@ -181,48 +219,42 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         m = (t >= a) & (t <= b)
         waits.append({"start_s": a, "end_s": b, "duration_s": b - a,
                       "position_m": pos[m].mean(axis=0).tolist()})
-    summary = {
-        "scenario": sc.name, "controller": controller, "plant": plant, "mode": cfg.mode,
-        "cruise_speed_m_s": cfg.cruise_speed,
-        "acceptance_radius_m": cfg.radius, "start_m": wp[0].tolist(), "goal_m": goal.tolist(),
-        "reached": bool(dist_goal[-1] < arrival_r),
-        "final_distance_m": float(dist_goal[-1]),
-        "arrival_time_s": arrival,
-        "path_length_planned_m": path.length,
-        "path_length_flown_m": flown,
-        "tracking_error_rms_m": float(np.sqrt(np.mean(track ** 2))),
-        "tracking_error_max_m": float(track.max()),
-        "min_separation_m": {**sep_static, **sep_moving},
-        "speed_mean_m_s": float(sp.mean()) if len(sp) else 0.0,
-        "speed_variation": float(sp.std() / sp.mean()) if len(sp) and sp.mean() > 0 else None,
-        "speed_cruise_m_s": float(sm.mean()) if len(sm) else None,
-        "speed_ripple": float(sm.std() / sm.mean()) if len(sm) and sm.mean() > 0 else None,
-        "wait_intervals_s": _intervals(t, holding),
-        "waits": waits,
-        "planned_waits": [{"start_s": a, "end_s": b, "position_m": list(q)}
-                          for a, b, q in path.waits],
-        "planner_choice": {str(k): v for k, v in path.choice.items()},
-        "replans_in_flight_s": [t_ for t_, _ in d.blocks["seq"].replans],
-        "planner_conflicts": [{k: (float(v) if isinstance(v, (float, np.floating)) else v)
-                               for k, v in c.items()} for c in path.conflicts],
-        "max_saturation_N": float(np.abs(res["plant.saturation"]).max()),
-        "simulated_s": float(t[-1]), "wall_s": wall,
-        "real_time_factor": float(t[-1] / wall) if wall > 0 else None,
-        "status": res.status,
-    }
+    summary = MissionResult(
+        scenario=sc.name, controller=controller, plant=plant, mode=cfg.mode,
+        cruise_speed_m_s=cfg.cruise_speed, acceptance_radius_m=cfg.radius,
+        start_m=wp[0].tolist(), goal_m=goal.tolist(),
+        reached=bool(dist_goal[-1] < arrival_r),
+        final_distance_m=float(dist_goal[-1]),
+        arrival_time_s=arrival,
+        path_length_planned_m=path.length,
+        path_length_flown_m=flown,
+        tracking_error_rms_m=float(np.sqrt(np.mean(track ** 2))),
+        tracking_error_max_m=float(track.max()),
+        min_separation_m={**sep_static, **sep_moving},
+        speed_mean_m_s=float(sp.mean()) if len(sp) else 0.0,
+        speed_variation=float(sp.std() / sp.mean()) if len(sp) and sp.mean() > 0 else None,
+        speed_cruise_m_s=float(sm.mean()) if len(sm) else None,
+        speed_ripple=float(sm.std() / sm.mean()) if len(sm) and sm.mean() > 0 else None,
+        wait_intervals_s=_intervals(t, holding),
+        waits=waits,
+        planned_waits=[{"start_s": a, "end_s": b, "position_m": list(q)}
+                       for a, b, q in path.waits],
+        planner_choice={str(k): v for k, v in path.choice.items()},
+        replans_in_flight_s=[t_ for t_, _ in d.blocks["seq"].replans],
+        planner_conflicts=[{k: (float(v) if isinstance(v, (float, np.floating)) else v)
+                            for k, v in c.items()} for c in path.conflicts],
+        max_saturation_N=float(np.abs(res["plant.saturation"]).max()),
+        simulated_s=float(t[-1]), status=res.status, wall_s=wall,
+        real_time_factor=float(t[-1] / wall) if wall > 0 else None)
     if out is not None:
-        _write(Path(out), sc, path, res, summary)
+        with output_folder(out) as folder:
+            _write(folder, sc, path, res, summary)
     return summary
 
 
-def _write(out: Path, sc, path, res, summary):
-
+def _write(out: Path, sc, path, res, summary: MissionResult):
     from toolbox.navigation.geometry import Capsule, Sphere
 
-    out.mkdir(parents=True, exist_ok=True)
-    # summary.json last: a folder without it holds an unfinished run, never a
-    # new summary beside an older run's files
-    (out / "summary.json").unlink(missing_ok=True)
     res.save(out / "trajectory.csv")
     rows = ["x,y,z"] + [",".join(repr(float(v)) for v in w) for w in path.waypoints]
     atomic_write(out / "waypoints.csv", "\n".join(rows) + "\n")
@@ -247,7 +279,7 @@ def _write(out: Path, sc, path, res, summary):
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=7)
-    ax.set_title(f"{sc.name}: {summary['controller']}, {summary['mode']}", fontsize=9)
+    ax.set_title(f"{sc.name}: {summary.controller}, {summary.mode}", fontsize=9)
     from toolbox.navigation.study import equal_axes
 
     equal_axes(ax, np.vstack([w, pos, *extent]))
@@ -256,7 +288,7 @@ def _write(out: Path, sc, path, res, summary):
     for k, a in enumerate("xyz"):
         axes[0].plot(t, pos[:, k], label=a)
         axes[1].plot(t, vel[:, k], label=a)
-    for a0, a1 in summary["wait_intervals_s"]:
+    for a0, a1 in summary.wait_intervals_s:
         for ax in axes:
             ax.axvspan(a0, a1, color="tab:orange", alpha=0.15)
     axes[0].set_ylabel("position [m]")
@@ -269,7 +301,7 @@ def _write(out: Path, sc, path, res, summary):
     save(fig, out / "mission_time.png")
     if sc.moving:
         _plot_traffic(out / "mission_traffic.png", sc, t, pos, vel, summary)
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    write_summary(out, summary)
 
 
 def _plot_traffic(path, sc, t, pos, vel, summary):
@@ -284,7 +316,7 @@ def _plot_traffic(path, sc, t, pos, vel, summary):
         axes[1].plot(t, vel[:, k], label=f"vehicle v{a}")
         line, = axes[2].plot(t, pos[:, k], label=f"vehicle {a}")
         axes[2].plot(t, opos[:, k], "--", color=line.get_color(), label=f"obstacle {a}")
-    for w in summary["waits"]:
+    for w in summary.waits:
         for ax in axes:
             ax.axvspan(w["start_s"], w["end_s"], color="tab:orange", alpha=0.15)
     axes[0].set_ylabel("obstacle velocity [m/s]")

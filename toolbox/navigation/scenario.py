@@ -49,7 +49,8 @@ class MissionSettings:
     mode: str = dataclass_field(default="spheres", metadata={"choices": MODES})
     stop_tolerance: float = setting(0.3, "m", "how close 'stop' mode comes to each waypoint",
                                     gt=0)
-    stop_time: float = setting(300.0, "s", "the longest the mission may take", gt=0, max=1e6)
+    stop_time: float = setting(300.0, "s", "the longest the mission may take", gt=0,
+                               max=36000.0)
     arrival_radius: float = setting(1.0, "m", "within this of the goal counts as arrived", gt=0)
     cruise_speed: float = setting(1.5, "m/s", "the speed flown in 'cruise' mode, and the one "
                                   "the sequencer predicts conflicts with", gt=0, max=50)

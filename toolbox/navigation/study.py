@@ -10,7 +10,6 @@ xy, xz and yz views (Figs. 2.12(b), 2.17).
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ import numpy as np
 from toolbox.core.result import atomic_write
 from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import load_scenario
-from toolbox.plotting import figure, save, subplots
+from toolbox.report import figure, output_folder, save, subplots, write_summary
 
 __all__ = ["plan_scenario", "random_sphere_scenarios"]
 
@@ -60,8 +59,6 @@ def plan_scenario(file, out) -> dict:
         for k, w in enumerate(p.waypoints):
             t = f"{p.times[k]!r}," if timed and p.times is not None else ("," if timed else "")
             rows.append(f"{i},{t}{w[0]!r},{w[1]!r},{w[2]!r}")
-    (out / "summary.json").unlink(missing_ok=True)   # written last (see toolbox.navigation.mission)
-    atomic_write(out / "waypoints.csv", "\n".join(rows) + "\n")
     summary = {"scenario": sc.name, "file": sc.path, "description": sc.description,
                "source": sc.source, "spacing_m": sc.spacing, "margin_m": sc.margin,
                "obstacles": [type(s).__name__ for s in sc.shapes], "paths": []}
@@ -79,8 +76,10 @@ def plan_scenario(file, out) -> dict:
             "waits": [{"from_s": a, "to_s": b, "position_m": q} for a, b, q in p.waits],
             "conflicts": [{k: (float(v) if isinstance(v, (np.floating, float)) else v)
                            for k, v in c.items()} for c in p.conflicts]})
-    _plot(out / "paths.png", sc, paths)
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    with output_folder(out) as folder:
+        atomic_write(folder / "waypoints.csv", "\n".join(rows) + "\n")
+        _plot(folder / "paths.png", sc, paths)
+        write_summary(folder, summary)
     return summary
 
 
