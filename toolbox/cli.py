@@ -306,9 +306,11 @@ def _show(value) -> str:
 
 
 def _plain(res, Result):
-    return Result(res.time, {k.split(".", 1)[1]: v for k, v in res.signals.items()
-                             if k.startswith("fmu.")}, res.status, res.reason,
-                  {k.split(".", 1)[1]: u for k, u in res.units.items()})
+    def own(d):
+        return {k.split(".", 1)[1]: v for k, v in d.items() if k.startswith("fmu.")}
+
+    return Result(res.time, own(res.signals), res.status, res.reason, own(res.units),
+                  labels=own(res.labels))
 
 
 # ------------------------------------------------------------------- demo
@@ -537,7 +539,8 @@ def _ssp(args) -> int:
             step = args.step if args.step is not None else (system.step or (stop - start) / 500)
             _run_size(start, stop, step)
             res = Master(system.diagram, step, t0=start).run(stop)
-            out = Result(res.time, res.signals, res.status, res.reason, res.units)
+            out = Result(res.time, res.signals, res.status, res.reason, res.units,
+                         labels=res.labels)
             if args.out:
                 print(f"wrote {len(out)} samples of {len(out.signals)} outputs to "
                       f"{out.save(args.out, header=False)}")
@@ -784,12 +787,15 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("toolbox: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:   # `toolbox ... | head`: the reader has gone
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no flush error
+        return 0
     except OSError as exc:     # a file or folder that cannot be read or written
         if exc.filename is None:
             raise
         return _fail(f"{exc.strerror or exc}: '{exc.filename}'")
-    except BrokenPipeError:   # `toolbox ... | head`
-        return 0
     finally:
         if own:
             signal.signal(signal.SIGTERM, signal.SIG_DFL)

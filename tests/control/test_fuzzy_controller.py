@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
+from toolbox.analysis.metrics import step_metrics
 from toolbox.control.fuzzy_controller import (DesignTargets, FuzzyController, design_gains,
                                               load_gains, module_slope)
 from toolbox.core import Diagram, Master
@@ -30,13 +31,12 @@ def closed_loop(start, target, stop=20.0, ctrl=None, step=0.001):
 
 
 def step_figures(res, start, target):
-    """Per axis: overshoot (%) and 2 % settling time (s), from the normalised response."""
+    """Per axis: overshoot (%) and 2 % settling time (s) (step_metrics, which
+    the metrics tests check against the analytic second-order response)."""
     figs = []
-    for k in range(3):
-        y = (res["plant.pos"][:, k] - start[k]) / (target[k] - start[k])
-        outside = np.flatnonzero(np.abs(y - 1) > 0.02)
-        ts = res.time[outside[-1] + 1] if len(outside) else 0.0
-        figs.append((max(0.0, y.max() - 1) * 100, ts))
+    for k, axis in enumerate("xyz"):
+        m = step_metrics(res.time, res[f"plant.pos.{axis}"], start[k], target[k])
+        figs.append((m["overshoot_percent"], m["settling_time_s"]))
     return figs
 
 

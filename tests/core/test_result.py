@@ -46,6 +46,50 @@ def test_csv_has_a_time_column_and_one_column_per_element(tmp_path):
     assert "v.y[2]" in header and "m.y[1][1]" in header
 
 
+@pytest.mark.parametrize("suffix", [".csv", ".npz"])
+def test_results_keep_the_element_names_of_the_model(tmp_path, suffix):
+    """The quad-rotor model names its outputs' elements (x, y, z; phi, theta,
+    psi): the port carries them, the result gives one element by name or by
+    index, the CSV columns are named after them, and a saved result keeps
+    them."""
+    from toolbox.plants import CasadiBlock, build_model
+
+    plant = CasadiBlock(build_model(), "plant", x0={"pos": [1.0, 2.0, 3.0]})
+    assert plant.output_port("pos").labels == ("x", "y", "z")
+    assert plant.output_port("att").labels == ("phi", "theta", "psi")
+    assert plant.output_port("pos").element("z") == 2 == plant.output_port("pos").element("[2]")
+    d = Diagram()
+    d.add(Constant("F", np.full(4, 1.6), unit="N"), plant)
+    d.connect("F.y", "plant.F")
+    res = Master(d, 0.01).run(0.5)
+    assert res["plant.pos"].shape == (51, 3)
+    np.testing.assert_array_equal(res["plant.pos.z"], res["plant.pos"][:, 2])
+    np.testing.assert_array_equal(res["plant.pos[0]"], res["plant.pos"][:, 0])
+    assert res["plant.pos.y"][0] == 2.0 and res["plant.att.psi"].shape == (51,)
+    with pytest.raises(KeyError, match="no signal 'plant.pos.w'"):
+        res["plant.pos.w"]
+    header = res.to_csv().splitlines()[1].split(",")
+    assert header[header.index("plant.pos.x"):][:3] == ["plant.pos.x", "plant.pos.y",
+                                                        "plant.pos.z"]
+    assert "F.y[3]" in header and "plant.thrust.thrust4" in header
+    back = Result.load(res.save(tmp_path / f"r{suffix}"))
+    np.testing.assert_array_equal(back["plant.pos.z"], res["plant.pos.z"])
+
+
+def test_element_labels_must_fit_the_port():
+    from toolbox.core.ports import Port
+    from toolbox.errors import ConfigurationError, PortError
+
+    with pytest.raises(ConfigurationError, match="labels .* must be 3 distinct names"):
+        Port("pos", (3,), labels=("x", "y"))
+    with pytest.raises(ConfigurationError, match="must be 3 distinct names"):
+        Port("pos", (3,), labels=("x", "x", "z"))
+    with pytest.raises(PortError, match="port 'pos' has no element 'w'; elements: x, y, z"):
+        Port("pos", (3,), labels=("x", "y", "z")).element("w")
+    with pytest.raises(PortError, match=r"elements: \[0\] to \[1\]"):
+        Port("u", (2,)).element("5")
+
+
 def test_failed_write_leaves_neither_file_nor_temporary(tmp_path, monkeypatch):
     target = tmp_path / "out.csv"
 

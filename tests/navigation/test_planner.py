@@ -251,7 +251,9 @@ def test_plan_command_writes_its_outputs(tmp_path, capsys):
     data = json.loads((tmp_path / "summary.json").read_text())
     p = data["paths"][0]
     assert p["choice"] == {"1": "over"} and p["path_length_m"] > p["straight_line_length_m"]
-    assert set(p) >= {"clearance_m", "planning_time_s", "candidate_lengths_m"}
+    assert set(p) >= {"clearance_m", "candidate_lengths_m"}
+    timing = json.loads((tmp_path / "timing.json").read_text())
+    assert timing["paths"]["0"]["planning_time_s"] > 0
     rows = (tmp_path / "waypoints.csv").read_text().splitlines()
     assert rows[0] == "start,x,y,z" and len(rows) == p["waypoints"] + 1
     assert (tmp_path / "paths.png").stat().st_size > 10_000

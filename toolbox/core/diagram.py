@@ -108,7 +108,8 @@ class Diagram(Block):
         """Make ``name`` an output of this diagram, the value of inner ``source``."""
         _, port = self._port(source, "output")
         self._out_map[name] = source
-        self.outputs = self.outputs + (Port(name, port.shape, port.unit, port.doc, port.kind),)
+        self.outputs = self.outputs + (Port(name, port.shape, port.unit, port.doc, port.kind,
+                                            labels=port.labels),)
         self._system = None
 
     def to_ssp(self, path, **kwargs):

@@ -283,7 +283,8 @@ class Master:
             return Result(time, sig, status_, reason_,
                           units={r: ports[r].unit for r in recorded if ports[r].unit},
                           meta={"step": h, "method": self.method, "t0": t0,
-                                "blocks": list(self.system.blocks)})
+                                "blocks": list(self.system.blocks)},
+                          labels={r: ports[r].labels for r in recorded if ports[r].labels})
 
         def nonfinite_error(bad, cause=None):
             r, i = bad[0], bad[1]

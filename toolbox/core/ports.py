@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from toolbox.errors import ConfigurationError
+from toolbox.errors import ConfigurationError, PortError
 
 __all__ = ["Port", "Param", "parse_unit", "units_compatible"]
 
@@ -40,6 +40,11 @@ class Port:
     default : optional
         For an input: the value it takes when nothing is connected to it.
         ``None`` means it must be connected.
+    labels : tuple of str, optional
+        Names of the elements of a vector port, in order (``("x", "y",
+        "z")`` for a position): a result then gives ``res["plant.pos.z"]``
+        and CSV columns ``plant.pos.z``. Empty: the elements go by index
+        (``pos[2]``).
     """
 
     name: str
@@ -48,6 +53,7 @@ class Port:
     doc: str = ""
     kind: str = "float"
     default: Any = field(default=None, compare=False)
+    labels: tuple = field(default=(), compare=False)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or "." in self.name:
@@ -64,6 +70,25 @@ class Port:
                                      f"one of {_KINDS}")
         if self.default is not None:
             object.__setattr__(self, "default", self.coerce(self.default))
+        labels = tuple(self.labels)
+        if labels and (len(shape) != 1 or len(labels) != shape[0] or len(set(labels)) != len(labels)
+                       or not all(isinstance(s, str) and s and "." not in s and "[" not in s
+                                  for s in labels)):
+            raise ConfigurationError(f"port '{self.name}': labels {labels!r} must be "
+                                     f"{shape[0] if len(shape) == 1 else 'no'} distinct names "
+                                     "without dots or brackets, one per element of a vector")
+        object.__setattr__(self, "labels", labels)
+
+    def element(self, label: str) -> int:
+        """The index of the element named ``label`` (or written ``[i]`` / ``i``)."""
+        if label in self.labels:
+            return self.labels.index(label)
+        text = label[1:-1] if label.startswith("[") and label.endswith("]") else label
+        if text.isdigit() and len(self.shape) == 1 and int(text) < self.shape[0]:
+            return int(text)
+        known = ", ".join(self.labels) if self.labels else \
+            f"[0] to [{self.shape[0] - 1}]" if len(self.shape) == 1 else "(none: not a vector)"
+        raise PortError(f"port '{self.name}' has no element '{label}'; elements: {known}")
 
     @property
     def size(self) -> int:

@@ -82,11 +82,16 @@ class Result:
     units : mapping of str to str, optional
     meta : mapping, optional
         JSON-serialisable facts about the run (step, method, ...).
+    labels : mapping of str to tuple of str, optional
+        Element names of vector signals (the ports' labels): ``res["plant.pos"]``
+        is the (N, 3) array, ``res["plant.pos.z"]`` (or ``res["plant.pos[2]"]``)
+        one element, and the CSV columns are ``plant.pos.x``...
     """
 
     def __init__(self, time, signals: Mapping[str, Any], status: str = "finished",
                  reason: str = "", units: Mapping[str, str] | None = None,
-                 meta: Mapping[str, Any] | None = None):
+                 meta: Mapping[str, Any] | None = None,
+                 labels: Mapping[str, tuple] | None = None):
         self.time = np.asarray(time, dtype=float)
         n = self.time.shape[0]
         self.signals: dict[str, np.ndarray] = {}
@@ -99,13 +104,42 @@ class Result:
         self.reason = reason
         self.units = dict(units or {})
         self.meta = dict(meta or {})
+        self.labels = {k: tuple(v) for k, v in (labels or {}).items()
+                       if k in self.signals and v}
+        for k, v in self.labels.items():
+            if self.signals[k].shape[1:] != (len(v),):
+                raise ToolboxError(f"signal '{k}' has shape {self.signals[k].shape[1:]}, but "
+                                   f"{len(v)} element labels")
 
     def __getitem__(self, name: str) -> np.ndarray:
-        try:
+        """A signal (``"plant.pos"``, shape (N, 3)) or one element of it
+        (``"plant.pos.z"`` by label, ``"plant.pos[2]"`` by index; shape (N,))."""
+        if name in self.signals:
             return self.signals[name]
-        except KeyError:
+        base, index = self._element(name)
+        if base is None:
             raise KeyError(f"no signal '{name}' in the result; recorded: "
-                           f"{', '.join(self.signals) or '(none)'}") from None
+                           f"{', '.join(self.signals) or '(none)'}")
+        return self.signals[base][:, index]
+
+    def _element(self, name: str):
+        if name.endswith("]") and "[" in name:
+            base, _, idx = name[:-1].rpartition("[")
+            v = self.signals.get(base)
+            if v is not None and idx.isdigit() and v.ndim == 2 and int(idx) < v.shape[1]:
+                return base, int(idx)
+            return None, None
+        base, _, label = name.rpartition(".")
+        if label in self.labels.get(base, ()):
+            return base, self.labels[base].index(label)
+        return None, None
+
+    def columns(self, name: str) -> list[str]:
+        """The CSV columns of signal ``name``: ``plant.pos.x``... by label,
+        ``u[0]``... by index."""
+        if name in self.labels:
+            return [f"{name}.{s}" for s in self.labels[name]]
+        return _columns(name, self.signals[name].shape[1:])
 
     def __len__(self) -> int:
         return self.time.shape[0]
@@ -119,13 +153,14 @@ class Result:
         return {"format": _FORMAT, "status": self.status, "reason": self.reason,
                 "shapes": {k: list(v.shape[1:]) for k, v in self.signals.items()},
                 "dtypes": {k: v.dtype.str for k, v in self.signals.items()},
-                "units": self.units, "meta": self.meta}
+                "units": self.units, "meta": self.meta, "labels": self.labels}
 
     def to_csv(self, *, header: bool = True) -> str:
         """The result as CSV text: a ``# {json}`` header line (which
         :meth:`load` needs; ``header=False`` leaves it out for other tools),
-        then a ``time`` column and one column per scalar element (``pos[0]``,
-        ``R[0][1]``...)."""
+        then a ``time`` column and one column per scalar element: by label
+        (``plant.pos.x``) where the signal has labels, else by index
+        (``pos[0]``, ``R[0][1]``...)."""
         buf = io.StringIO()
         if header:
             buf.write("# " + json.dumps(self._header()) + "\n")
@@ -133,7 +168,7 @@ class Result:
         cols = ["time"]
         blocks = [self.time.reshape(-1, 1)]
         for k, v in self.signals.items():
-            cols += _columns(k, v.shape[1:])
+            cols += self.columns(k)
             blocks.append(v.reshape(len(self), -1).astype(float))
         w.writerow(cols)
         data = np.hstack(blocks) if blocks else np.zeros((0, 1))
@@ -185,7 +220,8 @@ class Result:
             raise ToolboxError(f"cannot load '{path.name}': use a .csv or .npz file")
         if head.get("format") != _FORMAT:
             raise ToolboxError(f"'{path}' has format {head.get('format')!r}, not {_FORMAT}")
-        return cls(time, signals, head["status"], head["reason"], head["units"], head["meta"])
+        return cls(time, signals, head["status"], head["reason"], head["units"], head["meta"],
+                   head.get("labels"))
 
     # ----------------------------------------------------------- plotting
     def plot(self, names: Iterable[str] | None = None, *, fig=None, sharex: bool = True):
@@ -203,7 +239,7 @@ class Result:
             lines = ax.plot(self.time, v)
             if v.shape[1] > 1:
                 for i, line in enumerate(lines):
-                    line.set_label(f"[{i}]")
+                    line.set_label(self.labels[n][i] if n in self.labels else f"[{i}]")
                 ax.legend(fontsize=6, loc="upper right", ncol=min(4, v.shape[1]))
             unit = self.units.get(n, "")
             ax.set_ylabel(f"{n}" + (f" [{unit}]" if unit else ""), fontsize=8)

@@ -59,6 +59,15 @@ class Group:
     default: object = None          # inputs: the value when left unconnected
 
     @property
+    def labels(self) -> tuple:
+        """The element names of a vector group that was named (``("x", "y",
+        "z")``); () for a scalar or for the default ``name[i]`` names."""
+        if len(self.names) < 2 or self.names == tuple(f"{self.name}[{i}]"
+                                                      for i in range(len(self.names))):
+            return ()
+        return self.names
+
+    @property
     def size(self) -> int:
         return int(self.sym.numel())
 
@@ -523,9 +532,10 @@ class CasadiBlock(Block):
                  params: Mapping[str, float] | None = None, *, substeps: int = 10,
                  x0=None, sample_period: float | None = None, jit: bool = False):
         self.model = model
-        self.inputs = tuple(Port(g.name, g.shape, g.unit, g.doc,
-                                 default=g.default) for g in model.inputs)
-        self.outputs = tuple(Port(g.name, g.shape, g.unit, g.doc) for g in model.outputs)
+        self.inputs = tuple(Port(g.name, g.shape, g.unit, g.doc, default=g.default,
+                                 labels=g.labels) for g in model.inputs)
+        self.outputs = tuple(Port(g.name, g.shape, g.unit, g.doc, labels=g.labels)
+                             for g in model.outputs)
         self.params = tuple(Param(q.name, q.value, q.unit, q.doc) for q in model.params)
         self.feedthrough = {go.name: tuple(gi.name for gi in model.inputs
                                            if ca.depends_on(go.sym, gi.sym))

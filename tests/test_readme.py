@@ -1,0 +1,65 @@
+"""The README's Python examples run as written: every ```python block, in
+order, in one namespace, in a folder holding the FMUs and the SSP archive
+they name (built here from the toolbox's example sources)."""
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _blocks():
+    return re.findall(r"^```python\n(.*?)^```", README.read_text(), flags=re.S | re.M)
+
+
+@pytest.fixture
+def files(tmp_path):
+    from toolbox.core import Diagram
+    from toolbox.fmi import FmuBlock
+    from toolbox.fmi.examples import build_example, build_standalone
+
+    for name, (kind, source, version) in {
+            "msd_fmi2.fmu": ("example", "msd", 2), "lag.fmu": ("example", "lag", 2),
+            "BouncingBall.fmu": ("standalone", "bouncing_ball", 3),
+            "StateSpace.fmu": ("standalone", "statespace", 3),
+            "Feedthrough.fmu": ("standalone", "feedthrough", 3)}.items():
+        build = build_example if kind == "example" else build_standalone
+        shutil.copy(build(source, tmp_path / "build", version), tmp_path / name)
+    d = Diagram("chain")
+    lag, gain = FmuBlock(tmp_path / "lag.fmu", "lag"), \
+        FmuBlock(build_example("gain", tmp_path / "build", 2), "gain", {"k": 2.0})
+    d.add(lag, gain)
+    d.connect("lag.y", "gain.u")
+    d.expose_input("u", "lag.u", default=1.0)
+    d.expose_output("y", "gain.y")
+    d.to_ssp(tmp_path / "chain.ssp", stop_time=5.0)
+    lag.close()
+    gain.close()
+    return tmp_path
+
+
+def test_the_readme_python_examples_run_as_written(files, monkeypatch):
+    blocks = _blocks()
+    assert len(blocks) >= 9
+    monkeypatch.chdir(files)
+    ns: dict = {}
+    for k, code in enumerate(blocks):
+        exec(compile(code, f"README.md python block {k + 1}", "exec"), ns)
+        for name, fn in list(ns.items()):        # the pytest example defines tests
+            if name.startswith("test_") and callable(fn):
+                fn()
+                del ns[name]
+    # what the comments of the examples say
+    assert ns["res"].time[-1] == pytest.approx(5.0)              # the SSP's default experiment
+    assert (files / "msd.csv").is_file() and (files / "mine.ssp").is_file()
+    assert ns["arr"].output_port("y").shape == (5,)
+    assert ns["ft"].get("String_output") == "hello"
+    assert ns["path"].choice and ns["path"].length == pytest.approx(82.43, abs=0.05)
+    assert np.allclose(ns["u0"], 0.65 * 9.81 / 4)
+    for name in ("ball", "arr", "ft"):
+        ns[name].close()
