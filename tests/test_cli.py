@@ -183,3 +183,32 @@ def test_a_mission_too_short_to_fly_prints_dashes_not_a_traceback(tmp_path, caps
     assert main(["mission", "--scenario", str(short), "--out", str(tmp_path / "m")]) == 0
     out = capsys.readouterr().out
     assert "reached False, arrival - s" in out and "speed variation -" in out
+
+
+def test_ctrl_c_ends_a_mission_at_once_with_one_line(tmp_path):
+    """SIGINT while a mission flies: exit 130 within a second, one line, and
+    nothing written (the output folder is put in place only at the end)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "toolbox.cli", "mission", "--scenario",
+                          "fig4_11", "--stop-time", "300", "--out", str(tmp_path / "m")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)                       # imports, compilation and planning done: flying
+    t0 = time.perf_counter()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 130 and err == "toolbox: interrupted\n", err[-2000:]
+    assert time.perf_counter() - t0 < 1.5
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_closed_pipe_ends_the_printout_quietly(lag_fmu):
+    import subprocess
+    import sys
+
+    p = subprocess.run(f"{sys.executable} -m toolbox.cli fmu simulate {lag_fmu} --stop 50 "
+                       "--step 0.001 | head -2", shell=True, capture_output=True, text=True)
+    assert len(p.stdout.splitlines()) == 2 and p.stderr == "", p.stderr
