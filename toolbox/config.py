@@ -49,20 +49,22 @@ class ConfigError(ToolboxError, ValueError):
         The file, or where the value came from (``--radius``).
     key : str
         The dotted key (``obstacles[0].radius``); "" for the whole file.
-    expected, given : str
+    expected, given : str or None
         What the key needs, and what the file has.
+    problem : str or None
+        What is wrong, when it is not a value against its expectation (an
+        unknown key, a file that is not UTF-8).
     line : int or None
         The line, for decoding and syntax errors.
     """
 
-    def __init__(self, file, key: str, expected: str, given: str | None = None, *,
-                 line: int | None = None):
+    def __init__(self, file, key: str, expected: str | None = None, given: str | None = None,
+                 *, problem: str | None = None, line: int | None = None):
         self.file, self.key, self.expected, self.given, self.line = \
             str(file), key, expected, given, line
         where = f"{file}" + (f", line {line}" if line is not None else "") + \
             (f": {key}" if key else "")
-        text = f"{where}: {expected}" if expected.startswith(("unknown", "not ", "give")) \
-            else f"{where}: expected {expected}"
+        text = f"{where}: {problem if problem is not None else 'expected ' + str(expected)}"
         super().__init__(text + (f"; given {given}" if given is not None else ""))
 
 
@@ -278,8 +280,8 @@ class Table(Node):
             node = self.fields.get(k, self.rest)
             if node is None:
                 allowed = ", ".join(self.fields) or "(none)"
-                raise ConfigError(file, _join(key, k), f"unknown key; the keys here are: "
-                                  f"{allowed}")
+                raise ConfigError(file, _join(key, k),
+                                  problem=f"unknown key; the keys here are: {allowed}")
             out[k] = node.check(x, file, _join(key, k))
         for k, node in self.fields.items():
             if k in out or node.default is OMIT:
@@ -323,19 +325,19 @@ def read_toml(path, what: str = "configuration") -> dict:
     (and the line)."""
     path = Path(path)
     if path.is_dir():
-        raise ConfigError(path, "", f"give a {what} file (.toml), not a folder")
+        raise ConfigError(path, "", problem=f"give a {what} file (.toml), not a folder")
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise ConfigError(path, "", f"not found: no {what} file there") from None
+        raise ConfigError(path, "", problem=f"not found: no {what} file there") from None
     except OSError as exc:
-        raise ConfigError(path, "", f"not readable: {exc.strerror}") from None
+        raise ConfigError(path, "", problem=f"not readable: {exc.strerror}") from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = raw[:exc.start].count(b"\n") + 1
-        raise ConfigError(path, "", f"not UTF-8 text (byte 0x{raw[exc.start]:02x}); save the "
-                          "file as UTF-8", line=line) from None
+        raise ConfigError(path, "", problem=f"not UTF-8 text (byte 0x{raw[exc.start]:02x}); "
+                          "save the file as UTF-8", line=line) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -347,7 +349,7 @@ def read_toml(path, what: str = "configuration") -> dict:
         elif "(at end of document)" in msg:
             msg = msg.replace(" (at end of document)", "")
             line = text.count("\n") + 1
-        raise ConfigError(path, "", f"not valid TOML: {msg}", line=line) from None
+        raise ConfigError(path, "", problem=f"not valid TOML: {msg}", line=line) from None
 
 
 def load(path, schema: Node, what: str = "configuration") -> dict:

@@ -346,8 +346,8 @@ def load_spec(path) -> list[TestSpec]:
         where = f"test '{name}'" if isinstance(name, str) and name.strip() else f"test[{i}]"
         kind = "fmu" if "fmu" in t else "loop"
         if kind == "loop" and "controller" not in t:
-            raise config.ConfigError(p, where, "give 'controller' (a quad-rotor loop) or 'fmu' "
-                                     "(a plain FMU)")
+            raise config.ConfigError(p, where, problem="give 'controller' (a quad-rotor loop) or "
+                                     "'fmu' (a plain FMU)")
         args = schemas[kind].check(t, str(p), where)
         if name in seen:
             raise config.ConfigError(p, f"{where}.name", "a name no other test has", "a "
@@ -369,8 +369,8 @@ def load_spec(path) -> list[TestSpec]:
             try:
                 _applicable(key, kind, args.get("axis", ""), where=where)
             except ConfigurationError as exc:
-                raise config.ConfigError(p, f"{where}.require.{key}", str(exc).split(": ", 1)[1]
-                                         ) from None
+                raise config.ConfigError(p, f"{where}.require.{key}",
+                                         problem=str(exc).split(": ", 1)[1]) from None
         if req.get("final_value_min", -math.inf) > req.get("final_value_max", math.inf):
             raise config.ConfigError(p, f"{where}.require", "final_value_min <= final_value_max",
                                      f"{req['final_value_min']:g} > {req['final_value_max']:g}")

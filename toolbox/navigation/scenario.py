@@ -130,8 +130,9 @@ def load_scenario(file) -> Scenario:
                             f"{', '.join(have) or 'none'}")
     data = config.load(path, SCHEMA, "scenario")
     if (data["start"] is None) == (data["starts"] is None):
-        raise config.ConfigError(path, "start", "give start = [x, y, z] or starts = [[x, y, z], "
-                                 "...], one of the two", "both" if data["start"] else "neither")
+        raise config.ConfigError(path, "start", given="both" if data["start"] else "neither",
+                                 problem="give start = [x, y, z] or starts = [[x, y, z], ...], "
+                                 "one of the two")
     starts = [np.array(data["start"])] if data["start"] is not None else \
         [np.array(s) for s in data["starts"]]
     obstacles, shapes = [], []
