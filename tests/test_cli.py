@@ -186,23 +186,35 @@ def test_a_mission_too_short_to_fly_prints_dashes_not_a_traceback(tmp_path, caps
 
 
 def test_ctrl_c_ends_a_mission_at_once_with_one_line(tmp_path):
-    """SIGINT while a mission flies: exit 130 within a second, one line, and
-    nothing written (the output folder is put in place only at the end)."""
+    """SIGINT while a mission runs (importing, compiling, planning, flying or
+    writing: the delays cover them on a fast or a slow machine): exit 130
+    within a second, one line, and nothing written (the output folder is
+    put in place only at the end); or, if it came too late, a finished run."""
+    import os
     import signal
     import subprocess
     import sys
     import time
 
-    p = subprocess.Popen([sys.executable, "-m", "toolbox.cli", "mission", "--scenario",
-                          "fig4_11", "--stop-time", "300", "--out", str(tmp_path / "m")],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)                       # imports, compilation and planning done: flying
-    t0 = time.perf_counter()
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=30)
-    assert p.returncode == 130 and err == "toolbox: interrupted\n", err[-2000:]
-    assert time.perf_counter() - t0 < 1.5
-    assert list(tmp_path.iterdir()) == []
+    interrupted = 0
+    for delay in (1.0, 2.5, 4.0):
+        out = tmp_path / f"m{delay}"
+        p = subprocess.Popen([sys.executable, "-m", "toolbox.cli", "mission", "--scenario",
+                              "fig4_11", "--out", str(out)], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            p.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            t0 = time.perf_counter()
+            os.killpg(p.pid, signal.SIGINT)          # as a terminal: the compiler too
+            _, err = p.communicate(timeout=30)
+            assert p.returncode == 130 and err == "toolbox: interrupted\n", err[-2000:]
+            assert time.perf_counter() - t0 < 1.5
+            assert not out.exists()
+            interrupted += 1
+            continue
+        assert p.returncode == 0 and (out / "summary.json").is_file()
+    assert interrupted >= 1
 
 
 def test_a_closed_pipe_ends_the_printout_quietly(lag_fmu):

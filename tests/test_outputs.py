@@ -33,22 +33,26 @@ def test_sigterm_at_any_point_leaves_the_old_output_or_the_new_one(tmp_path):
     old = _snapshot(out)
     assert set(old) == FILES
     outcomes = set()
-    for delay in (1.0, 3.0, 4.5, 5.5, 6.5, 30.0):
-        p = subprocess.Popen(cmd + ["--stop-time", "6"], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
+    # the stop-and-go flight is the longest (about 2 s of work here after the
+    # imports): the delays fall in the imports, the planning, the flight, the
+    # plots, and after the end
+    for delay in (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 60.0):
+        p = subprocess.Popen(cmd + ["--mode", "stop", "--stop-time", "600"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             p.wait(timeout=delay)
         except subprocess.TimeoutExpired:
             p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=30)
         assert "Traceback" not in err, err
-        assert p.returncode in (0, 128 + signal.SIGTERM), (p.returncode, err)
+        # 143: our handler unwound the run; -15: killed before Python installed it
+        assert p.returncode in (0, 128 + signal.SIGTERM, -signal.SIGTERM), (p.returncode, err)
         now = _snapshot(out)
         if now == old:
             outcomes.add("old")
         else:       # the new run, whole: every file, its own summary
             assert set(now) == FILES
-            assert json.loads(now["summary.json"])["simulated_s"] == pytest.approx(6.0)
+            assert json.loads(now["summary.json"])["mode"] == "stop"
             outcomes.add("new")
             old = now
         assert sorted(q.name for q in tmp_path.iterdir()) == ["m"]     # no partial folder

@@ -10,6 +10,8 @@ Sub-commands:
 - ``toolbox linearize quadrotor [--vehicle NAME] [--at hover] [--out FILE.json]``.
 - ``toolbox study step --controller fuzzy|fuzzy_i|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
 - ``toolbox study compare --out DIR [--tuned [DIR]] [--scheduler tcp://HOST:PORT] [--workers N]``.
+- ``toolbox study montecarlo --samples N [--controllers fuzzy,pid,lqr] [--seed S]
+  [--study FILE] [--scheduler ADDR] --out DIR``: robustness over random plants, wind, noise.
 - ``toolbox tune --controller fuzzy|fuzzy_i|pid|lqr [--objective FILE.toml]
   [--max-evaluations N] --out DIR``: tune a controller on the common objective.
 - ``toolbox study margins [--controllers fuzzy,pid,...] [--tuned [DIR]] --out DIR``:
@@ -443,6 +445,24 @@ def _study(args) -> int:
                   f"smallest phase margin {pm[1]['phase_margin_deg']:.1f} deg at {pm[0]}")
         print(f"table {out.resolve() / 'table.md'}")
         return 0
+    if args.study_command == "montecarlo":
+        from toolbox.analysis.montecarlo import METRICS, montecarlo_study
+
+        controllers = tuple(c for c in args.controllers.split(",") if c)
+        r = montecarlo_study(out, controllers=controllers, study=args.study,
+                             samples=args.samples, seed=args.seed, scheduler=args.scheduler,
+                             workers=args.workers, progress=sys.stderr.isatty())
+        print(f"{r.samples} flights per controller, seed {r.seed}, in {r.wall_time_s:.1f} s")
+        for c, f in r.controllers.items():
+            pct = ", ".join(f"{m.split('_')[0]} {_num(f.percentiles[m]['p50'], '.3g')} "
+                            f"[{_num(f.percentiles[m]['p5'], '.3g')}, "
+                            f"{_num(f.percentiles[m]['p95'], '.3g')}]" for m in METRICS)
+            print(f"{c}: failed {100 * f.failure_rate:.1f} % "
+                  f"({', '.join(f'{k} {v}' for k, v in f.failures.items()) or 'none'}), "
+                  f"overshoot above the limit {100 * f.overshoot_above_limit_rate:.1f} %; "
+                  f"median [5 %, 95 %]: {pct}")
+        print(f"outputs in {out.resolve()}")
+        return 0
     if args.study_command == "step":
         import math
 
@@ -690,6 +710,17 @@ def _parser() -> argparse.ArgumentParser:
                     help="add the tuned controllers: <controller>_tuned.toml in DIR "
                          "(default: the ones in models/)")
     cp.set_defaults(func=_study)
+    mc = st.add_parser("montecarlo", help="robustness: many flights with random mass, inertia, "
+                       "wind and sensor noise")
+    mc.add_argument("--samples", type=int, help="flights per controller (default: the study's)")
+    mc.add_argument("--controllers", default="fuzzy,fuzzy_i,pid,lqr",
+                    help="comma-separated (default: all)")
+    mc.add_argument("--seed", type=int, help="random seed (default: the study's)")
+    mc.add_argument("--study", type=Path, help="study file (default studies/montecarlo.toml)")
+    mc.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
+    mc.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    mc.add_argument("--out", type=Path, default=Path("studies/out/montecarlo"))
+    mc.set_defaults(func=_study)
     mg = st.add_parser("margins", help="gain, phase and delay margins of every loop at hover")
     mg.add_argument("--controllers", default="fuzzy,fuzzy_i,pid,lqr",
                     help="comma-separated (default: all)")

@@ -9,12 +9,12 @@ and gives the same numbers on every rerun (fixed seeds).
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping
 
+import casadi as ca
 import numpy as np
 
 from toolbox.analysis.metrics import step_metrics
@@ -45,7 +45,8 @@ class Variant:
         ``F_max`` set to this multiple of the hover thrust per rotor.
     force : callable or None
         ``force(t) -> (3,)`` external force in N (world frame) into the
-        plant's ``F_ext``.
+        plant's ``F_ext``, written with CasADi functions so that it also
+        takes a symbol (the loop then fuses: :mod:`toolbox.core.fusion`).
     noise : tuple of (signal, standard deviation)
         Gaussian noise on the measured signals (m, m/s, rad, rad/s), seeded.
     """
@@ -70,8 +71,8 @@ def _wind(t):
 
 
 def _gust(t):
-    a = 0.0 if not 4.0 <= t <= 6.0 else 0.5 * (1 - math.cos(math.pi * (t - 4.0)))
-    return np.array([a, 0.0, 0.0])
+    a = ca.if_else(ca.logic_and(t >= 4.0, t <= 6.0), 0.5 * (1 - ca.cos(ca.pi * (t - 4.0))), 0.0)
+    return ca.vertcat(a, 0.0, 0.0)
 
 
 #: robustness variants of the comparison: plant changes, disturbances, noise
@@ -177,7 +178,7 @@ def build_case(case: Case):
         if not any(q.name == "F_ext" for q in plant.inputs):
             raise ToolboxError(f"plant '{case.plant}' has no input F_ext: it cannot take the "
                                f"'{case.variant}' variant")
-        d.add(Source("wind", variant.force, shape=(3,), unit="N"))
+        d.add(Source("wind", variant.force, shape=(3,), unit="N", symbolic=True))
         d.connect("wind.y", "plant.F_ext")
     return d, ref, yaw, p
 

@@ -42,20 +42,44 @@ class Constant(Block):
     def _output(self, t, u):
         return {"y": self.value}
 
+    def _fusion(self):
+        from toolbox.core.fusion import Piece
+
+        value = np.asarray(self.value, float).ravel()
+        return Piece(np.zeros(0), value.copy(), lambda x, u, p, t, w: {"y": p},
+                     p_names=("value",), current=lambda: (np.zeros(0), self.value))
+
 
 class Source(Block):
-    """Output ``y = f(t)`` for a Python function of time (s)."""
+    """Output ``y = f(t)`` for a Python function of time (s).
+
+    ``symbolic=True`` promises that ``f`` also takes a CasADi symbol for
+    ``t`` (written with ``casadi`` functions: ``ca.if_else``, ``ca.cos``),
+    so that the block can take part in loop fusion
+    (:mod:`toolbox.core.fusion`)."""
 
     def __init__(self, name: str, f: Callable[[float], object], *, shape=(), unit: str = "",
-                 sample_period: float | None = None):
+                 sample_period: float | None = None, symbolic: bool = False):
         if not callable(f):
             raise ConfigurationError(f"Source '{name}': f must be a function of time")
         self.outputs = (Port("y", shape, unit),)
         super().__init__(name, sample_period=sample_period)
         self.f = f
+        self.symbolic = bool(symbolic)
+        if not self.symbolic:
+            self._fusion = None
 
     def _output(self, t, u):
-        return {"y": self.f(t)}
+        y = self.f(t)
+        if self.symbolic:       # a CasADi function of a float gives a DM
+            y = np.asarray(y, float).reshape(self.outputs[0].shape)
+            return {"y": float(y) if not self.outputs[0].shape else y}
+        return {"y": y}
+
+    def _fusion(self):
+        from toolbox.core.fusion import Piece
+
+        return Piece(np.zeros(0), np.zeros(0), lambda x, u, p, t, w: {"y": self.f(t)})
 
 
 class Step(Block):
@@ -225,3 +249,22 @@ class GaussianNoise(Block):
 
     def _advance(self, t, dt, u):
         self.n = self.std * self.rng.standard_normal(self.std.shape)
+
+    def draws(self, n: int, seed: int | None = None) -> np.ndarray:
+        """The first ``n`` noise samples this block adds (seed ``seed``, the
+        block's own by default), as it draws them: ``(n, *shape)``."""
+        rng = np.random.default_rng(self.seed if seed is None else int(seed))
+        return self.std * rng.standard_normal((n, *self.std.shape))
+
+    def _fusion(self):
+        from toolbox.core.fusion import Piece
+
+        size = self.outputs[0].size
+
+        def exogenous(n_steps, ratio, seed):
+            k = np.arange(n_steps) // ratio          # the sample each step holds
+            d = self.draws(int(k[-1]) + 1, seed).reshape(-1, size)
+            return d[k].T
+
+        return Piece(np.zeros(0), np.zeros(0), lambda x, u, p, t, w: {"y": u["u"] + w},
+                     nw=size, exogenous=exogenous, seed=self.seed)

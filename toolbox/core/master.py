@@ -101,7 +101,7 @@ class Master:
     """
 
     def __init__(self, diagram: Diagram | System, step: float, *,
-                 method: str = "gauss-seidel", t0: float = 0.0):
+                 method: str = "gauss-seidel", t0: float = 0.0, fuse: bool | None = None):
         if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
             raise ConfigurationError(f"step {step!r} must be a positive number of seconds")
         if method not in ("gauss-seidel", "jacobi"):
@@ -116,6 +116,10 @@ class Master:
         self.step = float(step)
         self.method = method
         self.t0 = float(t0)
+        import os
+
+        self.fuse = (os.environ.get("TOOLBOX_FUSE", "1") != "0") if fuse is None else bool(fuse)
+        self._fused = None
         self._ratios = {}
         for q, blk in self.system.blocks.items():
             if blk.sample_period is None:
@@ -208,6 +212,19 @@ class Master:
                 f"{self.step:g} s: use {self.t0 + math.ceil(n_steps) * self.step:.10g} s or "
                 "another step")
         n_steps = int(round(n_steps))
+        fused = self._fused_loop(n_steps, stop_when)
+        if fused is not None:
+            if record is not None:
+                known = self.system.signals()
+                for r in record:
+                    if r not in known:
+                        raise PortError(f"cannot record '{r}': no such output; outputs: "
+                                        f"{', '.join(known)}")
+            wall = _time.perf_counter()
+            res = fused.run(n_steps, t0=self.t0, record=record, method=self.method,
+                            progress=progress)
+            res.meta["wall_time"] = _time.perf_counter() - wall
+            return res
         index, ports, vals, plan, advances = self._plan()
         if record is None:
             recorded = list(index)
@@ -395,6 +412,20 @@ class Master:
         res = partial(status, reason)
         res.meta["wall_time"] = _time.perf_counter() - wall
         return res
+
+    def _fused_loop(self, n_steps: int, stop_when):
+        """The fused loop of this diagram (:mod:`toolbox.core.fusion`) when it
+        can run this one: every block fusable, Gauss-Seidel, no
+        ``stop_when``, a whole number of super-steps."""
+        if not self.fuse or stop_when is not None or self.method != "gauss-seidel":
+            return None
+        from toolbox.core import fusion
+
+        if self._fused is None:
+            self._fused = fusion.fuse(self.system, self.step, self._ratios) or False
+        if self._fused is False or n_steps % self._fused.M:
+            return None
+        return self._fused
 
     def _block_error(self, where, k, exc, partial):
         q, phase = where

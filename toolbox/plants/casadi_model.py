@@ -490,18 +490,23 @@ def rk4_step(model: CasadiModel, substeps: int = 10) -> ca.Function:
 
 
 def _jit(f: ca.Function) -> ca.Function:
-    """``f`` compiled by CasADi's JIT with the system C compiler."""
+    """``f`` compiled to machine code with the system C compiler, and cached
+    on disk by its expression (:func:`toolbox.core.fusion.compiled`: the
+    compiler runs as a child process, so Ctrl-C reaches it, and once per
+    expression on this machine)."""
     import shutil
 
+    from toolbox.core.fusion import compiled
     from toolbox.errors import ConfigurationError as _CE
 
     if shutil.which("gcc") is None and shutil.which("cc") is None:
         raise _CE("jit=True needs a C compiler (gcc): install it or use jit=False")
-    opts = {"jit": True, "compiler": "shell",
-            "jit_options": {"compiler": "gcc" if shutil.which("gcc") else "cc",
-                            "flags": ["-O2"], "verbose": False}}
-    return ca.Function(f.name() + "_jit", f.sx_in(), f.call(f.sx_in()), f.name_in(),
-                       f.name_out(), opts)
+
+    def make():
+        return [ca.Function(f.name() + "_jit", f.sx_in(), f.call(f.sx_in()), f.name_in(),
+                            f.name_out())]
+
+    return compiled(f.serialize(), make, "block")[0]
 
 
 class CasadiBlock(Block):
@@ -607,6 +612,27 @@ class CasadiBlock(Block):
             self._fbuf.set_arg(0, memoryview(self.x))
             self._fbuf.set_arg(1, memoryview(self._p))
             self._fbuf.set_res(0, memoryview(self._y_free))
+
+    def _fusion(self):
+        """This block as loop fusion sees it (:mod:`toolbox.core.fusion`)."""
+        from toolbox.core.fusion import Piece
+
+        m = self.model
+        h_fun, step = m.h_fun, rk4_step(m, self.substeps)
+        outs = self._out_slices
+
+        def stack(u):
+            return ca.vertcat(*[u[g.name] for g in m.inputs]) if m.inputs else ca.MX(0, 1)
+
+        def output(x, u, p, t, w):
+            y = h_fun(x, stack(u), p)
+            return {name: y[a:b] for name, a, b, _ in outs}
+
+        def advance(x, u, p, t, w, dt):
+            return step(x, stack(u), p, dt)
+
+        return Piece(self.x0.copy(), self._p.copy(), output, advance if m.nx else None,
+                     p_names=tuple(m.param_names), current=lambda: (self.x0, self._p))
 
     def _param_changed(self, name: str) -> None:
         if hasattr(self, "_p"):

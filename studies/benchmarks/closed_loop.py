@@ -1,0 +1,123 @@
+"""Closed-loop speed: the same 3D step response (controller at 100 Hz, the
+quad-rotor's RK4 at 1 kHz: master step 10 ms, 10 sub-steps) through
+
+(a) the master block by block (the blocks JIT-compiled),
+(b) the fused loop (one compiled function for controller and plant),
+(c) a batch of 1,000 flights of the fused loop (CasADi map, 2 threads),
+
+in microseconds per 10 ms control step and as a real-time factor, for the
+fuzzy, PID and LQR controllers; then the Monte Carlo study of 1,000
+flights per controller (fuzzy, PID, LQR: 3,000 flights of 15 s) on the
+machine's cores, compile time included once; and the peer figure: RotorPy's
+hover-to-point flight (its Multirotor, SE3 controller and a hover
+trajectory, at its default 100 Hz), timed in this same run when
+``rotorpy`` is installed (``make bench`` installs it).
+
+Targets (this 2-core machine): fused loop real-time factor >= 3,000;
+3,000 Monte Carlo flights <= 30 s. Medians of repeats; the machine is shared.
+
+Run: ``.venv/bin/python studies/benchmarks/closed_loop.py [--repeats 5] [--flights 1000]``
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+
+import numpy as np
+
+from toolbox.analysis.studies import Case, build_case
+from toolbox.core import Master
+from toolbox.core.fusion import FusedLoop
+
+STOP, STEP = 15.0, 0.01
+
+
+def _diagram(controller: str, jit: bool):
+    d, *_ = build_case(Case(controller, "xyz", 10.0, stop=STOP, step=STEP))
+    if jit:                                     # the unfused blocks compiled, as a mission has them
+        from toolbox.control import make_controller
+        from toolbox.plants import CasadiBlock
+
+        for q in ("ctrl", "plant"):
+            blk = d.blocks[q]
+            new = make_controller(controller, jit=True) if q == "ctrl" else \
+                CasadiBlock(blk.model, "plant", substeps=blk.substeps, jit=True)
+            d.blocks[q] = new
+    return d
+
+
+def _median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def rotorpy_rtf(repeats: int) -> float | None:
+    try:
+        from rotorpy.controllers.quadrotor_control import SE3Control
+        from rotorpy.environments import Environment
+        from rotorpy.trajectories.hover_traj import HoverTraj
+        from rotorpy.vehicles.crazyflie_params import quad_params
+        from rotorpy.vehicles.multirotor import Multirotor
+    except ImportError:
+        return None
+
+    def fly():
+        env = Environment(vehicle=Multirotor(quad_params), controller=SE3Control(quad_params),
+                          trajectory=HoverTraj(x0=np.array([1.0, 1.0, 1.0])), sim_rate=100)
+        env.run(t_final=STOP, use_mocap=False, terminate=False, plot=False,
+                animate_bool=False, verbose=False)
+
+    return STOP / _median_time(fly, repeats)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--flights", type=int, default=1000)
+    args = ap.parse_args()
+    steps = round(STOP / STEP)
+    print(f"3D step (2, 3, 10) m, {STOP:g} s: {steps} control steps of 10 ms "
+          f"(plant RK4 at 1 kHz); median of {args.repeats}")
+    print(f"{'controller':<10} {'master us/step':>15} {'fused us/step':>14} "
+          f"{'batch us/flight-step':>21} {'RTF master':>11} {'RTF fused':>10} {'RTF batch':>10}")
+    for c in ("fuzzy", "pid", "lqr"):
+        plain = Master(_diagram(c, jit=True), STEP, fuse=False)
+        d = _diagram(c, jit=False)
+        fused = Master(d, STEP)
+        fused.run(STOP)                          # compiles (or loads from the cache)
+        assert fused.run(STOP).meta.get("fused")
+        loop = FusedLoop(d.build(), STEP, fused._ratios, record=("plant.pos",))
+        params = [{"plant.m": 0.65 * f} for f in np.linspace(0.8, 1.2, args.flights)]
+        loop.batch(steps, params=params[:2], threads=2)
+        t_a = _median_time(lambda: plain.run(STOP), args.repeats)
+        t_b = _median_time(lambda: fused.run(STOP), args.repeats)
+        t_c = _median_time(lambda: loop.batch(steps, params=params, threads=2),
+                           max(1, args.repeats // 2))
+        us = [1e6 * t / steps for t in (t_a, t_b)] + [1e6 * t_c / steps / args.flights]
+        rtf = [STOP / t_a, STOP / t_b, STOP * args.flights / t_c]
+        print(f"{c:<10} {us[0]:>15.1f} {us[1]:>14.2f} {us[2]:>21.2f} {rtf[0]:>11.0f} "
+              f"{rtf[1]:>10.0f} {rtf[2]:>10.0f}")
+    from toolbox.analysis.montecarlo import montecarlo_study
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        r = montecarlo_study(f"{tmp}/mc", controllers=("fuzzy", "pid", "lqr"),
+                             samples=args.flights, progress=False)
+        wall = time.perf_counter() - t0
+    print(f"Monte Carlo: {3 * args.flights} flights of {STOP:g} s in {wall:.1f} s wall "
+          f"(target <= 30 s for 3,000), failure rates "
+          + ", ".join(f"{c} {100 * f.failure_rate:.1f} %" for c, f in r.controllers.items()))
+    peer = rotorpy_rtf(max(1, args.repeats // 2))
+    print("RotorPy hover-to-point, 100 Hz: " + ("not installed (make bench installs it)"
+                                                if peer is None else
+                                                f"real-time factor {peer:.1f}"))
+
+
+if __name__ == "__main__":
+    main()

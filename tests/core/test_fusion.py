@@ -1,0 +1,183 @@
+"""Loop fusion: a diagram of CasADi blocks run as one compiled function gives
+the block-by-block master's result to 1e-12 (the comparison study's cases,
+multi-rate blocks, seeded noise, a divergence), is compiled once per
+expression (the disk cache), and runs batches of parameter sets that
+equal the single runs."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from toolbox.analysis.studies import CONTROLLERS, Case, build_case
+from toolbox.core import Diagram, Master
+from toolbox.core.fusion import FusedLoop
+from toolbox.core.library import Constant, GaussianNoise, Source
+from toolbox.errors import NonFiniteSignalError
+from toolbox.plants import CasadiBlock, ModelBuilder, build_model
+
+
+def _both(make, step, stop, **kw):
+    """The same diagram run block by block and fused."""
+    plain = Master(make(), step, fuse=False).run(stop, **kw)
+    fused = Master(make(), step).run(stop, **kw)
+    assert fused.meta.get("fused") and not plain.meta.get("fused")
+    return plain, fused
+
+
+def _assert_equal(a, b, tol=1e-12):
+    assert a.signals.keys() == b.signals.keys()
+    np.testing.assert_array_equal(a.time, b.time)
+    for k in a.signals:
+        assert a[k].shape == b[k].shape, k
+        np.testing.assert_allclose(b[k], a[k], rtol=0, atol=tol, err_msg=k)
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+@pytest.mark.parametrize("variant", ["nominal", "gust", "noise", "thrust-limit"])
+def test_the_comparison_cases_fused_equal_the_master_to_1e_12(controller, variant):
+    case = Case(controller, "xyz", 10.0, variant, stop=4.0)
+    plain, fused = _both(lambda: build_case(case)[0], case.step, case.stop)
+    _assert_equal(plain, fused)
+    assert np.ptp(plain["plant.pos.z"]) > 0.5           # it moved
+
+
+def _multirate():
+    """A discrete counter at 3 steps, a continuous integrator of it, a
+    discrete sampler at 2 steps of the integrator: every hold and order of
+    the master's multi-rate rules."""
+    mb = ModelBuilder("count", sample_period=0.03)
+    z = mb.state("z", 1, start=1.0)
+    u = mb.input("u", 1)
+    mb.update(z, z + 1 + 0.5 * u)
+    mb.output("y", 2 * z + u)
+    count = mb.build()
+    mb = ModelBuilder("integ")
+    x = mb.state("x", 2, start=0.0)
+    v = mb.input("v", 1)
+    mb.derivative(x, ca.vertcat(v, -x[1] + v))
+    mb.output("x", x)
+    integ = mb.build()
+    mb = ModelBuilder("hold", sample_period=0.02)
+    s = mb.state("s", 1, start=0.0)
+    w = mb.input("w", 2)
+    mb.update(s, w[0] - w[1])
+    mb.output("s", s)
+    hold = mb.build()
+    d = Diagram("rates")
+    d.add(CasadiBlock(count, "count"), CasadiBlock(integ, "integ", substeps=3),
+          CasadiBlock(hold, "hold"), Source("in", lambda t: 0.1 * t, symbolic=True),
+          GaussianNoise("n", 0.1, seed=4, sample_period=0.03))
+    d.connect("in.y", "n.u")
+    d.connect("n.y", "count.u")
+    d.connect("count.y", "integ.v")
+    d.connect("integ.x", "hold.w")
+    return d
+
+
+def test_multi_rate_holds_and_seeded_noise_match_the_master():
+    plain, fused = _both(_multirate, 0.01, 1.2)
+    _assert_equal(plain, fused, tol=1e-13)
+    # the sampler holds its value between its samples, as the master does
+    s = fused["hold.s"]
+    assert np.all(s[1::2] == s[0:-1:2])
+
+
+def test_the_noise_draws_are_the_blocks_own():
+    n = GaussianNoise("n", [0.1, 0.2], shape=(2,), seed=7)
+    n._start(0.0)
+    seen = [n.n.copy()]
+    for _ in range(4):
+        n._advance(0.0, 0.01, {"u": np.zeros(2)})
+        seen.append(n.n.copy())
+    np.testing.assert_array_equal(n.draws(5), np.array(seen))
+
+
+def test_a_divergence_stops_where_the_master_stops():
+    """A plant with no thrust falls, then an unstable mode blows up: the
+    fused run raises the master's error at the same sample, with the same
+    partial result."""
+    def make():
+        mb = ModelBuilder("blow")
+        x = mb.state("x", 1, start=1.0)
+        mb.derivative(x, 400 * x ** 2)
+        mb.output("x", x)
+        d = Diagram("blow")
+        d.add(CasadiBlock(mb.build(), "b"))
+        return d
+
+    errors = []
+    for fuse in (False, True):
+        with pytest.raises(NonFiniteSignalError) as e:
+            Master(make(), 1e-3, fuse=fuse).run(1.0)
+        errors.append(e.value)
+    a, b = errors
+    assert (a.block, a.port, a.time) == (b.block, b.port, b.time) == ("b", "x", a.time)
+    assert b.result.meta.get("fused")
+    _assert_equal(a.result, b.result, tol=1e-9 * np.abs(a.result["b.x"]).max())
+
+
+def test_a_loop_is_compiled_once_per_expression(tmp_path, monkeypatch):
+    monkeypatch.setenv("TOOLBOX_CACHE", str(tmp_path))
+    case = Case("pid", "z", 1.0, stop=1.0)
+    Master(build_case(case)[0], case.step).run(case.stop)
+    libs = sorted(tmp_path.glob("fused_*.so"))
+    assert len(libs) == 1
+    stamp = libs[0].stat().st_mtime_ns
+    for size in (0.5, 2.0):                 # another reference: same expression, a parameter
+        res = Master(build_case(Case("pid", "z", size, stop=1.0))[0], case.step).run(1.0)
+        assert res.meta["fused"]
+    assert sorted(tmp_path.glob("fused_*.so")) == libs and libs[0].stat().st_mtime_ns == stamp
+    Master(build_case(Case("lqr", "z", 1.0, stop=1.0))[0], case.step).run(1.0)
+    assert len(list(tmp_path.glob("fused_*.so"))) == 2      # another controller: another one
+
+
+def test_parameters_set_between_runs_count():
+    d, *_ = build_case(Case("pid", "z", 1.0, stop=2.0))
+    m = Master(d, 1e-3)
+    first = m.run(2.0)
+    d.blocks["plant"].set_param("m", 0.9)
+    heavy = m.run(2.0)
+    ref = Master(d, 1e-3, fuse=False).run(2.0)
+    _assert_equal(ref, heavy)
+    assert heavy["plant.pos.z"][-1] < first["plant.pos.z"][-1]
+
+
+def test_a_batch_equals_its_single_runs():
+    """Masses, wind forces and noise seeds varied across a batch: each
+    flight equals its own fused run (which equals the master's)."""
+    case = Case("lqr", "xyz", 10.0, "noise", stop=3.0)
+
+    def make(mass=None, seed_shift=0):
+        d, *_ = build_case(case)
+        if mass is not None:
+            d.blocks["plant"].set_param("m", mass)
+        for q, blk in d.blocks.items():
+            if isinstance(blk, GaussianNoise):
+                blk.seed += seed_shift
+        return d
+
+    d = make()
+    loop = FusedLoop(d.build(), case.step, Master(d, case.step)._ratios)
+    masses, shifts = [0.55, 0.65, 0.8], [0, 5, 9]
+    seeds = [{q: b.seed + s for q, b in d.blocks.items() if isinstance(b, GaussianNoise)}
+             for s in shifts]
+    n = round(case.stop / case.step)
+    t, out = loop.batch(n, params=[{"plant.m": m} for m in masses], seeds=seeds, threads=2)
+    assert out["plant.pos"].shape == (3, n + 1, 3) and len(t) == n + 1
+    for b, (m, s) in enumerate(zip(masses, shifts)):
+        single = Master(make(m, s), case.step, fuse=False).run(case.stop)
+        np.testing.assert_allclose(out["plant.pos"][b], single["plant.pos"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(out["ctrl.F"][b], single["ctrl.F"], rtol=0, atol=1e-12)
+    assert not np.allclose(out["plant.pos"][0], out["plant.pos"][2])
+
+
+def test_diagrams_that_cannot_fuse_run_block_by_block():
+    d = Diagram("py")
+    d.add(Source("s", lambda t: t), Constant("c", 1.0))        # a plain Python function
+    assert not Master(d, 0.1).run(1.0).meta.get("fused")
+    d2 = Diagram("const")
+    d2.add(CasadiBlock(build_model(), "plant"), Constant("F", np.full(4, 1.6), unit="N"))
+    d2.connect("F.y", "plant.F")
+    assert Master(d2, 0.01).run(0.1).meta.get("fused")
+    assert not Master(d2, 0.01, fuse=False).run(0.1).meta.get("fused")

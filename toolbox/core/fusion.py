@@ -1,0 +1,483 @@
+"""Loop fusion: a diagram whose blocks are all CasADi-expressible runs as
+one compiled function instead of block by block in Python.
+
+A block takes part when it describes itself symbolically
+(``block._fusion()`` returns a :class:`Piece`): the CasADi block (plants
+and controllers), ``Constant``, ``Source(..., symbolic=True)`` and
+``GaussianNoise`` (its seeded draws become a precomputed input, so runs
+stay reproducible). :func:`fuse` builds, from the built
+:class:`~toolbox.core.diagram.System`, one *super-step*: the ``M`` master
+steps of the longest sample period, unrolled, with the master's semantics
+(outputs in the system's event order, Gauss-Seidel; a block with a sample
+period evaluated and advanced every ``m`` steps, its outputs held between;
+every recorded output kept at every step). CasADi's ``mapaccum`` chains
+super-steps into a chunk; the chunk is generated as C, compiled with the
+system gcc and cached on disk by the hash of its source
+(:func:`compiled`), so a second run (or another process) pays no compile
+time. The result equals the block-by-block run to rounding (tested to
+1e-12).
+
+:meth:`FusedLoop.run` gives the same :class:`~toolbox.core.result.Result` as
+``Master.run``; :meth:`FusedLoop.batch` runs many parameter sets, initial
+states and noise seeds at once (CasADi ``map`` over threads).
+:class:`~toolbox.core.master.Master` uses fusion by itself when it can
+(``Master(..., fuse=False)`` or ``TOOLBOX_FUSE=0`` opts out).
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from toolbox.errors import ConfigurationError, NonFiniteSignalError
+
+__all__ = ["Piece", "FusedLoop", "fuse", "can_fuse", "compiled", "cache_dir"]
+
+#: super-steps per call of the compiled chunk
+CHUNK = 100
+
+
+@dataclass
+class Piece:
+    """A block as fusion sees it.
+
+    ``output(x, u, p, t, w) -> {port: MX column}`` and
+    ``advance(x, u, p, t, w, dt) -> MX`` (None: no state) in CasADi
+    symbols; ``u`` maps input names to columns, ``w`` is the block's
+    exogenous values at this step (``nw`` of them, from
+    ``exogenous(n_steps, ratio, seed)``: an array ``(nw, n_steps)``).
+    ``x0`` and ``p`` are the start state and the parameter values (a batch
+    may vary both); ``p_names`` names the parameters ``p`` holds."""
+
+    x0: np.ndarray
+    p: np.ndarray
+    output: Callable
+    advance: Callable | None = None
+    nw: int = 0
+    exogenous: Callable | None = None
+    p_names: tuple = ()
+    seed: int | None = None
+    current: Callable | None = None      # () -> (x0, p): the block's values now
+
+
+def cache_dir() -> Path:
+    """Where compiled loops are kept: ``$TOOLBOX_CACHE`` or
+    ``~/.cache/toolbox/fusion``."""
+    root = os.environ.get("TOOLBOX_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "toolbox" / "fusion"
+
+
+def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "fused") -> list:
+    """The functions ``make()`` returns, generated as one C file, compiled
+    with gcc (-O2) and loaded back (``casadi.external``), in their order.
+    They are cached on disk under the hash of ``key`` (a text that fixes
+    them, such as the serialised expression), so a second run in any
+    process skips both ``make()`` and the compiler. Without gcc, the
+    functions themselves (CasADi's virtual machine)."""
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        return list(make())
+    digest = hashlib.sha256(f"{ca.__version__}\n{key}".encode()).hexdigest()[:24]
+    folder = cache_dir()
+    lib = folder / f"{name}_{digest}.so"
+    names = folder / f"{name}_{digest}.names"
+    if lib.is_file() and names.is_file():
+        return [ca.external(n, str(lib)) for n in names.read_text().split()]
+    functions = list(make())
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    for f in functions:
+        cg.add(f)
+    src = cg.dump()
+    if not lib.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            c_file = Path(tmp) / f"{name}.c"
+            c_file.write_text(src)
+            out = Path(tmp) / lib.name
+            p = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(c_file),
+                                "-lm"], capture_output=True, text=True)
+            if p.returncode != 0:
+                raise ConfigurationError(f"compiling the fused loop failed ({cc}): "
+                                         f"{p.stderr.strip()[-500:]}")
+            os.replace(out, lib)            # atomic: a concurrent build wins or loses whole
+    names.write_text(" ".join(f.name() for f in functions))
+    return [ca.external(f.name(), str(lib)) for f in functions]
+
+
+def can_fuse(system) -> bool:
+    """Whether every block of ``system`` describes itself symbolically and
+    every port is a scalar or a vector of floats."""
+    for blk in system.blocks.values():
+        if getattr(blk, "_fusion", None) is None:
+            return False
+        for p in (*blk.inputs, *blk.outputs):
+            if len(p.shape) > 1 or p.kind != "float":
+                return False
+    return True
+
+
+def _col(v, size):
+    """A value as a CasADi column of ``size``."""
+    if isinstance(v, (ca.MX, ca.SX, ca.DM)):
+        return ca.reshape(v, size, 1)
+    return ca.DM(np.asarray(v, float).reshape(size, 1))
+
+
+@dataclass
+class _Layout:
+    names: list                      # blocks, in system order
+    pieces: dict
+    x_slices: dict
+    p_slices: dict
+    w_slices: dict
+    ratios: dict
+    nx: int
+    np_: int
+    nw: int
+    slots: list                      # every output path, in a fixed order
+    sizes: dict
+    shapes: dict = field(default_factory=dict)
+    out_slots: list = field(default_factory=list)    # the ones the function returns
+
+
+def _layout(system, ratios, record=None) -> _Layout:
+    pieces = {q: blk._fusion() for q, blk in system.blocks.items()}
+    xs, ps, ws = {}, {}, {}
+    nx = np_ = nw = 0
+    for q, pc in pieces.items():
+        xs[q] = slice(nx, nx + len(pc.x0))
+        nx += len(pc.x0)
+        ps[q] = slice(np_, np_ + len(pc.p))
+        np_ += len(pc.p)
+        ws[q] = slice(nw, nw + pc.nw)
+        nw += pc.nw
+    slots, sizes, shapes = [], {}, {}
+    for q, blk in system.blocks.items():
+        for o in blk.outputs:
+            path = f"{q}.{o.name}"
+            slots.append(path)
+            sizes[path] = o.size
+            shapes[path] = o.shape
+    if record is not None:
+        bad = [r for r in record if r not in sizes]
+        if bad:
+            raise ConfigurationError(f"fused loop: no signal '{bad[0]}'; signals: "
+                                     f"{', '.join(slots)}")
+    out = [s for s in slots if record is None or s in set(record)]
+    return _Layout(list(system.blocks), pieces, xs, ps, ws, dict(ratios), nx, np_, nw, slots,
+                   sizes, shapes, out)
+
+
+class _Caller:
+    """A Function evaluated straight into numpy arrays (``Function.buffer``:
+    no DM conversion of large outputs). Arrays are (rows, columns) as
+    CasADi's; the buffers hold them column-major, so the numpy side keeps
+    them transposed."""
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+        self.buf, self.trigger = fn.buffer()
+        self.ins = [np.zeros(fn.size_in(i)[::-1]) for i in range(fn.n_in())]
+        self.outs = [np.zeros(fn.size_out(i)[::-1]) for i in range(fn.n_out())]
+        for i, a in enumerate(self.ins):
+            self.buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self.outs):
+            self.buf.set_res(i, memoryview(a))
+
+    def __call__(self, *args):
+        for dst, a in zip(self.ins, args):
+            dst[...] = np.asarray(a, float).reshape(dst.shape[::-1]).T
+        self.trigger()
+        return [o.T for o in self.outs]
+
+
+def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
+    """One super-step of ``M`` master steps: ``(x, p, t0, w) -> (x_next, y)``
+    with ``y`` the outputs at each of the ``M`` steps (one column each)."""
+    X = ca.MX.sym("x", lay.nx)
+    P = ca.MX.sym("p", lay.np_)
+    T0 = ca.MX.sym("t0")
+    W = ca.MX.sym("w", lay.nw, M)
+    x = {q: X[lay.x_slices[q]] for q in lay.names}
+    p = {q: P[lay.p_slices[q]] for q in lay.names}
+    exposed = {t: system.exposed_defaults[n] for n, targets in system.exposed_in.items()
+               for t in targets}
+    held: dict = {}
+    cols = []
+    for i in range(M):
+        t = T0 + i * h
+        vals: dict = {}
+
+        def inputs(q, evaluating):
+            """A block's inputs now; while its outputs are evaluated, an input
+            whose source comes later in the event order is one they do not
+            depend on (the system's order says so): zeros stand in."""
+            blk = system.blocks[q]
+            u = {}
+            for port in blk.inputs:
+                path = f"{q}.{port.name}"
+                if path in system.wires:
+                    src = system.wires[path]
+                    u[port.name] = vals[src] if src in vals or not evaluating else \
+                        ca.MX.zeros(port.size, 1)
+                else:
+                    u[port.name] = _col(exposed[path] if path in exposed else port.default,
+                                        port.size)
+            return u
+
+        for q, kind in system.events:
+            blk, pc, m = system.blocks[q], lay.pieces[q], lay.ratios[q]
+            if i % m:
+                for o in blk.outputs:
+                    vals[f"{q}.{o.name}"] = held[f"{q}.{o.name}"]
+                continue
+            y = pc.output(x[q], inputs(q, True), p[q], t, W[lay.w_slices[q], i])
+            for o in blk.outputs:
+                if kind == "all" or not blk.depends_on(o.name):
+                    vals[f"{q}.{o.name}"] = _col(y[o.name], o.size)
+                    held[f"{q}.{o.name}"] = vals[f"{q}.{o.name}"]
+        cols.append(ca.vertcat(*[vals[s] for s in lay.out_slots]))
+        for q in lay.names:
+            pc, m = lay.pieces[q], lay.ratios[q]
+            if pc.advance is None or i % m:
+                continue
+            x[q] = pc.advance(x[q], inputs(q, False), p[q], t, W[lay.w_slices[q], i], m * h)
+    x_next = ca.vertcat(*[x[q] for q in lay.names]) if lay.nx else ca.MX(0, 1)
+    return ca.Function("superstep", [X, P, T0, W], [x_next, ca.horzcat(*cols)],
+                       ["x", "p", "t0", "w"], ["x_next", "y"])
+
+
+class FusedLoop:
+    """A whole diagram (every block fusable) as one compiled function.
+
+    Parameters
+    ----------
+    system : System
+        Built and checked (``diagram.build()``).
+    step : float
+        The master step h, in s.
+    ratios : mapping of str to int
+        Each block's sample period in steps (1 for continuous blocks).
+    record : sequence of str, optional
+        The signals the compiled function returns (all by default); a
+        batch that needs few is faster with few.
+    """
+
+    def __init__(self, system, step: float, ratios: Mapping[str, int],
+                 record: Sequence[str] | None = None):
+        self.system, self.h = system, float(step)
+        self.M = math.lcm(*[int(r) for r in ratios.values()]) if ratios else 1
+        self.lay = _layout(system, ratios, record)
+        sup = _superstep(system, self.lay, self.h, self.M)
+
+        def make():
+            lay, out = self.lay, []
+            for name, n in (("fused_chunk", CHUNK), ("fused_one", 1)):
+                acc = sup.mapaccum(n)          # the state after each of n super-steps
+                sym = [ca.MX.sym("x", lay.nx), ca.MX.sym("p", lay.np_),
+                       ca.MX.sym("t0", 1, n), ca.MX.sym("w", lay.nw, self.M * n)]
+                out.append(ca.Function(name, sym, acc(*sym), sup.name_in(), sup.name_out()))
+            return out
+
+        self._chunk, self._one = compiled(f"{CHUNK}\n{sup.serialize()}", make, "fused")
+        self._callers: dict = {}
+
+    def _caller(self, which: str, B: int = 1, threads: int = 1) -> _Caller:
+        key = (which, B, threads)
+        if key not in self._callers:
+            fn = self._chunk if which == "chunk" else self._one
+            self._callers[key] = _Caller(fn.map(B, "thread", threads) if B > 1 else fn)
+        return self._callers[key]
+
+    # ------------------------------------------------------------ inputs
+    def _refresh(self) -> None:
+        """Take the blocks' start states and parameters as they are now (a
+        parameter set between runs counts)."""
+        for pc in self.lay.pieces.values():
+            if pc.current is not None:
+                pc.x0, pc.p = (np.asarray(v, float).ravel().copy() for v in pc.current())
+
+    def _start_state(self, x0: Mapping | None = None) -> np.ndarray:
+        x = np.concatenate([self.lay.pieces[q].x0 for q in self.lay.names]) if self.lay.nx \
+            else np.zeros(0)
+        for q, v in (x0 or {}).items():
+            x[self.lay.x_slices[q]] = np.asarray(v, float).ravel()
+        return x
+
+    def _params(self, p: Mapping | None = None) -> np.ndarray:
+        vec = np.concatenate([self.lay.pieces[q].p for q in self.lay.names]) if self.lay.np_ \
+            else np.zeros(0)
+        for key, v in (p or {}).items():
+            q, _, name = key.partition(".")
+            pc = self.lay.pieces.get(q)
+            if pc is None or (name and name not in pc.p_names):
+                raise ConfigurationError(f"fused loop: no parameter '{key}'; parameters: "
+                                         + ", ".join(f"{b}.{n}" for b in self.lay.names
+                                                     for n in self.lay.pieces[b].p_names))
+            sl = self.lay.p_slices[q]
+            if name:
+                vec[sl.start + pc.p_names.index(name)] = float(v)
+            else:
+                vec[sl] = np.asarray(v, float).ravel()
+        return vec
+
+    def _exogenous(self, n: int, seeds: Mapping | None = None) -> np.ndarray:
+        w = np.zeros((self.lay.nw, n))
+        for q in self.lay.names:
+            pc = self.lay.pieces[q]
+            if pc.nw:
+                seed = (seeds or {}).get(q, pc.seed)
+                w[self.lay.w_slices[q]] = pc.exogenous(n, self.lay.ratios[q], seed)
+        return w
+
+    # --------------------------------------------------------------- run
+    def _simulate(self, n_steps: int, x: np.ndarray, p: np.ndarray, w: np.ndarray,
+                  t0: float, progress=None) -> tuple[np.ndarray, np.ndarray]:
+        """States after ``n_steps`` (a multiple of M) and the outputs at the
+        ``n_steps + 1`` points, columns ``(len(x) or batch, ...)``."""
+        M, h = self.M, self.h
+        n_sup = n_steps // M
+        ys = []
+        k = 0
+        while k < n_sup:
+            use_chunk = n_sup - k >= CHUNK
+            count = CHUNK if use_chunk else 1
+            fn = self._caller("chunk" if use_chunk else "one")
+            t = t0 + (k + np.arange(count)) * M * h
+            xn, y = fn(x, p, t.reshape(1, -1), w[:, k * M:(k + count) * M])
+            x = xn[:, -1].copy()              # mapaccum gives the state after every super-step
+            ys.append(y.copy())
+            k += count
+            if progress is not None:
+                progress(count * M)
+        # the last point: the outputs at n_steps (the next super-step's first column)
+        _, y = self._caller("one")(x, p, np.array([[t0 + n_steps * h]]),
+                                   w[:, n_steps:n_steps + M])
+        ys.append(y[:, :1].copy())
+        return x, np.hstack(ys)
+
+    def run(self, n_steps: int, *, t0: float = 0.0, record: Sequence[str] | None = None,
+            method: str = "gauss-seidel", progress: bool = False):
+        """The :class:`Result` the master gives for the same run."""
+        from toolbox.core.result import Result
+
+        recorded = list(record) if record is not None else list(self.lay.out_slots)
+        missing = [r for r in recorded if r not in self.lay.out_slots]
+        if missing:
+            raise ConfigurationError(f"this fused loop does not compute '{missing[0]}': make "
+                                     "it with that signal in its record")
+        self._refresh()
+        x0 = self._start_state()
+        p = self._params()
+        w = self._exogenous(n_steps + self.M)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n_steps, unit="step", leave=False, mininterval=0.5)
+        try:
+            x, Y = self._simulate(n_steps, x0, p, w, t0, bar.update if bar else None)
+        finally:
+            if bar is not None:
+                bar.close()
+        rows = {}
+        k = 0
+        for s in self.lay.out_slots:
+            rows[s] = slice(k, k + self.lay.sizes[s])
+            k += self.lay.sizes[s]
+        time = t0 + np.arange(n_steps + 1) * self.h
+        ports = self.system.signals()
+        meta = {"step": self.h, "method": method, "t0": t0, "blocks": list(self.system.blocks),
+                "fused": True}
+
+        def result(n, status, reason):
+            sig = {r: Y[rows[r], :n].T.reshape((n, *self.lay.shapes[r])) for r in recorded}
+            return Result(time[:n], sig, status, reason,
+                          units={r: ports[r].unit for r in recorded if ports[r].unit},
+                          meta=meta,
+                          labels={r: ports[r].labels for r in recorded if ports[r].labels})
+
+        finite = np.isfinite(Y).all(axis=0)
+        if not finite.all():           # as the master: stop at the first bad sample
+            first = int(np.argmin(finite))
+            bad = next(s for s in self.lay.out_slots
+                       if not np.isfinite(Y[rows[s], first]).all())
+            q, port = bad.rsplit(".", 1)
+            tb = t0 + first * self.h
+            msg = (f"block '{q}' produced a non-finite value (NaN or inf) on output '{port}' "
+                   f"at t = {tb:g} s; the run stopped there. Check the block's inputs, "
+                   "parameters and step; error.result holds the run up to the last good step")
+            err = NonFiniteSignalError(msg, block=q, port=port, time=tb)
+            err.result = result(first, "error", msg)
+            raise err
+        for q, blk in self.system.blocks.items():    # the blocks end where the run ended
+            if self.lay.pieces[q].advance is not None and hasattr(blk, "x"):
+                blk.x[:] = x[self.lay.x_slices[q]]
+        return result(n_steps + 1, "finished", f"reached stop_time {t0 + n_steps * self.h:g} s")
+
+    def batch(self, n_steps: int, *, params: Sequence[Mapping] = (),
+              x0: Sequence[Mapping] = (), seeds: Sequence[Mapping] = (), t0: float = 0.0,
+              every: int = 1, threads: int = 1) -> tuple[np.ndarray, dict]:
+        """Run ``B`` flights at once: flight ``b`` takes ``params[b]``
+        (``{"plant.m": 0.8, "wind": [0.5, 0, 0]}``: a block's parameter, or
+        a Constant's value), ``x0[b]`` (``{"plant": x}``) and ``seeds[b]``
+        (``{"noise_pos": 3}``). Returns the time of the kept samples (every
+        ``every``-th step) and ``{signal: array (B, N, *shape)}``; a flight
+        that diverges has NaN from there on."""
+        B = max(len(params), len(x0), len(seeds), 1)
+        self._refresh()
+
+        def pick(seq, b):
+            return seq[b] if seq else {}
+
+        X = np.stack([self._start_state(pick(x0, b)) for b in range(B)], axis=1)
+        P = np.stack([self._params(pick(params, b)) for b in range(B)], axis=1)
+        n_w = n_steps + self.M
+        W = np.concatenate([self._exogenous(n_w, pick(seeds, b)) for b in range(B)], axis=1) \
+            if self.lay.nw else np.zeros((0, n_w * B))
+        M, h = self.M, self.h
+        n_sup = n_steps // M
+        chunk_b, one_b = self._caller("chunk", B, threads), self._caller("one", B, threads)
+        keep = []
+        k = 0
+
+        def wcols(a, b_):        # columns [a, b_) of every flight's exogenous block
+            if not self.lay.nw:
+                return np.zeros((0, (b_ - a) * B))
+            return np.hstack([W[:, f * n_w + a:f * n_w + b_] for f in range(B)])
+
+        while k < n_sup:
+            count = CHUNK if n_sup - k >= CHUNK else 1
+            fn = chunk_b if count == CHUNK else one_b
+            t = np.tile(t0 + (k + np.arange(count)) * M * h, B).reshape(1, -1)
+            xn, y = fn(X, P, t, wcols(k * M, (k + count) * M))
+            if self.lay.nx:                   # the state after the chunk's last super-step
+                X = xn.reshape(self.lay.nx, B, count)[:, :, -1].copy()
+            keep.append(y.reshape(-1, B, count * M).copy())
+            k += count
+        _, y = one_b(X, P, np.full((1, B), t0 + n_steps * h), wcols(n_steps, n_steps + M))
+        keep.append(y.reshape(-1, B, M)[:, :, :1].copy())
+        Y = np.concatenate(keep, axis=2)[:, :, ::every]        # (rows, B, N)
+        time = t0 + np.arange(n_steps + 1)[::every] * h
+        out, r = {}, 0
+        for s in self.lay.out_slots:
+            n = self.lay.sizes[s]
+            out[s] = np.moveaxis(Y[r:r + n], 0, -1).reshape(B, Y.shape[2],
+                                                            *self.lay.shapes[s])
+            r += n
+        return time, out
+
+
+def fuse(system, step: float, ratios: Mapping[str, int]) -> FusedLoop | None:
+    """The fused loop of ``system``, or None when a block cannot take part."""
+    if not can_fuse(system):
+        return None
+    return FusedLoop(system, step, ratios)
