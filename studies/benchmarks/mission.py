@@ -3,9 +3,12 @@
 The Fig. 4.11 mission (first start) through the master: the quad-rotor at
 1 kHz RK4 (10 sub-steps of 1 ms per 10 ms communication step), the fuzzy
 controller at 100 Hz, the sequencer at 20 Hz; once with the CasADi plant
-(JIT-compiled) and once with the exported FMI 2.0 plant FMU, in one run.
-Prints the median of repeats. Target: at least 500. Published figures for
-peers: gym-pybullet-drones about 16, safe-control-gym about 9.
+(JIT-compiled), its controller and plant fused (one compiled call for the
+four steps between the sequencer's samples: :mod:`toolbox.core.fusion`) and
+block by block, and once with the exported FMI 2.0 plant FMU (which cannot
+fuse: the controller alone is then a block), in one run. Prints the median
+of repeats. Target: at least 1,500 fused. Published figures for peers:
+gym-pybullet-drones about 16, safe-control-gym about 9.
 
 Run: ``.venv/bin/python studies/benchmarks/mission.py [--repeats 5]``
 """
@@ -32,9 +35,9 @@ def main() -> None:
     cfg = mission_settings(sc)
     rtf = {}
     masters = {}
-    for plant in ("native", "fmu"):
+    for plant, fuse in (("native", True), ("native", False), ("fmu", True)):
         d, _, T = build_mission(sc, cfg, plant=plant)
-        masters[plant] = Master(d, T)
+        masters[f"{plant}, {'fused' if fuse else 'block by block'}"] = Master(d, T, fuse=fuse)
     for plant in masters:
         rtf[plant] = []
     for _ in range(args.repeats):           # interleaved: load drifts hit both
@@ -44,8 +47,8 @@ def main() -> None:
             rtf[plant].append(args.stop / (time.perf_counter() - t0))
     print(f"mission {sc.name}, {args.stop:g} s simulated, median of {args.repeats}")
     for plant, v in rtf.items():
-        print(f"  plant {plant:6s}: real-time factor {statistics.median(v):7.1f} "
-              f"(min {min(v):.1f}, max {max(v):.1f}; target 500)")
+        print(f"  plant {plant:22s}: real-time factor {statistics.median(v):7.1f} "
+              f"(min {min(v):.1f}, max {max(v):.1f}; target 1500 fused)")
 
 
 if __name__ == "__main__":

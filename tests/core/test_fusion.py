@@ -181,3 +181,34 @@ def test_diagrams_that_cannot_fuse_run_block_by_block():
     d2.connect("F.y", "plant.F")
     assert Master(d2, 0.01).run(0.1).meta.get("fused")
     assert not Master(d2, 0.01, fuse=False).run(0.1).meta.get("fused")
+
+
+def test_a_mission_fuses_its_controller_and_plant_and_flies_the_same(monkeypatch):
+    """The waypoint sequencer and the traffic stay Python blocks; the
+    controller and the plant run as a fused group (segments and one
+    advance): the same flight to 1e-12."""
+    from toolbox.navigation.mission import build_mission, mission_settings
+    from toolbox.navigation.scenario import load_scenario
+
+    sc = load_scenario("fig4_18")
+    cfg = mission_settings(sc)
+    runs = {}
+    for fuse in (False, True):
+        d, _, T = build_mission(sc, cfg, jit=False)
+        m = Master(d, T, fuse=fuse)
+        runs[fuse] = m.run(40.0)
+        if fuse:
+            assert m._group and set(m._group.members) == {"ctrl", "plant"}
+            assert len(m._group.segments) == 2        # plant outputs; controller, plant inputs
+    _assert_equal(runs[False], runs[True])
+    assert runs[True]["seq.holding"].any()            # it waited for the crossing traffic
+    # a stop between the sequencer's samples (inside a run of inner steps): the
+    # same end, the same last sample, the same final state of the plant
+    ends = {}
+    for fuse in (False, True):
+        d, _, T = build_mission(sc, cfg, jit=False)
+        res = Master(d, T, fuse=fuse).run(40.0, stop_when=lambda t, v: t >= 23.37 - 1e-9)
+        ends[fuse] = (res, d.blocks["plant"].x.copy())
+    _assert_equal(ends[False][0], ends[True][0])
+    assert ends[True][0].time[-1] == pytest.approx(23.37)
+    np.testing.assert_allclose(ends[True][1], ends[False][1], rtol=0, atol=1e-12)

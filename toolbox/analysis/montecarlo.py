@@ -40,7 +40,8 @@ METRICS = {"settling_time_s": ("settling time (2 %, slowest axis)", "s"),
            "peak_tilt_rad": ("peak tilt", "rad"),
            "effort_N2s": ("control effort", "N2 s")}
 #: flights per batch (one compiled call per chunk of super-steps for all of them)
-BATCH = 50
+BATCH = 100
+_LOOPS: dict = {}            # per process: the fused loop of each controller and study
 
 
 def _dist():
@@ -161,11 +162,15 @@ def run_chunk(task) -> list[dict]:
     from toolbox.core.fusion import FusedLoop
 
     controller, study, draws, indices, keep = task
-    d, ref, p = _diagram(controller, study)
-    system = d.build()
-    loop = FusedLoop(system, study.step, Master(system, study.step)._ratios,
-                     record=("plant.pos", "plant.att", "plant.thrust", "plant.saturation"))
-    noise = [q for q in system.blocks if q.startswith("noise_")]
+    key = (controller, study.stop, study.step, study.axis, study.size,
+           tuple(sorted(study.noise.items())))
+    if key not in _LOOPS:                # built once per process (the compiled code is cached)
+        d, ref, p = _diagram(controller, study)
+        system = d.build()
+        loop = FusedLoop(system, study.step, Master(system, study.step)._ratios,
+                         record=("plant.pos", "plant.att", "plant.thrust", "plant.saturation"))
+        _LOOPS[key] = (loop, ref, p, [q for q in system.blocks if q.startswith("noise_")])
+    loop, ref, p, noise = _LOOPS[key]
     flights = [_flight_params(draws, i, p, noise) for i in indices]
     n = round(study.stop / study.step)
     t, out = loop.batch(n, params=[f[0] for f in flights], seeds=[f[1] for f in flights],

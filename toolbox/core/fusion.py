@@ -67,6 +67,7 @@ class Piece:
     p_names: tuple = ()
     seed: int | None = None
     current: Callable | None = None      # () -> (x0, p): the block's values now
+    both: Callable | None = None         # (x, u, p, t, w, dt) -> (outputs, x_next) at once
 
 
 def cache_dir() -> Path:
@@ -192,12 +193,31 @@ class _Caller:
             self.buf.set_arg(i, memoryview(a))
         for i, a in enumerate(self.outs):
             self.buf.set_res(i, memoryview(a))
+        # columns (the per-step calls) are written and read as flat views
+        self.in_flat = [a[0] if a.shape[0] == 1 else None for a in self.ins]
+        self.out_flat = [a[0] if a.shape[0] == 1 else None for a in self.outs]
 
     def __call__(self, *args):
         for dst, a in zip(self.ins, args):
             dst[...] = np.asarray(a, float).reshape(dst.shape[::-1]).T
         self.trigger()
         return [o.T for o in self.outs]
+
+    def columns(self, *args):
+        """As calling it, for column inputs and outputs: the outputs as flat
+        views of the buffers (valid until the next call)."""
+        for flat, a in zip(self.in_flat, args):
+            flat[...] = a
+        self.trigger()
+        return self.out_flat
+
+
+def _same(a, b) -> bool:
+    """The same symbolic value: the same node, or equal constants."""
+    if a is b:
+        return True
+    return isinstance(a, ca.DM) and isinstance(b, ca.DM) and a.shape == b.shape and \
+        bool(np.array_equal(np.array(a), np.array(b)))
 
 
 def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
@@ -216,6 +236,7 @@ def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
     for i in range(M):
         t = T0 + i * h
         vals: dict = {}
+        pending: dict = {}      # block -> (inputs at its last evaluation, next state)
 
         def inputs(q, evaluating):
             """A block's inputs now; while its outputs are evaluated, an input
@@ -240,7 +261,12 @@ def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
                 for o in blk.outputs:
                     vals[f"{q}.{o.name}"] = held[f"{q}.{o.name}"]
                 continue
-            y = pc.output(x[q], inputs(q, True), p[q], t, W[lay.w_slices[q], i])
+            u = inputs(q, True)
+            if kind == "all" and pc.both is not None:      # its last evaluation this step
+                y, pending[q] = pc.both(x[q], u, p[q], t, W[lay.w_slices[q], i], m * h)
+                pending[q] = (u, pending[q])
+            else:
+                y = pc.output(x[q], u, p[q], t, W[lay.w_slices[q], i])
             for o in blk.outputs:
                 if kind == "all" or not blk.depends_on(o.name):
                     vals[f"{q}.{o.name}"] = _col(y[o.name], o.size)
@@ -250,7 +276,11 @@ def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
             pc, m = lay.pieces[q], lay.ratios[q]
             if pc.advance is None or i % m:
                 continue
-            x[q] = pc.advance(x[q], inputs(q, False), p[q], t, W[lay.w_slices[q], i], m * h)
+            u = inputs(q, False)
+            if q in pending and all(_same(u[n], v) for n, v in pending[q][0].items()):
+                x[q] = pending[q][1]              # its inputs were final when it was evaluated
+            else:
+                x[q] = pc.advance(x[q], u, p[q], t, W[lay.w_slices[q], i], m * h)
     x_next = ca.vertcat(*[x[q] for q in lay.names]) if lay.nx else ca.MX(0, 1)
     return ca.Function("superstep", [X, P, T0, W], [x_next, ca.horzcat(*cols)],
                        ["x", "p", "t0", "w"], ["x_next", "y"])
@@ -481,3 +511,235 @@ def fuse(system, step: float, ratios: Mapping[str, int]) -> FusedLoop | None:
     if not can_fuse(system):
         return None
     return FusedLoop(system, step, ratios)
+
+
+# ------------------------------------------------- part of a diagram fused
+class FusedGroup:
+    """The CasADi blocks of one rate in a diagram that also has blocks that
+    cannot fuse (Python blocks, FMUs): the master keeps the others and runs
+    these through compiled functions, one per run of consecutive group
+    events in the system's order (a *segment*: their outputs at once) and
+    one for their advance. The master's slots, names and semantics stay;
+    only the calls change (:meth:`toolbox.core.master.Master._plan`)."""
+
+    def __init__(self, system, members: Sequence[str], ratio: int, step: float):
+        self.system, self.members, self.ratio, self.h = system, list(members), int(ratio), step
+        self.name = "+".join(self.members)
+        self.pieces = {q: system.blocks[q]._fusion() for q in self.members}
+        xs, ps = {}, {}
+        nx = np_ = 0
+        for q in self.members:
+            pc = self.pieces[q]
+            xs[q] = slice(nx, nx + len(pc.x0))
+            nx += len(pc.x0)
+            ps[q] = slice(np_, np_ + len(pc.p))
+            np_ += len(pc.p)
+        self.x_slices, self.p_slices, self.nx, self.np_ = xs, ps, nx, np_
+        mine = set(self.members)
+        self.segments = []                # [(events, input paths, output paths)]
+        run: list = []
+        for ev in system.events:
+            if ev[0] in mine:
+                run.append(ev)
+            elif run:
+                self.segments.append(run)
+                run = []
+        if run:
+            self.segments.append(run)
+        X, P, T = ca.MX.sym("x", nx), ca.MX.sym("p", np_), ca.MX.sym("t")
+        x = {q: X[xs[q]] for q in self.members}
+        p = {q: P[ps[q]] for q in self.members}
+        exposed = {t: system.exposed_defaults[n] for n, targets in system.exposed_in.items()
+                   for t in targets}
+        fns, specs = [], []
+
+        def read(q, port, vals, syms):
+            path = f"{q}.{port.name}"
+            if path not in system.wires:
+                return _col(exposed[path] if path in exposed else port.default, port.size)
+            src = system.wires[path]
+            if src in vals:
+                return vals[src]
+            if src not in syms:
+                syms[src] = ca.MX.sym(src.replace(".", "_"), port.size)
+            return syms[src]
+
+        # a member whose every input is final at its last event (as the master's
+        # plan says) gets its next state from that evaluation (Piece.both): its
+        # segment returns it, and no advance evaluates the block again
+        written, last = {}, {}
+        for e, (q, kind) in enumerate(system.events):
+            last[q] = e
+            for o in system.blocks[q].outputs:
+                if kind == "all" or not system.blocks[q].depends_on(o.name):
+                    written.setdefault(f"{q}.{o.name}", e)
+        final = {q for q in self.members if self.pieces[q].both is not None and all(
+            written.get(system.wires[f"{q}.{port.name}"], -1) < last[q]
+            for port in system.blocks[q].inputs if f"{q}.{port.name}" in system.wires)}
+        dt = self.ratio * step
+        self.early = []                  # per segment: members whose next state it returns
+        for k, seg in enumerate(self.segments):
+            vals, syms, outs, early, x_next = {}, {}, [], [], []
+            for e, (q, kind) in enumerate(seg):
+                blk, pc = system.blocks[q], self.pieces[q]
+                u = {port.name: read(q, port, vals, syms) for port in blk.inputs}
+                is_last = not any(q2 == q for q2, _ in seg[e + 1:]) and \
+                    all(q not in {a for a, _ in s} for s in self.segments[k + 1:])
+                if q in final and is_last:
+                    y, xn = pc.both(x[q], u, p[q], T, ca.MX(0, 1), dt)
+                    early.append(q)
+                    x_next.append(xn)
+                else:
+                    y = pc.output(x[q], u, p[q], T, ca.MX(0, 1))
+                for o in blk.outputs:
+                    if kind == "all" or not blk.depends_on(o.name):
+                        path = f"{q}.{o.name}"
+                        vals[path] = _col(y[o.name], o.size)
+                        if path not in outs:
+                            outs.append(path)
+            fns.append(ca.Function(f"segment{k}", [X, P, T, *syms.values()],
+                                   [vals[o] for o in outs]
+                                   + [ca.vertcat(*x_next) if x_next else ca.MX(0, 1)]))
+            specs.append((list(syms), outs))
+            self.early.append(early)
+        syms, nxt = {}, []
+        self.late = [q for q in self.members
+                     if self.pieces[q].advance is not None and q not in final]
+        for q in self.late:
+            pc, blk = self.pieces[q], system.blocks[q]
+            u = {port.name: read(q, port, {}, syms) for port in blk.inputs}
+            nxt.append(pc.advance(x[q], u, p[q], T, ca.MX(0, 1), dt))
+        fns.append(ca.Function("advance", [X, P, T, *syms.values()],
+                               [ca.vertcat(*nxt) if nxt else ca.MX(0, 1)]))
+        self.advance_inputs = list(syms)
+        self._read, self._final, self._x, self._p, self._T = read, final, x, p, T
+        self._X, self._P = X, P
+        key = "\n".join(f.serialize() for f in fns)
+        compiled_fns = compiled(key, lambda: fns, "group")
+        self.callers = [_Caller(f) for f in compiled_fns]
+        self.specs = specs
+        self.shapes = {f"{q}.{o.name}": o.shape for q in self.members
+                       for o in system.blocks[q].outputs}
+        self.x = np.zeros(nx)
+        self.p = np.zeros(np_)
+        self.x_next = np.zeros(nx)       # the next state, as the segments return it
+
+    def build_inner(self, R: int) -> None:
+        """``R - 1`` steps in one compiled call, for the steps at which no
+        other block of the diagram is evaluated: the group's inputs from
+        outside are held, its outputs go to the master's slots row by row
+        (:meth:`inner`)."""
+        system, read, x = self.system, self._read, dict(self._x)
+        p, T, dt = self._p, self._T, self.ratio * self.h
+        vals, syms = {}, {}
+        nxt = {}
+        events = [ev for seg in self.segments for ev in seg]
+        for e, (q, kind) in enumerate(events):
+            blk, pc = system.blocks[q], self.pieces[q]
+            u = {port.name: read(q, port, vals, syms) for port in blk.inputs}
+            if q in self._final and not any(q2 == q for q2, _ in events[e + 1:]):
+                y, nxt[q] = pc.both(x[q], u, p[q], T, ca.MX(0, 1), dt)
+            else:
+                y = pc.output(x[q], u, p[q], T, ca.MX(0, 1))
+            for o in blk.outputs:
+                if kind == "all" or not blk.depends_on(o.name):
+                    vals[f"{q}.{o.name}"] = _col(y[o.name], o.size)
+        for q in self.late:
+            blk, pc = system.blocks[q], self.pieces[q]
+            u = {port.name: read(q, port, vals, syms) for port in blk.inputs}
+            nxt[q] = pc.advance(x[q], u, p[q], T, ca.MX(0, 1), dt)
+        order = [f"{q}.{o.name}" for q in self.members for o in system.blocks[q].outputs]
+        xn = ca.vertcat(*[nxt.get(q, x[q]) for q in self.members])
+        step = ca.Function("inner_step", [self._X, self._P, T, *syms.values()],
+                           [xn, ca.vertcat(*[vals[o] for o in order])])
+
+        def make():
+            acc = step.mapaccum(R - 1)
+            sym = [ca.MX.sym("x", self.nx), ca.MX.sym("p", self.np_), ca.MX.sym("t", 1, R - 1),
+                   *[ca.MX.sym(f"u{i}", step.size_in(3 + i)) for i in range(len(syms))]]
+            return [ca.Function("inner", sym, acc(*sym))]
+
+        (fn,) = compiled(f"inner {R}\n{step.serialize()}", make, "group")
+        self._inner = _Caller(fn)
+        self.inner_inputs = list(syms)
+        self.inner_outputs, r = [], 0
+        for o in order:
+            n = int(np.prod(self.shapes[o])) if self.shapes[o] else 1
+            self.inner_outputs.append((o, r, r + n, not self.shapes[o]))
+            r += n
+        self.R = R
+
+    def inner(self, t: float, u: list):
+        """``(states after each step, outputs at each step)`` of the ``R - 1``
+        inner steps from ``t`` (s), the group's state advanced to their end."""
+        times = t + np.arange(self.R - 1) * self.h
+        xs, ys = self._inner(self.x, self.p, times.reshape(1, -1), *u)
+        return xs, ys
+
+    # the group as the master sees it (a block without ports of its own)
+    outputs: tuple = ()
+    inputs: tuple = ()
+
+    def _start(self, t0):
+        for q in self.members:
+            pc = self.pieces[q]
+            x0, p = pc.current() if pc.current is not None else (pc.x0, pc.p)
+            self.x[self.x_slices[q]] = np.asarray(x0, float).ravel()
+            self.x_next[self.x_slices[q]] = self.x[self.x_slices[q]]
+            self.p[self.p_slices[q]] = np.asarray(p, float).ravel()
+
+    def segment(self, k: int):
+        """``fn(t, u) -> {output path: value}`` of segment ``k``, for the
+        master's evaluation plan; ``u`` maps the input paths to values."""
+        caller, (ins, outs) = self.callers[k], self.specs[k]
+        scalar = [not self.shapes[o] for o in outs]
+        call, x, p, x_next = caller.columns, self.x, self.p, self.x_next
+        early = [self.x_slices[q] for q in self.early[k]]
+
+        def fn(t, u):
+            res = call(x, p, t, *[u[i] for i in ins])
+            a = 0
+            for sl in early:
+                n = sl.stop - sl.start
+                x_next[sl] = res[-1][a:a + n]
+                a += n
+            return {o: (float(r[0]) if s else r.copy()) for o, r, s in zip(outs, res, scalar)}
+        return fn
+
+    def _advance(self, t, dt, u):
+        if self.late:
+            (xn,) = self.callers[-1].columns(self.x, self.p, t,
+                                              *[u[i] for i in self.advance_inputs])
+            a = 0
+            for q in self.late:
+                sl = self.x_slices[q]
+                n = sl.stop - sl.start
+                self.x_next[sl] = xn[a:a + n]
+                a += n
+        self.x[:] = self.x_next
+
+    def _stop(self):
+        for q in self.members:
+            blk = self.system.blocks[q]
+            if self.pieces[q].advance is not None and hasattr(blk, "x"):
+                blk.x[:] = self.x[self.x_slices[q]]
+
+
+def group(system, ratios: Mapping[str, int], step: float) -> FusedGroup | None:
+    """The largest set of fusable blocks of one rate (at least two, none
+    with exogenous inputs) of a diagram that does not fuse whole."""
+    by_rate: dict = {}
+    for q, blk in system.blocks.items():
+        if getattr(blk, "_fusion", None) is None or isinstance(blk, type(None)):
+            continue
+        if any(len(p.shape) > 1 or p.kind != "float" for p in (*blk.inputs, *blk.outputs)):
+            continue
+        if type(blk).__name__ == "GaussianNoise":          # exogenous draws: whole loops only
+            continue
+        by_rate.setdefault(ratios[q], []).append(q)
+    if not by_rate:
+        return None
+    ratio, members = max(by_rate.items(), key=lambda kv: len(kv[1]))
+    if len(members) < 2:
+        return None
+    return FusedGroup(system, members, ratio, step)

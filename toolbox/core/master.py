@@ -183,7 +183,59 @@ class Master:
         for q, blk in sys_.blocks.items():
             final = all(written_at.get(i, -1) < last_event[q] for _, i in inputs[q])
             advances.append((q, blk, self._ratios[q], inputs[q], final, slot_of[q]))
+        group = self._group_fusion()
+        if group is not None:
+            evals, advances = self._fused_plan(group, index, evals, advances)
         return index, ports, vals, evals, advances
+
+    def _inner_steps(self, n_steps: int):
+        """``(group, R)`` when the fused group alone is evaluated at the steps
+        between multiples of ``R`` (every other block's period a multiple of
+        ``R`` > 1, the group's 1, ``n_steps`` a multiple of ``R``); else
+        ``(None, 0)``."""
+        group = self._group_fusion()
+        if group is None or group.ratio != 1:
+            return None, 0
+        others = [self._ratios[q] for q in self.system.blocks if q not in set(group.members)]
+        R = math.gcd(*others) if others else 0
+        if R < 2 or n_steps % R:
+            return None, 0
+        if getattr(group, "R", None) != R:
+            group.build_inner(R)
+        return group, R
+
+    def _group_fusion(self):
+        """The fused group of this diagram's CasADi blocks when the diagram
+        does not fuse whole (:class:`toolbox.core.fusion.FusedGroup`)."""
+        if not self.fuse or self.method != "gauss-seidel":
+            return None
+        if getattr(self, "_group", None) is None:
+            from toolbox.core import fusion
+
+            self._group = fusion.group(self.system, self._ratios, self.step) or False
+        return self._group or None
+
+    def _fused_plan(self, group, index, evals, advances):
+        """The plans with the group's blocks replaced by its segments (one
+        compiled call for each run of consecutive group events) and its one
+        advance."""
+        members = set(group.members)
+        b_group = len(self.system.blocks)          # its own slot for last_u
+        out, k = [], 0
+        for entry in evals:
+            if entry[0] not in members:
+                out.append(entry)
+                continue
+            if out and out[-1][0] == group.name:   # the same run of group events
+                continue
+            ins, outs = group.specs[k]
+            out.append((group.name, group, group.ratio, tuple((i, index[i]) for i in ins),
+                        tuple((o, index[o]) for o in outs), group.segment(k), b_group))
+            k += 1
+        adv = [a for a in advances if a[0] not in members]
+        adv.append((group.name, group, group.ratio,
+                    tuple((i, index[i]) for i in group.advance_inputs), False, b_group))
+        return out, adv
 
     # ------------------------------------------------------------------- run
     def run(self, stop_time: float, *, record: Iterable[str] | None = None,
@@ -243,7 +295,10 @@ class Master:
         # then), which keeps a run that records little fast
         watch = sorted(set(rec_idx))
         paths = {i: p for p, i in index.items()}
+        group, R = self._inner_steps(n_steps)
         chunk = max(1, min(_CHUNK, n_steps + 1))
+        if group is not None and chunk > R:      # a run of inner steps never crosses a chunk
+            chunk -= chunk % R
         bufs = {i: np.zeros((chunk, *ports[paths[i]].shape), dtype=ports[paths[i]].dtype)
                 for i in watch}
         stored: dict[int, list[np.ndarray]] = {i: [] for i in rec_idx}
@@ -321,7 +376,13 @@ class Master:
 
         wall = _time.perf_counter()
         started = []
-        last_u: list = [None] * len(advances)
+        last_u: list = [None] * (len(self.system.blocks) + 1)
+        if group is not None:
+            g_out = [(index[o], r0, r1, s) for o, r0, r1, s in group.inner_outputs]
+            g_in = [index[i] for i in group.inner_inputs]
+            rows_of = {i: (r0, r1) for i, r0, r1, _ in g_out}
+            rec_group = [(b, *rows_of[i]) for i, b in buf_items if i in rows_of]
+            rec_held = [(i, b) for i, b in buf_items if i not in rows_of]
         try:
             for q, blk, *_ in advances:
                 where = (q, "start")
@@ -374,6 +435,42 @@ class Master:
                     status, reason = "terminated", str(ending)
                     break
                 k += 1
+                if group is not None and k % R:
+                    # the R - 1 steps at which only the fused group is evaluated: one
+                    # compiled call; the recorded rows written at once
+                    where = (group.name, "output")
+                    xs, ys = group.inner(t0 + k * h, [vals[i] for i in g_in])
+                    n_in = R - 1
+                    for b, r0, r1 in rec_group:
+                        b[j:j + n_in] = ys[r0:r1].T.reshape((n_in, *b.shape[1:]))
+                    for i, b in rec_held:
+                        b[j:j + n_in] = vals[i]
+                    last = n_in - 1
+                    if stop_when is not None:
+                        for r in range(n_in):
+                            for i, r0, r1, scalar in g_out:
+                                vals[i] = float(ys[r0, r]) if scalar else ys[r0:r1, r]
+                            if stop_when(t0 + (k + r) * h, values_view):
+                                status = "stopped"
+                                reason = f"stop_when returned True at t = {t0 + (k + r) * h:g} s"
+                                last = r
+                                break
+                    for i, r0, r1, scalar in g_out:      # the values the next step reads
+                        vals[i] = float(ys[r0, last]) if scalar else ys[r0:r1, last].copy()
+                    j += last + 1
+                    if j == chunk:
+                        bad = flush(j)
+                        j = 0
+                        if bad is not None:
+                            raise nonfinite_error(bad)
+                        if bar is not None:
+                            bar.update(chunk)
+                    if last < n_in - 1 or status == "stopped":
+                        if last:         # the group's state where the run ends
+                            group.x[:] = xs[:, last - 1]
+                        break
+                    group.x[:] = xs[:, -1]
+                    k += n_in
             bad = flush(j)
             j = 0
             if bad is not None:

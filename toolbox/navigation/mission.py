@@ -98,7 +98,7 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
         d.connect(f"plant.{s}", f"ctrl.{s}")
     d.connect("ctrl.F", "plant.F")
     if sc.moving:
-        d.add(MovingObstacles("traffic", sc.moving))
+        d.add(MovingObstacles("traffic", sc.moving, sample_period=seq.sample_period))
         d.connect("traffic.pos", "seq.obstacles_pos")
         d.connect("traffic.vel", "seq.obstacles_vel")
     return d, path, T

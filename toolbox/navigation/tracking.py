@@ -48,15 +48,17 @@ __all__ = ["WaypointSequencer", "MovingObstacles"]
 
 class MovingObstacles(Block):
     """Positions ``pos`` (n, 3, m) and velocities ``vel`` (n, 3, m/s) of
-    moving spheres at time t."""
+    moving spheres at time t; ``sample_period`` (s) that of the block that
+    reads them (the sequencer), so that it is evaluated only then."""
 
     feedthrough = {"pos": (), "vel": ()}
 
-    def __init__(self, name: str, obstacles: Sequence[MovingSphere]):
+    def __init__(self, name: str, obstacles: Sequence[MovingSphere], *,
+                 sample_period: float | None = None):
         self.obstacles = list(obstacles)
         n = max(1, len(self.obstacles))
         self.outputs = (Port("pos", (n, 3), "m", "centres"), Port("vel", (n, 3), "m/s"))
-        super().__init__(name)
+        super().__init__(name, sample_period=sample_period)
         self._p0 = np.array([o.p0 for o in self.obstacles] or [[1e9, 1e9, 1e9]])
         self._v = np.array([o.velocity for o in self.obstacles] or [[0.0, 0.0, 0.0]])
 

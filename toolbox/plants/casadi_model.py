@@ -631,8 +631,19 @@ class CasadiBlock(Block):
         def advance(x, u, p, t, w, dt):
             return step(x, stack(u), p, dt)
 
+        # outputs and next state in one function of the model's own expressions:
+        # a discrete controller's update shares its outputs' nodes (evaluated once)
+        dt = ca.SX.sym("dt")
+        x_next = m.f if m.discrete else step(m.x, m.u, m.p, dt)
+        both_fun = ca.Function("both", [m.x, m.u, m.p, dt], [m.h, x_next])
+
+        def both(x, u, p, t, w, dt_):
+            y, xn = both_fun(x, stack(u), p, dt_)
+            return {name: y[a:b] for name, a, b, _ in outs}, xn
+
         return Piece(self.x0.copy(), self._p.copy(), output, advance if m.nx else None,
-                     p_names=tuple(m.param_names), current=lambda: (self.x0, self._p))
+                     p_names=tuple(m.param_names), current=lambda: (self.x0, self._p),
+                     both=both if m.nx else None)
 
     def _param_changed(self, name: str) -> None:
         if hasattr(self, "_p"):
