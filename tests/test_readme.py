@@ -61,5 +61,7 @@ def test_the_readme_python_examples_run_as_written(files, monkeypatch):
     assert ns["ft"].get("String_output") == "hello"
     assert ns["path"].choice and ns["path"].length == pytest.approx(82.43, abs=0.05)
     assert np.allclose(ns["u0"], 0.65 * 9.81 / 4)
+    z = ns["out"]["plant.pos"][:, -1, 2]
+    assert ns["out"]["plant.pos"].shape == (3, 1001, 3) and z[0] > z[1] > z[2]
     for name in ("ball", "arr", "ft"):
         ns[name].close()

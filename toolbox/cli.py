@@ -334,6 +334,12 @@ def _demo(args) -> int:
         if c in J and f"{c} (tuned)" in J:
             print(f"  {c}: common objective {J[c]:.1f} with the design rule, "
                   f"{J[f'{c} (tuned)']:.1f} tuned")
+    mc = summary["montecarlo"]
+    print(f"montecarlo ({mc['samples']} flights per controller, random mass, inertia, wind, "
+          "noise): " + ", ".join(
+              f"{c} failed {100 * m['failure_rate']:.0f} % (median settling "
+              f"{_num(m['settling_time_s']['p50'], '.1f')} s)"
+              for c, m in mc["controllers"].items()))
     t = summary["tune_pid"]
     print(f"tune pid ({t['evaluations']} evaluations): objective {t['objective_before']:.1f} -> "
           f"{t['objective_after']:.1f}")

@@ -16,7 +16,8 @@ traffic), in ``mission_fig4_11_<start>/`` and ``mission_fig4_18/``. Then:
    settling time per axis and the plots of the dissertation (3D trace,
    velocity and position per axis);
 4. the comparison of the fuzzy controller against PID and LQR
-   (``toolbox study compare --tuned``) in ``compare/``: the design-rule
+   (``toolbox study compare --tuned``) in ``compare/``, and a Monte Carlo
+   robustness study of 100 flights per controller in ``montecarlo/``: the design-rule
    controllers and the ones tuned on the common objective
    (``models/*/*_tuned.toml``, made by ``toolbox tune``), each scored by that
    objective; a short ``toolbox tune`` of the PID in ``tune_pid/``; the loop
@@ -124,6 +125,7 @@ def _run(out: Path) -> dict:
                           "table": str(out / "compare" / "table.md"),
                           "objective": tuned_part(cmp.runs)}
     summary["tune_pid"] = tune_part(out / "tune_pid")
+    summary["montecarlo"] = montecarlo_part(out / "montecarlo")
     summary["margins"] = margins_part(out / "margins")
     from toolbox.navigation.study import plan_scenario
 
@@ -163,6 +165,19 @@ def tuned_part(runs) -> dict:
     for name, task in gains.items():          # the margin terms, as the tuner adds them
         out[name] += margin_cost(plant_margins(task), obj)["cost"]
     return out
+
+
+def montecarlo_part(out: Path, samples: int = 100) -> dict:
+    """A small ``toolbox study montecarlo`` (100 flights per controller, the
+    study file's distributions): failure rates and median settling times."""
+    from toolbox.analysis.montecarlo import montecarlo_study
+
+    r = montecarlo_study(out, samples=samples, progress=False)
+    return {"samples": r.samples, "wall_time_s": r.wall_time_s,
+            "controllers": {c: {"failure_rate": f.failure_rate, "failures": f.failures,
+                                "overshoot_above_limit_rate": f.overshoot_above_limit_rate,
+                                "settling_time_s": f.percentiles["settling_time_s"]}
+                            for c, f in r.controllers.items()}}
 
 
 def tune_part(out: Path) -> dict:

@@ -92,7 +92,7 @@ def main() -> None:
         fused = Master(d, STEP)
         fused.run(STOP)                          # compiles (or loads from the cache)
         assert fused.run(STOP).meta.get("fused")
-        loop = FusedLoop(d.build(), STEP, fused._ratios, record=("plant.pos",))
+        loop = FusedLoop.of(d, STEP, record=("plant.pos",))
         params = [{"plant.m": 0.65 * f} for f in np.linspace(0.8, 1.2, args.flights)]
         loop.batch(steps, params=params[:2], threads=2)
         t_a = _median_time(lambda: plain.run(STOP), args.repeats)

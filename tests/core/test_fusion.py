@@ -20,7 +20,7 @@ from toolbox.plants import CasadiBlock, ModelBuilder, build_model
 def _both(make, step, stop, **kw):
     """The same diagram run block by block and fused."""
     plain = Master(make(), step, fuse=False).run(stop, **kw)
-    fused = Master(make(), step).run(stop, **kw)
+    fused = Master(make(), step, fuse=True).run(stop, **kw)
     assert fused.meta.get("fused") and not plain.meta.get("fused")
     return plain, fused
 
@@ -117,24 +117,37 @@ def test_a_divergence_stops_where_the_master_stops():
     _assert_equal(a.result, b.result, tol=1e-9 * np.abs(a.result["b.x"]).max())
 
 
-def test_a_loop_is_compiled_once_per_expression(tmp_path, monkeypatch):
+def test_a_loop_is_compiled_when_it_runs_again_and_then_once_per_machine(tmp_path,
+                                                                          monkeypatch):
+    """By default a loop run once runs block by block (the compiler would
+    cost more than it saves); run again, it is compiled, and every later
+    run in any process loads it from the disk cache. fuse=True compiles at
+    once."""
+    import toolbox.core.fusion as fusion
+
     monkeypatch.setenv("TOOLBOX_CACHE", str(tmp_path))
+    monkeypatch.setattr(fusion, "_SEEN", set())         # a fresh process
     case = Case("pid", "z", 1.0, stop=1.0)
-    Master(build_case(case)[0], case.step).run(case.stop)
+    first = Master(build_case(case)[0], case.step).run(case.stop)
+    assert not first.meta.get("fused") and not list(tmp_path.glob("fused_*.so"))
+    second = Master(build_case(case)[0], case.step).run(case.stop)
+    assert second.meta.get("fused")
     libs = sorted(tmp_path.glob("fused_*.so"))
     assert len(libs) == 1
+    _assert_equal(first, second)
     stamp = libs[0].stat().st_mtime_ns
+    monkeypatch.setattr(fusion, "_SEEN", set())         # another process: loads it
     for size in (0.5, 2.0):                 # another reference: same expression, a parameter
         res = Master(build_case(Case("pid", "z", size, stop=1.0))[0], case.step).run(1.0)
         assert res.meta["fused"]
     assert sorted(tmp_path.glob("fused_*.so")) == libs and libs[0].stat().st_mtime_ns == stamp
-    Master(build_case(Case("lqr", "z", 1.0, stop=1.0))[0], case.step).run(1.0)
+    Master(build_case(Case("lqr", "z", 1.0, stop=1.0))[0], case.step, fuse=True).run(1.0)
     assert len(list(tmp_path.glob("fused_*.so"))) == 2      # another controller: another one
 
 
 def test_parameters_set_between_runs_count():
     d, *_ = build_case(Case("pid", "z", 1.0, stop=2.0))
-    m = Master(d, 1e-3)
+    m = Master(d, 1e-3, fuse=True)
     first = m.run(2.0)
     d.blocks["plant"].set_param("m", 0.9)
     heavy = m.run(2.0)
@@ -158,7 +171,7 @@ def test_a_batch_equals_its_single_runs():
         return d
 
     d = make()
-    loop = FusedLoop(d.build(), case.step, Master(d, case.step)._ratios)
+    loop = FusedLoop.of(d, case.step)
     masses, shifts = [0.55, 0.65, 0.8], [0, 5, 9]
     seeds = [{q: b.seed + s for q, b in d.blocks.items() if isinstance(b, GaussianNoise)}
              for s in shifts]
@@ -179,7 +192,7 @@ def test_diagrams_that_cannot_fuse_run_block_by_block():
     d2 = Diagram("const")
     d2.add(CasadiBlock(build_model(), "plant"), Constant("F", np.full(4, 1.6), unit="N"))
     d2.connect("F.y", "plant.F")
-    assert Master(d2, 0.01).run(0.1).meta.get("fused")
+    assert Master(d2, 0.01, fuse=True).run(0.1).meta.get("fused")
     assert not Master(d2, 0.01, fuse=False).run(0.1).meta.get("fused")
 
 

@@ -158,7 +158,6 @@ def run_chunk(task) -> list[dict]:
     task: ``(controller, study, draws, indices, keep)``); with ``keep`` the
     responses too."""
     from toolbox.analysis.metrics import step_metrics
-    from toolbox.core import Master
     from toolbox.core.fusion import FusedLoop
 
     controller, study, draws, indices, keep = task
@@ -166,10 +165,9 @@ def run_chunk(task) -> list[dict]:
            tuple(sorted(study.noise.items())))
     if key not in _LOOPS:                # built once per process (the compiled code is cached)
         d, ref, p = _diagram(controller, study)
-        system = d.build()
-        loop = FusedLoop(system, study.step, Master(system, study.step)._ratios,
-                         record=("plant.pos", "plant.att", "plant.thrust", "plant.saturation"))
-        _LOOPS[key] = (loop, ref, p, [q for q in system.blocks if q.startswith("noise_")])
+        loop = FusedLoop.of(d, study.step, record=("plant.pos", "plant.att", "plant.thrust",
+                                                   "plant.saturation"))
+        _LOOPS[key] = (loop, ref, p, [q for q in loop.system.blocks if q.startswith("noise_")])
     loop, ref, p, noise = _LOOPS[key]
     flights = [_flight_params(draws, i, p, noise) for i in indices]
     n = round(study.stop / study.step)
@@ -284,9 +282,11 @@ def montecarlo_study(out, *, controllers=("fuzzy", "fuzzy_i", "pid", "lqr"),
     for c in controllers:
         controller_kind(c)
     draws = draw(study)
+    wall = time.perf_counter()
+    for c in controllers:       # compiled here once (cached): the workers load them
+        run_chunk((c, study, draws, [0], False))
     chunks = [(c, study, draws, list(range(a, min(a + BATCH, study.samples))), False)
               for c in controllers for a in range(0, study.samples, BATCH)]
-    wall = time.perf_counter()
     results = run_parallel(run_chunk, chunks, scheduler=scheduler, workers=workers,
                            progress=progress)
     rows = {c: [] for c in controllers}

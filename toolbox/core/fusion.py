@@ -77,13 +77,27 @@ def cache_dir() -> Path:
     return Path(root) if root else Path.home() / ".cache" / "toolbox" / "fusion"
 
 
-def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "fused") -> list:
+class NotYet(Exception):
+    """Raised by :func:`compiled` under ``when="auto"``: the code is neither
+    cached nor asked for before in this process; the caller runs without it."""
+
+
+_SEEN: set = set()          # keys asked for once in this process (when="auto")
+
+
+def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "fused",
+             when: str = "always") -> list:
     """The functions ``make()`` returns, generated as one C file, compiled
     with gcc (-O2) and loaded back (``casadi.external``), in their order.
     They are cached on disk under the hash of ``key`` (a text that fixes
     them, such as the serialised expression), so a second run in any
     process skips both ``make()`` and the compiler. Without gcc, the
-    functions themselves (CasADi's virtual machine)."""
+    functions themselves (CasADi's virtual machine).
+
+    ``when="auto"`` compiles only what is cached already or was asked for
+    before in this process (:class:`NotYet` otherwise): a loop run once
+    does not pay the compiler (about 1-3 s) for a run that takes less; one
+    run again (a sweep, a tuner, a rerun) does, once per machine."""
     cc = shutil.which("gcc") or shutil.which("cc")
     if cc is None:
         return list(make())
@@ -93,6 +107,9 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
     names = folder / f"{name}_{digest}.names"
     if lib.is_file() and names.is_file():
         return [ca.external(n, str(lib)) for n in names.read_text().split()]
+    if when == "auto" and digest not in _SEEN:   # compile when it comes back: it then pays
+        _SEEN.add(digest)
+        raise NotYet(name)
     functions = list(make())
     cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     for f in functions:
@@ -303,7 +320,7 @@ class FusedLoop:
     """
 
     def __init__(self, system, step: float, ratios: Mapping[str, int],
-                 record: Sequence[str] | None = None):
+                 record: Sequence[str] | None = None, when: str = "always"):
         self.system, self.h = system, float(step)
         self.M = math.lcm(*[int(r) for r in ratios.values()]) if ratios else 1
         self.lay = _layout(system, ratios, record)
@@ -318,8 +335,22 @@ class FusedLoop:
                 out.append(ca.Function(name, sym, acc(*sym), sup.name_in(), sup.name_out()))
             return out
 
-        self._chunk, self._one = compiled(f"{CHUNK}\n{sup.serialize()}", make, "fused")
+        self._chunk, self._one = compiled(f"{CHUNK}\n{sup.serialize()}", make, "fused", when)
         self._callers: dict = {}
+
+    @classmethod
+    def of(cls, diagram, step: float, record: Sequence[str] | None = None) -> "FusedLoop":
+        """The fused loop of a diagram (or built system) at master step
+        ``step`` (s); an error names the block that cannot fuse."""
+        from toolbox.core.master import Master
+
+        m = Master(diagram, step, fuse=False)
+        for q, blk in m.system.blocks.items():
+            if getattr(blk, "_fusion", None) is None:
+                raise ConfigurationError(f"block '{q}' ({type(blk).__name__}) cannot be fused: "
+                                         "only CasADi blocks, Constant, Source(symbolic=True) "
+                                         "and GaussianNoise can")
+        return cls(m.system, step, m._ratios, record)
 
     def _caller(self, which: str, B: int = 1, threads: int = 1) -> _Caller:
         key = (which, B, threads)
@@ -506,11 +537,15 @@ class FusedLoop:
         return time, out
 
 
-def fuse(system, step: float, ratios: Mapping[str, int]) -> FusedLoop | None:
-    """The fused loop of ``system``, or None when a block cannot take part."""
+def fuse(system, step: float, ratios: Mapping[str, int], when: str = "always"):
+    """The fused loop of ``system``; None when a block cannot take part,
+    :class:`NotYet` under ``when="auto"`` (see :func:`compiled`)."""
     if not can_fuse(system):
         return None
-    return FusedLoop(system, step, ratios)
+    try:
+        return FusedLoop(system, step, ratios, when=when)
+    except NotYet:
+        return NotYet
 
 
 # ------------------------------------------------- part of a diagram fused
@@ -522,7 +557,8 @@ class FusedGroup:
     one for their advance. The master's slots, names and semantics stay;
     only the calls change (:meth:`toolbox.core.master.Master._plan`)."""
 
-    def __init__(self, system, members: Sequence[str], ratio: int, step: float):
+    def __init__(self, system, members: Sequence[str], ratio: int, step: float,
+                 when: str = "always"):
         self.system, self.members, self.ratio, self.h = system, list(members), int(ratio), step
         self.name = "+".join(self.members)
         self.pieces = {q: system.blocks[q]._fusion() for q in self.members}
@@ -615,7 +651,7 @@ class FusedGroup:
         self._read, self._final, self._x, self._p, self._T = read, final, x, p, T
         self._X, self._P = X, P
         key = "\n".join(f.serialize() for f in fns)
-        compiled_fns = compiled(key, lambda: fns, "group")
+        compiled_fns = compiled(key, lambda: fns, "group", when)
         self.callers = [_Caller(f) for f in compiled_fns]
         self.specs = specs
         self.shapes = {f"{q}.{o.name}": o.shape for q in self.members
@@ -725,7 +761,7 @@ class FusedGroup:
                 blk.x[:] = self.x[self.x_slices[q]]
 
 
-def group(system, ratios: Mapping[str, int], step: float) -> FusedGroup | None:
+def group(system, ratios: Mapping[str, int], step: float, when: str = "always"):
     """The largest set of fusable blocks of one rate (at least two, none
     with exogenous inputs) of a diagram that does not fuse whole."""
     by_rate: dict = {}
@@ -742,4 +778,7 @@ def group(system, ratios: Mapping[str, int], step: float) -> FusedGroup | None:
     ratio, members = max(by_rate.items(), key=lambda kv: len(kv[1]))
     if len(members) < 2:
         return None
-    return FusedGroup(system, members, ratio, step)
+    try:
+        return FusedGroup(system, members, ratio, step, when)
+    except NotYet:
+        return NotYet

@@ -98,6 +98,12 @@ class Master:
         How outputs reach inputs within a step (see the module notes).
     t0 : float
         Start time in s.
+    fuse : bool or None
+        Run the CasADi blocks as compiled loops (:mod:`toolbox.core.fusion`):
+        True always, False never; None (the default, or ``TOOLBOX_FUSE=1`` /
+        ``0`` to force) when the compiled code is cached on this machine or
+        the same loop was run before in this process (a loop run once does
+        not wait for the compiler). Results are the same either way.
     """
 
     def __init__(self, diagram: Diagram | System, step: float, *,
@@ -118,8 +124,10 @@ class Master:
         self.t0 = float(t0)
         import os
 
-        self.fuse = (os.environ.get("TOOLBOX_FUSE", "1") != "0") if fuse is None else bool(fuse)
+        env = os.environ.get("TOOLBOX_FUSE", "auto")
+        self.fuse = {"0": False, "1": True}.get(env, "auto") if fuse is None else bool(fuse)
         self._fused = None
+        self._runs = 0
         self._ratios = {}
         for q, blk in self.system.blocks.items():
             if blk.sample_period is None:
@@ -209,11 +217,16 @@ class Master:
         does not fuse whole (:class:`toolbox.core.fusion.FusedGroup`)."""
         if not self.fuse or self.method != "gauss-seidel":
             return None
-        if getattr(self, "_group", None) is None:
-            from toolbox.core import fusion
+        from toolbox.core import fusion
 
-            self._group = fusion.group(self.system, self._ratios, self.step) or False
-        return self._group or None
+        # asked once per run: under "auto" a group met for the first time runs
+        # block by block this run and is compiled when the diagram runs again
+        if getattr(self, "_group", None) in (None, fusion.NotYet) and \
+                getattr(self, "_group_run", None) != self._runs:
+            self._group_run = self._runs
+            when = "auto" if self.fuse == "auto" else "always"
+            self._group = fusion.group(self.system, self._ratios, self.step, when) or False
+        return self._group if isinstance(self._group, fusion.FusedGroup) else None
 
     def _fused_plan(self, group, index, evals, advances):
         """The plans with the group's blocks replaced by its segments (one
@@ -264,6 +277,7 @@ class Master:
                 f"{self.step:g} s: use {self.t0 + math.ceil(n_steps) * self.step:.10g} s or "
                 "another step")
         n_steps = int(round(n_steps))
+        self._runs += 1
         fused = self._fused_loop(n_steps, stop_when)
         if fused is not None:
             if record is not None:
@@ -518,9 +532,10 @@ class Master:
             return None
         from toolbox.core import fusion
 
-        if self._fused is None:
-            self._fused = fusion.fuse(self.system, self.step, self._ratios) or False
-        if self._fused is False or n_steps % self._fused.M:
+        if self._fused is None or self._fused is fusion.NotYet:
+            when = "auto" if self.fuse == "auto" else "always"
+            self._fused = fusion.fuse(self.system, self.step, self._ratios, when) or False
+        if self._fused is False or self._fused is fusion.NotYet or n_steps % self._fused.M:
             return None
         return self._fused
 
