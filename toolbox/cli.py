@@ -806,10 +806,6 @@ def _terminated(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        args = _parser().parse_args(argv)
-    except SystemExit as exc:        # a usage error (2) or --help (0)
-        return exc.code if isinstance(exc.code, int) else 2
     import signal
     import threading
 
@@ -818,6 +814,10 @@ def main(argv: list[str] | None = None) -> int:
     if own:
         signal.signal(signal.SIGTERM, _terminated)
     try:
+        try:       # building the parser imports the toolbox: Ctrl-C may come here too
+            args = _parser().parse_args(argv)
+        except SystemExit as exc:        # a usage error (2) or --help (0)
+            return exc.code if isinstance(exc.code, int) else 2
         return args.func(args)
     except ToolboxError as exc:
         return _fail(str(exc))

@@ -242,7 +242,7 @@ def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
     with ``y`` the outputs at each of the ``M`` steps (one column each)."""
     X = ca.MX.sym("x", lay.nx)
     P = ca.MX.sym("p", lay.np_)
-    T0 = ca.MX.sym("t0")
+    T0 = ca.MX.sym("t", 1, M)       # the time of each step, as the master computes it
     W = ca.MX.sym("w", lay.nw, M)
     x = {q: X[lay.x_slices[q]] for q in lay.names}
     p = {q: P[lay.p_slices[q]] for q in lay.names}
@@ -251,7 +251,7 @@ def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
     held: dict = {}
     cols = []
     for i in range(M):
-        t = T0 + i * h
+        t = T0[0, i]
         vals: dict = {}
         pending: dict = {}      # block -> (inputs at its last evaluation, next state)
 
@@ -331,7 +331,7 @@ class FusedLoop:
             for name, n in (("fused_chunk", CHUNK), ("fused_one", 1)):
                 acc = sup.mapaccum(n)          # the state after each of n super-steps
                 sym = [ca.MX.sym("x", lay.nx), ca.MX.sym("p", lay.np_),
-                       ca.MX.sym("t0", 1, n), ca.MX.sym("w", lay.nw, self.M * n)]
+                       ca.MX.sym("t", 1, self.M * n), ca.MX.sym("w", lay.nw, self.M * n)]
                 out.append(ca.Function(name, sym, acc(*sym), sup.name_in(), sup.name_out()))
             return out
 
@@ -413,7 +413,7 @@ class FusedLoop:
             use_chunk = n_sup - k >= CHUNK
             count = CHUNK if use_chunk else 1
             fn = self._caller("chunk" if use_chunk else "one")
-            t = t0 + (k + np.arange(count)) * M * h
+            t = t0 + np.arange(k * M, (k + count) * M) * h      # t0 + k h, as the master
             xn, y = fn(x, p, t.reshape(1, -1), w[:, k * M:(k + count) * M])
             x = xn[:, -1].copy()              # mapaccum gives the state after every super-step
             ys.append(y.copy())
@@ -421,8 +421,8 @@ class FusedLoop:
             if progress is not None:
                 progress(count * M)
         # the last point: the outputs at n_steps (the next super-step's first column)
-        _, y = self._caller("one")(x, p, np.array([[t0 + n_steps * h]]),
-                                   w[:, n_steps:n_steps + M])
+        _, y = self._caller("one")(x, p, (t0 + np.arange(n_steps, n_steps + M) * h)
+                                   .reshape(1, -1), w[:, n_steps:n_steps + M])
         ys.append(y[:, :1].copy())
         return x, np.hstack(ys)
 
@@ -518,13 +518,14 @@ class FusedLoop:
         while k < n_sup:
             count = CHUNK if n_sup - k >= CHUNK else 1
             fn = chunk_b if count == CHUNK else one_b
-            t = np.tile(t0 + (k + np.arange(count)) * M * h, B).reshape(1, -1)
+            t = np.tile(t0 + np.arange(k * M, (k + count) * M) * h, B).reshape(1, -1)
             xn, y = fn(X, P, t, wcols(k * M, (k + count) * M))
             if self.lay.nx:                   # the state after the chunk's last super-step
                 X = xn.reshape(self.lay.nx, B, count)[:, :, -1].copy()
             keep.append(y.reshape(-1, B, count * M).copy())
             k += count
-        _, y = one_b(X, P, np.full((1, B), t0 + n_steps * h), wcols(n_steps, n_steps + M))
+        _, y = one_b(X, P, np.tile(t0 + np.arange(n_steps, n_steps + M) * h, B).reshape(1, -1),
+                     wcols(n_steps, n_steps + M))
         keep.append(y.reshape(-1, B, M)[:, :, :1].copy())
         Y = np.concatenate(keep, axis=2)[:, :, ::every]        # (rows, B, N)
         time = t0 + np.arange(n_steps + 1)[::every] * h
@@ -705,10 +706,10 @@ class FusedGroup:
             r += n
         self.R = R
 
-    def inner(self, t: float, u: list):
+    def inner(self, t0: float, k: int, u: list):
         """``(states after each step, outputs at each step)`` of the ``R - 1``
-        inner steps from ``t`` (s), the group's state advanced to their end."""
-        times = t + np.arange(self.R - 1) * self.h
+        inner steps from step ``k`` (times ``t0 + k h``, as the master's)."""
+        times = t0 + np.arange(k, k + self.R - 1) * self.h
         xs, ys = self._inner(self.x, self.p, times.reshape(1, -1), *u)
         return xs, ys
 

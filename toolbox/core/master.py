@@ -453,7 +453,7 @@ class Master:
                     # the R - 1 steps at which only the fused group is evaluated: one
                     # compiled call; the recorded rows written at once
                     where = (group.name, "output")
-                    xs, ys = group.inner(t0 + k * h, [vals[i] for i in g_in])
+                    xs, ys = group.inner(t0, k, [vals[i] for i in g_in])
                     n_in = R - 1
                     for b, r0, r1 in rec_group:
                         b[j:j + n_in] = ys[r0:r1].T.reshape((n_in, *b.shape[1:]))
