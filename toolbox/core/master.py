@@ -360,6 +360,16 @@ class Master:
                         return (first + rows - 1, i, "unrecorded")
             return None if bad is None else (first + bad[0], bad[1])
 
+        def chunk_done(steps: int) -> None:
+            """A full chunk: checked and stored; the row index starts again."""
+            nonlocal j
+            bad = flush(chunk)
+            j = 0
+            if bad is not None:
+                raise nonfinite_error(bad)
+            if bar is not None:
+                bar.update(steps)
+
         def partial(status_, reason_):
             n = done_rows
             time = t0 + np.arange(n) * h
@@ -422,12 +432,7 @@ class Master:
                     b[j] = vals[i]
                 j += 1
                 if j == chunk:
-                    bad = flush(j)
-                    j = 0
-                    if bad is not None:
-                        raise nonfinite_error(bad)
-                    if bar is not None:
-                        bar.update(chunk if k < n_steps else 0)
+                    chunk_done(chunk if k < n_steps else 0)
                 if ending is not None:     # a block asked to end; its last step completed
                     status, reason = "terminated", str(ending)
                     break
@@ -473,12 +478,7 @@ class Master:
                         vals[i] = float(ys[r0, last]) if scalar else ys[r0:r1, last].copy()
                     j += last + 1
                     if j == chunk:
-                        bad = flush(j)
-                        j = 0
-                        if bad is not None:
-                            raise nonfinite_error(bad)
-                        if bar is not None:
-                            bar.update(chunk)
+                        chunk_done(chunk)
                     if last < n_in - 1 or status == "stopped":
                         if last:         # the group's state where the run ends
                             group.x[:] = xs[:, last - 1]
