@@ -120,9 +120,9 @@ def test_a_divergence_stops_where_the_master_stops():
 def test_a_loop_is_compiled_when_it_runs_again_and_then_once_per_machine(tmp_path,
                                                                           monkeypatch):
     """By default a loop run once runs block by block (the compiler would
-    cost more than it saves); run again, it is compiled, and every later
-    run in any process loads it from the disk cache. fuse=True compiles at
-    once."""
+    cost more than it saves); run again (in this process or another: a
+    marker in the cache remembers), it is compiled, and every later run in
+    any process loads it from the disk cache. fuse=True compiles at once."""
     import toolbox.core.fusion as fusion
 
     monkeypatch.setenv("TOOLBOX_CACHE", str(tmp_path))
@@ -130,6 +130,7 @@ def test_a_loop_is_compiled_when_it_runs_again_and_then_once_per_machine(tmp_pat
     case = Case("pid", "z", 1.0, stop=1.0)
     first = Master(build_case(case)[0], case.step).run(case.stop)
     assert not first.meta.get("fused") and not list(tmp_path.glob("fused_*.so"))
+    monkeypatch.setattr(fusion, "_SEEN", set())         # the next command: a new process
     second = Master(build_case(case)[0], case.step).run(case.stop)
     assert second.meta.get("fused")
     libs = sorted(tmp_path.glob("fused_*.so"))

@@ -79,7 +79,7 @@ def cache_dir() -> Path:
 
 class NotYet(Exception):
     """Raised by :func:`compiled` under ``when="auto"``: the code is neither
-    cached nor asked for before in this process; the caller runs without it."""
+    cached nor asked for before on this machine; the caller runs without it."""
 
 
 _SEEN: set = set()          # keys asked for once in this process (when="auto")
@@ -95,9 +95,10 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
     functions themselves (CasADi's virtual machine).
 
     ``when="auto"`` compiles only what is cached already or was asked for
-    before in this process (:class:`NotYet` otherwise): a loop run once
-    does not pay the compiler (about 1-3 s) for a run that takes less; one
-    run again (a sweep, a tuner, a rerun) does, once per machine."""
+    before on this machine (a marker file in the cache; :class:`NotYet`
+    otherwise): a loop run once does not pay the compiler (about 1-3 s) for
+    a run that takes less; one run again (a sweep, a tuner, a rerun of the
+    command) does, once per machine."""
     cc = shutil.which("gcc") or shutil.which("cc")
     if cc is None:
         return list(make())
@@ -107,8 +108,14 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
     names = folder / f"{name}_{digest}.names"
     if lib.is_file() and names.is_file():
         return [ca.external(n, str(lib)) for n in names.read_text().split()]
-    if when == "auto" and digest not in _SEEN:   # compile when it comes back: it then pays
-        _SEEN.add(digest)
+    seen = folder / f"{name}_{digest}.seen"
+    if when == "auto" and digest not in _SEEN and not seen.is_file():
+        _SEEN.add(digest)                 # compile when it comes back (in any process)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            seen.touch()
+        except OSError:                   # a read-only cache: this process remembers
+            pass
         raise NotYet(name)
     functions = list(make())
     cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})

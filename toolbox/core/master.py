@@ -102,8 +102,9 @@ class Master:
         Run the CasADi blocks as compiled loops (:mod:`toolbox.core.fusion`):
         True always, False never; None (the default, or ``TOOLBOX_FUSE=1`` /
         ``0`` to force) when the compiled code is cached on this machine or
-        the same loop was run before in this process (a loop run once does
-        not wait for the compiler). Results are the same either way.
+        the same loop ran before on it (a loop run once does not wait for the
+        compiler; the second run compiles it). Results are the same either
+        way.
     """
 
     def __init__(self, diagram: Diagram | System, step: float, *,
