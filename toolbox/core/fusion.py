@@ -774,11 +774,11 @@ def group(system, ratios: Mapping[str, int], step: float, when: str = "always"):
     with exogenous inputs) of a diagram that does not fuse whole."""
     by_rate: dict = {}
     for q, blk in system.blocks.items():
-        if getattr(blk, "_fusion", None) is None or isinstance(blk, type(None)):
+        if getattr(blk, "_fusion", None) is None:
             continue
         if any(len(p.shape) > 1 or p.kind != "float" for p in (*blk.inputs, *blk.outputs)):
             continue
-        if type(blk).__name__ == "GaussianNoise":          # exogenous draws: whole loops only
+        if blk._fusion().nw:          # exogenous draws (noise): whole loops only
             continue
         by_rate.setdefault(ratios[q], []).append(q)
     if not by_rate:
