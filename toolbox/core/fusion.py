@@ -72,9 +72,19 @@ class Piece:
 
 def cache_dir() -> Path:
     """Where compiled loops are kept: ``$TOOLBOX_CACHE`` or
-    ``~/.cache/toolbox/fusion``."""
+    ``~/.cache/toolbox/fusion`` (a folder in the system's temporary
+    directory when that cannot be written)."""
     root = os.environ.get("TOOLBOX_CACHE")
-    return Path(root) if root else Path.home() / ".cache" / "toolbox" / "fusion"
+    folder = Path(root) if root else Path.home() / ".cache" / "toolbox" / "fusion"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if os.access(folder, os.W_OK):
+            return folder
+    except OSError:
+        pass
+    folder = Path(tempfile.gettempdir()) / f"toolbox-fusion-{os.getuid()}"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
 
 
 class NotYet(Exception):
@@ -112,7 +122,6 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
     if when == "auto" and digest not in _SEEN and not seen.is_file():
         _SEEN.add(digest)                 # compile when it comes back (in any process)
         try:
-            folder.mkdir(parents=True, exist_ok=True)
             seen.touch()
         except OSError:                   # a read-only cache: this process remembers
             pass
@@ -123,7 +132,6 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
         cg.add(f)
     src = cg.dump()
     if not lib.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             c_file = Path(tmp) / f"{name}.c"
             c_file.write_text(src)
@@ -134,7 +142,9 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
                 raise ConfigurationError(f"compiling the fused loop failed ({cc}): "
                                          f"{p.stderr.strip()[-500:]}")
             os.replace(out, lib)            # atomic: a concurrent build wins or loses whole
-    names.write_text(" ".join(f.name() for f in functions))
+    tmp_names = names.with_suffix(f".{os.getpid()}.tmp")
+    tmp_names.write_text(" ".join(f.name() for f in functions))
+    os.replace(tmp_names, names)          # a reader sees no names file or all of it
     return [ca.external(f.name(), str(lib)) for f in functions]
 
 
