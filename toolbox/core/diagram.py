@@ -376,6 +376,26 @@ class System:
             "without direct feedthrough (a delay, or a state-space block with D = 0)",
             cycle=ports)
 
+    def final_at_last_event(self) -> set[str]:
+        """The blocks whose every connected input holds this step's value by
+        the block's last evaluation in :attr:`events`: the inputs that
+        evaluation gets are the ones to advance the block with."""
+        written, last = {}, {}
+        for e, (q, kind) in enumerate(self.events):
+            last[q] = e
+            blk = self.blocks[q]
+            for o in blk.outputs:
+                if kind == "all" or not blk.depends_on(o.name):
+                    written.setdefault(f"{q}.{o.name}", e)
+        return {q for q, blk in self.blocks.items()
+                if all(written.get(self.wires[f"{q}.{p.name}"], -1) < last.get(q, -1)
+                       for p in blk.inputs if f"{q}.{p.name}" in self.wires)}
+
+    def exposed_defaults_by_input(self) -> dict:
+        """The default value of each leaf input fed by an exposed input."""
+        return {t: self.exposed_defaults[n] for n, targets in self.exposed_in.items()
+                for t in targets}
+
     def exposed_feedthrough(self) -> dict[str, set[str]]:
         """Which exposed inputs each exposed output depends on directly."""
         # reachability along feedthrough: leaf output path -> exposed inputs

@@ -184,17 +184,20 @@ class _Layout:
     out_slots: list = field(default_factory=list)    # the ones the function returns
 
 
+def _slices(sizes: Mapping[str, int]) -> tuple[dict, int]:
+    """Consecutive slices of a stacked vector, by block, and its length."""
+    out, n = {}, 0
+    for q, size in sizes.items():
+        out[q] = slice(n, n + size)
+        n += size
+    return out, n
+
+
 def _layout(system, ratios, record=None) -> _Layout:
     pieces = {q: blk._fusion() for q, blk in system.blocks.items()}
-    xs, ps, ws = {}, {}, {}
-    nx = np_ = nw = 0
-    for q, pc in pieces.items():
-        xs[q] = slice(nx, nx + len(pc.x0))
-        nx += len(pc.x0)
-        ps[q] = slice(np_, np_ + len(pc.p))
-        np_ += len(pc.p)
-        ws[q] = slice(nw, nw + pc.nw)
-        nw += pc.nw
+    xs, nx = _slices({q: len(pc.x0) for q, pc in pieces.items()})
+    ps, np_ = _slices({q: len(pc.p) for q, pc in pieces.items()})
+    ws, nw = _slices({q: pc.nw for q, pc in pieces.items()})
     slots, sizes, shapes = [], {}, {}
     for q, blk in system.blocks.items():
         for o in blk.outputs:
@@ -246,78 +249,83 @@ class _Caller:
         return self.out_flat
 
 
-def _same(a, b) -> bool:
-    """The same symbolic value: the same node, or equal constants."""
-    if a is b:
-        return True
-    return isinstance(a, ca.DM) and isinstance(b, ca.DM) and a.shape == b.shape and \
-        bool(np.array_equal(np.array(a), np.array(b)))
+def _eval_events(system, events, pieces, x, p, t, read, vals, final, dt, w=None) -> dict:
+    """Evaluate ``events`` (``(block, "free" | "all")``, in order) in CasADi
+    symbols, as the master does: each block's inputs from ``read(q, port)``,
+    the outputs an event produces put in ``vals``. A block of ``final``
+    (its inputs final at its last evaluation: ``System.final_at_last_event``)
+    gets, at its last event here, outputs and next state from one function
+    (``Piece.both``): ``{block: next state}`` is returned."""
+    last = {q: e for e, (q, _) in enumerate(events)}
+    nxt = {}
+    for e, (q, kind) in enumerate(events):
+        blk, pc = system.blocks[q], pieces[q]
+        u = {port.name: read(q, port) for port in blk.inputs}
+        wq = w(q) if w is not None else ca.MX(0, 1)
+        if q in final and pc.both is not None and e == last[q]:
+            y, nxt[q] = pc.both(x[q], u, p[q], t, wq, dt(q))
+        else:
+            y = pc.output(x[q], u, p[q], t, wq)
+        for o in blk.outputs:
+            if kind == "all" or not blk.depends_on(o.name):
+                vals[f"{q}.{o.name}"] = _col(y[o.name], o.size)
+    return nxt
+
+
+def _default(system, exposed, q, port):
+    """The value of an input that no wire feeds."""
+    path = f"{q}.{port.name}"
+    return _col(exposed[path] if path in exposed else port.default, port.size)
 
 
 def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
-    """One super-step of ``M`` master steps: ``(x, p, t0, w) -> (x_next, y)``
+    """One super-step of ``M`` master steps: ``(x, p, t, w) -> (x_next, y)``
     with ``y`` the outputs at each of the ``M`` steps (one column each)."""
     X = ca.MX.sym("x", lay.nx)
     P = ca.MX.sym("p", lay.np_)
-    T0 = ca.MX.sym("t", 1, M)       # the time of each step, as the master computes it
+    T = ca.MX.sym("t", 1, M)        # the time of each step, as the master computes it
     W = ca.MX.sym("w", lay.nw, M)
     x = {q: X[lay.x_slices[q]] for q in lay.names}
     p = {q: P[lay.p_slices[q]] for q in lay.names}
-    exposed = {t: system.exposed_defaults[n] for n, targets in system.exposed_in.items()
-               for t in targets}
+    exposed = system.exposed_defaults_by_input()
+    final = system.final_at_last_event()
     held: dict = {}
     cols = []
     for i in range(M):
-        t = T0[0, i]
         vals: dict = {}
-        pending: dict = {}      # block -> (inputs at its last evaluation, next state)
+        active = [q for q in lay.names if i % lay.ratios[q] == 0]
+        for q in set(lay.names) - set(active):      # held since their last sample
+            for o in system.blocks[q].outputs:
+                vals[f"{q}.{o.name}"] = held[f"{q}.{o.name}"]
 
-        def inputs(q, evaluating):
-            """A block's inputs now; while its outputs are evaluated, an input
-            whose source comes later in the event order is one they do not
-            depend on (the system's order says so): zeros stand in."""
-            blk = system.blocks[q]
-            u = {}
-            for port in blk.inputs:
-                path = f"{q}.{port.name}"
-                if path in system.wires:
-                    src = system.wires[path]
-                    u[port.name] = vals[src] if src in vals or not evaluating else \
-                        ca.MX.zeros(port.size, 1)
-                else:
-                    u[port.name] = _col(exposed[path] if path in exposed else port.default,
-                                        port.size)
-            return u
+        def read(q, port, evaluating=True):
+            """An input now; while outputs are evaluated, an input whose source
+            comes later in the event order is one they do not depend on (the
+            system's order says so): zeros stand in."""
+            path = f"{q}.{port.name}"
+            if path not in system.wires:
+                return _default(system, exposed, q, port)
+            src = system.wires[path]
+            return vals[src] if src in vals or not evaluating else ca.MX.zeros(port.size, 1)
 
-        for q, kind in system.events:
-            blk, pc, m = system.blocks[q], lay.pieces[q], lay.ratios[q]
-            if i % m:
-                for o in blk.outputs:
-                    vals[f"{q}.{o.name}"] = held[f"{q}.{o.name}"]
-                continue
-            u = inputs(q, True)
-            if kind == "all" and pc.both is not None:      # its last evaluation this step
-                y, pending[q] = pc.both(x[q], u, p[q], t, W[lay.w_slices[q], i], m * h)
-                pending[q] = (u, pending[q])
-            else:
-                y = pc.output(x[q], u, p[q], t, W[lay.w_slices[q], i])
-            for o in blk.outputs:
-                if kind == "all" or not blk.depends_on(o.name):
-                    vals[f"{q}.{o.name}"] = _col(y[o.name], o.size)
-                    held[f"{q}.{o.name}"] = vals[f"{q}.{o.name}"]
+        events = [ev for ev in system.events if i % lay.ratios[ev[0]] == 0]
+        nxt = _eval_events(system, events, lay.pieces, x, p, T[0, i], read, vals, final,
+                           lambda q: lay.ratios[q] * h, lambda q: W[lay.w_slices[q], i])
+        for q in active:
+            for o in system.blocks[q].outputs:
+                held[f"{q}.{o.name}"] = vals[f"{q}.{o.name}"]
         cols.append(ca.vertcat(*[vals[s] for s in lay.out_slots]))
-        for q in lay.names:
-            pc, m = lay.pieces[q], lay.ratios[q]
-            if pc.advance is None or i % m:
-                continue
-            u = inputs(q, False)
-            if q in pending and all(_same(u[n], v) for n, v in pending[q][0].items()):
-                x[q] = pending[q][1]              # its inputs were final when it was evaluated
-            else:
-                x[q] = pc.advance(x[q], u, p[q], t, W[lay.w_slices[q], i], m * h)
+        for q in active:
+            pc = lay.pieces[q]
+            if q in nxt:
+                x[q] = nxt[q]
+            elif pc.advance is not None:
+                u = {port.name: read(q, port, False) for port in system.blocks[q].inputs}
+                x[q] = pc.advance(x[q], u, p[q], T[0, i], W[lay.w_slices[q], i],
+                                  lay.ratios[q] * h)
     x_next = ca.vertcat(*[x[q] for q in lay.names]) if lay.nx else ca.MX(0, 1)
-    return ca.Function("superstep", [X, P, T0, W], [x_next, ca.horzcat(*cols)],
-                       ["x", "p", "t0", "w"], ["x_next", "y"])
+    return ca.Function("superstep", [X, P, T, W], [x_next, ca.horzcat(*cols)],
+                       ["x", "p", "t", "w"], ["x_next", "y"])
 
 
 class FusedLoop:
@@ -580,17 +588,11 @@ class FusedGroup:
         self.system, self.members, self.ratio, self.h = system, list(members), int(ratio), step
         self.name = "+".join(self.members)
         self.pieces = {q: system.blocks[q]._fusion() for q in self.members}
-        xs, ps = {}, {}
-        nx = np_ = 0
-        for q in self.members:
-            pc = self.pieces[q]
-            xs[q] = slice(nx, nx + len(pc.x0))
-            nx += len(pc.x0)
-            ps[q] = slice(np_, np_ + len(pc.p))
-            np_ += len(pc.p)
+        xs, nx = _slices({q: len(self.pieces[q].x0) for q in self.members})
+        ps, np_ = _slices({q: len(self.pieces[q].p) for q in self.members})
         self.x_slices, self.p_slices, self.nx, self.np_ = xs, ps, nx, np_
         mine = set(self.members)
-        self.segments = []                # [(events, input paths, output paths)]
+        self.segments = []                # runs of consecutive group events
         run: list = []
         for ev in system.events:
             if ev[0] in mine:
@@ -603,70 +605,57 @@ class FusedGroup:
         X, P, T = ca.MX.sym("x", nx), ca.MX.sym("p", np_), ca.MX.sym("t")
         x = {q: X[xs[q]] for q in self.members}
         p = {q: P[ps[q]] for q in self.members}
-        exposed = {t: system.exposed_defaults[n] for n, targets in system.exposed_in.items()
-                   for t in targets}
+        exposed = system.exposed_defaults_by_input()
+        # a member whose inputs are final at its last event gets its next state
+        # from that evaluation (Piece.both): its segment returns it
+        final = {q for q in system.final_at_last_event() & mine
+                 if self.pieces[q].both is not None}
+        self.dt = self.ratio * step
         fns, specs = [], []
 
-        def read(q, port, vals, syms):
-            path = f"{q}.{port.name}"
-            if path not in system.wires:
-                return _col(exposed[path] if path in exposed else port.default, port.size)
-            src = system.wires[path]
-            if src in vals:
-                return vals[src]
-            if src not in syms:
-                syms[src] = ca.MX.sym(src.replace(".", "_"), port.size)
-            return syms[src]
+        def reader(vals, syms):
+            """Inputs from this group's values, or from the master's slots
+            (a symbol per slot read: the function's inputs)."""
+            def read(q, port):
+                path = f"{q}.{port.name}"
+                if path not in system.wires:
+                    return _default(system, exposed, q, port)
+                src = system.wires[path]
+                if src in vals:
+                    return vals[src]
+                if src not in syms:
+                    syms[src] = ca.MX.sym(src.replace(".", "_"), port.size)
+                return syms[src]
+            return read
 
-        # a member whose every input is final at its last event (as the master's
-        # plan says) gets its next state from that evaluation (Piece.both): its
-        # segment returns it, and no advance evaluates the block again
-        written, last = {}, {}
-        for e, (q, kind) in enumerate(system.events):
-            last[q] = e
-            for o in system.blocks[q].outputs:
-                if kind == "all" or not system.blocks[q].depends_on(o.name):
-                    written.setdefault(f"{q}.{o.name}", e)
-        final = {q for q in self.members if self.pieces[q].both is not None and all(
-            written.get(system.wires[f"{q}.{port.name}"], -1) < last[q]
-            for port in system.blocks[q].inputs if f"{q}.{port.name}" in system.wires)}
-        dt = self.ratio * step
         self.early = []                  # per segment: members whose next state it returns
+        later = [set(q for q, _ in seg) for seg in self.segments]
         for k, seg in enumerate(self.segments):
-            vals, syms, outs, early, x_next = {}, {}, [], [], []
-            for e, (q, kind) in enumerate(seg):
-                blk, pc = system.blocks[q], self.pieces[q]
-                u = {port.name: read(q, port, vals, syms) for port in blk.inputs}
-                is_last = not any(q2 == q for q2, _ in seg[e + 1:]) and \
-                    all(q not in {a for a, _ in s} for s in self.segments[k + 1:])
-                if q in final and is_last:
-                    y, xn = pc.both(x[q], u, p[q], T, ca.MX(0, 1), dt)
-                    early.append(q)
-                    x_next.append(xn)
-                else:
-                    y = pc.output(x[q], u, p[q], T, ca.MX(0, 1))
-                for o in blk.outputs:
-                    if kind == "all" or not blk.depends_on(o.name):
-                        path = f"{q}.{o.name}"
-                        vals[path] = _col(y[o.name], o.size)
-                        if path not in outs:
-                            outs.append(path)
+            vals, syms = {}, {}
+            ends_here = {q for q in final if not any(q in s_ for s_ in later[k + 1:])}
+            nxt = _eval_events(system, seg, self.pieces, x, p, T, reader(vals, syms), vals,
+                               ends_here, lambda q: self.dt)
+            outs = list(dict.fromkeys(f"{q}.{o.name}" for q, kind in seg
+                                      for o in system.blocks[q].outputs
+                                      if kind == "all" or not system.blocks[q].depends_on(o.name)))
+            early = [q for q in self.members if q in nxt]
             fns.append(ca.Function(f"segment{k}", [X, P, T, *syms.values()],
                                    [vals[o] for o in outs]
-                                   + [ca.vertcat(*x_next) if x_next else ca.MX(0, 1)]))
+                                   + [ca.vertcat(*[nxt[q] for q in early]) if early
+                                      else ca.MX(0, 1)]))
             specs.append((list(syms), outs))
             self.early.append(early)
-        syms, nxt = {}, []
         self.late = [q for q in self.members
                      if self.pieces[q].advance is not None and q not in final]
-        for q in self.late:
-            pc, blk = self.pieces[q], system.blocks[q]
-            u = {port.name: read(q, port, {}, syms) for port in blk.inputs}
-            nxt.append(pc.advance(x[q], u, p[q], T, ca.MX(0, 1), dt))
+        syms = {}
+        read = reader({}, syms)
+        nxt = [self.pieces[q].advance(x[q], {port.name: read(q, port)
+                                             for port in system.blocks[q].inputs},
+                                      p[q], T, ca.MX(0, 1), self.dt) for q in self.late]
         fns.append(ca.Function("advance", [X, P, T, *syms.values()],
                                [ca.vertcat(*nxt) if nxt else ca.MX(0, 1)]))
         self.advance_inputs = list(syms)
-        self._read, self._final, self._x, self._p, self._T = read, final, x, p, T
+        self._reader, self._final, self._x, self._p, self._T = reader, final, x, p, T
         self._X, self._P = X, P
         key = "\n".join(f.serialize() for f in fns)
         compiled_fns = compiled(key, lambda: fns, "group", when)
@@ -683,25 +672,15 @@ class FusedGroup:
         other block of the diagram is evaluated: the group's inputs from
         outside are held, its outputs go to the master's slots row by row
         (:meth:`inner`)."""
-        system, read, x = self.system, self._read, dict(self._x)
-        p, T, dt = self._p, self._T, self.ratio * self.h
+        system, x, p, T = self.system, dict(self._x), self._p, self._T
         vals, syms = {}, {}
-        nxt = {}
+        read = self._reader(vals, syms)
         events = [ev for seg in self.segments for ev in seg]
-        for e, (q, kind) in enumerate(events):
-            blk, pc = system.blocks[q], self.pieces[q]
-            u = {port.name: read(q, port, vals, syms) for port in blk.inputs}
-            if q in self._final and not any(q2 == q for q2, _ in events[e + 1:]):
-                y, nxt[q] = pc.both(x[q], u, p[q], T, ca.MX(0, 1), dt)
-            else:
-                y = pc.output(x[q], u, p[q], T, ca.MX(0, 1))
-            for o in blk.outputs:
-                if kind == "all" or not blk.depends_on(o.name):
-                    vals[f"{q}.{o.name}"] = _col(y[o.name], o.size)
+        nxt = _eval_events(system, events, self.pieces, x, p, T, read, vals, self._final,
+                           lambda q: self.dt)
         for q in self.late:
-            blk, pc = system.blocks[q], self.pieces[q]
-            u = {port.name: read(q, port, vals, syms) for port in blk.inputs}
-            nxt[q] = pc.advance(x[q], u, p[q], T, ca.MX(0, 1), dt)
+            u = {port.name: read(q, port) for port in system.blocks[q].inputs}
+            nxt[q] = self.pieces[q].advance(x[q], u, p[q], T, ca.MX(0, 1), self.dt)
         order = [f"{q}.{o.name}" for q in self.members for o in system.blocks[q].outputs]
         xn = ca.vertcat(*[nxt.get(q, x[q]) for q in self.members])
         step = ca.Function("inner_step", [self._X, self._P, T, *syms.values()],

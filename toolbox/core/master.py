@@ -156,8 +156,7 @@ class Master:
         # every slot starts at zero of its port's type, so that an early
         # ("free") evaluation of a block can read its not-yet-computed inputs
         vals: list[Any] = [p.coerce(np.zeros(p.shape)) for p in ports.values()]
-        exposed = {t: sys_.exposed_defaults[n] for n, targets in sys_.exposed_in.items()
-                   for t in targets}
+        exposed = sys_.exposed_defaults_by_input()
         inputs = {}
         for q, blk in sys_.blocks.items():
             ins = []
@@ -170,14 +169,6 @@ class Master:
                     ins.append((p.name, len(vals) - 1))
             inputs[q] = tuple(ins)
         evals = []
-        # the event after which each output slot holds this step's value
-        written_at = {}
-        for e, (q, kind) in enumerate(sys_.events):
-            blk = sys_.blocks[q]
-            for p in blk.outputs:
-                if kind == "all" or not blk.depends_on(p.name):
-                    written_at.setdefault(index[f"{q}.{p.name}"], e)
-        last_event = {q: e for e, (q, _) in enumerate(sys_.events)}
         slot_of = {q: b for b, q in enumerate(sys_.blocks)}
         for q, kind in sys_.events:
             blk = sys_.blocks[q]
@@ -188,10 +179,9 @@ class Master:
         # a block whose every input is final before its last evaluation can be
         # advanced with the very inputs that evaluation got (Gauss-Seidel; with
         # Jacobi they are the previous step's anyway)
-        advances = []
-        for q, blk in sys_.blocks.items():
-            final = all(written_at.get(i, -1) < last_event[q] for _, i in inputs[q])
-            advances.append((q, blk, self._ratios[q], inputs[q], final, slot_of[q]))
+        final = sys_.final_at_last_event()
+        advances = [(q, blk, self._ratios[q], inputs[q], q in final, slot_of[q])
+                    for q, blk in sys_.blocks.items()]
         group = self._group_fusion()
         if group is not None:
             evals, advances = self._fused_plan(group, index, evals, advances)
