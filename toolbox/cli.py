@@ -515,11 +515,13 @@ def _test(args) -> int:
     results = testing.run_spec(args.file, workers=args.workers, scheduler=args.scheduler,
                                progress=sys.stderr.isatty())
     sys.stdout.write(testing.table(results))
-    if args.junit:
+    if args.out:      # the folder and the JUnit file put in place together
+        folder = testing.write_outputs(results, args.file, args.out, junit=args.junit)
+        print(f"responses, plots and summary.json in {folder}")
+    elif args.junit:
         atomic_write(args.junit, testing.junit_xml(results, Path(args.file).stem))
+    if args.junit:
         print(f"JUnit XML in {args.junit}")
-    if args.out:
-        print(f"responses, plots and summary.json in {testing.write_outputs(results, args.file, args.out)}")
     return 0 if all(testing.passed(r) for r in results) and len(results) == len(specs) else 1
 
 
@@ -575,14 +577,16 @@ def _ssp(args) -> int:
         finally:
             system.close()
         return 0
-    import tempfile
+    import shutil
 
     from toolbox.control.fuzzy_controller import FuzzyController
     from toolbox.core import Diagram
     from toolbox.fmi import FmuBlock
     from toolbox.fmi.export import export_fmu
+    from toolbox.runtime import temp_dir
 
-    with tempfile.TemporaryDirectory(prefix="toolbox-ssp-") as tmp:
+    tmp = temp_dir("ssp")
+    try:
         plant = export_fmu(_model("quadrotor", "os4"), Path(tmp) / "plant.fmu", 2)
         ctrl_model = FuzzyController("ctrl").model
         ctrl = export_fmu(ctrl_model, Path(tmp) / "ctrl.fmu", 2)
@@ -601,6 +605,8 @@ def _ssp(args) -> int:
         path = to_ssp(d, args.out, stop_time=20.0)
         p.close()
         c.close()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     print(f"wrote {path}: the quad-rotor plant and the fuzzy controller as FMUs, reference "
           "inputs ref_x, ref_y, ref_z, outputs x, y, z")
     return 0
@@ -801,42 +807,96 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _terminated(signum, frame):
-    raise SystemExit(128 + signum)      # unwinds: extracted FMUs and workers are cleaned up
+_reported = False         # "toolbox: interrupted" printed by this process
+
+
+def _report_signal(signum: int) -> int:
+    global _reported
+    import signal
+
+    if not _reported:
+        _reported = True
+        word = "interrupted" if signum == signal.SIGINT else "terminated"
+        print(f"toolbox: {word}", file=sys.stderr, flush=True)
+    return 128 + signum
+
+
+def _dispatch(argv) -> int:
+    try:       # building the parser imports the toolbox: Ctrl-C may come here too
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:        # a usage error (2) or --help (0)
+        from toolbox import runtime
+
+        if runtime.interrupted():      # not argparse's: a signal's
+            raise
+        return exc.code if isinstance(exc.code, int) else 2
+    from toolbox import runtime
+
+    runtime.sweep_stale()            # what killed runs left in the temporary directory
+    return args.func(args)
 
 
 def main(argv: list[str] | None = None) -> int:
-    import signal
-    import threading
+    """Run one ``toolbox`` command; its exit status. SIGINT and SIGTERM end
+    it with 130 and 143 and one line, whenever they come (an exception a
+    library dropped included); user errors are one line and 2."""
+    from toolbox import runtime
 
-    own = threading.current_thread() is threading.main_thread() and \
-        signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
-    if own:
-        signal.signal(signal.SIGTERM, _terminated)
+    with runtime.handling_signals():
+        try:
+            code = _dispatch(argv)
+            runtime.checkpoint()          # a signal whose exception was dropped
+            return code
+        except BaseException as exc:
+            sig = runtime.interrupted()
+            if sig is not None:           # whatever it surfaced as
+                return _report_signal(sig)
+            if isinstance(exc, KeyboardInterrupt):     # not through our handler
+                return _report_signal(2)
+            if isinstance(exc, ToolboxError):
+                return _fail(str(exc))
+            if isinstance(exc, BrokenPipeError):   # `toolbox ... | head`: the reader has gone
+                import os
+
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no flush error
+                return 0
+            if isinstance(exc, OSError) and exc.filename is not None:
+                return _fail(f"{exc.strerror or exc}: '{exc.filename}'")
+            if isinstance(exc, OSError) and exc.errno == 28:      # ENOSPC on a stream
+                return _fail(f"{exc.strerror}: no space left for the output")
+            raise
+
+
+def _late(signum, frame):
+    """After the command: a signal ends the process at once, with its line."""
+    import os
+
     try:
-        try:       # building the parser imports the toolbox: Ctrl-C may come here too
-            args = _parser().parse_args(argv)
-        except SystemExit as exc:        # a usage error (2) or --help (0)
-            return exc.code if isinstance(exc.code, int) else 2
-        return args.func(args)
-    except ToolboxError as exc:
-        return _fail(str(exc))
-    except KeyboardInterrupt:
-        print("toolbox: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:   # `toolbox ... | head`: the reader has gone
+        sys.stdout.flush()
+    except Exception:
+        pass
+    _report_signal(signum)
+    os._exit(128 + signum)
+
+
+def console() -> int:
+    """The ``toolbox`` executable: :func:`main`, with signals that come
+    after the command (while the interpreter exits) ending the process with
+    their status and line, not a traceback."""
+    import signal
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            signal.signal(s, _late)
+    code = main()
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
         import os
 
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no flush error
-        return 0
-    except OSError as exc:     # a file or folder that cannot be read or written
-        if exc.filename is None:
-            raise
-        return _fail(f"{exc.strerror or exc}: '{exc.filename}'")
-    finally:
-        if own:
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    sys.exit(console())

@@ -23,7 +23,6 @@ import json
 import math
 import os
 import shutil
-import signal
 import tempfile
 from pathlib import Path
 
@@ -165,7 +164,7 @@ def _check_target(path: Path) -> None:
 
 
 @contextlib.contextmanager
-def output_folder(path):
+def output_folder(path, companions: dict | None = None):
     """Write an output folder as a whole::
 
         with output_folder(out) as folder:
@@ -175,25 +174,71 @@ def output_folder(path):
     ``folder`` is a temporary sibling of ``path`` (``.NAME.*.partial``);
     when the block ends it takes the place of ``path`` in one rename, and
     the previous output is removed. An exception (or an interrupt) removes
-    the temporary folder and leaves ``path`` as it was. ``path`` must be
+    the temporary folder and leaves ``path`` as it was; the staging folders
+    of a process that was killed (``.NAME.<pid>-*.partial``) are removed by
+    the next run that writes ``path``.
+
+    ``companions`` (``{file path: text or bytes}``) are files outside the
+    folder that belong to the same output, such as a JUnit report for CI:
+    they are staged beside their targets and put in place together with the
+    folder, with SIGINT and SIGTERM held back, so an interrupt leaves the
+    old folder and the old files, or the new ones, never a mix. ``path`` must be
     new, empty, or an earlier output (a folder with ``summary.json``): the
     folder is replaced whole. Files get the umask's modes (0644 here), not
     the temporary folder's 0700."""
+    from toolbox.runtime import sweep_stale
+
     path = Path(path)
     _check_target(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial",
+        # what a run killed while it wrote this output left (SIGKILL: no cleanup ran)
+        sweep_stale(outputs=path.parent, name=path.name)
+        stage = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}-", suffix=".partial",
                                       dir=path.parent))
     except OSError as exc:
         raise type(exc)(exc.errno, exc.strerror, str(path)) from None
+    staged: list = []
     try:
         os.chmod(stage, 0o777 & ~_umask())
         yield stage
-        _put_in_place(stage, path)
+        staged = [(_stage_file(Path(f), data), Path(f)) for f, data in
+                  (companions or {}).items()]
+        from toolbox.runtime import held
+
+        with held():
+            _put_in_place(stage, path)
+            for tmp, target in staged:
+                os.replace(tmp, target)
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
+        for tmp, _ in staged:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
         raise
+
+
+def _stage_file(path: Path, data) -> Path:
+    """``data`` written next to ``path`` under a temporary name (the mode an
+    ordinary write would give ``path``); the caller renames it."""
+    from toolbox.core.result import _file_mode
+
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    if path.is_dir():
+        raise IsADirectoryError(21, "Is a directory, not a file", str(path))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise type(exc)(exc.errno, exc.strerror, str(path)) from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(raw)
+        os.chmod(tmp, _file_mode(path))
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return Path(tmp)
 
 
 def _put_in_place(stage: Path, path: Path) -> None:
@@ -204,13 +249,8 @@ def _put_in_place(stage: Path, path: Path) -> None:
     if _exchange(stage, path):          # stage now holds the old output
         shutil.rmtree(stage, ignore_errors=True)
         return
-    # two renames, with the signals that end a run held back between them
-    held = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    try:
-        aside = path.with_name(f".{path.name}.{os.getpid()}.old")
-        os.rename(path, aside)
-        os.rename(stage, path)
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+    # two renames (the caller holds back the signals that end a run)
+    aside = path.with_name(f".{path.name}.{os.getpid()}.old")
+    os.rename(path, aside)
+    os.rename(stage, path)
     shutil.rmtree(aside, ignore_errors=True)

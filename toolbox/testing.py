@@ -38,6 +38,7 @@ comparison studies (:func:`toolbox.analysis.metrics.step_metrics`).
 from __future__ import annotations
 
 import math
+import os
 import time as _time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -415,9 +416,14 @@ def _resolve_example(fmu: str) -> str:
     import tempfile
 
     from toolbox.fmi.examples import build_example
+    from toolbox.runtime import private_dir, temp_dir
 
     _, name, version = fmu.split(":")
-    folder = Path(tempfile.gettempdir()) / "toolbox-examples"
+    # a private folder only (mode 0700, ours, writable by nobody else): an
+    # example FMU somebody else put in a shared folder would run as our code
+    folder = private_dir(Path(tempfile.gettempdir()) / f"toolbox-examples-{os.getuid()}")
+    if folder is None:
+        folder = temp_dir("examples")
     target = folder / f"{name}_fmi{version}.fmu"
     return str(target if target.is_file() else build_example(name, folder, int(version)))
 
@@ -522,13 +528,15 @@ def summary(results: list[dict], path) -> dict:
                   "failed": sum(not t["passed"] for t in tests), "tests": tests})
 
 
-def write_outputs(results: list[dict], spec_path, out) -> Path:
+def write_outputs(results: list[dict], spec_path, out, junit=None) -> Path:
     """``summary.json``, one CSV and one plot per test, written as a whole
-    (:func:`toolbox.report.output_folder`)."""
+    (:func:`toolbox.report.output_folder`); with ``junit`` (a path), the
+    JUnit XML put in place together with the folder."""
     from toolbox.report import output_folder, write_json
 
     out = Path(out)
-    with output_folder(out) as folder:
+    companions = {junit: junit_xml(results, Path(spec_path).stem)} if junit else None
+    with output_folder(out, companions) as folder:
         (folder / "responses").mkdir()
         (folder / "plots").mkdir()
         for k, r in enumerate(results):

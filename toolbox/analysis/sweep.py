@@ -7,11 +7,14 @@ paths give the same list.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, Callable, Sequence
 
-__all__ = ["run_parallel", "local_pool"]
+from toolbox.runtime import checkpoint, held, worker_context
+
+__all__ = ["run_parallel", "local_pool", "stop_pool"]
 
 
 def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
@@ -41,6 +44,7 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
             out = []
             for c in cases:
                 out.append(fn(c))
+                checkpoint()
                 bar.update(1)
             return out
         results: list = [None] * len(cases)
@@ -51,14 +55,12 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
             futures = {pool.submit(fn, c): i for i, c in enumerate(cases)}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
+                checkpoint()
                 bar.update(1)
         except BaseException:
             # Ctrl-C, or a case that failed: drop the queued runs and stop the
             # running ones now instead of waiting for every one of them
-            procs = list(getattr(pool, "_processes", {}).values())
-            pool.shutdown(wait=False, cancel_futures=True)
-            for proc in procs:
-                proc.terminate()
+            stop_pool(pool)
             raise
         if own:
             pool.shutdown()
@@ -68,24 +70,50 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
 
 
 def local_pool(workers: int | None = None) -> ProcessPoolExecutor:
-    """A process pool whose workers leave Ctrl-C to the parent."""
-    return ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1,
-                               initializer=_quiet_worker)
+    """A process pool whose workers ignore Ctrl-C from birth (the parent
+    handles it and stops them), print no traceback when stopped, and die
+    with the parent, SIGKILL included (:func:`toolbox.runtime.worker_context`).
+    The workers are started here, with SIGINT and SIGTERM held back across
+    the forks."""
+    pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1,
+                               mp_context=worker_context())
+    try:
+        with held():                    # forks all workers (fork context) and the manager
+            pool.submit(int)
+    except BaseException:
+        stop_pool(pool)
+        raise
+    checkpoint()
+    return pool
 
 
-def _quiet_worker():
-    """Workers leave Ctrl-C to the parent, which stops them with SIGTERM (its
-    default action: a forked worker may have inherited a Python handler)."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+def stop_pool(pool) -> None:
+    """Stop a pool now: queued runs cancelled, workers killed. A worker
+    killed while it wrote its result leaves half a message in the result
+    pipe, which the pool's manager thread would wait for forever (and the
+    interpreter waits for that thread at exit): this process's copy of the
+    pipe's write end is closed, so the manager reads the end instead."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+    with held():
+        with contextlib.suppress(Exception):
+            writer.close()
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            with contextlib.suppress(Exception):
+                proc.kill()
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.join(1.0)
+    thread = getattr(pool, "_executor_manager_thread", None)
+    if thread is not None:
+        thread.join(2.0)
 
 
 def _bar(total, progress):
-    from tqdm import tqdm
+    from toolbox.progress import progress_bar
 
-    return tqdm(total=total, unit="run", disable=not progress, leave=False)
+    return progress_bar(total, progress, "run")
 
 
 def _dask(fn, cases, scheduler, client, progress):
@@ -119,7 +147,7 @@ def _dask(fn, cases, scheduler, client, progress):
         bar = _bar(len(cases), progress)
         for fut in dask_completed(futures):
             results[index[fut.key]] = fut.result()
-            bar.update(1)
+            bar.update(1)          # a safe point for a dropped Ctrl-C too
         bar.close()
         return results
     finally:

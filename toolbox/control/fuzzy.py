@@ -35,6 +35,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from toolbox.errors import ToolboxError
+from toolbox.runtime import checkpoint
 
 __all__ = ["FuzzyError", "MF", "triangle", "trapezoid", "left_shoulder", "right_shoulder",
            "Variable", "RuleBase", "MamdaniModule", "seed_module", "TERMS", "TABLE_4_1"]
@@ -451,7 +452,9 @@ class MamdaniModule:
                 acc = ca.fmax(acc, c)
             w.append(acc)
         num, den = _uniform_centroid_parts(w, *self._uniform, ca)
-        return ca.if_else(den > 0, num / ca.fmax(den, 1e-300), self.default)
+        out = ca.if_else(den > 0, num / ca.fmax(den, 1e-300), self.default)
+        checkpoint()          # CasADi's wrappers may have dropped a Ctrl-C
+        return out
 
 
 def _uniform_centroid_parts(w, peaks, step, lib):

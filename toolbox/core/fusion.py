@@ -29,7 +29,6 @@ import hashlib
 import math
 import os
 import shutil
-import subprocess
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +38,7 @@ import casadi as ca
 import numpy as np
 
 from toolbox.errors import ConfigurationError, NonFiniteSignalError
+from toolbox.runtime import checkpoint, private_dir, run_compiler, say_once, sweep_stale, temp_dir
 
 __all__ = ["Piece", "FusedLoop", "fuse", "can_fuse", "compiled", "cache_dir"]
 
@@ -70,21 +70,36 @@ class Piece:
     both: Callable | None = None         # (x, u, p, t, w, dt) -> (outputs, x_next) at once
 
 
-def cache_dir() -> Path:
-    """Where compiled loops are kept: ``$TOOLBOX_CACHE`` or
-    ``~/.cache/toolbox/fusion`` (a folder in the system's temporary
-    directory when that cannot be written)."""
+def _candidates() -> list[Path]:
     root = os.environ.get("TOOLBOX_CACHE")
-    folder = Path(root) if root else Path.home() / ".cache" / "toolbox" / "fusion"
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        if os.access(folder, os.W_OK):
-            return folder
-    except OSError:
-        pass
-    folder = Path(tempfile.gettempdir()) / f"toolbox-fusion-{os.getuid()}"
-    folder.mkdir(parents=True, exist_ok=True)
-    return folder
+    first = Path(root) if root else Path.home() / ".cache" / "toolbox" / "fusion"
+    return [first, Path(tempfile.gettempdir()) / f"toolbox-fusion-{os.getuid()}"]
+
+
+_FRESH: list = []           # this process's private fallback, once made
+
+
+def cache_dir(write: bool = False) -> Path:
+    """Where compiled loops are kept: ``$TOOLBOX_CACHE`` or
+    ``~/.cache/toolbox/fusion``, else ``$TMPDIR/toolbox-fusion-<uid>``.
+
+    A folder is used only when it is private: created with mode 0700, or
+    already there as a real folder owned by this user and writable by no
+    one else (:func:`toolbox.runtime.private_dir`); a cache somebody else
+    could put a library in is never read. When neither is, a fresh private
+    folder of this process (said once on stderr). With ``write=True`` the
+    folder must also be writable (a read-only warm cache is read, and new
+    builds go to the next candidate)."""
+    for folder in _candidates():
+        p = private_dir(folder)
+        if p is not None and (not write or os.access(p, os.W_OK)):
+            return p
+    if not _FRESH:
+        _FRESH.append(temp_dir("fusion"))
+        say_once(f"no private compile cache could be used ({', '.join(map(str, _candidates()))}"
+                 f" are missing, not yours or writable by others): compiling into "
+                 f"{_FRESH[0]} for this run")
+    return _FRESH[0]
 
 
 class NotYet(Exception):
@@ -93,6 +108,34 @@ class NotYet(Exception):
 
 
 _SEEN: set = set()          # keys asked for once in this process (when="auto")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _load(lib: Path, index: Path) -> list | None:
+    """The functions of a cached library, or None when the entry is missing
+    or damaged: its index (``{"sha256": ..., "functions": [...]}``, written
+    after the library) must parse and the library's content hash match it
+    before it is loaded at all, so a truncated, zeroed or replaced library
+    is rebuilt rather than mapped (a truncated one gives SIGBUS)."""
+    import json
+
+    try:
+        entry = json.loads(index.read_text())
+        names, digest = entry["functions"], entry["sha256"]
+        if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+            return None
+        if _sha256(lib) != digest:
+            return None
+        return [ca.external(n, str(lib)) for n in names]
+    except (OSError, ValueError, KeyError, TypeError, RuntimeError):
+        return None
 
 
 def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "fused",
@@ -104,6 +147,12 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
     process skips both ``make()`` and the compiler. Without gcc, the
     functions themselves (CasADi's virtual machine).
 
+    Each library is loaded only after its content hash matches the one
+    recorded when it was built; a damaged entry is rebuilt. The compiler
+    runs in a process group that dies with the toolbox
+    (:func:`toolbox.runtime.run_compiler`), its temporary files in the
+    cache.
+
     ``when="auto"`` compiles only what is cached already or was asked for
     before on this machine (a marker file in the cache; :class:`NotYet`
     otherwise): a loop run once does not pay the compiler (about 1-3 s) for
@@ -113,12 +162,15 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
     if cc is None:
         return list(make())
     digest = hashlib.sha256(f"{ca.__version__}\n{key}".encode()).hexdigest()[:24]
-    folder = cache_dir()
-    lib = folder / f"{name}_{digest}.so"
-    names = folder / f"{name}_{digest}.names"
-    if lib.is_file() and names.is_file():
-        return [ca.external(n, str(lib)) for n in names.read_text().split()]
-    seen = folder / f"{name}_{digest}.seen"
+    stem = f"{name}_{digest}"
+    for folder in dict.fromkeys([cache_dir(), cache_dir(write=True)]):
+        if (folder / f"{stem}.so").is_file():
+            found = _load(folder / f"{stem}.so", folder / f"{stem}.index")
+            if found is not None:
+                return found
+    folder = cache_dir(write=True)
+    lib, index = folder / f"{stem}.so", folder / f"{stem}.index"
+    seen = folder / f"{stem}.seen"
     if when == "auto" and digest not in _SEEN and not seen.is_file():
         _SEEN.add(digest)                 # compile when it comes back (in any process)
         try:
@@ -127,25 +179,35 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
             pass
         raise NotYet(name)
     functions = list(make())
+    checkpoint()
     cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     for f in functions:
         cg.add(f)
     src = cg.dump()
-    if not lib.is_file():
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            c_file = Path(tmp) / f"{name}.c"
-            c_file.write_text(src)
-            out = Path(tmp) / lib.name
-            p = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(c_file),
-                                "-lm"], capture_output=True, text=True)
-            if p.returncode != 0:
-                raise ConfigurationError(f"compiling the fused loop failed ({cc}): "
-                                         f"{p.stderr.strip()[-500:]}")
-            os.replace(out, lib)            # atomic: a concurrent build wins or loses whole
-    tmp_names = names.with_suffix(f".{os.getpid()}.tmp")
-    tmp_names.write_text(" ".join(f.name() for f in functions))
-    os.replace(tmp_names, names)          # a reader sees no names file or all of it
-    return [ca.external(f.name(), str(lib)) for f in functions]
+    checkpoint()
+    build = temp_dir("build", folder)       # swept with the other folders of dead processes
+    try:
+        c_file = build / f"{name}.c"
+        c_file.write_text(src)
+        out = build / lib.name
+        p = run_compiler([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(c_file), "-lm"],
+                         tmp=build)
+        if p.returncode != 0:
+            raise ConfigurationError(f"compiling the fused loop failed ({cc}): "
+                                     f"{p.stderr.strip()[-500:]}")
+        import json
+
+        entry = json.dumps({"sha256": _sha256(out), "functions": [f.name() for f in functions]})
+        (build / index.name).write_text(entry)
+        os.replace(out, lib)            # atomic: a concurrent build wins or loses whole
+        os.replace(build / index.name, index)     # a reader sees no index or all of it
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
+    sweep_stale(folder)
+    found = _load(lib, index)
+    if found is None:                   # replaced meanwhile by another process's build
+        return [ca.external(f.name(), str(lib)) for f in functions]
+    return found
 
 
 def can_fuse(system) -> bool:
@@ -163,8 +225,11 @@ def can_fuse(system) -> bool:
 def _col(v, size):
     """A value as a CasADi column of ``size``."""
     if isinstance(v, (ca.MX, ca.SX, ca.DM)):
-        return ca.reshape(v, size, 1)
-    return ca.DM(np.asarray(v, float).reshape(size, 1))
+        out = ca.reshape(v, size, 1)
+    else:
+        out = ca.DM(np.asarray(v, float).reshape(size, 1))
+    checkpoint()              # CasADi's wrappers may have dropped a Ctrl-C
+    return out
 
 
 @dataclass
@@ -445,6 +510,7 @@ class FusedLoop:
             k += count
             if progress is not None:
                 progress(count * M)
+            checkpoint()
         # the last point: the outputs at n_steps (the next super-step's first column)
         _, y = self._caller("one")(x, p, (t0 + np.arange(n_steps, n_steps + M) * h)
                                    .reshape(1, -1), w[:, n_steps:n_steps + M])
@@ -452,7 +518,7 @@ class FusedLoop:
         return x, np.hstack(ys)
 
     def run(self, n_steps: int, *, t0: float = 0.0, record: Sequence[str] | None = None,
-            method: str = "gauss-seidel", progress: bool = False):
+            method: str = "gauss-seidel", progress=False):
         """The :class:`Result` the master gives for the same run."""
         from toolbox.core.result import Result
 
@@ -465,10 +531,9 @@ class FusedLoop:
         x0 = self._start_state()
         p = self._params()
         w = self._exogenous(n_steps + self.M)
-        bar = None
-        if progress:
-            from tqdm import tqdm
-            bar = tqdm(total=n_steps, unit="step", leave=False, mininterval=0.5)
+        from toolbox.progress import progress_bar
+
+        bar = progress_bar(n_steps, progress, "step") if progress else None
         try:
             x, Y = self._simulate(n_steps, x0, p, w, t0, bar.update if bar else None)
         finally:

@@ -60,6 +60,8 @@ from toolbox.core.diagram import Diagram, System
 from toolbox.core.result import Result
 from toolbox.errors import (BlockError, ConfigurationError, NonFiniteSignalError, PortError,
                             SimulationTerminated, ToolboxError)
+from toolbox.progress import progress_bar
+from toolbox.runtime import checkpoint
 
 __all__ = ["Master"]
 
@@ -244,7 +246,7 @@ class Master:
     # ------------------------------------------------------------------- run
     def run(self, stop_time: float, *, record: Iterable[str] | None = None,
             stop_when: Callable[[float, Mapping[str, Any]], bool] | None = None,
-            progress: bool = False) -> Result:
+            progress=False) -> Result:
         """Run from ``t0`` to ``stop_time`` (s) and return the :class:`Result`.
 
         Parameters
@@ -257,8 +259,10 @@ class Master:
             ``stop_when(t, values) -> bool``, called after the outputs at each
             communication point; ``values["plant.pos"]`` is the current value.
             True ends the run with status ``"stopped"``.
-        progress : bool
-            Show a progress bar (tqdm) on the terminal.
+        progress : bool or callable
+            ``True``: a progress bar on stderr when it is a terminal; a
+            callable: ``progress(steps_done, n_steps)`` once per chunk
+            (:mod:`toolbox.progress`).
         """
         n_steps = (float(stop_time) - self.t0) / self.step
         if not math.isfinite(n_steps) or n_steps < 0 or \
@@ -310,10 +314,7 @@ class Master:
         buf_items = list(bufs.items())
         float_watch = [i for i in watch if ports[paths[i]].kind == "float"]
 
-        bar = None
-        if progress:
-            from tqdm import tqdm
-            bar = tqdm(total=n_steps, unit="step", leave=False, mininterval=0.5)
+        bar = progress_bar(n_steps, progress, "step") if progress else None
 
         h, t0 = self.step, self.t0
         jacobi = self.method == "jacobi"
@@ -360,6 +361,7 @@ class Master:
                 raise nonfinite_error(bad)
             if bar is not None:
                 bar.update(steps)
+            checkpoint()          # a Ctrl-C a library dropped ends the run here
 
         def partial(status_, reason_):
             n = done_rows

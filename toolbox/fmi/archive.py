@@ -39,33 +39,14 @@ def _check_member(path: str, info: zipfile.ZipInfo) -> None:
                        "extracted", path=path)
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def sweep_stale(tmp: str | None = None) -> list[Path]:
-    """Remove extraction folders (``toolbox-fmu-<pid>-*`` in the temporary
-    directory) whose process no longer runs: what a killed or crashed
-    process could not remove itself. Returns the folders removed."""
-    removed = []
-    root = Path(tmp or tempfile.gettempdir())
-    uid = os.getuid()
-    for d in root.glob("toolbox-fmu-*-*"):
-        pid = d.name.split("-")[2]
-        try:
-            if not pid.isdigit() or d.stat().st_uid != uid or _pid_alive(int(pid)):
-                continue
-        except OSError:
-            continue
-        shutil.rmtree(d, ignore_errors=True)
-        removed.append(d)
-    return removed
+    """Remove the ``toolbox-KIND-<pid>-*`` folders (extractions among them)
+    in the temporary directory whose process no longer runs: what a killed
+    or crashed process could not remove itself
+    (:func:`toolbox.runtime.sweep_stale`). Returns the folders removed."""
+    from toolbox.runtime import sweep_stale as sweep
+
+    return sweep(tmp)
 
 
 def check_archive(path: str | os.PathLike) -> Path:

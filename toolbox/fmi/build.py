@@ -13,14 +13,13 @@ symbol an importer looks up exists and returns an error when called.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import math
 import os
 import re
 import shutil
-import subprocess
-import tempfile
 import uuid
 import zipfile
 from dataclasses import dataclass, field
@@ -31,6 +30,7 @@ from xml.sax.saxutils import quoteattr
 from toolbox.core.ports import parse_unit
 from toolbox.core.result import atomic_write
 from toolbox.errors import FmuError
+from toolbox.runtime import run_compiler, temp_dir
 
 __all__ = ["Variable", "FmuSpec", "build_fmu", "package_fmu", "find_compiler", "fmi_headers"]
 
@@ -106,6 +106,17 @@ def fmi_headers() -> Path:
     if not (path / "fmi2Functions.h").is_file():
         raise FmuError(f"FMPy's FMI headers are missing from '{path}': reinstall fmpy")
     return path
+
+
+@contextlib.contextmanager
+def _build_dir():
+    """A folder ``toolbox-build-<pid>-*`` for one build, removed after it (and
+    by the next command's sweep when this process is killed)."""
+    folder = temp_dir("build")
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def find_compiler(cc: str | None = None) -> str:
@@ -419,7 +430,7 @@ def package_fmu(identifier: str, files: dict[str, str], fmi_version: int, path,
         files[h.name] = h.read_text()
     sources = sorted(files)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="toolbox-build-") as tmp:
+    with _build_dir() as tmp:
         root = Path(tmp) / "fmu"
         src = root / "sources"
         src.mkdir(parents=True)
@@ -432,7 +443,7 @@ def package_fmu(identifier: str, files: dict[str, str], fmi_version: int, path,
         cmd = [compiler, "-shared", "-fPIC", "-std=c99", "-D_POSIX_C_SOURCE=200809L",
                *cflags, "-Wall", "-Werror=implicit-function-declaration", f"-I{src}", "-o",
                str(lib), *c_files, "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        proc = run_compiler(cmd, tmp=tmp)
         if proc.returncode != 0:
             raise FmuError(f"compiling FMU '{identifier}' failed:\n{proc.stderr.strip()}",
                            path=str(path))

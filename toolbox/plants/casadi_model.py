@@ -36,6 +36,7 @@ import numpy as np
 from toolbox.core.block import Block
 from toolbox.core.ports import Param, Port
 from toolbox.errors import ConfigurationError, ToolboxError
+from toolbox.runtime import checkpoint
 
 __all__ = ["Group", "ParamSpec", "ModelBuilder", "CasadiModel", "CasadiBlock", "rk4_step"]
 
@@ -247,6 +248,7 @@ class CasadiModel:
         self.f_fun = ca.Function("f", [self.x, self.u, self.p], [self.f],
                                  ["x", "u", "p"], ["xdot"])
         self.h_fun = ca.Function("h", [self.x, self.u, self.p], [self.h], ["x", "u", "p"], ["y"])
+        checkpoint()          # CasADi's wrappers may have dropped a Ctrl-C
 
     # ----------------------------------------------------------- names
     @property
@@ -485,6 +487,7 @@ def rk4_step(model: CasadiModel, substeps: int = 10) -> ca.Function:
         k3 = f(x + h / 2 * k2, model.u, model.p)
         k4 = f(x + h * k3, model.u, model.p)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        checkpoint()
     return ca.Function("step", [model.x, model.u, model.p, dt], [x], ["x", "u", "p", "dt"],
                        ["x_next"])
 
@@ -612,6 +615,7 @@ class CasadiBlock(Block):
             self._fbuf.set_arg(0, memoryview(self.x))
             self._fbuf.set_arg(1, memoryview(self._p))
             self._fbuf.set_res(0, memoryview(self._y_free))
+        checkpoint()
 
     def _fusion(self):
         """This block as loop fusion sees it (:mod:`toolbox.core.fusion`)."""

@@ -5,7 +5,6 @@ elsewhere. Studies and missions take their plant from here."""
 from __future__ import annotations
 
 import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping
@@ -79,7 +78,9 @@ def _fmu(model, name, substeps, step, x0, jit):
     from toolbox.fmi import FmuBlock
     from toolbox.fmi.export import export_fmu
 
-    folder = Path(tempfile.mkdtemp(prefix="toolbox-plant-"))
+    from toolbox.runtime import temp_dir
+
+    folder = temp_dir("plant")
     try:
         path = export_fmu(model, folder / f"{model.name}.fmu", 2, substeps=substeps,
                           step_size=step)
