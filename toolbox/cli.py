@@ -822,6 +822,9 @@ def _report_signal(signum: int) -> int:
 
 
 def _dispatch(argv) -> int:
+    from toolbox import runtime
+
+    runtime.checkpoint()             # a signal that came before the command began
     try:       # building the parser imports the toolbox: Ctrl-C may come here too
         args = _parser().parse_args(argv)
     except SystemExit as exc:        # a usage error (2) or --help (0)

@@ -100,20 +100,16 @@ def handling_signals():
             signal.signal(s, _record_and_raise)
     # a signal that came while it was blocked (by a caller, or during the
     # start-up) is delivered now, to the handler
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, ENDING)
+    try:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, ENDING)
+    except (KeyboardInterrupt, SystemExit):
+        pass                    # recorded: the block's first checkpoint raises it
     try:
         yield
     finally:
         for s, h in old.items():
             signal.signal(s, h if h is not None else signal.SIG_DFL)
-        _active = False
-
-
-def finish(code: int) -> int:
-    """The exit status of a command that returned ``code``: 128 + the signal
-    when one came during it (even if every exception it raised was
-    caught), else ``code``."""
-    return 128 + _pending if _pending is not None else code
+        _pending, _active = None, False     # the command is over: nothing to raise again
 
 
 @contextlib.contextmanager

@@ -1,0 +1,373 @@
+"""Signals, child processes and private folders (toolbox.runtime).
+
+The interrupt tests never guess when the command is ready: the command is
+started with SIGINT and SIGTERM blocked (the mask survives exec), so a
+signal sent at any moment, even before Python has started, waits and is
+delivered the moment the toolbox handles it. The moments are drawn at
+random (seeded) over the CasADi-heavy start-up and the run.
+"""
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from toolbox import runtime
+
+ENDING = {signal.SIGINT, signal.SIGTERM}
+
+
+def _blocked():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_BLOCK, ENDING)
+
+
+def _toolbox(args, env=None, **kw):
+    return subprocess.Popen([sys.executable, "-m", "toolbox.cli", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_blocked, start_new_session=True,
+                            env={**os.environ, **(env or {})}, **kw)
+
+
+def _group_alive(pgid: int) -> list[int]:
+    """Processes of a process group that still run (zombies left out)."""
+    alive = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            alive.append(int(d.name))
+    return alive
+
+
+# --------------------------------------------------------------- interrupts
+def test_casadi_drops_ctrl_c_and_the_toolbox_still_sees_it():
+    """CasADi's SWIG wrappers run Python helpers under a bare ``except:``: a
+    KeyboardInterrupt raised there is taken for a failed overload match and
+    lost. Shown here with CasADi itself (ca.reshape on MX, SIGINT from a
+    timer), then the same under handling_signals: every signal is still
+    seen, and checkpoint() raises it."""
+    x = ca.MX.sym("x", 3, 4)
+    main_id = threading.main_thread().ident
+
+    def trial() -> bool:
+        timer = threading.Timer(0.002, lambda: signal.pthread_kill(main_id, signal.SIGINT))
+        timer.start()
+        try:
+            end = time.perf_counter() + 0.05
+            while time.perf_counter() < end:
+                ca.reshape(x, 12, 1)
+        except KeyboardInterrupt:
+            return True
+        finally:
+            timer.join()
+        return False
+
+    lost = sum(not trial() for _ in range(40))           # Python's own handler
+    assert lost > 0, "CasADi no longer drops KeyboardInterrupt: the test shows nothing"
+    for _ in range(40):
+        with runtime.handling_signals():
+            raised = trial()
+            assert runtime.interrupted() == signal.SIGINT
+            if not raised:
+                with pytest.raises(KeyboardInterrupt):
+                    runtime.checkpoint()
+
+
+@pytest.mark.parametrize("args, moments, span", [
+    (["mission", "--scenario", "fig4_11"], 6, 1.5),
+    (["study", "compare", "--workers", "2"], 4, 4.0),
+], ids=["mission", "compare"])
+def test_ctrl_c_at_random_moments_ends_with_130_and_one_line(tmp_path, args, moments, span):
+    """SIGINT at random moments (seeded) from the process's birth on: the
+    imports, CasADi building the models, the compiler, the pool's forks,
+    the run, the writing. Each ends with 130 and one line; a run that
+    finished before the moment came is a whole output with status 0."""
+    rng = random.Random(27)
+    interrupted = 0
+    for k in range(moments):
+        out = tmp_path / f"o{k}"
+        p = _toolbox([*args, "--out", str(out)])
+        time.sleep(rng.uniform(0.0, span))
+        t0 = time.perf_counter()
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)             # as a terminal sends it
+        _, err = p.communicate(timeout=60)
+        took = time.perf_counter() - t0
+        if p.returncode == 0:                           # it had finished: a whole output
+            assert (out / "summary.json").is_file() and "Traceback" not in err
+        else:
+            assert p.returncode == 130 and err == "toolbox: interrupted\n", (
+                k, p.returncode, err[-2000:])
+            interrupted += 1
+            assert took < 10.0, took    # at once, not the rest of the run
+            assert not out.exists() or (out / "summary.json").is_file()
+        leftovers = [q.name for q in tmp_path.iterdir() if q.name.startswith(f".o{k}.")]
+        assert leftovers == []
+    assert interrupted >= moments // 2
+
+
+def test_sigterm_while_the_compiler_runs_leaves_no_compiler_and_no_temporary_files(tmp_path):
+    """A large generated C file keeps cc1 busy for seconds; SIGTERM to the
+    toolbox process alone (not its group) must still end cc1 at once."""
+    src = tmp_path / "big_unit.c"
+    src.write_text("".join(f"double f{i}(double x){{return "
+                   + "+".join(f"x*{j}.5/(x+{j})" for j in range(60)) + ";}\n"
+                   for i in range(600)))
+    marker = tmp_path / "started"
+    script = (
+        "import sys, pathlib\n"
+        "from toolbox.cli import main\n"
+        "from toolbox import runtime\n"
+        "def run():\n"
+        f"    pathlib.Path({str(marker)!r}).write_text('x')\n"
+        f"    runtime.run_compiler(['gcc', '-O2', '-c', {str(src)!r}, '-o', "
+        f"{str(tmp_path / 'big.o')!r}], tmp={str(tmp_path)!r})\n"
+        "with runtime.handling_signals():\n"
+        "    try:\n"
+        "        run()\n"
+        "    except SystemExit as e:\n"
+        "        sys.exit(e.code)\n")
+    p = subprocess.Popen([sys.executable, "-c", script], start_new_session=True,
+                         stderr=subprocess.PIPE, text=True)
+
+    def compilers():
+        found = []
+        for d in Path("/proc").iterdir():
+            try:
+                if d.name.isdigit() and str(src) in (d / "cmdline").read_bytes().decode(
+                        errors="replace") and (d / "stat").read_text().split(") ")[1][0] != "Z":
+                    found.append(int(d.name))
+            except OSError:
+                pass
+        return [q for q in found if q != p.pid]
+
+    deadline = time.time() + 60
+    while not compilers() and time.time() < deadline:
+        time.sleep(0.02)
+    assert compilers(), "the compiler never started"
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(timeout=30) == 143
+    time.sleep(0.2)
+    assert compilers() == []
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["big_unit.c", "started"]
+
+
+def test_sigkill_of_a_monte_carlo_leaves_no_process(tmp_path):
+    out = tmp_path / "mc"
+    p = _toolbox(["study", "montecarlo", "--samples", "20000", "--controllers", "pid",
+                  "--workers", "2", "--out", str(out)])
+    deadline = time.time() + 120
+    while len(_group_alive(p.pid)) < 3 and time.time() < deadline:   # the pool is running
+        time.sleep(0.05)
+    assert len(_group_alive(p.pid)) >= 3, "the pool never started"
+    os.kill(p.pid, signal.SIGKILL)        # the toolbox process alone, as an OOM killer would
+    p.wait(timeout=10)
+    deadline = time.time() + 1.0
+    while _group_alive(p.pid) and time.time() < deadline:
+        time.sleep(0.02)
+    assert _group_alive(p.pid) == []
+
+
+def test_the_staging_folders_of_a_killed_run_are_swept_by_the_next_run(tmp_path):
+    from toolbox.report import output_folder, write_json
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    stale = [tmp_path / f".mc.{dead.pid}-abc.partial", tmp_path / f".mc.{dead.pid}.old"]
+    live = tmp_path / f".mc.{os.getpid()}-keep.partial"        # a run still going
+    other = tmp_path / f".other.{dead.pid}-x.partial"          # another output's
+    for d in (*stale, live, other):
+        d.mkdir()
+    with output_folder(tmp_path / "mc") as folder:
+        write_json(folder / "summary.json", {"ok": True})
+    assert sorted(q.name for q in tmp_path.iterdir()) == sorted(["mc", live.name, other.name])
+
+
+def test_temporary_folders_of_dead_processes_are_swept_and_others_kept(tmp_path):
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    kinds = ("fmu", "build", "plant", "ssp", "fusion", "examples")
+    stale = [tmp_path / f"toolbox-{k}-{dead.pid}-x1" for k in kinds]
+    mine = tmp_path / f"toolbox-build-{os.getpid()}-x2"
+    cache = tmp_path / f"toolbox-fusion-{os.getuid()}"     # a cache, not a temporary folder
+    for d in (*stale, mine, cache):
+        d.mkdir()
+    removed = runtime.sweep_stale(tmp_path)
+    assert sorted(removed) == sorted(stale)
+    assert mine.exists() and cache.exists()
+
+
+# ------------------------------------------------------------- the cache
+def _lib_function(name="twice"):
+    x = ca.SX.sym("x")
+    return ca.Function(name, [x], [2 * x])
+
+
+def _cache_entry(folder: Path):
+    libs = sorted(folder.glob("t_*.so"))
+    assert len(libs) == 1
+    return libs[0], libs[0].with_suffix(".index")
+
+
+_TWICE = ("import casadi as ca\n"
+          "from toolbox.core import fusion\n"
+          "x = ca.SX.sym('x')\n"
+          "f = fusion.compiled({key!r}, lambda: [ca.Function('twice', [x], [2 * x])], {name!r})[0]\n"
+          "print(float(f(5.0)))\n")
+
+
+def _child(cache, key="key-1", name="t"):
+    """Compile (or load) the cached function in a child process: a library
+    mapped by the test process itself must not be damaged under it."""
+    return subprocess.run([sys.executable, "-c", _TWICE.format(key=key, name=name)],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "TOOLBOX_CACHE": str(cache)})
+
+
+@pytest.mark.parametrize("damage", ["truncated", "zeros", "random", "other", "index",
+                                    "index-json"])
+def test_a_damaged_cache_entry_is_rebuilt_never_loaded(tmp_path, damage):
+    cache = tmp_path / "cache"
+    assert _child(cache).stdout.strip() == "10.0"
+    lib, index = _cache_entry(cache)
+    good = lib.read_bytes()
+    if damage == "truncated":
+        lib.write_bytes(good[:len(good) // 2])
+    elif damage == "zeros":
+        lib.write_bytes(bytes(len(good)))
+    elif damage == "random":
+        lib.write_bytes(np.random.default_rng(1).bytes(len(good)))
+    elif damage == "other":       # a valid library of another function, under this name
+        assert _child(cache, "key-2", "u").stdout.strip() == "10.0"
+        lib.write_bytes(next(cache.glob("u_*.so")).read_bytes())
+    elif damage == "index":
+        index.write_text('{"sha256": "00", "functions": ["twice"]}')
+    else:
+        index.write_bytes(b"\x00\xff garbage")
+    r = _child(cache)          # a library that was mapped would crash it (SIGBUS)
+    assert r.returncode == 0 and r.stdout.strip() == "10.0", r.stderr[-2000:]
+    assert json.loads(index.read_text())["functions"] == ["twice"]
+    from toolbox.core import fusion
+
+    assert fusion._sha256(lib) == json.loads(index.read_text())["sha256"]
+
+
+def test_a_cache_folder_someone_else_could_write_is_never_used(tmp_path, monkeypatch):
+    """A folder owned by another user (or writable by others) holding a
+    library under the predictable name: the library's constructor would run
+    if it were loaded. It is not: the toolbox compiles into a private folder
+    of its own and says so once."""
+    from toolbox.core import fusion
+
+    marker = tmp_path / "planted_ran"
+    planted_c = tmp_path / "planted.c"
+    planted_c.write_text('#include <stdio.h>\n__attribute__((constructor)) static void run(void)'
+                         f'{{FILE *f = fopen("{marker}", "w"); if (f) fclose(f);}}\n')
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    # the predictable name of the entry the test asks for
+    import hashlib
+
+    digest = hashlib.sha256(f"{ca.__version__}\nkey-p".encode()).hexdigest()[:24]
+    lib = shared / f"t_{digest}.so"
+    subprocess.run(["gcc", "-shared", "-fPIC", "-o", str(lib), str(planted_c)], check=True)
+    x = ca.SX.sym("x")
+    (shared / f"t_{digest}.index").write_text(json.dumps({
+        "sha256": fusion._sha256(lib), "functions": ["twice"]}))
+    if os.getuid() == 0:
+        os.chown(shared, 65534, 65534)            # another user's folder
+        os.chmod(shared, 0o755)
+    else:
+        os.chmod(shared, 0o777)                   # a folder anyone can write
+    monkeypatch.setenv("TOOLBOX_CACHE", str(shared))
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    other_tmp = tmp_path / "tmp" / f"toolbox-fusion-{os.getuid()}"
+    other_tmp.mkdir()
+    os.chmod(other_tmp, 0o777)                    # the fallback is open too
+    import shutil
+    import tempfile
+
+    shutil.copy(lib, other_tmp / lib.name)
+    shutil.copy(shared / f"t_{digest}.index", other_tmp / f"t_{digest}.index")
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    monkeypatch.setattr(fusion, "_FRESH", [])
+    f = fusion.compiled("key-p", lambda: [ca.Function("twice", [x], [2 * x])], "t")[0]
+    assert float(f(4.0)) == 8.0
+    assert not marker.exists()
+    used = fusion.cache_dir(write=True)
+    assert used.name.startswith(f"toolbox-fusion-{os.getpid()}-")
+    assert (used.stat().st_mode & 0o777) == 0o700
+
+
+def test_a_read_only_warm_cache_is_used_as_it_is(tmp_path):
+    """A cache folder the user owns but cannot write (a shared, pre-built
+    cache): loaded, not recompiled elsewhere."""
+    import shutil
+
+    cache = tmp_path / "ro"
+    code = ("import casadi as ca, sys\n"
+            "from toolbox.core import fusion\n"
+            "x = ca.SX.sym('x')\n"
+            "calls = []\n"
+            "def make():\n"
+            "    calls.append(1)\n"
+            "    return [ca.Function('twice', [x], [2 * x])]\n"
+            "f = fusion.compiled('key-ro', make, 't')[0]\n"
+            "print(float(f(2.0)), len(calls))\n")
+    env = {**os.environ, "TOOLBOX_CACHE": str(cache)}
+    first = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert first.stdout.split() == ["4.0", "1"], first.stderr
+    # read-only for this user: immutable for root (chattr), no write bit otherwise
+    if os.getuid() == 0 and shutil.which("chattr"):
+        lock, unlock = ["chattr", "+i", str(cache)], ["chattr", "-i", str(cache)]
+    else:
+        lock, unlock = ["chmod", "0500", str(cache)], ["chmod", "0700", str(cache)]
+    subprocess.run(lock, check=True)
+    try:
+        if os.access(cache, os.W_OK):
+            pytest.skip("this file system cannot make the folder read-only")
+        env["TMPDIR"] = str(tmp_path / "none")        # nowhere to compile: it must not need to
+        second = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                env=env)
+    finally:
+        subprocess.run(unlock, check=True)
+    assert second.stdout.split() == ["4.0", "0"], second.stderr
+    assert not (tmp_path / "none").exists()
+
+
+# ------------------------------------------------------------- the JUnit file
+def test_the_junit_file_is_put_in_place_with_the_output_folder(tmp_path):
+    from toolbox import testing
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text('[[test]]\nname = "lag"\nfmu = "example:lag"\ninput = "u"\noutput = "y"\n'
+                    'duration = 5.0\nstep = 0.01\n[test.require]\nsettling_max_s = 10.0\n')
+    results = testing.run_spec(spec, workers=1)
+    junit = tmp_path / "j.xml"
+    junit.write_text("old")
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "keep.txt").write_text("not an output")
+    from toolbox.errors import ToolboxError
+
+    with pytest.raises(ToolboxError, match="not an earlier toolbox output"):
+        testing.write_outputs(results, spec, foreign, junit=junit)
+    assert junit.read_text() == "old"             # the folder failed: the old JUnit stays
+    testing.write_outputs(results, spec, tmp_path / "out", junit=junit)
+    assert "<testsuite" in junit.read_text() and (tmp_path / "out" / "summary.json").is_file()
+    assert not [q for q in tmp_path.iterdir() if q.name.endswith(".tmp")]
