@@ -43,22 +43,27 @@ __all__ = ["main"]
 MAX_STEPS = 10 ** 8      # a run longer than this is refused: it would not end in a session
 
 
-def _run_size(start: float, stop: float, step: float) -> None:
+def _run_size(start: float, stop: float, step: float, substeps: int = 1) -> None:
     """Refuse a stop time or step that is not a finite positive number, or a
-    run of more than MAX_STEPS steps, before anything runs."""
+    run of more than MAX_STEPS steps (counting an integrator's sub-steps),
+    before anything runs."""
     import math
 
     for name, v in (("--stop", stop), ("--step", step)):
         if not math.isfinite(v):
             raise ToolboxError(f"{name} {v!r} is not a finite number of seconds")
-    if step <= 0:
-        raise ToolboxError(f"--step {step!r} must be a positive number of seconds")
     if stop <= start:
         raise ToolboxError(f"--stop {stop!r} must be after the start time {start!r} s")
+    if step <= 0:
+        raise ToolboxError(f"--step {step!r} must be a positive number of seconds")
     n = (stop - start) / step
     if n > MAX_STEPS:
         raise ToolboxError(f"--stop {stop:g} s with --step {step:g} s is {n:.3g} steps, more than "
                            f"{MAX_STEPS:.0e}: shorten the run or take a larger step")
+    if n * substeps > MAX_STEPS:
+        raise ToolboxError(f"--substeps {substeps} with {n:.3g} steps is {n * substeps:.3g} "
+                           f"integrator steps, more than {MAX_STEPS:.0e}: take fewer substeps or "
+                           "a shorter run")
     return int(math.ceil(n - 1e-9))
 
 
@@ -196,6 +201,19 @@ def _table_for(blk, path):
         signals[base] = np.stack([parts[i] for i in range(n)], axis=1).reshape(
             (len(t), *ports[base].shape))
     md_vars = {v.name: v for v in blk.model_description.modelVariables}
+    from toolbox.fmi.description import check_range
+
+    for name, values in signals.items():
+        spec = next(s for s in blk._iface.inputs if s.port.name == name)
+        if ports[name].kind != "float":
+            frac = np.asarray(values, float) % 1
+            if np.any(frac != 0):
+                row = int(np.argmax(np.ravel(frac != 0)))
+                raise ToolboxError(f"--input {path}: input '{name}' is of type "
+                                   f"{md_vars[spec.elements[0].name].type} and takes whole "
+                                   f"numbers; the column holds {float(np.ravel(values)[row])!r}")
+        for e in spec.elements:
+            check_range(md_vars[e.name], values, path, f"--input value of input '{name}':")
     discrete = [s.port.name for s in blk._iface.inputs if s.port.name in signals and any(
         md_vars[e.name].variability != "continuous" for e in s.elements)]
     return InputTable("input", t, signals, kinds={k: ports[k].kind for k in signals},
@@ -271,7 +289,7 @@ def _fmu_simulate(args) -> int:
         step = args.step if args.step is not None else (
             float(de.stepSize) if de is not None and de.stepSize is not None else
             (stop - start) / 500)
-        steps = _run_size(start, stop, step)
+        steps = _run_size(start, stop, step, (args.substeps or 1) if blk.interface == "me" else 1)
         _memory_check(steps, sum(p.size for p in blk.outputs))
         master = Master(d, step, t0=start)
         n = round((stop - start) / step)
@@ -454,7 +472,10 @@ def _study(args) -> int:
     if args.study_command == "montecarlo":
         from toolbox.analysis.montecarlo import METRICS, montecarlo_study
 
-        controllers = tuple(c for c in args.controllers.split(",") if c)
+        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+        if not controllers:
+            raise ToolboxError(f"--controllers {args.controllers!r} names no controller: give "
+                               f"a comma-separated list of {_choices('controllers')}")
         r = montecarlo_study(out, controllers=controllers, study=args.study,
                              samples=args.samples, seed=args.seed, scheduler=args.scheduler,
                              workers=args.workers, progress=sys.stderr.isatty())
@@ -539,11 +560,21 @@ def _fuzzy(args) -> int:
                                        f"{', '.join(modules)}")
                 modules = {args.module: modules[args.module]}
         out = Path(args.out)
-        for name, m in modules.items():
-            target = out if len(modules) == 1 and out.suffix else out / f"{name}.{args.format}"
-            if target.suffix.lstrip(".") != args.format:
-                raise ToolboxError(f"--out {target}: the suffix must be .{args.format}")
-            print(f"wrote {fuzzy_io.export_module(m, target, name)}")
+        if len(modules) == 1 and out.suffix:
+            if out.suffix.lstrip(".") != args.format:
+                raise ToolboxError(f"--out {out}: the suffix must be .{args.format}")
+            (name, m), = modules.items()
+            print(f"wrote {fuzzy_io.export_module(m, out, name)}")
+            return 0
+        from toolbox.report import output_folder, write_json
+
+        with output_folder(out) as folder:          # all the modules, or none of them
+            for name, m in modules.items():
+                fuzzy_io.export_module(m, folder / f"{name}.{args.format}", name)
+            write_json(folder / "summary.json", {"format": args.format,
+                                                 "modules": list(modules)})
+        for name in modules:
+            print(f"wrote {out / f'{name}.{args.format}'}")
         return 0
     m = fuzzy_io.import_module(args.path)
     print(f"{args.path}: Mamdani, {m.defuzz}, default {m.default:g}")
@@ -866,7 +897,10 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(exc, OSError) and exc.filename is not None:
                 return _fail(f"{exc.strerror or exc}: '{exc.filename}'")
             if isinstance(exc, OSError) and exc.errno == 28:      # ENOSPC on a stream
-                return _fail(f"{exc.strerror}: no space left for the output")
+                import os
+
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+                return _fail(f"standard output could not be written: {exc.strerror}")
             raise
 
 
@@ -898,6 +932,11 @@ def console() -> int:
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except OSError as exc:              # stdout on a full disk (or /dev/full)
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return _fail(f"standard output could not be written: {exc.strerror}")
     return code
 
 

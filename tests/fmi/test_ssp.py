@@ -180,3 +180,18 @@ def test_the_mission_system_exports_and_flies_as_its_fmus(tmp_path):
     # the fuzzy climb towards 10 m, no overshoot (the native loop's figures)
     z = res["plant.pos[2]"]
     assert 8.5 < z[-1] < 10.0 and z.max() <= 10.0
+
+
+@pytest.mark.parametrize("edit,match", [
+    (('stopTime="20"', 'stopTime="1e300"'), r'stopTime="1e300" is not a finite time of at most'),
+    (('stopTime="20"', 'stopTime="soon"'), r'Failed to validate|stopTime="soon" is not'),
+    (('<ssv:Real value="0.5"/>', '<ssv:Real value="NaN"/>'), "'NaN', which is not a finite"),
+    (('<ssv:Real value="0.5"/>', '<ssv:Real value="INF"/>'), "'INF', which is not a finite"),
+    (('<ssv:Real value="0.5"/>', '<ssv:Real value="half"/>'), "'half', which is not a number"),
+    (('<ssv:Real value="0.5"/>', '<ssv:Boolean value="maybe"/>'),
+     "'maybe', which is not true, false, 1 or 0"),
+    (('<ssv:Real value="0.5"/>', '<ssv:Integer value="2.5"/>'), "'2.5', which is not a whole"),
+])
+def test_ssd_times_and_ssv_values_are_checked_by_type(tmp_path, fmus, edit, match):
+    with pytest.raises(FmuError, match=match):
+        load_ssp(_handmade(tmp_path, fmus, SSD.replace(*edit)))

@@ -49,8 +49,11 @@ def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
     except OSError as exc:      # name the file asked for, not the temporary one
         raise type(exc)(exc.errno, exc.strerror, str(path)) from None
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(raw)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(raw)
+        except OSError as exc:          # a full disk: name the file asked for
+            raise type(exc)(exc.errno, exc.strerror, str(path)) from None
         os.chmod(tmp, _file_mode(path))
         os.replace(tmp, path)
     except BaseException:

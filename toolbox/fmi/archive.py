@@ -11,6 +11,7 @@ bytes actually written, not the sizes the archive claims.
 """
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import stat
@@ -62,8 +63,15 @@ def check_archive(path: str | os.PathLike) -> Path:
         raise FmuError(f"'{p}' is not a zip archive, so it is not an FMU", path=str(p))
     try:
         with zipfile.ZipFile(p) as zf:
+            seen = set()
             for info in zf.infolist():
                 _check_member(str(p), info)
+                key = info.filename.replace("\\", "/")
+                if key in seen:
+                    raise FmuError(f"'{p}' holds the member '{info.filename}' twice: an archive "
+                                   "must name each file once (which one would be read is up "
+                                   "to the tool); rebuild the FMU", path=str(p))
+                seen.add(key)
     except zipfile.BadZipFile as exc:
         raise FmuError(f"'{p}' is a damaged zip archive: {exc}", path=str(p)) from None
     return p
@@ -114,7 +122,15 @@ def extract_fmu(path: str | os.PathLike, dest: str | os.PathLike | None = None, 
     except FmuError:
         shutil.rmtree(target, ignore_errors=True) if own else None
         raise
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, RuntimeError,
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EROFS):
+            shutil.rmtree(target, ignore_errors=True) if own else None
+            raise FmuError(f"'{p}' could not be extracted ({type(exc).__name__}: {exc}); the "
+                           "FMU file is damaged", path=str(p)) from None
+        shutil.rmtree(target, ignore_errors=True) if own else None
+        raise FmuError(f"'{p}' could not be extracted into '{target}': {exc.strerror}; free "
+                       "space there or point TMPDIR to another folder", path=str(p)) from None
+    except (zipfile.BadZipFile, zlib.error, EOFError, RuntimeError,
             NotImplementedError) as exc:
         shutil.rmtree(target, ignore_errors=True) if own else None
         raise FmuError(f"'{p}' could not be extracted ({type(exc).__name__}: {exc}); the FMU "

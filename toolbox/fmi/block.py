@@ -68,12 +68,20 @@ def _status_name(s: int) -> str:
     return _STATUS[s] if 0 <= s < len(_STATUS) else f"illegal status {s}"
 
 
+MAX_SUBSTEPS = 1_000_000     # integrator steps per communication step (model exchange)
+
 def open_fmu(path, interface_kind: str | None = None):
     """Check an FMU archive and read its model description (nothing is
     extracted); return ``(path, md, interface kind, model identifier)``."""
     path = str(check_archive(path))
     md = read_description(path)
     have = {"cs": md.coSimulation, "me": md.modelExchange}
+    if have["cs"] is None and have["me"] is None:
+        se = getattr(md, "scheduledExecution", None) is not None
+        raise FmuError(f"'{path}' offers neither co-simulation nor model exchange"
+                       + (" (only scheduled execution, with clocks)" if se else "")
+                       + ": clocks and scheduled execution are not supported by the toolbox; "
+                       "export the model as co-simulation or model exchange", path=path)
     if interface_kind is None:
         interface_kind = "cs" if have["cs"] is not None else "me"
     if interface_kind not in have:
@@ -135,6 +143,10 @@ class _FmuBase(Block):
             raise ConfigurationError(f"solver {solver!r} is not one of {SOLVERS}")
         if not (isinstance(substeps, int) and not isinstance(substeps, bool) and substeps >= 1):
             raise ConfigurationError(f"substeps {substeps!r} must be a whole number >= 1")
+        if substeps > MAX_SUBSTEPS:
+            raise ConfigurationError(f"substeps {substeps} is more than {MAX_SUBSTEPS:,} "
+                                     "integrator steps per communication step: take a smaller "
+                                     "step instead")
         self.path, md, self.interface, self._ident = open_fmu(path, interface_kind)
         self.model_description = md
         self.fmi_version = 2 if md.fmiVersion == "2.0" else 3
@@ -269,6 +281,13 @@ class FmuBlock(_FmuBase):
                            f"{', '.join(have) or 'none'}. Rebuild it for {plat}, or from its "
                            "sources/ if it ships them", path=self.path)
         self._lib = lib
+        from toolbox.fmi.description import check_range
+
+        for key, value in starts.items():     # they size the arrays: checked first
+            v = self._md_vars.get(key)
+            if v is not None and v.causality == "structuralParameter" and \
+                    isinstance(value, (int, float)) and not isinstance(value, bool):
+                check_range(v, [value], self.path, "start value")
         it = interface(md, vectors=vectors, start=starts, path=self.path)
         self._adopt(it)
         md_vars = self._md_vars
@@ -359,6 +378,14 @@ class FmuBlock(_FmuBase):
             self._discrete_in = {s.port.name for s in it.inputs if any(
                 self._md_vars[e.name].variability != "continuous" for e in s.elements)}
             self._me_discrete = bool(self._discrete_in)
+            # discrete inputs are set in event mode only (FMI 2 3.2.3, FMI 3 3.2.4):
+            # set apart from the continuous ones
+            self._in_cont = _groups(ad, [s for s in it.inputs
+                                         if s.port.name not in self._discrete_in])
+            self._in_disc = _groups(ad, [s for s in it.inputs
+                                         if s.port.name in self._discrete_in])
+            for g in self._in_cont + self._in_disc:
+                g.bind(ad)
 
     def _set_groups(self, groups, values: Mapping[str, Any]):
         for g in groups:
@@ -406,14 +433,25 @@ class FmuBlock(_FmuBase):
         return y
 
     def _apply_starts(self):
-        ad = self._adapter
-        by_access: dict[str, tuple[list, list]] = {}
-        strings, binaries = ([], []), ([], [])
         items = list(self._start_vars)
         for prm in self.params:
             if self.p[prm.name] is not None:
                 el = self._param_el[prm.name]
                 items.append((el, [self.p[prm.name]]))
+        structural = [it for it in items
+                      if self._md_vars[it[0].name].causality == "structuralParameter"]
+        if structural and self.fmi_version == 3:
+            # FMI 3: structural parameters are set in configuration mode only
+            self._adapter.call("EnterConfigurationMode")
+            self._set_items(structural)
+            self._adapter.call("ExitConfigurationMode")
+            items = [it for it in items if it not in structural]
+        self._set_items(items)
+
+    def _set_items(self, items):
+        ad = self._adapter
+        by_access: dict[str, tuple[list, list]] = {}
+        strings, binaries = ([], []), ([], [])
         for el, value in items:
             if el.access == "String":
                 strings[0].append(el.vr)
@@ -472,7 +510,8 @@ class FmuBlock(_FmuBase):
             ad.enter_continuous_time_mode()
             if self._nz:
                 self._get_z(ad.c, self._pz, self._nz)
-            self._last_discrete = None
+            defaults = self._input_defaults()      # what initialisation set
+            self._last_discrete = {n: np.copy(defaults[n]) for n in self._discrete_in}
         self._inputs_set_at = None
         self._free_cache = (None, None)
 
@@ -504,20 +543,19 @@ class FmuBlock(_FmuBase):
 
     def _set_inputs(self, u: dict, t: float):
         if self._me_discrete:
+            self._set_groups(self._in_cont, u)
             now = {n: np.copy(u[n]) for n in self._discrete_in}
-            if self._last_discrete is not None and any(
-                    not np.array_equal(now[n], self._last_discrete[n]) for n in now):
+            if any(not np.array_equal(now[n], self._last_discrete[n]) for n in now):
                 # discrete inputs change only in event mode
                 self._adapter.enter_event_mode()
-                self._set_groups(self._in, u)
+                self._set_groups(self._in_disc, u)
                 if self._event_iteration(t):
                     raise SimulationTerminated(f"FMU '{self.path}' asked to terminate the "
                                                f"simulation at t = {t:g} s", time=t,
                                                completed=False)
                 self._adapter.enter_continuous_time_mode()
                 self._last_discrete = now
-                return
-            self._last_discrete = now
+            return
         self._set_groups(self._in, u)
 
     def advance(self, t: float, dt: float, u: Mapping[str, Any] | None = None) -> None:

@@ -125,10 +125,39 @@ def read_description(source, path: str | None = None):
                                "a C identifier, so its binary would not lie inside the FMU; "
                                "nothing was loaded", path=path)
     try:
-        return read_model_description(str(source), validate=False)
+        md = read_model_description(str(source), validate=False)
     except Exception as exc:
         raise FmuError(f"'{path}': modelDescription.xml could not be read: {exc}",
                        path=path) from None
+    _fill_ranges(md, root)
+    return md
+
+
+def _fill_ranges(md, root) -> None:
+    """FMPy leaves out ``min``/``max`` of some types (FMI 3 integers and
+    structural parameters, FMI 2 ``<Integer>``): read them from the XML so
+    that :func:`declared_range` sees every declared range."""
+    version2 = md.fmiVersion == "2.0"
+    elements = {}
+    if version2:
+        for sv in root.iter("ScalarVariable"):
+            typed = next(iter(sv), None)
+            if typed is not None:
+                elements[sv.get("name")] = typed
+    else:
+        mv = root.find("ModelVariables")
+        for el in (mv if mv is not None else []):
+            elements[el.get("name")] = el
+    for v in md.modelVariables:
+        el = elements.get(v.name)
+        if el is None:
+            continue
+        for attr in ("min", "max"):
+            if getattr(v, attr, None) in (None, "") and el.get(attr) not in (None, ""):
+                try:
+                    setattr(v, attr, el.get(attr))
+                except Exception:        # an attrs class that refuses it: leave it
+                    pass
 
 
 # --------------------------------------------------------------- interface
@@ -345,6 +374,34 @@ def interface(md, *, vectors: bool = True, start: Mapping[str, Any] | None = Non
 
 
 # ------------------------------------------------------------ start values
+def declared_range(md_var) -> tuple[float, float]:
+    """The ``min`` and ``max`` a variable declares (its own, else its declared
+    type's), -inf and inf where none is given."""
+    def bound(attr, default):
+        for src in (md_var, getattr(md_var, "declaredType", None)):
+            v = getattr(src, attr, None) if src is not None else None
+            if v not in (None, ""):
+                try:
+                    return float(v)
+                except (TypeError, ValueError):
+                    return default
+        return default
+    return bound("min", -np.inf), bound("max", np.inf)
+
+
+def check_range(md_var, values, path: str, what: str) -> None:
+    """Refuse values outside the variable's declared min/max, naming it."""
+    lo, hi = declared_range(md_var)
+    if lo == -np.inf and hi == np.inf:
+        return
+    arr = np.asarray(values, dtype=float)
+    bad = (arr < lo) | (arr > hi)
+    if bad.any():
+        v = arr.ravel()[int(np.argmax(bad.ravel()))]
+        raise FmuError(f"FMU '{path}': {what} {v:g} for '{md_var.name}' is outside its declared "
+                       f"range [{lo:g}, {hi:g}] (modelDescription.xml min/max)", path=path)
+
+
 def coerce_start(md_var, el: Element, value, path: str):
     """Check a start value against its variable's type and return it as
     the value to set: a flat list of ``el.count`` numbers, a str or bytes."""
@@ -358,6 +415,8 @@ def coerce_start(md_var, el: Element, value, path: str):
     if t == "String":
         if not isinstance(value, str):
             raise bad("is not a string")
+        if "\x00" in value:
+            raise bad("holds a NUL character, which would end the string in C: remove it")
         return value
     if t == "Binary":
         if isinstance(value, (bytes, bytearray)):
@@ -407,4 +466,6 @@ def coerce_start(md_var, el: Element, value, path: str):
             if values and x not in values:
                 raise bad(f"is not one of the enumeration's values {values}")
         out.append(x)
+    if t != "Enumeration":
+        check_range(md_var, out, path, "start value")
     return out

@@ -18,6 +18,8 @@ transformations and parameter mappings are refused, naming the element.
 """
 from __future__ import annotations
 
+import math
+
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,6 +55,10 @@ class Affine(Block):
     def _output(self, t, u):
         return {"y": self.p["factor"] * u["u"] + self.p["offset"]}
 
+
+#: the longest start or stop time an SSD may declare, s (a year: a stop time of
+#: 1e300 s would otherwise set a step of 2e297 s and never end)
+MAX_TIME = 3.2e7
 
 @dataclass
 class SspSystem:
@@ -112,12 +118,29 @@ def _value(el, path, what):
         v = el.find(_q(f"ssv:{t}"))
         if v is not None:
             raw = v.get("value")
+            if raw is None:
+                raise FmuError(f"'{path}': parameter {what} ({t}) has no value attribute")
+
+            def bad(expected):
+                return FmuError(f"'{path}': parameter {what} is ssv:{t} value {raw!r}, which is "
+                                f"not {expected}")
             if t == "Real":
-                return float(raw)
-            if t in ("Integer", "Enumeration"):
-                return int(raw) if t == "Integer" else raw
+                try:
+                    x = float(raw)
+                except ValueError:
+                    raise bad("a number") from None
+                if not math.isfinite(x):
+                    raise bad("a finite number")
+                return x
+            if t == "Integer":
+                try:
+                    return int(raw.strip())
+                except ValueError:
+                    raise bad("a whole number") from None
             if t == "Boolean":
-                return raw in ("true", "1")
+                if raw.strip() not in ("true", "false", "1", "0"):
+                    raise bad("true, false, 1 or 0")
+                return raw.strip() in ("true", "1")
             return raw
     raise FmuError(f"'{path}': parameter {what} has no value of a supported type "
                    f"({', '.join(_TYPES)})")
@@ -289,8 +312,18 @@ def _build(system, root, folder, src):
         d.expose_input(name, *targets, default=default)
     de = root.find(_q("ssd:DefaultExperiment"))
     if de is not None:
-        system.start_time = float(de.get("startTime")) if de.get("startTime") else None
-        system.stop_time = float(de.get("stopTime")) if de.get("stopTime") else None
+        for attr, key in (("start_time", "startTime"), ("stop_time", "stopTime")):
+            raw = de.get(key)
+            if not raw:
+                continue
+            try:
+                value = float(raw)
+            except ValueError:
+                value = math.nan
+            if not math.isfinite(value) or abs(value) > MAX_TIME:
+                raise FmuError(f"'{path}': DefaultExperiment {key}=\"{raw}\" is not a finite "
+                               f"time of at most {MAX_TIME:g} s: correct the SSD, or give --stop")
+            setattr(system, attr, value)
     system.step = min(steps) if steps else None
 
 

@@ -19,7 +19,7 @@
     <ScalarVariable name="v" valueReference="3" causality="output" variability="continuous" initial="exact" description="velocity"><Real unit="m/s" start="0"/></ScalarVariable>
     <ScalarVariable name="der(v)" valueReference="4" causality="local" variability="continuous" initial="calculated"><Real unit="m/s2" derivative="4"/></ScalarVariable>
     <ScalarVariable name="g" valueReference="5" causality="parameter" variability="fixed" initial="exact"><Real unit="m/s2" start="9.81"/></ScalarVariable>
-    <ScalarVariable name="e" valueReference="6" causality="parameter" variability="tunable" initial="exact" description="coefficient of restitution"><Real start="0.7"/></ScalarVariable>
+    <ScalarVariable name="e" valueReference="6" causality="parameter" variability="tunable" initial="exact" description="coefficient of restitution"><Real start="0.7" min="0.5" max="1"/></ScalarVariable>
     <ScalarVariable name="v_min" valueReference="7" causality="parameter" variability="fixed" initial="exact"><Real unit="m/s" start="0.1"/></ScalarVariable>
     <ScalarVariable name="tick" valueReference="8" causality="parameter" variability="fixed" initial="exact"><Real unit="s" start="0.137"/></ScalarVariable>
     <ScalarVariable name="ticks" valueReference="9" causality="output" variability="discrete" initial="exact"><Integer start="0"/></ScalarVariable>

@@ -19,7 +19,7 @@
     <Float64 name="v" valueReference="3" causality="output" variability="continuous" initial="exact" start="0" unit="m/s" description="velocity"/>
     <Float64 name="der(v)" valueReference="4" causality="local" variability="continuous" initial="calculated" derivative="3" unit="m/s2"/>
     <Float64 name="g" valueReference="5" causality="parameter" variability="fixed" start="9.81" unit="m/s2"/>
-    <Float64 name="e" valueReference="6" causality="parameter" variability="tunable" start="0.7" description="coefficient of restitution"/>
+    <Float64 name="e" valueReference="6" causality="parameter" variability="tunable" start="0.7" min="0.5" max="1" description="coefficient of restitution"/>
     <Float64 name="v_min" valueReference="7" causality="parameter" variability="fixed" start="0.1" unit="m/s"/>
     <Float64 name="tick" valueReference="8" causality="parameter" variability="fixed" start="0.137" unit="s"/>
     <Int32 name="ticks" valueReference="9" causality="output" variability="discrete" initial="exact" start="0"/>

@@ -6,7 +6,7 @@
 typedef struct { uint64_t n; double k, u[MAXN], x[MAXN], der_x[MAXN], y[MAXN]; } Model;
 
 const TbVar TB_VARS[] = {
-    VAR(1, T_U64, n, 1, -1, SET_INIT), VAR(2, T_F64, k, 1, -1, SET_ANY),
+    VAR(1, T_U64, n, 1, -1, SET_CONFIG), VAR(2, T_F64, k, 1, -1, SET_ANY),
     VAR(3, T_F64, u, MAXN, 1, SET_ANY), VAR(4, T_F64, x, MAXN, 1, SET_INIT),
     VAR(5, T_F64, der_x, MAXN, 1, SET_NO), VAR(6, T_F64, y, MAXN, 1, SET_NO),
 };

@@ -9,7 +9,7 @@
   <DefaultExperiment startTime="0" stopTime="5" stepSize="0.01"/>
   <ModelVariables>
     <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
-    <UInt64 name="n" valueReference="1" causality="structuralParameter" variability="fixed" start="3"/>
+    <UInt64 name="n" valueReference="1" causality="structuralParameter" variability="fixed" start="3" min="1" max="8"/>
     <Float64 name="k" valueReference="2" causality="parameter" variability="tunable" start="2"/>
     <Float64 name="u" valueReference="3" causality="input" variability="continuous" start="0">
       <Dimension valueReference="1"/>

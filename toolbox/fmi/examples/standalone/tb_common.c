@@ -70,7 +70,7 @@ static size_t tb_count(Inst *in, const TbVar *v) {
  * `want` (or `alt`), and the values they hold adding up to nvalues.
  * Returns 0 or sets in->msg. */
 static int tb_check(Inst *in, const unsigned vr[], size_t nvr, TbType want, TbType alt,
-                    size_t nvalues, int setting, int initialized) {
+                    size_t nvalues, int setting, int mode) {
     size_t total = 0;
     for (size_t k = 0; k < nvr; k++) {
         if (vr[k] == TB_TIME_VR && want == T_F64 && !setting) { total++; continue; }
@@ -80,7 +80,18 @@ static int tb_check(Inst *in, const unsigned vr[], size_t nvr, TbType want, TbTy
             snprintf(in->msg, sizeof in->msg, "value reference %u is not of the type of this call", vr[k]);
             return -1;
         }
-        if (setting && (v->settable == SET_NO || (v->settable == SET_INIT && initialized))) {
+        if (setting && v->settable == SET_DISCRETE && mode == TB_MODE_CONT) {
+            snprintf(in->msg, sizeof in->msg, "value reference %u is a discrete variable: it "
+                     "can only be set in Event Mode", vr[k]);
+            return -1;
+        }
+        if (setting && v->settable == SET_CONFIG && mode != TB_MODE_CONFIG) {
+            snprintf(in->msg, sizeof in->msg, "value reference %u is a structural parameter: "
+                     "it can only be set in Configuration Mode", vr[k]);
+            return -1;
+        }
+        if (setting && (v->settable == SET_NO || (v->settable == SET_INIT &&
+                                                  mode != TB_MODE_SETUP && mode != TB_MODE_CONFIG))) {
             snprintf(in->msg, sizeof in->msg, "value reference %u cannot be set now", vr[k]);
             return -1;
         }

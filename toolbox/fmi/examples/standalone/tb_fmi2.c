@@ -6,6 +6,8 @@
 #include "tb_common.c"
 
 typedef enum { P_INSTANTIATED, P_INIT, P_EVENT, P_CONT, P_STEP, P_TERMINATED, P_ERROR } Phase;
+#define MODE(cc) ((cc)->phase == P_INSTANTIATED || (cc)->phase == P_INIT ? TB_MODE_SETUP :   \
+                  (cc)->phase == P_CONT ? TB_MODE_CONT : TB_MODE_RUN)
 
 typedef struct {
     Inst in;
@@ -101,7 +103,7 @@ fmi2Status FN(fmi2Component c, const fmi2ValueReference vr[], size_t n, CONSTQ C
     Comp *cc = (Comp *)c;                                                                \
     if (!cc || cc->phase == P_ERROR) return fmi2Error;                                   \
     if (tb_check(&cc->in, vr, n, WANT, ALT, tb_check_count(&cc->in, vr, n), SETTING,     \
-                 cc->phase != P_INSTANTIATED && cc->phase != P_INIT))                    \
+                 MODE(cc)))                    \
         return fail2(cc, fmi2Error, #FN, cc->in.msg);                                    \
     if (!SETTING) tb_refresh(&cc->in);                                                   \
     tb_copy(&cc->in, vr, n, (void *)value, sizeof(CT), SETTING);                         \
@@ -137,7 +139,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String value[]) {
     Comp *cc = (Comp *)c;
     if (!cc || tb_check(&cc->in, vr, n, T_STR, T_STR, n, 1,
-                        cc->phase != P_INSTANTIATED && cc->phase != P_INIT))
+                        MODE(cc)))
         return fail2(cc, fmi2Error, "fmi2SetString", cc ? cc->in.msg : "");
     for (size_t k = 0; k < n; k++) {
         if (!value[k] || strlen(value[k]) >= TB_STR_LEN)

@@ -5,7 +5,8 @@
 #include "fmi3Functions.h"
 #include "tb_common.c"
 
-typedef enum { P_INSTANTIATED, P_INIT, P_EVENT, P_CONT, P_STEP, P_TERMINATED, P_ERROR } Phase;
+typedef enum { P_INSTANTIATED, P_INIT, P_EVENT, P_CONT, P_STEP, P_TERMINATED, P_ERROR,
+               P_CONFIG } Phase;
 
 typedef struct {
     Inst in;
@@ -113,7 +114,25 @@ fmi3Status fmi3Reset(fmi3Instance c) {
     return fmi3OK;
 }
 
-#define INITIALIZED(cc) ((cc)->phase != P_INSTANTIATED && (cc)->phase != P_INIT)
+#define INITIALIZED(cc) ((cc)->phase == P_CONFIG ? TB_MODE_CONFIG :                      \
+                         (cc)->phase == P_INSTANTIATED || (cc)->phase == P_INIT ? TB_MODE_SETUP : \
+                         (cc)->phase == P_CONT ? TB_MODE_CONT : TB_MODE_RUN)
+
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) {
+    Comp *cc = (Comp *)c;
+    if (!cc || cc->phase != P_INSTANTIATED)
+        return fail3(cc, fmi3Error, "fmi3EnterConfigurationMode", "not after instantiation");
+    cc->phase = P_CONFIG;
+    return fmi3OK;
+}
+
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) {
+    Comp *cc = (Comp *)c;
+    if (!cc || cc->phase != P_CONFIG)
+        return fail3(cc, fmi3Error, "fmi3ExitConfigurationMode", "not in configuration mode");
+    cc->phase = P_INSTANTIATED;
+    return fmi3OK;
+}
 
 /* the full function names are spelled out: the stub generator looks for them */
 #define ACCESS3(GET, SET, CT, WANT, ALT)                                                  \

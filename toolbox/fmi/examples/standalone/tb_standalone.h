@@ -18,8 +18,12 @@
 
 typedef enum { T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64,
                T_BOOL, T_STR, T_BIN, T_ENUM } TbType;
-/* when a variable may be set: never, before the end of initialisation, always */
-enum { SET_NO = 0, SET_INIT = 1, SET_ANY = 2 };
+/* when a variable may be set: never, before the end of initialisation, always,
+ * in any mode but continuous time (a discrete input: event mode in model
+ * exchange), only in configuration mode (an FMI 3 structural parameter) */
+enum { SET_NO = 0, SET_INIT = 1, SET_ANY = 2, SET_DISCRETE = 3, SET_CONFIG = 4 };
+/* the mode a set happens in, as tb_check sees it */
+enum { TB_MODE_SETUP = 0, TB_MODE_RUN = 1, TB_MODE_CONT = 2, TB_MODE_CONFIG = 3 };
 
 #define TB_STR_LEN 256
 #define TB_BIN_LEN 256
