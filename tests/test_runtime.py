@@ -371,3 +371,106 @@ def test_the_junit_file_is_put_in_place_with_the_output_folder(tmp_path):
     testing.write_outputs(results, spec, tmp_path / "out", junit=junit)
     assert "<testsuite" in junit.read_text() and (tmp_path / "out" / "summary.json").is_file()
     assert not [q for q in tmp_path.iterdir() if q.name.endswith(".tmp")]
+
+
+# ------------------------------------------------------------- flights
+HEAD_ON = """start = [0.0, 50.0, 10.0]
+goal = [80.0, 50.0, 10.0]
+[dynamics]
+speed = 1.0
+[[moving]]
+p0 = [80.0, 50.0, 10.0]
+velocity = [-1.0, 0.0, 0.0]
+radius = 2.0
+"""
+
+
+@pytest.mark.parametrize("mode", ["spheres", "cruise"])
+def test_a_flight_never_hides_a_collision(tmp_path, mode, capsys):
+    """A head-on intruder exactly on the path. Whatever the flight does, the
+    summary's collisions equal the overlaps computed here from the recorded
+    trajectory and the obstacle's track (r_P + r_O = 2.5 m), and a flight
+    with one exits 1 and names it."""
+    from toolbox.cli import main
+
+    sc = tmp_path / "headon.toml"
+    sc.write_text(HEAD_ON)
+    out = tmp_path / mode
+    code = main(["mission", "--scenario", str(sc), "--mode", mode, "--out", str(out)])
+    summary = json.loads((out / "summary.json").read_text())
+    rows = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True, skip_header=1)
+    t = rows["time"]
+    pos = np.column_stack([rows["plantposx"], rows["plantposy"], rows["plantposz"]])
+    intruder = np.array([80.0, 50.0, 10.0]) + np.outer(t, [-1.0, 0.0, 0.0])
+    overlap = 2.5 - np.linalg.norm(pos - intruder, axis=1)
+    err = capsys.readouterr().err
+    if overlap.max() > 0:
+        assert code == 1 and summary["collisions"], summary["collisions"]
+        c = summary["collisions"][0]
+        assert c["depth_m"] == pytest.approx(overlap.max(), abs=1e-9)
+        assert c["start_s"] == pytest.approx(t[np.argmax(overlap > 0)], abs=1e-9)
+        assert "COLLISION with moving 0" in err
+    else:
+        assert code == 0 and summary["collisions"] == [] and "COLLISION" not in err
+    if mode == "spheres":     # with acceptance spheres the in-flight re-plan keeps it clear
+        assert overlap.max() < 0
+
+
+def test_a_diverged_response_has_no_overshoot_figure():
+    from toolbox.analysis.metrics import step_metrics
+
+    t = np.linspace(0, 10, 1001)
+    grows = np.exp(t) - 1                       # unstable: ends 2.2e4 past a unit target
+    m = step_metrics(t, grows, 0.0, 1.0)
+    assert m["diverged"] and np.isnan(m["overshoot_percent"]) and not m["reached"]
+    away = -np.exp(t) + 1                       # off the other way: no overshoot either
+    assert step_metrics(t, away, 0.0, 1.0)["diverged"]
+    lag = 1 - np.exp(-t)                        # a plain lag is no divergence
+    m = step_metrics(t, lag, 0.0, 1.0)
+    assert not m["diverged"] and m["overshoot_percent"] == pytest.approx(0.0, abs=1e-9)
+
+
+# ------------------------------------------------------------- progress
+def test_progress_reaches_a_callback_and_a_terminal_but_never_a_file(tmp_path):
+    from toolbox.core import Diagram, Master
+    from toolbox.fmi import FmuBlock
+    from toolbox.fmi.examples import build_example
+
+    lag = build_example("lag", tmp_path, 2)
+    seen = []
+    d = Diagram("one")
+    d.add(FmuBlock(lag, "lag"))
+    Master(d, 0.001).run(5.0, progress=lambda done, total: seen.append((done, total)))
+    assert seen and seen[-1] == (5000, 5000) and all(b[0] > a[0] for a, b in zip(seen, seen[1:]))
+
+    import pty
+
+    def stderr_on_a_terminal(*extra):
+        import fcntl
+        import struct
+        import termios
+
+        master, slave = pty.openpty()
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+        p = subprocess.Popen([sys.executable, "-m", "toolbox.cli", *extra, "fmu", "simulate",
+                              str(lag), "--stop", "200", "--step", "0.001", "--out",
+                              str(tmp_path / "r.csv")], stdout=subprocess.PIPE, stderr=slave)
+        os.close(slave)
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:
+                break
+            if not data:
+                break
+            chunks.append(data)
+        p.wait(timeout=120)
+        os.close(master)
+        return b"".join(chunks).decode(errors="replace"), p.stdout.read().decode()
+
+    err, out = stderr_on_a_terminal()
+    assert "step/s" in err and "200000" in err          # done / total and the rate
+    assert "step/s" not in (tmp_path / "r.csv").read_text() and "step/s" not in out
+    err, _ = stderr_on_a_terminal("--quiet")
+    assert "step/s" not in err

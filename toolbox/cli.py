@@ -109,6 +109,12 @@ def _choices(registry: str) -> str:
     return "{" + ",".join(names) + "}"
 
 
+def _progress(args) -> bool:
+    """Progress bars on stderr (only drawn when it is a terminal), unless
+    ``--quiet``."""
+    return not getattr(args, "quiet", False)
+
+
 def _fail(msg: str) -> int:
     print(f"toolbox: error: {msg}", file=sys.stderr)
     return 2
@@ -294,7 +300,7 @@ def _fmu_simulate(args) -> int:
         master = Master(d, step, t0=start)
         n = round((stop - start) / step)
         try:
-            res = master.run(stop, progress=n >= 10_000 and sys.stderr.isatty(),
+            res = master.run(stop, progress=_progress(args),
                              record=[f"fmu.{p.name}" for p in blk.outputs])
         except ToolboxError as exc:
             if args.out and exc.result is not None and len(exc.result):
@@ -478,7 +484,7 @@ def _study(args) -> int:
                                f"a comma-separated list of {_choices('controllers')}")
         r = montecarlo_study(out, controllers=controllers, study=args.study,
                              samples=args.samples, seed=args.seed, scheduler=args.scheduler,
-                             workers=args.workers, progress=sys.stderr.isatty())
+                             workers=args.workers, progress=_progress(args))
         print(f"{r.samples} flights per controller, seed {r.seed}, in {r.wall_time_s:.1f} s")
         for c, f in r.controllers.items():
             pct = ", ".join(f"{m.split('_')[0]} {_num(f.percentiles[m]['p50'], '.3g')} "
@@ -499,13 +505,24 @@ def _study(args) -> int:
                          f"{'rad' if args.axis == 'yaw' else 'm'}")
         summary = studies.step_study(args.controller, args.axis, args.size, out,
                                      gains=args.gains or "", plant=args.plant)
+        diverged = []
         for axis, f in summary.figures.items():
+            if f.get("diverged"):
+                diverged.append(axis)
+                print(f"{args.controller} step in {axis}: DIVERGED (ends "
+                      f"{_num(f['steady_state_error'], '.3g')} from the target)")
+                continue
             print(f"{args.controller} step in {axis}: rise {_num(f['rise_time_s'], '.2f')} s, "
                   f"settling {_num(f['settling_time_s'], '.2f')} s, overshoot "
                   f"{_num(f['overshoot_percent'], '.1f')} %")
+        if diverged:
+            print(f"outputs in {out.resolve()}")
+            print(f"toolbox: the closed loop diverged in {', '.join(diverged)}: the figures "
+                  "are no step response (summary.json: diverged)", file=sys.stderr)
+            return 1
     else:
         summary = studies.compare_study(out, scheduler=args.scheduler, workers=args.workers,
-                                        progress=sys.stderr.isatty(), tuned=args.tuned)
+                                        progress=_progress(args), tuned=args.tuned)
         print(f"{len(summary.runs)} runs in {summary.wall_time_s:.1f} s")
     print(f"outputs in {out.resolve()}")
     return 0
@@ -534,7 +551,7 @@ def _test(args) -> int:
 
     specs = testing.load_spec(args.file)          # a bad file: exit 2 before running
     results = testing.run_spec(args.file, workers=args.workers, scheduler=args.scheduler,
-                               progress=sys.stderr.isatty())
+                               progress=_progress(args))
     sys.stdout.write(testing.table(results))
     if args.out:      # the folder and the JUnit file put in place together
         folder = testing.write_outputs(results, args.file, args.out, junit=args.junit)
@@ -660,7 +677,7 @@ def _mission(args) -> int:
     from toolbox.navigation.mission import run_mission
 
     s = run_mission(args.scenario, controller=args.controller, plant=args.plant, out=args.out,
-                    progress=sys.stderr.isatty(), mode=args.mode, radius=args.radius,
+                    progress=_progress(args), mode=args.mode, radius=args.radius,
                     start_index=args.start_index, cruise_speed=args.speed,
                     stop_time=args.stop_time)
     print(f"{s.scenario}: reached {s.reached}, arrival {_num(s.arrival_time_s, '.1f')}"
@@ -671,7 +688,11 @@ def _mission(args) -> int:
           f"waits {s.wait_intervals_s or '-'}, real-time factor "
           f"{_num(s.real_time_factor, '.0f')}")
     print(f"outputs in {Path(args.out).resolve()}")
-    return 0
+    for c in s.collisions:       # never hidden: the flight is not a success
+        print(f"toolbox: COLLISION with {c['obstacle']} from {c['start_s']:.2f} to "
+              f"{c['end_s']:.2f} s, {c['depth_m']:.2f} m deep (summary.json: collisions)",
+              file=sys.stderr)
+    return 1 if s.collisions else 0
 
 
 class _Parser(argparse.ArgumentParser):
@@ -686,6 +707,8 @@ def _parser() -> argparse.ArgumentParser:
     from toolbox.navigation.scenario import MODES
 
     ap = _Parser(prog="toolbox", description=__doc__.split("\n")[0])
+    ap.add_argument("--quiet", "-q", action="store_true",
+                    help="no progress bars (they are drawn on stderr, and only on a terminal)")
     sub = ap.add_subparsers(dest="command", required=True)
     fmu = sub.add_parser("fmu", help="inspect and run FMUs").add_subparsers(dest="fmu_command",
                                                                            required=True)

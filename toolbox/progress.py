@@ -36,7 +36,7 @@ class _Bar:
             from tqdm import tqdm
 
             self._tqdm = tqdm(total=self.total, unit=unit, desc=desc, leave=False,
-                              mininterval=0.5, file=sys.stderr, dynamic_ncols=True)
+                              mininterval=0.5, file=sys.stderr)
 
     def update(self, n: int = 1) -> None:
         self.done += n

@@ -29,7 +29,11 @@ def step_metrics(t, y, y0: float, target: float, *, settling: float = 0.02) -> d
     The response is normalised, ``(y - y0) / (target - y0)``, and handed to
     ``control.step_info`` with a final value of 1. A response that never
     reaches 90 % has NaN rise and settling times (``reached`` is False);
-    one that ends outside the band has a NaN settling time.
+    one that ends outside the band has a NaN settling time. A response that
+    is not finite, or ends more than one step size beyond the start or the
+    target (normalised final value outside [-1, 3]), has ``diverged`` True
+    and NaN overshoot, rise and settling times: it is no step response, and
+    no overshoot figure describes it.
     """
     import control
 
@@ -44,6 +48,10 @@ def step_metrics(t, y, y0: float, target: float, *, settling: float = 0.02) -> d
            "peak_time_s": float(t[int(np.argmax(yn))]),
            "steady_state_error": float(abs(target - y[-1])),
            "iae": iae * abs(span), "itae": itae * abs(span), "reached": bool(yn.max() >= 0.9)}
+    out["diverged"] = bool(not np.all(np.isfinite(yn)) or not -1.0 <= yn[-1] <= 3.0)
+    if out["diverged"]:
+        out.update(overshoot_percent=math.nan, reached=False)
+        return out
     if out["reached"] and np.all(np.isfinite(yn)):
         info = control.step_info(yn, T=t, yfinal=1.0, SettlingTimeThreshold=settling,
                                  RiseTimeLimits=(0.1, 0.9))

@@ -482,6 +482,8 @@ class Master:
             j = 0
             if bad is not None:
                 raise nonfinite_error(bad)
+            if bar is not None and k > bar.done:      # the last, partial chunk
+                bar.update(k - bar.done)
         except ToolboxError as exc:
             if exc.result is not None:  # already ours
                 raise

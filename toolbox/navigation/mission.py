@@ -159,6 +159,7 @@ class MissionResult:
     replans_in_flight_s: list
     planner_conflicts: list
     max_saturation_N: float
+    collisions: list          # [{obstacle, start_s, end_s, depth_m}]: none on a clear flight
     simulated_s: float
     status: str
     wall_s: float = 0.0
@@ -244,12 +245,60 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         planner_conflicts=[{k: (float(v) if isinstance(v, (float, np.floating)) else v)
                             for k, v in c.items()} for c in path.conflicts],
         max_saturation_N=float(np.abs(res["plant.saturation"]).max()),
+        collisions=collisions(t, pos, sc),
         simulated_s=float(t[-1]), status=res.status, wall_s=wall,
         real_time_factor=float(t[-1] / wall) if wall > 0 else None)
     if out is not None:
         with output_folder(out) as folder:
             _write(folder, sc, path, res, summary)
     return summary
+
+
+def body_distances(body, pos: np.ndarray) -> np.ndarray:
+    """Distance (m) from each point of ``pos`` (N x 3) to the surface of a
+    scenario body (negative inside): a sphere, cylinder, capsule or box."""
+    from toolbox.navigation.geometry import Box, Capsule, Cylinder, Sphere
+
+    pos = np.asarray(pos, float)
+    if isinstance(body, Sphere):
+        return np.linalg.norm(pos - body.c, axis=1) - body.radius
+    if isinstance(body, Capsule):
+        a, b = np.array(body.p0), np.array(body.p1)
+        ab = b - a
+        s = np.clip((pos - a) @ ab / (ab @ ab), 0.0, 1.0)
+        return np.linalg.norm(pos - (a + s[:, None] * ab), axis=1) - body.radius
+    if isinstance(body, Cylinder):
+        base = np.array(body.base_center)
+        dr = np.hypot(pos[:, 0] - base[0], pos[:, 1] - base[1]) - body.radius
+        dz = np.maximum(base[2] - pos[:, 2], pos[:, 2] - (base[2] + body.height))
+        return np.hypot(np.maximum(dr, 0), np.maximum(dz, 0)) + np.minimum(np.maximum(dr, dz), 0)
+    if isinstance(body, Box):
+        lo, hi = np.array(body.lo), np.array(body.hi)
+        out = np.linalg.norm(np.maximum(np.maximum(lo - pos, pos - hi), 0.0), axis=1)
+        inside = np.minimum(pos - lo, hi - pos).min(axis=1)
+        return np.where(inside > 0, -inside, out)
+    return np.array([body.distance(q) for q in pos])      # pragma: no cover
+
+
+def collisions(t: np.ndarray, pos: np.ndarray, sc) -> list[dict]:
+    """Every interval in which the vehicle (a sphere of ``sc.uav_radius``)
+    overlapped an obstacle, checked at every recorded step: the obstacle,
+    start and end (s) and the deepest overlap (m). The static obstacles are
+    the bodies themselves (boxes, not their covers); moving ones are
+    spheres along their tracks."""
+    found = []
+    bodies = [(f"obstacle {k} ({type(b).__name__})", body_distances(b, pos))
+              for k, b in enumerate(sc.obstacles)]
+    for j, ob in enumerate(sc.moving):
+        centres = np.asarray(ob.p0, float) + np.outer(t, np.asarray(ob.velocity, float))
+        bodies.append((f"moving {j}", np.linalg.norm(pos - centres, axis=1) - ob.radius))
+    for name, dist in bodies:
+        depth = sc.uav_radius - dist
+        for a, b in _intervals(t, depth > 0):
+            m = (t >= a) & (t <= b)
+            found.append({"obstacle": name, "start_s": a, "end_s": b,
+                          "depth_m": float(depth[m].max())})
+    return sorted(found, key=lambda c: c["start_s"])
 
 
 def _write(out: Path, sc, path, res, summary: MissionResult):

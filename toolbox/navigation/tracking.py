@@ -138,7 +138,7 @@ class WaypointSequencer(Block):
         if len(pts) < 2:
             return False
         times = timestamps(pts, self.speed)
-        radii = [self.rp + ob.radius for ob in self.moving]
+        radii = [self.rp + ob.radius + self.margin for ob in self.moving]
         return any(c.rule == "turn right" for c in predict_contacts(
             pts, times, u["obstacles_pos"], u["obstacles_vel"], radii, self.horizon))
 
