@@ -474,3 +474,75 @@ def test_progress_reaches_a_callback_and_a_terminal_but_never_a_file(tmp_path):
     assert "step/s" not in (tmp_path / "r.csv").read_text() and "step/s" not in out
     err, _ = stderr_on_a_terminal("--quiet")
     assert "step/s" not in err
+
+
+# ------------------------------------------------------------- small holes
+def test_standard_output_on_a_full_device_is_one_line(tmp_path):
+    from toolbox.fmi.examples import build_example
+
+    lag = build_example("lag", tmp_path, 2)
+    with open("/dev/full", "w") as full:
+        r = subprocess.run([sys.executable, "-m", "toolbox.cli", "fmu", "simulate", str(lag),
+                            "--stop", "50", "--step", "0.001"], stdout=full, stderr=subprocess.PIPE,
+                           text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    assert r.stderr.strip() == "toolbox: error: standard output could not be written: No space " \
+                               "left on device"
+
+
+def test_montecarlo_with_no_controller_named_is_one_line(tmp_path, capsys):
+    from toolbox.cli import main
+
+    assert main(["study", "montecarlo", "--controllers", ",", "--samples", "2", "--out",
+                 str(tmp_path / "mc")]) == 2
+    err = capsys.readouterr().err
+    assert "--controllers ',' names no controller" in err and not (tmp_path / "mc").exists()
+
+
+def test_fuzzy_export_of_every_module_is_written_whole(tmp_path, capsys):
+    from toolbox.cli import main
+
+    out = tmp_path / "fis"
+    assert main(["fuzzy", "export", "--module", "all", "--format", "fis", "--out",
+                 str(out)]) == 0
+    files = sorted(p.name for p in out.iterdir())
+    assert "summary.json" in files and len(files) == 10       # nine modules and the summary
+    assert main(["fuzzy", "export", "--module", "all", "--format", "fis", "--out",
+                 str(out)]) == 0                              # a rerun replaces it whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fis"]
+
+
+def test_a_spacing_longer_than_the_trip_is_refused(tmp_path, capsys):
+    from toolbox.cli import main
+
+    sc = tmp_path / "far.toml"
+    sc.write_text('start = [0.0, 0.0, 10.0]\ngoal = [100.0, 0.0, 10.0]\n[planner]\n'
+                  'spacing = 1e9\n')
+    assert main(["plan", "--scenario", str(sc), "--out", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err
+    assert "planner.spacing: expected a spacing of at most the trip's length from start to " \
+           "goal, 100 m" in err
+
+
+def test_a_plan_with_ten_thousand_obstacles_draws_the_near_ones(tmp_path):
+    """10,000 spheres: the figures draw the nearest as surfaces and the rest
+    as points (drawing all took minutes and gigabytes); the path in the CSV
+    holds plain numbers."""
+    from toolbox.navigation import study
+
+    rng = np.random.default_rng(3)
+    lines = ['start = [0.0, 60.0, 30.0]', 'goal = [400.0, 60.0, 30.0]', '[planner]',
+             'spacing = 2.0']
+    for c in rng.uniform([20, 0, 0], [380, 120, 60], size=(10_000, 3)):
+        if abs(c[1] - 60) < 6 and abs(c[2] - 30) < 6:
+            continue                                    # keep the start line's corridor free
+        lines += ['[[obstacles]]', 'type = "sphere"', f'center = [{c[0]:.3f}, {c[1]:.3f}, '
+                  f'{c[2]:.3f}]', 'radius = 0.5']
+    sc = tmp_path / "many.toml"
+    sc.write_text("\n".join(lines) + "\n")
+    summary = study.plan_scenario(sc, tmp_path / "p")
+    assert len(summary["obstacles"]) > 9000
+    assert (tmp_path / "p" / "paths.png").is_file() and (tmp_path / "p" / "views.png").is_file()
+    rows = (tmp_path / "p" / "waypoints.csv").read_text().splitlines()
+    assert rows[0] == "start,x,y,z" and "np." not in "".join(rows)
+    float(rows[1].split(",")[1])

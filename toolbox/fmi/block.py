@@ -281,13 +281,15 @@ class FmuBlock(_FmuBase):
                            f"{', '.join(have) or 'none'}. Rebuild it for {plat}, or from its "
                            "sources/ if it ships them", path=self.path)
         self._lib = lib
-        from toolbox.fmi.description import check_range
+        from toolbox.fmi.description import INT_RANGES, check_range
 
         for key, value in starts.items():     # they size the arrays: checked first
             v = self._md_vars.get(key)
             if v is not None and v.causality == "structuralParameter" and \
                     isinstance(value, (int, float)) and not isinstance(value, bool):
-                check_range(v, [value], self.path, "start value")
+                lo, hi = INT_RANGES.get(v.type, (-math.inf, math.inf))
+                if lo <= value <= hi:           # outside its type: the type check says so
+                    check_range(v, [value], self.path, "start value")
         it = interface(md, vectors=vectors, start=starts, path=self.path)
         self._adopt(it)
         md_vars = self._md_vars

@@ -152,6 +152,13 @@ def load_scenario(file) -> Scenario:
         shapes.extend(cover if isinstance(cover, tuple) else [cover])
     moving = [MovingSphere(mv["p0"], mv["velocity"], mv["radius"]) for mv in data["moving"]]
     dyn, planner, meta = data["dynamics"], data["planner"], data["scenario"]
+    trip = min(float(np.linalg.norm(np.array(data["goal"]) - s)) for s in starts)
+    if trip > 0 and planner["spacing"] > trip:
+        # a waypoint spacing longer than the trip makes the limit cycle overshoot
+        # by the spacing (a 1e9 m step on a 100 m trip)
+        raise config.ConfigError(path, "planner.spacing", f"a spacing of at most the trip's "
+                                 f"length from start to goal, {trip:.4g} m [m]",
+                                 config.show(planner["spacing"]))
     if moving and dyn["speed"] is None:
         raise config.ConfigError(path, "dynamics.speed", "the vehicle's speed in m/s: moving "
                                  "obstacles need it", "nothing (missing)")

@@ -57,8 +57,8 @@ def plan_scenario(file, out) -> dict:
     rows = ["start," + ("t," if timed else "") + "x,y,z"]
     for i, p in enumerate(paths):
         for k, w in enumerate(p.waypoints):
-            t = f"{p.times[k]!r}," if timed and p.times is not None else ("," if timed else "")
-            rows.append(f"{i},{t}{w[0]!r},{w[1]!r},{w[2]!r}")
+            t = f"{float(p.times[k])!r}," if timed and p.times is not None else ("," if timed else "")
+            rows.append(f"{i},{t}{float(w[0])!r},{float(w[1])!r},{float(w[2])!r}")
     summary = {"scenario": sc.name, "file": sc.path, "description": sc.description,
                "source": sc.source, "spacing_m": sc.spacing, "margin_m": sc.margin,
                "obstacles": [type(s).__name__ for s in sc.shapes], "paths": []}
@@ -95,6 +95,32 @@ def equal_axes(ax, pts: np.ndarray, pad: float = 5.0) -> None:
     ax.set_box_aspect((1, 1, 1))
 
 
+#: obstacles drawn as surfaces in a plan's figures (the nearest to the paths);
+#: the others are drawn as one cloud of centre points
+DRAWN = 150
+
+
+def _split_shapes(sc, paths, limit: int = DRAWN):
+    """The obstacles nearest to the paths (at most ``limit``, by distance from
+    the centre to the nearest waypoint less the obstacle's size) and the
+    centres of the rest: 10,000 obstacles plot in seconds."""
+    shapes = list(sc.shapes)
+    if len(shapes) <= limit:
+        return shapes, np.zeros((0, 3))
+    centres = np.array([s.c for s in shapes])
+    size = np.array([getattr(s, "radius", 0.0) + getattr(s, "height", 0.0) / 2
+                     for s in shapes])
+    pts = np.vstack([p.waypoints for p in paths])[::2]
+    near = np.full(len(shapes), np.inf)
+    for k in range(0, len(pts), 256):                  # bounded memory
+        d = np.linalg.norm(centres[:, None, :] - pts[None, k:k + 256, :], axis=2).min(axis=1)
+        near = np.minimum(near, d)
+    order = np.argsort(near - size)
+    keep = set(order[:limit].tolist())
+    return ([shapes[i] for i in sorted(keep)],
+            centres[[i for i in range(len(shapes)) if i not in keep]])
+
+
 def _plot(path: Path, sc, paths) -> None:
 
     fig = figure(figsize=(7, 6))
@@ -102,7 +128,11 @@ def _plot(path: Path, sc, paths) -> None:
     from toolbox.navigation.geometry import Capsule, Sphere
 
     extent = []
-    for shape in sc.shapes:
+    drawn, far = _split_shapes(sc, paths)
+    if len(far):
+        ax.scatter(far[:, 0], far[:, 1], far[:, 2], s=1, color="0.6",
+                   label=f"{len(far)} farther obstacles (centres)")
+    for shape in drawn:
         parts = [shape]
         if isinstance(shape, Capsule):       # the two spheres and the cylinder
             parts += [Sphere(shape.p0, shape.radius), Sphere(shape.p1, shape.radius)]
@@ -126,7 +156,7 @@ def _plot(path: Path, sc, paths) -> None:
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.set_title(f"{sc.name}: {sc.description}", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left")     # "best" scans every point drawn
     equal_axes(ax, np.vstack([p.waypoints for p in paths] + extent))
     save(fig, path)
     _plot_views(path.with_name("views.png"), sc, paths)
@@ -146,8 +176,11 @@ def _plot_views(path: Path, sc, paths) -> None:
     one): paths, the not-kept candidates dashed, the covers' outlines."""
 
     fig, axes = subplots(1, 3, figsize=(13, 4.3))
+    drawn, far = _split_shapes(sc, paths)
     for ax, (a, b) in zip(axes, ((0, 1), (0, 2), (1, 2))):
-        for shape in sc.shapes:
+        if len(far):
+            ax.plot(far[:, a], far[:, b], ",", color="0.75")
+        for shape in drawn:
             X, Y, Z = shape.surface()
             P = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
             ax.plot(P[:, a], P[:, b], ",", color="0.6", alpha=0.6)
@@ -167,7 +200,7 @@ def _plot_views(path: Path, sc, paths) -> None:
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, alpha=0.3)
         ax.set_title(f"{'xyz'[a]}{'xyz'[b]} view", fontsize=9)
-    axes[0].legend(fontsize=7)
+    axes[0].legend(fontsize=7, loc="upper left")
     fig.suptitle(f"{sc.name}: {sc.description}", fontsize=9)
     fig.tight_layout()
     save(fig, path)
