@@ -542,6 +542,7 @@ def test_a_plan_with_ten_thousand_obstacles_draws_the_near_ones(tmp_path):
     sc.write_text("\n".join(lines) + "\n")
     summary = study.plan_scenario(sc, tmp_path / "p")
     assert len(summary["obstacles"]) > 9000
+    assert summary["paths"][0]["clearance_m"] >= summary["margin_m"] - 1e-9   # never below
     assert (tmp_path / "p" / "paths.png").is_file() and (tmp_path / "p" / "views.png").is_file()
     rows = (tmp_path / "p" / "waypoints.csv").read_text().splitlines()
     assert rows[0] == "start,x,y,z" and "np." not in "".join(rows)

@@ -93,7 +93,8 @@ def test_cruise_mode_flies_the_cruise_speed_without_ripple(fig4_11_runs):
     # the middle of the flight: at the cruise speed, and a third of the
     # acceptance spheres' ripple (their target jumps at every waypoint)
     assert cruise.speed_cruise_m_s == pytest.approx(1.5, rel=0.03)
-    assert cruise.speed_ripple < 0.01 and cruise.speed_ripple < 0.5 * spheres.speed_ripple
+    # (0.0065 before the planner kept the whole margin; 0.0107 since: the corners moved)
+    assert cruise.speed_ripple < 0.015 and cruise.speed_ripple < 0.5 * spheres.speed_ripple
     assert cruise.arrival_time_s < 0.7 * spheres.arrival_time_s
 
 

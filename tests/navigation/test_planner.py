@@ -131,7 +131,7 @@ def test_dissertation_scenarios_keep_the_shorter_candidate(name):
     for s in sc.starts:
         path = plan_path(s, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
                          candidates=sc.candidates)
-        assert path.clearance >= 0.95 * sc.margin
+        assert path.clearance >= sc.margin - 1e-9        # never below the margin
         for k, lengths in path.candidates.items():
             if lengths and k in path.choice:      # decided on the path kept
                 assert lengths[path.choice[k]] == min(lengths.values())
@@ -286,7 +286,7 @@ def test_ten_spheres_in_a_row_plan_with_the_cost_growing_linearly():
         t0 = time.process_time()
         path = plan_path(P, G, obs, spacing=1.0, margin=0.5)
         steps[n] = time.process_time() - t0
-        assert len(path.choice) == n and path.clearance >= 0.95 * 0.5
+        assert len(path.choice) == n and path.clearance >= 0.5 - 1e-9
         extra[n] = (path.length - 36.0 * (n + 1)) / n      # detour per sphere, m
     # each sphere costs a detour shorter than half way round it (grown: 5.5 m),
     # and twice the spheres about twice the work (3^n candidates, the

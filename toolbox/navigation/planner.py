@@ -294,11 +294,13 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                             f"on the {straight:.3g} m from start to goal: use a spacing of at "
                             f"least {straight / MAX_WAYPOINTS:.3g} m")
     soft = frozenset(soft)
-    grown = [ob.inflated(margin) for ob in obstacles]
+    # the limit cycles run on the obstacles grown by the margin and 5 % more, and
+    # candidates may not come closer than the margin itself to any obstacle: the
+    # 5 % absorbs the sag of chords between waypoints, so the clearance of a
+    # path is never below the margin
+    grown = [ob.inflated(margin / 0.95) for ob in obstacles]
     index = BoxIndex(grown)         # the grown shapes' boxes hold the keep-out shapes too
-    # candidates may not come closer than 95 % of the margin to any obstacle
-    # (the last 5 % absorbs the sag of chords and points on the grown surface)
-    keep_out = [ob.inflated(0.95 * margin) for ob in obstacles] if margin > 0 else obstacles
+    keep_out = [ob.inflated(margin) for ob in obstacles] if margin > 0 else obstacles
     for name, q in (("start", start), ("goal", goal)):
         for k in index.along(q, q):
             if k in soft:
