@@ -263,6 +263,18 @@ def _enters(points, real, exclude=(), index: BoxIndex | None = None):
     return False
 
 
+def _sag(spacing: float, ob, margin: float) -> float:
+    """How far inside a circle of the obstacle's grown radius R a chord of
+    one waypoint spacing runs: R (1 - cos(asin(s / 2R))), about s^2 / 8R
+    (m); 5 % of the margin where the shape has no radius."""
+    R = getattr(ob, "radius", None)
+    if R is None:
+        return 0.05 * margin
+    R = R + margin
+    half = min(spacing / 2, R)
+    return R - math.sqrt(R * R - half * half)
+
+
 def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                 margin: float = 0.5, candidates: Sequence[str] = CANDIDATES,
                 forced: dict | None = None, max_steps: int | None = None,
@@ -294,11 +306,12 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                             f"on the {straight:.3g} m from start to goal: use a spacing of at "
                             f"least {straight / MAX_WAYPOINTS:.3g} m")
     soft = frozenset(soft)
-    # the limit cycles run on the obstacles grown by the margin and 5 % more, and
-    # candidates may not come closer than the margin itself to any obstacle: the
-    # 5 % absorbs the sag of chords between waypoints, so the clearance of a
-    # path is never below the margin
-    grown = [ob.inflated(margin / 0.95) for ob in obstacles]
+    # the limit cycles run on the obstacles grown by the margin and by the sag of
+    # a chord of one spacing on the grown circle (s^2 / 8R), and candidates may
+    # not come closer than the margin itself to any obstacle: the waypoints'
+    # polyline cuts inside the circle by that sag, so the clearance of a path
+    # is never below the margin
+    grown = [ob.inflated(margin + _sag(spacing, ob, margin)) for ob in obstacles]
     index = BoxIndex(grown)         # the grown shapes' boxes hold the keep-out shapes too
     keep_out = [ob.inflated(margin) for ob in obstacles] if margin > 0 else obstacles
     for name, q in (("start", start), ("goal", goal)):
