@@ -459,6 +459,52 @@ def _num(v, spec: str) -> str:
     return "-" if v is None or (isinstance(v, float) and v != v) else format(v, spec)
 
 
+def _loop_study(args, out: Path) -> int:
+    """``study step|compare --loop FILE``: the loop file's plant and
+    controllers (:mod:`toolbox.loops`)."""
+    from toolbox.analysis.loop_studies import loop_compare_study, loop_step_study
+
+    if args.study_command == "step":
+        s = loop_step_study(args.loop, out, controller=args.controller)
+        bad = []
+        for o, f in s["figures"].items():
+            if f["diverged"]:
+                bad.append(o)
+                print(f"{s['controller']} step of {o}: DIVERGED (final value "
+                      f"{_num(f['final_value'], '.4g')}, target {s['targets'][o]:.4g})")
+                continue
+            print(f"{s['controller']} step of {o}: rise {_num(f['rise_time_s'], '.3f')} s, "
+                  f"settling {_num(f['settling_time_s'], '.3f')} s, overshoot "
+                  f"{_num(f['overshoot_percent'], '.2f')} %, final value "
+                  f"{_num(f['final_value'], '.5g')} (target {s['targets'][o]:.5g})")
+        for n, t in s["saturation_s"].items():
+            print(f"  {n} at its limit {t:.3f} s")
+        print(f"outputs in {out.resolve()}")
+        return 1 if bad else 0
+    s = loop_compare_study(args.loop, out, workers=args.workers, scheduler=args.scheduler,
+                           progress=_progress(args))
+
+    print(f"{s['title']}: {len(s['runs'])} runs ({len(s['controllers'])} controllers x "
+          f"{len(s['variants'])} plants)")
+    sys.stdout.write(_loop_table(s["runs"]))
+    print(f"outputs in {out.resolve()}")
+    return 0
+
+
+def _loop_table(runs) -> str:
+    import math
+
+    lines = []
+    for r in runs:
+        for o, m in r["figures"].items():
+            status = "DIVERGED" if m["diverged"] else "not settled" if math.isnan(
+                m["settling_time_s"]) else f"settles {m['settling_time_s']:.3f} s"
+            lines.append(f"  {r['controller']:<10} {r['variant']:<14} {o}: {status}, overshoot "
+                         f"{_num(m['overshoot_percent'], '.2f')} %, final "
+                         f"{_num(m['final_value'], '.5g')}")
+    return "\n".join(lines) + "\n"
+
+
 def _study(args) -> int:
     from toolbox.analysis import studies
 
@@ -496,9 +542,18 @@ def _study(args) -> int:
                   f"median [5 %, 95 %]: {pct}")
         print(f"outputs in {out.resolve()}")
         return 0
+    if getattr(args, "loop", None) is not None:
+        return _loop_study(args, out)
     if args.study_command == "step":
         import math
 
+        from toolbox.control import CONTROLLERS
+
+        args.controller = args.controller or "fuzzy"
+        if args.controller not in CONTROLLERS and not args.controller.endswith(".fmu"):
+            return _fail(f"--controller {args.controller!r} is not one of "
+                         f"{', '.join(CONTROLLERS)} or a PATH.fmu (a loop file's controllers "
+                         "go with --loop FILE)")
         limit = math.pi if args.axis == "yaw" else 1000.0
         if not (math.isfinite(args.size) and 0 < abs(args.size) <= limit):
             return _fail(f"--size {args.size}: give a non-zero step of at most {limit:g} "
@@ -757,8 +812,12 @@ def _parser() -> argparse.ArgumentParser:
     st = sub.add_parser("study", help="control-design studies").add_subparsers(
         dest="study_command", required=True)
     sp = st.add_parser("step", help="one step response")
-    sp.add_argument("--controller", default="fuzzy", type=_named("controllers"),
-                    metavar=_choices("controllers") + "|PATH.fmu")
+    sp.add_argument("--controller", default=None,
+                    metavar=_choices("controllers") + "|PATH.fmu|NAME",
+                    help="a controller of the registry (default fuzzy), or with --loop one of "
+                         "the file's (default: its first)")
+    sp.add_argument("--loop", type=Path, help="a loop file (studies/loops/*.toml): your own "
+                    "plant and controllers")
     sp.add_argument("--plant", default="native", type=_named("plants"),
                     metavar=_choices("plants") + "|PATH.fmu")
     sp.add_argument("--axis", default="xyz", choices=AXES)
@@ -770,6 +829,8 @@ def _parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_study)
     cp = st.add_parser("compare", help="fuzzy against PID and LQR, with robustness cases")
     cp.add_argument("--out", type=Path, default=Path("studies/out/compare"))
+    cp.add_argument("--loop", type=Path, help="a loop file: every controller of it under every "
+                    "variant")
     cp.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
     cp.add_argument("--workers", type=int, help="local processes (default: all cores)")
     cp.add_argument("--tuned", nargs="?", const="", metavar="DIR",
@@ -948,7 +1009,24 @@ def console() -> int:
     for s in (signal.SIGINT, signal.SIGTERM):
         if signal.getsignal(s) is not signal.SIG_IGN:
             signal.signal(s, _late)
-    code = main()
+    try:
+        code = main()
+    except KeyboardInterrupt:          # raised while main's handlers were being swapped
+        code = _report_signal(signal.SIGINT)
+    if code in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+        # a signal ended the command: its exit handlers run (temporary folders
+        # are removed), but not the interpreter's teardown, where libraries
+        # interrupted midway may fail (seen: a fatal error in CasADi's finaliser)
+        import atexit
+        import os
+
+        try:
+            atexit._run_exitfuncs()
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except BaseException:
+            pass
+        os._exit(code)
     try:
         sys.stdout.flush()
     except BrokenPipeError:

@@ -1,0 +1,574 @@
+"""Loop files: a closed loop around any plant, described in TOML.
+
+A loop file names a plant (an FMU, a CasADi model, or the built-in
+quad-rotor), the inputs the controllers actuate and the outputs they
+control, and one table per controller to compare::
+
+    [plant]
+    model = "toolbox.plants.dc_motor:dc_motor"   # or fmu = "motor.fmu", builtin = "quadrotor"
+    inputs = ["V"]                  # actuated inputs, by name
+    outputs = ["w"]                 # controlled outputs; the reference applies to them
+    step = 0.001                    # the plant's communication step, s
+    [plant.parameters]              # values by name (CasADi or FMU parameters)
+    J = 0.01
+    [plant.limits]                  # saturation of an actuated input: NAME = [min, max]
+    V = [-24.0, 24.0]
+
+    [controllers.pi]
+    kind = "pid"                    # pid | lqr | fuzzy
+    period = 0.01                   # s: sampled, zero-order hold, no computational delay
+    kp = 100.0
+    ki = 200.0
+
+    [step]
+    size = 1.0                      # a number, or one per output
+    duration = 5.0                  # s
+
+    [[variants]]
+    name = "heavy rotor"
+    parameters = { J = 0.02 }
+
+Controllers (all discrete at ``period``, each a CasADi model, so loops of
+CasADi plants compile like the quad-rotor's):
+
+- ``pid``: per controlled output ``u = kp e + ki sum(e) h + D`` with the
+  derivative ``kd s / (tf s + 1)`` (backward Euler; ``tf`` default ``period``;
+  ``derivative = "measurement"`` (default, no kick at the step) or
+  ``"error"``), anti-windup by clamping at ``[plant.limits]``; ``kp`` alone
+  is a proportional controller. Output k drives input k.
+- ``lqr``: LQR with integral action on the controlled outputs, designed with
+  python-control (``dlqr``) on the ZOH discretisation at ``period`` of the
+  plant's linearisation at its start (the CasADi Jacobian; for an FMU,
+  :func:`toolbox.fmi.linearize.linearize_fmu`, model exchange only). The
+  state is read from ``measurements`` (default: the controlled outputs),
+  which must determine it. Weights ``q`` (per state), ``q_integral`` (per
+  output), ``r`` (per input); defaults 1.
+- ``fuzzy``: the dissertation's module (Table 4.1, Mamdani max-min,
+  centroid) per output, ``u = g F(s_e e, s_de de)`` (PD) or, with
+  ``integral = true``, ``u_k = u_(k-1) + h g F(s_e e, s_de de)`` (PI, the
+  velocity form: its output limit is its anti-windup). The scalings come
+  from the small-signal matching the quad-rotor's design uses: with the
+  module's slope sigma at the origin, a PI of gains ``kp``, ``ki`` is
+  ``s_e = 1 / e_max``, ``g = ki e_max / sigma``, ``s_de = kp / (g sigma)``
+  (a PD: ``g = kp e_max / sigma``, ``s_de = kd / (g sigma)``), ``e_max`` the
+  error at which the module saturates (default: the step size); or ``s_e``,
+  ``s_de``, ``g`` given directly.
+"""
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from toolbox import config
+from toolbox.errors import ToolboxError
+
+__all__ = ["Loop", "load_loop", "closed_loop", "controller_model", "plant_linearization",
+           "KINDS"]
+
+KINDS = ("pid", "lqr", "fuzzy")
+
+_NUM_OR_LIST = config.Raw("a number or a list of numbers, one per controlled output")
+
+_CONTROLLER = config.Table({
+    "kind": config.Text(KINDS),
+    "period": config.Number("s", gt=0, max=10.0, doc="sample period"),
+    # pid
+    "kp": config.Raw("a number or a list (one per output)", default=config.OMIT),
+    "ki": config.Raw("a number or a list (one per output)", default=config.OMIT),
+    "kd": config.Raw("a number or a list (one per output)", default=config.OMIT),
+    "tf": config.Number("s", min=0, default=config.OMIT, doc="derivative filter time constant"),
+    "derivative": config.Text(("measurement", "error"), default="measurement"),
+    # lqr
+    "q": config.Raw("a number or a list (one per plant state)", default=config.OMIT),
+    "q_integral": config.Raw("a number or a list (one per output)", default=config.OMIT),
+    "r": config.Raw("a number or a list (one per input)", default=config.OMIT),
+    "measurements": config.ListOf(config.Text(nonempty=True), min_len=1, default=config.OMIT),
+    # fuzzy
+    "integral": config.Flag(default=False),
+    "e_max": config.Number("", gt=0, default=config.OMIT, doc="error at which the module "
+                           "saturates"),
+    "s_e": config.Number("", gt=0, default=config.OMIT),
+    "s_de": config.Number("", gt=0, default=config.OMIT),
+    "g": config.Number("", gt=0, default=config.OMIT),
+})
+
+SCHEMA = config.Table({
+    "title": config.Text(default=""),
+    "plant": config.Table({
+        "fmu": config.Text(nonempty=True, default=None),
+        "model": config.Text(nonempty=True, default=None),
+        "builtin": config.Text(("quadrotor",), default=None),
+        "interface": config.Text(("cs", "me"), default=None),
+        "solver": config.Text(("euler", "rk4"), default="euler"),
+        "substeps": config.Number(integer=True, min=1, max=1_000_000, default=1),
+        "inputs": config.ListOf(config.Text(nonempty=True), min_len=1),
+        "outputs": config.ListOf(config.Text(nonempty=True), min_len=1),
+        "step": config.Number("s", gt=0, doc="the plant's communication step"),
+        "parameters": config.Table(rest=config.Value(), default=dict),
+        "limits": config.Table(rest=config.Raw("[min, max]"), default=dict),
+    }),
+    "controllers": config.Table(rest=_CONTROLLER),
+    "step": config.Table({
+        "size": config.Raw("a number or one per output", default=1.0),
+        "duration": config.Number("s", gt=0),
+    }),
+    "variants": config.ListOf(config.Table({
+        "name": config.Text(nonempty=True),
+        "parameters": config.Table(rest=config.Value(), default=dict),
+    }), default=list),
+})
+
+
+@dataclass
+class Loop:
+    """A checked loop file (see the module)."""
+
+    path: str
+    title: str
+    plant: dict
+    inputs: list
+    outputs: list
+    step: float
+    parameters: dict
+    limits: dict                       # input -> (lo, hi)
+    controllers: dict                  # name -> table
+    size: list                         # one per output
+    duration: float
+    variants: list = field(default_factory=list)
+
+    def limit(self, name: str) -> tuple[float, float]:
+        return self.limits.get(name, (-math.inf, math.inf))
+
+
+def _numbers(value, n: int, path, key, what: str, positive: bool = False,
+             nonnegative: bool = False) -> list[float]:
+    """A number or a list of ``n`` numbers, as ``n`` floats."""
+    items = value if isinstance(value, list) else [value] * n
+    ok = len(items) == n and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                 and math.isfinite(v) and (v > 0 if positive else True)
+                                 and (v >= 0 if nonnegative else True) for v in items)
+    if not ok:
+        sign = "positive " if positive else "non-negative " if nonnegative else ""
+        raise config.ConfigError(path, key, f"a {sign}number or a list of {n} ({what})",
+                                 config.show(value))
+    return [float(v) for v in items]
+
+
+def load_loop(path) -> Loop:
+    """Read and check a loop file; every error names the file and the key."""
+    path = Path(path)
+    data = config.load(path, SCHEMA, "loop file")
+    pl = data["plant"]
+    given = [k for k in ("fmu", "model", "builtin") if pl[k] is not None]
+    if len(given) != 1:
+        raise config.ConfigError(path, "plant", given=", ".join(given) or "none of them",
+                                 problem="give exactly one of fmu = \"PATH.fmu\", model = "
+                                 "\"package.module:function\" or builtin = \"quadrotor\"")
+    if pl["fmu"] is not None:
+        fmu = (path.parent / pl["fmu"]).resolve()
+        if not fmu.is_file():
+            raise config.ConfigError(path, "plant.fmu", "an FMU that exists (paths are relative "
+                                     "to the loop file)", config.show(pl["fmu"]))
+        pl["fmu"] = str(fmu)
+    n_out = len(pl["outputs"])
+    limits = {}
+    for name, v in pl["limits"].items():
+        ok = isinstance(v, list) and len(v) == 2 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and not math.isnan(x)
+            for x in v)
+        if not ok or not v[0] < v[1]:
+            raise config.ConfigError(path, f"plant.limits.{name}", "[min, max] with min < max",
+                                     config.show(v))
+        if name not in pl["inputs"]:
+            raise config.ConfigError(path, f"plant.limits.{name}", "an actuated input: one of "
+                                     + ", ".join(pl["inputs"]), config.show(name))
+        limits[name] = (float(v[0]), float(v[1]))
+    if not data["controllers"]:
+        raise config.ConfigError(path, "controllers", "at least one [controllers.NAME] table",
+                                 "none")
+    for name, c in data["controllers"].items():
+        key = f"controllers.{name}"
+        ratio = c["period"] / pl["step"]
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise config.ConfigError(path, f"{key}.period", f"a whole multiple of the plant's "
+                                     f"step {pl['step']:g} s", config.show(c["period"]))
+        if c["kind"] == "pid" and "kp" not in c:
+            raise config.ConfigError(path, f"{key}.kp", "a number or a list (the proportional "
+                                     "gain; ki and kd are optional)", "nothing (missing)")
+        for k in ("kp", "ki", "kd"):
+            if k in c:
+                c[k] = _numbers(c[k], n_out, path, f"{key}.{k}", "one per controlled output")
+        if c["kind"] in ("pid", "fuzzy") and len(pl["inputs"]) != n_out:
+            raise config.ConfigError(path, f"{key}.kind", "lqr (a pid or fuzzy controller "
+                                     "pairs each controlled output with one input: give as "
+                                     "many inputs as outputs)", config.show(c["kind"]))
+        if c["kind"] == "fuzzy":
+            explicit = [k for k in ("s_e", "s_de", "g") if k in c]
+            if explicit and len(explicit) != 3:
+                raise config.ConfigError(path, key, given=", ".join(explicit), problem=(
+                    "give all of s_e, s_de and g, or none of them (then kp with ki or kd)"))
+            if not explicit:
+                need = ("kp", "ki") if c["integral"] else ("kp", "kd")
+                for k in need:
+                    if k not in c:
+                        raise config.ConfigError(path, f"{key}.{k}", f"a number (a fuzzy "
+                                                 f"{'PI' if c['integral'] else 'PD'} matches "
+                                                 f"the small-signal gains {' and '.join(need)})",
+                                                 "nothing (missing)")
+    size = _numbers(data["step"]["size"], n_out, path, "step.size", "one per output")
+    if any(s == 0 for s in size):
+        raise config.ConfigError(path, "step.size", "non-zero step sizes", config.show(size))
+    return Loop(str(path), data["title"] or path.stem, pl, list(pl["inputs"]),
+                list(pl["outputs"]), pl["step"], dict(pl["parameters"]), limits,
+                data["controllers"], size, data["step"]["duration"], data["variants"])
+
+
+# ---------------------------------------------------------------- the plant
+def _model_function(loop: Loop):
+    ref = loop.plant["model"]
+    mod, _, fn = ref.partition(":")
+    try:
+        f = getattr(importlib.import_module(mod), fn)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise config.ConfigError(loop.path, "plant.model", "package.module:function naming a "
+                                 "function that returns a CasadiModel", config.show(ref)) from exc
+    return f
+
+
+def plant_model(loop: Loop, parameters: dict | None = None):
+    """The CasADi model of a ``model =`` plant with the file's (and a
+    variant's) parameter values checked against the model's."""
+    from toolbox.plants.casadi_model import CasadiModel
+
+    model = _model_function(loop)()
+    if not isinstance(model, CasadiModel):
+        raise config.ConfigError(loop.path, "plant.model", "a function that returns a "
+                                 "CasadiModel", type(model).__name__)
+    _check_ports(loop, model.input_names, model.output_names,
+                 [g.name for g in model.inputs], [g.name for g in model.outputs])
+    values = {**loop.parameters, **(parameters or {})}
+    for k in values:
+        if k not in model.param_names:
+            raise config.ConfigError(loop.path, f"plant.parameters.{k}", "a parameter of "
+                                     f"model '{model.name}': one of "
+                                     + ", ".join(model.param_names), config.show(k))
+    return model, values
+
+
+def _check_ports(loop, input_names, output_names, in_ports, out_ports):
+    for key, names, have in (("inputs", loop.inputs, in_ports),
+                             ("outputs", loop.outputs, out_ports)):
+        for n in names:
+            if n not in have:
+                raise config.ConfigError(loop.path, f"plant.{key}", f"ports of the plant: "
+                                         + ", ".join(have), config.show(n))
+
+
+def plant_block(loop: Loop, parameters: dict | None = None, name: str = "plant"):
+    """The plant as a block with the file's and a variant's parameters."""
+    if loop.plant["builtin"] is not None:
+        raise ToolboxError(f"{loop.path}: builtin = \"quadrotor\" loops are run by `toolbox "
+                           "study compare` (without --loop) for now")
+    if loop.plant["model"] is not None:
+        from toolbox.plants.casadi_model import CasadiBlock
+
+        model, values = plant_model(loop, parameters)
+        return CasadiBlock(model, name, params=values)
+    from toolbox.fmi import FmuBlock
+
+    values = {**loop.parameters, **(parameters or {})}
+    blk = FmuBlock(loop.plant["fmu"], name, interface=loop.plant["interface"],
+                   solver=loop.plant["solver"], substeps=loop.plant["substeps"])
+    known = {p.name for p in blk.params}
+    try:
+        _check_ports(loop, None, None, [p.name for p in blk.inputs],
+                     [p.name for p in blk.outputs])
+        for k, v in values.items():
+            if k not in known:
+                raise config.ConfigError(loop.path, f"plant.parameters.{k}", "a parameter of the "
+                                         "FMU: one of " + (", ".join(sorted(known)) or "(none)"),
+                                         config.show(k))
+            blk.set_param(k, v)
+    except BaseException:
+        blk.close()
+        raise
+    return blk
+
+
+def plant_linearization(loop: Loop, parameters: dict | None = None):
+    """``(A, B, C_all, D_all, output names, x0, u0, y0)`` of the plant at its
+    start (inputs at 0), continuous time: the CasADi Jacobian, or the FMU's
+    (model exchange, :func:`toolbox.fmi.linearize.linearize_fmu`)."""
+    if loop.plant["model"] is not None:
+        model, values = plant_model(loop, parameters)
+        p = model.p_values(values)
+        x0, u0 = model.x_start(), np.zeros(model.nu)
+        J = ca.Function("J", [model.x, model.u, model.p],
+                        [ca.jacobian(model.f, model.x), ca.jacobian(model.f, model.u),
+                         ca.jacobian(model.h, model.x), ca.jacobian(model.h, model.u), model.h])
+        A, B, C, D, y0 = (np.array(m, float) for m in J(x0, u0, p))
+        names = [n for g in model.outputs for n in g.names]
+        ins = [n for g in model.inputs for n in g.names]
+        if ins != model.input_names[:len(ins)] or len(ins) != len(loop.inputs) or \
+                ins != loop.inputs:
+            # columns of the inputs the loop actuates, in its order
+            B = B[:, [ins.index(n) for n in loop.inputs]]
+            D = D[:, [ins.index(n) for n in loop.inputs]]
+        return A, B, C, D, names, x0, u0[:len(loop.inputs)], y0.ravel()
+    from toolbox.fmi.block import open_fmu
+    from toolbox.fmi.linearize import linearize_fmu
+
+    _, md, _, _ = open_fmu(loop.plant["fmu"])
+    if md.modelExchange is None:
+        raise config.ConfigError(loop.path, "plant.fmu", "a model-exchange FMU for an LQR "
+                                 "design (this one is co-simulation only: its states and "
+                                 "Jacobian cannot be read); use pid or fuzzy, or export the "
+                                 "model as model exchange", config.show(loop.plant["fmu"]))
+    lin = linearize_fmu(loop.plant["fmu"], start={**loop.parameters, **(parameters or {})})
+    ss = lin.ss
+    names = list(ss.output_labels)
+    ins = list(ss.input_labels)
+    cols = [ins.index(n) for n in loop.inputs]
+    return (np.asarray(ss.A), np.asarray(ss.B)[:, cols], np.asarray(ss.C),
+            np.asarray(ss.D)[:, cols], names, np.asarray(lin.x0, float),
+            np.zeros(len(cols)), np.asarray(lin.y0, float))
+
+
+# ---------------------------------------------------------------- controllers
+def _limits(loop: Loop):
+    lo = np.array([loop.limit(n)[0] for n in loop.inputs])
+    hi = np.array([loop.limit(n)[1] for n in loop.inputs])
+    return lo, hi
+
+
+def _clip(u, lo, hi):
+    return ca.vertcat(*[ca.fmin(ca.fmax(u[k], lo[k]), hi[k]) if math.isfinite(lo[k]) or
+                        math.isfinite(hi[k]) else u[k] for k in range(u.shape[0])])
+
+
+def controller_model(loop: Loop, name: str, y0=None, parameters: dict | None = None):
+    """The controller ``name`` of the loop file as a discrete CasADi model
+    with inputs ``ref`` (one per controlled output) and ``y0``, ``y1``...
+    (the outputs it measures) and outputs ``u0``, ``u1``... (one per
+    actuated input). ``y0``: the
+    measured outputs at the start (the derivative's and the estimate's
+    starting point)."""
+    if name not in loop.controllers:
+        raise ToolboxError(f"{loop.path}: no controller '{name}'; the file has "
+                           + ", ".join(loop.controllers))
+    c = loop.controllers[name]
+    return {"pid": _pid, "lqr": _lqr, "fuzzy": _fuzzy}[c["kind"]](loop, name, c, y0,
+                                                                  parameters)
+
+
+def measured(loop: Loop, name: str) -> list:
+    c = loop.controllers[name]
+    return list(c.get("measurements", loop.outputs)) if c["kind"] == "lqr" else list(loop.outputs)
+
+
+def _pid(loop, name, c, y0, parameters):
+    from toolbox.plants.casadi_model import ModelBuilder
+
+    n, h = len(loop.outputs), c["period"]
+    kp = np.array(c["kp"])
+    ki = np.array(c.get("ki", [0.0] * n))
+    kd = np.array(c.get("kd", [0.0] * n))
+    tf = float(c.get("tf", h))
+    lo, hi = _limits(loop)
+    y0 = np.zeros(n) if y0 is None else np.asarray(y0, float)
+    mb = ModelBuilder(name, f"PID ({c['derivative']} derivative) of {loop.title}",
+                      sample_period=h)
+    I = mb.state("I", n, doc="integral of the error")
+    D = mb.state("D", n, doc="filtered derivative term")
+    prev = mb.state("prev", n, doc="the last sample of what is differentiated",
+                    start=y0 if c["derivative"] == "measurement" else 0.0)
+    ref = mb.input("ref", n, doc="reference of the controlled outputs")
+    y = _measurements(mb, n)
+    e = ref - y
+    x = -y if c["derivative"] == "measurement" else e
+    xprev = -prev if c["derivative"] == "measurement" else prev
+    D_now = (tf / (tf + h)) * D + (kd / (tf + h)) * (x - xprev)
+    raw = kp * e + ki * I + D_now
+    u = _clip(raw, lo, hi)
+    # clamping: no integration while the command is held at a limit the
+    # integral pushes further into
+    push = ki * e
+    hold = ca.vertcat(*[ca.logic_or(ca.logic_and(raw[k] > hi[k], push[k] > 0),
+                                    ca.logic_and(raw[k] < lo[k], push[k] < 0))
+                        for k in range(n)])
+    mb.update(I, I + h * e * (1 - hold))
+    mb.update(D, D_now)
+    mb.update(prev, y if c["derivative"] == "measurement" else e)
+    _commands(mb, u)
+    return mb.build()
+
+
+def _fuzzy(loop, name, c, y0, parameters):
+    from toolbox.control.fuzzy import seed_module
+    from toolbox.control.fuzzy_controller import module_slope
+    from toolbox.plants.casadi_model import ModelBuilder
+
+    n, h = len(loop.outputs), c["period"]
+    sigma = module_slope(0)
+    if "s_e" in c:
+        s_e, s_de, g = ([c["s_e"]] * n, [c["s_de"]] * n, [c["g"]] * n)
+    else:
+        e_max = [c.get("e_max", abs(s)) for s in loop.size]
+        s_e = [1.0 / em for em in e_max]
+        if c["integral"]:
+            g = [ki * em / sigma for ki, em in zip(c["ki"], e_max)]
+            s_de = [kp / (gk * sigma) for kp, gk in zip(c["kp"], g)]
+        else:
+            g = [kp * em / sigma for kp, em in zip(c["kp"], e_max)]
+            s_de = [kd / (gk * sigma) for kd, gk in zip(c["kd"], g)]
+    lo, hi = _limits(loop)
+    module = seed_module()
+    y0 = np.zeros(n) if y0 is None else np.asarray(y0, float)
+    mb = ModelBuilder(name, f"fuzzy {'PI' if c['integral'] else 'PD'} of {loop.title}",
+                      sample_period=h)
+    prev = mb.state("prev_e", n, doc="the last error")
+    v = mb.state("v", n, doc="the last command (PI)") if c["integral"] else None
+    first = mb.state("first", 1, start=1.0, doc="1 at the first sample (no rate yet)")
+    ref = mb.input("ref", n)
+    y = _measurements(mb, n)
+    e = ref - y
+    de = (1 - first) * (e - prev) / h
+    F = ca.vertcat(*[g[k] * module.casadi(s_e[k] * e[k], s_de[k] * de[k]) for k in range(n)])
+    u = _clip(v + h * F, lo, hi) if c["integral"] else _clip(F, lo, hi)
+    mb.update(prev, e)
+    if v is not None:
+        mb.update(v, u)
+    mb.update(first, ca.SX(0.0))
+    _commands(mb, u)
+    return mb.build()
+
+
+def lqr_gains(loop: Loop, name: str, parameters: dict | None = None) -> dict:
+    """The LQR design: the plant's linearisation, its ZOH discretisation at
+    the period with the integrators of the controlled outputs, and
+    python-control's ``dlqr`` gain ``K = [Kx, Kz]``."""
+    import control
+
+    c = loop.controllers[name]
+    h = c["period"]
+    A, B, C, D, names, x0, u0, y0 = plant_linearization(loop, parameters)
+    nx, nu = A.shape[0], B.shape[1]
+    key = f"controllers.{name}"
+    for k in (*loop.outputs, *measured(loop, name)):
+        if k not in names:
+            raise config.ConfigError(loop.path, f"{key}.measurements", "outputs of the plant: "
+                                     + ", ".join(names), config.show(k))
+    Cc = C[[names.index(k) for k in loop.outputs]]
+    Cm = C[[names.index(k) for k in measured(loop, name)]]
+    if np.linalg.matrix_rank(Cm) < nx:
+        raise config.ConfigError(loop.path, f"{key}.measurements", f"outputs that determine "
+                                 f"the plant's {nx} states (an LQR feeds back the state; C of "
+                                 "the measurements has a lower rank): add outputs",
+                                 config.show(measured(loop, name)))
+    sysd = control.c2d(control.ss(A, B, Cc, np.zeros((len(Cc), nu))), h, "zoh")
+    Ad, Bd = np.asarray(sysd.A), np.asarray(sysd.B)
+    nz = len(loop.outputs)
+    Aa = np.block([[Ad, np.zeros((nx, nz))], [-h * Cc, np.eye(nz)]])
+    Ba = np.vstack([Bd, np.zeros((nz, nu))])
+    q = _numbers(c.get("q", 1.0), nx, loop.path, f"{key}.q", "one per plant state",
+                 nonnegative=True)
+    qi = _numbers(c.get("q_integral", 1.0), nz, loop.path, f"{key}.q_integral",
+                  "one per output", positive=True)
+    r = _numbers(c.get("r", 1.0), nu, loop.path, f"{key}.r", "one per input", True)
+    K, _, _ = control.dlqr(Aa, Ba, np.diag(q + qi), np.diag(r))
+    K = np.asarray(K)
+    return {"K": K, "Kx": K[:, :nx], "Kz": K[:, nx:], "x0": x0, "u0": u0,
+            "y0": y0[[names.index(k) for k in measured(loop, name)]],
+            "estimate": np.linalg.pinv(Cm), "closed_loop_poles":
+            np.linalg.eigvals(Aa - Ba @ K)}
+
+
+def _lqr(loop, name, c, y0, parameters):
+    from toolbox.plants.casadi_model import ModelBuilder
+
+    d = lqr_gains(loop, name, parameters)
+    h, nz = c["period"], len(loop.outputs)
+    meas = measured(loop, name)
+    lo, hi = _limits(loop)
+    mb = ModelBuilder(name, f"LQR with integral action of {loop.title}", sample_period=h)
+    z = mb.state("z", nz, doc="integral of the error of the controlled outputs")
+    ref = mb.input("ref", nz)
+    y = _measurements(mb, len(meas))
+    x_hat = ca.DM(d["x0"]) + ca.DM(d["estimate"]) @ (y - ca.DM(d["y0"]))
+    yc = ca.vertcat(*[y[meas.index(k)] for k in loop.outputs])
+    raw = ca.DM(d["u0"]) - ca.DM(d["Kx"]) @ (x_hat - ca.DM(d["x0"])) - ca.DM(d["Kz"]) @ z
+    u = _clip(raw, lo, hi)
+    saturated = ca.SX(0)
+    for k in range(raw.shape[0]):
+        if math.isfinite(lo[k]) or math.isfinite(hi[k]):
+            saturated = ca.logic_or(saturated, ca.fabs(raw[k] - u[k]) > 0)
+    mb.update(z, z + h * (ref - yc) * (1 - saturated))    # frozen while saturated
+    _commands(mb, u)
+    return mb.build()
+
+
+def _measurements(mb, n: int):
+    """Scalar inputs ``y0``.. ``y(n-1)`` of a controller (the measured outputs,
+    in the loop's order), stacked."""
+    return ca.vertcat(*[mb.input(f"y{k}", doc="measured output") for k in range(n)])
+
+
+def _commands(mb, u) -> None:
+    """Scalar outputs ``u0``.. of a controller (one per actuated input)."""
+    for k in range(u.shape[0]):
+        mb.output(f"u{k}", u[k], doc="command")
+
+
+# ---------------------------------------------------------------- wiring
+def closed_loop(loop: Loop, name: str, parameters: dict | None = None):
+    """``(diagram, plant block, targets)``: the plant, the controller ``name``
+    sampled at its period, and the references: the controlled outputs' start
+    values plus the step sizes, applied from t = 0."""
+    from toolbox.core import Diagram
+    from toolbox.core.library import Constant
+    from toolbox.plants.casadi_model import CasadiBlock
+
+    plant = plant_block(loop, parameters)
+    try:
+        start = _start_outputs(plant)
+        meas = measured(loop, name)
+        for k in meas:
+            if k not in start:
+                raise config.ConfigError(loop.path, f"controllers.{name}.measurements",
+                                         "outputs of the plant: " + ", ".join(start),
+                                         config.show(k))
+        model = controller_model(loop, name, y0=[start[k] for k in meas], parameters=parameters)
+        ctrl = CasadiBlock(model, "ctrl")
+        targets = [start[k] + s for k, s in zip(loop.outputs, loop.size)]
+        d = Diagram(f"{Path(loop.path).stem}_{name}")
+        ref = Constant("ref", np.array(targets) if len(targets) > 1 else targets[0])
+        d.add(plant, ctrl, ref)
+        d.connect("ref.y", "ctrl.ref")
+        for k, m in enumerate(meas):
+            d.connect(f"plant.{m}", f"ctrl.y{k}")
+        for k, i in enumerate(loop.inputs):
+            d.connect(f"ctrl.u{k}", f"plant.{i}")
+    except BaseException:
+        close = getattr(plant, "close", None)
+        if close:
+            close()
+        raise
+    return d, plant, dict(zip(loop.outputs, targets)), start
+
+
+def _start_outputs(plant) -> dict:
+    """The plant's outputs at the start with its inputs at 0 (the value a
+    step response starts from): one output evaluation."""
+    plant._start(0.0)
+    try:
+        u = {p.name: p.coerce(np.zeros(p.shape)) for p in plant.inputs}
+        y = plant._output(0.0, u)
+        return {k: float(np.ravel(v)[0]) for k, v in y.items() if np.size(v) == 1}
+    finally:
+        plant._stop()
