@@ -1,0 +1,181 @@
+"""Loop files: any plant, generic controllers, against references from
+outside the code (the motor's transfer function, python-control's sampled
+loop, the final-value theorem)."""
+import json
+import math
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from toolbox.analysis.loop_studies import run_loop
+from toolbox.cli import main
+from toolbox.loops import load_loop, lqr_gains
+from toolbox.resources import studies_dir
+
+DCMOTOR = studies_dir() / "loops" / "dcmotor.toml"
+R, L, K, J, B = 1.0, 0.5, 0.01, 0.01, 0.1
+
+
+def motor_tf(K=K, J=J):
+    """The tutorial's speed transfer function K / ((J s + b)(L s + R) + K^2)."""
+    return control.tf([K], [J * L, J * R + B * L, B * R + K ** 2])
+
+
+def _loop(tmp_path, text, name="l.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+P_ONLY = """[plant]
+model = "toolbox.plants.dc_motor:dc_motor"
+inputs = ["V"]
+outputs = ["w"]
+step = 0.001
+[controllers.p]
+kind = "pid"
+period = 0.01
+kp = {kp}
+[step]
+size = 1.0
+duration = 10.0
+"""
+
+
+@pytest.mark.parametrize("kp", [5.0, 20.0, 100.0])
+def test_proportional_control_ends_at_the_final_value_theorem_and_equals_the_sampled_loop(
+        tmp_path, kp):
+    """No limits: the loop is linear. At the sample instants the response
+    equals python-control's step response of the ZOH-discretised loop
+    (feedback(kp c2d(G), 1)); it ends at kp G(0) / (1 + kp G(0))."""
+    r = run_loop(_loop(tmp_path, P_ONLY.format(kp=kp)), "p")
+    G0 = K / (B * R + K ** 2)
+    assert r["figures"]["w"]["final_value"] == pytest.approx(kp * G0 / (1 + kp * G0), rel=1e-6)
+    Td = control.feedback(kp * control.c2d(motor_tf(), 0.01, "zoh"), 1)
+    ts = np.arange(0, 1001) * 0.01
+    _, yd = control.step_response(Td, ts)
+    ours = r["y"]["w"][::10]
+    np.testing.assert_allclose(ours, yd, atol=1e-7)       # RK4 at 1 ms against exact ZOH
+    info = control.step_info(yd, ts, yfinal=float(yd[-1]))
+    if info["Overshoot"] > 0.1:        # the overshoot of the sampled loop, from our samples
+        from toolbox.analysis.metrics import step_metrics
+
+        mine = step_metrics(ts, ours, 0.0, float(ours[-1]))
+        assert mine["overshoot_percent"] == pytest.approx(info["Overshoot"], rel=1e-4)
+
+
+def test_pi_and_lqr_reach_zero_steady_state_error_in_every_variant():
+    loop = load_loop(DCMOTOR)
+    for v in (None, 0, 1):
+        for c in ("pi", "pid", "lqr", "fuzzy_pi"):
+            r = run_loop(loop, c, v)
+            m = r["figures"]["w"]
+            assert abs(m["final_value"] - 1.0) < 2e-4, (c, v, m)
+            assert not math.isnan(m["settling_time_s"]) and not m["diverged"]
+
+
+def test_the_lqr_design_is_stabilising_and_integrates_the_error():
+    loop = load_loop(DCMOTOR)
+    d = lqr_gains(loop, "lqr")
+    assert np.all(np.abs(d["closed_loop_poles"]) < 1)
+    assert d["Kx"].shape == (1, 2) and d["Kz"].shape == (1, 1) and d["Kz"][0, 0] < 0
+    # the plant's linearisation is the tutorial's transfer function
+    A, Bm, C, D, names, *_ = __import__("toolbox.loops", fromlist=["x"]).plant_linearization(loop)
+    ss = control.ss(A, Bm, C[[names.index("w")]], D[[names.index("w")]])
+    np.testing.assert_allclose(control.dcgain(ss), control.dcgain(motor_tf()), rtol=1e-12)
+
+
+def test_a_limit_saturates_and_is_reported(tmp_path):
+    text = P_ONLY.format(kp=100.0).replace("step = 0.001\n",
+                                           "step = 0.001\n[plant.limits]\nV = [-5.0, 5.0]\n")
+    r = run_loop(_loop(tmp_path, text), "p")
+    assert max(r["u"]["V"]) == pytest.approx(5.0) and r["saturation_s"]["V"] > 0.1
+
+
+def test_an_fmu_plant_goes_through_step_and_compare(tmp_path, capsys):
+    """The toolbox's lag FMU (T dy/dt = k u - y; co-simulation) as a user's
+    plant: PI control reaches the target, and the CLI runs both studies."""
+    from toolbox.fmi.examples import build_example
+
+    fmu = build_example("lag", tmp_path, 2)
+    loop = _loop(tmp_path, f"""[plant]
+fmu = "{fmu.name}"
+inputs = ["u"]
+outputs = ["y"]
+step = 0.01
+[plant.parameters]
+T = 0.5
+[controllers.pi]
+kind = "pid"
+period = 0.05
+kp = 2.0
+ki = 4.0
+[controllers.fuzzy]
+kind = "fuzzy"
+integral = true
+period = 0.05
+kp = 2.0
+ki = 4.0
+[step]
+size = 2.0
+duration = 10.0
+[[variants]]
+name = "slow"
+parameters = {{ T = 1.0 }}
+""")
+    assert main(["study", "step", "--loop", str(loop), "--out", str(tmp_path / "s")]) == 0
+    s = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert s["controller"] == "pi" and s["figures"]["y"]["final_value"] == pytest.approx(2.0,
+                                                                                        abs=1e-3)
+    assert main(["study", "compare", "--loop", str(loop), "--workers", "1", "--out",
+                 str(tmp_path / "c")]) == 0
+    c = json.loads((tmp_path / "c" / "summary.json").read_text())
+    assert len(c["runs"]) == 4 and {r["variant"] for r in c["runs"]} == {"nominal", "slow"}
+    assert all(abs(r["figures"]["y"]["final_value"] - 2.0) < 1e-2 for r in c["runs"])
+    assert "| pi | slow | y | settled |" in (tmp_path / "c" / "table.md").read_text()
+
+
+@pytest.mark.parametrize("edit, key, expected", [
+    (('outputs = ["w"]', 'outputs = ["speed"]'), "plant.outputs", "ports of the plant: w, i"),
+    (('kp = 100.0', 'kp = 100.0\n[plant.parameters]\nZ = 1.0'), "plant.parameters.Z",
+     "a parameter of model 'dc_motor'"),
+    (('step = 0.001\n', 'step = 0.001\n[plant.limits]\nV = [5.0, -5.0]\n'), "plant.limits.V",
+     "[min, max] with min < max"),
+    (('step = 0.001\n', 'step = 0.001\n[plant.limits]\nI = [0.0, 1.0]\n'), "plant.limits.I",
+     "an actuated input: one of V"),
+    (('period = 0.01', 'period = 0.0105'), "controllers.p.period",
+     "a whole multiple of the plant's step 0.001 s"),
+    (('kind = "pid"', 'kind = "pd"'), "controllers.p.kind", 'one of "pid", "lqr", "fuzzy"'),
+    (('kp = 100.0', 'kp = [1.0, 2.0]'), "controllers.p.kp", "a number or a list of 1"),
+])
+def test_a_loop_file_with_a_mistake_is_one_line_naming_file_and_key(tmp_path, capsys, edit,
+                                                                     key, expected):
+    loop = _loop(tmp_path, P_ONLY.format(kp=100.0).replace(*edit))
+    assert main(["study", "step", "--loop", str(loop), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert f"{loop}: {key}" in err and expected in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_lqr_on_a_co_simulation_only_fmu_says_what_is_missing(tmp_path, capsys):
+    from toolbox.fmi.examples import build_example
+
+    fmu = build_example("lag", tmp_path, 2)
+    loop = _loop(tmp_path, f"""[plant]
+fmu = "{fmu.name}"
+inputs = ["u"]
+outputs = ["y"]
+step = 0.01
+[controllers.lqr]
+kind = "lqr"
+period = 0.05
+[step]
+duration = 1.0
+""")
+    assert main(["study", "step", "--loop", str(loop), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "plant.fmu: expected a model-exchange FMU for an LQR design (this one is " \
+           "co-simulation only" in err
