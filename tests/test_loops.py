@@ -179,3 +179,63 @@ duration = 1.0
     err = capsys.readouterr().err
     assert "plant.fmu: expected a model-exchange FMU for an LQR design (this one is " \
            "co-simulation only" in err
+
+
+MOTOR_FMU = """[plant]
+fmu = "{fmu}"
+interface = "{interface}"
+solver = "rk4"
+substeps = 10
+inputs = ["V"]
+outputs = ["w"]
+step = 0.001
+[plant.limits]
+V = [-24.0, 24.0]
+[controllers.pi]
+kind = "pid"
+period = 0.01
+kp = 100.0
+ki = 200.0
+[controllers.lqr]
+kind = "lqr"
+period = 0.01
+measurements = ["w", "i"]
+q = [0.0, 1.0]
+q_integral = 100.0
+r = 0.01
+[step]
+size = 1.0
+duration = 3.0
+[[variants]]
+name = "heavy rotor"
+parameters = {{ J = 0.02 }}
+"""
+
+
+@pytest.fixture(scope="module")
+def motor_fmu(tmp_path_factory):
+    from toolbox.fmi.examples import build_standalone
+
+    return build_standalone("dc_motor", tmp_path_factory.mktemp("motor"), 2)
+
+
+def test_the_motor_fmu_and_the_casadi_motor_give_the_same_loops(tmp_path, motor_fmu):
+    """The motor FMU of our own C (model exchange, RK4 with 10 sub-steps: the
+    CasADi block's integrator) against the CasADi motor, PI and LQR (the
+    LQR designed on the FMU's own directional derivatives), nominal and with
+    the heavier rotor: equal to 1e-9. Co-simulation (the FMU's internal
+    Euler at 10 us) to 1e-3."""
+    ours = load_loop(DCMOTOR)
+    me = _loop(tmp_path, MOTOR_FMU.format(fmu=motor_fmu, interface="me"), "me.toml")
+    cs = _loop(tmp_path, MOTOR_FMU.format(fmu=motor_fmu, interface="cs"), "cs.toml")
+    for c in ("pi", "lqr"):
+        for v in (None, 0):
+            a, b = run_loop(ours, c, v), run_loop(me, c, v)
+            n = len(b["time"])
+            np.testing.assert_allclose(b["y"]["w"], a["y"]["w"][:n], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(b["u"]["V"], a["u"]["V"][:n], rtol=0, atol=1e-7)
+    a, b = run_loop(ours, "pi"), run_loop(cs, "pi")
+    n = len(b["time"])
+    np.testing.assert_allclose(b["y"]["w"], a["y"]["w"][:n], rtol=0, atol=1e-3)
+    Kfmu, Kcas = lqr_gains(load_loop(me), "lqr")["K"], lqr_gains(ours, "lqr")["K"]
+    np.testing.assert_allclose(Kfmu, Kcas, rtol=1e-9)

@@ -114,6 +114,7 @@ STANDALONE: dict[str, tuple[str, tuple[int, ...]]] = {
     "feedthrough": ("Feedthrough", (2, 3)),
     "statespace": ("StateSpace", (3,)),
     "resource": ("Resource", (2, 3)),
+    "dc_motor": ("DCMotor", (2,)),
 }
 
 
