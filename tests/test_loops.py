@@ -239,3 +239,23 @@ def test_the_motor_fmu_and_the_casadi_motor_give_the_same_loops(tmp_path, motor_
     np.testing.assert_allclose(b["y"]["w"], a["y"]["w"][:n], rtol=0, atol=1e-3)
     Kfmu, Kcas = lqr_gains(load_loop(me), "lqr")["K"], lqr_gains(ours, "lqr")["K"]
     np.testing.assert_allclose(Kfmu, Kcas, rtol=1e-9)
+
+
+def test_a_monte_carlo_over_an_fmu_plant_reproduces_a_hand_run_flight(tmp_path, motor_fmu):
+    from toolbox.analysis.loop_studies import draw, loop_montecarlo_study
+
+    text = MOTOR_FMU.format(fmu=motor_fmu, interface="cs") + \
+        "[montecarlo]\nsamples = 6\nseed = 4\n[montecarlo.parameters]\nJ = [0.008, 0.02]\n"
+    loop_file = _loop(tmp_path, text)
+    s = loop_montecarlo_study(loop_file, tmp_path / "mc", controllers=["pi"], workers=2,
+                              progress=False)
+    assert s["samples"] == 6 and s["controllers"]["pi"]["failure_rate"] == 0.0
+    rows = (tmp_path / "mc" / "samples.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    plants = draw(load_loop(loop_file))
+    assert all(0.008 <= p["parameters"]["J"] <= 0.02 for p in plants)
+    hand = run_loop(load_loop(loop_file), "pi", plants[3])      # the same flight by hand
+    row = dict(zip(header, rows[1 + 3].split(",")))
+    assert float(row["J"]) == plants[3]["parameters"]["J"]
+    for m in ("settling_time_s", "iae", "overshoot_percent"):
+        assert float(row[f"w.{m}"]) == hand["figures"]["w"][m]

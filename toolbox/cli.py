@@ -521,8 +521,31 @@ def _study(args) -> int:
                   f"smallest phase margin {pm[1]['phase_margin_deg']:.1f} deg at {pm[0]}")
         print(f"table {out.resolve() / 'table.md'}")
         return 0
+    if args.study_command == "montecarlo" and getattr(args, "loop", None) is not None:
+        from toolbox.analysis.loop_studies import loop_montecarlo_study
+
+        names = None
+        if args.controllers is not None:
+            names = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+            if not names:
+                raise ToolboxError(f"--controllers {args.controllers!r} names no controller")
+        s = loop_montecarlo_study(args.loop, out, samples=args.samples, seed=args.seed,
+                                  controllers=names, workers=args.workers,
+                                  scheduler=args.scheduler, progress=_progress(args))
+        print(f"{s['title']}: {s['samples']} random plants per controller, seed {s['seed']}")
+        for c, f in s["controllers"].items():
+            parts = []
+            for o, per in f["percentiles"].items():
+                st = per["settling_time_s"]
+                parts.append(f"{o} settling median {_num(st and st['p50'], '.3g')} s "
+                             f"[{_num(st and st['p5'], '.3g')}, {_num(st and st['p95'], '.3g')}]")
+            print(f"  {c}: failed {100 * f['failure_rate']:.1f} %; " + "; ".join(parts))
+        print(f"outputs in {out.resolve()}")
+        return 0
     if args.study_command == "montecarlo":
         from toolbox.analysis.montecarlo import METRICS, montecarlo_study
+
+        args.controllers = args.controllers or "fuzzy,fuzzy_i,pid,lqr"
 
         controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
         if not controllers:
@@ -840,7 +863,9 @@ def _parser() -> argparse.ArgumentParser:
     mc = st.add_parser("montecarlo", help="robustness: many flights with random mass, inertia, "
                        "wind and sensor noise")
     mc.add_argument("--samples", type=int, help="flights per controller (default: the study's)")
-    mc.add_argument("--controllers", default="fuzzy,fuzzy_i,pid,lqr",
+    mc.add_argument("--loop", type=Path, help="a loop file: its controllers on random plants "
+                    "drawn from its [montecarlo.parameters]")
+    mc.add_argument("--controllers", default=None,
                     help="comma-separated (default: all)")
     mc.add_argument("--seed", type=int, help="random seed (default: the study's)")
     mc.add_argument("--study", type=Path, help="study file (default studies/montecarlo.toml)")

@@ -122,6 +122,11 @@ SCHEMA = config.Table({
         "name": config.Text(nonempty=True),
         "parameters": config.Table(rest=config.Value(), default=dict),
     }), default=list),
+    "montecarlo": config.Table({
+        "samples": config.Number(integer=True, min=1, max=1_000_000, default=100),
+        "seed": config.Number(integer=True, min=0, default=1),
+        "parameters": config.Table(rest=config.Raw("[low, high]"), default=dict),
+    }, default=dict),
 })
 
 
@@ -141,6 +146,7 @@ class Loop:
     size: list                         # one per output
     duration: float
     variants: list = field(default_factory=list)
+    montecarlo: dict = field(default_factory=dict)   # samples, seed, parameters: name -> (lo, hi)
 
     def limit(self, name: str) -> tuple[float, float]:
         return self.limits.get(name, (-math.inf, math.inf))
@@ -221,12 +227,23 @@ def load_loop(path) -> Loop:
                                                  f"{'PI' if c['integral'] else 'PD'} matches "
                                                  f"the small-signal gains {' and '.join(need)})",
                                                  "nothing (missing)")
+    mc = data["montecarlo"]
+    ranges = {}
+    for name, v in mc["parameters"].items():
+        ok = isinstance(v, list) and len(v) == 2 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+            for x in v)
+        if not ok or not v[0] <= v[1]:
+            raise config.ConfigError(path, f"montecarlo.parameters.{name}", "[low, high] with "
+                                     "low <= high (drawn uniformly between them)", config.show(v))
+        ranges[name] = (float(v[0]), float(v[1]))
+    mc = {"samples": mc["samples"], "seed": mc["seed"], "parameters": ranges}
     size = _numbers(data["step"]["size"], n_out, path, "step.size", "one per output")
     if any(s == 0 for s in size):
         raise config.ConfigError(path, "step.size", "non-zero step sizes", config.show(size))
     return Loop(str(path), data["title"] or path.stem, pl, list(pl["inputs"]),
                 list(pl["outputs"]), pl["step"], dict(pl["parameters"]), limits,
-                data["controllers"], size, data["step"]["duration"], data["variants"])
+                data["controllers"], size, data["step"]["duration"], data["variants"], mc)
 
 
 # ---------------------------------------------------------------- the plant

@@ -20,16 +20,18 @@ from toolbox.analysis.metrics import step_metrics
 from toolbox.loops import Loop, closed_loop, load_loop
 from toolbox.report import figure, output_folder, save, write_json
 
-__all__ = ["run_loop", "loop_step_study", "loop_compare_study"]
+__all__ = ["run_loop", "loop_step_study", "loop_compare_study", "loop_montecarlo_study", "draw"]
 
 
-def run_loop(loop: Loop | str | Path, controller: str, variant: int | None = None) -> dict:
+def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | None = None) -> dict:
     """One step response of the loop with ``controller`` under the variant
-    of index ``variant`` (None: nominal)."""
+    of index ``variant`` (None: nominal; or a variant table ``{"name",
+    "parameters"}``, as a Monte Carlo draws them)."""
     from toolbox.core import Master
 
     loop = loop if isinstance(loop, Loop) else load_loop(loop)
-    v = loop.variants[variant] if variant is not None else None
+    v = variant if isinstance(variant, dict) else \
+        loop.variants[variant] if variant is not None else None
     d, plant, targets, start = closed_loop(loop, controller, v["parameters"] if v else None)
     stop = loop.step * max(1, round(loop.duration / loop.step))
     record = [f"plant.{o}" for o in loop.outputs] + [f"ctrl.u{k}" for k in range(len(loop.inputs))]
@@ -173,3 +175,102 @@ def table(runs: list[dict]) -> str:
                         f"{num(m['overshoot_percent'], '.2f')} | {num(m['final_value'], '.5g')} | "
                         f"{num(m['steady_state_error'], '.3g')} | {num(m['iae'], '.4g')} |")
     return "\n".join(rows) + "\n"
+
+
+# ---------------------------------------------------------------- Monte Carlo
+#: metrics summarised by percentiles
+MC_METRICS = ("settling_time_s", "overshoot_percent", "iae", "steady_state_error")
+
+
+def draw(loop: Loop, samples: int | None = None, seed: int | None = None) -> list[dict]:
+    """The Monte Carlo's plants: ``samples`` parameter sets, each parameter of
+    ``[montecarlo.parameters]`` uniform between its bounds (seeded), on top of
+    the file's ``[plant.parameters]``."""
+    mc = loop.montecarlo
+    n = samples or mc.get("samples", 100)
+    rng = np.random.default_rng(seed if seed is not None else mc.get("seed", 1))
+    names = sorted(mc.get("parameters", {}))
+    values = {k: rng.uniform(*mc["parameters"][k], size=n) for k in names}
+    return [{"name": f"sample {i}", "parameters": {k: float(values[k][i]) for k in names}}
+            for i in range(n)]
+
+
+def _mc_chunk(item):
+    path, controller, plants = item
+    loop = load_loop(path)
+    out = []
+    for v in plants:
+        r = run_loop(loop, controller, v)
+        out.append({"parameters": v["parameters"], "figures": r["figures"],
+                    "saturation_s": r["saturation_s"]})
+    return out
+
+
+def loop_montecarlo_study(loop_file, out, *, samples: int | None = None,
+                          seed: int | None = None, controllers=None, workers: int | None = None,
+                          scheduler: str | None = None, progress=True) -> dict:
+    """Every controller of the loop file (or ``controllers``) on ``samples``
+    random plants (:func:`draw`), block by block over worker processes (an
+    FMU plant included): per controller the failure rate (a response that
+    diverged or did not settle in the 2 % band by the end), and the 5th,
+    50th and 95th percentiles of settling time, overshoot, IAE and
+    steady-state error per output; ``summary.json``, ``samples.csv``."""
+    from toolbox.analysis.sweep import run_parallel
+
+    loop = load_loop(loop_file)
+    if not loop.montecarlo.get("parameters"):
+        from toolbox import config
+
+        raise config.ConfigError(loop.path, "montecarlo.parameters", "parameters to draw: "
+                                 "NAME = [low, high]", "none")
+    controllers = list(controllers or loop.controllers)
+    for c in controllers:
+        if c not in loop.controllers:
+            from toolbox.errors import ToolboxError
+
+            raise ToolboxError(f"{loop.path}: no controller '{c}'; the file has "
+                               + ", ".join(loop.controllers))
+    plants = draw(loop, samples, seed)
+    size = 25
+    items = [(str(loop_file), c, plants[a:a + size]) for c in controllers
+             for a in range(0, len(plants), size)]
+    wall = time.perf_counter()
+    results = run_parallel(_mc_chunk, items, workers=workers, scheduler=scheduler,
+                           progress=progress)
+    wall = time.perf_counter() - wall
+    rows = {c: [] for c in controllers}
+    for (_, c, _), r in zip(items, results):
+        rows[c].extend(r)
+    figures = {}
+    for c, rs in rows.items():
+        failed = [i for i, r in enumerate(rs) if any(
+            m["diverged"] or math.isnan(m["settling_time_s"]) for m in r["figures"].values())]
+        per = {}
+        for o in loop.outputs:
+            per[o] = {}
+            for m in MC_METRICS:
+                vals = np.array([r["figures"][o][m] for r in rs], float)
+                vals = vals[np.isfinite(vals)]
+                per[o][m] = ({"p5": float(np.percentile(vals, 5)),
+                              "p50": float(np.percentile(vals, 50)),
+                              "p95": float(np.percentile(vals, 95))} if len(vals) else None)
+        figures[c] = {"failure_rate": len(failed) / len(rs), "failed_samples": failed,
+                      "percentiles": per}
+    summary = {"loop_file": str(loop_file), "title": loop.title, "samples": len(plants),
+               "seed": seed if seed is not None else loop.montecarlo.get("seed", 1),
+               "parameters": {k: list(v) for k, v in loop.montecarlo["parameters"].items()},
+               "controllers": figures}
+    names = sorted(loop.montecarlo["parameters"])
+    cols = ["controller", "sample", *names] + [f"{o}.{m}" for o in loop.outputs
+                                               for m in MC_METRICS]
+    lines = [",".join(cols)]
+    for c, rs in rows.items():
+        for i, r in enumerate(rs):
+            lines.append(",".join([c, str(i), *(repr(r["parameters"][k]) for k in names),
+                                   *(repr(float(r["figures"][o][m])) for o in loop.outputs
+                                     for m in MC_METRICS)]))
+    with output_folder(out) as folder:
+        (folder / "samples.csv").write_text("\n".join(lines) + "\n")
+        write_json(folder / "summary.json", summary)
+        write_json(folder / "timing.json", {"wall_time_s": wall})
+    return summary
