@@ -259,3 +259,27 @@ def test_a_monte_carlo_over_an_fmu_plant_reproduces_a_hand_run_flight(tmp_path, 
     assert float(row["J"]) == plants[3]["parameters"]["J"]
     for m in ("settling_time_s", "iae", "overshoot_percent"):
         assert float(row[f"w.{m}"]) == hand["figures"]["w"][m]
+
+
+def test_the_margins_of_the_sampled_loop_equal_python_controls_on_the_zoh_plant():
+    """PI (forward-Euler integral: C(z) = kp + ki h / (z - 1)) and P on the
+    ZOH-discretised motor, the loop written by hand here: python-control's
+    margins of C(z) c2d(G, h, "zoh") are the study's."""
+    from toolbox.analysis.loop_studies import loop_margins
+
+    loop = load_loop(DCMOTOR)
+    h = 0.01
+    z = control.tf([1, 0], [1], h)
+    Pd = control.c2d(motor_tf(), h, "zoh")
+    for name, C in (("p", 100.0 + 0 * z), ("pi", 100.0 + 200.0 * h / (z - 1))):
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(C * Pd, method="frd")
+        m = loop_margins(loop, name)
+        assert m["gain_margin"] == pytest.approx(gm, rel=1e-6)
+        assert m["phase_margin_deg"] == pytest.approx(pm, rel=1e-6)
+        assert m["gain_crossover_rad_s"] == pytest.approx(wgc, rel=1e-6)
+        assert m["closed_loop_stable"]
+    # scaling the PI by its gain margin puts the loop on the edge of stability
+    m = loop_margins(loop, "pi")
+    C = m["gain_margin"] * 1.02 * (100.0 + 200.0 * h / (z - 1))
+    poles = control.feedback(C * Pd, 1).poles()
+    assert np.abs(poles).max() > 1

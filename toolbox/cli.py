@@ -509,9 +509,23 @@ def _study(args) -> int:
     from toolbox.analysis import studies
 
     out = Path(args.out)
+    if args.study_command == "margins" and getattr(args, "loop", None) is not None:
+        from toolbox.analysis.loop_studies import loop_margins_study
+
+        names = tuple(c.strip() for c in args.controllers.split(",") if c.strip()) \
+            if args.controllers else None
+        s = loop_margins_study(args.loop, out, names)
+        for c, m in s["controllers"].items():
+            print(f"{c}: gain margin {m['gain_margin']:.3g}, phase margin "
+                  f"{m['phase_margin_deg']:.3g} deg at {m['gain_crossover_rad_s']:.3g} rad/s, "
+                  f"delay margin {m['delay_margin_s']:.3g} s"
+                  + ("" if m["closed_loop_stable"] else " (closed loop UNSTABLE)"))
+        print(f"table {out.resolve() / 'table.md'}")
+        return 0
     if args.study_command == "margins":
         from toolbox.analysis.margins import margins_study
 
+        args.controllers = args.controllers or "fuzzy,fuzzy_i,pid,lqr"
         gains = studies.tuned_gains(args.tuned) if args.tuned is not None else {}
         summary = margins_study(out, tuple(args.controllers.split(",")), gains=gains)
         for c, s in summary["controllers"].items():
@@ -874,7 +888,9 @@ def _parser() -> argparse.ArgumentParser:
     mc.add_argument("--out", type=Path, default=Path("studies/out/montecarlo"))
     mc.set_defaults(func=_study)
     mg = st.add_parser("margins", help="gain, phase and delay margins of every loop at hover")
-    mg.add_argument("--controllers", default="fuzzy,fuzzy_i,pid,lqr",
+    mg.add_argument("--loop", type=Path, help="a loop file: margins of its controllers at the "
+                    "actuated input")
+    mg.add_argument("--controllers", default=None,
                     help="comma-separated (default: all)")
     mg.add_argument("--tuned", nargs="?", const="", metavar="DIR",
                     help="analyse the tuned gains (DIR, default models/)")

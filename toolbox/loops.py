@@ -369,7 +369,8 @@ def _clip(u, lo, hi):
                         math.isfinite(hi[k]) else u[k] for k in range(u.shape[0])])
 
 
-def controller_model(loop: Loop, name: str, y0=None, parameters: dict | None = None):
+def controller_model(loop: Loop, name: str, y0=None, parameters: dict | None = None,
+                     small_signal: bool = False):
     """The controller ``name`` of the loop file as a discrete CasADi model
     with inputs ``ref`` (one per controlled output) and ``y0``, ``y1``...
     (the outputs it measures) and outputs ``u0``, ``u1``... (one per
@@ -380,8 +381,9 @@ def controller_model(loop: Loop, name: str, y0=None, parameters: dict | None = N
         raise ToolboxError(f"{loop.path}: no controller '{name}'; the file has "
                            + ", ".join(loop.controllers))
     c = loop.controllers[name]
-    return {"pid": _pid, "lqr": _lqr, "fuzzy": _fuzzy}[c["kind"]](loop, name, c, y0,
-                                                                  parameters)
+    if c["kind"] == "fuzzy":
+        return _fuzzy(loop, name, c, y0, parameters, small_signal)
+    return {"pid": _pid, "lqr": _lqr}[c["kind"]](loop, name, c, y0, parameters)
 
 
 def measured(loop: Loop, name: str) -> list:
@@ -426,7 +428,7 @@ def _pid(loop, name, c, y0, parameters):
     return mb.build()
 
 
-def _fuzzy(loop, name, c, y0, parameters):
+def _fuzzy(loop, name, c, y0, parameters, small_signal: bool = False):
     from toolbox.control.fuzzy import seed_module
     from toolbox.control.fuzzy_controller import module_slope
     from toolbox.plants.casadi_model import ModelBuilder
@@ -456,7 +458,11 @@ def _fuzzy(loop, name, c, y0, parameters):
     y = _measurements(mb, n)
     e = ref - y
     de = (1 - first) * (e - prev) / h
-    F = ca.vertcat(*[g[k] * module.casadi(s_e[k] * e[k], s_de[k] * de[k]) for k in range(n)])
+    if small_signal:        # the module by its slopes at the origin (its linearisation)
+        F = ca.vertcat(*[g[k] * sigma * (s_e[k] * e[k] + s_de[k] * de[k]) for k in range(n)])
+    else:
+        F = ca.vertcat(*[g[k] * module.casadi(s_e[k] * e[k], s_de[k] * de[k])
+                         for k in range(n)])
     u = _clip(v + h * F, lo, hi) if c["integral"] else _clip(F, lo, hi)
     mb.update(prev, e)
     if v is not None:

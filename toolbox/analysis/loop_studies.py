@@ -20,7 +20,8 @@ from toolbox.analysis.metrics import step_metrics
 from toolbox.loops import Loop, closed_loop, load_loop
 from toolbox.report import figure, output_folder, save, write_json
 
-__all__ = ["run_loop", "loop_step_study", "loop_compare_study", "loop_montecarlo_study", "draw"]
+__all__ = ["run_loop", "loop_step_study", "loop_compare_study", "loop_montecarlo_study", "draw",
+           "loop_margins", "loop_margins_study"]
 
 
 def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | None = None) -> dict:
@@ -274,3 +275,124 @@ def loop_montecarlo_study(loop_file, out, *, samples: int | None = None,
         write_json(folder / "summary.json", summary)
         write_json(folder / "timing.json", {"wall_time_s": wall})
     return summary
+
+
+# ---------------------------------------------------------------- margins
+def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
+    """Gain and phase margins of the sampled loop broken at the actuated
+    input: the plant's linearisation discretised with a zero-order hold at
+    the controller's period (exact at the samples), in series with the
+    controller's own linearisation (a fuzzy controller by its small-signal
+    model: the module replaced by its slopes at the origin), negative
+    feedback. python-control's ``stability_margins`` on ``L(z)``. One actuated
+    input for now."""
+    import casadi as ca
+    import control
+
+    from toolbox.loops import controller_model, measured, plant_linearization
+
+    loop = loop if isinstance(loop, Loop) else load_loop(loop)
+    if len(loop.inputs) != 1:
+        from toolbox.errors import ToolboxError
+
+        raise ToolboxError(f"{loop.path}: margins of loops with {len(loop.inputs)} actuated "
+                           "inputs are not supported yet (one input: the loop broken there)")
+    c = loop.controllers[controller]
+    h = c["period"]
+    A, B, C, D, names, x0, u0, y0 = plant_linearization(loop)
+    meas = measured(loop, controller)
+    rows = [names.index(k) for k in meas]
+    Pd = control.c2d(control.ss(A, B, C[rows], D[rows]), h, "zoh")
+    model = controller_model(loop, controller, y0=y0[rows] if len(y0) == len(names) else None,
+                             small_signal=True)
+    xs = [n for g in model.states for n in g.names]
+    x_start = model.x_start()
+    if "first" in xs:                       # the fuzzy controller's first-sample flag: after it
+        x_start[xs.index("first")] = 0.0
+    nr = len(loop.outputs)
+    uin = np.zeros(model.nu)
+    J = ca.Function("J", [model.x, model.u, model.p],
+                    [ca.jacobian(model.f, model.x), ca.jacobian(model.f, model.u),
+                     ca.jacobian(model.h, model.x), ca.jacobian(model.h, model.u)])
+    Ac, Bc, Cc, Dc = (np.array(m, float) for m in J(x_start, uin, model.p_values()))
+    # the controller's inputs are ref (nr) then the measurements: keep the latter
+    Ac, Bc, Cc = _used_states(Ac, Bc[:, nr:], Cc)
+    Kc = control.ss(Ac, Bc, Cc, Dc[:, nr:], h)
+    L = -Kc * Pd                            # u -> y -> u, the feedback sign included
+    import warnings
+
+    with warnings.catch_warnings():         # its fall-back to the frequency-response method
+        warnings.simplefilter("ignore", UserWarning)
+        gm, pm, sm, wpc, wgc, wms = control.stability_margins(L)
+    cl = control.feedback(Pd, -Kc)          # u = Kc y
+    cl = np.linalg.eigvals(cl.A) if cl.nstates else np.zeros(0)
+    return {"controller": controller, "kind": c["kind"], "input": loop.inputs[0],
+            "gain_margin": float(gm), "phase_margin_deg": float(pm),
+            "stability_margin": float(sm), "phase_crossover_rad_s": float(wpc),
+            "gain_crossover_rad_s": float(wgc),
+            "delay_margin_s": float(np.deg2rad(pm) / wgc) if np.isfinite(pm) and wgc > 0
+            else math.inf,
+            "closed_loop_stable": bool(np.all(np.abs(cl) < 1)),
+            "how": "small-signal model (the fuzzy module by its slopes at the origin)"
+            if c["kind"] == "fuzzy" else "the controller's own linearisation", "L": L}
+
+
+def _used_states(A, B, C):
+    """The states that reach the output: a state that no output reads and
+    no other state reads (a PID's integrator when ki = 0) is left out, so
+    that its eigenvalue at 1 is not taken for an unstable loop."""
+    keep = list(range(A.shape[0]))
+    while True:
+        drop = [j for j in keep if not np.any(C[:, j]) and
+                not any(A[i, j] for i in keep if i != j)]
+        if not drop:
+            break
+        keep = [j for j in keep if j not in drop]
+    return A[np.ix_(keep, keep)], B[keep], C[:, keep]
+
+
+def loop_margins_study(loop_file, out, controllers=None) -> dict:
+    """Margins of every controller of the loop file (or ``controllers``):
+    ``summary.json``, ``table.md`` and ``bode.png``."""
+    loop = load_loop(loop_file)
+    names = list(controllers or loop.controllers)
+    res = [loop_margins(loop, c) for c in names]
+    rows = ["| controller | kind | input | gain margin | phase margin [deg] | gain crossover "
+            "[rad/s] | delay margin [s] | closed loop |", "|---|---|---|---|---|---|---|---|"]
+    for r in res:
+        rows.append(f"| {r['controller']} | {r['kind']} | {r['input']} | {r['gain_margin']:.3g} | "
+                    f"{r['phase_margin_deg']:.3g} | {r['gain_crossover_rad_s']:.3g} | "
+                    f"{r['delay_margin_s']:.3g} | "
+                    f"{'stable' if r['closed_loop_stable'] else 'UNSTABLE'} |")
+    summary = {"loop_file": str(loop_file), "title": loop.title,
+               "controllers": {r["controller"]: {k: v for k, v in r.items() if k != "L"}
+                               for r in res}}
+    with output_folder(out) as folder:
+        _bode(folder / "bode.png", res, loop.title)
+        (folder / "table.md").write_text("\n".join(rows) + "\n")
+        write_json(folder / "summary.json", summary)
+    return summary
+
+
+def _bode(path: Path, res: list, title: str) -> None:
+    fig = figure(figsize=(8, 6))
+    ag, ap = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
+    for r in res:
+        L = r["L"]
+        w = np.logspace(-2, np.log10(np.pi / L.dt) - 1e-6, 600)
+        resp = L(np.exp(1j * w * L.dt))
+        resp = np.asarray(resp).reshape(-1)
+        ag.semilogx(w, 20 * np.log10(np.abs(resp)), label=f"{r['controller']} (GM "
+                    f"{r['gain_margin']:.3g}, PM {r['phase_margin_deg']:.3g} deg)")
+        ap.semilogx(w, np.degrees(np.unwrap(np.angle(resp))), label=r["controller"])
+    ag.axhline(0, color="k", lw=0.7)
+    ap.axhline(-180, color="k", lw=0.7, ls=":")
+    ag.set_ylabel("|L| [dB]")
+    ap.set_ylabel("arg L [deg]")
+    ap.set_xlabel("frequency [rad/s]")
+    ag.legend(fontsize=7)
+    ag.set_title(f"{title}: loop broken at the actuated input", fontsize=9)
+    for ax in (ag, ap):
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    save(fig, path)
