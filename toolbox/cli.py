@@ -364,6 +364,12 @@ def _demo(args) -> int:
               f"{c} failed {100 * m['failure_rate']:.0f} % (median settling "
               f"{_num(m['settling_time_s']['p50'], '.1f')} s)"
               for c, m in mc["controllers"].items()))
+    dc = summary["dc_motor"]
+    print(f"DC motor (your own plant, {dc['loop_file']}): {dc['runs']} runs, table {dc['table']}")
+    sys.stdout.write(dc["table_md"])
+    print("  margins: " + ", ".join(f"{c} GM {m['gain_margin']:.3g} PM "
+                                    f"{m['phase_margin_deg']:.3g} deg"
+                                    for c, m in dc["margins"].items()))
     t = summary["tune_pid"]
     print(f"tune pid ({t['evaluations']} evaluations): objective {t['objective_before']:.1f} -> "
           f"{t['objective_after']:.1f}")
@@ -451,6 +457,10 @@ def _build_fmus(args) -> int:
     for version in (2, 3):
         path = export_fmu(model, out / f"quadrotor_fmi{version}.fmu", version)
         print(f"wrote {path}")
+    from toolbox.fmi.examples import build_standalone
+
+    # the plant of README "Your own plant": a motor as a modelling tool exports it
+    print(f"wrote {build_standalone('dc_motor', out, 2)}")
     return 0
 
 

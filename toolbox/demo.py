@@ -127,6 +127,7 @@ def _run(out: Path) -> dict:
     summary["tune_pid"] = tune_part(out / "tune_pid")
     summary["montecarlo"] = montecarlo_part(out / "montecarlo")
     summary["margins"] = margins_part(out / "margins")
+    summary["dc_motor"] = dcmotor_part(out / "dc_motor")
     from toolbox.navigation.study import plan_scenario
 
     scen = studies_dir() / "scenarios"
@@ -165,6 +166,23 @@ def tuned_part(runs) -> dict:
     for name, task in gains.items():          # the margin terms, as the tuner adds them
         out[name] += margin_cost(plant_margins(task), obj)["cost"]
     return out
+
+
+def dcmotor_part(out: Path) -> dict:
+    """The second plant, through a loop file only (``studies/loops/dcmotor.toml``):
+    P, PI, PID, LQR and fuzzy PI compared on a 1 rad/s speed step, nominal,
+    with a heavier rotor and a weaker magnet, and their margins."""
+    from toolbox.analysis.loop_studies import loop_compare_study, loop_margins_study, table
+
+    loop = studies_dir() / "loops" / "dcmotor.toml"
+    s = loop_compare_study(loop, out / "compare", progress=False)
+    m = loop_margins_study(loop, out / "margins")
+    return {"loop_file": str(loop), "runs": len(s["runs"]),
+            "table": str(out / "compare" / "table.md"), "table_md": table(
+                [dict(r, y=None) for r in s["runs"]]),
+            "margins": {c: {"gain_margin": v["gain_margin"],
+                            "phase_margin_deg": v["phase_margin_deg"]}
+                        for c, v in m["controllers"].items()}}
 
 
 def montecarlo_part(out: Path, samples: int = 100) -> dict:
