@@ -283,3 +283,36 @@ def test_the_margins_of_the_sampled_loop_equal_python_controls_on_the_zoh_plant(
     C = m["gain_margin"] * 1.02 * (100.0 + 200.0 * h / (z - 1))
     poles = control.feedback(C * Pd, 1).poles()
     assert np.abs(poles).max() > 1
+
+
+def test_a_requirement_file_names_a_loop_file_and_a_controller(tmp_path, capsys):
+    """`toolbox test` on loop-file tests: the P's steady-state error under
+    the weak magnet (K = 0.008) is 1 - kp G(0) / (1 + kp G(0))."""
+    from toolbox import testing
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(f"""[[test]]
+name = "pi"
+loop = "{DCMOTOR}"
+controller = "pi"
+[test.require]
+settling_max_s = 1.5
+steady_state_error_max = 0.001
+[[test]]
+name = "p weak"
+loop = "{DCMOTOR}"
+controller = "p"
+variant = "weak magnet"
+[test.require]
+steady_state_error_max = 0.001
+""")
+    results = testing.run_spec(spec, workers=1)
+    assert testing.passed(results[0]) and not testing.passed(results[1])
+    G0 = 0.008 / (B * R + 0.008 ** 2)
+    (v,) = results[1]["verdicts"]
+    assert v.measured == pytest.approx(1 - 100 * G0 / (1 + 100 * G0), rel=1e-5)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(f'[[test]]\nname = "x"\nloop = "{DCMOTOR}"\ncontroller = "nope"\n')
+    assert main(["test", str(bad)]) == 2
+    assert "test 'x'.controller: expected a controller of dcmotor.toml: one of p, pi, pid, " \
+           "lqr, fuzzy_pi" in capsys.readouterr().err

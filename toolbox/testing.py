@@ -179,6 +179,8 @@ def assert_step(resp: StepResponse, **requirements: float) -> list[Verdict]:
 
 def _applicable(key, kind, axis, *, where):
     scope = REQUIREMENTS[key][2]
+    if kind == "loopfile" and key == "saturation_max_s":
+        return
     if scope == "loop" and kind != "loop":
         raise ConfigurationError(f"{where}: '{key}' applies to quad-rotor loops only")
     if scope == "xyz" and axis != "xyz":
@@ -193,7 +195,8 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
                   size: float = 1.0, variant: str = "nominal", duration: float = 15.0,
                   fmu: str | None = None, input: str | None = None, output: str | None = None,
                   step: float | None = None, start: Mapping[str, Any] | None = None,
-                  target: float | None = None, name: str = "step") -> StepResponse:
+                  target: float | None = None, name: str = "step",
+                  loop: str | None = None) -> StepResponse:
     """Run one step and measure it.
 
     Either a quad-rotor loop (``controller``: ``fuzzy``, ``pid``, ``lqr`` or
@@ -204,12 +207,34 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
     the communication ``step`` in s, ``start`` values; the target is
     ``target`` or the final value). ``duration`` in s.
     """
+    if loop is not None:
+        return _loopfile_step(name, loop, controller, variant)
     if (controller is None) == (fmu is None):
         raise ConfigurationError("step_response: give either controller= (a quad-rotor "
                                  "loop) or fmu= (a plain FMU)")
     if fmu is not None:
         return _fmu_step(name, fmu, input, output, size, duration, step, start, target)
     return _loop_step(name, controller, plant, axis, size, variant, duration)
+
+
+def _loopfile_step(name, loop, controller, variant):
+    """A loop file's step (:mod:`toolbox.loops`) with one of its controllers,
+    nominal or under one of its variants (by name)."""
+    from toolbox.analysis.loop_studies import run_loop
+    from toolbox.loops import load_loop
+
+    lp = load_loop(loop)
+    names = [v["name"] for v in lp.variants]
+    if variant not in ("nominal", *names):
+        raise ConfigurationError(f"{loop}: no variant '{variant}'; it has nominal"
+                                 + "".join(f", {n}" for n in names))
+    r = run_loop(lp, controller, None if variant == "nominal" else names.index(variant))
+    sat = sum(r["saturation_s"].values()) if r["saturation_s"] else 0.0
+    resp = StepResponse(name, "loopfile", r["time"], r["y"], dict(r["start"]),
+                        dict(r["targets"]), r["figures"], saturation_s=sat)
+    if any(m["diverged"] for m in r["figures"].values()):
+        resp.status = "diverged"
+    return resp
 
 
 def _loop_step(name, controller, plant, axis, size, variant, duration):
@@ -327,7 +352,11 @@ def spec_schema() -> dict:
         "start": config.Table(rest=config.Value(), default=dict),
         "target": config.Number(default=config.OMIT),
         "fmi": config.Number(integer=True, min=2, max=3, default=2)})
-    return {"loop": loop, "fmu": fmu}
+    loopfile = config.Table({
+        **common, "loop": config.Text(nonempty=True, doc="a loop file, relative to this one"),
+        "controller": config.Text(nonempty=True, doc="a controller of the loop file"),
+        "variant": config.Text(nonempty=True, default="nominal")})
+    return {"loop": loop, "fmu": fmu, "loopfile": loopfile}
 
 
 def load_spec(path) -> list[TestSpec]:
@@ -345,7 +374,7 @@ def load_spec(path) -> list[TestSpec]:
     for i, t in enumerate(data["test"]):
         name = t.get("name")
         where = f"test '{name}'" if isinstance(name, str) and name.strip() else f"test[{i}]"
-        kind = "fmu" if "fmu" in t else "loop"
+        kind = "fmu" if "fmu" in t else "loopfile" if "loop" in t else "loop"
         if kind == "loop" and "controller" not in t:
             raise config.ConfigError(p, where, problem="give 'controller' (a quad-rotor loop) or "
                                      "'fmu' (a plain FMU)")
@@ -355,7 +384,21 @@ def load_spec(path) -> list[TestSpec]:
                                      "name used twice")
         seen.add(name)
         req = args.pop("require")
-        if kind == "loop":
+        if kind == "loopfile":
+            from toolbox.loops import load_loop
+
+            f = (p.parent / args["loop"]).resolve()
+            if not f.is_file():
+                raise config.ConfigError(p, f"{where}.loop", "a loop file that exists (paths "
+                                         "are relative to the requirement file)",
+                                         config.show(args["loop"]))
+            lp = load_loop(f)
+            if args["controller"] not in lp.controllers:
+                raise config.ConfigError(p, f"{where}.controller", "a controller of "
+                                         f"{f.name}: one of " + ", ".join(lp.controllers),
+                                         config.show(args["controller"]))
+            args["loop"] = str(f)
+        elif kind == "loop":
             args["controller"] = _choice_or_fmu(p, where, "controller", args["controller"],
                                                 CONTROLLERS)
             args["plant"] = _choice_or_fmu(p, where, "plant", args["plant"], ("native", "fmu"))
