@@ -316,3 +316,22 @@ steady_state_error_max = 0.001
     assert main(["test", str(bad)]) == 2
     assert "test 'x'.controller: expected a controller of dcmotor.toml: one of p, pi, pid, " \
            "lqr, fuzzy_pi" in capsys.readouterr().err
+
+
+def test_tune_a_loop_controller_and_use_its_table(tmp_path, capsys):
+    """`toolbox tune --loop`: the objective does not rise, and the tuned
+    table, pasted into the loop file, gives the objective the tuner reported."""
+    from toolbox.analysis.loop_studies import loop_cost
+
+    assert main(["--quiet", "tune", "--loop", str(DCMOTOR), "--controller", "pi",
+                 "--max-evaluations", "8", "--out", str(tmp_path / "t")]) == 0
+    s = json.loads((tmp_path / "t" / "summary.json").read_text())
+    assert s["evaluations"] == 8 and s["objective_after"] <= s["objective_before"]
+    text = DCMOTOR.read_text()
+    head, rest = text.split("[controllers.pi]", 1)
+    rest = rest.split("[controllers.pid]", 1)[1]
+    tuned = (tmp_path / "t" / "pi_tuned.toml").read_text()
+    mine = _loop(tmp_path, head + tuned + "\n[controllers.pid]" + rest, "tuned.toml")
+    loop = load_loop(mine)
+    runs = [run_loop(loop, "pi", v) for v in (None, 0, 1)]
+    assert loop_cost(runs) == pytest.approx(s["objective_after"], rel=1e-9)

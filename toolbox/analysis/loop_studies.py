@@ -21,7 +21,7 @@ from toolbox.loops import Loop, closed_loop, load_loop
 from toolbox.report import figure, output_folder, save, write_json
 
 __all__ = ["run_loop", "loop_step_study", "loop_compare_study", "loop_montecarlo_study", "draw",
-           "loop_margins", "loop_margins_study"]
+           "loop_margins", "loop_margins_study", "loop_tune"]
 
 
 def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | None = None) -> dict:
@@ -396,3 +396,130 @@ def _bode(path: Path, res: list, title: str) -> None:
         ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     save(fig, path)
+
+
+# ---------------------------------------------------------------- tuning
+#: the gains a tuner may move, per controller kind
+TUNABLE = {"pid": ("kp", "ki", "kd"), "lqr": ("q", "q_integral", "r"),
+           "fuzzy": ("kp", "ki", "kd", "s_e", "s_de", "g")}
+
+
+def _tunable(c: dict) -> list[tuple[str, int]]:
+    """(key, element) of every positive gain of a controller table."""
+    out = []
+    for k in TUNABLE[c["kind"]]:
+        v = c.get(k)
+        if v is None:
+            continue
+        for i, x in enumerate(v if isinstance(v, list) else [v]):
+            if isinstance(x, (int, float)) and x > 0:
+                out.append((k, i if isinstance(v, list) else -1))
+    return out
+
+
+def loop_cost(runs: list[dict], overshoot_limit: float = 5.0) -> float:
+    """The default objective of :func:`loop_tune`: over the runs (nominal
+    and every variant) and controlled outputs, the ITAE of the normalised
+    error (s^2), plus 10 per percent of overshoot beyond ``overshoot_limit``,
+    plus 1000 for a response that diverged or never reached 90 %."""
+    J = 0.0
+    for r in runs:
+        for o, m in r["figures"].items():
+            if m["diverged"] or not m["reached"]:
+                J += 1000.0
+                continue
+            span = abs(r["targets"][o] - r["start"][o])
+            J += m["itae"] / span + 10.0 * max(0.0, m["overshoot_percent"] - overshoot_limit)
+    return J
+
+
+def loop_tune(loop_file, controller: str, out, *, max_evaluations: int = 60,
+              progress=None) -> dict:
+    """Tune one controller of the loop file on :func:`loop_cost` over the
+    nominal plant and every variant: Nelder-Mead (SciPy) in the log of its
+    positive gains, from the file's values, between 1/100 and 100 times
+    them. Writes ``summary.json``, ``history.csv`` and
+    ``<controller>_tuned.toml`` (the controller's table, to paste into the
+    loop file). ``progress(text)`` is called once per evaluation."""
+    import copy
+
+    from scipy.optimize import minimize
+
+    loop = load_loop(loop_file)
+    if controller not in loop.controllers:
+        from toolbox.errors import ToolboxError
+
+        raise ToolboxError(f"{loop.path}: no controller '{controller}'; the file has "
+                           + ", ".join(loop.controllers))
+    base = loop.controllers[controller]
+    keys = _tunable(base)
+    if not keys:
+        from toolbox.errors import ToolboxError
+
+        raise ToolboxError(f"{loop.path}: controller '{controller}' has no positive gain to tune")
+
+    def get(c, k, i):
+        return c[k][i] if i >= 0 else c[k]
+
+    x0 = np.log([get(base, k, i) for k, i in keys])
+    history = []
+
+    def table_of(x):
+        c = copy.deepcopy(base)
+        for (k, i), v in zip(keys, np.exp(x)):
+            if i >= 0:
+                c[k][i] = float(v)
+            else:
+                c[k] = float(v)
+        return c
+
+    def f(x):
+        x = np.clip(x, x0 - math.log(100), x0 + math.log(100))
+        trial = copy.copy(loop)
+        trial.controllers = {**loop.controllers, controller: table_of(x)}
+        try:
+            runs = [run_loop(trial, controller, v) for v in [None, *range(len(loop.variants))]]
+            J = loop_cost(runs)
+        except Exception as exc:          # a gain set that cannot be designed (LQR)
+            J, runs = 1e6, exc
+        history.append((float(J), [float(v) for v in np.exp(x)]))
+        if progress:
+            best = min(h[0] for h in history)
+            progress(f"{controller} {len(history)}/{max_evaluations} J {J:.4g} best {best:.4g}")
+        return J
+
+    J0 = f(x0)
+    res = minimize(f, x0, method="Nelder-Mead",
+                   options={"maxfev": max(1, max_evaluations - 1), "xatol": 1e-3,
+                            "fatol": 1e-6 * max(J0, 1.0)})
+    best_J, best_v = min(history, key=lambda h: h[0])
+    tuned = table_of(np.log(best_v))
+    names = [f"{k}[{i}]" if i >= 0 else k for k, i in keys]
+    summary = {"loop_file": str(loop_file), "controller": controller,
+               "objective_before": J0, "objective_after": best_J,
+               "evaluations": len(history),
+               "parameters": {n: {"before": float(np.exp(a)), "after": b}
+                              for n, a, b in zip(names, x0, best_v)},
+               "message": str(res.message)}
+    lines = [",".join(["evaluation", "J", *names])]
+    lines += [",".join([str(k), repr(J), *map(repr, v)]) for k, (J, v) in enumerate(history)]
+    toml = [f"# {controller} tuned by toolbox tune --loop on {Path(loop_file).name}: objective "
+            f"{J0:.6g} -> {best_J:.6g} in {len(history)} evaluations",
+            f"[controllers.{controller}]"]
+    for k, v in tuned.items():
+        toml.append(f"{k} = {_toml(v)}")
+    with output_folder(out) as folder:
+        (folder / "history.csv").write_text("\n".join(lines) + "\n")
+        (folder / f"{controller}_tuned.toml").write_text("\n".join(toml) + "\n")
+        write_json(folder / "summary.json", summary)
+    return summary
+
+
+def _toml(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else repr(v)
