@@ -66,5 +66,5 @@ def test_study_step_command(tmp_path, capsys):
     assert data["figures"]["z"]["steady_state_error"] < 0.05
     assert main(["study", "step", "--controller", "nope", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert err == "toolbox study step: error: argument --controller: 'nope' is not one of " \
-                  "fuzzy, fuzzy_i, pid, lqr or a PATH.fmu (see toolbox study step --help)\n"
+    assert err == "toolbox: error: --controller 'nope' is not one of fuzzy, fuzzy_i, pid, lqr " \
+                  "or a PATH.fmu (a loop file's controllers go with --loop FILE)\n"
