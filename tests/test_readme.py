@@ -37,7 +37,9 @@ def files(tmp_path):
     d.connect("lag.y", "gain.u")
     d.expose_input("u", "lag.u", default=1.0)
     d.expose_output("y", "gain.y")
-    d.to_ssp(tmp_path / "chain.ssp", stop_time=5.0)
+    from toolbox.fmi.ssp import to_ssp
+
+    to_ssp(d, tmp_path / "chain.ssp", stop_time=5.0)
     lag.close()
     gain.close()
     return tmp_path

@@ -416,7 +416,7 @@ def _export(args) -> int:
 def _linearize(args) -> int:
     import numpy as np
 
-    from toolbox.core.result import atomic_write
+    from toolbox.files import atomic_write
     from toolbox.plants.quadrotor import hover
 
     model = _model(args.model, args.vehicle)
@@ -667,7 +667,7 @@ def _tune(args) -> int:
 
 def _test(args) -> int:
     from toolbox import testing
-    from toolbox.core.result import atomic_write
+    from toolbox.files import atomic_write
 
     specs = testing.load_spec(args.file)          # a bad file: exit 2 before running
     results = testing.run_spec(args.file, workers=args.workers, scheduler=args.scheduler,

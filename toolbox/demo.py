@@ -35,10 +35,10 @@ import numpy as np
 
 from toolbox.core import Diagram, Master
 from toolbox.core.library import Step
-from toolbox.core.result import atomic_write
+from toolbox.files import atomic_write
 from toolbox.fmi import FmuBlock
 from toolbox.fmi.examples import build_example
-from toolbox.report import save
+from toolbox.report import plot_result, save
 from toolbox.resources import studies_dir
 
 __all__ = ["run_demo", "msd_step_response"]
@@ -111,7 +111,7 @@ def _run(out: Path) -> dict:
                 -(c / (2 * math.sqrt(k * m))) * math.pi / math.sqrt(1 - c * c / (4 * k * m)))),
             "wall_time_s": wall,
         }
-        fig = res.plot(["F.y", "msd.x", "msd.v"])
+        fig = plot_result(res, ["F.y", "msd.x", "msd.v"])
         fig.axes[1].plot(res.time, exact, "k--", lw=0.8, label="analytic")
         fig.axes[1].legend(fontsize=8)
         fig.suptitle(f"mass-spring-damper FMU, FMI {version}.0", fontsize=9)
@@ -463,7 +463,7 @@ def quadrotor_part(out: Path, figs: list) -> dict:
         runs[label].save(out / f"quadrotor_{label}.csv")
     diff = max(float(np.max(np.abs(runs["fmu"][f"plant.{g}"] - runs["casadi"][f"plant.{g}"])))
                for g in ("pos", "vel", "att", "rates"))
-    fig = runs["casadi"].plot(["cmd.y", "plant.pos", "plant.att"])
+    fig = plot_result(runs["casadi"], ["cmd.y", "plant.pos", "plant.att"])
     fig.suptitle("quad-rotor open loop: CasADi block (FMU identical to "
                  f"{diff:.1e})", fontsize=9)
     figs.append((fig, out / "quadrotor_open_loop.png"))

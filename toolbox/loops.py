@@ -261,7 +261,7 @@ def _model_function(loop: Loop):
 def plant_model(loop: Loop, parameters: dict | None = None):
     """The CasADi model of a ``model =`` plant with the file's (and a
     variant's) parameter values checked against the model's."""
-    from toolbox.plants.casadi_model import CasadiModel
+    from toolbox.core.casadi_model import CasadiModel
 
     model = _model_function(loop)()
     if not isinstance(model, CasadiModel):
@@ -293,7 +293,7 @@ def plant_block(loop: Loop, parameters: dict | None = None, name: str = "plant")
         raise ToolboxError(f"{loop.path}: builtin = \"quadrotor\" loops are run by `toolbox "
                            "study compare` (without --loop) for now")
     if loop.plant["model"] is not None:
-        from toolbox.plants.casadi_model import CasadiBlock
+        from toolbox.core.casadi_model import CasadiBlock
 
         model, values = plant_model(loop, parameters)
         return CasadiBlock(model, name, params=values)
@@ -392,7 +392,7 @@ def measured(loop: Loop, name: str) -> list:
 
 
 def _pid(loop, name, c, y0, parameters):
-    from toolbox.plants.casadi_model import ModelBuilder
+    from toolbox.core.casadi_model import ModelBuilder
 
     n, h = len(loop.outputs), c["period"]
     kp = np.array(c["kp"])
@@ -431,7 +431,7 @@ def _pid(loop, name, c, y0, parameters):
 def _fuzzy(loop, name, c, y0, parameters, small_signal: bool = False):
     from toolbox.control.fuzzy import seed_module
     from toolbox.control.fuzzy_controller import module_slope
-    from toolbox.plants.casadi_model import ModelBuilder
+    from toolbox.core.casadi_model import ModelBuilder
 
     n, h = len(loop.outputs), c["period"]
     sigma = module_slope(0)
@@ -513,7 +513,7 @@ def lqr_gains(loop: Loop, name: str, parameters: dict | None = None) -> dict:
 
 
 def _lqr(loop, name, c, y0, parameters):
-    from toolbox.plants.casadi_model import ModelBuilder
+    from toolbox.core.casadi_model import ModelBuilder
 
     d = lqr_gains(loop, name, parameters)
     h, nz = c["period"], len(loop.outputs)
@@ -555,7 +555,7 @@ def closed_loop(loop: Loop, name: str, parameters: dict | None = None):
     values plus the step sizes, applied from t = 0."""
     from toolbox.core import Diagram
     from toolbox.core.library import Constant
-    from toolbox.plants.casadi_model import CasadiBlock
+    from toolbox.core.casadi_model import CasadiBlock
 
     plant = plant_block(loop, parameters)
     try:

@@ -51,6 +51,30 @@ def figure(**kw):
     return Figure(**kw)
 
 
+def plot_result(result, names=None, *, fig=None, sharex: bool = True):
+    """One subplot per signal of a :class:`~toolbox.core.result.Result` (all
+    of them by default); returns the figure (no pyplot state)."""
+    names = list(names) if names is not None else list(result.signals)
+    for n in names:
+        result[n]
+    if fig is None:
+        fig = figure(figsize=(8, 1.8 * max(1, len(names)) + 0.6))
+    axes = fig.subplots(max(1, len(names)), 1, sharex=sharex, squeeze=False)[:, 0]
+    for ax, n in zip(axes, names):
+        v = result.signals[n].reshape(len(result), -1)
+        lines = ax.plot(result.time, v)
+        if v.shape[1] > 1:
+            for i, line in enumerate(lines):
+                line.set_label(result.labels[n][i] if n in result.labels else f"[{i}]")
+            ax.legend(fontsize=6, loc="upper right", ncol=min(4, v.shape[1]))
+        unit = result.units.get(n, "")
+        ax.set_ylabel(f"{n}" + (f" [{unit}]" if unit else ""), fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    return fig
+
+
 def subplots(*args, figsize=None, **kw):
     """``(fig, axes)`` as ``pyplot.subplots``, without pyplot."""
     fig = figure(figsize=figsize)
@@ -96,7 +120,7 @@ def to_json(obj) -> str:
 
 def write_json(path, obj) -> Path:
     """Write ``obj`` as JSON to ``path`` (atomically)."""
-    from toolbox.core.result import atomic_write
+    from toolbox.files import atomic_write
 
     return atomic_write(path, to_json(obj))
 
@@ -221,7 +245,7 @@ def output_folder(path, companions: dict | None = None):
 def _stage_file(path: Path, data) -> Path:
     """``data`` written next to ``path`` under a temporary name (the mode an
     ordinary write would give ``path``); the caller renames it."""
-    from toolbox.core.result import _file_mode
+    from toolbox.files import _file_mode
 
     raw = data.encode("utf-8") if isinstance(data, str) else data
     if path.is_dir():

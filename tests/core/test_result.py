@@ -111,7 +111,9 @@ def test_unsupported_suffix_and_foreign_file(tmp_path):
 
 
 def test_plot_has_one_axis_per_signal():
-    fig = _result().plot(["s.y", "v.y"])
+    from toolbox.report import plot_result
+
+    fig = plot_result(_result(), ["s.y", "v.y"])
     assert len(fig.axes) == 2
     assert fig.axes[0].get_ylabel() == "s.y [m]"
 

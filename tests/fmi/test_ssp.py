@@ -31,7 +31,7 @@ def chain(fmus):
 
 
 def test_an_ssp_of_two_fmus_round_trips(chain, tmp_path, capsys):
-    path = chain.to_ssp(tmp_path / "chain.ssp", stop_time=3.0)
+    path = to_ssp(chain, tmp_path / "chain.ssp", stop_time=3.0)
     with zipfile.ZipFile(path) as zf:
         assert set(zf.namelist()) == {"SystemStructure.ssd", "resources/gain.fmu",
                                       "resources/lag.fmu"}

@@ -392,7 +392,7 @@ def margins_study(out, controllers=("fuzzy", "fuzzy_i", "pid", "lqr"), *,
 
 
 def _write_margins(out, summary, loops):
-    from toolbox.core.result import atomic_write
+    from toolbox.files import atomic_write
 
     atomic_write(out / "table.md", _margins_table(summary))
     _bode(out / "bode_plant_input.png", loops, ("u1", "u2", "u3", "u4"))

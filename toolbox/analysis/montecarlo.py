@@ -307,7 +307,7 @@ def montecarlo_study(out, *, controllers=("fuzzy", "fuzzy_i", "pid", "lqr"),
 
 
 def _write_flights(path, rows) -> None:
-    from toolbox.core.result import atomic_write
+    from toolbox.files import atomic_write
 
     cols = ["controller", "flight", "mass_factor", "inertia_factor", "wind_force_N",
             "wind_direction_rad", "noise_seed", *METRICS, "saturation_s", "failed", "reasons"]

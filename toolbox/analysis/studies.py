@@ -22,7 +22,7 @@ from toolbox.analysis.sweep import run_parallel
 from toolbox.control import CONTROLLERS, make_controller
 from toolbox.core import Diagram, Master
 from toolbox.core.library import Constant, GaussianNoise, Source
-from toolbox.core.result import atomic_write
+from toolbox.files import atomic_write
 from toolbox.errors import ToolboxError
 from toolbox.report import output_folder, save, subplots, write_summary
 

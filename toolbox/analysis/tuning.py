@@ -33,7 +33,7 @@ import numpy as np
 from toolbox import config
 from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, run_case
 from toolbox.control import controller_kind
-from toolbox.core.result import atomic_write
+from toolbox.files import atomic_write
 from toolbox.errors import ToolboxError
 from toolbox.report import output_folder, save, subplots, write_summary
 

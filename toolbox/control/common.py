@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from toolbox.plants.casadi_model import ModelBuilder
+from toolbox.core.casadi_model import ModelBuilder
 from toolbox.plants.quadrotor import MIX
 from toolbox.plants.vehicle import load_vehicle
 
@@ -97,7 +97,7 @@ def write_section(path, section: str, values, units: dict, header: list[str]):
     after the comment lines ``header``."""
     from dataclasses import asdict
 
-    from toolbox.core.result import atomic_write
+    from toolbox.files import atomic_write
 
     lines = [*header, f"[{section}]"]
     lines += [f"{k} = {float(v)!r}  # {units[k]}" for k, v in asdict(values).items()]

@@ -60,7 +60,7 @@ from toolbox.config import setting
 from toolbox.control.common import controller_io, finish_controller, wrap_angle
 from toolbox.control.fuzzy import seed_module
 from toolbox.errors import ToolboxError
-from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
+from toolbox.core.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
 from toolbox.plants.vehicle import load_vehicle, models_dir
 
 __all__ = ["DesignTargets", "design_gains", "load_gains", "write_gains", "module_slope",
@@ -164,7 +164,7 @@ def write_gains(path: str | Path, vehicle: str = "os4",
     """Write gains, with the targets that produced them, as TOML: the
     designed ones (``gains=None``) or given ones (a tuned set, described by
     the comment lines ``header``)."""
-    from toolbox.core.result import atomic_write
+    from toolbox.files import atomic_write
 
     if gains is None:
         gains = design_gains(vehicle, targets)

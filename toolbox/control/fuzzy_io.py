@@ -474,7 +474,7 @@ def _read(p: Path) -> str:
 
 
 def _write(path, text: str) -> Path:
-    from toolbox.core.result import atomic_write
+    from toolbox.files import atomic_write
 
     return atomic_write(path, text)
 

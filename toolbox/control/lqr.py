@@ -28,7 +28,7 @@ import numpy as np
 
 from toolbox.config import setting, units_of
 from toolbox.control.common import controller_io, finish_controller, load_section, wrap_angle
-from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
+from toolbox.core.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
 from toolbox.plants.quadrotor import MIX
 
 __all__ = ["LqrWeights", "LQR_UNITS", "load_lqr_weights", "augmented_hover_model", "design_lqr",

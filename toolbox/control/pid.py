@@ -37,7 +37,7 @@ import numpy as np
 
 from toolbox.config import setting, units_of
 from toolbox.control.common import controller_io, finish_controller, load_section, wrap_angle
-from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
+from toolbox.core.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
 
 __all__ = ["PidTargets", "PID_UNITS", "design_pid", "pid_margins", "pid_model", "PidController",
            "load_pid_targets"]

@@ -3,7 +3,8 @@ from toolbox.core.block import Block
 from toolbox.core.diagram import Diagram, System
 from toolbox.core.master import Master
 from toolbox.core.ports import Param, Port, parse_unit, units_compatible
-from toolbox.core.result import Result, atomic_write
+from toolbox.core.result import Result
+from toolbox.files import atomic_write
 from toolbox.core.testing import run_block
 
 __all__ = ["Block", "Diagram", "System", "Master", "Param", "Port", "Result", "atomic_write",

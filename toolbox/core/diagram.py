@@ -112,12 +112,15 @@ class Diagram(Block):
                                             labels=port.labels),)
         self._system = None
 
-    def to_ssp(self, path, **kwargs):
-        """Write this diagram of FMU blocks as an SSP archive
-        (:func:`toolbox.fmi.ssp.to_ssp`)."""
-        from toolbox.fmi.ssp import to_ssp
+    def connections(self) -> dict[str, str]:
+        """``{destination input path: source output path}`` of the wires
+        between this diagram's blocks (a copy)."""
+        return dict(self._wires)
 
-        return to_ssp(self, path, **kwargs)
+    def exposed(self) -> tuple[dict[str, list[str]], dict[str, str]]:
+        """``(inputs, outputs)``: each exposed input with the inner inputs it
+        feeds, each exposed output with the inner output it shows (copies)."""
+        return ({k: list(v) for k, v in self._in_map.items()}, dict(self._out_map))
 
     # ------------------------------------------------------------- flattening
     def _flatten(self, prefix: str = ""):

@@ -18,49 +18,11 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from toolbox.errors import ToolboxError
+from toolbox.files import _file_mode, atomic_write  # noqa: F401  (atomic_write: its old home)
 
 __all__ = ["Result", "atomic_write"]
 
 _FORMAT = "toolbox-result-1"
-
-
-def _file_mode(path: Path) -> int:
-    """The mode a new file gets from the umask (0666 & ~umask), or the mode
-    of the file it replaces."""
-    try:
-        return path.stat().st_mode & 0o7777
-    except OSError:
-        mask = os.umask(0)
-        os.umask(mask)
-        return 0o666 & ~mask
-
-
-def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
-    """Write ``data`` to ``path`` through a temporary file and a rename; the
-    file gets the mode an ordinary write would give it (the umask's, or that
-    of the file it replaces), not the temporary file's 0600."""
-    path = Path(path)
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    if path.is_dir():
-        raise IsADirectoryError(21, "Is a directory, not a file", str(path))
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as exc:      # name the file asked for, not the temporary one
-        raise type(exc)(exc.errno, exc.strerror, str(path)) from None
-    try:
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(raw)
-        except OSError as exc:          # a full disk: name the file asked for
-            raise type(exc)(exc.errno, exc.strerror, str(path)) from None
-        os.chmod(tmp, _file_mode(path))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 def _columns(name: str, shape: tuple) -> list[str]:
@@ -225,28 +187,3 @@ class Result:
             raise ToolboxError(f"'{path}' has format {head.get('format')!r}, not {_FORMAT}")
         return cls(time, signals, head["status"], head["reason"], head["units"], head["meta"],
                    head.get("labels"))
-
-    # ----------------------------------------------------------- plotting
-    def plot(self, names: Iterable[str] | None = None, *, fig=None, sharex: bool = True):
-        """One subplot per signal (all of them by default); returns the figure."""
-        from toolbox.report import figure
-
-        names = list(names) if names is not None else list(self.signals)
-        for n in names:
-            self[n]
-        if fig is None:
-            fig = figure(figsize=(8, 1.8 * max(1, len(names)) + 0.6))
-        axes = fig.subplots(max(1, len(names)), 1, sharex=sharex, squeeze=False)[:, 0]
-        for ax, n in zip(axes, names):
-            v = self.signals[n].reshape(len(self), -1)
-            lines = ax.plot(self.time, v)
-            if v.shape[1] > 1:
-                for i, line in enumerate(lines):
-                    line.set_label(self.labels[n][i] if n in self.labels else f"[{i}]")
-                ax.legend(fontsize=6, loc="upper right", ncol=min(4, v.shape[1]))
-            unit = self.units.get(n, "")
-            ax.set_ylabel(f"{n}" + (f" [{unit}]" if unit else ""), fontsize=8)
-            ax.grid(True, alpha=0.3)
-        axes[-1].set_xlabel("time [s]")
-        fig.tight_layout(rect=(0, 0, 1, 0.97))
-        return fig

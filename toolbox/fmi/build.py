@@ -28,7 +28,7 @@ from typing import Iterable, Sequence
 from xml.sax.saxutils import quoteattr
 
 from toolbox.core.ports import parse_unit
-from toolbox.core.result import atomic_write
+from toolbox.files import atomic_write
 from toolbox.errors import FmuError
 from toolbox.runtime import run_compiler, temp_dir
 

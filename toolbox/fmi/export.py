@@ -26,7 +26,7 @@ import numpy as np
 
 from toolbox.errors import FmuError
 from toolbox.fmi.build import FmuSpec, Variable, build_fmu
-from toolbox.plants.casadi_model import CasadiModel, rk4_step
+from toolbox.core.casadi_model import CasadiModel, rk4_step
 
 __all__ = ["export_fmu", "fmu_spec"]
 

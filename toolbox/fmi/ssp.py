@@ -355,7 +355,7 @@ def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
     import io
     import zipfile
 
-    from toolbox.core.result import atomic_write
+    from toolbox.files import atomic_write
     from toolbox.fmi.block import _FmuBase
 
     others = [n for n, b in diagram.blocks.items() if not isinstance(b, _FmuBase)]
@@ -412,7 +412,9 @@ def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
                      f'type="application/x-fmu-sharedlibrary" source="resources/{name}.fmu">\n'
                      "        <ssd:Connectors>\n" + "\n".join(rows) + "\n        </ssd:Connectors>\n"
                      + binding + "      </ssd:Component>")
-    for dst, srcp in diagram._wires.items():
+    wires = diagram.connections()
+    exposed_in, exposed_out = diagram.exposed()
+    for dst, srcp in wires.items():
         (a, ap), (b, bp) = srcp.split(".", 1), dst.split(".", 1)
         na, _ = elements(diagram.blocks[a], ap)
         nb, _ = elements(diagram.blocks[b], bp)
@@ -421,7 +423,7 @@ def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
                          f'startConnector={quoteattr(x)} endElement={quoteattr(b)} '
                          f'endConnector={quoteattr(y)}/>')
     sys_conn, sys_vals = [], []
-    for name, targets in diagram._in_map.items():
+    for name, targets in exposed_in.items():
         port = next(p for p in diagram.inputs if p.name == name)
         if port.shape != ():
             raise FmuError(f"exposed input '{name}' is a vector; expose scalars for SSP")
@@ -434,7 +436,7 @@ def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
             (y,), _ = elements(diagram.blocks[b], bp)
             conns.append(f'      <ssd:Connection startConnector={quoteattr(name)} '
                          f'endElement={quoteattr(b)} endConnector={quoteattr(y)}/>')
-    for name, srcp in diagram._out_map.items():
+    for name, srcp in exposed_out.items():
         a, ap = srcp.split(".", 1)
         (x,), port = elements(diagram.blocks[a], ap)
         sys_conn.append(f'        <ssd:Connector name={quoteattr(name)} kind="output">'

@@ -30,7 +30,7 @@ import numpy as np
 
 from toolbox import config
 from toolbox.core import Diagram, Master
-from toolbox.core.result import atomic_write
+from toolbox.files import atomic_write
 from toolbox.errors import ToolboxError
 from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import MissionSettings, ScenarioError, load_scenario

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox.core.result import atomic_write
+from toolbox.files import atomic_write
 from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import load_scenario
 from toolbox.report import figure, output_folder, save, subplots, write_summary

@@ -14,7 +14,7 @@ the static gain G(0) = K / (b R + K^2) = 0.0999 rad/s per volt.
 """
 from __future__ import annotations
 
-from toolbox.plants.casadi_model import CasadiModel, ModelBuilder
+from toolbox.core.casadi_model import CasadiModel, ModelBuilder
 
 __all__ = ["dc_motor", "DC_MOTOR"]
 

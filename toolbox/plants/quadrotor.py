@@ -44,7 +44,7 @@ from typing import Mapping
 import casadi as ca
 import numpy as np
 
-from toolbox.plants.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
+from toolbox.core.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
 from toolbox.plants.vehicle import load_vehicle
 
 __all__ = ["build_model", "quadrotor_block", "hover", "STATE_NAMES", "mixer"]

@@ -69,7 +69,7 @@ def make_plant(kind: str, model, name: str = "plant", *, substeps: int = 10,
 
 
 def _native(model, name, substeps, step, x0, jit):
-    from toolbox.plants.casadi_model import CasadiBlock
+    from toolbox.core.casadi_model import CasadiBlock
 
     return CasadiBlock(model, name, substeps=substeps, x0=x0 or None, jit=jit)
 
