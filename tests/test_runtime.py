@@ -412,8 +412,8 @@ def test_a_flight_never_hides_a_collision(tmp_path, mode, capsys):
         assert "COLLISION with moving 0" in err
     else:
         assert code == 0 and summary["collisions"] == [] and "COLLISION" not in err
-    if mode == "spheres":     # with acceptance spheres the in-flight re-plan keeps it clear
-        assert overlap.max() < 0
+    # the in-flight re-plan (with the margin) keeps it clear in both modes
+    assert overlap.max() < 0 and code == 0
 
 
 def test_a_diverged_response_has_no_overshoot_figure():

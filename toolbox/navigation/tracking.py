@@ -148,8 +148,10 @@ class WaypointSequencer(Block):
 
         cfg = dict(self.replan)
         goal, static = cfg.pop("goal"), cfg.pop("obstacles", ())
+        # grown by the margin the head-on check keeps: a path planned at r_P + r_O
+        # alone is found in conflict again at once, and re-planned every second
         now = [MovingSphere(tuple(u["obstacles_pos"][j]), tuple(u["obstacles_vel"][j]),
-                            ob.radius) for j, ob in enumerate(self.moving)]
+                            ob.radius + self.margin) for j, ob in enumerate(self.moving)]
         try:
             path = plan_path(p, goal, static, moving=now, speed=self.speed,
                              uav_radius=self.rp, **cfg)
