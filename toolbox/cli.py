@@ -343,7 +343,7 @@ def _plain(res, Result):
 def _demo(args) -> int:
     from toolbox.demo import run_demo
 
-    summary = run_demo(Path(args.out))
+    summary = run_demo(Path(args.out), progress=_progress(args))
     for name, m in summary["missions"].items():
         arr = "-" if m["arrival_time_s"] is None else f"{m['arrival_time_s']:.1f} s"
         print(f"mission {name}: reached {m['reached']}, arrival {arr}, waits "
@@ -783,7 +783,7 @@ def _ssp(args) -> int:
 def _plan(args) -> int:
     from toolbox.navigation.study import plan_scenario
 
-    summary = plan_scenario(args.scenario, args.out)
+    summary = plan_scenario(args.scenario, args.out, progress=_progress(args))
     for i, p in enumerate(summary["paths"]):
         print(f"path {i}: {p['path_length_m']:.2f} m (straight {p['straight_line_length_m']:.2f} "
               f"m), choice {p['choice'] or '-'}, clearance "

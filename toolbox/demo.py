@@ -53,13 +53,20 @@ def msd_step_response(t, m, c, k, force):
                                                       + zeta * wn / wd * np.sin(wd * t)))
 
 
-def run_demo(out: Path) -> dict:
+#: the demo's parts, for its progress
+PARTS = 14
+
+
+def run_demo(out: Path, progress=False) -> dict:
     """Run the demo, write its outputs to ``out`` (as a whole: see
-    :func:`toolbox.report.output_folder`) and return its summary."""
+    :func:`toolbox.report.output_folder`) and return its summary.
+    ``progress`` as :mod:`toolbox.progress` (one unit per part)."""
+    from toolbox.progress import progress_bar
     from toolbox.report import output_folder, write_summary
 
-    with output_folder(out) as folder:
-        summary = _relocated(_run(folder), str(folder), str(Path(out)))
+    bar = progress_bar(PARTS, progress, "part", "demo")
+    with output_folder(out) as folder, bar:
+        summary = _relocated(_run(folder, bar.update), str(folder), str(Path(out)))
         write_summary(folder, summary)
     return summary
 
@@ -76,10 +83,11 @@ def _relocated(obj, old: str, new: str):
     return obj
 
 
-def _run(out: Path) -> dict:
+def _run(out: Path, done=lambda n=1: None) -> dict:
     from fmpy import simulate_fmu
 
     missions = mission_part(out)
+    done()
     m, c, k, force, stop, h = 1.0, 0.4, 4.0, 4.0, 10.0, 0.01
     summary = {"study": "mass-spring-damper FMU step response (FMI 2.0 and 3.0)",
                "parameters": {"m_kg": m, "c_N_s_per_m": c, "k_N_per_m": k, "force_N": force,
@@ -116,18 +124,26 @@ def _run(out: Path) -> dict:
         fig.axes[1].legend(fontsize=8)
         fig.suptitle(f"mass-spring-damper FMU, FMI {version}.0", fontsize=9)
         figs.append((fig, out / f"msd_fmi{version}.png"))
+    done()
     summary["quadrotor"] = quadrotor_part(out, figs)
+    done()
     summary["fuzzy_steps"] = fuzzy_part(out, figs)
+    done()
     from toolbox.analysis.studies import compare_study
 
     cmp = compare_study(out / "compare", progress=False, tuned="")
     summary["compare"] = {"runs": len(cmp.runs), "wall_time_s": cmp.wall_time_s,
                           "table": str(out / "compare" / "table.md"),
                           "objective": tuned_part(cmp.runs)}
+    done()
     summary["tune_pid"] = tune_part(out / "tune_pid")
+    done()
     summary["montecarlo"] = montecarlo_part(out / "montecarlo")
+    done()
     summary["margins"] = margins_part(out / "margins")
+    done()
     summary["dc_motor"] = dcmotor_part(out / "dc_motor")
+    done()
     from toolbox.navigation.study import plan_scenario
 
     scen = studies_dir() / "scenarios"
@@ -138,13 +154,18 @@ def _run(out: Path) -> dict:
                                     "straight_m": p["straight_line_length_m"],
                                     "choice": p["choice"], "waits": p["waits"]}
                                    for p in s["paths"]]
+    done()
     summary["planners"] = planners_part(out)
+    done()
     summary["requirements"] = requirements_part(out)
+    done()
     summary["external_fmus"] = external_part(out)
+    done()
     for fig, p in figs:
         save(fig, p)
     summary = {"missions": missions, **summary}
     summary["fidelity"] = str(fidelity_part(out, summary))
+    done()
     return summary
 
 

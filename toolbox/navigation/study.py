@@ -44,15 +44,22 @@ def random_sphere_scenarios(n: int, seed: int = 0, margin: float = 0.5):
     return out
 
 
-def plan_scenario(file, out) -> dict:
+def plan_scenario(file, out, progress=False) -> dict:
+    """Plan every start of a scenario and write the outputs (see the module);
+    ``progress`` as :mod:`toolbox.progress` (a unit per start, and one for
+    the figures)."""
+    from toolbox.progress import progress_bar
+
     sc = load_scenario(file)
     out = Path(out)
     paths = []
+    bar = progress_bar(len(sc.starts) + 1, progress, "stage", "plan")
     for s in sc.starts:
         paths.append(plan_path(s, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
                                moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius,
                                horizon=sc.horizon, candidates=sc.candidates,
                                accel=sc.accel))
+        bar.update()
     timed = any(p.times is not None for p in paths)
     rows = ["start," + ("t," if timed else "") + "x,y,z"]
     for i, p in enumerate(paths):
@@ -80,6 +87,8 @@ def plan_scenario(file, out) -> dict:
         atomic_write(folder / "waypoints.csv", "\n".join(rows) + "\n")
         _plot(folder / "paths.png", sc, paths)
         write_summary(folder, summary)
+    bar.update()
+    bar.close()
     return summary
 
 
