@@ -335,3 +335,30 @@ def test_tune_a_loop_controller_and_use_its_table(tmp_path, capsys):
     loop = load_loop(mine)
     runs = [run_loop(loop, "pi", v) for v in (None, 0, 1)]
     assert loop_cost(runs) == pytest.approx(s["objective_after"], rel=1e-9)
+
+
+@pytest.mark.parametrize("model, expected", [
+    ("nosuch.module:fn", "plant.model: expected package.module:function naming a function"),
+    ("toolbox.plants.dc_motor:DC_MOTOR", "(this names a dict)"),
+    ("toolbox.plants.dc_motor:", "plant.model: expected package.module:function"),
+    ("math:sqrt", "plant.model: calling it raised TypeError"),
+])
+def test_a_model_that_is_no_model_function_is_one_line(tmp_path, capsys, model, expected):
+    loop = _loop(tmp_path, P_ONLY.format(kp=1.0).replace(
+        "toolbox.plants.dc_motor:dc_motor", model))
+    assert main(["study", "step", "--loop", str(loop), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_loop_that_blows_up_is_reported_as_diverged_not_as_an_error(tmp_path, capsys):
+    """Positive feedback (kp < 0) on the motor: the speed grows without bound
+    (to inf); the step says DIVERGED and exits 1, the comparison keeps the
+    other runs."""
+    text = P_ONLY.format(kp=-5000.0).replace("step = 0.001", "step = 0.01").replace(
+        "duration = 10.0", "duration = 20.0")
+    loop = _loop(tmp_path, text)
+    r = run_loop(loop, "p")
+    assert r["figures"]["w"]["diverged"] and math.isnan(r["figures"]["w"]["overshoot_percent"])
+    assert main(["study", "step", "--loop", str(loop), "--out", str(tmp_path / "o")]) == 1
+    assert "DIVERGED" in capsys.readouterr().out

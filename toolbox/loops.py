@@ -263,7 +263,19 @@ def plant_model(loop: Loop, parameters: dict | None = None):
     variant's) parameter values checked against the model's."""
     from toolbox.core.casadi_model import CasadiModel
 
-    model = _model_function(loop)()
+    fn = _model_function(loop)
+    if not callable(fn):
+        raise config.ConfigError(loop.path, "plant.model", "package.module:function naming a "
+                                 "function that returns a CasadiModel (this names a "
+                                 f"{type(fn).__name__})", config.show(loop.plant["model"]))
+    try:
+        model = fn()
+    except ToolboxError:
+        raise
+    except Exception as exc:           # the user's function failed: say so, in one line
+        raise config.ConfigError(loop.path, "plant.model", given=config.show(
+            loop.plant["model"]), problem=f"calling it raised {type(exc).__name__}: {exc}") \
+            from None
     if not isinstance(model, CasadiModel):
         raise config.ConfigError(loop.path, "plant.model", "a function that returns a "
                                  "CasadiModel", type(model).__name__)
@@ -560,6 +572,11 @@ def closed_loop(loop: Loop, name: str, parameters: dict | None = None):
     plant = plant_block(loop, parameters)
     try:
         start = _start_outputs(plant)
+        for k in loop.outputs:
+            if k not in start:
+                raise config.ConfigError(loop.path, "plant.outputs", "scalar outputs of the "
+                                         "plant (a vector output is controlled by its "
+                                         "elements: not supported yet)", config.show(k))
         meas = measured(loop, name)
         for k in meas:
             if k not in start:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from toolbox.analysis.metrics import step_metrics
+from toolbox.errors import NonFiniteSignalError
 from toolbox.loops import Loop, closed_loop, load_loop
 from toolbox.report import figure, output_folder, save, write_json
 
@@ -37,8 +38,13 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
     stop = loop.step * max(1, round(loop.duration / loop.step))
     record = [f"plant.{o}" for o in loop.outputs] + [f"ctrl.u{k}" for k in range(len(loop.inputs))]
     wall = time.perf_counter()
+    status = "finished"
     try:
         res = Master(d, loop.step).run(stop, record=record)
+    except NonFiniteSignalError as exc:    # the loop blew up: a diverged run, not an error
+        res, status = exc.result, f"diverged: {exc}"
+        if res is None or len(res) < 2:
+            raise
     finally:
         close = getattr(plant, "close", None)
         if close:
@@ -49,6 +55,9 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
         y = np.asarray(res[f"plant.{o}"], float)
         m = step_metrics(t, y, start[o], targets[o])
         m["final_value"] = float(y[-1])
+        if status != "finished":
+            m.update(diverged=True, reached=False, overshoot_percent=math.nan,
+                     rise_time_s=math.nan, settling_time_s=math.nan)
         figures[o] = m
     u = np.column_stack([np.asarray(res[f"ctrl.u{k}"], float) for k in range(len(loop.inputs))])
     h = t[1] - t[0] if len(t) > 1 else loop.step
@@ -62,13 +71,14 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
             "kind": loop.controllers[controller]["kind"],
             "variant": v["name"] if v else "nominal", "figures": figures,
             "saturation_s": saturation, "targets": targets, "start": start,
+            "status": status,
             "time": t, "y": {o: np.asarray(res[f"plant.{o}"], float) for o in loop.outputs},
             "u": {n: u[:, k] for k, n in enumerate(loop.inputs)},
             "wall_s": time.perf_counter() - wall}
 
 
 def _public(r: dict) -> dict:
-    return {k: r[k] for k in ("loop", "controller", "kind", "variant", "figures",
+    return {k: r[k] for k in ("loop", "controller", "kind", "variant", "status", "figures",
                               "saturation_s", "targets", "start")}
 
 
