@@ -226,7 +226,9 @@ def output_folder(path, companions: dict | None = None):
     try:
         os.chmod(stage, 0o777 & ~_umask())
         yield stage
-        staged = [(_stage_file(Path(f), data), Path(f)) for f, data in
+        from toolbox.files import stage_file
+
+        staged = [(stage_file(f, data), Path(f)) for f, data in
                   (companions or {}).items()]
         from toolbox.runtime import held
 
@@ -240,29 +242,6 @@ def output_folder(path, companions: dict | None = None):
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
         raise
-
-
-def _stage_file(path: Path, data) -> Path:
-    """``data`` written next to ``path`` under a temporary name (the mode an
-    ordinary write would give ``path``); the caller renames it."""
-    from toolbox.files import _file_mode
-
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    if path.is_dir():
-        raise IsADirectoryError(21, "Is a directory, not a file", str(path))
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise type(exc)(exc.errno, exc.strerror, str(path)) from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(raw)
-        os.chmod(tmp, _file_mode(path))
-    except BaseException:
-        os.unlink(tmp)
-        raise
-    return Path(tmp)
 
 
 def _put_in_place(stage: Path, path: Path) -> None:

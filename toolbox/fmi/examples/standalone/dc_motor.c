@@ -60,13 +60,5 @@ static int motor_jac(Inst *in, unsigned row, unsigned col, double *d) {
 
 int model_directional(Inst *in, const unsigned *unknowns, size_t nu, const unsigned *knowns,
                       size_t nk, const double *seed, double *out) {
-    for (size_t r = 0; r < nu; r++) {
-        out[r] = 0;
-        for (size_t k = 0; k < nk; k++) {
-            double d;
-            if (motor_jac(in, unknowns[r], knowns[k], &d)) return 1;
-            out[r] += d * seed[k];
-        }
-    }
-    return 0;
+    return tb_directional(in, motor_jac, unknowns, nu, knowns, nk, seed, out);
 }

@@ -17,6 +17,19 @@ __attribute__((weak)) void model_derivatives(Inst *in, double *dx) { (void)in; (
 __attribute__((weak)) void model_indicators(Inst *in, double *z) { (void)in; (void)z; }
 __attribute__((weak)) int model_event(Inst *in) { (void)in; return 0; }
 __attribute__((weak)) int model_step_event(Inst *in) { (void)in; return 0; }
+int tb_directional(Inst *in, TbJacobian jac, const unsigned *unknowns, size_t nu,
+                   const unsigned *knowns, size_t nk, const double *seed, double *out) {
+    for (size_t r = 0; r < nu; r++) {
+        out[r] = 0;
+        for (size_t k = 0; k < nk; k++) {
+            double d;
+            if (jac(in, unknowns[r], knowns[k], &d)) return 1;
+            out[r] += d * seed[k];
+        }
+    }
+    return 0;
+}
+
 __attribute__((weak)) int model_directional(Inst *in, const unsigned *unknowns, size_t nu,
                                             const unsigned *knowns, size_t nk,
                                             const double *seed, double *out) {

@@ -77,6 +77,11 @@ int model_step_event(Inst *in);                 /* 1: completedIntegratorStep as
 /* directional derivatives: out = d unknowns / d knowns . seed, the values of
  * the variables concatenated (arrays element by element); 0 = ok, 1 = error
  * (in->msg says why), -1 = the model does not provide them (the default) */
+/* directional derivatives from a model's Jacobian entries: out = J . seed with
+ * jac(in, row vr, col vr, &d) giving one entry (0 = ok); for model_directional */
+typedef int (*TbJacobian)(Inst *in, unsigned row, unsigned col, double *d);
+int tb_directional(Inst *in, TbJacobian jac, const unsigned *unknowns, size_t nu,
+                   const unsigned *knowns, size_t nk, const double *seed, double *out);
 int model_directional(Inst *in, const unsigned *unknowns, size_t nu, const unsigned *knowns,
                       size_t nk, const double *seed, double *out);
 

@@ -44,13 +44,5 @@ static int vdp_jac(Inst *in, unsigned row, unsigned col, double *d) {
 
 int model_directional(Inst *in, const unsigned *unknowns, size_t nu, const unsigned *knowns,
                       size_t nk, const double *seed, double *out) {
-    for (size_t i = 0; i < nu; i++) {
-        out[i] = 0;
-        for (size_t k = 0; k < nk; k++) {
-            double d;
-            if (vdp_jac(in, unknowns[i], knowns[k], &d)) return 1;
-            out[i] += d * seed[k];
-        }
-    }
-    return 0;
+    return tb_directional(in, vdp_jac, unknowns, nu, knowns, nk, seed, out);
 }
