@@ -844,8 +844,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, help="CSV file (default: standard output)")
     sim.add_argument("--interface", choices=("cs", "me"),
                      help="co-simulation or model exchange (default: co-simulation if present)")
-    sim.add_argument("--solver", choices=("euler", "rk4"), default="euler",
-                     help="model exchange: fixed-step solver (default euler, as FMPy's Euler)")
+    sim.add_argument("--solver", choices=("euler", "rk4", "cvode"), default="euler",
+                     help="model exchange: euler or rk4 (fixed step; euler as FMPy's Euler, "
+                          "the default) or cvode (variable step, implicit: stiff models)")
     sim.add_argument("--substeps", type=int, default=1,
                      help="model exchange: solver steps per communication step")
     sim.add_argument("--input", type=Path, metavar="FILE.csv",

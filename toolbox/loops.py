@@ -105,7 +105,7 @@ SCHEMA = config.Table({
         "model": config.Text(nonempty=True, default=None),
         "builtin": config.Text(("quadrotor",), default=None),
         "interface": config.Text(("cs", "me"), default=None),
-        "solver": config.Text(("euler", "rk4"), default="euler"),
+        "solver": config.Text(("euler", "rk4", "cvode"), default="euler"),
         "substeps": config.Number(integer=True, min=1, max=1_000_000, default=1),
         "inputs": config.ListOf(config.Text(nonempty=True), min_len=1),
         "outputs": config.ListOf(config.Text(nonempty=True), min_len=1),

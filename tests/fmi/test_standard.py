@@ -177,3 +177,44 @@ def test_block_set_up_is_linear_in_the_number_of_ports():
 
     with pytest.raises(Exception, match=r"declares the output \['y7'\] more than once"):
         Twice("t")
+
+
+def test_a_stiff_model_exchange_fmu_runs_with_cvode(standalone, tmp_path, capsys):
+    """The DC motor FMU with a 0.1 ms electrical time constant (L = 1e-4 H)
+    at a 1 ms step: Euler diverges (a NaN, named, at 0.32 s); CVode follows
+    the motor's transfer function (python-control, exact) and FMPy's own
+    CVode run."""
+    import control
+
+    path = standalone["dc_motor", 2]
+    csv = tmp_path / "v.csv"
+    csv.write_text("time,V\n0,10\n1,10\n")
+    args = ["fmu", "simulate", str(path), "--interface", "me", "--start", "L=0.0001",
+            "--input", str(csv), "--stop", "1", "--step", "0.001"]
+    assert main([*args, "--solver", "euler", "--out", str(tmp_path / "e.csv")]) == 2
+    assert "non-finite value" in capsys.readouterr().err
+    assert main([*args, "--solver", "cvode", "--out", str(tmp_path / "c.csv")]) == 0
+    rows = np.genfromtxt(tmp_path / "c.csv", delimiter=",", names=True)
+    R, L, K, J, b = 1.0, 1e-4, 0.01, 0.01, 0.1
+    G = control.tf([K], [J * L, J * R + b * L, b * R + K ** 2])
+    _, w = control.step_response(10 * G, rows["time"])
+    np.testing.assert_allclose(rows["w"], w, atol=1e-4)
+    ref = fmpy.simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", stop_time=1.0,
+                            output_interval=0.001, start_values={"L": 1e-4},
+                            input=np.array([(0.0, 10.0), (1.0, 10.0)],
+                                           dtype=[("time", float), ("V", float)]))
+    np.testing.assert_allclose(rows["w"][-1], ref["w"][-1], rtol=1e-4)
+
+
+def test_cvode_finds_the_state_events_fmpy_finds(standalone, version):
+    """The bouncing ball with CVode (root finding on its event indicator):
+    the heights at every communication point equal FMPy's CVode run (the
+    row after each event) to the solvers' tolerance."""
+    from tests.fmi.conftest import fmpy_rows_at, run_fmu
+
+    path = standalone["bouncing_ball", version]
+    ours = run_fmu(path, 0.01, 3.0, interface="me", solver="cvode")
+    ref = fmpy.simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", stop_time=3.0,
+                            output_interval=0.01, relative_tolerance=1e-6)
+    np.testing.assert_allclose(ours["fmu.h"], fmpy_rows_at(ref, ours.time)["h"], atol=1e-3)
+    assert (np.diff(np.sign(ours["fmu.v"])) > 0).sum() >= 5     # it bounced, many times

@@ -60,7 +60,7 @@ __all__ = ["FmuBlock", "read_description", "open_fmu"]
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _NP = {"float": np.float64, "int": np.int64, "bool": np.bool_}
-SOLVERS = ("euler", "rk4")
+SOLVERS = ("euler", "rk4", "cvode")
 _INT64_MAX = 2 ** 63 - 1
 
 
@@ -514,6 +514,8 @@ class FmuBlock(_FmuBase):
                 self._get_z(ad.c, self._pz, self._nz)
             defaults = self._input_defaults()      # what initialisation set
             self._last_discrete = {n: np.copy(defaults[n]) for n in self._discrete_in}
+            self._cvode = self._new_cvode(t0) if self.solver == "cvode" else None
+            self._cv_inputs, self._cv_time = None, None
         self._inputs_set_at = None
         self._free_cache = (None, None)
 
@@ -609,7 +611,83 @@ class FmuBlock(_FmuBase):
         self._get_dx(c, self._pdx, self._nx)
         return self._dx.copy()
 
+    def _new_cvode(self, t0: float):
+        """SUNDIALS CVode (BDF, dense Newton; the solver FMPy ships and uses by
+        default for model exchange) on this FMU: variable step and implicit,
+        for stiff models. Relative tolerance: the default experiment's, else
+        1e-6; absolute: the states' nominals times it."""
+        from fmpy.sundials import CVodeSolver
+
+        ad, nx, nz = self._adapter, self._nx, self._nz
+        de = self.model_description.defaultExperiment
+        rtol = float(de.tolerance) if de is not None and de.tolerance else 1e-6
+        nominals = getattr(ad.dll, f"fmi{self.fmi_version}GetNominalsOfContinuousStates")
+
+        class _Held:                  # the inputs are held over the step: set before it
+            @staticmethod
+            def apply(t):
+                return None
+
+        def checked(fn, name):
+            def call(p, n):
+                s = fn(ad.c, p, n)
+                if s > 1:
+                    self._fail(f"fmi{self.fmi_version}{name}", s, self._t)
+            return call
+
+        return CVodeSolver(nx, nz, checked(self._get_x, "GetContinuousStates"),
+                           checked(self._set_x, "SetContinuousStates"),
+                           checked(self._get_dx, "GetDerivatives"),
+                           checked(self._get_z, "GetEventIndicators"),
+                           checked(nominals, "GetNominalsOfContinuousStates"),
+                           ad.set_time, _Held, t0, relativeTolerance=rtol,
+                           maxNumSteps=100_000)
+
+    def _integrate_cvode(self, t: float, t_end: float) -> None:
+        """CVode from t to t_end (one communication step, the inputs held):
+        re-initialised when an input has changed since the last step (its
+        history no longer holds) and after every event, carried on
+        otherwise; state events located by its root finding, time events
+        stepped to exactly, step events from completedIntegratorStep."""
+        ad = self._adapter
+        cv = self._cvode
+        now = [g.view.copy() for g in self._in]
+        last = getattr(self, "_cv_inputs", None)
+        if last is None or any(not np.array_equal(a, b) for a, b in zip(now, last)) or \
+                self._cv_time != t:
+            cv.reset(t)
+        self._cv_inputs = now
+        tc = t
+        while tc < t_end and not math.isclose(tc, t_end, rel_tol=1e-12, abs_tol=1e-14):
+            tn = t_end
+            ne = self._next_event
+            if ne is not None and tn > ne and not math.isclose(tn, ne):
+                tn = ne
+            time_event = ne is not None and math.isclose(tn, ne)
+            try:
+                state_event, _, t_ret = cv.step(tc, tn)
+            except RuntimeError as exc:          # CVode gave up (too stiff, non-finite)
+                raise FmuError(f"FMU '{self.path}' (block '{self.name}'): CVode failed at "
+                               f"t = {tc:g} s: {exc}", path=self.path, call="CVode") from None
+            ad.set_time(t_ret)
+            tc = t_ret
+            time_event = time_event and math.isclose(tc, tn)
+            step_event = False
+            if self._needs_completed:
+                step_event, terminate = ad.completed_step()
+                if terminate:
+                    self._end(tc, t_end)
+            if time_event or state_event or step_event:
+                ad.enter_event_mode()
+                if self._event_iteration(tc):
+                    self._end(tc, t_end)
+                ad.enter_continuous_time_mode()
+                cv.reset(tc)
+        self._cv_time = tc
+
     def _integrate(self, t: float, t_end: float) -> None:
+        if self.solver == "cvode":
+            return self._integrate_cvode(t, t_end)
         ad, c = self._adapter, self._adapter.c
         nx, nz = self._nx, self._nz
         h = (t_end - t) / self.substeps
