@@ -227,6 +227,10 @@ def _table_for(blk, path):
 
 
 def _fmu_simulate(args) -> int:
+    import math
+
+    import numpy as np
+
     from toolbox.core import Diagram, Master, Result
     from toolbox.core.library import Constant
     from toolbox.fmi import FmuBlock
@@ -296,12 +300,32 @@ def _fmu_simulate(args) -> int:
             float(de.stepSize) if de is not None and de.stepSize is not None else
             (stop - start) / 500)
         steps = _run_size(start, stop, step, (args.substeps or 1) if blk.interface == "me" else 1)
-        _memory_check(steps, sum(p.size for p in blk.outputs))
+        outs = [p.name for p in blk.outputs]
+        if args.output_variables is not None:
+            wanted = [v.strip() for v in args.output_variables.split(",") if v.strip()]
+            unknown = [v for v in wanted if v.replace(".", "_") not in outs]
+            if not wanted or unknown:
+                raise ToolboxError(f"--output-variables {args.output_variables!r}: "
+                                   + (f"'{unknown[0]}' is not an output of the FMU; "
+                                      if unknown else "name at least one output; ")
+                                   + f"outputs: {', '.join(outs) or '(none)'}")
+            outs = [v.replace(".", "_") for v in wanted]
+        every = 1
+        if args.output_interval is not None:
+            ratio = args.output_interval / step
+            if not (math.isfinite(ratio) and ratio >= 1 - 1e-9
+                    and abs(ratio - round(ratio)) <= 1e-9 * ratio):
+                raise ToolboxError(f"--output-interval {args.output_interval!r} s: give a "
+                                   f"whole multiple of the step {step:g} s")
+            every = int(round(ratio))
+        _memory_check(steps // every, sum(blk.output_port(o).size for o in outs))
         master = Master(d, step, t0=start)
-        n = round((stop - start) / step)
         try:
-            res = master.run(stop, progress=_progress(args),
-                             record=[f"fmu.{p.name}" for p in blk.outputs])
+            res = master.run(stop, progress=_progress(args), record=[f"fmu.{o}" for o in outs])
+            if every > 1:           # the communication points on the output grid
+                keep = np.arange(0, len(res), every)
+                res = Result(res.time[keep], {k: v[keep] for k, v in res.signals.items()},
+                             res.status, res.reason, res.units, res.meta, res.labels)
         except ToolboxError as exc:
             if args.out and exc.result is not None and len(exc.result):
                 _plain(exc.result, Result).save(args.out, header=False)
@@ -827,6 +851,9 @@ def _parser() -> argparse.ArgumentParser:
     from toolbox.navigation.scenario import MODES
 
     ap = _Parser(prog="toolbox", description=__doc__.split("\n")[0])
+    from toolbox import __version__
+
+    ap.add_argument("--version", action="version", version=f"toolbox {__version__}")
     ap.add_argument("--quiet", "-q", action="store_true",
                     help="no progress bars (they are drawn on stderr, and only on a terminal)")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -837,7 +864,12 @@ def _parser() -> argparse.ArgumentParser:
     info.set_defaults(func=_fmu_info)
     sim = fmu.add_parser("simulate", help="run one FMU through the master, write a CSV")
     sim.add_argument("path", type=Path)
-    sim.add_argument("--stop", type=float, help="stop time in s (default experiment)")
+    sim.add_argument("--stop", "--stop-time", dest="stop", type=float,
+                     help="stop time in s (default experiment)")
+    sim.add_argument("--output-interval", type=float,
+                     help="s between recorded points, a multiple of --step (default: every step)")
+    sim.add_argument("--output-variables", metavar="A,B,...",
+                     help="the outputs to record (default: all)")
     sim.add_argument("--step", type=float, help="communication step in s (default experiment)")
     sim.add_argument("--start", nargs="*", metavar="NAME=VALUE",
                      help="start values of parameters, or constant values of inputs")

@@ -218,3 +218,30 @@ def test_cvode_finds_the_state_events_fmpy_finds(standalone, version):
                             output_interval=0.01, relative_tolerance=1e-6)
     np.testing.assert_allclose(ours["fmu.h"], fmpy_rows_at(ref, ours.time)["h"], atol=1e-3)
     assert (np.diff(np.sign(ours["fmu.v"])) > 0).sum() >= 5     # it bounced, many times
+
+
+def test_simulate_takes_fmpys_words_and_writes_what_fmpy_reads(standalone, tmp_path, capsys):
+    """--stop-time, --output-interval and --output-variables as FMPy names
+    them: the CSV loads with fmpy.util.read_csv and equals FMPy's own
+    co-simulation run at those points; --version answers."""
+    from fmpy.util import read_csv
+
+    path = standalone["dc_motor", 2]
+    csv = tmp_path / "v.csv"
+    csv.write_text("time,V\n0,10\n1,10\n")
+    out = tmp_path / "r.csv"
+    assert main(["fmu", "simulate", str(path), "--stop-time", "1", "--step", "0.001",
+                 "--output-interval", "0.05", "--output-variables", "w", "--input", str(csv),
+                 "--out", str(out)]) == 0
+    ours = read_csv(str(out))
+    assert ours.dtype.names == ("time", "w") and len(ours) == 21
+    ref = fmpy.simulate_fmu(path, stop_time=1.0, step_size=0.001, output_interval=0.05,
+                            output=["w"], input=np.array([(0.0, 10.0), (1.0, 10.0)],
+                                                         dtype=[("time", float), ("V", float)]))
+    np.testing.assert_allclose(ours["time"], ref["time"], atol=1e-12)
+    np.testing.assert_allclose(ours["w"], ref["w"], rtol=1e-9, atol=1e-12)
+    capsys.readouterr()
+    assert main(["--version"]) == 0
+    from toolbox import __version__
+
+    assert capsys.readouterr().out == f"toolbox {__version__}\n"
