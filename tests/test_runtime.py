@@ -97,6 +97,16 @@ def test_ctrl_c_at_random_moments_ends_with_130_and_one_line(tmp_path, args, mom
     the run, the writing. Each ends with 130 and one line; a run that
     finished before the moment came is a whole output with status 0."""
     rng = random.Random(27)
+    # the moments lie within the command's run: measured here first (a run on
+    # a fast machine may end sooner than the span)
+    t0 = time.perf_counter()
+    p = _toolbox([*args, "--out", str(tmp_path / "whole")])
+    try:
+        p.wait(timeout=span)
+        span = 0.8 * (time.perf_counter() - t0)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
     interrupted = 0
     for k in range(moments):
         out = tmp_path / f"o{k}"
