@@ -155,6 +155,43 @@ def _fmu_info(args) -> int:
     return 0
 
 
+# ------------------------------------------------------------- fmu validate
+def _fmu_validate(args) -> int:
+    """The FMU's problems, one line each (exit 1), or one line saying it is
+    valid (exit 0): FMPy's schema and structure checks of the model
+    description, then the toolbox's (archive safety, identifiers, the binary
+    for this platform, ports and types), loading each interface it offers."""
+    from fmpy.validation import validate_fmu
+
+    from toolbox.errors import FmuError
+    from toolbox.fmi import FmuBlock
+    from toolbox.fmi.block import open_fmu
+
+    path = str(args.path)
+    problems = []
+    try:
+        _, md, _, _ = open_fmu(path)
+    except FmuError as exc:
+        print(f"{path}: {exc}")
+        return 1
+    try:
+        problems += [f"model description: {p}" for p in validate_fmu(path)]
+    except Exception as exc:            # FMPy could not run its checks
+        problems.append(f"model description could not be checked by FMPy: {exc}")
+    offered = [k for k, v in (("cs", md.coSimulation), ("me", md.modelExchange)) if v is not None]
+    for kind in offered:
+        try:
+            FmuBlock(path, "fmu", interface=kind).close()
+        except FmuError as exc:
+            problems.append(f"{'co-simulation' if kind == 'cs' else 'model exchange'}: {exc}")
+    for p in problems:
+        print(f"{path}: {p}")
+    if not problems:
+        print(f"{path}: valid (FMI {md.fmiVersion}, {' and '.join(offered)}; "
+              f"{len(md.modelVariables)} variables)")
+    return 1 if problems else 0
+
+
 # ------------------------------------------------------------- fmu simulate
 def _parse_start(items):
     """NAME=VALUE pairs: true/false, integers and numbers as such; anything
@@ -862,6 +899,10 @@ def _parser() -> argparse.ArgumentParser:
     info = fmu.add_parser("info", help="variables and default experiment of an FMU")
     info.add_argument("path", type=Path)
     info.set_defaults(func=_fmu_info)
+    val = fmu.add_parser("validate", help="check an FMU: its model description (as fmpy "
+                         "validate does) and the toolbox's loading of every interface")
+    val.add_argument("path", type=Path)
+    val.set_defaults(func=_fmu_validate)
     sim = fmu.add_parser("simulate", help="run one FMU through the master, write a CSV")
     sim.add_argument("path", type=Path)
     sim.add_argument("--stop", "--stop-time", dest="stop", type=float,

@@ -245,3 +245,31 @@ def test_simulate_takes_fmpys_words_and_writes_what_fmpy_reads(standalone, tmp_p
     from toolbox import __version__
 
     assert capsys.readouterr().out == f"toolbox {__version__}\n"
+
+
+def test_fmu_validate_names_every_problem(standalone, tmp_path, capsys):
+    good = standalone["dc_motor", 2]
+    assert main(["fmu", "validate", str(good)]) == 0
+    assert capsys.readouterr().out == f"{good}: valid (FMI 2.0, cs and me; 11 variables)\n"
+    bad = tmp_path / "nobin.fmu"
+    with zipfile.ZipFile(good) as a, zipfile.ZipFile(bad, "w") as b:
+        for info in a.infolist():
+            if not info.filename.startswith("binaries/"):
+                b.writestr(info, a.read(info))
+    assert main(["fmu", "validate", str(bad)]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and all("has no binary for this platform" in ln for ln in lines)
+    assert lines[0].startswith(f"{bad}: co-simulation:") and "model exchange:" in lines[1]
+
+
+def test_a_result_saved_as_mat_reads_back_in_scipy(standalone, tmp_path):
+    from scipy.io import loadmat
+
+    path = standalone["vanderpol", 2]
+    assert main(["fmu", "simulate", str(path), "--stop", "2", "--out", str(tmp_path / "r.csv")]) == 0
+    assert main(["fmu", "simulate", str(path), "--stop", "2", "--out", str(tmp_path / "r.mat")]) == 0
+    rows = np.genfromtxt(tmp_path / "r.csv", delimiter=",", names=True)
+    m = loadmat(tmp_path / "r.mat")
+    np.testing.assert_array_equal(m["time"].ravel(), rows["time"])
+    np.testing.assert_array_equal(m["x0"].ravel(), rows["x0"])
+    assert [str(n[0]) for n in m["names"].ravel()][:2] == ["x0", "x1"]

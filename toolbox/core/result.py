@@ -142,9 +142,15 @@ class Result:
         return buf.getvalue()
 
     def save(self, path: str | os.PathLike, *, header: bool = True) -> Path:
-        """Save as ``.csv`` or ``.npz`` (chosen by the suffix), atomically.
-        ``header=False`` writes a plain CSV without the metadata line."""
+        """Save as ``.csv``, ``.npz`` or ``.mat`` (chosen by the suffix),
+        atomically. ``header=False`` writes a plain CSV without the metadata
+        line. A ``.mat`` file (MATLAB 5, :func:`scipy.io.savemat`) holds
+        ``time`` and one variable per signal, its name made a MATLAB
+        identifier (``plant.pos`` -> ``plant_pos``), and ``names``, the
+        signals' own names in the same order."""
         path = Path(path)
+        if path.suffix == ".mat":
+            return atomic_write(path, self._mat())
         if path.suffix == ".csv":
             return atomic_write(path, self.to_csv(header=header))
         if path.suffix == ".npz":
@@ -153,7 +159,26 @@ class Result:
             np.savez_compressed(buf, time=self.time,
                                 header=np.array(json.dumps(self._header())), **arrays)
             return atomic_write(path, buf.getvalue())
-        raise ToolboxError(f"cannot save a result as '{path.name}': use a .csv or .npz file")
+        raise ToolboxError(f"cannot save a result as '{path.name}': use a .csv, .npz or .mat "
+                           "file")
+
+    def _mat(self) -> bytes:
+        import re
+
+        from scipy.io import savemat
+
+        data, names = {"time": np.asarray(self.time, float)}, []
+        for k, v in self.signals.items():
+            key = re.sub(r"\W", "_", k)
+            key = key if re.match(r"[A-Za-z]", key) else "s_" + key
+            while key in data:
+                key += "_"
+            data[key[:63]] = np.asarray(v, float if v.dtype.kind in "fb" else v.dtype)
+            names.append(k)
+        data["names"] = np.array(names, dtype=object)
+        buf = io.BytesIO()
+        savemat(buf, data, do_compression=True)
+        return buf.getvalue()
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Result":
