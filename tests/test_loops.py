@@ -3,7 +3,6 @@ outside the code (the motor's transfer function, python-control's sampled
 loop, the final-value theorem)."""
 import json
 import math
-from pathlib import Path
 
 import control
 import numpy as np

@@ -60,7 +60,6 @@ import importlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -295,7 +294,7 @@ def _check_ports(loop, input_names, output_names, in_ports, out_ports):
                              ("outputs", loop.outputs, out_ports)):
         for n in names:
             if n not in have:
-                raise config.ConfigError(loop.path, f"plant.{key}", f"ports of the plant: "
+                raise config.ConfigError(loop.path, f"plant.{key}", "ports of the plant: "
                                          + ", ".join(have), config.show(n))
 
 

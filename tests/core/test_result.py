@@ -103,7 +103,7 @@ def test_failed_write_leaves_neither_file_nor_temporary(tmp_path, monkeypatch):
 
 
 def test_unsupported_suffix_and_foreign_file(tmp_path):
-    with pytest.raises(ToolboxError, match="use a .csv or .npz"):
+    with pytest.raises(ToolboxError, match="use a .csv, .npz or .mat"):
         _result().save(tmp_path / "r.txt")
     (tmp_path / "x.csv").write_text("a,b\n1,2\n")
     with pytest.raises(ToolboxError, match="not a toolbox result"):

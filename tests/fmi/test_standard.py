@@ -5,7 +5,6 @@ that cannot be what the FMU declares.
 The standalone FMUs are as strict as the Reference FMUs: a discrete input
 set in continuous-time mode, or a structural parameter set outside
 configuration mode, is an error of the FMU itself."""
-import ctypes
 import zipfile
 
 import fmpy
@@ -14,8 +13,6 @@ import pytest
 
 from toolbox.cli import main
 from toolbox.core import Block, Port
-from toolbox.errors import FmuError
-from toolbox.fmi import FmuBlock
 
 
 def test_the_test_fmu_refuses_a_discrete_input_in_continuous_time(standalone, version):

@@ -11,9 +11,8 @@ import csv
 import io
 import json
 import os
-import tempfile
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
