@@ -1,6 +1,9 @@
 """The toolbox command: fmu info and fmu simulate."""
 import csv
 import math
+import os
+import signal
+import time
 
 import numpy as np
 import pytest
@@ -111,25 +114,23 @@ def test_outputs_that_cannot_be_written_are_one_line(lag_fmu, tmp_path, capsys):
 
 
 def test_ctrl_c_stops_a_sweep_at_once(tmp_path):
-    """Ctrl-C (SIGINT to the process group, as a terminal sends it) during
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) once the
+    pool's workers run (a known point: the group holds the two workers) in
     `study compare` cancels the queued runs: exit 130 in about a second, one
     line, no traceback from the workers."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
+    from tests.test_runtime import _group_alive, _toolbox
 
-    p = subprocess.Popen([sys.executable, "-m", "toolbox.cli", "study", "compare", "--out",
-                          str(tmp_path / "cmp"), "--workers", "2"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(4.0)                       # imports done, runs under way
+    p = _toolbox(["study", "compare", "--out", str(tmp_path / "cmp"), "--workers", "2"])
+    deadline = time.time() + 120
+    while len(_group_alive(p.pid)) < 3 and time.time() < deadline:
+        time.sleep(0.02)                   # polling the state, not guessing a delay
+    assert len(_group_alive(p.pid)) >= 3, "the pool never started"
     t0 = time.perf_counter()
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=30)
     assert p.returncode == 130 and "Traceback" not in err, err[-2000:]
     assert err.strip().splitlines()[-1] == "toolbox: interrupted"
-    assert time.perf_counter() - t0 < 5.0  # not the remaining runs (about 8 s)
+    assert time.perf_counter() - t0 < 5.0  # not the remaining runs (about 60 s)
 
 
 def test_study_margins_prints_the_smallest_margins_and_writes_the_table(tmp_path, capsys):
@@ -186,35 +187,19 @@ def test_a_mission_too_short_to_fly_prints_dashes_not_a_traceback(tmp_path, caps
 
 
 def test_ctrl_c_ends_a_mission_at_once_with_one_line(tmp_path):
-    """SIGINT while a mission runs (importing, compiling, planning, flying or
-    writing: the delays cover them on a fast or a slow machine): exit 130
-    within a second, one line, and nothing written (the output folder is
-    put in place only at the end); or, if it came too late, a finished run."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
+    """SIGINT sent the moment the process exists (held back by the signal
+    mask it is born with until the toolbox handles it, so the moment is
+    known): exit 130 with one line, and nothing written (the output folder
+    is put in place only at the end). The random moments of the whole run are
+    in tests/test_runtime.py."""
+    from tests.test_runtime import _toolbox
 
-    interrupted = 0
-    for delay in (1.0, 2.5, 4.0):
-        out = tmp_path / f"m{delay}"
-        p = subprocess.Popen([sys.executable, "-m", "toolbox.cli", "mission", "--scenario",
-                              "fig4_11", "--out", str(out)], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, start_new_session=True)
-        try:
-            p.wait(timeout=delay)
-        except subprocess.TimeoutExpired:
-            t0 = time.perf_counter()
-            os.killpg(p.pid, signal.SIGINT)          # as a terminal: the compiler too
-            _, err = p.communicate(timeout=30)
-            assert p.returncode == 130 and err == "toolbox: interrupted\n", err[-2000:]
-            assert time.perf_counter() - t0 < 1.5
-            assert not out.exists()
-            interrupted += 1
-            continue
-        assert p.returncode == 0 and (out / "summary.json").is_file()
-    assert interrupted >= 1
+    out = tmp_path / "m"
+    p = _toolbox(["mission", "--scenario", "fig4_11", "--out", str(out)])
+    os.killpg(p.pid, signal.SIGINT)                  # as a terminal: the compiler too
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and err == "toolbox: interrupted\n", err[-2000:]
+    assert not out.exists()
 
 
 def test_a_closed_pipe_ends_the_printout_quietly(lag_fmu):

@@ -96,6 +96,24 @@ def _cli(args, **kw):
                             **kw)
 
 
+def _cpu_of_children(pid: int) -> float:
+    """CPU seconds the live children of ``pid`` have used (from /proc)."""
+    total = 0.0
+    tick = os.sysconf("SC_CLK_TCK")
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                stat = fh.read()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()
+        if int(fields[1]) == pid and fields[0] != "Z":
+            total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
 def _ours(before):
     return set(glob.glob(os.path.join(tempfile.gettempdir(), "toolbox-fmu-*"))) - before
 
@@ -105,10 +123,10 @@ def _ours(before):
 def test_a_hanging_run_stops_at_once_on_a_signal_and_leaves_nothing(fmus, sig, code):
     before = set(glob.glob(os.path.join(tempfile.gettempdir(), "toolbox-fmu-*")))
     p = _cli(["fmu", "simulate", str(fmus["crash", 2]), "--start", "mode=4", "--isolate"])
-    deadline = time.time() + 30
-    while not _ours(before) and time.time() < deadline:      # it has extracted the FMU
-        time.sleep(0.05)
-    time.sleep(1.0)                                          # and is stuck in doStep
+    deadline = time.time() + 60
+    while _cpu_of_children(p.pid) < 0.3 and time.time() < deadline:
+        time.sleep(0.02)     # polling for the known point: the worker spins in doStep
+    assert _cpu_of_children(p.pid) >= 0.3, "the worker never reached the endless doStep"
     t0 = time.perf_counter()
     p.send_signal(sig)
     out, err = p.communicate(timeout=10)
