@@ -278,8 +278,14 @@ def plant_model(loop: Loop, parameters: dict | None = None):
     if not isinstance(model, CasadiModel):
         raise config.ConfigError(loop.path, "plant.model", "a function that returns a "
                                  "CasadiModel", type(model).__name__)
-    _check_ports(loop, model.input_names, model.output_names,
-                 [g.name for g in model.inputs], [g.name for g in model.outputs])
+    _check_ports(loop, [g.name for g in model.inputs], [g.name for g in model.outputs])
+    sizes = {g.name: g.size for g in (*model.inputs, *model.outputs)}
+    for key, names in (("inputs", loop.inputs), ("outputs", loop.outputs)):
+        for n in names:
+            if sizes[n] != 1:
+                raise config.ConfigError(loop.path, f"plant.{key}", "scalar ports (vector "
+                                         "ports are not supported by loop files yet)",
+                                         f"{config.show(n)} of size {sizes[n]}")
     values = {**loop.parameters, **(parameters or {})}
     for k in values:
         if k not in model.param_names:
@@ -289,7 +295,8 @@ def plant_model(loop: Loop, parameters: dict | None = None):
     return model, values
 
 
-def _check_ports(loop, input_names, output_names, in_ports, out_ports):
+def _check_ports(loop, in_ports, out_ports):
+    """The loop's inputs and outputs are ports of the plant (by name)."""
     for key, names, have in (("inputs", loop.inputs, in_ports),
                              ("outputs", loop.outputs, out_ports)):
         for n in names:
@@ -315,8 +322,7 @@ def plant_block(loop: Loop, parameters: dict | None = None, name: str = "plant")
                    solver=loop.plant["solver"], substeps=loop.plant["substeps"])
     known = {p.name for p in blk.params}
     try:
-        _check_ports(loop, None, None, [p.name for p in blk.inputs],
-                     [p.name for p in blk.outputs])
+        _check_ports(loop, [p.name for p in blk.inputs], [p.name for p in blk.outputs])
         for k, v in values.items():
             if k not in known:
                 raise config.ConfigError(loop.path, f"plant.parameters.{k}", "a parameter of the "
@@ -343,12 +349,8 @@ def plant_linearization(loop: Loop, parameters: dict | None = None):
         A, B, C, D, y0 = (np.array(m, float) for m in J(x0, u0, p))
         names = [n for g in model.outputs for n in g.names]
         ins = [n for g in model.inputs for n in g.names]
-        if ins != model.input_names[:len(ins)] or len(ins) != len(loop.inputs) or \
-                ins != loop.inputs:
-            # columns of the inputs the loop actuates, in its order
-            B = B[:, [ins.index(n) for n in loop.inputs]]
-            D = D[:, [ins.index(n) for n in loop.inputs]]
-        return A, B, C, D, names, x0, u0[:len(loop.inputs)], y0.ravel()
+        cols = [ins.index(n) for n in loop.inputs]      # the actuated inputs, in the loop's order
+        return A, B[:, cols], C, D[:, cols], names, x0, u0[cols], y0.ravel()
     from toolbox.fmi.block import open_fmu
     from toolbox.fmi.linearize import linearize_fmu
 
