@@ -118,13 +118,10 @@ def test_ctrl_c_stops_a_sweep_at_once(tmp_path):
     pool's workers run (a known point: the group holds the two workers) in
     `study compare` cancels the queued runs: exit 130 in about a second, one
     line, no traceback from the workers."""
-    from tests.test_runtime import _group_alive, _toolbox
+    from tests.processes import group_alive, toolbox, wait_until
 
-    p = _toolbox(["study", "compare", "--out", str(tmp_path / "cmp"), "--workers", "2"])
-    deadline = time.time() + 120
-    while len(_group_alive(p.pid)) < 3 and time.time() < deadline:
-        time.sleep(0.02)                   # polling the state, not guessing a delay
-    assert len(_group_alive(p.pid)) >= 3, "the pool never started"
+    p = toolbox(["study", "compare", "--out", str(tmp_path / "cmp"), "--workers", "2"])
+    wait_until(lambda: len(group_alive(p.pid)) >= 3, 120, "the pool's two workers run")
     t0 = time.perf_counter()
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=30)
@@ -192,10 +189,10 @@ def test_ctrl_c_ends_a_mission_at_once_with_one_line(tmp_path):
     known): exit 130 with one line, and nothing written (the output folder
     is put in place only at the end). The random moments of the whole run are
     in tests/test_runtime.py."""
-    from tests.test_runtime import _toolbox
+    from tests.processes import toolbox
 
     out = tmp_path / "m"
-    p = _toolbox(["mission", "--scenario", "fig4_11", "--out", str(out)])
+    p = toolbox(["mission", "--scenario", "fig4_11", "--out", str(out)])
     os.killpg(p.pid, signal.SIGINT)                  # as a terminal: the compiler too
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130 and err == "toolbox: interrupted\n", err[-2000:]

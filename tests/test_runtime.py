@@ -22,35 +22,7 @@ import pytest
 
 from toolbox import runtime
 
-ENDING = {signal.SIGINT, signal.SIGTERM}
-
-
-def _blocked():
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    signal.pthread_sigmask(signal.SIG_BLOCK, ENDING)
-
-
-def _toolbox(args, env=None, **kw):
-    return subprocess.Popen([sys.executable, "-m", "toolbox.cli", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=_blocked, start_new_session=True,
-                            env={**os.environ, **(env or {})}, **kw)
-
-
-def _group_alive(pgid: int) -> list[int]:
-    """Processes of a process group that still run (zombies left out)."""
-    alive = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            stat = (d / "stat").read_text()
-        except OSError:
-            continue
-        fields = stat[stat.rindex(")") + 2:].split()
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            alive.append(int(d.name))
-    return alive
+from tests.processes import group_alive, toolbox, wait_until
 
 
 # --------------------------------------------------------------- interrupts
@@ -100,7 +72,7 @@ def test_ctrl_c_at_random_moments_ends_with_130_and_one_line(tmp_path, args, mom
     # the moments lie within the command's run: measured here first (a run on
     # a fast machine may end sooner than the span)
     t0 = time.perf_counter()
-    p = _toolbox([*args, "--out", str(tmp_path / "whole")])
+    p = toolbox([*args, "--out", str(tmp_path / "whole")])
     try:
         p.wait(timeout=span)
         span = 0.8 * (time.perf_counter() - t0)
@@ -110,11 +82,12 @@ def test_ctrl_c_at_random_moments_ends_with_130_and_one_line(tmp_path, args, mom
     interrupted = 0
     for k in range(moments):
         out = tmp_path / f"o{k}"
-        p = _toolbox([*args, "--out", str(out)])
-        time.sleep(rng.uniform(0.0, span))
-        t0 = time.perf_counter()
-        if p.poll() is None:
+        p = toolbox([*args, "--out", str(out)])
+        try:        # the moment, unless the run ends first (the signal waits for the handler)
+            p.wait(timeout=rng.uniform(0.0, span))
+        except subprocess.TimeoutExpired:
             os.killpg(p.pid, signal.SIGINT)             # as a terminal sends it
+        t0 = time.perf_counter()
         _, err = p.communicate(timeout=60)
         took = time.perf_counter() - t0
         if p.returncode == 0:                           # it had finished: a whole output
@@ -165,31 +138,21 @@ def test_sigterm_while_the_compiler_runs_leaves_no_compiler_and_no_temporary_fil
                 pass
         return [q for q in found if q != p.pid]
 
-    deadline = time.time() + 60
-    while not compilers() and time.time() < deadline:
-        time.sleep(0.02)
-    assert compilers(), "the compiler never started"
+    wait_until(compilers, 60, "the compiler runs")
     p.send_signal(signal.SIGTERM)
     assert p.wait(timeout=30) == 143
-    time.sleep(0.2)
-    assert compilers() == []
+    wait_until(lambda: compilers() == [], 1.0, "no compiler left")
     assert sorted(q.name for q in tmp_path.iterdir()) == ["big_unit.c", "started"]
 
 
 def test_sigkill_of_a_monte_carlo_leaves_no_process(tmp_path):
     out = tmp_path / "mc"
-    p = _toolbox(["study", "montecarlo", "--samples", "20000", "--controllers", "pid",
+    p = toolbox(["study", "montecarlo", "--samples", "20000", "--controllers", "pid",
                   "--workers", "2", "--out", str(out)])
-    deadline = time.time() + 120
-    while len(_group_alive(p.pid)) < 3 and time.time() < deadline:   # the pool is running
-        time.sleep(0.05)
-    assert len(_group_alive(p.pid)) >= 3, "the pool never started"
+    wait_until(lambda: len(group_alive(p.pid)) >= 3, 120, "the pool's two workers run")
     os.kill(p.pid, signal.SIGKILL)        # the toolbox process alone, as an OOM killer would
     p.wait(timeout=10)
-    deadline = time.time() + 1.0
-    while _group_alive(p.pid) and time.time() < deadline:
-        time.sleep(0.02)
-    assert _group_alive(p.pid) == []
+    wait_until(lambda: group_alive(p.pid) == [], 1.0, "no process of the group left")
 
 
 def test_the_staging_folders_of_a_killed_run_are_swept_by_the_next_run(tmp_path):

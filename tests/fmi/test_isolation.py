@@ -96,24 +96,6 @@ def _cli(args, **kw):
                             **kw)
 
 
-def _cpu_of_children(pid: int) -> float:
-    """CPU seconds the live children of ``pid`` have used (from /proc)."""
-    total = 0.0
-    tick = os.sysconf("SC_CLK_TCK")
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            with open(f"/proc/{d}/stat") as fh:
-                stat = fh.read()
-        except OSError:
-            continue
-        fields = stat[stat.rindex(")") + 2:].split()
-        if int(fields[1]) == pid and fields[0] != "Z":
-            total += (int(fields[11]) + int(fields[12])) / tick
-    return total
-
-
 def _ours(before):
     return set(glob.glob(os.path.join(tempfile.gettempdir(), "toolbox-fmu-*"))) - before
 
@@ -123,10 +105,9 @@ def _ours(before):
 def test_a_hanging_run_stops_at_once_on_a_signal_and_leaves_nothing(fmus, sig, code):
     before = set(glob.glob(os.path.join(tempfile.gettempdir(), "toolbox-fmu-*")))
     p = _cli(["fmu", "simulate", str(fmus["crash", 2]), "--start", "mode=4", "--isolate"])
-    deadline = time.time() + 60
-    while _cpu_of_children(p.pid) < 0.3 and time.time() < deadline:
-        time.sleep(0.02)     # polling for the known point: the worker spins in doStep
-    assert _cpu_of_children(p.pid) >= 0.3, "the worker never reached the endless doStep"
+    from tests.processes import children_cpu, wait_until
+
+    wait_until(lambda: children_cpu(p.pid) >= 0.3, 60, "the worker spins in the endless doStep")
     t0 = time.perf_counter()
     p.send_signal(sig)
     out, err = p.communicate(timeout=10)
@@ -178,15 +159,20 @@ def test_an_isolated_fmu_made_on_a_thread_outlives_that_thread(standalone):
     made on a worker thread asks for none; it runs after that thread ended."""
     import threading
 
+    from tests.processes import wait_until
+
     made = {}
+    threads = len(os.listdir("/proc/self/task"))
     th = threading.Thread(target=lambda: made.update(
         blk=FmuBlock(standalone["vanderpol", 2], "v", isolate=True)))
     th.start()
     th.join()
+    # the known point: the thread is gone from the kernel too (a parent-death
+    # signal tied to it would have been sent by now)
+    wait_until(lambda: len(os.listdir("/proc/self/task")) <= threads, 10, "the thread ended")
     blk = made["blk"]
     d = Diagram()
     d.add(blk)
-    time.sleep(0.2)
     res = Master(d, 0.01).run(1.0)
     assert len(res) == 101
     blk.close()

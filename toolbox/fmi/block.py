@@ -659,11 +659,7 @@ class FmuBlock(_FmuBase):
         self._cv_inputs = now
         tc = t
         while tc < t_end and not math.isclose(tc, t_end, rel_tol=1e-12, abs_tol=1e-14):
-            tn = t_end
-            ne = self._next_event
-            if ne is not None and tn > ne and not math.isclose(tn, ne):
-                tn = ne
-            time_event = ne is not None and math.isclose(tn, ne)
+            tn, time_event = self._stop_at(t_end)
             try:
                 state_event, _, t_ret = cv.step(tc, tn)
             except RuntimeError as exc:          # CVode gave up (too stiff, non-finite)
@@ -671,17 +667,7 @@ class FmuBlock(_FmuBase):
                                f"t = {tc:g} s: {exc}", path=self.path, call="CVode") from None
             ad.set_time(t_ret)
             tc = t_ret
-            time_event = time_event and math.isclose(tc, tn)
-            step_event = False
-            if self._needs_completed:
-                step_event, terminate = ad.completed_step()
-                if terminate:
-                    self._end(tc, t_end)
-            if time_event or state_event or step_event:
-                ad.enter_event_mode()
-                if self._event_iteration(tc):
-                    self._end(tc, t_end)
-                ad.enter_continuous_time_mode()
+            if self._after_step(tc, t_end, (time_event and math.isclose(tc, tn)) or state_event):
                 cv.reset(tc)
         self._cv_time = tc
 
@@ -695,11 +681,7 @@ class FmuBlock(_FmuBase):
         for i in range(1, self.substeps + 1):
             target = t_end if i == self.substeps else t + i * h
             while tc < target and not math.isclose(tc, target):
-                tn = target
-                ne = self._next_event
-                if ne is not None and tn > ne and not math.isclose(tn, ne):
-                    tn = ne
-                time_event = ne is not None and math.isclose(tn, ne)
+                tn, time_event = self._stop_at(target)
                 if nx:
                     if self.solver == "euler":      # FMPy's ForwardEuler, call for call
                         self._get_x(c, self._px, nx)
@@ -724,18 +706,33 @@ class FmuBlock(_FmuBase):
                     state_event = bool(np.any(((zp < 0) & (z >= 0)) | ((zp > 0) & (z <= 0))))
                 ad.set_time(tn)
                 tc = tn
-                step_event = False
-                if self._needs_completed:
-                    step_event, terminate = ad.completed_step()
-                    if terminate:
-                        self._end(tn, t_end)
-                if time_event or state_event or step_event:
-                    ad.enter_event_mode()
-                    if self._event_iteration(tn):
-                        self._end(tn, t_end)
-                    ad.enter_continuous_time_mode()
-                    if nz and self.solver == "rk4":
-                        self._get_z(c, self._pz, nz)
+                if self._after_step(tn, t_end, time_event or state_event) and nz and \
+                        self.solver == "rk4":
+                    self._get_z(c, self._pz, nz)
+
+    def _stop_at(self, target: float) -> tuple[float, bool]:
+        """Where the next integration step ends: ``target``, or the next time
+        event before it; and whether that is the time event."""
+        ne = self._next_event
+        tn = ne if ne is not None and target > ne and not math.isclose(target, ne) else target
+        return tn, ne is not None and math.isclose(tn, ne)
+
+    def _after_step(self, t: float, t_end: float, event: bool) -> bool:
+        """The end of an integration step at ``t``: completedIntegratorStep
+        (which may ask for a step event), and the event iteration when an
+        event (time, state or step) is due. True when one was handled."""
+        ad = self._adapter
+        if self._needs_completed:
+            step_event, terminate = ad.completed_step()
+            if terminate:
+                self._end(t, t_end)
+            event = event or step_event
+        if event:
+            ad.enter_event_mode()
+            if self._event_iteration(t):
+                self._end(t, t_end)
+            ad.enter_continuous_time_mode()
+        return event
 
     def _end(self, t: float, t_end: float):
         self._state = "terminated_by_fmu"
