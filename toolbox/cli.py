@@ -1089,13 +1089,9 @@ def _dispatch(argv) -> int:
     try:       # building the parser imports the toolbox: Ctrl-C may come here too
         args = _parser().parse_args(argv)
     except SystemExit as exc:        # a usage error (2) or --help (0)
-        from toolbox import runtime
-
         if runtime.interrupted():      # not argparse's: a signal's
             raise
         return exc.code if isinstance(exc.code, int) else 2
-    from toolbox import runtime
-
     runtime.sweep_stale()            # what killed runs left in the temporary directory
     return args.func(args)
 
