@@ -46,3 +46,37 @@ def test_no_package_imports_another_that_imports_it_back():
     assert cycles == [], cycles
     # the core depends on no domain package
     assert not edges["core"] & {"fmi", "plants", "control", "analysis", "navigation", "report"}
+
+
+#: what belongs to one model: its module, its parameter files' loader and the
+#: names only the quad-rotor has
+_MODEL_MODULES = ("toolbox.plants.quadrotor", "toolbox.plants.dc_motor", "toolbox.plants.vehicle")
+_MODEL_NAMES = {"build_model", "hover", "MIX", "mixer", "load_vehicle", "quadrotor_block"}
+
+
+def _model_imports(path: Path) -> list:
+    found = []
+    for n in ast.walk(ast.parse(path.read_text())):
+        if isinstance(n, ast.ImportFrom) and n.module:
+            if n.module in _MODEL_MODULES:
+                found.append(n.module)
+            elif n.module == "toolbox.plants":
+                found += [a.name for a in n.names if a.name in _MODEL_NAMES]
+        elif isinstance(n, ast.Import):
+            found += [a.name for a in n.names if a.name in _MODEL_MODULES]
+    return found
+
+
+def test_generic_code_reaches_models_only_through_the_registry():
+    """Studies, sweeps, Monte Carlo, tuning, margins, loop files, testing,
+    the command line, the demo and the missions take a model from
+    ``toolbox.plants.MODELS``; only the models' own controllers
+    (``toolbox.control``) and the plants package import a model module."""
+    generic = [*sorted((ROOT / "analysis").glob("*.py")), *sorted((ROOT / "core").glob("*.py")),
+               *sorted((ROOT / "navigation").glob("*.py")),
+               *(ROOT / f for f in ("loops.py", "testing.py", "cli.py", "demo.py", "report.py"))]
+    assert len(generic) > 20
+    offenders = {str(f.relative_to(ROOT)): m for f in generic if (m := _model_imports(f))}
+    assert offenders == {}
+    # the check sees such an import where there is one
+    assert _model_imports(ROOT / "control" / "common.py")

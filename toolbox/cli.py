@@ -6,8 +6,8 @@ Sub-commands:
 - ``toolbox fmu simulate PATH [--stop T] [--step H] [--start NAME=VALUE ...]
   [--interface cs|me] [--solver euler|rk4] [--input FILE.csv] [--isolate
   [--timeout S]] [--out FILE.csv]``: run one FMU through the master.
-- ``toolbox export quadrotor [--vehicle NAME] [--fmi 2|3] --out PATH.fmu``.
-- ``toolbox linearize quadrotor [--vehicle NAME] [--at hover] [--out FILE.json]``.
+- ``toolbox export MODEL [--vehicle NAME] [--fmi 2|3] --out PATH.fmu`` (``quadrotor``, ``dc_motor``).
+- ``toolbox linearize MODEL [--vehicle NAME] [--at trim] [--out FILE.json]``.
 - ``toolbox study step --controller fuzzy|fuzzy_i|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
 - ``toolbox study compare --out DIR [--tuned [DIR]] [--scheduler tcp://HOST:PORT] [--workers N]``.
 - ``toolbox study montecarlo --samples N [--controllers fuzzy,pid,lqr] [--seed S]
@@ -454,12 +454,17 @@ def _demo(args) -> int:
     return 0
 
 
-def _model(name: str, vehicle: str, rotor_dynamics=False, rigid_body=False):
-    if name != "quadrotor":
-        raise ToolboxError(f"unknown model '{name}': the toolbox has 'quadrotor'")
-    from toolbox.plants import build_model
+def _model(name: str, vehicle: str | None, rotor_dynamics=False, rigid_body=False):
+    """A built-in model (:data:`toolbox.plants.MODELS`) with parameter set ``vehicle``."""
+    from toolbox.plants import model_kind
 
-    return build_model(vehicle, rotor_dynamics=rotor_dynamics, rigid_body=rigid_body)
+    kind = model_kind(name)
+    options = {k: True for k, on in (("rotor_dynamics", rotor_dynamics),
+                                      ("rigid_body", rigid_body)) if on}
+    if options and name != "quadrotor":
+        raise ToolboxError(f"--{next(iter(options)).replace('_', '-')}: an option of the "
+                           f"quadrotor model, not of '{name}'")
+    return kind.build(parameter_set=vehicle or kind.default_set, **options)
 
 
 def _export(args) -> int:
@@ -478,12 +483,15 @@ def _linearize(args) -> int:
     import numpy as np
 
     from toolbox.files import atomic_write
-    from toolbox.plants.quadrotor import hover
+    from toolbox.plants import model_kind
 
     model = _model(args.model, args.vehicle)
-    if args.at != "hover":
-        raise ToolboxError(f"--at {args.at!r}: the operating points are: hover")
-    x0, u0 = hover(model)
+    kind = model_kind(args.model)
+    points = ("trim", "hover") if args.model == "quadrotor" else ("trim",)
+    if args.at not in points:
+        raise ToolboxError(f"--at {args.at!r}: the operating points of '{args.model}' are: "
+                           + ", ".join(points))
+    x0, u0 = kind.trim(model)
     ss = model.linearize(x0, u0)
     names = {"A": (ss.state_labels, ss.state_labels), "B": (ss.state_labels, ss.input_labels),
              "C": (ss.output_labels, ss.state_labels), "D": (ss.output_labels, ss.input_labels)}
@@ -504,7 +512,7 @@ def _linearize(args) -> int:
                                for q, v in zip(model.params, model.p_values())},
                    operating_point={"x": dict(zip(ss.state_labels, x0.tolist())),
                                     "u": dict(zip(ss.input_labels, u0.tolist()))},
-                   vehicle=args.vehicle)
+                   vehicle=args.vehicle or kind.default_set)
         atomic_write(args.out, json.dumps(doc, indent=1) + "\n")
         print(f"wrote {args.out}")
     return 0
@@ -809,25 +817,24 @@ def _ssp(args) -> int:
     import shutil
 
     from toolbox.control.fuzzy_controller import FuzzyController
-    from toolbox.core import Diagram
+    from toolbox.core import closed_loop
     from toolbox.fmi import FmuBlock
     from toolbox.fmi.export import export_fmu
+    from toolbox.plants import model_kind
     from toolbox.runtime import temp_dir
 
+    kind = model_kind("quadrotor")
     tmp = temp_dir("ssp")
     try:
         plant = export_fmu(_model("quadrotor", "os4"), Path(tmp) / "plant.fmu", 2)
         ctrl_model = FuzzyController("ctrl").model
         ctrl = export_fmu(ctrl_model, Path(tmp) / "ctrl.fmu", 2)
-        d = Diagram("quadrotor_fuzzy")
         p = FmuBlock(plant, "plant", vectors=False)
         c = FmuBlock(ctrl, "ctrl", vectors=False, sample_period=ctrl_model.sample_period)
-        d.add(p, c)
-        for i in range(4):
-            d.connect(f"ctrl.F[{i}]", f"plant.F[{i}]")
-        for sig in ("pos", "vel", "att", "rates"):
-            for i in range(3):
-                d.connect(f"plant.{sig}[{i}]", f"ctrl.{sig}[{i}]")
+        d = closed_loop("quadrotor_fuzzy", p, c,    # the FMUs' ports are their elements
+                        measure={f"{s}[{i}]": f"{s}[{i}]" for s in kind.measured
+                                 for i in range(3)},
+                        actuate={f"F[{i}]": f"F[{i}]" for i in range(4)})
         for i, axis in enumerate("xyz"):
             d.expose_input(f"ref_{axis}", f"ctrl.ref[{i}]", default=[2.0, 3.0, 10.0][i])
             d.expose_output(axis, f"plant.pos[{i}]")
@@ -933,8 +940,9 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, default=Path("studies/out/demo"))
     demo.set_defaults(func=_demo)
     ex = sub.add_parser("export", help="export a model as a co-simulation FMU")
-    ex.add_argument("model", help="quadrotor")
-    ex.add_argument("--vehicle", default="os4", help="models/quadrotor/<vehicle>.toml")
+    ex.add_argument("model", help="a built-in model: quadrotor, dc_motor")
+    ex.add_argument("--vehicle", default=None, help="its parameter file models/<model>/<NAME>"
+                    ".toml (default: os4 for the quad-rotor, tutorial for the DC motor)")
     ex.add_argument("--fmi", type=int, choices=(2, 3), default=2)
     ex.add_argument("--out", type=Path, required=True)
     ex.add_argument("--substeps", type=int, default=10, help="RK4 steps per communication step")
@@ -943,9 +951,10 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--rigid-body", action="store_true")
     ex.set_defaults(func=_export)
     li = sub.add_parser("linearize", help="exact linearisation: A, B, C, D with names")
-    li.add_argument("model", help="quadrotor")
-    li.add_argument("--vehicle", default="os4")
-    li.add_argument("--at", default="hover")
+    li.add_argument("model", help="a built-in model: quadrotor, dc_motor")
+    li.add_argument("--vehicle", default=None, help="its parameter file (as for export)")
+    li.add_argument("--at", default="trim", help="the operating point: trim (the model's "
+                    "own: hover for the quad-rotor; the start for the DC motor)")
     li.add_argument("--out", type=Path, help="JSON file")
     li.set_defaults(func=_linearize)
     st = sub.add_parser("study", help="control-design studies").add_subparsers(

@@ -456,10 +456,11 @@ def quadrotor_part(out: Path, figs: list) -> dict:
     """Trim, linearise, export and fly the quad-rotor; returns its figures."""
     from toolbox.core.library import Source
     from toolbox.fmi.export import export_fmu
-    from toolbox.plants import CasadiBlock, build_model, hover
+    from toolbox.plants import CasadiBlock, model_kind
 
-    model = build_model()
-    x0, u0 = hover(model, position=(0.0, 0.0, 10.0))
+    kind = model_kind("quadrotor")
+    model = kind.build()
+    x0, u0 = kind.trim(model, position=(0.0, 0.0, 10.0))
     ss = model.linearize(x0, u0)
     path = export_fmu(model, out / "fmus" / "quadrotor_fmi2.fmu", 2)
     hover_f = float(u0[0])
@@ -510,20 +511,19 @@ def fuzzy_part(out: Path, figs: list) -> dict:
     from toolbox.analysis.metrics import step_metrics
     from toolbox.control.fuzzy_controller import FuzzyController
     from toolbox.report import figure
+    from toolbox.core import closed_loop
     from toolbox.core.library import Constant
-    from toolbox.plants import CasadiBlock, build_model
+    from toolbox.plants import CasadiBlock, model_kind
 
+    kind = model_kind("quadrotor")
     cases = {"ascending": ((0.0, 0.0, 0.0), (2.0, 3.0, 10.0)),
              "descending": ((2.0, 3.0, 10.0), (0.0, 0.0, 0.0))}
     summary = {}
     for label, (start, target) in cases.items():
-        d = Diagram(f"fuzzy_{label}")
-        d.add(Constant("ref", np.array(target), unit="m"), FuzzyController("ctrl"),
-              CasadiBlock(build_model(), "plant", x0={"pos": start}))
-        d.connect("ref.y", "ctrl.ref")
-        for sig in ("pos", "vel", "att"):
-            d.connect(f"plant.{sig}", f"ctrl.{sig}")
-        d.connect("ctrl.F", "plant.F")
+        d = closed_loop(f"fuzzy_{label}", CasadiBlock(kind.build(), "plant", x0={"pos": start}),
+                        FuzzyController("ctrl"), measure={s: s for s in ("pos", "vel", "att")},
+                        actuate={"F": "F"},
+                        inputs={"ctrl.ref": Constant("ref", np.array(target), unit="m")})
         wall = time.perf_counter()
         res = Master(d, 1e-3).run(20.0)
         wall = time.perf_counter() - wall

@@ -28,8 +28,23 @@ control, and one table per controller to compare::
     name = "heavy rotor"
     parameters = { J = 0.02 }
 
-Controllers (all discrete at ``period``, each a CasADi model, so loops of
-CasADi plants compile like the quad-rotor's):
+The plant is one of ``fmu = "PATH.fmu"``, ``model = "package.module:function"``
+(a function returning a ``CasadiModel``) or ``builtin = "NAME"`` (an entry of
+:data:`toolbox.plants.MODELS`: ``quadrotor``, ``dc_motor``).
+``parameter_file`` gives parameter values from a parameter file (the format
+of ``models/<model>/*.toml``; units checked against the model's; a built-in
+model takes the name of one of its files), under ``[plant.parameters]``.
+
+On a built-in model, ``kind`` may name one of the model's own controllers
+(the quad-rotor's ``fuzzy``, ``fuzzy_i``, ``pid``, ``lqr`` of
+:mod:`toolbox.control`: vector ports, sampled at their gain file's period,
+``gains = "NAME"`` for another gain file), and a ``[[variants]]`` table
+without parameters names one of the model's variants (disturbances and
+sensor noise included). :func:`model_loop` wires those loops; the
+quad-rotor's comparison builds its runs with it too.
+
+Generic controllers (all discrete at ``period``, each a CasADi model, so
+loops of CasADi plants compile like the quad-rotor's):
 
 - ``pid``: per controlled output ``u = kp e + ki sum(e) h + D`` with the
   derivative ``kd s / (tf s + 1)`` (backward Euler; ``tf`` default ``period``;
@@ -67,16 +82,19 @@ import numpy as np
 from toolbox import config
 from toolbox.errors import ToolboxError
 
-__all__ = ["Loop", "load_loop", "closed_loop", "controller_model", "plant_linearization",
-           "KINDS"]
+__all__ = ["Loop", "load_loop", "loop_diagram", "model_loop", "loop_kind", "own_controller",
+           "controller_model",
+           "plant_linearization", "KINDS"]
 
 KINDS = ("pid", "lqr", "fuzzy")
 
 _NUM_OR_LIST = config.Raw("a number or a list of numbers, one per controlled output")
 
 _CONTROLLER = config.Table({
-    "kind": config.Text(KINDS),
-    "period": config.Number("s", gt=0, max=10.0, doc="sample period"),
+    "kind": config.Text(nonempty=True),
+    "period": config.Number("s", gt=0, max=10.0, default=None, doc="sample period"),
+    # a built-in model's own controller
+    "gains": config.Text(nonempty=True, default=config.OMIT),
     # pid
     "kp": config.Raw("a number or a list (one per output)", default=config.OMIT),
     "ki": config.Raw("a number or a list (one per output)", default=config.OMIT),
@@ -102,7 +120,8 @@ SCHEMA = config.Table({
     "plant": config.Table({
         "fmu": config.Text(nonempty=True, default=None),
         "model": config.Text(nonempty=True, default=None),
-        "builtin": config.Text(("quadrotor",), default=None),
+        "builtin": config.Text(nonempty=True, default=None),
+        "parameter_file": config.Text(nonempty=True, default=None),
         "interface": config.Text(("cs", "me"), default=None),
         "solver": config.Text(("euler", "rk4", "cvode"), default="euler"),
         "substeps": config.Number(integer=True, min=1, max=1_000_000, default=1),
@@ -197,8 +216,26 @@ def load_loop(path) -> Loop:
     if not data["controllers"]:
         raise config.ConfigError(path, "controllers", "at least one [controllers.NAME] table",
                                  "none")
+    kind = _builtin(path, pl)
+    own = kind.controller_kinds() if kind is not None else {}
+    file_values = _parameter_file(path, pl, kind)
     for name, c in data["controllers"].items():
         key = f"controllers.{name}"
+        if c["kind"] in own:
+            _check_own(path, key, c, pl, kind, limits)
+            continue
+        if c["kind"] not in KINDS:
+            raise config.ConfigError(path, f"{key}.kind", "one of " + ", ".join(
+                f'"{k}"' for k in (*KINDS, *own)), config.show(c["kind"]))
+        for k in ("period",):
+            if c[k] is None:
+                raise config.ConfigError(path, f"{key}.period", "a number > 0 [s] (the sample "
+                                         "period)", "nothing (missing)")
+        if "gains" in c:
+            raise config.ConfigError(path, f"{key}.gains", "no gain file (a gain file is for "
+                                     "a built-in model's own controllers: "
+                                     + (", ".join(own) or "this plant has none") + ")",
+                                     config.show(c["gains"]))
         ratio = c["period"] / pl["step"]
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
             raise config.ConfigError(path, f"{key}.period", f"a whole multiple of the plant's "
@@ -240,9 +277,102 @@ def load_loop(path) -> Loop:
     size = _numbers(data["step"]["size"], n_out, path, "step.size", "one per output")
     if any(s == 0 for s in size):
         raise config.ConfigError(path, "step.size", "non-zero step sizes", config.show(size))
+    variants = [_variant(path, k, v, kind, own, data["controllers"])
+                for k, v in enumerate(data["variants"])]
     return Loop(str(path), data["title"] or path.stem, pl, list(pl["inputs"]),
-                list(pl["outputs"]), pl["step"], dict(pl["parameters"]), limits,
-                data["controllers"], size, data["step"]["duration"], data["variants"], mc)
+                list(pl["outputs"]), pl["step"], {**file_values, **pl["parameters"]}, limits,
+                data["controllers"], size, data["step"]["duration"], variants, mc)
+
+
+_GENERIC_KEYS = ("kp", "ki", "kd", "tf", "q", "q_integral", "r", "measurements", "e_max", "s_e",
+                 "s_de", "g")
+
+
+def _builtin(path, pl):
+    """The :class:`~toolbox.plants.models.ModelKind` of a ``builtin =`` plant."""
+    if pl["builtin"] is None:
+        return None
+    from toolbox.plants import MODELS
+
+    if pl["builtin"] not in MODELS:
+        raise config.ConfigError(path, "plant.builtin", "a built-in model: one of "
+                                 + ", ".join(MODELS), config.show(pl["builtin"]))
+    return MODELS[pl["builtin"]]
+
+
+def _parameter_file(path, pl, kind) -> dict:
+    """The values of ``parameter_file`` for a ``model =`` or ``fmu =`` plant
+    (a built-in model takes it as its parameter set, by name or path)."""
+    ref = pl["parameter_file"]
+    if ref is None:
+        return {}
+    from toolbox.plants import load_parameters
+
+    if ref.endswith(".toml"):
+        file = (path.parent / ref).resolve()
+        if not file.is_file():
+            raise config.ConfigError(path, "plant.parameter_file", "a parameter file that exists "
+                                     "(paths are relative to the loop file)", config.show(ref))
+        ref = pl["parameter_file"] = str(file)
+    if kind is not None:
+        try:
+            kind.nominal(ref)
+        except ToolboxError as exc:
+            raise config.ConfigError(path, "plant.parameter_file", given=config.show(
+                pl["parameter_file"]), problem=str(exc)) from None
+        return {}
+    if not ref.endswith(".toml"):
+        raise config.ConfigError(path, "plant.parameter_file", "the path of a parameter file "
+                                 "(PATH.toml, relative to the loop file)", config.show(ref))
+    params = load_parameters(ref)
+    pl["parameter_units"] = {k: q.unit for k, q in params.items()}
+    return {k: q.value for k, q in params.items()}
+
+
+def _check_own(path, key, c, pl, kind, limits) -> None:
+    """A built-in model's own controller: its gain file sets its period."""
+    if c["period"] is not None:
+        raise config.ConfigError(path, f"{key}.period", f"no period (the {kind.name} "
+                                 f"controller '{c['kind']}' is sampled at its gain file's "
+                                 "period)", config.show(c["period"]))
+    extra = [k for k in _GENERIC_KEYS if k in c]
+    if extra:
+        raise config.ConfigError(path, f"{key}.{extra[0]}", f"only gains = \"NAME\" (the "
+                                 f"{kind.name} controller '{c['kind']}' takes its design from "
+                                 "its gain file)", config.show(c[extra[0]]))
+    if list(pl["inputs"]) != list(kind.inputs):
+        raise config.ConfigError(path, "plant.inputs", f"{list(kind.inputs)} (what the "
+                                 f"{kind.name} controllers drive)", config.show(pl["inputs"]))
+    for o in pl["outputs"]:
+        if o not in kind.references:
+            raise config.ConfigError(path, "plant.outputs", f"outputs the {kind.name} "
+                                     "controllers take a reference for: "
+                                     + ", ".join(kind.references), config.show(o))
+    if limits:
+        raise config.ConfigError(path, "plant.limits", f"no limits (the {kind.name} model "
+                                 "limits its inputs itself: set its parameters, e.g. F_max, in "
+                                 "[plant.parameters])", config.show(next(iter(limits))))
+
+
+def _variant(path, k, v, kind, own, controllers) -> dict:
+    """A ``[[variants]]`` table; on a built-in model it may name one of the
+    model's variants (then ``variant`` holds it)."""
+    v = {**v, "variant": None}
+    if kind is not None and v["name"] not in kind.variants and not v["parameters"]:
+        raise config.ConfigError(path, f"variants[{k}].name", "parameters = { NAME = value } "
+                                 f"or one of the {kind.name} model's variants: "
+                                 + ", ".join(kind.variants), config.show(v["name"]))
+    if kind is None or v["name"] not in kind.variants:
+        return v
+    var = kind.variants[v["name"]]
+    generic = [c for c, t in controllers.items() if t["kind"] not in own]
+    if (var.force is not None or var.noise) and generic:
+        raise config.ConfigError(path, f"variants[{k}].name", given=config.show(v["name"]),
+                                 problem=f"the {kind.name} variant '{v['name']}' has a "
+                                 "disturbance or sensor noise, which only the model's own "
+                                 f"controllers take (not {generic[0]}): give parameters instead")
+    v["variant"] = var
+    return v
 
 
 # ---------------------------------------------------------------- the plant
@@ -257,27 +387,40 @@ def _model_function(loop: Loop):
     return f
 
 
+def loop_kind(loop: Loop):
+    """The built-in model of a ``builtin =`` loop (None for the others)."""
+    if loop.plant["builtin"] is None:
+        return None
+    from toolbox.plants import model_kind
+
+    return model_kind(loop.plant["builtin"])
+
+
 def plant_model(loop: Loop, parameters: dict | None = None):
-    """The CasADi model of a ``model =`` plant with the file's (and a
-    variant's) parameter values checked against the model's."""
+    """The CasADi model of a ``model =`` or ``builtin =`` plant with the
+    file's (and a variant's) parameter values checked against the model's."""
     from toolbox.core.casadi_model import CasadiModel
 
-    fn = _model_function(loop)
-    if not callable(fn):
-        raise config.ConfigError(loop.path, "plant.model", "package.module:function naming a "
-                                 "function that returns a CasadiModel (this names a "
-                                 f"{type(fn).__name__})", config.show(loop.plant["model"]))
-    try:
-        model = fn()
-    except ToolboxError:
-        raise
-    except Exception as exc:           # the user's function failed: say so, in one line
-        raise config.ConfigError(loop.path, "plant.model", given=config.show(
-            loop.plant["model"]), problem=f"calling it raised {type(exc).__name__}: {exc}") \
-            from None
-    if not isinstance(model, CasadiModel):
-        raise config.ConfigError(loop.path, "plant.model", "a function that returns a "
-                                 "CasadiModel", type(model).__name__)
+    kind = loop_kind(loop)
+    if kind is not None:
+        model = kind.build(parameter_set=loop.plant["parameter_file"] or "")
+    else:
+        fn = _model_function(loop)
+        if not callable(fn):
+            raise config.ConfigError(loop.path, "plant.model", "package.module:function naming "
+                                     "a function that returns a CasadiModel (this names a "
+                                     f"{type(fn).__name__})", config.show(loop.plant["model"]))
+        try:
+            model = fn()
+        except ToolboxError:
+            raise
+        except Exception as exc:           # the user's function failed: say so, in one line
+            raise config.ConfigError(loop.path, "plant.model", given=config.show(
+                loop.plant["model"]), problem=f"calling it raised {type(exc).__name__}: "
+                f"{exc}") from None
+        if not isinstance(model, CasadiModel):
+            raise config.ConfigError(loop.path, "plant.model", "a function that returns a "
+                                     "CasadiModel", type(model).__name__)
     _check_ports(loop, [g.name for g in model.inputs], [g.name for g in model.outputs])
     sizes = {g.name: g.size for g in (*model.inputs, *model.outputs)}
     for key, names in (("inputs", loop.inputs), ("outputs", loop.outputs)):
@@ -287,11 +430,19 @@ def plant_model(loop: Loop, parameters: dict | None = None):
                                          "ports are not supported by loop files yet)",
                                          f"{config.show(n)} of size {sizes[n]}")
     values = {**loop.parameters, **(parameters or {})}
+    units = dict(loop.plant.get("parameter_units", {}))
     for k in values:
         if k not in model.param_names:
-            raise config.ConfigError(loop.path, f"plant.parameters.{k}", "a parameter of "
-                                     f"model '{model.name}': one of "
-                                     + ", ".join(model.param_names), config.show(k))
+            key = "plant.parameter_file" if k in units else f"plant.parameters.{k}"
+            raise config.ConfigError(loop.path, key, f"a parameter of model '{model.name}': "
+                                     "one of " + ", ".join(model.param_names), config.show(k))
+    from toolbox.core.ports import units_compatible
+
+    for q in model.params:
+        if q.name in units and not units_compatible(units[q.name], q.unit):
+            raise config.ConfigError(loop.path, "plant.parameter_file", f"the unit of model "
+                                     f"'{model.name}''s parameter {q.name} [{q.unit}] (or one it "
+                                     "converts)", f"[{units[q.name]}]")
     return model, values
 
 
@@ -307,10 +458,7 @@ def _check_ports(loop, in_ports, out_ports):
 
 def plant_block(loop: Loop, parameters: dict | None = None, name: str = "plant"):
     """The plant as a block with the file's and a variant's parameters."""
-    if loop.plant["builtin"] is not None:
-        raise ToolboxError(f"{loop.path}: builtin = \"quadrotor\" loops are run by `toolbox "
-                           "study compare` (without --loop) for now")
-    if loop.plant["model"] is not None:
+    if loop.plant["fmu"] is None:
         from toolbox.core.casadi_model import CasadiBlock
 
         model, values = plant_model(loop, parameters)
@@ -339,10 +487,13 @@ def plant_linearization(loop: Loop, parameters: dict | None = None):
     """``(A, B, C_all, D_all, output names, x0, u0, y0)`` of the plant at its
     start (inputs at 0), continuous time: the CasADi Jacobian, or the FMU's
     (model exchange, :func:`toolbox.fmi.linearize.linearize_fmu`)."""
-    if loop.plant["model"] is not None:
+    if loop.plant["fmu"] is None:
         model, values = plant_model(loop, parameters)
         p = model.p_values(values)
-        x0, u0 = model.x_start(), np.zeros(model.nu)
+        kind = loop_kind(loop)
+        x0, u0 = (kind.trim(model) if kind is not None and kind.trim is not None else
+                  (model.x_start(), np.zeros(model.nu)))
+        x0, u0 = np.asarray(x0, float), np.asarray(u0, float)
         J = ca.Function("J", [model.x, model.u, model.p],
                         [ca.jacobian(model.f, model.x), ca.jacobian(model.f, model.u),
                          ca.jacobian(model.h, model.x), ca.jacobian(model.h, model.u), model.h])
@@ -562,14 +713,29 @@ def _commands(mb, u) -> None:
 
 
 # ---------------------------------------------------------------- wiring
-def closed_loop(loop: Loop, name: str, parameters: dict | None = None):
-    """``(diagram, plant block, targets)``: the plant, the controller ``name``
-    sampled at its period, and the references: the controlled outputs' start
-    values plus the step sizes, applied from t = 0."""
-    from toolbox.core import Diagram
+def own_controller(loop: Loop, name: str) -> bool:
+    """Whether controller ``name`` is one of a built-in model's own (its
+    ``kind`` a name of the model's controller registry)."""
+    kind = loop_kind(loop)
+    return kind is not None and loop.controllers[name]["kind"] in kind.controller_kinds()
+
+
+def loop_diagram(loop: Loop, name: str, variant: dict | None = None):
+    """``(diagram, plant block, targets, start)``: the plant, the controller
+    ``name`` and the references: the controlled outputs' start values plus
+    the step sizes, applied from t = 0. ``variant``: a ``[[variants]]``
+    table (or a Monte Carlo draw: ``{"name", "parameters"}``)."""
+    from toolbox.core import closed_loop
     from toolbox.core.library import Constant
     from toolbox.core.casadi_model import CasadiBlock
 
+    parameters = dict((variant or {}).get("parameters") or {})
+    if own_controller(loop, name):
+        return _own_loop(loop, name, variant, parameters)
+    registered = (variant or {}).get("variant")
+    if registered is not None:           # a model's variant that only changes parameters
+        parameters = {**registered.plant_params(loop_kind(loop).nominal(
+            loop.plant["parameter_file"] or "")), **parameters}
     plant = plant_block(loop, parameters)
     try:
         start = _start_outputs(plant)
@@ -585,22 +751,100 @@ def closed_loop(loop: Loop, name: str, parameters: dict | None = None):
                                          "outputs of the plant: " + ", ".join(start),
                                          config.show(k))
         model = controller_model(loop, name, y0=[start[k] for k in meas], parameters=parameters)
-        ctrl = CasadiBlock(model, "ctrl")
         targets = [start[k] + s for k, s in zip(loop.outputs, loop.size)]
-        d = Diagram(f"{Path(loop.path).stem}_{name}")
         ref = Constant("ref", np.array(targets) if len(targets) > 1 else targets[0])
-        d.add(plant, ctrl, ref)
-        d.connect("ref.y", "ctrl.ref")
-        for k, m in enumerate(meas):
-            d.connect(f"plant.{m}", f"ctrl.y{k}")
-        for k, i in enumerate(loop.inputs):
-            d.connect(f"ctrl.u{k}", f"plant.{i}")
+        d = closed_loop(f"{Path(loop.path).stem}_{name}", plant, CasadiBlock(model, "ctrl"),
+                        measure={f"y{k}": m for k, m in enumerate(meas)},
+                        actuate={i: f"u{k}" for k, i in enumerate(loop.inputs)},
+                        inputs={"ctrl.ref": ref})
     except BaseException:
         close = getattr(plant, "close", None)
         if close:
             close()
         raise
     return d, plant, dict(zip(loop.outputs, targets)), start
+
+
+def _own_loop(loop: Loop, name: str, variant, parameters):
+    """A built-in model under one of its own controllers (:func:`model_loop`)."""
+    from toolbox.plants.models import Variant
+
+    kind = loop_kind(loop)
+    c = loop.controllers[name]
+    ctrl = kind.controller_kinds()[c["kind"]]
+    var = (variant or {}).get("variant") or Variant((variant or {}).get("name", "nominal"), "")
+    model = kind.build(parameter_set=loop.plant["parameter_file"] or "")
+    start = _model_start(model)
+    targets = {o: start[o] + s for o, s in zip(loop.outputs, loop.size)}
+    d, plant = model_loop(kind, ctrl.build("ctrl", c.get("gains", ctrl.default_gains), {}, False),
+                          targets, var, name=f"{Path(loop.path).stem}_{name}", step=loop.step,
+                          parameters={**loop.parameters, **parameters},
+                          parameter_set=loop.plant["parameter_file"] or "")
+    return d, plant, targets, {o: start[o] for o in loop.outputs}
+
+
+def _model_start(model) -> dict:
+    """Every output element of a CasADi model at its start (inputs at their defaults)."""
+    u = np.concatenate([np.broadcast_to(np.asarray(g.default if g.default is not None else 0.0,
+                                                   float), (g.size,)) for g in model.inputs])
+    y = np.asarray(model.h_fun(model.x_start(), u, model.p_values()), float).ravel()
+    return dict(zip(model.output_names, y.tolist()))
+
+
+def model_loop(kind, ctrl, targets: dict, variant, *, name: str, plant: str = "native",
+               step: float = 1e-3, seed: int = 1, parameters: dict | None = None,
+               parameter_set: str = ""):
+    """``(diagram, plant block)``: the built-in model ``kind``
+    (:class:`~toolbox.plants.models.ModelKind`) under ``ctrl``, one of its own
+    controllers (or an FMU with their ports), with the references
+    ``targets`` (``{controlled output: value}``, the others 0) under
+    ``variant`` (parameter changes, a disturbance into the model's
+    disturbance input, seeded sensor noise). ``plant``: how to run the model
+    (:data:`toolbox.plants.PLANTS`, or a plant FMU's path)."""
+    from toolbox.core import closed_loop
+    from toolbox.core.library import Constant, GaussianNoise, Source
+    from toolbox.plants import make_plant
+
+    changes = {**variant.plant_params(kind.nominal(parameter_set)), **(parameters or {})}
+    options = {"disturbance": True} if kind.disturbance else {}
+    model = kind.build(changes, parameter_set=parameter_set, **options)
+    plant_blk = make_plant(plant, model, step=step,
+                           params=changes if plant.endswith(".fmu") else None)
+    ports = {q.name: q for q in ctrl.inputs}
+    refs: dict = {}
+    for out, value in targets.items():
+        port, element = kind.references[out]
+        if port not in ports:
+            raise ToolboxError(f"controller '{ctrl.name}' has no input {port}: it cannot take "
+                               f"a step of {out}")
+        if element is None:
+            refs[port] = float(value)
+        else:
+            refs.setdefault(port, np.zeros(ports[port].shape))[element] = value
+    units = {g.name: g.unit for g in model.outputs}
+    inputs = {f"{ctrl.name}.{port}": Constant(port, v, unit=ports[port].unit)
+              for port, v in refs.items()}
+    noise = dict(variant.noise)
+    measure, sensors = {}, {}
+    shapes = {g.name: g.size for g in model.outputs}
+    for k, sig in enumerate(kind.measured):
+        if sig not in ports:
+            continue                                  # an FMU controller without rates
+        measure[sig] = sig
+        if sig in noise:
+            sensors[sig] = GaussianNoise(f"noise_{sig}", noise[sig], shape=(shapes[sig],),
+                                         unit=units[sig], seed=seed * 10 + k,
+                                         sample_period=ctrl.sample_period)
+    if variant.force is not None:
+        if not any(q.name == kind.disturbance for q in plant_blk.inputs):
+            raise ToolboxError(f"plant '{plant}' has no input {kind.disturbance}: it cannot "
+                               f"take the '{variant.name}' variant")
+        size = next(g.size for g in model.inputs if g.name == kind.disturbance)
+        inputs[f"plant.{kind.disturbance}"] = Source("wind", variant.force, shape=(size,),
+                                                     unit="N", symbolic=True)
+    d = closed_loop(name, plant_blk, ctrl, measure=measure,
+                    actuate={i: i for i in kind.inputs}, inputs=inputs, sensors=sensors)
+    return d, plant_blk
 
 
 def _start_outputs(plant) -> dict:

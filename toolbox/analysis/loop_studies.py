@@ -18,7 +18,7 @@ import numpy as np
 
 from toolbox.analysis.metrics import step_metrics
 from toolbox.errors import NonFiniteSignalError
-from toolbox.loops import Loop, closed_loop, load_loop
+from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controller
 from toolbox.report import figure, output_folder, save, write_json
 
 __all__ = ["run_loop", "loop_step_study", "loop_compare_study", "loop_montecarlo_study", "draw",
@@ -34,9 +34,19 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
     loop = loop if isinstance(loop, Loop) else load_loop(loop)
     v = variant if isinstance(variant, dict) else \
         loop.variants[variant] if variant is not None else None
-    d, plant, targets, start = closed_loop(loop, controller, v["parameters"] if v else None)
+    d, plant, targets, start = loop_diagram(loop, controller, v)
     stop = loop.step * max(1, round(loop.duration / loop.step))
-    record = [f"plant.{o}" for o in loop.outputs] + [f"ctrl.u{k}" for k in range(len(loop.inputs))]
+    own = own_controller(loop, controller)
+    if own:      # a built-in model's controller: vector ports, every signal recorded
+        outputs = {n: (g.name, k) for g in plant.model.outputs for k, n in enumerate(g.names)}
+        commands = {n: (i, k) for i in loop.inputs for g in plant.model.inputs if g.name == i
+                    for k, n in enumerate(g.names)}
+        record = None
+    else:
+        outputs = {o: (o, None) for o in loop.outputs}
+        commands = {n: (f"u{k}", None) for k, n in enumerate(loop.inputs)}
+        record = [f"plant.{o}" for o in loop.outputs] + [f"ctrl.u{k}"
+                                                         for k in range(len(loop.inputs))]
     wall = time.perf_counter()
     status = "finished"
     try:
@@ -46,40 +56,50 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
         if res is None or len(res) < 2:
             raise
     finally:
-        close = getattr(plant, "close", None)
-        if close:
-            close()
+        for blk in d.blocks.values():      # FMU blocks remove their extracted folders
+            close = getattr(blk, "close", None)
+            if close:
+                close()
+
+    def column(prefix, where):
+        port, k = where
+        a = np.asarray(res[f"{prefix}.{port}"], float)
+        return a if k is None else a[:, k]
+
     t = res.time
+    y = {o: column("plant", outputs[o]) for o in loop.outputs}
     figures = {}
     for o in loop.outputs:
-        y = np.asarray(res[f"plant.{o}"], float)
-        m = step_metrics(t, y, start[o], targets[o])
-        m["final_value"] = float(y[-1])
+        m = step_metrics(t, y[o], start[o], targets[o])
+        m["final_value"] = float(y[o][-1])
         if status != "finished":
             m.update(diverged=True, reached=False, overshoot_percent=math.nan,
                      rise_time_s=math.nan, settling_time_s=math.nan)
         figures[o] = m
-    u = np.column_stack([np.asarray(res[f"ctrl.u{k}"], float) for k in range(len(loop.inputs))])
+    u = {n: column("ctrl", where) for n, where in commands.items()}
     h = t[1] - t[0] if len(t) > 1 else loop.step
     saturation = {}
-    for k, name in enumerate(loop.inputs):
+    for name in loop.inputs if not own else ():
         lo, hi = loop.limit(name)
         if math.isfinite(lo) or math.isfinite(hi):
-            at = (u[:, k] <= lo + 1e-12 * max(1, abs(lo))) | (u[:, k] >= hi - 1e-12 * max(1, abs(hi)))
+            at = (u[name] <= lo + 1e-12 * max(1, abs(lo))) | \
+                (u[name] >= hi - 1e-12 * max(1, abs(hi)))
             saturation[name] = float(at.sum() * h)
+    common = {}
+    if own and loop_kind(loop).figures is not None:
+        common = loop_kind(loop).figures(res, loop_kind(loop).nominal(
+            loop.plant["parameter_file"] or ""), loop.step)
     return {"loop": loop.title, "controller": controller,
             "kind": loop.controllers[controller]["kind"],
             "variant": v["name"] if v else "nominal", "figures": figures,
-            "saturation_s": saturation, "targets": targets, "start": start,
-            "status": status,
-            "time": t, "y": {o: np.asarray(res[f"plant.{o}"], float) for o in loop.outputs},
-            "u": {n: u[:, k] for k, n in enumerate(loop.inputs)},
+            "saturation_s": saturation, "common": common, "targets": targets, "start": start,
+            "status": status, "time": t, "y": y, "u": u,
             "wall_s": time.perf_counter() - wall}
 
 
 def _public(r: dict) -> dict:
     return {k: r[k] for k in ("loop", "controller", "kind", "variant", "status", "figures",
-                              "saturation_s", "targets", "start")}
+                              "saturation_s", "common", "targets", "start")}
 
 
 def _csv(path: Path, r: dict) -> None:
@@ -174,9 +194,11 @@ def table(runs: list[dict]) -> str:
     def num(v, f):
         return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, f)
 
+    extra = list(dict.fromkeys(k for r in runs for k in r.get("common", {})))
     rows = ["| controller | variant | output | status | rise [s] | settling [s] | "
-            "overshoot [%] | final value | steady-state error | IAE |",
-            "|---|---|---|---|---|---|---|---|---|---|"]
+            "overshoot [%] | final value | steady-state error | IAE |"
+            + "".join(f" {k} |" for k in extra),
+            "|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(extra)]
     for r in runs:
         for o, m in r["figures"].items():
             status = "diverged" if m["diverged"] else "not settled" if math.isnan(
@@ -184,7 +206,8 @@ def table(runs: list[dict]) -> str:
             rows.append(f"| {r['controller']} | {r['variant']} | {o} | {status} | "
                         f"{num(m['rise_time_s'], '.3f')} | {num(m['settling_time_s'], '.3f')} | "
                         f"{num(m['overshoot_percent'], '.2f')} | {num(m['final_value'], '.5g')} | "
-                        f"{num(m['steady_state_error'], '.3g')} | {num(m['iae'], '.4g')} |")
+                        f"{num(m['steady_state_error'], '.3g')} | {num(m['iae'], '.4g')} |"
+                        + "".join(f" {num(r.get('common', {}).get(k), '.4g')} |" for k in extra))
     return "\n".join(rows) + "\n"
 
 
@@ -288,6 +311,20 @@ def loop_montecarlo_study(loop_file, out, *, samples: int | None = None,
 
 
 # ---------------------------------------------------------------- margins
+def _generic(loop: Loop, controller: str, what: str, command: str) -> None:
+    """Refuse a built-in model's own controller where the loop-file study
+    knows only the generic kinds (pid, lqr, fuzzy), naming the command that
+    has it."""
+    if controller in loop.controllers and own_controller(loop, controller):
+        from toolbox.errors import ToolboxError
+
+        kind = loop.controllers[controller]["kind"]
+        raise ToolboxError(f"{loop.path}: controller '{controller}' is the "
+                           f"{loop.plant['builtin']} model's own '{kind}': use `{command} "
+                           f"{kind}` for its {what} (loop-file {what} takes the kinds pid, "
+                           "lqr and fuzzy)")
+
+
 def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
     """Gain and phase margins of the sampled loop broken at the actuated
     input: the plant's linearisation discretised with a zero-order hold at
@@ -302,6 +339,7 @@ def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
     from toolbox.loops import controller_model, measured, plant_linearization
 
     loop = loop if isinstance(loop, Loop) else load_loop(loop)
+    _generic(loop, controller, "margins", "toolbox study margins --controller")
     if len(loop.inputs) != 1:
         from toolbox.errors import ToolboxError
 
@@ -461,6 +499,7 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int = 60,
 
         raise ToolboxError(f"{loop.path}: no controller '{controller}'; the file has "
                            + ", ".join(loop.controllers))
+    _generic(loop, controller, "tuning", "toolbox tune --controller")
     base = loop.controllers[controller]
     keys = _tunable(base)
     if not keys:

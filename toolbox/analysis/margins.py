@@ -277,15 +277,15 @@ def hover_loop(controller="fuzzy", vehicle: str = "os4", *, gains: str = "",
     (default: the CasADi plant's ``x, y, z, xdot, ..., psidot``)."""
     import control
 
-    from toolbox.plants import build_model, hover
-    from toolbox.plants.quadrotor import MIX
+    from toolbox.plants import model_kind
 
-    if controller in ("fuzzy", "fuzzy_i"):
-        from toolbox.control.fuzzy_controller import apply_design, controller_model, load_gains
-
-        g, t = apply_design(*load_gains(gains or "seed"), dict(design))
-        model, name = controller_model(g, t, vehicle, integral=controller == "fuzzy_i",
-                                       small_signal=True), controller
+    quad = model_kind("quadrotor")
+    kinds = quad.controller_kinds()
+    small = isinstance(controller, str) and controller in kinds and \
+        kinds[controller].small_signal is not None
+    if small:
+        kind = kinds[controller]
+        model, name = kind.small_signal(gains or kind.default_gains, design, vehicle), controller
     elif isinstance(controller, str):
         from toolbox.control import make_controller
 
@@ -309,9 +309,9 @@ def hover_loop(controller="fuzzy", vehicle: str = "os4", *, gains: str = "",
     if "u" not in outs:
         raise ToolboxError(f"controller '{name}' has no output 'u' (u1..u4 of Eq. 3.10)")
     T = model.sample_period
-    casadi_plant = build_model(vehicle)
+    casadi_plant = quad.build(parameter_set=vehicle)
     if plant is None:
-        plant = casadi_plant.linearize(*hover(casadi_plant))
+        plant = casadi_plant.linearize(*quad.trim(casadi_plant))
     if measurements is None:
         measurements = casadi_plant.output_names[:12]
     if plant.ninputs != 4 or not plant.isctime():
@@ -326,7 +326,7 @@ def hover_loop(controller="fuzzy", vehicle: str = "os4", *, gains: str = "",
                            "rates in order")
     d = control.c2d(control.ss(plant.A, plant.B, np.eye(plant.nstates),
                                np.zeros((plant.nstates, 4))), T, method="zoh")
-    Ad, Bu = np.asarray(d.A), np.asarray(d.B) @ np.linalg.inv(MIX)   # inputs u1..u4
+    Ad, Bu = np.asarray(d.A), np.asarray(d.B) @ np.linalg.inv(quad.mixer)   # inputs u1..u4
     C = np.asarray(plant.C)
     if np.abs(np.asarray(plant.D)[[names.index(m) for m in measurements]]).max() > 0:
         raise ToolboxError(f"plant '{plant.name}': its measured outputs depend directly on "
@@ -335,7 +335,7 @@ def hover_loop(controller="fuzzy", vehicle: str = "os4", *, gains: str = "",
     Cm = C[[names.index(m) for m in measurements]]
     z0 = _settle(model)
     (Ac, Bc, Cc, Dc), how = _jacobians(model, z0, np.zeros(model.nu))
-    if name in ("fuzzy", "fuzzy_i") and how == "casadi":
+    if small and how == "casadi":
         how = "casadi, every module replaced by its slopes at the origin (small signal)"
     # controller input columns: ref, yaw_ref, then the measurements present
     cols, k = {}, 0

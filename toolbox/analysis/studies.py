@@ -12,16 +12,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping
 
-import casadi as ca
 import numpy as np
 
 from toolbox.analysis.metrics import step_metrics
 from toolbox.analysis.sweep import run_parallel
 from toolbox.control import CONTROLLERS, make_controller
-from toolbox.core import Diagram, Master
-from toolbox.core.library import Constant, GaussianNoise, Source
+from toolbox.core import Master
+from toolbox.plants.models import Variant
 from toolbox.files import atomic_write
 from toolbox.errors import ToolboxError
 from toolbox.report import output_folder, save, subplots, write_summary
@@ -32,65 +30,15 @@ __all__ = ["Case", "CaseFigures", "CaseResult", "CompareResult", "CONTROLLERS", 
 AXES = ("x", "y", "z", "yaw", "xyz")
 
 
-@dataclass(frozen=True)
-class Variant:
-    """A robustness variant of the comparison: what it changes, as data.
+def _variants() -> dict:
+    from toolbox.plants import model_kind
 
-    Attributes
-    ----------
-    name, doc : str
-    scale : tuple of (parameter, factor)
-        Plant parameters multiplied by a factor (``("m", 1.3)``).
-    thrust_limit : float or None
-        ``F_max`` set to this multiple of the hover thrust per rotor.
-    force : callable or None
-        ``force(t) -> (3,)`` external force in N (world frame) into the
-        plant's ``F_ext``, written with CasADi functions so that it also
-        takes a symbol (the loop then fuses: :mod:`toolbox.core.fusion`).
-    noise : tuple of (signal, standard deviation)
-        Gaussian noise on the measured signals (m, m/s, rad, rad/s), seeded.
-    """
-
-    name: str
-    doc: str
-    scale: tuple = ()
-    thrust_limit: float | None = None
-    force: Callable | None = None
-    noise: tuple = ()
-
-    def plant_params(self, p: Mapping) -> dict:
-        """The plant parameters this variant changes, from the nominal ``p``."""
-        out = {k: f * p[k] for k, f in self.scale}
-        if self.thrust_limit is not None:
-            out["F_max"] = self.thrust_limit * p["m"] * p["g"] / 4
-        return out
-
-
-def _wind(t):
-    return np.array([0.5, 0.3, 0.0])
-
-
-def _gust(t):
-    a = ca.if_else(ca.logic_and(t >= 4.0, t <= 6.0), 0.5 * (1 - ca.cos(ca.pi * (t - 4.0))), 0.0)
-    return ca.vertcat(a, 0.0, 0.0)
+    return dict(model_kind("quadrotor").variants)
 
 
 #: robustness variants of the comparison: plant changes, disturbances, noise
-VARIANTS = {v.name: v for v in (
-    Variant("nominal", "the design plant"),
-    Variant("mass+30%", "mass 1.3 times the design value", scale=(("m", 1.3),)),
-    Variant("mass-20%", "mass 0.8 times the design value", scale=(("m", 0.8),)),
-    Variant("inertia+30%", "Ixx, Iyy, Izz 1.3 times",
-            scale=(("Ixx", 1.3), ("Iyy", 1.3), ("Izz", 1.3))),
-    Variant("inertia-30%", "Ixx, Iyy, Izz 0.7 times",
-            scale=(("Ixx", 0.7), ("Iyy", 0.7), ("Izz", 0.7))),
-    Variant("wind", "constant 0.5 N force along +x and 0.3 N along +y (world frame)",
-            force=_wind),
-    Variant("gust", "1-cos gust of 1.0 N peak along +x from t = 4 s to t = 6 s", force=_gust),
-    Variant("noise", "Gaussian sensor noise: 0.02 m, 0.05 m/s, 0.005 rad, 0.02 rad/s (seeded)",
-            noise=(("pos", 0.02), ("vel", 0.05), ("att", 0.005), ("rates", 0.02))),
-    Variant("thrust-limit", "rotor thrust limited to 1.5 times hover", thrust_limit=1.5),
-)}
+#: (the quad-rotor's, :data:`toolbox.plants.MODELS`)
+VARIANTS = _variants()
 
 
 @dataclass(frozen=True)
@@ -138,49 +86,37 @@ def _reference(case: Case):
 
 
 def build_case(case: Case):
-    """The diagram of a case, with its reference ``(ref, yaw)``."""
-    from toolbox.plants import build_model, make_plant
-    from toolbox.plants.vehicle import load_vehicle
+    """The diagram of a case, with its reference ``(ref, yaw)`` and the
+    plant's nominal parameters."""
+    from toolbox.plants import model_kind
 
     if case.variant not in VARIANTS:
         raise ToolboxError(f"unknown variant '{case.variant}': use one of {', '.join(VARIANTS)}")
-    variant = VARIANTS[case.variant]
-    p = load_vehicle("os4").values()
+    kind = model_kind("quadrotor")
+    p = kind.nominal()
     ref, yaw = _reference(case)
-    changes = variant.plant_params(p)
-    model = build_model(disturbance=True, params=changes)
-    ctrl = make_controller(case.controller, gains=case.gains, design=case.design)
-    plant = make_plant(case.plant, model, step=case.step,
-                       params=changes if case.plant.endswith(".fmu") else None)
-    d = Diagram(case.label)
-    d.add(Constant("ref", ref, unit="m"), ctrl, plant)
-    d.connect("ref.y", "ctrl.ref")
-    if any(q.name == "yaw_ref" for q in ctrl.inputs):
-        d.add(Constant("yaw_ref", float(yaw), unit="rad"))
-        d.connect("yaw_ref.y", "ctrl.yaw_ref")
-    elif yaw != 0:
-        raise ToolboxError(f"controller '{case.controller}' has no yaw_ref input: it cannot "
-                           "take a yaw step")
-    d.connect("ctrl.F", "plant.F")
-    noise = dict(variant.noise)
-    for k, (sig, unit) in enumerate((("pos", "m"), ("vel", "m/s"), ("att", "rad"),
-                                     ("rates", "rad/s"))):
-        if not any(q.name == sig for q in ctrl.inputs):
-            continue                                  # an FMU controller without rates
-        if sig in noise:
-            d.add(GaussianNoise(f"noise_{sig}", noise[sig], shape=(3,), unit=unit,
-                                seed=case.seed * 10 + k, sample_period=ctrl.sample_period))
-            d.connect(f"plant.{sig}", f"noise_{sig}.u")
-            d.connect(f"noise_{sig}.y", f"ctrl.{sig}")
-        else:
-            d.connect(f"plant.{sig}", f"ctrl.{sig}")
-    if variant.force is not None:
-        if not any(q.name == "F_ext" for q in plant.inputs):
-            raise ToolboxError(f"plant '{case.plant}' has no input F_ext: it cannot take the "
-                               f"'{case.variant}' variant")
-        d.add(Source("wind", variant.force, shape=(3,), unit="N", symbolic=True))
-        d.connect("wind.y", "plant.F_ext")
+    d = quad_loop(case.label, case.controller, ref, yaw, VARIANTS[case.variant], plant=case.plant,
+                  step=case.step, seed=case.seed, gains=case.gains, design=case.design)
     return d, ref, yaw, p
+
+
+def quad_loop(name: str, controller: str, ref, yaw: float, variant: Variant, *,
+              plant: str = "native", step: float = 1e-3, seed: int = 1, gains: str = "",
+              design=()):
+    """The closed loop of a quad-rotor controller (a name of
+    :data:`CONTROLLERS` or a controller FMU) on the plant ``plant`` under
+    ``variant``, with the position reference ``ref`` (m) and the yaw
+    reference ``yaw`` (rad)."""
+    from toolbox.loops import model_loop
+    from toolbox.plants import model_kind
+
+    ctrl = make_controller(controller, gains=gains, design=design)
+    targets = dict(zip("xyz", ref))
+    if yaw != 0 or any(q.name == "yaw_ref" for q in ctrl.inputs):
+        targets["psi"] = yaw
+    d, _ = model_loop(model_kind("quadrotor"), ctrl, targets, variant, name=name, plant=plant,
+                      step=step, seed=seed)
+    return d
 
 
 @dataclass(frozen=True)
@@ -212,6 +148,7 @@ class CaseResult:
 def run_case(case: Case) -> CaseResult:
     """Run one case; the figures per axis and the responses."""
     from toolbox.errors import SimulationError
+    from toolbox.plants import model_kind
 
     d, ref, yaw, p = build_case(case)
     wall = time.perf_counter()
@@ -233,16 +170,11 @@ def run_case(case: Case) -> CaseResult:
         figures["xyz"[k]] = step_metrics(t, pos[:, k], 0.0, ref[k])
     if case.axis == "yaw":
         figures["yaw"] = step_metrics(t, att[:, 2], 0.0, yaw)
-    hover = p["m"] * p["g"] / 4
     F = res["plant.thrust"]
-    sat = np.any(np.abs(res["plant.saturation"]) > 1e-9, axis=1)
-    common = CaseFigures(
-        control_effort_N2s=float(np.trapezoid(((F - hover) ** 2).sum(axis=1), t)),
-        peak_tilt_rad=float(np.abs(att[:, :2]).max()),
-        time_in_saturation_s=float(sat.sum() * case.step),
-        final_position_m=pos[-1].tolist(),
-        max_position_error_m=float(np.abs(pos - ref).max()),
-        status=status, wall_time_s=wall)
+    common = CaseFigures(**model_kind("quadrotor").figures(res, p, case.step),
+                         final_position_m=pos[-1].tolist(),
+                         max_position_error_m=float(np.abs(pos - ref).max()),
+                         status=status, wall_time_s=wall)
     every = max(1, int(round(0.01 / case.step)))      # responses at 100 Hz
     responses = {"time": t[::every].tolist(), "pos": pos[::every].tolist(),
                  "att": att[::every].tolist(), "F": F[::every].tolist()}

@@ -39,6 +39,11 @@ class ControllerKind:
     write_gains : callable
         ``write_gains(path, gains, design, header) -> Path``: the gain file
         with ``design`` put in, loadable by name or path.
+    small_signal : callable or None
+        ``small_signal(gains, design, vehicle) -> CasadiModel``: the discrete
+        model its linear analysis uses when that is not the block's own
+        model (the fuzzy cascade with each module replaced by its slopes at
+        the origin); None: the block's model, linearised.
     """
 
     name: str
@@ -48,6 +53,7 @@ class ControllerKind:
     build: Callable
     design_values: Callable
     write_gains: Callable
+    small_signal: Callable | None = None
 
     def gains_path(self, gains: str = "") -> Path:
         """The file of ``gains`` (a name in ``models/<folder>/`` or a path)."""
@@ -180,7 +186,13 @@ def _fuzzy(integral: bool):
         g, t = apply_design(*load_gains(gains), design)
         return write_gains(path, "os4", t, g, header)
 
-    return build, design_values, write_gains
+    def small_signal(gains, design, vehicle):
+        from toolbox.control.fuzzy_controller import apply_design, controller_model, load_gains
+
+        g, t = apply_design(*load_gains(gains), dict(design))
+        return controller_model(g, t, vehicle, integral=integral, small_signal=True)
+
+    return build, design_values, write_gains, small_signal
 
 
 register_controller(ControllerKind(

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from toolbox import config
-from toolbox.core import Diagram, Master
+from toolbox.core import Master
 from toolbox.files import atomic_write
 from toolbox.errors import ToolboxError
 from toolbox.navigation.dynamic import plan_path
@@ -71,7 +71,8 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
                   jit: bool = True):
     """The mission diagram and the planned path."""
     from toolbox.control import make_controller
-    from toolbox.plants import build_model, make_plant
+    from toolbox.core import closed_loop
+    from toolbox.plants import make_plant, model_kind
 
     start = sc.starts[cfg.start_index]
     path = plan_path(start, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
@@ -80,7 +81,8 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
                      accel=sc.accel)
     ctrl = make_controller(controller, jit=jit)
     T = ctrl.sample_period
-    plant_block = make_plant(plant, build_model(), substeps=10, step=T, jit=jit,
+    kind = model_kind("quadrotor")
+    plant_block = make_plant(plant, kind.build(), substeps=10, step=T, jit=jit,
                              x0=dict(zip("xyz", map(float, start))))
     seq = WaypointSequencer("seq", path.waypoints, radius=cfg.radius, mode=cfg.mode,
                             stop_tolerance=cfg.stop_tolerance, moving=sc.moving,
@@ -90,13 +92,10 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
                             replan={"goal": sc.goal, "obstacles": sc.shapes,
                                     "spacing": sc.spacing, "margin": sc.margin,
                                     "candidates": sc.candidates})
-    d = Diagram(f"mission_{sc.name}")
-    d.add(seq, ctrl, plant_block)
-    d.connect("seq.ref", "ctrl.ref")
-    d.connect("plant.pos", "seq.pos", "ctrl.pos")
-    for s in ("vel", "att", "rates"):
-        d.connect(f"plant.{s}", f"ctrl.{s}")
-    d.connect("ctrl.F", "plant.F")
+    d = closed_loop(f"mission_{sc.name}", plant_block, ctrl,
+                    measure={s: s for s in kind.measured}, actuate={i: i for i in kind.inputs},
+                    inputs={"ctrl.ref": (seq, "ref")})
+    d.connect("plant.pos", "seq.pos")
     if sc.moving:
         d.add(MovingObstacles("traffic", sc.moving, sample_period=seq.sample_period))
         d.connect("traffic.pos", "seq.obstacles_pos")

@@ -176,3 +176,75 @@ def quadrotor_block(name: str = "plant", vehicle: str = "os4", *, substeps: int 
     model = build_model(vehicle, rotor_dynamics=rotor_dynamics, rigid_body=rigid_body,
                         disturbance=disturbance, params=params)
     return CasadiBlock(model, name, substeps=substeps, x0=x0)
+
+
+# ------------------------------------------------------------ the registry entry
+def _wind(t):
+    return np.array([0.5, 0.3, 0.0])
+
+
+def _gust(t):
+    a = ca.if_else(ca.logic_and(t >= 4.0, t <= 6.0), 0.5 * (1 - ca.cos(ca.pi * (t - 4.0))), 0.0)
+    return ca.vertcat(a, 0.0, 0.0)
+
+
+def _thrust_limit(factor: float):
+    def derived(p):
+        return {"F_max": factor * p["m"] * p["g"] / 4}
+    return derived
+
+
+def _variants() -> dict:
+    """The robustness variants of the comparison: plant changes,
+    disturbances, noise."""
+    from toolbox.plants.models import Variant
+
+    return {v.name: v for v in (
+        Variant("nominal", "the design plant"),
+        Variant("mass+30%", "mass 1.3 times the design value", scale=(("m", 1.3),)),
+        Variant("mass-20%", "mass 0.8 times the design value", scale=(("m", 0.8),)),
+        Variant("inertia+30%", "Ixx, Iyy, Izz 1.3 times",
+                scale=(("Ixx", 1.3), ("Iyy", 1.3), ("Izz", 1.3))),
+        Variant("inertia-30%", "Ixx, Iyy, Izz 0.7 times",
+                scale=(("Ixx", 0.7), ("Iyy", 0.7), ("Izz", 0.7))),
+        Variant("wind", "constant 0.5 N force along +x and 0.3 N along +y (world frame)",
+                force=_wind),
+        Variant("gust", "1-cos gust of 1.0 N peak along +x from t = 4 s to t = 6 s",
+                force=_gust),
+        Variant("noise", "Gaussian sensor noise: 0.02 m, 0.05 m/s, 0.005 rad, 0.02 rad/s "
+                "(seeded)", noise=(("pos", 0.02), ("vel", 0.05), ("att", 0.005),
+                                   ("rates", 0.02))),
+        Variant("thrust-limit", "rotor thrust limited to 1.5 times hover",
+                derived=_thrust_limit(1.5)),
+    )}
+
+
+def run_figures(res, p, step: float, prefix: str = "plant") -> dict:
+    """Figures of a flight beyond the step metrics: the control effort
+    ``int sum_i (F_i - F_hover)^2 dt`` (N^2 s), the peak tilt (largest
+    |roll| or |pitch|, rad) and the time any rotor spent at its limit (s)."""
+    t, att = res.time, res[f"{prefix}.att"]
+    hover_f = p["m"] * p["g"] / 4
+    F = res[f"{prefix}.thrust"]
+    sat = np.any(np.abs(res[f"{prefix}.saturation"]) > 1e-9, axis=1)
+    return {"control_effort_N2s": float(np.trapezoid(((F - hover_f) ** 2).sum(axis=1), t)),
+            "peak_tilt_rad": float(np.abs(att[:, :2]).max()),
+            "time_in_saturation_s": float(sat.sum() * step)}
+
+
+def _build(parameters=None, parameter_set: str = "", **options) -> CasadiModel:
+    return build_model(parameter_set or "os4", params=parameters, **options)
+
+
+def model_kind():
+    """The quad-rotor's entry of :data:`toolbox.plants.models.MODELS`."""
+    from toolbox.plants.models import ModelKind
+
+    return ModelKind(
+        "quadrotor", "the quad-rotor of chapter 3 (thrusts F1..F4 in; pos, vel, att, rates out)",
+        _build, "quadrotor", "os4", lambda name: load_vehicle(name).values(),
+        inputs=("F",), measured=("pos", "vel", "att", "rates"),
+        references={"x": ("ref", 0), "y": ("ref", 1), "z": ("ref", 2),
+                    "psi": ("yaw_ref", None)},
+        trim=hover, mixer=MIX, disturbance="F_ext", variants=_variants(),
+        controllers="toolbox.control:CONTROLLERS", figures=run_figures)

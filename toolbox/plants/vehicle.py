@@ -1,8 +1,13 @@
-"""Vehicle parameter files: ``models/quadrotor/<vehicle>.toml``.
+"""Parameter files: ``models/<model>/<name>.toml`` (the quad-rotor's
+vehicles ``models/quadrotor/<vehicle>.toml``, the DC motor's
+``models/dc_motor/<name>.toml``) or a user's own.
 
-Each parameter is a table with ``value``, ``unit``, ``doc`` and ``source``.
-The loader checks every key against the parameters the model needs, every
-unit against the expected one, and every value for finiteness and sign.
+A header table (``[vehicle]`` or ``[model]``: name, description, reference)
+and one table per parameter with ``value``, ``unit``, ``doc`` and
+``source``. The loader checks every key against the parameters the model
+needs, every unit against the expected one, and every value for finiteness
+and sign; a file read without expectations (a user's model, checked against
+the model when it is built) takes any parameter with a finite value.
 """
 from __future__ import annotations
 
@@ -13,7 +18,8 @@ from toolbox import config
 from toolbox.core.ports import units_compatible
 from toolbox.errors import ToolboxError
 
-__all__ = ["VehicleParam", "Vehicle", "load_vehicle", "models_dir", "QUADROTOR_PARAMS"]
+__all__ = ["VehicleParam", "Vehicle", "load_vehicle", "load_parameters", "models_dir",
+           "QUADROTOR_PARAMS"]
 
 # name: (unit, must be positive)
 QUADROTOR_PARAMS: dict[str, tuple[str, bool]] = {
@@ -65,34 +71,48 @@ def _param_schema(unit: str, positive: bool):
                          "source": config.Text()})
 
 
-def vehicle_schema(expected: dict[str, tuple[str, bool]] = QUADROTOR_PARAMS) -> config.Table:
-    """The schema of a vehicle file: ``[vehicle]`` (name, description,
-    reference) and one ``[params.<name>]`` table per parameter."""
-    return config.Table({
-        "vehicle": config.Table({"name": config.Text(default=""),
-                                 "description": config.Text(default=""),
-                                 "reference": config.Text(default="")}, default=dict),
-        "params": config.Table({k: _param_schema(*v) for k, v in expected.items()})})
+_HEADER = config.Table({"name": config.Text(default=""), "description": config.Text(default=""),
+                       "reference": config.Text(default="")}, default=dict)
+
+
+def vehicle_schema(expected: dict[str, tuple[str, bool]] | None = QUADROTOR_PARAMS
+                   ) -> config.Table:
+    """The schema of a parameter file: ``[vehicle]`` or ``[model]`` (name,
+    description, reference) and one ``[params.<name>]`` table per parameter
+    (``expected=None``: any parameters, values finite)."""
+    params = (config.Table({k: _param_schema(*v) for k, v in expected.items()})
+              if expected is not None else config.Table(rest=config.Table({
+                  "value": config.Number(""), "unit": config.Text(nonempty=True),
+                  "doc": config.Text(default=""), "source": config.Text()})))
+    return config.Table({"vehicle": _HEADER, "model": _HEADER, "params": params})
 
 
 def load_vehicle(vehicle: str | Path = "os4",
-                 expected: dict[str, tuple[str, bool]] = QUADROTOR_PARAMS) -> Vehicle:
-    """Load ``models/quadrotor/<vehicle>.toml`` (or a path to a TOML file)."""
+                 expected: dict[str, tuple[str, bool]] | None = QUADROTOR_PARAMS,
+                 folder: str = "quadrotor") -> Vehicle:
+    """Load ``models/<folder>/<vehicle>.toml`` (or a path to a TOML file)."""
     path = Path(vehicle)
     if path.suffix != ".toml":
-        path = models_dir() / "quadrotor" / f"{vehicle}.toml"
+        path = models_dir() / folder / f"{vehicle}.toml"
     if not path.is_file():
-        have = sorted(p.stem for p in (models_dir() / "quadrotor").glob("*.toml"))
-        raise VehicleError(f"no vehicle file '{path}'; vehicles: {', '.join(have) or '(none)'}")
-    data = config.load(path, vehicle_schema(expected), "vehicle")
+        have = sorted(p.stem for p in (models_dir() / folder).glob("*.toml"))
+        what = "vehicle" if folder == "quadrotor" else "parameter"
+        raise VehicleError(f"no {what} file '{path}'; {what}s: {', '.join(have) or '(none)'}")
+    data = config.load(path, vehicle_schema(expected), "parameter file")
     params = {}
-    for name, (unit, _) in expected.items():
-        entry = data["params"][name]
+    for name, entry in data["params"].items():
+        unit = expected[name][0] if expected is not None else entry["unit"]
         if not units_compatible(entry["unit"], unit):
             raise config.ConfigError(path, f"params.{name}.unit", f"the model's unit [{unit}] "
                                      "(or one it converts)", f"[{entry['unit']}]")
         params[name] = VehicleParam(name, entry["value"], entry["unit"], entry["doc"],
                                     entry["source"])
-    meta = data["vehicle"]
+    meta = data["vehicle"] if any(data["vehicle"].values()) else data["model"]
     return Vehicle(meta["name"] or path.stem, meta["description"], meta["reference"], str(path),
                    params)
+
+
+def load_parameters(path: str | Path) -> dict[str, VehicleParam]:
+    """The parameters of a parameter file of any model (units as written;
+    the model checks them against its own when the values are applied)."""
+    return load_vehicle(path, expected=None).params

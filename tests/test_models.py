@@ -1,0 +1,287 @@
+"""The model registry: the quad-rotor as one entry among others, a user's
+plant in three files, and the quad-rotor's comparison as a loop file."""
+import json
+import math
+
+import control
+import numpy as np
+import pytest
+
+from toolbox.analysis.loop_studies import run_loop
+from toolbox.analysis.studies import Case, run_case
+from toolbox.cli import main
+from toolbox.loops import load_loop
+from toolbox.plants import MODELS, model_kind
+from toolbox.resources import studies_dir
+
+QUAD_LOOP = studies_dir() / "loops" / "quadrotor.toml"
+
+
+def test_the_registry_holds_the_quadrotor_and_the_dc_motor_with_their_parameter_files():
+    from toolbox.plants.dc_motor import DC_MOTOR
+
+    assert {"quadrotor", "dc_motor"} <= set(MODELS)
+    # the motor's parameter file holds the tutorial's values (the module's table)
+    assert model_kind("dc_motor").nominal() == DC_MOTOR
+    quad = model_kind("quadrotor")
+    model = quad.build()
+    x0, u0 = quad.trim(model)
+    p = quad.nominal()
+    # hover: each rotor carries a quarter of the weight; the mixer of Eq. 3.10
+    np.testing.assert_allclose(u0, p["m"] * p["g"] / 4, rtol=1e-9)
+    np.testing.assert_allclose(quad.mixer @ u0, [p["m"] * p["g"], 0, 0, 0], atol=1e-12)
+    assert set(quad.controller_kinds()) == {"fuzzy", "fuzzy_i", "pid", "lqr"}
+
+
+def test_linearize_and_export_take_any_built_in_model(tmp_path, capsys):
+    """`toolbox linearize dc_motor` gives the armature and shaft equations'
+    matrices; `toolbox export dc_motor` an FMU that FMPy runs to the motor's
+    static gain K / (b R + K^2)."""
+    import fmpy
+
+    R, L, K, J, b = 1.0, 0.5, 0.01, 0.01, 0.1
+    out = tmp_path / "lin.json"
+    assert main(["linearize", "dc_motor", "--out", str(out)]) == 0
+    lin = json.loads(out.read_text())
+    np.testing.assert_allclose(lin["A"], [[-R / L, -K / L], [K / J, -b / J]], rtol=1e-12)
+    np.testing.assert_allclose(lin["B"], [[1 / L], [0.0]], rtol=1e-12)
+    fmu = tmp_path / "motor.fmu"
+    assert main(["export", "dc_motor", "--out", str(fmu)]) == 0
+    signals = np.array([(0.0, 1.0), (5.0, 1.0)], dtype=[("time", float), ("V", float)])
+    res = fmpy.simulate_fmu(str(fmu), stop_time=5.0, output_interval=0.01, input=signals,
+                            output=["w"])
+    assert res["w"][-1] == pytest.approx(K / (b * R + K ** 2), rel=1e-4)
+    assert main(["export", "dc_motor", "--rotor-dynamics", "--out", str(fmu)]) == 2
+    assert "an option of the quadrotor model" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("controller,variant", [("pid", "wind"), ("fuzzy", "noise"),
+                                                ("lqr", "nominal"),
+                                                ("fuzzy_i", "thrust-limit")])
+def test_the_quadrotor_loop_file_gives_the_comparisons_numbers(controller, variant):
+    """studies/loops/quadrotor.toml runs the 3D step of `toolbox study
+    compare` (the same figures, bit for bit): a disturbance, seeded sensor
+    noise and a derived thrust limit included."""
+    loop = load_loop(QUAD_LOOP)
+    names = [v["name"] for v in loop.variants]
+    r = run_loop(loop, controller, None if variant == "nominal" else names.index(variant))
+    case = run_case(Case(controller, "xyz", 10.0, variant))
+    for axis in "xyz":
+        ours, theirs = r["figures"][axis], case.figures[axis]
+        for k, v in theirs.items():
+            assert ours[k] == v or (math.isnan(v) and math.isnan(ours[k])), (axis, k)
+    assert r["common"] == {k: getattr(case.common, k) for k in r["common"]}
+    assert set(r["common"]) == {"control_effort_N2s", "peak_tilt_rad", "time_in_saturation_s"}
+
+
+def test_the_quadrotor_loop_file_goes_through_compare_and_montecarlo(tmp_path):
+    """Every variant of the file, and random vehicles: a heavier vehicle
+    needs more thrust, so the fuzzy cascade (no integral) sags in z and
+    fails the 2 % band while PID and LQR settle."""
+    text = QUAD_LOOP.read_text().replace("samples = 20", "samples = 3")
+    loop = tmp_path / "q.toml"
+    loop.write_text(text)
+    assert main(["--quiet", "study", "montecarlo", "--loop", str(loop),
+                 "--out", str(tmp_path / "mc")]) == 0
+    mc = json.loads((tmp_path / "mc" / "summary.json").read_text())["controllers"]
+    assert mc["pid"]["failure_rate"] == 0 and mc["lqr"]["failure_rate"] == 0
+    assert mc["fuzzy"]["failure_rate"] > 0
+
+
+THREE_FILES = {
+    "spring_mass.py": '''
+from toolbox.core.casadi_model import ModelBuilder
+
+
+def build():
+    """A mass on a spring with a damper, pushed by a force F."""
+    mb = ModelBuilder("spring_mass", "mass, spring, damper")
+    x = mb.state("x", unit="m")
+    v = mb.state("v", unit="m/s")
+    F = mb.input("F", unit="N", default=0.0)
+    m = mb.param("m", 1.0, unit="kg")
+    k = mb.param("k", 1.0, unit="N/m")
+    c = mb.param("c", 1.0, unit="N.s/m")
+    mb.derivative(x, v)
+    mb.derivative(v, (F - k * x - c * v) / m)
+    mb.output("x", x, unit="m")
+    mb.output("v", v, unit="m/s")
+    return mb.build()
+''',
+    "bench.toml": '''
+[model]
+name = "bench"
+[params.m]
+value = 2.0
+unit = "kg"
+source = "weighed"
+[params.k]
+value = 50.0
+unit = "N/m"
+source = "measured"
+[params.c]
+value = 4.0
+unit = "N.s/m"
+source = "measured"
+''',
+    "loop.toml": '''
+[plant]
+model = "spring_mass:build"
+parameter_file = "bench.toml"
+inputs = ["F"]
+outputs = ["x"]
+step = 0.001
+[controllers.p]
+kind = "pid"
+period = 0.01
+kp = 150.0
+kd = 10.0
+[controllers.pi]
+kind = "pid"
+period = 0.01
+kp = 150.0
+ki = 300.0
+kd = 10.0
+[controllers.lqr]
+kind = "lqr"
+period = 0.01
+measurements = ["x", "v"]
+q_integral = 1000.0
+r = 0.001
+[step]
+size = 0.1
+duration = 10.0
+[[variants]]
+name = "stiff"
+parameters = { k = 80.0 }
+''',
+}
+
+
+def _three_files(tmp_path, monkeypatch, **edits):
+    for name, text in THREE_FILES.items():
+        for old, new in edits.get(name.replace(".", "_"), ()):
+            text = text.replace(old, new)
+        (tmp_path / name).write_text(text)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return tmp_path / "loop.toml"
+
+
+def test_a_new_plant_is_three_files_its_model_its_parameters_its_loop(tmp_path, monkeypatch):
+    """A user's model, parameter file and loop file, nothing else: the
+    proportional loop ends at the final-value theorem's kp/(k + kp) of the
+    step (G(0) = 1/k with the file's k, and the variant's), PI and LQR at
+    the step itself; the margins equal python-control's on the sampled plant."""
+    loop = _three_files(tmp_path, monkeypatch)
+    assert main(["--quiet", "study", "compare", "--loop", str(loop),
+                 "--out", str(tmp_path / "cmp")]) == 0
+    runs = json.loads((tmp_path / "cmp" / "summary.json").read_text())["runs"]
+    fig = {(r["controller"], r["variant"]): r["figures"]["x"] for r in runs}
+    for variant, k in (("nominal", 50.0), ("stiff", 80.0)):
+        assert fig["p", variant]["final_value"] == pytest.approx(0.1 * 150 / (k + 150), rel=1e-4)
+        assert fig["pi", variant]["final_value"] == pytest.approx(0.1, rel=1e-4)
+        assert fig["lqr", variant]["final_value"] == pytest.approx(0.1, rel=1e-4)
+    assert main(["--quiet", "study", "margins", "--loop", str(loop),
+                 "--out", str(tmp_path / "m")]) == 0
+    m = json.loads((tmp_path / "m" / "summary.json").read_text())["controllers"]
+    plant = control.tf([1.0], [2.0, 4.0, 50.0])
+    Pd = control.c2d(plant, 0.01, "zoh")
+    h = 0.01
+    # seen from the loop break, the sampled PD (derivative of the measurement,
+    # backward Euler with the filter tf = h) is kp + kd/(2h) (z - 1)/(z - 1/2)
+    C = 150.0 + control.tf([10.0 / (2 * h), -10.0 / (2 * h)], [1.0, -0.5], h)
+    gm, pm, *_ = control.margin(C * Pd)
+    assert m["p"]["phase_margin_deg"] == pytest.approx(pm, rel=1e-3)
+    assert (m["p"]["gain_margin"] == pytest.approx(gm, rel=1e-3) if math.isfinite(gm)
+            else not math.isfinite(m["p"]["gain_margin"]))
+
+
+@pytest.mark.parametrize("edit,key,expected", [
+    ({"bench_toml": [('unit = "N/m"', 'unit = "N"')]}, "plant.parameter_file",
+     "the unit of model 'spring_mass''s parameter k [N/m]"),
+    ({"bench_toml": [("[params.c]", "[params.zeta]")]}, "plant.parameter_file",
+     "a parameter of model 'spring_mass'"),
+    ({"loop_toml": [('"bench.toml"', '"missing.toml"')]}, "plant.parameter_file",
+     "a parameter file that exists"),
+])
+def test_a_parameter_file_that_does_not_fit_the_model_is_one_line(tmp_path, monkeypatch, capsys,
+                                                                  edit, key, expected):
+    loop = _three_files(tmp_path, monkeypatch, **edit)
+    assert main(["study", "step", "--loop", str(loop), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert f"{loop}: {key}" in err and expected in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_built_in_models_variant_by_name_equals_its_parameters(tmp_path):
+    """builtin = "dc_motor" with the model's variant "heavy rotor" (J
+    doubled) is the same loop as the CasADi motor with J = 0.02 given."""
+    head = """[plant]
+{plant}
+inputs = ["V"]
+outputs = ["w"]
+step = 0.001
+[controllers.pi]
+kind = "pid"
+period = 0.01
+kp = 100.0
+ki = 200.0
+[step]
+size = 1.0
+duration = 3.0
+[[variants]]
+name = "heavy rotor"
+{params}
+"""
+    a = tmp_path / "a.toml"
+    a.write_text(head.format(plant='builtin = "dc_motor"', params=""))
+    b = tmp_path / "b.toml"
+    b.write_text(head.format(plant='model = "toolbox.plants.dc_motor:dc_motor"',
+                             params="parameters = { J = 0.02 }"))
+    ra, rb = run_loop(a, "pi", 0), run_loop(b, "pi", 0)
+    np.testing.assert_array_equal(ra["y"]["w"], rb["y"]["w"])
+    nominal = run_loop(b, "pi")
+    assert not np.allclose(nominal["y"]["w"], rb["y"]["w"])
+
+
+QUAD = """[plant]
+builtin = "quadrotor"
+inputs = ["F"]
+outputs = {outputs}
+step = 0.001
+{plant}
+[controllers.c]
+{controller}
+[step]
+size = {size}
+duration = 1.0
+{tail}
+"""
+
+
+@pytest.mark.parametrize("controller,plant,tail,key,expected", [
+    ('kind = "fuzzy"\nperiod = 0.01', "", "", "controllers.c.period",
+     "is sampled at its gain file's period"),
+    ('kind = "pid"\nkp = 1.0', "", "", "controllers.c.kp", "takes its design from its gain file"),
+    ('kind = "fuzz"', "", "", "controllers.c.kind", '"fuzzy_i"'),
+    ('kind = "fuzzy"', "[plant.limits]\nF = [0.0, 3.0]", "", "plant.limits",
+     "limits its inputs itself"),
+    ('kind = "fuzzy"', "", '[[variants]]\nname = "windy"', "variants[0].name",
+     "one of the quadrotor model's variants: nominal, mass+30%"),
+    ('kind = "fuzzy"', 'parameter_file = "os5"', "", "plant.parameter_file",
+     "no vehicle file"),
+    ('kind = "pid"', "", "", "plant.outputs", "take a reference for: x, y, z, psi"),
+])
+def test_a_quadrotor_loop_file_with_a_mistake_is_one_line(tmp_path, capsys, controller, plant,
+                                                          tail, key, expected):
+    """On the quad-rotor, pid, lqr and fuzzy name its own controllers."""
+    wrong = key == "plant.outputs"
+    loop = tmp_path / "q.toml"
+    loop.write_text(QUAD.format(outputs='["phi"]' if wrong else '["x", "y", "z"]',
+                                size="1.0" if wrong else "[1.0, 1.0, 1.0]",
+                                plant=plant, controller=controller, tail=tail))
+    assert main(["study", "step", "--loop", str(loop), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert f"{loop}: {key}" in err and expected in err, err
