@@ -285,3 +285,27 @@ def test_a_quadrotor_loop_file_with_a_mistake_is_one_line(tmp_path, capsys, cont
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert f"{loop}: {key}" in err and expected in err, err
+
+
+def test_the_objective_table_steers_the_tuner(tmp_path):
+    """[objective] with no overshoot allowed and a heavy weight on it: the
+    tuned PI of the motor overshoots less than the file's PI (1.5 % on the
+    nominal motor) and the objective the tuner reports is the one its table
+    gives when run again with those weights."""
+    from toolbox.analysis.loop_studies import loop_cost, loop_tune
+
+    text = (studies_dir() / "loops" / "dcmotor.toml").read_text()
+    text += "\n[objective]\novershoot_limit = 0.0\novershoot_weight = 100.0\nmax_evaluations = 25\n"
+    loop_file = tmp_path / "m.toml"
+    loop_file.write_text(text)
+    before = run_loop(loop_file, "pi")["figures"]["w"]["overshoot_percent"]
+    s = loop_tune(loop_file, "pi", tmp_path / "t")
+    assert s["evaluations"] == 25 and s["objective"]["overshoot_weight"] == 100.0
+    tuned = json.loads((tmp_path / "t" / "summary.json").read_text())["parameters"]
+    loop = load_loop(loop_file)
+    loop.controllers["pi"] = {**loop.controllers["pi"],
+                              "kp": [tuned["kp[0]"]["after"]], "ki": [tuned["ki[0]"]["after"]]}
+    runs = [run_loop(loop, "pi", v) for v in (None, 0, 1)]
+    assert loop_cost(runs, loop.objective) == pytest.approx(s["objective_after"], rel=1e-9)
+    after = runs[0]["figures"]["w"]["overshoot_percent"]
+    assert before > 1.0 and after < before / 2, (before, after)

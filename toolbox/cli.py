@@ -708,7 +708,7 @@ def _tune(args) -> int:
         from toolbox.analysis.loop_studies import loop_tune
 
         s = loop_tune(args.loop, args.controller, args.out,
-                      max_evaluations=args.max_evaluations or 60,
+                      max_evaluations=args.max_evaluations,
                       progress=None if args.quiet else
                       (lambda text: print(text, file=sys.stderr, flush=True)))
         print(f"{args.controller}: objective {s['objective_before']:.6g} -> "

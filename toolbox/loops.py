@@ -28,6 +28,9 @@ control, and one table per controller to compare::
     name = "heavy rotor"
     parameters = { J = 0.02 }
 
+    [objective]                     # toolbox tune --loop (defaults: loop_studies.OBJECTIVE)
+    overshoot_limit = 5.0           # %
+
 The plant is one of ``fmu = "PATH.fmu"``, ``model = "package.module:function"``
 (a function returning a ``CasadiModel``) or ``builtin = "NAME"`` (an entry of
 :data:`toolbox.plants.MODELS`: ``quadrotor``, ``dc_motor``).
@@ -140,6 +143,20 @@ SCHEMA = config.Table({
         "name": config.Text(nonempty=True),
         "parameters": config.Table(rest=config.Value(), default=dict),
     }), default=list),
+    "objective": config.Table({
+        "itae_weight": config.Number("1/s2", min=0, default=1.0, doc="per unit of the ITAE of "
+                                     "the normalised error"),
+        "overshoot_limit": config.Number("%", min=0, default=5.0, doc="overshoot allowed"),
+        "overshoot_weight": config.Number("1/%", min=0, default=10.0, doc="per percent of "
+                                          "overshoot beyond the limit"),
+        "settling_weight": config.Number("1/s", min=0, default=0.0, doc="per second of "
+                                         "settling time (the run's duration if unsettled)"),
+        "saturation_weight": config.Number("1/s", min=0, default=0.0, doc="per second an "
+                                           "input spends at a limit"),
+        "failure_penalty": config.Number("", min=0, default=1000.0, doc="a response that "
+                                         "diverged or never reached 90 %"),
+        "max_evaluations": config.Number(integer=True, min=1, max=100_000, default=60),
+    }, default=dict),
     "montecarlo": config.Table({
         "samples": config.Number(integer=True, min=1, max=1_000_000, default=100),
         "seed": config.Number(integer=True, min=0, default=1),
@@ -165,6 +182,7 @@ class Loop:
     duration: float
     variants: list = field(default_factory=list)
     montecarlo: dict = field(default_factory=dict)   # samples, seed, parameters: name -> (lo, hi)
+    objective: dict = field(default_factory=dict)    # the weights of toolbox tune --loop
 
     def limit(self, name: str) -> tuple[float, float]:
         return self.limits.get(name, (-math.inf, math.inf))
@@ -281,7 +299,8 @@ def load_loop(path) -> Loop:
                 for k, v in enumerate(data["variants"])]
     return Loop(str(path), data["title"] or path.stem, pl, list(pl["inputs"]),
                 list(pl["outputs"]), pl["step"], {**file_values, **pl["parameters"]}, limits,
-                data["controllers"], size, data["step"]["duration"], variants, mc)
+                data["controllers"], size, data["step"]["duration"], variants, mc,
+                data["objective"])
 
 
 _GENERIC_KEYS = ("kp", "ki", "kd", "tf", "q", "q_integral", "r", "measurements", "e_max", "s_e",

@@ -465,23 +465,38 @@ def _tunable(c: dict) -> list[tuple[str, int]]:
     return out
 
 
-def loop_cost(runs: list[dict], overshoot_limit: float = 5.0) -> float:
-    """The default objective of :func:`loop_tune`: over the runs (nominal
-    and every variant) and controlled outputs, the ITAE of the normalised
-    error (s^2), plus 10 per percent of overshoot beyond ``overshoot_limit``,
-    plus 1000 for a response that diverged or never reached 90 %."""
+#: the objective's weights when a loop file has no ``[objective]``
+OBJECTIVE = {"itae_weight": 1.0, "overshoot_limit": 5.0, "overshoot_weight": 10.0,
+             "settling_weight": 0.0, "saturation_weight": 0.0, "failure_penalty": 1000.0}
+
+
+def loop_cost(runs: list[dict], objective: dict | None = None) -> float:
+    """The objective of :func:`loop_tune` (the loop file's ``[objective]``,
+    defaults :data:`OBJECTIVE`): over the runs (nominal and every variant)
+    and controlled outputs, ``itae_weight`` times the ITAE of the normalised
+    error (s^2), plus ``overshoot_weight`` per percent of overshoot beyond
+    ``overshoot_limit``, plus ``settling_weight`` per second of settling
+    time (the run's length when it never settles), plus ``failure_penalty``
+    for a response that diverged or never reached 90 %; plus
+    ``saturation_weight`` per second an input spent at its limit."""
+    w = {**OBJECTIVE, **{k: v for k, v in (objective or {}).items() if k in OBJECTIVE}}
     J = 0.0
     for r in runs:
+        J += w["saturation_weight"] * sum(r.get("saturation_s", {}).values())
         for o, m in r["figures"].items():
             if m["diverged"] or not m["reached"]:
-                J += 1000.0
+                J += w["failure_penalty"]
                 continue
             span = abs(r["targets"][o] - r["start"][o])
-            J += m["itae"] / span + 10.0 * max(0.0, m["overshoot_percent"] - overshoot_limit)
+            settle = m["settling_time_s"] if math.isfinite(m["settling_time_s"]) else \
+                float(r["time"][-1] - r["time"][0])
+            J += (w["itae_weight"] * m["itae"] / span + w["settling_weight"] * settle
+                  + w["overshoot_weight"] * max(0.0, m["overshoot_percent"]
+                                                - w["overshoot_limit"]))
     return J
 
 
-def loop_tune(loop_file, controller: str, out, *, max_evaluations: int = 60,
+def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = None,
               progress=None) -> dict:
     """Tune one controller of the loop file on :func:`loop_cost` over the
     nominal plant and every variant: Nelder-Mead (SciPy) in the log of its
@@ -500,6 +515,8 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int = 60,
         raise ToolboxError(f"{loop.path}: no controller '{controller}'; the file has "
                            + ", ".join(loop.controllers))
     _generic(loop, controller, "tuning", "toolbox tune --controller")
+    if max_evaluations is None:
+        max_evaluations = loop.objective.get("max_evaluations", 60)
     base = loop.controllers[controller]
     keys = _tunable(base)
     if not keys:
@@ -528,7 +545,7 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int = 60,
         trial.controllers = {**loop.controllers, controller: table_of(x)}
         try:
             runs = [run_loop(trial, controller, v) for v in [None, *range(len(loop.variants))]]
-            J = loop_cost(runs)
+            J = loop_cost(runs, loop.objective)
         except Exception as exc:          # a gain set that cannot be designed (LQR)
             J, runs = 1e6, exc
         history.append((float(J), [float(v) for v in np.exp(x)]))
@@ -545,6 +562,8 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int = 60,
     tuned = table_of(np.log(best_v))
     names = [f"{k}[{i}]" if i >= 0 else k for k, i in keys]
     summary = {"loop_file": str(loop_file), "controller": controller,
+               "objective": {**OBJECTIVE, **{k: v for k, v in loop.objective.items()
+                                             if k in OBJECTIVE}},
                "objective_before": J0, "objective_after": best_J,
                "evaluations": len(history),
                "parameters": {n: {"before": float(np.exp(a)), "after": b}
