@@ -190,7 +190,7 @@ def test_a_new_plant_is_three_files_its_model_its_parameters_its_loop(tmp_path, 
     # seen from the loop break, the sampled PD (derivative of the measurement,
     # backward Euler with the filter tf = h) is kp + kd/(2h) (z - 1)/(z - 1/2)
     C = 150.0 + control.tf([10.0 / (2 * h), -10.0 / (2 * h)], [1.0, -0.5], h)
-    gm, pm, *_ = control.margin(C * Pd)
+    gm, pm, *_ = control.stability_margins(C * Pd, method="frd")
     assert m["p"]["phase_margin_deg"] == pytest.approx(pm, rel=1e-3)
     assert (m["p"]["gain_margin"] == pytest.approx(gm, rel=1e-3) if math.isfinite(gm)
             else not math.isfinite(m["p"]["gain_margin"]))
@@ -309,3 +309,82 @@ def test_the_objective_table_steers_the_tuner(tmp_path):
     assert loop_cost(runs, loop.objective) == pytest.approx(s["objective_after"], rel=1e-9)
     after = runs[0]["figures"]["w"]["overshoot_percent"]
     assert before > 1.0 and after < before / 2, (before, after)
+
+
+TWO_MOTORS = '''
+from toolbox.core.casadi_model import ModelBuilder
+
+
+def build():
+    """Two motors in one model, the second with a heavier rotor; each
+    voltage also drives the other armature by the factor c (coupled)."""
+    mb = ModelBuilder("two_motors", "two DC motors")
+    i1, w1, i2, w2 = (mb.state(n) for n in ("i1", "w1", "i2", "w2"))
+    V1, V2 = mb.input("V1", default=0.0), mb.input("V2", default=0.0)
+    c = mb.param("c", COUPLING)
+    R, L, K, J, b = 1.0, 0.5, 0.01, 0.01, 0.1
+    mb.derivative(i1, (V1 + c * V2 - R * i1 - K * w1) / L)
+    mb.derivative(w1, (K * i1 - b * w1) / J)
+    mb.derivative(i2, (V2 + c * V1 - R * i2 - K * w2) / L)
+    mb.derivative(w2, (K * i2 - b * w2) / (2 * J))
+    mb.output("w1", w1)
+    mb.output("w2", w2)
+    return mb.build()
+'''
+
+
+@pytest.mark.parametrize("coupling", [0.0, 0.3])
+def test_margins_of_a_two_input_loop_one_loop_at_a_time(tmp_path, monkeypatch, coupling):
+    """Two PI loops broken one at a time, the other closed. Decoupled, each
+    loop's margins are the single motor's (python-control on its ZOH
+    model). Coupled, each loop's frequency response equals the scalar
+    algebra of the 2 x 2 loop G = C P (negative feedback) on the unit circle,
+    L_i = G_ii - G_io G_oi / (1 + G_oo), from python-control's SISO models."""
+    module = f"two_motors_{int(coupling * 10)}"       # one module per coupling
+    (tmp_path / f"{module}.py").write_text(TWO_MOTORS.replace("COUPLING", repr(coupling)))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    loop = tmp_path / "two.toml"
+    loop.write_text("""[plant]
+model = "MODULE:build"
+inputs = ["V1", "V2"]
+outputs = ["w1", "w2"]
+step = 0.001
+[controllers.pi]
+kind = "pid"
+period = 0.01
+kp = [100.0, 60.0]
+ki = [200.0, 100.0]
+[step]
+size = [1.0, 1.0]
+duration = 5.0
+""".replace("MODULE", module))
+    from toolbox.analysis.loop_studies import loop_margins
+
+    m = loop_margins(loop, "pi")
+    assert [q["input"] for q in m["loops"]] == ["V1", "V2"] and m["closed_loop_stable"]
+    h = 0.01
+    z = control.tf([1, 0], [1], h)
+    # forward-Euler integral: C(z) = kp + ki h / (z - 1)
+    pi = [kp + ki * h / (z - 1) for kp, ki in ((100.0, 200.0), (60.0, 100.0))]
+    R, L, K, J, b = 1.0, 0.5, 0.01, 0.01, 0.1
+    motors = [control.c2d(control.tf([K], [j * L, j * R + b * L, b * R + K ** 2]), h, "zoh")
+              for j in (J, 2 * J)]
+    if coupling == 0.0:
+        for q, c, p in zip(m["loops"], pi, motors):
+            gm, pm = control.stability_margins(c * p, method="frd")[:2]
+            assert q["phase_margin_deg"] == pytest.approx(pm, rel=1e-6)
+            assert q["gain_margin"] == pytest.approx(gm, rel=1e-6) if math.isfinite(gm) \
+                else not math.isfinite(q["gain_margin"])
+        return
+    # w_k = P_k (V_k + c V_other): the 2 x 2 plant, entry by entry
+    P = [[motors[0], coupling * motors[0]], [coupling * motors[1], motors[1]]]
+    zs = np.exp(1j * np.logspace(-2, np.log10(np.pi / h) - 0.01, 200) * h)
+    for i in (0, 1):
+        o = 1 - i
+        G = [[np.array([pi[r](zk) * P[r][c](zk) for zk in zs]) for c in (0, 1)]
+             for r in (0, 1)]
+        expected = G[i][i] - G[i][o] * G[o][i] / (1 + G[o][o])
+        ours = np.array([complex(np.asarray(m["L_all"][i](zk)).ravel()[0]) for zk in zs])
+        np.testing.assert_allclose(ours, expected, rtol=1e-8)
+    assert m["loops"][0]["phase_margin_deg"] != pytest.approx(
+        control.stability_margins(pi[0] * motors[0], method="frd")[1], rel=1e-3)  # coupled

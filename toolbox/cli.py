@@ -594,11 +594,13 @@ def _study(args) -> int:
         names = tuple(c.strip() for c in args.controllers.split(",") if c.strip()) \
             if args.controllers else None
         s = loop_margins_study(args.loop, out, names)
-        for c, m in s["controllers"].items():
-            print(f"{c}: gain margin {m['gain_margin']:.3g}, phase margin "
-                  f"{m['phase_margin_deg']:.3g} deg at {m['gain_crossover_rad_s']:.3g} rad/s, "
-                  f"delay margin {m['delay_margin_s']:.3g} s"
-                  + ("" if m["closed_loop_stable"] else " (closed loop UNSTABLE)"))
+        for c, r in s["controllers"].items():
+            for m in r["loops"]:
+                at = f" at {m['input']}" if len(r["loops"]) > 1 else ""
+                print(f"{c}{at}: gain margin {m['gain_margin']:.3g}, phase margin "
+                      f"{m['phase_margin_deg']:.3g} deg at {m['gain_crossover_rad_s']:.3g} "
+                      f"rad/s, delay margin {m['delay_margin_s']:.3g} s"
+                      + ("" if r["closed_loop_stable"] else " (closed loop UNSTABLE)"))
         print(f"table {out.resolve() / 'table.md'}")
         return 0
     if args.study_command == "margins":

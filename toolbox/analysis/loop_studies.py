@@ -331,8 +331,9 @@ def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
     the controller's period (exact at the samples), in series with the
     controller's own linearisation (a fuzzy controller by its small-signal
     model: the module replaced by its slopes at the origin), negative
-    feedback. python-control's ``stability_margins`` on ``L(z)``. One actuated
-    input for now."""
+    feedback. python-control's ``stability_margins`` on ``L(z)``; with several
+    actuated inputs, one loop at a time (:func:`broken_at`: the others
+    closed), ``loops`` holding each and the top-level figures the first's.""" 
     import casadi as ca
     import control
 
@@ -340,11 +341,6 @@ def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
 
     loop = loop if isinstance(loop, Loop) else load_loop(loop)
     _generic(loop, controller, "margins", "toolbox study margins --controller")
-    if len(loop.inputs) != 1:
-        from toolbox.errors import ToolboxError
-
-        raise ToolboxError(f"{loop.path}: margins of loops with {len(loop.inputs)} actuated "
-                           "inputs are not supported yet (one input: the loop broken there)")
     c = loop.controllers[controller]
     h = c["period"]
     A, B, C, D, names, x0, u0, y0 = plant_linearization(loop)
@@ -366,23 +362,52 @@ def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
     # the controller's inputs are ref (nr) then the measurements: keep the latter
     Ac, Bc, Cc = _used_states(Ac, Bc[:, nr:], Cc)
     Kc = control.ss(Ac, Bc, Cc, Dc[:, nr:], h)
-    L = -Kc * Pd                            # u -> y -> u, the feedback sign included
+    G = -Kc * Pd                            # u -> y -> u as a negative-feedback loop
+    cl = control.feedback(Pd, -Kc)          # u = Kc y
+    cl = np.linalg.eigvals(cl.A) if cl.nstates else np.zeros(0)
+    loops = [_margins(broken_at(G, i), name) for i, name in enumerate(loop.inputs)]
+    return {"controller": controller, "kind": c["kind"], **loops[0],
+            "loops": [{k: v for k, v in m.items() if k != "L"} for m in loops],
+            "closed_loop_stable": bool(np.all(np.abs(cl) < 1)),
+            "how": "small-signal model (the fuzzy module by its slopes at the origin)"
+            if c["kind"] == "fuzzy" else "the controller's own linearisation",
+            "L_all": [m["L"] for m in loops]}
+
+
+def broken_at(G, i: int):
+    """The loop transfer at input ``i`` of the square MIMO loop ``G`` (input
+    commands to the commands they cause, negative feedback: python-control's
+    convention), the other loops closed: ``G_ii - G_io (I + G_oo)^-1 G_oi``,
+    as a state-space system (the one-loop-at-a-time margins of MATLAB's
+    ``loopmargin``)."""
+    import control
+
+    A, B, C, D = (np.asarray(m, float) for m in (G.A, G.B, G.C, G.D))
+    n = D.shape[0]
+    o = [k for k in range(n) if k != i]
+    if not o:
+        return G
+    M = np.linalg.inv(np.eye(len(o)) + D[np.ix_(o, o)])
+    Bi, Bo, Ci, Co = B[:, [i]], B[:, o], C[[i]], C[o]
+    Doi, Dio, Dii = D[np.ix_(o, [i])], D[np.ix_([i], o)], D[np.ix_([i], [i])]
+    return control.ss(A - Bo @ M @ Co, Bi - Bo @ M @ Doi, Ci - Dio @ M @ Co,
+                      Dii - Dio @ M @ Doi, G.dt)
+
+
+def _margins(L, name: str) -> dict:
+    """python-control's stability margins of the SISO loop ``L`` at input ``name``."""
     import warnings
+
+    import control
 
     with warnings.catch_warnings():         # its fall-back to the frequency-response method
         warnings.simplefilter("ignore", UserWarning)
         gm, pm, sm, wpc, wgc, wms = control.stability_margins(L)
-    cl = control.feedback(Pd, -Kc)          # u = Kc y
-    cl = np.linalg.eigvals(cl.A) if cl.nstates else np.zeros(0)
-    return {"controller": controller, "kind": c["kind"], "input": loop.inputs[0],
-            "gain_margin": float(gm), "phase_margin_deg": float(pm),
+    return {"input": name, "gain_margin": float(gm), "phase_margin_deg": float(pm),
             "stability_margin": float(sm), "phase_crossover_rad_s": float(wpc),
             "gain_crossover_rad_s": float(wgc),
             "delay_margin_s": float(np.deg2rad(pm) / wgc) if np.isfinite(pm) and wgc > 0
-            else math.inf,
-            "closed_loop_stable": bool(np.all(np.abs(cl) < 1)),
-            "how": "small-signal model (the fuzzy module by its slopes at the origin)"
-            if c["kind"] == "fuzzy" else "the controller's own linearisation", "L": L}
+            else math.inf, "L": L}
 
 
 def _used_states(A, B, C):
@@ -408,13 +433,14 @@ def loop_margins_study(loop_file, out, controllers=None) -> dict:
     rows = ["| controller | kind | input | gain margin | phase margin [deg] | gain crossover "
             "[rad/s] | delay margin [s] | closed loop |", "|---|---|---|---|---|---|---|---|"]
     for r in res:
-        rows.append(f"| {r['controller']} | {r['kind']} | {r['input']} | {r['gain_margin']:.3g} | "
-                    f"{r['phase_margin_deg']:.3g} | {r['gain_crossover_rad_s']:.3g} | "
-                    f"{r['delay_margin_s']:.3g} | "
-                    f"{'stable' if r['closed_loop_stable'] else 'UNSTABLE'} |")
+        for m in r["loops"]:
+            rows.append(f"| {r['controller']} | {r['kind']} | {m['input']} | "
+                        f"{m['gain_margin']:.3g} | {m['phase_margin_deg']:.3g} | "
+                        f"{m['gain_crossover_rad_s']:.3g} | {m['delay_margin_s']:.3g} | "
+                        f"{'stable' if r['closed_loop_stable'] else 'UNSTABLE'} |")
     summary = {"loop_file": str(loop_file), "title": loop.title,
-               "controllers": {r["controller"]: {k: v for k, v in r.items() if k != "L"}
-                               for r in res}}
+               "controllers": {r["controller"]: {k: v for k, v in r.items()
+                                                 if k not in ("L", "L_all")} for r in res}}
     with output_folder(out) as folder:
         _bode(folder / "bode.png", res, loop.title)
         (folder / "table.md").write_text("\n".join(rows) + "\n")
@@ -426,13 +452,14 @@ def _bode(path: Path, res: list, title: str) -> None:
     fig = figure(figsize=(8, 6))
     ag, ap = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
     for r in res:
-        L = r["L"]
-        w = np.logspace(-2, np.log10(np.pi / L.dt) - 1e-6, 600)
-        resp = L(np.exp(1j * w * L.dt))
-        resp = np.asarray(resp).reshape(-1)
-        ag.semilogx(w, 20 * np.log10(np.abs(resp)), label=f"{r['controller']} (GM "
-                    f"{r['gain_margin']:.3g}, PM {r['phase_margin_deg']:.3g} deg)")
-        ap.semilogx(w, np.degrees(np.unwrap(np.angle(resp))), label=r["controller"])
+        for L, m in zip(r["L_all"], r["loops"]):
+            w = np.logspace(-2, np.log10(np.pi / L.dt) - 1e-6, 600)
+            resp = L(np.exp(1j * w * L.dt))
+            resp = np.asarray(resp).reshape(-1)
+            name = r["controller"] + (f" at {m['input']}" if len(r["loops"]) > 1 else "")
+            ag.semilogx(w, 20 * np.log10(np.abs(resp)), label=f"{name} (GM "
+                        f"{m['gain_margin']:.3g}, PM {m['phase_margin_deg']:.3g} deg)")
+            ap.semilogx(w, np.degrees(np.unwrap(np.angle(resp))), label=name)
     ag.axhline(0, color="k", lw=0.7)
     ap.axhline(-180, color="k", lw=0.7, ls=":")
     ag.set_ylabel("|L| [dB]")
