@@ -9,7 +9,8 @@ from setuptools import setup
 from setuptools.command.build_py import build_py
 
 DATA = (("models", "**/*.toml"), ("studies", "scenarios/*.toml"),
-        ("studies", "specs/*.toml"), ("studies", "loops/*.toml"), ("studies", "tune.toml"),
+        ("studies", "specs/*.toml"), ("studies", "specs/*.csv"), ("studies", "loops/*.toml"),
+        ("studies", "tune.toml"),
         ("studies", "montecarlo.toml"))
 
 

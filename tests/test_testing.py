@@ -225,7 +225,9 @@ def test_a_controller_fmu_without_the_ports_is_refused(lag, tmp_path):
         testing.step_response(controller=lag, axis="z")
 
 
-@pytest.mark.parametrize("spec", ["fmu_lag", "fuzzy", "linear"])
+# every spec file of studies/specs also runs as pytest items (the plugin:
+# testpaths); here one goes through `toolbox test` and its JUnit file
+@pytest.mark.parametrize("spec", ["fmu_lag"])
 def test_the_example_requirement_files_pass(tmp_path, spec, capsys):
     from pathlib import Path
 
@@ -249,3 +251,168 @@ def test_a_dask_scheduler_gives_the_same_table(tmp_path, capsys):
                                   dashboard_address=None) as cluster:
         assert main(["test", str(spec), "--scheduler", cluster.scheduler_address]) == 0
     assert capsys.readouterr().out == local
+
+
+# ------------------------------------------------------------ beyond a step at 0
+def test_a_feedthrough_step_starts_from_the_output_before_the_step(tmp_path):
+    """y = k u: the initial value is k u0 (the output at the input's start
+    value), not the already-stepped first sample; the jump is the response."""
+    gain = str(build_example("gain", tmp_path, 2))
+    r = testing.step_response(fmu=gain, input="u", output="y", size=2.0, duration=1.0,
+                              step=0.01, start={"k": 3.0})
+    assert r.initial["y"] == 0.0 and r.y["y"][0] == 6.0 and r.target["y"] == 6.0
+    m = r.metrics["y"]
+    assert m["rise_time_s"] == 0.0 and m["overshoot_percent"] == 0.0 and m["iae"] == 0.0
+
+
+def test_a_delayed_step_after_settling_has_the_lags_analytic_figures(lag):
+    """2 s at rest, the step 1.5 s into the response: rise T ln 9 and IAE T
+    counted from the step, to the 1 ms sample."""
+    r = testing.step_response(fmu=lag, input="u", output="y", settle=2.0, step_time=1.5,
+                              duration=5.0, step=0.001, start={"T": T}, target=1.0)
+    assert r.time[0] == 0.0 and r.time[-1] == pytest.approx(6.5)
+    assert np.all(r.y["y"][r.time < 1.5 - 1e-9] == 0.0)
+    m = r.metrics["y"]
+    assert m["rise_time_s"] == pytest.approx(T * math.log(9), abs=1e-3)
+    assert m["iae"] == pytest.approx(T, rel=1e-3)
+
+
+def test_the_van_der_pol_free_response_has_its_limit_cycle_period(tmp_path):
+    """No input: the oscillator from its start values; mu = 1 has the
+    period 6.6633 s (the limit cycle's, known to 1e-4)."""
+    vdp = str(build_example("vdp", tmp_path, 2))
+    r = testing.step_response(fmu=vdp, output="x0", duration=40.0, step=0.01)
+    assert r.period_s == pytest.approx(6.6633, abs=1e-3)
+    assert r.initial["x0"] == 2.0
+
+
+def test_an_unsettled_response_with_the_default_target_warns(lag, tmp_path, capsys):
+    """The default target (the final value) of a lag stopped after 2 T moves
+    by e^-1.6 of the step in its last 10 %: a warning in the response, the
+    table and the JUnit file; none once the lag has settled."""
+    short = testing.step_response(fmu=lag, input="u", output="y", duration=1.0, step=0.01,
+                                  start={"T": T})
+    assert len(short.warnings) == 1 and "still moves" in short.warnings[0]
+    long = testing.step_response(fmu=lag, input="u", output="y", duration=10.0, step=0.01,
+                                 start={"T": T})
+    assert long.warnings == []
+    spec = tmp_path / "s.toml"
+    spec.write_text(f"""[[test]]
+name = "short lag"
+fmu = "{lag}"
+input = "u"
+output = "y"
+duration = 1.0
+step = 0.01
+start = {{ T = {T} }}
+[test.require]
+overshoot_max_pct = 1.0
+""")
+    assert main(["test", str(spec), "--junit", str(tmp_path / "j.xml")]) == 0
+    assert "(warning)" in capsys.readouterr().out
+    tc = next(ET.parse(tmp_path / "j.xml").getroot().iter("testcase"))
+    props = {p.get("name"): p.get("value") for p in tc.iter("property")}
+    assert "still moves" in props["warning"] and props["overshoot_max_pct.limit"] == "1.0"
+    assert float(props["y.rise_time_s"]) > 0 and "still moves" in tc.find("system-out").text
+
+
+@pytest.mark.parametrize("edit,key,expected", [
+    ('stimulus = "table"', "test 'x'.table", "exactly when stimulus"),
+    ('stimulus = "table"\ntable = "t.csv"', "test 'x'.table", "the header must be 'time,NAME'"),
+    ('stimulus = "ramp"\ninput = "REMOVE"', "test 'x'.stimulus", "a free response"),
+    ('fmi = 2\nfmu = "example:statespace"', "test 'x'.fmi", "an FMI version example"),
+])
+def test_a_bad_stimulus_is_one_line(tmp_path, capsys, lag, edit, key, expected):
+    (tmp_path / "t.csv").write_text("t,u\n0,1\n")
+    text = f"""[[test]]
+name = "x"
+fmu = "{lag}"
+input = "u"
+output = "y"
+{edit}
+"""
+    if "REMOVE" in edit:
+        text = text.replace('input = "u"\n', "").replace('input = "REMOVE"\n', "")
+    if "statespace" in edit:
+        text = text.replace(f'fmu = "{lag}"\n', "")
+    spec = tmp_path / "s.toml"
+    spec.write_text(text)
+    assert main(["test", str(spec)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and f"{spec}: {key}" in err and expected in err, err
+
+
+def test_an_element_the_fmu_lacks_is_named_with_the_ports(tmp_path):
+    from toolbox.errors import ConfigurationError
+    from toolbox.fmi.examples import build_standalone
+
+    ss = str(build_standalone("statespace", tmp_path, 3))
+    with pytest.raises(ConfigurationError, match=r"no scalar input 'u\[7\]'; inputs: u\[0\.\."):
+        testing.step_response(fmu=ss, input="u[7]", output="y[0]", duration=1.0, step=0.01)
+
+
+def test_k_selects_tests_by_name(tmp_path, capsys, lag):
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "studies" / "specs" / "fmu_lag.toml"
+    assert main(["test", str(path), "-k", "FMI 3", "--junit", str(tmp_path / "j.xml")]) == 0
+    names = [tc.get("name") for tc in ET.parse(tmp_path / "j.xml").getroot().iter("testcase")]
+    assert names == ["lag step, FMI 3"]
+    assert main(["test", str(path), "-k", "not fmi 3 and lag"]) == 0
+    assert "lag step meets its time constant" in capsys.readouterr().out
+    assert main(["test", str(path), "-k", "nothing"]) == 2
+    assert "no test matches -k 'nothing'" in capsys.readouterr().err
+
+
+def test_pytest_collects_a_requirement_file(tmp_path, lag):
+    """`pytest FILE.toml`: one item per [[test]]; a failure names the
+    requirement, the measured value and the limit, with no toolbox frames;
+    pytest's own --junitxml carries the limits; a malformed file fails at
+    collection with its one-line error."""
+    import subprocess
+    import sys
+
+    spec = tmp_path / "lag_spec.toml"
+    spec.write_text(f"""[[test]]
+name = "quick enough"
+fmu = "{lag}"
+input = "u"
+output = "y"
+duration = 5.0
+step = 0.01
+start = {{ T = {T} }}
+target = 1.0
+[test.require]
+rise_max_s = 1.2
+
+[[test]]
+name = "too quick"
+fmu = "{lag}"
+input = "u"
+output = "y"
+duration = 5.0
+step = 0.01
+start = {{ T = {T} }}
+target = 1.0
+[test.require]
+rise_max_s = 0.5
+""")
+    junit = tmp_path / "j.xml"
+    run = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", str(spec),
+                          f"--junitxml={junit}", "-q", "--rootdir", str(tmp_path)],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert run.returncode == 1, run.stdout + run.stderr
+    assert "1 failed, 1 passed" in run.stdout
+    assert "rise_max_s: rise time (10-90 %) (y) 1.1 s, required <= 0.5 s" in run.stdout
+    assert "toolbox/" not in run.stdout.split("short test summary")[0].replace(str(spec), "")
+    cases = {tc.get("name"): tc for tc in ET.parse(junit).getroot().iter("testcase")}
+    assert set(cases) == {"quick enough", "too quick"} and cases["too quick"].find("failure") \
+        is not None
+    props = {p.get("name"): p.get("value") for p in cases["quick enough"].iter("property")}
+    assert props["rise_max_s.limit"] == "1.2" and float(props["rise_max_s"]) == \
+        pytest.approx(T * math.log(9), abs=0.01)
+    spec.write_text(spec.read_text().replace("rise_max_s = 0.5", "rise_max_s = -1"))
+    run = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", str(spec),
+                          "-q", "--rootdir", str(tmp_path)],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert run.returncode == 2 and "require.rise_max_s" in run.stdout, run.stdout

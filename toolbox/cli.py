@@ -740,9 +740,9 @@ def _test(args) -> int:
     from toolbox import testing
     from toolbox.files import atomic_write
 
-    specs = testing.load_spec(args.file)          # a bad file: exit 2 before running
+    specs = testing.select(testing.load_spec(args.file), args.k, args.file)   # exit 2 first
     results = testing.run_spec(args.file, workers=args.workers, scheduler=args.scheduler,
-                               progress=_progress(args))
+                               progress=_progress(args), pattern=args.k)
     sys.stdout.write(testing.table(results))
     if args.out:      # the folder and the JUnit file put in place together
         folder = testing.write_outputs(results, args.file, args.out, junit=args.junit)
@@ -1028,6 +1028,8 @@ def _parser() -> argparse.ArgumentParser:
     te.add_argument("--out", type=Path, help="folder for responses, plots and summary.json")
     te.add_argument("--workers", type=int, help="local processes (default: all cores)")
     te.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
+    te.add_argument("-k", metavar="PATTERN", help="only the tests whose name contains PATTERN "
+                    "(case-insensitive; 'not X', 'A or B', 'A and B' as in pytest)")
     te.set_defaults(func=_test)
     fz = sub.add_parser("fuzzy", help="fuzzy systems as MATLAB FIS, IEC 61131-7 FCL, FLL"
                         ).add_subparsers(dest="fuzzy_command", required=True)

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import time as _time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -65,7 +66,11 @@ REQUIREMENTS = {
     "peak_tilt_max_rad": ("peak tilt", "rad", "loop"),
     "saturation_max_s": ("time in saturation", "s", "loop"),
     "settling_spread_max_pct": ("settling spread of the axes", "%", "xyz"),
+    "period_min_s": ("oscillation period", "s", "fmu"),
+    "period_max_s": ("oscillation period", "s", "fmu"),
 }
+#: requirements that are lower bounds
+_LOWER = ("final_value_min", "period_min_s")
 _METRIC = {"overshoot_max_pct": "overshoot_percent", "rise_max_s": "rise_time_s",
            "settling_max_s": "settling_time_s", "steady_state_error_max": "steady_state_error",
            "iae_max": "iae"}
@@ -106,11 +111,18 @@ class StepResponse:
     status: str = "finished"
     unit: str = ""
     axis: str = ""
+    warnings: list = field(default_factory=list)
+    period_s: float | None = None
 
     def measured(self, key: str) -> tuple[float, str]:
         """The measured value of requirement ``key`` and where (the worst
         signal's name); NaN when it cannot be measured (never reached)."""
+        if key in ("period_min_s", "period_max_s"):
+            (s, _), = self.y.items()
+            return (math.nan if self.period_s is None else float(self.period_s)), s
         if key in _METRIC:
+            if not self.metrics:             # a free response that ends where it started
+                return math.nan, ""
             vals = {s: m[_METRIC[key]] for s, m in self.metrics.items()}
             worst = max(vals, key=lambda s: (math.inf if math.isnan(vals[s]) else vals[s]))
             return float(vals[worst]), worst
@@ -141,7 +153,7 @@ class Verdict:
 
     def describe(self) -> str:
         what, unit, _ = REQUIREMENTS[self.requirement]
-        rel = ">=" if self.requirement == "final_value_min" else "<="
+        rel = ">=" if self.requirement in _LOWER else "<="
         at = f" ({self.where})" if self.where else ""
         u = "" if not unit else unit if unit == "%" else f" {unit}"
         m = "not reached" if math.isnan(self.measured) else f"{self.measured:.6g}{u}"
@@ -154,7 +166,7 @@ def check(resp: StepResponse, requirements: Mapping[str, float]) -> list[Verdict
     for key, limit in requirements.items():
         _applicable(key, resp.kind, resp.axis, where="check()")
         value, where = resp.measured(key)
-        ok = (value >= limit) if key == "final_value_min" else (value <= limit)
+        ok = (value >= limit) if key in _LOWER else (value <= limit)
         out.append(Verdict(key, float(limit), value, where, bool(ok and not math.isnan(value))))
     return out
 
@@ -162,6 +174,7 @@ def check(resp: StepResponse, requirements: Mapping[str, float]) -> list[Verdict
 def assert_step(resp: StepResponse, **requirements: float) -> list[Verdict]:
     """Raise an ``AssertionError`` naming every violated requirement with its
     measured value; return the verdicts when all hold."""
+    __tracebackhide__ = True               # pytest shows the caller's line, not ours
     for key in requirements:
         if key not in REQUIREMENTS:
             raise TypeError(f"assert_step: unknown requirement '{key}'; requirements: "
@@ -183,6 +196,8 @@ def _applicable(key, kind, axis, *, where):
         return
     if scope == "loop" and kind != "loop":
         raise ConfigurationError(f"{where}: '{key}' applies to quad-rotor loops only")
+    if scope == "fmu" and kind != "fmu":
+        raise ConfigurationError(f"{where}: '{key}' applies to plain FMUs only")
     if scope == "xyz" and axis != "xyz":
         raise ConfigurationError(f"{where}: '{key}' applies to xyz steps only")
     if scope == "single" and axis == "xyz":
@@ -196,16 +211,24 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
                   fmu: str | None = None, input: str | None = None, output: str | None = None,
                   step: float | None = None, start: Mapping[str, Any] | None = None,
                   target: float | None = None, name: str = "step",
-                  loop: str | None = None) -> StepResponse:
+                  loop: str | None = None, step_time: float = 0.0, settle: float = 0.0,
+                  stimulus: str = "step", table=None) -> StepResponse:
     """Run one step and measure it.
 
     Either a quad-rotor loop (``controller``: ``fuzzy``, ``pid``, ``lqr`` or
     a controller FMU's path; ``plant``: ``native``, ``fmu`` or a plant FMU's
     path; ``axis`` x, y, z, yaw or xyz; ``size`` m, rad for yaw; ``variant``
-    one of the comparison study's), or a plain FMU (``fmu``, with ``input``
-    stepped by ``size`` from its start value at t = 0, ``output`` measured,
-    the communication ``step`` in s, ``start`` values; the target is
-    ``target`` or the final value). ``duration`` in s.
+    one of the comparison study's), or a plain FMU (``fmu``): ``input``
+    driven from its start value by ``stimulus`` (``step`` of ``size`` at
+    ``step_time`` s, ``ramp`` of slope ``size`` per s from ``step_time``, or
+    ``table`` = ``(times, values)``), after ``settle`` s at the start value
+    (not part of the response); no ``input``: the free response from the
+    start values. ``output`` is measured (an array element by its FMI name,
+    ``y[2]``); the initial value is the output just before the stimulus (with
+    direct feedthrough the jump at the step counts in the response), the
+    target ``target`` or the final value (a warning when the response has not
+    settled in the last 10 % of the run). ``step`` is the communication
+    step (s), ``start`` start values by name, ``duration`` s from the stimulus on.
     """
     if loop is not None:
         return _loopfile_step(name, loop, controller, variant)
@@ -213,7 +236,8 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
         raise ConfigurationError("step_response: give either controller= (a quad-rotor "
                                  "loop) or fmu= (a plain FMU)")
     if fmu is not None:
-        return _fmu_step(name, fmu, input, output, size, duration, step, start, target)
+        return _fmu_step(name, fmu, input, output, size, duration, step, start, target,
+                         step_time=step_time, settle=settle, stimulus=stimulus, table=table)
     return _loop_step(name, controller, plant, axis, size, variant, duration)
 
 
@@ -261,55 +285,184 @@ def _axis_target(axis, size, s):
     return float(size)
 
 
-def _fmu_step(name, path, input, output, size, duration, step, start, target):
+def stimulus_function(kind: str, u0: float, size: float, at: float, table=None):
+    """The input ``u(t)`` of a test: ``step`` (``u0``, then ``u0 + size``
+    from ``at`` s on), ``ramp`` (``u0 + size (t - at)`` from ``at`` on: ``size``
+    is the slope per s) or ``table`` (``(times, values)``, linear between the
+    points, held outside them, times counted from ``at``)."""
+    if kind == "step":
+        return lambda t: u0 + size if t >= at - 1e-12 else u0
+    if kind == "ramp":
+        return lambda t: u0 + size * max(0.0, t - at)
+    if kind == "table":
+        times, values = (np.asarray(a, float) for a in table)
+        return lambda t: float(np.interp(t - at, times, values))
+    raise ConfigurationError(f"unknown stimulus '{kind}': use step, ramp or table")
+
+
+def read_table(path) -> tuple[np.ndarray, np.ndarray]:
+    """A stimulus table: a CSV with a header (FMPy's input format: ``time``
+    then one column, the input's values), times increasing."""
+    from toolbox.errors import ConfigurationError as Bad
+
+    path = Path(path)
+    try:
+        lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise Bad(f"stimulus table '{path}': cannot be read ({exc})") from None
+    head = [c.strip().strip('"') for c in lines[0].split(",")] if lines else []
+    if len(head) != 2 or head[0] != "time":
+        raise Bad(f"stimulus table '{path}': the header must be 'time,NAME' (two columns)")
+    try:
+        rows = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]], float)
+    except ValueError:
+        raise Bad(f"stimulus table '{path}': every row must be two numbers") from None
+    if rows.ndim != 2 or rows.shape[0] < 1 or rows.shape[1] != 2 \
+            or not np.all(np.isfinite(rows)) or np.any(np.diff(rows[:, 0]) < 0):
+        raise Bad(f"stimulus table '{path}': give at least one row of finite numbers, the "
+                  "times not decreasing")
+    return rows[:, 0], rows[:, 1]
+
+
+def _column(res, port: str, index):
+    y = np.asarray(res[f"fmu.{port}"], float)
+    return y if index is None else y[:, index]
+
+
+def oscillation_period(t, y) -> float:
+    """The mean period (s) of an oscillation over the second half of the run:
+    the spacing of the upward crossings of its mid-range (linearly
+    interpolated); NaN with fewer than two crossings."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    half = t >= t[0] + 0.5 * (t[-1] - t[0])
+    tt, yy = t[half], y[half]
+    if len(yy) < 3 or yy.max() == yy.min():
+        return math.nan
+    mid = 0.5 * (yy.max() + yy.min())
+    k = np.flatnonzero((yy[:-1] < mid) & (yy[1:] >= mid))
+    if len(k) < 2:
+        return math.nan
+    tc = tt[k] + (mid - yy[k]) * (tt[k + 1] - tt[k]) / (yy[k + 1] - yy[k])
+    return float(np.mean(np.diff(tc)))
+
+
+def _fmu_step(name, path, input, output, size, duration, step, start, target, *,
+              step_time: float = 0.0, settle: float = 0.0, stimulus: str = "step",
+              table=None):
     from toolbox.analysis.metrics import step_metrics
     from toolbox.core import Diagram, Master
-    from toolbox.core.library import Constant
+    from toolbox.core.library import Source
     from toolbox.fmi import FmuBlock
 
     start = dict(start or {})
-    blk = FmuBlock(path, "fmu")
-    params = {k: v for k, v in start.items() if k in blk.p}
-    others = {k: v for k, v in start.items() if k not in blk.p}
-    if others:
-        blk.close()
-        blk = FmuBlock(path, "fmu", start=others)
-    try:
+
+    def block():
+        blk = FmuBlock(path, "fmu", vectors=False)     # FMI 2 elements stay scalar ports
+        params = {k: v for k, v in start.items() if k in blk.p}
+        others = {k: v for k, v in start.items() if k not in blk.p}
+        if others:
+            blk.close()
+            blk = FmuBlock(path, "fmu", start=others, vectors=False)
         for k, v in params.items():
             blk.set_param(k, v)
+        return blk
+
+    def run(blk, u, stop):
+        d = Diagram(name)
+        d.add(blk)
+        if u is not None:
+            port = {p.name: p for p in blk.inputs}[in_port]
+            if in_idx is None:
+                f = lambda t: port.coerce(u(t))                         # noqa: E731
+            else:                  # one element of an array input; the others at their start
+                rest = np.array(port.default if port.default is not None else
+                                np.zeros(port.shape), float).reshape(port.shape)
+
+                def f(t):
+                    v = rest.copy()
+                    v[in_idx] = u(t)
+                    return v
+            d.add(Source("u", f, shape=port.shape, unit=port.unit))
+            d.connect("u.y", f"fmu.{in_port}")
+        return Master(d, h).run(stop, record=[f"fmu.{out_port}"])
+
+    def element(ports, name, what):
+        """``(port, index or None)`` of ``name``: a scalar port, or an element
+        ``base[i]`` of an array port (FMI 3)."""
+        if name in ports and ports[name].shape == ():
+            return name, None
+        m = re.fullmatch(r"(.+)\[(\d+)\]", name)
+        if m and m.group(1) in ports and len(ports[m.group(1)].shape) == 1 \
+                and int(m.group(2)) < ports[m.group(1)].shape[0]:
+            return m.group(1), int(m.group(2))
+        raise ConfigurationError(f"FMU '{path}' has no scalar {what} '{name}'; {what}s: "
+                                 + (", ".join(f"{k}" + (f"[0..{q.shape[0] - 1}]" if q.shape
+                                                        else "") for k, q in ports.items())
+                                    or "(none)"))
+
+    blk = block()
+    try:
         names = {p.name: p for p in blk.inputs}
-        if input not in names or names[input].shape != ():
-            raise ConfigurationError(f"FMU '{path}' has no scalar input '{input}'; inputs: "
-                                     f"{', '.join(names) or '(none)'}")
+        in_port, in_idx = element(names, input, "input") if input is not None else (None, None)
         outs = {p.name: p for p in blk.outputs}
-        if output not in outs or outs[output].shape != () or outs[output].kind == "bool":
-            raise ConfigurationError(f"FMU '{path}' has no scalar numeric output '{output}'; "
-                                     f"outputs: {', '.join(outs) or '(none)'}")
-        port = names[input]
-        u0 = port.default if port.default is not None else 0.0
+        out_port, out_idx = element(outs, output, "output")
+        if outs[out_port].kind == "bool":
+            raise ConfigurationError(f"FMU '{path}': output '{output}' is boolean; give a "
+                                     "numeric output")
         de = blk.model_description.defaultExperiment
         h = float(step if step is not None else (de.stepSize if de is not None and
                                                  de.stepSize is not None else duration / 500))
-        d = Diagram(name)
-        d.add(blk, Constant("u", port.coerce(u0 + size), unit=port.unit))
-        d.connect("u.y", f"fmu.{input}")
-        res = Master(d, h).run(float(duration), record=[f"fmu.{output}"])
+        at = settle + step_time              # the stimulus starts here (s from the start)
+        u = None
+        if input is not None:
+            port = names[in_port]
+            d0 = port.default if port.default is not None else 0.0
+            u0 = float(np.ravel(d0)[in_idx] if in_idx is not None else d0)
+            u = stimulus_function(stimulus, u0, size, at, table)
+        res = run(blk, u, float(settle + step_time + duration))
     finally:
         blk.close()
-    t, y = res.time, np.asarray(res[f"fmu.{output}"], float)
+    t, y = res.time, _column(res, out_port, out_idx)
+    before = t < at - 1e-9 * max(1.0, at)
+    if input is None:
+        y_before = float(y[0])               # a free response starts from the start values
+    elif before.any():
+        y_before = float(y[before][-1])      # the output just before the step
+    else:                                    # stepped at the start: the output at u0, read
+        probe = block()                      # from a second instance (feedthrough shows here)
+        try:
+            y_before = float(_column(run(probe, lambda t: u0, h), out_port, out_idx)[0])
+        finally:
+            probe.close()
+    keep = t >= settle - 1e-9 * max(1.0, settle)        # the settling run is not the response
+    t, y = t[keep] - settle, y[keep]
+    after = t >= step_time - 1e-9 * max(1.0, step_time)
     goal = float(target) if target is not None else float(y[-1])
-    if goal == y[0]:
-        raise ConfigurationError(f"{name}: output '{output}' does not move from {y[0]:g}: give "
-                                 "target= (or a step the output answers)")
-    return StepResponse(name, "fmu", t, {output: y}, {output: float(y[0])}, {output: goal},
-                        {output: step_metrics(t, y, float(y[0]), goal)}, status=res.status,
-                        unit=outs[output].unit)
+    warnings = []
+    if target is None:
+        tail = t >= t[0] + 0.9 * (t[-1] - t[0])
+        moves = float(np.ptp(y[tail])) if tail.any() else 0.0
+        span = abs(goal - y_before)
+        if span > 0 and moves > 0.02 * span:
+            warnings.append(f"the target is the final value, but '{output}' still moves by "
+                            f"{100 * moves / span:.3g} % of the step in the last 10 % of the "
+                            "run: give target or a longer duration")
+    resp = StepResponse(name, "fmu", t, {output: y}, {output: y_before}, {output: goal}, {},
+                        status=res.status, unit=outs[out_port].unit)
+    resp.warnings = warnings
+    resp.period_s = oscillation_period(t, y)
+    if goal != y_before:
+        resp.metrics[output] = step_metrics(t[after] - step_time, y[after], y_before, goal)
+    elif input is not None:
+        raise ConfigurationError(f"{name}: output '{output}' does not move from {y_before:g}: "
+                                 "give target= (or a step the output answers)")
+    return resp
 
 
 # ------------------------------------------------------- requirement files
 _LOOP_KEYS = {"name", "controller", "plant", "axis", "size", "variant", "duration", "require"}
 _FMU_KEYS = {"name", "fmu", "input", "output", "size", "duration", "step", "start", "target",
-             "require", "fmi"}
+             "require", "fmi", "step_time", "settle", "stimulus", "table"}
 
 
 @dataclass
@@ -345,8 +498,13 @@ def spec_schema() -> dict:
         "duration": config.Number("s", gt=0, max=600, default=15.0)})
     fmu = config.Table({
         **common, "fmu": config.Text(nonempty=True, doc="a path or example:NAME"),
-        "input": config.Text(nonempty=True), "output": config.Text(nonempty=True),
-        "size": config.Number(nonzero=True, default=1.0),
+        "input": config.Text(nonempty=True, default=None, doc="none: the free response"),
+        "output": config.Text(nonempty=True),
+        "size": config.Number(nonzero=True, default=1.0, doc="the step (a ramp: per s)"),
+        "stimulus": config.Text(("step", "ramp", "table"), default="step"),
+        "table": config.Text(nonempty=True, default=config.OMIT, doc="a CSV: time,NAME"),
+        "step_time": config.Number("s", min=0, default=0.0),
+        "settle": config.Number("s", min=0, default=0.0),
         "duration": config.Number("s", gt=0, default=15.0),
         "step": config.Number("s", gt=0, default=config.OMIT),
         "start": config.Table(rest=config.Value(), default=dict),
@@ -404,6 +562,22 @@ def load_spec(path) -> list[TestSpec]:
             args["plant"] = _choice_or_fmu(p, where, "plant", args["plant"], ("native", "fmu"))
         else:
             args["fmu"] = _fmu_path(p, where, args["fmu"], args.pop("fmi"))
+            if (args["stimulus"] == "table") != ("table" in args):
+                raise config.ConfigError(p, f"{where}.table", "a table (a CSV of time and the "
+                                         "input's values) exactly when stimulus = \"table\"",
+                                         "a table without it" if "table" in args else "none")
+            if "table" in args:
+                f = (p.parent / args["table"]).resolve()
+                try:
+                    times, values = read_table(f)
+                except ConfigurationError as exc:
+                    raise config.ConfigError(p, f"{where}.table", given=config.show(
+                        args["table"]), problem=str(exc)) from None
+                args["table"] = (times.tolist(), values.tolist())
+            if args["input"] is None and args["stimulus"] != "step":
+                raise config.ConfigError(p, f"{where}.stimulus", "an input to drive (a free "
+                                         "response has no stimulus)", config.show(
+                                             args["stimulus"]))
             if "step" in args:
                 n = args["duration"] / args["step"]
                 if abs(n - round(n)) > 1e-9 * max(1.0, n):
@@ -437,14 +611,19 @@ def _choice_or_fmu(path, where, key, v, choices):
 
 def _fmu_path(path, where, v, fmi):
     """A path relative to the file, or ``example:NAME`` (one of the
-    toolbox's example FMUs, built on first use)."""
+    toolbox's example FMUs, :data:`toolbox.fmi.examples.EXAMPLES` and
+    ``STANDALONE``, built on first use)."""
     if v.startswith("example:"):
-        from toolbox.fmi.examples import EXAMPLES
+        from toolbox.fmi.examples import EXAMPLES, STANDALONE
 
         ex = v.split(":", 1)[1]
-        if ex not in EXAMPLES:
+        if ex not in EXAMPLES and ex not in STANDALONE:
             raise config.ConfigError(path, f"{where}.fmu", "example:NAME with NAME one of "
-                                     + ", ".join(EXAMPLES), config.show(v))
+                                     + ", ".join([*EXAMPLES, *STANDALONE]), config.show(v))
+        if ex in STANDALONE and fmi not in STANDALONE[ex][1]:
+            raise config.ConfigError(path, f"{where}.fmi", "an FMI version example "
+                                     f"'{ex}' has: " + ", ".join(map(str, STANDALONE[ex][1])),
+                                     str(fmi))
         return f"example:{ex}:{fmi}"
     f = (Path(path).parent / v).resolve()
     if not f.is_file():
@@ -458,7 +637,7 @@ def _resolve_example(fmu: str) -> str:
         return fmu
     import tempfile
 
-    from toolbox.fmi.examples import build_example
+    from toolbox.fmi.examples import STANDALONE, build_example, build_standalone
     from toolbox.runtime import private_dir, temp_dir
 
     _, name, version = fmu.split(":")
@@ -468,7 +647,8 @@ def _resolve_example(fmu: str) -> str:
     if folder is None:
         folder = temp_dir("examples")
     target = folder / f"{name}_fmi{version}.fmu"
-    return str(target if target.is_file() else build_example(name, folder, int(version)))
+    build = build_standalone if name in STANDALONE else build_example
+    return str(target if target.is_file() else build(name, folder, int(version)))
 
 
 def _run_one(spec: TestSpec) -> dict:
@@ -487,14 +667,38 @@ def _run_one(spec: TestSpec) -> dict:
             "time_s": _time.perf_counter() - wall}
 
 
+def select(specs: list[TestSpec], pattern: str | None, path="") -> list[TestSpec]:
+    """The tests whose name contains ``pattern`` (case-insensitive; ``not
+    X`` for the others, ``A or B`` for either); all of them for None. No
+    match is an error listing the names."""
+    if not pattern:
+        return list(specs)
+
+    def match(name: str, expr: str) -> bool:
+        expr = expr.strip()
+        if " or " in expr:
+            return any(match(name, e) for e in expr.split(" or "))
+        if " and " in expr:
+            return all(match(name, e) for e in expr.split(" and "))
+        if expr.startswith("not "):
+            return not match(name, expr[4:])
+        return expr.lower() in name.lower()
+
+    chosen = [s for s in specs if match(s.name, pattern)]
+    if not chosen:
+        raise ConfigurationError(f"{path}: no test matches -k {pattern!r}; the tests are: "
+                                 + "; ".join(s.name for s in specs))
+    return chosen
+
+
 def run_spec(path, *, workers: int | None = None, scheduler: str | None = None,
-             progress: bool = False) -> list[dict]:
-    """Run every test of a requirement file, in parallel; one dict per test
-    (``spec``, ``response``, ``verdicts``, ``error``, ``time_s``), in file
-    order."""
+             progress: bool = False, pattern: str | None = None) -> list[dict]:
+    """Run every test of a requirement file (those :func:`select` picks with
+    ``pattern``), in parallel; one dict per test (``spec``, ``response``,
+    ``verdicts``, ``error``, ``time_s``), in file order."""
     from toolbox.analysis.sweep import run_parallel
 
-    specs = load_spec(path)
+    specs = select(load_spec(path), pattern, path)
     return run_parallel(_run_one, specs, workers=workers, scheduler=scheduler,
                         progress=progress)
 
@@ -512,12 +716,14 @@ def table(results: list[dict]) -> str:
         if r["error"]:
             rows.append((name, "(run)", "", r["error"][:60], "ERROR"))
         for v in r["verdicts"]:
-            rel = ">=" if v.requirement == "final_value_min" else "<="
+            rel = ">=" if v.requirement in _LOWER else "<="
             m = "not reached" if math.isnan(v.measured) else f"{v.measured:.4g}"
             rows.append((name, v.requirement + (f" ({v.where})" if v.where else ""),
                          f"{rel} {v.limit:g}", m, "pass" if v.passed else "FAIL"))
         if not r["verdicts"] and not r["error"]:
             rows.append((name, "(no requirement)", "", "", "pass"))
+        for w in (r["response"].warnings if r["response"] is not None else ()):
+            rows.append((name, "(warning)", "", w, "warn"))
     widths = [max(len(row[i]) for row in rows) for i in range(5)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
@@ -552,6 +758,19 @@ def junit_xml(results: list[dict], suite: str) -> str:
         for v in r["verdicts"]:
             ET.SubElement(props, "property", name=v.requirement,
                           value="nan" if math.isnan(v.measured) else repr(v.measured))
+            ET.SubElement(props, "property", name=f"{v.requirement}.limit", value=repr(v.limit))
+        resp = r["response"]
+        if resp is not None:               # every measured figure, by signal
+            for sig, m in resp.metrics.items():
+                for k, val in m.items():
+                    if isinstance(val, float):
+                        ET.SubElement(props, "property", name=f"{sig}.{k}",
+                                      value="nan" if math.isnan(val) else repr(val))
+            for w in resp.warnings:
+                ET.SubElement(props, "property", name="warning", value=w)
+            if resp.warnings:
+                ET.SubElement(tc, "system-out").text = "\n".join(
+                    f"warning: {w}" for w in resp.warnings)
     ET.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, "unicode") + "\n"
 
@@ -565,6 +784,8 @@ def summary(results: list[dict], path) -> dict:
                       "setup": {k: v for k, v in s.args.items() if k != "name"},
                       "requirements": [asdict(v) for v in r["verdicts"]],
                       "metrics": resp.metrics if resp is not None else None,
+                      "warnings": resp.warnings if resp is not None else [],
+                      "period_s": resp.period_s if resp is not None else None,
                       "peak_tilt_rad": resp.peak_tilt_rad if resp is not None else None,
                       "time_in_saturation_s": resp.saturation_s if resp is not None else None})
     return json_safe({"file": str(path), "passed": sum(t["passed"] for t in tests),
