@@ -416,3 +416,89 @@ rise_max_s = 0.5
                           "-q", "--rootdir", str(tmp_path)],
                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
     assert run.returncode == 2 and "require.rise_max_s" in run.stdout, run.stdout
+
+
+# ------------------------------------------------------------------ baselines
+BASELINE = """[[test]]
+name = "motor"
+fmu = "example:dc_motor"
+input = "V"
+output = "w"
+duration = 2.0
+step = 0.01
+{extra}
+[test.baseline]
+{baseline}
+abs_tol = 1e-6
+rel_tol = 1e-4
+"""
+
+
+def test_a_baseline_accepted_then_checked_passes_and_a_changed_parameter_fails(tmp_path,
+                                                                              capsys):
+    """`--accept` records the trace; checked again it passes with deviation
+    0; with the rotor inertia 1 % larger it fails, first at the first
+    sample where the two traces part by more than the tolerance (found here
+    from the traces themselves)."""
+    spec = tmp_path / "b.toml"
+    spec.write_text(BASELINE.format(extra="", baseline='file = "base/motor.csv"'))
+    assert main(["test", str(spec)]) == 1                     # no baseline yet
+    assert "record it with `toolbox test FILE --accept`" in capsys.readouterr().out
+    assert main(["test", str(spec), "--accept"]) == 0
+    t, yb = testing.read_trace(tmp_path / "base" / "motor.csv", "w")
+    assert len(t) == 201 and yb[-1] > 0.09
+    assert main(["test", str(spec)]) == 0
+    assert "largest deviation 0 at" in capsys.readouterr().out
+    spec.write_text(BASELINE.format(extra="start = { J = 0.0101 }",
+                                    baseline='file = "base/motor.csv"'))
+    assert main(["test", str(spec), "--junit", str(tmp_path / "j.xml")]) == 1
+    r = testing.step_response(fmu=testing._resolve_example("example:dc_motor:2"), input="V",
+                              output="w", duration=2.0, step=0.01, start={"J": 0.0101})
+    off = np.abs(r.y["w"] - yb) > np.maximum(1e-6, 1e-4 * np.abs(yb))
+    first = t[np.flatnonzero(off)[0]]
+    failure = next(ET.parse(tmp_path / "j.xml").getroot().iter("failure")).get("message")
+    assert f"leaves the band of motor.csv first at t = {first:g} s" in failure
+
+
+def test_the_time_tolerance_widens_the_band_by_its_samples():
+    """A unit step one sample late: outside a zero-width band at the step,
+    inside once the band is widened by one sample (Simulink Test's time
+    tolerance), still outside with half a sample."""
+    t = np.arange(0, 1.0001, 0.01)
+    base = (t >= 0.5).astype(float)
+    late = (t >= 0.51).astype(float)
+    strict = testing.compare_traces(t, late, t, base, abs_tol=1e-3)
+    assert not strict["passed"] and strict["first_failure_s"] == pytest.approx(0.5)
+    assert testing.compare_traces(t, late, t, base, abs_tol=1e-3, time_tol=0.01)["passed"]
+    assert not testing.compare_traces(t, late, t, base, abs_tol=1e-3, time_tol=0.004)["passed"]
+
+
+def test_an_equivalence_test_passes_for_the_same_model_and_fails_for_a_changed_one(tmp_path,
+                                                                                   capsys):
+    """compare_to: our C motor FMU against the CasADi motor under the same
+    step (equal to 1e-6); with the CasADi motor's inertia changed 1 % through
+    compare_start, it fails."""
+    spec = tmp_path / "e.toml"
+    other = 'compare_to = "toolbox.plants.dc_motor:dc_motor"'
+    spec.write_text(BASELINE.format(extra=other, baseline=""))
+    assert main(["test", str(spec)]) == 0
+    spec.write_text(BASELINE.format(extra=other + "\ncompare_start = { J = 0.0101 }",
+                                    baseline=""))
+    assert main(["test", str(spec)]) == 1
+    assert "FAIL" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("extra,baseline,key,expected", [
+    ('compare_to = "toolbox.plants.dc_motor:dc_motor"', 'file = "m.csv"', "baseline",
+     "not both"),
+    ('compare_start = { J = 1.0 }', "", "compare_start", "compare_to"),
+    ("", 'file = "m.txt"', "baseline.file", "a CSV file"),
+    ('compare_to = "nothing"', "", "compare_to", "package.module:function"),
+])
+def test_a_bad_baseline_is_one_line(tmp_path, capsys, extra, baseline, key, expected):
+    spec = tmp_path / "b.toml"
+    spec.write_text(BASELINE.format(extra=extra, baseline=baseline))
+    assert main(["test", str(spec)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and f"{spec}: test 'motor'.{key}" in err \
+        and expected in err, err

@@ -741,6 +741,11 @@ def _test(args) -> int:
     from toolbox.files import atomic_write
 
     specs = testing.select(testing.load_spec(args.file), args.k, args.file)   # exit 2 first
+    if args.accept:
+        for name, path in testing.accept_baselines(args.file, workers=args.workers,
+                                                   pattern=args.k):
+            print(f"{name}: baseline recorded in {path}")
+        return 0
     results = testing.run_spec(args.file, workers=args.workers, scheduler=args.scheduler,
                                progress=_progress(args), pattern=args.k)
     sys.stdout.write(testing.table(results))
@@ -1028,6 +1033,8 @@ def _parser() -> argparse.ArgumentParser:
     te.add_argument("--out", type=Path, help="folder for responses, plots and summary.json")
     te.add_argument("--workers", type=int, help="local processes (default: all cores)")
     te.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
+    te.add_argument("--accept", action="store_true", help="record (or refresh) the baseline "
+                    "files of the tests that have one, instead of checking them")
     te.add_argument("-k", metavar="PATTERN", help="only the tests whose name contains PATTERN "
                     "(case-insensitive; 'not X', 'A or B', 'A and B' as in pytest)")
     te.set_defaults(func=_test)

@@ -30,6 +30,17 @@ Requirements (all optional; a test passes when every one given holds)
 ``settling_spread_max_pct``
     ``xyz`` steps: (slowest - fastest) / fastest settling time of the
     three axes, % (the dissertation's axes arriving together).
+``period_min_s``, ``period_max_s``
+    Plain FMUs: the mean period of an oscillation over the second half of
+    the run (:func:`oscillation_period`), s.
+
+A plain-FMU test may also have a stimulus other than a step at t = 0
+(``stimulus``, ``settle``, ``step_time``, no ``input`` for a free
+response), array elements by FMI name, and a baseline: ``[test.baseline]``
+with a recorded ``file`` (``toolbox test --accept`` writes it) or
+``compare_to`` another model, within ``abs_tol``, ``rel_tol`` and
+``time_tol`` (:func:`compare_traces`). :mod:`toolbox.pytest_plugin` lets
+pytest collect the files.
 
 On an ``xyz`` step the per-axis requirements hold for every axis; the
 measured value reported is the worst axis's. The metrics are those of the
@@ -113,6 +124,7 @@ class StepResponse:
     axis: str = ""
     warnings: list = field(default_factory=list)
     period_s: float | None = None
+    baseline: dict | None = None      # the band a baseline check drew: time, lower, upper
 
     def measured(self, key: str) -> tuple[float, str]:
         """The measured value of requirement ``key`` and where (the worst
@@ -150,8 +162,11 @@ class Verdict:
     measured: float
     where: str
     passed: bool
+    detail: str = ""             # a baseline's verdict says itself what happened
 
     def describe(self) -> str:
+        if self.requirement == "baseline":
+            return f"baseline: {self.detail}"
         what, unit, _ = REQUIREMENTS[self.requirement]
         rel = ">=" if self.requirement in _LOWER else "<="
         at = f" ({self.where})" if self.where else ""
@@ -212,7 +227,8 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
                   step: float | None = None, start: Mapping[str, Any] | None = None,
                   target: float | None = None, name: str = "step",
                   loop: str | None = None, step_time: float = 0.0, settle: float = 0.0,
-                  stimulus: str = "step", table=None) -> StepResponse:
+                  stimulus: str = "step", table=None, model: str | None = None
+                  ) -> StepResponse:
     """Run one step and measure it.
 
     Either a quad-rotor loop (``controller``: ``fuzzy``, ``pid``, ``lqr`` or
@@ -232,12 +248,14 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
     """
     if loop is not None:
         return _loopfile_step(name, loop, controller, variant)
-    if (controller is None) == (fmu is None):
-        raise ConfigurationError("step_response: give either controller= (a quad-rotor "
-                                 "loop) or fmu= (a plain FMU)")
-    if fmu is not None:
+    if sum(x is not None for x in (controller, fmu, model)) != 1:
+        raise ConfigurationError("step_response: give one of controller= (a quad-rotor "
+                                 "loop), fmu= (a plain FMU) or model= (a CasADi model, "
+                                 "package.module:function)")
+    if fmu is not None or model is not None:
         return _fmu_step(name, fmu, input, output, size, duration, step, start, target,
-                         step_time=step_time, settle=settle, stimulus=stimulus, table=table)
+                         step_time=step_time, settle=settle, stimulus=stimulus, table=table,
+                         model=model)
     return _loop_step(name, controller, plant, axis, size, variant, duration)
 
 
@@ -324,6 +342,33 @@ def read_table(path) -> tuple[np.ndarray, np.ndarray]:
     return rows[:, 0], rows[:, 1]
 
 
+def _model_block(ref: str, start: dict):
+    """A CasADi model (``package.module:function``) as the block ``fmu``,
+    with ``start`` values of its parameters and states."""
+    import importlib
+
+    from toolbox.core.casadi_model import CasadiBlock, CasadiModel
+
+    mod, _, fn = ref.partition(":")
+    try:
+        model = getattr(importlib.import_module(mod), fn)()
+    except Exception as exc:
+        raise ConfigurationError(f"model '{ref}': cannot be built ({type(exc).__name__}: "
+                                 f"{exc}); give package.module:function returning a "
+                                 "CasadiModel") from None
+    if not isinstance(model, CasadiModel):
+        raise ConfigurationError(f"model '{ref}' is no CasadiModel ({type(model).__name__})")
+    params = {k: v for k, v in start.items() if k in model.param_names}
+    states = {k: v for k, v in start.items() if k not in params}
+    return CasadiBlock(model, "fmu", params=params, x0=states or None)
+
+
+def _close(blk) -> None:
+    close = getattr(blk, "close", None)       # FMU blocks remove their folders
+    if close:
+        close()
+
+
 def _column(res, port: str, index):
     y = np.asarray(res[f"fmu.{port}"], float)
     return y if index is None else y[:, index]
@@ -348,7 +393,7 @@ def oscillation_period(t, y) -> float:
 
 def _fmu_step(name, path, input, output, size, duration, step, start, target, *,
               step_time: float = 0.0, settle: float = 0.0, stimulus: str = "step",
-              table=None):
+              table=None, model: str | None = None):
     from toolbox.analysis.metrics import step_metrics
     from toolbox.core import Diagram, Master
     from toolbox.core.library import Source
@@ -357,6 +402,8 @@ def _fmu_step(name, path, input, output, size, duration, step, start, target, *,
     start = dict(start or {})
 
     def block():
+        if model is not None:                # a CasADi model under the same stimulus
+            return _model_block(model, start)
         blk = FmuBlock(path, "fmu", vectors=False)     # FMI 2 elements stay scalar ports
         params = {k: v for k, v in start.items() if k in blk.p}
         others = {k: v for k, v in start.items() if k not in blk.p}
@@ -409,7 +456,7 @@ def _fmu_step(name, path, input, output, size, duration, step, start, target, *,
         if outs[out_port].kind == "bool":
             raise ConfigurationError(f"FMU '{path}': output '{output}' is boolean; give a "
                                      "numeric output")
-        de = blk.model_description.defaultExperiment
+        de = blk.model_description.defaultExperiment if model is None else None
         h = float(step if step is not None else (de.stepSize if de is not None and
                                                  de.stepSize is not None else duration / 500))
         at = settle + step_time              # the stimulus starts here (s from the start)
@@ -421,7 +468,7 @@ def _fmu_step(name, path, input, output, size, duration, step, start, target, *,
             u = stimulus_function(stimulus, u0, size, at, table)
         res = run(blk, u, float(settle + step_time + duration))
     finally:
-        blk.close()
+        _close(blk)
     t, y = res.time, _column(res, out_port, out_idx)
     before = t < at - 1e-9 * max(1.0, at)
     if input is None:
@@ -433,7 +480,7 @@ def _fmu_step(name, path, input, output, size, duration, step, start, target, *,
         try:
             y_before = float(_column(run(probe, lambda t: u0, h), out_port, out_idx)[0])
         finally:
-            probe.close()
+            _close(probe)
     keep = t >= settle - 1e-9 * max(1.0, settle)        # the settling run is not the response
     t, y = t[keep] - settle, y[keep]
     after = t >= step_time - 1e-9 * max(1.0, step_time)
@@ -459,10 +506,129 @@ def _fmu_step(name, path, input, output, size, duration, step, start, target, *,
     return resp
 
 
+# ------------------------------------------------------------- baselines
+def compare_traces(t, y, t_base, y_base, *, abs_tol: float = 0.0, rel_tol: float = 0.0,
+                   time_tol: float = 0.0) -> dict:
+    """``y(t)`` against the baseline ``y_base(t_base)`` (linear between its
+    points) in Simulink Test's sense: a point passes where ``|y - y_base| <=
+    max(abs_tol, rel_tol |y_base|)``, the band widened by ``time_tol`` s
+    either side (its upper edge the largest, its lower the smallest within
+    the window). ``passed``, the first failing time, the largest excess over
+    the band and where, and the band (``lower``, ``upper``) on ``t``."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    tb, yb = np.asarray(t_base, float), np.asarray(y_base, float)
+    if t[0] < tb[0] - 1e-9 or t[-1] > tb[-1] + 1e-9:
+        raise ConfigurationError(f"the baseline covers {tb[0]:g} to {tb[-1]:g} s, the run "
+                                 f"{t[0]:g} to {t[-1]:g} s: record it again (--accept)")
+    ref = np.interp(t, tb, yb)
+    tol = np.maximum(abs_tol, rel_tol * np.abs(ref))
+    lower, upper = ref - tol, ref + tol
+    if time_tol > 0:
+        h = np.median(np.diff(t)) if len(t) > 1 else 1.0
+        w = int(round(time_tol / h))
+        lo, hi = lower.copy(), upper.copy()
+        for k in range(1, w + 1):
+            lo[k:] = np.minimum(lo[k:], lower[:-k])
+            lo[:-k] = np.minimum(lo[:-k], lower[k:])
+            hi[k:] = np.maximum(hi[k:], upper[:-k])
+            hi[:-k] = np.maximum(hi[:-k], upper[k:])
+        lower, upper = lo, hi
+    excess = np.maximum(y - upper, lower - y)
+    bad = np.flatnonzero(excess > 0)
+    worst = int(np.argmax(np.abs(y - ref)))
+    return {"passed": not len(bad), "first_failure_s": float(t[bad[0]]) if len(bad) else None,
+            "max_deviation": float(abs(y[worst] - ref[worst])), "at_s": float(t[worst]),
+            "max_excess": float(excess.max()), "lower": lower, "upper": upper}
+
+
+def read_trace(path, output: str) -> tuple[np.ndarray, np.ndarray]:
+    """A recorded trace: a CSV with ``time`` and ``output`` columns (FMPy's
+    and pandas' format, as :func:`write_trace` writes it)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigurationError(f"baseline '{path}' does not exist: record it with "
+                                 "`toolbox test FILE --accept`")
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip()]
+    head = [c.strip().strip('"') for c in lines[0].split(",")] if lines else []
+    if "time" not in head or output not in head:
+        raise ConfigurationError(f"baseline '{path}': no columns 'time' and '{output}' (it has "
+                                 f"{', '.join(head) or 'none'}): record it again (--accept)")
+    rows = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]], float)
+    return rows[:, head.index("time")], rows[:, head.index(output)]
+
+
+def write_trace(path, t, signals: dict) -> Path:
+    """A trace as a CSV (``time`` then one column per signal), atomically."""
+    from toolbox.files import atomic_write
+
+    cols = ["time", *signals]
+    data = np.column_stack([t, *signals.values()])
+    return atomic_write(path, "\n".join([",".join(cols)] + [",".join(repr(float(v)) for v in row)
+                                                            for row in data]) + "\n")
+
+
+def check_baseline(resp: StepResponse, baseline: dict, args: dict) -> Verdict:
+    """The response against its baseline: the recorded file, or the other
+    model (``compare_to``) run under the same stimulus."""
+    (out, y), = resp.y.items()
+    if baseline.get("file"):
+        tb, yb = read_trace(baseline["file"], out)
+        what = Path(baseline["file"]).name
+    else:
+        other = baseline["compare_to"]
+        kw = {**args, "start": other["start"], "target": resp.target[out]}
+        kw.pop("fmu", None)
+        if "fmu" in other:
+            kw["fmu"] = _resolve_example(other["fmu"])
+        else:
+            kw["model"] = other["model"]
+        ref = step_response(**kw)
+        tb, yb = ref.time, ref.y[out]
+        what = Path(other.get("fmu", other.get("model"))).name
+    c = compare_traces(resp.time, y, tb, yb, abs_tol=baseline["abs_tol"],
+                       rel_tol=baseline["rel_tol"], time_tol=baseline["time_tol"])
+    resp.baseline = {"time": resp.time, "lower": c["lower"], "upper": c["upper"], "of": what}
+    tol = f"abs_tol {baseline['abs_tol']:g}, rel_tol {baseline['rel_tol']:g}, time_tol " \
+        f"{baseline['time_tol']:g} s"
+    if c["passed"]:
+        detail = (f"{out} within the band of {what} ({tol}); largest deviation "
+                  f"{c['max_deviation']:.3g} at {c['at_s']:g} s")
+    else:
+        detail = (f"{out} leaves the band of {what} first at t = {c['first_failure_s']:g} s; "
+                  f"largest deviation {c['max_deviation']:.3g} at {c['at_s']:g} s ({tol})")
+    return Verdict("baseline", 0.0, c["max_excess"], out, c["passed"], detail)
+
+
+def accept_baselines(path, *, workers: int | None = None, pattern: str | None = None) -> list:
+    """Record (or refresh) the baseline files of a requirement file's tests:
+    each test with ``[test.baseline] file`` is run and its trace written.
+    Returns ``(test name, file)`` pairs."""
+    from toolbox.analysis.sweep import run_parallel
+
+    specs = [s for s in select(load_spec(path), pattern, path)
+             if s.baseline is not None and s.baseline.get("file")]
+    if not specs:
+        raise ConfigurationError(f"{path}: no test has a [test.baseline] file to record")
+    results = run_parallel(_accept_one, specs, workers=workers, progress=False)
+    for r in results:
+        if r["error"]:
+            raise ToolboxError(f"{path}: test '{r['spec'].name}': {r['error']}")
+    out = []
+    for r in results:
+        resp = r["response"]
+        out.append((r["spec"].name, write_trace(r["spec"].baseline["file"], resp.time, resp.y)))
+    return out
+
+
+def _accept_one(spec: TestSpec) -> dict:
+    return _run_one(spec, accept=True)
+
+
 # ------------------------------------------------------- requirement files
 _LOOP_KEYS = {"name", "controller", "plant", "axis", "size", "variant", "duration", "require"}
 _FMU_KEYS = {"name", "fmu", "input", "output", "size", "duration", "step", "start", "target",
-             "require", "fmi", "step_time", "settle", "stimulus", "table"}
+             "require", "fmi", "step_time", "settle", "stimulus", "table", "compare_to",
+             "compare_start", "baseline"}
 
 
 @dataclass
@@ -475,6 +641,7 @@ class TestSpec:
     kind: str                                  # "loop" or "fmu"
     args: dict = field(default_factory=dict)   # the keyword arguments of step_response
     require: dict = field(default_factory=dict)
+    baseline: dict | None = None               # file, compare_to, tolerances
 
 
 def spec_schema() -> dict:
@@ -505,6 +672,15 @@ def spec_schema() -> dict:
         "table": config.Text(nonempty=True, default=config.OMIT, doc="a CSV: time,NAME"),
         "step_time": config.Number("s", min=0, default=0.0),
         "settle": config.Number("s", min=0, default=0.0),
+        "compare_to": config.Text(nonempty=True, default=config.OMIT, doc="another FMU "
+                                  "(PATH.fmu, example:NAME) or a CasADi model "
+                                  "(package.module:function) under the same stimulus"),
+        "compare_start": config.Table(rest=config.Value(), default=config.OMIT),
+        "baseline": config.Table({
+            "file": config.Text(nonempty=True, default=None, doc="a recorded trace (CSV)"),
+            "abs_tol": config.Number(min=0, default=0.0),
+            "rel_tol": config.Number(min=0, default=0.0),
+            "time_tol": config.Number("s", min=0, default=0.0)}, default=config.OMIT),
         "duration": config.Number("s", gt=0, default=15.0),
         "step": config.Number("s", gt=0, default=config.OMIT),
         "start": config.Table(rest=config.Value(), default=dict),
@@ -561,7 +737,8 @@ def load_spec(path) -> list[TestSpec]:
                                                 CONTROLLERS)
             args["plant"] = _choice_or_fmu(p, where, "plant", args["plant"], ("native", "fmu"))
         else:
-            args["fmu"] = _fmu_path(p, where, args["fmu"], args.pop("fmi"))
+            fmi = args.pop("fmi")
+            args["fmu"] = _fmu_path(p, where, args["fmu"], fmi)
             if (args["stimulus"] == "table") != ("table" in args):
                 raise config.ConfigError(p, f"{where}.table", "a table (a CSV of time and the "
                                          "input's values) exactly when stimulus = \"table\"",
@@ -574,6 +751,7 @@ def load_spec(path) -> list[TestSpec]:
                     raise config.ConfigError(p, f"{where}.table", given=config.show(
                         args["table"]), problem=str(exc)) from None
                 args["table"] = (times.tolist(), values.tolist())
+            baseline = _baseline(p, where, args, fmi)
             if args["input"] is None and args["stimulus"] != "step":
                 raise config.ConfigError(p, f"{where}.stimulus", "an input to drive (a free "
                                          "response has no stimulus)", config.show(
@@ -592,8 +770,44 @@ def load_spec(path) -> list[TestSpec]:
         if req.get("final_value_min", -math.inf) > req.get("final_value_max", math.inf):
             raise config.ConfigError(p, f"{where}.require", "final_value_min <= final_value_max",
                                      f"{req['final_value_min']:g} > {req['final_value_max']:g}")
-        out.append(TestSpec(name, kind, args, req))
+        out.append(TestSpec(name, kind, args, req, baseline if kind == "fmu" else None))
     return out
+
+
+def _baseline(p, where, args, fmi: int) -> dict | None:
+    """The baseline of a test (``[test.baseline]`` and ``compare_to``),
+    checked; None when it has none."""
+    b = args.pop("baseline", None)
+    other = args.pop("compare_to", None)
+    other_start = args.pop("compare_start", None)
+    if other_start is not None and other is None:
+        raise config.ConfigError(p, f"{where}.compare_start", "compare_to (the model these "
+                                 "start values are for)", "none")
+    if b is None and other is None:
+        return None
+    b = dict(b or {"file": None, "abs_tol": 0.0, "rel_tol": 0.0, "time_tol": 0.0})
+    if (b["file"] is None) == (other is None):
+        raise config.ConfigError(p, f"{where}.baseline", "either baseline.file (a recorded "
+                                 "trace) or compare_to (another model), not both",
+                                 "both" if other is not None else "neither")
+    if b["file"] is not None:
+        if not b["file"].endswith(".csv"):
+            raise config.ConfigError(p, f"{where}.baseline.file", "a CSV file (PATH.csv, "
+                                     "relative to the requirement file)", config.show(b["file"]))
+        b["file"] = str((p.parent / b["file"]).resolve())
+    if other is not None:
+        if other.endswith(".fmu") or other.startswith("example:"):
+            other = _fmu_path(p, where, other, fmi, key="compare_to")
+            b["compare_to"] = {"fmu": other}
+        elif ":" in other:
+            b["compare_to"] = {"model": other}
+        else:
+            raise config.ConfigError(p, f"{where}.compare_to", "PATH.fmu, example:NAME or "
+                                     "package.module:function (a CasADi model)",
+                                     config.show(other))
+        b["compare_to"]["start"] = dict(other_start if other_start is not None
+                                        else args.get("start", {}))
+    return b
 
 
 def _choice_or_fmu(path, where, key, v, choices):
@@ -609,7 +823,7 @@ def _choice_or_fmu(path, where, key, v, choices):
     return v
 
 
-def _fmu_path(path, where, v, fmi):
+def _fmu_path(path, where, v, fmi, key: str = "fmu"):
     """A path relative to the file, or ``example:NAME`` (one of the
     toolbox's example FMUs, :data:`toolbox.fmi.examples.EXAMPLES` and
     ``STANDALONE``, built on first use)."""
@@ -618,7 +832,7 @@ def _fmu_path(path, where, v, fmi):
 
         ex = v.split(":", 1)[1]
         if ex not in EXAMPLES and ex not in STANDALONE:
-            raise config.ConfigError(path, f"{where}.fmu", "example:NAME with NAME one of "
+            raise config.ConfigError(path, f"{where}.{key}", "example:NAME with NAME one of "
                                      + ", ".join([*EXAMPLES, *STANDALONE]), config.show(v))
         if ex in STANDALONE and fmi not in STANDALONE[ex][1]:
             raise config.ConfigError(path, f"{where}.fmi", "an FMI version example "
@@ -627,7 +841,7 @@ def _fmu_path(path, where, v, fmi):
         return f"example:{ex}:{fmi}"
     f = (Path(path).parent / v).resolve()
     if not f.is_file():
-        raise config.ConfigError(path, f"{where}.fmu", "an FMU that exists (paths are relative "
+        raise config.ConfigError(path, f"{where}.{key}", "an FMU that exists (paths are relative "
                                  "to the requirement file) or example:NAME", config.show(v))
     return str(f)
 
@@ -651,8 +865,9 @@ def _resolve_example(fmu: str) -> str:
     return str(target if target.is_file() else build(name, folder, int(version)))
 
 
-def _run_one(spec: TestSpec) -> dict:
-    """Run one test (in a worker process): the response and the verdicts."""
+def _run_one(spec: TestSpec, accept: bool = False) -> dict:
+    """Run one test (in a worker process): the response and the verdicts
+    (``accept``: a baseline file is being recorded, not checked)."""
     wall = _time.perf_counter()
     try:
         args = dict(spec.args)
@@ -660,6 +875,8 @@ def _run_one(spec: TestSpec) -> dict:
             args["fmu"] = _resolve_example(args["fmu"])
         resp = step_response(**args)
         verdicts = check(resp, spec.require)
+        if spec.baseline is not None and not accept:
+            verdicts.append(check_baseline(resp, spec.baseline, args))
         error = None if resp.status == "finished" else f"the run ended early: {resp.status}"
     except ToolboxError as exc:
         resp, verdicts, error = None, [], f"{type(exc).__name__}: {exc}"
@@ -718,8 +935,11 @@ def table(results: list[dict]) -> str:
         for v in r["verdicts"]:
             rel = ">=" if v.requirement in _LOWER else "<="
             m = "not reached" if math.isnan(v.measured) else f"{v.measured:.4g}"
+            limit = f"{rel} {v.limit:g}"
+            if v.requirement == "baseline":      # the excess over the band, and the detail
+                limit, m = "in band", v.detail.split("; ", 1)[-1][:70]
             rows.append((name, v.requirement + (f" ({v.where})" if v.where else ""),
-                         f"{rel} {v.limit:g}", m, "pass" if v.passed else "FAIL"))
+                         limit, m, "pass" if v.passed else "FAIL"))
         if not r["verdicts"] and not r["error"]:
             rows.append((name, "(no requirement)", "", "", "pass"))
         for w in (r["response"].warnings if r["response"] is not None else ()):
@@ -727,6 +947,10 @@ def table(results: list[dict]) -> str:
     widths = [max(len(row[i]) for row in rows) for i in range(5)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
+    errors = [f"  {r['spec'].name}: {r['error']}" for r in results if r["error"]
+              and len(r["error"]) > 60]
+    if errors:                             # the table cuts them: in full here
+        lines += ["", "errors:", *errors]
     n_ok = sum(passed(r) for r in results)
     lines.append(f"\n{n_ok} passed, {len(results) - n_ok} failed")
     return "\n".join(lines) + "\n"
@@ -824,6 +1048,10 @@ def _plot(resp: StepResponse, require: dict, path: Path) -> None:
 
     fig = Figure(figsize=(7, 3.6))
     ax = fig.add_subplot()
+    if resp.baseline is not None:
+        b = resp.baseline
+        ax.fill_between(b["time"], b["lower"], b["upper"], color="0.6", alpha=0.35, lw=0,
+                        label=f"baseline band ({b['of']})")
     for s, y in resp.y.items():
         y0, goal = resp.initial[s], resp.target[s]
         line, = ax.plot(resp.time, y, label=s)
@@ -834,9 +1062,9 @@ def _plot(resp: StepResponse, require: dict, path: Path) -> None:
         if "overshoot_max_pct" in require:
             ax.axhline(goal + np.sign(goal - y0) * require["overshoot_max_pct"] / 100 *
                        abs(goal - y0), color=c, lw=0.8, ls="--")
-        m = resp.metrics[s]
+        m = resp.metrics.get(s, {})
         for key, style in (("settling_time_s", "-."), ("rise_time_s", ":")):
-            if not math.isnan(m[key]):
+            if key in m and not math.isnan(m[key]):
                 ax.axvline(m[key], color=c, lw=0.7, ls=style)
     for key, color in (("settling_max_s", "red"), ("rise_max_s", "orange")):
         if key in require:
