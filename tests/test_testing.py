@@ -502,3 +502,26 @@ def test_a_bad_baseline_is_one_line(tmp_path, capsys, extra, baseline, key, expe
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and f"{spec}: test 'motor'.{key}" in err \
         and expected in err, err
+
+
+def test_the_exported_plant_behaves_as_the_casadi_block_and_not_as_a_heavier_one(tmp_path):
+    """The quad-rotor exported as an FMU against the CasADi model under the
+    same thrust step on rotor 1 (ports by element, F[0] and pos[2]): equal
+    within 1e-9 m; against a model 30 % heavier the assertion names where
+    they part."""
+    import fmpy  # noqa: F401  (the FMU runs through FMPy)
+
+    fmu = tmp_path / "quad.fmu"
+    assert main(["export", "quadrotor", "--out", str(fmu)]) == 0
+    kw = dict(input="F[0]", output="pos[2]", size=1.0, duration=1.0, step=0.001, target=-1.0)
+    ours = testing.step_response(fmu=str(fmu), **kw, name="fmu")
+    same = testing.step_response(model="toolbox.plants.quadrotor:build_model", **kw)
+    heavy = testing.step_response(model="toolbox.plants.quadrotor:build_model", **kw,
+                                  start={"m": 0.65 * 1.3})
+    c = testing.assert_matches(ours, same, abs_tol=1e-9)
+    assert c["max_deviation"] < 1e-9
+    # falling under gravity with a little thrust: z = (F/m - g) t^2 / 2 at the start
+    assert ours.y["pos[2]"][100] == pytest.approx((1.0 / 0.65 - 9.81) * 0.1 ** 2 / 2, rel=1e-3)
+    with pytest.raises(AssertionError, match=r"'fmu': pos\[2\] leaves the band of response "
+                                             r"'step' first at t = 0\.\d+ s"):
+        testing.assert_matches(ours, heavy, abs_tol=1e-9)

@@ -599,6 +599,29 @@ def check_baseline(resp: StepResponse, baseline: dict, args: dict) -> Verdict:
     return Verdict("baseline", 0.0, c["max_excess"], out, c["passed"], detail)
 
 
+def assert_matches(resp: StepResponse, baseline, *, abs_tol: float = 0.0,
+                   rel_tol: float = 0.0, time_tol: float = 0.0) -> dict:
+    """pytest's form of a baseline: ``resp`` against ``baseline`` (a
+    recorded CSV's path, or another :class:`StepResponse` such as another
+    model's under the same stimulus) within the tolerances of
+    :func:`compare_traces`; an ``AssertionError`` names the first time out
+    of the band and the largest deviation. Returns the comparison."""
+    __tracebackhide__ = True
+    (out, y), = resp.y.items()
+    if isinstance(baseline, StepResponse):
+        tb, yb, what = baseline.time, baseline.y[out], f"response '{baseline.name}'"
+    else:
+        (tb, yb), what = read_trace(baseline, out), Path(baseline).name
+    c = compare_traces(resp.time, y, tb, yb, abs_tol=abs_tol, rel_tol=rel_tol,
+                       time_tol=time_tol)
+    if not c["passed"]:
+        raise AssertionError(f"'{resp.name}': {out} leaves the band of {what} first at t = "
+                             f"{c['first_failure_s']:g} s; largest deviation "
+                             f"{c['max_deviation']:.3g} at {c['at_s']:g} s (abs_tol "
+                             f"{abs_tol:g}, rel_tol {rel_tol:g}, time_tol {time_tol:g} s)")
+    return c
+
+
 def accept_baselines(path, *, workers: int | None = None, pattern: str | None = None) -> list:
     """Record (or refresh) the baseline files of a requirement file's tests:
     each test with ``[test.baseline] file`` is run and its trace written.
