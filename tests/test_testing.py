@@ -525,3 +525,29 @@ def test_the_exported_plant_behaves_as_the_casadi_block_and_not_as_a_heavier_one
     with pytest.raises(AssertionError, match=r"'fmu': pos\[2\] leaves the band of response "
                                              r"'step' first at t = 0\.\d+ s"):
         testing.assert_matches(ours, heavy, abs_tol=1e-9)
+
+
+def test_a_loop_file_test_takes_a_baseline_of_its_outputs(tmp_path, capsys):
+    """The DC motor's PI loop recorded, then checked: it passes nominal; the
+    heavier rotor of the loop file's variant leaves the band."""
+    from pathlib import Path
+
+    loop = Path(__file__).parents[1] / "studies" / "loops" / "dcmotor.toml"
+    spec = tmp_path / "l.toml"
+    text = f"""[[test]]
+name = "pi"
+loop = "{loop}"
+controller = "pi"
+variant = "VARIANT"
+[test.baseline]
+file = "pi.csv"
+abs_tol = 1e-6
+"""
+    spec.write_text(text.replace("VARIANT", "nominal"))
+    assert main(["test", str(spec), "--accept"]) == 0
+    assert testing.read_trace(tmp_path / "pi.csv", "w")[1][-1] == pytest.approx(1.0, rel=1e-3)
+    assert main(["test", str(spec)]) == 0
+    spec.write_text(text.replace("VARIANT", "heavy rotor"))
+    assert main(["test", str(spec)]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL" in out and "largest deviation" in out

@@ -567,36 +567,41 @@ def write_trace(path, t, signals: dict) -> Path:
                                                             for row in data]) + "\n")
 
 
-def check_baseline(resp: StepResponse, baseline: dict, args: dict) -> Verdict:
-    """The response against its baseline: the recorded file, or the other
-    model (``compare_to``) run under the same stimulus."""
-    (out, y), = resp.y.items()
-    if baseline.get("file"):
-        tb, yb = read_trace(baseline["file"], out)
-        what = Path(baseline["file"]).name
-    else:
+def check_baseline(resp: StepResponse, baseline: dict, args: dict) -> list[Verdict]:
+    """The response against its baseline, one verdict per responding signal:
+    the recorded file, or the other model (``compare_to``) run under the
+    same stimulus."""
+    if baseline.get("compare_to"):
         other = baseline["compare_to"]
-        kw = {**args, "start": other["start"], "target": resp.target[out]}
+        kw = {**args, "start": other["start"], "target": next(iter(resp.target.values()))}
         kw.pop("fmu", None)
         if "fmu" in other:
             kw["fmu"] = _resolve_example(other["fmu"])
         else:
             kw["model"] = other["model"]
         ref = step_response(**kw)
-        tb, yb = ref.time, ref.y[out]
         what = Path(other.get("fmu", other.get("model"))).name
-    c = compare_traces(resp.time, y, tb, yb, abs_tol=baseline["abs_tol"],
-                       rel_tol=baseline["rel_tol"], time_tol=baseline["time_tol"])
-    resp.baseline = {"time": resp.time, "lower": c["lower"], "upper": c["upper"], "of": what}
+        traces = {out: (ref.time, ref.y[out]) for out in resp.y}
+    else:
+        what = Path(baseline["file"]).name
+        traces = {out: read_trace(baseline["file"], out) for out in resp.y}
     tol = f"abs_tol {baseline['abs_tol']:g}, rel_tol {baseline['rel_tol']:g}, time_tol " \
         f"{baseline['time_tol']:g} s"
-    if c["passed"]:
-        detail = (f"{out} within the band of {what} ({tol}); largest deviation "
-                  f"{c['max_deviation']:.3g} at {c['at_s']:g} s")
-    else:
-        detail = (f"{out} leaves the band of {what} first at t = {c['first_failure_s']:g} s; "
-                  f"largest deviation {c['max_deviation']:.3g} at {c['at_s']:g} s ({tol})")
-    return Verdict("baseline", 0.0, c["max_excess"], out, c["passed"], detail)
+    verdicts, resp.baseline = [], {}
+    for out, y in resp.y.items():
+        tb, yb = traces[out]
+        c = compare_traces(resp.time, y, tb, yb, abs_tol=baseline["abs_tol"],
+                           rel_tol=baseline["rel_tol"], time_tol=baseline["time_tol"])
+        resp.baseline[out] = {"lower": c["lower"], "upper": c["upper"], "of": what}
+        if c["passed"]:
+            detail = (f"{out} within the band of {what} ({tol}); largest deviation "
+                      f"{c['max_deviation']:.3g} at {c['at_s']:g} s")
+        else:
+            detail = (f"{out} leaves the band of {what} first at t = "
+                      f"{c['first_failure_s']:g} s; largest deviation {c['max_deviation']:.3g} "
+                      f"at {c['at_s']:g} s ({tol})")
+        verdicts.append(Verdict("baseline", 0.0, c["max_excess"], out, c["passed"], detail))
+    return verdicts
 
 
 def assert_matches(resp: StepResponse, baseline, *, abs_tol: float = 0.0,
@@ -607,19 +612,20 @@ def assert_matches(resp: StepResponse, baseline, *, abs_tol: float = 0.0,
     :func:`compare_traces`; an ``AssertionError`` names the first time out
     of the band and the largest deviation. Returns the comparison."""
     __tracebackhide__ = True
-    (out, y), = resp.y.items()
-    if isinstance(baseline, StepResponse):
-        tb, yb, what = baseline.time, baseline.y[out], f"response '{baseline.name}'"
-    else:
-        (tb, yb), what = read_trace(baseline, out), Path(baseline).name
-    c = compare_traces(resp.time, y, tb, yb, abs_tol=abs_tol, rel_tol=rel_tol,
-                       time_tol=time_tol)
-    if not c["passed"]:
-        raise AssertionError(f"'{resp.name}': {out} leaves the band of {what} first at t = "
-                             f"{c['first_failure_s']:g} s; largest deviation "
-                             f"{c['max_deviation']:.3g} at {c['at_s']:g} s (abs_tol "
-                             f"{abs_tol:g}, rel_tol {rel_tol:g}, time_tol {time_tol:g} s)")
-    return c
+    out = {}
+    for sig, y in resp.y.items():
+        if isinstance(baseline, StepResponse):
+            tb, yb, what = baseline.time, baseline.y[sig], f"response '{baseline.name}'"
+        else:
+            (tb, yb), what = read_trace(baseline, sig), Path(baseline).name
+        c = out[sig] = compare_traces(resp.time, y, tb, yb, abs_tol=abs_tol, rel_tol=rel_tol,
+                                      time_tol=time_tol)
+        if not c["passed"]:
+            raise AssertionError(f"'{resp.name}': {sig} leaves the band of {what} first at "
+                                 f"t = {c['first_failure_s']:g} s; largest deviation "
+                                 f"{c['max_deviation']:.3g} at {c['at_s']:g} s (abs_tol "
+                                 f"{abs_tol:g}, rel_tol {rel_tol:g}, time_tol {time_tol:g} s)")
+    return out if len(out) > 1 else next(iter(out.values()))
 
 
 def accept_baselines(path, *, workers: int | None = None, pattern: str | None = None) -> list:
@@ -678,6 +684,11 @@ def spec_schema() -> dict:
                                                 {"min": 0}))
                             for k, (_, unit, _) in REQUIREMENTS.items()}, default=dict)
     common = {"name": config.Text(nonempty=True), "require": require}
+    recorded = config.Table({
+        "file": config.Text(nonempty=True, doc="a recorded trace (CSV)"),
+        "abs_tol": config.Number(min=0, default=0.0),
+        "rel_tol": config.Number(min=0, default=0.0),
+        "time_tol": config.Number("s", min=0, default=0.0)}, default=config.OMIT)
     loop = config.Table({
         **common, "controller": config.Text(nonempty=True, doc="fuzzy, fuzzy_i, pid, lqr or "
                                             "PATH.fmu"),
@@ -685,7 +696,7 @@ def spec_schema() -> dict:
         "axis": config.Text(AXES, default="z"),
         "size": config.Number("m, rad for yaw", nonzero=True, min=-100, max=100, default=1.0),
         "variant": config.Text(tuple(VARIANTS), default="nominal"),
-        "duration": config.Number("s", gt=0, max=600, default=15.0)})
+        "duration": config.Number("s", gt=0, max=600, default=15.0), "baseline": recorded})
     fmu = config.Table({
         **common, "fmu": config.Text(nonempty=True, doc="a path or example:NAME"),
         "input": config.Text(nonempty=True, default=None, doc="none: the free response"),
@@ -712,7 +723,7 @@ def spec_schema() -> dict:
     loopfile = config.Table({
         **common, "loop": config.Text(nonempty=True, doc="a loop file, relative to this one"),
         "controller": config.Text(nonempty=True, doc="a controller of the loop file"),
-        "variant": config.Text(nonempty=True, default="nominal")})
+        "variant": config.Text(nonempty=True, default="nominal"), "baseline": recorded})
     return {"loop": loop, "fmu": fmu, "loopfile": loopfile}
 
 
@@ -793,7 +804,9 @@ def load_spec(path) -> list[TestSpec]:
         if req.get("final_value_min", -math.inf) > req.get("final_value_max", math.inf):
             raise config.ConfigError(p, f"{where}.require", "final_value_min <= final_value_max",
                                      f"{req['final_value_min']:g} > {req['final_value_max']:g}")
-        out.append(TestSpec(name, kind, args, req, baseline if kind == "fmu" else None))
+        if kind != "fmu":
+            baseline = _baseline(p, where, args, 2)
+        out.append(TestSpec(name, kind, args, req, baseline))
     return out
 
 
@@ -899,7 +912,7 @@ def _run_one(spec: TestSpec, accept: bool = False) -> dict:
         resp = step_response(**args)
         verdicts = check(resp, spec.require)
         if spec.baseline is not None and not accept:
-            verdicts.append(check_baseline(resp, spec.baseline, args))
+            verdicts += check_baseline(resp, spec.baseline, args)
         error = None if resp.status == "finished" else f"the run ended early: {resp.status}"
     except ToolboxError as exc:
         resp, verdicts, error = None, [], f"{type(exc).__name__}: {exc}"
@@ -1071,10 +1084,9 @@ def _plot(resp: StepResponse, require: dict, path: Path) -> None:
 
     fig = Figure(figsize=(7, 3.6))
     ax = fig.add_subplot()
-    if resp.baseline is not None:
-        b = resp.baseline
-        ax.fill_between(b["time"], b["lower"], b["upper"], color="0.6", alpha=0.35, lw=0,
-                        label=f"baseline band ({b['of']})")
+    for s, b in (resp.baseline or {}).items():
+        ax.fill_between(resp.time, b["lower"], b["upper"], color="0.6", alpha=0.35, lw=0,
+                        label=f"baseline band of {s} ({b['of']})")
     for s, y in resp.y.items():
         y0, goal = resp.initial[s], resp.target[s]
         line, = ax.plot(resp.time, y, label=s)
