@@ -413,7 +413,12 @@ def _demo(args) -> int:
         ts = {a: round(v["settling_time_s"], 2) for a, v in q["axes"].items()}
         print(f"fuzzy {label} step: settling {ts} s, overshoot "
               f"{max(v['overshoot_percent'] for v in q['axes'].values()):.2f} %")
-    print(f"compare: {summary['compare']['runs']} runs, table {summary['compare']['table']}")
+    cmp = summary["compare"]
+    print(f"compare: {cmp['runs']} runs (" + ", ".join(
+        f"{len(v)} {k}" for k, v in cmp["outcomes"].items()) + f"), table {cmp['table']}")
+    for k in ("not settled", "tumbled", "diverged"):
+        if k in cmp["outcomes"]:
+            print(f"  {k}: {', '.join(cmp['outcomes'][k])}")
     J = summary["compare"]["objective"]
     for c in ("fuzzy", "fuzzy_i", "pid", "lqr"):
         if c in J and f"{c} (tuned)" in J:
@@ -661,6 +666,12 @@ def _study(args) -> int:
         print(f"outputs in {out.resolve()}")
         return 0
     if getattr(args, "loop", None) is not None:
+        if args.study_command == "compare":
+            given = [f"--{k}" for k in ("controllers", "axis", "size", "variants")
+                     if getattr(args, k, None) is not None]
+            if given:
+                return _fail(f"{given[0]}: a loop file gives its own controllers, step and "
+                             "variants; leave it out with --loop")
         return _loop_study(args, out)
     if args.study_command == "step":
         import math
@@ -694,9 +705,22 @@ def _study(args) -> int:
                   "are no step response (summary.json: diverged)", file=sys.stderr)
             return 1
     else:
+        def listed(text):
+            return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
+
+        cases = studies.select_cases(controllers=listed(args.controllers), axis=args.axis,
+                                     size=args.size, variants=listed(args.variants),
+                                     tuned=args.tuned)
         summary = studies.compare_study(out, scheduler=args.scheduler, workers=args.workers,
-                                        progress=_progress(args), tuned=args.tuned)
-        print(f"{len(summary.runs)} runs in {summary.wall_time_s:.1f} s")
+                                        progress=_progress(args), cases=cases)
+        print(f"{len(summary.runs)} runs in {summary.wall_time_s:.1f} s: " + ", ".join(
+            f"{len(v)} {k}" for k, v in summary.outcomes.items()))
+        for k in ("not settled", "tumbled", "diverged"):
+            if k in summary.outcomes:
+                print(f"  {k}: {', '.join(summary.outcomes[k])}")
+        for f in summary.figures_failed:
+            print(f"toolbox: a figure failed and was left out (the data are written): {f}",
+                  file=sys.stderr)
     print(f"outputs in {out.resolve()}")
     return 0
 
@@ -991,6 +1015,14 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--tuned", nargs="?", const="", metavar="DIR",
                     help="add the tuned controllers: <controller>_tuned.toml in DIR "
                          "(default: the ones in models/)")
+    cp.add_argument("--controllers", metavar="A,B", help="comma-separated controllers "
+                    "(default: " + _choices("controllers").strip("{}") + ")")
+    cp.add_argument("--axis", choices=AXES, help="one step axis (default: every axis, and "
+                    "the xyz step under every variant)")
+    cp.add_argument("--size", type=float, help="the step size, m (rad for yaw; default 1, "
+                    "0.5 for yaw, 10 for xyz)")
+    cp.add_argument("--variants", metavar="A,B", help="comma-separated robustness variants "
+                    "(default: all for xyz, nominal otherwise)")
     cp.set_defaults(func=_study)
     mc = st.add_parser("montecarlo", help="robustness: many flights with random mass, inertia, "
                        "wind and sensor noise")

@@ -134,7 +134,7 @@ def _run(out: Path, done=lambda n=1: None) -> dict:
     cmp = compare_study(out / "compare", progress=False, tuned="")
     summary["compare"] = {"runs": len(cmp.runs), "wall_time_s": cmp.wall_time_s,
                           "table": str(out / "compare" / "table.md"),
-                          "objective": tuned_part(cmp.runs)}
+                          "outcomes": cmp.outcomes, "objective": tuned_part(cmp.runs)}
     done()
     summary["tune_pid"] = tune_part(out / "tune_pid")
     done()

@@ -68,3 +68,74 @@ def test_study_step_command(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err == "toolbox: error: --controller 'nope' is not one of fuzzy, fuzzy_i, pid, lqr " \
                   "or a PATH.fmu (a loop file's controllers go with --loop FILE)\n"
+
+
+def test_a_heavier_vehicle_under_the_fuzzy_cascade_is_reported_not_settled():
+    """The fuzzy cascade has no integral action: 30 % more mass leaves a
+    steady altitude error beyond the 2 % band of the 10 m climb, so the run
+    is "not settled" (no settling time, never a bar of some length), while
+    the LQR with its position integral settles."""
+    fuzzy = run_case(Case("fuzzy", "xyz", 10.0, "mass+30%"))
+    z = fuzzy.figures["z"]
+    assert abs(z["steady_state_error"]) > 0.02 * 10.0 and np.isnan(z["settling_time_s"])
+    assert fuzzy.outcome == "not settled"
+    lqr = run_case(Case("lqr", "xyz", 10.0, "mass+30%"))
+    assert lqr.outcome in ("settled", "saturated")
+
+
+def test_a_comparison_without_an_xyz_step_and_a_failing_plot_keep_their_data(
+        tmp_path, capsys, monkeypatch):
+    """`--axis x`: no xyz chart, no crash; a plot that raises is named in
+    summary.json and on stderr, and every CSV and the table are there."""
+    import toolbox.analysis.studies as studies
+
+    assert main(["--quiet", "study", "compare", "--axis", "x", "--size", "2",
+                 "--controllers", "pid,lqr", "--variants", "nominal,wind",
+                 "--out", str(tmp_path / "a")]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("4 runs in") and "4 settled" in out
+    assert not (tmp_path / "a" / "figures.png").exists() and (tmp_path / "a" / "step_x.png")\
+        .is_file()
+    table = (tmp_path / "a" / "table.md").read_text()
+    assert "| pid | x | 2 | wind | x | settled |" in table
+
+    def broken(*a, **k):
+        raise RuntimeError("no ink")
+
+    monkeypatch.setattr(studies, "_plot_overlay", broken)
+    assert main(["--quiet", "study", "compare", "--axis", "z", "--controllers", "fuzzy",
+                 "--variants", "nominal", "--out", str(tmp_path / "b")]) == 0
+    assert "a figure failed and was left out (the data are written): step_z.png: " \
+           "RuntimeError: no ink" in capsys.readouterr().err
+    s = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert s["figures_failed"] == ["step_z.png: RuntimeError: no ink"] and len(s["runs"]) == 1
+    assert (tmp_path / "b" / "table.md").is_file() and \
+        len(list((tmp_path / "b" / "responses").glob("*.csv"))) == 1
+
+
+def test_the_console_and_the_summary_name_every_run_that_did_not_settle(tmp_path, capsys):
+    assert main(["--quiet", "study", "compare", "--axis", "xyz", "--controllers", "fuzzy,pid",
+                 "--variants", "mass+30%,thrust-limit", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    s = json.loads((tmp_path / "summary.json").read_text())
+    for outcome in ("not settled", "tumbled", "diverged"):
+        for label in s["outcomes"].get(outcome, []):
+            assert label in out
+    assert "fuzzy_xyz_mass+30%" in s["outcomes"]["not settled"]
+    statuses = {(r["case"]["controller"], r["case"]["variant"]): r["outcome"] for r in s["runs"]}
+    assert statuses["fuzzy", "mass+30%"] == "not settled"
+    # the PID's thrust hits its limit and the vehicle leaves the step's range
+    assert statuses["pid", "thrust-limit"] in ("tumbled", "diverged")
+
+
+def test_one_colour_per_controller_and_a_shade_for_its_tuned_gains():
+    from toolbox.analysis.studies import CaseResult, CaseFigures, colours
+
+    com = CaseFigures(0.0, 0.0, 0.0, [0, 0, 0], 0.0, "finished")
+    rs = [CaseResult(Case(c, "x", 1.0, v, gains=g), Case(c, "x", 1.0, v, gains=g).name, {}, com)
+          for c, v, g in (("pid", "nominal", ""), ("pid", "wind", ""), ("lqr", "nominal", ""),
+                          ("pid", "nominal", "pid_tuned"))]
+    col = colours(rs)
+    assert set(col) == {"pid", "lqr", "pid (tuned)"} and col["pid"] != col["lqr"]
+    shade = np.array(col["pid (tuned)"])
+    assert np.allclose(shade, 0.55 * np.array(col["pid"]) + 0.45)

@@ -9,6 +9,7 @@ and gives the same numbers on every rerun (fixed seeds).
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +26,8 @@ from toolbox.errors import ToolboxError
 from toolbox.report import output_folder, save, subplots, write_summary
 
 __all__ = ["Case", "CaseFigures", "CaseResult", "CompareResult", "CONTROLLERS", "AXES",
-           "Variant", "VARIANTS", "make_controller", "run_case", "step_study", "compare_cases", "compare_study", "tuned_gains"]
+           "Variant", "VARIANTS", "OUTCOMES", "outcome", "make_controller", "run_case",
+           "step_study", "compare_cases", "select_cases", "compare_study", "tuned_gains"]
 
 AXES = ("x", "y", "z", "yaw", "xyz")
 
@@ -143,6 +145,27 @@ class CaseResult:
     figures: dict
     common: CaseFigures
     responses: dict = field(default_factory=dict, metadata={"summary": False}, repr=False)
+    outcome: str = ""            # settled, saturated, not settled, tumbled or diverged
+
+
+#: a vehicle whose roll or pitch passed this has tipped over (rad)
+TUMBLE_RAD = math.pi / 2
+OUTCOMES = ("settled", "saturated", "not settled", "tumbled", "diverged")
+
+
+def outcome(figures: dict, common: CaseFigures) -> str:
+    """What became of a run, worst first: ``diverged`` (the run stopped or a
+    response left the step's range), ``tumbled`` (roll or pitch beyond
+    pi/2), ``not settled`` (an axis never entered its 2 % band for good),
+    ``saturated`` (settled, with a rotor at its limit for a while) or
+    ``settled``."""
+    if common.status != "finished" or any(f.get("diverged") for f in figures.values()):
+        return "diverged"
+    if common.peak_tilt_rad > TUMBLE_RAD:
+        return "tumbled"
+    if any(math.isnan(f["settling_time_s"]) for f in figures.values()):
+        return "not settled"
+    return "saturated" if common.time_in_saturation_s > 0 else "settled"
 
 
 def run_case(case: Case) -> CaseResult:
@@ -178,7 +201,7 @@ def run_case(case: Case) -> CaseResult:
     every = max(1, int(round(0.01 / case.step)))      # responses at 100 Hz
     responses = {"time": t[::every].tolist(), "pos": pos[::every].tolist(),
                  "att": att[::every].tolist(), "F": F[::every].tolist()}
-    return CaseResult(case, case.name, figures, common, responses)
+    return CaseResult(case, case.name, figures, common, responses, outcome(figures, common))
 
 
 def _write_case_csv(out: Path, r: CaseResult) -> None:
@@ -212,6 +235,36 @@ def compare_cases(size: float = 1.0, tuned: str | Path | None = None) -> list[Ca
     return cases
 
 
+def select_cases(*, controllers=None, axis: str | None = None, size: float | None = None,
+                 variants=None, tuned: str | Path | None = None) -> list[Case]:
+    """The comparison's cases narrowed down: ``controllers`` (names or
+    controller FMUs; default all), one step (``axis``, ``size``: default the
+    comparison's whole set) and ``variants`` (names; default all for an xyz
+    step, nominal otherwise). With nothing given, :func:`compare_cases`."""
+    if controllers is None and axis is None and size is None and variants is None:
+        return compare_cases(tuned=tuned)
+    names = list(controllers or CONTROLLERS)
+    for c in names:
+        if c not in CONTROLLERS and not str(c).endswith(".fmu"):
+            raise ToolboxError(f"unknown controller '{c}': use {', '.join(CONTROLLERS)} or a "
+                               "PATH.fmu")
+    if axis is not None and axis not in AXES:
+        raise ToolboxError(f"unknown axis '{axis}': use one of {', '.join(AXES)}")
+    for v in variants or ():
+        if v not in VARIANTS:
+            raise ToolboxError(f"unknown variant '{v}': use one of {', '.join(VARIANTS)}")
+    axes = [axis] if axis is not None else list(AXES)
+    cases = []
+    for a in axes:
+        vs = list(variants) if variants else (list(VARIANTS) if a == "xyz" else ["nominal"])
+        sz = size if size is not None else (10.0 if a == "xyz" else 0.5 if a == "yaw" else 1.0)
+        cases += [Case(c, a, sz, v) for c in names for v in vs]
+        if tuned is not None:
+            cases += [Case(c, a, sz, v, gains=g) for c, g in tuned_gains(tuned).items()
+                      if c in names for v in vs]
+    return cases
+
+
 def tuned_gains(folder: str | Path = "") -> dict:
     """``{controller: gain file}`` of the tuned controllers: the files
     ``<controller>_tuned.toml`` in ``folder``, or by name in ``models/``
@@ -238,52 +291,110 @@ class CompareResult:
     variants: dict
     runs: list
     wall_time_s: float = 0.0
+    outcomes: dict = field(default_factory=dict)     # outcome -> [run labels]
+    figures_failed: list = field(default_factory=list)
 
 
 def compare_study(out: Path, *, scheduler: str | None = None, workers: int | None = None,
                   progress: bool = True, cases: list[Case] | None = None,
                   tuned: str | Path | None = None) -> CompareResult:
-    """Run the comparison, write ``summary.json``, ``table.md``, CSVs and plots
-    (``tuned``: as :func:`compare_cases`)."""
+    """Run the comparison and write ``summary.json``, ``table.md``, one CSV
+    per run, then the plots (``tuned``: as :func:`compare_cases`; ``cases``:
+    any list of :class:`Case`, e.g. from :func:`select_cases`). The data are
+    written first; a plot that fails is named in ``figures_failed`` and
+    costs no data."""
     cases = cases or compare_cases(tuned=tuned)
     wall = time.perf_counter()
     results = run_parallel(run_case, cases, scheduler=scheduler, workers=workers,
                            progress=progress)
     wall = time.perf_counter() - wall
+    outcomes = {o: [r.case.label for r in results if r.outcome == o] for o in OUTCOMES}
     summary = CompareResult("fuzzy against PID and LQR on the quad-rotor (OS4)",
-                            {k: v.doc for k, v in VARIANTS.items()}, results, wall)
+                            {k: v.doc for k, v in VARIANTS.items()}, results, wall,
+                            {k: v for k, v in outcomes.items() if v})
     with output_folder(out) as folder:
         for r in results:
             _write_case_csv(folder, r)
-        for axis in AXES:
-            rs = [r for r in results if r.case.axis == axis and r.case.variant == "nominal"]
-            if rs:
-                _plot_overlay(folder / f"step_{axis}.png", rs, axis)
-        _plot_chart(folder / "figures.png", results)
         atomic_write(folder / "table.md", _table(results))
         write_summary(folder, summary)
+        failed = []
+        for name, draw in _plots(folder, results):
+            try:
+                draw()
+            except Exception as exc:      # a figure is not worth the runs: keep the data
+                failed.append(f"{name}: {type(exc).__name__}: {exc}")
+        if failed:
+            summary = CompareResult(summary.study, summary.variants, results, wall,
+                                    summary.outcomes, failed)
+            write_summary(folder, summary)
     return summary
 
 
+def _plots(folder: Path, results):
+    """``(file name, draw)`` of every figure the runs give."""
+    groups = {}
+    for r in results:
+        if r.case.variant == "nominal":
+            groups.setdefault((r.case.axis, r.case.size), []).append(r)
+    sizes = {}
+    for axis, size in groups:
+        sizes.setdefault(axis, []).append(size)
+    for (axis, size), rs in groups.items():
+        name = f"step_{axis}.png" if len(sizes[axis]) == 1 else f"step_{axis}_{size:g}.png"
+        yield name, (lambda rs=rs, name=name, axis=axis: _plot_overlay(folder / name, rs, axis))
+    if any(r.case.axis == "xyz" for r in results):
+        yield "figures.png", lambda: _plot_chart(folder / "figures.png", results)
+
+
+def _num(v, spec: str) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
 def _table(results) -> str:
-    head = ("| controller | step | size | variant | axis | rise s | settle s | overshoot % | "
-            "IAE | effort N2s | peak tilt rad | sat s |")
+    head = ("| controller | step | size | variant | axis | status | rise s | settle s | "
+            "overshoot % | IAE | effort N2s | peak tilt rad | sat s |")
     lines = ["# Fuzzy against PID and LQR", "",
-             "Sizes in m (rad for yaw); an xyz step of size s goes to (0.2, 0.3, 1.0) s.", "",
-             head, "|" + "---|" * 12]
+             "Sizes in m (rad for yaw); an xyz step of size s goes to (0.2, 0.3, 1.0) s. "
+             "Status: settled, saturated (settled, a rotor at its limit for a while), not "
+             "settled (no 2 % settling by the end: '-'), tumbled (roll or pitch beyond pi/2), "
+             "diverged (the figures describe no step response).", "",
+             head, "|" + "---|" * 13]
     for r in results:
         c, com = r.case, r.common
         for ax, f in r.figures.items():
             lines.append(f"| {r.name} | {c.axis} | {c.size:g} | {c.variant} | {ax} | "
-                         f"{f['rise_time_s']:.2f} | {f['settling_time_s']:.2f} | "
-                         f"{f['overshoot_percent']:.1f} | {f['iae']:.3f} | "
+                         f"{r.outcome} | {_num(f['rise_time_s'], '.2f')} | "
+                         f"{_num(f['settling_time_s'], '.2f')} | "
+                         f"{_num(f['overshoot_percent'], '.1f')} | {f['iae']:.3f} | "
                          f"{com.control_effort_N2s:.3f} | {com.peak_tilt_rad:.3f} | "
                          f"{com.time_in_saturation_s:.2f} |")
     return "\n".join(lines) + "\n"
 
 
+def colours(results) -> dict:
+    """One colour per controller across a study's figures; a tuned or other
+    gain file's variant a lighter shade of it."""
+    from matplotlib import colormaps
+    from matplotlib.colors import to_rgb
+
+    base = list(dict.fromkeys(Path(r.case.controller).stem for r in results))
+    cmap = colormaps["tab10"]
+    out = {}
+    for r in results:
+        c = Path(r.case.controller).stem
+        rgb = np.array(to_rgb(cmap(base.index(c) % 10)))
+        out[r.name] = tuple(rgb if r.name == c else 0.55 * rgb + 0.45)
+    return out
+
+
 def _plot_overlay(path: Path, results, axis: str) -> None:
-    fig, ax = subplots(figsize=(7, 3.5))
+    col = colours(results)
+    fig, ax = subplots(figsize=(8, 3.8))
+    size = results[0].case.size
+    ref, yaw = _reference(Case("x", axis, size))
+    target = yaw if axis == "yaw" else float(np.linalg.norm(ref))
+    ax.axhline(target, color="k", lw=0.8, ls=":", label="target")
+    ax.axhspan(target * 0.98, target * 1.02, color="k", alpha=0.08, lw=0, label="2 % band")
     for r in results:
         t = np.array(r.responses["time"])
         if axis == "yaw":
@@ -292,47 +403,90 @@ def _plot_overlay(path: Path, results, axis: str) -> None:
             y = np.linalg.norm(np.array(r.responses["pos"]), axis=1)
         else:
             y = np.array(r.responses["pos"])[:, "xyz".index(axis)]
-        ax.plot(t, y, label=r.name, ls="--" if "(" in r.name else "-")
+        label = r.name + ("" if r.outcome in ("settled", "saturated") else f" ({r.outcome})")
+        ax.plot(t, y, label=label, color=col[r.name], ls="--" if "(" in r.name else "-")
+    lo, hi = ax.get_ylim()
+    span = abs(target)
+    ax.set_ylim(max(lo, -1.5 * span), min(hi, 2.5 * span))     # a tumble leaves the frame
     ax.set_xlabel("t [s]")
-    ax.set_ylabel({"yaw": "yaw [rad]", "xyz": "distance from start [m]"}.get(axis, f"{axis} [m]"))
-    ax.set_title(f"step in {axis}", fontsize=9)
-    _finish(fig, ax, path)
+    what = {"yaw": "yaw [rad]", "xyz": "distance from the start [m]"}.get(axis, f"{axis} [m]")
+    ax.set_ylabel(what)
+    goal = f"{size:g} rad" if axis == "yaw" else (
+        f"({', '.join(f'{v:g}' for v in ref)}) m" if axis == "xyz" else f"{size:g} m")
+    ax.set_title(f"step in {axis} to {goal}, nominal plant", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    fig.tight_layout()
+    save(fig, path)
 
 
 def _finish(fig, ax, path) -> None:
     """Grid, legend, layout; the figure written (atomically) and closed."""
-
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     save(fig, path)
 
 
+#: overshoot bars are drawn up to this (%); a larger value is written on its bar
+OVERSHOOT_CAP = 100.0
+
+
 def _plot_chart(path: Path, results) -> None:
-    present = {r.case.variant for r in results if r.case.axis == "xyz"}
-    variants = [v for v in VARIANTS if v in present]
-    names = list(dict.fromkeys(r.name for r in results if r.case.axis == "xyz"))
-    fig, axes = subplots(1, 2, figsize=(11, 3.8))
+    """Settling time and overshoot of the 3D steps under each variant: an
+    unsettled run is a hatched bar to the top marked "not settled", an
+    overshoot beyond the cap a hatched bar at the cap with its value."""
+    xyz = [r for r in results if r.case.axis == "xyz"]
+    by_size = {}
+    for r in xyz:
+        by_size.setdefault(r.case.size, set()).add(r.case.variant)
+    size = max(by_size, key=lambda k: (len(by_size[k]), k))   # the step the variants ran
+    xyz = [r for r in xyz if r.case.size == size]
+    variants = [v for v in VARIANTS if any(r.case.variant == v for r in xyz)]
+    names = list(dict.fromkeys(r.name for r in xyz))
+    col = colours(xyz)
+    stop = max(r.case.stop for r in xyz)
+    fig, axes = subplots(1, 2, figsize=(12, 4.2))
     width = 0.8 / len(names)
     for i, c in enumerate(names):
-        ts, os_ = [], []
-        for v in variants:
-            r = next((r for r in results if r.name == c
-                      and r.case.axis == "xyz" and r.case.variant == v), None)
-            if r is None:
-                ts.append(np.nan)
-                os_.append(np.nan)
-                continue
-            ts.append(max(f["settling_time_s"] for f in r.figures.values()))
-            os_.append(min(200.0, max(f["overshoot_percent"] for f in r.figures.values())))
         x = np.arange(len(variants)) + (i - (len(names) - 1) / 2) * width
-        axes[0].bar(x, ts, width, label=c)
-        axes[1].bar(x, os_, width, label=c)
-    for ax, name in zip(axes, ("settling time (2 %) [s]", "overshoot [%]")):
+        for j, v in enumerate(variants):
+            r = next((r for r in xyz if r.name == c and r.case.variant == v), None)
+            if r is None:
+                continue
+            ts = [f["settling_time_s"] for f in r.figures.values()]
+            os_ = [f["overshoot_percent"] for f in r.figures.values()]
+            label = c if j == 0 else None
+            if any(math.isnan(t) for t in ts) or r.outcome in ("diverged", "tumbled"):
+                axes[0].bar(x[j], stop, width, color=col[c], alpha=0.35, hatch="//",
+                            edgecolor=col[c], label=label)
+                axes[0].text(x[j], stop, "not settled" if r.outcome == "not settled" else
+                             r.outcome, ha="center", va="bottom", fontsize=6, rotation=90)
+            else:
+                axes[0].bar(x[j], max(ts), width, color=col[c], label=label)
+            if any(math.isnan(o) for o in os_):
+                axes[1].text(x[j], 0, "-", ha="center", va="bottom", fontsize=7)
+                continue
+            o = max(os_)
+            if o > OVERSHOOT_CAP:
+                axes[1].bar(x[j], OVERSHOOT_CAP, width, color=col[c], hatch="xx",
+                            edgecolor="k", lw=0.3, label=label)
+                axes[1].text(x[j], OVERSHOOT_CAP, f"{o:.0f}", ha="center", va="bottom",
+                             fontsize=5, rotation=90)
+            else:
+                axes[1].bar(x[j], o, width, color=col[c], label=label)
+    axes[0].axhline(stop, color="k", lw=0.6, ls=":")
+    axes[0].set_ylim(0, stop * 1.35)
+    axes[1].set_ylim(0, OVERSHOOT_CAP * 1.25)
+    for ax, name in zip(axes, (f"settling time (2 %) [s]; hatched: not settled by {stop:g} s",
+                               f"overshoot [%]; hatched: beyond {OVERSHOOT_CAP:g} %, value "
+                               "written")):
         ax.set_xticks(np.arange(len(variants)), variants, rotation=35, ha="right", fontsize=7)
-        ax.set_ylabel(name)
+        ax.set_ylabel(name, fontsize=8)
         ax.grid(True, axis="y", alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.suptitle("3D step (2, 3, 10) m under the robustness variants", fontsize=9)
+    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    step = ", ".join(f"{v:g}" for v in _reference(Case("x", "xyz", size))[0])
+    fig.suptitle(f"3D step to ({step}) m: the worst axis of each run, under the robustness "
+                 "variants", fontsize=9)
     fig.tight_layout()
     save(fig, path)
