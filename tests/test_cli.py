@@ -206,3 +206,54 @@ def test_a_closed_pipe_ends_the_printout_quietly(lag_fmu):
     p = subprocess.run(f"{sys.executable} -m toolbox.cli fmu simulate {lag_fmu} --stop 50 "
                        "--step 0.001 | head -2", shell=True, capture_output=True, text=True)
     assert len(p.stdout.splitlines()) == 2 and p.stderr == "", p.stderr
+
+
+def _commands(parser, path=()):
+    import argparse
+
+    yield path, parser
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for name, sp in a.choices.items():
+                yield from _commands(sp, (*path, name))
+
+
+def test_every_option_of_every_command_explains_itself(capsys):
+    """A walk over every command: each option and argument has help text,
+    each command an example, and --help prints them (defaults included)."""
+    import argparse
+
+    from toolbox.cli import EXAMPLES, _parser
+
+    missing, commands = [], list(_commands(_parser()))
+    assert len(commands) > 20
+    for path, p in commands:
+        for a in p._actions:
+            if not isinstance(a, (argparse._HelpAction, argparse._SubParsersAction)) \
+                    and not a.help:
+                missing.append(f"{' '.join(path)} {'/'.join(a.option_strings) or a.dest}")
+        if " ".join(path) not in EXAMPLES:
+            missing.append(f"{' '.join(path) or 'toolbox'}: no example")
+    assert missing == []
+    assert main(["study", "compare", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "(default: studies/out/compare)" in out and "examples:\n  toolbox study compare" in out
+
+
+def test_every_example_parses_as_written():
+    """The examples under --help name real commands and options (parsed by
+    the command line's own parser; nothing runs)."""
+    import shlex
+
+    from toolbox.cli import EXAMPLES, _parser
+
+    ap = _parser()
+    for path, text in EXAMPLES.items():
+        for line in text.splitlines():
+            argv = shlex.split(line)
+            assert argv[0] == "toolbox", line
+            args = ap.parse_args(argv[1:])
+            assert callable(args.func), line
+            if path:
+                assert argv[1:1 + len(path.split())] == path.split() or path in ("fmu", "study",
+                                                                                  "fuzzy", "ssp")

@@ -914,18 +914,101 @@ def _mission(args) -> int:
     return 1 if s.collisions else 0
 
 
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Help with each option's default (where it has one and its text does
+    not say it already) and the examples kept as written."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        d = action.default
+        if action.option_strings and d not in (None, False, argparse.SUPPRESS) \
+                and "default" not in text and action.nargs != 0:
+            text += f" (default: {d})"
+        return text
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with a usage error on one line (exit status 2)."""
 
+    def __init__(self, *args, **kw):
+        kw.setdefault("formatter_class", _Formatter)
+        super().__init__(*args, **kw)
+
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+#: an example (or two) per command, shown under its --help
+EXAMPLES = {
+    "": "toolbox demo\ntoolbox study compare --axis z --controllers fuzzy,pid --out out/cmp\n"
+        "toolbox study step --loop studies/loops/dcmotor.toml --controller pi --out out/step\n"
+        "toolbox fmu simulate motor.fmu --stop-time 5 --start V=1 --out motor.csv\n"
+        "toolbox test studies/specs/fmu_lag.toml --junit lag.xml",
+    "fmu": "toolbox fmu info motor.fmu\ntoolbox fmu simulate motor.fmu --stop-time 5",
+    "fmu info": "toolbox fmu info fmus/dc_motor_fmi2.fmu",
+    "fmu validate": "toolbox fmu validate fmus/dc_motor_fmi2.fmu",
+    "fmu simulate": "toolbox fmu simulate fmus/dc_motor_fmi2.fmu --stop-time 5 --start V=1 "
+                    "--out w.csv\n"
+                    "toolbox fmu simulate stiff.fmu --interface me --solver cvode --stop 1\n"
+                    "toolbox fmu simulate lag.fmu --input u.csv --output-interval 0.1",
+    "demo": "toolbox demo --out studies/out/demo",
+    "export": "toolbox export quadrotor --fmi 3 --out fmus/quadrotor_fmi3.fmu\n"
+              "toolbox export dc_motor --out motor.fmu",
+    "linearize": "toolbox linearize quadrotor --out hover.json\ntoolbox linearize dc_motor",
+    "study": "toolbox study compare --out out/cmp\ntoolbox study margins --out out/margins",
+    "study step": "toolbox study step --controller lqr --axis z --size 2 --out out/z\n"
+                  "toolbox study step --loop studies/loops/dcmotor.toml --controller pi "
+                  "--out out/pi",
+    "study compare": "toolbox study compare --out out/cmp\n"
+                     "toolbox study compare --axis x --size 3 --controllers pid,lqr "
+                     "--variants nominal,wind --out out/x\n"
+                     "toolbox study compare --loop studies/loops/dcmotor.toml --out out/motor",
+    "study montecarlo": "toolbox study montecarlo --samples 200 --out out/mc\n"
+                        "toolbox study montecarlo --loop studies/loops/dcmotor.toml --out "
+                        "out/motor-mc",
+    "study margins": "toolbox study margins --controllers fuzzy,pid --out out/margins\n"
+                     "toolbox study margins --loop studies/loops/dcmotor.toml --out out/m",
+    "tune": "toolbox tune --controller pid --max-evaluations 40 --out out/tune\n"
+            "toolbox tune --loop studies/loops/dcmotor.toml --controller pi --out out/pi",
+    "test": "toolbox test studies/specs/fuzzy.toml --junit fuzzy.xml --out out/spec\n"
+            "toolbox test spec.toml -k 'lag and not fmi 3'\ntoolbox test spec.toml --accept",
+    "fuzzy": "toolbox fuzzy export --format fcl --out seed.fcl",
+    "fuzzy export": "toolbox fuzzy export --format fis --out seed.fis\n"
+                    "toolbox fuzzy export --module all --format fll --out modules/",
+    "fuzzy import": "toolbox fuzzy import seed.fis --at 0.5 -0.2",
+    "ssp": "toolbox ssp export --out quad.ssp\ntoolbox ssp simulate quad.ssp --stop 5",
+    "ssp simulate": "toolbox ssp simulate quad.ssp --stop 5 --out quad.csv",
+    "ssp export": "toolbox ssp export --out quad.ssp",
+    "plan": "toolbox plan --scenario fig2_11 --out out/plan",
+    "mission": "toolbox mission --scenario fig4_11 --controller fuzzy --out out/mission\n"
+               "toolbox mission --scenario fig4_18 --mode spheres --radius 2 --out out/m",
+    "build-fmus": "toolbox build-fmus --out fmus",
+}
+
+
+def _explain(parser: argparse.ArgumentParser, path: str = "", help_text: str = "") -> None:
+    """Every command's --help: its one-line help as the description and its
+    examples as the epilog."""
+    if help_text and not parser.description:
+        parser.description = help_text
+    if path in EXAMPLES:
+        parser.epilog = "examples:\n" + "\n".join(f"  {line}"
+                                                  for line in EXAMPLES[path].splitlines())
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            helps = {c.dest: c.help for c in a._choices_actions}
+            for name, sp in a.choices.items():
+                _explain(sp, f"{path} {name}".strip(), helps.get(name, ""))
 
 
 def _parser() -> argparse.ArgumentParser:
     from toolbox.analysis.studies import AXES
     from toolbox.navigation.scenario import MODES
 
-    ap = _Parser(prog="toolbox", description=__doc__.split("\n")[0])
+    ap = _Parser(prog="toolbox", description="Co-simulation and control design: FMUs, CasADi "
+                 "models, fuzzy, PID and LQR controllers, studies, path planning and missions "
+                 "(the quad-rotor of Min's dissertation, and your own plant through a loop "
+                 "file).")
     from toolbox import __version__
 
     ap.add_argument("--version", action="version", version=f"toolbox {__version__}")
@@ -935,14 +1018,15 @@ def _parser() -> argparse.ArgumentParser:
     fmu = sub.add_parser("fmu", help="inspect and run FMUs").add_subparsers(dest="fmu_command",
                                                                            required=True)
     info = fmu.add_parser("info", help="variables and default experiment of an FMU")
-    info.add_argument("path", type=Path)
+    info.add_argument("path", type=Path, help="the FMU (.fmu)")
     info.set_defaults(func=_fmu_info)
     val = fmu.add_parser("validate", help="check an FMU: its model description (as fmpy "
                          "validate does) and the toolbox's loading of every interface")
-    val.add_argument("path", type=Path)
+    val.add_argument("path", type=Path, help="the FMU (.fmu)")
     val.set_defaults(func=_fmu_validate)
     sim = fmu.add_parser("simulate", help="run one FMU through the master, write a CSV")
-    sim.add_argument("path", type=Path)
+    sim.add_argument("path", type=Path, help="the FMU (.fmu), FMI 2 or 3, co-simulation or "
+                     "model exchange")
     sim.add_argument("--stop", "--stop-time", dest="stop", type=float,
                      help="stop time in s (default experiment)")
     sim.add_argument("--output-interval", type=float,
@@ -968,18 +1052,21 @@ def _parser() -> argparse.ArgumentParser:
                      help="with --isolate: the longest any FMI call may take")
     sim.set_defaults(func=_fmu_simulate)
     demo = sub.add_parser("demo", help="run the most complete study available")
-    demo.add_argument("--out", type=Path, default=Path("studies/out/demo"))
+    demo.add_argument("--out", type=Path, default=Path("studies/out/demo"),
+                      help="output folder (replaced whole when the demo ends)")
     demo.set_defaults(func=_demo)
     ex = sub.add_parser("export", help="export a model as a co-simulation FMU")
     ex.add_argument("model", help="a built-in model: quadrotor, dc_motor")
     ex.add_argument("--vehicle", default=None, help="its parameter file models/<model>/<NAME>"
                     ".toml (default: os4 for the quad-rotor, tutorial for the DC motor)")
-    ex.add_argument("--fmi", type=int, choices=(2, 3), default=2)
-    ex.add_argument("--out", type=Path, required=True)
+    ex.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version")
+    ex.add_argument("--out", type=Path, required=True, help="the FMU to write (PATH.fmu)")
     ex.add_argument("--substeps", type=int, default=10, help="RK4 steps per communication step")
     ex.add_argument("--step", type=float, default=1e-3, help="default experiment step (s)")
-    ex.add_argument("--rotor-dynamics", action="store_true")
-    ex.add_argument("--rigid-body", action="store_true")
+    ex.add_argument("--rotor-dynamics", action="store_true", help="quadrotor: each rotor "
+                    "thrust follows its command as a first-order lag (tau_m)")
+    ex.add_argument("--rigid-body", action="store_true", help="quadrotor: Euler's equations "
+                    "for the body rates with the gyroscopic terms")
     ex.set_defaults(func=_export)
     li = sub.add_parser("linearize", help="exact linearisation: A, B, C, D with names")
     li.add_argument("model", help="a built-in model: quadrotor, dc_motor")
@@ -998,16 +1085,19 @@ def _parser() -> argparse.ArgumentParser:
     sp.add_argument("--loop", type=Path, help="a loop file (studies/loops/*.toml): your own "
                     "plant and controllers")
     sp.add_argument("--plant", default="native", type=_named("plants"),
-                    metavar=_choices("plants") + "|PATH.fmu")
-    sp.add_argument("--axis", default="xyz", choices=AXES)
+                    metavar=_choices("plants") + "|PATH.fmu",
+                    help="native (the CasADi block), fmu (exported here) or a plant FMU")
+    sp.add_argument("--axis", default="xyz", choices=AXES, help="the step's axis")
     sp.add_argument("--size", type=float, default=1.0,
                     help="step size in m (rad for yaw); xyz steps (0.2, 0.3, 1) times it")
     sp.add_argument("--gains", help="the controller's gain file (a name in models/ or a path; "
                     "default: the design rule's)")
-    sp.add_argument("--out", type=Path, default=Path("studies/out/step"))
+    sp.add_argument("--out", type=Path, default=Path("studies/out/step"),
+                    help="output folder")
     sp.set_defaults(func=_study)
     cp = st.add_parser("compare", help="fuzzy against PID and LQR, with robustness cases")
-    cp.add_argument("--out", type=Path, default=Path("studies/out/compare"))
+    cp.add_argument("--out", type=Path, default=Path("studies/out/compare"),
+                    help="output folder")
     cp.add_argument("--loop", type=Path, help="a loop file: every controller of it under every "
                     "variant")
     cp.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
@@ -1035,7 +1125,8 @@ def _parser() -> argparse.ArgumentParser:
     mc.add_argument("--study", type=Path, help="study file (default studies/montecarlo.toml)")
     mc.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
     mc.add_argument("--workers", type=int, help="local processes (default: all cores)")
-    mc.add_argument("--out", type=Path, default=Path("studies/out/montecarlo"))
+    mc.add_argument("--out", type=Path, default=Path("studies/out/montecarlo"),
+                    help="output folder")
     mc.set_defaults(func=_study)
     mg = st.add_parser("margins", help="gain, phase and delay margins of every loop at hover")
     mg.add_argument("--loop", type=Path, help="a loop file: margins of its controllers at the "
@@ -1044,7 +1135,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="comma-separated (default: all)")
     mg.add_argument("--tuned", nargs="?", const="", metavar="DIR",
                     help="analyse the tuned gains (DIR, default models/)")
-    mg.add_argument("--out", type=Path, default=Path("studies/out/margins"))
+    mg.add_argument("--out", type=Path, default=Path("studies/out/margins"),
+                    help="output folder")
     mg.set_defaults(func=_study)
     tu = sub.add_parser("tune", help="tune a controller's design parameters on the common "
                         "objective")
@@ -1057,7 +1149,8 @@ def _parser() -> argparse.ArgumentParser:
     tu.add_argument("--gains", help="gain file to start from (default: the controller's)")
     tu.add_argument("--max-evaluations", type=int, help="budget (default: the objective's)")
     tu.add_argument("--workers", type=int, help="local processes (default: all cores)")
-    tu.add_argument("--out", type=Path, required=True)
+    tu.add_argument("--out", type=Path, required=True, help="output folder (the tuned gain "
+                    "file, history.csv, summary.json)")
     tu.set_defaults(func=_tune)
     te = sub.add_parser("test", help="check step responses against a requirement file")
     te.add_argument("file", type=Path, help="requirement file (TOML, [[test]] tables)")
@@ -1074,34 +1167,38 @@ def _parser() -> argparse.ArgumentParser:
                         ).add_subparsers(dest="fuzzy_command", required=True)
     fe = fz.add_parser("export", help="write the seed module or the controller's modules")
     fe.add_argument("--module", default="seed", help="seed, all, or one of the nine (pos_x ...)")
-    fe.add_argument("--format", choices=("fis", "fcl", "fll"), default="fis")
+    fe.add_argument("--format", choices=("fis", "fcl", "fll"), default="fis",
+                    help="MATLAB FIS, IEC 61131-7 FCL or fuzzylite FLL")
     fe.add_argument("--gains", default="seed", help="gain file of the nine modules")
     fe.add_argument("--out", type=Path, required=True, help="a file, or a folder for 'all'")
     fe.set_defaults(func=_fuzzy)
     fi = fz.add_parser("import", help="read a .fis, .fcl or .fll file and describe it")
-    fi.add_argument("path", type=Path)
+    fi.add_argument("path", type=Path, help="a .fis, .fcl or .fll file")
     fi.add_argument("--at", type=float, nargs=2, action="append", metavar=("E", "DE"),
                     help="evaluate the module at (e, de)")
     fi.set_defaults(func=_fuzzy)
     ss = sub.add_parser("ssp", help="systems of FMUs as SSP files").add_subparsers(
         dest="ssp_command", required=True)
     sps = ss.add_parser("simulate", help="run an .ssp through the master, write a CSV")
-    sps.add_argument("path", type=Path)
+    sps.add_argument("path", type=Path, help="the SSP archive (.ssp)")
     sps.add_argument("--stop", type=float, help="stop time in s (default experiment)")
     sps.add_argument("--step", type=float, help="master step in s (smallest component step)")
     sps.add_argument("--out", type=Path, help="CSV file (default: standard output)")
     sps.set_defaults(func=_ssp)
     spe = ss.add_parser("export", help="the mission's plant and fuzzy controller as an .ssp")
-    spe.add_argument("--out", type=Path, required=True)
+    spe.add_argument("--out", type=Path, required=True, help="the archive to write (.ssp)")
     spe.set_defaults(func=_ssp)
     pl = sub.add_parser("plan", help="plan a scenario file (studies/scenarios/*.toml)")
-    pl.add_argument("--scenario", type=Path, required=True)
-    pl.add_argument("--out", type=Path, default=Path("studies/out/plan"))
+    pl.add_argument("--scenario", type=Path, required=True, help="a scenario file, or its "
+                    "name in studies/scenarios (fig2_11 ...)")
+    pl.add_argument("--out", type=Path, default=Path("studies/out/plan"), help="output folder")
     pl.set_defaults(func=_plan)
     mi = sub.add_parser("mission", help="fly a scenario: planner, sequencer, controller, plant")
-    mi.add_argument("--scenario", type=Path, required=True)
+    mi.add_argument("--scenario", type=Path, required=True, help="a scenario file, or its "
+                    "name in studies/scenarios (fig4_11 ...)")
     mi.add_argument("--controller", default="fuzzy", type=_named("controllers"),
-                    metavar=_choices("controllers") + "|PATH.fmu")
+                    metavar=_choices("controllers") + "|PATH.fmu",
+                    help="a controller of the registry or a controller FMU")
     mi.add_argument("--plant", default="native", type=_named("plants"),
                     metavar=_choices("plants") + "|PATH.fmu",
                     help="native (the CasADi block) or fmu (exported here)")
@@ -1112,11 +1209,13 @@ def _parser() -> argparse.ArgumentParser:
     mi.add_argument("--radius", type=float, help="acceptance-sphere radius, m")
     mi.add_argument("--start-index", type=int, help="which start of the scenario")
     mi.add_argument("--stop-time", type=float, help="the longest the flight may take, s")
-    mi.add_argument("--out", type=Path, default=Path("studies/out/mission"))
+    mi.add_argument("--out", type=Path, default=Path("studies/out/mission"),
+                    help="output folder")
     mi.set_defaults(func=_mission)
     bf = sub.add_parser("build-fmus", help="build the FMUs the toolbox exports")
-    bf.add_argument("--out", type=Path, default=Path("fmus"))
+    bf.add_argument("--out", type=Path, default=Path("fmus"), help="output folder")
     bf.set_defaults(func=_build_fmus)
+    _explain(ap)
     return ap
 
 
