@@ -36,17 +36,32 @@ def test_casadi_drops_ctrl_c_and_the_toolbox_still_sees_it():
     main_id = threading.main_thread().ident
 
     def trial() -> bool:
-        timer = threading.Timer(0.002, lambda: signal.pthread_kill(main_id, signal.SIGINT))
-        timer.start()
+        """True when the SIGINT surfaced as KeyboardInterrupt. The loop runs
+        until the timer thread has sent the signal, and 10 ms more for the
+        handler to run (a loaded machine may start the timer late: a fixed
+        loop length would let the signal land outside the try)."""
+        sent = threading.Event()
+
+        def fire():
+            signal.pthread_kill(main_id, signal.SIGINT)
+            sent.set()
+
+        timer = threading.Timer(0.002, fire)
+        raised = False
         try:
-            end = time.perf_counter() + 0.05
-            while time.perf_counter() < end:
-                ca.reshape(x, 12, 1)
-        except KeyboardInterrupt:
-            return True
-        finally:
+            try:
+                timer.start()
+                while not sent.is_set():
+                    ca.reshape(x, 12, 1)
+                end = time.perf_counter() + 0.01
+                while time.perf_counter() < end:
+                    ca.reshape(x, 12, 1)
+            except KeyboardInterrupt:
+                raised = True
             timer.join()
-        return False
+        except KeyboardInterrupt:       # delivered while joining: seen, not dropped
+            raised = True
+        return raised
 
     lost = sum(not trial() for _ in range(40))           # Python's own handler
     assert lost > 0, "CasADi no longer drops KeyboardInterrupt: the test shows nothing"

@@ -63,9 +63,58 @@ from toolbox.errors import (BlockError, ConfigurationError, NonFiniteSignalError
 from toolbox.progress import progress_bar
 from toolbox.runtime import checkpoint
 
-__all__ = ["Master"]
+__all__ = ["Master", "run_steps", "check_memory", "MAX_STEPS"]
+
+#: a run longer than this is refused: it would not end in a session
+MAX_STEPS = 10 ** 8
 
 _CHUNK = 512  # steps between finiteness checks of the recorded signals
+
+
+def run_steps(start: float, stop: float, step: float, substeps: int = 1, *,
+              names=("stop time", "step", "substeps")) -> int:
+    """The number of steps of a run from ``start`` to ``stop`` (s) at
+    ``step`` (s), refusing a stop or step that is not a finite positive
+    number, and a run of more than :data:`MAX_STEPS` steps (counting an
+    integrator's ``substeps``), before anything runs. ``names`` label the
+    three numbers in the errors (the options of a command line)."""
+    from toolbox.errors import ToolboxError
+
+    n_stop, n_step, n_sub = names
+    for name, v in ((n_stop, stop), (n_step, step)):
+        if not math.isfinite(v):
+            raise ToolboxError(f"{name} {v!r} is not a finite number of seconds")
+    if stop <= start:
+        raise ToolboxError(f"{n_stop} {stop!r} must be after the start time {start!r} s")
+    if step <= 0:
+        raise ToolboxError(f"{n_step} {step!r} must be a positive number of seconds")
+    n = (stop - start) / step
+    if n > MAX_STEPS:
+        raise ToolboxError(f"{n_stop} {stop:g} s with {n_step} {step:g} s is {n:.3g} steps, "
+                           f"more than {MAX_STEPS:.0e}: shorten the run or take a larger step")
+    if n * substeps > MAX_STEPS:
+        raise ToolboxError(f"{n_sub} {substeps} with {n:.3g} steps is {n * substeps:.3g} "
+                           f"integrator steps, more than {MAX_STEPS:.0e}: take fewer substeps "
+                           "or a shorter run")
+    return int(math.ceil(n - 1e-9))
+
+
+def check_memory(steps: int, values: int) -> None:
+    """Refuse a run whose recorded result (``values`` numbers per step,
+    8 bytes each) would not fit in half the memory available now."""
+    import os
+
+    from toolbox.errors import ToolboxError
+
+    need = (steps + 1) * (values + 1) * 8.0
+    try:
+        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):      # not on this system
+        return
+    if need > 0.5 * free:
+        raise ToolboxError(f"the run records {steps + 1:.3g} samples of {values} values, "
+                           f"{need / 1e9:.3g} GB, more than half the memory available "
+                           f"({free / 1e9:.3g} GB): shorten the run or take a larger step")
 
 
 class _Values(Mapping):

@@ -378,3 +378,43 @@ def _plot_traffic(path, sc, t, pos, vel, summary):
         ax.legend(fontsize=7, ncol=3)
     fig.tight_layout()
     save(fig, path)
+
+
+def export_ssp(out, *, stop_time: float = 20.0, reference=(2.0, 3.0, 10.0)):
+    """The mission's closed loop as an SSP archive (``out``, .ssp): the
+    quad-rotor plant and the fuzzy controller each exported as an FMI 2.0
+    co-simulation FMU, wired element by element, with the reference
+    ``ref_x``, ``ref_y``, ``ref_z`` (m, defaults ``reference``) as the
+    system's inputs and the position ``x``, ``y``, ``z`` as its outputs."""
+    import shutil
+
+    from toolbox.control.fuzzy_controller import FuzzyController
+    from toolbox.core import closed_loop
+    from toolbox.fmi import FmuBlock
+    from toolbox.fmi.export import export_fmu
+    from toolbox.fmi.ssp import to_ssp
+    from toolbox.plants import model_kind
+    from toolbox.runtime import temp_dir
+
+    kind = model_kind("quadrotor")
+    tmp = temp_dir("ssp")
+    try:
+        plant = export_fmu(kind.build(), Path(tmp) / "plant.fmu", 2)
+        ctrl_model = FuzzyController("ctrl").model
+        ctrl = export_fmu(ctrl_model, Path(tmp) / "ctrl.fmu", 2)
+        p = FmuBlock(plant, "plant", vectors=False)
+        c = FmuBlock(ctrl, "ctrl", vectors=False, sample_period=ctrl_model.sample_period)
+        try:
+            d = closed_loop("quadrotor_fuzzy", p, c,    # the FMUs' ports are their elements
+                            measure={f"{s}[{i}]": f"{s}[{i}]" for s in kind.measured
+                                     for i in range(3)},
+                            actuate={f"F[{i}]": f"F[{i}]" for i in range(4)})
+            for i, axis in enumerate("xyz"):
+                d.expose_input(f"ref_{axis}", f"ctrl.ref[{i}]", default=float(reference[i]))
+                d.expose_output(axis, f"plant.pos[{i}]")
+            return to_ssp(d, out, stop_time=stop_time)
+        finally:
+            p.close()
+            c.close()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

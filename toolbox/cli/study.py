@@ -1,0 +1,258 @@
+"""``toolbox study step | compare | montecarlo | margins``, on the quad-rotor or a loop file."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from toolbox.errors import ToolboxError
+from toolbox.cli.common import _choices, _fail, _named, _num, _progress
+
+
+def add_parser(sub) -> None:
+    from toolbox.analysis.studies import AXES
+
+    st = sub.add_parser("study", help="control-design studies").add_subparsers(
+        dest="study_command", required=True)
+    sp = st.add_parser("step", help="one step response")
+    sp.add_argument("--controller", default=None,
+                    metavar=_choices("controllers") + "|PATH.fmu|NAME",
+                    help="a controller of the registry (default fuzzy), or with --loop one of "
+                         "the file's (default: its first)")
+    sp.add_argument("--loop", type=Path, help="a loop file (studies/loops/*.toml): your own "
+                    "plant and controllers")
+    sp.add_argument("--plant", default="native", type=_named("plants"),
+                    metavar=_choices("plants") + "|PATH.fmu",
+                    help="native (the CasADi block), fmu (exported here) or a plant FMU")
+    sp.add_argument("--axis", default="xyz", choices=AXES, help="the step's axis")
+    sp.add_argument("--size", type=float, default=1.0,
+                    help="step size in m (rad for yaw); xyz steps (0.2, 0.3, 1) times it")
+    sp.add_argument("--gains", help="the controller's gain file (a name in models/ or a path; "
+                    "default: the design rule's)")
+    sp.add_argument("--out", type=Path, default=Path("studies/out/step"),
+                    help="output folder")
+    sp.set_defaults(func=_study)
+    cp = st.add_parser("compare", help="fuzzy against PID and LQR, with robustness cases")
+    cp.add_argument("--out", type=Path, default=Path("studies/out/compare"),
+                    help="output folder")
+    cp.add_argument("--loop", type=Path, help="a loop file: every controller of it under every "
+                    "variant")
+    cp.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
+    cp.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    cp.add_argument("--tuned", nargs="?", const="", metavar="DIR",
+                    help="add the tuned controllers: <controller>_tuned.toml in DIR "
+                         "(default: the ones in models/)")
+    cp.add_argument("--controllers", metavar="A,B", help="comma-separated controllers "
+                    "(default: " + _choices("controllers").strip("{}") + ")")
+    cp.add_argument("--axis", choices=AXES, help="one step axis (default: every axis, and "
+                    "the xyz step under every variant)")
+    cp.add_argument("--size", type=float, help="the step size, m (rad for yaw; default 1, "
+                    "0.5 for yaw, 10 for xyz)")
+    cp.add_argument("--variants", metavar="A,B", help="comma-separated robustness variants "
+                    "(default: all for xyz, nominal otherwise)")
+    cp.set_defaults(func=_study)
+    mc = st.add_parser("montecarlo", help="robustness: many flights with random mass, inertia, "
+                       "wind and sensor noise")
+    mc.add_argument("--samples", type=int, help="flights per controller (default: the study's)")
+    mc.add_argument("--loop", type=Path, help="a loop file: its controllers on random plants "
+                    "drawn from its [montecarlo.parameters]")
+    mc.add_argument("--controllers", default=None,
+                    help="comma-separated (default: all)")
+    mc.add_argument("--seed", type=int, help="random seed (default: the study's)")
+    mc.add_argument("--study", type=Path, help="study file (default studies/montecarlo.toml)")
+    mc.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
+    mc.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    mc.add_argument("--out", type=Path, default=Path("studies/out/montecarlo"),
+                    help="output folder")
+    mc.set_defaults(func=_study)
+    mg = st.add_parser("margins", help="gain, phase and delay margins of every loop at hover")
+    mg.add_argument("--loop", type=Path, help="a loop file: margins of its controllers at the "
+                    "actuated input")
+    mg.add_argument("--controllers", default=None,
+                    help="comma-separated (default: all)")
+    mg.add_argument("--tuned", nargs="?", const="", metavar="DIR",
+                    help="analyse the tuned gains (DIR, default models/)")
+    mg.add_argument("--out", type=Path, default=Path("studies/out/margins"),
+                    help="output folder")
+    mg.set_defaults(func=_study)
+
+
+def _loop_study(args, out: Path) -> int:
+    """``study step|compare --loop FILE``: the loop file's plant and
+    controllers (:mod:`toolbox.loops`)."""
+    from toolbox.analysis.loop_studies import loop_compare_study, loop_step_study
+
+    if args.study_command == "step":
+        s = loop_step_study(args.loop, out, controller=args.controller)
+        bad = []
+        for o, f in s["figures"].items():
+            if f["diverged"]:
+                bad.append(o)
+                print(f"{s['controller']} step of {o}: DIVERGED (final value "
+                      f"{_num(f['final_value'], '.4g')}, target {s['targets'][o]:.4g})")
+                continue
+            print(f"{s['controller']} step of {o}: rise {_num(f['rise_time_s'], '.3f')} s, "
+                  f"settling {_num(f['settling_time_s'], '.3f')} s, overshoot "
+                  f"{_num(f['overshoot_percent'], '.2f')} %, final value "
+                  f"{_num(f['final_value'], '.5g')} (target {s['targets'][o]:.5g})")
+        for n, t in s["saturation_s"].items():
+            print(f"  {n} at its limit {t:.3f} s")
+        print(f"outputs in {out.resolve()}")
+        return 1 if bad else 0
+    s = loop_compare_study(args.loop, out, workers=args.workers, scheduler=args.scheduler,
+                           progress=_progress(args))
+
+    print(f"{s['title']}: {len(s['runs'])} runs ({len(s['controllers'])} controllers x "
+          f"{len(s['variants'])} plants)")
+    sys.stdout.write(_loop_table(s["runs"]))
+    print(f"outputs in {out.resolve()}")
+    return 0
+
+
+def _loop_table(runs) -> str:
+    import math
+
+    lines = []
+    for r in runs:
+        for o, m in r["figures"].items():
+            status = "DIVERGED" if m["diverged"] else "not settled" if math.isnan(
+                m["settling_time_s"]) else f"settles {m['settling_time_s']:.3f} s"
+            lines.append(f"  {r['controller']:<10} {r['variant']:<14} {o}: {status}, overshoot "
+                         f"{_num(m['overshoot_percent'], '.2f')} %, final "
+                         f"{_num(m['final_value'], '.5g')}")
+    return "\n".join(lines) + "\n"
+
+
+def _study(args) -> int:
+    from toolbox.analysis import studies
+
+    out = Path(args.out)
+    if args.study_command == "margins" and getattr(args, "loop", None) is not None:
+        from toolbox.analysis.loop_studies import loop_margins_study
+
+        names = tuple(c.strip() for c in args.controllers.split(",") if c.strip()) \
+            if args.controllers else None
+        s = loop_margins_study(args.loop, out, names)
+        for c, r in s["controllers"].items():
+            for m in r["loops"]:
+                at = f" at {m['input']}" if len(r["loops"]) > 1 else ""
+                print(f"{c}{at}: gain margin {m['gain_margin']:.3g}, phase margin "
+                      f"{m['phase_margin_deg']:.3g} deg at {m['gain_crossover_rad_s']:.3g} "
+                      f"rad/s, delay margin {m['delay_margin_s']:.3g} s"
+                      + ("" if r["closed_loop_stable"] else " (closed loop UNSTABLE)"))
+        print(f"table {out.resolve() / 'table.md'}")
+        return 0
+    if args.study_command == "margins":
+        from toolbox.analysis.margins import margins_study
+
+        args.controllers = args.controllers or "fuzzy,fuzzy_i,pid,lqr"
+        gains = studies.tuned_gains(args.tuned) if args.tuned is not None else {}
+        summary = margins_study(out, tuple(args.controllers.split(",")), gains=gains)
+        for c, s in summary["controllers"].items():
+            worst = min(s["loops"].items(), key=lambda kv: kv[1]["gain_margin"])
+            pm = min(s["loops"].items(), key=lambda kv: abs(kv[1]["phase_margin_deg"]))
+            print(f"{c}: smallest gain margin {worst[1]['gain_margin']:.2f} at {worst[0]}, "
+                  f"smallest phase margin {pm[1]['phase_margin_deg']:.1f} deg at {pm[0]}")
+        print(f"table {out.resolve() / 'table.md'}")
+        return 0
+    if args.study_command == "montecarlo" and getattr(args, "loop", None) is not None:
+        from toolbox.analysis.loop_studies import loop_montecarlo_study
+
+        names = None
+        if args.controllers is not None:
+            names = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+            if not names:
+                raise ToolboxError(f"--controllers {args.controllers!r} names no controller")
+        s = loop_montecarlo_study(args.loop, out, samples=args.samples, seed=args.seed,
+                                  controllers=names, workers=args.workers,
+                                  scheduler=args.scheduler, progress=_progress(args))
+        print(f"{s['title']}: {s['samples']} random plants per controller, seed {s['seed']}")
+        for c, f in s["controllers"].items():
+            parts = []
+            for o, per in f["percentiles"].items():
+                st = per["settling_time_s"]
+                parts.append(f"{o} settling median {_num(st and st['p50'], '.3g')} s "
+                             f"[{_num(st and st['p5'], '.3g')}, {_num(st and st['p95'], '.3g')}]")
+            print(f"  {c}: failed {100 * f['failure_rate']:.1f} %; " + "; ".join(parts))
+        print(f"outputs in {out.resolve()}")
+        return 0
+    if args.study_command == "montecarlo":
+        from toolbox.analysis.montecarlo import METRICS, montecarlo_study
+
+        args.controllers = args.controllers or "fuzzy,fuzzy_i,pid,lqr"
+
+        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+        if not controllers:
+            raise ToolboxError(f"--controllers {args.controllers!r} names no controller: give "
+                               f"a comma-separated list of {_choices('controllers')}")
+        r = montecarlo_study(out, controllers=controllers, study=args.study,
+                             samples=args.samples, seed=args.seed, scheduler=args.scheduler,
+                             workers=args.workers, progress=_progress(args))
+        print(f"{r.samples} flights per controller, seed {r.seed}, in {r.wall_time_s:.1f} s")
+        for c, f in r.controllers.items():
+            pct = ", ".join(f"{m.split('_')[0]} {_num(f.percentiles[m]['p50'], '.3g')} "
+                            f"[{_num(f.percentiles[m]['p5'], '.3g')}, "
+                            f"{_num(f.percentiles[m]['p95'], '.3g')}]" for m in METRICS)
+            print(f"{c}: failed {100 * f.failure_rate:.1f} % "
+                  f"({', '.join(f'{k} {v}' for k, v in f.failures.items()) or 'none'}), "
+                  f"overshoot above the limit {100 * f.overshoot_above_limit_rate:.1f} %; "
+                  f"median [5 %, 95 %]: {pct}")
+        print(f"outputs in {out.resolve()}")
+        return 0
+    if getattr(args, "loop", None) is not None:
+        if args.study_command == "compare":
+            given = [f"--{k}" for k in ("controllers", "axis", "size", "variants")
+                     if getattr(args, k, None) is not None]
+            if given:
+                return _fail(f"{given[0]}: a loop file gives its own controllers, step and "
+                             "variants; leave it out with --loop")
+        return _loop_study(args, out)
+    if args.study_command == "step":
+        import math
+
+        from toolbox.control import CONTROLLERS
+
+        args.controller = args.controller or "fuzzy"
+        if args.controller not in CONTROLLERS and not args.controller.endswith(".fmu"):
+            return _fail(f"--controller {args.controller!r} is not one of "
+                         f"{', '.join(CONTROLLERS)} or a PATH.fmu (a loop file's controllers "
+                         "go with --loop FILE)")
+        limit = math.pi if args.axis == "yaw" else 1000.0
+        if not (math.isfinite(args.size) and 0 < abs(args.size) <= limit):
+            return _fail(f"--size {args.size}: give a non-zero step of at most {limit:g} "
+                         f"{'rad' if args.axis == 'yaw' else 'm'}")
+        summary = studies.step_study(args.controller, args.axis, args.size, out,
+                                     gains=args.gains or "", plant=args.plant)
+        diverged = []
+        for axis, f in summary.figures.items():
+            if f.get("diverged"):
+                diverged.append(axis)
+                print(f"{args.controller} step in {axis}: DIVERGED (ends "
+                      f"{_num(f['steady_state_error'], '.3g')} from the target)")
+                continue
+            print(f"{args.controller} step in {axis}: rise {_num(f['rise_time_s'], '.2f')} s, "
+                  f"settling {_num(f['settling_time_s'], '.2f')} s, overshoot "
+                  f"{_num(f['overshoot_percent'], '.1f')} %")
+        if diverged:
+            print(f"outputs in {out.resolve()}")
+            print(f"toolbox: the closed loop diverged in {', '.join(diverged)}: the figures "
+                  "are no step response (summary.json: diverged)", file=sys.stderr)
+            return 1
+    else:
+        def listed(text):
+            return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
+
+        cases = studies.select_cases(controllers=listed(args.controllers), axis=args.axis,
+                                     size=args.size, variants=listed(args.variants),
+                                     tuned=args.tuned)
+        summary = studies.compare_study(out, scheduler=args.scheduler, workers=args.workers,
+                                        progress=_progress(args), cases=cases)
+        print(f"{len(summary.runs)} runs in {summary.wall_time_s:.1f} s: " + ", ".join(
+            f"{len(v)} {k}" for k, v in summary.outcomes.items()))
+        for k in ("not settled", "tumbled", "diverged"):
+            if k in summary.outcomes:
+                print(f"  {k}: {', '.join(summary.outcomes[k])}")
+        for f in summary.figures_failed:
+            print(f"toolbox: a figure failed and was left out (the data are written): {f}",
+                  file=sys.stderr)
+    print(f"outputs in {out.resolve()}")
+    return 0
