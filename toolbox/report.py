@@ -226,6 +226,7 @@ def output_folder(path, companions: dict | None = None):
     try:
         os.chmod(stage, 0o777 & ~_umask())
         yield stage
+        _index(stage, path.name)
         from toolbox.files import stage_file
 
         staged = [(stage_file(f, data), Path(f)) for f, data in
@@ -242,6 +243,18 @@ def output_folder(path, companions: dict | None = None):
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
         raise
+
+
+def _index(stage: Path, name: str) -> None:
+    """The folder's ``index.html`` (:mod:`toolbox.report_html`); a report
+    that cannot be written costs no data: the folder says why instead."""
+    from toolbox.report_html import write_index
+
+    try:
+        write_index(stage, None if (stage / "summary.json").is_file() else name)
+    except Exception as exc:
+        (stage / "index-error.txt").write_text(f"index.html could not be written: "
+                                               f"{type(exc).__name__}: {exc}\n")
 
 
 def _put_in_place(stage: Path, path: Path) -> None:
