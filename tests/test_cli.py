@@ -257,3 +257,27 @@ def test_every_example_parses_as_written():
             if path:
                 assert argv[1:1 + len(path.split())] == path.split() or path in ("fmu", "study",
                                                                                   "fuzzy", "ssp")
+
+
+def test_example_names_are_accepted_wherever_an_fmu_path_is(capsys):
+    """`example:NAME[:VERSION]` opens one of the toolbox's example FMUs in
+    the block, the command line and step_response; a wrong name is one line
+    listing the examples."""
+    from toolbox.fmi import FmuBlock
+    from toolbox.testing import step_response
+
+    blk = FmuBlock("example:gain", "g", {"k": 3.0})
+    try:
+        assert [p.name for p in blk.inputs] == ["u"]
+    finally:
+        blk.close()
+    assert main(["fmu", "info", "example:statespace:3"]) == 0
+    assert "FMI 3.0" in capsys.readouterr().out
+    r = step_response(fmu="example:gain", input="u", output="y", size=2.0, duration=0.1,
+                      step=0.01, start={"k": 1.5})
+    assert r.target["y"] == 3.0
+    assert main(["fmu", "simulate", "example:nosuch"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no example FMU 'nosuch': the examples are lag" in err
+    assert main(["fmu", "info", "example:statespace:2"]) == 2
+    assert "exists for FMI 3" in capsys.readouterr().err

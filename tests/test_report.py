@@ -132,3 +132,36 @@ def test_markdown_tables_become_html_tables():
     assert "<h2>Title</h2>" in out and "<p>some words more words</p>" in out
     assert out.count("<tr>") == 3 and "<th>a</th>" in out and "<td>4</td>" in out
     json.dumps(out)      # plain text
+
+
+def test_results_display_themselves_in_a_notebook_without_pyplot():
+    """Result and StepResponse give PNGs, a comparison an HTML table (what
+    Jupyter shows for the last value of a cell), and none of it loads
+    registers a figure with pyplot or switches its backend (python-control
+    imports pyplot; a notebook's own figures and backend stay as they are)."""
+    import subprocess
+    import sys
+
+    code = """
+import sys
+import matplotlib
+backend = matplotlib.get_backend()
+from toolbox.testing import step_response
+from toolbox.analysis.studies import Case, run_case
+r = step_response(fmu="example:lag", input="u", output="y", duration=2.0, step=0.01,
+                  start={"T": 0.5}, target=1.0)
+png = r._repr_png_()
+assert png[:8] == b"\\x89PNG\\r\\n\\x1a\\n", png[:8]
+from toolbox.core import Result
+res = Result([0.0, 1.0, 2.0], {"y": [0.0, 0.5, 0.7]}, units={"y": "m"})
+assert res._repr_png_()[:4] == b"\\x89PNG"
+case = run_case(Case("pid", "z", 1.0, stop=3.0))
+html = case._repr_html_()
+assert "<table>" in html and "<td>pid</td>" in html, html[:300]
+import matplotlib.pyplot as plt
+assert plt.get_fignums() == [] and matplotlib.get_backend() == backend
+print("ok")
+"""
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert run.stdout.strip() == "ok", run.stdout + run.stderr

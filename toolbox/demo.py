@@ -163,7 +163,9 @@ def _run(out: Path, done=lambda n=1: None) -> dict:
     done()
     for fig, p in figs:
         save(fig, p)
-    summary = {"missions": missions, **summary}
+    summary = {"title": "toolbox demo: the dissertation's quad-rotor, its controllers, "
+               "planner and missions, FMUs, and a plant of your own", "missions": missions,
+               **summary}
     summary["fidelity"] = str(fidelity_part(out, summary))
     done()
     return summary

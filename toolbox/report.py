@@ -53,26 +53,18 @@ def figure(**kw):
 
 def plot_result(result, names=None, *, fig=None, sharex: bool = True):
     """One subplot per signal of a :class:`~toolbox.core.result.Result` (all
-    of them by default); returns the figure (no pyplot state)."""
-    names = list(names) if names is not None else list(result.signals)
-    for n in names:
-        result[n]
-    if fig is None:
-        fig = figure(figsize=(8, 1.8 * max(1, len(names)) + 0.6))
-    axes = fig.subplots(max(1, len(names)), 1, sharex=sharex, squeeze=False)[:, 0]
-    for ax, n in zip(axes, names):
-        v = result.signals[n].reshape(len(result), -1)
-        lines = ax.plot(result.time, v)
-        if v.shape[1] > 1:
-            for i, line in enumerate(lines):
-                line.set_label(result.labels[n][i] if n in result.labels else f"[{i}]")
-            ax.legend(fontsize=6, loc="upper right", ncol=min(4, v.shape[1]))
-        unit = result.units.get(n, "")
-        ax.set_ylabel(f"{n}" + (f" [{unit}]" if unit else ""), fontsize=8)
-        ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time [s]")
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
-    return fig
+    of them by default); returns the figure (no pyplot state):
+    :meth:`Result.figure <toolbox.core.result.Result.figure>`."""
+    return result.figure(names, fig=fig, sharex=sharex)
+
+
+def png_bytes(fig, dpi: int = 90) -> bytes:
+    """A figure as PNG bytes (what notebooks display)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
 
 
 def subplots(*args, figsize=None, **kw):

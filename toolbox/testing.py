@@ -49,7 +49,6 @@ comparison studies (:func:`toolbox.analysis.metrics.step_metrics`).
 from __future__ import annotations
 
 import math
-import os
 import re
 import time as _time
 from dataclasses import asdict, dataclass, field
@@ -125,6 +124,13 @@ class StepResponse:
     warnings: list = field(default_factory=list)
     period_s: float | None = None
     baseline: dict | None = None      # the band a baseline check drew: time, lower, upper
+    step_time: float = 0.0            # s: when the stimulus started, in the response's time
+
+    def _repr_png_(self):
+        """Jupyter shows a response as its plot."""
+        from toolbox.report import png_bytes
+
+        return png_bytes(response_figure(self))
 
     def measured(self, key: str) -> tuple[float, str]:
         """The measured value of requirement ``key`` and where (the worst
@@ -497,6 +503,7 @@ def _fmu_step(name, path, input, output, size, duration, step, start, target, *,
     resp = StepResponse(name, "fmu", t, {output: y}, {output: y_before}, {output: goal}, {},
                         status=res.status, unit=outs[out_port].unit)
     resp.warnings = warnings
+    resp.step_time = float(step_time)
     resp.period_s = oscillation_period(t, y)
     if goal != y_before:
         resp.metrics[output] = step_metrics(t[after] - step_time, y[after], y_before, goal)
@@ -883,22 +890,10 @@ def _fmu_path(path, where, v, fmi, key: str = "fmu"):
 
 
 def _resolve_example(fmu: str) -> str:
-    if not fmu.startswith("example:"):
-        return fmu
-    import tempfile
+    """``example:NAME:VERSION`` as a path (:func:`toolbox.fmi.examples.resolve_example`)."""
+    from toolbox.fmi.examples import resolve_example
 
-    from toolbox.fmi.examples import STANDALONE, build_example, build_standalone
-    from toolbox.runtime import private_dir, temp_dir
-
-    _, name, version = fmu.split(":")
-    # a private folder only (mode 0700, ours, writable by nobody else): an
-    # example FMU somebody else put in a shared folder would run as our code
-    folder = private_dir(Path(tempfile.gettempdir()) / f"toolbox-examples-{os.getuid()}")
-    if folder is None:
-        folder = temp_dir("examples")
-    target = folder / f"{name}_fmi{version}.fmu"
-    build = build_standalone if name in STANDALONE else build_example
-    return str(target if target.is_file() else build(name, folder, int(version)))
+    return resolve_example(fmu)
 
 
 def _run_one(spec: TestSpec, accept: bool = False) -> dict:
@@ -1078,9 +1073,18 @@ def write_outputs(results: list[dict], spec_path, out, junit=None) -> Path:
 
 
 def _plot(resp: StepResponse, require: dict, path: Path) -> None:
+    """The response's figure (:func:`response_figure`) written to ``path``."""
+    from toolbox.report import save
+
+    save(response_figure(resp, require), path)
+
+
+def response_figure(resp: StepResponse, require: dict | None = None):
     """The response with the requirement bounds drawn: target, overshoot
-    line, settling band, rise and settling limits."""
+    line, settling band, rise and settling limits, a baseline's band."""
     from matplotlib.figure import Figure
+
+    require = require or {}
 
     fig = Figure(figsize=(7, 3.6))
     ax = fig.add_subplot()
@@ -1099,16 +1103,17 @@ def _plot(resp: StepResponse, require: dict, path: Path) -> None:
                        abs(goal - y0), color=c, lw=0.8, ls="--")
         m = resp.metrics.get(s, {})
         for key, style in (("settling_time_s", "-."), ("rise_time_s", ":")):
-            if key in m and not math.isnan(m[key]):
-                ax.axvline(m[key], color=c, lw=0.7, ls=style)
+            if key in m and not math.isnan(m[key]):       # counted from the step
+                ax.axvline(resp.step_time + m[key], color=c, lw=0.7, ls=style)
     for key, color in (("settling_max_s", "red"), ("rise_max_s", "orange")):
         if key in require:
-            ax.axvline(require[key], color=color, lw=1.2, label=f"{key} {require[key]:g} s")
+            ax.axvline(resp.step_time + require[key], color=color, lw=1.2,
+                       label=f"{key} {require[key]:g} s")
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"response [{resp.unit}]" if resp.unit else "response")
-    ax.set_title(f"{resp.name}: band 2 %, dashed overshoot limit, dash-dot settling, dotted "
-                 "rise", fontsize=8)
+    ax.set_title(f"{resp.name}\n2 % band; dashed: overshoot limit; dash-dot: settling; "
+                 "dotted: rise", fontsize=8)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    return fig

@@ -295,6 +295,18 @@ class CompareResult:
     figures_failed: list = field(default_factory=list)
 
 
+def _repr_html_(self) -> str:
+    """Jupyter shows a comparison as its table."""
+    from toolbox.report_html import markdown_to_html
+
+    runs = self.runs if isinstance(self, CompareResult) else [self]
+    return markdown_to_html(_table(runs))
+
+
+CompareResult._repr_html_ = _repr_html_
+CaseResult._repr_html_ = _repr_html_
+
+
 def compare_study(out: Path, *, scheduler: str | None = None, workers: int | None = None,
                   progress: bool = True, cases: list[Case] | None = None,
                   tuned: str | Path | None = None) -> CompareResult:

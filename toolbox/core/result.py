@@ -105,6 +105,42 @@ class Result:
             return [f"{name}.{s}" for s in self.labels[name]]
         return _columns(name, self.signals[name].shape[1:])
 
+    def figure(self, names=None, *, fig=None, sharex: bool = True):
+        """One subplot per signal (all of them by default), the elements of a
+        vector by their labels; a :class:`matplotlib.figure.Figure` that no
+        pyplot state holds."""
+        from matplotlib.figure import Figure
+
+        names = list(names) if names is not None else list(self.signals)
+        for n in names:
+            self[n]
+        if fig is None:
+            fig = Figure(figsize=(8, 1.8 * max(1, len(names)) + 0.6))
+        axes = fig.subplots(max(1, len(names)), 1, sharex=sharex, squeeze=False)[:, 0]
+        for ax, n in zip(axes, names):
+            v = self.signals[n].reshape(len(self), -1)
+            lines = ax.plot(self.time, v)
+            if v.shape[1] > 1:
+                for i, line in enumerate(lines):
+                    line.set_label(self.labels[n][i] if n in self.labels else f"[{i}]")
+                ax.legend(fontsize=6, loc="upper right", ncol=min(4, v.shape[1]))
+            unit = self.units.get(n, "")
+            ax.set_ylabel(f"{n}" + (f" [{unit}]" if unit else ""), fontsize=8)
+            ax.grid(True, alpha=0.3)
+        axes[-1].set_xlabel("time [s]")
+        fig.tight_layout(rect=(0, 0, 1, 0.97))
+        return fig
+
+    def _repr_png_(self):
+        """Jupyter shows a result as its plot (the first eight signals)."""
+        import io
+
+        if not len(self) or not self.signals:
+            return None
+        buf = io.BytesIO()
+        self.figure(list(self.signals)[:8]).savefig(buf, format="png", dpi=80)
+        return buf.getvalue()
+
     def __len__(self) -> int:
         return self.time.shape[0]
 

@@ -53,7 +53,12 @@ def sweep_stale(tmp: str | None = None) -> list[Path]:
 def check_archive(path: str | os.PathLike) -> Path:
     """Check that ``path`` is a readable zip file whose members all stay
     inside the folder it would be extracted into (no extraction); return it
-    as a Path."""
+    as a Path. ``example:NAME[:VERSION]`` names one of the toolbox's example
+    FMUs (:func:`toolbox.fmi.examples.resolve_example`)."""
+    if str(path).startswith("example:"):
+        from toolbox.fmi.examples import resolve_example
+
+        path = resolve_example(path)
     p = Path(path)
     if not p.exists():
         raise FmuError(f"no FMU at '{p}': the file does not exist", path=str(p))

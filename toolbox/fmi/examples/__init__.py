@@ -139,3 +139,41 @@ def build_standalone(name: str, out_dir, fmi_version: int = 2) -> Path:
     return package_fmu(ident, files, fmi_version, Path(out_dir) / f"{name}_fmi{fmi_version}.fmu",
                        compiler=find_compiler(), description=lambda sources: xml,
                        resources=resources)
+
+
+def resolve_example(spec) -> str:
+    """The path of ``example:NAME`` or ``example:NAME:VERSION`` (one of
+    :data:`EXAMPLES` or :data:`STANDALONE`, FMI version 2 unless the FMU
+    exists only as 3), built on first use into a private folder (mode 0700,
+    ours: an example FMU somebody else put in a shared folder would run as
+    our code); anything else is returned as it is."""
+    import os
+    import tempfile
+
+    from toolbox.errors import FmuError
+    from toolbox.runtime import private_dir, temp_dir
+
+    text = str(spec)
+    if not text.startswith("example:"):
+        return text
+    _, name, *rest = text.split(":")
+    if name not in EXAMPLES and name not in STANDALONE:
+        raise FmuError(f"no example FMU '{name}': the examples are "
+                       + ", ".join([*EXAMPLES, *STANDALONE]), path=text)
+    versions = STANDALONE[name][1] if name in STANDALONE else (2, 3)
+    try:
+        version = int(rest[0]) if rest else (2 if 2 in versions else versions[0])
+    except ValueError:
+        raise FmuError(f"'{text}': the FMI version after the name is 2 or 3", path=text) \
+            from None
+    if version not in versions:
+        raise FmuError(f"'{text}': example '{name}' exists for FMI "
+                       + " and ".join(map(str, versions)), path=text)
+    folder = private_dir(Path(tempfile.gettempdir()) / f"toolbox-examples-{os.getuid()}")
+    if folder is None:
+        folder = temp_dir("examples")
+    target = folder / f"{name}_fmi{version}.fmu"
+    if target.is_file():
+        return str(target)
+    build = build_standalone if name in STANDALONE else build_example
+    return str(build(name, folder, version))
