@@ -149,3 +149,29 @@ def test_margins_study_writes_the_table_and_the_bode_plots(tmp_path):
     assert "rates_roll" not in s["controllers"]["pid"]["loops"]    # PID does not read rates
     for f in ("bode_plant_input.png", "bode_measurements.png", "summary.json"):
         assert (tmp_path / f).stat().st_size > 1000
+
+
+def test_the_bode_phase_is_on_the_branch_where_the_phase_margin_is_read():
+    """Unwrapped, then shifted by whole turns: at the gain crossover the
+    phase lies in [-360, 0), so phase + 180 is python-control's phase margin,
+    whatever branch np.unwrap started on (a double integrator with a lead
+    starts near -180, a triple near -270)."""
+    import control
+
+    from toolbox.analysis.margins import bode_phase, loop_margins, point_words
+
+    h = 0.01
+    for L in (control.c2d(control.tf([4.0, 4.0], [1, 0, 0]), h, "zoh"),
+              control.c2d(control.tf([2.0, 6.0, 4.0], [1, 0, 0, 0.5]), h, "zoh"),
+              control.c2d(control.tf([10.0], [1, 2, 0]), h, "zoh")):
+        m = loop_margins(control.ss(L))
+        w = np.logspace(-2, np.log10(np.pi / h) - 1e-3, 800)
+        resp = np.array([complex(L(np.exp(1j * x * h))) for x in w])
+        ph = bode_phase(resp, w, m["gain_crossover_rad_s"])
+        at = float(np.interp(np.log(m["gain_crossover_rad_s"]), np.log(w), ph))
+        assert -360.0 <= at < 0.0
+        pm = control.stability_margins(L, method="frd")[1]
+        assert at + 180.0 == pytest.approx(pm, abs=0.5)
+        assert np.all(np.abs(np.diff(ph)) < 90)          # unwrapped: no jump of a turn
+    assert point_words("u2") == "the roll torque u2"
+    assert point_words("vel_x") == "the x velocity measurement"

@@ -427,29 +427,78 @@ def _margins_table(summary) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _bode(path, loops, points):
+#: what each breaking point is, in words (panel titles)
+POINT_WORDS = {"u1": "the collective thrust u1", "u2": "the roll torque u2",
+               "u3": "the pitch torque u3", "u4": "the yaw torque u4"}
+_SIGNAL_WORDS = {"pos": "position", "vel": "velocity", "att": "attitude", "rates": "rate"}
 
-    fig, axes = subplots(2, len(points), figsize=(3.0 * len(points), 5.0), sharex=True,
-                             squeeze=False)
+
+def point_words(p: str) -> str:
+    """``u2`` -> "the roll torque u2", ``vel_x`` -> "the x velocity measurement"."""
+    if p in POINT_WORDS:
+        return POINT_WORDS[p]
+    g, _, a = p.partition("_")
+    return f"the {a} {_SIGNAL_WORDS.get(g, g)} measurement"
+
+
+def bode_phase(resp, w, wgc: float | None = None) -> np.ndarray:
+    """The unwrapped phase (deg), shifted by whole turns so that it lies in
+    [-360, 0) at the gain crossover ``wgc`` (where the phase margin is
+    read: PM = phase + 180, python-control's convention), or at the lowest
+    frequency when the loop has no crossover: every controller's curve on
+    the same branch."""
+    ph = np.degrees(np.unwrap(np.angle(resp)))
+    ref = float(np.interp(math.log(wgc), np.log(w), ph)) if wgc and math.isfinite(wgc) \
+        else float(ph[0])
+    return ph - 360.0 * math.floor(ref / 360.0) - 360.0
+
+
+def _bode(path, loops, points):
+    """|L| and arg L of every controller at each breaking point, with the
+    gain margin (at the phase crossover: a bar from |L| up to 0 dB) and the
+    phase margin (at the gain crossover: a bar from -180 deg to arg L)
+    marked as python-control's Bode plots mark them."""
+    fig, axes = subplots(2, len(points), figsize=(3.4 * len(points), 5.6), sharex=True,
+                         squeeze=False)
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10"]
+    colour = {c: cmap(i % 10) for i, c in enumerate(loops)}
     for j, p in enumerate(points):
         for c, hl in loops.items():
             if p not in hl.points:
                 continue
             L = hl.loop(p)
+            m = loop_margins(L)
             w = np.logspace(-2, np.log10(math.pi / hl.T) - 1e-3, 400)
             resp = _response(L, w)
-            axes[0][j].semilogx(w, 20 * np.log10(np.abs(resp) + 1e-300), label=c)
-            ph = np.degrees(np.unwrap(np.angle(resp)))
-            ph -= 360.0 * math.ceil(ph[0] / 360.0)      # start in (-360, 0]
-            axes[1][j].semilogx(w, ph, label=c)
-        axes[0][j].set_title(f"L at {p}", fontsize=9)
+            col = colour[c]
+            mag = 20 * np.log10(np.abs(resp) + 1e-300)
+            ph = bode_phase(resp, w, m["gain_crossover_rad_s"])
+            gm, pm = m["gain_margin"], m["phase_margin_deg"]
+            label = (f"{c}: GM {_fmt(20 * math.log10(gm), '.1f') if math.isfinite(gm) else 'inf'}"
+                     f" dB, PM {_fmt(pm, '.0f')} deg")
+            axes[0][j].semilogx(w, mag, color=col, label=label)
+            axes[1][j].semilogx(w, ph, color=col)
+            wgc, wpc = m["gain_crossover_rad_s"], m["phase_crossover_rad_s"]
+            if math.isfinite(wgc) and w[0] <= wgc <= w[-1]:
+                p_gc = float(np.interp(math.log(wgc), np.log(w), ph))
+                axes[1][j].vlines(wgc, min(-180.0, p_gc), max(-180.0, p_gc), color=col, lw=2.0)
+                axes[0][j].axvline(wgc, color=col, lw=0.6, ls=":")
+            if math.isfinite(wpc) and w[0] <= wpc <= w[-1]:
+                m_pc = float(np.interp(math.log(wpc), np.log(w), mag))
+                axes[0][j].vlines(wpc, min(0.0, m_pc), max(0.0, m_pc), color=col, lw=2.0)
+                axes[1][j].axvline(wpc, color=col, lw=0.6, ls=":")
+        axes[0][j].set_title(f"loop broken at {point_words(p)}", fontsize=8)
         axes[0][j].axhline(0, color="k", lw=0.6)
         axes[1][j].axhline(-180, color="k", lw=0.6)
-        axes[1][j].set_xlabel("w [rad/s]")
+        axes[1][j].set_xlabel("frequency [rad/s]")
+        axes[0][j].legend(fontsize=6, loc="lower left")
         for a in axes[:, j]:
             a.grid(True, which="both", alpha=0.3)
     axes[0][0].set_ylabel("|L| [dB]")
     axes[1][0].set_ylabel("arg L [deg]")
-    axes[0][0].legend(fontsize=7)
+    fig.suptitle("Bode plots of the loop at hover: bars mark the gain margin (at the phase "
+                 "crossover) and the phase margin (at the gain crossover)", fontsize=9)
     fig.tight_layout()
     save(fig, path)
