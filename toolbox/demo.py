@@ -487,6 +487,7 @@ def quadrotor_part(out: Path, figs: list) -> dict:
         runs[label].save(out / f"quadrotor_{label}.csv")
     diff = max(float(np.max(np.abs(runs["fmu"][f"plant.{g}"] - runs["casadi"][f"plant.{g}"])))
                for g in ("pos", "vel", "att", "rates"))
+    runs["casadi"].labels["cmd.y"] = ("F1", "F2", "F3", "F4")     # the rotor commands
     fig = plot_result(runs["casadi"], ["cmd.y", "plant.pos", "plant.att"])
     fig.suptitle("quad-rotor open loop: CasADi block (FMU identical to "
                  f"{diff:.1e})", fontsize=9)

@@ -331,13 +331,24 @@ def _plot_metrics(path, rows, study) -> None:
             v = np.array([r[m] for r in rows[c] if not r["failed"]], float)
             data.append(v[np.isfinite(v)] if len(v) else np.zeros(0))
         ax.boxplot([d if len(d) else [np.nan] for d in data], whis=(5, 95), showfliers=False)
+        for k, c in enumerate(names, start=1):
+            bad = np.array([r[m] for r in rows[c] if r["failed"]], float)
+            shown = bad[np.isfinite(bad)]
+            if len(shown):                       # failed flights, where the figure exists
+                ax.plot(np.full(len(shown), k), shown, "x", color="tab:red", ms=4,
+                        label="failed flights" if k == 1 else None)
+            n_bad = int(sum(r["failed"] for r in rows[c]))
+            if n_bad:
+                note = f"all {n_bad}\nfailed" if n_bad == len(rows[c]) else f"{n_bad} failed"
+                ax.text(k, 0.98, note, transform=ax.get_xaxis_transform(), ha="center",
+                        va="top", fontsize=6, color="tab:red")
         ax.set_xticks(range(1, len(names) + 1), names, rotation=30, fontsize=7)
         ax.set_title(f"{label} [{unit}]", fontsize=8)
         ax.grid(True, axis="y", alpha=0.3)
     rates = ", ".join(f"{c} {100 * sum(r['failed'] for r in rows[c]) / len(rows[c]):.1f} %"
                       for c in names)
-    fig.suptitle(f"{study.samples} flights per controller (whiskers 5-95 %, good flights); "
-                 f"failure rates: {rates}", fontsize=9)
+    fig.suptitle(f"{study.samples} flights per controller (boxes: the good flights, whiskers "
+                 f"5-95 %; x: failed flights); failure rates: {rates}", fontsize=9)
     fig.tight_layout()
     save(fig, path)
 
