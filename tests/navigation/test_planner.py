@@ -361,3 +361,23 @@ def test_fig_2_4_the_extended_method_leaves_a_gap_the_proposed_one_does_not():
     # sphere's equator at an altitude where the sphere is much narrower
     assert proposed.clearance == pytest.approx(sc.margin, abs=0.3)
     assert extended.clearance > 3 * sc.margin and extended.length > 1.05 * proposed.length
+
+
+def test_the_kept_candidate_is_never_drawn_as_not_kept():
+    """Fig. 2.17: the planner names a moving obstacle's choice "v0"; the
+    figures look it up under that name, so the path it kept ('right', the
+    first rule of the air) is not labelled "(not kept)"."""
+    from toolbox.navigation import plan_path
+    from toolbox.navigation.scenario import load_scenario
+    from toolbox.navigation.study import _others
+
+    sc = load_scenario("fig2_17")
+    p = plan_path(sc.starts[0], sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
+                  moving=sc.moving, speed=sc.speed or 1.0, uav_radius=sc.uav_radius,
+                  horizon=sc.horizon, candidates=sc.candidates, accel=sc.accel)
+    assert p.choice == {"v0": "right"}
+    assert "right" not in [name for name, _ in _others(p)]
+    sc = load_scenario("fig2_11")
+    p = plan_path(sc.starts[0], sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
+                  candidates=sc.candidates)
+    assert [name for name, _ in _others(p)] == ["beside"] and p.choice == {1: "over"}

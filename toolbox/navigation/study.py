@@ -176,8 +176,24 @@ def _others(p):
     if not p.candidate_paths:
         return []
     first = next(iter(p.candidate_paths))
-    kept = p.choice.get(first)
+    # a moving obstacle's choice is keyed "v<k>" (the planner's name for it)
+    kept = p.choice.get(first, p.choice.get(f"v{first}"))
+    if kept is None:
+        return []
     return [(n, q) for n, q in p.candidate_paths[first].items() if n != kept]
+
+
+def _outline(P: np.ndarray) -> np.ndarray:
+    """The convex outline of 2D points (their hull, closed), or the points
+    themselves where they are degenerate (a flat shape seen edge-on)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(P)
+    except (QhullError, ValueError):
+        return P
+    v = P[hull.vertices]
+    return np.vstack([v, v[:1]])
 
 
 def _plot_views(path: Path, sc, paths) -> None:
@@ -189,27 +205,35 @@ def _plot_views(path: Path, sc, paths) -> None:
     for ax, (a, b) in zip(axes, ((0, 1), (0, 2), (1, 2))):
         if len(far):
             ax.plot(far[:, a], far[:, b], ",", color="0.75")
-        for shape in drawn:
+        for n, shape in enumerate(drawn):       # filled projections (convex shapes)
             X, Y, Z = shape.surface()
-            P = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
-            ax.plot(P[:, a], P[:, b], ",", color="0.6", alpha=0.6)
-        for mv in sc.moving:
+            P = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)[:, [a, b]]
+            outline = _outline(P)
+            ax.fill(outline[:, 0], outline[:, 1], color="0.55", alpha=0.45, lw=0.5,
+                    edgecolor="0.35", label="obstacle" if n == 0 else None)
+        for n, mv in enumerate(sc.moving):
             T = paths[0].times[-1] if paths[0].times is not None else 30.0
             tr = np.array([mv.at(t) for t in np.linspace(0, T, 50)])
-            ax.plot(tr[:, a], tr[:, b], "r:", lw=1)
+            ax.plot(tr[:, a], tr[:, b], "r:", lw=1.2,
+                    label="moving obstacle (track, arrow: its way)" if n == 0 else None)
+            if np.ptp(tr[:, [a, b]], axis=0).max() > 0:      # its direction, at the end
+                ax.annotate("", xy=tr[-1, [a, b]], xytext=tr[-6, [a, b]],
+                            arrowprops={"arrowstyle": "->", "color": "r"})
         for i, p in enumerate(paths):
             w = p.waypoints
             line, = ax.plot(w[:, a], w[:, b], "-", lw=1.2, label=f"path {i}")
             for name, q in _others(p):
                 ax.plot(q[:, a], q[:, b], "--", lw=1.0, color=line.get_color(),
                         label=f"path {i}: {name} (not kept)")
-        ax.plot(sc.goal[a], sc.goal[b], "k*", ms=8)
+        ax.plot(sc.goal[a], sc.goal[b], "k*", ms=8, label="goal")
+        for n, st in enumerate(sc.starts):
+            ax.plot(st[a], st[b], "ko", ms=4, mfc="none", label="start" if n == 0 else None)
         ax.set_xlabel("xyz"[a] + " [m]")
         ax.set_ylabel("xyz"[b] + " [m]")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, alpha=0.3)
         ax.set_title(f"{'xyz'[a]}{'xyz'[b]} view", fontsize=9)
-    axes[0].legend(fontsize=7, loc="upper left")
+    axes[-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.suptitle(f"{sc.name}: {sc.description}", fontsize=9)
     fig.tight_layout()
     save(fig, path)
