@@ -1,10 +1,9 @@
 """The README's Python examples run as written: every ```python block, in
-order, in one namespace, in a folder holding the FMUs and the SSP archive
-they name (built here from the toolbox's example sources)."""
+order, in one namespace, in a fresh empty folder (the FMUs they use are the
+toolbox's examples, by name; the SSP archive they build themselves)."""
 from __future__ import annotations
 
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -19,29 +18,8 @@ def _blocks():
 
 @pytest.fixture
 def files(tmp_path):
-    from toolbox.core import Diagram
-    from toolbox.fmi import FmuBlock
-    from toolbox.fmi.examples import build_example, build_standalone
-
-    for name, (kind, source, version) in {
-            "msd_fmi2.fmu": ("example", "msd", 2), "lag.fmu": ("example", "lag", 2),
-            "BouncingBall.fmu": ("standalone", "bouncing_ball", 3),
-            "StateSpace.fmu": ("standalone", "statespace", 3),
-            "Feedthrough.fmu": ("standalone", "feedthrough", 3)}.items():
-        build = build_example if kind == "example" else build_standalone
-        shutil.copy(build(source, tmp_path / "build", version), tmp_path / name)
-    d = Diagram("chain")
-    lag, gain = FmuBlock(tmp_path / "lag.fmu", "lag"), \
-        FmuBlock(build_example("gain", tmp_path / "build", 2), "gain", {"k": 2.0})
-    d.add(lag, gain)
-    d.connect("lag.y", "gain.u")
-    d.expose_input("u", "lag.u", default=1.0)
-    d.expose_output("y", "gain.y")
-    from toolbox.fmi.ssp import to_ssp
-
-    to_ssp(d, tmp_path / "chain.ssp", stop_time=5.0)
-    lag.close()
-    gain.close()
+    """A fresh, empty folder: the examples build or name (example:NAME)
+    everything they use."""
     return tmp_path
 
 
