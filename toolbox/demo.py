@@ -407,7 +407,8 @@ def fidelity_part(out: Path, s: dict) -> str:
     sph, stop = m["fig4_11_start0"], m["fig4_11_start0_stop"]
     rows = [
         ("Fig. 2.11, Sec. 2.6", "path over the building, kept", "82.43 m",
-         f"{c211.get('over', float('nan')):.2f} m, kept: {p211['choice']}"),
+         f"{c211.get('over', float('nan')):.2f} m, kept: "
+         + (", ".join(str(v) for v in p211['choice'].values()) or "the straight line")),
         ("Fig. 2.11, Sec. 2.6", "path beside the building", "89.1 m",
          f"{c211.get('beside', float('nan')):.2f} m"),
         ("Fig. 2.12", "three starts, every path round the building, no gap",

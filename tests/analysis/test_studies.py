@@ -139,3 +139,25 @@ def test_one_colour_per_controller_and_a_shade_for_its_tuned_gains():
     assert set(col) == {"pid", "lqr", "pid (tuned)"} and col["pid"] != col["lqr"]
     shade = np.array(col["pid (tuned)"])
     assert np.allclose(shade, 0.55 * np.array(col["pid"]) + 0.45)
+
+
+def test_a_study_files_compare_table_chooses_the_runs(tmp_path, capsys):
+    """[compare] in a study file gives the controllers, step and variants;
+    an option on the command line overrides its key; a bad key is one line."""
+    study = tmp_path / "c.toml"
+    study.write_text('[compare]\ncontrollers = ["pid", "lqr"]\naxis = "y"\nsize = 2.0\n'
+                     'variants = ["nominal", "mass+30%"]\n')
+    assert main(["--quiet", "study", "compare", "--study", str(study),
+                 "--out", str(tmp_path / "a")]) == 0
+    runs = json.loads((tmp_path / "a" / "summary.json").read_text())["runs"]
+    assert sorted((r["case"]["controller"], r["case"]["variant"], r["case"]["size"])
+                  for r in runs) == [("lqr", "mass+30%", 2.0), ("lqr", "nominal", 2.0),
+                                     ("pid", "mass+30%", 2.0), ("pid", "nominal", 2.0)]
+    assert all(r["case"]["axis"] == "y" for r in runs)
+    assert main(["--quiet", "study", "compare", "--study", str(study), "--controllers", "pid",
+                 "--out", str(tmp_path / "b")]) == 0
+    assert len(json.loads((tmp_path / "b" / "summary.json").read_text())["runs"]) == 2
+    study.write_text('[compare]\nvariants = ["breeze"]\n')
+    capsys.readouterr()
+    assert main(["study", "compare", "--study", str(study), "--out", str(tmp_path / "c")]) == 2
+    assert f"{study}: compare.variants[0]" in capsys.readouterr().err

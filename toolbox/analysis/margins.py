@@ -411,7 +411,11 @@ def _margins_table(summary) -> str:
              "controller's period. GM: gain margin, PM: phase margin, DM: delay margin "
              "(smallest pure delay that destabilises). GM low: the gain reduction that "
              "destabilises a conditionally stable loop (0: none). u1..u4: plant input (thrust, "
-             "roll, pitch, yaw torque); pos/vel/att/rates: measurements at each cascade level.",
+             "roll, pitch, yaw torque); pos/vel/att/rates: measurements at each cascade level. "
+             "A negative PM is read at a low-frequency gain crossover of a conditionally "
+             "stable loop (python-control's convention, PM = arg L + 180 in [-180, 180)): "
+             "the loop tolerates that much phase lead there; its delay margin (DM) still "
+             "bounds the lag.",
              "",
              "| controller | loop | GM | GM dB | GM low | PM deg | DM ms | w_gc rad/s | "
              "w_pc rad/s |", "|" + "---|" * 9]

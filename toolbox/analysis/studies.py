@@ -265,6 +265,26 @@ def select_cases(*, controllers=None, axis: str | None = None, size: float | Non
     return cases
 
 
+def load_compare(path) -> dict:
+    """The ``[compare]`` table of a study file (what :func:`select_cases`
+    takes): ``controllers``, ``axis``, ``size`` (m, rad for yaw),
+    ``variants``, ``tuned`` (a folder of tuned gain files, "" for models/)."""
+    from toolbox import config
+
+    schema = config.Table({"compare": config.Table({
+        "controllers": config.ListOf(config.Text(nonempty=True), min_len=1, default=None),
+        "axis": config.Text(AXES, default=None),
+        "size": config.Number("m, rad for yaw", nonzero=True, default=None),
+        "variants": config.ListOf(config.Text(tuple(VARIANTS)), min_len=1, default=None),
+        "tuned": config.Text(default=None, doc="a folder of <controller>_tuned.toml, \"\" "
+                             "for models/"),
+    })}, )
+    data = config.load(path, schema, "study")["compare"]
+    if data["tuned"] not in (None, ""):
+        data["tuned"] = str((Path(path).parent / data["tuned"]).resolve())
+    return data
+
+
 def tuned_gains(folder: str | Path = "") -> dict:
     """``{controller: gain file}`` of the tuned controllers: the files
     ``<controller>_tuned.toml`` in ``folder``, or by name in ``models/``

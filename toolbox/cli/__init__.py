@@ -88,7 +88,8 @@ EXAMPLES = {
     "study compare": "toolbox study compare --out out/cmp\n"
                      "toolbox study compare --axis x --size 3 --controllers pid,lqr "
                      "--variants nominal,wind --out out/x\n"
-                     "toolbox study compare --loop studies/loops/dcmotor.toml --out out/motor",
+                     "toolbox study compare --loop studies/loops/dcmotor.toml --out out/motor\n"
+                     "toolbox study compare --study my_compare.toml --out out/mine",
     "study montecarlo": "toolbox study montecarlo --samples 200 --out out/mc\n"
                         "toolbox study montecarlo --loop studies/loops/dcmotor.toml --out "
                         "out/motor-mc",

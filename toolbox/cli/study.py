@@ -49,6 +49,8 @@ def add_parser(sub) -> None:
                     "0.5 for yaw, 10 for xyz)")
     cp.add_argument("--variants", metavar="A,B", help="comma-separated robustness variants "
                     "(default: all for xyz, nominal otherwise)")
+    cp.add_argument("--study", type=Path, help="a study file whose [compare] table gives "
+                    "controllers, axis, size, variants, tuned (the options override it)")
     cp.set_defaults(func=_study)
     mc = st.add_parser("montecarlo", help="robustness: many flights with random mass, inertia, "
                        "wind and sensor noise")
@@ -150,8 +152,16 @@ def _study(args) -> int:
         for c, s in summary["controllers"].items():
             worst = min(s["loops"].items(), key=lambda kv: kv[1]["gain_margin"])
             pm = min(s["loops"].items(), key=lambda kv: abs(kv[1]["phase_margin_deg"]))
+            dm = min(s["loops"].items(), key=lambda kv: kv[1]["delay_margin_s"])
             print(f"{c}: smallest gain margin {worst[1]['gain_margin']:.2f} at {worst[0]}, "
-                  f"smallest phase margin {pm[1]['phase_margin_deg']:.1f} deg at {pm[0]}")
+                  f"smallest phase margin {pm[1]['phase_margin_deg']:.1f} deg at {pm[0]}, "
+                  f"smallest delay margin {1e3 * dm[1]['delay_margin_s']:.0f} ms at {dm[0]}")
+            lead = [(p, m) for p, m in s["loops"].items() if m["phase_margin_deg"] < 0]
+            if lead:           # table.md shows them: say what they are
+                print("  negative phase margins (a low-frequency crossover of a conditionally "
+                      "stable loop: a margin against phase lead, not lag): " + ", ".join(
+                          f"{p} {m['phase_margin_deg']:.1f} deg at "
+                          f"{m['gain_crossover_rad_s']:.2f} rad/s" for p, m in lead))
         print(f"table {out.resolve() / 'table.md'}")
         return 0
     if args.study_command == "montecarlo" and getattr(args, "loop", None) is not None:
@@ -200,7 +210,7 @@ def _study(args) -> int:
         return 0
     if getattr(args, "loop", None) is not None:
         if args.study_command == "compare":
-            given = [f"--{k}" for k in ("controllers", "axis", "size", "variants")
+            given = [f"--{k}" for k in ("controllers", "axis", "size", "variants", "study")
                      if getattr(args, k, None) is not None]
             if given:
                 return _fail(f"{given[0]}: a loop file gives its own controllers, step and "
@@ -241,9 +251,12 @@ def _study(args) -> int:
         def listed(text):
             return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
 
-        cases = studies.select_cases(controllers=listed(args.controllers), axis=args.axis,
-                                     size=args.size, variants=listed(args.variants),
-                                     tuned=args.tuned)
+        chosen = {"controllers": listed(args.controllers), "axis": args.axis,
+                  "size": args.size, "variants": listed(args.variants), "tuned": args.tuned}
+        if args.study is not None:           # the file's [compare], the options over it
+            chosen = {k: v if v is not None else studies.load_compare(args.study)[k]
+                      for k, v in chosen.items()}
+        cases = studies.select_cases(**chosen)
         summary = studies.compare_study(out, scheduler=args.scheduler, workers=args.workers,
                                         progress=_progress(args), cases=cases)
         print(f"{len(summary.runs)} runs in {summary.wall_time_s:.1f} s: " + ", ".join(
