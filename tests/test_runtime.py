@@ -386,7 +386,7 @@ def test_a_flight_never_hides_a_collision(tmp_path, mode, capsys):
     out = tmp_path / mode
     code = main(["mission", "--scenario", str(sc), "--mode", mode, "--out", str(out)])
     summary = json.loads((out / "summary.json").read_text())
-    rows = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True, skip_header=1)
+    rows = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
     t = rows["time"]
     pos = np.column_stack([rows["plantposx"], rows["plantposy"], rows["plantposz"]])
     intruder = np.array([80.0, 50.0, 10.0]) + np.outer(t, [-1.0, 0.0, 0.0])

@@ -41,9 +41,34 @@ def test_save_and_load_round_trip(tmp_path, suffix):
 
 def test_csv_has_a_time_column_and_one_column_per_element(tmp_path):
     path = _result().save(tmp_path / "r.csv")
-    header = path.read_text().splitlines()[1].split(",")
+    header = path.read_text().splitlines()[0].split(",")
     assert header[:2] == ["time", "s.y"]
     assert "v.y[2]" in header and "m.y[1][1]" in header
+
+
+def test_a_saved_csv_is_plain_for_fmpy_with_its_metadata_beside_it(tmp_path):
+    """FMPy's read_csv and numpy's genfromtxt read the saved CSV as it is
+    (no comment line); the metadata sit in NAME.csv.json, and the result
+    loads back whole from the pair; the older inline form still loads."""
+    import json
+
+    from fmpy.util import read_csv
+
+    res = _result()
+    path = res.save(tmp_path / "r.csv")
+    table = read_csv(str(path))
+    np.testing.assert_array_equal(table["time"], res.time)
+    np.testing.assert_array_equal(table["s.y"], res["s.y"])
+    assert json.loads((tmp_path / "r.csv.json").read_text())["units"] == res.units
+    back = Result.load(path)
+    np.testing.assert_array_equal(back["m.y"], res["m.y"])
+    assert back.units == res.units and back.status == res.status
+    old = tmp_path / "old.csv"
+    old.write_text(res.to_csv(header=True))
+    np.testing.assert_array_equal(Result.load(old)["v.y"], res["v.y"])
+    (tmp_path / "r.csv.json").unlink()
+    with pytest.raises(ToolboxError, match="its metadata file 'r.csv.json' is missing"):
+        Result.load(path)
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".npz"])
@@ -68,7 +93,7 @@ def test_results_keep_the_element_names_of_the_model(tmp_path, suffix):
     assert res["plant.pos.y"][0] == 2.0 and res["plant.att.psi"].shape == (51,)
     with pytest.raises(KeyError, match="no signal 'plant.pos.w'"):
         res["plant.pos.w"]
-    header = res.to_csv().splitlines()[1].split(",")
+    header = res.to_csv().splitlines()[0].split(",")
     assert header[header.index("plant.pos.x"):][:3] == ["plant.pos.x", "plant.pos.y",
                                                         "plant.pos.z"]
     assert "F.y[3]" in header and "plant.thrust.thrust4" in header
@@ -156,3 +181,23 @@ def test_an_interrupted_mission_leaves_the_previous_output_whole(tmp_path, monke
         mission.run_mission("fig4_11", out=out, stop_time=6.0, jit=False)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert [p.name for p in tmp_path.iterdir()] == ["m"]
+
+
+def test_a_result_as_a_data_frame_and_a_labelled_array():
+    """pandas: time as the index, one column per element named as in the
+    CSV; xarray: one variable per signal, elements along their own
+    dimension labelled as the ports label them; the values equal."""
+    pytest.importorskip("pandas")
+    pytest.importorskip("xarray")
+    res = Result([0.0, 0.5, 1.0], {"plant.pos": np.arange(9.0).reshape(3, 3),
+                                   "u": np.array([1.0, 2.0, 3.0])},
+                 units={"plant.pos": "m", "u": "N"}, labels={"plant.pos": ("x", "y", "z")})
+    df = res.to_pandas()
+    assert list(df.columns) == ["plant.pos.x", "plant.pos.y", "plant.pos.z", "u"]
+    np.testing.assert_array_equal(df.index.to_numpy(), res.time)
+    np.testing.assert_array_equal(df["plant.pos.z"].to_numpy(), res["plant.pos"][:, 2])
+    assert df.attrs["units"]["plant.pos.y"] == "m" and df.attrs["status"] == "finished"
+    ds = res.to_xarray()
+    np.testing.assert_array_equal(ds["plant.pos"].sel({"plant.pos_element": "y"}).values,
+                                  res["plant.pos"][:, 1])
+    assert ds["u"].attrs["units"] == "N" and ds["time"].attrs["units"] == "s"

@@ -24,6 +24,12 @@ __all__ = ["Result", "atomic_write"]
 _FORMAT = "toolbox-result-1"
 
 
+def sidecar(path) -> Path:
+    """The metadata file of a result CSV: ``NAME.csv.json`` beside it."""
+    path = Path(path)
+    return path.with_name(path.name + ".json")
+
+
 def _columns(name: str, shape: tuple) -> list[str]:
     if not shape:
         return [name]
@@ -131,6 +137,47 @@ class Result:
         fig.tight_layout(rect=(0, 0, 1, 0.97))
         return fig
 
+    def to_pandas(self):
+        """A :class:`pandas.DataFrame` indexed by ``time`` (s), one column per
+        scalar element, named as the CSV's (``plant.pos.x``, ``u[0]``); the
+        units in ``df.attrs["units"]``, status and reason beside them.
+        Needs pandas (``pip install 'toolbox[frames]'``)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ToolboxError("Result.to_pandas needs pandas: pip install pandas (or the "
+                               "toolbox's 'frames' extra)") from None
+        cols, data = [], []
+        for k, v in self.signals.items():
+            cols += self.columns(k)
+            data.append(v.reshape(len(self), -1))
+        df = pd.DataFrame(np.hstack(data) if data else np.zeros((len(self), 0)),
+                          index=pd.Index(self.time, name="time"), columns=cols)
+        df.attrs.update(units={c: self.units.get(k, "") for k in self.signals
+                               for c in self.columns(k)},
+                        status=self.status, reason=self.reason)
+        return df
+
+    def to_xarray(self):
+        """An :class:`xarray.Dataset`: one variable per signal over ``time``
+        (s), a vector's elements along a dimension named after the signal
+        (``plant.pos_element``, coordinates its labels where it has them);
+        units as each variable's ``units`` attribute. Needs xarray."""
+        try:
+            import xarray as xr
+        except ImportError:
+            raise ToolboxError("Result.to_xarray needs xarray: pip install xarray (or the "
+                               "toolbox's 'frames' extra)") from None
+        data, coords = {}, {"time": ("time", self.time, {"units": "s"})}
+        for k, v in self.signals.items():
+            dims = ["time"] + [f"{k}_element" if i == 0 else f"{k}_element{i}"
+                               for i in range(v.ndim - 1)]
+            if k in self.labels and v.ndim == 2:
+                coords[dims[1]] = list(self.labels[k])
+            data[k] = (dims, v, {"units": self.units.get(k, "")})
+        return xr.Dataset(data, coords=coords,
+                          attrs={"status": self.status, "reason": self.reason})
+
     def _repr_png_(self):
         """Jupyter shows a result as its plot (the first eight signals)."""
         import io
@@ -155,12 +202,13 @@ class Result:
                 "dtypes": {k: v.dtype.str for k, v in self.signals.items()},
                 "units": self.units, "meta": self.meta, "labels": self.labels}
 
-    def to_csv(self, *, header: bool = True) -> str:
-        """The result as CSV text: a ``# {json}`` header line (which
-        :meth:`load` needs; ``header=False`` leaves it out for other tools),
-        then a ``time`` column and one column per scalar element: by label
-        (``plant.pos.x``) where the signal has labels, else by index
-        (``pos[0]``, ``R[0][1]``...)."""
+    def to_csv(self, *, header: bool = False) -> str:
+        """The result as CSV text, the format FMPy (``fmpy.util.read_csv``),
+        pandas and a spreadsheet read: a ``time`` column and one column per
+        scalar element, by label (``plant.pos.x``) where the signal has
+        labels, else by index (``pos[0]``, ``R[0][1]``...). ``header=True``
+        puts the metadata first as a ``# {json}`` line (the toolbox's older
+        CSV form, which :meth:`load` still reads)."""
         buf = io.StringIO()
         if header:
             buf.write("# " + json.dumps(self._header()) + "\n")
@@ -178,8 +226,10 @@ class Result:
 
     def save(self, path: str | os.PathLike, *, header: bool = True) -> Path:
         """Save as ``.csv``, ``.npz`` or ``.mat`` (chosen by the suffix),
-        atomically. ``header=False`` writes a plain CSV without the metadata
-        line. A ``.mat`` file (MATLAB 5, :func:`scipy.io.savemat`) holds
+        atomically. A CSV is plain (any tool reads it: :meth:`to_csv`); its
+        metadata (status, units, shapes, labels, meta) go beside it as
+        ``NAME.csv.json``, which :meth:`load` reads back (``header=False``:
+        no metadata file). A ``.mat`` file (MATLAB 5, :func:`scipy.io.savemat`) holds
         ``time`` and one variable per signal, its name made a MATLAB
         identifier (``plant.pos`` -> ``plant_pos``), and ``names``, the
         signals' own names in the same order."""
@@ -187,7 +237,9 @@ class Result:
         if path.suffix == ".mat":
             return atomic_write(path, self._mat())
         if path.suffix == ".csv":
-            return atomic_write(path, self.to_csv(header=header))
+            if header:
+                atomic_write(sidecar(path), json.dumps(self._header(), indent=1) + "\n")
+            return atomic_write(path, self.to_csv())
         if path.suffix == ".npz":
             buf = io.BytesIO()
             arrays = {f"s:{k}": v for k, v in self.signals.items()}
@@ -229,11 +281,17 @@ class Result:
         elif path.suffix == ".csv":
             with open(path, newline="") as fh:
                 first = fh.readline()
-                if not first.startswith("# "):
-                    raise ToolboxError(f"'{path}' is not a toolbox result: its first line "
-                                       "should be the '# {...}' header")
-                head = json.loads(first[2:])
-                rows = list(csv.reader(fh))
+                if first.startswith("# "):           # the older form: metadata inline
+                    head = json.loads(first[2:])
+                    rows = list(csv.reader(fh))
+                else:
+                    meta = sidecar(path)
+                    if not meta.is_file():
+                        raise ToolboxError(f"'{path}' is not a toolbox result: its metadata "
+                                           f"file '{meta.name}' is missing (any CSV tool "
+                                           "reads the data itself)")
+                    head = json.loads(meta.read_text())
+                    rows = [next(csv.reader([first]))] + list(csv.reader(fh))
             data = np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(rows[0]))
             time, col, signals = data[:, 0], 1, {}
             for k, shape in head["shapes"].items():
