@@ -114,3 +114,19 @@ def test_fmu_state_can_be_saved_restored_and_serialised(fmus, version):
     assert first == again == third
     fmu.terminate()
     fmu.freeInstance()
+
+
+def test_the_model_description_says_when_it_was_generated(tmp_path, monkeypatch):
+    """generationDateAndTime (UTC, ISO 8601): now, or SOURCE_DATE_EPOCH for a
+    reproducible build; the GUID does not change with it."""
+    import datetime as dt
+
+    a = build_fmu(example_spec("lag"), tmp_path / "a.fmu")
+    stamp = read_model_description(str(a)).generationDateAndTime
+    when = dt.datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=dt.timezone.utc)
+    assert abs((dt.datetime.now(dt.timezone.utc) - when).total_seconds()) < 600
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    b = build_fmu(example_spec("lag"), tmp_path / "b.fmu", fmi_version=3)
+    assert read_model_description(str(b)).generationDateAndTime == "2023-11-14T22:13:20Z"
+    c = build_fmu(example_spec("lag"), tmp_path / "c.fmu")
+    assert read_model_description(str(c)).guid == read_model_description(str(a)).guid

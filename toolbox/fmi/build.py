@@ -274,6 +274,19 @@ def _fmt_start(v: Variable) -> str:
     return repr(float(v.start))
 
 
+def _generation_time() -> str:
+    """When the FMU was generated (UTC, ISO 8601), for the model
+    description: ``SOURCE_DATE_EPOCH`` when set (reproducible builds), else
+    now. The GUID does not depend on it."""
+    import datetime as dt
+    import os
+
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    t = dt.datetime.fromtimestamp(int(epoch), dt.timezone.utc) if epoch and epoch.isdigit() \
+        else dt.datetime.now(dt.timezone.utc)
+    return t.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
 def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, version: int,
                        sources: list[str]) -> str:
     vr = {v.name: k for k, v in enumerate(ordered)}
@@ -281,11 +294,12 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
     outputs = [v for v in ordered if v.causality == "output"]
     head = ['<?xml version="1.0" encoding="UTF-8"?>']
     desc = quoteattr(spec.description)
+    when = f'generationDateAndTime="{_generation_time()}"'
     if version == 2:
         head.append(
             f'<fmiModelDescription fmiVersion="2.0" modelName="{spec.model_identifier}" '
             f'guid="{token}" description={desc} generationTool="{spec.generation_tool}" '
-            f'variableNamingConvention="structured" numberOfEventIndicators="0">')
+            f'{when} variableNamingConvention="structured" numberOfEventIndicators="0">')
         files = "".join(f'<File name="{s}"/>' for s in sources if s.endswith(".c"))
         head.append(
             f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
@@ -296,7 +310,8 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
         head.append(
             f'<fmiModelDescription fmiVersion="3.0" modelName="{spec.model_identifier}" '
             f'instantiationToken="{token}" description={desc} '
-            f'generationTool="{spec.generation_tool}" variableNamingConvention="structured">')
+            f'generationTool="{spec.generation_tool}" {when} '
+            'variableNamingConvention="structured">')
         head.append(
             f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
             'canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" '
