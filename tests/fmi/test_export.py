@@ -210,3 +210,79 @@ def test_start_values_of_states_reach_the_fmu(model, quad_fmus):
         FmuBlock(quad_fmus[2], "plant", start={"pos[0]": 1.0})
     with pytest.raises(FmuError, match="start= names 'nothing'"):
         FmuBlock(quad_fmus[2], "plant", start={"nothing": 1.0})
+
+
+def test_an_exported_controller_driven_by_another_master_as_its_description_says(tmp_path):
+    """`toolbox export controller` and the exported plant, run in a plain
+    FMPy loop: setting the controller's inputs, reading its outputs, then
+    stepping (what the FMU's description asks) gives the toolbox master's
+    closed loop; reading the outputs only after doStep (a master that
+    ignores the feedthrough) delays the commands by one period, and the
+    response changes."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from toolbox.cli import main
+    from toolbox.core import Diagram, Master
+    from toolbox.core.library import Constant
+    from toolbox.fmi import FmuBlock
+
+    ctrl, plant = tmp_path / "pid.fmu", tmp_path / "plant.fmu"
+    assert main(["export", "controller", "--controller", "pid", "--out", str(ctrl)]) == 0
+    assert main(["export", "quadrotor", "--out", str(plant)]) == 0
+    assert "read its outputs, then call doStep" in read_model_description(str(ctrl)).description
+    h, n, ref = 0.01, 300, (0.0, 0.0, 1.0)
+
+    def slave(path, name):
+        md = read_model_description(str(path))
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        return fmu, {v.name: v.valueReference for v in md.modelVariables}, md
+
+    def fly(order):
+        c, cv, cmd = slave(ctrl, "c")
+        p, pv, _ = slave(plant, "p")
+        ins = [v.name for v in cmd.modelVariables if v.causality == "input"]
+        F = [f"F[{i}]" for i in range(4)]
+        z = []
+        for k in range(n):
+            y = dict(zip(pv, p.getReal(list(pv.values()))))
+            z.append(y["pos[2]"])
+            values = [ref[int(name[4])] if name.startswith("ref[") else
+                      0.0 if name == "yaw_ref" else y[name] for name in ins]
+            c.setReal([cv[name] for name in ins], values)
+            if order == "as described":
+                u = c.getReal([cv[f] for f in F])
+                c.doStep(k * h, h)
+            else:                                   # outputs read after the step
+                c.doStep(k * h, h)
+                u = c.getReal([cv[f] for f in F])
+            p.setReal([pv[f] for f in F], u)
+            p.doStep(k * h, h)
+        for f in (c, p):
+            f.terminate()
+            f.freeInstance()
+        return np.array(z)
+
+    d = Diagram("loop")
+    c_blk = FmuBlock(ctrl, "ctrl", sample_period=h)
+    p_blk = FmuBlock(plant, "plant")
+    d.add(Constant("ref", np.array(ref)), Constant("yaw", 0.0), c_blk, p_blk)
+    d.connect("ref.y", "ctrl.ref")
+    d.connect("yaw.y", "ctrl.yaw_ref")
+    for s in ("pos", "vel", "att", "rates"):
+        if any(q.name == s for q in c_blk.inputs):
+            d.connect(f"plant.{s}", f"ctrl.{s}")
+    d.connect("ctrl.F", "plant.F")
+    try:
+        ours = Master(d, h).run((n - 1) * h)["plant.pos"][:, 2]
+    finally:
+        c_blk.close()
+        p_blk.close()
+    right, late = fly("as described"), fly("late")
+    np.testing.assert_allclose(right, ours, atol=1e-9)
+    assert np.abs(late - ours).max() > 1e-4           # 1e5 times the agreement above

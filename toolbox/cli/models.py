@@ -5,12 +5,19 @@ import json
 
 from pathlib import Path
 
+from toolbox.cli.common import _choices
 from toolbox.errors import ToolboxError
 
 
 def add_parser(sub) -> None:
-    ex = sub.add_parser("export", help="export a model as a co-simulation FMU")
-    ex.add_argument("model", help="a built-in model: quadrotor, dc_motor")
+    ex = sub.add_parser("export", help="export a model or a controller as a co-simulation "
+                        "FMU")
+    ex.add_argument("model", help="a built-in model (quadrotor, dc_motor), or controller (one "
+                    "of the quad-rotor's: --controller)")
+    ex.add_argument("--controller", default=None, metavar=_choices("controllers"),
+                    help="with `export controller`: which (default fuzzy)")
+    ex.add_argument("--gains", default=None, help="with `export controller`: its gain file "
+                    "(a name in models/ or a path; default the design rule's)")
     ex.add_argument("--vehicle", default=None, help="its parameter file models/<model>/<NAME>"
                     ".toml (default: os4 for the quad-rotor, tutorial for the DC motor)")
     ex.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version")
@@ -52,11 +59,42 @@ def _export(args) -> int:
 
     if args.out.suffix != ".fmu":
         raise ToolboxError(f"--out {args.out}: the file name must end in .fmu")
-    model = _model(args.model, args.vehicle, args.rotor_dynamics, args.rigid_body)
+    if args.model == "controller":
+        model = controller_model(args.controller or "fuzzy", args.gains or "")
+    else:
+        if args.controller is not None or args.gains is not None:
+            raise ToolboxError(f"--{'controller' if args.controller else 'gains'}: for "
+                               "`toolbox export controller`; a model takes --vehicle")
+        model = _model(args.model, args.vehicle, args.rotor_dynamics, args.rigid_body)
     path = export_fmu(model, args.out, args.fmi, substeps=args.substeps, step_size=args.step)
+    if args.model == "controller":
+        print(DRIVE.format(period=model.sample_period))
     print(f"wrote {path} (FMI {args.fmi}.0 co-simulation, {model.nx} states, "
           f"{model.nu} inputs, {model.ny} outputs, {len(model.params)} parameters)")
     return 0
+
+
+#: how another master drives an exported controller (also in its description)
+DRIVE = ("a sampled controller (period {period:g} s) whose outputs depend directly on its "
+         "inputs at the same instant: at each communication point set its inputs, read its "
+         "outputs, then call doStep (the Gauss-Seidel order of the toolbox's master); reading "
+         "the outputs only after doStep delays the commands by one period")
+
+
+def controller_model(name: str, gains: str = ""):
+    """The quad-rotor controller ``name`` (``toolbox.control.CONTROLLERS``)
+    as the discrete CasADi model that exports, its description saying how a
+    master drives it."""
+    from toolbox.control import controller_kind
+
+    kind = controller_kind(name)
+    blk = kind.build("ctrl", gains or kind.default_gains, {}, False)
+    model = getattr(blk, "model", None)
+    if model is None:
+        raise ToolboxError(f"controller '{name}' is no CasADi model: it cannot be exported")
+    model.description = (f"{model.description or name}. Drive it as "
+                         + DRIVE.format(period=model.sample_period))
+    return model
 
 
 def _linearize(args) -> int:
