@@ -253,6 +253,17 @@ def test_a_dask_scheduler_gives_the_same_table(tmp_path, capsys):
     assert capsys.readouterr().out == local
 
 
+def _lag_spec(lag, name, require, *, duration=5.0, target=None):
+    """A [[test]] of the lag FMU (T = 0.5 s, 10 ms steps) with ``require``."""
+    lines = ["[[test]]", f'name = "{name}"', f'fmu = "{lag}"', 'input = "u"', 'output = "y"',
+             f"duration = {duration}", "step = 0.01", f"start = {{ T = {T} }}"]
+    if target is not None:
+        lines.append(f"target = {target}")
+    lines.append("[test.require]")
+    lines += [f"{k} = {v}" for k, v in require.items()]
+    return "\n".join(lines) + "\n"
+
+
 # ------------------------------------------------------------ beyond a step at 0
 def test_a_feedthrough_step_starts_from_the_output_before_the_step(tmp_path):
     """y = k u: the initial value is k u0 (the output at the input's start
@@ -297,17 +308,7 @@ def test_an_unsettled_response_with_the_default_target_warns(lag, tmp_path, caps
                                  start={"T": T})
     assert long.warnings == []
     spec = tmp_path / "s.toml"
-    spec.write_text(f"""[[test]]
-name = "short lag"
-fmu = "{lag}"
-input = "u"
-output = "y"
-duration = 1.0
-step = 0.01
-start = {{ T = {T} }}
-[test.require]
-overshoot_max_pct = 1.0
-""")
+    spec.write_text(_lag_spec(lag, "short lag", {"overshoot_max_pct": 1.0}, duration=1.0))
     assert main(["test", str(spec), "--junit", str(tmp_path / "j.xml")]) == 0
     assert "(warning)" in capsys.readouterr().out
     tc = next(ET.parse(tmp_path / "j.xml").getroot().iter("testcase"))
@@ -373,30 +374,8 @@ def test_pytest_collects_a_requirement_file(tmp_path, lag):
     import sys
 
     spec = tmp_path / "lag_spec.toml"
-    spec.write_text(f"""[[test]]
-name = "quick enough"
-fmu = "{lag}"
-input = "u"
-output = "y"
-duration = 5.0
-step = 0.01
-start = {{ T = {T} }}
-target = 1.0
-[test.require]
-rise_max_s = 1.2
-
-[[test]]
-name = "too quick"
-fmu = "{lag}"
-input = "u"
-output = "y"
-duration = 5.0
-step = 0.01
-start = {{ T = {T} }}
-target = 1.0
-[test.require]
-rise_max_s = 0.5
-""")
+    spec.write_text(_lag_spec(lag, "quick enough", {"rise_max_s": 1.2}, target=1.0) + "\n"
+                    + _lag_spec(lag, "too quick", {"rise_max_s": 0.5}, target=1.0))
     junit = tmp_path / "j.xml"
     run = subprocess.run([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", str(spec),
                           f"--junitxml={junit}", "-q", "--rootdir", str(tmp_path)],
