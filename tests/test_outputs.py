@@ -17,7 +17,8 @@ from toolbox.cli import main
 from toolbox.navigation.mission import run_mission
 from toolbox.navigation.study import plan_scenario
 
-FILES = {"summary.json", "timing.json", "trajectory.csv", "waypoints.csv", "mission_3d.png",
+FILES = {"summary.json", "timing.json", "trajectory.csv", "trajectory.csv.json", "index.html",
+         "waypoints.csv", "mission_3d.png",
          "mission_time.png"}
 
 

@@ -494,7 +494,7 @@ def test_fuzzy_export_of_every_module_is_written_whole(tmp_path, capsys):
     assert main(["fuzzy", "export", "--module", "all", "--format", "fis", "--out",
                  str(out)]) == 0
     files = sorted(p.name for p in out.iterdir())
-    assert "summary.json" in files and len(files) == 10       # nine modules and the summary
+    assert {"summary.json", "index.html"} <= set(files) and len(files) == 11   # and 9 modules
     assert main(["fuzzy", "export", "--module", "all", "--format", "fis", "--out",
                  str(out)]) == 0                              # a rerun replaces it whole
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fis"]
