@@ -286,3 +286,59 @@ def test_an_exported_controller_driven_by_another_master_as_its_description_says
     right, late = fly("as described"), fly("late")
     np.testing.assert_allclose(right, ours, atol=1e-9)
     assert np.abs(late - ours).max() > 1e-4           # 1e5 times the agreement above
+
+
+def test_a_model_exchange_export_runs_in_fmpys_cvode_and_linearises_exactly(tmp_path, capsys):
+    """`toolbox export MODEL --model-exchange`: FMPy validates the FMU and
+    integrates it with CVode to the motor's exact step response (python-
+    control); the toolbox's CVode block gives the same; linearize_fmu on the
+    exported quad-rotor at hover equals the CasADi Jacobian; a sampled
+    controller has no derivatives to export (one line)."""
+    import control
+    import fmpy
+    from fmpy.validation import validate_fmu
+
+    from toolbox.cli import main
+    from toolbox.fmi.linearize import linearize_fmu
+    from toolbox.plants import model_kind
+
+    motor = tmp_path / "motor.fmu"
+    assert main(["export", "dc_motor", "--model-exchange", "--out", str(motor)]) == 0
+    assert "model exchange and co-simulation" in capsys.readouterr().out
+    assert validate_fmu(str(motor)) == []
+    sig = np.array([(0.0, 1.0), (3.0, 1.0)], dtype=[("time", float), ("V", float)])
+    ref = fmpy.simulate_fmu(str(motor), fmi_type="ModelExchange", solver="CVode",
+                            relative_tolerance=1e-8, stop_time=3.0, output_interval=0.01,
+                            input=sig, output=["w"])
+    R, L, K, J, b = 1.0, 0.5, 0.01, 0.01, 0.1
+    _, w = control.step_response(control.tf([K], [J * L, J * R + b * L, b * R + K ** 2]),
+                                 ref["time"])
+    np.testing.assert_allclose(ref["w"], w, atol=1e-7)
+    from toolbox.core import Diagram, Master
+    from toolbox.core.library import Constant
+    from toolbox.fmi import FmuBlock
+
+    blk = FmuBlock(motor, "fmu", interface="me", solver="cvode")
+    d = Diagram("motor")
+    d.add(Constant("V", 1.0), blk)
+    d.connect("V.y", "fmu.V")
+    try:
+        ours = Master(d, 0.01).run(3.0)
+    finally:
+        blk.close()
+    np.testing.assert_allclose(ours["fmu.w"], w, atol=1e-5)
+
+    quad = model_kind("quadrotor")
+    model = quad.build()
+    plant = tmp_path / "quad.fmu"
+    export_fmu(model, plant, 2, model_exchange=True)
+    x0, u0 = quad.trim(model)
+    lin = linearize_fmu(str(plant), start={f"state.{n}": float(v)
+                                           for n, v in zip(model.state_names, x0)},
+                        inputs={"F": np.asarray(u0, float)})
+    ss = model.linearize(x0, u0)
+    for k in "ABCD":
+        np.testing.assert_allclose(np.asarray(getattr(lin.ss, k)), getattr(ss, k), atol=1e-8)
+    assert main(["export", "controller", "--controller", "pid", "--model-exchange",
+                 "--out", str(tmp_path / "c.fmu")]) == 2
+    assert "is sampled (every 0.01 s): it has no derivatives" in capsys.readouterr().err

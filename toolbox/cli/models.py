@@ -24,6 +24,9 @@ def add_parser(sub) -> None:
     ex.add_argument("--out", type=Path, required=True, help="the FMU to write (PATH.fmu)")
     ex.add_argument("--substeps", type=int, default=10, help="RK4 steps per communication step")
     ex.add_argument("--step", type=float, default=1e-3, help="default experiment step (s)")
+    ex.add_argument("--model-exchange", action="store_true", help="FMI 2.0: offer model "
+                    "exchange too (the derivatives, for a tool's own solver and for "
+                    "linearize_fmu); a continuous model only")
     ex.add_argument("--rotor-dynamics", action="store_true", help="quadrotor: each rotor "
                     "thrust follows its command as a first-order lag (tau_m)")
     ex.add_argument("--rigid-body", action="store_true", help="quadrotor: Euler's equations "
@@ -66,10 +69,15 @@ def _export(args) -> int:
             raise ToolboxError(f"--{'controller' if args.controller else 'gains'}: for "
                                "`toolbox export controller`; a model takes --vehicle")
         model = _model(args.model, args.vehicle, args.rotor_dynamics, args.rigid_body)
-    path = export_fmu(model, args.out, args.fmi, substeps=args.substeps, step_size=args.step)
+    if args.model_exchange and args.fmi != 2:
+        raise ToolboxError("--model-exchange: model exchange export is FMI 2.0 for now; leave "
+                           "out --fmi 3")
+    path = export_fmu(model, args.out, args.fmi, substeps=args.substeps, step_size=args.step,
+                      model_exchange=args.model_exchange)
     if args.model == "controller":
         print(DRIVE.format(period=model.sample_period))
-    print(f"wrote {path} (FMI {args.fmi}.0 co-simulation, {model.nx} states, "
+    kinds = "model exchange and co-simulation" if args.model_exchange else "co-simulation"
+    print(f"wrote {path} (FMI {args.fmi}.0 {kinds}, {model.nx} states, "
           f"{model.nu} inputs, {model.ny} outputs, {len(model.params)} parameters)")
     return 0
 

@@ -71,6 +71,7 @@ class Variable:
     description: str = ""
     variability: str | None = None
     depends_on: Sequence[str] | None = None
+    derivative_of: str | None = None       # model exchange: the state this is the derivative of
 
     @property
     def var(self) -> str:
@@ -96,6 +97,10 @@ class FmuSpec:
     work_size: int = 0
     generation_tool: str = "toolbox"
     cflags: tuple[str, ...] = ("-O2",)
+    #: FMI 2.0 model exchange beside co-simulation: the model's C defines
+    #: the continuous states as the first reals and their derivatives (the
+    #: variables with ``derivative_of``), computed by ``model_outputs``
+    model_exchange: bool = False
 
 
 def fmi_headers() -> Path:
@@ -135,7 +140,9 @@ def _check(spec: FmuSpec) -> None:
     seen = set()
     macros = set()
     for v in spec.variables:
-        if not v.name or not _NAME.match(v.name):
+        plain = v.name[4:-1] if v.derivative_of and v.name.startswith("der(") and \
+            v.name.endswith(")") else v.name
+        if not plain or not _NAME.match(plain):
             raise FmuError(f"variable name {v.name!r} is not allowed: use identifiers with "
                            "optional [index] suffixes, joined by dots")
         if v.name in seen:
@@ -196,6 +203,13 @@ def _config_h(spec: FmuSpec, ordered: list[Variable], token: str) -> str:
              f"#define NR {len(reals)}", f"#define NI {len(ints)}", f"#define NB {len(bools)}",
              f"#define NWORK {spec.work_size}",
              f"#define TB_TIME_INDEX {len(reals) - 1}"]
+    ders = [v for v in reals if v.derivative_of]
+    if spec.model_exchange:
+        names = [v.name for v in reals]
+        states = [names.index(v.derivative_of) for v in ders]
+        lines += ["#define TB_ME 1", f"#define TB_NXC {len(ders)}",
+                  "#define TB_XC_INDEX " + _c_list(states, str),
+                  "#define TB_DX_INDEX " + _c_list([names.index(v.name) for v in ders], str)]
     for group in (reals, ints, bools):
         for k, v in enumerate(group):
             if v.name != "time":
@@ -301,6 +315,12 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
             f'guid="{token}" description={desc} generationTool="{spec.generation_tool}" '
             f'{when} variableNamingConvention="structured" numberOfEventIndicators="0">')
         files = "".join(f'<File name="{s}"/>' for s in sources if s.endswith(".c"))
+        if spec.model_exchange:
+            head.append(
+                f'  <ModelExchange modelIdentifier="{spec.model_identifier}" '
+                'canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
+                'canNotUseMemoryManagementFunctions="true">'
+                f'<SourceFiles>{files}</SourceFiles></ModelExchange>')
         head.append(
             f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
             'canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" '
@@ -338,7 +358,8 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
         start = f' start="{_fmt_start(v)}"' if has_start else ""
         if version == 2:
             tag = {"float": "Real", "int": "Integer", "bool": "Boolean"}[v.kind]
-            body.append(f"    <ScalarVariable {' '.join(attrs)}><{tag}{unit}{start}/>"
+            der = f' derivative="{index2[v.derivative_of]}"' if v.derivative_of else ""
+            body.append(f"    <ScalarVariable {' '.join(attrs)}><{tag}{unit}{start}{der}/>"
                         "</ScalarVariable>")
         else:
             tag = {"float": "Float64", "int": "Int32", "bool": "Boolean"}[v.kind]
@@ -350,6 +371,7 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
         return inputs if o.depends_on is None else list(o.depends_on)
 
     if version == 2:
+        ders = [v for v in scalars if v.derivative_of] if spec.model_exchange else []
         if outputs:
             body.append("    <Outputs>")
             for o in outputs:
@@ -358,10 +380,16 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
                 body.append(f'      <Unknown index="{index2[o.name]}" dependencies="{d}"'
                             + (f' dependenciesKind="{kinds}"' if kinds else "") + "/>")
             body.append("    </Outputs>")
+        if ders:                 # each derivative may depend on every state and input
+            body.append("    <Derivatives>")
+            body += [f'      <Unknown index="{index2[v.name]}"/>' for v in ders]
+            body.append("    </Derivatives>")
+        if outputs or ders:
             body.append("    <InitialUnknowns>")
-            for o in outputs:
-                d = " ".join(str(index2[n]) for n in deps(o))
-                body.append(f'      <Unknown index="{index2[o.name]}" dependencies="{d}"/>')
+            for o in sorted([*outputs, *ders], key=lambda v: index2[v.name]):
+                d = (f' dependencies="{" ".join(str(index2[n]) for n in deps(o))}"'
+                     if o.causality == "output" else "")
+                body.append(f'      <Unknown index="{index2[o.name]}"{d}/>')
             body.append("    </InitialUnknowns>")
     else:
         for o in outputs:
@@ -410,10 +438,14 @@ def build_fmu(spec: FmuSpec, path: str | os.PathLike, *, fmi_version: int = 2,
     wrapper = (_C_DIR / wrapper_name).read_text()
     digest = hashlib.sha256()
     for part in (spec.model_identifier, spec.model_c, repr(spec.variables), str(fmi_version),
-                 wrapper, *spec.extra_sources.values()):
+                 wrapper, *spec.extra_sources.values(), "me" * spec.model_exchange):
         digest.update(part.encode())
     token = "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}"
+    if spec.model_exchange and fmi_version != 2:
+        raise FmuError("model exchange export is FMI 2.0 for now: give fmi_version=2")
     files = {
+        **({"fmi2_me.c.inc": (_C_DIR / "fmi2_me.c").read_text()} if spec.model_exchange
+           else {}),
         "model_config.h": _config_h(spec, ordered, token),
         "fmu_model.h": (_C_DIR / "fmu_model.h").read_text(),
         "fmu_common.c.inc": (_C_DIR / "fmu_common.c").read_text(),

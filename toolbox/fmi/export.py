@@ -36,8 +36,13 @@ def _element_names(group) -> list[str]:
 
 
 def fmu_spec(model: CasadiModel, *, substeps: int = 10, step_size: float = 1e-3,
-             stop_time: float = 10.0, x0=None) -> FmuSpec:
-    """The :class:`FmuSpec` (variables and C code) of ``model``."""
+             stop_time: float = 10.0, x0=None, model_exchange: bool = False) -> FmuSpec:
+    """The :class:`FmuSpec` (variables and C code) of ``model``;
+    ``model_exchange``: also FMI 2.0 model exchange (the derivatives
+    ``der(state.x)`` as variables, a continuous model only)."""
+    if model_exchange and model.discrete:
+        raise FmuError(f"model '{model.name}' is sampled (every {model.sample_period:g} s): "
+                       "it has no derivatives for model exchange; export it as co-simulation")
     xs = model._vector(x0, model.states, "x") if x0 is not None else model.x_start()
     p = model.p_values()
     if not np.all(np.isfinite(xs)):
@@ -71,9 +76,17 @@ def fmu_spec(model: CasadiModel, *, substeps: int = 10, step_size: float = 1e-3,
                                       depends_on=tuple(input_names[j] for j in
                                                        np.flatnonzero(deps[row]))))
             row += 1
+    state_vars = [v.name for v in variables if v.causality == "local"]
+    if model_exchange:
+        for name in state_vars:
+            state = next(v for v in variables if v.name == name)
+            variables.append(Variable(f"der({name})", causality="local", unit=(
+                f"{state.unit}/s" if state.unit else "1/s"), description=f"derivative of {name}",
+                derivative_of=name))
     step = rk4_step(model, substeps)
     tb_step = ca.Function("tb_step", step.sx_in(), step.call(step.sx_in()))
-    tb_out = ca.Function("tb_out", [model.x, model.u, model.p], [model.h])
+    tb_out = ca.Function("tb_out", [model.x, model.u, model.p],
+                         [model.h, model.f] if model_exchange else [model.h])
     cg = ca.CodeGenerator("tb_casadi.c", {"with_header": False})
     cg.add(tb_step)
     cg.add(tb_out)
@@ -116,6 +129,7 @@ int model_outputs(ModelInstance *m) {{
     casadi_real w[{ow}];
     arg[0] = &m->r[TB_X0]; arg[1] = &m->r[TB_U0]; arg[2] = &m->r[TB_P0];
     res[0] = &m->r[TB_Y0];
+    if ({orr} > 1) res[{orr} > 1 ? 1 : 0] = &m->r[TB_Y0 + {model.ny}];  /* derivatives (ME) */
     if (tb_out(arg, res, iw, w, 0)) {{
         snprintf(m->message, sizeof m->message, "evaluating the outputs failed");
         return TB_ERROR;
@@ -175,17 +189,22 @@ void model_terminate(ModelInstance *m) {{ (void)m; }}
     return FmuSpec(model.name, variables, code, description=model.description or model.name,
                    stop_time=float(stop_time), step_size=float(step_size),
                    generation_tool=f"toolbox (CasADi {ca.__version__} code generation)",
-                   cflags=("-O2", "-fno-fast-math"))
+                   cflags=("-O2", "-fno-fast-math"), model_exchange=model_exchange)
 
 
 def export_fmu(model: CasadiModel, path, fmi_version: int = 2, *, substeps: int = 10,
                step_size: float = 1e-3, stop_time: float = 10.0, x0=None,
-               cc: str | None = None) -> Path:
+               cc: str | None = None, model_exchange: bool = False) -> Path:
     """Write ``model`` as an FMI 2.0 (or 3.0) co-simulation FMU to ``path``.
 
     The FMU advances by ``substeps`` RK4 steps per communication step, like
     ``CasadiBlock(model, substeps=substeps)``; ``step_size`` and
-    ``stop_time`` (s) form its default experiment.
+    ``stop_time`` (s) form its default experiment. ``model_exchange=True``
+    (FMI 2.0, a continuous model): the FMU offers model exchange too, its
+    derivatives ``der(state.x)`` from the CasADi model's ``f``, for a tool
+    that integrates the plant with its own solver (and for
+    :func:`toolbox.fmi.linearize.linearize_fmu`).
     """
-    spec = fmu_spec(model, substeps=substeps, step_size=step_size, stop_time=stop_time, x0=x0)
+    spec = fmu_spec(model, substeps=substeps, step_size=step_size, stop_time=stop_time, x0=x0,
+                    model_exchange=model_exchange)
     return build_fmu(spec, path, fmi_version=fmi_version, cc=cc)

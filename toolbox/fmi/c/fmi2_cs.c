@@ -13,6 +13,7 @@ typedef struct {
     ModelInstance m;
     Phase phase;
     int logging;
+    int me;                 /* instantiated for model exchange (TB_ME builds) */
     char *name;
     fmi2CallbackFunctions cb;
 } Comp;
@@ -45,11 +46,16 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                               fmi2String resources, const fmi2CallbackFunctions *cb,
                               fmi2Boolean visible, fmi2Boolean loggingOn) {
     (void)resources; (void)visible;
-    if (type != fmi2CoSimulation || !guid || strcmp(guid, INSTANTIATION_TOKEN) != 0) {
+#ifdef TB_ME
+    int type_ok = type == fmi2CoSimulation || type == fmi2ModelExchange;
+#else
+    int type_ok = type == fmi2CoSimulation;
+#endif
+    if (!type_ok || !guid || strcmp(guid, INSTANTIATION_TOKEN) != 0) {
         if (cb && cb->logger)
             cb->logger(cb->componentEnvironment, name ? name : "", fmi2Error, "logStatusError",
-                       type != fmi2CoSimulation ? "fmi2Instantiate: this FMU supports co-simulation only"
-                                                : "fmi2Instantiate: wrong GUID");
+                       !type_ok ? "fmi2Instantiate: this FMU supports co-simulation only"
+                                : "fmi2Instantiate: wrong GUID");
         return NULL;
     }
     Comp *c = (Comp *)calloc(1, sizeof(Comp));
@@ -57,6 +63,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
     if (cb) c->cb = *cb;
     c->name = strdup(name ? name : "");
     c->logging = loggingOn;
+    c->me = type == fmi2ModelExchange;
     tb_load_start(&c->m);
     c->phase = S_INSTANTIATED;
     return c;
@@ -150,7 +157,9 @@ SETTER(fmi2SetBoolean, fmi2Boolean, 2, b, SETTABLE_B)
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
     (void)noSetPrior;
     Comp *cc = (Comp *)c;
-    if (!cc || cc->phase != S_STEP) return fail2(cc, fmi2Error, "fmi2DoStep", "not in step mode");
+    if (!cc || cc->phase != S_STEP || cc->me)
+        return fail2(cc, fmi2Error, "fmi2DoStep", cc && cc->me ? "instantiated for model "
+                     "exchange: there is no doStep" : "not in step mode");
     const char *why = "";
     int s = tb_do_step(&cc->m, t, h, &why);
     return s > TB_WARNING ? fail2(cc, (fmi2Status)s, "fmi2DoStep", why) : fmi2OK;
@@ -191,3 +200,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     (void)c;
     return tb_state_deserialize(bytes, size, state) ? fmi2Error : fmi2OK;
 }
+
+#ifdef TB_ME
+#include "fmi2_me.c.inc"
+#endif

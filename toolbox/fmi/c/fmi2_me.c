@@ -1,0 +1,93 @@
+/* FMI 2.0 model exchange for the toolbox's exported models: included by
+ * fmi2_cs.c when the model has continuous states (model_config.h defines
+ * TB_ME). The continuous states are reals TB_XC_INDEX, their derivatives
+ * reals TB_DX_INDEX, computed by model_outputs with the outputs. No event
+ * indicators and no time events: the model is smooth between input
+ * changes. */
+static const int TB_XC[TB_NXC > 0 ? TB_NXC : 1] = TB_XC_INDEX;
+static const int TB_DX[TB_NXC > 0 ? TB_NXC : 1] = TB_DX_INDEX;
+
+static Comp *me_comp(fmi2Component c, const char *fn) {
+    Comp *cc = (Comp *)c;
+    if (!cc || cc->phase == S_ERROR) return NULL;
+    if (!cc->me) { fail2(cc, fmi2Error, fn, "instantiated for co-simulation"); return NULL; }
+    return cc;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    Comp *cc = me_comp(c, "fmi2SetTime");
+    if (!cc) return fmi2Error;
+    cc->m.time = time;
+    cc->m.dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    Comp *cc = me_comp(c, "fmi2SetContinuousStates");
+    if (!cc) return fmi2Error;
+    if (nx != TB_NXC) return fail2(cc, fmi2Error, "fmi2SetContinuousStates", "wrong number of states");
+    for (size_t k = 0; k < nx; k++) cc->m.r[TB_XC[k]] = x[k];
+    cc->m.dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    Comp *cc = me_comp(c, "fmi2GetContinuousStates");
+    if (!cc) return fmi2Error;
+    if (nx != TB_NXC) return fail2(cc, fmi2Error, "fmi2GetContinuousStates", "wrong number of states");
+    for (size_t k = 0; k < nx; k++) x[k] = cc->m.r[TB_XC[k]];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx) {
+    Comp *cc = me_comp(c, "fmi2GetDerivatives");
+    if (!cc) return fmi2Error;
+    if (nx != TB_NXC) return fail2(cc, fmi2Error, "fmi2GetDerivatives", "wrong number of states");
+    int s = tb_refresh(&cc->m);
+    if (s > TB_WARNING) return fail2(cc, (fmi2Status)s, "fmi2GetDerivatives", cc->m.message);
+    for (size_t k = 0; k < nx; k++) dx[k] = cc->m.r[TB_DX[k]];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t ni) {
+    (void)z;
+    Comp *cc = me_comp(c, "fmi2GetEventIndicators");
+    if (!cc) return fmi2Error;
+    return ni == 0 ? fmi2OK : fail2(cc, fmi2Error, "fmi2GetEventIndicators",
+                                    "this FMU has no event indicators");
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    Comp *cc = me_comp(c, "fmi2GetNominalsOfContinuousStates");
+    if (!cc) return fmi2Error;
+    for (size_t k = 0; k < nx; k++) x_nominal[k] = 1.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    return me_comp(c, "fmi2EnterEventMode") ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    if (!me_comp(c, "fmi2NewDiscreteStates")) return fmi2Error;
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    return me_comp(c, "fmi2EnterContinuousTimeMode") ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!me_comp(c, "fmi2CompletedIntegratorStep")) return fmi2Error;
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
