@@ -230,7 +230,10 @@ def test_an_exported_controller_driven_by_another_master_as_its_description_says
     ctrl, plant = tmp_path / "pid.fmu", tmp_path / "plant.fmu"
     assert main(["export", "controller", "--controller", "pid", "--out", str(ctrl)]) == 0
     assert main(["export", "quadrotor", "--out", str(plant)]) == 0
-    assert "read its outputs, then call doStep" in read_model_description(str(ctrl)).description
+    md = read_model_description(str(ctrl))
+    assert "read its outputs, then call doStep" in md.description
+    assert md.coSimulation.canHandleVariableCommunicationStepSize is False   # its period only
+    assert float(md.defaultExperiment.stepSize) == 0.01 and md.generationDateAndTime
     h, n, ref = 0.01, 300, (0.0, 0.0, 1.0)
 
     def slave(path, name):

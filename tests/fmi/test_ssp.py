@@ -170,16 +170,26 @@ def test_a_diagram_with_python_blocks_is_refused(chain):
 
 
 def test_the_mission_system_exports_and_flies_as_its_fmus(tmp_path):
+    """The exported SSP flies the fuzzy climb to its reference in our master
+    and in FMPy's simulate_ssp, which gives the system's own inputs 0: the
+    reference is a component (its parameters ref_x, ref_y, ref_z), so FMPy
+    flies it too (at FMPy's one step for every FMU, the controller's 10 ms,
+    and its own coupling order: close to ours, not equal)."""
+    import fmpy.ssp.simulation as fmpy_ssp
+
     path = tmp_path / "quad.ssp"
     assert main(["ssp", "export", "--out", str(path)]) == 0
     system = load_ssp(path)
     res = Master(system.diagram, system.step).run(10.0, record=["plant.pos[2]", "ctrl.F[0]"])
-    ref_z = system.diagram.inputs[2].default
+    ref_z = system.diagram.blocks["reference"].p["ref_z"]
     system.close()
     assert system.step == 1e-3 and ref_z == 10.0
     # the fuzzy climb towards 10 m, no overshoot (the native loop's figures)
     z = res["plant.pos[2]"]
     assert 8.5 < z[-1] < 10.0 and z.max() <= 10.0
+    theirs = fmpy_ssp.simulate_ssp(str(path), stop_time=10.0, step_size=0.01)
+    z_fmpy = theirs["plant.pos[2]"] if "plant.pos[2]" in theirs.dtype.names else theirs["z"]
+    assert 8.5 < z_fmpy[-1] < 10.0 and abs(z_fmpy[-1] - z[-1]) < 0.3
 
 
 @pytest.mark.parametrize("edit,match", [

@@ -46,6 +46,6 @@ def _ssp(args) -> int:
     from toolbox.navigation.mission import export_ssp
 
     path = export_ssp(args.out)
-    print(f"wrote {path}: the quad-rotor plant and the fuzzy controller as FMUs, reference "
-          "inputs ref_x, ref_y, ref_z, outputs x, y, z")
+    print(f"wrote {path}: the quad-rotor plant, the fuzzy controller and the reference "
+          "(parameters ref_x, ref_y, ref_z = 2, 3, 10 m) as FMUs, outputs x, y, z")
     return 0

@@ -101,6 +101,9 @@ class FmuSpec:
     #: the continuous states as the first reals and their derivatives (the
     #: variables with ``derivative_of``), computed by ``model_outputs``
     model_exchange: bool = False
+    #: the communication step may vary (a sampled model: only whole multiples
+    #: of its period, so it says it cannot)
+    variable_step: bool = True
 
 
 def fmi_headers() -> Path:
@@ -288,6 +291,10 @@ def _fmt_start(v: Variable) -> str:
     return repr(float(v.start))
 
 
+def _flag(on: bool) -> str:
+    return "true" if on else "false"
+
+
 def _generation_time() -> str:
     """When the FMU was generated (UTC, ISO 8601), for the model
     description: ``SOURCE_DATE_EPOCH`` when set (reproducible builds), else
@@ -323,7 +330,8 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
                 f'<SourceFiles>{files}</SourceFiles></ModelExchange>')
         head.append(
             f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
-            'canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" '
+            f'canHandleVariableCommunicationStepSize="{_flag(spec.variable_step)}" '
+            'canGetAndSetFMUstate="true" '
             'canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true">'
             f'<SourceFiles>{files}</SourceFiles></CoSimulation>')
     else:
@@ -334,7 +342,8 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
             'variableNamingConvention="structured">')
         head.append(
             f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
-            'canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" '
+            f'canHandleVariableCommunicationStepSize="{_flag(spec.variable_step)}" '
+            'canGetAndSetFMUState="true" '
             'canSerializeFMUState="true" hasEventMode="false"/>')
     body = [_unit_defs(ordered).rstrip("\n")] if _unit_defs(ordered) else []
     body.append(f'  <DefaultExperiment startTime="{spec.start_time!r}" '

@@ -189,7 +189,8 @@ void model_terminate(ModelInstance *m) {{ (void)m; }}
     return FmuSpec(model.name, variables, code, description=model.description or model.name,
                    stop_time=float(stop_time), step_size=float(step_size),
                    generation_tool=f"toolbox (CasADi {ca.__version__} code generation)",
-                   cflags=("-O2", "-fno-fast-math"), model_exchange=model_exchange)
+                   cflags=("-O2", "-fno-fast-math"), model_exchange=model_exchange,
+                   variable_step=not model.discrete)
 
 
 def export_fmu(model: CasadiModel, path, fmi_version: int = 2, *, substeps: int = 10,

@@ -380,12 +380,29 @@ def _plot_traffic(path, sc, t, pos, vel, summary):
     save(fig, path)
 
 
+def reference_model(reference=(2.0, 3.0, 10.0)):
+    """A source with no state: the position reference ``ref`` (m) from its
+    parameters ``ref_x``, ``ref_y``, ``ref_z`` (a system's reference as a
+    component any SSP tool runs)."""
+    import casadi as ca
+
+    from toolbox.core.casadi_model import ModelBuilder
+
+    mb = ModelBuilder("reference", "the position reference, from its parameters")
+    ps = [mb.param(f"ref_{a}", float(v), unit="m", doc=f"reference {a}")
+          for a, v in zip("xyz", reference)]
+    mb.output("ref", ca.vertcat(*ps), unit="m", doc="position reference", names=("x", "y", "z"))
+    return mb.build()
+
+
 def export_ssp(out, *, stop_time: float = 20.0, reference=(2.0, 3.0, 10.0)):
     """The mission's closed loop as an SSP archive (``out``, .ssp): the
-    quad-rotor plant and the fuzzy controller each exported as an FMI 2.0
-    co-simulation FMU, wired element by element, with the reference
-    ``ref_x``, ``ref_y``, ``ref_z`` (m, defaults ``reference``) as the
-    system's inputs and the position ``x``, ``y``, ``z`` as its outputs."""
+    quad-rotor plant, the fuzzy controller and the reference, each exported
+    as an FMI 2.0 co-simulation FMU and wired element by element. The
+    reference is a component whose parameters ``ref_x``, ``ref_y``,
+    ``ref_z`` (m, defaults ``reference``) it outputs, so every SSP tool flies
+    it (FMPy's ``simulate_ssp`` sets the system's own inputs to 0 unless it is
+    handed them); the position ``x``, ``y``, ``z`` are the system's outputs."""
     import shutil
 
     from toolbox.control.fuzzy_controller import FuzzyController
@@ -398,23 +415,26 @@ def export_ssp(out, *, stop_time: float = 20.0, reference=(2.0, 3.0, 10.0)):
 
     kind = model_kind("quadrotor")
     tmp = temp_dir("ssp")
+    blocks = []
     try:
         plant = export_fmu(kind.build(), Path(tmp) / "plant.fmu", 2)
         ctrl_model = FuzzyController("ctrl").model
         ctrl = export_fmu(ctrl_model, Path(tmp) / "ctrl.fmu", 2)
+        ref = export_fmu(reference_model(reference), Path(tmp) / "reference.fmu", 2,
+                         step_size=ctrl_model.sample_period)
         p = FmuBlock(plant, "plant", vectors=False)
         c = FmuBlock(ctrl, "ctrl", vectors=False, sample_period=ctrl_model.sample_period)
-        try:
-            d = closed_loop("quadrotor_fuzzy", p, c,    # the FMUs' ports are their elements
-                            measure={f"{s}[{i}]": f"{s}[{i}]" for s in kind.measured
-                                     for i in range(3)},
-                            actuate={f"F[{i}]": f"F[{i}]" for i in range(4)})
-            for i, axis in enumerate("xyz"):
-                d.expose_input(f"ref_{axis}", f"ctrl.ref[{i}]", default=float(reference[i]))
-                d.expose_output(axis, f"plant.pos[{i}]")
-            return to_ssp(d, out, stop_time=stop_time)
-        finally:
-            p.close()
-            c.close()
+        r = FmuBlock(ref, "reference", vectors=False, sample_period=ctrl_model.sample_period)
+        blocks = [p, c, r]
+        d = closed_loop("quadrotor_fuzzy", p, c,    # the FMUs' ports are their elements
+                        measure={f"{s}[{i}]": f"{s}[{i}]" for s in kind.measured
+                                 for i in range(3)},
+                        actuate={f"F[{i}]": f"F[{i}]" for i in range(4)},
+                        inputs={f"ctrl.ref[{i}]": (r, f"ref[{i}]") for i in range(3)})
+        for i, axis in enumerate("xyz"):
+            d.expose_output(axis, f"plant.pos[{i}]")
+        return to_ssp(d, out, stop_time=stop_time)
     finally:
+        for b in blocks:
+            b.close()
         shutil.rmtree(tmp, ignore_errors=True)
