@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from toolbox.cli import main
@@ -127,3 +128,33 @@ def standalone_statespace(tmp_path):
     from toolbox.fmi.examples import build_standalone
 
     return build_standalone("statespace", tmp_path, 3)
+
+
+def test_every_csv_a_study_writes_is_numeric_and_matches_its_run(tmp_path):
+    """Plan, comparison and requirement outputs: every CSV loads with
+    numpy.loadtxt after its one header line, and a value of each matches the
+    run that wrote it (the start of the path, the last time of a response)."""
+    from toolbox.cli import main
+    from toolbox.navigation.scenario import load_scenario
+
+    assert main(["--quiet", "plan", "--scenario", "fig2_11", "--out", str(tmp_path / "p")]) == 0
+    assert main(["--quiet", "study", "compare", "--axis", "z", "--controllers", "pid",
+                 "--variants", "nominal", "--out", str(tmp_path / "c")]) == 0
+    spec = tmp_path / "s.toml"
+    spec.write_text('[[test]]\nname = "lag"\nfmu = "example:lag"\ninput = "u"\noutput = "y"\n'
+                    'duration = 2.0\nstep = 0.01\n[test.require]\novershoot_max_pct = 1.0\n')
+    assert main(["--quiet", "test", str(spec), "--out", str(tmp_path / "t")]) == 0
+    files = sorted(tmp_path.rglob("*.csv"))
+    assert len(files) >= 3
+    for f in files:
+        data = np.loadtxt(f, delimiter=",", skiprows=1, ndmin=2)
+        assert data.size and np.all(np.isfinite(data)), f
+    wp = np.loadtxt(tmp_path / "p" / "waypoints.csv", delimiter=",", skiprows=1, ndmin=2)
+    np.testing.assert_allclose(wp[0, -3:], load_scenario("fig2_11").starts[0], atol=1e-9)
+    resp = np.loadtxt(next((tmp_path / "c" / "responses").glob("*.csv")), delimiter=",",
+                      skiprows=1)
+    assert resp[-1, 0] == pytest.approx(15.0, abs=0.011)     # the case's stop, at 100 Hz
+    lag = np.loadtxt(next((tmp_path / "t" / "responses").glob("*.csv")), delimiter=",",
+                     skiprows=1)
+    assert lag[-1, 0] == pytest.approx(2.0) and lag[-1, 1] == pytest.approx(1 - np.exp(-2.0),
+                                                                           rel=1e-3)
