@@ -4,6 +4,7 @@ import math
 import os
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -281,3 +282,20 @@ def test_example_names_are_accepted_wherever_an_fmu_path_is(capsys):
     assert err.count("\n") == 1 and "no example FMU 'nosuch': the examples are lag" in err
     assert main(["fmu", "info", "example:statespace:2"]) == 2
     assert "exists for FMI 3" in capsys.readouterr().err
+
+
+def test_example_fmus_are_rebuilt_when_their_sources_change(monkeypatch):
+    """The built examples are kept per digest of their sources: the same
+    sources give the same file; changed sources (a new digest) a new build,
+    never a stale one; our stand-ins carry their own names, not the
+    Reference FMUs'."""
+    import toolbox.fmi.examples as ex
+    from fmpy import read_model_description
+
+    a = Path(ex.resolve_example("example:vanderpol:2"))
+    assert Path(ex.resolve_example("example:vanderpol:2")) == a
+    assert a.parent.name == ex._sources_digest()
+    assert read_model_description(str(a)).modelName == "TbVanDerPol"
+    monkeypatch.setattr(ex, "_sources_digest", lambda: "0" * 12)
+    b = Path(ex.resolve_example("example:vanderpol:2"))
+    assert b != a and b.parent.name == "0" * 12 and b.is_file()

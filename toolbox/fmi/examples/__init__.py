@@ -108,12 +108,12 @@ def build_example(name: str, out_dir, fmi_version: int = 2) -> Path:
 _STANDALONE = _HERE / "standalone"
 # name -> (model identifier, FMI versions it has)
 STANDALONE: dict[str, tuple[str, tuple[int, ...]]] = {
-    "bouncing_ball": ("BouncingBall", (2, 3)),
-    "vanderpol": ("VanDerPol", (2, 3)),
-    "stair": ("Stair", (2, 3)),
-    "feedthrough": ("Feedthrough", (2, 3)),
-    "statespace": ("StateSpace", (3,)),
-    "resource": ("Resource", (2, 3)),
+    "bouncing_ball": ("TbBouncingBall", (2, 3)),
+    "vanderpol": ("TbVanDerPol", (2, 3)),
+    "stair": ("TbStair", (2, 3)),
+    "feedthrough": ("TbFeedthrough", (2, 3)),
+    "statespace": ("TbStateSpace", (3,)),
+    "resource": ("TbResource", (2, 3)),
     "dc_motor": ("DCMotor", (2,)),
 }
 
@@ -172,8 +172,26 @@ def resolve_example(spec) -> str:
     folder = private_dir(Path(tempfile.gettempdir()) / f"toolbox-examples-{os.getuid()}")
     if folder is None:
         folder = temp_dir("examples")
+    # one build per version of the sources: a changed example is rebuilt
+    folder = folder / _sources_digest()
+    folder.mkdir(mode=0o700, exist_ok=True)
     target = folder / f"{name}_fmi{version}.fmu"
     if target.is_file():
         return str(target)
     build = build_standalone if name in STANDALONE else build_example
     return str(build(name, folder, version))
+
+
+def _sources_digest() -> str:
+    """A short digest of every source the example FMUs are built from (their
+    C, XML and resources, the wrappers, the builder)."""
+    import hashlib
+
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for f in sorted([*here.rglob("*.c"), *here.rglob("*.h"), *here.rglob("*.xml"),
+                     *here.rglob("*.txt"), *(here.parent / "c").glob("*"),
+                     here.parent / "build.py", Path(__file__)]):
+        if f.is_file():
+            digest.update(f.name.encode() + b"\0" + f.read_bytes())
+    return digest.hexdigest()[:12]

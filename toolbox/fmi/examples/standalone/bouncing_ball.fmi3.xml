@@ -1,10 +1,10 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="BouncingBall" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a01}"
+<fmiModelDescription fmiVersion="3.0" modelName="TbBouncingBall" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a01}"
   description="A ball bouncing on the floor, with a clock-like tick" generationTool="hand-written"
   variableNamingConvention="flat">
-  <ModelExchange modelIdentifier="BouncingBall" needsCompletedIntegratorStep="false"
+  <ModelExchange modelIdentifier="TbBouncingBall" needsCompletedIntegratorStep="false"
     canGetAndSetFMUState="true"/>
-  <CoSimulation modelIdentifier="BouncingBall" canHandleVariableCommunicationStepSize="true" hasEventMode="false"/>
+  <CoSimulation modelIdentifier="TbBouncingBall" canHandleVariableCommunicationStepSize="true" hasEventMode="false"/>
   <UnitDefinitions>
     <Unit name="m"><BaseUnit m="1"/></Unit>
     <Unit name="m/s"><BaseUnit m="1" s="-1"/></Unit>

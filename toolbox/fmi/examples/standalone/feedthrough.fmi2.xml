@@ -1,9 +1,9 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="Feedthrough" guid="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a04}"
+<fmiModelDescription fmiVersion="2.0" modelName="TbFeedthrough" guid="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a04}"
   description="Every input copied to the output of its type" generationTool="hand-written"
   variableNamingConvention="flat" numberOfEventIndicators="0">
-  <ModelExchange modelIdentifier="Feedthrough" completedIntegratorStepNotNeeded="true"/>
-  <CoSimulation modelIdentifier="Feedthrough" canHandleVariableCommunicationStepSize="true"/>
+  <ModelExchange modelIdentifier="TbFeedthrough" completedIntegratorStepNotNeeded="true"/>
+  <CoSimulation modelIdentifier="TbFeedthrough" canHandleVariableCommunicationStepSize="true"/>
   <TypeDefinitions>
     <SimpleType name="Option"><Enumeration>
       <Item name="first" value="1"/><Item name="second" value="2"/><Item name="third" value="3"/>

@@ -1,9 +1,9 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="Feedthrough" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a04}"
+<fmiModelDescription fmiVersion="3.0" modelName="TbFeedthrough" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a04}"
   description="Every input copied to the output of its type" generationTool="hand-written"
   variableNamingConvention="flat">
-  <ModelExchange modelIdentifier="Feedthrough" needsCompletedIntegratorStep="false"/>
-  <CoSimulation modelIdentifier="Feedthrough" canHandleVariableCommunicationStepSize="true" hasEventMode="false"/>
+  <ModelExchange modelIdentifier="TbFeedthrough" needsCompletedIntegratorStep="false"/>
+  <CoSimulation modelIdentifier="TbFeedthrough" canHandleVariableCommunicationStepSize="true" hasEventMode="false"/>
   <TypeDefinitions>
     <EnumerationType name="Option">
       <Item name="first" value="1"/><Item name="second" value="2"/><Item name="third" value="3"/>

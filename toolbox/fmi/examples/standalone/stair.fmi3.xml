@@ -1,9 +1,9 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="Stair" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a03}"
+<fmiModelDescription fmiVersion="3.0" modelName="TbStair" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a03}"
   description="A counter that steps every second and ends the simulation at 10"
   generationTool="hand-written" variableNamingConvention="flat">
-  <ModelExchange modelIdentifier="Stair" needsCompletedIntegratorStep="false"/>
-  <CoSimulation modelIdentifier="Stair" canHandleVariableCommunicationStepSize="true" hasEventMode="false"/>
+  <ModelExchange modelIdentifier="TbStair" needsCompletedIntegratorStep="false"/>
+  <CoSimulation modelIdentifier="TbStair" canHandleVariableCommunicationStepSize="true" hasEventMode="false"/>
   <DefaultExperiment startTime="0" stopTime="10" stepSize="0.1"/>
   <ModelVariables>
     <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>

@@ -1,10 +1,10 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="StateSpace" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a05}"
+<fmiModelDescription fmiVersion="3.0" modelName="TbStateSpace" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a05}"
   description="n first-order lags x' = u - x, y = k x; n is a structural parameter"
   generationTool="hand-written" variableNamingConvention="flat">
-  <ModelExchange modelIdentifier="StateSpace" needsCompletedIntegratorStep="false"
+  <ModelExchange modelIdentifier="TbStateSpace" needsCompletedIntegratorStep="false"
     providesDirectionalDerivatives="true" canGetAndSetFMUState="true"/>
-  <CoSimulation modelIdentifier="StateSpace" canHandleVariableCommunicationStepSize="true" hasEventMode="false"
+  <CoSimulation modelIdentifier="TbStateSpace" canHandleVariableCommunicationStepSize="true" hasEventMode="false"
     providesDirectionalDerivatives="true" canGetAndSetFMUState="true"/>
   <DefaultExperiment startTime="0" stopTime="5" stepSize="0.01"/>
   <ModelVariables>

@@ -1,10 +1,10 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="VanDerPol" guid="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a02}"
+<fmiModelDescription fmiVersion="2.0" modelName="TbVanDerPol" guid="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a02}"
   description="Van der Pol oscillator" generationTool="hand-written" variableNamingConvention="flat"
   numberOfEventIndicators="0">
-  <ModelExchange modelIdentifier="VanDerPol" completedIntegratorStepNotNeeded="false"
+  <ModelExchange modelIdentifier="TbVanDerPol" completedIntegratorStepNotNeeded="false"
     providesDirectionalDerivative="true" canGetAndSetFMUstate="true"/>
-  <CoSimulation modelIdentifier="VanDerPol" canHandleVariableCommunicationStepSize="true"
+  <CoSimulation modelIdentifier="TbVanDerPol" canHandleVariableCommunicationStepSize="true"
     providesDirectionalDerivative="true" canGetAndSetFMUstate="true"/>
   <DefaultExperiment startTime="0" stopTime="20" stepSize="0.01"/>
   <ModelVariables>

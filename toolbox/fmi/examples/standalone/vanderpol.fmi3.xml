@@ -1,9 +1,9 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="VanDerPol" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a02}"
+<fmiModelDescription fmiVersion="3.0" modelName="TbVanDerPol" instantiationToken="{1b0f2a1e-6d5c-4b47-9a51-0c2f8f6b7a02}"
   description="Van der Pol oscillator" generationTool="hand-written" variableNamingConvention="flat">
-  <ModelExchange modelIdentifier="VanDerPol" needsCompletedIntegratorStep="true"
+  <ModelExchange modelIdentifier="TbVanDerPol" needsCompletedIntegratorStep="true"
     providesDirectionalDerivatives="true" canGetAndSetFMUState="true"/>
-  <CoSimulation modelIdentifier="VanDerPol" canHandleVariableCommunicationStepSize="true" hasEventMode="false"
+  <CoSimulation modelIdentifier="TbVanDerPol" canHandleVariableCommunicationStepSize="true" hasEventMode="false"
     providesDirectionalDerivatives="true" canGetAndSetFMUState="true"/>
   <DefaultExperiment startTime="0" stopTime="20" stepSize="0.01"/>
   <ModelVariables>
