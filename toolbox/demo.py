@@ -125,6 +125,7 @@ def _run(out: Path, done=lambda n=1: None) -> dict:
         fig.suptitle(f"mass-spring-damper FMU, FMI {version}.0", fontsize=9)
         figs.append((fig, out / f"msd_fmi{version}.png"))
     done()
+    summary["limit_cycles"] = limit_cycle_part(out, figs)
     summary["quadrotor"] = quadrotor_part(out, figs)
     done()
     summary["fuzzy_steps"] = fuzzy_part(out, figs)
@@ -389,6 +390,47 @@ def planners_part(out: Path) -> dict:
     return {"summary": summary, "table": str(out / "planners.md")}
 
 
+def limit_cycle_part(out: Path, figs: list) -> dict:
+    """Fig. 2.1: the phase portraits of Eq. 2.10, clockwise (s = +1) and
+    counter-clockwise (s = -1): trajectories from inside and outside the unit
+    circle wind onto it."""
+    from toolbox.navigation.limit_cycle import limit_cycle_trajectory
+    from toolbox.report import figure
+
+    starts = [(0.05, 0.0), (0.0, -0.3), (1.8, 1.2), (-1.6, -1.4), (0.2, 1.9), (-2.0, 0.4)]
+    fig = figure(figsize=(9, 4.4))
+    summary = {}
+    for j, (s, name) in enumerate(((1, "clockwise (s = +1)"), (-1, "counter-clockwise (s = -1)"))):
+        ax = fig.add_subplot(1, 2, j + 1)
+        ends, turn = [], []
+        for st in starts:
+            q = limit_cycle_trajectory(st, s, duration=12.0, h=1e-3)
+            ax.plot(q[:, 0], q[:, 1], lw=0.9)
+            ax.plot(*st, "ko", ms=3)
+            k = len(q) // 2          # the sense of rotation once on the cycle
+            ang = np.unwrap(np.arctan2(q[k:, 1], q[k:, 0]))
+            turn.append(float((ang[-1] - ang[0]) / (6.0)))
+            ends.append(float(abs(np.hypot(*q[-1]) - 1.0)))
+        th = np.linspace(0, 2 * np.pi, 200)
+        ax.plot(np.cos(th), np.sin(th), "k--", lw=0.8, label="the limit cycle r = 1")
+        ax.set_aspect("equal")
+        ax.set_xlim(-2.2, 2.2)
+        ax.set_ylim(-2.2, 2.2)
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"Eq. 2.10, {name}", fontsize=9)
+        ax.set_xlabel("x / r")
+        ax.set_ylabel("y / r")
+        ax.legend(fontsize=7, loc="lower right")
+        summary["cw" if s == 1 else "ccw"] = {
+            "largest_distance_from_the_cycle_after_12": max(ends),
+            "mean_angular_rate_rad_per_unit_time": float(np.mean(turn))}
+    fig.suptitle("Fig. 2.1: every trajectory winds onto the cycle (dots: the starts)",
+                 fontsize=9)
+    fig.tight_layout()
+    figs.append((fig, out / "fig2_1_limit_cycles.png"))
+    return summary
+
+
 def fidelity_part(out: Path, s: dict) -> str:
     """``fidelity.md``: every simulated figure of the dissertation, its
     published number and ours (from this demo's summary ``s``)."""
@@ -405,7 +447,14 @@ def fidelity_part(out: Path, s: dict) -> str:
     asc, desc = f["ascending"], f["descending"]
     lengths_212 = ", ".join(f"{p['length_m']:.1f}" for p in plan["fig2_12"])
     sph, stop = m["fig4_11_start0"], m["fig4_11_start0_stop"]
+    lc = s["limit_cycles"]
     rows = [
+        ("Fig. 2.1, Eq. 2.10", "trajectories from inside and outside wind onto the cycle, "
+         "cw (s = +1) and ccw (s = -1)", "both senses, every start",
+         f"after 12 time units at most {max(v['largest_distance_from_the_cycle_after_12'] for v in lc.values()):.1e}"
+         f" from r = 1; turning {lc['cw']['mean_angular_rate_rad_per_unit_time']:+.3f} (cw) "
+         f"and {lc['ccw']['mean_angular_rate_rad_per_unit_time']:+.3f} (ccw) rad per unit "
+         "time"),
         ("Fig. 2.11, Sec. 2.6", "path over the building, kept", "82.43 m",
          f"{c211.get('over', float('nan')):.2f} m, kept: "
          + (", ".join(str(v) for v in p211['choice'].values()) or "the straight line")),

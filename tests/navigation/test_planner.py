@@ -381,3 +381,23 @@ def test_the_kept_candidate_is_never_drawn_as_not_kept():
     p = plan_path(sc.starts[0], sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
                   candidates=sc.candidates)
     assert [name for name, _ in _others(p)] == ["beside"] and p.choice == {1: "over"}
+
+
+def test_the_limit_cycle_of_eq_2_10_has_its_analytic_radius_and_sense():
+    """Fig. 2.1's dynamics in polar form: r' = r (1 - r^2), so r(t) =
+    1 / sqrt(1 + (1/r0^2 - 1) e^(-2t)), and the angle turns at -s rad per
+    unit time (s = +1 clockwise); from inside and outside, both senses."""
+    import numpy as np
+
+    from toolbox.navigation.limit_cycle import limit_cycle_trajectory
+
+    h, T = 1e-3, 6.0
+    t = np.arange(0, T + h / 2, h)
+    for s in (1, -1):
+        for start in ((0.1, 0.0), (0.0, 2.5), (-1.5, 1.5)):
+            q = limit_cycle_trajectory(start, s, duration=T, h=h)
+            r0 = np.hypot(*start)
+            r = 1.0 / np.sqrt(1.0 + (1.0 / r0 ** 2 - 1.0) * np.exp(-2 * t))
+            np.testing.assert_allclose(np.hypot(q[:, 0], q[:, 1]), r, rtol=1e-9)
+            ang = np.unwrap(np.arctan2(q[:, 1], q[:, 0]))
+            np.testing.assert_allclose(ang - ang[0], -s * t, atol=1e-9)

@@ -25,7 +25,7 @@ import numpy as np
 from toolbox.errors import ToolboxError
 
 __all__ = ["PlanningError", "field_direction", "rotation_sense", "follow_limit_cycle",
-           "plan_2d", "Path2D", "segment_crosses_circle"]
+           "plan_2d", "Path2D", "segment_crosses_circle", "limit_cycle_trajectory"]
 
 
 class PlanningError(ToolboxError, ValueError):
@@ -42,6 +42,33 @@ def field_direction(p, centre, radius: float, s: int) -> np.ndarray:
     if n == 0.0:              # the centre itself: leave along +x
         return np.array([1.0, 0.0])
     return d / n
+
+
+def limit_cycle_trajectory(start, s: int, duration: float = 10.0, h: float = 1e-3,
+                           centre=(0.0, 0.0), radius: float = 1.0) -> np.ndarray:
+    """A trajectory of Eq. 2.10 itself (not normalised: the dynamics whose
+    phase portrait is Fig. 2.1) from ``start``, RK4 at ``h`` for
+    ``duration``: ``(N, 2)`` points. In polar coordinates about the centre
+    (scaled by ``radius``) the radius obeys ``r' = r (1 - r^2)``, so every
+    trajectory but the centre winds onto the circle; the angle turns at
+    ``-s`` rad per unit time (``s = +1`` clockwise)."""
+    c = np.asarray(centre, float)
+
+    def f(q):
+        x, y = (q - c) / radius
+        k = 1.0 - x * x - y * y
+        return radius * np.array([s * y + x * k, -s * x + y * k])
+
+    q = np.asarray(start, float).copy()
+    out = [q.copy()]
+    for _ in range(int(round(duration / h))):
+        k1 = f(q)
+        k2 = f(q + 0.5 * h * k1)
+        k3 = f(q + 0.5 * h * k2)
+        k4 = f(q + h * k3)
+        q = q + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(q.copy())
+    return np.array(out)
 
 
 def rotation_sense(p, goal, centre) -> int:
