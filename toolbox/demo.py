@@ -311,10 +311,49 @@ def mission_part(out: Path) -> dict:
                                                mode="cruise", cruise_speed=1.5,
                                                out=out / "mission_fig4_11_cruise")
     res["fig4_18"] = run_mission(scen / "fig4_18.toml", out=out / "mission_fig4_18")
+    _three_starts(out, scen / "fig4_11.toml", [res[f"fig4_11_start{i}"] for i in range(3)])
     keep = ("mode", "reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
             "min_separation_m", "speed_mean_m_s", "speed_variation", "speed_cruise_m_s",
             "speed_ripple", "wait_intervals_s", "waits", "planned_waits", "real_time_factor")
     return {k: {q: getattr(v, q) for q in keep} for k, v in res.items()}
+
+
+def _three_starts(out: Path, scenario, results) -> Path:
+    """Fig. 4.11 as one figure: the three starts' flights around the building
+    (from their trajectory.csv), the planned waypoints dashed."""
+    from toolbox.core import Result
+    from toolbox.navigation.scenario import load_scenario
+    from toolbox.navigation.study import equal_axes
+    from toolbox.report import figure, save
+
+    sc = load_scenario(scenario)
+    fig = figure(figsize=(7.5, 6.5))
+    ax = fig.add_subplot(projection="3d")
+    pts = []
+    for shape in sc.shapes:
+        X, Y, Z = shape.surface()
+        ax.plot_surface(X, Y, Z, alpha=0.2, color="tab:gray", linewidth=0)
+        pts.append(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1))
+    for i, r in enumerate(results):
+        res = Result.load(out / f"mission_fig4_11_{i}" / "trajectory.csv")
+        p = res["plant.pos"]
+        arr = "-" if r.arrival_time_s is None else f"{r.arrival_time_s:.1f} s"
+        line, = ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.3,
+                        label=f"start {i}: arrives {arr}, {r.path_length_flown_m:.1f} m")
+        wp = np.loadtxt(out / f"mission_fig4_11_{i}" / "waypoints.csv", delimiter=",",
+                        skiprows=1, ndmin=2)[:, -3:]
+        ax.plot(wp[:, 0], wp[:, 1], wp[:, 2], "--", lw=0.7, color=line.get_color())
+        ax.scatter(*p[0], color=line.get_color(), s=15)
+        pts.append(p)
+    ax.scatter(*sc.goal, marker="*", s=80, color="k", label="goal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=7, loc="upper left")
+    ax.set_title("Fig. 4.11: the three starts flown with acceptance spheres (dashed: the "
+                 "planned waypoints)", fontsize=8)
+    equal_axes(ax, np.vstack(pts))
+    return save(fig, out / "fig4_11_three_starts.png")
 
 
 def planners_part(out: Path) -> dict:
