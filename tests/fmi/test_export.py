@@ -291,7 +291,9 @@ def test_an_exported_controller_driven_by_another_master_as_its_description_says
     assert np.abs(late - ours).max() > 1e-4           # 1e5 times the agreement above
 
 
-def test_a_model_exchange_export_runs_in_fmpys_cvode_and_linearises_exactly(tmp_path, capsys):
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_model_exchange_export_runs_in_fmpys_cvode_and_linearises_exactly(tmp_path, capsys,
+                                                                           version):
     """`toolbox export MODEL --model-exchange`: FMPy validates the FMU and
     integrates it with CVode to the motor's exact step response (python-
     control); the toolbox's CVode block gives the same; linearize_fmu on the
@@ -306,7 +308,8 @@ def test_a_model_exchange_export_runs_in_fmpys_cvode_and_linearises_exactly(tmp_
     from toolbox.plants import model_kind
 
     motor = tmp_path / "motor.fmu"
-    assert main(["export", "dc_motor", "--model-exchange", "--out", str(motor)]) == 0
+    assert main(["export", "dc_motor", "--model-exchange", "--fmi", str(version),
+                 "--out", str(motor)]) == 0
     assert "model exchange and co-simulation" in capsys.readouterr().out
     assert validate_fmu(str(motor)) == []
     sig = np.array([(0.0, 1.0), (3.0, 1.0)], dtype=[("time", float), ("V", float)])
@@ -334,7 +337,7 @@ def test_a_model_exchange_export_runs_in_fmpys_cvode_and_linearises_exactly(tmp_
     quad = model_kind("quadrotor")
     model = quad.build()
     plant = tmp_path / "quad.fmu"
-    export_fmu(model, plant, 2, model_exchange=True)
+    export_fmu(model, plant, version, model_exchange=True)
     x0, u0 = quad.trim(model)
     lin = linearize_fmu(str(plant), start={f"state.{n}": float(v)
                                            for n, v in zip(model.state_names, x0)},

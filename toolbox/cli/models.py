@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
     ex.add_argument("--out", type=Path, required=True, help="the FMU to write (PATH.fmu)")
     ex.add_argument("--substeps", type=int, default=10, help="RK4 steps per communication step")
     ex.add_argument("--step", type=float, default=1e-3, help="default experiment step (s)")
-    ex.add_argument("--model-exchange", action="store_true", help="FMI 2.0: offer model "
+    ex.add_argument("--model-exchange", action="store_true", help="offer model "
                     "exchange too (the derivatives, for a tool's own solver and for "
                     "linearize_fmu); a continuous model only")
     ex.add_argument("--rotor-dynamics", action="store_true", help="quadrotor: each rotor "
@@ -69,9 +69,6 @@ def _export(args) -> int:
             raise ToolboxError(f"--{'controller' if args.controller else 'gains'}: for "
                                "`toolbox export controller`; a model takes --vehicle")
         model = _model(args.model, args.vehicle, args.rotor_dynamics, args.rigid_body)
-    if args.model_exchange and args.fmi != 2:
-        raise ToolboxError("--model-exchange: model exchange export is FMI 2.0 for now; leave "
-                           "out --fmi 3")
     path = export_fmu(model, args.out, args.fmi, substeps=args.substeps, step_size=args.step,
                       model_exchange=args.model_exchange)
     if args.model == "controller":

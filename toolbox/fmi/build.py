@@ -340,6 +340,11 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
             f'instantiationToken="{token}" description={desc} '
             f'generationTool="{spec.generation_tool}" {when} '
             'variableNamingConvention="structured">')
+        if spec.model_exchange:
+            head.append(
+                f'  <ModelExchange modelIdentifier="{spec.model_identifier}" '
+                'canGetAndSetFMUState="true" canSerializeFMUState="true" '
+                'needsCompletedIntegratorStep="false"/>')
         head.append(
             f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
             f'canHandleVariableCommunicationStepSize="{_flag(spec.variable_step)}" '
@@ -372,7 +377,8 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
                         "</ScalarVariable>")
         else:
             tag = {"float": "Float64", "int": "Int32", "bool": "Boolean"}[v.kind]
-            body.append(f"    <{tag} {' '.join(attrs)}{unit}{start}/>")
+            der = f' derivative="{vr[v.derivative_of]}"' if v.derivative_of else ""
+            body.append(f"    <{tag} {' '.join(attrs)}{unit}{start}{der}/>")
     body.append("  </ModelVariables>")
     body.append("  <ModelStructure>")
 
@@ -401,14 +407,17 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
                 body.append(f'      <Unknown index="{index2[o.name]}"{d}/>')
             body.append("    </InitialUnknowns>")
     else:
+        ders = [v for v in ordered if v.derivative_of] if spec.model_exchange else []
         for o in outputs:
             d = " ".join(str(vr[n]) for n in deps(o))
             kinds = " ".join("dependent" for _ in deps(o))
             body.append(f'    <Output valueReference="{vr[o.name]}" dependencies="{d}"'
                         + (f' dependenciesKind="{kinds}"' if kinds else "") + "/>")
+        body += [f'    <ContinuousStateDerivative valueReference="{vr[v.name]}"/>' for v in ders]
         for o in outputs:
             d = " ".join(str(vr[n]) for n in deps(o))
             body.append(f'    <InitialUnknown valueReference="{vr[o.name]}" dependencies="{d}"/>')
+        body += [f'    <InitialUnknown valueReference="{vr[v.name]}"/>' for v in ders]
     body.append("  </ModelStructure>")
     return "\n".join(head + body + ["</fmiModelDescription>", ""])
 
@@ -450,11 +459,9 @@ def build_fmu(spec: FmuSpec, path: str | os.PathLike, *, fmi_version: int = 2,
                  wrapper, *spec.extra_sources.values(), "me" * spec.model_exchange):
         digest.update(part.encode())
     token = "{" + str(uuid.UUID(digest.hexdigest()[:32])) + "}"
-    if spec.model_exchange and fmi_version != 2:
-        raise FmuError("model exchange export is FMI 2.0 for now: give fmi_version=2")
     files = {
-        **({"fmi2_me.c.inc": (_C_DIR / "fmi2_me.c").read_text()} if spec.model_exchange
-           else {}),
+        **({f"fmi{fmi_version}_me.c.inc": (_C_DIR / f"fmi{fmi_version}_me.c").read_text()}
+           if spec.model_exchange else {}),
         "model_config.h": _config_h(spec, ordered, token),
         "fmu_model.h": (_C_DIR / "fmu_model.h").read_text(),
         "fmu_common.c.inc": (_C_DIR / "fmu_common.c").read_text(),

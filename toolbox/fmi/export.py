@@ -38,7 +38,7 @@ def _element_names(group) -> list[str]:
 def fmu_spec(model: CasadiModel, *, substeps: int = 10, step_size: float = 1e-3,
              stop_time: float = 10.0, x0=None, model_exchange: bool = False) -> FmuSpec:
     """The :class:`FmuSpec` (variables and C code) of ``model``;
-    ``model_exchange``: also FMI 2.0 model exchange (the derivatives
+    ``model_exchange``: also model exchange (the derivatives
     ``der(state.x)`` as variables, a continuous model only)."""
     if model_exchange and model.discrete:
         raise FmuError(f"model '{model.name}' is sampled (every {model.sample_period:g} s): "
@@ -196,12 +196,13 @@ void model_terminate(ModelInstance *m) {{ (void)m; }}
 def export_fmu(model: CasadiModel, path, fmi_version: int = 2, *, substeps: int = 10,
                step_size: float = 1e-3, stop_time: float = 10.0, x0=None,
                cc: str | None = None, model_exchange: bool = False) -> Path:
-    """Write ``model`` as an FMI 2.0 (or 3.0) co-simulation FMU to ``path``.
+    """Write ``model`` as an FMI 2.0 (or 3.0) FMU to ``path``: co-simulation,
+    and model exchange with ``model_exchange=True``.
 
     The FMU advances by ``substeps`` RK4 steps per communication step, like
     ``CasadiBlock(model, substeps=substeps)``; ``step_size`` and
     ``stop_time`` (s) form its default experiment. ``model_exchange=True``
-    (FMI 2.0, a continuous model): the FMU offers model exchange too, its
+    (a continuous model): the FMU offers model exchange too, its
     derivatives ``der(state.x)`` from the CasADi model's ``f``, for a tool
     that integrates the plant with its own solver (and for
     :func:`toolbox.fmi.linearize.linearize_fmu`).

@@ -13,6 +13,7 @@ typedef struct {
     ModelInstance m;
     Phase phase;
     int logging;
+    int me;                 /* instantiated for model exchange (TB_ME builds) */
     char *name;
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
@@ -145,6 +146,9 @@ SETTER3(fmi3SetBoolean, fmi3Boolean, 2, b, SETTABLE_B)
 fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean noSetPrior,
                       fmi3Boolean *eventNeeded, fmi3Boolean *terminate, fmi3Boolean *early,
                       fmi3Float64 *lastTime) {
+    if (c && ((Comp *)c)->me)
+        return fail3((Comp *)c, fmi3Error, "fmi3DoStep", "instantiated for model exchange: "
+                     "there is no doStep");
     (void)noSetPrior;
     Comp *cc = (Comp *)c;
     if (eventNeeded) *eventNeeded = fmi3False;
@@ -179,3 +183,7 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_
     (void)c;
     return tb_state_deserialize(bytes, size, state) ? fmi3Error : fmi3OK;
 }
+
+#ifdef TB_ME
+#include "fmi3_me.c.inc"
+#endif
