@@ -297,7 +297,8 @@ def test_a_model_exchange_export_runs_in_fmpys_cvode_and_linearises_exactly(tmp_
     """`toolbox export MODEL --model-exchange`: FMPy validates the FMU and
     integrates it with CVode to the motor's exact step response (python-
     control); the toolbox's CVode block gives the same; linearize_fmu on the
-    exported quad-rotor at hover equals the CasADi Jacobian; a sampled
+    exported quad-rotor at hover, through the FMU's directional derivatives,
+    equals the CasADi Jacobian (and central differences agree); a sampled
     controller has no derivatives to export (one line)."""
     import control
     import fmpy
@@ -343,8 +344,13 @@ def test_a_model_exchange_export_runs_in_fmpys_cvode_and_linearises_exactly(tmp_
                                            for n, v in zip(model.state_names, x0)},
                         inputs={"F": np.asarray(u0, float)})
     ss = model.linearize(x0, u0)
+    assert lin.method == f"fmi{version}GetDirectionalDerivative"   # the FMU's own, exact
     for k in "ABCD":
-        np.testing.assert_allclose(np.asarray(getattr(lin.ss, k)), getattr(ss, k), atol=1e-8)
+        np.testing.assert_allclose(np.asarray(getattr(lin.ss, k)), getattr(ss, k), atol=1e-12)
+    diff = linearize_fmu(str(plant), start={f"state.{n}": float(v)
+                                            for n, v in zip(model.state_names, x0)},
+                         inputs={"F": np.asarray(u0, float)}, method="differences")
+    np.testing.assert_allclose(np.asarray(diff.ss.A), ss.A, atol=1e-8)
     assert main(["export", "controller", "--controller", "pid", "--model-exchange",
                  "--out", str(tmp_path / "c.fmu")]) == 2
     assert "is sampled (every 0.01 s): it has no derivatives" in capsys.readouterr().err

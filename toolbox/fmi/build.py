@@ -326,7 +326,8 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
             head.append(
                 f'  <ModelExchange modelIdentifier="{spec.model_identifier}" '
                 'canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
-                'canNotUseMemoryManagementFunctions="true">'
+                'canNotUseMemoryManagementFunctions="true" '
+                'providesDirectionalDerivative="true">'
                 f'<SourceFiles>{files}</SourceFiles></ModelExchange>')
         head.append(
             f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
@@ -344,7 +345,7 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
             head.append(
                 f'  <ModelExchange modelIdentifier="{spec.model_identifier}" '
                 'canGetAndSetFMUState="true" canSerializeFMUState="true" '
-                'needsCompletedIntegratorStep="false"/>')
+                'needsCompletedIntegratorStep="false" providesDirectionalDerivatives="true"/>')
         head.append(
             f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
             f'canHandleVariableCommunicationStepSize="{_flag(spec.variable_step)}" '

@@ -90,6 +90,11 @@ def fmu_spec(model: CasadiModel, *, substeps: int = 10, step_size: float = 1e-3,
     cg = ca.CodeGenerator("tb_casadi.c", {"with_header": False})
     cg.add(tb_step)
     cg.add(tb_out)
+    if model_exchange:      # d[outputs; derivatives] / d[states; inputs], dense
+        xu = ca.vertcat(model.x, model.u)
+        tb_jac = ca.Function("tb_jac", [model.x, model.u, model.p],
+                             [ca.densify(ca.jacobian(ca.vertcat(model.h, model.f), xu))])
+        cg.add(tb_jac)
     nx, nu, npar = model.nx, model.nu, len(model.params)
 
     def sizes(f):
@@ -182,6 +187,48 @@ static int tb_one_step(ModelInstance *m, double h) {{
 }}
 
 void model_terminate(ModelInstance *m) {{ (void)m; }}
+"""
+    if model_exchange:
+        ja, jr, ji, jw = sizes(tb_jac)
+        nrow, ncol = model.ny + nx, nx + nu
+        glue += f"""
+/* directional derivatives (model exchange): unknowns are outputs (vr TB_Y0..)
+ * and derivatives (vr TB_Y0 + ny..), knowns states (vr 0..) and inputs (vr
+ * TB_U0..); the dense Jacobian of CasADi, column-major */
+int model_directional(ModelInstance *m, const unsigned *unknowns, size_t n_unknown,
+                      const unsigned *knowns, size_t n_known, const double *seed,
+                      double *out) {{
+    static casadi_real J[{nrow * ncol if nrow * ncol else 1}];
+    const casadi_real *arg[{ja}];
+    casadi_real *res[{jr}];
+    casadi_int iw[{ji}];
+    casadi_real w[{jw}];
+    arg[0] = &m->r[TB_X0]; arg[1] = &m->r[TB_U0]; arg[2] = &m->r[TB_P0];
+    res[0] = J;
+    if (tb_jac(arg, res, iw, w, 0)) {{
+        snprintf(m->message, sizeof m->message, "evaluating the Jacobian failed");
+        return TB_ERROR;
+    }}
+    for (size_t r = 0; r < n_unknown; r++) {{
+        long row = (long)unknowns[r] - TB_Y0;
+        if (row < 0 || row >= {nrow}) {{
+            snprintf(m->message, sizeof m->message, "value reference %u is not an output or "
+                     "a derivative", unknowns[r]);
+            return TB_ERROR;
+        }}
+        out[r] = 0.0;
+        for (size_t k = 0; k < n_known; k++) {{
+            long col = (long)knowns[k];
+            if (col < 0 || col >= {ncol}) {{
+                snprintf(m->message, sizeof m->message, "value reference %u is not a state "
+                         "or an input", knowns[k]);
+                return TB_ERROR;
+            }}
+            out[r] += J[col * {nrow} + row] * seed[k];
+        }}
+    }}
+    return TB_OK;
+}}
 """
     code = cg.dump() + glue
     if model.discrete:

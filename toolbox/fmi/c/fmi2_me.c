@@ -91,3 +91,16 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
     *terminateSimulation = fmi2False;
     return fmi2OK;
 }
+
+/* directional derivatives of outputs and derivatives by states and inputs,
+ * exact: the model's Jacobian (model_directional) */
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
+    Comp *cc = (Comp *)c;
+    if (!cc || cc->phase == S_ERROR) return fmi2Error;
+    int s = model_directional(&cc->m, vUnknown, nUnknown, vKnown, nKnown, dvKnown, dvUnknown);
+    return s > TB_WARNING ? fail2(cc, (fmi2Status)s, "fmi2GetDirectionalDerivative",
+                                  cc->m.message) : fmi2OK;
+}

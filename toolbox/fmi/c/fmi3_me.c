@@ -127,3 +127,19 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) {
     *n = TB_NXC;
     return fmi3OK;
 }
+
+/* directional derivatives of outputs and derivatives by states and inputs,
+ * exact: the model's Jacobian (model_directional); scalars only */
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference unknowns[],
+        size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns,
+        const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
+        size_t nSensitivity) {
+    Comp *cc = (Comp *)c;
+    if (!cc || cc->phase == S_ERROR) return fmi3Error;
+    if (nSeed != nKnowns || nSensitivity != nUnknowns)
+        return fail3(cc, fmi3Error, "fmi3GetDirectionalDerivative", "the variables are scalars: "
+                     "one seed per known, one sensitivity per unknown");
+    int s = model_directional(&cc->m, unknowns, nUnknowns, knowns, nKnowns, seed, sensitivity);
+    return s > TB_WARNING ? fail3(cc, (fmi3Status)s, "fmi3GetDirectionalDerivative",
+                                  cc->m.message) : fmi3OK;
+}

@@ -37,5 +37,12 @@ int model_outputs(ModelInstance *m);
 int model_do_step(ModelInstance *m, double h);
 /* Called once per instance before freeing; may be empty. */
 void model_terminate(ModelInstance *m);
+#ifdef TB_ME
+/* Model exchange: out = d unknowns / d knowns . seed (value references of
+ * outputs or derivatives, and of states or inputs). */
+int model_directional(ModelInstance *m, const unsigned *unknowns, size_t n_unknown,
+                      const unsigned *knowns, size_t n_known, const double *seed,
+                      double *out);
+#endif
 
 #endif
