@@ -85,7 +85,7 @@ def test_export_writes_a_valid_fmu(tmp_path, capsys):
 
     out = tmp_path / "q.fmu"
     assert main(["export", "quadrotor", "--fmi", "3", "--out", str(out)]) == 0
-    assert "FMI 3.0 co-simulation, 12 states" in capsys.readouterr().out
+    assert "FMI 3.0 model exchange and co-simulation, 12 states" in capsys.readouterr().out
     assert validate_fmu(str(out)) == []
     assert main(["export", "quadrotor", "--vehicle", "nosuch", "--out", str(out)]) == 2
     assert "no vehicle file" in capsys.readouterr().err

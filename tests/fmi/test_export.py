@@ -309,9 +309,11 @@ def test_a_model_exchange_export_runs_in_fmpys_cvode_and_linearises_exactly(tmp_
     from toolbox.plants import model_kind
 
     motor = tmp_path / "motor.fmu"
-    assert main(["export", "dc_motor", "--model-exchange", "--fmi", str(version),
-                 "--out", str(motor)]) == 0
-    assert "model exchange and co-simulation" in capsys.readouterr().out
+    assert main(["export", "dc_motor", "--fmi", str(version), "--out", str(motor)]) == 0
+    assert "model exchange and co-simulation" in capsys.readouterr().out   # by default
+    assert main(["export", "dc_motor", "--co-simulation-only", "--fmi", str(version),
+                 "--out", str(tmp_path / "cs.fmu")]) == 0
+    assert fmpy.read_model_description(str(tmp_path / "cs.fmu")).modelExchange is None
     assert validate_fmu(str(motor)) == []
     sig = np.array([(0.0, 1.0), (3.0, 1.0)], dtype=[("time", float), ("V", float)])
     ref = fmpy.simulate_fmu(str(motor), fmi_type="ModelExchange", solver="CVode",

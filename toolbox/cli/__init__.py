@@ -79,7 +79,8 @@ EXAMPLES = {
                     "toolbox fmu simulate lag.fmu --input u.csv --output-interval 0.1",
     "demo": "toolbox demo --out studies/out/demo",
     "export": "toolbox export quadrotor --fmi 3 --out fmus/quadrotor_fmi3.fmu\n"
-              "toolbox export dc_motor --model-exchange --out motor.fmu\n"
+              "toolbox export dc_motor --out motor.fmu\n"
+              "toolbox export quadrotor --co-simulation-only --out quadrotor_cs.fmu\n"
               "toolbox export controller --controller pid --out pid.fmu",
     "linearize": "toolbox linearize quadrotor --out hover.json\ntoolbox linearize dc_motor",
     "study": "toolbox study compare --out out/cmp\ntoolbox study margins --out out/margins",

@@ -24,9 +24,11 @@ def add_parser(sub) -> None:
     ex.add_argument("--out", type=Path, required=True, help="the FMU to write (PATH.fmu)")
     ex.add_argument("--substeps", type=int, default=10, help="RK4 steps per communication step")
     ex.add_argument("--step", type=float, default=1e-3, help="default experiment step (s)")
-    ex.add_argument("--model-exchange", action="store_true", help="offer model "
-                    "exchange too (the derivatives, for a tool's own solver and for "
-                    "linearize_fmu); a continuous model only")
+    ex.add_argument("--model-exchange", action="store_true", help="offer model exchange "
+                    "too (the derivatives, for a tool's own solver and for linearize_fmu; the "
+                    "default for a continuous model, an error for a sampled one)")
+    ex.add_argument("--co-simulation-only", action="store_true", help="leave model exchange "
+                    "out (a continuous model gets both interfaces otherwise)")
     ex.add_argument("--rotor-dynamics", action="store_true", help="quadrotor: each rotor "
                     "thrust follows its command as a first-order lag (tau_m)")
     ex.add_argument("--rigid-body", action="store_true", help="quadrotor: Euler's equations "
@@ -69,11 +71,14 @@ def _export(args) -> int:
             raise ToolboxError(f"--{'controller' if args.controller else 'gains'}: for "
                                "`toolbox export controller`; a model takes --vehicle")
         model = _model(args.model, args.vehicle, args.rotor_dynamics, args.rigid_body)
+    if args.model_exchange and args.co_simulation_only:
+        raise ToolboxError("--model-exchange and --co-simulation-only: give one of them")
+    me = args.model_exchange or (not args.co_simulation_only and not model.discrete)
     path = export_fmu(model, args.out, args.fmi, substeps=args.substeps, step_size=args.step,
-                      model_exchange=args.model_exchange)
+                      model_exchange=me)
     if args.model == "controller":
         print(DRIVE.format(period=model.sample_period))
-    kinds = "model exchange and co-simulation" if args.model_exchange else "co-simulation"
+    kinds = "model exchange and co-simulation" if me else "co-simulation"
     print(f"wrote {path} (FMI {args.fmi}.0 {kinds}, {model.nx} states, "
           f"{model.nu} inputs, {model.ny} outputs, {len(model.params)} parameters)")
     return 0
