@@ -426,7 +426,8 @@ def planners_part(out: Path) -> dict:
             lines.append(f"| {key} | {m} | {a['planned']}/{a['of']} | {a['collisions']} | "
                          f"{ratio} |")
     atomic_write(out / "planners.md", "\n".join(lines) + "\n")
-    return {"summary": summary, "table": str(out / "planners.md")}
+    return {"summary": summary, "table": str(out / "planners.md"),
+            "cases": {r["case"]: r for r in rows if r["case"].startswith("fig")}}
 
 
 def limit_cycle_part(out: Path, figs: list) -> dict:
@@ -487,6 +488,17 @@ def fidelity_part(out: Path, s: dict) -> str:
     lengths_212 = ", ".join(f"{p['length_m']:.1f}" for p in plan["fig2_12"])
     sph, stop = m["fig4_11_start0"], m["fig4_11_start0_stop"]
     lc = s["limit_cycles"]
+    pc = s["planners"]["cases"]
+
+    def lengths(case):
+        r = pc[case]
+        return tuple("failed" if "failed" in r[m] else f"{r[m]['length_m']:.1f} m"
+                     for m in ("proposed", "extended"))
+
+    choice = {k: ", ".join(str(v) for v in plan[k][0]["choice"].values()) or "straight"
+              for k in ("fig2_4", "fig2_5")}
+    p213 = plan["fig2_13"]
+    ext213 = sum("failed" not in pc[f"fig2_13 start {i}"]["extended"] for i in range(3))
     rows = [
         ("Fig. 2.1, Eq. 2.10", "trajectories from inside and outside wind onto the cycle, "
          "cw (s = +1) and ccw (s = -1)", "both senses, every start",
@@ -494,6 +506,18 @@ def fidelity_part(out: Path, s: dict) -> str:
          f" from r = 1; turning {lc['cw']['mean_angular_rate_rad_per_unit_time']:+.3f} (cw) "
          f"and {lc['ccw']['mean_angular_rate_rad_per_unit_time']:+.3f} (ccw) rad per unit "
          "time"),
+        ("Fig. 2.4, Sec. 2.4", "the extended method's beside path at mid-height is "
+         "unsuitable; many paths are possible", "no number (a drawing)",
+         f"extended (beside) {lengths('fig2_4 start 0')[1]}; ray tracing "
+         f"{lengths('fig2_4 start 0')[0]} going {choice['fig2_4']}"),
+        ("Fig. 2.5, Sec. 2.4", "going over may beat going beside", "no number (a drawing)",
+         f"ray tracing {lengths('fig2_5 start 0')[0]} ({choice['fig2_5']}: the roof is below "
+         "the line here, so no cycle is needed) against the extended method's beside "
+         f"{lengths('fig2_5 start 0')[1]}"),
+        ("Fig. 2.13, Sec. 2.6", "three paths round a long horizontal box (capsule cover)",
+         "3 of 3 generated", f"{len(p213)} of 3, " + ", ".join(
+             f"{p['length_m']:.1f} m ({', '.join(str(v) for v in p['choice'].values())})"
+             for p in p213) + f"; the extended method {ext213} of 3"),
         ("Fig. 2.11, Sec. 2.6", "path over the building, kept", "82.43 m",
          f"{c211.get('over', float('nan')):.2f} m, kept: "
          + (", ".join(str(v) for v in p211['choice'].values()) or "the straight line")),
