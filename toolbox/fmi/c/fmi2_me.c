@@ -4,9 +4,6 @@
  * reals TB_DX_INDEX, computed by model_outputs with the outputs. No event
  * indicators and no time events: the model is smooth between input
  * changes. */
-static const int TB_XC[TB_NXC > 0 ? TB_NXC : 1] = TB_XC_INDEX;
-static const int TB_DX[TB_NXC > 0 ? TB_NXC : 1] = TB_DX_INDEX;
-
 static Comp *me_comp(fmi2Component c, const char *fn) {
     Comp *cc = (Comp *)c;
     if (!cc || cc->phase == S_ERROR) return NULL;
@@ -22,31 +19,30 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
     return fmi2OK;
 }
 
+/* a TB_ status of a shared model-exchange call as the FMI status, logged */
+static fmi2Status me_status2(Comp *cc, int s, const char *fn, const char *why) {
+    return s > TB_WARNING ? fail2(cc, (fmi2Status)s, fn, why) : fmi2OK;
+}
+
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
     Comp *cc = me_comp(c, "fmi2SetContinuousStates");
-    if (!cc) return fmi2Error;
-    if (nx != TB_NXC) return fail2(cc, fmi2Error, "fmi2SetContinuousStates", "wrong number of states");
-    for (size_t k = 0; k < nx; k++) cc->m.r[TB_XC[k]] = x[k];
-    cc->m.dirty = 1;
-    return fmi2OK;
+    const char *why = "";
+    return cc ? me_status2(cc, tb_me_set_x(&cc->m, x, nx, &why), "fmi2SetContinuousStates",
+                           why) : fmi2Error;
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     Comp *cc = me_comp(c, "fmi2GetContinuousStates");
-    if (!cc) return fmi2Error;
-    if (nx != TB_NXC) return fail2(cc, fmi2Error, "fmi2GetContinuousStates", "wrong number of states");
-    for (size_t k = 0; k < nx; k++) x[k] = cc->m.r[TB_XC[k]];
-    return fmi2OK;
+    const char *why = "";
+    return cc ? me_status2(cc, tb_me_get_x(&cc->m, x, nx, &why), "fmi2GetContinuousStates",
+                           why) : fmi2Error;
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx) {
     Comp *cc = me_comp(c, "fmi2GetDerivatives");
-    if (!cc) return fmi2Error;
-    if (nx != TB_NXC) return fail2(cc, fmi2Error, "fmi2GetDerivatives", "wrong number of states");
-    int s = tb_refresh(&cc->m);
-    if (s > TB_WARNING) return fail2(cc, (fmi2Status)s, "fmi2GetDerivatives", cc->m.message);
-    for (size_t k = 0; k < nx; k++) dx[k] = cc->m.r[TB_DX[k]];
-    return fmi2OK;
+    const char *why = "";
+    return cc ? me_status2(cc, tb_me_get_dx(&cc->m, dx, nx, &why), "fmi2GetDerivatives", why)
+              : fmi2Error;
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t ni) {

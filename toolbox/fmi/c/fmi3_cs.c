@@ -29,6 +29,29 @@ static fmi3Status fail3(Comp *c, fmi3Status s, const char *fn, const char *why) 
 
 const char* fmi3GetVersion(void) { return fmi3Version; }
 
+/* an instance (co-simulation, or model exchange with me), its start values
+ * loaded; NULL, logged, for a wrong token */
+static Comp *new_comp3(fmi3String name, fmi3String token, fmi3Boolean loggingOn,
+                       fmi3InstanceEnvironment env, fmi3LogMessageCallback log, int me,
+                       const char *fn) {
+    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
+        char buf[128];
+        snprintf(buf, sizeof buf, "%s: wrong instantiation token", fn);
+        if (log) log(env, fmi3Error, "logStatusError", buf);
+        return NULL;
+    }
+    Comp *c = (Comp *)calloc(1, sizeof(Comp));
+    if (!c) return NULL;
+    c->name = strdup(name ? name : "");
+    c->env = env;
+    c->log = log;
+    c->logging = loggingOn;
+    c->me = me;
+    tb_load_start(&c->m);
+    c->phase = S_INSTANTIATED;
+    return c;
+}
+
 fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n, const fmi3String cat[]) {
     (void)n; (void)cat;
     if (!c) return fmi3Error;
@@ -42,21 +65,12 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
         fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
         fmi3IntermediateUpdateCallback update) {
     (void)resources; (void)visible; (void)earlyReturnAllowed; (void)req; (void)nReq; (void)update;
-    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0 || eventModeUsed) {
+    if (eventModeUsed) {
         if (log) log(env, fmi3Error, "logStatusError",
-                     eventModeUsed ? "fmi3InstantiateCoSimulation: event mode is not supported"
-                                   : "fmi3InstantiateCoSimulation: wrong instantiation token");
+                     "fmi3InstantiateCoSimulation: event mode is not supported");
         return NULL;
     }
-    Comp *c = (Comp *)calloc(1, sizeof(Comp));
-    if (!c) return NULL;
-    c->name = strdup(name ? name : "");
-    c->env = env;
-    c->log = log;
-    c->logging = loggingOn;
-    tb_load_start(&c->m);
-    c->phase = S_INSTANTIATED;
-    return c;
+    return new_comp3(name, token, loggingOn, env, log, 0, "fmi3InstantiateCoSimulation");
 }
 
 void fmi3FreeInstance(fmi3Instance c) {

@@ -3,28 +3,11 @@
  * TB_ME). As fmi2_me.c: the continuous states are reals TB_XC_INDEX, their
  * derivatives reals TB_DX_INDEX, computed by model_outputs; no event
  * indicators, no time events. */
-static const int TB_XC[TB_NXC > 0 ? TB_NXC : 1] = TB_XC_INDEX;
-static const int TB_DX[TB_NXC > 0 ? TB_NXC : 1] = TB_DX_INDEX;
-
 fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token,
         fmi3String resources, fmi3Boolean visible, fmi3Boolean loggingOn,
         fmi3InstanceEnvironment env, fmi3LogMessageCallback log) {
     (void)resources; (void)visible;
-    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
-        if (log) log(env, fmi3Error, "logStatusError",
-                     "fmi3InstantiateModelExchange: wrong instantiation token");
-        return NULL;
-    }
-    Comp *c = (Comp *)calloc(1, sizeof(Comp));
-    if (!c) return NULL;
-    c->name = strdup(name ? name : "");
-    c->env = env;
-    c->log = log;
-    c->logging = loggingOn;
-    c->me = 1;
-    tb_load_start(&c->m);
-    c->phase = S_INSTANTIATED;
-    return c;
+    return new_comp3(name, token, loggingOn, env, log, 1, "fmi3InstantiateModelExchange");
 }
 
 static Comp *me3(fmi3Instance c, const char *fn) {
@@ -73,33 +56,30 @@ fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time) {
     return fmi3OK;
 }
 
+/* a TB_ status of a shared model-exchange call as the FMI status, logged */
+static fmi3Status me_status3(Comp *cc, int s, const char *fn, const char *why) {
+    return s > TB_WARNING ? fail3(cc, (fmi3Status)s, fn, why) : fmi3OK;
+}
+
 fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t nx) {
     Comp *cc = me3(c, "fmi3SetContinuousStates");
-    if (!cc) return fmi3Error;
-    if (nx != TB_NXC) return fail3(cc, fmi3Error, "fmi3SetContinuousStates", "wrong number of states");
-    for (size_t k = 0; k < nx; k++) cc->m.r[TB_XC[k]] = x[k];
-    cc->m.dirty = 1;
-    return fmi3OK;
+    const char *why = "";
+    return cc ? me_status3(cc, tb_me_set_x(&cc->m, x, nx, &why), "fmi3SetContinuousStates",
+                           why) : fmi3Error;
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t nx) {
     Comp *cc = me3(c, "fmi3GetContinuousStates");
-    if (!cc) return fmi3Error;
-    if (nx != TB_NXC) return fail3(cc, fmi3Error, "fmi3GetContinuousStates", "wrong number of states");
-    for (size_t k = 0; k < nx; k++) x[k] = cc->m.r[TB_XC[k]];
-    return fmi3OK;
+    const char *why = "";
+    return cc ? me_status3(cc, tb_me_get_x(&cc->m, x, nx, &why), "fmi3GetContinuousStates",
+                           why) : fmi3Error;
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t nx) {
     Comp *cc = me3(c, "fmi3GetContinuousStateDerivatives");
-    if (!cc) return fmi3Error;
-    if (nx != TB_NXC)
-        return fail3(cc, fmi3Error, "fmi3GetContinuousStateDerivatives", "wrong number of states");
-    int s = tb_refresh(&cc->m);
-    if (s > TB_WARNING)
-        return fail3(cc, (fmi3Status)s, "fmi3GetContinuousStateDerivatives", cc->m.message);
-    for (size_t k = 0; k < nx; k++) dx[k] = cc->m.r[TB_DX[k]];
-    return fmi3OK;
+    const char *why = "";
+    return cc ? me_status3(cc, tb_me_get_dx(&cc->m, dx, nx, &why),
+                           "fmi3GetContinuousStateDerivatives", why) : fmi3Error;
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 z[], size_t n) {

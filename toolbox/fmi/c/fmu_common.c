@@ -78,3 +78,35 @@ static int tb_state_deserialize(const void *bytes, size_t size, void **state) {
     if (size != sizeof(ModelInstance)) return -1;
     return tb_state_get((const ModelInstance *)bytes, state);
 }
+
+#ifdef TB_ME
+/* Model exchange (both wrappers): the continuous states are reals TB_XC_INDEX,
+ * their derivatives reals TB_DX_INDEX, computed by model_outputs. Each returns
+ * a TB_ status; *why says what failed. */
+static const int TB_XC[TB_NXC > 0 ? TB_NXC : 1] = TB_XC_INDEX;
+static const int TB_DX[TB_NXC > 0 ? TB_NXC : 1] = TB_DX_INDEX;
+
+static int tb_me_count(size_t nx, const char **why) {
+    if (nx == TB_NXC) return TB_OK;
+    *why = "wrong number of states";
+    return TB_ERROR;
+}
+static int tb_me_set_x(ModelInstance *m, const double *x, size_t nx, const char **why) {
+    if (tb_me_count(nx, why)) return TB_ERROR;
+    for (size_t k = 0; k < nx; k++) m->r[TB_XC[k]] = x[k];
+    m->dirty = 1;
+    return TB_OK;
+}
+static int tb_me_get_x(const ModelInstance *m, double *x, size_t nx, const char **why) {
+    if (tb_me_count(nx, why)) return TB_ERROR;
+    for (size_t k = 0; k < nx; k++) x[k] = m->r[TB_XC[k]];
+    return TB_OK;
+}
+static int tb_me_get_dx(ModelInstance *m, double *dx, size_t nx, const char **why) {
+    if (tb_me_count(nx, why)) return TB_ERROR;
+    int s = tb_refresh(m);
+    if (s > TB_WARNING) { *why = m->message; return s; }
+    for (size_t k = 0; k < nx; k++) dx[k] = m->r[TB_DX[k]];
+    return TB_OK;
+}
+#endif
