@@ -22,7 +22,7 @@ def test_archive_layout_and_description(fmus, version):
         names = set(zf.namelist())
     plat = "linux64" if version == 2 else "x86_64-linux"
     assert f"binaries/{plat}/msd.so" in names
-    assert "sources/model.c" in names and f"sources/fmi{version}_cs.c" in names
+    assert "sources/model.c" in names and f"sources/tb_fmi{version}.c" in names
     md = read_model_description(str(path))
     assert float(md.defaultExperiment.stopTime) == 10.0
     assert float(md.defaultExperiment.stepSize) == 0.01
@@ -130,3 +130,48 @@ def test_the_model_description_says_when_it_was_generated(tmp_path, monkeypatch)
     assert read_model_description(str(b)).generationDateAndTime == "2023-11-14T22:13:20Z"
     c = build_fmu(example_spec("lag"), tmp_path / "c.fmu")
     assert read_model_description(str(c)).guid == read_model_description(str(a)).guid
+
+
+def test_one_wrapper_family_builds_every_fmu(fmus, standalone, version, tmp_path):
+    """An example, a standalone FMU of another tool's kind and an exported
+    CasADi model carry the same wrapper sources (toolbox/fmi/c), and no
+    other FMI wrapper."""
+    from pathlib import Path
+
+    import toolbox.fmi
+    from toolbox.fmi.export import export_fmu
+    from toolbox.plants import MODELS
+
+    here = Path(toolbox.fmi.__file__).with_name("c")
+    wrapper = (here / f"tb_fmi{version}.c").read_text().replace(
+        '#include "tb_common.c"', '#include "tb_common.c.inc"')
+    common = (here / "tb_common.c").read_text()
+    exported = export_fmu(MODELS["dc_motor"].build(), tmp_path / "motor.fmu", version,
+                          model_exchange=True)
+    for path in (fmus["lag", version], standalone["bouncing_ball", version], exported):
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+            assert zf.read(f"sources/tb_fmi{version}.c").decode() == wrapper
+            assert zf.read("sources/tb_common.c.inc").decode() == common
+        wrappers = {n for n in names if n.startswith("sources/fmi") and n.endswith(".c")}
+        assert wrappers == {f"sources/fmi{version}_stubs.c"}, path
+
+
+def test_a_co_simulation_only_fmu_refuses_model_exchange(fmus, version, capfd):
+    """The builder's CS-only models (no ModelExchange in their description)
+    say so when instantiated for model exchange anyway."""
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Model
+    from fmpy.fmi3 import FMU3Model
+
+    path = fmus["gain", version]
+    md = read_model_description(str(path))
+    assert md.modelExchange is None and md.coSimulation is not None
+    cls = FMU2Model if version == 2 else FMU3Model
+    guid = md.guid if version == 2 else md.instantiationToken
+    fmu = cls(guid=guid, unzipDirectory=extract(str(path)),
+              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="g")
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        fmu.instantiate()
+    assert "supports co-simulation only" in capfd.readouterr().out
+    fmu.freeLibrary()

@@ -1,10 +1,12 @@
-"""Export a :class:`~toolbox.plants.CasadiModel` as a native co-simulation FMU.
+"""Export a :class:`~toolbox.plants.CasadiModel` as a native FMU.
 
 The RK4 step (``substeps`` RK4 steps per communication step, the same
-Function the :class:`~toolbox.plants.CasadiBlock` evaluates) and the
-outputs are turned into C by CasADi's code generator; a short glue file maps
-them onto the toolbox's FMI wrapper (:mod:`toolbox.fmi.build`), and gcc
-compiles the lot. The FMU needs no Python to run.
+Function the :class:`~toolbox.plants.CasadiBlock` evaluates), the outputs,
+the derivatives and their Jacobian are turned into C by CasADi's code
+generator; a short glue file maps them onto the toolbox's one FMI wrapper
+family (``toolbox/fmi/c``, :mod:`toolbox.fmi.build`: the RK4 step is its
+co-simulation hook ``model_do_step``), and gcc compiles the lot. The FMU
+needs no Python to run.
 
 Variables of the FMU, with FMI structured names:
 
@@ -104,130 +106,140 @@ def fmu_spec(model: CasadiModel, *, substeps: int = 10, step_size: float = 1e-3,
     oa, orr, oi, ow = sizes(tb_out)
     state_names = ", ".join(f'"{n}"' for n in model.state_names)
     glue = f"""
-/* ---- glue between the CasADi functions above and fmu_model.h ---- */
-#include "fmu_model.h"
+/* ---- glue between the CasADi functions above and tb_model.h ---- */
+#include <math.h>
+#include <string.h>
+#include "model_config.h"
 
+/* indices in r: states, inputs, parameters, outputs (then the derivatives) */
 #define TB_NX {nx}
 #define TB_X0 0
 #define TB_U0 {nx}
 #define TB_P0 {nx + nu}
 #define TB_Y0 {nx + nu + npar}
 #define TB_SAMPLE_PERIOD {repr(float(model.sample_period or 0.0))}
-static int tb_one_step(ModelInstance *m, double h);
 static const char *TB_STATE_NAMES[TB_NX > 0 ? TB_NX : 1] = {{{state_names or '""'}}};
 
-int model_initialize(ModelInstance *m) {{
+int model_init(Inst *in) {{
     for (int i = 0; i < TB_NX; i++) {{
-        if (!isfinite(m->r[TB_X0 + i])) {{
-            snprintf(m->message, sizeof m->message, "initial state %s is not finite",
+        if (!isfinite(M->r[TB_X0 + i])) {{
+            snprintf(in->msg, sizeof in->msg, "initial state %s is not finite",
                      TB_STATE_NAMES[i]);
-            return TB_ERROR;
+            return 1;
         }}
     }}
-    return TB_OK;
+    return 0;
 }}
 
-int model_outputs(ModelInstance *m) {{
+/* the outputs (and, for model exchange, the derivatives) from x, u, p */
+void model_outputs(Inst *in) {{
     const casadi_real *arg[{oa}];
     casadi_real *res[{orr}];
     casadi_int iw[{oi}];
     casadi_real w[{ow}];
-    arg[0] = &m->r[TB_X0]; arg[1] = &m->r[TB_U0]; arg[2] = &m->r[TB_P0];
-    res[0] = &m->r[TB_Y0];
-    if ({orr} > 1) res[{orr} > 1 ? 1 : 0] = &m->r[TB_Y0 + {model.ny}];  /* derivatives (ME) */
-    if (tb_out(arg, res, iw, w, 0)) {{
-        snprintf(m->message, sizeof m->message, "evaluating the outputs failed");
-        return TB_ERROR;
-    }}
-    return TB_OK;
+    arg[0] = &M->r[TB_X0]; arg[1] = &M->r[TB_U0]; arg[2] = &M->r[TB_P0];
+    res[0] = &M->r[TB_Y0];
+    if ({orr} > 1) res[{orr} > 1 ? 1 : 0] = &M->r[TB_Y0 + {model.ny}];  /* derivatives (ME) */
+    tb_out(arg, res, iw, w, 0);
 }}
 
-int model_do_step(ModelInstance *m, double h) {{
-    int n_updates = 1;
-    if (TB_SAMPLE_PERIOD > 0) {{     /* discrete: one update per sample period */
-        double q = h / TB_SAMPLE_PERIOD;
-        n_updates = (int)floor(q + 0.5);
-        if (n_updates < 1 || fabs(q - n_updates) > 1e-9 * (q > 1 ? q : 1)) {{
-            snprintf(m->message, sizeof m->message,
-                     "this FMU is sampled every %g s: the communication step %g s must be a "
-                     "whole multiple of it", TB_SAMPLE_PERIOD, h);
-            return TB_ERROR;
-        }}
-    }}
-    for (int k = 0; k < n_updates; k++) {{
-        int s = tb_one_step(m, TB_SAMPLE_PERIOD > 0 ? TB_SAMPLE_PERIOD : h);
-        if (s != TB_OK) return s;
-    }}
-    return TB_OK;
-}}
-
-static int tb_one_step(ModelInstance *m, double h) {{
+/* one RK4 step of h (s), the step Function of the CasADi model */
+static int tb_one_step(Inst *in, double h) {{
     const casadi_real *arg[{sa}];
     casadi_real *res[{sr}];
     casadi_int iw[{si}];
     casadi_real w[{sw}];
     casadi_real xn[TB_NX > 0 ? TB_NX : 1];
     casadi_real dt = h;
-    arg[0] = &m->r[TB_X0]; arg[1] = &m->r[TB_U0]; arg[2] = &m->r[TB_P0]; arg[3] = &dt;
+    arg[0] = &M->r[TB_X0]; arg[1] = &M->r[TB_U0]; arg[2] = &M->r[TB_P0]; arg[3] = &dt;
     res[0] = xn;
     if (tb_step(arg, res, iw, w, 0)) {{
-        snprintf(m->message, sizeof m->message, "the RK4 step failed");
+        snprintf(in->msg, sizeof in->msg, "the RK4 step failed");
         return TB_ERROR;
     }}
     for (int i = 0; i < TB_NX; i++) {{
         if (!isfinite(xn[i])) {{
-            snprintf(m->message, sizeof m->message,
+            snprintf(in->msg, sizeof in->msg,
                      "state %s became non-finite in the step from t = %g s", TB_STATE_NAMES[i],
-                     m->time);
+                     in->time);
             return TB_ERROR;
         }}
     }}
-    for (int i = 0; i < TB_NX; i++) m->r[TB_X0 + i] = xn[i];
+    for (int i = 0; i < TB_NX; i++) M->r[TB_X0 + i] = xn[i];
     return TB_OK;
 }}
 
-void model_terminate(ModelInstance *m) {{ (void)m; }}
+/* the co-simulation step (the wrapper's hook): {substeps} RK4 steps, or one
+ * update per sample period of a sampled model */
+int model_do_step(Inst *in, double h) {{
+    int n_updates = 1;
+    if (TB_SAMPLE_PERIOD > 0) {{
+        double q = h / TB_SAMPLE_PERIOD;
+        n_updates = (int)floor(q + 0.5);
+        if (n_updates < 1 || fabs(q - n_updates) > 1e-9 * (q > 1 ? q : 1)) {{
+            snprintf(in->msg, sizeof in->msg,
+                     "this FMU is sampled every %g s: the communication step %g s must be a "
+                     "whole multiple of it", TB_SAMPLE_PERIOD, h);
+            return TB_ERROR;
+        }}
+    }}
+    for (int k = 0; k < n_updates; k++) {{
+        int s = tb_one_step(in, TB_SAMPLE_PERIOD > 0 ? TB_SAMPLE_PERIOD : h);
+        if (s != TB_OK) return s;
+    }}
+    return TB_OK;
+}}
 """
     if model_exchange:
         ja, jr, ji, jw = sizes(tb_jac)
         nrow, ncol = model.ny + nx, nx + nu
         glue += f"""
-/* directional derivatives (model exchange): unknowns are outputs (vr TB_Y0..)
- * and derivatives (vr TB_Y0 + ny..), knowns states (vr 0..) and inputs (vr
- * TB_U0..); the dense Jacobian of CasADi, column-major */
-int model_directional(ModelInstance *m, const unsigned *unknowns, size_t n_unknown,
+/* model exchange: the states are the first reals, their derivatives follow
+ * the outputs */
+size_t model_nx(Inst *in) {{ (void)in; return TB_NX; }}
+void model_get_x(Inst *in, double *x) {{ memcpy(x, &M->r[TB_X0], sizeof(double) * TB_NX); }}
+void model_set_x(Inst *in, const double *x) {{ memcpy(&M->r[TB_X0], x, sizeof(double) * TB_NX); }}
+void model_derivatives(Inst *in, double *dx) {{
+    model_outputs(in);
+    memcpy(dx, &M->r[TB_Y0 + {model.ny}], sizeof(double) * TB_NX);
+}}
+
+/* directional derivatives: unknowns are outputs and derivatives, knowns
+ * states and inputs (value references TB_VR_R(index)); the dense Jacobian
+ * of CasADi, column-major */
+int model_directional(Inst *in, const unsigned *unknowns, size_t n_unknown,
                       const unsigned *knowns, size_t n_known, const double *seed,
                       double *out) {{
-    static casadi_real J[{nrow * ncol if nrow * ncol else 1}];
+    casadi_real J[{nrow * ncol if nrow * ncol else 1}];
     const casadi_real *arg[{ja}];
     casadi_real *res[{jr}];
     casadi_int iw[{ji}];
     casadi_real w[{jw}];
-    arg[0] = &m->r[TB_X0]; arg[1] = &m->r[TB_U0]; arg[2] = &m->r[TB_P0];
+    arg[0] = &M->r[TB_X0]; arg[1] = &M->r[TB_U0]; arg[2] = &M->r[TB_P0];
     res[0] = J;
     if (tb_jac(arg, res, iw, w, 0)) {{
-        snprintf(m->message, sizeof m->message, "evaluating the Jacobian failed");
-        return TB_ERROR;
+        snprintf(in->msg, sizeof in->msg, "evaluating the Jacobian failed");
+        return 1;
     }}
     for (size_t r = 0; r < n_unknown; r++) {{
-        long row = (long)unknowns[r] - TB_Y0;
+        long row = (long)unknowns[r] - (long)TB_VR_R(TB_Y0);
         if (row < 0 || row >= {nrow}) {{
-            snprintf(m->message, sizeof m->message, "value reference %u is not an output or "
+            snprintf(in->msg, sizeof in->msg, "value reference %u is not an output or "
                      "a derivative", unknowns[r]);
-            return TB_ERROR;
+            return 1;
         }}
         out[r] = 0.0;
         for (size_t k = 0; k < n_known; k++) {{
-            long col = (long)knowns[k];
+            long col = (long)knowns[k] - (long)TB_VR_R(TB_X0);
             if (col < 0 || col >= {ncol}) {{
-                snprintf(m->message, sizeof m->message, "value reference %u is not a state "
+                snprintf(in->msg, sizeof in->msg, "value reference %u is not a state "
                          "or an input", knowns[k]);
-                return TB_ERROR;
+                return 1;
             }}
             out[r] += J[col * {nrow} + row] * seed[k];
         }}
     }}
-    return TB_OK;
+    return 0;
 }}
 """
     code = cg.dump() + glue

@@ -1,7 +1,10 @@
 """Small FMUs of our own C source, for tests, benchmarks and the demo.
 
-``build_example(name, out_dir, fmi_version=2)`` compiles one of them with the
-toolbox's FMI wrapper:
+Every one is built on the toolbox's one FMI wrapper family
+(``toolbox/fmi/c``: ``tb_model.h``, ``tb_fmi2.c``, ``tb_fmi3.c``), as the
+exported models are. ``build_example(name, out_dir, fmi_version=2)``
+compiles one of those whose variables are listed here (the builder
+generates their table; co-simulation by their own step):
 
 - ``lag``: first-order lag ``T dy/dt = k u - y`` (input u, output y).
 - ``gain``: ``y = k u``, direct feedthrough.
@@ -13,9 +16,9 @@ toolbox's FMI wrapper:
   ``mode`` says (1 segfault, 2 abort, 3 exit(3), 4 an endless loop).
 
 ``build_standalone(name, out_dir, fmi_version)`` builds the standalone FMUs of
-``standalone/``: hand-written model descriptions over a generic C wrapper that
-gives each model both interfaces (model exchange, and co-simulation by an
-internal Euler solver with events), as FMUs of other tools do:
+``standalone/``: hand-written variable tables and model descriptions, as FMUs
+of other tools come, with both interfaces (model exchange, and co-simulation
+by the wrapper's internal Euler solver with events):
 
 - ``bouncing_ball``: state events (impacts) and a clock-like time event.
 - ``vanderpol``: smooth; a step event (completedIntegratorStep) at each sign
@@ -31,7 +34,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from toolbox.fmi.build import FmuSpec, Variable, build_fmu, find_compiler, package_fmu
+from toolbox.fmi.build import (FmuSpec, Variable, build_fmu, find_compiler, package_fmu,
+                                wrapper_files)
 
 __all__ = ["EXAMPLES", "STANDALONE", "example_spec", "build_example", "build_standalone"]
 
@@ -126,12 +130,7 @@ def build_standalone(name: str, out_dir, fmi_version: int = 2) -> Path:
     ident, versions = STANDALONE[name]
     if fmi_version not in versions:
         raise ValueError(f"standalone FMU '{name}' exists for FMI {versions} only")
-    wrapper = f"tb_fmi{fmi_version}.c"
-    # the shared part is included by the wrapper, so it must not compile on its own
-    files = {"tb_standalone.h": (_STANDALONE / "tb_standalone.h").read_text(),
-             "tb_common.c.inc": (_STANDALONE / "tb_common.c").read_text(),
-             wrapper: (_STANDALONE / wrapper).read_text().replace(
-                 '#include "tb_common.c"', '#include "tb_common.c.inc"'),
+    files = {**wrapper_files(fmi_version),
              f"{name}.c": (_STANDALONE / f"{name}.c").read_text()}
     xml = (_STANDALONE / f"{name}.fmi{fmi_version}.xml").read_text()
     resources = {f.name[len(name) + 1:]: f.read_bytes()

@@ -2,14 +2,13 @@
  * through a null pointer (SIGSEGV), 2 calls abort(), 3 calls exit(3), 4 loops
  * for ever. For the isolation tests: never load it in a process you need. */
 #include <stdlib.h>
-#include "fmu_model.h"
+#include "model_config.h"
 
-int model_initialize(ModelInstance *m) { (void)m; return TB_OK; }
-int model_outputs(ModelInstance *m) { m->r[V_y] = m->time; return TB_OK; }
-int model_do_step(ModelInstance *m, double h) {
+void model_outputs(Inst *in) { M->r[V_y] = in->time; }
+int model_do_step(Inst *in, double h) {
     (void)h;
-    if (m->time >= m->r[V_crash_time] - 1e-12) {
-        switch (m->i[V_mode]) {
+    if (in->time >= M->r[V_crash_time] - 1e-12) {
+        switch (M->i[V_mode]) {
         case 1: *(volatile int *)0 = 1; break;
         case 2: abort();
         case 3: exit(3);
@@ -19,4 +18,3 @@ int model_do_step(ModelInstance *m, double h) {
     }
     return TB_OK;
 }
-void model_terminate(ModelInstance *m) { (void)m; }

@@ -1,14 +1,12 @@
 /* y = t until fail_time, then doStep returns fail_status (2 discard, 3 error). */
-#include "fmu_model.h"
+#include "model_config.h"
 
-int model_initialize(ModelInstance *m) { (void)m; return TB_OK; }
-int model_outputs(ModelInstance *m) { m->r[V_y] = m->time; return TB_OK; }
-int model_do_step(ModelInstance *m, double h) {
+void model_outputs(Inst *in) { M->r[V_y] = in->time; }
+int model_do_step(Inst *in, double h) {
     (void)h;
-    if (m->time >= m->r[V_fail_time] - 1e-12) {
-        snprintf(m->message, sizeof m->message, "injected failure at t = %g s", m->time);
-        return m->i[V_fail_status];
+    if (in->time >= M->r[V_fail_time] - 1e-12) {
+        snprintf(in->msg, sizeof in->msg, "injected failure at t = %g s", in->time);
+        return M->i[V_fail_status] == TB_DISCARD ? TB_DISCARD : TB_ERROR;
     }
     return TB_OK;
 }
-void model_terminate(ModelInstance *m) { (void)m; }

@@ -1,19 +1,17 @@
 /* First-order lag: T dy/dt = k u - y, advanced exactly for the held input. */
 #include <math.h>
-#include "fmu_model.h"
+#include "model_config.h"
 
-int model_initialize(ModelInstance *m) {
-    if (!(m->r[V_T] > 0)) {
-        snprintf(m->message, sizeof m->message, "parameter T = %g s must be positive", m->r[V_T]);
-        return TB_ERROR;
+int model_init(Inst *in) {
+    if (!(M->r[V_T] > 0)) {
+        snprintf(in->msg, sizeof in->msg, "parameter T = %g s must be positive", M->r[V_T]);
+        return 1;
     }
-    m->r[V_y] = m->r[V_y0];
+    M->r[V_y] = M->r[V_y0];
+    return 0;
+}
+int model_do_step(Inst *in, double h) {
+    double target = M->r[V_k] * M->r[V_u];
+    M->r[V_y] = target + (M->r[V_y] - target) * exp(-h / M->r[V_T]);
     return TB_OK;
 }
-int model_outputs(ModelInstance *m) { (void)m; return TB_OK; }
-int model_do_step(ModelInstance *m, double h) {
-    double target = m->r[V_k] * m->r[V_u];
-    m->r[V_y] = target + (m->r[V_y] - target) * exp(-h / m->r[V_T]);
-    return TB_OK;
-}
-void model_terminate(ModelInstance *m) { (void)m; }

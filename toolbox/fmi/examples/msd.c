@@ -1,23 +1,23 @@
 /* Mass-spring-damper: m x'' + c x' + k x = F, classical RK4 with n_sub
  * sub-steps per communication step. */
-#include "fmu_model.h"
+#include "model_config.h"
 
-static void deriv(const ModelInstance *m, double x, double v, double *dx, double *dv) {
+static void deriv(const Model *m, double x, double v, double *dx, double *dv) {
     *dx = v;
     *dv = (m->r[V_F] - m->r[V_c] * v - m->r[V_k] * x) / m->r[V_m];
 }
 
-int model_initialize(ModelInstance *m) {
-    if (!(m->r[V_m] > 0)) {
-        snprintf(m->message, sizeof m->message, "mass m = %g kg must be positive", m->r[V_m]);
-        return TB_ERROR;
+int model_init(Inst *in) {
+    if (!(M->r[V_m] > 0)) {
+        snprintf(in->msg, sizeof in->msg, "mass m = %g kg must be positive", M->r[V_m]);
+        return 1;
     }
-    m->r[V_x] = m->r[V_x0];
-    m->r[V_v] = m->r[V_v0];
-    return TB_OK;
+    M->r[V_x] = M->r[V_x0];
+    M->r[V_v] = M->r[V_v0];
+    return 0;
 }
-int model_outputs(ModelInstance *m) { (void)m; return TB_OK; }
-int model_do_step(ModelInstance *m, double h) {
+int model_do_step(Inst *in, double h) {
+    const Model *m = M;
     int n = m->i[V_n_sub] > 0 ? m->i[V_n_sub] : 1;
     double dt = h / n, x = m->r[V_x], v = m->r[V_v];
     for (int s = 0; s < n; s++) {
@@ -29,8 +29,7 @@ int model_do_step(ModelInstance *m, double h) {
         x += dt / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x);
         v += dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v);
     }
-    m->r[V_x] = x;
-    m->r[V_v] = v;
+    M->r[V_x] = x;
+    M->r[V_v] = v;
     return TB_OK;
 }
-void model_terminate(ModelInstance *m) { (void)m; }

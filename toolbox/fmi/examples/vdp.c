@@ -1,18 +1,16 @@
 /* Van der Pol oscillator: x0' = x1, x1' = mu (1 - x0^2) x1 - x0, RK4 with
  * n_sub sub-steps per communication step. */
-#include "fmu_model.h"
+#include "model_config.h"
 
 static void deriv(double mu, const double *x, double *dx) {
     dx[0] = x[1];
     dx[1] = mu * (1.0 - x[0] * x[0]) * x[1] - x[0];
 }
 
-int model_initialize(ModelInstance *m) { (void)m; return TB_OK; }
-int model_outputs(ModelInstance *m) { (void)m; return TB_OK; }
-int model_do_step(ModelInstance *m, double h) {
-    int n = m->i[V_n_sub] > 0 ? m->i[V_n_sub] : 1;
-    double dt = h / n, mu = m->r[V_mu];
-    double x[2] = {m->r[V_x0], m->r[V_x1]}, k1[2], k2[2], k3[2], k4[2], t[2];
+int model_do_step(Inst *in, double h) {
+    int n = M->i[V_n_sub] > 0 ? M->i[V_n_sub] : 1;
+    double dt = h / n, mu = M->r[V_mu];
+    double x[2] = {M->r[V_x0], M->r[V_x1]}, k1[2], k2[2], k3[2], k4[2], t[2];
     for (int s = 0; s < n; s++) {
         deriv(mu, x, k1);
         for (int j = 0; j < 2; j++) t[j] = x[j] + 0.5 * dt * k1[j];
@@ -23,8 +21,7 @@ int model_do_step(ModelInstance *m, double h) {
         deriv(mu, t, k4);
         for (int j = 0; j < 2; j++) x[j] += dt / 6.0 * (k1[j] + 2 * k2[j] + 2 * k3[j] + k4[j]);
     }
-    m->r[V_x0] = x[0];
-    m->r[V_x1] = x[1];
+    M->r[V_x0] = x[0];
+    M->r[V_x1] = x[1];
     return TB_OK;
 }
-void model_terminate(ModelInstance *m) { (void)m; }

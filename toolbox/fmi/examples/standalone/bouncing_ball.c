@@ -1,7 +1,7 @@
 /* A ball bouncing on the floor: a state event at every impact (indicator h),
  * and a clock-like time event every `tick` s that counts `ticks`. */
 #include <math.h>
-#include "tb_standalone.h"
+#include "tb_model.h"
 
 typedef struct {
     double h, der_h, v, der_v, g, e, v_min, tick, next_tick;

@@ -4,7 +4,7 @@
  * Simulink, "DC Motor Speed: System Modeling"). Voltage in, speed and
  * current out: the plant of README "Your own plant", as an engineer would
  * get it from a modelling tool (FMI 2.0, model exchange and co-simulation). */
-#include "tb_standalone.h"
+#include "tb_model.h"
 
 typedef struct { double i, der_i, w, der_w, V, R, L, K, J, b; } Model;
 

@@ -3,7 +3,7 @@
  * description declares the Real, Integer, Boolean, String and Enumeration
  * ones). */
 #include <string.h>
-#include "tb_standalone.h"
+#include "tb_model.h"
 
 typedef struct {
     float f32_in, f32_out; double f64_in, f64_out;

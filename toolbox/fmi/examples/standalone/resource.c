@@ -1,6 +1,6 @@
 /* Reads its output from a file the FMU ships: resources/y.txt holds an
  * integer, read at the end of initialisation (as FMUs load tables). */
-#include "tb_standalone.h"
+#include "tb_model.h"
 
 typedef struct { int32_t y; } Model;
 

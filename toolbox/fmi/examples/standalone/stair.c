@@ -1,7 +1,7 @@
 /* A stair: `counter` starts at 1 and grows by one at a time event every
  * second; when it reaches 10 (t = 9 s) the model asks to end the simulation. */
 #include <math.h>
-#include "tb_standalone.h"
+#include "tb_model.h"
 
 typedef struct { int32_t counter; double next_tick; } Model;
 

@@ -1,6 +1,6 @@
 /* n first-order lags x' = u - x, y = k x, where n is a structural parameter
  * (the size of the arrays u, x and y). FMI 3.0 only. */
-#include "tb_standalone.h"
+#include "tb_model.h"
 
 #define MAXN 8
 typedef struct { uint64_t n; double k, u[MAXN], x[MAXN], der_x[MAXN], y[MAXN]; } Model;

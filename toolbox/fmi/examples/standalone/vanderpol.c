@@ -1,7 +1,7 @@
 /* Van der Pol oscillator x0'' - mu (1 - x0^2) x0' + x0 = 0, smooth; the
  * Boolean `positive` (x0 > 0) changes only at step events, which
  * completedIntegratorStep requests when the sign of x0 has changed. */
-#include "tb_standalone.h"
+#include "tb_model.h"
 
 typedef struct { double x0, der_x0, x1, der_x1, mu; bool positive; } Model;
 

@@ -1,4 +1,4 @@
-/* FMI 3.0 wrapper of a standalone model: model exchange and co-simulation,
+/* FMI 3.0 wrapper of a model (tb_model.h): model exchange and co-simulation,
  * every variable type, arrays. The FMI functions it leaves out are generated
  * as stubs returning fmi3Error. */
 #include <stdio.h>
@@ -53,6 +53,11 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi
         fmi3Boolean visible, fmi3Boolean logging, fmi3InstanceEnvironment env,
         fmi3LogMessageCallback log) {
     (void)name; (void)visible; (void)logging;
+    if (!(model_interfaces() & TB_ME)) {
+        if (log) log(env, fmi3Error, "logStatusError",
+                     "fmi3InstantiateModelExchange: this FMU supports co-simulation only");
+        return NULL;
+    }
     return make(token, res, env, log, 1);
 }
 
@@ -65,6 +70,11 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
     (void)nReq; (void)update;
     if (eventModeUsed) {
         if (log) log(env, fmi3Error, "logStatusError", "event mode is not supported");
+        return NULL;
+    }
+    if (!(model_interfaces() & TB_CS)) {
+        if (log) log(env, fmi3Error, "logStatusError",
+                     "fmi3InstantiateCoSimulation: this FMU supports model exchange only");
         return NULL;
     }
     return make(token, res, env, log, 0);
@@ -328,6 +338,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
         *terminate = fmi3True;      /* lastSuccessfulTime says where the model stopped */
         return fmi3OK;
     }
+    if (s == TB_DISCARD) return fail3(cc, fmi3Discard, "fmi3DoStep", cc->in.msg);
     return s ? fail3(cc, fmi3Error, "fmi3DoStep", cc->in.msg) : fmi3OK;
 }
 
@@ -354,6 +365,32 @@ fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
 fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
     if (state && *state) { free(*state); *state = NULL; }
     return c ? fmi3OK : fmi3Error;
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t *size) {
+    if (!c || !state) return fmi3Error;
+    *size = tb_snap_size();
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState state, fmi3Byte bytes[], size_t size) {
+    Comp *cc = (Comp *)c;
+    if (!cc || !state) return fmi3Error;
+    if (size != tb_snap_size())
+        return fail3(cc, fmi3Error, "fmi3SerializeFMUState", "size is not fmi3SerializedFMUStateSize");
+    memcpy(bytes, state, size);
+    return fmi3OK;
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_t size,
+                                   fmi3FMUState *state) {
+    Comp *cc = (Comp *)c;
+    if (!cc || !state) return fmi3Error;
+    void *s = tb_snap_from_bytes(bytes, size);
+    if (!s) return fail3(cc, fmi3Error, "fmi3DeserializeFMUState",
+                         "these bytes are not a serialized state of this FMU");
+    *state = s;
+    return fmi3OK;
 }
 
 static size_t count_of(Inst *in, const fmi3ValueReference vr[], size_t n, int *bad) {

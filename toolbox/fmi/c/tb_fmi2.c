@@ -1,4 +1,4 @@
-/* FMI 2.0 wrapper of a standalone model: model exchange and co-simulation.
+/* FMI 2.0 wrapper of a model (tb_model.h): model exchange and co-simulation.
  * The FMI functions it leaves out are generated as stubs returning fmi2Error. */
 #include <stdio.h>
 #include <stdarg.h>
@@ -36,6 +36,13 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                               fmi2String resources, const fmi2CallbackFunctions *cb,
                               fmi2Boolean visible, fmi2Boolean logging) {
     (void)visible; (void)logging;
+    int want = type == fmi2ModelExchange ? TB_ME : TB_CS;
+    if (!(model_interfaces() & want)) {
+        if (cb && cb->logger) cb->logger(cb->componentEnvironment, name, fmi2Error,
+                                         "logStatusError", "fmi2Instantiate: this FMU supports "
+                                         "%s only", want == TB_ME ? "co-simulation" : "model exchange");
+        return NULL;
+    }
     if (!guid || strcmp(guid, TB_TOKEN) != 0) {
         if (cb && cb->logger) cb->logger(cb->componentEnvironment, name, fmi2Error,
                                          "logStatusError", "fmi2Instantiate: wrong GUID");
@@ -241,6 +248,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
         cc->terminated = 1;
         return fail2(cc, fmi2Discard, "fmi2DoStep", "the model asked to terminate the simulation");
     }
+    if (s == TB_DISCARD) return fail2(cc, fmi2Discard, "fmi2DoStep", cc->in.msg);
     return s ? fail2(cc, fmi2Error, "fmi2DoStep", cc->in.msg) : fmi2OK;
 }
 
@@ -281,6 +289,32 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     if (state && *state) { free(*state); *state = NULL; }
     return c ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    if (!c || !state) return fmi2Error;
+    *size = tb_snap_size();
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
+    Comp *cc = (Comp *)c;
+    if (!cc || !state) return fmi2Error;
+    if (size != tb_snap_size())
+        return fail2(cc, fmi2Error, "fmi2SerializeFMUstate", "size is not fmi2SerializedFMUstateSize");
+    memcpy(bytes, state, size);
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
+                                   fmi2FMUstate *state) {
+    Comp *cc = (Comp *)c;
+    if (!cc || !state) return fmi2Error;
+    void *s = tb_snap_from_bytes(bytes, size);
+    if (!s) return fail2(cc, fmi2Error, "fmi2DeSerializeFMUstate",
+                         "these bytes are not a serialized state of this FMU");
+    *state = s;
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],

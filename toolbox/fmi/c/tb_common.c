@@ -1,13 +1,14 @@
 /* Shared by tb_fmi2.c and tb_fmi3.c: variable access through the model's
- * table, the event iteration, and the co-simulation solver. */
+ * table, the event iteration, the co-simulation step and the FMU state. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <stdio.h>
-#include "tb_standalone.h"
+#include "tb_model.h"
 
 /* Defaults for models without states, event indicators or events; a model
  * defines the ones it needs. */
+__attribute__((weak)) int model_init(Inst *in) { (void)in; return 0; }
 __attribute__((weak)) void model_outputs(Inst *in) { (void)in; }
 __attribute__((weak)) size_t model_nx(Inst *in) { (void)in; return 0; }
 __attribute__((weak)) size_t model_nz(Inst *in) { (void)in; return 0; }
@@ -17,6 +18,8 @@ __attribute__((weak)) void model_derivatives(Inst *in, double *dx) { (void)in; (
 __attribute__((weak)) void model_indicators(Inst *in, double *z) { (void)in; (void)z; }
 __attribute__((weak)) int model_event(Inst *in) { (void)in; return 0; }
 __attribute__((weak)) int model_step_event(Inst *in) { (void)in; return 0; }
+__attribute__((weak)) int model_do_step(Inst *in, double h) { (void)in; (void)h; return TB_NO_STEP; }
+__attribute__((weak)) int model_interfaces(void) { return TB_ME | TB_CS; }
 int tb_directional(Inst *in, TbJacobian jac, const unsigned *unknowns, size_t nu,
                    const unsigned *knowns, size_t nk, const double *seed, double *out) {
     for (size_t r = 0; r < nu; r++) {
@@ -185,16 +188,28 @@ static int tb_event(Inst *in) {
     return s;
 }
 
-/* Co-simulation: advance from in->time to tend with explicit Euler steps of
- * at most TB_CS_STEP, time events hit exactly, state events handled at the end
- * of the internal step in which an indicator changes sign.
- * Returns 0, 1 when the model asked to terminate (in->time is then the time of
- * that event), or 3 on error. */
+/* Co-simulation: advance from in->time to tend, by the model's own step
+ * when it has one, else with explicit Euler steps of at most TB_CS_STEP, time
+ * events hit exactly, state events handled at the end of the internal step in
+ * which an indicator changes sign.
+ * Returns TB_OK, 1 when the model asked to terminate (in->time is then the
+ * time of that event), or the model's TB_DISCARD / TB_ERROR. */
 static int tb_cs_advance(Inst *in, double tend) {
+    in->msg[0] = 0;
+    int own = model_do_step(in, tend - in->time);
+    if (own != TB_NO_STEP) {
+        if (own >= TB_DISCARD) return own;
+        in->time = tend;
+        in->outputs_stale = 1;
+        return in->terminate ? 1 : TB_OK;
+    }
     size_t nx = model_nx(in), nz = model_nz(in);
     double x[TB_MAX_X], dx[TB_MAX_X], z0[TB_MAX_Z], z[TB_MAX_Z];
     double eps = 1e-12 * (1.0 + fabs(tend));
-    if (nx > TB_MAX_X || nz > TB_MAX_Z) { snprintf(in->msg, sizeof in->msg, "too many states"); return 3; }
+    if (nx > TB_MAX_X || nz > TB_MAX_Z) {
+        snprintf(in->msg, sizeof in->msg, "too many states");
+        return TB_ERROR;
+    }
     if (nz) model_indicators(in, z0);
     while (in->time < tend - eps) {
         double tnext = in->time + TB_CS_STEP;
@@ -217,14 +232,14 @@ static int tb_cs_advance(Inst *in, double tend) {
                 if ((z0[i] < 0 && z[i] >= 0) || (z0[i] > 0 && z[i] <= 0)) state_event = 1;
         }
         if (time_event || state_event) {
-            if (tb_event(in)) return 3;
+            if (tb_event(in)) return TB_ERROR;
             if (nz) model_indicators(in, z);
         }
         if (nz) memcpy(z0, z, nz * sizeof(double));
         if (in->terminate) return 1;
     }
     in->time = tend;
-    return 0;
+    return TB_OK;
 }
 
 /* FMU state (both wrappers): a snapshot of the instance's Inst, the model's
@@ -250,4 +265,16 @@ static void tb_snap_put(Inst *in, int *phase, int *flag, const void *state) {
     memcpy(m, s->m, TB_MODEL_SIZE);
     *phase = s->phase;
     *flag = s->flag;
+}
+
+/* a snapshot as bytes (FMU state serialization): the snapshot itself, of a
+ * fixed size; the pointer inside is never read back (tb_snap_put keeps the
+ * instance's own) */
+static size_t tb_snap_size(void) { return sizeof(TbSnap) + TB_MODEL_SIZE; }
+
+static void *tb_snap_from_bytes(const void *bytes, size_t size) {
+    if (size != tb_snap_size()) return NULL;
+    void *s = malloc(size);
+    if (s) memcpy(s, bytes, size);
+    return s;
 }
