@@ -362,6 +362,7 @@ def planners_part(out: Path) -> dict:
     and on random spheres across the line: lengths, clearance, failures;
     ``planners.md``."""
     from toolbox.navigation import PlanningError, Sphere, plan_extended, plan_path
+    from toolbox.navigation.dissertation import plan_dissertation
     from toolbox.navigation.scenario import load_scenario
     from toolbox.navigation.study import random_sphere_scenarios
 
@@ -378,53 +379,79 @@ def planners_part(out: Path) -> dict:
     rows = []
     for label, P, G, shapes, spacing, margin, cands in cases:
         row = {"case": label, "straight_m": float(np.linalg.norm(np.asarray(G) - P))}
+        diss = [c for c in cands if c in ("over", "beside")] or ["over", "beside"]
         for method, fn in (("proposed", lambda: plan_path(P, G, shapes, spacing=spacing,
                                                           margin=margin, candidates=cands)),
+                           ("dissertation", lambda: plan_dissertation(P, G, shapes,
+                                                                      spacing=spacing,
+                                                                      candidates=diss)),
                            ("extended", lambda: plan_extended(P, G, shapes, spacing=spacing,
                                                               margin=margin))):
             try:
                 path = fn()
                 row[method] = {"length_m": path.length, "clearance_m": path.clearance,
-                               "collides": bool(path.clearance < 0)}
+                               "collides": bool(path.clearance < 0),
+                               "choice": {str(k): v for k, v in path.choice.items()},
+                               "candidates_m": {str(k): v for k, v in path.candidates.items()}}
             except PlanningError as exc:
                 row[method] = {"failed": str(exc)}
         rows.append(row)
 
+    methods = ("proposed", "dissertation", "extended")
+    for r in rows:
+        p, x = r["proposed"], r["extended"]
+        r["longer_than_extended"] = bool("length_m" in p and "length_m" in x
+                                         and p["length_m"] > x["length_m"] + 1e-6)
     lines = ["# The ray-tracing planner against the extended limit-cycle method", "",
              "Sec. 2.3's extended limit-cycle method goes round every obstacle's widest "
-             "horizontal section, the altitude following the angle Psi; the proposed method "
-             "(Secs. 2.5-2.6) traces the line to the goal and compares going over and beside. "
-             "Lengths in m; clearance to the obstacles (not to the margin) in m.", "",
-             "| case | straight | proposed length | proposed clearance | extended length | "
-             "extended clearance |", "|---|---|---|---|---|---|"]
+             "horizontal section, the altitude following the angle Psi; the ray-tracing "
+             "methods (Secs. 2.5-2.6) trace the line to the goal and go over or beside. "
+             "*proposed*: ours (`method = \"enhanced\"`: every candidate plane and circle, "
+             "the safety margin beyond the covers, the extended method's path kept where it is "
+             "shorter); *dissertation*: Sec. 2.5.2 as written (the covers are the margin, over "
+             "or beside by the distance rule, the midpoint circle). Lengths in m; clearance to "
+             "the covers in m (negative: the path cuts into a cover). A row marked **longer** "
+             "is one where ours is longer than the extended method.", "",
+             "| case | straight | proposed | clearance | dissertation | clearance | extended | "
+             "clearance |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         def cell(m):
             x = r[m]
             return ("failed", "-") if "failed" in x else (f"{x['length_m']:.2f}",
                                                           f"{x['clearance_m']:.2f}")
-        (pl, pc), (el, ec) = cell("proposed"), cell("extended")
-        lines.append(f"| {r['case']} | {r['straight_m']:.2f} | {pl} | {pc} | {el} | {ec} |")
+        cells = " | ".join(" | ".join(cell(m)) for m in methods)
+        flag = " **longer**" if r["longer_than_extended"] else ""
+        lines.append(f"| {r['case']}{flag} | {r['straight_m']:.2f} | {cells} |")
+    failures = [(r["case"], r["extended"]["failed"]) for r in rows if "failed" in r["extended"]]
+    if failures:
+        lines += ["", "Where the extended method fails:", ""]
+        lines += [f"- {case}: {why}" for case, why in failures]
     summary = {}
     for chapter in (True, False):
         key = "chapter" if chapter else "random"
         sel = [(r, c) for r, c in zip(rows, cases) if c[0].startswith("fig") == chapter]
         out_ = {}
-        for m in ("proposed", "extended"):
+        for m in methods:
             ok = [(r[m], r["straight_m"]) for r, _ in sel if "length_m" in r[m]]
             out_[m] = {"planned": len(ok), "of": len(sel),
                        "collisions": sum(x["collides"] for x, _ in ok),
                        "mean_length_over_straight": float(np.mean([x["length_m"] / L
                                                                    for x, L in ok]))
                        if ok else None}
+        out_["proposed_longer_than_extended"] = sum(r["longer_than_extended"] for r, _ in sel)
         summary[key] = out_
     lines += ["", "| cases | method | planned | collisions | mean length / straight |",
               "|---|---|---|---|---|"]
     for key, v in summary.items():
-        for m, a in v.items():
+        for m in methods:
+            a = v[m]
             ratio = "-" if a["mean_length_over_straight"] is None else \
                 f"{a['mean_length_over_straight']:.4f}"
             lines.append(f"| {key} | {m} | {a['planned']}/{a['of']} | {a['collisions']} | "
                          f"{ratio} |")
+    lines += ["", "Cases where ours is longer than the extended method: "
+              + ", ".join(f"{k} {v['proposed_longer_than_extended']}" for k, v in summary.items())
+              + "."]
     atomic_write(out / "planners.md", "\n".join(lines) + "\n")
     return {"summary": summary, "table": str(out / "planners.md"),
             "cases": {r["case"]: r for r in rows if r["case"].startswith("fig")}}
@@ -490,78 +517,115 @@ def fidelity_part(out: Path, s: dict) -> str:
     lc = s["limit_cycles"]
     pc = s["planners"]["cases"]
 
-    def lengths(case):
+    def lengths(case, methods=("proposed", "extended")):
         r = pc[case]
         return tuple("failed" if "failed" in r[m] else f"{r[m]['length_m']:.1f} m"
-                     for m in ("proposed", "extended"))
+                     for m in methods)
+
+    def diss(case):
+        r = pc[case]["dissertation"]
+        if "failed" in r:
+            return "failed"
+        went = ", ".join(r["choice"].values()) or "straight"
+        cut = f", cuts {-r['clearance_m']:.2f} m into a cover" if r["clearance_m"] < 0 else ""
+        return f"{r['length_m']:.1f} m ({went}{cut})"
 
     choice = {k: ", ".join(str(v) for v in plan[k][0]["choice"].values()) or "straight"
               for k in ("fig2_4", "fig2_5")}
     p213 = plan["fig2_13"]
     ext213 = sum("failed" not in pc[f"fig2_13 start {i}"]["extended"] for i in range(3))
+    d211 = pc["fig2_11 start 0"]["dissertation"]
+    dc211 = next(iter(d211.get("candidates_m", {}).values()), {})
+    fitted = "by construction: the building is fitted to these two lengths"
     rows = [
         ("Fig. 2.1, Eq. 2.10", "trajectories from inside and outside wind onto the cycle, "
-         "cw (s = +1) and ccw (s = -1)", "both senses, every start",
+         "cw (s = +1) and ccw (s = -1)", "both senses, every start", "(the same field)",
          f"after 12 time units at most {max(v['largest_distance_from_the_cycle_after_12'] for v in lc.values()):.1e}"
          f" from r = 1; turning {lc['cw']['mean_angular_rate_rad_per_unit_time']:+.3f} (cw) "
          f"and {lc['ccw']['mean_angular_rate_rad_per_unit_time']:+.3f} (ccw) rad per unit "
-         "time"),
+         "time", "prediction"),
         ("Fig. 2.4, Sec. 2.4", "the extended method's beside path at mid-height is "
          "unsuitable; many paths are possible", "no number (a drawing)",
+         diss("fig2_4 start 0"),
          f"extended (beside) {lengths('fig2_4 start 0')[1]}; ray tracing "
-         f"{lengths('fig2_4 start 0')[0]} going {choice['fig2_4']}"),
+         f"{lengths('fig2_4 start 0')[0]} going {choice['fig2_4']}",
+         "prediction on a chosen sphere"),
         ("Fig. 2.5, Sec. 2.4", "going over may beat going beside", "no number (a drawing)",
+         diss("fig2_5 start 0"),
          f"ray tracing {lengths('fig2_5 start 0')[0]} ({choice['fig2_5']}: the roof is below "
          "the line here, so no cycle is needed) against the extended method's beside "
-         f"{lengths('fig2_5 start 0')[1]}"),
+         f"{lengths('fig2_5 start 0')[1]}", "prediction on a chosen building"),
         ("Fig. 2.13, Sec. 2.6", "three paths round a long horizontal box (capsule cover)",
-         "3 of 3 generated", f"{len(p213)} of 3, " + ", ".join(
+         "3 of 3 generated",
+         "; ".join(diss(f"fig2_13 start {i}") for i in range(3)),
+         f"{len(p213)} of 3, " + ", ".join(
              f"{p['length_m']:.1f} m ({', '.join(str(v) for v in p['choice'].values())})"
-             for p in p213) + f"; the extended method {ext213} of 3"),
+             for p in p213) + f"; the extended method {ext213} of 3 (its circle round the "
+         "capsule holds the starts)", "prediction on a chosen box"),
         ("Fig. 2.11, Sec. 2.6", "path over the building, kept", "82.43 m",
+         f"{dc211.get('over', float('nan')):.2f} m, kept: "
+         + (", ".join(d211.get("choice", {}).values()) or "straight"),
          f"{c211.get('over', float('nan')):.2f} m, kept: "
-         + (", ".join(str(v) for v in p211['choice'].values()) or "the straight line")),
+         + (", ".join(str(v) for v in p211['choice'].values()) or "the straight line"),
+         fitted + " with the enhanced planner; the dissertation's method is a prediction "
+         "on it"),
         ("Fig. 2.11, Sec. 2.6", "path beside the building", "89.1 m",
-         f"{c211.get('beside', float('nan')):.2f} m"),
+         f"{dc211.get('beside', float('nan')):.2f} m",
+         f"{c211.get('beside', float('nan')):.2f} m", fitted + " (as above)"),
         ("Fig. 2.12", "three starts, every path round the building, no gap",
-         "3 of 3", f"{sum(1 for p in plan['fig2_12'] if p['choice'])} of 3 go round it, "
-                   f"lengths {lengths_212} m"),
+         "3 of 3", "; ".join(diss(f"fig2_12 start {i}") for i in range(3)),
+         f"{sum(1 for p in plan['fig2_12'] if p['choice'])} of 3 go round it, "
+         f"lengths {lengths_212} m (extended: "
+         + ", ".join(lengths(f"fig2_12 start {i}", ("extended",))[0] for i in range(3)) + ")",
+         "prediction on the fitted building"),
         ("Fig. 2.17, Sec. 2.7.3", "predicted collision position, head-on: turn right",
-         "(42, 52)", f"({con.get('obstacle_point', [float('nan')] * 2)[0]:.1f}, "
-                     f"{con.get('obstacle_point', [float('nan')] * 2)[1]:.1f}), rule "
-                     f"'{con.get('rule', '-')}'"),
+         "(42, 52)", "-",
+         f"({con.get('obstacle_point', [float('nan')] * 2)[0]:.1f}, "
+         f"{con.get('obstacle_point', [float('nan')] * 2)[1]:.1f}), rule "
+         f"'{con.get('rule', '-')}'", "prediction on chosen traffic"),
         ("Figs. 4.5-4.7", "ascending 3D step: overshoot, axes arrive together",
-         "none; together",
+         "none; together", "-",
          f"{max(a['overshoot_percent'] for a in asc['axes'].values()):.2f} %; settling "
-         f"spread {asc['settling_spread_percent']:.1f} %"),
-        ("Figs. 4.8-4.10", "descending 3D step", "none; together",
+         f"spread {asc['settling_spread_percent']:.1f} %", "prediction (controller designed "
+         "by the text's rules)"),
+        ("Figs. 4.8-4.10", "descending 3D step", "none; together", "-",
          f"{max(a['overshoot_percent'] for a in desc['axes'].values()):.2f} %; spread "
-         f"{desc['settling_spread_percent']:.1f} %"),
-        ("Fig. 4.11", "three starts reach the goal through the waypoints", "3 of 3",
+         f"{desc['settling_spread_percent']:.1f} %", "prediction"),
+        ("Fig. 4.11", "three starts reach the goal through the waypoints", "3 of 3", "-",
          f"{sum(m[f'fig4_11_start{i}']['reached'] for i in range(3))} of 3, arrivals "
          + ", ".join(f"{m[f'fig4_11_start{i}']['arrival_time_s']:.1f}" for i in range(3))
-         + " s"),
+         + " s", "prediction"),
         ("Figs. 4.12-4.17", "acceptance spheres remove the stop-and-go",
-         "smoother, faster (no figure)",
+         "smoother, faster (no figure)", "-",
          f"speed variation {sph['speed_variation']:.3f} (spheres) against "
          f"{stop['speed_variation']:.3f} (stop); arrival {sph['arrival_time_s']:.1f} s "
-         f"against {stop['arrival_time_s'] or float('nan'):.1f} s"),
+         f"against {stop['arrival_time_s'] or float('nan'):.1f} s", "prediction"),
         ("Figs. 4.18-4.21, Sec. 4.5", "wait for crossing traffic: start, duration",
-         "about 20 s, about 20 s",
-         f"{w418['start_s']:.1f} s, {w418['duration_s']:.1f} s" if w418 else "no wait"),
-        ("Figs. 4.18-4.21, Sec. 4.5", "where the vehicle waits", "(43, 58, 61)",
+         "about 20 s, about 20 s", "-",
+         f"{w418['start_s']:.1f} s, {w418['duration_s']:.1f} s" if w418 else "no wait",
+         "traffic chosen for the published wait"),
+        ("Figs. 4.18-4.21, Sec. 4.5", "where the vehicle waits", "(43, 58, 61)", "-",
          "(" + ", ".join(f"{v:.1f}" for v in w418["position_m"]) + ") m, "
          f"{float(np.linalg.norm(np.array(w418['position_m']) - (43, 58, 61))):.1f} m away "
-         "(the straight path passes 5.5 m from the published point)" if w418 else "-"),
-        ("Figs. 4.18-4.21", "reaches the destination (80, 30, 50)", "yes",
-         f"{m['fig4_18']['reached']}, at {m['fig4_18']['arrival_time_s']:.1f} s"),
+         "(the straight path passes 5.5 m from the published point)" if w418 else "-",
+         "prediction"),
+        ("Figs. 4.18-4.21", "reaches the destination (80, 30, 50)", "yes", "-",
+         f"{m['fig4_18']['reached']}, at {m['fig4_18']['arrival_time_s']:.1f} s", "prediction"),
     ]
     lines = ["# The dissertation's simulated figures: published and reproduced", "",
              "Every number from `make demo` (this folder's summary.json). Geometry the "
              "dissertation does not give (the building, the moving obstacles) is fitted or "
              "chosen in the scenario files, which say how.", "",
-             "| figure | what | published | here |", "|---|---|---|---|"]
-    lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+             "Two planners: *dissertation*, Sec. 2.5.2 as written "
+             "(`toolbox.navigation.dissertation`: the covers are the margin, over or beside "
+             "by the distance rule, the circle on the chord's midpoint), and *enhanced*, ours "
+             "(`plan_static`: every candidate plane and circle, a 2 m margin beyond the covers "
+             "where the scenario says so, the extended method's path where it is shorter). "
+             "*Basis*: a number matched by construction (fitted geometry) proves nothing "
+             "about the method; a prediction does.", "",
+             "| figure | what | published | dissertation method | enhanced (here) | basis |",
+             "|---|---|---|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} | {d} | {e} | {f} |" for a, b, c, d, e, f in rows]
     return atomic_write(out / "fidelity.md", "\n".join(lines) + "\n")
 
 

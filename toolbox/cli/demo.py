@@ -64,7 +64,9 @@ def _demo(args) -> int:
         print(f"planners ({key} scenarios): " + ", ".join(
             f"{m} {a['planned']}/{a['of']} planned, length/straight "
             + ("-" if a["mean_length_over_straight"] is None
-               else f"{a['mean_length_over_straight']:.3f}") for m, a in v.items()))
+               else f"{a['mean_length_over_straight']:.3f}")
+            for m, a in v.items() if isinstance(a, dict))
+            + f"; ours longer than the extended method in {v['proposed_longer_than_extended']}")
     print(f"dissertation figures, published and reproduced: {summary['fidelity']}")
     req = summary["requirements"]
     print(f"\nrequirements {req['file']}:\n{req['table']}")

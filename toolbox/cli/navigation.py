@@ -8,11 +8,15 @@ from toolbox.cli.common import _choices, _named, _num, _progress
 
 
 def add_parser(sub) -> None:
-    from toolbox.navigation.scenario import MODES
+    from toolbox.navigation.scenario import METHODS, MODES
 
     pl = sub.add_parser("plan", help="plan a scenario file (studies/scenarios/*.toml)")
     pl.add_argument("--scenario", type=Path, required=True, help="a scenario file, or its "
                     "name in studies/scenarios (fig2_11 ...)")
+    pl.add_argument("--method", choices=METHODS,
+                    help="enhanced (ours, the default) or dissertation (Sec. 2.5.2 as written: "
+                         "the covers are the margin, over or beside by the distance rule, the "
+                         "midpoint circle); default: the scenario's [planner] method")
     pl.add_argument("--out", type=Path, default=Path("studies/out/plan"), help="output folder")
     pl.set_defaults(func=_plan)
     mi = sub.add_parser("mission", help="fly a scenario: planner, sequencer, controller, plant")
@@ -39,7 +43,8 @@ def add_parser(sub) -> None:
 def _plan(args) -> int:
     from toolbox.navigation.study import plan_scenario
 
-    summary = plan_scenario(args.scenario, args.out, progress=_progress(args))
+    summary = plan_scenario(args.scenario, args.out, progress=_progress(args),
+                            method=args.method)
     for i, p in enumerate(summary["paths"]):
         print(f"path {i}: {p['path_length_m']:.2f} m (straight {p['straight_line_length_m']:.2f} "
               f"m), choice {p['choice'] or '-'}, clearance "

@@ -52,6 +52,16 @@ def plan_extended(start, goal, obstacles: Sequence = (), *, spacing: float = 1.0
             raise PlanningError(f"the {name} must be three finite coordinates in m, got {q!r}")
     obstacles = list(obstacles)
     circles = [horizontal_circle(ob) for ob in obstacles]
+    for k, (c, r) in enumerate(circles):
+        for name, q in (("start", start), ("goal", goal)):
+            if np.linalg.norm(q[:2] - c) < r + margin:
+                raise PlanningError(
+                    f"the extended method cannot go round obstacle {k} "
+                    f"({type(obstacles[k]).__name__}): its widest horizontal section, with the "
+                    f"{margin:g} m margin a circle of radius {r + margin:.2f} m about "
+                    f"({c[0]:.2f}, {c[1]:.2f}), holds the {name} "
+                    f"({q[0]:.2f}, {q[1]:.2f}); the method treats every obstacle as that "
+                    "circle, infinitely tall")
     if np.linalg.norm(goal[:2] - start[:2]) < 1e-9:
         raise PlanningError("plan_extended: start and goal are on one vertical line; the "
                             "extended limit-cycle method plans in the horizontal plane")

@@ -11,7 +11,19 @@ line; the candidates are
   it, passing on the side away from the obstacle's centre (on the right when
   the centre is on the line);
 - ``plane``: the plane through the line and the obstacle's centre, passing
-  on the side away from it (for a sphere, the plane of the shortest path).
+  on the side away from it (for a sphere, the plane of the shortest path);
+- ``horizontal``: the text's beside (Sec. 2.5.2): the horizontal plane, on
+  the side away from the centre, the altitude following the line.
+
+This is the enhanced method (``method = "enhanced"`` of a scenario); the
+text's method as written is :mod:`toolbox.navigation.dissertation`. Each
+addition here is there because the text's alone loses length or clearance:
+the inclined ``beside`` and the ``plane`` candidate follow the line where it
+climbs; the lower circles give flat arcs over roofs; the margin beyond the
+covers keeps the polyline's chords (which cut inside a circle) off them; and
+the extended limit-cycle method's path (Sec. 2.3) is planned too and kept
+where it is shorter, so this planner is never longer than the method it
+improves on (``planners.md`` of the demo checks it on every scenario).
 
 In each plane the circle is centred at the midpoint M of the chord Ia-Ib of
 the line through the grown obstacle (Sec. 2.5.2) and its radius is the
@@ -42,8 +54,11 @@ __all__ = ["Path", "plan_static", "CANDIDATES", "path_clearance", "BoxIndex", "M
 
 #: a path may have at most this many waypoints: a smaller spacing is refused
 MAX_WAYPOINTS = 200_000
+#: the extended method's path is compared up to this many obstacles (its 2D
+#: limit cycles test every obstacle at every step, with no broad phase)
+BASELINE_MAX = 200
 
-CANDIDATES = ("over", "beside", "plane")
+CANDIDATES = ("over", "beside", "plane", "horizontal")
 #: a candidate only ever forced: the beside plane on the right of the direction
 #: of travel whatever the obstacle's offset (the first rule of the air)
 FORCED_ONLY = ("right",)
@@ -82,6 +97,12 @@ class Path:
     waits: list = field(default_factory=list)
     conflicts: list = field(default_factory=list)
     candidate_paths: dict = field(default_factory=dict)   # obstacle -> {candidate: (N, 3)}
+    #: the dissertation's method: per cover, Sec. 2.5.2's two distances (m)
+    #: and the direction they choose
+    rule: dict = field(default_factory=dict)
+    #: the enhanced planner: the extended method's length (m) it compared
+    #: against, None when that method could not plan or came too close
+    baseline_m: float | None = None
 
     @property
     def length(self) -> float:
@@ -174,6 +195,11 @@ def _frames(P, G, ob, grown):
         v = h if h is not None else w
     if v is not None:
         out.append(("plane", u, v))
+    flat = _unit(np.array([G[0] - P[0], G[1] - P[1], 0.0]))
+    if flat is not None and h is not None:
+        # the text's beside (Sec. 2.5.2): the horizontal plane, the altitude
+        # following the line
+        out.append(("horizontal", flat, side))
     return out
 
 
@@ -215,7 +241,11 @@ def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps, index=No
     M, boundary = _boundary(P, G, g, u, v, hit[0], hit[1])
     half = 0.5 * (hit[1] - hit[0]) * float(np.linalg.norm(G - P))
     to2 = lambda q: np.array([(q - P) @ u, (q - P) @ v])      # noqa: E731
-    to3 = lambda q2: P + q2[0] * u + q2[1] * v                # noqa: E731
+    if name == "horizontal":      # u horizontal: the altitude follows the line
+        run, climb = float((G - P) @ u), float(G[2] - P[2])
+        to3 = lambda q2: P + q2[0] * u + q2[1] * v + (q2[0] / run * climb) * _EZ  # noqa: E731
+    else:
+        to3 = lambda q2: P + q2[0] * u + q2[1] * v            # noqa: E731
     G2 = to2(G)
 
     def clear(q2):
@@ -275,10 +305,44 @@ def _sag(spacing: float, ob, margin: float) -> float:
     return R - math.sqrt(R * R - half * half)
 
 
+def _length(points) -> float:
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def _baseline(start, goal, obstacles, spacing, margin, max_steps):
+    """The extended limit-cycle method's path (Sec. 2.3) when it plans and
+    keeps the margin to every obstacle, else None."""
+    from toolbox.navigation.extended import plan_extended
+
+    try:
+        path = plan_extended(start, goal, obstacles, spacing=spacing, margin=margin,
+                             max_steps=max_steps)
+    except PlanningError:
+        return None
+    return path if path.clearance >= margin * (1 - 1e-9) else None
+
+
+def check_request(start, goal, spacing: float):
+    """``start`` and ``goal`` as arrays (3,), checked finite, and the
+    waypoint ``spacing`` (m) checked positive and not too fine."""
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    for name, q in (("start", start), ("goal", goal)):
+        if q.shape != (3,) or not np.all(np.isfinite(q)):
+            raise PlanningError(f"the {name} must be three finite coordinates in m, got {q!r}")
+    if not (math.isfinite(spacing) and spacing > 0):
+        raise PlanningError(f"spacing {spacing!r} must be a positive number of metres")
+    straight = float(np.linalg.norm(goal - start))
+    if straight / spacing > MAX_WAYPOINTS:
+        raise PlanningError(f"spacing {spacing!r} m gives more than {MAX_WAYPOINTS} waypoints "
+                            f"on the {straight:.3g} m from start to goal: use a spacing of at "
+                            f"least {straight / MAX_WAYPOINTS:.3g} m")
+    return start, goal
+
+
 def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                 margin: float = 0.5, candidates: Sequence[str] = CANDIDATES,
                 forced: dict | None = None, max_steps: int | None = None,
-                lookahead: int = 2, soft=()) -> Path:
+                lookahead: int = 2, soft=(), baseline: bool = True) -> Path:
     """Plan among static obstacles (see the module docs); ``forced`` maps an
     obstacle index to the only candidate allowed for it. The candidates'
     whole paths are compared for the first ``lookahead`` obstacles met;
@@ -286,25 +350,20 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
     ``soft`` obstacles (the virtual ones of the rules of the air) are gone
     around when the line to the goal meets them, but a detour may cross
     them: they are not there, and the timed path is checked against the
-    moving obstacle itself."""
+    moving obstacle itself. ``baseline``: the extended limit-cycle method's
+    path (Sec. 2.3) is planned too and kept when it is shorter and keeps the
+    margin (``choice`` then names ``extended`` for each obstacle it went
+    round), so the planner is never longer than the method it improves on;
+    not with ``forced`` or ``soft`` obstacles (the rules of the air decide
+    there), nor among more than :data:`BASELINE_MAX` obstacles."""
     wall = time.perf_counter()
-    start, goal = np.asarray(start, float), np.asarray(goal, float)
-    for name, q in (("start", start), ("goal", goal)):
-        if q.shape != (3,) or not np.all(np.isfinite(q)):
-            raise PlanningError(f"the {name} must be three finite coordinates in m, got {q!r}")
-    if not (math.isfinite(spacing) and spacing > 0):
-        raise PlanningError(f"spacing {spacing!r} must be a positive number of metres")
+    start, goal = check_request(start, goal, spacing)
     if not (math.isfinite(margin) and margin >= 0):
         raise PlanningError(f"margin {margin!r} must be a non-negative number of metres")
     bad = [c for c in candidates if c not in CANDIDATES]
     if bad or not candidates:
         raise PlanningError(f"unknown candidates {bad}: use some of {', '.join(CANDIDATES)}")
     obstacles = list(obstacles)
-    straight = float(np.linalg.norm(goal - start))
-    if straight / spacing > MAX_WAYPOINTS:
-        raise PlanningError(f"spacing {spacing!r} m gives more than {MAX_WAYPOINTS} waypoints "
-                            f"on the {straight:.3g} m from start to goal: use a spacing of at "
-                            f"least {straight / MAX_WAYPOINTS:.3g} m")
     soft = frozenset(soft)
     # the limit cycles run on the obstacles grown by the margin and by the sag of
     # a chord of one spacing on the grown circle (s^2 / 8R), and candidates may
@@ -347,6 +406,8 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
             n = max(1, int(math.ceil(np.linalg.norm(goal - P) / spacing)))
             return [P + (goal - P) * i / n for i in range(1, n + 1)], {}
         _, k = min(hits)
+        if depth == 0:
+            state["root"] = k
         if depth > 3 * len(obstacles) + 3:
             raise PlanningError("the planner went around the obstacles more times than there "
                                 "are obstacles: no path found (obstacles too close together?)")
@@ -394,10 +455,23 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                                 "without entering another obstacle")
         return best[1], best[2]
 
-    pts, choice = plan_from(start, 0, frozenset(), lookahead)
-    wp = np.vstack([start] + pts)
-    wp[-1] = goal
+    base = _baseline(start, goal, obstacles, spacing, margin, max_steps) \
+        if baseline and not forced and not soft and len(obstacles) <= BASELINE_MAX else None
+    try:
+        pts, choice = plan_from(start, 0, frozenset(), lookahead)
+        wp = np.vstack([start] + pts)
+        wp[-1] = goal
+    except PlanningError:
+        if base is None:
+            raise
+        wp = None
+    if base is not None and state.get("root") is not None:
+        # a whole path from the start, beside the candidates of the first decision
+        record.setdefault(state["root"], {})["extended"] = base.length
+    if base is not None and (wp is None or base.length < _length(wp) - 1e-9):
+        wp, choice = base.waypoints, {k: "extended" for k in base.choice}
     path = Path(wp, dict(sorted(choice.items())), record)
+    path.baseline_m = base.length if base is not None else None
     path.candidate_paths = shapes_of
     real = [ob for k, ob in enumerate(obstacles) if k not in soft]
     path.clearance = path_clearance(wp, real) if real else math.inf

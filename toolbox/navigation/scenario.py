@@ -3,7 +3,7 @@
 ::
 
     [scenario]                # name, description, source
-    [planner]                 # spacing (m), margin (m), candidates
+    [planner]                 # spacing (m), margin (m), candidates, method
     start = [x, y, z]         # or starts = [[...], ...] for several runs
     goal = [x, y, z]
     [[obstacles]]             # type = "sphere" | "cylinder" | "capsule" | "box"
@@ -28,10 +28,13 @@ from toolbox.navigation.dynamic import MovingSphere
 from toolbox.navigation.geometry import Box, Capsule, Cylinder, GeometryError, Sphere
 from toolbox.navigation.planner import CANDIDATES
 
-__all__ = ["ScenarioError", "Scenario", "MissionSettings", "MODES", "SCHEMA", "load_scenario"]
+__all__ = ["ScenarioError", "Scenario", "MissionSettings", "MODES", "METHODS", "SCHEMA",
+           "load_scenario"]
 
 #: how the sequencer flies the path
 MODES = ("spheres", "stop", "cruise")
+#: the planners: ours, and the dissertation's as written
+METHODS = ("enhanced", "dissertation")
 
 
 class ScenarioError(ToolboxError, ValueError):
@@ -79,7 +82,11 @@ SCHEMA = config.Table({
         "spacing": config.Number("m", gt=0, default=1.0, doc="waypoint spacing"),
         "margin": config.Number("m", min=0, default=0.5, doc="clearance kept from obstacles"),
         "candidates": config.ListOf(config.Text(CANDIDATES), min_len=1,
-                                    default=lambda: list(CANDIDATES))}, default=dict),
+                                    default=lambda: list(CANDIDATES)),
+        "method": config.Text(METHODS, default="enhanced",
+                              doc="enhanced (toolbox.navigation.plan_static) or dissertation "
+                                  "(Sec. 2.5.2 as written: plan_dissertation)")},
+        default=dict),
     "start": config.Vector(3, "m", default=None),
     "starts": config.ListOf(_POINT, min_len=1, default=None),
     "goal": _POINT,
@@ -114,6 +121,7 @@ class Scenario:
     description: str = ""
     source: str = ""
     mission: dict = field(default_factory=dict)   # the keys the file gives
+    method: str = "enhanced"
 
 
 def load_scenario(file) -> Scenario:
@@ -166,4 +174,4 @@ def load_scenario(file) -> Scenario:
                     obstacles, shapes, moving, planner["spacing"], planner["margin"],
                     tuple(planner["candidates"]), dyn["speed"], dyn["uav_radius"],
                     dyn["horizon"], dyn["accel"], meta["description"], meta["source"],
-                    data["mission"])
+                    data["mission"], planner["method"])

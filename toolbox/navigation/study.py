@@ -3,7 +3,9 @@
 Writes ``waypoints.csv`` (a ``start`` index column, then ``t`` when timed,
 ``x, y, z`` in m), ``summary.json`` (per start: path length, straight-line
 length, the choice per obstacle with every candidate's length, clearance,
-planning time, waits and conflicts) and ``paths.png``, a 3D plot with the
+the method (``enhanced`` or ``dissertation``), Sec. 2.5.2's two distances
+(dissertation), the extended method's length it was compared with
+(enhanced), planning time, waits and conflicts) and ``paths.png``, a 3D plot with the
 obstacle surfaces (the covers the planner used, and the moving obstacles'
 tracks), the candidate not kept dashed (Fig. 2.11), and ``views.png``, the
 xy, xz and yz views (Figs. 2.12(b), 2.17).
@@ -19,7 +21,7 @@ from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import load_scenario
 from toolbox.report import figure, output_folder, save, subplots, write_summary
 
-__all__ = ["plan_scenario", "random_sphere_scenarios"]
+__all__ = ["plan_scenario", "plan_start", "random_sphere_scenarios"]
 
 
 def random_sphere_scenarios(n: int, seed: int = 0, margin: float = 0.5):
@@ -44,21 +46,45 @@ def random_sphere_scenarios(n: int, seed: int = 0, margin: float = 0.5):
     return out
 
 
-def plan_scenario(file, out, progress=False) -> dict:
+def plan_start(sc, start, method: str | None = None):
+    """The path of scenario ``sc`` from ``start`` by ``method`` (the
+    scenario's own by default): ``enhanced`` (:func:`plan_path`, with the
+    margin and the moving obstacles) or ``dissertation``
+    (:func:`~toolbox.navigation.dissertation.plan_dissertation`: the covers
+    are the margin; over and beside of the scenario's candidates)."""
+    from toolbox.navigation.dissertation import DISSERTATION_CANDIDATES, plan_dissertation
+    from toolbox.navigation.limit_cycle import PlanningError
+    from toolbox.navigation.scenario import METHODS
+
+    method = method or sc.method
+    if method not in METHODS:
+        raise PlanningError(f"planner method {method!r} is not one of {', '.join(METHODS)}")
+    if method == "enhanced":
+        return plan_path(start, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
+                         moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius,
+                         horizon=sc.horizon, candidates=sc.candidates, accel=sc.accel)
+    if sc.moving:
+        raise PlanningError(f"scenario '{sc.name}' has moving obstacles: the dissertation's "
+                            "method is planned here around static covers only; use "
+                            "method = \"enhanced\"")
+    cands = [c for c in sc.candidates if c in DISSERTATION_CANDIDATES] or \
+        list(DISSERTATION_CANDIDATES)
+    return plan_dissertation(start, sc.goal, sc.shapes, spacing=sc.spacing, candidates=cands)
+
+
+def plan_scenario(file, out, progress=False, method: str | None = None) -> dict:
     """Plan every start of a scenario and write the outputs (see the module);
     ``progress`` as :mod:`toolbox.progress` (a unit per start, and one for
-    the figures)."""
+    the figures); ``method`` overrides the scenario's ``[planner] method``."""
     from toolbox.progress import progress_bar
 
     sc = load_scenario(file)
+    method = method or sc.method
     out = Path(out)
     paths = []
     bar = progress_bar(len(sc.starts) + 1, progress, "stage", "plan")
     for s in sc.starts:
-        paths.append(plan_path(s, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
-                               moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius,
-                               horizon=sc.horizon, candidates=sc.candidates,
-                               accel=sc.accel))
+        paths.append(plan_start(sc, s, method))
         bar.update()
     timed = any(p.times is not None for p in paths)
     rows = ["start," + ("t," if timed else "") + "x,y,z"]
@@ -67,7 +93,8 @@ def plan_scenario(file, out, progress=False) -> dict:
             t = f"{float(p.times[k])!r}," if timed and p.times is not None else ("," if timed else "")
             rows.append(f"{i},{t}{float(w[0])!r},{float(w[1])!r},{float(w[2])!r}")
     summary = {"scenario": sc.name, "file": sc.path, "description": sc.description,
-               "source": sc.source, "spacing_m": sc.spacing, "margin_m": sc.margin,
+               "source": sc.source, "method": method, "spacing_m": sc.spacing,
+               "margin_m": sc.margin if method == "enhanced" else 0.0,
                "obstacles": [type(s).__name__ for s in sc.shapes], "paths": []}
     for s, p in zip(sc.starts, paths):
         summary["paths"].append({
@@ -77,6 +104,8 @@ def plan_scenario(file, out, progress=False) -> dict:
             "choice": {str(k): v for k, v in p.choice.items()},
             "candidate_lengths_m": {str(k): v for k, v in p.candidates.items()},
             "clearance_m": p.clearance if np.isfinite(p.clearance) else None,
+            "sec_2_5_2_rule": {str(k): v for k, v in p.rule.items()} or None,
+            "extended_method_m": p.baseline_m,
             "planning_time_s": p.planning_time,
             "waypoints": len(p.waypoints),
             "arrival_time_s": float(p.times[-1]) if p.times is not None else None,
