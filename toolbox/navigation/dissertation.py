@@ -36,7 +36,7 @@ from typing import Sequence
 import numpy as np
 
 from toolbox.navigation.limit_cycle import PlanningError, follow_limit_cycle
-from toolbox.navigation.planner import Path, check_request, path_clearance
+from toolbox.navigation.planner import Path, check_request, path_clearance, path_length
 
 __all__ = ["plan_dissertation", "DISSERTATION_CANDIDATES"]
 
@@ -108,12 +108,11 @@ def plan_dissertation(start, goal, covers: Sequence, *, spacing: float = 1.0,
     rules: dict = {}
     shapes_of: dict = {}
 
-    def detour(P, k, name):
+    def detour(P, k, name, chord, x, s):
+        """The waypoints round cover ``k`` (chord Ia-Ib, frame x, s) going ``name``."""
         cover = covers[k]
-        hit = cover.segment_hit(P, goal)
-        a, b = P + hit[0] * (goal - P), P + hit[1] * (goal - P)
+        a, b = chord
         M = 0.5 * (a + b)
-        x, s = _frames(P, goal, cover)
         if name == "over":
             # the vertical plane of the line; radius: the chord in the xy-plane
             v = _EZ
@@ -140,7 +139,7 @@ def plan_dissertation(start, goal, covers: Sequence, *, spacing: float = 1.0,
 
         pts2 = follow_limit_cycle(np.zeros(2), to2(goal), to2(M), radius, +1, spacing,
                                   clear, limit)
-        return [to3(q) for q in pts2], (a, b), s
+        return [to3(q) for q in pts2]
 
     def plan_from(P, depth, branch):
         hits = []
@@ -158,7 +157,7 @@ def plan_dissertation(start, goal, covers: Sequence, *, spacing: float = 1.0,
         cover = covers[k]
         h = cover.segment_hit(P, goal)
         chord = (P + h[0] * (goal - P), P + h[1] * (goal - P))
-        _, s = _frames(P, goal, cover)
+        x, s = _frames(P, goal, cover)
         pick, dist = _choose(P, goal, cover, chord, s)
         if pick not in candidates:
             pick = candidates[0]
@@ -170,13 +169,12 @@ def plan_dissertation(start, goal, covers: Sequence, *, spacing: float = 1.0,
             if best is not None and branch <= 0:
                 break               # beyond the look-ahead: the rule's choice when it works
             try:
-                seg, _, _ = detour(P, k, name)
+                seg = detour(P, k, name, chord, x, s)
                 rest, ch = plan_from(seg[-1], depth + 1, max(0, branch - 1))
             except PlanningError:
                 continue
             pts = seg + rest
-            L = float(np.linalg.norm(np.diff(np.vstack([P] + pts), axis=0), axis=1).sum())
-            lengths[name] = L
+            lengths[name] = path_length(np.vstack([P] + pts))
             if k not in record:
                 shapes_of.setdefault(k, {})[name] = np.vstack([P] + pts)
             if best is None:        # the rule's choice, or the other when it failed

@@ -50,7 +50,8 @@ import numpy as np
 
 from toolbox.navigation.limit_cycle import PlanningError, follow_limit_cycle
 
-__all__ = ["Path", "plan_static", "CANDIDATES", "path_clearance", "BoxIndex", "MAX_WAYPOINTS"]
+__all__ = ["Path", "plan_static", "CANDIDATES", "path_clearance", "path_length", "BoxIndex",
+           "MAX_WAYPOINTS"]
 
 #: a path may have at most this many waypoints: a smaller spacing is refused
 MAX_WAYPOINTS = 200_000
@@ -106,7 +107,7 @@ class Path:
 
     @property
     def length(self) -> float:
-        return float(np.linalg.norm(np.diff(self.waypoints, axis=0), axis=1).sum())
+        return path_length(self.waypoints)
 
 
 class BoxIndex:
@@ -266,8 +267,7 @@ def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps, index=No
         pts = [to3(q) for q in pts2]
         if _enters([P] + pts, keep_out, exclude=soft, index=index):
             continue
-        est = float(np.linalg.norm(np.diff(np.vstack([P] + pts), axis=0), axis=1).sum()
-                    + np.linalg.norm(G - pts[-1]))
+        est = path_length(np.vstack([P] + pts)) + float(np.linalg.norm(G - pts[-1]))
         if best is None or est < best[0]:
             best = (est, pts)
     if best is None:
@@ -305,7 +305,8 @@ def _sag(spacing: float, ob, margin: float) -> float:
     return R - math.sqrt(R * R - half * half)
 
 
-def _length(points) -> float:
+def path_length(points) -> float:
+    """The length of a polyline (N, 3), m."""
     return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
 
@@ -426,8 +427,7 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                 raise PlanningError(f"the goal was not reached within {limit} steps")
             if _enters([P] + seg, keep_out, exclude=soft, index=index):
                 continue
-            bound = float(np.linalg.norm(np.diff(np.vstack([P] + seg), axis=0), axis=1).sum()
-                          + np.linalg.norm(goal - seg[-1]))
+            bound = path_length(np.vstack([P] + seg)) + float(np.linalg.norm(goal - seg[-1]))
             segs.append((bound, frame[0], seg))
         # by the bound, equal bounds (to 1e-9 m) in the order of CANDIDATES
         order = CANDIDATES + FORCED_ONLY
@@ -440,7 +440,7 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
             except PlanningError:
                 continue
             pts = seg + rest
-            L = float(np.linalg.norm(np.diff(np.vstack([P] + pts), axis=0), axis=1).sum())
+            L = path_length(np.vstack([P] + pts))
             lengths[name] = L
             if k not in record:
                 shapes_of.setdefault(k, {})[name] = np.vstack([P] + pts)
@@ -455,20 +455,24 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                                 "without entering another obstacle")
         return best[1], best[2]
 
-    base = _baseline(start, goal, obstacles, spacing, margin, max_steps) \
-        if baseline and not forced and not soft and len(obstacles) <= BASELINE_MAX else None
+    compare = baseline and not forced and not soft and len(obstacles) <= BASELINE_MAX
     try:
         pts, choice = plan_from(start, 0, frozenset(), lookahead)
         wp = np.vstack([start] + pts)
         wp[-1] = goal
-    except PlanningError:
-        if base is None:
+    except PlanningError as exc:
+        if not compare:
             raise
-        wp = None
+        wp, choice, failed = None, {}, exc
+    # the straight line to the goal cannot be beaten: the baseline only after a detour
+    base = _baseline(start, goal, obstacles, spacing, margin, max_steps) \
+        if compare and (wp is None or choice) else None
+    if wp is None and base is None:
+        raise failed
     if base is not None and state.get("root") is not None:
         # a whole path from the start, beside the candidates of the first decision
         record.setdefault(state["root"], {})["extended"] = base.length
-    if base is not None and (wp is None or base.length < _length(wp) - 1e-9):
+    if base is not None and (wp is None or base.length < path_length(wp) - 1e-9):
         wp, choice = base.waypoints, {k: "extended" for k in base.choice}
     path = Path(wp, dict(sorted(choice.items())), record)
     path.baseline_m = base.length if base is not None else None
