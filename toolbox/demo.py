@@ -2,7 +2,9 @@
 
 First the navigation missions of chapter 4: Fig. 4.11 (three starts, one
 goal, a building; acceptance spheres) and Fig. 4.18 (waiting for crossing
-traffic), in ``mission_fig4_11_<start>/`` and ``mission_fig4_18/``. Then:
+traffic, with acceptance spheres and, beside it, in cruise mode), in
+``mission_fig4_11_<start>/``, ``mission_fig4_11_stop_<start>/`` (stop-and-go,
+Figs. 4.12-4.13), ``mission_fig4_18/`` and ``mission_fig4_18_cruise/``. Then:
 
 1. a co-simulation check: a mass-spring-damper FMU of our own C source,
    built for FMI 2.0 and FMI 3.0, under a step force, run through the
@@ -23,7 +25,12 @@ traffic), in ``mission_fig4_11_<start>/`` and ``mission_fig4_18/``. Then:
    objective; a short ``toolbox tune`` of the PID in ``tune_pid/``; the loop
    margins at hover (``toolbox study margins``) in ``margins/`` and
    ``margins/tuned/``;
-5. the path-planning scenarios of chapter 2 (``toolbox plan``) in ``plan/``.
+5. the path-planning scenarios of chapter 2 (``toolbox plan``) in ``plan/``,
+   the three planning methods drawn together (``fig2_2b_methods.png``,
+   ``fig2_3_extended.png``, ``fig2_4_methods.png``, ``fig2_5_methods.png``)
+   and the enlarged views of Figs. 4.12 and 4.16
+   (``fig4_12_4_16_enlarged.png``); ``fidelity.md`` lists every simulated
+   figure of the dissertation, published against reproduced.
 """
 from __future__ import annotations
 
@@ -157,6 +164,7 @@ def _run(out: Path, done=lambda n=1: None) -> dict:
                                    for p in s["paths"]]
     done()
     summary["planners"] = planners_part(out)
+    summary["figures"] = figures_part(out)
     done()
     summary["requirements"] = requirements_part(out)
     done()
@@ -303,18 +311,28 @@ def mission_part(out: Path) -> dict:
     for i in range(3):
         res[f"fig4_11_start{i}"] = run_mission(scen / "fig4_11.toml", start_index=i,
                                                out=out / f"mission_fig4_11_{i}")
-    # Figs. 4.12-4.17: the stop-and-go baseline beside the acceptance spheres,
-    # and the cruise mode (a target moving at cruise_speed)
-    res["fig4_11_start0_stop"] = run_mission(scen / "fig4_11.toml", start_index=0, mode="stop",
-                                             stop_time=1500.0, out=out / "mission_fig4_11_stop")
+    # the same flights planned by the dissertation's method as written
+    for i in range(3):
+        res[f"fig4_11_start{i}_dissertation"] = run_mission(scen / "fig4_11.toml", start_index=i,
+                                                            method="dissertation")
+    # Figs. 4.12-4.17: the stop-and-go baseline beside the acceptance spheres
+    # for every start, and the cruise mode (a target moving at cruise_speed)
+    for i in range(3):
+        res[f"fig4_11_start{i}_stop"] = run_mission(
+            scen / "fig4_11.toml", start_index=i, mode="stop", stop_time=1500.0,
+            out=out / f"mission_fig4_11_stop_{i}")
     res["fig4_11_start0_cruise"] = run_mission(scen / "fig4_11.toml", start_index=0,
                                                mode="cruise", cruise_speed=1.5,
                                                out=out / "mission_fig4_11_cruise")
+    # Sec. 4.5 with the acceptance spheres of Sec. 4.4, and in cruise mode beside it
     res["fig4_18"] = run_mission(scen / "fig4_18.toml", out=out / "mission_fig4_18")
+    res["fig4_18_cruise"] = run_mission(scen / "fig4_18.toml", mode="cruise",
+                                        out=out / "mission_fig4_18_cruise")
     _three_starts(out, scen / "fig4_11.toml", [res[f"fig4_11_start{i}"] for i in range(3)])
     keep = ("mode", "reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
-            "min_separation_m", "speed_mean_m_s", "speed_variation", "speed_cruise_m_s",
-            "speed_ripple", "wait_intervals_s", "waits", "planned_waits", "real_time_factor")
+            "waypoint_miss_median_m", "waypoint_miss_max_m", "min_separation_m", "speed_mean_m_s", "speed_variation", "speed_cruise_m_s",
+            "speed_ripple", "wait_intervals_s", "waits", "planned_waits", "collisions",
+            "planner_method", "real_time_factor")
     return {k: {q: getattr(v, q) for q in keep} for k, v in res.items()}
 
 
@@ -356,6 +374,35 @@ def _three_starts(out: Path, scenario, results) -> Path:
     return save(fig, out / "fig4_11_three_starts.png")
 
 
+def figures_part(out: Path) -> dict:
+    """The methods drawn together (Figs. 2.2(b), 2.3, 2.4, 2.5) and the
+    enlarged views of Figs. 4.12 and 4.16 (from the missions' folders)."""
+    from toolbox.navigation.figures import enlarged_views, methods_figure
+    from toolbox.navigation.scenario import load_scenario
+
+    res = {}
+    for key, name, title in (
+            ("fig2_2b", "fig2_2b", "Fig. 2.2(b): three buildings A, B, C; the 2D limit-cycle "
+             "method (= the extended one at one altitude) and the ray-tracing methods"),
+            ("fig2_3", "fig2_12", "Fig. 2.3: the extended method's 2D plan (dashed) lifted by "
+             "the angle Psi to the goal's altitude (Fig. 2.12's first start)"),
+            ("fig2_4", "fig2_4", "Fig. 2.4: the extended method goes round the side at the "
+             "line's height, leaving a wide gap; ray tracing goes over"),
+            ("fig2_5", "fig2_5", "Fig. 2.5: (a) the extended method round the side, (b) "
+             "over the roof just above the line")):
+        png = out / (f"{key}_extended.png" if key == "fig2_3" else f"{key}_methods.png")
+        sc = load_scenario(name)
+        res[key] = methods_figure(sc, png, title=title)
+        res[key].update(figure=str(png), margin_m=sc.margin)
+    r = load_scenario("fig4_11").mission.get("radius", 3.0)
+    png = out / "fig4_12_4_16_enlarged.png"
+    res["fig4_12_4_16"] = enlarged_views(
+        {"Fig. 4.12, stop-and-go": (out / "mission_fig4_11_stop_0", None),
+         "Fig. 4.16, acceptance spheres": (out / "mission_fig4_11_0", r)}, png)
+    res["fig4_12_4_16"]["figure"] = str(png)
+    return res
+
+
 def planners_part(out: Path) -> dict:
     """The ray-tracing planner (Secs. 2.5-2.6) against the extended
     limit-cycle method it improves on (Sec. 2.3), on the chapter's scenarios
@@ -368,20 +415,21 @@ def planners_part(out: Path) -> dict:
 
     scen = studies_dir() / "scenarios"
     cases = []
-    for name in ("fig2_4", "fig2_5", "fig2_11", "fig2_12", "fig2_13"):
+    for name in ("fig2_2b", "fig2_4", "fig2_5", "fig2_11", "fig2_12", "fig2_13"):
         sc = load_scenario(scen / f"{name}.toml")
         for i, st in enumerate(sc.starts):
             cases.append((f"{name} start {i}", st, sc.goal, sc.shapes, sc.spacing, sc.margin,
-                          sc.candidates))
+                          sc.candidates, sc.ground))
     for k, (P, G, C, R, m) in enumerate(random_sphere_scenarios(40, seed=5)):
         cases.append((f"random {k}", P, G, [Sphere(tuple(C), R)], 1.0, m,
-                      ("over", "beside", "plane")))
+                      ("over", "beside", "plane"), None))
     rows = []
-    for label, P, G, shapes, spacing, margin, cands in cases:
+    for label, P, G, shapes, spacing, margin, cands, ground in cases:
         row = {"case": label, "straight_m": float(np.linalg.norm(np.asarray(G) - P))}
         diss = [c for c in cands if c in ("over", "beside")] or ["over", "beside"]
         for method, fn in (("proposed", lambda: plan_path(P, G, shapes, spacing=spacing,
-                                                          margin=margin, candidates=cands)),
+                                                          margin=margin, candidates=cands,
+                                                          ground=ground)),
                            ("dissertation", lambda: plan_dissertation(P, G, shapes,
                                                                       spacing=spacing,
                                                                       candidates=diss)),
@@ -513,7 +561,8 @@ def fidelity_part(out: Path, s: dict) -> str:
     w418 = m["fig4_18"]["waits"][0] if m["fig4_18"]["waits"] else None
     asc, desc = f["ascending"], f["descending"]
     lengths_212 = ", ".join(f"{p['length_m']:.1f}" for p in plan["fig2_12"])
-    sph, stop = m["fig4_11_start0"], m["fig4_11_start0_stop"]
+    enl = s["figures"]["fig4_12_4_16"]
+    enl_stop, enl_sph = enl["Fig. 4.12, stop-and-go"], enl["Fig. 4.16, acceptance spheres"]
     lc = s["limit_cycles"]
     pc = s["planners"]["cases"]
 
@@ -536,6 +585,7 @@ def fidelity_part(out: Path, s: dict) -> str:
     ext213 = sum("failed" not in pc[f"fig2_13 start {i}"]["extended"] for i in range(3))
     d211 = pc["fig2_11 start 0"]["dissertation"]
     dc211 = next(iter(d211.get("candidates_m", {}).values()), {})
+    static = "(planned here for static covers only; the rules of the air run in ours)"
     fitted = "by construction: the building is fitted to these two lengths"
     rows = [
         ("Fig. 2.1, Eq. 2.10", "trajectories from inside and outside wind onto the cycle, "
@@ -544,17 +594,43 @@ def fidelity_part(out: Path, s: dict) -> str:
          f" from r = 1; turning {lc['cw']['mean_angular_rate_rad_per_unit_time']:+.3f} (cw) "
          f"and {lc['ccw']['mean_angular_rate_rad_per_unit_time']:+.3f} (ccw) rad per unit "
          "time", "prediction"),
+        ("Fig. 2.2(b), Sec. 2.2", "the rightmost aircraft avoids buildings A, B and C on "
+         "the way to the destination", "a drawing: all three avoided",
+         diss("fig2_2b start 0"),
+         f"the 2D limit-cycle method {lengths('fig2_2b start 0')[1]} ("
+         + ", ".join(f"{'ABC'[int(k)]} {v}" for k, v in
+                     pc["fig2_2b start 0"]["extended"].get("choice", {}).items())
+         + f", clearance {pc['fig2_2b start 0']['extended'].get('clearance_m', float('nan')):.2f}"
+         f" m); ray tracing {lengths('fig2_2b start 0')[0]} (clearance "
+         f"{pc['fig2_2b start 0']['proposed'].get('clearance_m', float('nan')):.2f} m, margin "
+         f"{s['figures']['fig2_2b']['margin_m']:g} m); `fig2_2b_methods.png`",
+         "prediction on chosen towers"),
+        ("Fig. 2.3, Sec. 2.3", "the extended method: the 2D plan A to B lifted by the angle "
+         "Psi to C", "a drawing", "-",
+         f"the 3D track's horizontal projection equals the 2D plan to "
+         f"{s['figures']['fig2_3']['extended']['track_vs_2d_plan_m']:.1e} m; it ends at "
+         f"z = {s['figures']['fig2_3']['extended']['end_altitude_m']:.2f} m (the goal's 70 m); "
+         "`fig2_3_extended.png`", "by construction (the method)"),
         ("Fig. 2.4, Sec. 2.4", "the extended method's beside path at mid-height is "
          "unsuitable; many paths are possible", "no number (a drawing)",
          diss("fig2_4 start 0"),
          f"extended (beside) {lengths('fig2_4 start 0')[1]}; ray tracing "
          f"{lengths('fig2_4 start 0')[0]} going {choice['fig2_4']}",
          "prediction on a chosen sphere"),
-        ("Fig. 2.5, Sec. 2.4", "going over may beat going beside", "no number (a drawing)",
-         diss("fig2_5 start 0"),
-         f"ray tracing {lengths('fig2_5 start 0')[0]} ({choice['fig2_5']}: the roof is below "
-         "the line here, so no cycle is needed) against the extended method's beside "
-         f"{lengths('fig2_5 start 0')[1]}", "prediction on a chosen building"),
+        ("Fig. 2.5, Sec. 2.4", "(a) the extended method goes round the side; (b) going "
+         "over may be better", "no number (a drawing)", diss("fig2_5 start 0"),
+         f"ray tracing {lengths('fig2_5 start 0')[0]} going {choice['fig2_5']} (the roof "
+         "1 m above the line) against the extended method's side path "
+         f"{lengths('fig2_5 start 0')[1]}; `fig2_5_methods.png`",
+         "prediction on a chosen building"),
+        ("Fig. 2.10, Sec. 2.5.2", "a cycle sized on the obstacle's centre leaves a huge gap; "
+         "sized on the chord, a slight one", "no number (a drawing)",
+         f"clearance {pc['fig2_4 start 0']['dissertation']['clearance_m']:.2f} m (the covers "
+         "are the margin)",
+         f"clearance {pc['fig2_4 start 0']['proposed']['clearance_m']:.2f} m (margin "
+         f"{s['figures']['fig2_4']['margin_m']:g} m) against the extended method's "
+         f"{pc['fig2_4 start 0']['extended']['clearance_m']:.2f} m (Fig. 2.4's sphere)",
+         "prediction on a chosen sphere"),
         ("Fig. 2.13, Sec. 2.6", "three paths round a long horizontal box (capsule cover)",
          "3 of 3 generated",
          "; ".join(diss(f"fig2_13 start {i}") for i in range(3)),
@@ -579,37 +655,63 @@ def fidelity_part(out: Path, s: dict) -> str:
          + ", ".join(lengths(f"fig2_12 start {i}", ("extended",))[0] for i in range(3)) + ")",
          "prediction on the fitted building"),
         ("Fig. 2.17, Sec. 2.7.3", "predicted collision position, head-on: turn right",
-         "(42, 52)", "-",
+         "(42, 52)", static,
          f"({con.get('obstacle_point', [float('nan')] * 2)[0]:.1f}, "
          f"{con.get('obstacle_point', [float('nan')] * 2)[1]:.1f}), rule "
          f"'{con.get('rule', '-')}'", "prediction on chosen traffic"),
         ("Figs. 4.5-4.7", "ascending 3D step: overshoot, axes arrive together",
-         "none; together", "-",
+         "none; together", "(no planning)",
          f"{max(a['overshoot_percent'] for a in asc['axes'].values()):.2f} %; settling "
          f"spread {asc['settling_spread_percent']:.1f} %", "prediction (controller designed "
          "by the text's rules)"),
-        ("Figs. 4.8-4.10", "descending 3D step", "none; together", "-",
+        ("Figs. 4.8-4.10", "descending 3D step", "none; together", "(no planning)",
          f"{max(a['overshoot_percent'] for a in desc['axes'].values()):.2f} %; spread "
          f"{desc['settling_spread_percent']:.1f} %", "prediction"),
-        ("Fig. 4.11", "three starts reach the goal through the waypoints", "3 of 3", "-",
+        ("Fig. 4.11", "three starts reach the goal through the waypoints", "3 of 3",
+         f"{sum(m[f'fig4_11_start{i}_dissertation']['reached'] for i in range(3))} of 3, "
+         "arrivals " + ", ".join(f"{m[f'fig4_11_start{i}_dissertation']['arrival_time_s']:.1f}"
+                                 for i in range(3)) + " s" + "".join(
+             f"; start {i} enters the {c['obstacle'].split('(')[-1].rstrip(')').lower()} "
+             f"{c['depth_m']:.2f} m deep for {c['end_s'] - c['start_s']:.1f} s"
+             for i in range(3) for c in m[f"fig4_11_start{i}_dissertation"]["collisions"]),
          f"{sum(m[f'fig4_11_start{i}']['reached'] for i in range(3))} of 3, arrivals "
          + ", ".join(f"{m[f'fig4_11_start{i}']['arrival_time_s']:.1f}" for i in range(3))
          + " s", "prediction"),
-        ("Figs. 4.12-4.17", "acceptance spheres remove the stop-and-go",
-         "smoother, faster (no figure)", "-",
-         f"speed variation {sph['speed_variation']:.3f} (spheres) against "
-         f"{stop['speed_variation']:.3f} (stop); arrival {sph['arrival_time_s']:.1f} s "
-         f"against {stop['arrival_time_s'] or float('nan'):.1f} s", "prediction"),
-        ("Figs. 4.18-4.21, Sec. 4.5", "wait for crossing traffic: start, duration",
-         "about 20 s, about 20 s", "-",
-         f"{w418['start_s']:.1f} s, {w418['duration_s']:.1f} s" if w418 else "no wait",
-         "traffic chosen for the published wait"),
-        ("Figs. 4.18-4.21, Sec. 4.5", "where the vehicle waits", "(43, 58, 61)", "-",
-         "(" + ", ".join(f"{v:.1f}" for v in w418["position_m"]) + ") m, "
+        ("Figs. 4.12-4.13, 4.15-4.17", "acceptance spheres remove the stop-and-go, every "
+         "start", "smoother, faster (no number)", "-",
+         "; ".join(f"start {i}: speed variation {m[f'fig4_11_start{i}']['speed_variation']:.3f}"
+                   f" (spheres) against {m[f'fig4_11_start{i}_stop']['speed_variation']:.3f} "
+                   f"(stop), arrival {m[f'fig4_11_start{i}']['arrival_time_s']:.1f} s against "
+                   f"{m[f'fig4_11_start{i}_stop']['arrival_time_s'] or float('nan'):.1f} s"
+                   for i in range(3)), "prediction"),
+        ("Figs. 4.12 and 4.16", "enlarged: stop-and-go throttles down at every waypoint; "
+         "the spheres pass them less closely", "no number (two drawings)", "-",
+         f"closest approach to the waypoints (median) {enl_stop['median_m']:.3f} m (stop) "
+         f"against {enl_sph['median_m']:.3f} m (spheres); the speed there "
+         f"{enl_stop['speed_min_m_s']:.2f}-{enl_stop['speed_max_m_s']:.2f} m/s against "
+         f"{enl_sph['speed_min_m_s']:.2f}-{enl_sph['speed_max_m_s']:.2f} m/s; "
+         "`fig4_12_4_16_enlarged.png`", "prediction"),
+        ("Figs. 4.18-4.21, Sec. 4.5", "wait for crossing traffic (acceptance spheres): start, "
+         "duration", "about 20 s, about 20 s", static,
+         f"{w418['start_s']:.1f} s, {w418['duration_s']:.1f} s; in cruise mode "
+         + ("no wait (the vehicle passes ahead of the obstacle, "
+            f"{min(m['fig4_18_cruise']['min_separation_m'].values()):.2f} m clear)"
+            if not m["fig4_18_cruise"]["waits"] else
+            f"{m['fig4_18_cruise']['waits'][0]['start_s']:.1f} s, "
+            f"{m['fig4_18_cruise']['waits'][0]['duration_s']:.1f} s")
+         if w418 else "no wait",
+         "traffic and sphere radius chosen for the published wait"),
+        ("Figs. 4.18-4.21, Sec. 4.5", "the predicted position of a collision, where the "
+         "vehicle waits", "(43, 58, 61)", static,
+         "predicted collision (the obstacle's centre at contact, as Fig. 2.17's) ("
+         + ", ".join(f"{v:.1f}" for v in w418["predicted_collision_m"]) + ") m, "
+         f"{float(np.linalg.norm(np.array(w418['predicted_collision_m']) - (43, 58, 61))):.1f}"
+         " m away; the vehicle holds short of it on its path at ("
+         + ", ".join(f"{v:.1f}" for v in w418["position_m"]) + ") m, "
          f"{float(np.linalg.norm(np.array(w418['position_m']) - (43, 58, 61))):.1f} m away "
          "(the straight path passes 5.5 m from the published point)" if w418 else "-",
-         "prediction"),
-        ("Figs. 4.18-4.21", "reaches the destination (80, 30, 50)", "yes", "-",
+         "traffic chosen for the published point"),
+        ("Figs. 4.18-4.21", "reaches the destination (80, 30, 50)", "yes", static,
          f"{m['fig4_18']['reached']}, at {m['fig4_18']['arrival_time_s']:.1f} s", "prediction"),
     ]
     lines = ["# The dissertation's simulated figures: published and reproduced", "",

@@ -74,7 +74,7 @@ def test_fig_2_11_both_candidates_and_the_rules_choice():
 
 
 def _chapter_cases():
-    for name in ("fig2_4", "fig2_5", "fig2_11", "fig2_12", "fig2_13"):
+    for name in ("fig2_2b", "fig2_4", "fig2_5", "fig2_11", "fig2_12", "fig2_13"):
         sc = load_scenario(name)
         for s in sc.starts:
             yield s, sc.goal, sc.shapes, sc.spacing, sc.margin, sc.candidates
@@ -132,4 +132,25 @@ def test_the_dissertation_method_refuses_moving_obstacles_by_name(tmp_path, caps
                  "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert "moving obstacles" in err and 'method = "enhanced"' in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_mission_method_from_the_command_line(tmp_path, capsys):
+    """``toolbox mission --method dissertation`` flies the text's plan (its
+    summary says so, the planned length is the text's method's); with moving
+    obstacles the method is refused before anything is written."""
+    from toolbox.cli import main
+
+    assert main(["mission", "--scenario", "fig4_11", "--method", "dissertation",
+                 "--stop-time", "2", "--out", str(tmp_path / "m")]) == 0
+    s = json.loads((tmp_path / "m" / "summary.json").read_text())
+    sc = load_scenario("fig4_11")
+    want = plan_dissertation(sc.starts[0], sc.goal, sc.shapes, spacing=sc.spacing,
+                             candidates=sc.candidates)
+    assert s["planner_method"] == "dissertation"
+    assert s["path_length_planned_m"] == pytest.approx(want.length, abs=1e-9)
+    capsys.readouterr()
+    assert main(["mission", "--scenario", "fig4_18", "--method", "dissertation",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "moving obstacles" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()

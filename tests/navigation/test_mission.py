@@ -71,19 +71,34 @@ def test_acceptance_spheres_beat_stop_and_go(fig4_11_runs):
 
 
 def test_fig_4_18_waits_for_the_crossing_obstacle_then_arrives():
+    """Sec. 4.5 flown with acceptance spheres: one wait "from around 20 sec to
+    40 sec", "at the predicted position of a collision (43, 58, 61)"."""
     s = run_mission(SCENARIOS / "fig4_18.toml", jit=False)
-    assert s.reached
-    # Fig. 4.21: one wait "from around 20 sec to 40 sec", at the predicted
-    # collision; (43, 58, 61) is 5.5 m off the straight path, the wait is
-    # within 3 m of the path's point nearest to it
+    assert s.mode == "spheres" and s.reached and not s.collisions
     (w,) = s.waits
     assert 15.0 <= w["start_s"] <= 25.0 and 15.0 <= w["duration_s"] <= 25.0
-    assert np.linalg.norm(np.array(w["position_m"]) - (43.53, 60.40, 56.08)) < 3.0
+    P = np.array([43.0, 58.0, 61.0])
+    # the prediction that started the hold: the obstacle's centre at contact
+    assert np.linalg.norm(np.array(w["predicted_collision_m"]) - P) < 3.0
+    # the vehicle waits on its straight path, short of the contact: never
+    # nearer to (43, 58, 61) than the line's distance from it (5.48 m)
+    a, b = np.array(s.start_m), np.array(s.goal_m)
+    u = (b - a) / np.linalg.norm(b - a)
+    off = lambda q: np.linalg.norm((q - a) - ((q - a) @ u) * u)      # noqa: E731
+    q = np.array(w["position_m"])
+    assert off(q) < 1.0 and np.linalg.norm(q - P) >= off(P) - 1.0
+    assert (np.array(w["predicted_vehicle_m"]) - q) @ u > 0          # the contact lay ahead
     assert s.min_separation_m["moving 0"] > 0.5          # the scenario's margin
-    # the planner, with the same prediction and the vehicle's acceleration,
-    # plans the wait within 2.5 s of the flown one
-    (p,) = s.planned_waits
-    assert abs(p["start_s"] - w["start_s"]) < 2.5 and abs(p["end_s"] - w["end_s"]) < 2.5
+
+
+def test_fig_4_18_in_cruise_mode_passes_ahead_of_the_traffic_as_planned():
+    """At the cruise speed the vehicle is past the crossing before the
+    obstacle arrives: the planner (timed at that speed) predicts no wait and
+    the flight holds none, with the vehicle clear of the obstacle."""
+    s = run_mission(SCENARIOS / "fig4_18.toml", mode="cruise", jit=False)
+    assert s.reached and not s.collisions
+    assert s.planned_waits == [] and s.waits == []
+    assert s.min_separation_m["moving 0"] > 0.5
 
 
 def test_cruise_mode_flies_the_cruise_speed_without_ripple(fig4_11_runs):

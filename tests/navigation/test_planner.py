@@ -189,8 +189,10 @@ def test_head_on_encounter_turns_right_and_clears():
 
 def test_crossing_obstacle_makes_the_vehicle_wait_then_go():
     sc = load_scenario(SCENARIOS / "fig4_18.toml")
+    # at 1.2 m/s the vehicle meets the crossing traffic (at the scenario's
+    # 1.9 m/s it passes ahead of it)
     path = plan_path(sc.starts[0], sc.goal, (), spacing=sc.spacing, margin=sc.margin,
-                     moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius,
+                     moving=sc.moving, speed=1.2, uav_radius=sc.uav_radius,
                      accel=sc.accel)
     assert [c["rule"] for c in path.conflicts] == ["wait"]
     assert path.conflicts[0]["angle_deg"] < 90
@@ -346,7 +348,13 @@ def test_fig_2_5_going_over_beats_the_extended_methods_side_path():
     side = plan_extended(sc.starts[0], sc.goal, sc.shapes, spacing=sc.spacing,
                          margin=sc.margin)
     straight = float(np.linalg.norm(sc.goal - sc.starts[0]))
-    assert over.length == pytest.approx(straight, rel=1e-3)        # over the roof
+    roof = sc.obstacles[0].base_center[2] + sc.obstacles[0].height
+    # the line runs under the roof (Fig. 2.5(b)): the kept path is a cycle over
+    # it, clearing the roof by the margin, a little longer than the line
+    x = sc.starts[0] + (sc.goal - sc.starts[0]) * 0.5
+    assert x[2] < roof
+    assert over.choice == {0: "over"} and over.waypoints[:, 2].max() >= roof + sc.margin
+    assert over.length < 1.03 * straight and over.clearance >= sc.margin * (1 - 1e-9)
     assert side.length > 1.15 * straight and side.clearance > sc.margin
 
 
@@ -401,3 +409,25 @@ def test_the_limit_cycle_of_eq_2_10_has_its_analytic_radius_and_sense():
             np.testing.assert_allclose(np.hypot(q[:, 0], q[:, 1]), r, rtol=1e-9)
             ang = np.unwrap(np.arctan2(q[:, 1], q[:, 0]))
             np.testing.assert_allclose(ang - ang[0], -s * t, atol=1e-9)
+
+
+def test_no_detour_goes_under_the_ground():
+    """A tower standing on the ground, its centre high above a low line: the
+    plane through the line and the centre passes below the line, away from
+    the centre, through the earth (z < 0) unless the ground is given; with
+    it that candidate is refused and the error names the ground. A scenario's
+    [planner] ground is 0 m by default."""
+    from toolbox.navigation.geometry import Cylinder
+    from toolbox.navigation.planner import plan_static
+
+    tower = [Cylinder((50.0, 3.0, 0.0), 8.0, 120.0)]
+    args = dict(spacing=1.0, margin=2.0, candidates=("plane",), baseline=False)
+    under = plan_static((0, 0, 5.0), (100, 0, 5.0), tower, **args)
+    assert under.waypoints[:, 2].min() < 0.0
+    with pytest.raises(PlanningError, match=r"below the ground \(z = 0 m\)"):
+        plan_static((0, 0, 5.0), (100, 0, 5.0), tower, ground=0.0, **args)
+    with pytest.raises(PlanningError, match="the start .* is below the ground"):
+        plan_static((0, 0, -1.0), (100, 0, 5.0), tower, ground=0.0)
+    path = plan_static((0, 0, 5.0), (100, 0, 5.0), tower, ground=0.0, spacing=1.0, margin=2.0)
+    assert path.waypoints[:, 2].min() >= 0.0 + 2.0 - 1e-9       # the ground plus the margin
+    assert load_scenario(SCENARIOS / "fig2_2b.toml").ground == 0.0

@@ -31,6 +31,9 @@ def add_parser(sub) -> None:
     mi.add_argument("--mode", choices=MODES,
                     help="spheres (acceptance spheres), stop (stop-and-go) or cruise (a target "
                          "moving along the path at --speed)")
+    mi.add_argument("--method", choices=METHODS,
+                    help="the planner: enhanced or dissertation; default: the scenario's "
+                         "[planner] method")
     mi.add_argument("--speed", type=float, help="cruise speed, m/s")
     mi.add_argument("--radius", type=float, help="acceptance-sphere radius, m")
     mi.add_argument("--start-index", type=int, help="which start of the scenario")
@@ -58,7 +61,8 @@ def _mission(args) -> int:
     from toolbox.navigation.mission import run_mission
 
     s = run_mission(args.scenario, controller=args.controller, plant=args.plant, out=args.out,
-                    progress=_progress(args), mode=args.mode, radius=args.radius,
+                    progress=_progress(args), method=args.method, mode=args.mode,
+                    radius=args.radius,
                     start_index=args.start_index, cruise_speed=args.speed,
                     stop_time=args.stop_time)
     print(f"{s.scenario}: reached {s.reached}, arrival {_num(s.arrival_time_s, '.1f')}"

@@ -209,13 +209,15 @@ def plan_path(start, goal, obstacles: Sequence = (), *, spacing: float = 1.0,
               speed: float | None = None, uav_radius: float = 0.5,
               accel: float | None = None,
               horizon: float | None = None, candidates: Sequence[str] = CANDIDATES,
-              max_rounds: int = 12, max_steps: int | None = None) -> Path:
+              max_rounds: int = 12, max_steps: int | None = None,
+              ground: float | None = None) -> Path:
     """Plan from ``start`` to ``goal`` (m) around static ``obstacles`` and,
     with ``speed`` (m/s), around ``moving`` obstacles.
 
     ``accel`` (m/s², default: none) times the path with the vehicle
     starting from rest and after every wait reaching ``speed`` at that
-    acceleration, as a controller flies it.
+    acceleration, as a controller flies it. ``ground`` (m, or None) as
+    :func:`~toolbox.navigation.planner.plan_static`.
 
     Returns a :class:`Path`; with moving obstacles it has ``times`` (s),
     ``waits`` as ``(t_start, t_end, position)`` and ``conflicts``, one entry
@@ -224,7 +226,7 @@ def plan_path(start, goal, obstacles: Sequence = (), *, spacing: float = 1.0,
     moving = list(moving)
     if not moving:
         return plan_static(start, goal, obstacles, spacing=spacing, margin=margin,
-                           candidates=candidates, max_steps=max_steps)
+                           candidates=candidates, max_steps=max_steps, ground=ground)
     if speed is None or not (math.isfinite(speed) and speed > 0):
         raise PlanningError("moving obstacles need the vehicle's speed (m/s, > 0) to predict "
                             "collisions: pass speed=")
@@ -240,7 +242,8 @@ def plan_path(start, goal, obstacles: Sequence = (), *, spacing: float = 1.0,
     for _ in range(max_rounds):
         path = plan_static(start, goal, static + virtual, spacing=spacing, margin=margin,
                            candidates=candidates, forced=forced, max_steps=max_steps,
-                           soft=range(len(static), len(static) + len(virtual)))
+                           soft=range(len(static), len(static) + len(virtual)),
+                           ground=ground)
         pts = path.waypoints
         hold_list = [h for h in holds if h[0] < len(pts) - 1]
         P, times, src = timed_path(pts, speed, hold_list, accel)

@@ -10,11 +10,15 @@ the plant integrates 10 RK4 steps of 1 ms in each.
 
 :func:`run_mission` returns (and writes) ``summary.json`` with ``reached``,
 ``arrival_time_s``, ``path_length_flown_m``, the tracking error RMS and max
-against the planned path, ``min_separation_m`` to every obstacle and moving
+against the planned path, how close it came to each waypoint
+(``waypoint_miss_median_m``, ``waypoint_miss_max_m``: the acceptance
+spheres pass them less closely, Fig. 4.16), ``min_separation_m`` to every obstacle and moving
 obstacle, the speed variation (std / mean of the speed while flying),
 ``speed_cruise_m_s`` and ``speed_ripple`` (mean, and std / mean, over the
 middle half of the flight, waits left out), ``wait_intervals``, ``waits``
-(start, end, duration, where) and the planner's ``planned_waits``, and
+(start, end, duration, where, and the predicted collision that started it:
+``predicted_collision_m``, the obstacle's centre, and ``predicted_vehicle_m``)
+and the planner's ``planned_waits``, and
 ``real_time_factor``; CSVs, a 3D plot, and the position and velocity plots
 of the dissertation (with moving obstacles, Figs. 4.19-4.21 in
 ``mission_traffic.png``).
@@ -68,17 +72,23 @@ def mission_settings(sc, overrides=None) -> MissionSettings:
 
 
 def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
-                  jit: bool = True):
-    """The mission diagram and the planned path."""
+                  jit: bool = True, method: str | None = None):
+    """The mission diagram and the planned path; ``method`` (``enhanced``
+    or ``dissertation``, the scenario's ``[planner] method`` by default)
+    plans it (:func:`toolbox.navigation.study.plan_start`)."""
     from toolbox.control import make_controller
     from toolbox.core import closed_loop
+    from toolbox.navigation.study import plan_start
     from toolbox.plants import make_plant, model_kind
 
     start = sc.starts[cfg.start_index]
-    path = plan_path(start, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
-                     moving=sc.moving, speed=sc.speed or cfg.cruise_speed,
-                     uav_radius=sc.uav_radius, horizon=sc.horizon, candidates=sc.candidates,
-                     accel=sc.accel)
+    if (method or sc.method) == "enhanced":
+        path = plan_path(start, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
+                         moving=sc.moving, speed=sc.speed or cfg.cruise_speed,
+                         uav_radius=sc.uav_radius, horizon=sc.horizon,
+                         candidates=sc.candidates, accel=sc.accel, ground=sc.ground)
+    else:
+        path = plan_start(sc, start, method)
     ctrl = make_controller(controller, jit=jit)
     T = ctrl.sample_period
     kind = model_kind("quadrotor")
@@ -91,7 +101,7 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
                             horizon=sc.horizon if sc.horizon is not None else 15.0,
                             replan={"goal": sc.goal, "obstacles": sc.shapes,
                                     "spacing": sc.spacing, "margin": sc.margin,
-                                    "candidates": sc.candidates})
+                                    "candidates": sc.candidates, "ground": sc.ground})
     d = closed_loop(f"mission_{sc.name}", plant_block, ctrl,
                     measure={s: s for s in kind.measured}, actuate={i: i for i in kind.inputs},
                     inputs={"ctrl.ref": (seq, "ref")})
@@ -135,6 +145,7 @@ class MissionResult:
     controller: str
     plant: str
     mode: str
+    planner_method: str
     cruise_speed_m_s: float
     acceptance_radius_m: float
     start_m: list
@@ -146,6 +157,8 @@ class MissionResult:
     path_length_flown_m: float
     tracking_error_rms_m: float
     tracking_error_max_m: float
+    waypoint_miss_median_m: float   # how close the flight came to each waypoint it
+    waypoint_miss_max_m: float      # passed (not the goal: the arrival radius)
     min_separation_m: dict
     speed_mean_m_s: float
     speed_variation: float | None
@@ -167,13 +180,14 @@ class MissionResult:
 
 def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
                 out: Path | None = None, progress: bool = False, jit: bool = True,
-                **overrides) -> MissionResult:
+                method: str | None = None, **overrides) -> MissionResult:
     """Fly a scenario's mission; see the module docs for the figures.
-    ``jit`` compiles the CasADi blocks to machine code (module docs)."""
+    ``jit`` compiles the CasADi blocks to machine code (module docs);
+    ``method`` names the planner (:func:`build_mission`)."""
     sc = load_scenario(scenario)
     cfg = mission_settings(sc, overrides)
     d, path, T = build_mission(sc, cfg, controller=controller, plant=plant,
-                               jit=jit)
+                               jit=jit, method=method)
     goal = sc.goal
     arrival_r = cfg.arrival_radius
     tick = {"k": 0}
@@ -199,6 +213,11 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
     flown = float(np.linalg.norm(np.diff(pos[:upto], axis=0), axis=1).sum())
     wp = path.waypoints
     track = _polyline_distances(pos[:upto:5], wp)
+    # how close the flight came to each waypoint it passed (those before the
+    # one nearest to where it ended), in blocks: bounded memory
+    last = min(int(np.argmin(np.linalg.norm(wp - pos[upto - 1], axis=1))), len(wp) - 1)
+    miss = np.concatenate([_polyline_distances(wp[i:min(i + 8, last)], pos[:upto])
+                           for i in range(1, last, 8)]) if last > 1 else np.zeros(1)
     speed = np.linalg.norm(vel, axis=1)
     holding = res["seq.holding"].astype(bool)
     moving_mask = (~holding[:upto]) & (t[:upto] > 1.0)
@@ -215,12 +234,19 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
     mid = (t >= 0.25 * t_end) & (t <= 0.75 * t_end) & ~holding
     sm = speed[mid]
     waits = []
+    onsets = d.blocks["seq"].holds
     for a, b in _intervals(t, holding):
         m = (t >= a) & (t <= b)
-        waits.append({"start_s": a, "end_s": b, "duration_s": b - a,
-                      "position_m": pos[m].mean(axis=0).tolist()})
+        w = {"start_s": a, "end_s": b, "duration_s": b - a,
+             "position_m": pos[m].mean(axis=0).tolist()}
+        if onsets:           # the prediction that started it (the hold's first sample)
+            _, c = min(onsets, key=lambda h: abs(h[0] - a))
+            w["predicted_collision_m"] = [float(v) for v in c.obstacle_point]
+            w["predicted_vehicle_m"] = [float(v) for v in c.point]
+        waits.append(w)
     summary = MissionResult(
         scenario=sc.name, controller=controller, plant=plant, mode=cfg.mode,
+        planner_method=method or sc.method,
         cruise_speed_m_s=cfg.cruise_speed, acceptance_radius_m=cfg.radius,
         start_m=wp[0].tolist(), goal_m=goal.tolist(),
         reached=bool(dist_goal[-1] < arrival_r),
@@ -230,6 +256,7 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         path_length_flown_m=flown,
         tracking_error_rms_m=float(np.sqrt(np.mean(track ** 2))),
         tracking_error_max_m=float(track.max()),
+        waypoint_miss_median_m=float(np.median(miss)), waypoint_miss_max_m=float(miss.max()),
         min_separation_m={**sep_static, **sep_moving},
         speed_mean_m_s=float(sp.mean()) if len(sp) else 0.0,
         speed_variation=float(sp.std() / sp.mean()) if len(sp) and sp.mean() > 0 else None,

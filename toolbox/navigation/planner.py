@@ -24,6 +24,9 @@ covers keeps the polyline's chords (which cut inside a circle) off them; and
 the extended limit-cycle method's path (Sec. 2.3) is planned too and kept
 where it is shorter, so this planner is never longer than the method it
 improves on (``planners.md`` of the demo checks it on every scenario).
+With a ``ground`` (m, a scenario's ``[planner] ground``, 0 by default there)
+no candidate goes below it by less than the margin: an inclined plane may
+otherwise pass under a building's base, through the earth.
 
 In each plane the circle is centred at the midpoint M of the chord Ia-Ib of
 the line through the grown obstacle (Sec. 2.5.2) and its radius is the
@@ -343,7 +346,8 @@ def check_request(start, goal, spacing: float):
 def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                 margin: float = 0.5, candidates: Sequence[str] = CANDIDATES,
                 forced: dict | None = None, max_steps: int | None = None,
-                lookahead: int = 2, soft=(), baseline: bool = True) -> Path:
+                lookahead: int = 2, soft=(), baseline: bool = True,
+                ground: float | None = None) -> Path:
     """Plan among static obstacles (see the module docs); ``forced`` maps an
     obstacle index to the only candidate allowed for it. The candidates'
     whole paths are compared for the first ``lookahead`` obstacles met;
@@ -356,7 +360,9 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
     margin (``choice`` then names ``extended`` for each obstacle it went
     round), so the planner is never longer than the method it improves on;
     not with ``forced`` or ``soft`` obstacles (the rules of the air decide
-    there), nor among more than :data:`BASELINE_MAX` obstacles."""
+    there), nor among more than :data:`BASELINE_MAX` obstacles. ``ground``
+    (m, or None: no ground): no detour comes nearer to it than the margin
+    (nor below the start or the goal, where they are lower)."""
     wall = time.perf_counter()
     start, goal = check_request(start, goal, spacing)
     if not (math.isfinite(margin) and margin >= 0):
@@ -366,6 +372,13 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
         raise PlanningError(f"unknown candidates {bad}: use some of {', '.join(CANDIDATES)}")
     obstacles = list(obstacles)
     soft = frozenset(soft)
+    floor = -math.inf
+    if ground is not None:
+        for name, q in (("start", start), ("goal", goal)):
+            if q[2] < ground:
+                raise PlanningError(f"the {name} {tuple(np.round(q, 3))} is below the ground "
+                                    f"(z = {ground:g} m): raise it or lower the ground")
+        floor = min(ground + margin, start[2], goal[2]) - 1e-9
     # the limit cycles run on the obstacles grown by the margin and by the sag of
     # a chord of one spacing on the grown circle (s^2 / 8R), and candidates may
     # not come closer than the margin itself to any obstacle: the waypoints'
@@ -425,7 +438,8 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
             state["steps"] += len(seg)
             if state["steps"] > limit:
                 raise PlanningError(f"the goal was not reached within {limit} steps")
-            if _enters([P] + seg, keep_out, exclude=soft, index=index):
+            if _enters([P] + seg, keep_out, exclude=soft, index=index) or \
+                    min(q[2] for q in seg) < floor:
                 continue
             bound = path_length(np.vstack([P] + seg)) + float(np.linalg.norm(goal - seg[-1]))
             segs.append((bound, frame[0], seg))
@@ -451,8 +465,9 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
         if k not in record:
             record[k] = lengths
         if best is None:
+            under = "" if ground is None else f" or going below the ground (z = {ground:g} m)"
             raise PlanningError(f"no candidate ({', '.join(names)}) gets around obstacle {k} "
-                                "without entering another obstacle")
+                                f"without entering another obstacle{under}")
         return best[1], best[2]
 
     compare = baseline and not forced and not soft and len(obstacles) <= BASELINE_MAX

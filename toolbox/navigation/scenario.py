@@ -3,7 +3,7 @@
 ::
 
     [scenario]                # name, description, source
-    [planner]                 # spacing (m), margin (m), candidates, method
+    [planner]                 # spacing (m), margin (m), candidates, method, ground (m)
     start = [x, y, z]         # or starts = [[...], ...] for several runs
     goal = [x, y, z]
     [[obstacles]]             # type = "sphere" | "cylinder" | "capsule" | "box"
@@ -85,7 +85,10 @@ SCHEMA = config.Table({
                                     default=lambda: list(CANDIDATES)),
         "method": config.Text(METHODS, default="enhanced",
                               doc="enhanced (toolbox.navigation.plan_static) or dissertation "
-                                  "(Sec. 2.5.2 as written: plan_dissertation)")},
+                                  "(Sec. 2.5.2 as written: plan_dissertation)"),
+        "ground": config.Number("m", default=0.0,
+                                doc="the ground's height: no detour goes below it (by the "
+                                    "margin)")},
         default=dict),
     "start": config.Vector(3, "m", default=None),
     "starts": config.ListOf(_POINT, min_len=1, default=None),
@@ -122,6 +125,7 @@ class Scenario:
     source: str = ""
     mission: dict = field(default_factory=dict)   # the keys the file gives
     method: str = "enhanced"
+    ground: float | None = 0.0    # m
 
 
 def load_scenario(file) -> Scenario:
@@ -174,4 +178,4 @@ def load_scenario(file) -> Scenario:
                     obstacles, shapes, moving, planner["spacing"], planner["margin"],
                     tuple(planner["candidates"]), dyn["speed"], dyn["uav_radius"],
                     dyn["horizon"], dyn["accel"], meta["description"], meta["source"],
-                    data["mission"], planner["method"])
+                    data["mission"], planner["method"], planner["ground"])

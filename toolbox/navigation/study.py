@@ -62,7 +62,8 @@ def plan_start(sc, start, method: str | None = None):
     if method == "enhanced":
         return plan_path(start, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
                          moving=sc.moving, speed=sc.speed, uav_radius=sc.uav_radius,
-                         horizon=sc.horizon, candidates=sc.candidates, accel=sc.accel)
+                         horizon=sc.horizon, candidates=sc.candidates, accel=sc.accel,
+                         ground=sc.ground)
     if sc.moving:
         raise PlanningError(f"scenario '{sc.name}' has moving obstacles: the dissertation's "
                             "method is planned here around static covers only; use "

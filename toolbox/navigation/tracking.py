@@ -27,7 +27,11 @@ on the right); with ``replan`` (a mapping of the planner's settings and
 contact predicted within the horizon on the waypoints still ahead (traffic
 the plan did not know, or that is not where it was predicted) re-plans from
 the vehicle's position with the obstacles where they are now, at most once
-a second, and flies the new path (``replans`` counts them).
+a second, and flies the new path (``replans`` counts them). ``holds``
+keeps, for every hold, its time and the prediction that started it (a
+:class:`~toolbox.navigation.dynamic.Contact`: where the vehicle and the
+obstacle's centre would have met, Sec. 4.5's "predicted position of a
+collision").
 
 :class:`MovingObstacles` is a source block for moving spheres.
 """
@@ -97,6 +101,7 @@ class WaypointSequencer(Block):
         self.waypoints = self._planned = wp
         self.replan = dict(replan) if replan else None
         self.replans = []                # (time, waypoints) of the in-flight re-plans
+        self.holds = []                  # (time, Contact) that started each hold
         self.radius, self.mode, self.tol = float(radius), mode, float(stop_tolerance)
         self.moving = list(moving)
         self.speed, self.rp, self.margin, self.horizon = speed, uav_radius, margin, horizon
@@ -119,6 +124,7 @@ class WaypointSequencer(Block):
     def _start(self, t0):
         self._set_path(self._planned)
         self.replans = []
+        self.holds = []
         self._last_replan = -math.inf
         self.k = 1 if len(self.waypoints) > 1 else 0
         self.hold_at = None
@@ -187,23 +193,25 @@ class WaypointSequencer(Block):
         j = int(np.argmin(dist))
         return float(S[lo + j] + f[j] * (S[lo + j + 1] - S[lo + j]))
 
-    def _conflict(self, p, k, u, grow: float = 0.0, slow: float = 1.0) -> bool:
-        """Would flying on from ``p`` through the waypoints from ``k`` at
-        ``speed`` (times ``slow``) meet a moving obstacle (radius grown by
+    def _conflict(self, p, k, u, grow: float = 0.0, slow: float = 1.0):
+        """The first contact (:class:`Contact`, times from now) that flying
+        on from ``p`` through the waypoints from ``k`` at ``speed`` (times
+        ``slow``) would have with a moving obstacle (radius grown by
         ``margin + grow``) within ``horizon`` s, the headings within 90
-        degrees? The planner's prediction (:func:`predict_contacts`), from
-        the obstacles' positions and velocities now."""
+        degrees; None if there is none. The planner's prediction
+        (:func:`predict_contacts`), from the obstacles' positions and
+        velocities now."""
         pts = np.vstack([p, self.waypoints[k:]])
         seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         keep = np.concatenate([[True], seg > 1e-9])
         pts = pts[keep]
         if len(pts) < 2:
-            return False
+            return None
         times = timestamps(pts, self.speed * slow)
         radii = [self.rp + ob.radius + self.margin + grow for ob in self.moving]
         contacts = predict_contacts(pts, times, u["obstacles_pos"], u["obstacles_vel"], radii,
                                     self.horizon)
-        return any(c.rule == "wait" for c in contacts)
+        return next((c for c in contacts if c.rule == "wait"), None)
 
     def _next_index(self, p) -> int:
         k, last = self.k, len(self.waypoints) - 1
@@ -213,12 +221,12 @@ class WaypointSequencer(Block):
         return k
 
     def _decide(self, u):
-        """(index, hold position or None, the cruise target's next arc length)
-        from the state and the inputs, with no side effect: the outputs and
-        the advance share it."""
+        """(position, index, hold position or None, the cruise target's next
+        arc length, the contact that holds or None) from the state and the
+        inputs, with no side effect: the outputs and the advance share it."""
         p = np.asarray(u["pos"], float)
         k = self._next_index(p)
-        hold = None
+        hold = contact = None
         s_next = self.s_ref
         if self.mode == "cruise":
             s_veh = self._project(p)
@@ -235,12 +243,15 @@ class WaypointSequencer(Block):
             grow = self.release_extra if held else 0.0
             # released only when clear at the cruise speed and at half of it (the
             # vehicle accelerates from rest, slower than predicted)
-            if self._conflict(p, k, u, grow) or (held and self._conflict(p, k, u, grow, 0.5)):
+            contact = self._conflict(p, k, u, grow)
+            if contact is None and held:
+                contact = self._conflict(p, k, u, grow, 0.5)
+            if contact is not None:
                 hold = self.hold_at if held else p.copy()
-        return p, k, hold, s_next
+        return p, k, hold, s_next, contact
 
     def _output(self, t, u):
-        p, k, hold, _ = self._decide(u)
+        p, k, hold, _, _ = self._decide(u)
         if hold is not None:
             ref = hold
         elif self.mode == "cruise":
@@ -253,7 +264,9 @@ class WaypointSequencer(Block):
                 "done": bool(done)}
 
     def _advance(self, t, dt, u):
-        p, self.k, hold, s_next = self._decide(u)
+        p, self.k, hold, s_next, contact = self._decide(u)
+        if hold is not None and self.hold_at is None:
+            self.holds.append((float(t), contact))
         if self.replan and self.moving and hold is None and t - self._last_replan >= 1.0 \
                 and self._head_on_ahead(p, self.k, u):
             self._last_replan = t
