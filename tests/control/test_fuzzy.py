@@ -144,3 +144,70 @@ def test_where_no_rule_fires_the_output_is_the_default():
     uu, mu = np.linspace(-1, 1, 200001), mod.aggregate(-0.3, -0.1, np.linspace(-1, 1, 200001))
     assert mod(-0.3, -0.1) == pytest.approx(np.trapezoid(uu * mu, uu) / np.trapezoid(mu, uu),
                                             abs=1e-8)
+
+
+def _edge_points():
+    """Random points, the sets' peaks and feet on a grid (every pair of
+    active sets and every boundary between them), the universe's edges and
+    saturated inputs beyond them."""
+    grid = np.concatenate([np.arange(-3, 4) / 3, np.arange(-5, 6, 2) / 6, [-1.7, 1.7, -50, 50]])
+    E, D = np.meshgrid(grid, grid)
+    rnd = RNG.uniform(-1.4, 1.4, (2, 5000))
+    return np.concatenate([E.ravel(), rnd[0]]), np.concatenate([D.ravel(), rnd[1]])
+
+
+def test_the_active_set_form_equals_the_exact_centroid_of_all_rules(module):
+    """The four firing rules and the three output sets they clip give the
+    centroid of all 49 rules (the general path: breakpoints and trapezoid
+    sums over the whole aggregate), numpy and CasADi, to 1e-12."""
+    import casadi as ca
+
+    assert module._band == (-3, 1, 1)               # Table 4.1: clamp(i + j - 3)
+    e, de = _edge_points()
+    oracle = module._general(module.strengths(e, de))
+    np.testing.assert_allclose(module(e, de), oracle, rtol=0, atol=1e-12)
+    es, ds = ca.SX.sym("e"), ca.SX.sym("de")
+    active = ca.Function("a", [es, ds], [module.casadi(es, ds, form="active")])
+    full = ca.Function("f", [es, ds], [module.casadi(es, ds, form="full")])
+    got = np.array(active.map(len(e))(e, de)).ravel()
+    np.testing.assert_allclose(got, oracle, rtol=0, atol=1e-12)
+    # and it is the cheaper expression: the firing rules only
+    assert active.n_instructions() < 0.6 * full.n_instructions()
+
+
+@pytest.mark.parametrize("flip", ["rows", "columns", "both"])
+def test_the_active_set_form_on_other_banded_tables(flip):
+    """Table 4.1 mirrored (the output index clamp(c - i + j) and the like),
+    with a rate universe twice as wide: still banded, still equal to the
+    general exact path."""
+    from toolbox.control.fuzzy import MF
+
+    rows = [list(r) for r in TABLE_4_1]
+    if flip in ("rows", "both"):
+        rows = rows[::-1]
+    if flip in ("columns", "both"):
+        rows = [r[::-1] for r in rows]
+    e = Variable("e", (-1, 1), seed_terms(True))
+    de = Variable("de", (-2, 2), {k: MF(tuple(2 * x for x in mf.xs), mf.ys, mf.left, mf.right)
+                                  for k, mf in seed_terms(True).items()})
+    m = MamdaniModule(RuleBase.from_table(rows, e, de, Variable("u", (-1, 1),
+                                                                seed_terms(False))))
+    want = {"rows": (-1, 1), "columns": (1, -1), "both": (-1, -1)}[flip]
+    assert m._band is not None and m._band[1:] == want
+    E, D = _edge_points()
+    D = 2 * D
+    np.testing.assert_allclose(m(E, D), m._general(m.strengths(E, D)), rtol=0, atol=1e-12)
+
+
+def test_a_table_that_is_not_banded_keeps_the_full_form():
+    rows = [list(r) for r in TABLE_4_1]
+    rows[3][3] = "PS"                                    # one rule changed
+    e = Variable("e", (-1, 1), seed_terms(True))
+    m = MamdaniModule(RuleBase.from_table(rows, e, e, Variable("u", (-1, 1),
+                                                               seed_terms(False))))
+    assert m._band is None
+    with pytest.raises(FuzzyError, match="banded rule table"):
+        import casadi as ca
+        m.casadi(ca.SX.sym("e"), ca.SX.sym("de"), form="active")
+    E, D = _edge_points()
+    np.testing.assert_allclose(m(E, D), m._general(m.strengths(E, D)), rtol=0, atol=1e-13)

@@ -18,7 +18,17 @@ Two exact paths compute it:
   two peaks only the two neighbouring sets are non-zero, and
   ``max(a, b) = a + b - min(a, b)`` gives the area and moment with min and
   max only. The same formulas, written with CasADi, give the module as a
-  symbolic expression for code generation (:meth:`MamdaniModule.casadi`).
+  symbolic expression for code generation (:meth:`MamdaniModule.casadi`);
+- the same closed form from the active sets only, when the inputs' sets are
+  such triangles too and the rule table is banded (the output term's index
+  ``clamp(c + a i + b j)``, ``a, b = +-1``, as Table 4.1 is): each input
+  lies between two neighbouring sets, so at most four rules fire and they
+  clip at most three neighbouring output sets, whose union's area and
+  moment are three clipped triangles less their two pairwise overlaps
+  (neighbours only meet each other). Everything is arithmetic on the
+  inputs (the active sets' indices by ``floor``, the window of output sets
+  by comparison), with no lookup and no branch, in numpy and in CasADi:
+  the cost is that of the four firing rules, not of all 49.
 
 Inputs beyond an input universe count as its edge value (the shoulders
 then hold). An input that is NaN raises :class:`FuzzyError`. If no rule
@@ -249,6 +259,9 @@ class MamdaniModule:
         self._uni_e = _uniform_triangles(self.e)
         self._uni_de = _uniform_triangles(self.de)
         self._masks = [(self.rules.table == k) for k in range(len(self.out.names))]
+        self._band = _banded(self.rules.table, len(self.out.names)) \
+            if self._uniform is not None and self._uni_e is not None \
+            and self._uni_de is not None and len(self.out.names) >= 3 else None
         self._prepare_general()
         self._scalar = None
         if self._uniform is not None and self.defuzz == "centroid" and self._uni_e is not None \
@@ -350,6 +363,15 @@ class MamdaniModule:
     def __call__(self, e, de):
         if self._scalar is not None and np.ndim(e) == 0 and np.ndim(de) == 0:
             return self._scalar_eval(e, de)
+        if self._band is not None and self.defuzz == "centroid":
+            e, de = np.broadcast_arrays(np.asarray(e, float), np.asarray(de, float))
+            if np.isnan(e).any() or np.isnan(de).any():
+                bad = "e" if np.isnan(e).any() else "de"
+                raise FuzzyError(f"fuzzy module input '{bad}' is NaN: the module needs finite "
+                                 "inputs (check the signal feeding it)")
+            num, den = self._active_parts(e, de, np)
+            u = num / den              # den > 0: some rule always fires (the sets cover)
+            return u if u.ndim else float(u)
         w = self.strengths(e, de)
         if self.defuzz == "centroid" and self._uniform is not None:
             num, den = _uniform_centroid_parts(w, *self._uniform, np)
@@ -422,10 +444,68 @@ class MamdaniModule:
         u = u.reshape(shape)
         return u if u.ndim else float(u)
 
+    # ------------------------------------------------- the active sets
+    def _active_parts(self, e, de, lib):
+        """Moment and area of the aggregated set from the active sets only
+        (module docs), with numpy (``lib = np``) or CasADi."""
+        if lib is np:
+            fmin, fmax, floor = np.minimum, np.maximum, np.floor
+
+            def eq(x, y):
+                return (x == y) * 1.0
+        else:
+            fmin, fmax, floor = lib.fmin, lib.fmax, lib.floor
+
+            def eq(x, y):
+                return x == y
+
+        def clamp(x, lo, hi):
+            return fmin(fmax(x, lo), hi)
+
+        def active(x, var, uni):
+            n = len(uni[0])
+            xc = clamp(x, var.lo, var.hi)
+            pos = (xc - var.lo) * ((n - 1) / (var.hi - var.lo))   # 0 .. n - 1 over the sets
+            i = clamp(floor(pos), 0, n - 2)                # the left active set
+            t = pos - i                                    # 0 .. 1 across the pair
+            return i, (1 - t, t)
+
+        i, ge = active(e, self.e, self._uni_e)
+        j, gd = active(de, self.de, self._uni_de)
+        c, a, b = self._band
+        n = len(self._uniform[0])
+        lo = self.out.lo
+        D = (self.out.hi - lo) / (n - 1)
+        s0 = c + a * i + b * j                             # the output index of rule (i, j)
+        base = clamp(s0 + min(0, a) + min(0, b), 0, n - 3)  # the window of 3 output sets
+        level = [0.0, 0.0, 0.0]
+        for di in (0, 1):
+            for dj in (0, 1):
+                w = fmin(ge[di], gd[dj])
+                q = clamp(s0 + a * di + b * dj, 0, n - 1) - base
+                for r in range(3):
+                    level[r] = fmax(level[r], w * eq(q, r))
+        area = moment = 0.0
+        for r in range(3):
+            k, w = base + r, level[r]
+            first, last = eq(k, 0), eq(k, n - 1)          # the half-triangles at the ends
+            A = D * w * (2 - w) * (1 - 0.5 * first - 0.5 * last)
+            v = 1 - w
+            area = area + A
+            moment = moment + (lo + k * D) * A + D * D * (1 - v * v * v) / 6 * (first - last)
+            if r < 2:                                      # the overlap with the next set
+                m = fmin(fmin(w, level[r + 1]), 0.5)
+                Ao = D / 4 - D * (0.5 - m) * (0.5 - m)
+                area = area - Ao
+                moment = moment - Ao * (lo + (k + 0.5) * D)
+        return moment, area
+
     # ------------------------------------------------------------ CasADi
-    def casadi(self, e, de):
+    def casadi(self, e, de, form: str = "auto"):
         """The module as a CasADi expression of ``e`` and ``de`` (SX or MX
-        scalars): exact centroid with the closed form of uniform triangles."""
+        scalars): exact centroid with the closed form of uniform triangles,
+        from the active sets (``form="active"``, the default where the rule
+        table is banded) or from every rule (``form="full"``)."""
         import casadi as ca
 
         if self._uniform is None or self.defuzz != "centroid" or self._uni_e is None \
@@ -433,6 +513,16 @@ class MamdaniModule:
             raise FuzzyError("the CasADi form needs evenly spaced triangular sets on inputs "
                              "and output (like the dissertation's) and centroid "
                              "defuzzification")
+        if form not in ("auto", "active", "full"):
+            raise FuzzyError(f"form {form!r} is not one of auto, active, full")
+        if form == "active" and self._band is None:
+            raise FuzzyError("the active-set form needs a banded rule table (the output "
+                             "term's index clamp(c + a i + b j), a, b = +-1, as Table 4.1)")
+        if form != "full" and self._band is not None:
+            num, den = self._active_parts(e, de, ca)
+            out = num / den
+            checkpoint()
+            return out
 
         def grades(x, var, uni):
             peaks, step = uni
@@ -455,6 +545,22 @@ class MamdaniModule:
         out = ca.if_else(den > 0, num / ca.fmax(den, 1e-300), self.default)
         checkpoint()          # CasADi's wrappers may have dropped a Ctrl-C
         return out
+
+
+def _banded(table: np.ndarray, n_out: int):
+    """``(c, a, b)`` when ``table[i, j] == clamp(c + a i + b j, 0, n_out - 1)``
+    everywhere with ``a, b`` in (+1, -1) (Table 4.1: c = -3, a = b = 1),
+    else None (a rule missing, or another pattern)."""
+    t = np.asarray(table)
+    if (t < 0).any():
+        return None
+    I, J = np.indices(t.shape)
+    for a in (1, -1):
+        for b in (1, -1):
+            for c in range(-2 * max(t.shape) - n_out, 2 * max(t.shape) + n_out + 1):
+                if np.array_equal(np.clip(c + a * I + b * J, 0, n_out - 1), t):
+                    return c, a, b
+    return None
 
 
 def _uniform_centroid_parts(w, peaks, step, lib):

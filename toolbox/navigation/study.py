@@ -260,11 +260,15 @@ def _plot_views(path: Path, sc, paths) -> None:
                 ax.plot(pt[a], pt[b], "rx", ms=8, mew=2,
                         label=f"predicted collision ({c['rule']}, t = {c['time']:.1f} s)"
                         if i == 0 and n == 0 else None)
-                r = sc.moving[c["obstacle"]].radius if c["obstacle"] < len(sc.moving) else 0
+                # the virtual obstacle of Sec. 2.7.3: r_P + r_O about the obstacle's
+                # centre at contact (head-on: the planner goes round it)
+                r = sc.moving[c["obstacle"]].radius + sc.uav_radius \
+                    if c["obstacle"] < len(sc.moving) else 0
                 if r > 0:
                     th = np.linspace(0, 2 * np.pi, 60)
                     ax.plot(ob[a] + r * np.cos(th), ob[b] + r * np.sin(th), "r-", lw=0.8,
-                            label="the obstacle then" if i == 0 and n == 0 else None)
+                            label="virtual obstacle (r_P + r_O at contact)"
+                            if i == 0 and n == 0 else None)
         ax.plot(sc.goal[a], sc.goal[b], "k*", ms=8, label="goal")
         for n, st in enumerate(sc.starts):
             ax.plot(st[a], st[b], "ko", ms=4, mfc="none", label="start" if n == 0 else None)
