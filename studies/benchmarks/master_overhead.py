@@ -13,6 +13,14 @@ libcosim's proxy FMUs (proxyfmu, a Thrift RPC per FMI call) are not on PyPI:
 the libcosimpy wheel does not ship the proxyfmu executable, so they cannot be
 timed here.
 
+The same systems through the compiled executor (``Master(..., fuse=True)``:
+:mod:`toolbox.core.compiled`, the step loop in C calling the FMUs' FMI
+functions directly) and, where installed, libcosim (libcosimpy, C++:
+its fixed-step algorithm, the connection made in libcosim, the outputs
+recorded by its time-series observer), in the same run. Targets of
+issue 22: the compiled executor at most 0.3x the bare FMPy loop (below
+libcosim).
+
 Run: ``.venv/bin/python studies/benchmarks/master_overhead.py [--steps N]``
 """
 from __future__ import annotations
@@ -77,7 +85,41 @@ def bare_loop(paths: list[Path], n: int) -> float:
     return elapsed
 
 
-def master_loop(paths: list[Path], n: int, isolate: bool = False) -> float:
+def libcosim_loop(paths: list[Path], n: int) -> float | None:
+    """Seconds for n steps of the chain in libcosim, or None if it is not
+    installed: the lag's input connected to the oscillator's x0 in libcosim,
+    every output recorded by a time-series observer."""
+    try:
+        from libcosimpy.CosimEnums import CosimVariableType
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        from libcosimpy.CosimObserver import CosimObserver
+        from libcosimpy.CosimSlave import CosimLocalSlave
+    except ImportError:
+        return None
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_step_size(int(round(H * 1e9)))
+    idx, vrs = [], []
+    for p in paths:
+        i = ex.add_local_slave(CosimLocalSlave(fmu_path=str(p), instance_name=p.stem))
+        idx.append(i)
+        vrs.append({v.name.decode(): v.reference for v in ex.slave_variables(i)})
+    obs = CosimObserver.create_time_series()
+    ex.add_observer(obs)
+    if len(paths) > 1:
+        ex.connect_real_variables(idx[0], vrs[0]["x0"], idx[1], vrs[1]["u"])
+    outs = [(idx[0], vrs[0]["x0"]), (idx[0], vrs[0]["x1"])]
+    if len(paths) > 1:
+        outs.append((idx[1], vrs[1]["y"]))
+    for i, vr in outs:
+        obs.start_time_series(i, value_reference=vr, variable_type=CosimVariableType.REAL)
+    t0 = time.perf_counter()
+    ex.simulate_until(int(round((n - 1) * H * 1e9)))
+    return time.perf_counter() - t0
+
+
+def master_loop(paths: list[Path], n: int, isolate: bool = False,
+                fuse: bool | None = False) -> float:
     d = Diagram()
     blocks = [FmuBlock(paths[0], "vdp", isolate=isolate)]
     if len(paths) > 1:
@@ -85,7 +127,7 @@ def master_loop(paths: list[Path], n: int, isolate: bool = False) -> float:
     d.add(*blocks)
     if len(paths) > 1:
         d.connect("vdp.x0", "lag.u")
-    m = Master(d, H)
+    m = Master(d, H, fuse=fuse)
     t0 = time.perf_counter()
     m.run((n - 1) * H)
     elapsed = time.perf_counter() - t0
@@ -132,15 +174,27 @@ def main() -> None:
     try:
         vdp = build_example("vdp", tmp, 2)
         lag = build_example("lag", tmp, 2)
-        print(f"{args.steps} steps of {H * 1e3:g} ms, median of {args.repeats} repeats, FMI 2.0")
-        print(f"{'system':<10}{'bare FMPy us/step':>20}{'master us/step':>18}{'ratio':>8}")
+        print(f"{args.steps} steps of {H * 1e3:g} ms, median of {args.repeats} repeats, FMI 2.0;"
+              " us/step and the ratio to the bare FMPy loop")
+        print(f"{'system':<10}{'bare FMPy':>11}{'master (Python)':>19}{'compiled':>15}"
+              f"{'libcosim':>15}")
+        master_loop([vdp], 10, fuse=True)             # the executor's runtime built, once
         for label, paths in (("one FMU", [vdp]), ("two FMUs", [vdp, lag])):
-            bare, mast = [], []
-            for _ in range(args.repeats):   # interleaved, so load drifts hit both alike
-                bare.append(bare_loop(paths, args.steps) / args.steps * 1e6)
-                mast.append(master_loop(paths, args.steps) / args.steps * 1e6)
-            b, m = statistics.median(bare), statistics.median(mast)
-            print(f"{label:<10}{b:>20.2f}{m:>18.2f}{m / b:>8.2f}")
+            rows: dict = {"bare": [], "python": [], "compiled": [], "libcosim": []}
+            for _ in range(args.repeats):   # interleaved, so load drifts hit all alike
+                rows["bare"].append(bare_loop(paths, args.steps))
+                rows["python"].append(master_loop(paths, args.steps))
+                rows["compiled"].append(master_loop(paths, args.steps, fuse=True))
+                c = libcosim_loop(paths, args.steps)
+                if c is not None:
+                    rows["libcosim"].append(c)
+            us = {k: statistics.median(v) / args.steps * 1e6 for k, v in rows.items() if v}
+            b = us["bare"]
+
+            def cell(k):
+                return f"{us[k]:8.2f} {us[k] / b:4.2f}x" if k in us else "not installed"
+            print(f"{label:<10}{b:>11.2f}{cell('python'):>19}{cell('compiled'):>15}"
+                  f"{cell('libcosim'):>15}")
         n_iso = max(1000, args.steps // 5)
         print(f"\nisolated (isolate=True, a worker process per FMU), {n_iso} steps")
         print(f"{'system':<10}{'us/step':>12}{'x bare':>9}{'round trips per step':>22}")

@@ -118,12 +118,12 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _load(lib: Path, index: Path) -> list | None:
-    """The functions of a cached library, or None when the entry is missing
-    or damaged: its index (``{"sha256": ..., "functions": [...]}``, written
-    after the library) must parse and the library's content hash match it
-    before it is loaded at all, so a truncated, zeroed or replaced library
-    is rebuilt rather than mapped (a truncated one gives SIGBUS)."""
+def _names(lib: Path, index: Path) -> list | None:
+    """The function names of a cached library, or None when the entry is
+    missing or damaged: its index (``{"sha256": ..., "functions": [...]}``,
+    written after the library) must parse and the library's content hash
+    match it before it is loaded at all, so a truncated, zeroed or replaced
+    library is rebuilt rather than mapped (a truncated one gives SIGBUS)."""
     import json
 
     try:
@@ -133,9 +133,71 @@ def _load(lib: Path, index: Path) -> list | None:
             return None
         if _sha256(lib) != digest:
             return None
-        return [ca.external(n, str(lib)) for n in names]
-    except (OSError, ValueError, KeyError, TypeError, RuntimeError):
+        return names
+    except (OSError, ValueError, KeyError, TypeError):
         return None
+
+
+def _load(lib: Path, index: Path) -> list | None:
+    """The CasADi functions of a cached library (:func:`_names`), or None."""
+    names = _names(lib, index)
+    if names is None:
+        return None
+    try:
+        return [ca.external(n, str(lib)) for n in names]
+    except RuntimeError:
+        return None
+
+
+def library(key: str, source: Callable[[], tuple[str, list]], name: str,
+            when: str = "always") -> tuple[Path, list]:
+    """``(path, names)`` of a shared library built from the C text that
+    ``source()`` returns with the names of its entry points, compiled with
+    gcc (-O2) once per machine and cached under the hash of ``key`` (see
+    :func:`compiled`: the same checks, the same ``when``). Needs gcc
+    (:class:`ConfigurationError` without it)."""
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        raise ConfigurationError(f"building '{name}' needs a C compiler (gcc): install it")
+    digest = hashlib.sha256(f"{ca.__version__}\n{key}".encode()).hexdigest()[:24]
+    stem = f"{name}_{digest}"
+    for folder in dict.fromkeys([cache_dir(), cache_dir(write=True)]):
+        if (folder / f"{stem}.so").is_file():
+            names = _names(folder / f"{stem}.so", folder / f"{stem}.index")
+            if names is not None:
+                return folder / f"{stem}.so", names
+    folder = cache_dir(write=True)
+    lib, index = folder / f"{stem}.so", folder / f"{stem}.index"
+    seen = folder / f"{stem}.seen"
+    if when == "auto" and digest not in _SEEN and not seen.is_file():
+        _SEEN.add(digest)                 # compile when it comes back (in any process)
+        try:
+            seen.touch()
+        except OSError:                   # a read-only cache: this process remembers
+            pass
+        raise NotYet(name)
+    src, names = source()
+    checkpoint()
+    build = temp_dir("build", folder)       # swept with the other folders of dead processes
+    try:
+        c_file = build / f"{name}.c"
+        c_file.write_text(src)
+        out = build / lib.name
+        p = run_compiler([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(c_file), "-lm"],
+                         tmp=build)
+        if p.returncode != 0:
+            raise ConfigurationError(f"compiling '{name}' failed ({cc}): "
+                                     f"{p.stderr.strip()[-500:]}")
+        import json
+
+        entry = json.dumps({"sha256": _sha256(out), "functions": list(names)})
+        (build / index.name).write_text(entry)
+        os.replace(out, lib)            # atomic: a concurrent build wins or loses whole
+        os.replace(build / index.name, index)     # a reader sees no index or all of it
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
+    sweep_stale(folder)
+    return lib, list(names)
 
 
 def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "fused",
@@ -158,55 +220,22 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
     otherwise): a loop run once does not pay the compiler (about 1-3 s) for
     a run that takes less; one run again (a sweep, a tuner, a rerun of the
     command) does, once per machine."""
-    cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
         return list(make())
-    digest = hashlib.sha256(f"{ca.__version__}\n{key}".encode()).hexdigest()[:24]
-    stem = f"{name}_{digest}"
-    for folder in dict.fromkeys([cache_dir(), cache_dir(write=True)]):
-        if (folder / f"{stem}.so").is_file():
-            found = _load(folder / f"{stem}.so", folder / f"{stem}.index")
-            if found is not None:
-                return found
-    folder = cache_dir(write=True)
-    lib, index = folder / f"{stem}.so", folder / f"{stem}.index"
-    seen = folder / f"{stem}.seen"
-    if when == "auto" and digest not in _SEEN and not seen.is_file():
-        _SEEN.add(digest)                 # compile when it comes back (in any process)
-        try:
-            seen.touch()
-        except OSError:                   # a read-only cache: this process remembers
-            pass
-        raise NotYet(name)
-    functions = list(make())
-    checkpoint()
-    cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    for f in functions:
-        cg.add(f)
-    src = cg.dump()
-    checkpoint()
-    build = temp_dir("build", folder)       # swept with the other folders of dead processes
-    try:
-        c_file = build / f"{name}.c"
-        c_file.write_text(src)
-        out = build / lib.name
-        p = run_compiler([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(c_file), "-lm"],
-                         tmp=build)
-        if p.returncode != 0:
-            raise ConfigurationError(f"compiling the fused loop failed ({cc}): "
-                                     f"{p.stderr.strip()[-500:]}")
-        import json
+    made: list = []
 
-        entry = json.dumps({"sha256": _sha256(out), "functions": [f.name() for f in functions]})
-        (build / index.name).write_text(entry)
-        os.replace(out, lib)            # atomic: a concurrent build wins or loses whole
-        os.replace(build / index.name, index)     # a reader sees no index or all of it
-    finally:
-        shutil.rmtree(build, ignore_errors=True)
-    sweep_stale(folder)
-    found = _load(lib, index)
+    def source():
+        made.extend(make())
+        checkpoint()
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for f in made:
+            cg.add(f)
+        return cg.dump(), [f.name() for f in made]
+
+    lib, names = library(key, source, name, when)
+    found = _load(lib, lib.with_suffix(".index"))
     if found is None:                   # replaced meanwhile by another process's build
-        return [ca.external(f.name(), str(lib)) for f in functions]
+        return [ca.external(n, str(lib)) for n in names]
     return found
 
 

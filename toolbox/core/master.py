@@ -334,6 +334,7 @@ class Master:
             res = fused.run(n_steps, t0=self.t0, record=record, method=self.method,
                             progress=progress)
             res.meta["wall_time"] = _time.perf_counter() - wall
+            res.meta["executor"] = "fused loop"
             return res
         index, ports, vals, plan, advances = self._plan()
         if record is None:
@@ -421,7 +422,7 @@ class Master:
             return Result(time, sig, status_, reason_,
                           units={r: ports[r].unit for r in recorded if ports[r].unit},
                           meta={"step": h, "method": self.method, "t0": t0,
-                                "blocks": list(self.system.blocks)},
+                                "blocks": list(self.system.blocks), "executor": executor},
                           labels={r: ports[r].labels for r in recorded if ports[r].labels})
 
         def nonfinite_error(bad, cause=None):
@@ -441,6 +442,7 @@ class Master:
             return err
 
         wall = _time.perf_counter()
+        executor = "python" if group is None else "python, fused group"
         started = []
         last_u: list = [None] * (len(self.system.blocks) + 1)
         if group is not None:
@@ -449,12 +451,73 @@ class Master:
             rows_of = {i: (r0, r1) for i, r0, r1, _ in g_out}
             rec_group = [(b, *rows_of[i]) for i, b in buf_items if i in rows_of]
             rec_held = [(i, b) for i, b in buf_items if i not in rows_of]
+        def advance(entries, t, src, fresh=False):
+            """The advances of step k (``entries``: a tail of ``advances``);
+            the first terminate request they raise, or None. ``fresh``: the
+            inputs read from ``src`` for every block (after the compiled loop,
+            which keeps no ``last_u``: a final input still holds the value
+            its block's evaluation read, and with Jacobi ``src`` is the start
+            of the step)."""
+            nonlocal where
+            first = None
+            for q, blk, m, ins, final, b in entries:
+                if k % m:
+                    continue
+                where = (q, "advance")
+                try:
+                    blk._advance(t, m * h, last_u[b] if (final or jacobi) and not fresh else
+                                 {n: src[i] for n, i in ins})
+                except SimulationTerminated as exc:
+                    first = first or exc
+            return first
+
         try:
             for q, blk, *_ in advances:
                 where = (q, "start")
                 blk._start(t0)
                 started.append(blk)
-            while True:
+            comp = self._compiled_loop(plan, advances, len(vals), buf_items, stop_when, group)
+            if comp is not None:
+                executor = "compiled"
+            done_in_c = False
+            while comp is not None:
+                # whole chunks of steps in C (toolbox.core.compiled); a status it
+                # does not pass over comes back here, to the block, and the run
+                # goes on in Python from there
+                k_in = k
+                k, n, event = comp.run(vals, k, j, min(chunk - j, n_steps - k + 1), n_steps)
+                j += n
+                finished = event is None and k_in + n - 1 == n_steps
+                if j == chunk:
+                    chunk_done(chunk if not finished else 0)
+                if finished:
+                    comp.hand_over(advances, k, "output", -1)
+                    done_in_c = True
+                    break
+                if event is None:
+                    continue
+                q, phase, call, a = comp.where[event[0]]
+                start = comp.P.tolist() if (jacobi and k > 0) else vals
+                comp.hand_over(advances, k, phase, a)
+                comp = None
+                t = t0 + k * h
+                where = (q, phase)
+                blk = self.system.blocks[q]
+                if call.endswith("DoStep"):
+                    dt = advances[a][2] * h
+                    try:
+                        blk._step_done(t, dt, *blk._adapter.step_result(event[1], t, dt))
+                    except SimulationTerminated as exc:
+                        ending = exc
+                else:
+                    blk._fail(call, event[1])
+                ending = advance(advances[a + 1:], t, start, fresh=True) or ending
+                if ending is not None and not ending.completed:
+                    status, reason = "terminated", str(ending)
+                    done_in_c = True
+                    break
+                k += 1
+            while not done_in_c:
                 t = t0 + k * h
                 if jacobi and k > 0:
                     prev = list(vals)
@@ -483,15 +546,7 @@ class Master:
                     break
                 if k == n_steps:
                     break
-                for q, blk, m, ins, final, b in advances:
-                    if k % m:
-                        continue
-                    where = (q, "advance")
-                    try:
-                        blk._advance(t, m * h, last_u[b] if (final or jacobi) else
-                                     {n: src[i] for n, i in ins})
-                    except SimulationTerminated as exc:
-                        ending = ending or exc
+                ending = advance(advances, t, src) or ending
                 if ending is not None and not ending.completed:
                     status, reason = "terminated", str(ending)
                     break
@@ -582,6 +637,27 @@ class Master:
         if self._fused is False or self._fused is fusion.NotYet or n_steps % self._fused.M:
             return None
         return self._fused
+
+    def _compiled_loop(self, plan, advances, nslots, buf_items, stop_when, group):
+        """The compiled executor of a diagram of FMUs
+        (:mod:`toolbox.core.compiled`) for this run, or None: with ``fuse``
+        False, a ``stop_when``, a fused group, a block it does not take, or
+        under "auto" the first time on this machine (the runtime is built when
+        a diagram runs again)."""
+        if not self.fuse or stop_when is not None or group is not None:
+            return None
+        from toolbox.core import compiled, fusion
+
+        if not compiled.eligible(self.system):
+            return None
+        try:
+            loop = compiled.FmuLoop(plan, advances, nslots, self.step, self.t0,
+                                    self.method == "jacobi",
+                                    "auto" if self.fuse == "auto" else "always")
+        except fusion.NotYet:
+            return None
+        loop.record_into(buf_items)
+        return loop
 
     def _block_error(self, where, k, exc, partial):
         q, phase = where

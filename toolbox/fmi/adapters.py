@@ -153,7 +153,11 @@ class Fmi2(_Adapter):
 
     def do_step(self, t: float, h: float) -> tuple[bool, float]:
         """(terminate requested, last successful time)."""
-        s = self.dll.fmi2DoStep(self.c, t, h, 1)
+        return self.step_result(self.dll.fmi2DoStep(self.c, t, h, 1), t, h)
+
+    def step_result(self, s: int, t: float, h: float) -> tuple[bool, float]:
+        """What the status ``s`` of ``fmi2DoStep(t, h)`` means: (terminate
+        requested, last successful time), or the error raised."""
         if s == 0 or s == 1:
             return False, t + h
         if s == 2:      # discard: a terminate request, or a step the FMU refused
@@ -231,7 +235,11 @@ class Fmi3(_Adapter):
         self.call("ExitInitializationMode")
 
     def do_step(self, t: float, h: float) -> tuple[bool, float]:
-        s = self.dll.fmi3DoStep(self.c, t, h, True, *self._step_refs)
+        return self.step_result(self.dll.fmi3DoStep(self.c, t, h, True, *self._step_refs), t, h)
+
+    def step_result(self, s: int, t: float, h: float) -> tuple[bool, float]:
+        """What the status ``s`` of ``fmi3DoStep(t, h)`` and its flags
+        (``_b``, ``_d``) mean: (terminate requested, last successful time)."""
         if s > 1:
             self.fail("fmi3DoStep", s)
         event, terminate, early = (b.value for b in self._b[:3])

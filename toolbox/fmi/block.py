@@ -574,15 +574,19 @@ class FmuBlock(_FmuBase):
             self._set_inputs(u, t)
         self._inputs_set_at = None
         if self._cs:
-            terminate, last = self._adapter.do_step(t, dt)
-            if terminate:
-                self._state = "terminated_by_fmu"
-                raise SimulationTerminated(
-                    f"FMU '{self.path}' (block '{self.name}') asked to end the simulation at "
-                    f"t = {last:g} s ({self._terminate_call()})", time=last,
-                    completed=math.isclose(last, t + dt, rel_tol=1e-9, abs_tol=1e-12))
+            self._step_done(t, dt, *self._adapter.do_step(t, dt))
         else:
             self._integrate(t, t + dt)
+
+    def _step_done(self, t: float, dt: float, terminate: bool, last: float) -> None:
+        """After a co-simulation step from ``t`` over ``dt``: a terminate
+        request ends the run (the master keeps the result up to there)."""
+        if terminate:
+            self._state = "terminated_by_fmu"
+            raise SimulationTerminated(
+                f"FMU '{self.path}' (block '{self.name}') asked to end the simulation at "
+                f"t = {last:g} s ({self._terminate_call()})", time=last,
+                completed=math.isclose(last, t + dt, rel_tol=1e-9, abs_tol=1e-12))
 
     def _terminate_call(self) -> str:
         return ("fmi2DoStep returned fmi2Discard with fmi2Terminated" if self.fmi_version == 2

@@ -1,0 +1,117 @@
+"""The compiled executor of FMU diagrams (toolbox.core.compiled) against the
+master's Python loop: the same FMUs, the same calls, bitwise the same
+results, the same errors and partial results."""
+import numpy as np
+import pytest
+
+from toolbox.core import Diagram, Master
+from toolbox.errors import FmuError, NonFiniteSignalError
+from toolbox.fmi import FmuBlock
+from toolbox.fmi.examples import EXAMPLES, build_example
+
+H = 0.01
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmus")
+    return {(n, v): build_example(n, out, v) for n in EXAMPLES for v in (2, 3)}
+
+
+def chain(fmus, v, multirate=False):
+    """Van der Pol -> lag -> gain (direct feedthrough) -> mass-spring-damper;
+    with ``multirate`` the lag at twice the step and the msd at three times."""
+    d = Diagram(f"chain{v}")
+    d.add(FmuBlock(fmus["vdp", v], "vdp", {"mu": 1.5}),
+          FmuBlock(fmus["lag", v], "lag", {"T": 0.3, "k": 2.0},
+                   sample_period=2 * H if multirate else None),
+          FmuBlock(fmus["gain", v], "g", {"k": -0.7}),
+          FmuBlock(fmus["msd", v], "msd", {"m": 1.0, "c": 0.4, "k": 4.0},
+                   sample_period=3 * H if multirate else None))
+    d.connect("vdp.x0", "lag.u")
+    d.connect("lag.y", "g.u")
+    d.connect("g.y", "msd.F")
+    return d
+
+
+def _same(a, b):
+    assert list(a.signals) == list(b.signals)
+    np.testing.assert_array_equal(a.time, b.time)
+    for s in a.signals:
+        assert np.array_equal(a[s], b[s]), s            # bitwise: max |difference| = 0
+
+
+@pytest.mark.parametrize("v", [2, 3])
+@pytest.mark.parametrize("method", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("multirate", [False, True])
+def test_the_compiled_loop_equals_the_python_loop_bitwise(fmus, v, method, multirate):
+    d = chain(fmus, v, multirate)
+    py = Master(d, H, method=method, fuse=False).run(6.0)
+    c = Master(d, H, method=method, fuse=True).run(6.0)
+    assert py.meta["executor"] == "python" and c.meta["executor"] == "compiled"
+    _same(py, c)
+    # and the signals are what the chain computes: the gain's output is -0.7
+    # times the lag's, at every step (Gauss-Seidel: read in the step; Jacobi:
+    # the step before)
+    if method == "gauss-seidel":
+        np.testing.assert_allclose(c["g.y"], -0.7 * c["lag.y"], rtol=1e-15, atol=0)
+    else:
+        np.testing.assert_allclose(c["g.y"][1:], -0.7 * c["lag.y"][:-1], rtol=1e-15, atol=0)
+
+
+@pytest.mark.parametrize("v", [2, 3])
+@pytest.mark.parametrize("status", [3, 2])
+def test_an_fmu_error_stops_both_loops_alike(fmus, v, status):
+    """A doStep failing at 0.5 s (error, or a discard that is not a
+    terminate request) inside a chain: the same error, naming the block,
+    the call and the time, and the same partial result."""
+    out = {}
+    for fuse in (False, True):
+        d = Diagram("faulty")
+        d.add(FmuBlock(fmus["faulty", v], "f", {"fail_time": 0.5, "fail_status": status}),
+              FmuBlock(fmus["lag", v], "lag", {"T": 0.2}))
+        d.connect("f.y", "lag.u")
+        m = Master(d, 0.1, fuse=fuse)
+        with pytest.raises(FmuError) as info:
+            m.run(1.0)
+        out[fuse] = info.value
+    a, b = out[False], out[True]
+    assert (a.block, a.call, a.status, a.time) == (b.block, b.call, b.status, b.time)
+    assert a.block == "f" and a.time == pytest.approx(0.5)
+    assert str(a) == str(b)
+    _same(a.result, b.result)
+    np.testing.assert_allclose(b.result.time, np.arange(6) * 0.1)
+
+
+@pytest.mark.parametrize("v", [2, 3])
+def test_a_non_finite_value_stops_both_loops_alike(fmus, v):
+    """y = t times 1e308 overflows once t passes 1.797 s: the run stops at
+    1.8 s on both loops, with the rows before it."""
+    out = {}
+    for fuse in (False, True):
+        d = Diagram("overflow")
+        d.add(FmuBlock(fmus["faulty", v], "f", {"fail_time": 100.0}),
+              FmuBlock(fmus["gain", v], "g", {"k": 1e308}))
+        d.connect("f.y", "g.u")
+        with pytest.raises(NonFiniteSignalError) as info:
+            Master(d, 0.1, fuse=fuse).run(3.0)
+        out[fuse] = info.value
+    a, b = out[False], out[True]
+    assert str(a) == str(b) and a.port == b.port == "y" and a.block == "g"
+    assert a.time == pytest.approx(1.8)
+    _same(a.result, b.result)
+    assert len(b.result) == 18 and np.isfinite(b.result["g.y"]).all()
+
+
+def test_what_the_compiled_loop_does_not_take_runs_in_python(fmus):
+    """Integer and boolean ports (the counter), and ``stop_when``: the
+    Python loop, with the same result as without fusion."""
+    d = Diagram("counter")
+    d.add(FmuBlock(fmus["counter", 2], "c"))
+    r = Master(d, 0.1, fuse=True).run(1.0)
+    assert r.meta["executor"] == "python"
+    d = chain(fmus, 2)
+    stop = Master(d, H, fuse=True).run(6.0, stop_when=lambda t, v: v["lag.y"] > 1.0)
+    ref = Master(d, H, fuse=False).run(6.0, stop_when=lambda t, v: v["lag.y"] > 1.0)
+    assert stop.meta["executor"] == "python" and stop.status == "stopped"
+    _same(stop, ref)

@@ -1,0 +1,115 @@
+/* The compiled co-simulation loop of toolbox.core.compiled: FMU blocks
+ * (FMI 2 and FMI 3 co-simulation, float ports) stepped by a table of
+ * operations the master prepares once per run, with the FMI functions
+ * called through the pointers of the FMUs the master has already loaded.
+ *
+ * One call runs up to `rows` communication steps exactly as the master's
+ * Python loop does: at step k (t = t0 + k h) the evaluation operations of
+ * every block whose ratio divides k (set the inputs of a direct-feedthrough
+ * FMU, get its outputs), the recorded signals written as row j of the
+ * chunk, then (unless k is the last step) the advance operations (set the
+ * inputs, doStep over ratio * h). With Jacobi the inputs are read from the
+ * values at the start of the step. A status the loop does not pass over
+ * (above warning, a discard, a terminate or early-return flag) returns at
+ * once, naming the operation, so that the master reports it as the block
+ * would.
+ */
+#include <stdbool.h>
+#include <stddef.h>
+#include <string.h>
+
+typedef int (*tb_set2)(void *, const unsigned int *, size_t, const double *);
+typedef int (*tb_get2)(void *, const unsigned int *, size_t, double *);
+typedef int (*tb_set3)(void *, const unsigned int *, size_t, const double *, size_t);
+typedef int (*tb_get3)(void *, const unsigned int *, size_t, double *, size_t);
+typedef int (*tb_step2)(void *, double, double, int);
+typedef int (*tb_step3)(void *, double, double, bool, bool *, bool *, bool *, double *);
+
+enum { TB_SET = 0, TB_GET = 1, TB_STEP = 2 };
+
+typedef struct {
+    int kind;                  /* TB_SET, TB_GET, TB_STEP */
+    int advance;               /* 0: evaluation, 1: advance */
+    int version;               /* FMI 2 or 3 */
+    int ratio;                 /* runs when k % ratio == 0 */
+    void *fn;                  /* the FMI function */
+    void *c;                   /* the component (FMI 2) or instance (FMI 3) */
+    const unsigned int *vr;    /* value references */
+    size_t n;
+    double *buf;               /* the group's values (the block's own buffer) */
+    const int *slots;          /* the signal slot of each value */
+    bool *flag[3];             /* FMI 3 doStep: eventHandlingNeeded, terminate, earlyReturn */
+    double *last;              /* FMI 3 doStep: lastSuccessfulTime */
+} tb_op;
+
+/* Returns -1 when every row ran, else the index of the operation that
+ * stopped it (its status in *status). *k_out is the step reached (the step
+ * of the stopping operation), *rows_out the rows written. */
+int tb_run(const tb_op *ops, int nops, double *S, double *P, int nslots, double t0, double h,
+           long k, long n_steps, int rows, int jacobi, double **rec, const int *rec_slots,
+           int nrec, long j0, long *k_out, int *rows_out, int *status)
+{
+    int r = 0;
+    *status = 0;
+    while (r < rows) {
+        const double t = t0 + (double)k * h;
+        const double *src = S;
+        if (jacobi && k > 0) {
+            memcpy(P, S, (size_t)nslots * sizeof(double));
+            src = P;
+        }
+        for (int pass = 0; pass < 2; pass++) {
+            if (pass == 1) {                       /* the row, after the evaluations */
+                for (int q = 0; q < nrec; q++)
+                    rec[q][j0 + r] = S[rec_slots[q]];
+                r++;
+                if (k == n_steps)
+                    goto done;
+            }
+            for (int o = 0; o < nops; o++) {
+                const tb_op *op = &ops[o];
+                if (op->advance != pass || k % op->ratio)
+                    continue;
+                int s;
+                if (op->kind == TB_SET) {
+                    for (size_t m = 0; m < op->n; m++)
+                        op->buf[m] = src[op->slots[m]];
+                    s = op->version == 2 ? ((tb_set2)op->fn)(op->c, op->vr, op->n, op->buf)
+                                         : ((tb_set3)op->fn)(op->c, op->vr, op->n, op->buf, op->n);
+                    if (s > 1)
+                        goto stop;
+                } else if (op->kind == TB_GET) {
+                    s = op->version == 2 ? ((tb_get2)op->fn)(op->c, op->vr, op->n, op->buf)
+                                         : ((tb_get3)op->fn)(op->c, op->vr, op->n, op->buf, op->n);
+                    if (s > 1)
+                        goto stop;
+                    for (size_t m = 0; m < op->n; m++)
+                        S[op->slots[m]] = op->buf[m];
+                } else {
+                    const double dt = (double)op->ratio * h;
+                    if (op->version == 2) {
+                        s = ((tb_step2)op->fn)(op->c, t, dt, 1);
+                        if (s > 1)
+                            goto stop;
+                    } else {
+                        s = ((tb_step3)op->fn)(op->c, t, dt, true, op->flag[0], op->flag[1],
+                                                op->flag[2], op->last);
+                        if (s > 1 || *op->flag[1] || *op->flag[2])
+                            goto stop;
+                    }
+                }
+                continue;
+            stop:
+                *status = s;
+                *k_out = k;
+                *rows_out = r;
+                return o;
+            }
+        }
+        k++;
+    }
+done:
+    *k_out = k;
+    *rows_out = r;
+    return -1;
+}
