@@ -13,8 +13,15 @@ hover-to-point flight (its Multirotor, SE3 controller and a hover
 trajectory, at its default 100 Hz), timed in this same run when
 ``rotorpy`` is installed (``make bench`` installs it).
 
+Then a plant FMU (the exported quad-rotor) under the fuzzy controller:
+block by block, the master's Python loop with the fused group, and the
+compiled executor (``toolbox.core.compiled``: the FMU and the group in C),
+and a Monte Carlo of ``--flights`` flights over the plant FMU on two
+threads (``compiled.run_batch``).
+
 Targets (this 2-core machine): fused loop real-time factor >= 3,000;
-3,000 Monte Carlo flights <= 30 s. Medians of repeats; the machine is shared.
+3,000 Monte Carlo flights <= 30 s; the plant FMU with the fuzzy controller
+compiled >= 1,000. Medians of repeats; the machine is shared.
 
 Run: ``.venv/bin/python studies/benchmarks/closed_loop.py [--repeats 5] [--flights 1000]``
 """
@@ -76,6 +83,63 @@ def rotorpy_rtf(repeats: int) -> float | None:
     return STOP / _median_time(fly, repeats)
 
 
+def _fmu_diagram(controller: str = "fuzzy"):
+    """The exported quad-rotor FMU (FMI 2.0 co-simulation, 10 RK4 steps of
+    1 ms per 10 ms) under ``controller``, with a constant reference."""
+    from toolbox.control import make_controller
+    from toolbox.core import closed_loop
+    from toolbox.core.library import Constant
+    from toolbox.plants import make_plant, model_kind
+
+    kind = model_kind("quadrotor")
+    return closed_loop("fmu_loop", make_plant("fmu", kind.build(), substeps=10, step=STEP),
+                       make_controller(controller), measure={s: s for s in kind.measured},
+                       actuate={i: i for i in kind.inputs},
+                       inputs={"ctrl.ref": Constant("ref", np.array([2.0, 3.0, 10.0]),
+                                                    unit="m")})
+
+
+def fmu_plant(args) -> None:
+    """A plant FMU under the fuzzy controller: block by block, the master's
+    Python loop with the fused group, and the compiled executor (FMU and
+    group in C); then a Monte Carlo of ``--flights`` flights over the plant
+    FMU (the mass drawn in +-20 %) on two threads, wall time."""
+    from toolbox.core.compiled import run_batch
+    from toolbox.core.master import Master as _M
+
+    steps = round(STOP / STEP)
+    d = _fmu_diagram()
+    plain = Master(d, STEP, fuse=False)
+    comp = Master(d, STEP, fuse=True)
+    comp.run(STOP)
+    orig = _M._compiled_loop
+    _M._compiled_loop = lambda self, *a, **k: None      # the Python loop, the group kept
+    try:
+        group = Master(d, STEP, fuse=True)
+        group.run(STOP)
+        t_g = _median_time(lambda: group.run(STOP), args.repeats)
+    finally:
+        _M._compiled_loop = orig
+    t_p = _median_time(lambda: plain.run(STOP), args.repeats)
+    t_c = _median_time(lambda: comp.run(STOP), args.repeats)
+    assert comp.run(STOP).meta["executor"] == "compiled"
+    print(f"\nplant FMU (the exported quad-rotor, FMI 2.0) with the fuzzy controller, "
+          f"{STOP:g} s: us per 10 ms step, real-time factor (target >= 1,000 compiled)")
+    for label, t in (("block by block", t_p), ("Python loop, fused group", t_g),
+                     ("compiled executor", t_c)):
+        print(f"  {label:<26} {1e6 * t / steps:8.2f} us   RTF {STOP / t:8.0f}")
+    rng = np.random.default_rng(3)
+    settings = [{"plant.m": 0.65 * f} for f in rng.uniform(0.8, 1.2, args.flights)]
+    t0 = time.perf_counter()
+    res = run_batch(_fmu_diagram, settings, STOP, STEP, threads=2, record=["plant.pos"])
+    wall = time.perf_counter() - t0
+    ok = sum(1 for r in res if not isinstance(r, Exception)
+             and np.all(np.abs(r["plant.pos"][-1] - (2.0, 3.0, 10.0)) < 0.1))
+    print(f"  Monte Carlo over the plant FMU: {args.flights} flights of {STOP:g} s on 2 threads "
+          f"in {wall:.1f} s wall ({args.flights * STOP / wall:.0f}x real time), "
+          f"{ok} within 0.1 m of the target at the end")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -113,6 +177,7 @@ def main() -> None:
     print(f"Monte Carlo: {3 * args.flights} flights of {STOP:g} s in {wall:.1f} s wall "
           f"(target <= 30 s for 3,000), failure rates "
           + ", ".join(f"{c} {100 * f.failure_rate:.1f} %" for c, f in r.controllers.items()))
+    fmu_plant(args)
     peer = rotorpy_rtf(max(1, args.repeats // 2))
     print("RotorPy hover-to-point, 100 Hz: " + ("not installed (make bench installs it)"
                                                 if peer is None else

@@ -115,3 +115,53 @@ def test_what_the_compiled_loop_does_not_take_runs_in_python(fmus):
     ref = Master(d, H, fuse=False).run(6.0, stop_when=lambda t, v: v["lag.y"] > 1.0)
     assert stop.meta["executor"] == "python" and stop.status == "stopped"
     _same(stop, ref)
+
+
+def test_a_plant_fmu_with_a_compiled_controller_runs_in_c_bitwise(monkeypatch):
+    """The exported quad-rotor FMU (vector ports) under the nine-module fuzzy
+    controller and its reference (the fused group): the C loop calls the
+    FMU and the group's generated functions, and equals both the master's
+    Python loop with the group and the block-by-block run, bitwise; and it
+    flies the step (every axis within 1 % of the target at 15 s)."""
+    from toolbox.control import make_controller
+    from toolbox.core import closed_loop
+    from toolbox.core.library import Constant
+    from toolbox.plants import make_plant, model_kind
+
+    kind = model_kind("quadrotor")
+    target = np.array([2.0, 3.0, 10.0])
+    d = closed_loop("fmu_fuzzy", make_plant("fmu", kind.build(), substeps=10, step=0.01),
+                    make_controller("fuzzy"), measure={s: s for s in kind.measured},
+                    actuate={i: i for i in kind.inputs},
+                    inputs={"ctrl.ref": Constant("ref", target, unit="m")})
+    blocks = Master(d, 0.01, fuse=False).run(15.0)
+    m = Master(d, 0.01, fuse=True)
+    c = m.run(15.0)
+    assert c.meta["executor"] == "compiled" and m._group_fusion() is not None
+    with monkeypatch.context() as mp:
+        mp.setattr(Master, "_compiled_loop", lambda self, *a, **k: None)
+        group = Master(d, 0.01, fuse=True).run(15.0)
+    assert group.meta["executor"] == "python, fused group"
+    _same(group, c)
+    _same(blocks, c)
+    np.testing.assert_allclose(c["plant.pos"][-1], target, rtol=0.01)
+
+
+def test_a_batch_on_threads_equals_the_runs_one_by_one(fmus):
+    """``run_batch``: eight parameter sets over two threads (an FMU instance
+    each): every result equals the same run alone, bitwise, and the runs did
+    not share a state (each lag's gain shows in its own output)."""
+    from toolbox.core.compiled import run_batch
+
+    settings = [{"lag.k": 0.5 + 0.25 * i, "msd.c": 0.2 + 0.1 * i} for i in range(8)]
+    res = run_batch(lambda: chain(fmus, 3), settings, 3.0, H, threads=2)
+    for s, r in zip(settings, res):
+        d = chain(fmus, 3)
+        for path, value in s.items():
+            q, name = path.split(".")
+            d.blocks[q].set_param(name, value)
+        alone = Master(d, H, fuse=False).run(3.0)
+        assert r.meta["executor"] == "compiled"
+        _same(alone, r)
+    # the lag's steady response scales with its gain: distinct runs
+    assert len({float(r["lag.y"][-1]) for r in res}) == len(settings)

@@ -1,26 +1,29 @@
-"""A compiled executor for diagrams of FMUs: the master's step loop in C.
+"""A compiled executor for co-simulations with FMUs: the master's step loop in C.
 
 The master (:class:`toolbox.core.Master`) runs the FMU blocks of a diagram
-by calling their FMI functions from Python at every step. For a diagram
-made of in-process co-simulation FMUs (FMI 2 or 3) whose ports are float
-scalars, :class:`FmuLoop` runs the same schedule in C (``c/tb_loop.c``,
-compiled once per machine and cached like the fused loops): a table of
-operations built once per run from the master's own plan (the evaluation
-order, Gauss-Seidel or Jacobi, every block's ratio, which blocks set their
-inputs before their outputs), each operation an FMI call through the
-function pointer of the FMU the block has already loaded, with the block's
-own value references and buffers. One call from Python runs a whole chunk
-of steps and writes the recorded signals into the master's chunk buffers,
-so the master's checks (non-finite values, the recorder, partial results)
-are the same code for both, and the FMUs see the very calls, in the very
-order, with the very values of the Python loop: the results are equal
-bitwise.
+by calling their FMI functions from Python at every step, and its CasADi
+blocks through the compiled functions of a fused group
+(:class:`toolbox.core.fusion.FusedGroup`). For a diagram made of
+in-process co-simulation FMUs (FMI 2 or 3) with float ports (scalars or
+vectors) and, optionally, that fused group, :class:`FmuLoop` runs the same
+schedule in C (``c/tb_loop.c``, compiled once per machine and cached like
+the fused loops): a table of operations built once per run from the
+master's own plan (the evaluation order, Gauss-Seidel or Jacobi, every
+block's ratio, which blocks set their inputs before their outputs), each
+an FMI call through the function pointer of the FMU the block has already
+loaded, with the block's own value references and buffers, or a call of
+the group's generated function (the one its Python caller uses). One call
+from Python runs a whole chunk of steps and writes the recorded signals
+into the master's chunk buffers, so the master's checks (non-finite
+values, the recorder, partial results) are the same code for both, and
+the FMUs and the group see the very calls, in the very order, with the
+very values of the Python loop: the results are equal bitwise.
 
 A status the loop does not pass over (an error, a discard, a terminate
 request) returns to the master at the operation that got it; the master
 reports it through the block, as the Python loop would, and finishes the
 run in Python. Blocks of other kinds, model exchange, isolated FMUs,
-integer, boolean, string or array ports, and ``stop_when`` keep the
+integer, boolean, string or matrix ports, and ``stop_when`` keep the
 diagram on the Python loop.
 """
 from __future__ import annotations
@@ -30,21 +33,22 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FmuLoop", "eligible"]
+__all__ = ["FmuLoop", "eligible", "run_batch"]
 
 _SOURCE = Path(__file__).with_name("c") / "tb_loop.c"
 _LIB: list = []             # the loaded runtime, once per process
+_P = ctypes.c_void_p
 
 
 class _Op(ctypes.Structure):
     _fields_ = [("kind", ctypes.c_int), ("advance", ctypes.c_int), ("version", ctypes.c_int),
-                ("ratio", ctypes.c_int), ("fn", ctypes.c_void_p), ("c", ctypes.c_void_p),
-                ("vr", ctypes.c_void_p), ("n", ctypes.c_size_t), ("buf", ctypes.c_void_p),
-                ("slots", ctypes.c_void_p), ("flag", ctypes.c_void_p * 3),
-                ("last", ctypes.c_void_p)]
+                ("ratio", ctypes.c_int), ("fn", _P), ("c", _P), ("vr", _P),
+                ("n", ctypes.c_size_t), ("buf", _P), ("slots", _P), ("flag", _P * 3),
+                ("last", _P), ("arg", _P), ("res", _P), ("iw", _P), ("w", _P), ("dst", _P),
+                ("nvr", ctypes.c_size_t)]
 
 
-SET, GET, STEP = 0, 1, 2
+SET, GET, STEP, LOAD, TIME, CALL, STORE, COPY = range(8)
 
 
 def _runtime(when: str):
@@ -59,32 +63,28 @@ def _runtime(when: str):
     lib, _ = library("tb_loop\n" + text, lambda: (text, ["tb_run"]), "tb_loop", when)
     fn = ctypes.CDLL(str(lib)).tb_run
     fn.restype = ctypes.c_int
-    P = ctypes.c_void_p
-    fn.argtypes = [P, ctypes.c_int, P, P, ctypes.c_int, ctypes.c_double, ctypes.c_double,
-                   ctypes.c_long, ctypes.c_long, ctypes.c_int, ctypes.c_int, P, P, ctypes.c_int,
-                   ctypes.c_long, ctypes.POINTER(ctypes.c_long), ctypes.POINTER(ctypes.c_int),
-                   ctypes.POINTER(ctypes.c_int)]
+    fn.argtypes = [_P, ctypes.c_int, _P, _P, ctypes.c_int, ctypes.c_double, ctypes.c_double,
+                   ctypes.c_long, ctypes.c_long, ctypes.c_int, ctypes.c_int, _P, _P, _P,
+                   ctypes.c_int, ctypes.c_long, ctypes.POINTER(ctypes.c_long),
+                   ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int)]
     _LIB.append(fn)
     return fn
 
 
-def eligible(system) -> bool:
-    """Whether every block of ``system`` is an in-process co-simulation FMU
-    (FMI 2 or 3) with float scalar ports only."""
-    from toolbox.fmi.block import FmuBlock
-
-    if not system.blocks:
+def eligible(system, group=None) -> bool:
+    """Whether every block of ``system`` is one the compiled loop calls (a
+    block offering ``_native_ready()``: an in-process co-simulation FMU with
+    float ports) or a member of the fused ``group`` (compiled to a library,
+    dense arguments), and there is at least one such block. Asked after the
+    blocks started."""
+    members = set(group.members) if group is not None else set()
+    if group is not None and (getattr(group, "library", None) is None or not all(
+            c.fn.sparsity_in(i).is_dense() for c in group.callers for i in range(c.fn.n_in()))
+            or not all(c.fn.sparsity_out(i).is_dense() for c in group.callers
+                       for i in range(c.fn.n_out()))):
         return False
-    for blk in system.blocks.values():
-        if type(blk) is not FmuBlock or blk.interface != "cs":
-            return False
-        for p in (*blk.inputs, *blk.outputs):
-            if p.kind != "float" or p.shape != ():
-                return False
-        access = {v.access for v in (*blk._iface.inputs, *blk._iface.outputs)}
-        if not access <= {"Real", "Float64"}:
-            return False
-    return True
+    native = [b for q, b in system.blocks.items() if q not in members]
+    return bool(native) and all(getattr(b, "_native_ready", lambda: False)() for b in native)
 
 
 def _address(fn) -> int:
@@ -94,66 +94,178 @@ def _address(fn) -> int:
 class FmuLoop:
     """The operations of one run (module docs), built after the blocks
     started (their FMUs instantiated): ``plan`` and ``advances`` are the
-    master's (:meth:`Master._plan`), ``vals`` its signal slots."""
+    master's (:meth:`Master._plan`), ``vals`` its signal slots (floats and
+    vectors, flattened here into one array)."""
 
-    def __init__(self, plan, advances, nslots: int, h: float, t0: float, jacobi: bool,
-                 when: str = "always"):
+    def __init__(self, plan, advances, vals: list, h: float, t0: float, jacobi: bool,
+                 group=None, when: str = "always"):
         self._run = _runtime(when)
         self.h, self.t0, self.jacobi = float(h), float(t0), bool(jacobi)
-        self.S = np.zeros(nslots)
-        self.P = np.zeros(nslots)
-        self._keep: list = []          # slot arrays the table points to
+        sizes = [int(np.size(v)) for v in vals]
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self.sizes = sizes
+        self.vector = [np.ndim(v) > 0 for v in vals]
+        n = int(self.offsets[-1])
+        self.S, self.P = np.zeros(n), np.zeros(n)
+        self._keep: list = []          # what the table points to, kept alive
         ops, self.where = [], []       # where[o]: (block name, phase, call, advance index)
         freed = set()                  # blocks whose free outputs were read this step
+        seg = 0
         for q, blk, m, ins, outs, fn, _ in plan:
-            slot_in, slot_out = dict(ins), dict(outs)
+            if group is not None and blk is group:
+                self._group_segment(ops, group, seg, m, ins, outs)
+                seg += 1
+                continue
+            slots = {**dict(ins), **dict(outs)}          # port names: inputs, outputs
             if fn.__name__ == "_output_free":
-                groups = blk._out_free
+                what = "free"
                 freed.add(q)
             else:
-                if blk._direct:
-                    for g in blk._in:
-                        ops.append(self._op(SET, 0, blk, m, g, [slot_in[n] for n, *_ in g.layout]))
-                        self.where.append((q, "output", f"fmi{blk.fmi_version}Set{g.access}", -1))
-                groups = blk._out_dep if q in freed else blk._out
-            for g in groups:
-                ops.append(self._op(GET, 0, blk, m, g, [slot_out[n] for n, *_ in g.layout]))
-                self.where.append((q, "output", f"fmi{blk.fmi_version}Get{g.access}", -1))
+                what = "after free" if q in freed else "all"
+            for call in blk._native_calls(what):
+                ops.append(self._native(call, 0, m, slots, dict(ins)))
+                self.where.append((q, "output", call["call"], -1))
         for a, (q, blk, m, ins, final, _) in enumerate(advances):
-            slot_in = dict(ins)
-            if blk.inputs and not blk._direct:
-                for g in blk._in:
-                    ops.append(self._op(SET, 1, blk, m, g, [slot_in[n] for n, *_ in g.layout]))
-                    self.where.append((q, "advance", f"fmi{blk.fmi_version}Set{g.access}", a))
-            ops.append(self._step(blk, m))
-            self.where.append((q, "advance", f"fmi{blk.fmi_version}DoStep", a))
+            if group is not None and blk is group:
+                self._group_advance(ops, group, m, ins, a)
+                continue
+            for call in blk._native_calls("advance"):
+                ops.append(self._native(call, 1, m, dict(ins), dict(ins)))
+                self.where.append((q, "advance", call["call"], a))
         self.ops = (_Op * len(ops))(*ops)
         self.n_ops = len(ops)
         self._k, self._rows, self._status = ctypes.c_long(), ctypes.c_int(), ctypes.c_int()
-        self._rec = None
 
-    def _op(self, kind, advance, blk, m, g, slots):
-        sl = np.asarray(slots, dtype=np.intc)
-        self._keep.append(sl)
-        return _Op(kind, advance, blk.fmi_version, m, _address(g.get if kind == GET else g.set),
-                   blk._adapter.c, ctypes.addressof(g.vrs), g.n, ctypes.addressof(g.buf),
-                   sl.ctypes.data, (ctypes.c_void_p * 3)(), None)
+    # ----------------------------------------------------------- the table
+    def _index(self, slot: int) -> list[int]:
+        o = int(self.offsets[slot])
+        return list(range(o, o + self.sizes[slot]))
 
-    def _step(self, blk, m):
-        ad = blk._adapter
-        if blk.fmi_version == 2:
-            return _Op(STEP, 1, 2, m, _address(ad.dll.fmi2DoStep), ad.c, None, 0, None, None,
-                       (ctypes.c_void_p * 3)(), None)
-        flags = (ctypes.c_void_p * 3)(*(ctypes.addressof(b) for b in ad._b[:3]))
-        return _Op(STEP, 1, 3, m, _address(ad.dll.fmi3DoStep), ad.c, None, 0, None, None,
-                   flags, ctypes.addressof(ad._d))
+    def _values(self, layout, slot_of) -> list[int]:
+        """The S index of every value of a call's group, in its buffer's order."""
+        out: list[int] = []
+        for name, size in layout:
+            idx = self._index(slot_of[name])
+            if len(idx) != size:
+                raise ValueError(f"port '{name}': {size} values, its slot {len(idx)}")
+            out += idx
+        return out
 
-    def record_into(self, bufs: list[tuple[int, np.ndarray]]) -> None:
-        """The master's chunk buffers: ``(slot, float64 array (chunk,))``."""
+    def _slots(self, idx) -> int:
+        a = np.asarray(idx, dtype=np.intc)
+        self._keep.append(a)
+        return a.ctypes.data
+
+    def _array(self, n: int) -> np.ndarray:
+        a = np.zeros(max(1, n))
+        self._keep.append(a)
+        return a
+
+    def _native(self, call: dict, advance: int, m: int, slots: dict, ins: dict):
+        """One of a block's own calls (``_native_calls``) as an operation."""
+        if call["kind"] == "step":
+            flags = (_P * 3)(*call.get("flags", (None, None, None)))
+            self._keep.append(flags)
+            return _Op(STEP, advance, call["version"], m, call["fn"], call["c"], flag=flags,
+                       last=call.get("last"))
+        kind = GET if call["kind"] == "get" else SET
+        idx = self._values(call["layout"], slots if kind == GET else ins)
+        if len(idx) != call["n"]:
+            raise ValueError(f"{call['call']}: {call['n']} values mapped to {len(idx)}")
+        return _Op(kind, advance, 2 if call["call"].startswith("fmi2") else 3, m, call["fn"],
+                   call["c"], call["vr"], call["n"], call["buf"], self._slots(idx),
+                   nvr=call["nvr"])
+
+    def _call(self, group, i: int):
+        """(op, input buffers, output buffers) of the group's function ``i``:
+        its arguments x, p, t, then the inputs, as the Python caller passes
+        them; its results into buffers of their own."""
+        fn = group.callers[i].fn
+        lib = ctypes.CDLL(str(group.library))
+        name = fn.name()
+        c_fn, work = getattr(lib, name), getattr(lib, f"{name}_work")
+        work.restype = ctypes.c_int
+        sz = [ctypes.c_longlong() for _ in range(4)]
+        work(*(ctypes.byref(v) for v in sz))
+        n_arg, n_res, n_iw, n_w = (max(1, v.value) for v in sz)
+        ins = [group.x, group.p, self._array(1)] + [self._array(fn.nnz_in(j))
+                                                   for j in range(3, fn.n_in())]
+        outs = [self._array(fn.nnz_out(j)) for j in range(fn.n_out())]
+        arg = (_P * n_arg)(*(a.ctypes.data for a in ins))
+        res = (_P * n_res)(*(a.ctypes.data for a in outs))
+        iw = (ctypes.c_longlong * n_iw)()
+        w = self._array(n_w)
+        self._keep += [arg, res, iw, lib]
+        op = _Op(CALL, 0, 0, 1, _address(c_fn), arg=ctypes.addressof(arg),
+                 res=ctypes.addressof(res), iw=ctypes.addressof(iw), w=w.ctypes.data)
+        return op, ins, outs
+
+    def _loads(self, ops, phase, m, ins, bufs, where):
+        """The time and the inputs (``ins``: (path, slot)) into the buffers."""
+        ops.append(_Op(TIME, phase, 0, m, buf=bufs[2].ctypes.data, n=1))
+        self.where.append(where)
+        for (_, slot), b in zip(ins, bufs[3:]):
+            idx = self._index(slot)
+            ops.append(_Op(LOAD, phase, 0, m, buf=b.ctypes.data, n=len(idx),
+                           slots=self._slots(idx)))
+            self.where.append(where)
+
+    def _copy_state(self, ops, phase, m, group, members, src, where, offset=0):
+        """The next states the function returned (in ``src``, members in
+        order) into the group's ``x_next``."""
+        a = offset
+        for q in members:
+            sl = group.x_slices[q]
+            n = sl.stop - sl.start
+            ops.append(_Op(COPY, phase, 0, m, buf=src.ctypes.data + 8 * a, n=n,
+                           dst=group.x_next.ctypes.data + 8 * sl.start))
+            self.where.append(where)
+            a += n
+
+    def _group_segment(self, ops, group, k, m, ins, outs):
+        where = (group.name, "output", f"segment {k}", -1)
+        op, bufs, res = self._call(group, k)
+        self._loads(ops, 0, m, ins, bufs, where)
+        op.ratio = m
+        ops.append(op)
+        self.where.append(where)
+        for (_, slot), r in zip(outs, res):
+            idx = self._index(slot)
+            ops.append(_Op(STORE, 0, 0, m, buf=r.ctypes.data, n=len(idx),
+                           slots=self._slots(idx)))
+            self.where.append(where)
+        if group.early[k]:
+            self._copy_state(ops, 0, m, group, group.early[k], res[-1], where)
+
+    def _group_advance(self, ops, group, m, ins, a):
+        where = (group.name, "advance", "advance", a)
+        if group.late:
+            op, bufs, (xn,) = self._call(group, len(group.callers) - 1)
+            self._loads(ops, 1, m, ins, bufs, where)
+            op.advance, op.ratio = 1, m
+            ops.append(op)
+            self.where.append(where)
+            self._copy_state(ops, 1, m, group, group.late, xn, where)
+        ops.append(_Op(COPY, 1, 0, m, buf=group.x_next.ctypes.data, n=group.nx,
+                       dst=group.x.ctypes.data))
+        self.where.append(where)
+
+    def record_into(self, bufs: list) -> None:
+        """The master's chunk buffers: ``(slot, array (chunk, ...))``, float."""
+        ptr, src, stride = [], [], []
+        for slot, b in bufs:
+            row = int(np.prod(b.shape[1:])) if b.ndim > 1 else 1
+            for e, i in enumerate(self._index(slot)):
+                ptr.append(b.ctypes.data + 8 * e)
+                src.append(i)
+                stride.append(row)
         self._bufs = [b for _, b in bufs]
-        self._rec_slots = np.asarray([i for i, _ in bufs], dtype=np.intc)
-        self._rec = (ctypes.c_void_p * max(1, len(bufs)))(*(b.ctypes.data for b in self._bufs))
+        self._rec = (_P * max(1, len(ptr)))(*ptr)
+        self._rec_slots = np.asarray(src, dtype=np.intc)
+        self._stride = np.asarray(stride, dtype=np.int_)
+        self.n_rec = len(ptr)
 
+    # ------------------------------------------------------------- running
     def hand_over(self, advances, k: int, phase: str, a: int) -> None:
         """The blocks' own bookkeeping as the Python loop leaves it at step
         ``k`` in ``phase`` (``"output"``, or ``"advance"`` up to advance
@@ -162,24 +274,97 @@ class FmuLoop:
         messages say it)."""
         t0, h = self.t0, self.h
         for i, (_, blk, m, *_) in enumerate(advances):
-            blk._inputs_set_at = t0 + k * h if (phase == "advance" and blk._direct) else None
-            blk._free_cache = (None, None)
+            resume = getattr(blk, "_native_resume", None)
+            if resume is None:
+                continue                       # the group: its state is in x, x_next
             upto = k if (phase == "advance" and i <= a) else k - 1
-            blk._t = t0 + (upto - upto % m) * h if upto >= 0 else t0
+            resume(t0 + k * h, phase == "advance",
+                   t0 + (upto - upto % m) * h if upto >= 0 else t0)
+
+    def _to_s(self, vals):
+        S, off = self.S, self.offsets
+        for i, v in enumerate(vals):
+            if self.vector[i]:
+                S[off[i]:off[i + 1]] = np.ravel(v)
+            else:
+                S[off[i]] = v
+
+    def _from_s(self, vals):
+        S, off = self.S, self.offsets
+        flat = S.tolist()
+        for i in range(len(vals)):
+            if self.vector[i]:
+                vals[i] = S[off[i]:off[i + 1]].reshape(np.shape(vals[i])).copy()
+            else:
+                vals[i] = flat[off[i]]
 
     def run(self, vals: list, k: int, j: int, rows: int, n_steps: int):
         """Run up to ``rows`` steps from step ``k``, row ``j`` of the chunk;
         ``vals`` (the master's slots) in and out. Returns ``(k, rows done,
         None)`` or, where an operation stopped it, ``(k, rows done, (op
         index, status))``."""
-        S = self.S
-        S[:] = vals
-        stopped = self._run(ctypes.addressof(self.ops), self.n_ops, S.ctypes.data,
-                            self.P.ctypes.data, len(S), self.t0, self.h, k, n_steps, rows,
+        self._to_s(vals)
+        stopped = self._run(ctypes.addressof(self.ops), self.n_ops, self.S.ctypes.data,
+                            self.P.ctypes.data, len(self.S), self.t0, self.h, k, n_steps, rows,
                             int(self.jacobi), ctypes.addressof(self._rec),
-                            self._rec_slots.ctypes.data, len(self._rec_slots), j,
-                            ctypes.byref(self._k), ctypes.byref(self._rows),
+                            self._rec_slots.ctypes.data, self._stride.ctypes.data, self.n_rec,
+                            j, ctypes.byref(self._k), ctypes.byref(self._rows),
                             ctypes.byref(self._status))
-        vals[:] = S.tolist()
+        self._from_s(vals)
         event = None if stopped < 0 else (stopped, self._status.value)
         return self._k.value, self._rows.value, event
+
+    def start_values(self) -> list:
+        """The slots at the start of the step that stopped (Jacobi reads
+        them), in the master's form."""
+        out = [None] * len(self.sizes)
+        P, off = self.P, self.offsets
+        for i in range(len(out)):
+            out[i] = P[off[i]:off[i + 1]].copy() if self.vector[i] else float(P[off[i]])
+        return out
+
+
+def run_batch(build, settings, stop: float, step: float, *, threads: int = 2,
+              record=None, method: str = "gauss-seidel") -> list:
+    """Many runs of one diagram with different parameters, on ``threads``
+    threads: ``build()`` makes the diagram (its FMUs instantiated once per
+    thread: one instance each, from its own extracted copy), ``settings`` is
+    a list of ``{"block.parameter": value}``, one per run. Each run is a
+    :meth:`Master.run` to ``stop`` (s) at ``step`` (s), on the compiled
+    executor where the diagram allows (it releases the GIL for a chunk of
+    steps, so the threads run side by side). Returns the results in the
+    order of ``settings``; a run that fails returns its error (with its
+    partial ``result``) in its place."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from toolbox.core.master import Master
+    from toolbox.errors import ToolboxError
+
+    settings = list(settings)
+    out: list = [None] * len(settings)
+    shares = [list(range(i, len(settings), max(1, threads))) for i in range(max(1, threads))]
+
+    def work(share):
+        if not share:
+            return
+        d = build()
+        system = d.build() if hasattr(d, "build") else d
+        m = Master(system, step, method=method, fuse=True)
+        try:
+            for i in share:
+                for path, value in settings[i].items():
+                    q, name = path.split(".", 1)
+                    system.blocks[q].set_param(name, value)
+                try:
+                    out[i] = m.run(stop, record=record)
+                except ToolboxError as exc:
+                    out[i] = exc
+        finally:
+            for blk in system.blocks.values():
+                close = getattr(blk, "close", None)
+                if close is not None:
+                    close()
+
+    with ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
+        list(pool.map(work, shares))
+    return out

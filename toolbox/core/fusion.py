@@ -37,7 +37,7 @@ from typing import Callable, Mapping, Sequence
 import casadi as ca
 import numpy as np
 
-from toolbox.errors import ConfigurationError, NonFiniteSignalError
+from toolbox.errors import ConfigurationError
 from toolbox.runtime import checkpoint, private_dir, run_compiler, say_once, sweep_stale, temp_dir
 
 __all__ = ["Piece", "FusedLoop", "fuse", "can_fuse", "compiled", "cache_dir"]
@@ -201,7 +201,7 @@ def library(key: str, source: Callable[[], tuple[str, list]], name: str,
 
 
 def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "fused",
-             when: str = "always") -> list:
+             when: str = "always", with_path: bool = False):
     """The functions ``make()`` returns, generated as one C file, compiled
     with gcc (-O2) and loaded back (``casadi.external``), in their order.
     They are cached on disk under the hash of ``key`` (a text that fixes
@@ -219,9 +219,10 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
     before on this machine (a marker file in the cache; :class:`NotYet`
     otherwise): a loop run once does not pay the compiler (about 1-3 s) for
     a run that takes less; one run again (a sweep, a tuner, a rerun of the
-    command) does, once per machine."""
+    command) does, once per machine. ``with_path``: ``(functions, the
+    library's path or None)``."""
     if shutil.which("gcc") is None and shutil.which("cc") is None:
-        return list(make())
+        return (list(make()), None) if with_path else list(make())
     made: list = []
 
     def source():
@@ -235,8 +236,8 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
     lib, names = library(key, source, name, when)
     found = _load(lib, lib.with_suffix(".index"))
     if found is None:                   # replaced meanwhile by another process's build
-        return [ca.external(n, str(lib)) for n in names]
-    return found
+        found = [ca.external(n, str(lib)) for n in names]
+    return (found, lib) if with_path else found
 
 
 def can_fuse(system) -> bool:
@@ -549,7 +550,7 @@ class FusedLoop:
     def run(self, n_steps: int, *, t0: float = 0.0, record: Sequence[str] | None = None,
             method: str = "gauss-seidel", progress=False):
         """The :class:`Result` the master gives for the same run."""
-        from toolbox.core.result import Result
+        from toolbox.core.result import nonfinite_error, run_result
 
         recorded = list(record) if record is not None else list(self.lay.out_slots)
         missing = [r for r in recorded if r not in self.lay.out_slots]
@@ -580,24 +581,15 @@ class FusedLoop:
 
         def result(n, status, reason):
             sig = {r: Y[rows[r], :n].T.reshape((n, *self.lay.shapes[r])) for r in recorded}
-            return Result(time[:n], sig, status, reason,
-                          units={r: ports[r].unit for r in recorded if ports[r].unit},
-                          meta=meta,
-                          labels={r: ports[r].labels for r in recorded if ports[r].labels})
+            return run_result(time[:n], sig, status, reason, ports, meta)
 
         finite = np.isfinite(Y).all(axis=0)
         if not finite.all():           # as the master: stop at the first bad sample
             first = int(np.argmin(finite))
             bad = next(s for s in self.lay.out_slots
                        if not np.isfinite(Y[rows[s], first]).all())
-            q, port = bad.rsplit(".", 1)
-            tb = t0 + first * self.h
-            msg = (f"block '{q}' produced a non-finite value (NaN or inf) on output '{port}' "
-                   f"at t = {tb:g} s; the run stopped there. Check the block's inputs, "
-                   "parameters and step; error.result holds the run up to the last good step")
-            err = NonFiniteSignalError(msg, block=q, port=port, time=tb)
-            err.result = result(first, "error", msg)
-            raise err
+            raise nonfinite_error(bad, t0 + first * self.h,
+                                  lambda status, msg: result(first, status, msg))
         for q, blk in self.system.blocks.items():    # the blocks end where the run ended
             if self.lay.pieces[q].advance is not None and hasattr(blk, "x"):
                 blk.x[:] = x[self.lay.x_slices[q]]
@@ -752,7 +744,7 @@ class FusedGroup:
         self._reader, self._final, self._x, self._p, self._T = reader, final, x, p, T
         self._X, self._P = X, P
         key = "\n".join(f.serialize() for f in fns)
-        compiled_fns = compiled(key, lambda: fns, "group", when)
+        compiled_fns, self.library = compiled(key, lambda: fns, "group", when, with_path=True)
         self.callers = [_Caller(f) for f in compiled_fns]
         self.specs = specs
         self.shapes = {f"{q}.{o.name}": o.shape for q in self.members

@@ -57,8 +57,9 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from toolbox.core.diagram import Diagram, System
-from toolbox.core.result import Result
-from toolbox.errors import (BlockError, ConfigurationError, NonFiniteSignalError, PortError,
+from toolbox.core.result import Result, run_result
+from toolbox.core.result import nonfinite_error as _nonfinite
+from toolbox.errors import (BlockError, ConfigurationError, PortError,
                             SimulationTerminated, ToolboxError)
 from toolbox.progress import progress_bar
 from toolbox.runtime import checkpoint
@@ -415,34 +416,19 @@ class Master:
 
         def partial(status_, reason_):
             n = done_rows
-            time = t0 + np.arange(n) * h
             sig = {r: (np.concatenate(stored[i]) if stored[i] else
                        np.zeros((0, *ports[r].shape), ports[r].dtype))
                    for r, i in zip(recorded, rec_idx)}
-            return Result(time, sig, status_, reason_,
-                          units={r: ports[r].unit for r in recorded if ports[r].unit},
-                          meta={"step": h, "method": self.method, "t0": t0,
-                                "blocks": list(self.system.blocks), "executor": executor},
-                          labels={r: ports[r].labels for r in recorded if ports[r].labels})
+            return run_result(t0 + np.arange(n) * h, sig, status_, reason_, ports,
+                              {"step": h, "method": self.method, "t0": t0,
+                               "blocks": list(self.system.blocks), "executor": executor})
 
         def nonfinite_error(bad, cause=None):
-            r, i = bad[0], bad[1]
-            tb = t0 + r * h
-            q, pname = paths[i].rsplit(".", 1)
-            when = f"at t = {tb:g} s" if len(bad) == 2 else \
-                f"by t = {tb:g} s (it is not recorded, so it is checked every {chunk} steps)"
-            msg = (f"block '{q}' produced a non-finite value (NaN or inf) on output "
-                   f"'{pname}' {when}; the run stopped there. Check the block's "
-                   "inputs, parameters and step; error.result holds the run up to the last "
-                   "good step")
-            err = NonFiniteSignalError(msg, block=q, port=pname, time=tb)
-            err.result = partial("error", msg)
-            if cause is not None:
-                err.__cause__ = cause
-            return err
+            return _nonfinite(paths[bad[1]], t0 + bad[0] * h, partial,
+                              None if len(bad) == 2 else chunk, cause)
 
         wall = _time.perf_counter()
-        executor = "python" if group is None else "python, fused group"
+        executor = "python, fused group" if self._group_fusion() is not None else "python"
         started = []
         last_u: list = [None] * (len(self.system.blocks) + 1)
         if group is not None:
@@ -476,7 +462,7 @@ class Master:
                 where = (q, "start")
                 blk._start(t0)
                 started.append(blk)
-            comp = self._compiled_loop(plan, advances, len(vals), buf_items, stop_when, group)
+            comp = self._compiled_loop(plan, advances, vals, buf_items, stop_when)
             if comp is not None:
                 executor = "compiled"
             done_in_c = False
@@ -497,20 +483,19 @@ class Master:
                 if event is None:
                     continue
                 q, phase, call, a = comp.where[event[0]]
-                start = comp.P.tolist() if (jacobi and k > 0) else vals
+                start = comp.start_values() if (jacobi and k > 0) else vals
                 comp.hand_over(advances, k, phase, a)
                 comp = None
                 t = t0 + k * h
                 where = (q, phase)
-                blk = self.system.blocks[q]
-                if call.endswith("DoStep"):
-                    dt = advances[a][2] * h
-                    try:
-                        blk._step_done(t, dt, *blk._adapter.step_result(event[1], t, dt))
-                    except SimulationTerminated as exc:
-                        ending = exc
-                else:
-                    blk._fail(call, event[1])
+                blk = self.system.blocks.get(q)
+                if blk is None:          # the fused group's generated code (memory only)
+                    raise BlockError(f"the compiled function '{call}' of the fused group "
+                                     f"'{q}' failed at t = {t:g} s", block=q, time=t)
+                try:                     # the block says it as its Python loop would
+                    blk._native_status(call, event[1], t, advances[a][2] * h if a >= 0 else h)
+                except SimulationTerminated as exc:
+                    ending = exc
                 ending = advance(advances[a + 1:], t, start, fresh=True) or ending
                 if ending is not None and not ending.completed:
                     status, reason = "terminated", str(ending)
@@ -638,21 +623,22 @@ class Master:
             return None
         return self._fused
 
-    def _compiled_loop(self, plan, advances, nslots, buf_items, stop_when, group):
-        """The compiled executor of a diagram of FMUs
+    def _compiled_loop(self, plan, advances, vals, buf_items, stop_when):
+        """The compiled executor of a diagram of FMUs and a fused group
         (:mod:`toolbox.core.compiled`) for this run, or None: with ``fuse``
-        False, a ``stop_when``, a fused group, a block it does not take, or
-        under "auto" the first time on this machine (the runtime is built when
-        a diagram runs again)."""
-        if not self.fuse or stop_when is not None or group is not None:
+        False, a ``stop_when``, a block it does not take, or under "auto" the
+        first time on this machine (the runtime is built when a diagram runs
+        again)."""
+        if not self.fuse or stop_when is not None:
             return None
         from toolbox.core import compiled, fusion
 
-        if not compiled.eligible(self.system):
+        group = self._group_fusion()
+        if not compiled.eligible(self.system, group):
             return None
         try:
-            loop = compiled.FmuLoop(plan, advances, nslots, self.step, self.t0,
-                                    self.method == "jacobi",
+            loop = compiled.FmuLoop(plan, advances, vals, self.step, self.t0,
+                                    self.method == "jacobi", group,
                                     "auto" if self.fuse == "auto" else "always")
         except fusion.NotYet:
             return None

@@ -19,7 +19,7 @@ import numpy as np
 from toolbox.errors import ToolboxError
 from toolbox.files import _file_mode, atomic_write  # noqa: F401  (atomic_write: its old home)
 
-__all__ = ["Result", "atomic_write"]
+__all__ = ["Result", "atomic_write", "run_result", "nonfinite_error"]
 
 _FORMAT = "toolbox-result-1"
 
@@ -305,3 +305,35 @@ class Result:
             raise ToolboxError(f"'{path}' has format {head.get('format')!r}, not {_FORMAT}")
         return cls(time, signals, head["status"], head["reason"], head["units"], head["meta"],
                    head.get("labels"))
+
+
+def run_result(time, signals: Mapping[str, np.ndarray], status: str, reason: str, ports,
+               meta: Mapping[str, Any]) -> "Result":
+    """The :class:`Result` of a run, as every executor of the master makes
+    it: ``signals`` by path, their units and element labels from ``ports``
+    (path -> :class:`~toolbox.core.ports.Port`)."""
+    return Result(time, dict(signals), status, reason,
+                  units={r: ports[r].unit for r in signals if ports[r].unit},
+                  meta=dict(meta),
+                  labels={r: ports[r].labels for r in signals if ports[r].labels})
+
+
+def nonfinite_error(path: str, t: float, result=None, every: int | None = None, cause=None):
+    """The error of a run stopped by a NaN or inf on output ``path``
+    (``block.port``) at ``t`` (s), or, for a signal checked once every
+    ``every`` steps (not recorded), by ``t``; ``result(status, reason)``
+    makes its partial result."""
+    from toolbox.errors import NonFiniteSignalError
+
+    q, port = path.rsplit(".", 1)
+    when = f"at t = {t:g} s" if every is None else \
+        f"by t = {t:g} s (it is not recorded, so it is checked every {every} steps)"
+    msg = (f"block '{q}' produced a non-finite value (NaN or inf) on output '{port}' {when}; "
+           "the run stopped there. Check the block's inputs, parameters and step; "
+           "error.result holds the run up to the last good step")
+    err = NonFiniteSignalError(msg, block=q, port=port, time=t)
+    if result is not None:
+        err.result = result("error", msg)
+    if cause is not None:
+        err.__cause__ = cause
+    return err

@@ -588,6 +588,69 @@ class FmuBlock(_FmuBase):
                 f"t = {last:g} s ({self._terminate_call()})", time=last,
                 completed=math.isclose(last, t + dt, rel_tol=1e-9, abs_tol=1e-12))
 
+    # ------------------------------------------- the compiled executor
+    # (toolbox.core.compiled: the master's loop in C calls the FMI functions
+    # through these pointers, with the block's own value references and buffers)
+    def _native_ready(self) -> bool:
+        """Whether the compiled loop can call this FMU: in process,
+        co-simulation, float ports (scalars or vectors) moving as Real or
+        Float64."""
+        if type(self) is not FmuBlock or self.interface != "cs" or self._adapter is None:
+            return False
+        if any(p.kind != "float" or len(p.shape) > 1 for p in (*self.inputs, *self.outputs)):
+            return False
+        return {g.access for g in (*self._in, *self._out)} <= {"Real", "Float64"}
+
+    def _native_calls(self, what: str) -> list:
+        """The FMI calls of ``what`` (``"free"``: the outputs that depend
+        on no input; ``"all"``: inputs set first if they feed through, then
+        the outputs, those of a ``"free"`` call before it left out;
+        ``"advance"``: inputs set unless the evaluation set them, then
+        doStep) as dicts: ``kind`` (``set``, ``get``, ``step``), ``fn`` (the
+        function's address), ``c`` (the instance), and for set and get the
+        group's value references, counts, buffer and port layout, for step
+        the FMI 3 flags; ``call`` names the function."""
+        ad, v = self._adapter, self.fmi_version
+
+        def group(kind, g):
+            fn = g.get if kind == "get" else g.set
+            return {"kind": kind, "fn": ctypes.cast(fn, ctypes.c_void_p).value, "c": ad.c,
+                    "vr": ctypes.addressof(g.vrs), "nvr": g.n, "n": g.nvalues,
+                    "buf": ctypes.addressof(g.buf), "layout": [(n, size) for n, _, size, _ in
+                                                                g.layout],
+                    "call": f"fmi{v}{'Get' if kind == 'get' else 'Set'}{g.access}"}
+        if what == "free":
+            return [group("get", g) for g in self._out_free]
+        if what in ("all", "after free"):
+            sets = [group("set", g) for g in self._in] if self._direct else []
+            outs = self._out_dep if what == "after free" else self._out
+            return sets + [group("get", g) for g in outs]
+        sets = [group("set", g) for g in self._in] if self.inputs and not self._direct else []
+        step = {"kind": "step", "c": ad.c, "call": f"fmi{v}DoStep", "version": v}
+        if v == 2:
+            step["fn"] = ctypes.cast(ad.dll.fmi2DoStep, ctypes.c_void_p).value
+        else:
+            step["fn"] = ctypes.cast(ad.dll.fmi3DoStep, ctypes.c_void_p).value
+            step["flags"] = [ctypes.addressof(b) for b in ad._b[:3]]
+            step["last"] = ctypes.addressof(ad._d)
+        return sets + [step]
+
+    def _native_resume(self, t: float, inputs_set: bool, last_advance: float) -> None:
+        """The block's own bookkeeping as the Python loop leaves it, where
+        the compiled loop hands the run back at ``t``."""
+        self._inputs_set_at = t if (inputs_set and self._direct) else None
+        self._free_cache = (None, None)
+        self._t = last_advance
+
+    def _native_status(self, call: str, status: int, t: float, dt: float) -> None:
+        """What the compiled loop stopped on (``status`` of ``call`` at
+        ``t``), as the Python loop reports it: the error, or the terminate
+        request (:class:`SimulationTerminated`)."""
+        if call.endswith("DoStep"):
+            self._step_done(t, dt, *self._adapter.step_result(status, t, dt))
+        else:
+            self._fail(call, status)
+
     def _terminate_call(self) -> str:
         return ("fmi2DoStep returned fmi2Discard with fmi2Terminated" if self.fmi_version == 2
                 else "fmi3DoStep set terminateSimulation")

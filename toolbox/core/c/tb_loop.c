@@ -1,5 +1,6 @@
 /* The compiled co-simulation loop of toolbox.core.compiled: FMU blocks
- * (FMI 2 and FMI 3 co-simulation, float ports) stepped by a table of
+ * (FMI 2 and FMI 3 co-simulation, float ports) and the master's fused group
+ * of CasADi blocks (its generated functions) stepped by a table of
  * operations the master prepares once per run, with the FMI functions
  * called through the pointers of the FMUs the master has already loaded.
  *
@@ -24,8 +25,11 @@ typedef int (*tb_set3)(void *, const unsigned int *, size_t, const double *, siz
 typedef int (*tb_get3)(void *, const unsigned int *, size_t, double *, size_t);
 typedef int (*tb_step2)(void *, double, double, int);
 typedef int (*tb_step3)(void *, double, double, bool, bool *, bool *, bool *, double *);
+/* a function CasADi generated: (arg, res, iw, w, mem) */
+typedef int (*tb_casadi)(const double **, double **, long long *, double *, int);
 
-enum { TB_SET = 0, TB_GET = 1, TB_STEP = 2 };
+enum { TB_SET = 0, TB_GET = 1, TB_STEP = 2, TB_LOAD = 3, TB_TIME = 4, TB_CALL = 5,
+       TB_STORE = 6, TB_COPY = 7 };
 
 typedef struct {
     int kind;                  /* TB_SET, TB_GET, TB_STEP */
@@ -35,19 +39,26 @@ typedef struct {
     void *fn;                  /* the FMI function */
     void *c;                   /* the component (FMI 2) or instance (FMI 3) */
     const unsigned int *vr;    /* value references */
-    size_t n;
+    size_t n;                  /* values */
     double *buf;               /* the group's values (the block's own buffer) */
     const int *slots;          /* the signal slot of each value */
     bool *flag[3];             /* FMI 3 doStep: eventHandlingNeeded, terminate, earlyReturn */
     double *last;              /* FMI 3 doStep: lastSuccessfulTime */
+    const double **arg;        /* TB_CALL: CasADi's arguments, results and work */
+    double **res;
+    long long *iw;
+    double *w;
+    double *dst;               /* TB_COPY: n values from buf to dst */
+    size_t nvr;                /* FMI: value references (FMI 3 arrays: fewer than n values) */
 } tb_op;
 
 /* Returns -1 when every row ran, else the index of the operation that
  * stopped it (its status in *status). *k_out is the step reached (the step
- * of the stopping operation), *rows_out the rows written. */
+ * of the stopping operation), *rows_out the rows written. Recorded value q
+ * goes to rec[q][(j0 + row) * stride[q]] from S[rec_slots[q]]. */
 int tb_run(const tb_op *ops, int nops, double *S, double *P, int nslots, double t0, double h,
            long k, long n_steps, int rows, int jacobi, double **rec, const int *rec_slots,
-           int nrec, long j0, long *k_out, int *rows_out, int *status)
+           const long *stride, int nrec, long j0, long *k_out, int *rows_out, int *status)
 {
     int r = 0;
     *status = 0;
@@ -61,7 +72,7 @@ int tb_run(const tb_op *ops, int nops, double *S, double *P, int nslots, double 
         for (int pass = 0; pass < 2; pass++) {
             if (pass == 1) {                       /* the row, after the evaluations */
                 for (int q = 0; q < nrec; q++)
-                    rec[q][j0 + r] = S[rec_slots[q]];
+                    rec[q][(j0 + r) * stride[q]] = S[rec_slots[q]];
                 r++;
                 if (k == n_steps)
                     goto done;
@@ -70,17 +81,40 @@ int tb_run(const tb_op *ops, int nops, double *S, double *P, int nslots, double 
                 const tb_op *op = &ops[o];
                 if (op->advance != pass || k % op->ratio)
                     continue;
-                int s;
-                if (op->kind == TB_SET) {
+                int s = 0;
+                if (op->kind == TB_LOAD) {
                     for (size_t m = 0; m < op->n; m++)
                         op->buf[m] = src[op->slots[m]];
-                    s = op->version == 2 ? ((tb_set2)op->fn)(op->c, op->vr, op->n, op->buf)
-                                         : ((tb_set3)op->fn)(op->c, op->vr, op->n, op->buf, op->n);
+                    continue;
+                } else if (op->kind == TB_TIME) {
+                    op->buf[0] = t;
+                    continue;
+                } else if (op->kind == TB_CALL) {
+                    s = ((tb_casadi)op->fn)(op->arg, op->res, op->iw, op->w, 0);
+                    if (s != 0) {
+                        s = 3;            /* CasADi's generated code fails only on memory */
+                        goto stop;
+                    }
+                    continue;
+                } else if (op->kind == TB_STORE) {
+                    for (size_t m = 0; m < op->n; m++)
+                        S[op->slots[m]] = op->buf[m];
+                    continue;
+                } else if (op->kind == TB_COPY) {
+                    memcpy(op->dst, op->buf, op->n * sizeof(double));
+                    continue;
+                } else if (op->kind == TB_SET) {
+                    for (size_t m = 0; m < op->n; m++)
+                        op->buf[m] = src[op->slots[m]];
+                    s = op->version == 2 ? ((tb_set2)op->fn)(op->c, op->vr, op->nvr, op->buf)
+                                         : ((tb_set3)op->fn)(op->c, op->vr, op->nvr, op->buf,
+                                                             op->n);
                     if (s > 1)
                         goto stop;
                 } else if (op->kind == TB_GET) {
-                    s = op->version == 2 ? ((tb_get2)op->fn)(op->c, op->vr, op->n, op->buf)
-                                         : ((tb_get3)op->fn)(op->c, op->vr, op->n, op->buf, op->n);
+                    s = op->version == 2 ? ((tb_get2)op->fn)(op->c, op->vr, op->nvr, op->buf)
+                                         : ((tb_get3)op->fn)(op->c, op->vr, op->nvr, op->buf,
+                                                             op->n);
                     if (s > 1)
                         goto stop;
                     for (size_t m = 0; m < op->n; m++)
