@@ -586,6 +586,7 @@ def fidelity_part(out: Path, s: dict) -> str:
     d211 = pc["fig2_11 start 0"]["dissertation"]
     dc211 = next(iter(d211.get("candidates_m", {}).values()), {})
     static = "(planned here for static covers only; the rules of the air run in ours)"
+    tracking = "(a tracking figure: flown on our plan)"
     fitted = "by construction: the building is fitted to these two lengths"
     rows = [
         ("Fig. 2.1, Eq. 2.10", "trajectories from inside and outside wind onto the cycle, "
@@ -678,14 +679,14 @@ def fidelity_part(out: Path, s: dict) -> str:
          + ", ".join(f"{m[f'fig4_11_start{i}']['arrival_time_s']:.1f}" for i in range(3))
          + " s", "prediction"),
         ("Figs. 4.12-4.13, 4.15-4.17", "acceptance spheres remove the stop-and-go, every "
-         "start", "smoother, faster (no number)", "-",
+         "start", "smoother, faster (no number)", tracking,
          "; ".join(f"start {i}: speed variation {m[f'fig4_11_start{i}']['speed_variation']:.3f}"
                    f" (spheres) against {m[f'fig4_11_start{i}_stop']['speed_variation']:.3f} "
                    f"(stop), arrival {m[f'fig4_11_start{i}']['arrival_time_s']:.1f} s against "
                    f"{m[f'fig4_11_start{i}_stop']['arrival_time_s'] or float('nan'):.1f} s"
                    for i in range(3)), "prediction"),
         ("Figs. 4.12 and 4.16", "enlarged: stop-and-go throttles down at every waypoint; "
-         "the spheres pass them less closely", "no number (two drawings)", "-",
+         "the spheres pass them less closely", "no number (two drawings)", tracking,
          f"closest approach to the waypoints (median) {enl_stop['median_m']:.3f} m (stop) "
          f"against {enl_sph['median_m']:.3f} m (spheres); the speed there "
          f"{enl_stop['speed_min_m_s']:.2f}-{enl_stop['speed_max_m_s']:.2f} m/s against "
