@@ -1,7 +1,6 @@
 """The figures that put the methods side by side (Figs. 2.2(b)-2.5) and the
 enlarged views of Figs. 4.12 and 4.16, checked against the geometry and
 the sequencer's rules they draw."""
-from pathlib import Path
 
 import numpy as np
 import pytest
