@@ -93,14 +93,14 @@ def _address(fn) -> int:
 
 class FmuLoop:
     """The operations of one run (module docs), built after the blocks
-    started (their FMUs instantiated): ``plan`` and ``advances`` are the
-    master's (:meth:`Master._plan`), ``vals`` its signal slots (floats and
-    vectors, flattened here into one array)."""
+    started (their FMUs instantiated) from the master's
+    :class:`~toolbox.core.schedule.Schedule` (its slots, floats and vectors,
+    flattened here into one array)."""
 
-    def __init__(self, plan, advances, vals: list, h: float, t0: float, jacobi: bool,
-                 group=None, when: str = "always"):
+    def __init__(self, schedule, jacobi: bool, group=None, when: str = "always"):
         self._run = _runtime(when)
-        self.h, self.t0, self.jacobi = float(h), float(t0), bool(jacobi)
+        plan, advances, vals = schedule.evaluations, schedule.advances, schedule.values
+        self.h, self.t0, self.jacobi = float(schedule.h), float(schedule.t0), bool(jacobi)
         sizes = [int(np.size(v)) for v in vals]
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
         self.sizes = sizes

@@ -58,6 +58,7 @@ import numpy as np
 
 from toolbox.core.diagram import Diagram, System
 from toolbox.core.result import Result, run_result
+from toolbox.core.schedule import Advance, Evaluation, Schedule
 from toolbox.core.result import nonfinite_error as _nonfinite
 from toolbox.errors import (BlockError, ConfigurationError, PortError,
                             SimulationTerminated, ToolboxError)
@@ -195,9 +196,10 @@ class Master:
             self._ratios[q] = int(round(m))
 
     # ------------------------------------------------------------------ plan
-    def _plan(self):
-        """Signal slots, and the evaluation and advance plans as tuples of
-        (name, block, ratio, inputs as (port, slot), outputs as (port, slot))."""
+    def _plan(self) -> Schedule:
+        """The run's :class:`~toolbox.core.schedule.Schedule`: the signal
+        slots, the evaluations and the advances (the fused group's segments
+        and advance in place of its members)."""
         sys_ = self.system
         index: dict[str, int] = {}
         ports = {}
@@ -227,17 +229,17 @@ class Master:
             outs = tuple((p.name, index[f"{q}.{p.name}"]) for p in blk.outputs
                          if kind == "all" or not blk.depends_on(p.name))
             fn = blk._output if kind == "all" else blk._output_free
-            evals.append((q, blk, self._ratios[q], inputs[q], outs, fn, slot_of[q]))
+            evals.append(Evaluation(q, blk, self._ratios[q], inputs[q], outs, fn, slot_of[q]))
         # a block whose every input is final before its last evaluation can be
         # advanced with the very inputs that evaluation got (Gauss-Seidel; with
         # Jacobi they are the previous step's anyway)
         final = sys_.final_at_last_event()
-        advances = [(q, blk, self._ratios[q], inputs[q], q in final, slot_of[q])
+        advances = [Advance(q, blk, self._ratios[q], inputs[q], q in final, slot_of[q])
                     for q, blk in sys_.blocks.items()]
         group = self._group_fusion()
         if group is not None:
             evals, advances = self._fused_plan(group, index, evals, advances)
-        return index, ports, vals, evals, advances
+        return Schedule(self.step, self.t0, index, ports, vals, evals, advances)
 
     def _inner_steps(self, n_steps: int):
         """``(group, R)`` when the fused group alone is evaluated at the steps
@@ -285,12 +287,13 @@ class Master:
             if out and out[-1][0] == group.name:   # the same run of group events
                 continue
             ins, outs = group.specs[k]
-            out.append((group.name, group, group.ratio, tuple((i, index[i]) for i in ins),
-                        tuple((o, index[o]) for o in outs), group.segment(k), b_group))
+            out.append(Evaluation(group.name, group, group.ratio,
+                                  tuple((i, index[i]) for i in ins),
+                                  tuple((o, index[o]) for o in outs), group.segment(k), b_group))
             k += 1
         adv = [a for a in advances if a[0] not in members]
-        adv.append((group.name, group, group.ratio,
-                    tuple((i, index[i]) for i in group.advance_inputs), False, b_group))
+        adv.append(Advance(group.name, group, group.ratio,
+                           tuple((i, index[i]) for i in group.advance_inputs), False, b_group))
         return out, adv
 
     # ------------------------------------------------------------------- run
@@ -337,7 +340,9 @@ class Master:
             res.meta["wall_time"] = _time.perf_counter() - wall
             res.meta["executor"] = "fused loop"
             return res
-        index, ports, vals, plan, advances = self._plan()
+        schedule = self._plan()
+        index, ports, vals = schedule.index, schedule.ports, schedule.values
+        plan, advances = schedule.evaluations, schedule.advances
         if record is None:
             recorded = list(index)
         else:
@@ -462,7 +467,7 @@ class Master:
                 where = (q, "start")
                 blk._start(t0)
                 started.append(blk)
-            comp = self._compiled_loop(plan, advances, vals, buf_items, stop_when)
+            comp = self._compiled_loop(schedule, buf_items, stop_when)
             if comp is not None:
                 executor = "compiled"
             done_in_c = False
@@ -623,7 +628,7 @@ class Master:
             return None
         return self._fused
 
-    def _compiled_loop(self, plan, advances, vals, buf_items, stop_when):
+    def _compiled_loop(self, schedule, buf_items, stop_when):
         """The compiled executor of a diagram of FMUs and a fused group
         (:mod:`toolbox.core.compiled`) for this run, or None: with ``fuse``
         False, a ``stop_when``, a block it does not take, or under "auto" the
@@ -637,8 +642,7 @@ class Master:
         if not compiled.eligible(self.system, group):
             return None
         try:
-            loop = compiled.FmuLoop(plan, advances, vals, self.step, self.t0,
-                                    self.method == "jacobi", group,
+            loop = compiled.FmuLoop(schedule, self.method == "jacobi", group,
                                     "auto" if self.fuse == "auto" else "always")
         except fusion.NotYet:
             return None
