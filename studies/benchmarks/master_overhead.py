@@ -1,7 +1,9 @@
 """Master overhead against a bare, hand-written FMPy loop, in one run.
 
 A one-FMU system (Van der Pol) and a two-FMU chain (Van der Pol -> first-order
-lag), stepped N times through the toolbox master and through a loop over
+lag), and a Reference-FMU-like chain into a many-typed FMU (our standalone
+Van der Pol -> Feedthrough, FMI 2.0: Real, Integer, Boolean, Enumeration),
+stepped N times through the toolbox master and through a loop over
 FMPy's ``FMU2Slave`` (``doStep``, ``getReal``, ``setReal``), which records the
 same outputs into a list. Prints microseconds per step (median of repeats)
 and the ratio master / bare. Target: ratio <= 1.3.
@@ -37,7 +39,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from toolbox.core import Diagram, Master
 from toolbox.fmi import FmuBlock
-from toolbox.fmi.examples import build_example
+from toolbox.fmi.examples import build_example, build_standalone
 
 H = 1e-3
 
@@ -82,6 +84,58 @@ def bare_loop(paths: list[Path], n: int) -> float:
         f.terminate()
         f.freeInstance()
         shutil.rmtree(d, ignore_errors=True)
+    return elapsed
+
+
+def bare_typed_loop(vdp: Path, ft: Path, n: int) -> float:
+    """Seconds for n steps of the Reference-FMU-like chain in a bare FMPy
+    loop: Van der Pol (Real and Boolean outputs) into the many-typed
+    Feedthrough (its Real input set; its Real, Integer, Boolean and
+    Enumeration outputs read), FMI 2.0."""
+    fmus, dirs = [], []
+    for p in (vdp, ft):
+        md = read_model_description(str(p))
+        d = extract(str(p))
+        dirs.append(d)
+        f = FMU2Slave(guid=md.guid, unzipDirectory=d,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=p.stem)
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        fmus.append((f, {v.name: v.valueReference for v in md.modelVariables}))
+    (a, va), (b, vb) = fmus
+    real0, bool0 = [va["x0"], va["x1"]], [va["positive"]]
+    fin, rout = [vb["Float64_input"]], [vb["Float64_output"]]
+    iout, bout = [vb["Int32_output"], vb["Enumeration_output"]], [vb["Boolean_output"]]
+    rows = []
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * H
+        y0, p0 = a.getReal(real0), a.getBoolean(bool0)
+        b.setReal(fin, y0[:1])
+        rows.append((y0, p0, b.getReal(rout), b.getInteger(iout), b.getBoolean(bout)))
+        a.doStep(t, H)
+        b.doStep(t, H)
+    elapsed = time.perf_counter() - t0
+    for (f, _), d in zip(fmus, dirs):
+        f.terminate()
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
+    return elapsed
+
+
+def typed_master_loop(vdp: Path, ft: Path, n: int, fuse: bool) -> float:
+    d = Diagram()
+    blocks = [FmuBlock(vdp, "vdp"), FmuBlock(ft, "ft")]
+    d.add(*blocks)
+    d.connect("vdp.x0", "ft.Float64_input")
+    m = Master(d, H, fuse=fuse)
+    t0 = time.perf_counter()
+    m.run((n - 1) * H)
+    elapsed = time.perf_counter() - t0
+    for b in blocks:
+        b.close()
     return elapsed
 
 
@@ -195,6 +249,19 @@ def main() -> None:
                 return f"{us[k]:8.2f} {us[k] / b:4.2f}x" if k in us else "not installed"
             print(f"{label:<10}{b:>11.2f}{cell('python'):>19}{cell('compiled'):>15}"
                   f"{cell('libcosim'):>15}")
+        vdp_s = build_standalone("vanderpol", tmp, 2)
+        ft = build_standalone("feedthrough", tmp, 2)
+        rows = {"bare": [], "python": [], "compiled": []}
+        for _ in range(args.repeats):
+            rows["bare"].append(bare_typed_loop(vdp_s, ft, args.steps))
+            rows["python"].append(typed_master_loop(vdp_s, ft, args.steps, False))
+            rows["compiled"].append(typed_master_loop(vdp_s, ft, args.steps, True))
+        us = {k: statistics.median(v) / args.steps * 1e6 for k, v in rows.items()}
+        b = us["bare"]
+        print(f"{'typed chain':<10}{b:>11.2f}{us['python']:>10.2f} {us['python'] / b:4.2f}x"
+              f"{us['compiled']:>9.2f} {us['compiled'] / b:4.2f}x"
+              "  (Van der Pol -> the many-typed Feedthrough: Real, Integer, Boolean, "
+              "Enumeration)")
         n_iso = max(1000, args.steps // 5)
         print(f"\nisolated (isolate=True, a worker process per FMU), {n_iso} steps")
         print(f"{'system':<10}{'us/step':>12}{'x bare':>9}{'round trips per step':>22}")

@@ -103,13 +103,21 @@ def test_a_non_finite_value_stops_both_loops_alike(fmus, v):
     assert len(b.result) == 18 and np.isfinite(b.result["g.y"]).all()
 
 
-def test_what_the_compiled_loop_does_not_take_runs_in_python(fmus):
-    """Integer and boolean ports (the counter), and ``stop_when``: the
-    Python loop, with the same result as without fusion."""
+@pytest.mark.parametrize("v", [2, 3])
+def test_integer_and_boolean_ports_ride_in_the_loop_exactly(fmus, v):
+    """The counter (an integer output, a boolean input and output): the same
+    values, of the same types, as the Python loop."""
     d = Diagram("counter")
-    d.add(FmuBlock(fmus["counter", 2], "c"))
-    r = Master(d, 0.1, fuse=True).run(1.0)
-    assert r.meta["executor"] == "python"
+    d.add(FmuBlock(fmus["counter", v], "c"))
+    py = Master(d, 0.1, fuse=False).run(2.0)
+    c = Master(d, 0.1, fuse=True).run(2.0)
+    assert c.meta["executor"] == "compiled"
+    _same(py, c)
+    assert all(c[s].dtype == py[s].dtype for s in c.signals)
+    assert c["c.count"].dtype.kind == "i" and c["c.count"][-1] > c["c.count"][0]
+
+
+def test_stop_when_runs_in_python_with_the_same_result(fmus):
     d = chain(fmus, 2)
     stop = Master(d, H, fuse=True).run(6.0, stop_when=lambda t, v: v["lag.y"] > 1.0)
     ref = Master(d, H, fuse=False).run(6.0, stop_when=lambda t, v: v["lag.y"] > 1.0)

@@ -7,7 +7,8 @@ blocks through the compiled functions of a fused group
 in-process co-simulation FMUs (FMI 2 or 3) with float ports (scalars or
 vectors) and, optionally, that fused group, :class:`FmuLoop` runs the same
 schedule in C (``c/tb_loop.c``, compiled once per machine and cached like
-the fused loops): a table of operations built once per run from the
+the fused loops; integer and boolean values ride in the loop's doubles,
+exactly): a table of operations built once per run from the
 master's own plan (the evaluation order, Gauss-Seidel or Jacobi, every
 block's ratio, which blocks set their inputs before their outputs), each
 an FMI call through the function pointer of the FMU the block has already
@@ -23,8 +24,8 @@ A status the loop does not pass over (an error, a discard, a terminate
 request) returns to the master at the operation that got it; the master
 reports it through the block, as the Python loop would, and finishes the
 run in Python. Blocks of other kinds, model exchange, isolated FMUs,
-integer, boolean, string or matrix ports, and ``stop_when`` keep the
-diagram on the Python loop.
+UInt64 or matrix ports, and ``stop_when`` keep the diagram on the Python
+loop.
 """
 from __future__ import annotations
 
@@ -45,7 +46,7 @@ class _Op(ctypes.Structure):
                 ("ratio", ctypes.c_int), ("fn", _P), ("c", _P), ("vr", _P),
                 ("n", ctypes.c_size_t), ("buf", _P), ("slots", _P), ("flag", _P * 3),
                 ("last", _P), ("arg", _P), ("res", _P), ("iw", _P), ("w", _P), ("dst", _P),
-                ("nvr", ctypes.c_size_t)]
+                ("nvr", ctypes.c_size_t), ("vtype", ctypes.c_int)]
 
 
 SET, GET, STEP, LOAD, TIME, CALL, STORE, COPY = range(8)
@@ -64,7 +65,7 @@ def _runtime(when: str):
     fn = ctypes.CDLL(str(lib)).tb_run
     fn.restype = ctypes.c_int
     fn.argtypes = [_P, ctypes.c_int, _P, _P, ctypes.c_int, ctypes.c_double, ctypes.c_double,
-                   ctypes.c_long, ctypes.c_long, ctypes.c_int, ctypes.c_int, _P, _P, _P,
+                   ctypes.c_long, ctypes.c_long, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P,
                    ctypes.c_int, ctypes.c_long, ctypes.POINTER(ctypes.c_long),
                    ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int)]
     _LIB.append(fn)
@@ -105,6 +106,10 @@ class FmuLoop:
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
         self.sizes = sizes
         self.vector = [np.ndim(v) > 0 for v in vals]
+        # each slot's kind, to give the master its values back as they were
+        self.kinds = ["bool" if np.asarray(v).dtype == bool else
+                      "int" if np.issubdtype(np.asarray(v).dtype, np.integer) else "float"
+                      for v in vals]
         n = int(self.offsets[-1])
         self.S, self.P = np.zeros(n), np.zeros(n)
         self._keep: list = []          # what the table points to, kept alive
@@ -174,7 +179,7 @@ class FmuLoop:
             raise ValueError(f"{call['call']}: {call['n']} values mapped to {len(idx)}")
         return _Op(kind, advance, 2 if call["call"].startswith("fmi2") else 3, m, call["fn"],
                    call["c"], call["vr"], call["n"], call["buf"], self._slots(idx),
-                   nvr=call["nvr"])
+                   nvr=call["nvr"], vtype=call["vtype"])
 
     def _call(self, group, i: int):
         """(op, input buffers, output buffers) of the group's function ``i``:
@@ -251,18 +256,23 @@ class FmuLoop:
         self.where.append(where)
 
     def record_into(self, bufs: list) -> None:
-        """The master's chunk buffers: ``(slot, array (chunk, ...))``, float."""
-        ptr, src, stride = [], [], []
+        """The master's chunk buffers: ``(slot, array (chunk, ...))`` of
+        float64, int64 or bool."""
+        ptr, src, stride, kind = [], [], [], []
         for slot, b in bufs:
+            if b.dtype not in (np.float64, np.int64, np.bool_):
+                raise ValueError(f"a chunk buffer of {b.dtype}")
             row = int(np.prod(b.shape[1:])) if b.ndim > 1 else 1
             for e, i in enumerate(self._index(slot)):
-                ptr.append(b.ctypes.data + 8 * e)
+                ptr.append(b.ctypes.data + b.itemsize * e)
                 src.append(i)
                 stride.append(row)
+                kind.append(0 if b.dtype == np.float64 else 1 if b.dtype == np.int64 else 2)
         self._bufs = [b for _, b in bufs]
         self._rec = (_P * max(1, len(ptr)))(*ptr)
         self._rec_slots = np.asarray(src, dtype=np.intc)
         self._stride = np.asarray(stride, dtype=np.int_)
+        self._rec_type = np.asarray(kind, dtype=np.intc)
         self.n_rec = len(ptr)
 
     # ------------------------------------------------------------- running
@@ -292,11 +302,13 @@ class FmuLoop:
     def _from_s(self, vals):
         S, off = self.S, self.offsets
         flat = S.tolist()
+        cast = {"float": float, "int": int, "bool": bool}
         for i in range(len(vals)):
             if self.vector[i]:
-                vals[i] = S[off[i]:off[i + 1]].reshape(np.shape(vals[i])).copy()
+                vals[i] = S[off[i]:off[i + 1]].reshape(np.shape(vals[i])).astype(
+                    np.asarray(vals[i]).dtype)
             else:
-                vals[i] = flat[off[i]]
+                vals[i] = cast[self.kinds[i]](flat[off[i]])
 
     def run(self, vals: list, k: int, j: int, rows: int, n_steps: int):
         """Run up to ``rows`` steps from step ``k``, row ``j`` of the chunk;
@@ -307,7 +319,8 @@ class FmuLoop:
         stopped = self._run(ctypes.addressof(self.ops), self.n_ops, self.S.ctypes.data,
                             self.P.ctypes.data, len(self.S), self.t0, self.h, k, n_steps, rows,
                             int(self.jacobi), ctypes.addressof(self._rec),
-                            self._rec_slots.ctypes.data, self._stride.ctypes.data, self.n_rec,
+                            self._rec_slots.ctypes.data, self._stride.ctypes.data,
+                            self._rec_type.ctypes.data, self.n_rec,
                             j, ctypes.byref(self._k), ctypes.byref(self._rows),
                             ctypes.byref(self._status))
         self._from_s(vals)
@@ -319,8 +332,10 @@ class FmuLoop:
         them), in the master's form."""
         out = [None] * len(self.sizes)
         P, off = self.P, self.offsets
+        cast = {"float": float, "int": int, "bool": bool}
         for i in range(len(out)):
-            out[i] = P[off[i]:off[i + 1]].copy() if self.vector[i] else float(P[off[i]])
+            out[i] = P[off[i]:off[i + 1]].copy() if self.vector[i] else \
+                cast[self.kinds[i]](P[off[i]])
         return out
 
 

@@ -69,6 +69,10 @@ def _status_name(s: int) -> str:
 
 
 MAX_SUBSTEPS = 1_000_000     # integrator steps per communication step (model exchange)
+#: the compiled loop's code of each buffer type (toolbox/core/c/tb_loop.c; an FMI 2
+#: Boolean is an int)
+_VTYPE = {"Real": 0, "Float64": 0, "Float32": 1, "Int8": 2, "UInt8": 3, "Int16": 4,
+          "UInt16": 5, "Int32": 6, "Integer": 6, "UInt32": 7, "Int64": 8, "Boolean": 9}
 
 def open_fmu(path, interface_kind: str | None = None):
     """Check an FMU archive and read its model description (nothing is
@@ -593,13 +597,13 @@ class FmuBlock(_FmuBase):
     # through these pointers, with the block's own value references and buffers)
     def _native_ready(self) -> bool:
         """Whether the compiled loop can call this FMU: in process,
-        co-simulation, float ports (scalars or vectors) moving as Real or
-        Float64."""
+        co-simulation, float, integer and boolean ports (scalars or vectors)
+        of every FMI type but UInt64 (whose values a double does not hold)."""
         if type(self) is not FmuBlock or self.interface != "cs" or self._adapter is None:
             return False
-        if any(p.kind != "float" or len(p.shape) > 1 for p in (*self.inputs, *self.outputs)):
+        if any(len(p.shape) > 1 for p in (*self.inputs, *self.outputs)):
             return False
-        return {g.access for g in (*self._in, *self._out)} <= {"Real", "Float64"}
+        return all(g.access in _VTYPE for g in (*self._in, *self._out))
 
     def _native_calls(self, what: str) -> list:
         """The FMI calls of ``what`` (``"free"``: the outputs that depend
@@ -616,8 +620,8 @@ class FmuBlock(_FmuBase):
             fn = g.get if kind == "get" else g.set
             return {"kind": kind, "fn": ctypes.cast(fn, ctypes.c_void_p).value, "c": ad.c,
                     "vr": ctypes.addressof(g.vrs), "nvr": g.n, "n": g.nvalues,
-                    "buf": ctypes.addressof(g.buf), "layout": [(n, size) for n, _, size, _ in
-                                                                g.layout],
+                    "buf": ctypes.addressof(g.buf), "vtype": 6 if (v, g.access) == (2, "Boolean") else _VTYPE[g.access],
+                    "layout": [(n, size) for n, _, size, _ in g.layout],
                     "call": f"fmi{v}{'Get' if kind == 'get' else 'Set'}{g.access}"}
         if what == "free":
             return [group("get", g) for g in self._out_free]

@@ -1,5 +1,5 @@
 /* The compiled co-simulation loop of toolbox.core.compiled: FMU blocks
- * (FMI 2 and FMI 3 co-simulation, float ports) and the master's fused group
+ * (FMI 2 and FMI 3 co-simulation; float, integer and boolean ports) and the master's fused group
  * of CasADi blocks (its generated functions) stepped by a table of
  * operations the master prepares once per run, with the FMI functions
  * called through the pointers of the FMUs the master has already loaded.
@@ -17,12 +17,14 @@
  */
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <string.h>
 
-typedef int (*tb_set2)(void *, const unsigned int *, size_t, const double *);
-typedef int (*tb_get2)(void *, const unsigned int *, size_t, double *);
-typedef int (*tb_set3)(void *, const unsigned int *, size_t, const double *, size_t);
-typedef int (*tb_get3)(void *, const unsigned int *, size_t, double *, size_t);
+/* get and set of any value type: the buffer is passed as it is */
+typedef int (*tb_set2)(void *, const unsigned int *, size_t, const void *);
+typedef int (*tb_get2)(void *, const unsigned int *, size_t, void *);
+typedef int (*tb_set3)(void *, const unsigned int *, size_t, const void *, size_t);
+typedef int (*tb_get3)(void *, const unsigned int *, size_t, void *, size_t);
 typedef int (*tb_step2)(void *, double, double, int);
 typedef int (*tb_step3)(void *, double, double, bool, bool *, bool *, bool *, double *);
 /* a function CasADi generated: (arg, res, iw, w, mem) */
@@ -30,6 +32,45 @@ typedef int (*tb_casadi)(const double **, double **, long long *, double *, int)
 
 enum { TB_SET = 0, TB_GET = 1, TB_STEP = 2, TB_LOAD = 3, TB_TIME = 4, TB_CALL = 5,
        TB_STORE = 6, TB_COPY = 7 };
+
+/* the value types of an FMI buffer; the slots hold every value as a double
+ * (integers up to 2^53 exactly, booleans as 0 and 1) */
+enum { TB_F64 = 0, TB_F32, TB_I8, TB_U8, TB_I16, TB_U16, TB_I32, TB_U32, TB_I64, TB_BOOL };
+
+static double tb_load(const void *b, int vt, size_t m)
+{
+    switch (vt) {
+    case TB_F32: return ((const float *)b)[m];
+    case TB_I8: return ((const int8_t *)b)[m];
+    case TB_U8: return ((const uint8_t *)b)[m];
+    case TB_I16: return ((const int16_t *)b)[m];
+    case TB_U16: return ((const uint16_t *)b)[m];
+    case TB_I32: return ((const int32_t *)b)[m];
+    case TB_U32: return ((const uint32_t *)b)[m];
+    case TB_I64: return (double)((const int64_t *)b)[m];
+    case TB_BOOL: return ((const bool *)b)[m] ? 1.0 : 0.0;
+    default: return ((const double *)b)[m];
+    }
+}
+
+static void tb_put(void *b, int vt, size_t m, double v)
+{
+    switch (vt) {
+    case TB_F32: ((float *)b)[m] = (float)v; break;
+    case TB_I8: ((int8_t *)b)[m] = (int8_t)v; break;
+    case TB_U8: ((uint8_t *)b)[m] = (uint8_t)v; break;
+    case TB_I16: ((int16_t *)b)[m] = (int16_t)v; break;
+    case TB_U16: ((uint16_t *)b)[m] = (uint16_t)v; break;
+    case TB_I32: ((int32_t *)b)[m] = (int32_t)v; break;
+    case TB_U32: ((uint32_t *)b)[m] = (uint32_t)v; break;
+    case TB_I64: ((int64_t *)b)[m] = (int64_t)v; break;
+    case TB_BOOL: ((bool *)b)[m] = v != 0.0; break;
+    default: ((double *)b)[m] = v;
+    }
+}
+
+/* where a recorded value goes: a double, an int64 or a bool column */
+enum { TB_REC_F64 = 0, TB_REC_I64 = 1, TB_REC_BOOL = 2 };
 
 typedef struct {
     int kind;                  /* TB_SET, TB_GET, TB_STEP */
@@ -50,6 +91,7 @@ typedef struct {
     double *w;
     double *dst;               /* TB_COPY: n values from buf to dst */
     size_t nvr;                /* FMI: value references (FMI 3 arrays: fewer than n values) */
+    int vtype;                 /* TB_SET, TB_GET: the buffer's value type */
 } tb_op;
 
 /* Returns -1 when every row ran, else the index of the operation that
@@ -57,8 +99,9 @@ typedef struct {
  * of the stopping operation), *rows_out the rows written. Recorded value q
  * goes to rec[q][(j0 + row) * stride[q]] from S[rec_slots[q]]. */
 int tb_run(const tb_op *ops, int nops, double *S, double *P, int nslots, double t0, double h,
-           long k, long n_steps, int rows, int jacobi, double **rec, const int *rec_slots,
-           const long *stride, int nrec, long j0, long *k_out, int *rows_out, int *status)
+           long k, long n_steps, int rows, int jacobi, void **rec, const int *rec_slots,
+           const long *stride, const int *rec_type, int nrec, long j0, long *k_out,
+           int *rows_out, int *status)
 {
     int r = 0;
     *status = 0;
@@ -71,8 +114,16 @@ int tb_run(const tb_op *ops, int nops, double *S, double *P, int nslots, double 
         }
         for (int pass = 0; pass < 2; pass++) {
             if (pass == 1) {                       /* the row, after the evaluations */
-                for (int q = 0; q < nrec; q++)
-                    rec[q][(j0 + r) * stride[q]] = S[rec_slots[q]];
+                for (int q = 0; q < nrec; q++) {
+                    const long at = (j0 + r) * stride[q];
+                    const double v = S[rec_slots[q]];
+                    if (rec_type[q] == TB_REC_F64)
+                        ((double *)rec[q])[at] = v;
+                    else if (rec_type[q] == TB_REC_I64)
+                        ((int64_t *)rec[q])[at] = (int64_t)v;
+                    else
+                        ((bool *)rec[q])[at] = v != 0.0;
+                }
                 r++;
                 if (k == n_steps)
                     goto done;
@@ -104,8 +155,12 @@ int tb_run(const tb_op *ops, int nops, double *S, double *P, int nslots, double 
                     memcpy(op->dst, op->buf, op->n * sizeof(double));
                     continue;
                 } else if (op->kind == TB_SET) {
-                    for (size_t m = 0; m < op->n; m++)
-                        op->buf[m] = src[op->slots[m]];
+                    if (op->vtype == TB_F64)
+                        for (size_t m = 0; m < op->n; m++)
+                            op->buf[m] = src[op->slots[m]];
+                    else
+                        for (size_t m = 0; m < op->n; m++)
+                            tb_put(op->buf, op->vtype, m, src[op->slots[m]]);
                     s = op->version == 2 ? ((tb_set2)op->fn)(op->c, op->vr, op->nvr, op->buf)
                                          : ((tb_set3)op->fn)(op->c, op->vr, op->nvr, op->buf,
                                                              op->n);
@@ -117,8 +172,12 @@ int tb_run(const tb_op *ops, int nops, double *S, double *P, int nslots, double 
                                                              op->n);
                     if (s > 1)
                         goto stop;
-                    for (size_t m = 0; m < op->n; m++)
-                        S[op->slots[m]] = op->buf[m];
+                    if (op->vtype == TB_F64)
+                        for (size_t m = 0; m < op->n; m++)
+                            S[op->slots[m]] = op->buf[m];
+                    else
+                        for (size_t m = 0; m < op->n; m++)
+                            S[op->slots[m]] = tb_load(op->buf, op->vtype, m);
                 } else {
                     const double dt = (double)op->ratio * h;
                     if (op->version == 2) {
