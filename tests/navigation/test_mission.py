@@ -220,3 +220,26 @@ def test_head_on_traffic_the_plan_did_not_know_is_re_planned_in_flight():
     # than the tracking error
     assert pos[:, 1].min() < -1.0 and pos[:, 1].max() < 0.3
     assert np.linalg.norm(pos[-1] - goal) < 3.0
+
+
+def test_a_static_mission_fuses_whole_with_the_same_flight():
+    """With no moving obstacles the sequencer (acceptance spheres, and
+    stop-and-go) describes itself to loop fusion: the whole mission runs as
+    one compiled loop, and flies the block-by-block flight (the recorded
+    signals to 1e-9; the index and hold flags in their own types)."""
+    from toolbox.core import Master
+    from toolbox.navigation.mission import RECORD, build_mission, mission_settings
+    from toolbox.navigation.scenario import load_scenario
+
+    sc = load_scenario("fig4_11")
+    for mode in ("spheres", "stop"):
+        d, _, T = build_mission(sc, mission_settings(sc, {"mode": mode}), jit=False)
+        rec = RECORD + ["seq.index"]
+        ref = Master(d, T, fuse=False).run(30.0, record=rec)
+        fused = Master(d, T, fuse=True).run(30.0, record=rec)
+        assert fused.meta["executor"] == "fused loop"
+        for s in rec:
+            assert fused[s].dtype == ref[s].dtype, s
+            np.testing.assert_allclose(fused[s].astype(float), ref[s].astype(float),
+                                       rtol=0, atol=1e-9, err_msg=s)
+        assert fused["seq.index"][-1] > 5          # it moved on through the waypoints

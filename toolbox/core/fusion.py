@@ -242,12 +242,13 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
 
 def can_fuse(system) -> bool:
     """Whether every block of ``system`` describes itself symbolically and
-    every port is a scalar or a vector of floats."""
+    every port is a scalar or a vector of floats, integers or booleans (held
+    as floats inside the fused loop, given back in their own type)."""
     for blk in system.blocks.values():
         if getattr(blk, "_fusion", None) is None:
             return False
         for p in (*blk.inputs, *blk.outputs):
-            if len(p.shape) > 1 or p.kind != "float":
+            if len(p.shape) > 1 or p.kind not in ("float", "int", "bool"):
                 return False
     return True
 
@@ -581,6 +582,9 @@ class FusedLoop:
 
         def result(n, status, reason):
             sig = {r: Y[rows[r], :n].T.reshape((n, *self.lay.shapes[r])) for r in recorded}
+            for r in recorded:          # integers and booleans in their own type
+                if ports[r].kind != "float":
+                    sig[r] = sig[r].astype(ports[r].dtype)
             return run_result(time[:n], sig, status, reason, ports, meta)
 
         finite = np.isfinite(Y).all(axis=0)

@@ -250,6 +250,64 @@ class WaypointSequencer(Block):
                 hold = self.hold_at if held else p.copy()
         return p, k, hold, s_next, contact
 
+    # --------------------------------------------------------- fusion
+    @property
+    def _fusion(self):
+        """The block as loop fusion sees it (:mod:`toolbox.core.fusion`),
+        for a path with no moving obstacles in ``spheres`` or ``stop`` mode:
+        the waypoint index as its state, the same rule as :meth:`_next_index`
+        (move on while within ``reach`` of the target, at most ``B`` waypoints
+        a sample: every run of consecutive waypoints within ``2 reach`` of
+        the first, so the bound never binds) written with CasADi; the
+        waypoints are constants of the expression. Otherwise None (the block
+        stays in Python: the traffic's prediction, the cruise target)."""
+        if self.moving or self.mode not in ("spheres", "stop"):
+            return None
+        return self._piece
+
+    def _piece(self):
+        import casadi as ca
+
+        from toolbox.core.fusion import Piece
+
+        wp = self._planned
+        last = len(wp) - 1
+        reach = self.tol if self.mode == "stop" else self.radius
+        B = 1
+        for k in range(len(wp)):        # the longest run a sample can pass
+            d = np.linalg.norm(wp[k:k + 1000] - wp[k], axis=1) < 2 * reach
+            B = max(B, int(np.argmin(d)) if not d.all() else len(d))
+        B = max(1, min(B + 1, last))
+        W = ca.DM(wp)
+
+        def at(k):
+            sel = ca.vertcat(*[k == i for i in range(len(wp))])
+            return ca.mtimes(W.T, sel)              # wp[k], exactly (ones and zeros)
+
+        def dist(a, b):
+            d = a - b
+            return ca.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+
+        def next_index(k, pos):
+            for _ in range(B):
+                k = k + ca.logic_and(k < last, dist(pos, at(k)) < reach)
+            return k
+
+        k0 = np.array([1.0 if last > 0 else 0.0])
+
+        def both(x, u, p, t, w, dt):
+            k = next_index(x[0], u["pos"])
+            done = ca.logic_and(k == last, dist(u["pos"], W[last, :].T) < self.radius)
+            return {"ref": at(k), "index": k, "holding": 0 * k, "done": done}, k
+
+        def output(x, u, p, t, w):
+            return both(x, u, p, t, w, 0.0)[0]
+
+        def advance(x, u, p, t, w, dt):
+            return both(x, u, p, t, w, dt)[1]
+
+        return Piece(k0, np.zeros(0), output, advance, both=both)
+
     def _output(self, t, u):
         p, k, hold, _, _ = self._decide(u)
         if hold is not None:
