@@ -44,21 +44,34 @@ from toolbox.fmi.examples import build_example, build_standalone
 H = 1e-3
 
 
-def bare_loop(paths: list[Path], n: int) -> float:
-    """Seconds for n steps of the chain in a bare FMPy loop."""
+def _open(paths: list[Path]):
+    """FMPy co-simulation instances of ``paths``, initialised, with their
+    value references by name, and the folders they were extracted to."""
     fmus, dirs = [], []
     for p in paths:
         md = read_model_description(str(p))
         d = extract(str(p))
         dirs.append(d)
-        f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName=p.stem)
+        f = FMU2Slave(guid=md.guid, unzipDirectory=d,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=p.stem)
         f.instantiate()
         f.setupExperiment(startTime=0.0)
         f.enterInitializationMode()
         f.exitInitializationMode()
-        vr = {v.name: v.valueReference for v in md.modelVariables}
-        fmus.append((f, vr))
+        fmus.append((f, {v.name: v.valueReference for v in md.modelVariables}))
+    return fmus, dirs
+
+
+def _close(fmus, dirs) -> None:
+    for (f, _), d in zip(fmus, dirs):
+        f.terminate()
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def bare_loop(paths: list[Path], n: int) -> float:
+    """Seconds for n steps of the chain in a bare FMPy loop."""
+    fmus, dirs = _open(paths)
     vdp, vr0 = fmus[0]
     out0 = [vr0["x0"], vr0["x1"]]
     rows = []
@@ -80,10 +93,7 @@ def bare_loop(paths: list[Path], n: int) -> float:
             vdp.doStep(t, H)
             lag.doStep(t, H)
     elapsed = time.perf_counter() - t0
-    for (f, _), d in zip(fmus, dirs):
-        f.terminate()
-        f.freeInstance()
-        shutil.rmtree(d, ignore_errors=True)
+    _close(fmus, dirs)
     return elapsed
 
 
@@ -92,18 +102,7 @@ def bare_typed_loop(vdp: Path, ft: Path, n: int) -> float:
     loop: Van der Pol (Real and Boolean outputs) into the many-typed
     Feedthrough (its Real input set; its Real, Integer, Boolean and
     Enumeration outputs read), FMI 2.0."""
-    fmus, dirs = [], []
-    for p in (vdp, ft):
-        md = read_model_description(str(p))
-        d = extract(str(p))
-        dirs.append(d)
-        f = FMU2Slave(guid=md.guid, unzipDirectory=d,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=p.stem)
-        f.instantiate()
-        f.setupExperiment(startTime=0.0)
-        f.enterInitializationMode()
-        f.exitInitializationMode()
-        fmus.append((f, {v.name: v.valueReference for v in md.modelVariables}))
+    fmus, dirs = _open([vdp, ft])
     (a, va), (b, vb) = fmus
     real0, bool0 = [va["x0"], va["x1"]], [va["positive"]]
     fin, rout = [vb["Float64_input"]], [vb["Float64_output"]]
@@ -118,18 +117,16 @@ def bare_typed_loop(vdp: Path, ft: Path, n: int) -> float:
         a.doStep(t, H)
         b.doStep(t, H)
     elapsed = time.perf_counter() - t0
-    for (f, _), d in zip(fmus, dirs):
-        f.terminate()
-        f.freeInstance()
-        shutil.rmtree(d, ignore_errors=True)
+    _close(fmus, dirs)
     return elapsed
 
 
-def typed_master_loop(vdp: Path, ft: Path, n: int, fuse: bool) -> float:
+def _timed(blocks, wires, n: int, fuse) -> float:
+    """Seconds for n steps of ``blocks`` wired by ``wires`` in the master."""
     d = Diagram()
-    blocks = [FmuBlock(vdp, "vdp"), FmuBlock(ft, "ft")]
     d.add(*blocks)
-    d.connect("vdp.x0", "ft.Float64_input")
+    for a, b in wires:
+        d.connect(a, b)
     m = Master(d, H, fuse=fuse)
     t0 = time.perf_counter()
     m.run((n - 1) * H)
@@ -137,6 +134,11 @@ def typed_master_loop(vdp: Path, ft: Path, n: int, fuse: bool) -> float:
     for b in blocks:
         b.close()
     return elapsed
+
+
+def typed_master_loop(vdp: Path, ft: Path, n: int, fuse: bool) -> float:
+    return _timed([FmuBlock(vdp, "vdp"), FmuBlock(ft, "ft")], [("vdp.x0", "ft.Float64_input")],
+                  n, fuse)
 
 
 def libcosim_loop(paths: list[Path], n: int) -> float | None:
@@ -174,20 +176,10 @@ def libcosim_loop(paths: list[Path], n: int) -> float | None:
 
 def master_loop(paths: list[Path], n: int, isolate: bool = False,
                 fuse: bool | None = False) -> float:
-    d = Diagram()
     blocks = [FmuBlock(paths[0], "vdp", isolate=isolate)]
     if len(paths) > 1:
         blocks.append(FmuBlock(paths[1], "lag", isolate=isolate))
-    d.add(*blocks)
-    if len(paths) > 1:
-        d.connect("vdp.x0", "lag.u")
-    m = Master(d, H, fuse=fuse)
-    t0 = time.perf_counter()
-    m.run((n - 1) * H)
-    elapsed = time.perf_counter() - t0
-    for b in blocks:
-        b.close()
-    return elapsed
+    return _timed(blocks, [("vdp.x0", "lag.u")] if len(paths) > 1 else [], n, fuse)
 
 
 _ECHO = ("import os,sys\nr,w=int(sys.argv[1]),int(sys.argv[2])\n"

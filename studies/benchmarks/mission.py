@@ -3,9 +3,9 @@
 The Fig. 4.11 mission (first start) through the master: the quad-rotor at
 1 kHz RK4 (10 sub-steps of 1 ms per 10 ms communication step), the fuzzy
 controller at 100 Hz, the sequencer at 20 Hz; once with the CasADi plant
-(JIT-compiled), its controller and plant fused (one compiled call for the
-four steps between the sequencer's samples: :mod:`toolbox.core.fusion`) and
-block by block, and once with the exported FMI 2.0 plant FMU (which cannot
+(JIT-compiled) fused whole (with no moving obstacles the sequencer
+describes itself to :mod:`toolbox.core.fusion`, so the mission is one
+compiled loop) and block by block, and once with the exported FMI 2.0 plant FMU (which cannot
 fuse: the controller alone is then a block), in one run. Prints the median
 of repeats. Target: at least 1,500 fused. Published figures for peers:
 gym-pybullet-drones about 16, safe-control-gym about 9.
