@@ -236,8 +236,12 @@ def test_a_static_mission_fuses_whole_with_the_same_flight():
         d, _, T = build_mission(sc, mission_settings(sc, {"mode": mode}), jit=False)
         rec = RECORD + ["seq.index"]
         ref = Master(d, T, fuse=False).run(30.0, record=rec)
+        k_ref, x_ref = d.blocks["seq"].k, d.blocks["plant"].x.copy()
         fused = Master(d, T, fuse=True).run(30.0, record=rec)
         assert fused.meta["executor"] == "fused loop"
+        # the blocks end where the run ended (Piece.set_state), as block by block
+        assert d.blocks["seq"].k == k_ref
+        np.testing.assert_allclose(d.blocks["plant"].x, x_ref, rtol=0, atol=1e-9)
         for s in rec:
             assert fused[s].dtype == ref[s].dtype, s
             np.testing.assert_allclose(fused[s].astype(float), ref[s].astype(float),

@@ -647,7 +647,12 @@ class CasadiBlock(Block):
 
         return Piece(self.x0.copy(), self._p.copy(), output, advance if m.nx else None,
                      p_names=tuple(m.param_names), current=lambda: (self.x0, self._p),
-                     both=both if m.nx else None)
+                     both=both if m.nx else None,
+                     set_state=self._take_state if m.nx else None)
+
+    def _take_state(self, x) -> None:
+        """The state a fused run ended with (:class:`toolbox.core.fusion.Piece`)."""
+        self.x[:] = x
 
     def _param_changed(self, name: str) -> None:
         if hasattr(self, "_p"):

@@ -68,6 +68,8 @@ class Piece:
     seed: int | None = None
     current: Callable | None = None      # () -> (x0, p): the block's values now
     both: Callable | None = None         # (x, u, p, t, w, dt) -> (outputs, x_next) at once
+    set_state: Callable | None = None    # (x) -> None: the block takes the state a fused
+                                         # run ended with
 
 
 def _candidates() -> list[Path]:
@@ -594,9 +596,9 @@ class FusedLoop:
                        if not np.isfinite(Y[rows[s], first]).all())
             raise nonfinite_error(bad, t0 + first * self.h,
                                   lambda status, msg: result(first, status, msg))
-        for q, blk in self.system.blocks.items():    # the blocks end where the run ended
-            if self.lay.pieces[q].advance is not None and hasattr(blk, "x"):
-                blk.x[:] = x[self.lay.x_slices[q]]
+        for q, pc in self.lay.pieces.items():    # the blocks end where the run ended
+            if pc.set_state is not None:
+                pc.set_state(np.asarray(x[self.lay.x_slices[q]], float).ravel())
         return result(n_steps + 1, "finished", f"reached stop_time {t0 + n_steps * self.h:g} s")
 
     def batch(self, n_steps: int, *, params: Sequence[Mapping] = (),
@@ -843,9 +845,8 @@ class FusedGroup:
 
     def _stop(self):
         for q in self.members:
-            blk = self.system.blocks[q]
-            if self.pieces[q].advance is not None and hasattr(blk, "x"):
-                blk.x[:] = self.x[self.x_slices[q]]
+            if self.pieces[q].set_state is not None:
+                self.pieces[q].set_state(self.x[self.x_slices[q]].copy())
 
 
 def group(system, ratios: Mapping[str, int], step: float, when: str = "always"):

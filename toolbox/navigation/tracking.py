@@ -306,7 +306,10 @@ class WaypointSequencer(Block):
         def advance(x, u, p, t, w, dt):
             return both(x, u, p, t, w, dt)[1]
 
-        return Piece(k0, np.zeros(0), output, advance, both=both)
+        def set_state(x):
+            self.k = int(round(float(x[0])))
+
+        return Piece(k0, np.zeros(0), output, advance, both=both, set_state=set_state)
 
     def _output(self, t, u):
         p, k, hold, _, _ = self._decide(u)
