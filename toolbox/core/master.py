@@ -57,9 +57,9 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from toolbox.core.diagram import Diagram, System
-from toolbox.core.result import Result, run_result
+from toolbox.core.recorder import Recorder
+from toolbox.core.result import Result
 from toolbox.core.schedule import Advance, Evaluation, Schedule
-from toolbox.core.result import nonfinite_error as _nonfinite
 from toolbox.errors import (BlockError, ConfigurationError, PortError,
                             SimulationTerminated, ToolboxError)
 from toolbox.progress import progress_bar
@@ -341,40 +341,21 @@ class Master:
             res.meta["executor"] = "fused loop"
             return res
         schedule = self._plan()
-        index, ports, vals = schedule.index, schedule.ports, schedule.values
+        index, vals = schedule.index, schedule.values
         plan, advances = schedule.evaluations, schedule.advances
-        if record is None:
-            recorded = list(index)
-        else:
-            recorded = list(record)
-            for r in recorded:
-                if r not in index:
-                    raise PortError(f"cannot record '{r}': no such output; outputs: "
-                                    f"{', '.join(index)}")
-        rec_idx = [index[r] for r in recorded]
-        rec_set = set(recorded)
-        unrecorded_float = [i for r, i in index.items()
-                            if r not in rec_set and ports[r].kind == "float"]
-        # chunk buffers for the recorded signals, checked for NaN at every step;
-        # signals left out of `record` are checked once per chunk (their value
-        # then), which keeps a run that records little fast
-        watch = sorted(set(rec_idx))
-        paths = {i: p for p, i in index.items()}
         group, R = self._inner_steps(n_steps)
         chunk = max(1, min(_CHUNK, n_steps + 1))
         if group is not None and chunk > R:      # a run of inner steps never crosses a chunk
             chunk -= chunk % R
-        bufs = {i: np.zeros((chunk, *ports[paths[i]].shape), dtype=ports[paths[i]].dtype)
-                for i in watch}
-        stored: dict[int, list[np.ndarray]] = {i: [] for i in rec_idx}
-        buf_items = list(bufs.items())
-        float_watch = [i for i in watch if ports[paths[i]].kind == "float"]
+        rec = Recorder(schedule, record, chunk, {"step": self.step, "method": self.method,
+                                                 "t0": self.t0,
+                                                 "blocks": list(self.system.blocks)})
+        buf_items = rec.items
 
         bar = progress_bar(n_steps, progress, "step") if progress else None
 
         h, t0 = self.step, self.t0
         jacobi = self.method == "jacobi"
-        done_rows = 0       # rows flushed to `stored`
         j = 0               # row in the chunk
         k = 0
         status, reason = "finished", f"reached stop_time {t0 + n_steps * h:g} s"
@@ -384,29 +365,7 @@ class Master:
         values_view = _Values(index, vals)
 
         def flush(rows: int):
-            """Check rows [0, rows) of the chunk and move the recorded ones out;
-            returns (first bad row, signal index) or None."""
-            nonlocal done_rows
-            bad = None
-            if rows == 0:
-                return None
-            for i in float_watch:
-                block = bufs[i][:rows]
-                ok = np.isfinite(block.reshape(rows, -1)).all(axis=1)
-                if not ok.all():
-                    r = int(np.argmin(ok))
-                    if bad is None or r < bad[0]:
-                        bad = (r, i)
-            keep = rows if bad is None else bad[0]
-            for i in rec_idx:
-                stored[i].append(bufs[i][:keep].copy())
-            first = done_rows
-            done_rows += keep
-            if bad is None:
-                for i in unrecorded_float:
-                    if not np.all(np.isfinite(vals[i])):
-                        return (first + rows - 1, i, "unrecorded")
-            return None if bad is None else (first + bad[0], bad[1])
+            return rec.flush(rows, vals)
 
         def chunk_done(steps: int) -> None:
             """A full chunk: checked and stored; the row index starts again."""
@@ -414,26 +373,16 @@ class Master:
             bad = flush(chunk)
             j = 0
             if bad is not None:
-                raise nonfinite_error(bad)
+                raise rec.error(bad)
             if bar is not None:
                 bar.update(steps)
             checkpoint()          # a Ctrl-C a library dropped ends the run here
 
-        def partial(status_, reason_):
-            n = done_rows
-            sig = {r: (np.concatenate(stored[i]) if stored[i] else
-                       np.zeros((0, *ports[r].shape), ports[r].dtype))
-                   for r, i in zip(recorded, rec_idx)}
-            return run_result(t0 + np.arange(n) * h, sig, status_, reason_, ports,
-                              {"step": h, "method": self.method, "t0": t0,
-                               "blocks": list(self.system.blocks), "executor": executor})
-
-        def nonfinite_error(bad, cause=None):
-            return _nonfinite(paths[bad[1]], t0 + bad[0] * h, partial,
-                              None if len(bad) == 2 else chunk, cause)
+        partial, nonfinite_error = rec.result, rec.error
 
         wall = _time.perf_counter()
-        executor = "python, fused group" if self._group_fusion() is not None else "python"
+        rec.meta["executor"] = "python, fused group" if self._group_fusion() is not None \
+            else "python"
         started = []
         last_u: list = [None] * (len(self.system.blocks) + 1)
         if group is not None:
@@ -469,7 +418,7 @@ class Master:
                 started.append(blk)
             comp = self._compiled_loop(schedule, buf_items, stop_when)
             if comp is not None:
-                executor = "compiled"
+                rec.meta["executor"] = "compiled"
             done_in_c = False
             while comp is not None:
                 # whole chunks of steps in C (toolbox.core.compiled); a status it
