@@ -173,3 +173,48 @@ def test_a_batch_on_threads_equals_the_runs_one_by_one(fmus):
         _same(alone, r)
     # the lag's steady response scales with its gain: distinct runs
     assert len({float(r["lag.y"][-1]) for r in res}) == len(settings)
+
+
+def test_a_loop_file_with_an_fmu_plant_runs_compiled(fmus, tmp_path, monkeypatch):
+    """An engineer's loop file: the lag FMU (10 ms) under a PI controller at
+    50 ms and its constant reference. The reference joins the controller's
+    group (a constant holds between samples), so the diagram runs in C:
+    bitwise the Python loop with the group, within 1e-12 of the blocks run
+    one by one, and the PI settles on the target (the lag's gain is 1)."""
+    import shutil
+
+    from toolbox.loops import load_loop, loop_diagram
+
+    shutil.copy(fmus["lag", 2], tmp_path / "lag.fmu")
+    (tmp_path / "loop.toml").write_text("""[plant]
+fmu = "lag.fmu"
+inputs = ["u"]
+outputs = ["y"]
+step = 0.01
+[plant.parameters]
+T = 0.5
+[controllers.pi]
+kind = "pid"
+period = 0.05
+kp = 2.0
+ki = 4.0
+[step]
+size = 2.0
+duration = 10.0
+""")
+    loop = load_loop(tmp_path / "loop.toml")
+    runs = {}
+    for label, fuse, off in (("blocks", False, False), ("group", True, True),
+                             ("compiled", True, False)):
+        d, plant, targets, _ = loop_diagram(loop, "pi")
+        with monkeypatch.context() as mp:
+            if off:
+                mp.setattr(Master, "_compiled_loop", lambda self, *a, **k: None)
+            runs[label] = Master(d, 0.01, fuse=fuse).run(10.0)
+        plant.close()
+    assert runs["compiled"].meta["executor"] == "compiled"
+    assert runs["group"].meta["executor"] == "python, fused group"
+    _same(runs["group"], runs["compiled"])
+    for s in runs["blocks"].signals:
+        np.testing.assert_allclose(runs["compiled"][s], runs["blocks"][s], rtol=0, atol=1e-12)
+    assert runs["compiled"]["plant.y"][-1] == pytest.approx(targets["y"], abs=1e-3)

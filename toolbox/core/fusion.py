@@ -70,6 +70,8 @@ class Piece:
     both: Callable | None = None         # (x, u, p, t, w, dt) -> (outputs, x_next) at once
     set_state: Callable | None = None    # (x) -> None: the block takes the state a fused
                                          # run ended with
+    constant: bool = False               # outputs from its parameters only: no state, no
+                                         # input, no time (it may join a group of any rate)
 
 
 def _candidates() -> list[Path]:
@@ -850,20 +852,29 @@ class FusedGroup:
 
 
 def group(system, ratios: Mapping[str, int], step: float, when: str = "always"):
-    """The largest set of fusable blocks of one rate (at least two, none
-    with exogenous inputs) of a diagram that does not fuse whole."""
+    """The largest set of fusable blocks of one rate (none with exogenous
+    inputs) of a diagram that does not fuse whole, with its constants (a
+    ``Constant`` joins a group of any rate: evaluated at the group's samples,
+    its value holds between them); at least two blocks."""
     by_rate: dict = {}
+    constants = []
     for q, blk in system.blocks.items():
         if getattr(blk, "_fusion", None) is None:
             continue
         if any(len(p.shape) > 1 or p.kind != "float" for p in (*blk.inputs, *blk.outputs)):
             continue
-        if blk._fusion().nw:          # exogenous draws (noise): whole loops only
+        piece = blk._fusion()
+        if piece.nw:                  # exogenous draws (noise): whole loops only
+            continue
+        if piece.constant:
+            constants.append(q)
             continue
         by_rate.setdefault(ratios[q], []).append(q)
     if not by_rate:
         return None
     ratio, members = max(by_rate.items(), key=lambda kv: len(kv[1]))
+    chosen = set(members) | set(constants)
+    members = [q for q in system.blocks if q in chosen]          # in the system's order
     if len(members) < 2:
         return None
     try:

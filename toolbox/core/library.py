@@ -47,7 +47,8 @@ class Constant(Block):
 
         value = np.asarray(self.value, float).ravel()
         return Piece(np.zeros(0), value.copy(), lambda x, u, p, t, w: {"y": p},
-                     p_names=("value",), current=lambda: (np.zeros(0), self.value))
+                     p_names=("value",), current=lambda: (np.zeros(0), self.value),
+                     constant=True)
 
 
 class Source(Block):
