@@ -186,22 +186,11 @@ def test_a_loop_file_with_an_fmu_plant_runs_compiled(fmus, tmp_path, monkeypatch
     from toolbox.loops import load_loop, loop_diagram
 
     shutil.copy(fmus["lag", 2], tmp_path / "lag.fmu")
-    (tmp_path / "loop.toml").write_text("""[plant]
-fmu = "lag.fmu"
-inputs = ["u"]
-outputs = ["y"]
-step = 0.01
-[plant.parameters]
-T = 0.5
-[controllers.pi]
-kind = "pid"
-period = 0.05
-kp = 2.0
-ki = 4.0
-[step]
-size = 2.0
-duration = 10.0
-""")
+    (tmp_path / "loop.toml").write_text(
+        '[plant]\nfmu = "lag.fmu"\ninputs = ["u"]\noutputs = ["y"]\nstep = 0.01\n'
+        '[plant.parameters]\nT = 0.4\nk = 1.0\n'
+        '[controllers.pi]\nkind = "pid"\nperiod = 0.05\nkp = 1.5\nki = 3.0\n'
+        '[step]\nsize = 1.5\nduration = 10.0\n')
     loop = load_loop(tmp_path / "loop.toml")
     runs = {}
     for label, fuse, off in (("blocks", False, False), ("group", True, True),
