@@ -113,6 +113,7 @@ class FmuLoop:
         n = int(self.offsets[-1])
         self.S, self.P = np.zeros(n), np.zeros(n)
         self._keep: list = []          # what the table points to, kept alive
+        self._group_lib = None         # the fused group's library, once loaded
         ops, self.where = [], []       # where[o]: (block name, phase, call, advance index)
         freed = set()                  # blocks whose free outputs were read this step
         seg = 0
@@ -186,7 +187,9 @@ class FmuLoop:
         its arguments x, p, t, then the inputs, as the Python caller passes
         them; its results into buffers of their own."""
         fn = group.callers[i].fn
-        lib = ctypes.CDLL(str(group.library))
+        if self._group_lib is None:                          # loaded once per run
+            self._group_lib = ctypes.CDLL(str(group.library))
+        lib = self._group_lib
         name = fn.name()
         c_fn, work = getattr(lib, name), getattr(lib, f"{name}_work")
         work.restype = ctypes.c_int
@@ -200,7 +203,7 @@ class FmuLoop:
         res = (_P * n_res)(*(a.ctypes.data for a in outs))
         iw = (ctypes.c_longlong * n_iw)()
         w = self._array(n_w)
-        self._keep += [arg, res, iw, lib]
+        self._keep += [arg, res, iw]
         op = _Op(CALL, 0, 0, 1, _address(c_fn), arg=ctypes.addressof(arg),
                  res=ctypes.addressof(res), iw=ctypes.addressof(iw), w=w.ctypes.data)
         return op, ins, outs

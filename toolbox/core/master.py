@@ -364,13 +364,10 @@ class Master:
         ending = None       # a SimulationTerminated raised by a block's advance
         values_view = _Values(index, vals)
 
-        def flush(rows: int):
-            return rec.flush(rows, vals)
-
         def chunk_done(steps: int) -> None:
             """A full chunk: checked and stored; the row index starts again."""
             nonlocal j
-            bad = flush(chunk)
+            bad = rec.flush(chunk, vals)
             j = 0
             if bad is not None:
                 raise rec.error(bad)
@@ -378,7 +375,12 @@ class Master:
                 bar.update(steps)
             checkpoint()          # a Ctrl-C a library dropped ends the run here
 
-        partial, nonfinite_error = rec.result, rec.error
+        def nonfinite_first(exc) -> None:
+            """A non-finite value in the rows not yet checked is the error to
+            report: it came first."""
+            bad = rec.flush(j, vals) if j else None
+            if bad is not None:
+                raise rec.error(bad, exc) from exc
 
         wall = _time.perf_counter()
         rec.meta["executor"] = "python, fused group" if self._group_fusion() is not None \
@@ -521,35 +523,25 @@ class Master:
                         break
                     group.x[:] = xs[:, -1]
                     k += n_in
-            bad = flush(j)
+            bad = rec.flush(j, vals)
             j = 0
             if bad is not None:
-                raise nonfinite_error(bad)
+                raise rec.error(bad)
             if bar is not None and k > bar.done:      # the last, partial chunk
                 bar.update(k - bar.done)
         except ToolboxError as exc:
             if exc.result is not None:  # already ours
                 raise
-            bad = flush(j) if j else None
-            if bad is not None:
-                raise nonfinite_error(bad, exc) from exc
+            nonfinite_first(exc)
             t = t0 + k * h
             exc.block = exc.block or where[0]
             exc.time = t if exc.time is None else exc.time
-            exc.result = partial("error", f"{type(exc).__name__} in block '{where[0]}' "
-                                          f"({where[1]}) at t = {t:g} s: {exc}")
+            exc.result = rec.result("error", f"{type(exc).__name__} in block '{where[0]}' "
+                                             f"({where[1]}) at t = {t:g} s: {exc}")
             raise
-        except (KeyError, ValueError, TypeError) as exc:
-            # a wrong output dict: name the port where we can
-            bad = flush(j) if j else None
-            if bad is not None:
-                raise nonfinite_error(bad, exc) from exc
-            raise self._block_error(where, k, exc, partial) from exc
-        except Exception as exc:
-            bad = flush(j) if j else None
-            if bad is not None:
-                raise nonfinite_error(bad, exc) from exc
-            raise self._block_error(where, k, exc, partial) from exc
+        except Exception as exc:        # a wrong output dict names the port (_block_error)
+            nonfinite_first(exc)
+            raise self._block_error(where, k, exc, rec.result) from exc
         finally:
             if bar is not None:
                 bar.close()
@@ -558,7 +550,7 @@ class Master:
                     blk._stop()
                 except Exception:  # stopping must not hide the first error
                     pass
-        res = partial(status, reason)
+        res = rec.result(status, reason)
         res.meta["wall_time"] = _time.perf_counter() - wall
         return res
 
