@@ -117,13 +117,13 @@ class FmuLoop:
         ops, self.where = [], []       # where[o]: (block name, phase, call, advance index)
         freed = set()                  # blocks whose free outputs were read this step
         seg = 0
-        for q, blk, m, ins, outs, fn, _ in plan:
+        for q, blk, m, ins, outs, _, _, kind in plan:
             if group is not None and blk is group:
                 self._group_segment(ops, group, seg, m, ins, outs)
                 seg += 1
                 continue
             slots = {**dict(ins), **dict(outs)}          # port names: inputs, outputs
-            if fn.__name__ == "_output_free":
+            if kind == "free":
                 what = "free"
                 freed.add(q)
             else:

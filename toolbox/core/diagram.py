@@ -185,6 +185,8 @@ class Diagram(Block):
             raise ConfigurationError("a diagram's feedthrough is computed from its blocks")
 
     def _start(self, t0: float) -> None:
+        from toolbox.core import schedule
+
         self._system = self.build()
         for blk in self._system.blocks.values():
             if blk.sample_period is not None:
@@ -192,41 +194,28 @@ class Diagram(Block):
                     f"diagram '{self.name}' run as a block cannot schedule the sampled block "
                     f"'{blk.name}': run the diagram through a Master, which flattens it")
             blk.start(t0)
-        self._values: dict[str, Any] = {}
+        # the inner blocks step the master's schedule (every block at every
+        # step); the exposed inputs are the slots of the inputs they feed
+        self._schedule = schedule.build(self._system, dict.fromkeys(self._system.blocks, 1),
+                                        1.0, t0)
 
     def _output(self, t, u):
-        s = self._system
-        vals = self._values
+        s, sch = self._system, self._schedule
+        vals = sch.values
         for name, targets in s.exposed_in.items():
             for tgt in targets:
-                vals[("in", tgt)] = u[name]
-        for q, kind in s.events:
-            blk = s.blocks[q]
-            ins = {}
-            for p in blk.inputs:
-                path = f"{q}.{p.name}"
-                if path in s.wires:
-                    ins[p.name] = vals.get(s.wires[path], p.coerce(np.zeros(p.shape)))
-                elif ("in", path) in vals:
-                    ins[p.name] = vals[("in", path)]
-                else:
-                    ins[p.name] = p.default
-            y = blk._output(t, ins)
-            for p in blk.outputs:
-                vals[f"{q}.{p.name}"] = y[p.name]
-        return {n: vals[src] for n, src in s.exposed_out.items()}
+                vals[sch.unwired[tgt]] = u[name]
+        for e in sch.evaluations:
+            y = e.fn(t, {n: vals[i] for n, i in e.inputs})
+            for n, i in e.outputs:
+                vals[i] = y[n]
+        return {n: vals[sch.index[src]] for n, src in s.exposed_out.items()}
 
     def _advance(self, t, dt, u):
-        s = self._system
         self._output(t, u)  # the inputs of every inner block at t, in order
-        vals = self._values
-        for q, blk in s.blocks.items():
-            ins = {}
-            for p in blk.inputs:
-                path = f"{q}.{p.name}"
-                ins[p.name] = (vals[s.wires[path]] if path in s.wires
-                               else vals.get(("in", path), p.default))
-            blk._advance(t, dt, ins)
+        vals = self._schedule.values
+        for a in self._schedule.advances:
+            a.block._advance(t, dt, {n: vals[i] for n, i in a.inputs})
 
     def _stop(self) -> None:
         if self._system is not None:

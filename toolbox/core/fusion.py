@@ -26,7 +26,6 @@ states and noise seeds at once (CasADi ``map`` over threads).
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 import shutil
 import tempfile
@@ -37,6 +36,7 @@ from typing import Callable, Mapping, Sequence
 import casadi as ca
 import numpy as np
 
+from toolbox.core import schedule
 from toolbox.errors import ConfigurationError
 from toolbox.runtime import checkpoint, private_dir, run_compiler, say_once, sweep_stale, temp_dir
 
@@ -350,25 +350,26 @@ class _Caller:
 
 
 def _eval_events(system, events, pieces, x, p, t, read, vals, final, dt, w=None) -> dict:
-    """Evaluate ``events`` (``(block, "free" | "all")``, in order) in CasADi
-    symbols, as the master does: each block's inputs from ``read(q, port)``,
-    the outputs an event produces put in ``vals``. A block of ``final``
-    (its inputs final at its last evaluation: ``System.final_at_last_event``)
-    gets, at its last event here, outputs and next state from one function
-    (``Piece.both``): ``{block: next state}`` is returned."""
-    last = {q: e for e, (q, _) in enumerate(events)}
+    """Evaluate ``events`` (the schedule's :class:`~toolbox.core.schedule.Evaluation`
+    records, in order) in CasADi symbols, as the master does: each block's
+    inputs from ``read(q, port)``, the outputs an evaluation produces put in
+    ``vals``. A block of ``final`` (its inputs final at its last
+    evaluation: the schedule's ``Advance.final``) gets, at its last event
+    here, outputs and next state from one function (``Piece.both``):
+    ``{block: next state}`` is returned."""
+    last = {e.name: i for i, e in enumerate(events)}
     nxt = {}
-    for e, (q, kind) in enumerate(events):
+    for i, e in enumerate(events):
+        q = e.name
         blk, pc = system.blocks[q], pieces[q]
         u = {port.name: read(q, port) for port in blk.inputs}
         wq = w(q) if w is not None else ca.MX(0, 1)
-        if q in final and pc.both is not None and e == last[q]:
+        if q in final and pc.both is not None and i == last[q]:
             y, nxt[q] = pc.both(x[q], u, p[q], t, wq, dt(q))
         else:
             y = pc.output(x[q], u, p[q], t, wq)
-        for o in blk.outputs:
-            if kind == "all" or not blk.depends_on(o.name):
-                vals[f"{q}.{o.name}"] = _col(y[o.name], o.size)
+        for name, _ in e.outputs:
+            vals[f"{q}.{name}"] = _col(y[name], blk.output_port(name).size)
     return nxt
 
 
@@ -379,8 +380,11 @@ def _default(system, exposed, q, port):
 
 
 def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
-    """One super-step of ``M`` master steps: ``(x, p, t, w) -> (x_next, y)``
-    with ``y`` the outputs at each of the ``M`` steps (one column each)."""
+    """One super-step of ``M`` master steps of the system's
+    :class:`~toolbox.core.schedule.Schedule`, unrolled:
+    ``(x, p, t, w) -> (x_next, y)`` with ``y`` the outputs at each of the
+    ``M`` steps (one column each)."""
+    sch = schedule.build(system, lay.ratios, h)
     X = ca.MX.sym("x", lay.nx)
     P = ca.MX.sym("p", lay.np_)
     T = ca.MX.sym("t", 1, M)        # the time of each step, as the master computes it
@@ -388,15 +392,15 @@ def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
     x = {q: X[lay.x_slices[q]] for q in lay.names}
     p = {q: P[lay.p_slices[q]] for q in lay.names}
     exposed = system.exposed_defaults_by_input()
-    final = system.final_at_last_event()
-    held: dict = {}
+    final = {a.name for a in sch.advances if a.final}
+    held: dict = {}                 # every output, as of its block's last sample
     cols = []
     for i in range(M):
         vals: dict = {}
-        active = [q for q in lay.names if i % lay.ratios[q] == 0]
-        for q in set(lay.names) - set(active):      # held since their last sample
-            for o in system.blocks[q].outputs:
-                vals[f"{q}.{o.name}"] = held[f"{q}.{o.name}"]
+        for q in lay.names:         # held since their last sample
+            if not sch.active(i, lay.ratios[q]):
+                for o in system.blocks[q].outputs:
+                    vals[f"{q}.{o.name}"] = held[f"{q}.{o.name}"]
 
         def read(q, port, evaluating=True):
             """An input now; while outputs are evaluated, an input whose source
@@ -408,21 +412,20 @@ def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
             src = system.wires[path]
             return vals[src] if src in vals or not evaluating else ca.MX.zeros(port.size, 1)
 
-        events = [ev for ev in system.events if i % lay.ratios[ev[0]] == 0]
+        events = [e for e in sch.evaluations if sch.active(i, e.ratio)]
         nxt = _eval_events(system, events, lay.pieces, x, p, T[0, i], read, vals, final,
-                           lambda q: lay.ratios[q] * h, lambda q: W[lay.w_slices[q], i])
-        for q in active:
-            for o in system.blocks[q].outputs:
-                held[f"{q}.{o.name}"] = vals[f"{q}.{o.name}"]
+                           lambda q: sch.dt(lay.ratios[q]), lambda q: W[lay.w_slices[q], i])
+        held.update(vals)
         cols.append(ca.vertcat(*[vals[s] for s in lay.out_slots]))
-        for q in active:
-            pc = lay.pieces[q]
+        for a in sch.advances:
+            if not sch.active(i, a.ratio):
+                continue
+            q, pc = a.name, lay.pieces[a.name]
             if q in nxt:
                 x[q] = nxt[q]
             elif pc.advance is not None:
                 u = {port.name: read(q, port, False) for port in system.blocks[q].inputs}
-                x[q] = pc.advance(x[q], u, p[q], T[0, i], W[lay.w_slices[q], i],
-                                  lay.ratios[q] * h)
+                x[q] = pc.advance(x[q], u, p[q], T[0, i], W[lay.w_slices[q], i], sch.dt(a.ratio))
     x_next = ca.vertcat(*[x[q] for q in lay.names]) if lay.nx else ca.MX(0, 1)
     return ca.Function("superstep", [X, P, T, W], [x_next, ca.horzcat(*cols)],
                        ["x", "p", "t", "w"], ["x_next", "y"])
@@ -447,7 +450,7 @@ class FusedLoop:
     def __init__(self, system, step: float, ratios: Mapping[str, int],
                  record: Sequence[str] | None = None, when: str = "always"):
         self.system, self.h = system, float(step)
-        self.M = math.lcm(*[int(r) for r in ratios.values()]) if ratios else 1
+        self.M = schedule.superstep(ratios)
         self.lay = _layout(system, ratios, record)
         sup = _superstep(system, self.lay, self.h, self.M)
 
@@ -686,10 +689,11 @@ class FusedGroup:
         ps, np_ = _slices({q: len(self.pieces[q].p) for q in self.members})
         self.x_slices, self.p_slices, self.nx, self.np_ = xs, ps, nx, np_
         mine = set(self.members)
+        sch = schedule.build(system, {q: self.ratio for q in system.blocks}, step)
         self.segments = []                # runs of consecutive group events
         run: list = []
-        for ev in system.events:
-            if ev[0] in mine:
+        for ev in sch.evaluations:
+            if ev.name in mine:
                 run.append(ev)
             elif run:
                 self.segments.append(run)
@@ -702,8 +706,8 @@ class FusedGroup:
         exposed = system.exposed_defaults_by_input()
         # a member whose inputs are final at its last event gets its next state
         # from that evaluation (Piece.both): its segment returns it
-        final = {q for q in system.final_at_last_event() & mine
-                 if self.pieces[q].both is not None}
+        final = {a.name for a in sch.advances
+                 if a.final and a.name in mine and self.pieces[a.name].both is not None}
         self.dt = self.ratio * step
         fns, specs = [], []
 
@@ -723,15 +727,13 @@ class FusedGroup:
             return read
 
         self.early = []                  # per segment: members whose next state it returns
-        later = [set(q for q, _ in seg) for seg in self.segments]
+        later = [set(e.name for e in seg) for seg in self.segments]
         for k, seg in enumerate(self.segments):
             vals, syms = {}, {}
             ends_here = {q for q in final if not any(q in s_ for s_ in later[k + 1:])}
             nxt = _eval_events(system, seg, self.pieces, x, p, T, reader(vals, syms), vals,
                                ends_here, lambda q: self.dt)
-            outs = list(dict.fromkeys(f"{q}.{o.name}" for q, kind in seg
-                                      for o in system.blocks[q].outputs
-                                      if kind == "all" or not system.blocks[q].depends_on(o.name)))
+            outs = list(dict.fromkeys(f"{e.name}.{name}" for e in seg for name, _ in e.outputs))
             early = [q for q in self.members if q in nxt]
             fns.append(ca.Function(f"segment{k}", [X, P, T, *syms.values()],
                                    [vals[o] for o in outs]

@@ -6,16 +6,23 @@ divides ``k`` (its inputs read from the slots, its outputs written to
 them; a block evaluated ``"free"`` first gives the outputs that depend on
 no input), records the step, and then advances every :class:`Advance`
 whose ratio divides ``k`` over ``dt = m h``; between its samples a
-block's outputs hold. The Python loop (:meth:`toolbox.core.Master.run`)
-and the compiled executor (:mod:`toolbox.core.compiled`) both step this
-one :class:`Schedule`.
+block's outputs hold. :func:`build` makes it from a built
+:class:`~toolbox.core.diagram.System` and :func:`ratios`; the master's
+executors (:mod:`toolbox.core.executors`: the Python loop and the compiled
+loop), the fused loops and group (:mod:`toolbox.core.fusion`, which unroll
+it symbolically) and a diagram run as a block all step this one record.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable, Mapping, NamedTuple
 
-__all__ = ["Schedule", "Evaluation", "Advance"]
+import numpy as np
+
+from toolbox.errors import ConfigurationError
+
+__all__ = ["Schedule", "Evaluation", "Advance", "build", "ratios"]
 
 
 class Evaluation(NamedTuple):
@@ -28,6 +35,7 @@ class Evaluation(NamedTuple):
     outputs: tuple         # (port or path, slot)
     fn: Callable           # fn(t, u) -> {port: value}
     slot: int              # where its last inputs are kept (Gauss-Seidel advances)
+    kind: str = "all"      # "free": only the outputs that depend on no input
 
 
 class Advance(NamedTuple):
@@ -54,6 +62,7 @@ class Schedule:
     values: list
     evaluations: list
     advances: list
+    unwired: dict = None   # input path -> its constant slot (the inputs no wire feeds)
 
     def t(self, k: int) -> float:
         """The time of step ``k`` (s): ``t0 + k h``, as every executor computes it."""
@@ -70,9 +79,80 @@ class Schedule:
 
     def evaluated(self, k: int) -> list[str]:
         """The evaluations at step ``k``, in order (``name`` or ``name (free)``)."""
-        return [e.name + (" (free)" if getattr(e.fn, "__name__", "") == "_output_free" else "")
+        return [e.name + (" (free)" if e.kind == "free" else "")
                 for e in self.evaluations if self.active(k, e.ratio)]
 
     def advanced(self, k: int) -> list[str]:
         """The blocks advanced at step ``k``, in order."""
         return [a.name for a in self.advances if self.active(k, a.ratio)]
+
+
+def ratios(system, h: float) -> dict[str, int]:
+    """Each block's sample period in steps of ``h`` (s): 1 for a block
+    without one; a period that is not a whole multiple of ``h`` is an
+    error."""
+    out = {}
+    for q, blk in system.blocks.items():
+        if blk.sample_period is None:
+            out[q] = 1
+            continue
+        m = blk.sample_period / h
+        if abs(m - round(m)) > 1e-9 * max(1.0, m) or round(m) < 1:
+            raise ConfigurationError(
+                f"block '{q}' has sample_period {blk.sample_period:g} s, which is not a "
+                f"whole multiple of the master step {h:g} s: choose a step that "
+                "divides every sample period")
+        out[q] = int(round(m))
+    return out
+
+
+def build(system, ratio: Mapping[str, int], h: float, t0: float = 0.0) -> Schedule:
+    """The schedule of ``system`` (built) with each block's ``ratio``
+    (:func:`ratios`), step ``h`` and start ``t0`` (s): a slot for every
+    output and for every input no wire feeds (its exposed default or the
+    port's default), the evaluations in the system's event order, the
+    advances in block order."""
+    index: dict[str, int] = {}
+    ports = {}
+    for q, blk in system.blocks.items():
+        for p in blk.outputs:
+            index[f"{q}.{p.name}"] = len(index)
+            ports[f"{q}.{p.name}"] = p
+    # every slot starts at zero of its port's type, so that an early
+    # ("free") evaluation of a block can read its not-yet-computed inputs
+    vals: list[Any] = [p.coerce(np.zeros(p.shape)) for p in ports.values()]
+    exposed = system.exposed_defaults_by_input()
+    inputs, unwired = {}, {}
+    for q, blk in system.blocks.items():
+        ins = []
+        for p in blk.inputs:
+            path = f"{q}.{p.name}"
+            if path in system.wires:
+                ins.append((p.name, index[system.wires[path]]))
+            else:  # a constant slot with the default value
+                v = exposed.get(path)
+                vals.append(p.coerce(v) if v is not None else p.default)
+                unwired[path] = len(vals) - 1
+                ins.append((p.name, len(vals) - 1))
+        inputs[q] = tuple(ins)
+    evals = []
+    slot_of = {q: b for b, q in enumerate(system.blocks)}
+    for q, kind in system.events:
+        blk = system.blocks[q]
+        outs = tuple((p.name, index[f"{q}.{p.name}"]) for p in blk.outputs
+                     if kind == "all" or not blk.depends_on(p.name))
+        fn = blk._output if kind == "all" else blk._output_free
+        evals.append(Evaluation(q, blk, ratio[q], inputs[q], outs, fn, slot_of[q], kind))
+    # a block whose every input is final before its last evaluation can be
+    # advanced with the very inputs that evaluation got (Gauss-Seidel; with
+    # Jacobi they are the previous step's anyway)
+    final = system.final_at_last_event()
+    advances = [Advance(q, blk, ratio[q], inputs[q], q in final, slot_of[q])
+                for q, blk in system.blocks.items()]
+    return Schedule(float(h), float(t0), index, ports, vals, evals, advances, unwired)
+
+
+def superstep(ratio: Mapping[str, int]) -> int:
+    """The steps after which every block's samples repeat: the least common
+    multiple of the ratios."""
+    return math.lcm(*[int(r) for r in ratio.values()]) if ratio else 1
