@@ -207,3 +207,118 @@ def test_a_loop_file_with_an_fmu_plant_runs_compiled(fmus, tmp_path, monkeypatch
     for s in runs["blocks"].signals:
         np.testing.assert_allclose(runs["compiled"][s], runs["blocks"][s], rtol=0, atol=1e-12)
     assert runs["compiled"]["plant.y"][-1] == pytest.approx(targets["y"], abs=1e-3)
+
+
+# ------------------------------------------------------------ model exchange
+@pytest.fixture(scope="module")
+def motor_me(tmp_path_factory):
+    """The DC motor (a CasADi model) exported with model exchange: no event
+    indicators, no completedIntegratorStep, so the C loop integrates it."""
+    from toolbox.fmi.export import export_fmu
+    from toolbox.plants import MODELS
+
+    out = tmp_path_factory.mktemp("me")
+    model = MODELS["dc_motor"].build()
+    return {v: export_fmu(model, out / f"motor{v}.fmu", v, model_exchange=True)
+            for v in (2, 3)}
+
+
+def me_chain(fmus, motor_me, v, solver, multirate=False):
+    """A ramp (the faulty FMU's y = t, co-simulation) -> 2 V/s (a gain,
+    feedthrough) -> the motor (model exchange, the master's solver) -> a
+    gain; with ``multirate`` the motor at twice the step."""
+    d = Diagram(f"me{v}")
+    d.add(FmuBlock(fmus["faulty", v], "f", {"fail_time": 100.0}),
+          FmuBlock(fmus["gain", v], "volts", {"k": 2.0}),
+          FmuBlock(motor_me[v], "motor", interface="me", solver=solver, substeps=4,
+                   sample_period=2 * H if multirate else None),
+          FmuBlock(fmus["gain", v], "g", {"k": 3.0}))
+    d.connect("f.y", "volts.u")
+    d.connect("volts.y", "motor.V")
+    d.connect("motor.w", "g.u")
+    return d
+
+
+@pytest.mark.parametrize("v", [2, 3])
+@pytest.mark.parametrize("solver", ["euler", "rk4"])
+@pytest.mark.parametrize("method,multirate", [("gauss-seidel", False), ("jacobi", False),
+                                              ("gauss-seidel", True)])
+def test_a_model_exchange_fmu_runs_in_the_compiled_loop_bitwise(fmus, motor_me, v, solver,
+                                                               method, multirate):
+    d = me_chain(fmus, motor_me, v, solver, multirate)
+    py = Master(d, H, method=method, fuse=False).run(3.0)
+    c = Master(d, H, method=method, fuse=True).run(3.0)
+    assert py.meta["executor"] == "python" and c.meta["executor"] == "compiled"
+    _same(py, c)
+    assert c["motor.w"][-1] > 0.1                 # the ramp spun the motor up
+
+
+def test_the_compiled_model_exchange_loop_meets_the_exact_discrete_solution(fmus, motor_me):
+    """The motor's transfer function K / ((J s + b)(L s + R) + K^2) (the
+    tutorial's), discretised by python-control with the input held over each
+    step (the master's zero-order hold of the ramp 2 t_k V): RK4 with 4
+    substeps of 2.5 ms meets it to 1e-9 rad/s."""
+    import control as ct
+
+    R, L, K, J, b = 1.0, 0.5, 0.01, 0.01, 0.1        # models/dc_motor/tutorial.toml
+    plant = ct.tf([K], np.polymul([J, b], [L, R]) + np.array([0, 0, K * K]))
+    c = Master(me_chain(fmus, motor_me, 2, "rk4"), H, fuse=True).run(3.0)
+    assert c.meta["executor"] == "compiled"
+    np.testing.assert_allclose(c["volts.y"], 2.0 * c.time, rtol=0, atol=1e-12)  # the ramp
+    ref = ct.forced_response(ct.c2d(ct.ss(plant), H, "zoh"), c.time, c["volts.y"])
+    np.testing.assert_allclose(c["motor.w"], ref.outputs, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("v", [2, 3])
+def test_a_non_finite_state_of_a_model_exchange_fmu_stops_both_loops_alike(fmus, motor_me, v):
+    """With no inductance (L = 0) the current's derivative is 0/0 at once:
+    both loops stop at the first row after the first step, on the motor's
+    output, with the same message and the same one-row partial result."""
+    out = {}
+    for fuse in (False, True):
+        d = me_chain(fmus, motor_me, v, "rk4")
+        d.blocks["motor"].set_param("L", 0.0)
+        with pytest.raises(NonFiniteSignalError) as info:
+            Master(d, H, fuse=fuse).run(1.0)
+        out[fuse] = info.value
+    a, b = out[False], out[True]
+    assert str(a) == str(b) and a.block == "motor" and a.time == pytest.approx(H)
+    _same(a.result, b.result)
+    assert len(b.result) == 1
+
+
+def test_model_exchange_with_events_stays_in_python(tmp_path):
+    """Van der Pol asks for completedIntegratorStep (its step events) and
+    CVode is variable-step: both stay on the Python loop, with the same
+    result as without fusion."""
+    from toolbox.fmi.examples import build_standalone
+
+    vdp = build_standalone("vanderpol", tmp_path, 2)
+    for kw in ({"solver": "euler"}, {"solver": "cvode"}):
+        d = Diagram("vdp")
+        d.add(FmuBlock(vdp, "vdp", interface="me", **kw))
+        a = Master(d, H, fuse=True).run(1.0)
+        b = Master(d, H, fuse=False).run(1.0)
+        assert a.meta["executor"] == "python"
+        _same(a, b)
+
+
+@pytest.mark.parametrize("controller", ["fuzzy", "fuzzy_i", "pid", "lqr"])
+@pytest.mark.parametrize("variant", ["nominal", "gust", "noise", "thrust-limit"])
+def test_the_comparison_cases_on_the_plant_fmu_run_compiled_bitwise(controller, variant,
+                                                                    monkeypatch):
+    """The comparison study's cases with the exported quad-rotor FMU as the
+    plant: the compiled loop (where the case has no Python block: the noise
+    of the noisy variants is one) equals the master's Python loop with the
+    same fused group, bitwise, and the vehicle climbs the step."""
+    from toolbox.analysis.studies import Case, build_case
+
+    case = Case(controller, "xyz", 1.0, variant, stop=3.0, plant="fmu")
+    c = Master(build_case(case)[0], case.step, fuse=True).run(case.stop)
+    with monkeypatch.context() as mp:
+        mp.setattr(Master, "_compiled_loop", lambda self, *a, **k: None)
+        py = Master(build_case(case)[0], case.step, fuse=True).run(case.stop)
+    assert py.meta["executor"].startswith("python")
+    assert (c.meta["executor"] == "compiled") == (variant in ("nominal", "thrust-limit"))
+    _same(py, c)
+    assert c["plant.pos"][-1, 2] > 0.5

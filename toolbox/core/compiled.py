@@ -4,8 +4,10 @@ The master (:class:`toolbox.core.Master`) runs the FMU blocks of a diagram
 by calling their FMI functions from Python at every step, and its CasADi
 blocks through the compiled functions of a fused group
 (:class:`toolbox.core.fusion.FusedGroup`). For a diagram made of
-in-process co-simulation FMUs (FMI 2 or 3) with float ports (scalars or
-vectors) and, optionally, that fused group, :class:`FmuLoop` runs the same
+in-process FMUs (FMI 2 or 3; co-simulation, or model exchange under the
+master's fixed-step solvers, Euler or RK4, when the FMU has no event
+indicators, time events or completedIntegratorStep) with float ports
+(scalars or vectors) and, optionally, that fused group, :class:`FmuLoop` runs the same
 schedule in C (``c/tb_loop.c``, compiled once per machine and cached like
 the fused loops; integer and boolean values ride in the loop's doubles,
 exactly): a table of operations built once per run from the
@@ -23,9 +25,9 @@ very values of the Python loop: the results are equal bitwise.
 A status the loop does not pass over (an error, a discard, a terminate
 request) returns to the master at the operation that got it; the master
 reports it through the block, as the Python loop would, and finishes the
-run in Python. Blocks of other kinds, model exchange, isolated FMUs,
-UInt64 or matrix ports, and ``stop_when`` keep the diagram on the Python
-loop.
+run in Python. Blocks of other kinds, model exchange with events or
+CVode, isolated FMUs, UInt64 or matrix ports, and ``stop_when`` keep the
+diagram on the Python loop.
 """
 from __future__ import annotations
 
@@ -46,10 +48,11 @@ class _Op(ctypes.Structure):
                 ("ratio", ctypes.c_int), ("fn", _P), ("c", _P), ("vr", _P),
                 ("n", ctypes.c_size_t), ("buf", _P), ("slots", _P), ("flag", _P * 3),
                 ("last", _P), ("arg", _P), ("res", _P), ("iw", _P), ("w", _P), ("dst", _P),
-                ("nvr", ctypes.c_size_t), ("vtype", ctypes.c_int)]
+                ("nvr", ctypes.c_size_t), ("vtype", ctypes.c_int), ("me", _P * 4),
+                ("solver", ctypes.c_int), ("substeps", ctypes.c_int), ("failed", _P)]
 
 
-SET, GET, STEP, LOAD, TIME, CALL, STORE, COPY = range(8)
+SET, GET, STEP, LOAD, TIME, CALL, STORE, COPY, INTEGRATE = range(9)
 
 
 def _runtime(when: str):
@@ -74,8 +77,8 @@ def _runtime(when: str):
 
 def eligible(system, group=None) -> bool:
     """Whether every block of ``system`` is one the compiled loop calls (a
-    block offering ``_native_ready()``: an in-process co-simulation FMU with
-    float ports) or a member of the fused ``group`` (compiled to a library,
+    block offering ``_native_ready()``: an in-process FMU, see the module
+    docs) or a member of the fused ``group`` (compiled to a library,
     dense arguments), and there is at least one such block. Asked after the
     blocks started."""
     members = set(group.members) if group is not None else set()
@@ -114,6 +117,7 @@ class FmuLoop:
         self.S, self.P = np.zeros(n), np.zeros(n)
         self._keep: list = []          # what the table points to, kept alive
         self._group_lib = None         # the fused group's library, once loaded
+        self._integrations = {}        # op index -> (call names, failed call, solver time)
         ops, self.where = [], []       # where[o]: (block name, phase, call, advance index)
         freed = set()                  # blocks whose free outputs were read this step
         seg = 0
@@ -169,6 +173,17 @@ class FmuLoop:
 
     def _native(self, call: dict, advance: int, m: int, slots: dict, ins: dict):
         """One of a block's own calls (``_native_calls``) as an operation."""
+        if call["kind"] == "integrate":
+            x, dx = call["x"], call["dx"]
+            nx = len(x)
+            failed, at = ctypes.c_int(), ctypes.c_double()
+            fns = (_P * 4)(*call["me"])
+            self._keep += [x, dx, failed, at, fns]
+            self._integrations[len(self.where)] = (call["calls"], failed, at)
+            return _Op(INTEGRATE, advance, call["version"], m, None, call["c"], n=nx,
+                       buf=x.ctypes.data, dst=dx.ctypes.data, w=self._array(4 * nx).ctypes.data,
+                       last=ctypes.addressof(at), me=fns, solver=call["solver"],
+                       substeps=call["substeps"], failed=ctypes.addressof(failed))
         if call["kind"] == "step":
             flags = (_P * 3)(*call.get("flags", (None, None, None)))
             self._keep.append(flags)
@@ -317,7 +332,8 @@ class FmuLoop:
         """Run up to ``rows`` steps from step ``k``, row ``j`` of the chunk;
         ``vals`` (the master's slots) in and out. Returns ``(k, rows done,
         None)`` or, where an operation stopped it, ``(k, rows done, (op
-        index, status))``."""
+        index, status))`` (for a model-exchange advance ``(op index,
+        status, the call that failed, the solver's time)``)."""
         self._to_s(vals)
         stopped = self._run(ctypes.addressof(self.ops), self.n_ops, self.S.ctypes.data,
                             self.P.ctypes.data, len(self.S), self.t0, self.h, k, n_steps, rows,
@@ -328,6 +344,9 @@ class FmuLoop:
                             ctypes.byref(self._status))
         self._from_s(vals)
         event = None if stopped < 0 else (stopped, self._status.value)
+        if stopped in self._integrations:         # the solver's call that failed, and when
+            names, failed, at = self._integrations[stopped]
+            event += (names[failed.value], at.value)
         return self._k.value, self._rows.value, event
 
     def start_values(self) -> list:

@@ -300,8 +300,12 @@ class CompiledSteps:
         if blk is None:          # the fused group's generated code (memory only)
             raise BlockError(f"the compiled function '{call}' of the fused group "
                              f"'{q}' failed at t = {t:g} s", block=q, time=t)
+        dt = advances[a][2] * sch.h if a >= 0 else sch.h
         try:                     # the block says it as its Python loop would
-            blk._native_status(call, event[1], t, advances[a][2] * sch.h if a >= 0 else sch.h)
+            if len(event) > 2:   # a model-exchange advance: the solver's call, its time
+                blk._native_status(event[2], event[1], t, dt, event[3])
+            else:
+                blk._native_status(call, event[1], t, dt)
         except SimulationTerminated as exc:
             run.ending = exc
         run.ending = run.advance(advances[a + 1:], t, start, fresh=True) or run.ending

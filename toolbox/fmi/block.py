@@ -596,10 +596,17 @@ class FmuBlock(_FmuBase):
     # (toolbox.core.compiled: the master's loop in C calls the FMI functions
     # through these pointers, with the block's own value references and buffers)
     def _native_ready(self) -> bool:
-        """Whether the compiled loop can call this FMU: in process,
-        co-simulation, float, integer and boolean ports (scalars or vectors)
-        of every FMI type but UInt64 (whose values a double does not hold)."""
-        if type(self) is not FmuBlock or self.interface != "cs" or self._adapter is None:
+        """Whether the compiled loop can call this FMU: in process;
+        co-simulation, or model exchange with the fixed-step solvers
+        (``euler``, ``rk4``) and nothing the loop would have to stop for (no
+        event indicators, time events, completedIntegratorStep or discrete
+        inputs); float, integer and boolean ports (scalars or vectors) of
+        every FMI type but UInt64 (whose values a double does not hold)."""
+        if type(self) is not FmuBlock or self._adapter is None:
+            return False
+        if self.interface == "me" and (self.solver not in ("euler", "rk4") or self._nz or
+                                       self._needs_completed or self._me_discrete or
+                                       self._next_event is not None):
             return False
         if any(len(p.shape) > 1 for p in (*self.inputs, *self.outputs)):
             return False
@@ -610,10 +617,13 @@ class FmuBlock(_FmuBase):
         on no input; ``"all"``: inputs set first if they feed through, then
         the outputs, those of a ``"free"`` call before it left out;
         ``"advance"``: inputs set unless the evaluation set them, then
-        doStep) as dicts: ``kind`` (``set``, ``get``, ``step``), ``fn`` (the
-        function's address), ``c`` (the instance), and for set and get the
-        group's value references, counts, buffer and port layout, for step
-        the FMI 3 flags; ``call`` names the function."""
+        doStep, or for model exchange the solver's steps) as dicts: ``kind``
+        (``set``, ``get``, ``step``, ``integrate``), ``fn`` (the function's
+        address), ``c`` (the instance), and for set and get the group's
+        value references, counts, buffer and port layout, for step the FMI 3
+        flags, for integrate the four functions (get states, get
+        derivatives, set states, set time), the state and derivative arrays,
+        the solver and its substeps; ``call`` names the function."""
         ad, v = self._adapter, self.fmi_version
 
         def group(kind, g):
@@ -630,6 +640,14 @@ class FmuBlock(_FmuBase):
             outs = self._out_dep if what == "after free" else self._out
             return sets + [group("get", g) for g in outs]
         sets = [group("set", g) for g in self._in] if self.inputs and not self._direct else []
+        if self.interface == "me":
+            fns = (self._get_x, self._get_dx, self._set_x, getattr(ad.dll, f"fmi{v}SetTime"))
+            return sets + [{"kind": "integrate", "c": ad.c, "call": "integrate", "version": v,
+                            "me": [ctypes.cast(f, ctypes.c_void_p).value for f in fns],
+                            "x": self._x, "dx": self._dx,
+                            "solver": ("euler", "rk4").index(self.solver),
+                            "substeps": self.substeps,
+                            "calls": {2: f"fmi{v}SetContinuousStates", 3: f"fmi{v}SetTime"}}]
         step = {"kind": "step", "c": ad.c, "call": f"fmi{v}DoStep", "version": v}
         if v == 2:
             step["fn"] = ctypes.cast(ad.dll.fmi2DoStep, ctypes.c_void_p).value
@@ -646,12 +664,16 @@ class FmuBlock(_FmuBase):
         self._free_cache = (None, None)
         self._t = last_advance
 
-    def _native_status(self, call: str, status: int, t: float, dt: float) -> None:
-        """What the compiled loop stopped on (``status`` of ``call`` at
-        ``t``), as the Python loop reports it: the error, or the terminate
-        request (:class:`SimulationTerminated`)."""
+    def _native_status(self, call: str, status: int, t: float, dt: float,
+                       at: float | None = None) -> None:
+        """What the compiled loop stopped on (``status`` of ``call`` in the
+        step from ``t``; ``at``: the solver's time, for model exchange), as
+        the Python loop reports it: the error, or the terminate request
+        (:class:`SimulationTerminated`)."""
         if call.endswith("DoStep"):
             self._step_done(t, dt, *self._adapter.step_result(status, t, dt))
+        elif call.endswith("SetContinuousStates"):
+            self._fail(call, status, at)
         else:
             self._fail(call, status)
 

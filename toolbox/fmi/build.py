@@ -370,6 +370,7 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
         if spec.model_exchange:
             head.append(
                 f'  <ModelExchange modelIdentifier="{spec.model_identifier}" '
+                'completedIntegratorStepNotNeeded="true" '
                 'canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
                 'canNotUseMemoryManagementFunctions="true" '
                 'providesDirectionalDerivative="true">'

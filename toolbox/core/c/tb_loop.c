@@ -14,10 +14,17 @@
  * (above warning, a discard, a terminate or early-return flag) returns at
  * once, naming the operation, so that the master reports it as the block
  * would.
+ *
+ * A model-exchange FMU advances by TB_INTEGRATE: the master's fixed-step
+ * solvers (forward Euler, or classic RK4) over `substeps` steps of the
+ * communication step, the FMI calls and the arithmetic in the order and
+ * form of FmuBlock._integrate, for FMUs without event indicators, time
+ * events or completedIntegratorStep (the others stay in Python).
  */
 #include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <math.h>
 #include <string.h>
 
 /* get and set of any value type: the buffer is passed as it is */
@@ -29,9 +36,12 @@ typedef int (*tb_step2)(void *, double, double, int);
 typedef int (*tb_step3)(void *, double, double, bool, bool *, bool *, bool *, double *);
 /* a function CasADi generated: (arg, res, iw, w, mem) */
 typedef int (*tb_casadi)(const double **, double **, long long *, double *, int);
+/* model exchange: get or set states or derivatives, set the time */
+typedef int (*tb_vec)(void *, double *, size_t);
+typedef int (*tb_time)(void *, double);
 
 enum { TB_SET = 0, TB_GET = 1, TB_STEP = 2, TB_LOAD = 3, TB_TIME = 4, TB_CALL = 5,
-       TB_STORE = 6, TB_COPY = 7 };
+       TB_STORE = 6, TB_COPY = 7, TB_INTEGRATE = 8 };
 
 /* the value types of an FMI buffer; the slots hold every value as a double
  * (integers up to 2^53 exactly, booleans as 0 and 1) */
@@ -92,7 +102,86 @@ typedef struct {
     double *dst;               /* TB_COPY: n values from buf to dst */
     size_t nvr;                /* FMI: value references (FMI 3 arrays: fewer than n values) */
     int vtype;                 /* TB_SET, TB_GET: the buffer's value type */
+    void *me[4];               /* TB_INTEGRATE: get states, get derivatives, set states, set time */
+    int solver;                /* TB_INTEGRATE: 0 forward Euler, 1 RK4 */
+    int substeps;              /* TB_INTEGRATE: solver steps per communication step */
+    int *failed;               /* TB_INTEGRATE: the call that failed (2 set states, 3 set time) */
 } tb_op;
+
+/* Python's math.isclose(a, b) with its default tolerance (relative 1e-9) */
+static int tb_isclose(double a, double b)
+{
+    if (a == b)
+        return 1;
+    if (isinf(a) || isinf(b))
+        return 0;
+    const double d = fabs(a - b);
+    return d <= fabs(1e-9 * b) || d <= fabs(1e-9 * a);
+}
+
+/* One advance of a model-exchange FMU from t to t_end: buf holds the
+ * states (the block's own array), dst the derivatives, w the solver's work
+ * (x0, k1, k2, k3). Statuses are checked where FmuBlock checks them. */
+static int tb_integrate(const tb_op *op, double t, double t_end)
+{
+    const tb_vec get_x = (tb_vec)op->me[0], get_dx = (tb_vec)op->me[1],
+                 set_x = (tb_vec)op->me[2];
+    const tb_time set_time = (tb_time)op->me[3];
+    const size_t nx = op->n;
+    double *x = op->buf, *dx = op->dst, *x0 = op->w, *k1 = x0 + nx, *k2 = k1 + nx,
+           *k3 = k2 + nx;
+    const size_t bytes = nx * sizeof(double);
+    const double hs = (t_end - t) / op->substeps;
+    double tc = t;
+    int s;
+    for (int i = 1; i <= op->substeps; i++) {
+        const double target = i == op->substeps ? t_end : t + i * hs;
+        while (tc < target && !tb_isclose(tc, target)) {
+            const double tn = target, dt = tn - tc;
+            if (nx) {
+                get_x(op->c, x, nx);
+                get_dx(op->c, dx, nx);
+                if (op->solver == 0) {
+                    for (size_t m = 0; m < nx; m++)
+                        x[m] += dt * dx[m];
+                } else {
+                    const double half = dt / 2;
+                    double *stage[3] = {k1, k2, k3};
+                    memcpy(x0, x, bytes);
+                    memcpy(k1, dx, bytes);
+                    for (int q = 0; q < 3; q++) {        /* k2, k3, k4 (left in dx) */
+                        const double at = q < 2 ? tc + half : tn, by = q < 2 ? half : dt;
+                        if ((s = set_time(op->c, at)) > 1) {
+                            *op->failed = 3;
+                            *op->last = at;
+                            return s;
+                        }
+                        for (size_t m = 0; m < nx; m++)
+                            x[m] = x0[m] + by * stage[q][m];
+                        set_x(op->c, x, nx);
+                        get_dx(op->c, dx, nx);
+                        if (q < 2)
+                            memcpy(stage[q + 1], dx, bytes);
+                    }
+                    for (size_t m = 0; m < nx; m++)
+                        x[m] = x0[m] + dt / 6 * (k1[m] + 2 * k2[m] + 2 * k3[m] + dx[m]);
+                }
+                if ((s = set_x(op->c, x, nx)) > 1) {
+                    *op->failed = 2;
+                    *op->last = tn;
+                    return s;
+                }
+            }
+            if ((s = set_time(op->c, tn)) > 1) {
+                *op->failed = 3;
+                *op->last = tn;
+                return s;
+            }
+            tc = tn;
+        }
+    }
+    return 0;
+}
 
 /* Returns -1 when every row ran, else the index of the operation that
  * stopped it (its status in *status). *k_out is the step reached (the step
@@ -164,6 +253,10 @@ int tb_run(const tb_op *ops, int nops, double *S, double *P, int nslots, double 
                     s = op->version == 2 ? ((tb_set2)op->fn)(op->c, op->vr, op->nvr, op->buf)
                                          : ((tb_set3)op->fn)(op->c, op->vr, op->nvr, op->buf,
                                                              op->n);
+                    if (s > 1)
+                        goto stop;
+                } else if (op->kind == TB_INTEGRATE) {
+                    s = tb_integrate(op, t, t + (double)op->ratio * h);
                     if (s > 1)
                         goto stop;
                 } else if (op->kind == TB_GET) {
