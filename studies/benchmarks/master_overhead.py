@@ -23,6 +23,13 @@ recorded by its time-series observer), in the same run. Targets of
 issue 22: the compiled executor at most 0.3x the bare FMPy loop (below
 libcosim).
 
+Model exchange: the DC motor (a CasADi model) exported with model exchange,
+integrated by forward Euler at the master step, once by a bare FMPy loop
+over ``FMU2Model`` (set the input, get the outputs, states and derivatives,
+set the states and the time: the calls of FMPy's own Euler solver), once by
+the master's Python loop and once by the compiled executor, which
+integrates it in C with the same calls.
+
 Run: ``.venv/bin/python studies/benchmarks/master_overhead.py [--steps N]``
 """
 from __future__ import annotations
@@ -118,6 +125,48 @@ def bare_typed_loop(vdp: Path, ft: Path, n: int) -> float:
         b.doStep(t, H)
     elapsed = time.perf_counter() - t0
     _close(fmus, dirs)
+    return elapsed
+
+
+def bare_me_loop(path: Path, n: int) -> float:
+    """Seconds for n forward-Euler steps of a model-exchange FMU (FMI 2.0)
+    in a bare FMPy loop, recording its outputs."""
+    import ctypes
+
+    import numpy as np
+    from fmpy.fmi2 import FMU2Model
+
+    md = read_model_description(str(path))
+    d = extract(str(path))
+    f = FMU2Model(guid=md.guid, unzipDirectory=d,
+                  modelIdentifier=md.modelExchange.modelIdentifier, instanceName="me")
+    f.instantiate()
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    while f.newDiscreteStates()[0]:
+        pass
+    f.enterContinuousTimeMode()
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    nx = md.numberOfContinuousStates
+    x, dx = np.zeros(nx), np.zeros(nx)
+    px, pdx = (a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) for a in (x, dx))
+    outs, ins = [vr["w"], vr["i"]], [vr["V"]]
+    rows = []
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * H
+        rows.append(f.getReal(outs))
+        f.setReal(ins, [0.0])
+        f.getContinuousStates(px, nx)
+        f.getDerivatives(pdx, nx)
+        x += H * dx
+        f.setContinuousStates(px, nx)
+        f.setTime(t + H)
+    elapsed = time.perf_counter() - t0
+    f.terminate()
+    f.freeInstance()
+    shutil.rmtree(d, ignore_errors=True)
     return elapsed
 
 
@@ -254,6 +303,22 @@ def main() -> None:
               f"{us['compiled']:>9.2f} {us['compiled'] / b:4.2f}x"
               "  (Van der Pol -> the many-typed Feedthrough: Real, Integer, Boolean, "
               "Enumeration)")
+        from toolbox.fmi.export import export_fmu
+        from toolbox.plants import MODELS
+
+        motor = export_fmu(MODELS["dc_motor"].build(), tmp / "motor.fmu", 2,
+                           model_exchange=True)
+        rows = {"bare": [], "python": [], "compiled": []}
+        for _ in range(args.repeats):
+            rows["bare"].append(bare_me_loop(motor, args.steps))
+            for k, fuse in (("python", False), ("compiled", True)):
+                rows[k].append(_timed([FmuBlock(motor, "motor", interface="me",
+                                                solver="euler")], [], args.steps, fuse))
+        us = {k: statistics.median(v) / args.steps * 1e6 for k, v in rows.items()}
+        b = us["bare"]
+        print(f"{'ME motor':<10}{b:>11.2f}{us['python']:>10.2f} {us['python'] / b:4.2f}x"
+              f"{us['compiled']:>9.2f} {us['compiled'] / b:4.2f}x"
+              "  (the DC motor in model exchange, forward Euler)")
         n_iso = max(1000, args.steps // 5)
         print(f"\nisolated (isolate=True, a worker process per FMU), {n_iso} steps")
         print(f"{'system':<10}{'us/step':>12}{'x bare':>9}{'round trips per step':>22}")

@@ -83,6 +83,31 @@ def test_multi_rate_holds_and_seeded_noise_match_the_master():
     assert np.all(s[1::2] == s[0:-1:2])
 
 
+def test_stop_when_ends_a_fused_run_where_the_master_ends_it():
+    """``stop_when`` on the multi-rate diagram (super-step of 6 steps): the
+    fused loop calls it at every step and stops at the same step as the
+    master, 3 steps into a super-step, with the same rows, reason and
+    block states (the state at that step, before its advance); a
+    ``stop_when`` that stays False finishes as without it."""
+    def when(t, v):      # first True at k = 51 (0.51 s), 3 steps into a super-step
+        return t > 0.505 and v["integ.x"][0] > 0 and v["count.y"] > 0
+
+    plain, fused = _both(_multirate, 0.01, 1.2, stop_when=when)
+    assert plain.status == fused.status == "stopped" and plain.reason == fused.reason
+    _assert_equal(plain, fused, tol=1e-13)
+    assert len(fused) == 52 and (len(fused) - 1) % 6 == 3
+    states = []
+    for fuse in (False, True):
+        d = _multirate()
+        Master(d, 0.01, fuse=fuse).run(1.2, stop_when=when)
+        states.append((d.blocks["count"].x.copy(), d.blocks["integ"].x.copy()))
+    for a, b in zip(*states):
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-13)
+    plain, fused = _both(_multirate, 0.01, 1.2, stop_when=lambda t, v: False)
+    assert fused.status == "finished" and len(fused) == 121
+    _assert_equal(plain, fused, tol=1e-13)
+
+
 def test_the_noise_draws_are_the_blocks_own():
     n = GaussianNoise("n", [0.1, 0.2], shape=(2,), seed=7)
     n._start(0.0)

@@ -247,3 +247,27 @@ def test_a_static_mission_fuses_whole_with_the_same_flight():
             np.testing.assert_allclose(fused[s].astype(float), ref[s].astype(float),
                                        rtol=0, atol=1e-9, err_msg=s)
         assert fused["seq.index"][-1] > 5          # it moved on through the waypoints
+
+
+def test_the_mission_command_flies_fused_with_its_arrival_check(monkeypatch):
+    """``run_mission`` stops at the arrival (its ``stop_when``): compiled
+    (``TOOLBOX_FUSE=1``) it runs as one fused loop that calls the check at
+    every step, and gives the block-by-block mission's figures: the same
+    arrival time and status, the flown length to 1e-9 m."""
+    from toolbox.core import fusion
+
+    runs = {}
+    made = []
+    real = fusion.FusedLoop.run
+    monkeypatch.setattr(fusion.FusedLoop, "run",
+                        lambda self, *a, **k: made.append(k.get("stop_when")) or
+                        real(self, *a, **k))
+    for env in ("0", "1"):
+        monkeypatch.setenv("TOOLBOX_FUSE", env)
+        runs[env] = run_mission("fig4_11", jit=False)
+    a, b = runs["0"], runs["1"]
+    assert len(made) == 1 and made[0] is not None       # the fused run had the check
+    assert a.status == b.status == "stopped" and a.reached and b.reached
+    assert a.arrival_time_s == b.arrival_time_s and a.simulated_s == b.simulated_s
+    assert abs(a.path_length_flown_m - b.path_length_flown_m) < 1e-9
+    assert a.collisions == b.collisions == []

@@ -379,11 +379,12 @@ def _default(system, exposed, q, port):
     return _col(exposed[path] if path in exposed else port.default, port.size)
 
 
-def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
+def _superstep(system, lay: _Layout, h: float, M: int, states: bool = False) -> ca.Function:
     """One super-step of ``M`` master steps of the system's
     :class:`~toolbox.core.schedule.Schedule`, unrolled:
     ``(x, p, t, w) -> (x_next, y)`` with ``y`` the outputs at each of the
-    ``M`` steps (one column each)."""
+    ``M`` steps (one column each); with ``states`` also ``xs``, the state at
+    the start of each step (where a run that stops there leaves it)."""
     sch = schedule.build(system, lay.ratios, h)
     X = ca.MX.sym("x", lay.nx)
     P = ca.MX.sym("p", lay.np_)
@@ -394,8 +395,9 @@ def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
     exposed = system.exposed_defaults_by_input()
     final = {a.name for a in sch.advances if a.final}
     held: dict = {}                 # every output, as of its block's last sample
-    cols = []
+    cols, starts = [], []
     for i in range(M):
+        starts.append(ca.vertcat(*[x[q] for q in lay.names]) if lay.nx else ca.MX(0, 1))
         vals: dict = {}
         for q in lay.names:         # held since their last sample
             if not sch.active(i, lay.ratios[q]):
@@ -427,8 +429,37 @@ def _superstep(system, lay: _Layout, h: float, M: int) -> ca.Function:
                 u = {port.name: read(q, port, False) for port in system.blocks[q].inputs}
                 x[q] = pc.advance(x[q], u, p[q], T[0, i], W[lay.w_slices[q], i], sch.dt(a.ratio))
     x_next = ca.vertcat(*[x[q] for q in lay.names]) if lay.nx else ca.MX(0, 1)
-    return ca.Function("superstep", [X, P, T, W], [x_next, ca.horzcat(*cols)],
-                       ["x", "p", "t", "w"], ["x_next", "y"])
+    outs, names = [x_next, ca.horzcat(*cols)], ["x_next", "y"]
+    if states:
+        outs.append(ca.horzcat(*starts))
+        names.append("xs")
+    return ca.Function("superstep", [X, P, T, W], outs, ["x", "p", "t", "w"], names)
+
+
+class _Column(Mapping):
+    """The signals at one column ``c`` of a fused run's outputs ``y``, as
+    the master's ``stop_when`` sees them (scalars as numbers of their
+    port's type, vectors as arrays)."""
+
+    def __init__(self, rows: dict, ports: dict):
+        self._rows, self._ports = rows, ports
+        self.y, self.c = None, 0
+
+    def __getitem__(self, key):
+        try:
+            r, port = self._rows[key], self._ports[key]
+        except KeyError:
+            raise KeyError(f"no signal '{key}'; signals: {', '.join(self._rows)}") from None
+        v = self.y[r, self.c]
+        if not port.shape:
+            return {"int": int, "bool": bool}.get(port.kind, float)(v[0])
+        return v.reshape(port.shape).astype(port.dtype)
+
+    def __iter__(self):
+        return iter(self._rows)
+
+    def __len__(self):
+        return len(self._rows)
 
 
 class FusedLoop:
@@ -452,19 +483,34 @@ class FusedLoop:
         self.system, self.h = system, float(step)
         self.M = schedule.superstep(ratios)
         self.lay = _layout(system, ratios, record)
-        sup = _superstep(system, self.lay, self.h, self.M)
+        self._when = when
+        self._fns = dict(zip(("chunk", "one"), self._functions(False)))
+        self._callers: dict = {}
+
+    def _functions(self, states: bool) -> list:
+        """The compiled chunk of :data:`CHUNK` super-steps and the single
+        super-step (with ``states``: returning the state at every step too)."""
+        sup = _superstep(self.system, self.lay, self.h, self.M, states)
+        tag = "_x" if states else ""
 
         def make():
             lay, out = self.lay, []
-            for name, n in (("fused_chunk", CHUNK), ("fused_one", 1)):
+            for name, n in ((f"fused_chunk{tag}", CHUNK), (f"fused_one{tag}", 1)):
                 acc = sup.mapaccum(n)          # the state after each of n super-steps
                 sym = [ca.MX.sym("x", lay.nx), ca.MX.sym("p", lay.np_),
                        ca.MX.sym("t", 1, self.M * n), ca.MX.sym("w", lay.nw, self.M * n)]
                 out.append(ca.Function(name, sym, acc(*sym), sup.name_in(), sup.name_out()))
             return out
 
-        self._chunk, self._one = compiled(f"{CHUNK}\n{sup.serialize()}", make, "fused", when)
-        self._callers: dict = {}
+        key = f"{CHUNK}\n{'states' * states}{sup.serialize()}"
+        return compiled(key, make, "fused", self._when)
+
+    def stopping(self) -> None:
+        """Make the functions a run with ``stop_when`` steps (the state at
+        every step, to leave the blocks where it stops); under ``"auto"``
+        :class:`NotYet` the first time on this machine."""
+        if "chunk_x" not in self._fns:
+            self._fns.update(zip(("chunk_x", "one_x"), self._functions(True)))
 
     @classmethod
     def of(cls, diagram, step: float, record: Sequence[str] | None = None) -> "FusedLoop":
@@ -483,7 +529,9 @@ class FusedLoop:
     def _caller(self, which: str, B: int = 1, threads: int = 1) -> _Caller:
         key = (which, B, threads)
         if key not in self._callers:
-            fn = self._chunk if which == "chunk" else self._one
+            if which.endswith("_x"):
+                self.stopping()
+            fn = self._fns[which]
             self._callers[key] = _Caller(fn.map(B, "thread", threads) if B > 1 else fn)
         return self._callers[key]
 
@@ -530,19 +578,28 @@ class FusedLoop:
 
     # --------------------------------------------------------------- run
     def _simulate(self, n_steps: int, x: np.ndarray, p: np.ndarray, w: np.ndarray,
-                  t0: float, progress=None) -> tuple[np.ndarray, np.ndarray]:
-        """States after ``n_steps`` (a multiple of M) and the outputs at the
-        ``n_steps + 1`` points, columns ``(len(x) or batch, ...)``."""
+                  t0: float, progress=None, stop=None):
+        """``(state, outputs, stopped)``: the state after ``n_steps`` (a
+        multiple of M) and the outputs at the ``n_steps + 1`` points, columns
+        ``(len(x) or batch, ...)``, ``stopped`` None. ``stop(k, y)``, given
+        the outputs ``y`` of steps ``k, k + 1, ...``, names the column at
+        which the run ends, or None: then the state at that step (before
+        its advance), the outputs up to it, and its step."""
         M, h = self.M, self.h
         n_sup = n_steps // M
+        tag = "" if stop is None else "_x"
         ys = []
         k = 0
         while k < n_sup:
             use_chunk = n_sup - k >= CHUNK
             count = CHUNK if use_chunk else 1
-            fn = self._caller("chunk" if use_chunk else "one")
+            fn = self._caller(("chunk" if use_chunk else "one") + tag)
             t = t0 + np.arange(k * M, (k + count) * M) * h      # t0 + k h, as the master
-            xn, y = fn(x, p, t.reshape(1, -1), w[:, k * M:(k + count) * M])
+            xn, y, *xs = fn(x, p, t.reshape(1, -1), w[:, k * M:(k + count) * M])
+            at = None if stop is None else stop(k * M, y)
+            if at is not None:
+                ys.append(y[:, :at + 1].copy())
+                return xs[0][:, at].copy(), np.hstack(ys), k * M + at
             x = xn[:, -1].copy()              # mapaccum gives the state after every super-step
             ys.append(y.copy())
             k += count
@@ -550,14 +607,17 @@ class FusedLoop:
                 progress(count * M)
             checkpoint()
         # the last point: the outputs at n_steps (the next super-step's first column)
-        _, y = self._caller("one")(x, p, (t0 + np.arange(n_steps, n_steps + M) * h)
-                                   .reshape(1, -1), w[:, n_steps:n_steps + M])
+        _, y, *_ = self._caller("one" + tag)(x, p, (t0 + np.arange(n_steps, n_steps + M) * h)
+                                             .reshape(1, -1), w[:, n_steps:n_steps + M])
         ys.append(y[:, :1].copy())
-        return x, np.hstack(ys)
+        at = None if stop is None else stop(n_steps, y[:, :1])
+        return x, np.hstack(ys), None if at is None else n_steps
 
     def run(self, n_steps: int, *, t0: float = 0.0, record: Sequence[str] | None = None,
-            method: str = "gauss-seidel", progress=False):
-        """The :class:`Result` the master gives for the same run."""
+            method: str = "gauss-seidel", progress=False, stop_when=None):
+        """The :class:`Result` the master gives for the same run
+        (``stop_when(t, values)`` as :meth:`toolbox.core.Master.run` takes
+        it: called at every step's outputs, in order, after each chunk)."""
         from toolbox.core.result import nonfinite_error, run_result
 
         recorded = list(record) if record is not None else list(self.lay.out_slots)
@@ -571,19 +631,34 @@ class FusedLoop:
         w = self._exogenous(n_steps + self.M)
         from toolbox.progress import progress_bar
 
-        bar = progress_bar(n_steps, progress, "step") if progress else None
-        try:
-            x, Y = self._simulate(n_steps, x0, p, w, t0, bar.update if bar else None)
-        finally:
-            if bar is not None:
-                bar.close()
         rows = {}
         k = 0
         for s in self.lay.out_slots:
             rows[s] = slice(k, k + self.lay.sizes[s])
             k += self.lay.sizes[s]
-        time = t0 + np.arange(n_steps + 1) * self.h
         ports = self.system.signals()
+        stop = None
+        if stop_when is not None:
+            view = _Column(rows, {s: ports[s] for s in rows})
+
+            def stop(k0, y):
+                """The first column at which ``stop_when`` is True, or the first
+                non-finite one (the run's error then), or None."""
+                finite = np.isfinite(y).all(axis=0)
+                view.y = y
+                for c in range(y.shape[1]):
+                    view.c = c
+                    if stop_when(t0 + (k0 + c) * self.h, view) or not finite[c]:
+                        return c
+                return None
+        bar = progress_bar(n_steps, progress, "step") if progress else None
+        try:
+            x, Y, stopped = self._simulate(n_steps, x0, p, w, t0, bar.update if bar else None,
+                                           stop)
+        finally:
+            if bar is not None:
+                bar.close()
+        time = t0 + np.arange(Y.shape[1]) * self.h
         meta = {"step": self.h, "method": method, "t0": t0, "blocks": list(self.system.blocks),
                 "fused": True}
 
@@ -604,6 +679,9 @@ class FusedLoop:
         for q, pc in self.lay.pieces.items():    # the blocks end where the run ended
             if pc.set_state is not None:
                 pc.set_state(np.asarray(x[self.lay.x_slices[q]], float).ravel())
+        if stopped is not None:
+            return result(stopped + 1, "stopped",
+                          f"stop_when returned True at t = {t0 + stopped * self.h:g} s")
         return result(n_steps + 1, "finished", f"reached stop_time {t0 + n_steps * self.h:g} s")
 
     def batch(self, n_steps: int, *, params: Sequence[Mapping] = (),

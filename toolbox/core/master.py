@@ -260,7 +260,7 @@ class Master:
         self._runs += 1
         fused = self._fused_loop(n_steps, stop_when)
         if fused is not None:
-            return self._run_fused(fused, n_steps, record, progress)
+            return self._run_fused(fused, n_steps, record, progress, stop_when)
         schedule = self._plan()
         group, R = self._inner_steps(n_steps)
         chunk = max(1, min(_CHUNK, n_steps + 1))
@@ -288,7 +288,7 @@ class Master:
                 "another step")
         return int(round(n_steps))
 
-    def _run_fused(self, fused, n_steps: int, record, progress) -> Result:
+    def _run_fused(self, fused, n_steps: int, record, progress, stop_when) -> Result:
         """The run as the fused loop of the whole diagram."""
         if record is not None:
             known = self.system.signals()
@@ -298,16 +298,17 @@ class Master:
                                     f"{', '.join(known)}")
         wall = _time.perf_counter()
         res = fused.run(n_steps, t0=self.t0, record=record, method=self.method,
-                        progress=progress)
+                        progress=progress, stop_when=stop_when)
         res.meta["wall_time"] = _time.perf_counter() - wall
         res.meta["executor"] = "fused loop"
         return res
 
     def _fused_loop(self, n_steps: int, stop_when):
         """The fused loop of this diagram (:mod:`toolbox.core.fusion`) when it
-        can run this one: every block fusable, Gauss-Seidel, no
-        ``stop_when``, a whole number of super-steps."""
-        if not self.fuse or stop_when is not None or self.method != "gauss-seidel":
+        can run this one: every block fusable, Gauss-Seidel, a whole number
+        of super-steps (with ``stop_when``, once its stopping functions are
+        compiled: under "auto" from the second such run on the machine)."""
+        if not self.fuse or self.method != "gauss-seidel":
             return None
         from toolbox.core import fusion
 
@@ -316,6 +317,11 @@ class Master:
             self._fused = fusion.fuse(self.system, self.step, self._ratios, when) or False
         if self._fused is False or self._fused is fusion.NotYet or n_steps % self._fused.M:
             return None
+        if stop_when is not None:
+            try:
+                self._fused.stopping()
+            except fusion.NotYet:
+                return None
         return self._fused
 
     def _compiled_loop(self, schedule, buf_items):
