@@ -19,9 +19,10 @@ The same systems through the compiled executor (``Master(..., fuse=True)``:
 :mod:`toolbox.core.compiled`, the step loop in C calling the FMUs' FMI
 functions directly) and, where installed, libcosim (libcosimpy, C++:
 its fixed-step algorithm, the connection made in libcosim, the outputs
-recorded by its time-series observer), in the same run. Targets of
-issue 22: the compiled executor at most 0.3x the bare FMPy loop (below
-libcosim).
+recorded by its time-series observer) and Ecos (ecospy, C++, which needs
+Debian's ``libtbb12``; its own connection, no recording), in the same run.
+Targets of issue 22: the compiled executor at most 0.3x the bare FMPy
+loop (below libcosim); the moonshot, at or below Ecos.
 
 Model exchange: the DC motor (a CasADi model) exported with model exchange,
 integrated by forward Euler at the master step, once by a bare FMPy loop
@@ -223,6 +224,29 @@ def libcosim_loop(paths: list[Path], n: int) -> float | None:
     return time.perf_counter() - t0
 
 
+def ecos_loop(paths: list[Path], n: int) -> float | None:
+    """Seconds for n steps of the chain in Ecos, or None if ecospy (or the
+    libtbb12 it loads) is not installed: the lag's input connected to the
+    oscillator's x0 in Ecos, nothing recorded."""
+    try:
+        from ecospy import EcosSimulation, EcosSimulationStructure
+    except (ImportError, OSError):
+        return None
+    ss = EcosSimulationStructure()
+    ss.add_model("vdp", str(paths[0]))
+    if len(paths) > 1:
+        ss.add_model("lag", str(paths[1]))
+        ss.make_real_connection("vdp::x0", "lag::u")
+    sim = EcosSimulation(structure=ss, step_size=H)
+    sim.init()
+    t0 = time.perf_counter()
+    sim.step(n - 1)
+    elapsed = time.perf_counter() - t0
+    sim.terminate()
+    sim.free()
+    return elapsed
+
+
 def master_loop(paths: list[Path], n: int, isolate: bool = False,
                 fuse: bool | None = False) -> float:
     blocks = [FmuBlock(paths[0], "vdp", isolate=isolate)]
@@ -272,24 +296,25 @@ def main() -> None:
         print(f"{args.steps} steps of {H * 1e3:g} ms, median of {args.repeats} repeats, FMI 2.0;"
               " us/step and the ratio to the bare FMPy loop")
         print(f"{'system':<10}{'bare FMPy':>11}{'master (Python)':>19}{'compiled':>15}"
-              f"{'libcosim':>15}")
+              f"{'libcosim':>15}{'Ecos':>15}")
         master_loop([vdp], 10, fuse=True)             # the executor's runtime built, once
         for label, paths in (("one FMU", [vdp]), ("two FMUs", [vdp, lag])):
-            rows: dict = {"bare": [], "python": [], "compiled": [], "libcosim": []}
+            rows: dict = {"bare": [], "python": [], "compiled": [], "libcosim": [], "ecos": []}
             for _ in range(args.repeats):   # interleaved, so load drifts hit all alike
                 rows["bare"].append(bare_loop(paths, args.steps))
                 rows["python"].append(master_loop(paths, args.steps))
                 rows["compiled"].append(master_loop(paths, args.steps, fuse=True))
-                c = libcosim_loop(paths, args.steps)
-                if c is not None:
-                    rows["libcosim"].append(c)
+                for k, peer in (("libcosim", libcosim_loop), ("ecos", ecos_loop)):
+                    c = peer(paths, args.steps)
+                    if c is not None:
+                        rows[k].append(c)
             us = {k: statistics.median(v) / args.steps * 1e6 for k, v in rows.items() if v}
             b = us["bare"]
 
             def cell(k):
                 return f"{us[k]:8.2f} {us[k] / b:4.2f}x" if k in us else "not installed"
             print(f"{label:<10}{b:>11.2f}{cell('python'):>19}{cell('compiled'):>15}"
-                  f"{cell('libcosim'):>15}")
+                  f"{cell('libcosim'):>15}{cell('ecos'):>15}")
         vdp_s = build_standalone("vanderpol", tmp, 2)
         ft = build_standalone("feedthrough", tmp, 2)
         rows = {"bare": [], "python": [], "compiled": []}

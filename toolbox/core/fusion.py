@@ -479,13 +479,25 @@ class FusedLoop:
     """
 
     def __init__(self, system, step: float, ratios: Mapping[str, int],
-                 record: Sequence[str] | None = None, when: str = "always"):
+                 record: Sequence[str] | None = None, when: str = "always",
+                 states: bool = False):
         self.system, self.h = system, float(step)
         self.M = schedule.superstep(ratios)
         self.lay = _layout(system, ratios, record)
         self._when = when
-        self._fns = dict(zip(("chunk", "one"), self._functions(False)))
+        self._fns: dict = {}
         self._callers: dict = {}
+        self.prepare(states)
+
+    def prepare(self, states: bool = False) -> None:
+        """Compile (or load) what a run needs: the chunk and the single
+        super-step, with ``states`` their variant for a run with
+        ``stop_when`` (the state at every step, to leave the blocks where
+        it stops); under ``"auto"`` :class:`NotYet` the first time on this
+        machine."""
+        tag = "_x" if states else ""
+        if f"chunk{tag}" not in self._fns:
+            self._fns.update(zip((f"chunk{tag}", f"one{tag}"), self._functions(states)))
 
     def _functions(self, states: bool) -> list:
         """The compiled chunk of :data:`CHUNK` super-steps and the single
@@ -505,12 +517,6 @@ class FusedLoop:
         key = f"{CHUNK}\n{'states' * states}{sup.serialize()}"
         return compiled(key, make, "fused", self._when)
 
-    def stopping(self) -> None:
-        """Make the functions a run with ``stop_when`` steps (the state at
-        every step, to leave the blocks where it stops); under ``"auto"``
-        :class:`NotYet` the first time on this machine."""
-        if "chunk_x" not in self._fns:
-            self._fns.update(zip(("chunk_x", "one_x"), self._functions(True)))
 
     @classmethod
     def of(cls, diagram, step: float, record: Sequence[str] | None = None) -> "FusedLoop":
@@ -529,8 +535,7 @@ class FusedLoop:
     def _caller(self, which: str, B: int = 1, threads: int = 1) -> _Caller:
         key = (which, B, threads)
         if key not in self._callers:
-            if which.endswith("_x"):
-                self.stopping()
+            self.prepare(which.endswith("_x"))
             fn = self._fns[which]
             self._callers[key] = _Caller(fn.map(B, "thread", threads) if B > 1 else fn)
         return self._callers[key]
@@ -738,13 +743,15 @@ class FusedLoop:
         return time, out
 
 
-def fuse(system, step: float, ratios: Mapping[str, int], when: str = "always"):
-    """The fused loop of ``system``; None when a block cannot take part,
-    :class:`NotYet` under ``when="auto"`` (see :func:`compiled`)."""
+def fuse(system, step: float, ratios: Mapping[str, int], when: str = "always",
+         states: bool = False):
+    """The fused loop of ``system`` (``states``: prepared for runs with
+    ``stop_when``); None when a block cannot take part, :class:`NotYet`
+    under ``when="auto"`` (see :func:`compiled`)."""
     if not can_fuse(system):
         return None
     try:
-        return FusedLoop(system, step, ratios, when=when)
+        return FusedLoop(system, step, ratios, when=when, states=states)
     except NotYet:
         return NotYet
 

@@ -312,16 +312,17 @@ class Master:
             return None
         from toolbox.core import fusion
 
+        states = stop_when is not None
         if self._fused is None or self._fused is fusion.NotYet:
             when = "auto" if self.fuse == "auto" else "always"
-            self._fused = fusion.fuse(self.system, self.step, self._ratios, when) or False
+            self._fused = fusion.fuse(self.system, self.step, self._ratios, when,
+                                      states) or False
         if self._fused is False or self._fused is fusion.NotYet or n_steps % self._fused.M:
             return None
-        if stop_when is not None:
-            try:
-                self._fused.stopping()
-            except fusion.NotYet:
-                return None
+        try:
+            self._fused.prepare(states)
+        except fusion.NotYet:
+            return None
         return self._fused
 
     def _compiled_loop(self, schedule, buf_items):
