@@ -287,20 +287,52 @@ def test_a_non_finite_state_of_a_model_exchange_fmu_stops_both_loops_alike(fmus,
     assert len(b.result) == 1
 
 
-def test_model_exchange_with_events_stays_in_python(tmp_path):
-    """Van der Pol asks for completedIntegratorStep (its step events) and
-    CVode is variable-step: both stay on the Python loop, with the same
-    result as without fusion."""
+@pytest.fixture(scope="module")
+def standalone(tmp_path_factory):
     from toolbox.fmi.examples import build_standalone
 
-    vdp = build_standalone("vanderpol", tmp_path, 2)
-    for kw in ({"solver": "euler"}, {"solver": "cvode"}):
-        d = Diagram("vdp")
-        d.add(FmuBlock(vdp, "vdp", interface="me", **kw))
-        a = Master(d, H, fuse=True).run(1.0)
-        b = Master(d, H, fuse=False).run(1.0)
-        assert a.meta["executor"] == "python"
-        _same(a, b)
+    out = tmp_path_factory.mktemp("standalone")
+    return {(n, v): build_standalone(n, out, v) for n in ("bouncing_ball", "vanderpol", "stair")
+            for v in (2, 3)}
+
+
+@pytest.mark.parametrize("v", [2, 3])
+@pytest.mark.parametrize("solver", ["euler", "rk4"])
+@pytest.mark.parametrize("name,h,stop", [("bouncing_ball", 0.01, 3.0), ("vanderpol", 0.01, 10.0),
+                                         ("stair", 0.1, 10.0)])
+def test_model_exchange_events_are_met_in_the_compiled_loop_bitwise(standalone, v, solver,
+                                                                     name, h, stop):
+    """The bouncing ball (state events at the impacts, a time event every
+    0.137 s off the grid), Van der Pol (step events from
+    completedIntegratorStep) and the stair (time events): the C loop stops
+    at each event, the block handles it in Python and the C loop goes on;
+    the result equals the Python loop bitwise, with the events there (the
+    ball bounced, the stair climbed)."""
+    d = Diagram(name)
+    d.add(FmuBlock(standalone[name, v], "fmu", interface="me", solver=solver, substeps=3))
+    py = Master(d, h, fuse=False).run(stop)
+    c = Master(d, h, fuse=True).run(stop)
+    assert c.meta["executor"] == "compiled"
+    _same(py, c)
+    if name == "bouncing_ball":
+        w = c["fmu.v"]
+        assert np.sum((w[:-1] < 0) & (w[1:] > 0)) >= 3
+        assert c["fmu.ticks"][-1] == int(stop / 0.137)
+    elif name == "stair":
+        assert c["fmu.counter"][-1] > c["fmu.counter"][0]
+    else:
+        assert np.array_equal(c["fmu.positive"], c["fmu.x0"] > 0)
+
+
+def test_cvode_stays_in_python(standalone):
+    """CVode is variable-step: the diagram stays on the Python loop, with
+    the result it has without fusion."""
+    d = Diagram("vdp")
+    d.add(FmuBlock(standalone["vanderpol", 2], "vdp", interface="me", solver="cvode"))
+    a = Master(d, H, fuse=True).run(1.0)
+    b = Master(d, H, fuse=False).run(1.0)
+    assert a.meta["executor"] == "python"
+    _same(a, b)
 
 
 @pytest.mark.parametrize("controller", ["fuzzy", "fuzzy_i", "pid", "lqr"])

@@ -5,9 +5,9 @@ by calling their FMI functions from Python at every step, and its CasADi
 blocks through the compiled functions of a fused group
 (:class:`toolbox.core.fusion.FusedGroup`). For a diagram made of
 in-process FMUs (FMI 2 or 3; co-simulation, or model exchange under the
-master's fixed-step solvers, Euler or RK4, when the FMU has no event
-indicators, time events or completedIntegratorStep) with float ports
-(scalars or vectors) and, optionally, that fused group, :class:`FmuLoop` runs the same
+block's fixed-step solver, Euler or RK4, without discrete inputs) with
+float, integer and boolean ports (scalars or vectors) and, optionally,
+that fused group, :class:`FmuLoop` runs the same
 schedule in C (``c/tb_loop.c``, compiled once per machine and cached like
 the fused loops; integer and boolean values ride in the loop's doubles,
 exactly): a table of operations built once per run from the
@@ -25,9 +25,13 @@ very values of the Python loop: the results are equal bitwise.
 A status the loop does not pass over (an error, a discard, a terminate
 request) returns to the master at the operation that got it; the master
 reports it through the block, as the Python loop would, and finishes the
-run in Python. Blocks of other kinds, model exchange with events or
-CVode, isolated FMUs, UInt64 or matrix ports, and ``stop_when`` keep the
-diagram on the Python loop.
+run in Python. A model-exchange FMU's events (time events, state events
+seen as sign changes of its event indicators, step events from
+completedIntegratorStep) stop the loop too: the block runs the event
+iteration and the rest of that step in Python, and the C loop goes on
+from the next step. Blocks of other kinds, CVode, discrete inputs of
+model exchange, isolated FMUs, UInt64 or matrix ports, and ``stop_when``
+keep the diagram on the Python loop.
 """
 from __future__ import annotations
 
@@ -48,11 +52,13 @@ class _Op(ctypes.Structure):
                 ("ratio", ctypes.c_int), ("fn", _P), ("c", _P), ("vr", _P),
                 ("n", ctypes.c_size_t), ("buf", _P), ("slots", _P), ("flag", _P * 3),
                 ("last", _P), ("arg", _P), ("res", _P), ("iw", _P), ("w", _P), ("dst", _P),
-                ("nvr", ctypes.c_size_t), ("vtype", ctypes.c_int), ("me", _P * 4),
-                ("solver", ctypes.c_int), ("substeps", ctypes.c_int), ("failed", _P)]
+                ("nvr", ctypes.c_size_t), ("vtype", ctypes.c_int), ("me", _P * 6),
+                ("solver", ctypes.c_int), ("substeps", ctypes.c_int), ("info", _P),
+                ("z", _P), ("zp", _P), ("nz", ctypes.c_size_t), ("next_event", _P)]
 
 
 SET, GET, STEP, LOAD, TIME, CALL, STORE, COPY, INTEGRATE = range(9)
+EVENT = 100                 # a model-exchange advance stopped at an event
 
 
 def _runtime(when: str):
@@ -174,16 +180,18 @@ class FmuLoop:
     def _native(self, call: dict, advance: int, m: int, slots: dict, ins: dict):
         """One of a block's own calls (``_native_calls``) as an operation."""
         if call["kind"] == "integrate":
-            x, dx = call["x"], call["dx"]
-            nx = len(x)
-            failed, at = ctypes.c_int(), ctypes.c_double()
-            fns = (_P * 4)(*call["me"])
-            self._keep += [x, dx, failed, at, fns]
-            self._integrations[len(self.where)] = (call["calls"], failed, at)
-            return _Op(INTEGRATE, advance, call["version"], m, None, call["c"], n=nx,
-                       buf=x.ctypes.data, dst=dx.ctypes.data, w=self._array(4 * nx).ctypes.data,
-                       last=ctypes.addressof(at), me=fns, solver=call["solver"],
-                       substeps=call["substeps"], failed=ctypes.addressof(failed))
+            x, dx, z, zp = call["x"], call["dx"], call["z"], call["zp"]
+            info, at, ne = (ctypes.c_int * 3)(), ctypes.c_double(), ctypes.c_double()
+            fns = (_P * 6)(*call["me"])
+            self._keep += [x, dx, z, zp, info, at, ne, fns]
+            self._integrations[len(self.where)] = (call["calls"], info, at, ne,
+                                                   call["next_event"])
+            return _Op(INTEGRATE, advance, call["version"], m, None, call["c"], n=len(x),
+                       buf=x.ctypes.data, dst=dx.ctypes.data,
+                       w=self._array(4 * len(x)).ctypes.data, last=ctypes.addressof(at),
+                       me=fns, solver=call["solver"], substeps=call["substeps"],
+                       info=ctypes.addressof(info), z=z.ctypes.data, zp=zp.ctypes.data,
+                       nz=len(z), next_event=ctypes.addressof(ne))
         if call["kind"] == "step":
             flags = (_P * 3)(*call.get("flags", (None, None, None)))
             self._keep.append(flags)
@@ -332,9 +340,13 @@ class FmuLoop:
         """Run up to ``rows`` steps from step ``k``, row ``j`` of the chunk;
         ``vals`` (the master's slots) in and out. Returns ``(k, rows done,
         None)`` or, where an operation stopped it, ``(k, rows done, (op
-        index, status))`` (for a model-exchange advance ``(op index,
-        status, the call that failed, the solver's time)``)."""
+        index, status, detail))`` (``detail``: for a model-exchange
+        advance, the call that failed or the event it stopped at, and the
+        solver's time and substep; else None)."""
         self._to_s(vals)
+        for *_, ne, next_event in self._integrations.values():   # the blocks' time events
+            t_next = next_event()
+            ne.value = float("nan") if t_next is None else t_next
         stopped = self._run(ctypes.addressof(self.ops), self.n_ops, self.S.ctypes.data,
                             self.P.ctypes.data, len(self.S), self.t0, self.h, k, n_steps, rows,
                             int(self.jacobi), ctypes.addressof(self._rec),
@@ -343,10 +355,13 @@ class FmuLoop:
                             j, ctypes.byref(self._k), ctypes.byref(self._rows),
                             ctypes.byref(self._status))
         self._from_s(vals)
-        event = None if stopped < 0 else (stopped, self._status.value)
-        if stopped in self._integrations:         # the solver's call that failed, and when
-            names, failed, at = self._integrations[stopped]
-            event += (names[failed.value], at.value)
+        event = None if stopped < 0 else (stopped, self._status.value, None)
+        if stopped in self._integrations:  # the solver's failed call, or its event; where
+            names, info, at, *_ = self._integrations[stopped]
+            status = self._status.value
+            event = (stopped, status, {"at": at.value, "substep": info[1],
+                                       "event": info[2] if status == EVENT else 0,
+                                       "call": None if status == EVENT else names[info[0]]})
         return self._k.value, self._rows.value, event
 
     def start_values(self) -> list:

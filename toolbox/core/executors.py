@@ -266,8 +266,10 @@ class CompiledSteps:
     :class:`~toolbox.core.compiled.FmuLoop` once the blocks have started, or
     returns None when it cannot run this diagram (the run goes to the next
     executor from its first step). A status the C loop does not pass over
-    comes back here: the block reports it as its Python loop would, the
-    rest of that step's advances run, and the run goes on in Python."""
+    comes back here: the block reports it as its Python loop would and the
+    rest of that step's advances run in Python; the C loop then goes on from
+    the next step (after a model-exchange event the block handled), or the
+    run goes on in Python (a terminate request)."""
 
     def __init__(self, make):
         self.make = make
@@ -284,32 +286,33 @@ class CompiledSteps:
             k, n, event = comp.run(vals, k_in, run.j, min(run.chunk - run.j, n_steps - k_in + 1),
                                    n_steps)
             run.k = k
+            run.rows_written(n)
             if event is None and k_in + n - 1 == n_steps:
-                run.rows_written(n)
                 comp.hand_over(advances, k, "output", -1)
                 return True
-            run.rows_written(n)
-            if event is not None:
-                break
-        q, phase, call, a = comp.where[event[0]]
-        start = comp.start_values() if (run.jacobi and k > 0) else vals
-        comp.hand_over(advances, k, phase, a)
-        t = sch.t(k)
-        run.where = (q, phase)
-        blk = run.blocks.get(q)
-        if blk is None:          # the fused group's generated code (memory only)
-            raise BlockError(f"the compiled function '{call}' of the fused group "
-                             f"'{q}' failed at t = {t:g} s", block=q, time=t)
-        dt = advances[a][2] * sch.h if a >= 0 else sch.h
-        try:                     # the block says it as its Python loop would
-            if len(event) > 2:   # a model-exchange advance: the solver's call, its time
-                blk._native_status(event[2], event[1], t, dt, event[3])
-            else:
-                blk._native_status(call, event[1], t, dt)
-        except SimulationTerminated as exc:
-            run.ending = exc
-        run.ending = run.advance(advances[a + 1:], t, start, fresh=True) or run.ending
-        if run.ending is not None and not run.ending.completed:
-            return run.end("terminated", str(run.ending))
-        run.k = k + 1
-        return False
+            if event is None:
+                continue
+            q, phase, call, a = comp.where[event[0]]
+            start = comp.start_values() if (run.jacobi and k > 0) else vals
+            comp.hand_over(advances, k, phase, a)
+            t = sch.t(k)
+            run.where = (q, phase)
+            blk = run.blocks.get(q)
+            if blk is None:          # the fused group's generated code (memory only)
+                raise BlockError(f"the compiled function '{call}' of the fused group "
+                                 f"'{q}' failed at t = {t:g} s", block=q, time=t)
+            dt = advances[a][2] * sch.h if a >= 0 else sch.h
+            detail = event[2]
+            try:                     # the block says it as its Python loop would
+                if detail is None:
+                    blk._native_status(call, event[1], t, dt)
+                else:                # a model-exchange advance: its event, or the failed call
+                    blk._native_status(detail["call"] or call, event[1], t, dt, detail)
+            except SimulationTerminated as exc:
+                run.ending = exc
+            run.ending = run.advance(advances[a + 1:], t, start, fresh=True) or run.ending
+            if run.ending is not None and not run.ending.completed:
+                return run.end("terminated", str(run.ending))
+            run.k = k + 1
+            if run.ending is not None:   # the next row is the last: the Python loop's rule
+                return False

@@ -598,15 +598,12 @@ class FmuBlock(_FmuBase):
     def _native_ready(self) -> bool:
         """Whether the compiled loop can call this FMU: in process;
         co-simulation, or model exchange with the fixed-step solvers
-        (``euler``, ``rk4``) and nothing the loop would have to stop for (no
-        event indicators, time events, completedIntegratorStep or discrete
-        inputs); float, integer and boolean ports (scalars or vectors) of
+        (``euler``, ``rk4``) and no discrete inputs (they are set in event
+        mode); float, integer and boolean ports (scalars or vectors) of
         every FMI type but UInt64 (whose values a double does not hold)."""
         if type(self) is not FmuBlock or self._adapter is None:
             return False
-        if self.interface == "me" and (self.solver not in ("euler", "rk4") or self._nz or
-                                       self._needs_completed or self._me_discrete or
-                                       self._next_event is not None):
+        if self.interface == "me" and (self.solver not in ("euler", "rk4") or self._me_discrete):
             return False
         if any(len(p.shape) > 1 for p in (*self.inputs, *self.outputs)):
             return False
@@ -641,13 +638,18 @@ class FmuBlock(_FmuBase):
             return sets + [group("get", g) for g in outs]
         sets = [group("set", g) for g in self._in] if self.inputs and not self._direct else []
         if self.interface == "me":
-            fns = (self._get_x, self._get_dx, self._set_x, getattr(ad.dll, f"fmi{v}SetTime"))
+            fns = [self._get_x, self._get_dx, self._set_x, getattr(ad.dll, f"fmi{v}SetTime"),
+                   self._get_z]
+            me = [ctypes.cast(f, ctypes.c_void_p).value for f in fns]
+            me.append(ctypes.cast(getattr(ad.dll, f"fmi{v}CompletedIntegratorStep"),
+                                  ctypes.c_void_p).value if self._needs_completed else None)
             return sets + [{"kind": "integrate", "c": ad.c, "call": "integrate", "version": v,
-                            "me": [ctypes.cast(f, ctypes.c_void_p).value for f in fns],
-                            "x": self._x, "dx": self._dx,
+                            "me": me, "x": self._x, "dx": self._dx, "z": self._z,
+                            "zp": self._zp, "next_event": lambda: self._next_event,
                             "solver": ("euler", "rk4").index(self.solver),
                             "substeps": self.substeps,
-                            "calls": {2: f"fmi{v}SetContinuousStates", 3: f"fmi{v}SetTime"}}]
+                            "calls": {2: f"fmi{v}SetContinuousStates", 3: f"fmi{v}SetTime",
+                                      4: f"fmi{v}CompletedIntegratorStep"}}]
         step = {"kind": "step", "c": ad.c, "call": f"fmi{v}DoStep", "version": v}
         if v == 2:
             step["fn"] = ctypes.cast(ad.dll.fmi2DoStep, ctypes.c_void_p).value
@@ -665,15 +667,20 @@ class FmuBlock(_FmuBase):
         self._t = last_advance
 
     def _native_status(self, call: str, status: int, t: float, dt: float,
-                       at: float | None = None) -> None:
+                       detail: dict | None = None) -> None:
         """What the compiled loop stopped on (``status`` of ``call`` in the
-        step from ``t``; ``at``: the solver's time, for model exchange), as
-        the Python loop reports it: the error, or the terminate request
-        (:class:`SimulationTerminated`)."""
+        step from ``t`` over ``dt``), as the Python loop reports it: the
+        error, or the terminate request (:class:`SimulationTerminated`).
+        For model exchange ``detail`` says where the solver was (``at``, its
+        time; ``substep``; ``event``: what happened there, when it stopped
+        at an event): the event is handled and the step finished here."""
         if call.endswith("DoStep"):
             self._step_done(t, dt, *self._adapter.step_result(status, t, dt))
+        elif detail is not None and detail.get("event"):
+            self._integrate(t, t + dt, resume=(detail["at"], detail["substep"],
+                                               detail["event"]))
         elif call.endswith("SetContinuousStates"):
-            self._fail(call, status, at)
+            self._fail(call, status, detail["at"])
         else:
             self._fail(call, status)
 
@@ -764,14 +771,25 @@ class FmuBlock(_FmuBase):
                 cv.reset(tc)
         self._cv_time = tc
 
-    def _integrate(self, t: float, t_end: float) -> None:
+    def _integrate(self, t: float, t_end: float, resume=None) -> None:
+        """From ``t`` to ``t_end`` with the fixed-step solver (or CVode).
+        ``resume``: ``(tc, i, what)`` where the compiled loop stopped, after
+        a step to ``tc`` in substep ``i`` at an event (``what``: 1 a time or
+        state event, 2 a step event, 4 a terminate request): handled here as
+        after that step, and the rest of the advance integrated here."""
         if self.solver == "cvode":
             return self._integrate_cvode(t, t_end)
         ad, c = self._adapter, self._adapter.c
         nx, nz = self._nx, self._nz
         h = (t_end - t) / self.substeps
-        tc = t
-        for i in range(1, self.substeps + 1):
+        tc, first = t, 1
+        if resume is not None:
+            tc, first, what = resume
+            if what & 4:
+                self._end(tc, t_end)
+            if self._handle_event(tc, bool(what & 3), t_end) and nz and self.solver == "rk4":
+                self._get_z(c, self._pz, nz)
+        for i in range(first, self.substeps + 1):
             target = t_end if i == self.substeps else t + i * h
             while tc < target and not math.isclose(tc, target):
                 tn, time_event = self._stop_at(target)
@@ -814,12 +832,17 @@ class FmuBlock(_FmuBase):
         """The end of an integration step at ``t``: completedIntegratorStep
         (which may ask for a step event), and the event iteration when an
         event (time, state or step) is due. True when one was handled."""
-        ad = self._adapter
         if self._needs_completed:
-            step_event, terminate = ad.completed_step()
+            step_event, terminate = self._adapter.completed_step()
             if terminate:
                 self._end(t, t_end)
             event = event or step_event
+        return self._handle_event(t, event, t_end)
+
+    def _handle_event(self, t: float, event: bool, t_end: float) -> bool:
+        """The event iteration at ``t`` (in the advance to ``t_end``) when
+        ``event``; whether it ran."""
+        ad = self._adapter
         if event:
             ad.enter_event_mode()
             if self._event_iteration(t):

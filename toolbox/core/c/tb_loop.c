@@ -18,8 +18,11 @@
  * A model-exchange FMU advances by TB_INTEGRATE: the master's fixed-step
  * solvers (forward Euler, or classic RK4) over `substeps` steps of the
  * communication step, the FMI calls and the arithmetic in the order and
- * form of FmuBlock._integrate, for FMUs without event indicators, time
- * events or completedIntegratorStep (the others stay in Python).
+ * form of FmuBlock._integrate: steps end at time events, state events are
+ * seen as sign changes of the event indicators, completedIntegratorStep is
+ * called where the FMU needs it. At an event (or a terminate request) the
+ * operation stops with TB_EVENT and says where (the time, the substep, what
+ * happened), and the block handles it and ends the step in Python.
  */
 #include <stdbool.h>
 #include <stddef.h>
@@ -39,9 +42,14 @@ typedef int (*tb_casadi)(const double **, double **, long long *, double *, int)
 /* model exchange: get or set states or derivatives, set the time */
 typedef int (*tb_vec)(void *, double *, size_t);
 typedef int (*tb_time)(void *, double);
+typedef int (*tb_completed2)(void *, int, int *, int *);
+typedef int (*tb_completed3)(void *, bool, bool *, bool *);
 
 enum { TB_SET = 0, TB_GET = 1, TB_STEP = 2, TB_LOAD = 3, TB_TIME = 4, TB_CALL = 5,
        TB_STORE = 6, TB_COPY = 7, TB_INTEGRATE = 8 };
+
+/* what TB_INTEGRATE stopped on: a failed call (info[0]), or an event */
+enum { TB_EVENT = 100, TB_SET_STATES = 2, TB_SET_TIME = 3, TB_COMPLETED = 4 };
 
 /* the value types of an FMI buffer; the slots hold every value as a double
  * (integers up to 2^53 exactly, booleans as 0 and 1) */
@@ -102,10 +110,16 @@ typedef struct {
     double *dst;               /* TB_COPY: n values from buf to dst */
     size_t nvr;                /* FMI: value references (FMI 3 arrays: fewer than n values) */
     int vtype;                 /* TB_SET, TB_GET: the buffer's value type */
-    void *me[4];               /* TB_INTEGRATE: get states, get derivatives, set states, set time */
+    /* TB_INTEGRATE: get states, get derivatives, set states, set time, get
+     * event indicators, completedIntegratorStep (or NULL: not needed) */
+    void *me[6];
     int solver;                /* TB_INTEGRATE: 0 forward Euler, 1 RK4 */
     int substeps;              /* TB_INTEGRATE: solver steps per communication step */
-    int *failed;               /* TB_INTEGRATE: the call that failed (2 set states, 3 set time) */
+    int *info;                 /* TB_INTEGRATE out: the failed call, the substep, the event's
+                                * kind (1 time or state event, 2 step event, 4 terminate) */
+    double *z, *zp;            /* TB_INTEGRATE: the event indicators, now and before */
+    size_t nz;
+    const double *next_event;  /* TB_INTEGRATE: the next time event (NaN: none) */
 } tb_op;
 
 /* Python's math.isclose(a, b) with its default tolerance (relative 1e-9) */
@@ -125,19 +139,24 @@ static int tb_isclose(double a, double b)
 static int tb_integrate(const tb_op *op, double t, double t_end)
 {
     const tb_vec get_x = (tb_vec)op->me[0], get_dx = (tb_vec)op->me[1],
-                 set_x = (tb_vec)op->me[2];
+                 set_x = (tb_vec)op->me[2], get_z = (tb_vec)op->me[4];
     const tb_time set_time = (tb_time)op->me[3];
-    const size_t nx = op->n;
+    const size_t nx = op->n, nz = op->nz;
     double *x = op->buf, *dx = op->dst, *x0 = op->w, *k1 = x0 + nx, *k2 = k1 + nx,
-           *k3 = k2 + nx;
+           *k3 = k2 + nx, *z = op->z, *zp = op->zp;
     const size_t bytes = nx * sizeof(double);
     const double hs = (t_end - t) / op->substeps;
+    const double ne = *op->next_event;
     double tc = t;
     int s;
     for (int i = 1; i <= op->substeps; i++) {
         const double target = i == op->substeps ? t_end : t + i * hs;
         while (tc < target && !tb_isclose(tc, target)) {
-            const double tn = target, dt = tn - tc;
+            /* the step ends at the next time event before the target */
+            const int has = !isnan(ne);
+            const double tn = has && target > ne && !tb_isclose(target, ne) ? ne : target;
+            const int time_event = has && tb_isclose(tn, ne);
+            const double dt = tn - tc;
             if (nx) {
                 get_x(op->c, x, nx);
                 get_dx(op->c, dx, nx);
@@ -152,7 +171,7 @@ static int tb_integrate(const tb_op *op, double t, double t_end)
                     for (int q = 0; q < 3; q++) {        /* k2, k3, k4 (left in dx) */
                         const double at = q < 2 ? tc + half : tn, by = q < 2 ? half : dt;
                         if ((s = set_time(op->c, at)) > 1) {
-                            *op->failed = 3;
+                            op->info[0] = TB_SET_TIME;
                             *op->last = at;
                             return s;
                         }
@@ -167,17 +186,50 @@ static int tb_integrate(const tb_op *op, double t, double t_end)
                         x[m] = x0[m] + dt / 6 * (k1[m] + 2 * k2[m] + 2 * k3[m] + dx[m]);
                 }
                 if ((s = set_x(op->c, x, nx)) > 1) {
-                    *op->failed = 2;
+                    op->info[0] = TB_SET_STATES;
                     *op->last = tn;
                     return s;
                 }
             }
+            int state_event = 0;
+            if (nz) {
+                memcpy(zp, z, nz * sizeof(double));
+                get_z(op->c, z, nz);
+                for (size_t m = 0; m < nz; m++)
+                    if ((zp[m] < 0 && z[m] >= 0) || (zp[m] > 0 && z[m] <= 0))
+                        state_event = 1;
+            }
             if ((s = set_time(op->c, tn)) > 1) {
-                *op->failed = 3;
+                op->info[0] = TB_SET_TIME;
                 *op->last = tn;
                 return s;
             }
             tc = tn;
+            int step_event = 0, terminate = 0;
+            if (op->me[5] != NULL) {
+                if (op->version == 2) {
+                    int e = 0, f = 0;
+                    s = ((tb_completed2)op->me[5])(op->c, 1, &e, &f);
+                    step_event = e != 0;
+                    terminate = f != 0;
+                } else {
+                    bool e = false, f = false;
+                    s = ((tb_completed3)op->me[5])(op->c, true, &e, &f);
+                    step_event = e;
+                    terminate = f;
+                }
+                if (s > 1) {
+                    op->info[0] = TB_COMPLETED;
+                    *op->last = tn;
+                    return s;
+                }
+            }
+            if (time_event || state_event || step_event || terminate) {
+                op->info[1] = i;
+                op->info[2] = (time_event || state_event) | step_event << 1 | terminate << 2;
+                *op->last = tc;
+                return TB_EVENT;
+            }
         }
     }
     return 0;
