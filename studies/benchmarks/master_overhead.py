@@ -42,8 +42,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from bare_fmpy import close_fmu, open_fmu
 
 from toolbox.core import Diagram, Master
 from toolbox.fmi import FmuBlock
@@ -55,26 +54,13 @@ H = 1e-3
 def _open(paths: list[Path]):
     """FMPy co-simulation instances of ``paths``, initialised, with their
     value references by name, and the folders they were extracted to."""
-    fmus, dirs = [], []
-    for p in paths:
-        md = read_model_description(str(p))
-        d = extract(str(p))
-        dirs.append(d)
-        f = FMU2Slave(guid=md.guid, unzipDirectory=d,
-                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=p.stem)
-        f.instantiate()
-        f.setupExperiment(startTime=0.0)
-        f.enterInitializationMode()
-        f.exitInitializationMode()
-        fmus.append((f, {v.name: v.valueReference for v in md.modelVariables}))
-    return fmus, dirs
+    opened = [open_fmu(p) for p in paths]
+    return [(f, vr) for f, vr, *_ in opened], [d for _, _, d, _ in opened]
 
 
 def _close(fmus, dirs) -> None:
     for (f, _), d in zip(fmus, dirs):
-        f.terminate()
-        f.freeInstance()
-        shutil.rmtree(d, ignore_errors=True)
+        close_fmu(f, d)
 
 
 def bare_loop(paths: list[Path], n: int) -> float:
@@ -135,20 +121,8 @@ def bare_me_loop(path: Path, n: int) -> float:
     import ctypes
 
     import numpy as np
-    from fmpy.fmi2 import FMU2Model
 
-    md = read_model_description(str(path))
-    d = extract(str(path))
-    f = FMU2Model(guid=md.guid, unzipDirectory=d,
-                  modelIdentifier=md.modelExchange.modelIdentifier, instanceName="me")
-    f.instantiate()
-    f.setupExperiment(startTime=0.0)
-    f.enterInitializationMode()
-    f.exitInitializationMode()
-    while f.newDiscreteStates()[0]:
-        pass
-    f.enterContinuousTimeMode()
-    vr = {v.name: v.valueReference for v in md.modelVariables}
+    f, vr, d, md = open_fmu(path, model_exchange=True)
     nx = md.numberOfContinuousStates
     x, dx = np.zeros(nx), np.zeros(nx)
     px, pdx = (a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) for a in (x, dx))
@@ -165,9 +139,7 @@ def bare_me_loop(path: Path, n: int) -> float:
         f.setContinuousStates(px, nx)
         f.setTime(t + H)
     elapsed = time.perf_counter() - t0
-    f.terminate()
-    f.freeInstance()
-    shutil.rmtree(d, ignore_errors=True)
+    close_fmu(f, d)
     return elapsed
 
 

@@ -21,8 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from bare_fmpy import close_fmu, open_fmu
 
 from toolbox.core import Diagram, Master
 from toolbox.core.library import Constant
@@ -44,15 +43,7 @@ def in_master(plant, n: int) -> float:
 
 
 def bare_fmpy(path: Path, n: int) -> float:
-    md = read_model_description(str(path))
-    folder = extract(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="q")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu, vr, folder, _ = open_fmu(path)
     ins = [vr[f"F[{i}]"] for i in range(4)]
     outs = [vr[f"{g}[{i}]"] for g in ("pos", "vel", "att", "rates") for i in range(3)]
     F = [0.65 * 9.81 / 4] * 4
@@ -63,9 +54,7 @@ def bare_fmpy(path: Path, n: int) -> float:
         fmu.setReal(ins, F)
         fmu.doStep(k * H, H)
     elapsed = time.perf_counter() - t0
-    fmu.terminate()
-    fmu.freeInstance()
-    shutil.rmtree(folder, ignore_errors=True)
+    close_fmu(fmu, folder)
     return elapsed
 
 
