@@ -52,3 +52,29 @@ def test_the_run_holds_each_block_between_its_samples(fuse):
     np.testing.assert_array_equal(r["d2.y"], (k >= 6).astype(float))
     np.testing.assert_array_equal(r["d3.y"], (k >= 9).astype(float))
     np.testing.assert_array_equal(r["g.y"], 2.0 * (k >= 9))
+
+
+def test_a_diagram_run_as_a_block_steps_the_same_schedule():
+    """A feedback loop with a block evaluated twice per step ("free" then
+    "all"), run as one block (``run_block``): its outputs are the master's
+    on the flat diagram, x_k = (1 - 2 h)^k and the echo this step's
+    control."""
+    from tests.core.test_diagram import PartialPlant
+    from toolbox.core import run_block, schedule
+
+    def loop():
+        d = Diagram("loop")
+        d.add(PartialPlant("plant"), Gain("ctrl", -2.0))
+        d.connect("plant.x", "ctrl.u")
+        d.connect("ctrl.y", "plant.u")
+        d.expose_output("x", "plant.x")
+        d.expose_output("echo", "plant.echo")
+        return d
+
+    sc = schedule.build(loop().build(), {"plant": 1, "ctrl": 1}, H)
+    assert sc.evaluated(0) == ["plant (free)", "ctrl", "plant"]
+    inner = run_block(loop(), dt=H, n=11)
+    flat = Master(loop(), H).run(1.0)
+    np.testing.assert_array_equal(inner["x"], flat["plant.x"])
+    np.testing.assert_array_equal(inner["echo"], flat["plant.echo"])
+    np.testing.assert_allclose(inner["x"], (1 - 2 * H) ** np.arange(11), rtol=1e-12)

@@ -22,7 +22,7 @@ import numpy as np
 
 from toolbox.errors import ConfigurationError
 
-__all__ = ["Schedule", "Evaluation", "Advance", "build", "ratios"]
+__all__ = ["Schedule", "Evaluation", "Advance", "build", "ratios", "superstep"]
 
 
 class Evaluation(NamedTuple):
