@@ -118,6 +118,25 @@ def test_ctrl_c_at_random_moments_ends_with_130_and_one_line(tmp_path, args, mom
     assert interrupted >= moments // 2
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_once_the_command_is_over_leaves_its_status(tmp_path, sig):
+    """A signal that comes after the command returned, its output whole:
+    from there the interpreter tears down, and Python puts the default
+    actions back at its end (seen: a mission killed silently, status -2).
+    The signal is held: the command's status 0 and its output stand."""
+    out = tmp_path / "seed.fis"
+    code = ("import os, signal, sys\n"
+            f"sys.argv = ['toolbox', 'fuzzy', 'export', '--format', 'fis', '--out', {str(out)!r}]\n"
+            "from toolbox.cli import console\n"
+            "code = console()\n"
+            f"os.kill(os.getpid(), {int(sig)})\n"
+            "sys.exit(code)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, (p.returncode, p.stderr[-2000:])
+    assert p.stderr == "" and out.is_file() and out.read_text().startswith("[System]")
+
+
 def test_sigterm_while_the_compiler_runs_leaves_no_compiler_and_no_temporary_files(tmp_path):
     """A large generated C file keeps cc1 busy for seconds; SIGTERM to the
     toolbox process alone (not its group) must still end cc1 at once."""
