@@ -431,3 +431,31 @@ def test_no_detour_goes_under_the_ground():
     path = plan_static((0, 0, 5.0), (100, 0, 5.0), tower, ground=0.0, spacing=1.0, margin=2.0)
     assert path.waypoints[:, 2].min() >= 0.0 + 2.0 - 1e-9       # the ground plus the margin
     assert load_scenario(SCENARIOS / "fig2_2b.toml").ground == 0.0
+
+
+def test_a_side_blocked_by_another_obstacle_is_rounded_on_the_far_side():
+    """A tower whose centre is 1 m left of the line, a second tower on its
+    right leaving less than twice the margin, and a roof on the first: every
+    candidate that passes away from the centre (beside, horizontal, plane)
+    enters the second tower or goes under the ground, over enters the roof.
+    The planner then rounds the tower on the side of its centre: no obstacle
+    within the margin, and the length of the shortest path around the
+    tower's disc grown by the margin (two tangents and the arc between
+    them) to 3 %."""
+    from toolbox.navigation.geometry import Cylinder
+    from toolbox.navigation.planner import plan_static
+
+    margin = 1.0
+    towers = [Cylinder((20.0, 1.0, 0.0), 3.0, 40.0), Cylinder((20.0, -5.5, 0.0), 2.5, 40.0),
+              Cylinder((20.0, 0.0, 40.0), 30.0, 5.0)]
+    p = plan_static((0, 0, 10), (40, 0, 10), towers, spacing=0.5, margin=margin, ground=0.0)
+    assert p.choice == {0: "beside (far side)"}
+    wp = p.waypoints
+    assert wp[:, 1].max() > 4.0 + margin - 0.1                # left of the first tower
+    mids = 0.5 * (wp[1:] + wp[:-1])
+    assert min(ob.distance(q) for ob in towers for q in np.vstack([wp, mids])) >= 0.99 * margin
+    R, c = 3.0 + margin, np.array([20.0, 1.0])
+    d = np.linalg.norm(c)                                      # from the start (and the goal)
+    arc = math.pi + 2 * math.atan(1.0 / 20.0) - 2 * math.acos(R / d)
+    shortest = 2 * math.sqrt(d * d - R * R) + R * arc
+    assert shortest <= p.length <= 1.03 * shortest

@@ -15,6 +15,11 @@ line; the candidates are
 - ``horizontal``: the text's beside (Sec. 2.5.2): the horizontal plane, on
   the side away from the centre, the altitude following the line.
 
+When every one of them is blocked (another obstacle on that side, the
+ground), beside, plane and horizontal are tried on the side of the centre
+(:data:`FAR_SIDE`: ``"beside (far side)"``...), so a plan is found wherever
+one side of the obstacle is free.
+
 This is the enhanced method (``method = "enhanced"`` of a scenario); the
 text's method as written is :mod:`toolbox.navigation.dissertation`. Each
 addition here is there because the text's alone loses length or clearance:
@@ -66,6 +71,9 @@ CANDIDATES = ("over", "beside", "plane", "horizontal")
 #: a candidate only ever forced: the beside plane on the right of the direction
 #: of travel whatever the obstacle's offset (the first rule of the air)
 FORCED_ONLY = ("right",)
+#: the candidates on the side towards the obstacle's centre: tried only when
+#: every candidate above is blocked (by another obstacle, or the ground)
+FAR_SIDE = ("beside (far side)", "plane (far side)", "horizontal (far side)")
 _EZ = np.array([0.0, 0.0, 1.0])
 
 
@@ -180,8 +188,13 @@ def _unit(v):
     return v / n if n > 1e-12 else None
 
 
-def _frames(P, G, ob, grown):
-    """Candidate planes as (name, u, v): the path passes on the +v side."""
+def _frames(P, G, ob, grown, far: bool = False):
+    """Candidate planes as (name, u, v): the path passes on the +v side;
+    ``far``: the :data:`FAR_SIDE` planes instead (beside, plane and
+    horizontal, passing on the side of the obstacle's centre)."""
+    if far:
+        return [(f"{name} (far side)", u, -v) for name, u, v in _frames(P, G, ob, grown)
+                if name in ("beside", "plane", "horizontal")]
     u = _unit(G - P)
     out = []
     w = _unit(_EZ - (_EZ @ u) * u)
@@ -245,7 +258,7 @@ def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps, index=No
     M, boundary = _boundary(P, G, g, u, v, hit[0], hit[1])
     half = 0.5 * (hit[1] - hit[0]) * float(np.linalg.norm(G - P))
     to2 = lambda q: np.array([(q - P) @ u, (q - P) @ v])      # noqa: E731
-    if name == "horizontal":      # u horizontal: the altitude follows the line
+    if name.startswith("horizontal"):      # u horizontal: the altitude follows the line
         run, climb = float((G - P) @ u), float(G[2] - P[2])
         to3 = lambda q2: P + q2[0] * u + q2[1] * v + (q2[0] / run * climb) * _EZ  # noqa: E731
     else:
@@ -426,10 +439,29 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
             raise PlanningError("the planner went around the obstacles more times than there "
                                 "are obstacles: no path found (obstacles too close together?)")
         names = [forced[k]] if k in forced else list(candidates)
+        frames = [f for f in _frames(P, goal, obstacles[k], grown[k]) if f[0] in names]
+        best, lengths = around(P, k, frames, depth, done, branch)
+        if best is None and k not in forced:
+            # every side away from the centre is blocked: round the near side
+            far = [f for f in _frames(P, goal, obstacles[k], grown[k], far=True)
+                   if f[0].split(" (")[0] in names]
+            best, more = around(P, k, far, depth, done, branch)
+            lengths.update(more)
+        if k not in record:
+            record[k] = lengths
+        if best is None:
+            under = "" if ground is None else f" or going below the ground (z = {ground:g} m)"
+            raise PlanningError(f"no candidate ({', '.join(names)}, nor on the side of the "
+                                f"obstacle's centre) gets around obstacle {k} without entering "
+                                f"another obstacle{under}")
+        return best[1], best[2]
+
+    def around(P, k, frames, depth, done, branch):
+        """``(best (length, points, choice) or None, {candidate: length})``
+        of the detours ``frames`` around obstacle ``k`` from P (see
+        ``plan_from``)."""
         segs = []
-        for frame in _frames(P, goal, obstacles[k], grown[k]):
-            if frame[0] not in names:
-                continue
+        for frame in frames:
             try:
                 seg = _detour(P, goal, k, keep_out, grown, frame, spacing,
                               max(10, limit - state["steps"]), index, soft)
@@ -444,7 +476,7 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
             bound = path_length(np.vstack([P] + seg)) + float(np.linalg.norm(goal - seg[-1]))
             segs.append((bound, frame[0], seg))
         # by the bound, equal bounds (to 1e-9 m) in the order of CANDIDATES
-        order = CANDIDATES + FORCED_ONLY
+        order = CANDIDATES + FORCED_ONLY + FAR_SIDE
         segs.sort(key=lambda item: (round(item[0], 9), order.index(item[1])))
         best = None
         lengths = {}
@@ -462,13 +494,7 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
                 best = (L, pts, {**ch, k: name})
             if branch <= 0:
                 break                      # beyond the look-ahead: the first that works
-        if k not in record:
-            record[k] = lengths
-        if best is None:
-            under = "" if ground is None else f" or going below the ground (z = {ground:g} m)"
-            raise PlanningError(f"no candidate ({', '.join(names)}) gets around obstacle {k} "
-                                f"without entering another obstacle{under}")
-        return best[1], best[2]
+        return best, lengths
 
     compare = baseline and not forced and not soft and len(obstacles) <= BASELINE_MAX
     try:
