@@ -123,9 +123,12 @@ def test_a_signal_once_the_command_is_over_leaves_its_status(tmp_path, sig):
     """A signal that comes after the command returned, its output whole:
     from there the interpreter tears down, and Python puts the default
     actions back at its end (seen: a mission killed silently, status -2).
-    The signal is held: the command's status 0 and its output stand."""
+    The signal is ignored, also by the process's other threads (numpy's
+    take it where the main thread would only block it): the command's
+    status 0 and its output stand."""
     out = tmp_path / "seed.fis"
-    code = ("import os, signal, sys\n"
+    code = ("import os, signal, sys, threading, time\n"
+            "threading.Thread(target=time.sleep, args=(30,), daemon=True).start()\n"
             f"sys.argv = ['toolbox', 'fuzzy', 'export', '--format', 'fis', '--out', {str(out)!r}]\n"
             "from toolbox.cli import console\n"
             "code = console()\n"

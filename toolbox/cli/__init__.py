@@ -221,7 +221,7 @@ def console() -> int:
     """The ``toolbox`` executable: :func:`main`, with signals that come
     after the command, while its output is flushed, ending the process with
     their status and line, not a traceback; once it is flushed they are
-    held (blocked until the process ends: the command's status stands)."""
+    ignored (the command's status stands)."""
     import signal
 
     for s in (signal.SIGINT, signal.SIGTERM):
@@ -257,8 +257,10 @@ def console() -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return _fail(f"standard output could not be written: {exc.strerror}")
     # the command is over, its output whole: a signal from here on would come
-    # while the interpreter tears down, after Python has put the default
-    # actions back (the process would die of it, silently, status -2); it
-    # stays blocked, and the command's status stands
-    signal.pthread_sigmask(signal.SIG_BLOCK, (signal.SIGINT, signal.SIGTERM))
+    # while the interpreter tears down, where Python puts the default actions
+    # back (the process would die of it, silently, status -2). Ignored (for
+    # the whole process: a mask would hold it in this thread only, and
+    # numpy's threads would take it), the command's status stands
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_IGN)
     return code
