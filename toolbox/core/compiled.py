@@ -123,7 +123,8 @@ class FmuLoop:
         self.S, self.P = np.zeros(n), np.zeros(n)
         self._keep: list = []          # what the table points to, kept alive
         self._group_lib = None         # the fused group's library, once loaded
-        self._integrations = {}        # op index -> (call names, failed call, solver time)
+        # op index -> (call names, info, solver time, next time event, its getter)
+        self._integrations = {}
         ops, self.where = [], []       # where[o]: (block name, phase, call, advance index)
         freed = set()                  # blocks whose free outputs were read this step
         seg = 0

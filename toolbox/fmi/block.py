@@ -625,9 +625,11 @@ class FmuBlock(_FmuBase):
 
         def group(kind, g):
             fn = g.get if kind == "get" else g.set
+            # an FMI 2 Boolean is a C int: the loop's int32 type
+            vtype = 6 if (v, g.access) == (2, "Boolean") else _VTYPE[g.access]
             return {"kind": kind, "fn": ctypes.cast(fn, ctypes.c_void_p).value, "c": ad.c,
                     "vr": ctypes.addressof(g.vrs), "nvr": g.n, "n": g.nvalues,
-                    "buf": ctypes.addressof(g.buf), "vtype": 6 if (v, g.access) == (2, "Boolean") else _VTYPE[g.access],
+                    "buf": ctypes.addressof(g.buf), "vtype": vtype,
                     "layout": [(n, size) for n, _, size, _ in g.layout],
                     "call": f"fmi{v}{'Get' if kind == 'get' else 'Set'}{g.access}"}
         if what == "free":
