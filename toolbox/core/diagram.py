@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import Any
 
-
 from toolbox.core.block import Block
 from toolbox.core.ports import Port, units_compatible
 from toolbox.errors import AlgebraicLoopError, ConfigurationError, UnitError, WiringError

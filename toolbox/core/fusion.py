@@ -495,13 +495,13 @@ class FusedLoop:
         ``stop_when`` (the state at every step, to leave the blocks where
         it stops); under ``"auto"`` :class:`NotYet` the first time on this
         machine."""
-        tag = "_x" if states else ""
-        if f"chunk{tag}" not in self._fns:
-            self._fns.update(zip((f"chunk{tag}", f"one{tag}"), self._functions(states)))
+        if ("chunk_x" if states else "chunk") not in self._fns:
+            self._fns.update(self._functions(states))
 
-    def _functions(self, states: bool) -> list:
-        """The compiled chunk of :data:`CHUNK` super-steps and the single
-        super-step (with ``states``: returning the state at every step too)."""
+    def _functions(self, states: bool) -> dict:
+        """``{"chunk", "one"}`` (``"chunk_x"``, ``"one_x"`` with ``states``:
+        returning the state at every step too): the compiled chunk of
+        :data:`CHUNK` super-steps and the single super-step."""
         sup = _superstep(self.system, self.lay, self.h, self.M, states)
         tag = "_x" if states else ""
 
@@ -515,8 +515,7 @@ class FusedLoop:
             return out
 
         key = f"{CHUNK}\n{'states' * states}{sup.serialize()}"
-        return compiled(key, make, "fused", self._when)
-
+        return dict(zip((f"chunk{tag}", f"one{tag}"), compiled(key, make, "fused", self._when)))
 
     @classmethod
     def of(cls, diagram, step: float, record: Sequence[str] | None = None) -> "FusedLoop":

@@ -54,11 +54,10 @@ import time as _time
 from collections.abc import Mapping
 from typing import Any, Callable, Iterable
 
-
+from toolbox.core import schedule
 from toolbox.core.diagram import Diagram, System
 from toolbox.core.executors import CompiledSteps, PythonSteps, Run
 from toolbox.core.result import Result
-from toolbox.core import schedule
 from toolbox.core.schedule import Advance, Evaluation, Schedule
 from toolbox.errors import BlockError, ConfigurationError, PortError
 

@@ -618,9 +618,11 @@ class FmuBlock(_FmuBase):
         (``set``, ``get``, ``step``, ``integrate``), ``fn`` (the function's
         address), ``c`` (the instance), and for set and get the group's
         value references, counts, buffer and port layout, for step the FMI 3
-        flags, for integrate the four functions (get states, get
-        derivatives, set states, set time), the state and derivative arrays,
-        the solver and its substeps; ``call`` names the function."""
+        flags, for integrate the functions (get states, get derivatives,
+        set states, set time, get event indicators, completedIntegratorStep
+        or None), the state, derivative and event-indicator arrays, the next
+        time event's getter, the solver and its substeps; ``call`` names the
+        function."""
         ad, v = self._adapter, self.fmi_version
 
         def group(kind, g):

@@ -188,13 +188,8 @@ def _unit(v):
     return v / n if n > 1e-12 else None
 
 
-def _frames(P, G, ob, grown, far: bool = False):
-    """Candidate planes as (name, u, v): the path passes on the +v side;
-    ``far``: the :data:`FAR_SIDE` planes instead (beside, plane and
-    horizontal, passing on the side of the obstacle's centre)."""
-    if far:
-        return [(f"{name} (far side)", u, -v) for name, u, v in _frames(P, G, ob, grown)
-                if name in ("beside", "plane", "horizontal")]
+def _frames(P, G, ob, grown):
+    """Candidate planes as (name, u, v): the path passes on the +v side."""
     u = _unit(G - P)
     out = []
     w = _unit(_EZ - (_EZ @ u) * u)
@@ -442,9 +437,9 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
         frames = [f for f in _frames(P, goal, obstacles[k], grown[k]) if f[0] in names]
         best, lengths = around(P, k, frames, depth, done, branch)
         if best is None and k not in forced:
-            # every side away from the centre is blocked: round the near side
-            far = [f for f in _frames(P, goal, obstacles[k], grown[k], far=True)
-                   if f[0].split(" (")[0] in names]
+            # every side away from the centre is blocked: the same planes on its side
+            far = [(f"{name} (far side)", u, -v) for name, u, v in frames
+                   if f"{name} (far side)" in FAR_SIDE]
             best, more = around(P, k, far, depth, done, branch)
             lengths.update(more)
         if k not in record:

@@ -133,6 +133,14 @@ static int tb_isclose(double a, double b)
     return d <= fabs(1e-9 * b) || d <= fabs(1e-9 * a);
 }
 
+/* A failed call of TB_INTEGRATE: which, and the solver's time */
+static int tb_failed(const tb_op *op, int call, double at, int s)
+{
+    op->info[0] = call;
+    *op->last = at;
+    return s;
+}
+
 /* One advance of a model-exchange FMU from t to t_end: buf holds the
  * states (the block's own array), dst the derivatives, w the solver's work
  * (x0, k1, k2, k3). Statuses are checked where FmuBlock checks them. */
@@ -170,11 +178,8 @@ static int tb_integrate(const tb_op *op, double t, double t_end)
                     memcpy(k1, dx, bytes);
                     for (int q = 0; q < 3; q++) {        /* k2, k3, k4 (left in dx) */
                         const double at = q < 2 ? tc + half : tn, by = q < 2 ? half : dt;
-                        if ((s = set_time(op->c, at)) > 1) {
-                            op->info[0] = TB_SET_TIME;
-                            *op->last = at;
-                            return s;
-                        }
+                        if ((s = set_time(op->c, at)) > 1)
+                            return tb_failed(op, TB_SET_TIME, at, s);
                         for (size_t m = 0; m < nx; m++)
                             x[m] = x0[m] + by * stage[q][m];
                         set_x(op->c, x, nx);
@@ -185,11 +190,8 @@ static int tb_integrate(const tb_op *op, double t, double t_end)
                     for (size_t m = 0; m < nx; m++)
                         x[m] = x0[m] + dt / 6 * (k1[m] + 2 * k2[m] + 2 * k3[m] + dx[m]);
                 }
-                if ((s = set_x(op->c, x, nx)) > 1) {
-                    op->info[0] = TB_SET_STATES;
-                    *op->last = tn;
-                    return s;
-                }
+                if ((s = set_x(op->c, x, nx)) > 1)
+                    return tb_failed(op, TB_SET_STATES, tn, s);
             }
             int state_event = 0;
             if (nz) {
@@ -199,11 +201,8 @@ static int tb_integrate(const tb_op *op, double t, double t_end)
                     if ((zp[m] < 0 && z[m] >= 0) || (zp[m] > 0 && z[m] <= 0))
                         state_event = 1;
             }
-            if ((s = set_time(op->c, tn)) > 1) {
-                op->info[0] = TB_SET_TIME;
-                *op->last = tn;
-                return s;
-            }
+            if ((s = set_time(op->c, tn)) > 1)
+                return tb_failed(op, TB_SET_TIME, tn, s);
             tc = tn;
             int step_event = 0, terminate = 0;
             if (op->me[5] != NULL) {
@@ -218,11 +217,8 @@ static int tb_integrate(const tb_op *op, double t, double t_end)
                     step_event = e;
                     terminate = f;
                 }
-                if (s > 1) {
-                    op->info[0] = TB_COMPLETED;
-                    *op->last = tn;
-                    return s;
-                }
+                if (s > 1)
+                    return tb_failed(op, TB_COMPLETED, tn, s);
             }
             if (time_event || state_event || step_event || terminate) {
                 op->info[1] = i;
