@@ -205,3 +205,40 @@ def test_the_mission_system_exports_and_flies_as_its_fmus(tmp_path):
 def test_ssd_times_and_ssv_values_are_checked_by_type(tmp_path, fmus, edit, match):
     with pytest.raises(FmuError, match=match):
         load_ssp(_handmade(tmp_path, fmus, SSD.replace(*edit)))
+
+
+def test_an_ssp_carries_the_algebraic_loop_settings(fmus, tmp_path):
+    """A summing junction and a gain FMU in a loop (e = r - k e): the SSD
+    holds the toolbox's annotation (the SSP 1.0 schema and FMPy's reader
+    accept it), ``ssp simulate`` solves the loop with it, to e = r / (1 + k);
+    without it the loop is refused."""
+    from toolbox.fmi.examples import build_example
+
+    d = Diagram("loop")
+    d.add(FmuBlock(build_example("sum2", tmp_path, 2), "s"),
+          FmuBlock(fmus["gain", 2], "g", {"k": 0.25}))
+    d.connect("g.y", "s.u2")
+    d.connect("s.y", "g.u")
+    d.expose_input("r", "s.u1", default=2.0)
+    d.expose_output("e", "s.y")
+    try:
+        setting = {"method": "fixed-point", "tolerance": 1e-12, "max_iterations": 80,
+                   "relaxation": 0.9}
+        path = to_ssp(d, tmp_path / "loop.ssp", stop_time=0.5, algebraic=setting)
+        plain = to_ssp(d, tmp_path / "plain.ssp", stop_time=0.5)
+    finally:
+        for b in d.blocks.values():
+            b.close()
+    from fmpy.ssp.ssd import read_ssd
+
+    read_ssd(str(path))                                    # FMPy reads it (and validates)
+    system = load_ssp(path)
+    try:
+        assert system.algebraic == setting
+    finally:
+        system.close()
+    out = tmp_path / "r.csv"
+    assert main(["ssp", "simulate", str(path), "--out", str(out)]) == 0
+    rows = np.genfromtxt(out, delimiter=",", names=True)
+    np.testing.assert_allclose(rows["sy"], 2.0 / 1.25, rtol=1e-10)
+    assert main(["ssp", "simulate", str(plain)]) == 2

@@ -32,7 +32,7 @@ def _ssp(args) -> int:
             stop = args.stop if args.stop is not None else (system.stop_time or 1.0)
             step = args.step if args.step is not None else (system.step or (stop - start) / 500)
             run_steps(start, stop, step, names=("--stop", "--step", "--substeps"))
-            res = Master(system.diagram, step, t0=start).run(stop)
+            res = Master(system.diagram, step, t0=start, algebraic=system.algebraic).run(stop)
             out = Result(res.time, res.signals, res.status, res.reason, res.units,
                          labels=res.labels)
             if args.out:

@@ -144,6 +144,18 @@ class Block:
     def _param_changed(self, name: str) -> None:
         """Hook for subclasses that derive something from a parameter."""
 
+    def _feedthrough_origin(self, output: str, input: str) -> str:
+        """Where the direct dependency of ``output`` on ``input`` is stated,
+        for the algebraic-loop error (an FMU names its model description);
+        empty for a block whose code states it."""
+        return ""
+
+    def _inputs_held(self, values: Mapping[str, Any]) -> None:
+        """Hook called by the master before ``_start``: ``values`` are the
+        inputs no wire feeds, by name, with the constant value they keep for
+        the whole run. A block may skip setting them (an FMU keeps its own
+        start value); the default does nothing."""
+
     # --------------------------------------------------------------- checking
     def _check_inputs(self, u: Mapping[str, Any]) -> dict[str, Any]:
         known = {p.name for p in self.inputs}

@@ -58,8 +58,10 @@ class _Op(ctypes.Structure):
                 ("who", _P)]
 
 
-SET, GET, STEP, LOAD, TIME, CALL, STORE, COPY, INTEGRATE = range(9)
+SET, GET, STEP, LOAD, TIME, CALL, STORE, COPY, INTEGRATE, LOOP, ITER = range(11)
 EVENT = 100                 # a model-exchange advance stopped at an event
+# how an algebraic loop stopped (the status of its TB_ITER)
+LOOP_FAILED = {10: "not converged", 11: "singular", 12: "not finite"}
 
 
 def _library(when: str):
@@ -160,22 +162,18 @@ class FmuLoop:
         # op index -> (call names, info, solver time, next time event, its getter)
         self._integrations = {}
         ops, self.where = [], []       # where[o]: (block name, phase, call, advance index)
-        freed = set()                  # blocks whose free outputs were read this step
+        self.freed = set()             # blocks whose free outputs were read this step
+        self.solvers = {}              # TB_ITER's op index -> (algebraic loop's solver, iw)
         seg = 0
         for q, blk, m, ins, outs, _, _, kind in plan:
             if group is not None and blk is group:
                 self._group_segment(ops, group, seg, m, ins, outs)
                 seg += 1
                 continue
-            slots = {**dict(ins), **dict(outs)}          # port names: inputs, outputs
-            if kind == "free":
-                what = "free"
-                freed.add(q)
-            else:
-                what = "after free" if q in freed else "all"
-            for call in blk._native_calls(what):
-                ops.append(self._native(call, 0, m, slots, dict(ins)))
-                self.where.append((q, "output", call["call"], -1))
+            if kind == "loop":
+                self._algebraic(ops, blk, m)
+                continue
+            self._evaluation(ops, q, blk, m, ins, outs, kind)
         for a, (q, blk, m, ins, final, _) in enumerate(advances):
             if group is not None and blk is group:
                 self._group_advance(ops, group, m, ins, a)
@@ -188,6 +186,56 @@ class FmuLoop:
         self._k, self._rows, self._status = ctypes.c_long(), ctypes.c_int(), ctypes.c_int()
 
     # ----------------------------------------------------------- the table
+    def _evaluation(self, ops, q, blk, m, ins, outs, kind):
+        slots = {**dict(ins), **dict(outs)}          # port names: inputs, outputs
+        if kind == "free":
+            what = "free"
+            self.freed.add(q)
+        else:
+            what = "after free" if q in self.freed else "all"
+        for call in blk._native_calls(what):
+            ops.append(self._native(call, 0, m, slots, dict(ins)))
+            self.where.append((q, "output", call["call"], -1))
+
+    def _algebraic(self, ops, solver, m):
+        """An algebraic loop (:class:`toolbox.core.algebraic.Solver`): TB_LOOP,
+        its members' evaluations, TB_ITER jumping back to the first member
+        until the tear values converge (the C side's notes)."""
+        idx = [i for _, slot in solver.tears for i in self._index(slot)]
+        n = len(idx)
+        w = self._array(6 * n + 2 * n * n)
+        iw = (ctypes.c_longlong * 4)()
+        par = np.array([solver.s.tolerance, solver.s.relaxation])
+        self._keep += [iw, par]
+        begin = len(ops)
+        where = (solver.name, "output", "algebraic loop", -1)
+        ops.append(_Op(LOOP, 0, 0, m, n=n, slots=self._slots(idx), w=w.ctypes.data,
+                       iw=ctypes.addressof(iw), dst=par.ctypes.data,
+                       substeps=solver.s.max_iterations,
+                       solver=0 if solver.s.method == "newton" else 1))
+        self.where.append(where)
+        for q, blk, mm, ins, outs, _, _, kind in solver.members:
+            self._evaluation(ops, q, blk, mm, ins, outs, kind)
+        self.solvers[len(ops)] = (solver, iw, w, n)
+        ops.append(_Op(ITER, 0, 0, m, nvr=begin))
+        self.where.append(where)
+
+    def loop_counts(self) -> None:
+        """The algebraic loops' iterations the C loop counted, into their
+        solvers (as the Python loop counts them)."""
+        for solver, iw, *_ in self.solvers.values():
+            solver.iterations += int(iw[2])
+            solver.worst = max(solver.worst, int(iw[3]))
+            iw[2] = iw[3] = 0
+
+    def loop_error(self, o: int, status: int, t: float):
+        """The error of the algebraic loop whose TB_ITER (op ``o``) stopped."""
+        solver, iw, w, n = self.solvers[o]
+        r = np.array(w[2 * n:3 * n])
+        why = {11: "the loop's Jacobian is singular (try method = \"fixed-point\")",
+               12: "a residual is not finite"}.get(status)
+        return solver._error(t, r, solver.s.max_iterations, why)
+
     def _index(self, slot: int) -> list[int]:
         o = int(self.offsets[slot])
         return list(range(o, o + self.sizes[slot]))

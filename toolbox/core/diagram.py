@@ -152,8 +152,11 @@ class Diagram(Block):
         exposed_out = {n: out_res[src] for n, src in self._out_map.items()}
         return leaves, wires, exposed_in, exposed_out
 
-    def build(self) -> "System":
-        """Check the wiring and return the flat, ordered :class:`System`.
+    def build(self, algebraic: bool = False) -> "System":
+        """Check the wiring and return the flat, ordered :class:`System`;
+        ``algebraic``: keep its algebraic loops (each one a run of
+        consecutive events, :attr:`System.loops`, for the master to iterate)
+        instead of refusing them.
 
         Raises
         ------
@@ -167,7 +170,8 @@ class Diagram(Block):
         """
         leaves, wires, exposed_in, exposed_out = self._flatten()
         defaults = {p.name: p.default for p in self.inputs}
-        return System(self.name, leaves, wires, exposed_in, exposed_out, defaults)
+        return System(self.name, leaves, wires, exposed_in, exposed_out, defaults,
+                      algebraic=algebraic)
 
     # ------------------------------------------- a diagram used as a block
     @property
@@ -221,6 +225,73 @@ class Diagram(Block):
                 blk.stop()
 
 
+def _condensed_order(nodes, edges, key):
+    """The evaluation nodes in an order along the edges where each strongly
+    connected set (an algebraic loop) is one run of consecutive nodes
+    (Tarjan's components, then Kahn's algorithm on them with the least key
+    first; a component's nodes in key order). Returns the order and the
+    components of more than one node."""
+    index, low, stack, on, comps = {}, {}, [], set(), []
+    counter = [0]
+
+    def strong(v):                      # iterative Tarjan
+        work = [(v, iter(edges[v]))]
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        while work:
+            n, it = work[-1]
+            for w in it:
+                if w not in index:
+                    index[w] = low[w] = counter[0]
+                    counter[0] += 1
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(edges[w])))
+                    break
+                if w in on:
+                    low[n] = min(low[n], index[w])
+            else:
+                work.pop()
+                if work:
+                    low[work[-1][0]] = min(low[work[-1][0]], low[n])
+                if low[n] == index[n]:
+                    comp = []
+                    while True:
+                        w = stack.pop()
+                        on.discard(w)
+                        comp.append(w)
+                        if w == n:
+                            break
+                    comps.append(sorted(comp, key=key.get))
+
+    for n in nodes:
+        if n not in index:
+            strong(n)
+    comp_of = {n: c for c, members in enumerate(comps) for n in members}
+    succ = {c: set() for c in range(len(comps))}
+    indeg = dict.fromkeys(range(len(comps)), 0)
+    for a in nodes:
+        for b in edges[a]:
+            ca, cb = comp_of[a], comp_of[b]
+            if ca != cb and cb not in succ[ca]:
+                succ[ca].add(cb)
+                indeg[cb] += 1
+    ckey = {c: key[m[0]] for c, m in enumerate(comps)}
+    ready = sorted((c for c in indeg if indeg[c] == 0), key=ckey.get)
+    order = []
+    while ready:
+        c = ready.pop(0)
+        order.extend(comps[c])
+        for d in succ[c]:
+            indeg[d] -= 1
+            if indeg[d] == 0:
+                ready.append(d)
+        ready.sort(key=ckey.get)
+    return order, [m for m in comps if len(m) > 1 or m[0] in edges[m[0]]]
+
+
 class System:
     """A checked, flattened diagram: leaf blocks in execution order.
 
@@ -231,10 +302,16 @@ class System:
         every block comes after the sources of its feedthrough inputs.
     wires : dict of str to str
         Leaf input path to the leaf output path that feeds it.
+    loops : list of list of int
+        The algebraic loops kept (``algebraic=True``): the indices in
+        :attr:`events` of each loop's evaluations, consecutive.
     """
 
-    def __init__(self, name, leaves, wires, exposed_in, exposed_out, exposed_defaults=None):
+    def __init__(self, name, leaves, wires, exposed_in, exposed_out, exposed_defaults=None,
+                 *, algebraic: bool = False):
         self.name = name
+        self.algebraic = algebraic
+        self.loops: list[list[int]] = []
         self.exposed_defaults = dict(exposed_defaults or {})
         self.wires = wires
         self.exposed_in = exposed_in
@@ -324,8 +401,11 @@ class System:
                 if indeg[nxt] == 0:
                     ready.append(nxt)
             ready.sort(key=key.get)
+        cycles: list = []
         if len(order) < len(nodes):
-            raise self._loop_error(nodes, edges, set(nodes) - set(order))
+            if not self.algebraic:
+                raise self._loop_error(leaves, nodes, edges, set(nodes) - set(order))
+            order, cycles = _condensed_order(nodes, edges, key)
         # drop a "free" node when nothing reads its outputs before the "all" one
         where = {n: i for i, n in enumerate(order)}
         events = []
@@ -337,6 +417,8 @@ class System:
                     continue
             events.append(n)
         self.events = events
+        at = {n: i for i, n in enumerate(events)}
+        self.loops = [sorted(at[n] for n in c) for c in cycles]
         seen, block_order = set(), []
         for q, _ in events:
             if q not in seen:
@@ -345,7 +427,7 @@ class System:
         return block_order
 
     @staticmethod
-    def _loop_error(nodes, edges, remaining):
+    def _loop_error(leaves, nodes, edges, remaining):
         # walk forward inside the remaining nodes until one repeats
         start = next(n for n in nodes if n in remaining)
         path, seen = [start], {start: 0}
@@ -360,11 +442,23 @@ class System:
         ports = [p for link in links for p in link]
         blocks = list(dict.fromkeys(n[0] for n in cyc))
         text = " -> ".join(f"{s} -> {d}" for s, d in links)
+        # where each block's dependency on the loop comes from (an FMU's model
+        # description, or what it leaves out)
+        why = []
+        for i, (src, dst) in enumerate(links):
+            nxt_src = links[(i + 1) % len(links)][0]
+            q, out = nxt_src.rsplit(".", 1)
+            origin = leaves[q]._feedthrough_origin(out, dst.rsplit(".", 1)[1])
+            if origin:
+                why.append(origin)
         return AlgebraicLoopError(
             f"algebraic loop through blocks {', '.join(blocks)}: {text}; every block on it "
-            "feeds its input straight through to its output. Break the loop with a block "
-            "without direct feedthrough (a delay, or a state-space block with D = 0)",
-            cycle=ports)
+            "feeds its input straight through to its output"
+            + ("".join(f"; {w}" for w in dict.fromkeys(why)))
+            + ". Break the loop with a block without direct feedthrough (a delay, or a "
+            "state-space block with D = 0), or have the master solve it at every step "
+            "(Master(..., algebraic=\"newton\"), or algebraic = \"newton\" under [solver] "
+            "in a loop file)", cycle=ports)
 
     def final_at_last_event(self) -> set[str]:
         """The blocks whose every connected input holds this step's value by

@@ -72,6 +72,9 @@ class Run:
         self.reason = f"reached stop_time {schedule.t(n_steps):g} s"
         self.ending = None          # a SimulationTerminated a block's advance raised
         self.last_u: list = [None] * (len(blocks) + 1)
+        self.solvers = [e.block for e in schedule.evaluations if e.kind == "loop"]
+        for solver in self.solvers:      # an algebraic loop's passes write this run's slots
+            solver.bind(self)
 
     # ------------------------------------------------------------ shared
     def end(self, status: str, reason: str) -> bool:
@@ -113,6 +116,13 @@ class Run:
                 first = first or exc
         return first
 
+    def _held_inputs(self) -> dict:
+        """The inputs no wire feeds, block by block: name -> constant value."""
+        vals = self.schedule.values
+        constant = set((self.schedule.unwired or {}).values())
+        return {q: {n: vals[i] for n, i in ins if i in constant}
+                for q, blk, m, ins, *_ in self.schedule.advances}
+
     # --------------------------------------------------------------- run
     def execute(self, executors):
         """Start the blocks, step the run with ``executors`` in turn, and
@@ -121,8 +131,10 @@ class Run:
         rec, started = self.rec, []
         wall = _time.perf_counter()
         try:
+            held = self._held_inputs()
             for q, blk, *_ in self.schedule.advances:
                 self.where = (q, "start")
+                blk._inputs_held(held.get(q, {}))
                 blk._start(self.schedule.t0)
                 started.append(blk)
             for executor in executors:
@@ -158,6 +170,10 @@ class Run:
                     pass
         res = rec.result(self.status, self.reason)
         res.meta["wall_time"] = _time.perf_counter() - wall
+        if self.solvers:
+            res.meta["algebraic_iterations"] = {s.name: {"total": s.iterations,
+                                                          "most_in_a_step": s.worst}
+                                                for s in self.solvers}
         return res
 
     def _nonfinite_first(self, exc) -> None:
@@ -285,6 +301,7 @@ class CompiledSteps:
             k_in = run.k
             k, n, event = comp.run(vals, k_in, run.j, min(run.chunk - run.j, n_steps - k_in + 1),
                                    n_steps)
+            comp.loop_counts()
             run.k = k
             run.rows_written(n)
             if event is None and k_in + n - 1 == n_steps:
@@ -292,6 +309,9 @@ class CompiledSteps:
                 return True
             if event is None:
                 continue
+            if event[0] in comp.solvers:     # an algebraic loop that did not converge
+                run.where = (comp.where[event[0]][0], "output")
+                raise comp.loop_error(event[0], event[1], sch.t(k))
             q, phase, call, a = comp.where[event[0]]
             start = comp.start_values() if (run.jacobi and k > 0) else vals
             comp.hand_over(advances, k, phase, a)

@@ -899,6 +899,10 @@ class FusedGroup:
     outputs: tuple = ()
     inputs: tuple = ()
 
+    def _inputs_held(self, values) -> None:
+        """The master's hook (:meth:`toolbox.core.Block._inputs_held`): the
+        group has no ports of its own."""
+
     def _start(self, t0):
         for q in self.members:
             pc = self.pieces[q]

@@ -135,15 +135,34 @@ class Master:
         the same loop ran before on it (a loop run once does not wait for the
         compiler; the second run compiles it). Results are the same either
         way.
+    algebraic : None, str, dict or toolbox.core.algebraic.Settings
+        None (the default) refuses an algebraic loop (a cycle of
+        direct-feedthrough connections) with an error that names it;
+        ``"newton"`` or ``"fixed-point"``, or a dict of ``method``,
+        ``tolerance``, ``max_iterations`` and ``relaxation``, solves each such
+        loop at every step (:mod:`toolbox.core.algebraic`; Gauss-Seidel
+        only). ``result.meta["algebraic_iterations"]`` counts the iterations.
     """
 
     def __init__(self, diagram: Diagram | System, step: float, *,
-                 method: str = "gauss-seidel", t0: float = 0.0, fuse: bool | None = None):
+                 method: str = "gauss-seidel", t0: float = 0.0, fuse: bool | None = None,
+                 algebraic=None):
         if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
             raise ConfigurationError(f"step {step!r} must be a positive number of seconds")
         if method not in ("gauss-seidel", "jacobi"):
             raise ConfigurationError(f"method {method!r} is not one of 'gauss-seidel', 'jacobi'")
-        self.system = diagram.build() if isinstance(diagram, Diagram) else diagram
+        from toolbox.core import algebraic as alg
+
+        self.algebraic = alg.settings(algebraic)
+        if self.algebraic is not None and method != "gauss-seidel":
+            raise ConfigurationError("algebraic loops are solved with method 'gauss-seidel' "
+                                     "only: under 'jacobi' every connection lags a step, so no "
+                                     "loop is algebraic")
+        self.system = diagram.build(algebraic=self.algebraic is not None) \
+            if isinstance(diagram, Diagram) else diagram
+        if self.system.loops and self.algebraic is None:
+            raise ConfigurationError(f"system '{self.system.name}' was built with its algebraic "
+                                     "loops kept: give the master algebraic= to solve them")
         missing = [n for n in self.system.exposed_in if self.system.exposed_defaults.get(n) is None]
         if missing:
             raise ConfigurationError(
@@ -166,7 +185,7 @@ class Master:
         """The run's :class:`~toolbox.core.schedule.Schedule`: the signal
         slots, the evaluations and the advances (the fused group's segments
         and advance in place of its members)."""
-        sch = schedule.build(self.system, self._ratios, self.step, self.t0)
+        sch = schedule.build(self.system, self._ratios, self.step, self.t0, self.algebraic)
         group = self._group_fusion()
         if group is not None:
             sch.evaluations, sch.advances = self._fused_plan(group, sch.index, sch.evaluations,
@@ -192,7 +211,7 @@ class Master:
     def _group_fusion(self):
         """The fused group of this diagram's CasADi blocks when the diagram
         does not fuse whole (:class:`toolbox.core.fusion.FusedGroup`)."""
-        if not self.fuse or self.method != "gauss-seidel":
+        if not self.fuse or self.method != "gauss-seidel" or self.system.loops:
             return None
         from toolbox.core import fusion
 
@@ -327,7 +346,7 @@ class Master:
         can run this one: every block fusable, Gauss-Seidel, a whole number
         of super-steps (with ``stop_when``, once its stopping functions are
         compiled: under "auto" from the second such run on the machine)."""
-        if not self.fuse or self.method != "gauss-seidel":
+        if not self.fuse or self.method != "gauss-seidel" or self.system.loops:
             return None
         from toolbox.core import fusion
 

@@ -106,12 +106,15 @@ def ratios(system, h: float) -> dict[str, int]:
     return out
 
 
-def build(system, ratio: Mapping[str, int], h: float, t0: float = 0.0) -> Schedule:
+def build(system, ratio: Mapping[str, int], h: float, t0: float = 0.0,
+          algebraic=None) -> Schedule:
     """The schedule of ``system`` (built) with each block's ``ratio``
     (:func:`ratios`), step ``h`` and start ``t0`` (s): a slot for every
     output and for every input no wire feeds (its exposed default or the
     port's default), the evaluations in the system's event order, the
-    advances in block order."""
+    advances in block order; each of the system's algebraic loops one
+    evaluation of its :class:`~toolbox.core.algebraic.Solver` (with the
+    ``algebraic`` settings)."""
     index: dict[str, int] = {}
     ports = {}
     for q, blk in system.blocks.items():
@@ -143,6 +146,8 @@ def build(system, ratio: Mapping[str, int], h: float, t0: float = 0.0) -> Schedu
                      if kind == "all" or not blk.depends_on(p.name))
         fn = blk._output if kind == "all" else blk._output_free
         evals.append(Evaluation(q, blk, ratio[q], inputs[q], outs, fn, slot_of[q], kind))
+    if system.loops:
+        evals = _loops_solved(system, evals, vals, ports, algebraic)
     # a block whose every input is final before its last evaluation can be
     # advanced with the very inputs that evaluation got (Gauss-Seidel; with
     # Jacobi they are the previous step's anyway)
@@ -150,6 +155,52 @@ def build(system, ratio: Mapping[str, int], h: float, t0: float = 0.0) -> Schedu
     advances = [Advance(q, blk, ratio[q], inputs[q], q in final, slot_of[q])
                 for q, blk in system.blocks.items()]
     return Schedule(float(h), float(t0), index, ports, vals, evals, advances, unwired)
+
+
+def _loops_solved(system, evals, vals, ports, algebraic):
+    """``evals`` with each algebraic loop's run of evaluations as one
+    evaluation of its solver; the tear signals are the outputs on the loop
+    read before they are written in one pass."""
+    from toolbox.core import algebraic as alg
+
+    settings = alg.settings(algebraic) or alg.Settings()
+    at = {e: None for e in range(len(evals))}
+    solvers = {}
+    for run in system.loops:
+        members = [evals[e] for e in run]
+        names = list(dict.fromkeys(m.name for m in members))
+        if len({m.ratio for m in members}) > 1:
+            raise ConfigurationError(f"the algebraic loop through blocks {', '.join(names)} "
+                                     "mixes sample periods: give its blocks one period")
+        written, tears = {}, {}
+        for j, m in enumerate(members):
+            for _, i in m.inputs:
+                if i in written:
+                    continue
+                later = [jj for jj, mm in enumerate(members) if jj >= j and
+                         any(i == o for _, o in mm.outputs)]
+                if later:
+                    tears[i] = None
+            for _, i in m.outputs:
+                written[i] = j
+        path_of = {i: f"{m.name}.{n}" for m in members for n, i in m.outputs}
+        bad = [path_of[i] for i in tears if ports[path_of[i]].kind != "float"]
+        if bad:
+            raise ConfigurationError(f"the algebraic loop through blocks {', '.join(names)} "
+                                     f"carries the {ports[bad[0]].kind} signal '{bad[0]}': only "
+                                     "float signals can be iterated; break the loop there")
+        solver = alg.Solver(members, [(path_of[i], i) for i in tears], vals, settings, ports)
+        solvers[run[0]] = Evaluation(solver.name, solver, members[0].ratio, (), (),
+                                     solver.evaluate, members[0].slot, "loop")
+        for e in run:
+            at.pop(e)
+    out = []
+    for e, ev in enumerate(evals):
+        if e in solvers:
+            out.append(solvers[e])
+        elif e in at:
+            out.append(ev)
+    return out
 
 
 def superstep(ratio: Mapping[str, int]) -> int:

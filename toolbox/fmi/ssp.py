@@ -10,7 +10,10 @@ default experiment's step size (SSP 1.0 has no rate per component; the
 master step is the smallest), parameter bindings (``.ssv``
 files and inline values, at system and component level) as parameters and
 start values, the system's connectors as the diagram's inputs and outputs,
-and the default experiment. :func:`to_ssp` writes a diagram of FMU blocks
+and the default experiment, with the toolbox's annotation (type
+``org.toolbox.algebraic``: ``<AlgebraicLoops method= tolerance=
+maxIterations= relaxation=/>``) for how algebraic loops are solved.
+:func:`to_ssp` writes a diagram of FMU blocks
 back: the SSD with every component, connector, connection, unit and the
 blocks' parameter values, checked against the SSP schemas FMPy ships, and
 the FMUs in ``resources/``. Signal dictionaries, nested systems, mapping
@@ -28,7 +31,7 @@ from xml.sax.saxutils import quoteattr
 from toolbox.core.block import Block
 from toolbox.core.diagram import Diagram
 from toolbox.core.ports import Param, Port, parse_unit
-from toolbox.errors import FmuError
+from toolbox.errors import FmuError, ToolboxError
 
 __all__ = ["load_ssp", "to_ssp", "SspSystem", "Affine"]
 
@@ -68,6 +71,7 @@ class SspSystem:
     start_time: float | None = None
     stop_time: float | None = None
     step: float | None = None          # the components' smallest default step
+    algebraic: dict | None = None      # the master's algebraic= (the annotation), or None
     folder: Path | None = None
     fmus: dict = field(default_factory=dict)     # component -> FmuBlock
 
@@ -324,7 +328,49 @@ def _build(system, root, folder, src):
                 raise FmuError(f"'{path}': DefaultExperiment {key}=\"{raw}\" is not a finite "
                                f"time of at most {MAX_TIME:g} s: correct the SSD, or give --stop")
             setattr(system, attr, value)
+        system.algebraic = _algebraic_annotation(path, de)
     system.step = min(steps) if steps else None
+
+
+#: the annotation type of the toolbox's settings for algebraic loops
+ALGEBRAIC = "org.toolbox.algebraic"
+
+
+def _algebraic_annotation(path, de) -> dict | None:
+    """The ``AlgebraicLoops`` settings of the default experiment's
+    annotation, checked, or None."""
+    from toolbox.core.algebraic import settings
+
+    for ann in de.findall(f"{_q('ssd:Annotations')}/{_q('ssc:Annotation')}"):
+        if ann.get("type") != ALGEBRAIC:
+            continue
+        el = next(iter(ann), None)
+        if el is None or etree_tag(el) != "AlgebraicLoops":
+            raise FmuError(f"'{path}': the {ALGEBRAIC} annotation holds no AlgebraicLoops "
+                           "element", path=str(path))
+        out = {"method": el.get("method", "newton")}
+        try:
+            for key, attr, cast in (("tolerance", "tolerance", float),
+                                    ("max_iterations", "maxIterations", int),
+                                    ("relaxation", "relaxation", float)):
+                if el.get(attr) is not None:
+                    out[key] = cast(el.get(attr))
+            settings(out)
+        except (ValueError, ToolboxError) as exc:
+            raise FmuError(f"'{path}': AlgebraicLoops of the {ALGEBRAIC} annotation: {exc}",
+                           path=str(path)) from None
+        return out
+    return None
+
+
+def _algebraic_xml(algebraic) -> str:
+    from toolbox.core.algebraic import settings
+
+    st = settings(algebraic)
+    return (f'    <ssd:Annotations><ssc:Annotation type="{ALGEBRAIC}">'
+            f'<AlgebraicLoops xmlns="urn:toolbox" method="{st.method}" '
+            f'tolerance="{st.tolerance!r}" maxIterations="{st.max_iterations}" '
+            f'relaxation="{st.relaxation!r}"/></ssc:Annotation></ssd:Annotations>\n')
 
 
 def etree_tag(el) -> str:
@@ -350,8 +396,9 @@ def _ssv_parameter(name: str, kind: str, value) -> str:
 
 
 def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
-           stop_time: float | None = None) -> Path:
-    """Write a diagram of FMU blocks as an SSP archive (atomically)."""
+           stop_time: float | None = None, algebraic=None) -> Path:
+    """Write a diagram of FMU blocks as an SSP archive (atomically);
+    ``algebraic`` (the master's setting) as the toolbox's annotation."""
     import io
     import zipfile
 
@@ -471,8 +518,10 @@ def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
               if conns else "")
            + "  </ssd:System>\n"
            + ("  <ssd:Units>\n" + "\n".join(unit_rows) + "\n  </ssd:Units>\n" if unit_rows else "")
-           + f'  <ssd:DefaultExperiment startTime="{start_time!r}"{stop}/>\n'
-           "</ssd:SystemStructureDescription>\n")
+           + f'  <ssd:DefaultExperiment startTime="{start_time!r}"{stop}'
+           + (f'>\n{_algebraic_xml(algebraic)}  </ssd:DefaultExperiment>\n'
+              if algebraic is not None else '/>\n')
+           + "</ssd:SystemStructureDescription>\n")
     from lxml import etree
     from fmpy.ssp.ssd import validate_tree
 

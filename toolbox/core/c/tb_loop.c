@@ -24,6 +24,17 @@
  * operation stops with TB_EVENT and says where (the time, the substep, what
  * happened), and the block handles it and ends the step in Python.
  *
+ * An algebraic loop (toolbox.core.algebraic) is its members' evaluation
+ * operations between TB_LOOP and TB_ITER: TB_LOOP takes the tear signals'
+ * values as the first guess, TB_ITER compares what the pass wrote there and
+ * either goes on (converged), or sets the next guess (fixed point; Newton
+ * through one pass per column of the forward-difference Jacobian, then a
+ * Gaussian elimination with partial pivoting) and jumps back to the first
+ * member. The arithmetic is Solver's, operation for operation (no fused
+ * multiply-add), so the iterates are the Python loop's bitwise. A loop that
+ * does not converge stops there (TB_NOT_CONVERGED, TB_SINGULAR,
+ * TB_NOT_FINITE) with its residual in the work area.
+ *
  * Signals and crashes. tb_arm puts a handler in front of SIGINT's and
  * SIGTERM's (Python's, which it calls in turn): it raises a flag that
  * tb_run reads at every step, returning at that step's start, so that
@@ -138,7 +149,10 @@ typedef int (*tb_completed2)(void *, int, int *, int *);
 typedef int (*tb_completed3)(void *, bool, bool *, bool *);
 
 enum { TB_SET = 0, TB_GET = 1, TB_STEP = 2, TB_LOAD = 3, TB_TIME = 4, TB_CALL = 5,
-       TB_STORE = 6, TB_COPY = 7, TB_INTEGRATE = 8 };
+       TB_STORE = 6, TB_COPY = 7, TB_INTEGRATE = 8, TB_LOOP = 9, TB_ITER = 10 };
+
+/* how an algebraic loop stopped (the status of its TB_ITER) */
+enum { TB_NOT_CONVERGED = 10, TB_SINGULAR = 11, TB_NOT_FINITE = 12 };
 
 /* what TB_INTEGRATE stopped on: a failed call (info[0]), or an event */
 enum { TB_EVENT = 100, TB_SET_STATES = 2, TB_SET_TIME = 3, TB_COMPLETED = 4,
@@ -334,6 +348,143 @@ static int tb_integrate(const tb_op *op, double t, double t_end)
     return 0;
 }
 
+/* ------------------------------------------------------- algebraic loops
+ * The work area of a loop of n tear values (op->w): x, g, r, xp, the
+ * Jacobian J (n x n, by rows), A and b for the elimination, the difference
+ * steps d. op->iw: the iteration, the column being differenced (-1: none),
+ * the iterations over the run and the most in one step. op->dst: the
+ * tolerance and the relaxation; op->substeps: the iterations allowed;
+ * op->solver: 0 Newton, 1 fixed point; op->nvr: TB_ITER's TB_LOOP. */
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off")
+static void tb_guess(const tb_op *op, double *S, const double *v)
+{
+    for (size_t i = 0; i < op->n; i++)
+        S[op->slots[i]] = v[i];
+}
+
+/* x = x - solve(A, r) by Gaussian elimination with partial pivoting, in
+ * the order of toolbox.core.algebraic._solve; 0 when A is singular */
+static int tb_newton_update(size_t n, double *A, double *b, double *x)
+{
+    for (size_t c = 0; c < n; c++) {
+        size_t p = c;
+        for (size_t i = c + 1; i < n; i++)
+            if (fabs(A[i * n + c]) > fabs(A[p * n + c]))
+                p = i;
+        if (A[p * n + c] == 0.0 || !isfinite(A[p * n + c]))
+            return 0;
+        if (p != c) {
+            for (size_t j = 0; j < n; j++) {
+                const double tmp = A[c * n + j];
+                A[c * n + j] = A[p * n + j];
+                A[p * n + j] = tmp;
+            }
+            const double tmp = b[c];
+            b[c] = b[p];
+            b[p] = tmp;
+        }
+        for (size_t i = c + 1; i < n; i++) {
+            const double f = A[i * n + c] / A[c * n + c];
+            for (size_t j = c; j < n; j++)
+                A[i * n + j] = A[i * n + j] - f * A[c * n + j];
+            b[i] = b[i] - f * b[c];
+        }
+    }
+    for (size_t ii = n; ii-- > 0;) {          /* b becomes the solution */
+        double sum = b[ii];
+        for (size_t j = ii + 1; j < n; j++)
+            sum = sum - A[ii * n + j] * b[j];
+        b[ii] = sum / A[ii * n + ii];
+    }
+    for (size_t i = 0; i < n; i++)
+        x[i] = x[i] - b[i];
+    return 1;
+}
+
+static void tb_loop_begin(const tb_op *op, const double *S)
+{
+    double *x = op->w;
+    for (size_t i = 0; i < op->n; i++)
+        x[i] = S[op->slots[i]];
+    op->iw[0] = 1;
+    op->iw[1] = -1;
+}
+
+static void tb_loop_done(const tb_op *op, long long it)
+{
+    op->iw[2] += it;
+    if (it > op->iw[3])
+        op->iw[3] = it;
+}
+
+/* After a pass: 0 converged (go on), 1 jump back for another pass, or a
+ * TB_NOT_... status */
+static int tb_loop_iter(const tb_op *op, double *S)
+{
+    const size_t n = op->n;
+    double *x = op->w, *g = x + n, *r = g + n, *xp = r + n, *J = xp + n, *A = J + n * n,
+           *b = A + n * n, *d = b + n;
+    const double tol = op->dst[0], relax = op->dst[1];
+    long long *it = &op->iw[0], *col = &op->iw[1];
+    if (*col >= 0) {                            /* a column of the Jacobian */
+        const size_t j = (size_t)*col;
+        for (size_t i = 0; i < n; i++)
+            J[i * n + j] = (S[op->slots[i]] - g[i]) / d[j];
+        if (j + 1 < n) {
+            *col = (long long)(j + 1);
+            memcpy(xp, x, n * sizeof(double));
+            d[j + 1] = sqrt(2.220446049250313e-16) * fmax(1.0, fabs(x[j + 1]));
+            xp[j + 1] = xp[j + 1] + d[j + 1];
+            tb_guess(op, S, xp);
+            return 1;
+        }
+        *col = -1;
+        for (size_t i = 0; i < n; i++) {
+            for (size_t k = 0; k < n; k++)
+                A[i * n + k] = J[i * n + k] - (i == k ? 1.0 : 0.0);
+            b[i] = r[i];
+        }
+        if (!tb_newton_update(n, A, b, x))
+            return TB_SINGULAR;
+        *it += 1;
+        if (*it > op->substeps)
+            return TB_NOT_CONVERGED;
+        tb_guess(op, S, x);
+        return 1;
+    }
+    int converged = 1;
+    for (size_t i = 0; i < n; i++) {
+        g[i] = S[op->slots[i]];
+        r[i] = g[i] - x[i];
+        if (!isfinite(r[i]))
+            return TB_NOT_FINITE;
+    }
+    for (size_t i = 0; i < n; i++)
+        if (!(fabs(r[i]) <= tol * (1.0 + fabs(g[i]))))
+            converged = 0;
+    if (converged) {
+        tb_loop_done(op, *it);
+        return 0;
+    }
+    if (op->solver == 1) {                      /* fixed point */
+        for (size_t i = 0; i < n; i++)
+            x[i] = x[i] + relax * r[i];
+        *it += 1;
+        if (*it > op->substeps)
+            return TB_NOT_CONVERGED;
+        tb_guess(op, S, x);
+        return 1;
+    }
+    *col = 0;                                   /* Newton: the first column */
+    memcpy(xp, x, n * sizeof(double));
+    d[0] = sqrt(2.220446049250313e-16) * fmax(1.0, fabs(x[0]));
+    xp[0] = xp[0] + d[0];
+    tb_guess(op, S, xp);
+    return 1;
+}
+#pragma GCC pop_options
+
 /* Returns -1 when every row ran, else the index of the operation that
  * stopped it (its status in *status). *k_out is the step reached (the step
  * of the stopping operation), *rows_out the rows written. Recorded value q
@@ -382,6 +533,19 @@ int tb_run(const tb_op *ops, int nops, double *S, double *P, int nslots, double 
                 if (op->kind == TB_LOAD) {
                     for (size_t m = 0; m < op->n; m++)
                         op->buf[m] = src[op->slots[m]];
+                    continue;
+                } else if (op->kind == TB_LOOP) {
+                    tb_loop_begin(op, S);
+                    continue;
+                } else if (op->kind == TB_ITER) {
+                    const tb_op *begin = &ops[op->nvr];
+                    s = tb_loop_iter(begin, S);
+                    if (s == 1) {
+                        o = (int)op->nvr;       /* the loop's first member next */
+                        continue;
+                    }
+                    if (s != 0)
+                        goto stop;
                     continue;
                 } else if (op->kind == TB_TIME) {
                     op->buf[0] = t;

@@ -59,6 +59,12 @@ EXAMPLES: dict[str, tuple[str, list[Variable], float, float]] = {
         Variable("y", causality=O, depends_on=("u",)),
         Variable("k", causality=P, start=1.0),
     ], 1.0, 0.01),
+    "sum2": ("weighted sum y = u1 + c u2", [
+        Variable("u1", causality=I, start=0.0),
+        Variable("u2", causality=I, start=0.0),
+        Variable("y", causality=O, depends_on=("u1", "u2")),
+        Variable("c", causality=P, start=-1.0),
+    ], 1.0, 0.01),
     "msd": ("mass-spring-damper m x'' + c x' + k x = F", [
         Variable("F", causality=I, start=0.0, unit="N", description="applied force"),
         Variable("x", causality=O, unit="m", description="position", depends_on=()),
@@ -125,6 +131,8 @@ STANDALONE: dict[str, tuple[str, tuple[int, ...]]] = {
     "resource": ("TbResource", (2, 3)),
     "dc_motor": ("DCMotor", (2,)),
     "me_faulty": ("TbMeFaulty", (2, 3)),
+    "dahlquist": ("TbDahlquist", (2,)),
+    "roberts": ("TbRoberts", (2,)),
 }
 
 
