@@ -530,3 +530,40 @@ abs_tol = 1e-6
     assert main(["test", str(spec)]) == 1
     out = capsys.readouterr().out
     assert "FAIL" in out and "largest deviation" in out
+
+
+STIFF = """
+[[test]]
+name = "stiff motor"
+fmu = "example:dc_motor"
+input = "V"
+output = "w"
+duration = 2.0
+step = 0.001
+start = {{ L = 1e-4 }}
+{solver}
+[test.require]
+final_value_min = {lo}
+final_value_max = {hi}
+"""
+
+
+def test_a_requirement_file_sets_the_fmus_solver_and_its_tolerance(tmp_path, capsys):
+    """The DC motor with a 0.1 ms electrical time constant at a 1 ms step:
+    under [test.solver] CVode (rtol 1e-9) it ends at the tutorial's gain
+    K / (b R + K^2) per volt; with Euler (the default) it diverges."""
+    gain = 0.01 / (0.1 * 1.0 + 0.01 ** 2)
+    lo, hi = gain * (1 - 1e-3), gain * (1 + 1e-3)
+    good = tmp_path / "cvode.toml"
+    good.write_text(STIFF.format(solver='[test.solver]\ninterface = "me"\nsolver = "cvode"\n'
+                                 'rtol = 1e-9', lo=lo, hi=hi))
+    assert main(["test", str(good)]) == 0
+    assert "1 passed, 0 failed" in capsys.readouterr().out
+    bad = tmp_path / "euler.toml"
+    bad.write_text(STIFF.format(solver='[test.solver]\ninterface = "me"', lo=lo, hi=hi))
+    assert main(["test", str(bad)]) != 0
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text(STIFF.format(solver='[test.solver]\nrtol = 1e-9', lo=lo, hi=hi))
+    assert main(["test", str(wrong)]) != 0
+    out = capsys.readouterr()
+    assert "rtol sets the CVode solver: give solver='cvode'" in out.out + out.err

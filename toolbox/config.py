@@ -419,3 +419,17 @@ def build(cls, table: Mapping):
 def units_of(cls) -> dict:
     """``{field: unit}`` of a dataclass made with :func:`setting`."""
     return {f.name: f.metadata.get("unit", "") for f in dataclasses.fields(cls)}
+
+
+def fmu_solver_fields() -> dict:
+    """The keys of how an FMU runs, shared by loop files' ``[plant]`` and
+    requirement files' ``[test.solver]`` (:class:`~toolbox.fmi.FmuBlock`'s
+    arguments of those names)."""
+    return {
+        "interface": Text(("cs", "me"), default=None),
+        "solver": Text(("euler", "rk4", "cvode"), default="euler"),
+        "substeps": Number(integer=True, min=1, max=1_000_000, default=1),
+        "rtol": Number(gt=0, default=None, doc="cvode: relative tolerance"),
+        "atol": Number(gt=0, default=None, doc="cvode: absolute tolerance"),
+        "max_step": Number("s", gt=0, default=None, doc="cvode: the longest step"),
+    }

@@ -67,7 +67,7 @@ import casadi as ca
 import numpy as np
 
 from toolbox import config
-from toolbox.errors import ToolboxError
+from toolbox.errors import ConfigurationError, PortError, ToolboxError
 
 __all__ = ["Loop", "load_loop", "loop_diagram", "model_loop", "loop_kind", "own_controller",
            "controller_model", "plant_linearization", "lqr_gains", "export_model", "KINDS"]
@@ -83,9 +83,10 @@ SCHEMA = config.Table({
         "model": config.Text(nonempty=True, default=None),
         "builtin": config.Text(nonempty=True, default=None),
         "parameter_file": config.Text(nonempty=True, default=None),
-        "interface": config.Text(("cs", "me"), default=None),
-        "solver": config.Text(("euler", "rk4", "cvode"), default="euler"),
-        "substeps": config.Number(integer=True, min=1, max=1_000_000, default=1),
+        **config.fmu_solver_fields(),
+        "feedthrough": config.Raw("false, or a table output = [the inputs it depends on]",
+                                  default=None, doc="an FMU plant's outputs whose "
+                                  "dependencies its model description leaves out"),
         "inputs": config.ListOf(config.Text(nonempty=True), min_len=1),
         "outputs": config.ListOf(config.Text(nonempty=True), min_len=1),
         "step": config.Number("s", gt=0, doc="the plant's communication step"),
@@ -122,6 +123,16 @@ SCHEMA = config.Table({
                                          "diverged or never reached 90 %"),
         "max_evaluations": config.Number(integer=True, min=1, max=100_000, default=60),
     }, default=dict),
+    "solver": config.Table({
+        "algebraic": config.Text(("error", "newton", "fixed-point"), default="error",
+                                 doc="an algebraic loop (direct feedthrough all round) refused, "
+                                 "or solved at every step"),
+        "tolerance": config.Number("", gt=0, default=1e-10, doc="the residual allowed, "
+                                   "relative to 1 + |value|"),
+        "max_iterations": config.Number(integer=True, min=1, max=10_000, default=50),
+        "relaxation": config.Number("", gt=0, max=1, default=1.0, doc="fixed-point: the "
+                                    "share of each update taken"),
+    }, default=dict),
     "montecarlo": config.Table({
         "samples": config.Number(integer=True, min=1, max=1_000_000, default=100),
         "seed": config.Number(integer=True, min=0, default=1),
@@ -150,6 +161,16 @@ class Loop:
     objective: dict = field(default_factory=dict)    # the weights of toolbox tune --loop
     operating_point: dict | None = None              # [operating_point], checked
     step_start: float = 0.0                          # s, when the step comes
+    solver: dict = field(default_factory=dict)       # [solver]: algebraic loops
+
+    @property
+    def algebraic(self) -> dict | None:
+        """The master's ``algebraic=`` (None: an algebraic loop is refused)."""
+        s = self.solver or {}
+        if s.get("algebraic", "error") == "error":
+            return None
+        return {"method": s["algebraic"], "tolerance": s["tolerance"],
+                "max_iterations": int(s["max_iterations"]), "relaxation": s["relaxation"]}
     _ops: dict = field(default_factory=dict, repr=False, compare=False)
 
     def limit(self, name: str) -> tuple[float, float]:
@@ -196,6 +217,7 @@ def load_loop(path) -> Loop:
             raise config.ConfigError(path, "plant.fmu", "an FMU that exists (paths are relative "
                                      "to the loop file)", config.show(pl["fmu"]))
         pl["fmu"] = str(fmu)
+    _check_feedthrough(path, pl)
     n_out = len(pl["outputs"])
     limits = {}
     for name, v in pl["limits"].items():
@@ -311,7 +333,7 @@ def load_loop(path) -> Loop:
     return Loop(str(path), data["title"] or path.stem, pl, list(pl["inputs"]),
                 list(pl["outputs"]), pl["step"], {**file_values, **pl["parameters"]}, limits,
                 data["controllers"], size, data["step"]["duration"], variants, mc,
-                data["objective"], op, float(data["step"]["start"]))
+                data["objective"], op, float(data["step"]["start"]), dict(data["solver"]))
 
 
 def _check_operating(path, op, pl, kind):
@@ -653,6 +675,26 @@ def _check_ports(loop, in_ports, out_ports):
                                          + ", ".join(have), config.show(n))
 
 
+def _check_feedthrough(path, pl) -> None:
+    for key in ("rtol", "atol", "max_step"):
+        if pl[key] is not None and (pl["fmu"] is None or pl["solver"] != "cvode"):
+            raise config.ConfigError(path, f"plant.{key}", problem=f"{key} sets the CVode "
+                                     "solver of an FMU plant: give solver = \"cvode\" (model "
+                                     "exchange), or leave it out")
+    ft = pl["feedthrough"]
+    if ft is None:
+        return
+    if pl["fmu"] is None:
+        raise config.ConfigError(path, "plant.feedthrough", "no feedthrough key (a CasADi "
+                                 "model's outputs say what they depend on)", config.show(ft))
+    ok = isinstance(ft, bool) or (isinstance(ft, dict) and all(
+        isinstance(v, list) and all(isinstance(x, str) for x in v) for v in ft.values()))
+    if not ok:
+        raise config.ConfigError(path, "plant.feedthrough", "false (no output depends directly "
+                                 "on an input) or a table output = [\"input\", ...]",
+                                 config.show(ft))
+
+
 def plant_block(loop: Loop, parameters: dict | None = None, name: str = "plant"):
     """The plant as a block with the file's and a variant's parameters."""
     op = loop.operating(parameters)
@@ -665,8 +707,15 @@ def plant_block(loop: Loop, parameters: dict | None = None, name: str = "plant")
 
     values = {**loop.parameters, **(parameters or {})}
     states = dict(zip(op.state_names, map(float, op.x))) if op is not None else None
-    blk = FmuBlock(loop.plant["fmu"], name, interface=loop.plant["interface"],
-                   solver=loop.plant["solver"], substeps=loop.plant["substeps"], start=states)
+    try:
+        blk = FmuBlock(loop.plant["fmu"], name, interface=loop.plant["interface"],
+                       solver=loop.plant["solver"], substeps=loop.plant["substeps"], start=states,
+                       feedthrough=loop.plant["feedthrough"], rtol=loop.plant["rtol"],
+                       atol=loop.plant["atol"], max_step=loop.plant["max_step"])
+    except (ConfigurationError, PortError) as exc:
+        if loop.plant["feedthrough"] is None:
+            raise
+        raise config.ConfigError(loop.path, "plant.feedthrough", problem=str(exc)) from None
     known = {p.name for p in blk.params}
     try:
         _check_ports(loop, [p.name for p in blk.inputs], [p.name for p in blk.outputs])
@@ -682,10 +731,12 @@ def plant_block(loop: Loop, parameters: dict | None = None, name: str = "plant")
     return blk
 
 
-def plant_linearization(loop: Loop, parameters: dict | None = None):
+def plant_linearization(loop: Loop, parameters: dict | None = None,
+                        purpose: str = "an LQR design"):
     """``(A, B, C_all, D_all, output names, x0, u0, y0)`` of the plant at its
     start (inputs at 0), continuous time: the CasADi Jacobian, or the FMU's
-    (model exchange, :func:`toolbox.fmi.linearize.linearize_fmu`)."""
+    (model exchange, :func:`toolbox.fmi.linearize.linearize_fmu`);
+    ``purpose`` says what needs it in the error of a co-simulation FMU."""
     op = loop.operating(parameters)
     if loop.plant["fmu"] is None:
         model, values = plant_model(loop, parameters)
@@ -719,10 +770,12 @@ def plant_linearization(loop: Loop, parameters: dict | None = None):
 
     _, md, _, _ = open_fmu(loop.plant["fmu"])
     if md.modelExchange is None:
-        raise config.ConfigError(loop.path, "plant.fmu", "a model-exchange FMU for an LQR "
-                                 "design (this one is co-simulation only: its states and "
-                                 "Jacobian cannot be read); use pid or fuzzy, or export the "
-                                 "model as model exchange", config.show(loop.plant["fmu"]))
+        advice = "use pid or fuzzy, or export the model as model exchange" \
+            if purpose == "an LQR design" else "export the model as model exchange (a " \
+            "co-simulation FMU's margins cannot be computed; its step response can)"
+        raise config.ConfigError(loop.path, "plant.fmu", f"a model-exchange FMU for {purpose} "
+                                 "(this one is co-simulation only: its states and Jacobian "
+                                 f"cannot be read); {advice}", config.show(loop.plant["fmu"]))
     lin = linearize_fmu(loop.plant["fmu"], start={**loop.parameters, **(parameters or {})},
                         inputs=dict(op.all_inputs) if op is not None else None,
                         x=op.x if op is not None else None)

@@ -237,8 +237,8 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
                   step: float | None = None, start: Mapping[str, Any] | None = None,
                   target: float | None = None, name: str = "step",
                   loop: str | None = None, step_time: float = 0.0, settle: float = 0.0,
-                  stimulus: str = "step", table=None, model: str | None = None
-                  ) -> StepResponse:
+                  stimulus: str = "step", table=None, model: str | None = None,
+                  solver: Mapping[str, Any] | None = None) -> StepResponse:
     """Run one step and measure it.
 
     Either a quad-rotor loop (``controller``: ``fuzzy``, ``pid``, ``lqr`` or
@@ -254,7 +254,9 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
     direct feedthrough the jump at the step counts in the response), the
     target ``target`` or the final value (a warning when the response has not
     settled in the last 10 % of the run). ``step`` is the communication
-    step (s), ``start`` start values by name, ``duration`` s from the stimulus on.
+    step (s), ``start`` start values by name, ``duration`` s from the stimulus on;
+    ``solver`` how the FMU runs (:class:`~toolbox.fmi.FmuBlock`'s
+    ``interface``, ``solver``, ``substeps``, ``rtol``, ``atol``, ``max_step``).
     """
     if loop is not None:
         return _loopfile_step(name, loop, controller, variant)
@@ -265,7 +267,7 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
     if fmu is not None or model is not None:
         return _fmu_step(name, fmu, input, output, size, duration, step, start, target,
                          step_time=step_time, settle=settle, stimulus=stimulus, table=table,
-                         model=model)
+                         model=model, solver=solver)
     return _loop_step(name, controller, plant, axis, size, variant, duration)
 
 
@@ -400,7 +402,7 @@ def oscillation_period(t, y) -> float:
 
 def _fmu_step(name, path, input, output, size, duration, step, start, target, *,
               step_time: float = 0.0, settle: float = 0.0, stimulus: str = "step",
-              table=None, model: str | None = None):
+              table=None, model: str | None = None, solver=None):
     from toolbox.analysis.metrics import step_metrics
     from toolbox.core import Diagram, Master
     from toolbox.core.library import Source
@@ -411,12 +413,13 @@ def _fmu_step(name, path, input, output, size, duration, step, start, target, *,
     def block():
         if model is not None:                # a CasADi model under the same stimulus
             return _model_block(model, start)
-        blk = FmuBlock(path, "fmu", vectors=False)     # FMI 2 elements stay scalar ports
+        how = {k: v for k, v in (solver or {}).items() if v is not None}
+        blk = FmuBlock(path, "fmu", vectors=False, **how)  # FMI 2 elements stay scalar ports
         params = {k: v for k, v in start.items() if k in blk.p}
         others = {k: v for k, v in start.items() if k not in blk.p}
         if others:
             blk.close()
-            blk = FmuBlock(path, "fmu", start=others, vectors=False)
+            blk = FmuBlock(path, "fmu", start=others, vectors=False, **how)
         for k, v in params.items():
             blk.set_param(k, v)
         return blk
@@ -737,7 +740,7 @@ def _accept_one(spec: TestSpec) -> dict:
 _LOOP_KEYS = {"name", "controller", "plant", "axis", "size", "variant", "duration", "require"}
 _FMU_KEYS = {"name", "fmu", "input", "output", "size", "duration", "step", "start", "target",
              "require", "fmi", "step_time", "settle", "stimulus", "table", "compare_to",
-             "compare_start", "baseline"}
+             "compare_start", "baseline", "solver"}
 
 
 @dataclass
@@ -798,6 +801,7 @@ def spec_schema() -> dict:
         "duration": config.Number("s", gt=0, default=15.0),
         "step": config.Number("s", gt=0, default=config.OMIT),
         "start": config.Table(rest=config.Value(), default=dict),
+        "solver": config.Table(config.fmu_solver_fields(), default=config.OMIT),
         "target": config.Number(default=config.OMIT),
         "fmi": config.Number(integer=True, min=2, max=3, default=2)})
     loopfile = config.Table({

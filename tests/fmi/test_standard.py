@@ -135,16 +135,46 @@ def test_an_fmu_with_only_scheduled_execution_says_clocks_are_not_supported(tmp_
     assert "choose interface" not in err
 
 
-def test_an_fmu_naming_a_member_twice_is_refused(standalone, tmp_path, capsys):
-    src = standalone["vanderpol", 2]
-    p = tmp_path / "twice.fmu"
+def _twice(src, p, member, data):
     with zipfile.ZipFile(src) as a, zipfile.ZipFile(p, "w") as b:
         for info in a.infolist():
             b.writestr(info, a.read(info))
         with pytest.warns(UserWarning, match="Duplicate name"):
-            b.writestr("modelDescription.xml", a.read("modelDescription.xml"))
+            b.writestr(member, data(a))
+
+
+def test_an_fmu_naming_a_member_twice_with_different_bytes_is_refused(standalone, tmp_path,
+                                                                      capsys):
+    p = tmp_path / "twice.fmu"
+    _twice(standalone["vanderpol", 2], p, "modelDescription.xml",
+           lambda a: a.read("modelDescription.xml").replace(b"<ModelVariables>",
+                                                            b"<ModelVariables> "))
     assert main(["fmu", "info", str(p)]) == 2
-    assert "holds the member 'modelDescription.xml' twice" in capsys.readouterr().err
+    assert "holds the member 'modelDescription.xml' twice, with different contents" in \
+        capsys.readouterr().err
+
+
+def test_an_fmu_zipping_a_member_twice_as_it_is_runs_as_the_original(standalone, tmp_path):
+    """The Reference FMUs' own build zips Roberts.fmu with one member twice,
+    byte for byte the same: FMPy runs it, and so does the toolbox, with the
+    original's values."""
+    import fmpy
+
+    src = standalone["vanderpol", 2]
+    p = tmp_path / "twice.fmu"
+    binary = next(n for n in zipfile.ZipFile(src).namelist() if n.endswith(".so"))
+    _twice(src, p, binary, lambda a: a.read(binary))
+    _twice(src, tmp_path / "md.fmu", "modelDescription.xml",
+           lambda a: a.read("modelDescription.xml"))
+    from toolbox.fmi.simulate import simulate_fmu
+
+    ref = fmpy.simulate_fmu(str(p), stop_time=1.0, step_size=0.01, output_interval=0.01)
+    for q in (p, tmp_path / "md.fmu"):
+        ours = simulate_fmu(str(q), stop=1.0, step=0.01)
+        same = simulate_fmu(str(src), stop=1.0, step=0.01)
+        for name in ours.signals:
+            np.testing.assert_array_equal(ours[name], same[name])
+        np.testing.assert_allclose(ours["x0"], ref["x0"], rtol=1e-12, atol=1e-14)
 
 
 def test_substeps_are_bounded_like_steps(standalone, capsys):

@@ -65,7 +65,7 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
     wall = time.perf_counter()
     status = "finished"
     try:
-        res = Master(d, loop.step).run(stop, record=record)
+        res = Master(d, loop.step, algebraic=loop.algebraic).run(stop, record=record)
     except NonFiniteSignalError as exc:    # the loop blew up: a diverged run, not an error
         res, status = exc.result, f"diverged: {exc}"
         if res is None or len(res) < 2:
@@ -488,7 +488,8 @@ def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
     _generic(loop, controller, "margins", "toolbox study margins --controller")
     c = loop.controllers[controller]
     h = c["period"]
-    A, B, C, D, names, x0, u0, y0 = plant_linearization(loop)
+    A, B, C, D, names, x0, u0, y0 = plant_linearization(
+        loop, purpose="the margins (they need the plant's linearisation)")
     meas = measured(loop, controller)
     rows = [names.index(k) for k in meas]
     at_limit = []                 # the linearisation point on a limit: said, not halved

@@ -41,6 +41,19 @@ def add_parser(sub) -> None:
                           "the default) or cvode (variable step, implicit: stiff models)")
     sim.add_argument("--substeps", type=int, default=1,
                      help="model exchange: solver steps per communication step")
+    sim.add_argument("--rtol", type=float, help="cvode: relative tolerance (default: the "
+                     "default experiment's, else 1e-6)")
+    sim.add_argument("--atol", type=float, help="cvode: absolute tolerance (default: each "
+                     "state's nominal times --rtol)")
+    sim.add_argument("--max-step", type=float, metavar="SECONDS",
+                     help="cvode: the longest step (default: none)")
+    sim.add_argument("--fmu-log", metavar="CATEGORIES",
+                     help="switch on the FMU's log categories (comma-separated, as its model "
+                          "description declares them, or 'all') and print its messages; its "
+                          "errors and warnings are in every error anyway")
+    sim.add_argument("--recording", choices=("toolbox", "fmpy"), default="toolbox",
+                     help="co-simulation: outputs after the inputs of their time are set "
+                          "(toolbox, the default), or before, as FMPy records them (fmpy)")
     sim.add_argument("--input", type=Path, metavar="FILE.csv",
                      help="input signals: a time column and one column per input")
     sim.add_argument("--isolate", action="store_true",
@@ -129,15 +142,19 @@ def _fmu_validate(args) -> int:
     return 1 if problems else 0
 
 
-def _parse_start(items):
+def _parse_start(items, texts=()):
     """NAME=VALUE pairs: true/false, integers and numbers as such; anything
-    else stays a string (for String variables, enumeration items and hex
-    Binary values)."""
+    else stays a string (for enumeration items), and so does every value of
+    a variable named in ``texts`` (String and Binary variables: ``007``
+    stays ``"007"``)."""
     out = {}
     for item in items or []:
         name, sep, value = item.partition("=")
         if not sep or not name:
             raise ToolboxError(f"--start {item!r}: write NAME=VALUE")
+        if name in texts:
+            out[name] = value
+            continue
         v = value.strip()
         if v.lower() in ("true", "false"):
             out[name] = v.lower() == "true"
@@ -152,16 +169,21 @@ def _parse_start(items):
 def _fmu_simulate(args) -> int:
     """``toolbox fmu simulate``: :func:`toolbox.fmi.simulate.simulate_fmu`
     and its CSV (FMPy's and pandas' format: no metadata line)."""
+    from toolbox.fmi.block import open_fmu
     from toolbox.fmi.simulate import simulate_fmu
 
     wanted = args.output_variables.split(",") if args.output_variables is not None else None
+    _, md, _, _ = open_fmu(str(args.path), args.interface)
+    texts = {v.name for v in md.modelVariables if v.type in ("String", "Binary")}
     try:
         res = simulate_fmu(args.path, stop=args.stop, step=args.step,
-                           start=_parse_start(args.start), interface=args.interface,
+                           start=_parse_start(args.start, texts), interface=args.interface,
                            solver=args.solver, substeps=args.substeps, input=args.input,
                            output_variables=wanted, output_interval=args.output_interval,
                            isolate=args.isolate, timeout=args.timeout,
-                           progress=_progress(args))
+                           progress=_progress(args), rtol=args.rtol, atol=args.atol,
+                           max_step=args.max_step, log_categories=args.fmu_log,
+                           recording=args.recording)
     except ToolboxError as exc:
         if args.out and exc.result is not None and len(exc.result):
             exc.result.save(args.out, header=False)

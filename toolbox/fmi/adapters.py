@@ -26,8 +26,11 @@ class _Adapter:
     ctypes_of: dict = {}
 
     def __init__(self, md, folder: str, ident: str, lib: str, interface: str, name: str,
-                 fail: Callable[[str, int], None], log: Callable[[int, str], None]):
+                 fail: Callable[[str, int], None], log: Callable[[int, str], None],
+                 log_categories=None):
         self.md, self.folder, self.ident, self.lib = md, folder, ident, lib
+        self.log_categories = log_categories
+        self.fatal = False      # after a fatal status no call is allowed (FMI 2 2.1.3, FMI 3 2.2.3)
         self.me = interface == "me"
         self.name = name
         self.fail = fail
@@ -66,13 +69,39 @@ class _Adapter:
 
     def free(self):
         if self.fmu is not None:
-            try:
-                self.fmu.freeInstance()
-            except Exception:
-                pass
+            if self.fatal:
+                # the standard allows no further call, fmiXFreeInstance included, and
+                # unloading the library under a live instance can crash the process:
+                # the instance and its library are left as they are, for good
+                _ABANDONED.append(self.fmu)
+            else:
+                try:
+                    self.fmu.freeInstance()
+                except Exception:
+                    pass
             self.fmu = None
             self.c = None
-        _LOGGERS.pop(getattr(self, "_log_key", None), None)
+        if not self.fatal:
+            _LOGGERS.pop(getattr(self, "_log_key", None), None)
+
+    def debug_logging(self):
+        """The FMU's logging: on from instantiation (``loggingOn``, as FMPy's
+        ``debug_logging`` has it), which most FMUs read as every category; with
+        ``log_categories`` (a list of declared names, or "all") narrowed or
+        widened by ``fmiXSetDebugLogging``. No call by default: some FMUs
+        (PythonFMU's) then log nothing of a category list."""
+        want = self.log_categories
+        if want is None:
+            return
+        cats = [] if want == "all" else list(want)
+        n = len(cats)
+        arr = (ctypes.c_char_p * max(1, n))(*[c.encode("utf-8") for c in cats])
+        s = getattr(self.dll, self.prefix + "SetDebugLogging")(self.c, True, n, arr)
+        if s > 1:
+            self.fail(self.prefix + "SetDebugLogging", s)
+
+
+_ABANDONED: list = []   # instances after a fatal status: never freed, never unloaded
 
 
 # FMPy formats FMI 2 log messages (printf-style variadic calls) in a native
@@ -132,8 +161,9 @@ class Fmi2(_Adapter):
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(cb))
         self._callbacks = cb
-        fmu.instantiate(callbacks=cb)
+        fmu.instantiate(callbacks=cb, loggingOn=True)
         self.fmu, self.dll, self.c = fmu, fmu.dll, fmu.component
+        self.debug_logging()
         from fmpy.fmi2 import fmi2EventInfo
 
         self._event_info = fmi2EventInfo()
@@ -217,9 +247,11 @@ class Fmi3(_Adapter):
         cls = FMU3Model if self.me else FMU3Slave
         fmu = cls(guid=self.md.guid, unzipDirectory=self.folder, modelIdentifier=self.ident,
                   instanceName=self.name, libraryPath=self.lib)
-        fmu.instantiate(logMessage=lambda env, status, cat, msg: self._log(status, msg))
+        fmu.instantiate(loggingOn=True,
+                        logMessage=lambda env, status, cat, msg: self._log(status, msg))
         self.fmu, self.dll, self.c = fmu, fmu.dll, fmu.component
         self.vr_type = ctypes.c_uint32
+        self.debug_logging()
         self._b = tuple(ctypes.c_bool() for _ in range(5))
         self._d = ctypes.c_double()
         self._step_refs = (ctypes.byref(self._b[0]), ctypes.byref(self._b[1]),

@@ -68,18 +68,36 @@ def check_archive(path: str | os.PathLike) -> Path:
         raise FmuError(f"'{p}' is not a zip archive, so it is not an FMU", path=str(p))
     try:
         with zipfile.ZipFile(p) as zf:
-            seen = set()
+            seen: dict = {}
             for info in zf.infolist():
                 _check_member(str(p), info)
                 key = info.filename.replace("\\", "/")
-                if key in seen:
-                    raise FmuError(f"'{p}' holds the member '{info.filename}' twice: an archive "
-                                   "must name each file once (which one would be read is up "
-                                   "to the tool); rebuild the FMU", path=str(p))
-                seen.add(key)
+                if key in seen and not _same_member(zf, seen[key], info):
+                    raise FmuError(f"'{p}' holds the member '{info.filename}' twice, with "
+                                   "different contents: an archive must name each file once "
+                                   "(which one would be read is up to the tool); rebuild the "
+                                   "FMU", path=str(p))
+                seen.setdefault(key, info)
     except zipfile.BadZipFile as exc:
         raise FmuError(f"'{p}' is a damaged zip archive: {exc}", path=str(p)) from None
     return p
+
+
+def _same_member(zf, a, b) -> bool:
+    """Whether two members of one name hold the same bytes (as a build
+    that zips a file twice leaves them: the Reference FMUs' ``Roberts.fmu``):
+    such a duplicate is harmless."""
+    if a.is_dir() and b.is_dir():
+        return True
+    if a.is_dir() != b.is_dir() or a.file_size != b.file_size or a.CRC != b.CRC:
+        return False
+    with zf.open(a) as fa, zf.open(b) as fb:
+        while True:
+            x, y = fa.read(1 << 20), fb.read(1 << 20)
+            if x != y:
+                return False
+            if not x:
+                return True
 
 
 def extract_fmu(path: str | os.PathLike, dest: str | os.PathLike | None = None, *,
@@ -103,9 +121,13 @@ def extract_fmu(path: str | os.PathLike, dest: str | os.PathLike | None = None, 
             if claimed > max_bytes:
                 raise FmuError(f"'{p}' would expand to {claimed} bytes, more than the limit of "
                                f"{max_bytes}: refusing to extract it", path=str(p))
-            written = 0
+            written, done = 0, set()
             for info in infos:
                 _check_member(str(p), info)
+                key = info.filename.replace("\\", "/")
+                if key in done:          # an identical duplicate (check_archive): once is enough
+                    continue
+                done.add(key)
                 out = (root / info.filename).resolve()
                 if root not in out.parents and out != root:
                     raise FmuError(f"'{p}' is unsafe: member '{info.filename}' would be written "

@@ -52,7 +52,7 @@ import numpy as np
 
 from toolbox import runtime
 from toolbox.core.block import Block
-from toolbox.errors import ConfigurationError, FmuError, SimulationTerminated
+from toolbox.errors import ConfigurationError, FmuError, PortError, SimulationTerminated
 from toolbox.fmi.adapters import adapter_for
 from toolbox.fmi.archive import check_archive, extract_fmu
 from toolbox.fmi.description import coerce_start, interface, read_description
@@ -97,6 +97,27 @@ MAX_SUBSTEPS = 1_000_000     # integrator steps per communication step (model ex
 #: Boolean is an int)
 _VTYPE = {"Real": 0, "Float64": 0, "Float32": 1, "Int8": 2, "UInt8": 3, "Int16": 4,
           "UInt16": 5, "Int32": 6, "Integer": 6, "UInt32": 7, "Int64": 8, "Boolean": 9}
+
+def _log_categories(cats):
+    """``log_categories`` as the adapters take it: None (errors and
+    warnings), "all", or a list of category names (a comma-separated str
+    is split)."""
+    if cats is None or cats == "all":
+        return cats
+    if isinstance(cats, str):
+        cats = [c.strip() for c in cats.split(",") if c.strip()]
+    cats = list(cats)
+    if not cats or not all(isinstance(c, str) and c for c in cats):
+        raise ConfigurationError(f"log_categories {cats!r}: give category names, or 'all'")
+    return cats
+
+
+def _abs_tolerances(cv) -> None:
+    """Give CVode the absolute tolerances now in ``cv.abstol``."""
+    from fmpy.sundials.cvode import CVodeSVtolerances
+
+    CVodeSVtolerances(cv.cvode_mem, cv.reltol, cv.abstol)
+
 
 def open_fmu(path, interface_kind: str | None = None):
     """Check an FMU archive and read its model description (nothing is
@@ -181,15 +202,81 @@ class _FmuBase(Block):
         self.solver, self.substeps = solver, substeps
         self._md_vars = {v.name: v for v in md.modelVariables}
 
-    def _adopt(self, it):
-        """Take ports, parameters and feedthrough from an Interface."""
+    def _cvode_settings(self, rtol, atol, max_step):
+        """CVode's relative and absolute tolerances and longest step (s),
+        checked: None takes the defaults (:meth:`FmuBlock._new_cvode`)."""
+        given = {k: v for k, v in (("rtol", rtol), ("atol", atol), ("max_step", max_step))
+                 if v is not None}
+        for k, v in given.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or v <= 0:
+                raise ConfigurationError(f"{k} {v!r} must be a positive number")
+        if given and self.solver != "cvode":
+            verb = "sets" if len(given) == 1 else "set"
+            raise ConfigurationError(f"{', '.join(given)} {verb} the CVode solver: give "
+                                     "solver='cvode' (model exchange), or leave them out")
+        self.cvode_options = {k: (None if v is None else float(v)) for k, v in
+                              (("rtol", rtol), ("atol", atol), ("max_step", max_step))}
+
+    def _adopt(self, it, feedthrough=None):
+        """Take ports, parameters and feedthrough from an Interface, the
+        feedthrough stated by the user (``feedthrough``) where the
+        description is silent."""
         self._iface = it
         self.skipped = it.skipped
         self.inputs = tuple(s.port for s in it.inputs)
         self.outputs = tuple(s.port for s in it.outputs)
         self.params = tuple(p for p, _ in it.params)
-        self.feedthrough = it.feedthrough
+        self.feedthrough = self._stated_feedthrough(it, feedthrough)
         self._param_el = {p.name: e for p, e in it.params}
+
+    def _feedthrough_origin(self, output: str, input: str) -> str:
+        where = f"the modelDescription.xml of FMU '{self.path}'"
+        if output in self._iface.undeclared and output in self._stated_free:
+            return (f"'{self.name}.{output}' depends on '{input}' as stated (feedthrough=)")
+        if output in self._iface.undeclared:
+            return (f"{where} declares no dependencies for output '{output}' (read as "
+                    f"depending on every input): if it does not depend on its inputs "
+                    f"directly, say so with feedthrough = false (FmuBlock(..., "
+                    f"feedthrough=False), or plant.feedthrough in a loop file)")
+        return (f"{where} declares that output '{output}' depends on input '{input}' "
+                "(ModelStructure/Outputs)")
+
+    def _stated_feedthrough(self, it, stated):
+        """The description's feedthrough with ``stated`` (False: no output
+        depends directly on an input; a mapping output -> the inputs it
+        depends on) for the outputs whose dependencies it does not declare."""
+        ft = dict(it.feedthrough)
+        self._stated_free = set()
+        if stated is None or stated is True:
+            return ft
+        outs, ins = [p.name for p in self.outputs], {p.name for p in self.inputs}
+        if stated is False:
+            stated = {o: () for o in outs}
+        elif not isinstance(stated, Mapping):
+            raise ConfigurationError(f"feedthrough {stated!r} (FMU '{self.path}'): give false "
+                                     "(no output depends directly on an input) or a table "
+                                     "output -> the inputs it depends on")
+        for o, deps in stated.items():
+            if o not in ft:
+                raise PortError(f"feedthrough names '{o}', which is not an output of FMU "
+                                f"'{self.path}'; its outputs: {', '.join(outs) or '(none)'}")
+            deps = (deps,) if isinstance(deps, str) else tuple(deps)
+            bad = [d for d in deps if d not in ins]
+            if bad:
+                raise PortError(f"feedthrough of '{o}' names '{bad[0]}', which is not an input "
+                                f"of FMU '{self.path}'; its inputs: {', '.join(sorted(ins))}")
+            if o not in it.undeclared:
+                if set(deps) != set(ft[o]):
+                    raise ConfigurationError(
+                        f"FMU '{self.path}': output '{o}' declares its dependencies in "
+                        f"modelDescription.xml (ModelStructure/Outputs: on "
+                        f"{', '.join(ft[o]) or 'no input'}); a stated feedthrough applies only "
+                        "to outputs whose dependencies the description leaves out")
+                continue
+            ft[o] = tuple(sorted(set(deps)))
+            self._stated_free.add(o)
+        return ft
 
     def check_value(self, name: str, value):
         """``value`` checked against the type and range of variable ``name``
@@ -204,6 +291,33 @@ class _FmuBase(Block):
         if name in getattr(self, "_param_el", {}):
             self.check_value(name, value)
         super().set_param(name, value)
+
+    def _param_changed(self, name: str) -> None:
+        # the parameters given (here or at construction): the only ones set at a
+        # start, as FMPy sets only the start values it is given
+        self.__dict__.setdefault("_given", set()).add(name)
+
+    def _inputs_held(self, values: Mapping[str, Any]) -> None:
+        # the inputs no wire feeds keep one value for the whole run: set once,
+        # before initialisation, as FMPy sets the start values it is given (and
+        # not at all when it is the FMU's own start value: some FMUs refuse a
+        # set of an input they compute from others)
+        self._held = set(values)
+        self._held_values = {n: v for n, v in values.items()
+                             if not self._port_default_equal(n, v)}
+        if getattr(self, "_adapter", None) is not None:
+            self._input_groups()
+
+    def start(self, t0: float = 0.0) -> None:
+        """Prepare a run at ``t0`` (s) driven by hand: every input is set by
+        the calls that give it (the master's runs hold the unwired ones)."""
+        self._inputs_held({})
+        super().start(t0)
+
+    def _port_default_equal(self, name: str, value) -> bool:
+        p = next((p for p in self.inputs if p.name == name), None)
+        return p is not None and p.default is not None and \
+            np.array_equal(np.asarray(p.default), np.asarray(value))
 
     def __enter__(self):
         return self
@@ -234,6 +348,11 @@ class FmuBlock(_FmuBase):
         Model exchange: the fixed-step solver.
     substeps : int
         Model exchange: solver steps per macro step.
+    rtol, atol, max_step : float, optional
+        ``solver="cvode"``: the relative tolerance (default: the default
+        experiment's, else 1e-6, as FMPy), the absolute one (default: each
+        state's nominal times ``rtol``, as FMPy) and the longest step in s
+        (default: none).
     vectors : bool
         Group structured array names (``pos[0]``, ``pos[1]``...) into one
         vector port ``pos``. Dots in names become underscores in port names.
@@ -249,6 +368,29 @@ class FmuBlock(_FmuBase):
         Run the FMU in a worker process of its own (see
         :mod:`toolbox.fmi.isolated`); ``timeout`` (s) then bounds every FMI
         call.
+    log_categories : None, "all" or list of str
+        The FMU's logging is on from instantiation; its error and warning
+        messages go into every error. Categories given here (of those its
+        description declares, or "all") are switched on with
+        ``fmiXSetDebugLogging`` and every message is also printed to stderr.
+    recording : {"toolbox", "fmpy"}
+        Co-simulation: the outputs at a communication point after that
+        point's inputs are set (``"toolbox"``, the default: an output with
+        direct feedthrough shows the input at the same time), or as the FMU
+        gives them after its step, before (``"fmpy"``: FMPy's
+        ``simulate_fmu``; the first point after the inputs, as FMPy sets
+        them in initialisation). Outputs without direct feedthrough are the
+        same either way.
+    feedthrough : None, False or mapping of str to list of str
+        For outputs whose dependencies the model description does not declare
+        (read as depending on every input, as PythonFMU's): ``False`` says no
+        output depends directly on an input, a mapping names the inputs each
+        output depends on. An output that declares its dependencies cannot be
+        stated otherwise.
+
+    Only the parameters and start values given are set (as FMPy does); every
+    other variable keeps the start value the FMU holds itself, and an input no
+    wire feeds that keeps its start value is never set.
 
     Attributes
     ----------
@@ -273,11 +415,18 @@ class FmuBlock(_FmuBase):
                  *, interface: str | None = None, solver: str = "euler", substeps: int = 1,
                  vectors: bool = True, start: Mapping[str, Any] | None = None,
                  sample_period: float | None = None, isolate: bool = False,
-                 timeout: float | None = None, extracted: str | None = None):
+                 timeout: float | None = None, extracted: str | None = None,
+                 log_categories=None, feedthrough=None, rtol: float | None = None,
+                 atol: float | None = None, max_step: float | None = None,
+                 recording: str = "toolbox"):
+        if recording not in ("toolbox", "fmpy"):
+            raise ConfigurationError(f"recording {recording!r} is not 'toolbox' or 'fmpy'")
+        self.recording = recording
         if timeout is not None:
             raise ConfigurationError("timeout= needs isolate=True: a call inside this process "
                                      "cannot be interrupted")
         self._describe(path, interface, solver, substeps)
+        self._cvode_settings(rtol, atol, max_step)
         self._adapter = None
         if extracted is None:
             self._dir = extract_fmu(self.path)
@@ -286,13 +435,15 @@ class FmuBlock(_FmuBase):
             self._dir = Path(extracted)
             self._cleanup = None
         try:
-            self._setup(name, params, dict(start or {}), vectors, sample_period)
+            self._setup(name, params, dict(start or {}), vectors, sample_period,
+                        _log_categories(log_categories), feedthrough)
         except BaseException:
             self.close()
             raise
 
     # ------------------------------------------------------------- set-up
-    def _setup(self, name, params, starts, vectors, sample_period):
+    def _setup(self, name, params, starts, vectors, sample_period, log_categories=None,
+               feedthrough=None):
         md = self.model_description
         import fmpy
 
@@ -319,7 +470,7 @@ class FmuBlock(_FmuBase):
                 if lo <= value <= hi:           # outside its type: the type check says so
                     check_range(v, [value], self.path, "start value")
         it = interface(md, vectors=vectors, start=starts, path=self.path)
-        self._adopt(it)
+        self._adopt(it, feedthrough)
         md_vars = self._md_vars
         self._start_vars = []
         params = dict(params or {})
@@ -348,6 +499,16 @@ class FmuBlock(_FmuBase):
         for pname, value in (params or {}).items():
             if pname in self._param_el:
                 self.check_value(pname, value)
+        self._given = set()
+        self._held, self._held_values = set(), {}
+        if isinstance(log_categories, list):
+            declared = [c.name for c in getattr(md, "logCategories", None) or []]
+            unknown = [c for c in log_categories if c not in declared]
+            if unknown:
+                raise FmuError(f"FMU '{self.path}' declares no log category '{unknown[0]}'; it "
+                               f"declares: {', '.join(declared) or '(none)'} (or give 'all')",
+                               path=self.path)
+        self.log_categories = log_categories
         super().__init__(name or self._ident, params, sample_period=sample_period)
         self._state = "new"
         self._t = None
@@ -361,6 +522,8 @@ class FmuBlock(_FmuBase):
 
     # ---------------------------------------------------------- FMI calls
     def _fail(self, call: str, status: int, t: float | None = None):
+        if status == 4 and self._adapter is not None:
+            self._adapter.fatal = True
         msgs = "; ".join(self._log) if self._log else "the FMU logged nothing"
         t = self._t if t is None else t
         when = f" at t = {t:g} s" if t is not None else ""
@@ -371,7 +534,17 @@ class FmuBlock(_FmuBase):
 
     def _logged(self, status, message):
         text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-        self._log.append(f"[{_status_name(status)}] {text}")
+        line = f"[{_status_name(status)}] {text}"
+        self._log.append(line)
+        if self.log_categories is not None:      # asked for: shown as it comes
+            import sys
+
+            print(f"FMU '{self.name}' {line}", file=sys.stderr)
+
+    @property
+    def log(self) -> list[str]:
+        """The FMU's last messages (up to 20), ``[status] text``."""
+        return list(self._log)
 
     def _instantiate(self):
         # what the crash line and the interrupt watchdog name while the FMU runs
@@ -381,7 +554,8 @@ class FmuBlock(_FmuBase):
         self._doing(self._who)
         ad = adapter_for(self.fmi_version)(self.model_description, str(self._dir), self._ident,
                                            str(self._lib), self.interface, self.name,
-                                           lambda call, s: self._fail(call, s), self._logged)
+                                           lambda call, s: self._fail(call, s), self._logged,
+                                           self.log_categories)
         try:
             ad.instantiate()
         except FmuError:
@@ -392,11 +566,10 @@ class FmuBlock(_FmuBase):
                            call="instantiate") from None
         self._adapter = ad
         it = self._iface
-        self._in = _groups(ad, it.inputs)
         self._out = _groups(ad, it.outputs)
         self._out_free = _groups(ad, [s for s in it.outputs if not self.feedthrough[s.port.name]])
         self._out_dep = _groups(ad, [s for s in it.outputs if self.feedthrough[s.port.name]])
-        for g in self._in + self._out + self._out_free + self._out_dep:
+        for g in self._out + self._out_free + self._out_dep:
             g.bind(ad)
         self._direct = self.has_feedthrough       # asked at every output: computed once
         self._cs = self.interface == "cs"
@@ -418,14 +591,25 @@ class FmuBlock(_FmuBase):
             self._discrete_in = {s.port.name for s in it.inputs if any(
                 self._md_vars[e.name].variability != "continuous" for e in s.elements)}
             self._me_discrete = bool(self._discrete_in)
-            # discrete inputs are set in event mode only (FMI 2 3.2.3, FMI 3 3.2.4):
-            # set apart from the continuous ones
-            self._in_cont = _groups(ad, [s for s in it.inputs
-                                         if s.port.name not in self._discrete_in])
-            self._in_disc = _groups(ad, [s for s in it.inputs
-                                         if s.port.name in self._discrete_in])
-            for g in self._in_cont + self._in_disc:
-                g.bind(ad)
+        self._input_groups()
+
+    def _input_groups(self):
+        """The groups of the inputs that are set: all but those held at the
+        FMU's own start value (``_inputs_held``); for model exchange the
+        continuous ones apart from the discrete ones, which are set in event
+        mode only (FMI 2 3.2.3, FMI 3 3.2.4)."""
+        ad, it = self._adapter, self._iface
+        ins = [s for s in it.inputs if s.port.name not in self._held]
+        self._in = _groups(ad, ins)
+        self._in_held = _groups(ad, [s for s in it.inputs
+                                     if s.port.name in getattr(self, "_held_values", {})])
+        groups = self._in + self._in_held
+        if self.interface == "me":
+            self._in_cont = _groups(ad, [s for s in ins if s.port.name not in self._discrete_in])
+            self._in_disc = _groups(ad, [s for s in ins if s.port.name in self._discrete_in])
+            groups += self._in_cont + self._in_disc
+        for g in groups:
+            g.bind(ad)
 
     def _set_groups(self, groups, values: Mapping[str, Any]):
         for g in groups:
@@ -473,9 +657,12 @@ class FmuBlock(_FmuBase):
         return y
 
     def _apply_starts(self):
+        """Set what was given, and only that (as FMPy does): the start values
+        of ``start=`` and the parameters given or set; everything else keeps
+        the start value the FMU holds itself."""
         items = list(self._start_vars)
         for prm in self.params:
-            if self.p[prm.name] is not None:
+            if prm.name in self._given and self.p[prm.name] is not None:
                 el = self._param_el[prm.name]
                 items.append((el, [self.p[prm.name]]))
         structural = [it for it in items
@@ -489,31 +676,29 @@ class FmuBlock(_FmuBase):
         self._set_items(items)
 
     def _set_items(self, items):
+        """Set start values and parameters one variable per call (a run sets
+        them once), so that a refusal names the variable."""
         ad = self._adapter
-        by_access: dict[str, tuple[list, list]] = {}
-        strings, binaries = ([], []), ([], [])
         for el, value in items:
-            if el.access == "String":
-                strings[0].append(el.vr)
-                strings[1].append(value)
-            elif el.access == "Binary":
-                binaries[0].append(el.vr)
-                binaries[1].append(value)
-            else:
-                refs, vals = by_access.setdefault(el.access, ([], []))
-                refs.append(el.vr)
-                vals.extend(value)
-        for access, (refs, vals) in by_access.items():
-            buf = ad.buffer(access, len(vals))
-            for k, v in enumerate(vals):
-                buf[k] = v
-            s = ad.function("Set", access)(*ad.args(ad.vrs(refs), len(refs), buf, len(vals)))
-            if s > 1:
-                self._fail(f"fmi{self.fmi_version}Set{access} (start values and parameters)", s)
-        if strings[0]:
-            ad.set_strings(*strings)
-        if binaries[0]:
-            ad.set_binaries(*binaries)
+            what = f"fmi{self.fmi_version}Set{el.access} of '{el.name}' (a start value)"
+            try:
+                if el.access == "String":
+                    ad.set_strings([el.vr], [value])
+                elif el.access == "Binary":
+                    ad.set_binaries([el.vr], [value])
+                else:
+                    buf = ad.buffer(el.access, len(value))
+                    for k, v in enumerate(value):
+                        buf[k] = v
+                    s = ad.function("Set", el.access)(*ad.args(ad.vrs([el.vr]), 1, buf,
+                                                               len(value)))
+                    if s > 1:
+                        self._fail(what, s)
+            except FmuError as exc:
+                if what in str(exc):
+                    raise
+                raise FmuError(f"{exc} (setting {what})", path=self.path, call=exc.call,
+                               status=exc.status) from None
 
     # ---------------------------------------------------------- lifecycle
     def _start(self, t0: float) -> None:
@@ -522,6 +707,7 @@ class FmuBlock(_FmuBase):
                            path=self.path)
         self._log.clear()
         self._t = t0
+        self._start_t = t0
         if self._adapter is not None and self._adapter.c is not None and \
                 self._state in ("terminated", "ready"):
             self._adapter.call("Reset")
@@ -531,14 +717,16 @@ class FmuBlock(_FmuBase):
         if self._adapter is None:
             self._instantiate()
         ad = self._adapter
+        # the inputs no wire feeds are set here, once; the others keep their start
+        # values through initialisation and are set at the first evaluation or advance
         if self.fmi_version == 3:
             self._apply_starts()
-            self._set_groups(self._in, self._input_defaults())
+            self._set_groups(self._in_held, self._held_values)
             ad.enter_initialization(t0)
         else:
             ad.call("SetupExperiment", 0, 0.0, t0, 0, 0.0)
             self._apply_starts()
-            self._set_groups(self._in, self._input_defaults())
+            self._set_groups(self._in_held, self._held_values)
             ad.call("EnterInitializationMode")
         ad.exit_initialization()
         self._state = "running"
@@ -551,7 +739,8 @@ class FmuBlock(_FmuBase):
             if self._nz:
                 self._indicators(t0)
             defaults = self._input_defaults()      # what initialisation set
-            self._last_discrete = {n: np.copy(defaults[n]) for n in self._discrete_in}
+            self._last_discrete = {n: np.copy(self._held_values.get(n, defaults[n]))
+                                   for n in self._discrete_in}
             self._cvode = self._new_cvode(t0) if self.solver == "cvode" else None
             self._cv_inputs, self._cv_time = None, None
         self._inputs_set_at = None
@@ -578,7 +767,8 @@ class FmuBlock(_FmuBase):
 
     def _output(self, t: float, u: dict) -> dict:
         self._doing(self._who)
-        if self._direct:
+        if self._direct and (self.recording == "toolbox" or not self._cs or
+                             self._start_t == t):
             self._set_inputs(u, t)
             self._inputs_set_at = t   # the master advances next with the same inputs
         t_free, free = self._free_cache
@@ -644,7 +834,7 @@ class FmuBlock(_FmuBase):
         (``euler``, ``rk4``) and no discrete inputs (they are set in event
         mode); float, integer and boolean ports (scalars or vectors) of
         every FMI type but UInt64 (whose values a double does not hold)."""
-        if type(self) is not FmuBlock or self._adapter is None:
+        if type(self) is not FmuBlock or self._adapter is None or self.recording != "toolbox":
             return False
         if self.interface == "me" and (self.solver not in ("euler", "rk4") or self._me_discrete):
             return False
@@ -797,13 +987,18 @@ class FmuBlock(_FmuBase):
     def _new_cvode(self, t0: float):
         """SUNDIALS CVode (BDF, dense Newton; the solver FMPy ships and uses by
         default for model exchange) on this FMU: variable step and implicit,
-        for stiff models. Relative tolerance: the default experiment's, else
-        1e-6; absolute: the states' nominals times it."""
+        for stiff models. Relative tolerance ``rtol``, else the default
+        experiment's, else 1e-6; absolute ``atol``, else the states' nominals
+        times the relative one; the longest step ``max_step`` (none by
+        default)."""
         from fmpy.sundials import CVodeSolver
 
         ad, nx, nz = self._adapter, self._nx, self._nz
         de = self.model_description.defaultExperiment
-        rtol = float(de.tolerance) if de is not None and de.tolerance else 1e-6
+        opt = self.cvode_options
+        rtol = opt["rtol"] or (float(de.tolerance) if de is not None and de.tolerance else 1e-6)
+        atol = opt["atol"]
+        max_step = opt["max_step"] or math.inf
         nominals = getattr(ad.dll, f"fmi{self.fmi_version}GetNominalsOfContinuousStates")
 
         class _Held:                  # the inputs are held over the step: set before it
@@ -858,14 +1053,28 @@ class FmuBlock(_FmuBase):
             def f(self, t, y, ydot, user_data):
                 return self._guard(super().f, t, y, ydot, user_data)
 
+            resets = 0          # re-initialisations (the first start included)
+
+            def reset(self, time):
+                self.resets += 1
+                super().reset(time)
+                if atol is not None:        # FMPy's reset takes the nominals again
+                    self.npabstol[:] = atol
+                    _abs_tolerances(self)
+
             def g(self, t, y, gout, user_data):
                 return self._guard(super().g, t, y, gout, user_data)
 
-        return Guarded(nx, nz, checked(self._get_x, "GetContinuousStates"),
+        solver = Guarded(nx, nz, checked(self._get_x, "GetContinuousStates"),
                        checked(self._set_x, "SetContinuousStates"),
                        checked(self._get_dx, self._dx_name), indicators,
                        checked(nominals, "GetNominalsOfContinuousStates"),
-                       ad.set_time, _Held, t0, relativeTolerance=rtol, maxNumSteps=100_000)
+                       ad.set_time, _Held, t0, relativeTolerance=rtol, maxNumSteps=100_000,
+                       maxStep=max_step)
+        if atol is not None:
+            solver.npabstol[:] = atol
+            _abs_tolerances(solver)
+        return solver
 
     def _integrate_cvode(self, t: float, t_end: float) -> None:
         """CVode from t to t_end (one communication step, the inputs held):
@@ -877,8 +1086,11 @@ class FmuBlock(_FmuBase):
         cv = self._cvode
         now = [g.view.copy() for g in self._in]
         last = getattr(self, "_cv_inputs", None)
+        # the communication points are t0 + k h: where CVode stopped and where this
+        # step starts agree to rounding, which is no reason to start again
         if last is None or any(not np.array_equal(a, b) for a, b in zip(now, last)) or \
-                self._cv_time != t:
+                self._cv_time is None or not math.isclose(self._cv_time, t, rel_tol=1e-12,
+                                                          abs_tol=1e-14):
             cv.reset(t)
         self._cv_inputs = now
         tc = t

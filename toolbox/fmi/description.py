@@ -204,6 +204,9 @@ class Interface:
     feedthrough: dict[str, tuple[str, ...]]
     variables: dict[str, Element]           # every variable, by FMI name
     skipped: list[str] = field(default_factory=list)   # variables that are not ports
+    # the outputs whose dependencies the description does not declare (read
+    # as depending on every input): the ones a user may state otherwise
+    undeclared: frozenset = frozenset()
 
     def port_of(self, name: str) -> str | None:
         """The port a variable belongs to, or None."""
@@ -360,17 +363,19 @@ def interface(md, *, vectors: bool = True, start: Mapping[str, Any] | None = Non
     inputs, outputs = tuple(ports["input"]), tuple(ports["output"])
     owner = {e.name: s.port.name for s in inputs for e in s.elements}
     declared = {u.variable.name: u for u in md.outputs}
-    feedthrough = {}
+    feedthrough, undeclared = {}, set()
     for spec in outputs:
         deps: set[str] = set()
         for e in spec.elements:
             unk = declared.get(e.name)
             if unk is None or unk.dependencies is None:
                 deps |= set(owner.values())        # not declared: assume direct
+                undeclared.add(spec.port.name)
             else:
                 deps |= {owner[d.name] for d in unk.dependencies if d.name in owner}
         feedthrough[spec.port.name] = tuple(sorted(deps))
-    return Interface(version, inputs, outputs, tuple(params), feedthrough, variables, skipped)
+    return Interface(version, inputs, outputs, tuple(params), feedthrough, variables, skipped,
+                     frozenset(undeclared))
 
 
 # ------------------------------------------------------------ start values

@@ -55,7 +55,7 @@ import numpy as np
 
 from toolbox.errors import ConfigurationError, FmuError, SimulationTerminated
 from toolbox.fmi.archive import extract_fmu
-from toolbox.fmi.block import _FmuBase
+from toolbox.fmi.block import _FmuBase, _log_categories
 from toolbox.fmi.description import interface as describe
 
 __all__ = ["IsolatedFmuBlock", "Layout", "encode", "decode", "put_message", "get_message"]
@@ -182,18 +182,23 @@ class IsolatedFmuBlock(_FmuBase):
     def __init__(self, path, name: str | None = None, params: Mapping[str, Any] | None = None,
                  *, interface: str | None = None, solver: str = "euler", substeps: int = 1,
                  vectors: bool = True, start: Mapping[str, Any] | None = None,
-                 sample_period: float | None = None, timeout: float | None = None):
+                 sample_period: float | None = None, timeout: float | None = None,
+                 log_categories=None, feedthrough=None, rtol: float | None = None,
+                 atol: float | None = None, max_step: float | None = None,
+                 recording: str = "toolbox"):
         if timeout is not None and not (isinstance(timeout, (int, float)) and
                                         math.isfinite(timeout) and timeout > 0):
             raise ConfigurationError(f"timeout {timeout!r} must be a positive number of seconds")
         self._describe(path, interface, solver, substeps)
+        self._cvode_settings(rtol, atol, max_step)
         self.timeout = timeout
+        self._held_values: dict = {}
         self._dir = extract_fmu(self.path)
         self._state = {"proc": None}
         self._cleanup = weakref.finalize(self, _cleanup, str(self._dir), self._state)
         try:
             self._adopt(describe(self.model_description, vectors=vectors, start=start,
-                                 path=self.path))
+                                 path=self.path), feedthrough)
             for pname, value in (params or {}).items():
                 if pname in self._param_el:
                     self.check_value(pname, value)
@@ -202,7 +207,12 @@ class IsolatedFmuBlock(_FmuBase):
                              "solver": solver, "substeps": substeps, "vectors": vectors,
                              "start": {k: encode(v) for k, v in (start or {}).items()},
                              "params": {k: encode(v) for k, v in (params or {}).items()},
-                             "extracted": str(self._dir)}
+                             "extracted": str(self._dir),
+                             "log_categories": _log_categories(log_categories),
+                             "cvode": self.cvode_options, "recording": recording,
+                             "feedthrough": feedthrough if feedthrough in (None, False, True)
+                             else {k: list(v) if not isinstance(v, str) else [v]
+                                   for k, v in feedthrough.items()}}
             self._layout = Layout(self.inputs, self.outputs)
             self._in_names = [p.name for p in self.inputs]
             self._free_names = [p.name for p in self.outputs if not self.depends_on(p.name)]
@@ -383,9 +393,15 @@ class IsolatedFmuBlock(_FmuBase):
         self._t = t0
         if not self._alive():
             self._spawn()
-        self._ask(b"S", {"t0": t0, "params": {k: encode(v) for k, v in self.p.items()}},
+        given = getattr(self, "_given", ())
+        self._ask(b"S", {"t0": t0,
+                         "params": {k: encode(v) for k, v in self.p.items() if k in given},
+                         "held": {k: encode(v) for k, v in self._held_values.items()}},
                   call="instantiation and initialisation")
         self._prefetched = t0
+
+    def _inputs_held(self, values) -> None:
+        self._held_values = dict(values)     # the worker's FmuBlock decides at the start
 
     def _output_free(self, t: float, u: dict) -> dict:
         self._t = t

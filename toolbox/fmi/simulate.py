@@ -36,8 +36,15 @@ def input_table(blk, path):
         if base in ports and idx.endswith("]") and idx[:-1].isdigit():
             seen.setdefault(base, {})[int(idx[:-1])] = values
             continue
+        if name in ports:          # a vector port: one column per element
+            n = ports[name].size
+            raise ToolboxError(f"--input {path}: input '{name}' is a vector of {n} elements; "
+                               f"give it as the columns {name}[0] to {name}[{n - 1}], not one "
+                               f"column '{col}'")
+        listed = [p if ports[p].shape == () else f"{p}[0]..{p}[{ports[p].size - 1}]"
+                  for p in ports]
         raise ToolboxError(f"--input {path}: column '{col}' is not an input of the FMU; "
-                           f"inputs: {', '.join(ports) or '(none)'}")
+                           f"inputs: {', '.join(listed) or '(none)'}")
     for base, parts in seen.items():
         n = ports[base].size
         if sorted(parts) != list(range(n)):
@@ -79,7 +86,10 @@ def simulate_fmu(path, *, stop: float | None = None, step: float | None = None,
                  solver: str = "euler", substeps: int = 1, input=None,
                  output_variables: Sequence[str] | None = None,
                  output_interval: float | None = None, isolate: bool = False,
-                 timeout: float | None = None, progress: bool = False):
+                 timeout: float | None = None, progress: bool = False,
+                 rtol: float | None = None, atol: float | None = None,
+                 max_step: float | None = None, log_categories=None,
+                 recording: str = "toolbox"):
     """Run the FMU at ``path`` and return its :class:`~toolbox.core.Result`
     (signals named by output).
 
@@ -91,14 +101,19 @@ def simulate_fmu(path, *, stop: float | None = None, step: float | None = None,
     exchange). ``output_variables``: the outputs to record (default all);
     ``output_interval``: s between recorded points, a whole multiple of the
     step. ``isolate``: the FMU in a worker process (a crash is an error),
-    ``timeout`` the longest an FMI call may take there.
+    ``timeout`` the longest an FMI call may take there. ``rtol``, ``atol``,
+    ``max_step``: CVode's tolerances and longest step (s), as
+    :class:`~toolbox.fmi.FmuBlock` (the longest step by default a fiftieth of
+    the run, as FMPy's); ``log_categories``: the FMU's log
+    categories to switch on and print (or "all"). ``recording``: ``"fmpy"``
+    records a co-simulation FMU's outputs as FMPy does, before the inputs of
+    their time are set (:class:`~toolbox.fmi.FmuBlock`).
 
     ``result.meta["final_values"]`` holds the final values of outputs that
     are not numbers (strings, binaries). An error mid-run raises with the
     partial result as ``error.result`` (names without the prefix).
     """
     from toolbox.core import Diagram, Master, Result
-    from toolbox.core.library import Constant
     from toolbox.core.master import check_memory, run_steps
     from toolbox.fmi import FmuBlock
     from toolbox.fmi.block import open_fmu
@@ -113,7 +128,18 @@ def simulate_fmu(path, *, stop: float | None = None, step: float | None = None,
             raise ToolboxError(f"--start {k}: the FMU has no parameter or input of that name; "
                                f"parameters: {', '.join(sorted(params)) or '(none)'}; inputs: "
                                f"{', '.join(sorted(ports)) or '(none)'}")
-    kw = dict(interface=interface, solver=solver, substeps=substeps)
+    if solver == "cvode" and max_step is None:
+        # FMPy's longest CVode step: a fiftieth of the run
+        de = md.defaultExperiment
+        t_first = float(de.startTime) if de is not None and de.startTime is not None else 0.0
+        t_last = stop if stop is not None else (
+            float(de.stopTime) if de is not None and de.stopTime is not None else 1.0)
+        if math.isfinite(t_last) and t_last > t_first:
+            max_step = (t_last - t_first) / 50
+    kw = dict(interface=interface, solver=solver, substeps=substeps, rtol=rtol, atol=atol,
+              max_step=max_step, log_categories=log_categories)
+    if recording != "toolbox":
+        kw["recording"] = recording
     if isolate:
         kw.update(isolate=True, timeout=timeout)
     elif timeout is not None:
@@ -125,13 +151,13 @@ def simulate_fmu(path, *, stop: float | None = None, step: float | None = None,
     try:
         inputs = {k: v for k, v in starts.items() if k in ports}
         skipped = set(blk.skipped)
-        extra = {k: v for k, v in inputs.items() if k in skipped}
-        if extra:      # string and binary inputs are start values too
+        extra = {k: v for k, v in starts.items() if k in skipped and k not in plain}
+        if extra:      # string and binary inputs and parameters are start values too
             blk.close()
             blk = FmuBlock(str(path), "fmu", start={**plain, **extra}, **kw)
             inputs = {k: v for k, v in inputs.items() if k not in skipped}
         for k, v in starts.items():
-            if k in params:
+            if k in params and k not in skipped:
                 blk.set_param(k, v)
         names = {p.name for p in blk.inputs}
         d = Diagram("simulate")
@@ -155,8 +181,8 @@ def simulate_fmu(path, *, stop: float | None = None, step: float | None = None,
             value = blk.check_value(blk._iface.inputs[[s.port.name for s in
                                                        blk._iface.inputs].index(pname)]
                                     .elements[0].name, v)
-            d.add(Constant(f"in_{pname}", port.coerce(value), unit=port.unit))
-            d.connect(f"in_{pname}.y", f"fmu.{pname}")
+            # no wire: the value is set once, before initialisation, as FMPy sets it
+            d.expose_input(f"in_{pname}", f"fmu.{pname}", default=port.coerce(value))
         de = blk.model_description.defaultExperiment
         t0 = float(de.startTime) if de is not None and de.startTime is not None else 0.0
         stop = stop if stop is not None else (

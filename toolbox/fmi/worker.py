@@ -58,7 +58,9 @@ class Worker:
                 o["path"], o["name"], {k: iso.decode(v) for k, v in o["params"].items()},
                 interface=o["interface"], solver=o["solver"], substeps=o["substeps"],
                 vectors=o["vectors"], start={k: iso.decode(v) for k, v in o["start"].items()},
-                extracted=o["extracted"])
+                extracted=o["extracted"], log_categories=o.get("log_categories"),
+                feedthrough=o.get("feedthrough"), recording=o.get("recording", "toolbox"),
+                **o.get("cvode", {}))
             self.layout = iso.Layout(blk.inputs, blk.outputs)
             self.head, self.ctl, self.msg, self.areas = self.layout.views(self.buf)
             self.in_names = [p.name for p in blk.inputs]
@@ -68,6 +70,7 @@ class Worker:
         if op == b"S":
             for k, v in payload["params"].items():
                 blk.set_param(k, iso.decode(v))
+            blk._inputs_held({k: iso.decode(v) for k, v in payload.get("held", {}).items()})
             blk._start(payload["t0"])
             iso._write(self.areas, self.layout, "out", self.free_names,
                        blk._output_free(payload["t0"], {}))
