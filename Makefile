@@ -37,6 +37,7 @@ bench: install
 	$(BIN)/python studies/benchmarks/planner.py
 	$(BIN)/python studies/benchmarks/mission.py
 	$(BIN)/python studies/benchmarks/closed_loop.py
+	$(BIN)/python studies/benchmarks/cvode_accuracy.py
 
 clean:
 	rm -rf studies/out fmus/*.fmu fmus/build .pytest_cache

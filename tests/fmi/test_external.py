@@ -11,7 +11,10 @@ from tests.fmi.conftest import fmpy_rows_at
 from toolbox.cli import main
 from toolbox.fmi.examples import STANDALONE
 
-CASES = [(n, v, i) for n, (_, vs) in STANDALONE.items() for v in vs for i in ("cs", "me")]
+# Robertson's kinetics are stiff: a fixed step is unstable there at any practical
+# step, so its checks are CVode's (tests/fmi/test_cvode.py)
+CASES = [(n, v, i) for n, (_, vs) in STANDALONE.items() for v in vs for i in ("cs", "me")
+         if n != "roberts"]
 STEP = {"stair": 0.1, "resource": 0.1, "feedthrough": 0.1}
 
 
