@@ -132,6 +132,9 @@ SCHEMA = config.Table({
         "max_iterations": config.Number(integer=True, min=1, max=10_000, default=50),
         "relaxation": config.Number("", gt=0, max=1, default=1.0, doc="fixed-point: the "
                                     "share of each update taken"),
+        "jacobian": config.Text(("auto", "directional", "differences"), default="auto",
+                                doc="newton: the FMUs' directional derivatives where every "
+                                "block of the loop has them, or forward differences"),
     }, default=dict),
     "montecarlo": config.Table({
         "samples": config.Number(integer=True, min=1, max=1_000_000, default=100),
@@ -170,7 +173,8 @@ class Loop:
         if s.get("algebraic", "error") == "error":
             return None
         return {"method": s["algebraic"], "tolerance": s["tolerance"],
-                "max_iterations": int(s["max_iterations"]), "relaxation": s["relaxation"]}
+                "max_iterations": int(s["max_iterations"]), "relaxation": s["relaxation"],
+                "jacobian": s["jacobian"]}
     _ops: dict = field(default_factory=dict, repr=False, compare=False)
 
     def limit(self, name: str) -> tuple[float, float]:

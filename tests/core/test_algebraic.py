@@ -164,7 +164,8 @@ def test_the_compiled_executor_iterates_a_loop_of_fmus_bitwise_as_the_python_loo
     count); the values are the loop's analytic solution e = r / (1 + k)."""
     py, c = _fmu_loop(tmp_path, {"s": ("sum2", {}), "g": ("gain", {"k": 0.5}),
                                  "c": ("lag", {})},
-                      [("g.y", "s.u2"), ("s.y", "g.u"), ("s.y", "c.u")], "s.u1", method, 1.0)
+                      [("g.y", "s.u2"), ("s.y", "g.u"), ("s.y", "c.u")], "s.u1",
+                      {"method": method, "jacobian": "differences"}, 1.0)
     _bitwise(py, c)
     np.testing.assert_allclose(py["s.y"], 1.2 / 1.5, rtol=1e-9)
     np.testing.assert_allclose(py["c.y"][-1], 1.2 / 1.5 * (1 - np.exp(-1.0)), rtol=1e-3)
@@ -186,6 +187,43 @@ def test_two_tear_signals_iterate_bitwise_in_c_and_python(tmp_path):
     py, c = _fmu_loop(tmp_path, {"s1": ("sum2", {}), "s2": ("sum2", {}),
                                  "g1": ("gain", {"k": 0.7}), "g2": ("gain", {"k": 1.9})},
                       [("s1.y", "g1.u"), ("g1.y", "s2.u1"), ("s2.y", "g2.u"),
-                       ("g2.y", "s1.u2")], "s1.u1", "newton", 0.1)
+                       ("g2.y", "s1.u2")], "s1.u1",
+                      {"method": "newton", "jacobian": "differences"}, 0.1)
     _bitwise(py, c)
     np.testing.assert_allclose(py["s1.y"], 1.2 / (1 + 0.7 * 1.9), rtol=1e-9)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_newton_on_the_fmus_directional_derivatives_solves_a_linear_loop_in_one_update(
+        tmp_path, version):
+    """The summing junction and the gain provide directional derivatives:
+    chained along the pass they are the loop's exact Jacobian, so Newton
+    needs one update (two passes a step; forward differences, rounding in
+    their Jacobian, may need a third); the answer is e = r / (1 + k)."""
+    from toolbox.fmi.examples import build_example
+
+    runs = {}
+    for jac in ("directional", "differences"):
+        s = FmuBlock(build_example("sum2", tmp_path, version), "s")
+        g = FmuBlock(build_example("gain", tmp_path, version), "g", params={"k": 0.5})
+        try:
+            d = Diagram("dd")
+            d.add(s, g)
+            d.expose_input("r", "s.u1", default=1.2)
+            d.connect("g.y", "s.u2")
+            d.connect("s.y", "g.u")
+            runs[jac] = Master(d, 0.01, algebraic={"method": "newton", "jacobian": jac},
+                               fuse=False).run(0.5)
+        finally:
+            s.close()
+            g.close()
+    dd = runs["directional"]
+    np.testing.assert_allclose(dd["s.y"], 1.2 / 1.5, rtol=1e-14)
+    assert dd.meta["algebraic_iterations"]["loop(s, g)"]["most_in_a_step"] == 2
+    np.testing.assert_allclose(runs["differences"]["s.y"], 1.2 / 1.5, rtol=1e-9)
+
+
+def test_directional_is_refused_for_a_block_without_derivatives():
+    with pytest.raises(ConfigurationError, match="block 's' of the loop through s, g gives no "
+                       "derivatives"):
+        Master(_loop(0.5), 0.01, algebraic={"jacobian": "directional"}).run(0.1)

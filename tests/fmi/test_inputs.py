@@ -70,3 +70,49 @@ def test_an_unknown_column_names_the_inputs(fmus, tmp_path, capsys):
     p.write_text("time,v\n0,1\n")
     assert main(["fmu", "simulate", str(fmus["lag", 2]), "--input", str(p)]) == 2
     assert "column 'v' is not an input of the FMU; inputs: u" in capsys.readouterr().err
+
+
+def test_input_derivatives_interpolate_a_ramp_inside_each_step(tmp_path):
+    """The ramp_lag example interpolates its input with the derivative it is
+    given (canInterpolateInputs): on a ramp u = a t sampled at the
+    communication points, with derivatives it follows the exact ramp
+    response k a (t - T (1 - exp(-t/T))) from the second step on; held (the
+    default, FMPy's too, equal to FMPy's) it lags. (FMPy 0.3.32's own
+    set_input_derivatives cannot be the peer here: it allocates nine
+    derivatives whatever the inputs, simulation.py line 291, and fails on
+    one.)"""
+    import fmpy
+
+    from toolbox.fmi.examples import build_example
+    from toolbox.fmi.simulate import simulate_fmu
+
+    path = build_example("ramp_lag", tmp_path, 2)
+    h, a, T, k = 0.1, 2.0, 0.5, 1.5
+    t = np.arange(0, 31) * h
+    csv = tmp_path / "u.csv"
+    csv.write_text("time,u\n" + "".join(f"{x:.10g},{a * x:.17g}\n" for x in t))
+    table = np.genfromtxt(csv, delimiter=",", names=True)
+    start = {"T": T, "k": k}
+    ours = simulate_fmu(path, stop=3.0, step=h, input=csv, start=start, input_derivatives=True)
+    held = simulate_fmu(path, stop=3.0, step=h, input=csv, start=start)
+    plain = fmpy.simulate_fmu(str(path), stop_time=3.0, step_size=h, output_interval=h,
+                              input=table, start_values=start)
+    np.testing.assert_allclose(held["y"], plain["y"], rtol=1e-12, atol=1e-14)
+    # the first step has no slope yet (0, as FMPy at the table's start): from the
+    # second on, each step adds exactly what the ramp adds
+    exact = k * a * (t - T * (1 - np.exp(-t / T)))
+    first = exact[1] - ours["y"][1]
+    np.testing.assert_allclose(ours["y"][1:], exact[1:] - first * np.exp(-(t[1:] - h) / T),
+                               rtol=1e-10, atol=1e-12)
+    assert abs(held["y"][-1] - exact[-1]) > 1000 * abs(ours["y"][-1] - exact[-1])
+
+
+def test_input_derivatives_are_refused_where_the_fmu_cannot_take_them(tmp_path):
+    from toolbox.errors import ConfigurationError
+    from toolbox.fmi import FmuBlock
+    from toolbox.fmi.examples import build_example
+
+    with pytest.raises(ConfigurationError, match="does not declare canInterpolateInputs"):
+        FmuBlock(build_example("lag", tmp_path, 2), input_derivatives=True)
+    with pytest.raises(ConfigurationError, match="FMI 2 co-simulation's"):
+        FmuBlock(build_example("ramp_lag", tmp_path, 3), input_derivatives=True)

@@ -234,7 +234,7 @@ def test_an_ssp_carries_the_algebraic_loop_settings(fmus, tmp_path):
     read_ssd(str(path))                                    # FMPy reads it (and validates)
     system = load_ssp(path)
     try:
-        assert system.algebraic == setting
+        assert system.algebraic == {**setting, "jacobian": "auto"}
     finally:
         system.close()
     out = tmp_path / "r.csv"

@@ -54,6 +54,9 @@ def add_parser(sub) -> None:
     sim.add_argument("--recording", choices=("toolbox", "fmpy"), default="toolbox",
                      help="co-simulation: outputs after the inputs of their time are set "
                           "(toolbox, the default), or before, as FMPy records them (fmpy)")
+    sim.add_argument("--input-derivatives", action="store_true",
+                     help="FMI 2 co-simulation FMUs that interpolate their inputs "
+                          "(canInterpolateInputs): give them each input's slope")
     sim.add_argument("--input", type=Path, metavar="FILE.csv",
                      help="input signals: a time column and one column per input")
     sim.add_argument("--isolate", action="store_true",
@@ -183,7 +186,8 @@ def _fmu_simulate(args) -> int:
                            isolate=args.isolate, timeout=args.timeout,
                            progress=_progress(args), rtol=args.rtol, atol=args.atol,
                            max_step=args.max_step, log_categories=args.fmu_log,
-                           recording=args.recording)
+                           recording=args.recording,
+                           input_derivatives=args.input_derivatives)
     except ToolboxError as exc:
         if args.out and exc.result is not None and len(exc.result):
             exc.result.save(args.out, header=False)

@@ -11,10 +11,14 @@ then, at every step where the loop's blocks are evaluated, :class:`Solver`
 iterates (as OMSimulator, CoFmuPy and PyFMI's master do):
 
 ``"newton"``
-    Newton's method on ``F(x) = g(x) - x`` with the Jacobian of ``g`` by
-    forward differences (one pass per tear element, step ``sqrt(eps)`` times
-    ``max(1, |x_i|)``), refreshed at every iteration. A linear loop takes
-    one iteration.
+    Newton's method on ``F(x) = g(x) - x``, the Jacobian of ``g`` refreshed
+    at every iteration: with ``jacobian="auto"`` (the default) from the
+    blocks' own derivatives of their outputs by their inputs where every
+    block of the loop has them (FMUs that provide directional derivatives,
+    chained along the pass), else by forward differences (one pass per
+    tear element, step ``sqrt(eps)`` times ``max(1, |x_i|)``);
+    ``"directional"`` or ``"differences"`` force one. A linear loop
+    converges in one update.
 ``"fixed-point"``
     ``x <- x + w (g(x) - x)`` with the relaxation ``w`` in (0, 1]
     (``relaxation``); it converges where ``g`` contracts.
@@ -53,8 +57,12 @@ class Settings:
     tolerance: float = 1e-10
     max_iterations: int = 50
     relaxation: float = 1.0
+    jacobian: str = "auto"
 
     def __post_init__(self):
+        if self.jacobian not in ("auto", "directional", "differences"):
+            raise ConfigurationError(f"algebraic jacobian {self.jacobian!r} is not one of "
+                                     "'auto', 'directional', 'differences'")
         if self.method not in METHODS:
             raise ConfigurationError(f"algebraic method {self.method!r} is not one of "
                                      + ", ".join(repr(m) for m in METHODS))
@@ -79,10 +87,12 @@ def settings(value) -> Settings | None:
     if isinstance(value, str):
         return Settings(method=value)
     if isinstance(value, dict):
-        unknown = set(value) - {"method", "tolerance", "max_iterations", "relaxation"}
+        unknown = set(value) - {"method", "tolerance", "max_iterations", "relaxation",
+                                "jacobian"}
         if unknown:
             raise ConfigurationError(f"algebraic setting '{sorted(unknown)[0]}' is unknown; "
-                                     "give method, tolerance, max_iterations, relaxation")
+                                     "give method, tolerance, max_iterations, relaxation, "
+                                     "jacobian")
         return Settings(**value)
     raise ConfigurationError(f"algebraic={value!r}: give None, 'newton', 'fixed-point' or a "
                              "dict of method, tolerance, max_iterations, relaxation")
@@ -137,6 +147,16 @@ class Solver:
         self.shapes = [np.shape(values[i]) for _, i in self.tears]
         self.sizes = [int(np.prod(s)) if s else 1 for s in self.shapes]
         self.ports = ports
+        ready = [getattr(m.block, "_directional_ready", lambda: False)() for m in self.members]
+        if settings_.jacobian == "directional" and not all(ready):
+            lack = [m.name for m, r in zip(self.members, ready) if not r]
+            raise ConfigurationError(f"algebraic jacobian 'directional': block "
+                                     f"'{lack[0]}' of the loop through {', '.join(self.blocks)} "
+                                     "gives no derivatives of its outputs by its inputs (an "
+                                     "FMU that provides directional derivatives does); take "
+                                     "'auto' or 'differences'")
+        self.directional = settings_.method == "newton" and settings_.jacobian != \
+            "differences" and all(ready)
         self.run = None
         self.iterations = 0                     # over the run, for the result's meta
         self.worst = 0                          # the most any step took
@@ -190,18 +210,46 @@ class Solver:
             if s.method == "fixed-point":
                 x = x + s.relaxation * r
                 continue
-            J = np.empty((x.size, x.size))
-            for j in range(x.size):
-                d = math.sqrt(np.finfo(float).eps) * max(1.0, abs(x[j]))
-                xp = x.copy()
-                xp[j] += d
-                J[:, j] = (self._pass(t, xp, False) - g) / d
+            J = self._chained() if self.directional else self._differences(t, x, g)
             dx = _solve(J - np.eye(x.size), r)
             if dx is None:
                 raise self._error(t, r, it, "the loop's Jacobian is singular "
                                   "(try method = \"fixed-point\")")
             x = x - dx
         raise self._error(t, r, s.max_iterations, None)
+
+    def _differences(self, t, x, g) -> np.ndarray:
+        J = np.empty((x.size, x.size))
+        for j in range(x.size):
+            d = math.sqrt(np.finfo(float).eps) * max(1.0, abs(x[j]))
+            xp = x.copy()
+            xp[j] += d
+            J[:, j] = (self._pass(t, xp, False) - g) / d
+        return J
+
+    def _chained(self) -> np.ndarray:
+        """dg/dx from each block's derivatives of its outputs by its inputs
+        at the last pass, chained in the pass's order (forward mode: each
+        slot's derivative by the tear values)."""
+        n = sum(self.sizes)
+        tangent, o = {}, 0
+        for (_, i), k in zip(self.tears, self.sizes):
+            tangent[i] = np.eye(n)[o:o + k]
+            o += k
+        for q, blk, m, ins, outs, fn, b, _ in self.members:
+            fed = [(name, i) for name, i in ins if i in tangent]
+            if not fed:
+                continue
+            outs = [(name, i) for name, i in outs if self.ports[f"{q}.{name}"].kind == "float"]
+            D = blk._directional([name for name, _ in outs], [name for name, _ in fed])
+            T = np.vstack([tangent[i] for _, i in fed])
+            Y = D @ T
+            r = 0
+            for name, i in outs:
+                k = int(np.size(self.vals[i]))
+                tangent[i] = Y[r:r + k]
+                r += k
+        return np.vstack([tangent[i] for _, i in self.tears])
 
     def _done(self, it: int) -> None:
         self.iterations += it

@@ -371,8 +371,9 @@ class Master:
         from toolbox.core import compiled, fusion
 
         group = self._group_fusion()
-        if not compiled.eligible(self.system, group):
-            return None
+        if not compiled.eligible(self.system, group) or any(
+                e.kind == "loop" and e.block.directional for e in schedule.evaluations):
+            return None              # a loop on the blocks' own derivatives: Python's
         try:
             loop = compiled.FmuLoop(schedule, self.method == "jacobi", group,
                                     "auto" if self.fuse == "auto" else "always")

@@ -218,6 +218,22 @@ class _FmuBase(Block):
         self.cvode_options = {k: (None if v is None else float(v)) for k, v in
                               (("rtol", rtol), ("atol", atol), ("max_step", max_step))}
 
+    def _check_input_derivatives(self, on: bool) -> None:
+        """``input_derivatives``: an FMI 2 co-simulation FMU that declares
+        ``canInterpolateInputs``, or an error saying why not."""
+        self.input_derivatives = bool(on)
+        if not on:
+            return
+        cs = self.model_description.coSimulation
+        if self.fmi_version != 2 or self.interface != "cs":
+            raise ConfigurationError(f"FMU '{self.path}': input derivatives are FMI 2 "
+                                     "co-simulation's (fmi2SetRealInputDerivatives); FMI 3 and "
+                                     "model exchange take none: leave input_derivatives out")
+        if not (cs is not None and cs.canInterpolateInputs):
+            raise ConfigurationError(f"FMU '{self.path}' does not declare "
+                                     "canInterpolateInputs: it holds its inputs over a step; "
+                                     "leave input_derivatives out")
+
     def _adopt(self, it, feedthrough=None):
         """Take ports, parameters and feedthrough from an Interface, the
         feedthrough stated by the user (``feedthrough``) where the
@@ -381,6 +397,13 @@ class FmuBlock(_FmuBase):
         ``simulate_fmu``; the first point after the inputs, as FMPy sets
         them in initialisation). Outputs without direct feedthrough are the
         same either way.
+    input_derivatives : bool
+        FMI 2 co-simulation FMUs that declare ``canInterpolateInputs``: give
+        each step the first derivative of every float input (the slope from
+        the previous communication point, as FMPy's
+        ``set_input_derivatives`` on an input sampled there), so that the
+        FMU interpolates it inside the step; the inputs are held otherwise
+        (the default, and FMPy's).
     feedthrough : None, False or mapping of str to list of str
         For outputs whose dependencies the model description does not declare
         (read as depending on every input, as PythonFMU's): ``False`` says no
@@ -418,7 +441,7 @@ class FmuBlock(_FmuBase):
                  timeout: float | None = None, extracted: str | None = None,
                  log_categories=None, feedthrough=None, rtol: float | None = None,
                  atol: float | None = None, max_step: float | None = None,
-                 recording: str = "toolbox"):
+                 recording: str = "toolbox", input_derivatives: bool = False):
         if recording not in ("toolbox", "fmpy"):
             raise ConfigurationError(f"recording {recording!r} is not 'toolbox' or 'fmpy'")
         self.recording = recording
@@ -427,6 +450,7 @@ class FmuBlock(_FmuBase):
                                      "cannot be interrupted")
         self._describe(path, interface, solver, substeps)
         self._cvode_settings(rtol, atol, max_step)
+        self._check_input_derivatives(input_derivatives)
         self._adapter = None
         if extracted is None:
             self._dir = extract_fmu(self.path)
@@ -708,6 +732,7 @@ class FmuBlock(_FmuBase):
         self._log.clear()
         self._t = t0
         self._start_t = t0
+        self._ider_prev = None
         if self._adapter is not None and self._adapter.c is not None and \
                 self._state in ("terminated", "ready"):
             self._adapter.call("Reset")
@@ -810,10 +835,79 @@ class FmuBlock(_FmuBase):
             self._set_inputs(u, t)
         self._inputs_set_at = None
         if self._cs:
+            if self.input_derivatives:
+                self._set_input_derivatives(t, u)
             self._step_done(t, dt, *self._adapter.do_step(t, dt))
         else:
             self._integrate(t, t + dt)
         self._doing(None)
+
+    # ------------------------------------ directional derivatives (loops)
+    def _directional_ready(self) -> bool:
+        """Whether the FMU gives the derivatives of its outputs by its inputs
+        (``providesDirectionalDerivative(s)`` of the interface in use; an
+        in-process block)."""
+        if type(self) is not FmuBlock:
+            return False
+        if self.fmi_version == 2:
+            iface = self.model_description.coSimulation if self.interface == "cs" else \
+                self.model_description.modelExchange
+            return bool(getattr(iface, "providesDirectionalDerivative", False))
+        # FMI 3's providesDirectionalDerivatives (FMPy 0.3.32 does not read it)
+        import xml.etree.ElementTree as ET
+
+        root = ET.parse(self._dir / "modelDescription.xml").getroot()
+        el = root.find("CoSimulation" if self.interface == "cs" else "ModelExchange")
+        return el is not None and el.get("providesDirectionalDerivatives") in ("true", "1")
+
+    def _directional(self, outputs, inputs) -> np.ndarray:
+        """d(the values of ``outputs``) / d(the values of ``inputs``) (port
+        names, float ports) at the inputs last set, by the FMU's
+        fmiXGetDirectionalDerivative: one call per input value."""
+        spec = {s.port.name: s for s in self._iface.inputs + self._iface.outputs}
+        unk = [e.vr for o in outputs for e in spec[o].elements]
+        kno = [e.vr for i in inputs for e in spec[i].elements]
+        nu, nk = len(unk), len(kno)
+        U, K = (ctypes.c_uint * max(1, nu))(*unk), (ctypes.c_uint * max(1, nk))(*kno)
+        seed, out = (ctypes.c_double * max(1, nk))(), (ctypes.c_double * max(1, nu))()
+        fn = getattr(self._adapter.dll, f"fmi{self.fmi_version}GetDirectionalDerivative")
+        J = np.zeros((nu, nk))
+        for j in range(nk):
+            for m in range(nk):
+                seed[m] = 1.0 if m == j else 0.0
+            s = fn(self._adapter.c, U, nu, K, nk, seed, out) if self.fmi_version == 2 else \
+                fn(self._adapter.c, U, nu, K, nk, seed, nk, out, nu)
+            if s > 1:
+                self._fail(f"fmi{self.fmi_version}GetDirectionalDerivative", s)
+            J[:, j] = out[:nu]
+        return J
+
+    def _set_input_derivatives(self, t: float, u: dict) -> None:
+        """The first derivatives of the float inputs over the coming step:
+        the slope from the previous advance's inputs to these (0 at the
+        first), FMPy's ``set_input_derivatives`` on an input sampled at the
+        communication points (it takes the slope of the table's segment
+        ending at t)."""
+        prev = self._ider_prev
+        refs, vals = [], []
+        for spec in self._iface.inputs:
+            if spec.port.kind != "float" or spec.port.name in self._held:
+                continue
+            now = np.ravel(np.asarray(u[spec.port.name], float))
+            slope = np.zeros_like(now) if prev is None else \
+                (now - prev[1][spec.port.name]) / (t - prev[0])
+            refs += [e.vr for e in spec.elements]
+            vals += list(slope)
+        self._ider_prev = (t, {s.port.name: np.ravel(np.asarray(u[s.port.name], float)).copy()
+                               for s in self._iface.inputs if s.port.kind == "float"})
+        if not refs:
+            return
+        n = len(refs)
+        s = self._adapter.dll.fmi2SetRealInputDerivatives(
+            self._adapter.c, (ctypes.c_uint * n)(*refs), n, (ctypes.c_int * n)(*([1] * n)),
+            (ctypes.c_double * n)(*vals))
+        if s > 1:
+            self._fail("fmi2SetRealInputDerivatives", s, t)
 
     def _step_done(self, t: float, dt: float, terminate: bool, last: float) -> None:
         """After a co-simulation step from ``t`` over ``dt``: a terminate
@@ -834,7 +928,8 @@ class FmuBlock(_FmuBase):
         (``euler``, ``rk4``) and no discrete inputs (they are set in event
         mode); float, integer and boolean ports (scalars or vectors) of
         every FMI type but UInt64 (whose values a double does not hold)."""
-        if type(self) is not FmuBlock or self._adapter is None or self.recording != "toolbox":
+        if type(self) is not FmuBlock or self._adapter is None or self.recording != "toolbox" \
+                or self.input_derivatives:
             return False
         if self.interface == "me" and (self.solver not in ("euler", "rk4") or self._me_discrete):
             return False

@@ -112,6 +112,12 @@ class FmuSpec:
     #: the communication step may vary (a sampled model: only whole multiples
     #: of its period, so it says it cannot)
     variable_step: bool = True
+    #: FMI 2 co-simulation: the model takes first derivatives of its real
+    #: inputs (fmi2SetRealInputDerivatives; tb_input_derivative in its C)
+    interpolates_inputs: bool = False
+    #: co-simulation provides directional derivatives (the model's C
+    #: defines model_directional)
+    directional: bool = False
 
 
 def fmi_headers() -> Path:
@@ -378,7 +384,9 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
         head.append(
             f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
             f'canHandleVariableCommunicationStepSize="{_flag(spec.variable_step)}" '
-            'canGetAndSetFMUstate="true" '
+            + ('canInterpolateInputs="true" ' if spec.interpolates_inputs else '')
+            + ('providesDirectionalDerivative="true" ' if spec.directional else '')
+            + 'canGetAndSetFMUstate="true" '
             'canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true">'
             f'<SourceFiles>{files}</SourceFiles></CoSimulation>')
     else:
@@ -395,7 +403,8 @@ def _model_description(spec: FmuSpec, ordered: list[Variable], token: str, versi
         head.append(
             f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
             f'canHandleVariableCommunicationStepSize="{_flag(spec.variable_step)}" '
-            'canGetAndSetFMUState="true" '
+            + ('providesDirectionalDerivatives="true" ' if spec.directional else '')
+            + 'canGetAndSetFMUState="true" '
             'canSerializeFMUState="true" hasEventMode="false"/>')
     body = [_unit_defs(ordered).rstrip("\n")] if _unit_defs(ordered) else []
     body.append(f'  <DefaultExperiment startTime="{spec.start_time!r}" '

@@ -185,12 +185,13 @@ class IsolatedFmuBlock(_FmuBase):
                  sample_period: float | None = None, timeout: float | None = None,
                  log_categories=None, feedthrough=None, rtol: float | None = None,
                  atol: float | None = None, max_step: float | None = None,
-                 recording: str = "toolbox"):
+                 recording: str = "toolbox", input_derivatives: bool = False):
         if timeout is not None and not (isinstance(timeout, (int, float)) and
                                         math.isfinite(timeout) and timeout > 0):
             raise ConfigurationError(f"timeout {timeout!r} must be a positive number of seconds")
         self._describe(path, interface, solver, substeps)
         self._cvode_settings(rtol, atol, max_step)
+        self._check_input_derivatives(input_derivatives)
         self.timeout = timeout
         self._held_values: dict = {}
         self._dir = extract_fmu(self.path)
@@ -210,6 +211,7 @@ class IsolatedFmuBlock(_FmuBase):
                              "extracted": str(self._dir),
                              "log_categories": _log_categories(log_categories),
                              "cvode": self.cvode_options, "recording": recording,
+                             "input_derivatives": bool(input_derivatives),
                              "feedthrough": feedthrough if feedthrough in (None, False, True)
                              else {k: list(v) if not isinstance(v, str) else [v]
                                    for k, v in feedthrough.items()}}

@@ -89,7 +89,7 @@ def simulate_fmu(path, *, stop: float | None = None, step: float | None = None,
                  timeout: float | None = None, progress: bool = False,
                  rtol: float | None = None, atol: float | None = None,
                  max_step: float | None = None, log_categories=None,
-                 recording: str = "toolbox"):
+                 recording: str = "toolbox", input_derivatives: bool = False):
     """Run the FMU at ``path`` and return its :class:`~toolbox.core.Result`
     (signals named by output).
 
@@ -107,7 +107,9 @@ def simulate_fmu(path, *, stop: float | None = None, step: float | None = None,
     the run, as FMPy's); ``log_categories``: the FMU's log
     categories to switch on and print (or "all"). ``recording``: ``"fmpy"``
     records a co-simulation FMU's outputs as FMPy does, before the inputs of
-    their time are set (:class:`~toolbox.fmi.FmuBlock`).
+    their time are set (:class:`~toolbox.fmi.FmuBlock`);
+    ``input_derivatives``: the inputs' slopes given to an FMU that
+    interpolates its inputs (FMPy's ``set_input_derivatives``).
 
     ``result.meta["final_values"]`` holds the final values of outputs that
     are not numbers (strings, binaries). An error mid-run raises with the
@@ -140,6 +142,8 @@ def simulate_fmu(path, *, stop: float | None = None, step: float | None = None,
               max_step=max_step, log_categories=log_categories)
     if recording != "toolbox":
         kw["recording"] = recording
+    if input_derivatives:
+        kw["input_derivatives"] = True
     if isolate:
         kw.update(isolate=True, timeout=timeout)
     elif timeout is not None:

@@ -12,7 +12,7 @@ files and inline values, at system and component level) as parameters and
 start values, the system's connectors as the diagram's inputs and outputs,
 and the default experiment, with the toolbox's annotation (type
 ``org.toolbox.algebraic``: ``<AlgebraicLoops method= tolerance=
-maxIterations= relaxation=/>``) for how algebraic loops are solved.
+maxIterations= relaxation= jacobian=/>``) for how algebraic loops are solved.
 :func:`to_ssp` writes a diagram of FMU blocks
 back: the SSD with every component, connector, connection, unit and the
 blocks' parameter values, checked against the SSP schemas FMPy ships, and
@@ -349,6 +349,8 @@ def _algebraic_annotation(path, de) -> dict | None:
             raise FmuError(f"'{path}': the {ALGEBRAIC} annotation holds no AlgebraicLoops "
                            "element", path=str(path))
         out = {"method": el.get("method", "newton")}
+        if el.get("jacobian") is not None:
+            out["jacobian"] = el.get("jacobian")
         try:
             for key, attr, cast in (("tolerance", "tolerance", float),
                                     ("max_iterations", "maxIterations", int),
@@ -370,7 +372,8 @@ def _algebraic_xml(algebraic) -> str:
     return (f'    <ssd:Annotations><ssc:Annotation type="{ALGEBRAIC}">'
             f'<AlgebraicLoops xmlns="urn:toolbox" method="{st.method}" '
             f'tolerance="{st.tolerance!r}" maxIterations="{st.max_iterations}" '
-            f'relaxation="{st.relaxation!r}"/></ssc:Annotation></ssd:Annotations>\n')
+            f'relaxation="{st.relaxation!r}" jacobian="{st.jacobian}"/>'
+            '</ssc:Annotation></ssd:Annotations>\n')
 
 
 def etree_tag(el) -> str:

@@ -60,6 +60,7 @@ class Worker:
                 vectors=o["vectors"], start={k: iso.decode(v) for k, v in o["start"].items()},
                 extracted=o["extracted"], log_categories=o.get("log_categories"),
                 feedthrough=o.get("feedthrough"), recording=o.get("recording", "toolbox"),
+                input_derivatives=o.get("input_derivatives", False),
                 **o.get("cvode", {}))
             self.layout = iso.Layout(blk.inputs, blk.outputs)
             self.head, self.ctl, self.msg, self.areas = self.layout.views(self.buf)

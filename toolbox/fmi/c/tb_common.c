@@ -20,6 +20,12 @@ __attribute__((weak)) int model_event(Inst *in) { (void)in; return 0; }
 __attribute__((weak)) int model_step_event(Inst *in) { (void)in; return 0; }
 __attribute__((weak)) int model_me_fault(Inst *in, int call) { (void)in; (void)call; return 0; }
 __attribute__((weak)) int model_do_step(Inst *in, double h) { (void)in; (void)h; return TB_NO_STEP; }
+
+double tb_input_derivative(const Inst *in, unsigned vr) {
+    for (size_t k = 0; k < in->n_der; k++)
+        if (in->der_vr[k] == vr) return in->der[k];
+    return 0.0;
+}
 __attribute__((weak)) int model_interfaces(void) { return TB_ME | TB_CS; }
 int tb_directional(Inst *in, TbJacobian jac, const unsigned *unknowns, size_t nu,
                    const unsigned *knowns, size_t nk, const double *seed, double *out) {
@@ -178,6 +184,7 @@ static void tb_reset(Inst *in) {
     in->terminate = 0;
     in->outputs_stale = 1;
     in->msg[0] = 0;
+    in->n_der = 0;
 }
 
 /* One model event: discrete update, outputs refreshed. */

@@ -247,12 +247,38 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     if (fabs(t - cc->in.time) > 1e-9 * (1.0 + fabs(t)))
         return fail2(cc, fmi2Error, "fmi2DoStep", "currentCommunicationPoint is not the FMU's time");
     int s = tb_cs_advance(&cc->in, t + h);
+    cc->in.n_der = 0;                 /* input derivatives hold for one step */
     if (s == 1) {
         cc->terminated = 1;
         return fail2(cc, fmi2Discard, "fmi2DoStep", "the model asked to terminate the simulation");
     }
     if (s == TB_DISCARD) return fail2(cc, fmi2Discard, "fmi2DoStep", cc->in.msg);
     return s ? fail2(cc, fmi2Error, "fmi2DoStep", cc->in.msg) : fmi2OK;
+}
+
+/* first derivatives of real inputs for the coming step (a model that
+ * interpolates its inputs reads them with tb_input_derivative) */
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    Comp *cc = (Comp *)c;
+    if (!cc || cc->phase == P_ERROR) return fmi2Error;
+    for (size_t k = 0; k < n; k++) {
+        const TbVar *v = tb_find(vr[k]);
+        if (!v || v->type != T_F64 || v->settable != SET_ANY)
+            return fail2(cc, fmi2Error, "fmi2SetRealInputDerivatives",
+                         "a value reference that is not a real input");
+        if (order[k] != 1)
+            return fail2(cc, fmi2Error, "fmi2SetRealInputDerivatives",
+                         "only first derivatives (order 1) are taken");
+        size_t at = 0;
+        while (at < cc->in.n_der && cc->in.der_vr[at] != vr[k]) at++;
+        if (at == TB_MAX_DER)
+            return fail2(cc, fmi2Error, "fmi2SetRealInputDerivatives", "too many inputs");
+        cc->in.der_vr[at] = vr[k];
+        cc->in.der[at] = value[k];
+        if (at == cc->in.n_der) cc->in.n_der++;
+    }
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {

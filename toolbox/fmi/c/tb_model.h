@@ -38,6 +38,7 @@ enum { TB_MODE_SETUP = 0, TB_MODE_RUN = 1, TB_MODE_CONT = 2, TB_MODE_CONFIG = 3 
 #define TB_BIN_LEN 256
 #define TB_MAX_X 64
 #define TB_MAX_Z 16
+#define TB_MAX_DER 16           /* inputs with a derivative set (fmi2SetRealInputDerivatives) */
 #define TB_TIME_VR 0u           /* the independent variable */
 enum { TB_OK = 0, TB_WARNING = 1, TB_DISCARD = 2, TB_ERROR = 3, TB_NO_STEP = -1 };
 enum { TB_ME = 1, TB_CS = 2 };
@@ -64,7 +65,15 @@ typedef struct Inst {
     int outputs_stale;
     char msg[256];
     char resources[1024];       /* the FMU's resources/ folder, a path ending in '/' */
+    unsigned der_vr[TB_MAX_DER];    /* first derivatives of real inputs over the next step */
+    double der[TB_MAX_DER];
+    size_t n_der;
 } Inst;
+
+/* the first time derivative of real input `vr` set for the coming step (0
+ * when none was set): a co-simulation model that interpolates its inputs
+ * (canInterpolateInputs) uses u(t_c + s) = u + s du */
+double tb_input_derivative(const Inst *in, unsigned vr);
 
 extern const TbVar TB_VARS[];
 extern const size_t TB_NVARS;

@@ -65,6 +65,13 @@ EXAMPLES: dict[str, tuple[str, list[Variable], float, float]] = {
         Variable("y", causality=O, depends_on=("u1", "u2")),
         Variable("c", causality=P, start=-1.0),
     ], 1.0, 0.01),
+    "ramp_lag": ("first-order lag T dy/dt = k u - y interpolating its input", [
+        Variable("u", causality=I, start=0.0, description="input (interpolated with its "
+                 "derivative)"),
+        Variable("y", causality=O, depends_on=()),
+        Variable("T", causality=P, start=1.0, unit="s"),
+        Variable("k", causality=P, start=1.0),
+    ], 10.0, 0.01),
     "msd": ("mass-spring-damper m x'' + c x' + k x = F", [
         Variable("F", causality=I, start=0.0, unit="N", description="applied force"),
         Variable("x", causality=O, unit="m", description="position", depends_on=()),
@@ -111,7 +118,8 @@ def example_spec(name: str) -> FmuSpec:
         raise KeyError(f"no example FMU '{name}'; examples: {', '.join(EXAMPLES)}")
     desc, variables, stop, step = EXAMPLES[name]
     return FmuSpec(name, variables, (_HERE / f"{name}.c").read_text(), description=desc,
-                   stop_time=stop, step_size=step)
+                   stop_time=stop, step_size=step, interpolates_inputs=name == "ramp_lag",
+                   directional=name in ("gain", "sum2"))
 
 
 def build_example(name: str, out_dir, fmi_version: int = 2) -> Path:
