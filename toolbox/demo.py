@@ -409,6 +409,7 @@ def planners_part(out: Path) -> dict:
     and on random spheres across the line: lengths, clearance, failures;
     ``planners.md``."""
     from toolbox.navigation import PlanningError, Sphere, plan_extended, plan_path
+    from toolbox.navigation.clearance import penetrations
     from toolbox.navigation.dissertation import plan_dissertation
     from toolbox.navigation.scenario import load_scenario
     from toolbox.navigation.study import random_sphere_scenarios
@@ -419,12 +420,13 @@ def planners_part(out: Path) -> dict:
         sc = load_scenario(scen / f"{name}.toml")
         for i, st in enumerate(sc.starts):
             cases.append((f"{name} start {i}", st, sc.goal, sc.shapes, sc.spacing, sc.margin,
-                          sc.candidates, sc.ground))
+                          sc.candidates, sc.ground, sc.depths))
     for k, (P, G, C, R, m) in enumerate(random_sphere_scenarios(40, seed=5)):
-        cases.append((f"random {k}", P, G, [Sphere(tuple(C), R)], 1.0, m,
-                      ("over", "beside", "plane"), None))
-    rows = []
-    for label, P, G, shapes, spacing, margin, cands, ground in cases:
+        ball = Sphere(tuple(C), R)
+        cases.append((f"random {k}", P, G, [ball], 1.0, m, ("over", "beside", "plane"), None,
+                      lambda pts, ball=ball: penetrations(pts, [ball], [])))
+    rows, csv = [], ["case,method,x,y,z"]
+    for label, P, G, shapes, spacing, margin, cands, ground, depths in cases:
         row = {"case": label, "straight_m": float(np.linalg.norm(np.asarray(G) - P))}
         diss = [c for c in cands if c in ("over", "beside")] or ["over", "beside"]
         for method, fn in (("proposed", lambda: plan_path(P, G, shapes, spacing=spacing,
@@ -437,8 +439,15 @@ def planners_part(out: Path) -> dict:
                                                               margin=margin))):
             try:
                 path = fn()
+                csv += [f"{label},{method},{w[0]!r},{w[1]!r},{w[2]!r}"
+                        for w in map(lambda q: [float(v) for v in q], path.waypoints)]
+                d = depths(path.waypoints)
+                deepest_body = min(d["bodies"], key=lambda b: b["clearance_m"])
                 row[method] = {"length_m": path.length, "clearance_m": path.clearance,
+                               "body_clearance_m": d["body_clearance_m"],
+                               "deepest_body": deepest_body,
                                "collides": bool(path.clearance < 0),
+                               "hits_body": bool(d["body_clearance_m"] < 0),
                                "choice": {str(k): v for k, v in path.choice.items()},
                                "candidates_m": {str(k): v for k, v in path.candidates.items()}}
             except PlanningError as exc:
@@ -457,16 +466,20 @@ def planners_part(out: Path) -> dict:
              "*proposed*: ours (`method = \"enhanced\"`: every candidate plane and circle, "
              "the safety margin beyond the covers, the extended method's path kept where it is "
              "shorter); *dissertation*: Sec. 2.5.2 as written (the covers are the margin, over "
-             "or beside by the distance rule, the midpoint circle). Lengths in m; clearance to "
-             "the covers in m (negative: the path cuts into a cover). A row marked **longer** "
+             "or beside by the distance rule, the midpoint circle). Lengths in m; clearance "
+             "in m, the smallest signed distance over the whole path, to the covers and, "
+             "after the slash, to the bodies themselves (negative: minus the depth of the "
+             "deepest cut; `summary.json` says where, `planners_paths.csv` holds every "
+             "path). A row marked **longer** "
              "is one where ours is longer than the extended method.", "",
-             "| case | straight | proposed | clearance | dissertation | clearance | extended | "
-             "clearance |", "|---|---|---|---|---|---|---|---|"]
+             "| case | straight | proposed | clearance cover / body | dissertation | "
+             "clearance cover / body | extended | clearance cover / body |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         def cell(m):
             x = r[m]
-            return ("failed", "-") if "failed" in x else (f"{x['length_m']:.2f}",
-                                                          f"{x['clearance_m']:.2f}")
+            return ("failed", "-") if "failed" in x else (
+                f"{x['length_m']:.2f}", f"{x['clearance_m']:.2f} / {x['body_clearance_m']:.2f}")
         cells = " | ".join(" | ".join(cell(m)) for m in methods)
         flag = " **longer**" if r["longer_than_extended"] else ""
         lines.append(f"| {r['case']}{flag} | {r['straight_m']:.2f} | {cells} |")
@@ -500,6 +513,7 @@ def planners_part(out: Path) -> dict:
     lines += ["", "Cases where ours is longer than the extended method: "
               + ", ".join(f"{k} {v['proposed_longer_than_extended']}" for k, v in summary.items())
               + "."]
+    atomic_write(out / "planners_paths.csv", "\n".join(csv) + "\n")
     atomic_write(out / "planners.md", "\n".join(lines) + "\n")
     return {"summary": summary, "table": str(out / "planners.md"),
             "cases": {r["case"]: r for r in rows if r["case"].startswith("fig")}}
@@ -576,7 +590,13 @@ def fidelity_part(out: Path, s: dict) -> str:
         if "failed" in r:
             return "failed"
         went = ", ".join(r["choice"].values()) or "straight"
-        cut = f", cuts {-r['clearance_m']:.2f} m into a cover" if r["clearance_m"] < 0 else ""
+        cut = ""
+        if r["clearance_m"] < 0:
+            cut = f", cuts {-r['clearance_m']:.2f} m into a cover"
+            b = r["deepest_body"]
+            if b["clearance_m"] < 0:
+                cut += (f" and {b['depth_m']:.2f} m into {b['name']} at ("
+                        + ", ".join(f"{v:.1f}" for v in b["at_m"]) + ")")
         return f"{r['length_m']:.1f} m ({went}{cut})"
 
     choice = {k: ", ".join(str(v) for v in plan[k][0]["choice"].values()) or "straight"

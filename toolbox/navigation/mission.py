@@ -36,6 +36,7 @@ from toolbox import config
 from toolbox.core import Master
 from toolbox.files import atomic_write
 from toolbox.errors import ToolboxError
+from toolbox.navigation.clearance import body_distances  # noqa: F401  (importable here too)
 from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import MissionSettings, ScenarioError, load_scenario
 from toolbox.navigation.tracking import MovingObstacles, WaypointSequencer
@@ -280,38 +281,12 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
     return summary
 
 
-def body_distances(body, pos: np.ndarray) -> np.ndarray:
-    """Distance (m) from each point of ``pos`` (N x 3) to the surface of a
-    scenario body (negative inside): a sphere, cylinder, capsule or box."""
-    from toolbox.navigation.geometry import Box, Capsule, Cylinder, Sphere
-
-    pos = np.asarray(pos, float)
-    if isinstance(body, Sphere):
-        return np.linalg.norm(pos - body.c, axis=1) - body.radius
-    if isinstance(body, Capsule):
-        a, b = np.array(body.p0), np.array(body.p1)
-        ab = b - a
-        s = np.clip((pos - a) @ ab / (ab @ ab), 0.0, 1.0)
-        return np.linalg.norm(pos - (a + s[:, None] * ab), axis=1) - body.radius
-    if isinstance(body, Cylinder):
-        base = np.array(body.base_center)
-        dr = np.hypot(pos[:, 0] - base[0], pos[:, 1] - base[1]) - body.radius
-        dz = np.maximum(base[2] - pos[:, 2], pos[:, 2] - (base[2] + body.height))
-        return np.hypot(np.maximum(dr, 0), np.maximum(dz, 0)) + np.minimum(np.maximum(dr, dz), 0)
-    if isinstance(body, Box):
-        lo, hi = np.array(body.lo), np.array(body.hi)
-        out = np.linalg.norm(np.maximum(np.maximum(lo - pos, pos - hi), 0.0), axis=1)
-        inside = np.minimum(pos - lo, hi - pos).min(axis=1)
-        return np.where(inside > 0, -inside, out)
-    return np.array([body.distance(q) for q in pos])      # pragma: no cover
-
-
 def collisions(t: np.ndarray, pos: np.ndarray, sc) -> list[dict]:
     """Every interval in which the vehicle (a sphere of ``sc.uav_radius``)
     overlapped an obstacle, checked at every recorded step: the obstacle,
-    start and end (s) and the deepest overlap (m). The static obstacles are
-    the bodies themselves (boxes, not their covers); moving ones are
-    spheres along their tracks."""
+    start and end (s), the deepest overlap (m) and where and when it was
+    (``at_m``, ``at_s``). The static obstacles are the bodies themselves
+    (boxes, not their covers); moving ones are spheres along their tracks."""
     found = []
     bodies = [(f"obstacle {k} ({type(b).__name__})", body_distances(b, pos))
               for k, b in enumerate(sc.obstacles)]
@@ -321,9 +296,11 @@ def collisions(t: np.ndarray, pos: np.ndarray, sc) -> list[dict]:
     for name, dist in bodies:
         depth = sc.uav_radius - dist
         for a, b in _intervals(t, depth > 0):
-            m = (t >= a) & (t <= b)
+            m = np.flatnonzero((t >= a) & (t <= b))
+            k = m[int(np.argmax(depth[m]))]
             found.append({"obstacle": name, "start_s": a, "end_s": b,
-                          "depth_m": float(depth[m].max())})
+                          "depth_m": float(depth[k]), "at_s": float(t[k]),
+                          "at_m": [float(v) for v in pos[k]]})
     return sorted(found, key=lambda c: c["start_s"])
 
 

@@ -168,16 +168,19 @@ class BoxIndex:
 
 
 def path_clearance(points: np.ndarray, obstacles, index: BoxIndex | None = None) -> float:
-    """Smallest signed distance from the polyline to the obstacles' surfaces
-    (obstacles examined nearest first by their boxes, and only while their
-    box is nearer than the best distance so far)."""
+    """Smallest signed distance from the polyline to the obstacles' surfaces:
+    where it is negative, minus the depth of the deepest penetration
+    (obstacles examined nearest first by their boxes; one whose box the
+    segment misses by more than the best distance so far cannot be nearer,
+    but every one whose box the segment meets is examined, since its
+    signed distance can be anywhere below zero)."""
     obstacles = list(obstacles)
     index = index or BoxIndex(obstacles)
     best = math.inf
     for a, b in zip(points[:-1], points[1:]):
         lb = index.box_distance(a, b)
         for k in np.argsort(lb, kind="stable"):
-            if lb[k] >= best:
+            if lb[k] > 0 and lb[k] >= best:
                 break
             best = min(best, obstacles[k].segment_distance(a, b))
     return best

@@ -129,6 +129,20 @@ class Scenario:
     #: per shape the planner sees: (its obstacle's index, "name (type)", cover kind or None)
     owners: list = field(default_factory=list)
 
+    def depths(self, points) -> dict:
+        """The path ``points`` against every body and every cover of a box
+        (:func:`toolbox.navigation.clearance.penetrations`): clearance,
+        depth and where, each named."""
+        from toolbox.navigation.clearance import penetrations
+
+        label = {i: lab for i, lab, _ in self.owners}
+        covers = [(s, f"cover of {label[i]}") for s, (i, _, kind) in zip(self.shapes,
+                                                                         self.owners)
+                  if kind is not None]
+        return penetrations(points, self.obstacles, [s for s, _ in covers],
+                            [label.get(i, f"{i}") for i in range(len(self.obstacles))],
+                            [n for _, n in covers])
+
 
 def load_scenario(file) -> Scenario:
     """Read and check a scenario file (a path, or a packaged scenario's name

@@ -2,7 +2,10 @@
 
 Writes ``waypoints.csv`` (a ``start`` index column, then ``t`` when timed,
 ``x, y, z`` in m), ``summary.json`` (per start: path length, straight-line
-length, the choice per obstacle with every candidate's length, clearance,
+length, the choice per obstacle with every candidate's length, clearance
+to the covers the planner saw, and the path against every body and every
+cover of a box: its smallest signed distance over the whole path (minus the
+depth where it cuts in) and where (:mod:`toolbox.navigation.clearance`),
 the method (``enhanced`` or ``dissertation``), Sec. 2.5.2's two distances
 (dissertation), the extended method's length it was compared with
 (enhanced), planning time, waits and conflicts) and ``paths.png``, a 3D plot with the
@@ -129,6 +132,7 @@ def plan_scenario(file, out, progress=False, method: str | None = None) -> dict:
                "margin_m": sc.margin if method == "enhanced" else 0.0,
                "obstacles": [type(s).__name__ for s in sc.shapes], "paths": []}
     for s, p in zip(sc.starts, paths):
+        depth = sc.depths(p.waypoints)
         summary["paths"].append({
             "start_m": s.tolist(), "goal_m": sc.goal.tolist(),
             "path_length_m": p.length,
@@ -136,6 +140,10 @@ def plan_scenario(file, out, progress=False, method: str | None = None) -> dict:
             "choice": {str(k): v for k, v in p.choice.items()},
             "candidate_lengths_m": {str(k): v for k, v in p.candidates.items()},
             "clearance_m": p.clearance if np.isfinite(p.clearance) else None,
+            # the deepest cut (or the nearest pass) into every body and cover, and where
+            "body_clearance_m": _finite(depth["body_clearance_m"]),
+            "cover_clearance_m": _finite(depth["cover_clearance_m"]),
+            "bodies": depth["bodies"], "covers": depth["covers"],
             "sec_2_5_2_rule": {str(k): v for k, v in p.rule.items()} or None,
             "extended_method_m": p.baseline_m,
             "planning_time_s": p.planning_time,
@@ -151,6 +159,10 @@ def plan_scenario(file, out, progress=False, method: str | None = None) -> dict:
     bar.update()
     bar.close()
     return summary
+
+
+def _finite(x):
+    return float(x) if np.isfinite(x) else None
 
 
 def equal_axes(ax, pts: np.ndarray, pad: float = 5.0) -> None:
