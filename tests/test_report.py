@@ -165,3 +165,20 @@ print("ok")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=300)
     assert run.stdout.strip() == "ok", run.stdout + run.stderr
+
+
+def test_figures_come_in_the_order_of_their_numbers(tmp_path):
+    """The demo's figures in the dissertation's order: fig2_2 before
+    fig2_10, chapter 2 before chapter 4."""
+    from toolbox.report import figure, save
+    from toolbox.report_html import write_index
+
+    for name in ("fig4_4_terms", "fig2_10_gap", "fig2_2b_methods", "fig4_11_three_starts",
+                 "fig2_1_limit_cycles"):
+        fig = figure(figsize=(1, 1))
+        fig.add_subplot(1, 1, 1)
+        save(fig, tmp_path / f"{name}.png")
+    page = write_index(tmp_path, "order").read_text()
+    shown = re.findall(r"<figcaption>([^<]+)</figcaption>", page)
+    assert shown == ["fig2_1_limit_cycles.png", "fig2_2b_methods.png", "fig2_10_gap.png",
+                     "fig4_4_terms.png", "fig4_11_three_starts.png"]

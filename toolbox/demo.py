@@ -13,10 +13,13 @@ Figs. 4.12-4.13), ``mission_fig4_18/`` and ``mission_fig4_18_cruise/``. Then:
 2. the quad-rotor of chapter 3: hover trim and exact linearisation, then
    the same 10 s open-loop flight (time-varying rotor thrusts) through the
    CasADi block and through its exported FMI 2.0 FMU, compared;
-3. the nine-module fuzzy controller of chapter 4 on the quad-rotor: the
-   ascending and descending steps of Figs. 4.5 to 4.10, with overshoot and
-   settling time per axis and the plots of the dissertation (3D trace,
-   velocity and position per axis);
+3. the nine-module fuzzy controller of chapter 4: its module's terms
+   (Fig. 4.4, ``fig4_4_terms.png``) and rule base (Table 4.1,
+   ``table4_1.md``), and on the quad-rotor the ascending and descending
+   steps of Figs. 4.5 to 4.10 (``fig4_5_4_7_ascending.png``,
+   ``fig4_8_4_10_descending.png``), with overshoot and settling time per
+   axis and the plots of the dissertation (3D trace, velocity and position
+   per axis);
 4. the comparison of the fuzzy controller against PID and LQR
    (``toolbox study compare --tuned``) in ``compare/``, and a Monte Carlo
    robustness study of 100 flights per controller in ``montecarlo/``: the design-rule
@@ -135,6 +138,7 @@ def _run(out: Path, done=lambda n=1: None) -> dict:
     summary["limit_cycles"] = limit_cycle_part(out, figs)
     summary["quadrotor"] = quadrotor_part(out, figs)
     done()
+    summary["fuzzy_module"] = fig4_4_part(out, figs)
     summary["fuzzy_steps"] = fuzzy_part(out, figs)
     done()
     from toolbox.analysis.studies import compare_study
@@ -680,6 +684,13 @@ def fidelity_part(out: Path, s: dict) -> str:
          f"({con.get('obstacle_point', [float('nan')] * 2)[0]:.1f}, "
          f"{con.get('obstacle_point', [float('nan')] * 2)[1]:.1f}), rule "
          f"'{con.get('rule', '-')}'", "prediction on chosen traffic"),
+        ("Fig. 4.4, Table 4.1", "seven triangular sets on each input and the output; the "
+         "49 rules", "a drawing; the table",
+         "(the same module)",
+         f"`fig4_4_terms.png`: {s['fuzzy_module']['variables']} variables of "
+         f"{', '.join(map(str, s['fuzzy_module']['terms_per_variable']))} terms; "
+         f"`table4_1.md`: {s['fuzzy_module']['rules']} rules, the published table cell for "
+         "cell", "the text's module"),
         ("Figs. 4.5-4.7", "ascending 3D step: overshoot, axes arrive together",
          "none; together", "(no planning)",
          f"{max(a['overshoot_of_target_percent'] for a in asc['axes'].values()):.2f} %; settling "
@@ -704,7 +715,10 @@ def fidelity_part(out: Path, s: dict) -> str:
                    f" (spheres) against {m[f'fig4_11_start{i}_stop']['speed_variation']:.3f} "
                    f"(stop), arrival {m[f'fig4_11_start{i}']['arrival_time_s']:.1f} s against "
                    f"{m[f'fig4_11_start{i}_stop']['arrival_time_s'] or float('nan'):.1f} s"
-                   for i in range(3)), "prediction"),
+                   for i in range(3)) + "; Fig. 4.13 (stop-and-go velocities) "
+         "`mission_fig4_11_stop_0/mission_time.png`, Fig. 4.15 (the spheres' flights) "
+         "`mission_fig4_11_0/mission_3d.png` (and `_1`, `_2`), Fig. 4.17 (their "
+         "velocities) `mission_fig4_11_0/mission_time.png`", "prediction"),
         ("Figs. 4.12 and 4.16", "enlarged: stop-and-go throttles down at every waypoint; "
          "the spheres pass them less closely", "no number (two drawings)", tracking,
          f"closest approach to the waypoints (median) {enl_stop['median_m']:.3f} m (stop) "
@@ -809,6 +823,28 @@ def quadrotor_part(out: Path, figs: list) -> dict:
     }
 
 
+def fig4_4_part(out: Path, figs: list) -> dict:
+    """Fig. 4.4 (the module's inputs' and output's terms, drawn from the
+    seed's FuzzySystem as any fuzzy system is) and Table 4.1 (its rule base
+    as Markdown, from the rules themselves)."""
+    from toolbox.control.fuzzy.figures import draw_terms, rule_grid, rules_markdown
+    from toolbox.control.fuzzy.module import seed_system
+
+    system = seed_system()
+    fig = draw_terms(system)
+    fig.suptitle("Fig. 4.4: the fuzzy module's memberships, inputs e, de and output u "
+                 "(normalised universes)", fontsize=10)
+    figs.append((fig, out / "fig4_4_terms.png"))
+    text = rules_markdown(system).replace(f"# {system.name}: rules",
+                                          "# Table 4.1: the rule base of every module", 1)
+    atomic_write(out / "table4_1.md", text)
+    _, _, _, rows = rule_grid(system, 0)
+    return {"figure": str(out / "fig4_4_terms.png"), "table": str(out / "table4_1.md"),
+            "variables": len(system.inputs) + len(system.outputs),
+            "terms_per_variable": [len(v.terms) for v in (*system.inputs, *system.outputs)],
+            "rules": sum(len(b.rules) for b in system.blocks), "table_rows": rows}
+
+
 def fuzzy_part(out: Path, figs: list) -> dict:
     """The fuzzy controller's ascending and descending steps (Figs. 4.5-4.10)."""
     from toolbox.analysis.metrics import step_metrics
@@ -858,5 +894,8 @@ def fuzzy_part(out: Path, figs: list) -> dict:
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7)
         fig.subplots_adjust(left=0.03, right=0.98, bottom=0.15, wspace=0.35)
-        figs.append((fig, out / f"fuzzy_{label}.png"))
+        name = "fig4_5_4_7_ascending" if label == "ascending" else "fig4_8_4_10_descending"
+        fig.suptitle(f"Figs. {'4.5-4.7' if label == 'ascending' else '4.8-4.10'}: the fuzzy "
+                     f"controller's {label} step", fontsize=10)
+        figs.append((fig, out / f"{name}.png"))
     return summary

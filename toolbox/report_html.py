@@ -139,6 +139,15 @@ def _settings(summary: dict) -> list[tuple[str, str]]:
     return out[:40]
 
 
+def _natural(p: Path):
+    """Names in their numbers' order: ``fig2_2`` before ``fig2_10``, so
+    the demo's figures and tables come in the dissertation's order."""
+    import re
+
+    return [(0, int(t), "") if t.isdigit() else (1, 0, t)
+            for t in re.split(r"(\d+)", str(p).lower())]
+
+
 def write_index(folder, title: str | None = None, name: str | None = None) -> Path:
     """Write ``folder/index.html`` from what the folder holds (module docs):
     titled ``title``, else the summary's title or study, else ``name`` (the
@@ -154,14 +163,16 @@ def write_index(folder, title: str | None = None, name: str | None = None) -> Pa
     if not isinstance(summary, dict):
         summary = {}
     title = title or summary.get("title") or summary.get("study") or name or folder.name
-    reports = sorted(p.parent for p in folder.glob("*/**/index.html") if p.parent != folder)
+    reports = sorted((p.parent for p in folder.glob("*/**/index.html") if p.parent != folder),
+                     key=_natural)
     reports = [r for r in reports if not any(o in r.parents for o in reports if o != r)]
 
     def own(p: Path) -> bool:
         return not any(r in p.parents for r in reports)
 
-    files = sorted(p for p in folder.rglob("*") if p.is_file() and own(p)
-                   and p.name != "index.html" and not p.name.startswith("."))
+    files = sorted((p for p in folder.rglob("*") if p.is_file() and own(p)
+                    and p.name != "index.html" and not p.name.startswith(".")),
+                   key=_natural)
     status, bad = _status(summary)
     from toolbox import __version__
 

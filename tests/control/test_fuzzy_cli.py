@@ -184,3 +184,31 @@ def test_a_mistake_is_one_line_and_writes_nothing(tmp_path, capsys, args, says):
     err = capsys.readouterr().err
     assert says in err and len(err.strip().splitlines()) == 1, err
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_the_demo_writes_fig_4_4_and_table_4_1(tmp_path):
+    """Fig. 4.4: three panels (e, de, u), seven sets each, named NB..PB at
+    the peaks -1, -2/3, ..., 1 of the normalised universes; Table 4.1 as
+    Markdown: the published table, cell for cell."""
+    from toolbox.demo import fig4_4_part
+    from toolbox.report import save
+
+    figs = []
+    part = fig4_4_part(tmp_path, figs)
+    (fig, path), = figs
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title().split()[1] for ax in panels] == ["e", "de", "u"]
+    for ax in panels:
+        names = [t.get_text() for t in ax.texts]
+        assert names == ["NB", "NM", "NS", "ZO", "PS", "PM", "PB"]
+        np.testing.assert_allclose([t.xy[0] for t in ax.texts], np.arange(-3, 4) / 3,
+                                   atol=1e-12)
+        assert len(ax.lines) == 7
+    save(fig, path)
+    assert path.stat().st_size > 10_000
+    text = (tmp_path / "table4_1.md").read_text()
+    rows = [line.strip("|").split("|") for line in text.splitlines()
+            if line.startswith("| N") or line.startswith("| Z") or line.startswith("| P")]
+    assert [[c.strip() for c in r[1:]] for r in rows] == \
+        [r.split() for r in TABLE_4_1.strip().splitlines()]
+    assert part["rules"] == 49

@@ -38,7 +38,9 @@ def term_curves(variable, points: int = 801):
                    f"[{lo:g}, {hi:g}]; give it a range with lo < hi")
     x = [np.linspace(lo, hi, points)]
     for t in sets.values():
-        b = np.asarray([v for v in t.breaks() if math.isfinite(v) and lo <= v <= hi], float)
+        knots = [e for seg in (t.segments() or ()) for e in seg[:2]]   # piecewise-linear terms
+        b = np.asarray([v for v in [*t.breaks(), *knots] if math.isfinite(v) and lo <= v <= hi],
+                       float)
         x.append(b)
     x = np.unique(np.concatenate(x))
     with np.errstate(all="ignore"):
