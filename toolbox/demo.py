@@ -336,7 +336,8 @@ def mission_part(out: Path) -> dict:
     keep = ("mode", "reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
             "waypoint_miss_median_m", "waypoint_miss_max_m", "min_separation_m", "speed_mean_m_s", "speed_variation", "speed_cruise_m_s",
             "speed_ripple", "wait_intervals_s", "waits", "planned_waits", "collisions",
-            "planner_method", "real_time_factor")
+            "planner_method", "real_time_factor", "target_moves",
+            "speed_when_moving_on_max_m_s")
     return {k: {q: getattr(v, q) for q in keep} for k, v in res.items()}
 
 
@@ -715,7 +716,12 @@ def fidelity_part(out: Path, s: dict) -> str:
                    f" (spheres) against {m[f'fig4_11_start{i}_stop']['speed_variation']:.3f} "
                    f"(stop), arrival {m[f'fig4_11_start{i}']['arrival_time_s']:.1f} s against "
                    f"{m[f'fig4_11_start{i}_stop']['arrival_time_s'] or float('nan'):.1f} s"
-                   for i in range(3)) + "; Fig. 4.13 (stop-and-go velocities) "
+                   for i in range(3)) + "; stop-and-go stops at every waypoint: "
+         + ", ".join(f"{m[f'fig4_11_start{i}_stop']['target_moves']} stops at most "
+                     f"{m[f'fig4_11_start{i}_stop']['speed_when_moving_on_max_m_s'] or 0:.3f} "
+                     "m/s" for i in range(3))
+         + " when the target moves on (Sec. 4.4: below 0.02 m/s for 0.5 s)"
+         + "; Fig. 4.13 (stop-and-go velocities) "
          "`mission_fig4_11_stop_0/mission_time.png`, Fig. 4.15 (the spheres' flights) "
          "`mission_fig4_11_0/mission_3d.png` (and `_1`, `_2`), Fig. 4.17 (their "
          "velocities) `mission_fig4_11_0/mission_time.png`", "prediction"),

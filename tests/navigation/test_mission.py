@@ -25,11 +25,17 @@ def test_acceptance_spheres_switch_on_entry_and_stop_mode_waits():
     idx = run_block(seq, {"pos": pos}, dt=0.1)["index"]
     # the target moves on as soon as the vehicle is within 3 m of it
     assert idx[xs.tolist().index(6.5)] == 1 and idx[xs.tolist().index(7.5)] == 2
+    # stop mode (Sec. 4.4's stop-and-go): passing a waypoint at speed does not
+    # move the target on; stopping there (slower than 0.02 m/s) for the dwell does
     stop = WaypointSequencer("s", wp, radius=3.0, mode="stop", stop_tolerance=0.3,
-                             sample_period=None)
-    idx = run_block(stop, {"pos": pos}, dt=0.1)["index"]
-    assert idx[xs.tolist().index(9.5)] == 1 and idx[xs.tolist().index(10.0)] == 2
-    assert idx.max() == 3
+                             stop_speed=0.02, dwell=0.5, sample_period=None)
+    vel = np.tile([5.0, 0.0, 0.0], (len(xs), 1))
+    idx = run_block(stop, {"pos": pos, "vel": vel}, dt=0.1)["index"]
+    assert idx.max() == 1                               # flown through, never stopped
+    at = np.repeat(wp[1:2], 12, axis=0)                 # 1.2 s at rest on waypoint 1
+    idx = run_block(stop, {"pos": at, "vel": np.zeros_like(at)}, dt=0.1)["index"]
+    # moved on after 0.5 s stopped: five advances of 0.1 s, seen at the next output
+    assert list(idx[:5]) == [1] * 5 and idx[5] == 2 and idx[-1] == 2
 
 
 def test_the_sequencer_holds_for_crossing_traffic_and_not_for_traffic_behind():
@@ -62,10 +68,20 @@ def test_fig_4_11_every_start_reaches_the_goal_outside_the_cover(fig4_11_runs):
         assert s.tracking_error_max_m < 2.0
 
 
-def test_acceptance_spheres_beat_stop_and_go(fig4_11_runs):
+def test_acceptance_spheres_beat_stop_and_go(fig4_11_runs, tmp_path):
+    """Stop-and-go stops at every waypoint (below 0.02 m/s before the target
+    moves on, Sec. 4.4); the spheres keep their speed, and arrive sooner."""
+    from toolbox.core import Result
+
     spheres = fig4_11_runs[0]
-    stop = run_mission(FIG4_11, start_index=0, mode="stop", stop_time=900.0, jit=False)
+    stop = run_mission(FIG4_11, start_index=0, mode="stop", stop_time=1500.0, jit=False,
+                       out=tmp_path / "stop")
     assert stop.reached
+    res = Result.load(tmp_path / "stop" / "trajectory.csv")
+    v = np.linalg.norm(res["plant.vel"], axis=1)
+    switch = np.flatnonzero(np.any(np.diff(res["seq.ref"], axis=0) != 0, axis=1))
+    assert len(switch) > 50
+    assert max(v[k] for k in switch) < 0.02            # stopped at each, when it moved on
     assert spheres.speed_variation < 0.5 * stop.speed_variation
     assert spheres.arrival_time_s < 0.5 * stop.arrival_time_s
 
@@ -246,7 +262,8 @@ def test_a_static_mission_fuses_whole_with_the_same_flight():
             assert fused[s].dtype == ref[s].dtype, s
             np.testing.assert_allclose(fused[s].astype(float), ref[s].astype(float),
                                        rtol=0, atol=1e-9, err_msg=s)
-        assert fused["seq.index"][-1] > 5          # it moved on through the waypoints
+        # it moved on through the waypoints (stopping at each, in stop mode)
+        assert fused["seq.index"][-1] > (5 if mode == "spheres" else 2)
 
 
 def test_the_mission_command_flies_fused_with_its_arrival_check(monkeypatch):

@@ -96,7 +96,8 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
     plant_block = make_plant(plant, kind.build(), substeps=10, step=T, jit=jit,
                              x0=dict(zip("xyz", map(float, start))))
     seq = WaypointSequencer("seq", path.waypoints, radius=cfg.radius, mode=cfg.mode,
-                            stop_tolerance=cfg.stop_tolerance, moving=sc.moving,
+                            stop_tolerance=cfg.stop_tolerance, stop_speed=cfg.stop_speed,
+                            dwell=cfg.stop_dwell, moving=sc.moving,
                             speed=cfg.cruise_speed, uav_radius=sc.uav_radius,
                             margin=sc.margin, sample_period=5 * T,
                             horizon=sc.horizon if sc.horizon is not None else 15.0,
@@ -107,11 +108,21 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
                     measure={s: s for s in kind.measured}, actuate={i: i for i in kind.inputs},
                     inputs={"ctrl.ref": (seq, "ref")})
     d.connect("plant.pos", "seq.pos")
+    if cfg.mode == "stop":
+        d.connect("plant.vel", "seq.vel")
     if sc.moving:
         d.add(MovingObstacles("traffic", sc.moving, sample_period=seq.sample_period))
         d.connect("traffic.pos", "seq.obstacles_pos")
         d.connect("traffic.vel", "seq.obstacles_vel")
     return d, path, T
+
+
+def _moving_on(res, speed) -> dict:
+    """How often the target moved on, and the speed (m/s) at those samples."""
+    ref = np.asarray(res["seq.ref"], float)
+    k = np.flatnonzero(np.any(np.diff(ref, axis=0) != 0, axis=1))
+    return {"target_moves": int(len(k)),
+            "speed_when_moving_on_max_m_s": float(speed[k].max()) if len(k) else None}
 
 
 def _polyline_distances(P, pts):
@@ -177,6 +188,10 @@ class MissionResult:
     status: str
     wall_s: float = 0.0
     real_time_factor: float | None = None
+    #: every time the target moved on to the next waypoint: how many, and the
+    #: vehicle's largest speed at those moments (stop mode: below stop_speed)
+    target_moves: int = 0
+    speed_when_moving_on_max_m_s: float | None = None
 
 
 def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
@@ -274,7 +289,8 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         max_saturation_N=float(np.abs(res["plant.saturation"]).max()),
         collisions=collisions(t, pos, sc),
         simulated_s=float(t[-1]), status=res.status, wall_s=wall,
-        real_time_factor=float(t[-1] / wall) if wall > 0 else None)
+        real_time_factor=float(t[-1] / wall) if wall > 0 else None,
+        **_moving_on(res, speed))
     if out is not None:
         with output_folder(out) as folder:
             _write(folder, sc, path, res, summary)

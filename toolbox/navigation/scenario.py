@@ -52,6 +52,10 @@ class MissionSettings:
     mode: str = dataclass_field(default="spheres", metadata={"choices": MODES})
     stop_tolerance: float = setting(0.3, "m", "how close 'stop' mode comes to each waypoint",
                                     gt=0)
+    stop_speed: float = setting(0.02, "m/s", "'stop' mode: slower than this counts as stopped",
+                                gt=0)
+    stop_dwell: float = setting(0.5, "s", "'stop' mode: how long the vehicle stays stopped "
+                                "at each waypoint", gt=0, max=60.0)
     stop_time: float = setting(300.0, "s", "the longest the mission may take", gt=0,
                                max=36000.0)
     arrival_radius: float = setting(1.0, "m", "within this of the goal counts as arrived", gt=0)

@@ -5,9 +5,10 @@
 - ``mode="spheres"``: the current target moves to the next waypoint as soon
   as the vehicle enters the acceptance sphere of radius ``radius`` around
   the current one (Fig. 4.14), so the vehicle keeps its speed;
-- ``mode="stop"``: the baseline of Figs. 4.12 and 4.13, the target moves on
-  only when the vehicle has come within ``stop_tolerance`` of the waypoint,
-  so it slows down at every waypoint;
+- ``mode="stop"``: the baseline of Figs. 4.12 and 4.13 (Sec. 4.4: the
+  vehicle "repeats stop-and-go"), the target moves on only when the vehicle
+  has stopped at the waypoint: within ``stop_tolerance`` of it, slower than
+  ``stop_speed``, for ``dwell`` seconds (its ``vel`` input);
 - ``mode="cruise"``: the target is a point moving along the path at
   ``cruise_speed`` (m/s), never more than ``lead`` metres (along the path)
   ahead of the vehicle, so the vehicle flies at that speed with no ripple at
@@ -85,7 +86,7 @@ class WaypointSequencer(Block):
                  speed: float = 1.0, uav_radius: float = 0.5, margin: float = 0.5,
                  horizon: float = 15.0, release_extra: float = 1.0,
                  sample_period: float = 0.05, lead: float | None = None,
-                 replan: dict | None = None):
+                 replan: dict | None = None, stop_speed: float = 0.02, dwell: float = 0.5):
         wp = np.asarray(waypoints, dtype=float)
         if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) < 1 or not np.all(np.isfinite(wp)):
             raise ConfigurationError(f"sequencer '{name}': waypoints must be an (N, 3) array "
@@ -103,6 +104,7 @@ class WaypointSequencer(Block):
         self.replans = []                # (time, waypoints) of the in-flight re-plans
         self.holds = []                  # (time, Contact) that started each hold
         self.radius, self.mode, self.tol = float(radius), mode, float(stop_tolerance)
+        self.stop_speed, self.dwell_time = float(stop_speed), float(dwell)
         self.moving = list(moving)
         self.speed, self.rp, self.margin, self.horizon = speed, uav_radius, margin, horizon
         self.release_extra = float(release_extra)
@@ -112,6 +114,8 @@ class WaypointSequencer(Block):
         self.lead = float(lead) if lead is not None else max(2 * self.radius, 6.0 * speed)
         n = max(1, len(self.moving))
         ins = [Port("pos", (3,), "m", "vehicle position")]
+        if mode == "stop":
+            ins.append(Port("vel", (3,), "m/s", "vehicle velocity (stopped at a waypoint?)"))
         if self.moving:
             ins += [Port("obstacles_pos", (n, 3), "m"), Port("obstacles_vel", (n, 3), "m/s")]
         self.inputs = tuple(ins)
@@ -128,6 +132,7 @@ class WaypointSequencer(Block):
         self._last_replan = -math.inf
         self.k = 1 if len(self.waypoints) > 1 else 0
         self.hold_at = None
+        self.dwell = 0.0            # stop: how long the vehicle has been stopped there, s
         self.s_ref = 0.0            # cruise: the target's arc length, m
         self.s_veh = 0.0            # cruise: the vehicle's, projected on the path
 
@@ -215,7 +220,9 @@ class WaypointSequencer(Block):
 
     def _next_index(self, p) -> int:
         k, last = self.k, len(self.waypoints) - 1
-        reach = self.tol if self.mode == "stop" else self.radius
+        if self.mode == "stop":         # moves on at an advance, after the dwell
+            return k
+        reach = self.radius
         while k < last and np.linalg.norm(p - self.waypoints[k]) < reach:
             k += 1
         return k
@@ -293,6 +300,8 @@ class WaypointSequencer(Block):
                 k = k + ca.logic_and(k < last, dist(pos, at(k)) < reach)
             return k
 
+        if self.mode == "stop":
+            return self._stop_piece(at, dist, W, last)
         k0 = np.array([1.0 if last > 0 else 0.0])
 
         def both(x, u, p, t, w, dt):
@@ -311,6 +320,39 @@ class WaypointSequencer(Block):
 
         return Piece(k0, np.zeros(0), output, advance, both=both, set_state=set_state)
 
+    def _stop_piece(self, at, dist, W, last):
+        """Stop mode as loop fusion sees it: the state (the waypoint index,
+        the time stopped there), the rule of :meth:`_stopped` in CasADi."""
+        import casadi as ca
+
+        from toolbox.core.fusion import Piece
+
+        x0 = np.array([1.0 if last > 0 else 0.0, 0.0])
+        tol, vstop, dwell = self.tol, self.stop_speed, self.dwell_time
+
+        def both(x, u, p, t, w, dt):
+            k, stopped = x[0], x[1]
+            v = u["vel"]
+            here = ca.logic_and(dist(u["pos"], at(k)) < tol,
+                                ca.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) < vstop)
+            s1 = ca.if_else(here, stopped + dt, 0.0)
+            move = ca.logic_and(s1 >= dwell - 1e-9, k < last)
+            nxt = ca.vertcat(k + move, ca.if_else(move, 0.0, s1))
+            done = ca.logic_and(k == last, dist(u["pos"], W[last, :].T) < self.radius)
+            return {"ref": at(k), "index": k, "holding": 0 * k, "done": done}, nxt
+
+        def output(x, u, p, t, w):
+            return both(x, u, p, t, w, 0.0)[0]
+
+        def advance(x, u, p, t, w, dt):
+            return both(x, u, p, t, w, dt)[1]
+
+        def set_state(x):
+            self.k = int(round(float(x[0])))
+            self.dwell = float(x[1])
+
+        return Piece(x0, np.zeros(0), output, advance, both=both, set_state=set_state)
+
     def _output(self, t, u):
         p, k, hold, _, _ = self._decide(u)
         if hold is not None:
@@ -324,8 +366,24 @@ class WaypointSequencer(Block):
         return {"ref": ref.copy(), "index": int(k), "holding": hold is not None,
                 "done": bool(done)}
 
+    def _stopped(self, p, v, dt: float) -> None:
+        """Stop mode at an advance over ``dt``: the time stopped at the
+        waypoint grows by ``dt`` (or starts again), and after ``dwell`` the
+        target moves on."""
+        w = self.waypoints[self.k]
+        d, speed = p - w, np.asarray(v, float)
+        here = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) < self.tol and \
+            math.sqrt(speed[0] * speed[0] + speed[1] * speed[1] + speed[2] * speed[2]) \
+            < self.stop_speed
+        self.dwell = self.dwell + dt if here else 0.0
+        if self.dwell >= self.dwell_time - 1e-9 and self.k < len(self.waypoints) - 1:
+            self.k += 1
+            self.dwell = 0.0
+
     def _advance(self, t, dt, u):
         p, self.k, hold, s_next, contact = self._decide(u)
+        if self.mode == "stop" and hold is None:
+            self._stopped(p, u["vel"], dt)
         if hold is not None and self.hold_at is None:
             self.holds.append((float(t), contact))
         if self.replan and self.moving and hold is None and t - self._last_replan >= 1.0 \

@@ -205,6 +205,7 @@ def draw_terms(system: FuzzySystem, points: int = 801):
         role = "input" if v in system.inputs else "output"
         ax.set_title(f"{role} {v.name} [{v.lo:g}, {v.hi:g}]", fontsize=9)
         ax.set_ylabel("membership")
+        ax.set_xlabel(v.name)
         ax.grid(alpha=0.3)
     for ax in axes[len(variables):]:
         ax.set_visible(False)
