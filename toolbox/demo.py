@@ -577,6 +577,10 @@ def fidelity_part(out: Path, s: dict) -> str:
     c211 = next(iter(p211["candidate_lengths_m"].values()))
     p217 = _json.loads((out / "plan" / "fig2_17" / "summary.json").read_text())["paths"][0]
     con = p217["conflicts"][0] if p217["conflicts"] else {}
+    p217r = _json.loads((out / "plan" / "fig2_17_right" / "summary.json").read_text())["paths"][0]
+    con_r = p217r["conflicts"][0] if p217r["conflicts"] else {}
+    right_min_y = float(np.genfromtxt(out / "plan" / "fig2_17_right" / "waypoints.csv",
+                                      delimiter=",", names=True)["y"].min())
     w418 = m["fig4_18"]["waits"][0] if m["fig4_18"]["waits"] else None
     asc, desc = f["ascending"], f["descending"]
     lengths_212 = ", ".join(f"{p['length_m']:.1f}" for p in plan["fig2_12"])
@@ -612,14 +616,18 @@ def fidelity_part(out: Path, s: dict) -> str:
     dc211 = next(iter(d211.get("candidates_m", {}).values()), {})
     static = "(planned here for static covers only; the rules of the air run in ours)"
     tracking = "(a tracking figure: flown on our plan)"
-    fitted = "by construction: the building is fitted to these two lengths"
+    over_res = c211.get("over", float("nan")) - 82.43
+    beside_res = c211.get("beside", float("nan")) - 89.1
+    fitted = (f"fitted: the box's five parameters to the two published lengths (residual "
+              f"{over_res:+.2f} m over, {beside_res:+.2f} m beside, with today's planner)")
+    kept_ext = sum(1 for p in plan["fig2_12"] if "extended" in p["choice"].values())
     rows = [
         ("Fig. 2.1, Eq. 2.10", "trajectories from inside and outside wind onto the cycle, "
          "cw (s = +1) and ccw (s = -1)", "both senses, every start", "(the same field)",
          f"after 12 time units at most {max(v['largest_distance_from_the_cycle_after_12'] for v in lc.values()):.1e}"
          f" from r = 1; turning {lc['cw']['mean_angular_rate_rad_per_unit_time']:+.3f} (cw) "
          f"and {lc['ccw']['mean_angular_rate_rad_per_unit_time']:+.3f} (ccw) rad per unit "
-         "time", "prediction"),
+         "time", "predicted"),
         ("Fig. 2.2(b), Sec. 2.2", "the rightmost aircraft avoids buildings A, B and C on "
          "the way to the destination", "a drawing: all three avoided",
          diss("fig2_2b start 0"),
@@ -630,25 +638,26 @@ def fidelity_part(out: Path, s: dict) -> str:
          f" m); ray tracing {lengths('fig2_2b start 0')[0]} (clearance "
          f"{pc['fig2_2b start 0']['proposed'].get('clearance_m', float('nan')):.2f} m, margin "
          f"{s['figures']['fig2_2b']['margin_m']:g} m); `fig2_2b_methods.png`",
-         "prediction on chosen towers"),
+         "predicted (on towers we placed)"),
         ("Fig. 2.3, Sec. 2.3", "the extended method: the 2D plan A to B lifted by the angle "
          "Psi to C", "a drawing", "-",
          f"the 3D track's horizontal projection equals the 2D plan to "
          f"{s['figures']['fig2_3']['extended']['track_vs_2d_plan_m']:.1e} m; it ends at "
          f"z = {s['figures']['fig2_3']['extended']['end_altitude_m']:.2f} m (the goal's 70 m); "
-         "`fig2_3_extended.png`", "by construction (the method)"),
+         "`fig2_3_extended.png`", "designed (the method lifts the 2D plan: equal by "
+         "construction)"),
         ("Fig. 2.4, Sec. 2.4", "the extended method's beside path at mid-height is "
          "unsuitable; many paths are possible", "no number (a drawing)",
          diss("fig2_4 start 0"),
          f"extended (beside) {lengths('fig2_4 start 0')[1]}; ray tracing "
          f"{lengths('fig2_4 start 0')[0]} going {choice['fig2_4']}",
-         "prediction on a chosen sphere"),
+         "predicted (on a sphere we placed)"),
         ("Fig. 2.5, Sec. 2.4", "(a) the extended method goes round the side; (b) going "
          "over may be better", "no number (a drawing)", diss("fig2_5 start 0"),
          f"ray tracing {lengths('fig2_5 start 0')[0]} going {choice['fig2_5']} (the roof "
          "1 m above the line) against the extended method's side path "
          f"{lengths('fig2_5 start 0')[1]}; `fig2_5_methods.png`",
-         "prediction on a chosen building"),
+         "predicted (on a building we placed)"),
         ("Fig. 2.10, Sec. 2.5.2", "a cycle sized on the obstacle's centre leaves a huge gap; "
          "sized on the chord, a slight one", "no number (a drawing)",
          f"clearance {pc['fig2_4 start 0']['dissertation']['clearance_m']:.2f} m (the covers "
@@ -656,35 +665,38 @@ def fidelity_part(out: Path, s: dict) -> str:
          f"clearance {pc['fig2_4 start 0']['proposed']['clearance_m']:.2f} m (margin "
          f"{s['figures']['fig2_4']['margin_m']:g} m) against the extended method's "
          f"{pc['fig2_4 start 0']['extended']['clearance_m']:.2f} m (Fig. 2.4's sphere)",
-         "prediction on a chosen sphere"),
+         "predicted (on a sphere we placed)"),
         ("Fig. 2.13, Sec. 2.6", "three paths round a long horizontal box (capsule cover)",
          "3 of 3 generated",
          "; ".join(diss(f"fig2_13 start {i}") for i in range(3)),
          f"{len(p213)} of 3, " + ", ".join(
              f"{p['length_m']:.1f} m ({', '.join(str(v) for v in p['choice'].values())})"
              for p in p213) + f"; the extended method {ext213} of 3 (its circle round the "
-         "capsule holds the starts)", "prediction on a chosen box"),
+         "capsule holds the starts)", "predicted (on a box we placed)"),
         ("Fig. 2.11, Sec. 2.6", "path over the building, kept", "82.43 m",
          f"{dc211.get('over', float('nan')):.2f} m, kept: "
          + (", ".join(d211.get("choice", {}).values()) or "straight"),
          f"{c211.get('over', float('nan')):.2f} m, kept: "
          + (", ".join(str(v) for v in p211['choice'].values()) or "the straight line"),
-         fitted + " with the enhanced planner; the dissertation's method is a prediction "
+         fitted + "; the dissertation's method is predicted "
          "on it"),
         ("Fig. 2.11, Sec. 2.6", "path beside the building", "89.1 m",
          f"{dc211.get('beside', float('nan')):.2f} m",
-         f"{c211.get('beside', float('nan')):.2f} m", fitted + " (as above)"),
+         f"{c211.get('beside', float('nan')):.2f} m", fitted),
         ("Fig. 2.12", "three starts, every path round the building, no gap",
          "3 of 3", "; ".join(diss(f"fig2_12 start {i}") for i in range(3)),
          f"{sum(1 for p in plan['fig2_12'] if p['choice'])} of 3 go round it, "
          f"lengths {lengths_212} m (extended: "
          + ", ".join(lengths(f"fig2_12 start {i}", ("extended",))[0] for i in range(3)) + ")",
-         "prediction on the fitted building"),
+         f"predicted on the fitted building; designed: the fit made all three straight "
+         f"lines meet the cover, and {kept_ext} of 3 kept paths are the extended method's "
+         "(choice: extended)"),
         ("Fig. 2.17, Sec. 2.7.3", "predicted collision position, head-on: turn right",
          "(42, 52)", static,
          f"({con.get('obstacle_point', [float('nan')] * 2)[0]:.1f}, "
          f"{con.get('obstacle_point', [float('nan')] * 2)[1]:.1f}), rule "
-         f"'{con.get('rule', '-')}'", "prediction on chosen traffic"),
+         f"'{con.get('rule', '-')}'", "chosen traffic (placed to meet the vehicle there, "
+         "on its left: turning right and away from the centre give the same path)"),
         ("Fig. 4.4, Table 4.1", "seven triangular sets on each input and the output; the "
          "49 rules", "a drawing; the table",
          "(the same module)",
@@ -692,14 +704,25 @@ def fidelity_part(out: Path, s: dict) -> str:
          f"{', '.join(map(str, s['fuzzy_module']['terms_per_variable']))} terms; "
          f"`table4_1.md`: {s['fuzzy_module']['rules']} rules, the published table cell for "
          "cell", "the text's module"),
+        ("Fig. 2.17 mirrored (ours)", "the obstacle on the vehicle's right, head on: "
+         "the rule still turns right", "(not in the text)", static,
+         f"rule '{con_r.get('rule', '-')}': the path goes down to y = {right_min_y:.1f} m, "
+         "beyond the obstacle's track (y = 48 m), never to the left of the line; "
+         f"{p217r['path_length_m']:.1f} m against {p217['path_length_m']:.1f} m with the "
+         "obstacle on the left; `plan/fig2_17_right/`",
+         "designed (a test of the rule: with the obstacle on the right, turning right and "
+         "turning away differ)"),
         ("Figs. 4.5-4.7", "ascending 3D step: overshoot, axes arrive together",
          "none; together", "(no planning)",
          f"{max(a['overshoot_of_target_percent'] for a in asc['axes'].values()):.2f} %; settling "
-         f"spread {asc['settling_spread_percent']:.1f} %", "prediction (controller designed "
+         f"spread {asc['settling_spread_percent']:.1f} %", "overshoot predicted; arriving "
+         "together designed (each axis normalised by its own step; the text does not "
+         "prescribe it); controller designed "
          "by the text's rules)"),
         ("Figs. 4.8-4.10", "descending 3D step", "none; together", "(no planning)",
          f"{max(a['overshoot_of_target_percent'] for a in desc['axes'].values()):.2f} %; spread "
-         f"{desc['settling_spread_percent']:.1f} %", "prediction"),
+         f"{desc['settling_spread_percent']:.1f} %", "overshoot predicted; arriving together "
+         "designed (as above)"),
         ("Fig. 4.11", "three starts reach the goal through the waypoints", "3 of 3",
          f"{sum(m[f'fig4_11_start{i}_dissertation']['reached'] for i in range(3))} of 3, "
          "arrivals " + ", ".join(f"{m[f'fig4_11_start{i}_dissertation']['arrival_time_s']:.1f}"
@@ -709,7 +732,7 @@ def fidelity_part(out: Path, s: dict) -> str:
              for i in range(3) for c in m[f"fig4_11_start{i}_dissertation"]["collisions"]),
          f"{sum(m[f'fig4_11_start{i}']['reached'] for i in range(3))} of 3, arrivals "
          + ", ".join(f"{m[f'fig4_11_start{i}']['arrival_time_s']:.1f}" for i in range(3))
-         + " s", "prediction"),
+         + " s", "predicted"),
         ("Figs. 4.12-4.13, 4.15-4.17", "acceptance spheres remove the stop-and-go, every "
          "start", "smoother, faster (no number)", tracking,
          "; ".join(f"start {i}: speed variation {m[f'fig4_11_start{i}']['speed_variation']:.3f}"
@@ -724,14 +747,14 @@ def fidelity_part(out: Path, s: dict) -> str:
          + "; Fig. 4.13 (stop-and-go velocities) "
          "`mission_fig4_11_stop_0/mission_time.png`, Fig. 4.15 (the spheres' flights) "
          "`mission_fig4_11_0/mission_3d.png` (and `_1`, `_2`), Fig. 4.17 (their "
-         "velocities) `mission_fig4_11_0/mission_time.png`", "prediction"),
+         "velocities) `mission_fig4_11_0/mission_time.png`", "predicted"),
         ("Figs. 4.12 and 4.16", "enlarged: stop-and-go throttles down at every waypoint; "
          "the spheres pass them less closely", "no number (two drawings)", tracking,
          f"closest approach to the waypoints (median) {enl_stop['median_m']:.3f} m (stop) "
          f"against {enl_sph['median_m']:.3f} m (spheres); the speed there "
          f"{enl_stop['speed_min_m_s']:.2f}-{enl_stop['speed_max_m_s']:.2f} m/s against "
          f"{enl_sph['speed_min_m_s']:.2f}-{enl_sph['speed_max_m_s']:.2f} m/s; "
-         "`fig4_12_4_16_enlarged.png`", "prediction"),
+         "`fig4_12_4_16_enlarged.png`", "predicted"),
         ("Figs. 4.18-4.21, Sec. 4.5", "wait for crossing traffic (acceptance spheres): start, "
          "duration", "about 20 s, about 20 s", static,
          f"{w418['start_s']:.1f} s, {w418['duration_s']:.1f} s; in cruise mode "
@@ -741,7 +764,7 @@ def fidelity_part(out: Path, s: dict) -> str:
             f"{m['fig4_18_cruise']['waits'][0]['start_s']:.1f} s, "
             f"{m['fig4_18_cruise']['waits'][0]['duration_s']:.1f} s")
          if w418 else "no wait",
-         "traffic and sphere radius chosen for the published wait"),
+         "chosen traffic (and sphere radius) for the published wait"),
         ("Figs. 4.18-4.21, Sec. 4.5", "the predicted position of a collision, where the "
          "vehicle waits", "(43, 58, 61)", static,
          "predicted collision (the obstacle's centre at contact, as Fig. 2.17's) ("
@@ -751,9 +774,10 @@ def fidelity_part(out: Path, s: dict) -> str:
          + ", ".join(f"{v:.1f}" for v in w418["position_m"]) + ") m, "
          f"{float(np.linalg.norm(np.array(w418['position_m']) - (43, 58, 61))):.1f} m away "
          "(the straight path passes 5.5 m from the published point)" if w418 else "-",
-         "traffic chosen for the published point"),
+         "chosen traffic for the published point"),
         ("Figs. 4.18-4.21", "reaches the destination (80, 30, 50)", "yes", static,
-         f"{m['fig4_18']['reached']}, at {m['fig4_18']['arrival_time_s']:.1f} s", "prediction"),
+         f"{m['fig4_18']['reached']}, at {m['fig4_18']['arrival_time_s']:.1f} s",
+         "predicted (on chosen traffic)"),
     ]
     lines = ["# The dissertation's simulated figures: published and reproduced", "",
              "Every number from `make demo` (this folder's summary.json). Geometry the "
@@ -764,8 +788,12 @@ def fidelity_part(out: Path, s: dict) -> str:
              "by the distance rule, the circle on the chord's midpoint), and *enhanced*, ours "
              "(`plan_static`: every candidate plane and circle, a 2 m margin beyond the covers "
              "where the scenario says so, the extended method's path where it is shorter). "
-             "*Basis*: a number matched by construction (fitted geometry) proves nothing "
-             "about the method; a prediction does.", "",
+             "*Basis*, in four words: **predicted** (the method's outcome on inputs the "
+             "text gives, or that we placed where it gives none: then said), **fitted** "
+             "(geometry fitted to a published number: what was fitted and the residual; a "
+             "fitted number proves nothing about the method), **designed** (true because of "
+             "a choice: which), **chosen traffic** (moving obstacles placed so that the "
+             "published event happens).", "",
              "| figure | what | published | dissertation method | enhanced (here) | basis |",
              "|---|---|---|---|---|---|"]
     lines += [f"| {a} | {b} | {c} | {d} | {e} | {f} |" for a, b, c, d, e, f in rows]

@@ -104,3 +104,23 @@ def test_nonsensical_horizons_are_refused_and_short_ones_do_not_hide_contacts():
             plan_path((0, 0, 0), (60, 0, 0), (), moving=[ob], speed=2.0, horizon=h)
     path = plan_path((0, 0, 0), (60, 0, 0), (), moving=[ob], speed=2.0, horizon=1.0)
     assert path.conflicts and path.conflicts[0]["rule"] == "turn right"
+
+
+def test_with_the_obstacle_on_the_right_the_rule_still_turns_right(tmp_path):
+    """Fig. 2.17 mirrored (studies/scenarios/fig2_17_right.toml): the
+    intruder's track 2 m to the vehicle's right. Sec. 2.7.3's first rule says
+    turn right, so the vehicle crosses to the far side of the track (the
+    obstacle on its left, both radii clear) and never to the left of its
+    line, where turning away from the obstacle would take it: the rule
+    decides, not the geometry."""
+    import numpy as _np
+
+    from toolbox.navigation.study import plan_scenario
+    from toolbox.resources import studies_dir
+
+    s = plan_scenario(studies_dir() / "scenarios" / "fig2_17_right.toml", tmp_path / "r")
+    (p,) = s["paths"]
+    assert [c["rule"] for c in p["conflicts"]] == ["turn right"]
+    w = _np.genfromtxt(tmp_path / "r" / "waypoints.csv", delimiter=",", names=True)
+    assert w["y"].min() < 48.0 - (1.0 + 1.5)       # beyond the track by both radii
+    assert w["y"].max() <= 50.0 + 1e-9             # never to the left of the line
