@@ -332,7 +332,12 @@ def mission_part(out: Path) -> dict:
     res["fig4_18"] = run_mission(scen / "fig4_18.toml", out=out / "mission_fig4_18")
     res["fig4_18_cruise"] = run_mission(scen / "fig4_18.toml", mode="cruise",
                                         out=out / "mission_fig4_18_cruise")
-    _three_starts(out, scen / "fig4_11.toml", [res[f"fig4_11_start{i}"] for i in range(3)])
+    _three_starts(out, scen / "fig4_11.toml", [res[f"fig4_11_start{i}_stop"] for i in range(3)],
+                  "mission_fig4_11_stop_{}")
+    _three_starts(out, scen / "fig4_11.toml", [res[f"fig4_11_start{i}"] for i in range(3)],
+                  "mission_fig4_11_{}", "fig4_15_three_starts.png",
+                  "Fig. 4.15: the three starts flown with acceptance spheres (Sec. 4.4; "
+                  "dashed: the planned waypoints)")
     keep = ("mode", "reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
             "waypoint_miss_median_m", "waypoint_miss_max_m", "min_separation_m", "speed_mean_m_s", "speed_variation", "speed_cruise_m_s",
             "speed_ripple", "wait_intervals_s", "waits", "planned_waits", "collisions",
@@ -341,9 +346,14 @@ def mission_part(out: Path) -> dict:
     return {k: {q: getattr(v, q) for q in keep} for k, v in res.items()}
 
 
-def _three_starts(out: Path, scenario, results) -> Path:
-    """Fig. 4.11 as one figure: the three starts' flights around the building
-    (from their trajectory.csv), the planned waypoints dashed."""
+def _three_starts(out: Path, scenario, results, folder: str = "mission_fig4_11_{}",
+                  name: str = "fig4_11_three_starts.png",
+                  title: str = "Fig. 4.11: the three starts flown waypoint by waypoint "
+                               "(stop-and-go, Sec. 4.4; dashed: the planned waypoints)") -> Path:
+    """The three starts' flights around the building in one figure (from
+    their trajectory.csv in ``folder``), the planned waypoints dashed: Fig.
+    4.11 (stop-and-go: the text's tracking) or Fig. 4.15 (acceptance
+    spheres)."""
     from toolbox.core import Result
     from toolbox.navigation.scenario import load_scenario
     from toolbox.navigation.study import equal_axes
@@ -358,12 +368,12 @@ def _three_starts(out: Path, scenario, results) -> Path:
         ax.plot_surface(X, Y, Z, alpha=0.2, color="tab:gray", linewidth=0)
         pts.append(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1))
     for i, r in enumerate(results):
-        res = Result.load(out / f"mission_fig4_11_{i}" / "trajectory.csv")
+        res = Result.load(out / folder.format(i) / "trajectory.csv")
         p = res["plant.pos"]
         arr = "-" if r.arrival_time_s is None else f"{r.arrival_time_s:.1f} s"
         line, = ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.3,
                         label=f"start {i}: arrives {arr}, {r.path_length_flown_m:.1f} m")
-        wp = np.loadtxt(out / f"mission_fig4_11_{i}" / "waypoints.csv", delimiter=",",
+        wp = np.loadtxt(out / folder.format(i) / "waypoints.csv", delimiter=",",
                         skiprows=1, ndmin=2)[:, -3:]
         ax.plot(wp[:, 0], wp[:, 1], wp[:, 2], "--", lw=0.7, color=line.get_color())
         ax.scatter(*p[0], color=line.get_color(), s=15)
@@ -373,10 +383,9 @@ def _three_starts(out: Path, scenario, results) -> Path:
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=7, loc="upper left")
-    ax.set_title("Fig. 4.11: the three starts flown with acceptance spheres (dashed: the "
-                 "planned waypoints)", fontsize=8)
+    ax.set_title(title, fontsize=8)
     equal_axes(ax, np.vstack(pts))
-    return save(fig, out / "fig4_11_three_starts.png")
+    return save(fig, out / name)
 
 
 def figures_part(out: Path) -> dict:
@@ -730,6 +739,12 @@ def fidelity_part(out: Path, s: dict) -> str:
              f"; start {i} enters the {c['obstacle'].split('(')[-1].rstrip(')').lower()} "
              f"{c['depth_m']:.2f} m deep for {c['end_s'] - c['start_s']:.1f} s"
              for i in range(3) for c in m[f"fig4_11_start{i}_dissertation"]["collisions"]),
+         f"waypoint by waypoint (stop-and-go, the text's tracking; "
+         f"`fig4_11_three_starts.png`): "
+         f"{sum(m[f'fig4_11_start{i}_stop']['reached'] for i in range(3))} of 3, arrivals "
+         + ", ".join(f"{m[f'fig4_11_start{i}_stop']['arrival_time_s'] or float('nan'):.1f}"
+                     for i in range(3))
+         + " s; with acceptance spheres (Fig. 4.15's condition, `fig4_15_three_starts.png`) "
          f"{sum(m[f'fig4_11_start{i}']['reached'] for i in range(3))} of 3, arrivals "
          + ", ".join(f"{m[f'fig4_11_start{i}']['arrival_time_s']:.1f}" for i in range(3))
          + " s", "predicted"),

@@ -314,9 +314,16 @@ class Capsule(_Shape):
             a = np.cross(w, [1.0, 0, 0])
         a /= np.linalg.norm(a)
         bv = np.cross(w, a)
-        u, s = np.meshgrid(np.linspace(0, 2 * np.pi, n), np.linspace(0, 1, 2))
-        pts = [p0[i] + s * (p1[i] - p0[i]) + self.radius * (np.cos(u) * a[i] + np.sin(u) * bv[i])
-               for i in range(3)]
+        # the whole surface: the end cap at p0, the cylinder, the end cap at p1
+        # (the ring at the equator twice, once about each end)
+        m = max(2, n // 4)
+        phi = np.concatenate([np.linspace(0, np.pi / 2, m), np.linspace(np.pi / 2, np.pi, m)])
+        end = np.concatenate([np.zeros(m), np.ones(m)])
+        u, ph = np.meshgrid(np.linspace(0, 2 * np.pi, n), phi)
+        e = np.repeat(end[:, None], n, axis=1)
+        r = self.radius
+        pts = [p0[i] + e * (p1[i] - p0[i]) - r * np.cos(ph) * w[i]
+               + r * np.sin(ph) * (np.cos(u) * a[i] + np.sin(u) * bv[i]) for i in range(3)]
         return tuple(pts)
 
 

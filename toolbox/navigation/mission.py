@@ -321,8 +321,6 @@ def collisions(t: np.ndarray, pos: np.ndarray, sc) -> list[dict]:
 
 
 def _write(out: Path, sc, path, res, summary: MissionResult):
-    from toolbox.navigation.geometry import Capsule, Sphere
-
     res.save(out / "trajectory.csv")
     rows = ["x,y,z"] + [",".join(repr(float(v)) for v in w) for w in path.waypoints]
     atomic_write(out / "waypoints.csv", "\n".join(rows) + "\n")
@@ -330,13 +328,10 @@ def _write(out: Path, sc, path, res, summary: MissionResult):
     fig = figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     extent = []
-    for shape in sc.shapes:
-        parts = [shape] + ([Sphere(shape.p0, shape.radius), Sphere(shape.p1, shape.radius)]
-                           if isinstance(shape, Capsule) else [])
-        for part in parts:
-            X, Y, Z = part.surface()
-            ax.plot_surface(X, Y, Z, alpha=0.2, color="tab:gray", linewidth=0)
-            extent.append(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1))
+    for shape in sc.shapes:          # a capsule's surface holds its end caps
+        X, Y, Z = shape.surface()
+        ax.plot_surface(X, Y, Z, alpha=0.2, color="tab:gray", linewidth=0)
+        extent.append(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1))
     w = path.waypoints
     ax.plot(w[:, 0], w[:, 1], w[:, 2], ">", ms=3, label="waypoints")
     ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], "-", lw=1.2, label="flown")
@@ -346,8 +341,13 @@ def _write(out: Path, sc, path, res, summary: MissionResult):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
+    ax.scatter(*summary.start_m, marker="o", s=25, color="k", label="start")
+    ax.scatter(*summary.goal_m, marker="*", s=70, color="k", label="goal")
     ax.legend(fontsize=7)
-    ax.set_title(f"{sc.name}: {summary.controller}, {summary.mode}", fontsize=9)
+    ax.set_title(f"{sc.name}: {summary.controller}, {_mode_words(summary.mode)}, from "
+                 f"({', '.join(f'{v:g}' for v in summary.start_m)}); "
+                 + (f"arrives {summary.arrival_time_s:.1f} s" if summary.arrival_time_s
+                    is not None else "does not arrive"), fontsize=9)
     from toolbox.navigation.study import equal_axes
 
     equal_axes(ax, np.vstack([w, pos, *extent]))
@@ -362,6 +362,13 @@ def _write(out: Path, sc, path, res, summary: MissionResult):
     axes[0].set_ylabel("position [m]")
     axes[1].set_ylabel("velocity [m/s]")
     axes[1].set_xlabel("t [s]")
+    # one velocity scale for every mode (the stop-and-go and sphere flights
+    # compare at a glance): the cruise speed, or the fastest flown if faster
+    vmax = 1.1 * max(summary.cruise_speed_m_s, float(np.abs(vel).max()))
+    axes[1].set_ylim(-vmax, vmax)
+    axes[0].set_title(f"{sc.name}, {_mode_words(summary.mode)}: "
+                      + (f"{len(summary.waits)} wait(s) shaded" if summary.waits
+                         else "no wait"), fontsize=9)
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
@@ -370,6 +377,11 @@ def _write(out: Path, sc, path, res, summary: MissionResult):
     if sc.moving:
         _plot_traffic(out / "mission_traffic.png", sc, t, pos, vel, summary)
     write_summary(out, summary)
+
+
+def _mode_words(mode: str) -> str:
+    return {"spheres": "acceptance spheres", "stop": "stop-and-go",
+            "cruise": "cruise"}.get(mode, mode)
 
 
 def _plot_traffic(path, sc, t, pos, vel, summary):
@@ -391,8 +403,10 @@ def _plot_traffic(path, sc, t, pos, vel, summary):
     axes[1].set_ylabel("vehicle velocity [m/s]")
     axes[2].set_ylabel("position [m]")
     axes[2].set_xlabel("t [s]")
-    axes[0].set_title("Figs. 4.19-4.21: the obstacle at constant velocity, the vehicle waits "
-                      "(shaded)", fontsize=9)
+    axes[0].set_title("Figs. 4.19-4.21: the obstacle at constant velocity, "
+                      + ("the vehicle waits (shaded)" if summary.waits else
+                         "the vehicle does not wait (this flight passes without one)"),
+                      fontsize=9)
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, ncol=3)

@@ -204,35 +204,28 @@ def _split_shapes(sc, paths, limit: int = DRAWN):
 
 
 def _plot(path: Path, sc, paths) -> None:
-
     fig = figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
-    from toolbox.navigation.geometry import Capsule, Sphere
-
     extent = []
     drawn, far = _split_shapes(sc, paths)
     if len(far):
         ax.scatter(far[:, 0], far[:, 1], far[:, 2], s=1, color="0.6",
                    label=f"{len(far)} farther obstacles (centres)")
-    for shape in drawn:
-        parts = [shape]
-        if isinstance(shape, Capsule):       # the two spheres and the cylinder
-            parts += [Sphere(shape.p0, shape.radius), Sphere(shape.p1, shape.radius)]
-        for part in parts:
-            X, Y, Z = part.surface()
-            ax.plot_surface(X, Y, Z, alpha=0.25, color="tab:gray", linewidth=0)
-            extent.append(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1))
+    for shape in drawn:                      # a capsule's surface holds its end caps
+        X, Y, Z = shape.surface()
+        ax.plot_surface(X, Y, Z, alpha=0.25, color="tab:gray", linewidth=0)
+        extent.append(np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1))
     for mv in sc.moving:
         T = paths[0].times[-1] if paths[0].times is not None else 30.0
         tr = np.array([mv.at(t) for t in np.linspace(0, T, 50)])
         ax.plot(tr[:, 0], tr[:, 1], tr[:, 2], "r--", lw=1, label="moving obstacle")
     for i, p in enumerate(paths):
         w = p.waypoints
-        line, = ax.plot(w[:, 0], w[:, 1], w[:, 2], "-", lw=1.2, label=f"path {i}")
+        line, = ax.plot(w[:, 0], w[:, 1], w[:, 2], "-", lw=1.2, label=_kept_label(i, p))
         ax.plot(w[::3, 0], w[::3, 1], w[::3, 2], ">", ms=3, color=line.get_color())
         for name, q in _others(p):            # Fig. 2.11: the candidate not kept, dashed
             ax.plot(q[:, 0], q[:, 1], q[:, 2], "--", lw=1.0, color=line.get_color(),
-                    label=f"path {i}: {name} (not kept)")
+                    label=_other_label(i, p, name, q))
     ax.scatter(*sc.goal, marker="*", s=80, color="k")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -242,6 +235,22 @@ def _plot(path: Path, sc, paths) -> None:
     equal_axes(ax, np.vstack([p.waypoints for p in paths] + extent))
     save(fig, path)
     _plot_views(path.with_name("views.png"), sc, paths)
+
+
+def _kept_label(i, p) -> str:
+    """``path i: over, 82.78 m``: the choice per obstacle and the length."""
+    went = ", ".join(str(v) for v in p.choice.values()) or "straight"
+    return f"path {i}: {went}, {p.length:.2f} m"
+
+
+def _other_label(i, p, name, q) -> str:
+    """``path i: beside, 89.79 m (not kept)``: the planner's length of that
+    candidate (the summary's candidate_lengths_m)."""
+    first = next(iter(p.candidate_paths))
+    L = (p.candidates.get(first) or {}).get(name)
+    if L is None:
+        L = float(np.linalg.norm(np.diff(np.asarray(q, float), axis=0), axis=1).sum())
+    return f"path {i}: {name}, {L:.2f} m (not kept)"
 
 
 def _others(p):
@@ -294,15 +303,19 @@ def _plot_views(path: Path, sc, paths) -> None:
                             arrowprops={"arrowstyle": "->", "color": "r"})
         for i, p in enumerate(paths):
             w = p.waypoints
-            line, = ax.plot(w[:, a], w[:, b], "-", lw=1.2, label=f"path {i}")
+            line, = ax.plot(w[:, a], w[:, b], "-", lw=1.2, label=_kept_label(i, p))
             for name, q in _others(p):
                 ax.plot(q[:, a], q[:, b], "--", lw=1.0, color=line.get_color(),
-                        label=f"path {i}: {name} (not kept)")
+                        label=_other_label(i, p, name, q))
             for n, c in enumerate(p.conflicts):     # the rules of the air: where and whom
                 pt, ob = np.asarray(c["point"], float), np.asarray(c["obstacle_point"], float)
-                ax.plot(pt[a], pt[b], "rx", ms=8, mew=2,
+                # Sec. 2.7.3's "predicted position of a collision": the obstacle's
+                # centre at contact; the vehicle's point then, smaller
+                ax.plot(ob[a], ob[b], "rx", ms=8, mew=2,
                         label=f"predicted collision ({c['rule']}, t = {c['time']:.1f} s)"
                         if i == 0 and n == 0 else None)
+                ax.plot(pt[a], pt[b], "r+", ms=6, mew=1,
+                        label="the vehicle at contact" if i == 0 and n == 0 else None)
                 # the virtual obstacle of Sec. 2.7.3: r_P + r_O about the obstacle's
                 # centre at contact (head-on: the planner goes round it)
                 r = sc.moving[c["obstacle"]].radius + sc.uav_radius \
@@ -321,6 +334,9 @@ def _plot_views(path: Path, sc, paths) -> None:
         ax.grid(True, alpha=0.3)
         ax.set_title(f"{'xyz'[a]}{'xyz'[b]} view", fontsize=9)
     axes[-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
-    fig.suptitle(f"{sc.name}: {sc.description}", fontsize=9)
+    waits = sum(len(p.waits) for p in paths)
+    fig.suptitle(f"{sc.name}: {sc.description}"
+                 + (f" (this plan: {waits} wait{'s' if waits != 1 else ''})" if sc.moving
+                    else ""), fontsize=9)
     fig.tight_layout()
     save(fig, path)
