@@ -104,3 +104,30 @@ def test_a_capsules_drawn_surface_holds_its_end_caps():
     pts = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
     np.testing.assert_allclose(body_distances(c, pts), 0.0, atol=1e-12)
     assert pts[:, 0].min() == pytest.approx(-2.0) and pts[:, 0].max() == pytest.approx(12.0)
+
+
+@pytest.mark.parametrize("name", ["fig2_2b", "fig2_4", "fig2_5"])
+def test_the_method_figures_axis_labels_do_not_overlap(name, monkeypatch, tmp_path):
+    """The 3D panel's z label and the top view's y label, by their bounding
+    boxes once drawn."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    import toolbox.navigation.figures as F
+    from toolbox.navigation.scenario import load_scenario
+
+    got = {}
+    real = F.save
+    monkeypatch.setattr(F, "save", lambda fig, path: (got.setdefault("fig", fig),
+                                                      real(fig, path))[1])
+    F.methods_figure(load_scenario(name), tmp_path / "m.png")
+    fig = got["fig"]
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    ax3, top, prof = fig.axes[:3]
+    labels = [ax3.zaxis.label, top.yaxis.label, top.xaxis.label, prof.yaxis.label]
+    boxes = [lab.get_window_extent(r) for lab in labels]
+    for i in range(len(boxes)):
+        for j in range(i + 1, len(boxes)):
+            assert not boxes[i].overlaps(boxes[j]), (labels[i].get_text(),
+                                                     labels[j].get_text())

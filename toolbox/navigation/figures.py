@@ -136,6 +136,9 @@ def methods_figure(sc, path: Path, start_index: int = 0, title: str = "") -> dic
     prof.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.suptitle(title or f"{sc.name}: {sc.description}", fontsize=9)
     fig.tight_layout()
+    # the 3D panel's z label sits outside its axes box, where tight_layout does
+    # not look: the top view moves right of it
+    fig.subplots_adjust(wspace=0.45)
     save(fig, path)
     return summary
 
