@@ -131,3 +131,26 @@ def test_the_method_figures_axis_labels_do_not_overlap(name, monkeypatch, tmp_pa
         for j in range(i + 1, len(boxes)):
             assert not boxes[i].overlaps(boxes[j]), (labels[i].get_text(),
                                                      labels[j].get_text())
+
+
+def test_the_enlarged_views_show_where_the_spheres_cut_a_corner(tmp_path):
+    """Figs. 4.12 and 4.16 side by side: by default the stretch is centred on
+    the waypoint the sphere flight passes farthest from, so the sphere
+    panel's largest closest approach is the flight's largest miss (of the
+    waypoints it passed: within twice the sphere radius)."""
+    from toolbox.core import Result
+    from toolbox.navigation.figures import enlarged_views
+    from toolbox.navigation.mission import run_mission
+
+    for mode in ("stop", "spheres"):            # whole flights: every waypoint passed
+        r = run_mission(SCEN / "fig4_11.toml", mode=mode, stop_time=1500.0, jit=False,
+                        out=tmp_path / mode)
+        assert r.reached
+    s = enlarged_views({"stop": (tmp_path / "stop", None),
+                        "spheres": (tmp_path / "spheres", 3.0)}, tmp_path / "e.png", count=5)
+    wp = np.loadtxt(tmp_path / "spheres" / "waypoints.csv", delimiter=",", skiprows=1,
+                    ndmin=2)[:, -3:]
+    pos = Result.load(tmp_path / "spheres" / "trajectory.csv")["plant.pos"]
+    reached = [w for w in wp[1:-1] if np.linalg.norm(pos - w, axis=1).min() < 2 * 3.0]
+    worst = max(np.linalg.norm(pos - w, axis=1).min() for w in reached)
+    assert max(s["spheres"]["closest_approach_m"]) == pytest.approx(worst, abs=1e-12)

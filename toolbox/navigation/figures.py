@@ -143,10 +143,30 @@ def methods_figure(sc, path: Path, start_index: int = 0, title: str = "") -> dic
     return summary
 
 
-def enlarged_views(flights: dict, path: Path, around: float = 0.5, count: int = 6) -> dict:
+def _widest_miss(flights: dict, count: int) -> int:
+    """The first of ``count`` waypoints centred on the one the sphere flight
+    (a flight with a radius) passes farthest from: where the spheres cut a
+    corner, the stretch Figs. 4.12 and 4.16 compare."""
+    from toolbox.core import Result
+
+    folder, radius = next((Path(f), r) for f, r in flights.values() if r)
+    wp = np.loadtxt(folder / "waypoints.csv", delimiter=",", skiprows=1, ndmin=2)[:, -3:]
+    pos = Result.load(folder / "trajectory.csv")["plant.pos"]
+    inner = wp[1:-1]
+    miss = np.array([np.linalg.norm(pos - w, axis=1).min() for w in inner])
+    # only the waypoints the flight passed (a shortened flight leaves some far)
+    miss = np.where(miss < 2 * radius, miss, -np.inf)
+    k = 1 + int(np.argmax(miss))
+    return int(np.clip(k - count // 2, 1, max(1, len(wp) - count - 1)))
+
+
+def enlarged_views(flights: dict, path: Path, around: float | None = None,
+                   count: int = 6) -> dict:
     """Figs. 4.12 and 4.16: ``flights`` maps a title to ``(mission folder,
-    acceptance radius or None)``; for each, ``count`` waypoints about the
-    fraction ``around`` of the path seen closely from above, the flown
+    acceptance radius or None)``; for each, ``count`` waypoints seen closely
+    from above -- about the fraction ``around`` of the path, or (None, the
+    default) centred on the waypoint the sphere flight misses most, where the
+    spheres cut a corner -- the flown
     position every 0.25 s (dots bunch where the vehicle slows), the spheres
     round them, and below it the speed along that stretch. Returns per
     flight the closest approach to each of those waypoints (m) and the
@@ -162,7 +182,8 @@ def enlarged_views(flights: dict, path: Path, around: float = 0.5, count: int = 
         wp = np.loadtxt(folder / "waypoints.csv", delimiter=",", skiprows=1, ndmin=2)[:, -3:]
         res = Result.load(folder / "trajectory.csv")
         t, pos, vel = res.time, res["plant.pos"], res["plant.vel"]
-        i0 = int(np.clip(round(around * len(wp)), 1, max(1, len(wp) - count - 1)))
+        i0 = _widest_miss(flights, count) if around is None else \
+            int(np.clip(round(around * len(wp)), 1, max(1, len(wp) - count - 1)))
         sel = wp[i0:i0 + count]
         near = np.linalg.norm(pos[:, None, :] - sel[None], axis=2)
         miss = near.min(axis=0)
