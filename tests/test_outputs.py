@@ -36,11 +36,11 @@ def test_sigterm_at_any_point_leaves_the_old_output_or_the_new_one(tmp_path):
     old = _snapshot(out)
     assert set(old) == FILES
     outcomes = set()
-    # the stop-and-go flight is the longest (about 2 s of work here after the
-    # imports): the delays fall in the imports, the planning, the flight, the
-    # plots, and after the end
-    for delay in (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 60.0):
-        p = subprocess.Popen(cmd + ["--mode", "stop", "--stop-time", "600"],
+    # the stop-and-go flight is the longest (it stops at every waypoint: about
+    # 820 s flown, a few seconds of work here after the imports): the delays fall
+    # in the imports, the planning, the flight, the plots, and after the end
+    for delay in (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.5, 60.0):
+        p = subprocess.Popen(cmd + ["--mode", "stop", "--stop-time", "1500"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             p.wait(timeout=delay)
