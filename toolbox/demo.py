@@ -726,8 +726,7 @@ def fidelity_part(out: Path, s: dict) -> str:
          f"{max(a['overshoot_of_target_percent'] for a in asc['axes'].values()):.2f} %; settling "
          f"spread {asc['settling_spread_percent']:.1f} %", "overshoot predicted; arriving "
          "together designed (each axis normalised by its own step; the text does not "
-         "prescribe it); controller designed "
-         "by the text's rules)"),
+         "prescribe it); the controller designed by the text's rules"),
         ("Figs. 4.8-4.10", "descending 3D step", "none; together", "(no planning)",
          f"{max(a['overshoot_of_target_percent'] for a in desc['axes'].values()):.2f} %; spread "
          f"{desc['settling_spread_percent']:.1f} %", "overshoot predicted; arriving together "
