@@ -301,3 +301,44 @@ def test_example_fmus_are_rebuilt_when_their_sources_change(monkeypatch):
     monkeypatch.setattr(ex, "_sources_digest", lambda: "0" * 12)
     b = Path(ex.resolve_example("example:vanderpol:2"))
     assert b != a and b.parent.name == "0" * 12 and b.is_file()
+
+
+def test_monte_carlo_counts_its_flights_on_a_terminal(tmp_path):
+    """``toolbox study montecarlo`` under a pseudo-terminal draws its progress
+    in flights (done / total, rate, time left): two different counts of the
+    1,000 flights are read from what it writes, before the summary."""
+    import os
+    import pty
+    import re
+    import subprocess
+    import sys
+
+    import fcntl
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    # a terminal's size (a bare pseudo-terminal has none: 0 columns, and tqdm
+    # then draws nothing)
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))
+    proc = subprocess.Popen([sys.executable, "-m", "toolbox.cli", "study", "montecarlo",
+                             "--samples", "500", "--controllers", "pid,lqr", "--out",
+                             str(tmp_path / "mc")], stdin=slave, stdout=slave, stderr=slave,
+                            cwd=tmp_path, close_fds=True)
+    os.close(slave)
+    data = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:            # the child closed its end
+            break
+        if not chunk:
+            break
+        data += chunk
+    os.close(master)
+    assert proc.wait(timeout=300) == 0, data.decode("utf-8", "replace")[-2000:]
+    text = data.decode("utf-8", "replace")
+    counts = {int(n) for n in re.findall(r"(\d+)/1000 \[", text)}
+    assert len(counts) >= 2, text[-2000:]
+    assert "flight/s" in text or "s/flight" in text
+    assert "500 flights per controller" in text

@@ -349,7 +349,8 @@ def loop_montecarlo_study(loop_file, out, *, samples: int | None = None,
              for a in range(0, len(plants), size)]
     wall = time.perf_counter()
     results = run_parallel(_mc_chunk, items, workers=workers, scheduler=scheduler,
-                           progress=progress)
+                           progress=progress, units=[len(it[2]) for it in items],
+                           unit="flight")
     wall = time.perf_counter() - wall
     rows = {c: [] for c in controllers}
     for (_, c, _), r in zip(items, results):

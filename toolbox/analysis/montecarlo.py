@@ -288,7 +288,8 @@ def montecarlo_study(out, *, controllers=("fuzzy", "fuzzy_i", "pid", "lqr"),
     chunks = [(c, study, draws, list(range(a, min(a + BATCH, study.samples))), False)
               for c in controllers for a in range(0, study.samples, BATCH)]
     results = run_parallel(run_chunk, chunks, scheduler=scheduler, workers=workers,
-                           progress=progress)
+                           progress=progress, units=[len(ch[3]) for ch in chunks],
+                           unit="flight")
     rows = {c: [] for c in controllers}
     for (c, *_), r in zip(chunks, results):
         rows[c].extend(r)

@@ -21,7 +21,8 @@ __all__ = ["run_parallel", "local_pool", "stop_pool"]
 
 def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
                  scheduler: str | None = None, workers: int | None = None,
-                 progress: bool = True, client=None, pool=None) -> list:
+                 progress: bool = True, client=None, pool=None,
+                 units: Sequence[int] | None = None, unit: str = "run") -> list:
     """``[fn(case) for case in cases]``, computed in parallel.
 
     Parameters
@@ -35,19 +36,23 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
     pool : concurrent.futures.Executor, optional
         A pool kept by the caller across calls (:func:`local_pool`): no
         process start-up per call; it is left running.
+    units, unit : optional
+        What the progress counts: each case's number of ``unit`` (a chunk of
+        100 flights counts 100 "flight"), one "run" per case by default.
     """
     cases = list(cases)
+    units = [int(u) for u in units] if units is not None else [1] * len(cases)
     if client is not None or scheduler is not None:
-        return _dask(fn, cases, scheduler, client, progress)
+        return _dask(fn, cases, scheduler, client, progress, units, unit)
     n = check_workers(workers)
-    bar = _bar(len(cases), progress)
+    bar = _bar(sum(units), progress, unit)
     try:
         if pool is None and n <= 1:
             out = []
-            for c in cases:
+            for c, u in zip(cases, units):
                 out.append(fn(c))
                 checkpoint()
-                bar.update(1)
+                bar.update(u)
             return out
         results: list = [None] * len(cases)
         own = pool is None
@@ -58,7 +63,7 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
                 checkpoint()
-                bar.update(1)
+                bar.update(units[futures[fut]])
         except BrokenProcessPool:
             # a worker died under a case (an FMU's code crashed it, or the kernel
             # killed it): one line saying so, not the pool's traceback
@@ -162,13 +167,13 @@ def stop_pool(pool) -> None:
         sweep_stale()
 
 
-def _bar(total, progress):
+def _bar(total, progress, unit: str = "run"):
     from toolbox.progress import progress_bar
 
-    return progress_bar(total, progress, "run")
+    return progress_bar(total, progress, unit)
 
 
-def _dask(fn, cases, scheduler, client, progress):
+def _dask(fn, cases, scheduler, client, progress, units, unit):
     try:
         from distributed import Client, as_completed as dask_completed
     except ImportError:
@@ -196,10 +201,10 @@ def _dask(fn, cases, scheduler, client, progress):
         futures = client.map(fn, cases, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         results: list = [None] * len(cases)
-        bar = _bar(len(cases), progress)
+        bar = _bar(sum(units), progress, unit)
         for fut in dask_completed(futures):
             results[index[fut.key]] = fut.result()
-            bar.update(1)          # a safe point for a dropped Ctrl-C too
+            bar.update(units[index[fut.key]])    # a safe point for a dropped Ctrl-C too
         bar.close()
         return results
     finally:
