@@ -494,14 +494,14 @@ def _until_said(p, line: str) -> list:
             return seen
 
 
-def _own_folders(pid: int) -> list:
-    import tempfile
-
-    return list(Path(tempfile.gettempdir()).glob(f"toolbox-*-{pid}-*"))
+def _own_folders(folder: Path, pid: int) -> list:
+    """The toolbox folders process ``pid`` left in ``folder`` (the test's own
+    temporary directory, :func:`own_tmpdir`)."""
+    return list(Path(folder).glob(f"toolbox-*-{pid}-*"))
 
 
 @pytest.mark.parametrize("fuse", ["0", "1"], ids=["python loop", "compiled loop"])
-def test_ctrl_c_in_a_slow_fmu_ends_at_the_next_step(tmp_path, crash_fmu, fuse):
+def test_ctrl_c_in_a_slow_fmu_ends_at_the_next_step(tmp_path, crash_fmu, fuse, own_tmpdir):
     """20 ms per step: the compiled loop looks for the signal at every step
     (a chunk is 512 steps, 10 s), so Ctrl-C ends the run at once."""
     import signal
@@ -519,11 +519,12 @@ def test_ctrl_c_in_a_slow_fmu_ends_at_the_next_step(tmp_path, crash_fmu, fuse):
     took = time.perf_counter() - t0
     assert p.returncode == 130 and err == "toolbox: interrupted\n", err[-2000:]
     assert took < 5.0, took                  # not the 10 s of the chunk
-    assert not (tmp_path / "r.csv").exists() and not _own_folders(p.pid)
+    assert not (tmp_path / "r.csv").exists() and not _own_folders(own_tmpdir, p.pid)
 
 
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
-def test_an_fmu_that_hangs_in_the_process_is_ended_by_the_watchdog(tmp_path, crash_fmu, sig):
+def test_an_fmu_that_hangs_in_the_process_is_ended_by_the_watchdog(tmp_path, crash_fmu, sig,
+                                                                    own_tmpdir):
     import signal
 
     from tests.processes import toolbox
@@ -536,7 +537,7 @@ def test_an_fmu_that_hangs_in_the_process_is_ended_by_the_watchdog(tmp_path, cra
     assert p.returncode == 128 + getattr(signal, sig)
     line = _one_line(err)
     assert f"FMU '{crash_fmu}' (block 'fmu') did not return from its call" in line
-    assert "--isolate" in line and not _own_folders(p.pid)
+    assert "--isolate" in line and not _own_folders(own_tmpdir, p.pid)
 
 
 def test_an_fmu_that_crashes_the_process_is_named(tmp_path, crash_fmu):
@@ -587,7 +588,7 @@ def test_ctrl_c_inside_cvode_is_one_line_and_keeps_the_previous_output(tmp_path)
 
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_pytest_on_a_requirement_file_ends_at_a_signal_and_leaves_nothing(tmp_path, crash_fmu,
-                                                                           sig):
+                                                                           sig, own_tmpdir):
     """The pytest plugin running a slow FMU (20 ms per step) in the compiled
     loop: Ctrl-C ends the session at the next step; SIGTERM too (as an
     interrupt: the FMU closed, its extracted folder removed)."""
@@ -613,10 +614,11 @@ def test_pytest_on_a_requirement_file_ends_at_a_signal_and_leaves_nothing(tmp_pa
     out, err = p.communicate(timeout=60)
     assert time.perf_counter() - t0 < 5.0            # not the 10 s of a chunk
     assert p.returncode == 2 and "KeyboardInterrupt" in out, (p.returncode, out[-2000:])
-    assert not _own_folders(p.pid)
+    assert not _own_folders(own_tmpdir, p.pid)
 
 
-def test_ctrl_c_of_a_parallel_test_run_leaves_no_folder_of_its_workers(tmp_path, crash_fmu):
+def test_ctrl_c_of_a_parallel_test_run_leaves_no_folder_of_its_workers(tmp_path, crash_fmu,
+                                                                       own_tmpdir):
     """Two slow FMU tests in two pool workers: Ctrl-C kills the workers (they
     cannot clean up); the parent removes what they had extracted."""
     import signal
@@ -630,8 +632,9 @@ def test_ctrl_c_of_a_parallel_test_run_leaves_no_folder_of_its_workers(tmp_path,
     p = toolbox(["test", str(spec), "--workers", "2"])
     _until_said(p, "crash: slow")
     workers = [pid for pid, f in _stats() if int(f[1]) == p.pid]
-    assert any(_own_folders(w) for w in workers)     # a worker's FMU is extracted: it runs
+    # a worker's FMU is extracted: it runs
+    assert any(_own_folders(own_tmpdir, w) for w in workers)
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130 and err.endswith("toolbox: interrupted\n"), err[-2000:]
-    assert [w for w in workers if _own_folders(w)] == []
+    assert [w for w in workers if _own_folders(own_tmpdir, w)] == []

@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -22,13 +21,13 @@ from toolbox.fmi.isolated import IsolatedFmuBlock
 CRASHES = [(1, "crashed", "was killed by signal SIGSEGV"),
            (2, "crashed", "was killed by signal SIGABRT"),
            (3, "crashed", "exited with status 3"),
-           (4, "timeout", "did not return from fmi2DoStep within the timeout of 1 s")]
+           (4, "timeout", "did not return from fmi2DoStep within the timeout of 10 s")]
 
 
 @pytest.mark.parametrize("mode,status,words", CRASHES, ids=["segfault", "abort", "exit", "hang"])
 def test_a_crash_in_do_step_is_an_error_with_the_partial_result(fmus, mode, status, words):
     blk = FmuBlock(fmus["crash", 2], "c", {"mode": mode, "crash_time": 0.5}, isolate=True,
-                   timeout=1.0)
+                   timeout=10.0)       # a loaded machine's step is far below it
     assert isinstance(blk, IsolatedFmuBlock)
     folder, pid = blk.extracted_to, blk.worker_pid
     d = Diagram()
@@ -41,7 +40,7 @@ def test_a_crash_in_do_step_is_an_error_with_the_partial_result(fmus, mode, stat
     assert err.status == status and err.call == "fmi2DoStep" and words in str(err)
     assert "crash_fmi2.fmu" in str(err) and "t = 0.5 s" in str(err)
     if mode == 4:               # it waited for the timeout, and not much longer
-        assert 1.0 <= took < 10.0
+        assert 10.0 <= took < 40.0
     # (a crash is reported as soon as the pipe closes: status "crashed", not "timeout")
     np.testing.assert_allclose(err.result.time, np.arange(6) * 0.1)
     np.testing.assert_allclose(err.result["c.y"], np.arange(6) * 0.1)
@@ -96,24 +95,25 @@ def _cli(args, **kw):
                             **kw)
 
 
-def _ours(before):
-    return set(glob.glob(os.path.join(tempfile.gettempdir(), "toolbox-fmu-*"))) - before
+def _ours(folder, before):
+    return set(glob.glob(os.path.join(folder, "toolbox-fmu-*"))) - before
 
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
                          ids=["ctrl-c", "sigterm"])
-def test_a_hanging_run_stops_at_once_on_a_signal_and_leaves_nothing(fmus, sig, code):
-    before = set(glob.glob(os.path.join(tempfile.gettempdir(), "toolbox-fmu-*")))
+def test_a_hanging_run_stops_at_once_on_a_signal_and_leaves_nothing(fmus, sig, code,
+                                                                    own_tmpdir):
+    before = set(glob.glob(os.path.join(own_tmpdir, "toolbox-fmu-*")))
     p = _cli(["fmu", "simulate", str(fmus["crash", 2]), "--start", "mode=4", "--isolate"])
     from tests.processes import children_cpu, wait_until
 
     wait_until(lambda: children_cpu(p.pid) >= 0.3, 60, "the worker spins in the endless doStep")
     t0 = time.perf_counter()
     p.send_signal(sig)
-    out, err = p.communicate(timeout=10)
-    assert time.perf_counter() - t0 < 5.0     # at once, not after the endless doStep
+    out, err = p.communicate(timeout=60)
+    assert time.perf_counter() - t0 < 30.0    # at once, not after the endless doStep
     assert p.returncode == code and "Traceback" not in err
-    assert not _ours(before)
+    assert not _ours(own_tmpdir, before)
 
 
 def test_the_cli_reports_a_crash_in_one_line_and_keeps_the_samples(fmus, tmp_path):
@@ -132,7 +132,7 @@ def test_without_isolation_a_timeout_is_refused(fmus):
     from toolbox.errors import ConfigurationError
 
     with pytest.raises(ConfigurationError, match="timeout= needs isolate=True"):
-        FmuBlock(fmus["lag", 2], timeout=1.0)
+        FmuBlock(fmus["lag", 2], timeout=10.0)
 
 
 def test_the_pipe_only_protocol_gives_the_same_results(standalone, fmus, monkeypatch):

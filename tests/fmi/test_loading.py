@@ -5,7 +5,6 @@ processes are swept, and the ports are a pure function of the description."""
 import os
 import shutil
 import subprocess
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -58,7 +57,7 @@ def test_a_crafted_identifier_is_refused_and_nothing_outside_runs(tmp_path, vers
     assert not marker.exists()
 
 
-def test_fmu_info_reads_only_the_model_description(standalone, tmp_path, capsys):
+def test_fmu_info_reads_only_the_model_description(standalone, tmp_path, capsys, own_tmpdir):
     """A member that would not even decompress does not stop `info`."""
     src = standalone["statespace", 3]
     p = tmp_path / "big.fmu"
@@ -72,11 +71,11 @@ def test_fmu_info_reads_only_the_model_description(standalone, tmp_path, capsys)
         int.from_bytes(raw[hdr + 28:hdr + 30], "little")
     raw[hdr + 30 + n + m] ^= 0xFF
     p.write_bytes(bytes(raw))
-    before = set(Path(tempfile.gettempdir()).glob("toolbox-fmu-*"))
+    before = set(own_tmpdir.glob("toolbox-fmu-*"))
     assert main(["fmu", "info", str(p)]) == 0
     out = capsys.readouterr().out
     assert "Float64[3]" in out and "structuralParameter" in out
-    assert set(Path(tempfile.gettempdir()).glob("toolbox-fmu-*")) == before
+    assert set(own_tmpdir.glob("toolbox-fmu-*")) == before       # nothing extracted
     with pytest.raises(FmuError, match="could not be extracted"):     # the damage is real
         FmuBlock(p)
 
