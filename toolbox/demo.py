@@ -453,8 +453,8 @@ def planners_part(out: Path) -> dict:
                                                               margin=margin))):
             try:
                 path = fn()
-                csv += [f"{label},{method},{w[0]!r},{w[1]!r},{w[2]!r}"
-                        for w in map(lambda q: [float(v) for v in q], path.waypoints)]
+                csv += [f"{label},{method}," + ",".join(repr(float(v)) for v in w)
+                        for w in path.waypoints]
                 d = depths(path.waypoints)
                 deepest_body = min(d["bodies"], key=lambda b: b["clearance_m"])
                 row[method] = {"length_m": path.length, "clearance_m": path.clearance,

@@ -21,6 +21,7 @@ import base64
 import datetime as _dt
 import html
 import json
+import re
 from pathlib import Path
 
 __all__ = ["write_index", "markdown_to_html"]
@@ -142,8 +143,6 @@ def _settings(summary: dict) -> list[tuple[str, str]]:
 def _natural(p: Path):
     """Names in their numbers' order: ``fig2_2`` before ``fig2_10``, so
     the demo's figures and tables come in the dissertation's order."""
-    import re
-
     return [(0, int(t), "") if t.isdigit() else (1, 0, t)
             for t in re.split(r"(\d+)", str(p).lower())]
 

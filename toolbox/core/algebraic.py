@@ -147,7 +147,7 @@ class Solver:
         self.shapes = [np.shape(values[i]) for _, i in self.tears]
         self.sizes = [int(np.prod(s)) if s else 1 for s in self.shapes]
         self.ports = ports
-        ready = [getattr(m.block, "_directional_ready", lambda: False)() for m in self.members]
+        ready = [m.block._directional_ready() for m in self.members]
         if settings_.jacobian == "directional" and not all(ready):
             lack = [m.name for m, r in zip(self.members, ready) if not r]
             raise ConfigurationError(f"algebraic jacobian 'directional': block "

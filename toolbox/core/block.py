@@ -150,6 +150,13 @@ class Block:
         empty for a block whose code states it."""
         return ""
 
+    def _directional_ready(self) -> bool:
+        """Whether the block gives the derivatives of its outputs by its
+        inputs (``_directional``), for Newton on an algebraic loop
+        (:mod:`toolbox.core.algebraic`); an FMU that provides directional
+        derivatives does, the default does not."""
+        return False
+
     def _inputs_held(self, values: Mapping[str, Any]) -> None:
         """Hook called by the master before ``_start``: ``values`` are the
         inputs no wire feeds, by name, with the constant value they keep for

@@ -164,26 +164,19 @@ def _loops_solved(system, evals, vals, ports, algebraic):
     from toolbox.core import algebraic as alg
 
     settings = alg.settings(algebraic) or alg.Settings()
-    at = {e: None for e in range(len(evals))}
-    solvers = {}
+    looped, solvers = set(), {}
     for run in system.loops:
         members = [evals[e] for e in run]
         names = list(dict.fromkeys(m.name for m in members))
         if len({m.ratio for m in members}) > 1:
             raise ConfigurationError(f"the algebraic loop through blocks {', '.join(names)} "
                                      "mixes sample periods: give its blocks one period")
-        written, tears = {}, {}
-        for j, m in enumerate(members):
-            for _, i in m.inputs:
-                if i in written:
-                    continue
-                later = [jj for jj, mm in enumerate(members) if jj >= j and
-                         any(i == o for _, o in mm.outputs)]
-                if later:
-                    tears[i] = None
-            for _, i in m.outputs:
-                written[i] = j
         path_of = {i: f"{m.name}.{n}" for m in members for n, i in m.outputs}
+        written: set = set()
+        tears: dict = {}                  # in the order the pass reads them
+        for m in members:
+            tears.update((i, None) for _, i in m.inputs if i in path_of and i not in written)
+            written.update(i for _, i in m.outputs)
         bad = [path_of[i] for i in tears if ports[path_of[i]].kind != "float"]
         if bad:
             raise ConfigurationError(f"the algebraic loop through blocks {', '.join(names)} "
@@ -192,15 +185,9 @@ def _loops_solved(system, evals, vals, ports, algebraic):
         solver = alg.Solver(members, [(path_of[i], i) for i in tears], vals, settings, ports)
         solvers[run[0]] = Evaluation(solver.name, solver, members[0].ratio, (), (),
                                      solver.evaluate, members[0].slot, "loop")
-        for e in run:
-            at.pop(e)
-    out = []
-    for e, ev in enumerate(evals):
-        if e in solvers:
-            out.append(solvers[e])
-        elif e in at:
-            out.append(ev)
-    return out
+        looped.update(run)
+    return [solvers[e] if e in solvers else ev for e, ev in enumerate(evals)
+            if e in solvers or e not in looped]
 
 
 def superstep(ratio: Mapping[str, int]) -> int:

@@ -55,7 +55,8 @@ from toolbox.core.block import Block
 from toolbox.errors import ConfigurationError, FmuError, PortError, SimulationTerminated
 from toolbox.fmi.adapters import adapter_for
 from toolbox.fmi.archive import check_archive, extract_fmu
-from toolbox.fmi.description import coerce_start, interface, read_description
+from toolbox.fmi.description import (coerce_start, interface, read_description,
+                                     read_xml_attributes)
 
 __all__ = ["FmuBlock", "read_description", "open_fmu"]
 
@@ -705,24 +706,20 @@ class FmuBlock(_FmuBase):
         ad = self._adapter
         for el, value in items:
             what = f"fmi{self.fmi_version}Set{el.access} of '{el.name}' (a start value)"
-            try:
-                if el.access == "String":
-                    ad.set_strings([el.vr], [value])
-                elif el.access == "Binary":
-                    ad.set_binaries([el.vr], [value])
-                else:
-                    buf = ad.buffer(el.access, len(value))
-                    for k, v in enumerate(value):
-                        buf[k] = v
-                    s = ad.function("Set", el.access)(*ad.args(ad.vrs([el.vr]), 1, buf,
-                                                               len(value)))
-                    if s > 1:
-                        self._fail(what, s)
-            except FmuError as exc:
-                if what in str(exc):
-                    raise
-                raise FmuError(f"{exc} (setting {what})", path=self.path, call=exc.call,
-                               status=exc.status) from None
+            if el.access in ("String", "Binary"):
+                setter = ad.set_strings if el.access == "String" else ad.set_binaries
+                try:
+                    setter([el.vr], [value])
+                except FmuError as exc:        # the adapter names the call, not the variable
+                    raise FmuError(f"{exc} (setting {what})", path=self.path, call=exc.call,
+                                   status=exc.status) from None
+                continue
+            buf = ad.buffer(el.access, len(value))
+            for k, v in enumerate(value):
+                buf[k] = v
+            s = ad.function("Set", el.access)(*ad.args(ad.vrs([el.vr]), 1, buf, len(value)))
+            if s > 1:
+                self._fail(what, s)
 
     # ---------------------------------------------------------- lifecycle
     def _start(self, t0: float) -> None:
@@ -854,11 +851,9 @@ class FmuBlock(_FmuBase):
                 self.model_description.modelExchange
             return bool(getattr(iface, "providesDirectionalDerivative", False))
         # FMI 3's providesDirectionalDerivatives (FMPy 0.3.32 does not read it)
-        import xml.etree.ElementTree as ET
-
-        root = ET.parse(self._dir / "modelDescription.xml").getroot()
-        el = root.find("CoSimulation" if self.interface == "cs" else "ModelExchange")
-        return el is not None and el.get("providesDirectionalDerivatives") in ("true", "1")
+        attrs = read_xml_attributes(self.path, "CoSimulation" if self.interface == "cs"
+                                    else "ModelExchange")
+        return attrs.get("providesDirectionalDerivatives", "false") in ("true", "1")
 
     def _directional(self, outputs, inputs) -> np.ndarray:
         """d(the values of ``outputs``) / d(the values of ``inputs``) (port

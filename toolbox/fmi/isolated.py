@@ -212,9 +212,9 @@ class IsolatedFmuBlock(_FmuBase):
                              "log_categories": _log_categories(log_categories),
                              "cvode": self.cvode_options, "recording": recording,
                              "input_derivatives": bool(input_derivatives),
-                             "feedthrough": feedthrough if feedthrough in (None, False, True)
-                             else {k: list(v) if not isinstance(v, str) else [v]
-                                   for k, v in feedthrough.items()}}
+                             # as resolved here (checked): output -> its inputs
+                             "feedthrough": None if feedthrough is None else
+                             {k: list(v) for k, v in self.feedthrough.items()}}
             self._layout = Layout(self.inputs, self.outputs)
             self._in_names = [p.name for p in self.inputs]
             self._free_names = [p.name for p in self.outputs if not self.depends_on(p.name)]

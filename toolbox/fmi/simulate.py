@@ -130,20 +130,18 @@ def simulate_fmu(path, *, stop: float | None = None, step: float | None = None,
             raise ToolboxError(f"--start {k}: the FMU has no parameter or input of that name; "
                                f"parameters: {', '.join(sorted(params)) or '(none)'}; inputs: "
                                f"{', '.join(sorted(ports)) or '(none)'}")
-    if solver == "cvode" and max_step is None:
-        # FMPy's longest CVode step: a fiftieth of the run
-        de = md.defaultExperiment
-        t_first = float(de.startTime) if de is not None and de.startTime is not None else 0.0
-        t_last = stop if stop is not None else (
-            float(de.stopTime) if de is not None and de.stopTime is not None else 1.0)
-        if math.isfinite(t_last) and t_last > t_first:
-            max_step = (t_last - t_first) / 50
+    de = md.defaultExperiment
+    t0 = float(de.startTime) if de is not None and de.startTime is not None else 0.0
+    stop = stop if stop is not None else (
+        float(de.stopTime) if de is not None and de.stopTime is not None else 1.0)
+    step = step if step is not None else (
+        float(de.stepSize) if de is not None and de.stepSize is not None else
+        (stop - t0) / 500)
+    if solver == "cvode" and max_step is None and math.isfinite(stop) and stop > t0:
+        max_step = (stop - t0) / 50          # FMPy's longest CVode step: a fiftieth of the run
     kw = dict(interface=interface, solver=solver, substeps=substeps, rtol=rtol, atol=atol,
-              max_step=max_step, log_categories=log_categories)
-    if recording != "toolbox":
-        kw["recording"] = recording
-    if input_derivatives:
-        kw["input_derivatives"] = True
+              max_step=max_step, log_categories=log_categories, recording=recording,
+              input_derivatives=input_derivatives)
     if isolate:
         kw.update(isolate=True, timeout=timeout)
     elif timeout is not None:
@@ -187,13 +185,6 @@ def simulate_fmu(path, *, stop: float | None = None, step: float | None = None,
                                     .elements[0].name, v)
             # no wire: the value is set once, before initialisation, as FMPy sets it
             d.expose_input(f"in_{pname}", f"fmu.{pname}", default=port.coerce(value))
-        de = blk.model_description.defaultExperiment
-        t0 = float(de.startTime) if de is not None and de.startTime is not None else 0.0
-        stop = stop if stop is not None else (
-            float(de.stopTime) if de is not None and de.stopTime is not None else 1.0)
-        step = step if step is not None else (
-            float(de.stepSize) if de is not None and de.stepSize is not None else
-            (stop - t0) / 500)
         steps = run_steps(t0, stop, step, (substeps or 1) if blk.interface == "me" else 1,
                           names=("--stop", "--step", "--substeps"))
         outs = [p.name for p in blk.outputs]

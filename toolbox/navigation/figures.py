@@ -143,19 +143,14 @@ def methods_figure(sc, path: Path, start_index: int = 0, title: str = "") -> dic
     return summary
 
 
-def _widest_miss(flights: dict, count: int) -> int:
+def _widest_miss(loaded: dict, count: int) -> int:
     """The first of ``count`` waypoints centred on the one the sphere flight
-    (a flight with a radius) passes farthest from: where the spheres cut a
-    corner, the stretch Figs. 4.12 and 4.16 compare."""
-    from toolbox.core import Result
-
-    folder, radius = next((Path(f), r) for f, r in flights.values() if r)
-    wp = np.loadtxt(folder / "waypoints.csv", delimiter=",", skiprows=1, ndmin=2)[:, -3:]
-    pos = Result.load(folder / "trajectory.csv")["plant.pos"]
-    inner = wp[1:-1]
-    miss = np.array([np.linalg.norm(pos - w, axis=1).min() for w in inner])
-    # only the waypoints the flight passed (a shortened flight leaves some far)
-    miss = np.where(miss < 2 * radius, miss, -np.inf)
+    (``loaded``: title -> (waypoints, time, positions, velocities, radius);
+    the one with a radius) passes farthest from, of those it passed (within
+    twice the radius): where the spheres cut a corner."""
+    wp, _, pos, _, radius = next(f for f in loaded.values() if f[4])
+    miss = np.array([np.linalg.norm(pos - w, axis=1).min() for w in wp[1:-1]])
+    miss = np.where(miss < 2 * radius, miss, -np.inf)   # a shortened flight leaves some far
     k = 1 + int(np.argmax(miss))
     return int(np.clip(k - count // 2, 1, max(1, len(wp) - count - 1)))
 
@@ -173,16 +168,18 @@ def enlarged_views(flights: dict, path: Path, around: float | None = None,
     speed's smallest and largest values there (m/s)."""
     from toolbox.core import Result
 
+    loaded = {}
+    for title, (folder, radius) in flights.items():
+        res = Result.load(Path(folder) / "trajectory.csv")
+        loaded[title] = (np.loadtxt(Path(folder) / "waypoints.csv", delimiter=",", skiprows=1,
+                                    ndmin=2)[:, -3:],
+                         res.time, res["plant.pos"], res["plant.vel"], radius)
     fig = figure(figsize=(5.4 * len(flights), 6.4))
     summary, speeds = {}, []
-    for j, (title, (folder, radius)) in enumerate(flights.items()):
+    for j, (title, (wp, t, pos, vel, radius)) in enumerate(loaded.items()):
         ax = fig.add_subplot(2, len(flights), j + 1)
         sp = fig.add_subplot(2, len(flights), len(flights) + j + 1)
-        folder = Path(folder)
-        wp = np.loadtxt(folder / "waypoints.csv", delimiter=",", skiprows=1, ndmin=2)[:, -3:]
-        res = Result.load(folder / "trajectory.csv")
-        t, pos, vel = res.time, res["plant.pos"], res["plant.vel"]
-        i0 = _widest_miss(flights, count) if around is None else \
+        i0 = _widest_miss(loaded, count) if around is None else \
             int(np.clip(round(around * len(wp)), 1, max(1, len(wp) - count - 1)))
         sel = wp[i0:i0 + count]
         near = np.linalg.norm(pos[:, None, :] - sel[None], axis=2)

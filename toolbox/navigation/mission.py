@@ -36,7 +36,7 @@ from toolbox import config
 from toolbox.core import Master
 from toolbox.files import atomic_write
 from toolbox.errors import ToolboxError
-from toolbox.navigation.clearance import body_distances  # noqa: F401  (importable here too)
+from toolbox.navigation.clearance import body_distances
 from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import MissionSettings, ScenarioError, load_scenario
 from toolbox.navigation.tracking import MovingObstacles, WaypointSequencer

@@ -262,12 +262,11 @@ class WaypointSequencer(Block):
     def _fusion(self):
         """The block as loop fusion sees it (:mod:`toolbox.core.fusion`),
         for a path with no moving obstacles in ``spheres`` or ``stop`` mode:
-        the waypoint index as its state, the same rule as :meth:`_next_index`
-        (move on while within ``reach`` of the target, at most ``B`` waypoints
-        a sample: every run of consecutive waypoints within ``2 reach`` of
-        the first, so the bound never binds) written with CasADi; the
-        waypoints are constants of the expression. Otherwise None (the block
-        stays in Python: the traffic's prediction, the cruise target)."""
+        the waypoint index and the time stopped there as its state, the rule
+        of :meth:`_next_index` (spheres) or :meth:`_stopped` (stop) written
+        with CasADi; the waypoints are constants of the expression. Otherwise
+        None (the block stays in Python: the traffic's prediction, the cruise
+        target)."""
         if self.moving or self.mode not in ("spheres", "stop"):
             return None
         return self._piece
@@ -279,12 +278,6 @@ class WaypointSequencer(Block):
 
         wp = self._planned
         last = len(wp) - 1
-        reach = self.tol if self.mode == "stop" else self.radius
-        B = 1
-        for k in range(len(wp)):        # the longest run a sample can pass
-            d = np.linalg.norm(wp[k:k + 1000] - wp[k], axis=1) < 2 * reach
-            B = max(B, int(np.argmin(d)) if not d.all() else len(d))
-        B = max(1, min(B + 1, last))
         W = ca.DM(wp)
 
         def at(k):
@@ -295,49 +288,13 @@ class WaypointSequencer(Block):
             d = a - b
             return ca.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
 
-        def next_index(k, pos):
-            for _ in range(B):
-                k = k + ca.logic_and(k < last, dist(pos, at(k)) < reach)
-            return k
-
         if self.mode == "stop":
-            return self._stop_piece(at, dist, W, last)
-        k0 = np.array([1.0 if last > 0 else 0.0])
+            rule = self._stop_rule(at, dist, last)
+        else:
+            rule = self._sphere_rule(at, dist, last)
 
         def both(x, u, p, t, w, dt):
-            k = next_index(x[0], u["pos"])
-            done = ca.logic_and(k == last, dist(u["pos"], W[last, :].T) < self.radius)
-            return {"ref": at(k), "index": k, "holding": 0 * k, "done": done}, k
-
-        def output(x, u, p, t, w):
-            return both(x, u, p, t, w, 0.0)[0]
-
-        def advance(x, u, p, t, w, dt):
-            return both(x, u, p, t, w, dt)[1]
-
-        def set_state(x):
-            self.k = int(round(float(x[0])))
-
-        return Piece(k0, np.zeros(0), output, advance, both=both, set_state=set_state)
-
-    def _stop_piece(self, at, dist, W, last):
-        """Stop mode as loop fusion sees it: the state (the waypoint index,
-        the time stopped there), the rule of :meth:`_stopped` in CasADi."""
-        import casadi as ca
-
-        from toolbox.core.fusion import Piece
-
-        x0 = np.array([1.0 if last > 0 else 0.0, 0.0])
-        tol, vstop, dwell = self.tol, self.stop_speed, self.dwell_time
-
-        def both(x, u, p, t, w, dt):
-            k, stopped = x[0], x[1]
-            v = u["vel"]
-            here = ca.logic_and(dist(u["pos"], at(k)) < tol,
-                                ca.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) < vstop)
-            s1 = ca.if_else(here, stopped + dt, 0.0)
-            move = ca.logic_and(s1 >= dwell - 1e-9, k < last)
-            nxt = ca.vertcat(k + move, ca.if_else(move, 0.0, s1))
+            k, nxt = rule(x, u, dt)      # the waypoint flown to; the next state
             done = ca.logic_and(k == last, dist(u["pos"], W[last, :].T) < self.radius)
             return {"ref": at(k), "index": k, "holding": 0 * k, "done": done}, nxt
 
@@ -351,7 +308,46 @@ class WaypointSequencer(Block):
             self.k = int(round(float(x[0])))
             self.dwell = float(x[1])
 
+        # the state: the waypoint index and (stop mode) the time stopped there
+        x0 = np.array([1.0 if last > 0 else 0.0, 0.0])
         return Piece(x0, np.zeros(0), output, advance, both=both, set_state=set_state)
+
+    def _sphere_rule(self, at, dist, last):
+        """Spheres: :meth:`_next_index` in CasADi, at most ``B`` waypoints a
+        sample (every run of consecutive waypoints within ``2 reach`` of the
+        first, so the bound never binds)."""
+        import casadi as ca
+
+        wp, reach = self._planned, self.radius
+        B = 1
+        for k in range(len(wp)):        # the longest run a sample can pass
+            d = np.linalg.norm(wp[k:k + 1000] - wp[k], axis=1) < 2 * reach
+            B = max(B, int(np.argmin(d)) if not d.all() else len(d))
+        B = max(1, min(B + 1, last))
+
+        def rule(x, u, dt):
+            k = x[0]
+            for _ in range(B):
+                k = k + ca.logic_and(k < last, dist(u["pos"], at(k)) < reach)
+            return k, ca.vertcat(k, 0.0)
+        return rule
+
+    def _stop_rule(self, at, dist, last):
+        """Stop mode: :meth:`_stopped` in CasADi (the target moves on at an
+        advance, after the dwell)."""
+        import casadi as ca
+
+        tol, vstop, dwell = self.tol, self.stop_speed, self.dwell_time
+
+        def rule(x, u, dt):
+            k, stopped = x[0], x[1]
+            v = u["vel"]
+            here = ca.logic_and(dist(u["pos"], at(k)) < tol,
+                                ca.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) < vstop)
+            s1 = ca.if_else(here, stopped + dt, 0.0)
+            move = ca.logic_and(s1 >= dwell - 1e-9, k < last)
+            return k, ca.vertcat(k + move, ca.if_else(move, 0.0, s1))
+        return rule
 
     def _output(self, t, u):
         p, k, hold, _, _ = self._decide(u)
