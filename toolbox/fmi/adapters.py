@@ -72,8 +72,10 @@ class _Adapter:
             if self.fatal:
                 # the standard allows no further call, fmiXFreeInstance included, and
                 # unloading the library under a live instance can crash the process:
-                # the instance and its library are left as they are, for good
-                _ABANDONED.append(self.fmu)
+                # the instance, its library and the callbacks it was given (which it
+                # may still call: its memory functions, its logger) are left as they
+                # are for good, past the interpreter's own clearing at exit
+                _abandon((self.fmu, getattr(self, "_callbacks", None)))
             else:
                 try:
                     self.fmu.freeInstance()
@@ -102,6 +104,14 @@ class _Adapter:
 
 
 _ABANDONED: list = []   # instances after a fatal status: never freed, never unloaded
+
+
+def _abandon(what) -> None:
+    """Keep ``what`` for the process's life: a reference the interpreter
+    never gives back, so that not even its clearing of modules at exit frees
+    the objects an FMU may still point into."""
+    _ABANDONED.append(what)
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(what))
 
 
 # FMPy formats FMI 2 log messages (printf-style variadic calls) in a native

@@ -428,6 +428,8 @@ class FmuBlock(_FmuBase):
         parameters); :meth:`get` reads them.
     """
 
+    _doing = staticmethod(lambda who: None)   # until an instance exists (_instantiate)
+
     def __new__(cls, *args, isolate: bool = False, **kwargs):
         if isolate and cls is FmuBlock:
             from toolbox.fmi.isolated import IsolatedFmuBlock
@@ -723,6 +725,12 @@ class FmuBlock(_FmuBase):
 
     # ---------------------------------------------------------- lifecycle
     def _start(self, t0: float) -> None:
+        try:
+            self._start_instance(t0)
+        finally:
+            self._doing(None)    # whatever stopped it: the crash line names no FMU after
+
+    def _start_instance(self, t0: float) -> None:
         if self._closed:
             raise FmuError(f"FMU block '{self.name}' was closed: create a new FmuBlock",
                            path=self.path)
@@ -767,7 +775,6 @@ class FmuBlock(_FmuBase):
             self._cv_inputs, self._cv_time = None, None
         self._inputs_set_at = None
         self._free_cache = (None, None)
-        self._doing(None)
 
     @property
     def _closed(self) -> bool:
@@ -782,13 +789,21 @@ class FmuBlock(_FmuBase):
         Kept until the full evaluation at the same t, which then reads only
         the outputs that depend on the inputs."""
         self._doing(self._who)
-        y = self._get_groups(self._out_free)
+        try:
+            y = self._get_groups(self._out_free)
+        finally:
+            self._doing(None)
         self._free_cache = (t, y)
-        self._doing(None)
         return y
 
     def _output(self, t: float, u: dict) -> dict:
         self._doing(self._who)
+        try:
+            return self._evaluate(t, u)
+        finally:
+            self._doing(None)
+
+    def _evaluate(self, t: float, u: dict) -> dict:
         if self._direct and (self.recording == "toolbox" or not self._cs or
                              self._start_t == t):
             self._set_inputs(u, t)
@@ -799,7 +814,6 @@ class FmuBlock(_FmuBase):
             y = {**free, **self._get_groups(self._out_dep)}
         else:
             y = self._get_groups(self._out)
-        self._doing(None)
         return y
 
     def _set_inputs(self, u: dict, t: float):
@@ -827,6 +841,12 @@ class FmuBlock(_FmuBase):
 
     def _advance(self, t: float, dt: float, u: dict) -> None:
         self._doing(self._who)
+        try:
+            self._step(t, dt, u)
+        finally:
+            self._doing(None)
+
+    def _step(self, t: float, dt: float, u: dict) -> None:
         self._t = t
         if self.inputs and self._inputs_set_at != t:
             self._set_inputs(u, t)
@@ -837,7 +857,6 @@ class FmuBlock(_FmuBase):
             self._step_done(t, dt, *self._adapter.do_step(t, dt))
         else:
             self._integrate(t, t + dt)
-        self._doing(None)
 
     # ------------------------------------ directional derivatives (loops)
     def _directional_ready(self) -> bool:

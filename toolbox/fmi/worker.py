@@ -171,6 +171,12 @@ def main(argv):
     finally:
         if w.blk is not None:
             w.blk.close()
+    # the FMU is closed (or, after a fatal status, left as it is): the worker ends
+    # here, without the interpreter's teardown and the libraries' destructors at
+    # exit, where an FMU of another tool may still crash (PythonFMU 0.7.0's)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 if __name__ == "__main__":

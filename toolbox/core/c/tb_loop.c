@@ -105,8 +105,28 @@ static const int tb_fatal[5] = {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT};
 static const char *const tb_fatal_name[5] = {"SIGSEGV", "SIGBUS", "SIGFPE", "SIGILL", "SIGABRT"};
 static struct sigaction tb_prev_fatal[5];
 
-/* what runs now, for the crash line: a NUL-terminated text that lives as long as it runs */
-void tb_doing(const char *who) { tb_who = who; }
+/* what runs now, for the crash line: the text is copied (into the buffer the
+ * handler does not read, then the pointer swapped), so that it stays valid
+ * however soon the caller frees its own; the compiled loop sets tb_who itself
+ * to texts of its plan, which live as long as it runs */
+static char tb_said[2][512];
+static int tb_side = 0;
+
+void tb_doing(const char *who)
+{
+    if (who == NULL) {
+        tb_who = NULL;
+        return;
+    }
+    tb_side ^= 1;
+    char *to = tb_said[tb_side];
+    size_t n = strlen(who);
+    if (n > sizeof tb_said[0] - 1)
+        n = sizeof tb_said[0] - 1;
+    memcpy(to, who, n);
+    to[n] = '\0';
+    tb_who = to;
+}
 const char *tb_now(void) { return tb_who; }
 
 static void tb_say(const char *text) { (void)!write(2, text, strlen(text)); }
