@@ -108,6 +108,33 @@ def test_stop_when_ends_a_fused_run_where_the_master_ends_it():
     _assert_equal(plain, fused, tol=1e-13)
 
 
+def test_a_stop_when_of_whole_chunks_stops_where_the_master_stops():
+    """A ``stop_when`` with ``columns`` (the fused loop's question of a
+    chunk at once): asked only that by the fused loop, one step at a time
+    by the master, and both end at the same step with the same rows."""
+    class When:
+        asked = {"one": 0, "columns": 0}
+
+        def __call__(self, t, v):
+            self.asked["one"] += 1
+            return t > 0.505 and v["integ.x"][0] > 0 and v["count.y"] > 0
+
+        def columns(self, t, v):
+            self.asked["columns"] += 1
+            hit = np.flatnonzero((t > 0.505) & (v["integ.x"][:, 0] > 0) & (v["count.y"] > 0))
+            return int(hit[0]) if len(hit) else None
+
+    plain = Master(_multirate(), 0.01, fuse=False).run(1.2, stop_when=When())
+    assert When.asked["columns"] == 0 and When.asked["one"] == 52
+    When.asked["one"] = 0
+    fused = Master(_multirate(), 0.01, fuse=True).run(1.2, stop_when=When())
+    assert fused.meta["executor"] == "fused loop" and When.asked["one"] == 0
+    assert When.asked["columns"] >= 1
+    assert plain.status == fused.status == "stopped" and plain.reason == fused.reason
+    assert len(fused) == 52
+    _assert_equal(plain, fused, tol=1e-13)
+
+
 def test_the_noise_draws_are_the_blocks_own():
     n = GaussianNoise("n", [0.1, 0.2], shape=(2,), seed=7)
     n._start(0.0)

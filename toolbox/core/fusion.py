@@ -650,11 +650,20 @@ class FusedLoop:
         stop = None
         if stop_when is not None:
             view = _Column(rows, {s: ports[s] for s in rows})
+            columns = getattr(stop_when, "columns", None)
 
             def stop(k0, y):
                 """The first column at which ``stop_when`` is True, or the first
                 non-finite one (the run's error then), or None."""
                 finite = np.isfinite(y).all(axis=0)
+                if columns is not None:         # the whole chunk at once
+                    n = y.shape[1]
+                    hit = columns(t0 + (k0 + np.arange(n)) * self.h,
+                                  {s: y[r].T.reshape((n, *ports[s].shape))
+                                   for s, r in rows.items()})
+                    hit = n if hit is None else int(hit)
+                    bad = int(np.argmin(finite)) if not finite.all() else n
+                    return None if min(hit, bad) == n else min(hit, bad)
                 view.y = y
                 for c in range(y.shape[1]):
                     view.c = c

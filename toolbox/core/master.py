@@ -262,7 +262,11 @@ class Master:
         stop_when : callable, optional
             ``stop_when(t, values) -> bool``, called after the outputs at each
             communication point; ``values["plant.pos"]`` is the current value.
-            True ends the run with status ``"stopped"``.
+            True ends the run with status ``"stopped"``. The fused loop asks
+            ``stop_when.columns(times, values)`` instead, where the callable
+            has it: the same question of many steps at once (``times`` of
+            shape ``(n,)``, ``values[name]`` of shape ``(n, *port shape)``),
+            answered with the first step's index at which it is True, or None.
         progress : bool or callable
             ``True``: a progress bar on stderr when it is a terminal; a
             callable: ``progress(steps_done, n_steps)`` once per chunk

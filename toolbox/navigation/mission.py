@@ -206,19 +206,9 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
                                jit=jit, method=method)
     goal = sc.goal
     arrival_r = cfg.arrival_radius
-    tick = {"k": 0}
-
-    def arrived(t, v):
-        """Arrived and nearly still; looked at every 10th step (0.1 s)."""
-        tick["k"] += 1
-        if tick["k"] % 10:
-            return False
-        p, w = v["plant.pos"] - goal, v["plant.vel"]
-        return bool(p @ p < (0.25 * arrival_r) ** 2 and w @ w < 0.01)
-
     stop = T * math.ceil(cfg.stop_time / T - 1e-9)
     wall = time.perf_counter()
-    res = Master(d, T).run(stop, stop_when=arrived, progress=progress,
+    res = Master(d, T).run(stop, stop_when=_Arrived(goal, arrival_r, T), progress=progress,
                            record=RECORD)
     wall = time.perf_counter() - wall
     t, pos, vel = res.time, res["plant.pos"], res["plant.vel"]
@@ -295,6 +285,28 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         with output_folder(out) as folder:
             _write(folder, sc, path, res, summary)
     return summary
+
+
+class _Arrived:
+    """The mission's end: within a quarter of the arrival radius of the goal
+    and nearly still (speed below 0.1 m/s), looked at every 10th step (the
+    steps ``k`` with ``k % 10 == 9``: 0.1 s at 0.01 s); one step at a time
+    for the master, a chunk at a time for the fused loop (``columns``)."""
+
+    def __init__(self, goal: np.ndarray, radius: float, step: float):
+        self.goal, self.r2, self.step = np.asarray(goal, float), (0.25 * radius) ** 2, step
+
+    def _hits(self, t, pos, vel):
+        p = pos - self.goal
+        return ((np.rint(np.asarray(t) / self.step).astype(np.int64) % 10 == 9)
+                & ((p * p).sum(axis=-1) < self.r2) & ((vel * vel).sum(axis=-1) < 0.01))
+
+    def __call__(self, t: float, v) -> bool:
+        return bool(self._hits(t, v["plant.pos"], v["plant.vel"]))
+
+    def columns(self, t: np.ndarray, v) -> int | None:
+        hit = np.flatnonzero(self._hits(t, v["plant.pos"], v["plant.vel"]))
+        return int(hit[0]) if len(hit) else None
 
 
 def collisions(t: np.ndarray, pos: np.ndarray, sc) -> list[dict]:

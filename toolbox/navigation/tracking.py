@@ -279,10 +279,10 @@ class WaypointSequencer(Block):
         wp = self._planned
         last = len(wp) - 1
         W = ca.DM(wp)
+        Wm = ca.MX(W)
 
         def at(k):
-            sel = ca.vertcat(*[k == i for i in range(len(wp))])
-            return ca.mtimes(W.T, sel)              # wp[k], exactly (ones and zeros)
+            return Wm[k, :].T       # wp[k]: a lookup by the index's value (k is whole)
 
         def dist(a, b):
             d = a - b
