@@ -307,38 +307,55 @@ def test_monte_carlo_counts_its_flights_on_a_terminal(tmp_path):
     """``toolbox study montecarlo`` under a pseudo-terminal draws its progress
     in flights (done / total, rate, time left): two different counts of the
     1,000 flights are read from what it writes, before the summary."""
-    import os
-    import pty
-    import re
-    import subprocess
-    import sys
+    from tests.terminal import under_terminal
 
-    import fcntl
-    import struct
-    import termios
-
-    master, slave = pty.openpty()
-    # a terminal's size (a bare pseudo-terminal has none: 0 columns, and tqdm
-    # then draws nothing)
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))
-    proc = subprocess.Popen([sys.executable, "-m", "toolbox.cli", "study", "montecarlo",
-                             "--samples", "500", "--controllers", "pid,lqr", "--out",
-                             str(tmp_path / "mc")], stdin=slave, stdout=slave, stderr=slave,
-                            cwd=tmp_path, close_fds=True)
-    os.close(slave)
-    data = b""
-    while True:
-        try:
-            chunk = os.read(master, 4096)
-        except OSError:            # the child closed its end
-            break
-        if not chunk:
-            break
-        data += chunk
-    os.close(master)
-    assert proc.wait(timeout=300) == 0, data.decode("utf-8", "replace")[-2000:]
-    text = data.decode("utf-8", "replace")
-    counts = {int(n) for n in re.findall(r"(\d+)/1000 \[", text)}
+    status, text, counts = under_terminal(["study", "montecarlo", "--samples", "500",
+                                           "--controllers", "pid,lqr", "--out",
+                                           str(tmp_path / "mc")], tmp_path,
+                                          counts=r"(\d+)/1000 \[")
+    assert status == 0, text[-2000:]
     assert len(counts) >= 2, text[-2000:]
     assert "flight/s" in text or "s/flight" in text
     assert "500 flights per controller" in text
+
+
+COUNT = r"(\d+)/{total} \["
+BAR = r"\d+/{total} \[\d\d:\d\d<\d\d:\d\d, +[\d.]+(?:s/{unit}|{unit}/s)\]"
+LINE = r"(\d+)/{total} .*\[\d+ s, [\d.]+ (?:s/{unit}|{unit}/s), at most \d+ s left\]"
+LOOPS = Path(__file__).resolve().parents[1] / "studies" / "loops"
+SPECS = Path(__file__).resolve().parents[1] / "studies" / "specs"
+
+
+def _bar(total, unit):
+    return COUNT.format(total=total), BAR.format(total=total, unit=unit)
+
+
+def _line(total, unit):
+    return LINE.format(total=total, unit=unit), LINE.format(total=total, unit=unit)
+
+
+@pytest.mark.parametrize("args, counts, enough", [
+    (["study", "compare", "--out", "out"], _bar(56, "run"), 0),
+    (["tune", "--controller", "pid", "--max-evaluations", "3", "--out", "out"],
+     _line(3, "evaluation"), 0),
+    (["tune", "--loop", str(LOOPS / "dcmotor.toml"), "--controller", "pi",
+      "--max-evaluations", "3", "--out", "out"], _line(3, "evaluation"), 0),
+    (["test", str(SPECS / "fmu_lag.toml"), "--out", "out"], _bar(2, "run"), 0),
+    (["mission", "--scenario", "fig4_11", "--plant", "fmu", "--out", "out"],
+     _bar(40000, "step"), 0),
+    (["plan", "--scenario", "fig2_13", "--out", "out"], _bar(4, "stage"), 0),
+    (["demo", "--out", "out"], _bar(14, "part"), 3),
+], ids=["compare", "tune", "tune loop", "test", "mission", "plan", "demo"])
+def test_every_long_command_draws_its_progress_on_a_terminal(tmp_path, args, counts, enough):
+    """Under a pseudo-terminal each long command draws done / total, and two
+    different counts of it are read, with its rate and the time left (the
+    demo is interrupted once three counts are read: it need not end)."""
+    import re
+
+    from tests.terminal import under_terminal
+
+    count, full = counts
+    status, text, seen = under_terminal(args, tmp_path, counts=count, enough=enough)
+    assert len(seen) >= 2, text[-3000:]
+    assert re.search(full, text), text[-3000:]           # the rate and the time left
+    assert status == (130 if enough else 0), text[-3000:]

@@ -19,7 +19,7 @@ from typing import Callable, Union
 
 from toolbox.runtime import checkpoint
 
-__all__ = ["Progress", "progress_bar"]
+__all__ = ["Progress", "pace", "progress_bar"]
 
 Progress = Union[bool, None, Callable[[int, int], None]]
 
@@ -36,7 +36,7 @@ class _Bar:
             from tqdm import tqdm
 
             self._tqdm = tqdm(total=self.total, unit=unit, desc=desc, leave=False,
-                              mininterval=0.5, file=sys.stderr)
+                              mininterval=0.1, file=sys.stderr)
 
     def update(self, n: int = 1) -> None:
         self.done += n
@@ -69,3 +69,15 @@ def progress_bar(total: int, progress: Progress = True, unit: str = "step",
                  desc: str | None = None) -> _Bar:
     """A progress reporter for ``total`` units of work (see the module)."""
     return _Bar(total, progress, unit, desc)
+
+
+def pace(done: int, total: int, elapsed: float, unit: str) -> str:
+    """What a line of a run that logs one line per unit (a tuner's
+    evaluations) says of its pace: ``"[12 s, 1.3 s/evaluation, at most 14 s
+    left]"``: the time so far (s), the rate, and the time the rest of
+    ``total`` would take at that rate (at most: a tuner may stop sooner)."""
+    if done <= 0 or elapsed <= 0:
+        return f"[{elapsed:.0f} s]"
+    per = elapsed / done
+    rate = f"{per:.2g} s/{unit}" if per >= 1 else f"{1 / per:.2g} {unit}/s"
+    return f"[{elapsed:.0f} s, {rate}, at most {per * max(0, total - done):.0f} s left]"

@@ -21,6 +21,7 @@ import numpy as np
 from toolbox.analysis.metrics import step_metrics
 from toolbox.errors import NonFiniteSignalError
 from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controller, port_units
+from toolbox.progress import pace
 from toolbox.report import figure, output_folder, save, write_json
 
 __all__ = ["run_loop", "loop_step_study", "loop_compare_study", "loop_montecarlo_study", "draw",
@@ -797,6 +798,8 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
                 terms[name][i] = p
         return c
 
+    started = time.perf_counter()
+
     def f(x):
         x = np.clip(x, lo, hi)
         trial = copy.copy(loop)
@@ -809,7 +812,9 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
         history.append((float(J), values(x), x.copy()))
         if progress:
             best = min(h[0] for h in history)
-            progress(f"{controller} {len(history)}/{max_evaluations} J {J:.4g} best {best:.4g}")
+            progress(f"{controller} {len(history)}/{max_evaluations} J {J:.4g} best {best:.4g} "
+                     + pace(len(history), max_evaluations, time.perf_counter() - started,
+                            "evaluation"))
         return J
 
     J0 = f(x0)

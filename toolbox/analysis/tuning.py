@@ -34,6 +34,7 @@ from toolbox import config
 from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, run_case
 from toolbox.control import controller_kind
 from toolbox.files import atomic_write
+from toolbox.progress import pace
 from toolbox.errors import ToolboxError
 from toolbox.report import output_folder, save, subplots, write_summary
 
@@ -286,7 +287,8 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
         if len(history) == 1:
             best["first"] = runs
         say(f"{controller} {len(history):3d}/{budget}  J {J:9.3f}  best {best['J']:9.3f}  "
-            + "  ".join(f"{n} {v:.4g}" for n, v in d.items()))
+            + "  ".join(f"{n} {v:.4g}" for n, v in d.items()) + "  "
+            + pace(len(history), budget, time.perf_counter() - wall, "evaluation"))
         return J
 
     n = len(names)

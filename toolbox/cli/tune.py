@@ -49,7 +49,8 @@ def _tune(args) -> int:
                      "(a loop file's controllers go with --loop FILE)")
     s = tune(args.controller, args.out, args.objective, gains=args.gains or "",
              workers=args.workers, max_evaluations=args.max_evaluations,
-             progress=lambda text: print(text, file=sys.stderr, flush=True))
+             progress=None if args.quiet else
+             (lambda text: print(text, file=sys.stderr, flush=True)))
     print(f"{args.controller}: objective {s['objective_before']:.4f} -> "
           f"{s['objective_after']:.4f} ({s['improvement_percent']:.1f} % lower) in "
           f"{s['evaluations']} evaluations, {s['wall_time_s']:.0f} s")
