@@ -31,13 +31,15 @@ bench: install
 	$(BIN)/python -m pip install --quiet -e '.[bench]' || { \
 	  $(BIN)/python -m pip install --quiet ompl || echo "ompl did not install: planner.py runs without RRT*"; \
 	  $(BIN)/python -m pip install --quiet rotorpy || echo "rotorpy did not install: closed_loop.py runs without its peer"; }
+	rm -f studies/out/bench/targets.jsonl
 	$(BIN)/python studies/benchmarks/master_overhead.py
 	$(BIN)/python studies/benchmarks/plant_step.py
 	$(BIN)/python studies/benchmarks/fuzzy_speed.py
 	$(BIN)/python studies/benchmarks/planner.py
 	$(BIN)/python studies/benchmarks/mission.py
 	$(BIN)/python studies/benchmarks/closed_loop.py
-	$(BIN)/python studies/benchmarks/cvode_accuracy.py
+	$(BIN)/python studies/benchmarks/cvode_accuracy.py || true
+	$(BIN)/python studies/benchmarks/table.py
 
 clean:
 	rm -rf studies/out fmus/*.fmu fmus/build .pytest_cache

@@ -34,6 +34,8 @@ import time
 
 import numpy as np
 
+from targets import target
+
 from toolbox.analysis.studies import Case, build_case
 from toolbox.core import Master
 from toolbox.core.fusion import FusedLoop
@@ -99,7 +101,7 @@ def _fmu_diagram(controller: str = "fuzzy"):
                                                     unit="m")})
 
 
-def fmu_plant(args) -> None:
+def fmu_plant(args, peer_text: str) -> None:
     """A plant FMU under the fuzzy controller: block by block, the master's
     Python loop with the fused group, and the compiled executor (FMU and
     group in C); then a Monte Carlo of ``--flights`` flights over the plant
@@ -128,6 +130,8 @@ def fmu_plant(args) -> None:
     for label, t in (("block by block", t_p), ("Python loop, fused group", t_g),
                      ("compiled executor", t_c)):
         print(f"  {label:<26} {1e6 * t / steps:8.2f} us   RTF {STOP / t:8.0f}")
+    target("plant FMU under the fuzzy controller, compiled executor", STOP / t_c,
+           "x real time", at_least=1000, peer=f"block by block {STOP / t_p:.0f} x")
     rng = np.random.default_rng(3)
     settings = [{"plant.m": 0.65 * f} for f in rng.uniform(0.8, 1.2, args.flights)]
     t0 = time.perf_counter()
@@ -138,6 +142,9 @@ def fmu_plant(args) -> None:
     print(f"  Monte Carlo over the plant FMU: {args.flights} flights of {STOP:g} s on 2 threads "
           f"in {wall:.1f} s wall ({args.flights * STOP / wall:.0f}x real time), "
           f"{ok} within 0.1 m of the target at the end")
+    target("Monte Carlo over the plant FMU, wall per 5 s flight (2 threads)",
+           1e3 * wall / args.flights * 5.0 / STOP, "ms", at_most=5.0,
+           peer=f"one flight block by block {1e3 * t_p * 5.0 / STOP:.0f} ms per 5 s")
 
 
 def main() -> None:
@@ -150,7 +157,11 @@ def main() -> None:
           f"(plant RK4 at 1 kHz); median of {args.repeats}")
     print(f"{'controller':<10} {'master us/step':>15} {'fused us/step':>14} "
           f"{'batch us/flight-step':>21} {'RTF master':>11} {'RTF fused':>10} {'RTF batch':>10}")
-    for c in ("fuzzy", "pid", "lqr"):
+    peer = rotorpy_rtf(max(1, args.repeats // 2))
+    peer_text = ("RotorPy not installed (make bench installs it)" if peer is None else
+                 f"RotorPy hover-to-point {peer:.1f} x real time")
+    single = {"fuzzy": 3000, "fuzzy_i": 3000, "pid": 5000, "lqr": 5000}
+    for c in single:
         plain = Master(_diagram(c, jit=True), STEP, fuse=False)
         d = _diagram(c, jit=False)
         fused = Master(d, STEP)
@@ -167,6 +178,10 @@ def main() -> None:
         rtf = [STOP / t_a, STOP / t_b, STOP * args.flights / t_c]
         print(f"{c:<10} {us[0]:>15.1f} {us[1]:>14.2f} {us[2]:>21.2f} {rtf[0]:>11.0f} "
               f"{rtf[1]:>10.0f} {rtf[2]:>10.0f}")
+        target(f"3D step, {c}, one fused flight", rtf[1], "x real time", at_least=single[c],
+               peer=peer_text)
+        target(f"3D step, {c}, fused batch of {args.flights} on 2 threads, per core",
+               rtf[2] / 2, "x real time", at_least=3000, peer=peer_text)
     from toolbox.analysis.montecarlo import montecarlo_study
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -177,8 +192,9 @@ def main() -> None:
     print(f"Monte Carlo: {3 * args.flights} flights of {STOP:g} s in {wall:.1f} s wall "
           f"(target <= 30 s for 3,000), failure rates "
           + ", ".join(f"{c} {100 * f.failure_rate:.1f} %" for c, f in r.controllers.items()))
-    fmu_plant(args)
-    peer = rotorpy_rtf(max(1, args.repeats // 2))
+    target(f"Monte Carlo study, 3 x {args.flights} flights of {STOP:g} s, wall (3,000: 30 s)",
+           wall * 3000 / (3 * args.flights), "s per 3,000 flights", at_most=30, peer=peer_text)
+    fmu_plant(args, peer_text)
     print("RotorPy hover-to-point, 100 Hz: " + ("not installed (make bench installs it)"
                                                 if peer is None else
                                                 f"real-time factor {peer:.1f}"))

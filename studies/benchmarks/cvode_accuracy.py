@@ -31,6 +31,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 from scipy.integrate import solve_ivp
+from targets import target
 
 from toolbox.fmi import FmuBlock
 from toolbox.fmi.examples import build_standalone
@@ -128,6 +129,8 @@ def main(argv=None) -> int:
         worst = max(worst, r)
         print(f"{name:<14} {a:10.3g} {b:10.3g} {r:9.6f} {apart:9.2g} {n:9d}  "
               + ("met (at least as accurate, to rounding)" if r <= 1 + 1e-6 else "not met"))
+        target(f"CVode error / FMPy's CVode error, {name}, rtol {args.rtol:g}", r, "x",
+               at_most=1 + 1e-6, peer=f"FMPy's error {b:.3g}")
     print("ratio: ours / FMPy's; apart: the largest difference between the two runs; "
           "met: a ratio of at most 1 + 1e-6")
     return 0 if worst <= 1 + 1e-6 else 1

@@ -31,6 +31,7 @@ import time
 
 import casadi as ca
 import numpy as np
+from targets import target
 
 from toolbox.control.fuzzy import _uniform_centroid_parts, seed_module
 from toolbox.control.fuzzy_controller import FuzzyController
@@ -81,7 +82,9 @@ def general_engine() -> None:
     for m, r in rate.items():
         print(f"  toolbox {m:9s} numpy batch 100,000  {r:12,.0f} evaluations/s   "
               f"x{r * t_fl:,.0f} pyfuzzylite")
-    ok = rate["exact"] >= 1e6
+    ok = target("fuzzy engine, exact centroid, numpy batch (motor_gauss.fis)", rate["exact"],
+                "evaluations/s", at_least=1e6,
+                peer=f"pyfuzzylite {1 / t_fl:,.0f} evaluations/s")
     print(f"  target >= 1e6 evaluations/s at exact centroid: "
           f"{'met' if ok else 'NOT met'} ({rate['exact']:,.0f}/s)")
     loop = load_loop(loops / "dcmotor_fis.toml")
@@ -100,7 +103,9 @@ def general_engine() -> None:
     print(f"    a 200 s run                          {d2 / w2:10,.0f} x real time")
     print(f"    per simulated second (200 s - 5 s)   {marginal:10,.0f} x real time   "
           f"x{marginal / py_rtf:,.0f} a loop calling pyfuzzylite ({py_rtf:.2f} x)")
-    ok = marginal >= 1000
+    ok = target("DC motor loop with a FIS controller, fused, per simulated second", marginal,
+                "x real time", at_least=1000,
+                peer=f"a loop calling pyfuzzylite {py_rtf:.2f} x real time")
     print(f"  target >= 1,000 x real time (the fused loop's rate): "
           f"{'met' if ok else 'NOT met'}; a 5 s step pays a fixed set-up of "
           f"{(w1 - d1 / marginal) * 1e3:.1f} ms")
@@ -174,6 +179,8 @@ def main() -> None:
           f"x{t_form['full_map'] / t_form['active_map']:.2f}")
     print(f"  nine-module control step (block)       {t_step[False] * 1e6:10.2f} us   "
           f"(target <= 50 us)")
+    target("nine-module fuzzy control step, as a block", t_step[False] * 1e6, "us",
+           at_most=50, peer=f"scikit-fuzzy one module {t_sk * 1e6:,.0f} us")
     print(f"  nine-module control step, JIT          {t_step[True] * 1e6:10.2f} us")
 
 

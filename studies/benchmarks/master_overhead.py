@@ -43,6 +43,7 @@ import time
 from pathlib import Path
 
 from bare_fmpy import close_fmu, open_fmu
+from targets import target
 
 from toolbox.core import Diagram, Master
 from toolbox.fmi import FmuBlock
@@ -287,6 +288,12 @@ def main() -> None:
                 return f"{us[k]:8.2f} {us[k] / b:4.2f}x" if k in us else "not installed"
             print(f"{label:<10}{b:>11.2f}{cell('python'):>19}{cell('compiled'):>15}"
                   f"{cell('libcosim'):>15}{cell('ecos'):>15}")
+            peer = (f"bare FMPy {b:.2f} us/step; libcosim {us['libcosim'] / b:.2f}x"
+                    if "libcosim" in us else f"bare FMPy {b:.2f} us/step; libcosim not installed")
+            target(f"master (Python loop) / bare FMPy, {label}", us["python"] / b, "x",
+                   at_most=1.3, peer=peer)
+            target(f"compiled executor / bare FMPy, {label}", us["compiled"] / b, "x",
+                   at_most=0.3, peer=peer)
         vdp_s = build_standalone("vanderpol", tmp, 2)
         ft = build_standalone("feedthrough", tmp, 2)
         rows = {"bare": [], "python": [], "compiled": []}

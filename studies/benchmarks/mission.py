@@ -23,6 +23,8 @@ import statistics
 import time
 from pathlib import Path
 
+from targets import target
+
 from toolbox.core import Master
 from toolbox.navigation.mission import RECORD, build_mission, mission_settings, run_mission
 from toolbox.navigation.scenario import load_scenario
@@ -58,6 +60,12 @@ def main() -> None:
     for plant, v in rtf.items():
         print(f"  plant {plant:22s}: real-time factor {statistics.median(v):7.1f} "
               f"(min {min(v):.1f}, max {max(v):.1f}; target 1500 fused)")
+    peer = (f"block by block {statistics.median(rtf['native, block by block']):.0f} x; "
+            "gym-pybullet-drones about 16 x (published)")
+    target("Fig. 4.11 mission, fused loop", statistics.median(rtf["native, fused"]),
+           "x real time", at_least=1500, peer=peer)
+    target("Fig. 4.11 mission as toolbox mission reports it (set-up included)",
+           statistics.median(rtf[command]), "x real time", at_least=1500, peer=peer)
 
 
 if __name__ == "__main__":

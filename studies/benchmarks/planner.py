@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from targets import target
 
 from toolbox.navigation import Sphere, plan_path
 from toolbox.navigation.geometry import shortest_length_around_sphere
@@ -81,6 +82,21 @@ def scale() -> None:
         p = plan_path((0.0, 0.0, 10.0), (36.0 * (n + 1), 0.0, 10.0), obs, spacing=1.0,
                       margin=0.5)
         print(f"  {n:2d} spheres: {time.perf_counter() - t0:6.2f} s, {len(p.choice)} avoided")
+    row = [Sphere((20.0 * (k + 1), 0.0, 10.0), 3.0) for k in range(10)]
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        plan_path((0.0, 0.0, 10.0), (220.0, 0.0, 10.0), row, spacing=1.0, margin=0.5)
+        times.append(time.perf_counter() - t0)
+    one = [Sphere((20.0, 0.0, 10.0), 3.0)]
+    t0 = time.perf_counter()
+    plan_path((0.0, 0.0, 10.0), (220.0, 0.0, 10.0), one, spacing=1.0, margin=0.5)
+    t_one = time.perf_counter() - t0
+    print(f"  ten spheres of 3 m, 20 m apart, in a row: {statistics.median(times):6.2f} s "
+          f"(one of them alone {t_one:.3f} s)")
+    target("planning ten spheres in a row (3 m, 20 m apart, margin 0.5 m)",
+           statistics.median(times), "s", at_most=1.0,
+           peer=f"the same planner on one of them {t_one:.3f} s")
     print("scale: random spheres (radius 1-3 m), median of 3 fields")
     for n, size in ((1000, (120, 120, 60)), (3000, (300, 300, 100)), (10000, (300, 300, 100))):
         ts, met = [], []
@@ -92,6 +108,12 @@ def scale() -> None:
             met.append(len(p.choice))
         print(f"  {n:5d} obstacles in {size} m: {statistics.median(ts):6.2f} s per plan "
               f"(max {max(ts):.2f}), {statistics.median(met):.0f} avoided")
+        if n == 1000:
+            t_1000 = statistics.median(ts)
+        if n == 10000:
+            target("planning through 10,000 random spheres (median of 3 fields)",
+                   statistics.median(ts), "s", at_most=5.0,
+                   peer=f"the same planner on 1,000 spheres {t_1000:.2f} s")
 
 
 def main() -> None:
@@ -123,6 +145,10 @@ def main() -> None:
     print(f"\n{len(cases)} random sphere scenarios, length / geometric optimum:")
     print(f"  limit-cycle planner: mean {r.mean():.4f}, max {r.max():.4f} "
           f"(targets 1.10 and 1.25), median time {1e3 * statistics.median(times):.1f} ms")
+    target(f"path length / geometric optimum, mean of {len(cases)} sphere scenarios",
+           r.mean(), "x", at_most=1.10, peer="the optimum itself (RRT* below, when installed)")
+    target(f"path length / geometric optimum, worst of {len(cases)} sphere scenarios",
+           r.max(), "x", at_most=1.25, peer="the optimum itself (RRT* below, when installed)")
     try:
         import ompl  # noqa: F401
     except ImportError:

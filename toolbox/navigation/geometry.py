@@ -109,9 +109,40 @@ def _clip01(lo, hi):
     return (lo, hi) if hi > lo else None
 
 
+def _dots(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """Row-wise dot products of two (n, 3) arrays."""
+    return X[:, 0] * Y[:, 0] + X[:, 1] * Y[:, 1] + X[:, 2] * Y[:, 2]
+
+
+def spheres_hit(A: np.ndarray, B: np.ndarray, C, R) -> tuple[np.ndarray, np.ndarray]:
+    """The part of each segment ``A[i]``-``B[i]`` inside the sphere of centre
+    ``C[i]`` and radius ``R[i]`` (or one sphere for all): ``(lo, hi)`` of the
+    segment's parameter, NaN where it stays outside (Sphere.segment_hit's
+    arithmetic, pair by pair)."""
+    d, m = B - A, A - C
+    a, b, c = _dots(d, d), 2 * _dots(m, d), _dots(m, m) - np.asarray(R, float) ** 2
+    disc = b * b - 4 * a * c
+    ok = (a > 0) & (disc > 0)
+    sq, a2 = np.sqrt(np.where(ok, disc, 0.0)), np.where(ok, 2 * a, 1.0)
+    lo, hi = np.maximum((-b - sq) / a2, 0.0), np.minimum((-b + sq) / a2, 1.0)
+    ok &= hi > lo
+    return np.where(ok, lo, np.nan), np.where(ok, hi, np.nan)
+
+
 class _Shape:
     def contains(self, p, tol: float = 0.0) -> bool:
         return self.distance(np.asarray(p, float)) < -tol
+
+    def segments_hit(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """For each segment ``A[i]``-``B[i]`` (arrays (n, 3)), the part of
+        it inside the shape as :meth:`segment_hit` gives it: ``(lo, hi)``
+        arrays of the segment's parameter, NaN where it stays outside."""
+        out = np.full((2, len(A)), np.nan)
+        for i, (a, b) in enumerate(zip(A, B)):
+            h = self.segment_hit(a, b)
+            if h is not None:
+                out[:, i] = h
+        return out[0], out[1]
 
     def segment_distance(self, a, b) -> float:
         a, b = np.asarray(a, float), np.asarray(b, float)
@@ -159,6 +190,10 @@ class Sphere(_Shape):
         d, m = b - a, a - self.c
         iv = _quadratic_interval(float(d @ d), 2 * float(m @ d), float(m @ m) - self.radius ** 2)
         return _clip01(*iv) if iv else None
+
+    def segments_hit(self, A, B):
+        """:meth:`segment_hit` of many segments at once (see the base class)."""
+        return spheres_hit(np.asarray(A, float), np.asarray(B, float), self.c, self.radius)
 
     def bounds(self) -> np.ndarray:
         """``[lo, hi]``: the axis-aligned box around the shape (m)."""

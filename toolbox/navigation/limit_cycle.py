@@ -102,14 +102,24 @@ def segment_crosses_circle(a, b, centre, radius) -> bool:
 
 
 def follow_limit_cycle(start, goal, centre, radius: float, s: int, spacing: float,
-                       clear: Callable[[np.ndarray], bool], max_steps: int) -> list[np.ndarray]:
+                       clear: Callable[[np.ndarray], bool], max_steps: int,
+                       clear_many: Callable[[np.ndarray], np.ndarray] | None = None
+                       ) -> list[np.ndarray]:
     """Waypoints from ``start`` along the field until ``clear(point)`` (the
-    line to the goal is free of this obstacle); the start is not included."""
+    line to the goal is free of this obstacle); the start is not included.
+    ``clear_many(points)`` (an (n, 2) array -> n booleans), where given,
+    asks the same of many points at once: the field is followed some steps
+    ahead and the first clear point of them ends the detour (the same
+    waypoints, fewer calls)."""
     p = np.asarray(start, float)
     goal = np.asarray(goal, float)
     out = []
     # a chord of length `spacing` sags spacing^2 / (8 r) inside the circle
     r = radius + spacing * spacing / (8 * radius)
+    if clear_many is not None:
+        if np.linalg.norm(goal - p) <= spacing and clear(p):
+            return out
+        return _follow_ahead(p, centre, r, s, spacing, clear_many, max_steps)
     for _ in range(max_steps):
         if clear(p) and out:
             return out
@@ -117,6 +127,36 @@ def follow_limit_cycle(start, goal, centre, radius: float, s: int, spacing: floa
             return out
         p = p + spacing * field_direction(p, centre, r, s)
         out.append(p)
+    raise PlanningError(f"the limit cycle around the obstacle at {point(centre)} "
+                        f"did not release the path within {max_steps} steps")
+
+
+def _follow_ahead(p, centre, r: float, s: int, spacing: float, clear_many, max_steps: int):
+    """:func:`follow_limit_cycle` ``chunk`` steps at a time: the waypoints
+    ``p_1, p_2, ...`` in floats (the same arithmetic as
+    :func:`field_direction`, term by term), then ``clear_many`` of them."""
+    px, py = float(p[0]), float(p[1])
+    cx, cy = float(centre[0]), float(centre[1])
+    pts: list = []
+    chunk, k = 24, 0
+    while k < max_steps - 1:
+        new = []
+        for _ in range(min(chunk, max_steps - 1 - k)):
+            x, y = (px - cx) / r, (py - cy) / r
+            q = 1.0 - x * x - y * y
+            dx, dy = s * y + x * q, -s * x + y * q
+            n = math.hypot(dx, dy)
+            if n == 0.0:          # the centre itself: leave along +x
+                dx, dy, n = 1.0, 0.0, 1.0
+            px, py = px + spacing * (dx / n), py + spacing * (dy / n)
+            new.append((px, py))
+        Q = np.array(new)
+        ok = np.flatnonzero(clear_many(Q))
+        pts.extend(Q[:ok[0] + 1] if len(ok) else Q)
+        if len(ok):
+            return list(pts)
+        k += len(new)
+        chunk = min(2 * chunk, 1024)
     raise PlanningError(f"the limit cycle around the obstacle at {point(centre)} "
                         f"did not release the path within {max_steps} steps")
 

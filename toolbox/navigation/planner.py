@@ -56,6 +56,7 @@ from typing import Sequence
 
 import numpy as np
 
+from toolbox.navigation.geometry import Sphere, spheres_hit
 from toolbox.navigation.limit_cycle import PlanningError, follow_limit_cycle, point
 
 __all__ = ["Path", "plan_static", "CANDIDATES", "path_clearance", "path_length", "BoxIndex",
@@ -63,6 +64,9 @@ __all__ = ["Path", "plan_static", "CANDIDATES", "path_clearance", "path_length",
 
 #: a path may have at most this many waypoints: a smaller spacing is refused
 MAX_WAYPOINTS = 200_000
+#: the ray tests of a detour over many rays or segments at once (numpy); False:
+#: one at a time, the reference the tests compare the paths with
+VECTOR = True
 #: the extended method's path is compared up to this many obstacles (its 2D
 #: limit cycles test every obstacle at every step, with no broad phase)
 BASELINE_MAX = 200
@@ -121,49 +125,142 @@ class Path:
         return path_length(self.waypoints)
 
 
+class _Grid:
+    """A uniform grid over boxes: each box listed in the cells it overlaps
+    (cells twice the median box's longest side; a box of more than
+    :data:`SPREAD` cells is listed apart, as met by every query), so that a
+    query box finds the few boxes near it without a scan of all of them. A
+    query returns a superset of the boxes that overlap it (a shared point
+    lies in a shared cell: the cell of a coordinate is monotone in it), in
+    index order; or None where it covers more than :data:`MAX_CELLS` cells
+    (the caller then scans them all)."""
+
+    SPREAD = 64
+    MAX_CELLS = 4096
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray):
+        self.h = max(2.0 * float(np.median((hi - lo).max(axis=1))), 1e-9)
+        self.o = lo.min(axis=0)
+        i0, i1 = self._cell(lo), self._cell(hi)
+        self.n = i1.max(axis=0) + 1
+        span = i1 - i0 + 1
+        big = span.prod(axis=1) > self.SPREAD
+        self.apart = np.flatnonzero(big)
+        keys, ids = [], []
+        reach = span[~big].max(axis=0) if (~big).any() else np.zeros(3, int)
+        for dx in range(reach[0]):
+            for dy in range(reach[1]):
+                for dz in range(reach[2]):
+                    m = np.flatnonzero(~big & (span[:, 0] > dx) & (span[:, 1] > dy)
+                                       & (span[:, 2] > dz))
+                    keys.append(self._key(i0[m] + (dx, dy, dz)))
+                    ids.append(m)
+        keys, ids = np.concatenate(keys or [np.zeros(0, np.int64)]), \
+            np.concatenate(ids or [np.zeros(0, np.int64)])
+        order = np.argsort(keys, kind="stable")
+        self.keys, self.ids = keys[order], ids[order]
+
+    @staticmethod
+    def fits(lo: np.ndarray, hi: np.ndarray) -> bool:
+        """Whether a grid of these boxes has cell keys that fit in 63 bits."""
+        h = max(2.0 * float(np.median((hi - lo).max(axis=1))), 1e-9)
+        n = np.floor((hi.max(axis=0) - lo.min(axis=0)) / h) + 1
+        return bool(np.all(np.isfinite(n)) and float(np.prod(n)) < 2.0 ** 62)
+
+    def _cell(self, x):
+        return np.floor((x - self.o) / self.h).astype(np.int64)
+
+    def _key(self, c):
+        return (c[..., 0] * self.n[1] + c[..., 1]) * self.n[2] + c[..., 2]
+
+    def query(self, lo, hi) -> np.ndarray | None:
+        c0 = np.maximum(self._cell(np.asarray(lo, float)), 0)
+        c1 = np.minimum(self._cell(np.asarray(hi, float)), self.n - 1)
+        if np.any(c1 < c0):                      # outside every box listed in cells
+            return self.apart
+        count = c1 - c0 + 1
+        if int(np.prod(count)) > self.MAX_CELLS:
+            return None
+        cells = np.stack(np.meshgrid(*[np.arange(c0[i], c1[i] + 1) for i in range(3)],
+                                     indexing="ij"), axis=-1).reshape(-1, 3)
+        ks = self._key(cells)
+        left = np.searchsorted(self.keys, ks, "left")
+        right = np.searchsorted(self.keys, ks, "right")
+        lengths = right - left
+        total = int(lengths.sum())
+        if total == 0:
+            return self.apart
+        at = np.repeat(left - np.cumsum(lengths) + lengths, lengths) + np.arange(total)
+        return np.union1d(self.ids[at], self.apart)
+
+
 class BoxIndex:
     """The broad phase of the ray tests: the axis-aligned boxes of the shapes
-    in arrays, so that one numpy slab test over all of them picks the few a
-    segment can meet (thousands of obstacles cost one vector operation per
-    segment instead of a Python call each)."""
+    in arrays, so that one numpy slab test over them picks the few a segment
+    can meet (thousands of obstacles cost one vector operation per segment
+    instead of a Python call each); from :data:`GRID_MIN` boxes on, a
+    uniform grid (:class:`_Grid`) first picks the boxes near the query, so
+    the cost follows the obstacles a query meets, not their number."""
+
+    GRID_MIN = 64
 
     def __init__(self, shapes):
         b = np.array([s.bounds() for s in shapes]) if len(shapes) else np.zeros((0, 2, 3))
         self.lo, self.hi = b[:, 0], b[:, 1]
+        self._grid = _Grid(self.lo, self.hi) if VECTOR and len(self.lo) >= self.GRID_MIN \
+            and _Grid.fits(self.lo, self.hi) else None
+
+    def near(self, lo, hi) -> np.ndarray | None:
+        """Indices (in order) of a superset of the boxes that overlap the box
+        ``lo``..``hi``, or None: every box is a candidate."""
+        if self._grid is None:
+            return None
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        pad = 1e-9 * (1.0 + np.maximum(np.abs(lo), np.abs(hi)))   # rounding of the exact tests
+        return self._grid.query(lo - pad, hi + pad)
 
     def along(self, a, b) -> np.ndarray:
         """Indices of the boxes the segment ``a``-``b`` meets, in index order."""
         if not len(self.lo):
             return np.zeros(0, int)
-        a, d = np.asarray(a, float), np.asarray(b, float) - np.asarray(a, float)
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        d = b - a
+        cand = self.near(np.minimum(a, b), np.maximum(a, b))
+        lo, hi = (self.lo, self.hi) if cand is None else (self.lo[cand], self.hi[cand])
         zero = d == 0.0
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = np.where(zero, 0.0, 1.0 / np.where(zero, 1.0, d))
-            t1 = (self.lo - a) * inv
-            t2 = (self.hi - a) * inv
+            t1 = (lo - a) * inv
+            t2 = (hi - a) * inv
         tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
         if zero.any():                      # parallel to a slab: inside it or never
-            inside = (a >= self.lo) & (a <= self.hi)
+            inside = (a >= lo) & (a <= hi)
             tmin = np.where(zero, np.where(inside, -np.inf, np.inf), tmin)
             tmax = np.where(zero, np.where(inside, np.inf, -np.inf), tmax)
         t0 = np.maximum(tmin.max(axis=1), 0.0)
         t1 = np.minimum(tmax.min(axis=1), 1.0)
-        return np.flatnonzero(t0 <= t1)
+        hit = np.flatnonzero(t0 <= t1)
+        return hit if cand is None else cand[hit]
 
     def overlapping(self, lo, hi) -> np.ndarray:
         """Indices of the boxes that overlap the box ``lo``..``hi``."""
-        return np.flatnonzero(np.all((self.lo <= hi) & (self.hi >= lo), axis=1))
+        cand = self.near(lo, hi)
+        if cand is None:
+            return np.flatnonzero(np.all((self.lo <= hi) & (self.hi >= lo), axis=1))
+        return cand[np.all((self.lo[cand] <= hi) & (self.hi[cand] >= lo), axis=1)]
 
     def subset(self, idx) -> "BoxIndex":
         sub = BoxIndex(())
         sub.lo, sub.hi = self.lo[idx], self.hi[idx]
         return sub
 
-    def box_distance(self, a, b) -> np.ndarray:
-        """A lower bound of the distance from the segment to each shape: the
-        distance between the segment's box and the shape's."""
+    def box_distance(self, a, b, idx=None) -> np.ndarray:
+        """A lower bound of the distance from the segment to each shape (of
+        ``idx``, or all): the distance between the segment's box and the
+        shape's."""
         lo, hi = np.minimum(a, b), np.maximum(a, b)
-        gap = np.maximum(0.0, np.maximum(self.lo - hi, lo - self.hi))
+        blo, bhi = (self.lo, self.hi) if idx is None else (self.lo[idx], self.hi[idx])
+        gap = np.maximum(0.0, np.maximum(blo - hi, lo - bhi))
         return np.sqrt((gap * gap).sum(axis=1))
 
 
@@ -178,12 +275,27 @@ def path_clearance(points: np.ndarray, obstacles, index: BoxIndex | None = None)
     index = index or BoxIndex(obstacles)
     best = math.inf
     for a, b in zip(points[:-1], points[1:]):
-        lb = index.box_distance(a, b)
-        for k in np.argsort(lb, kind="stable"):
-            if lb[k] > 0 and lb[k] >= best:
-                break
-            best = min(best, obstacles[k].segment_distance(a, b))
+        best = _nearest(a, b, obstacles, index, best)
     return best
+
+
+def _nearest(a, b, obstacles, index: BoxIndex, best: float) -> float:
+    """``min(best, the signed distance of the segment to each obstacle)``;
+    with a grid, only the obstacles within ``r`` of the segment's box are
+    looked at, ``r`` growing until the answer is at most ``r`` (one farther
+    away is more than ``r`` from the segment: it cannot be nearer)."""
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    r = index._grid.h if index._grid is not None else math.inf
+    while True:
+        cand = index.near(lo - r, hi + r) if math.isfinite(r) else None
+        lb = index.box_distance(a, b, cand)
+        for j in np.argsort(lb, kind="stable"):
+            if lb[j] > 0 and lb[j] >= best:
+                break
+            best = min(best, obstacles[j if cand is None else cand[j]].segment_distance(a, b))
+        if cand is None or best <= r:
+            return best
+        r *= 4.0
 
 
 def _unit(v):
@@ -224,13 +336,19 @@ def _boundary(P, G, grown, u, v, t_in, t_out, n: int = 181) -> tuple[np.ndarray,
     inside the convex shape)."""
     M = P + 0.5 * (t_in + t_out) * (G - P)
     reach = 10.0 * (np.linalg.norm(G - P) + np.linalg.norm(M - grown.c) + 1.0)
-    pts = []
-    for phi in np.linspace(0.0, math.pi, n):
-        d = math.cos(phi) * u + math.sin(phi) * v
-        hit = grown.segment_hit(M, M + reach * d)
-        if hit:
-            pts.append(M + hit[1] * reach * d)
-    return M, np.array(pts)
+    phis = np.linspace(0.0, math.pi, n)
+    cos, sin = (np.array([f(phi) for phi in phis]) for f in (math.cos, math.sin))
+    dirs = cos[:, None] * u + sin[:, None] * v
+    if not VECTOR:
+        pts = []
+        for d in dirs:
+            hit = grown.segment_hit(M, M + reach * d)
+            if hit:
+                pts.append(M + hit[1] * reach * d)
+        return M, np.array(pts)
+    _, out = grown.segments_hit(np.broadcast_to(M, dirs.shape), M + reach * dirs)
+    ok = ~np.isnan(out)
+    return M, M + (out[ok] * reach)[:, None] * dirs[ok]
 
 
 def _circles(M, boundary, v, half_chord):
@@ -266,6 +384,18 @@ def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps, index=No
     def clear(q2):
         return g.segment_hit(to3(q2), G) is None
 
+    def to3_many(Q2):
+        """``to3`` of many points (n, 2) at once, term by term."""
+        A = P + Q2[:, :1] * u + Q2[:, 1:] * v
+        if name.startswith("horizontal"):
+            A = A + (Q2[:, :1] / run * climb) * _EZ
+        return A
+
+    def clear_many(Q2):
+        """``clear`` of many points (n, 2) at once."""
+        A = to3_many(Q2)
+        return np.isnan(g.segments_hit(A, np.broadcast_to(G, A.shape))[0])
+
     best = None
     circles = _circles(M, boundary, v, half)
     if name == "right":
@@ -275,10 +405,10 @@ def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps, index=No
     for c, r in circles:
         try:
             pts2 = follow_limit_cycle(np.zeros(2), G2, to2(c), r, +1, spacing, clear,
-                                      max_steps)
+                                      max_steps, clear_many if VECTOR else None)
         except PlanningError:
             continue
-        pts = [to3(q) for q in pts2]
+        pts = list(to3_many(np.array(pts2))) if VECTOR else [to3(q) for q in pts2]
         if _enters([P] + pts, keep_out, exclude=soft, index=index):
             continue
         est = path_length(np.vstack([P] + pts)) + float(np.linalg.norm(G - pts[-1]))
@@ -292,6 +422,8 @@ def _detour(P, G, ob_index, keep_out, grown, frame, spacing, max_steps, index=No
 def _enters(points, real, exclude=(), index: BoxIndex | None = None):
     """Whether the polyline enters one of the shapes ``real`` (``index``: the
     boxes of shapes that hold them, for the broad phase)."""
+    if VECTOR:
+        return _enters_at_once(np.asarray(points, float), real, exclude, index)
     if index is not None:        # only the shapes whose boxes overlap the polyline's box
         pts = np.asarray(points, float)
         near = index.overlapping(pts.min(axis=0), pts.max(axis=0))
@@ -304,6 +436,41 @@ def _enters(points, real, exclude=(), index: BoxIndex | None = None):
                 continue
             if real[k].segment_hit(a, b) is not None:
                 return True
+    return False
+
+
+def _enters_at_once(pts: np.ndarray, real, exclude, index: BoxIndex | None) -> bool:
+    """:func:`_enters` a shape at a time over all the segments whose boxes
+    overlap the shape's box (the one-segment-at-a-time form is the
+    reference: ``VECTOR = False``)."""
+    A, B = pts[:-1], pts[1:]
+    lo, hi = np.minimum(A, B), np.maximum(A, B)
+    if index is not None:
+        near = index.overlapping(pts.min(axis=0), pts.max(axis=0))
+    else:
+        near = range(len(real))
+    near = [k for k in near if k not in exclude]
+    balls = [k for k in near if type(real[k]) is Sphere]
+    if index is not None and len(balls) > 1:      # every (segment, sphere) pair at once
+        kb = np.array(balls)
+        seg, j = np.nonzero(np.all((lo[:, None] <= index.hi[kb]) & (hi[:, None] >= index.lo[kb]),
+                                   axis=2))
+        if len(seg):
+            C = np.array([real[k].c for k in balls])
+            R = np.array([real[k].radius for k in balls])
+            if not np.isnan(spheres_hit(A[seg], B[seg], C[j], R[j])[0]).all():
+                return True
+        near = [k for k in near if type(real[k]) is not Sphere]
+    for k in near:
+        if index is not None:
+            sel = np.flatnonzero(np.all((lo <= index.hi[k]) & (hi >= index.lo[k]), axis=1))
+            if not len(sel):
+                continue
+            a, b = A[sel], B[sel]
+        else:
+            a, b = A, B
+        if not np.isnan(real[k].segments_hit(a, b)[0]).all():
+            return True
     return False
 
 
@@ -469,8 +636,7 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
             state["steps"] += len(seg)
             if state["steps"] > limit:
                 raise PlanningError(f"the goal was not reached within {limit} steps")
-            if _enters([P] + seg, keep_out, exclude=soft, index=index) or \
-                    min(q[2] for q in seg) < floor:
+            if min(q[2] for q in seg) < floor:     # (_detour keeps out of every obstacle)
                 continue
             bound = path_length(np.vstack([P] + seg)) + float(np.linalg.norm(goal - seg[-1]))
             segs.append((bound, frame[0], seg))
