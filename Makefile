@@ -38,6 +38,7 @@ bench: install
 	$(BIN)/python studies/benchmarks/planner.py
 	$(BIN)/python studies/benchmarks/mission.py
 	$(BIN)/python studies/benchmarks/closed_loop.py
+	$(BIN)/python studies/benchmarks/loop_montecarlo.py
 	$(BIN)/python studies/benchmarks/cvode_accuracy.py || true
 	$(BIN)/python studies/benchmarks/table.py
 

@@ -267,6 +267,39 @@ def test_a_monte_carlo_over_an_fmu_plant_reproduces_a_hand_run_flight(tmp_path, 
         assert float(row[f"w.{m}"]) == hand["figures"]["w"][m]
 
 
+@pytest.mark.parametrize("controllers", [["pi", "fuzzy_pi", "lqr"]])
+def test_a_monte_carlo_on_one_loop_gives_the_flights_built_one_by_one(tmp_path, monkeypatch,
+                                                                       controllers):
+    """The DC motor's Monte Carlo: PI and the fuzzy PI fly every sample on
+    one loop (a fused batch), LQR (designed per sample) one loop per sample;
+    the summary equals the one where every flight is built by run_loop."""
+    import json
+
+    from toolbox.analysis import loop_studies
+    from toolbox.analysis.loop_studies import draw, loop_montecarlo_study
+
+    loop = load_loop(DCMOTOR)
+    plants = draw(loop, 12)
+    assert loop_studies._on_one_loop(loop, "lqr", plants) is None
+    assert len(loop_studies._on_one_loop(loop, "pi", plants)) == 12
+    runs = {}
+    for reuse in (True, False):
+        if not reuse:
+            monkeypatch.setattr(loop_studies, "_on_one_loop", lambda *a: None)
+        loop_montecarlo_study(DCMOTOR, tmp_path / str(reuse), samples=12,
+                              controllers=controllers, workers=1, progress=False)
+        runs[reuse] = json.loads((tmp_path / str(reuse) / "summary.json").read_text())
+    a, b = runs[True], runs[False]
+    assert a["controllers"].keys() == b["controllers"].keys()
+    for c in controllers:
+        fa, fb = a["controllers"][c], b["controllers"][c]
+        assert fa["failure_rate"] == fb["failure_rate"] and fa["worst"] == fb["worst"]
+        for o, per in fb["percentiles"].items():
+            for m, q in per.items():
+                for k, v in (q or {}).items():
+                    assert fa["percentiles"][o][m][k] == pytest.approx(v, rel=1e-12, abs=1e-15)
+
+
 def test_the_margins_of_the_sampled_loop_equal_python_controls_on_the_zoh_plant():
     """PI (forward-Euler integral: C(z) = kp + ki h / (z - 1)) and P on the
     ZOH-discretised motor, the loop written by hand here: python-control's

@@ -13,6 +13,7 @@ input (the time the command spent at a limit).
 from __future__ import annotations
 
 import math
+import os
 import time
 from pathlib import Path
 
@@ -48,25 +49,11 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
     v = variant if isinstance(variant, dict) else \
         loop.variants[variant] if variant is not None else None
     d, plant, targets, start = loop_diagram(loop, controller, v)
-    stop = loop.step * max(1, round(loop.duration / loop.step))
-    own = own_controller(loop, controller)
-    if own:      # a built-in model's controller: vector ports, every signal recorded
-        outputs = {n: (g.name, k) for g in plant.model.outputs for k, n in enumerate(g.names)}
-        commands = {n: (i, k) for i in loop.inputs for g in plant.model.inputs if g.name == i
-                    for k, n in enumerate(g.names)}
-        record = None
-    else:
-        outputs = {o: (o, None) for o in loop.outputs}
-        commands = {n: (f"u{k}", None) for k, n in enumerate(loop.inputs)}
-        record = [f"plant.{o}" for o in loop.outputs] + [f"ctrl.u{k}"
-                                                         for k in range(len(loop.inputs))]
-        # a fuzzy controller's inputs at the edge of their universes (kinds that say it)
-        record += [f"ctrl.{p.name}" for p in d.blocks["ctrl"].outputs
-                   if p.name.startswith("edge")]
+    outputs, commands, record = _signals(loop, controller, d, plant)
     wall = time.perf_counter()
     status = "finished"
     try:
-        res = Master(d, loop.step, algebraic=loop.algebraic).run(stop, record=record)
+        res = Master(d, loop.step, algebraic=loop.algebraic).run(_stop(loop), record=record)
     except NonFiniteSignalError as exc:    # the loop blew up: a diverged run, not an error
         res, status = exc.result, f"diverged: {exc}"
         if res is None or len(res) < 2:
@@ -76,6 +63,38 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
             close = getattr(blk, "close", None)
             if close:
                 close()
+    return _response(loop, controller, v, res, status, outputs, commands, record, targets,
+                     start, wall)
+
+
+def _stop(loop: Loop) -> float:
+    """The run's end (s): the duration, a whole number of plant steps."""
+    return loop.step * max(1, round(loop.duration / loop.step))
+
+
+def _signals(loop: Loop, controller: str, d, plant):
+    """``(outputs, commands, record)``: where a run's controlled outputs and
+    commands are (``name -> (port, element or None)``) and what it records
+    (None: everything)."""
+    if own_controller(loop, controller):  # a built-in model's controller: vector ports
+        outputs = {n: (g.name, k) for g in plant.model.outputs for k, n in enumerate(g.names)}
+        commands = {n: (i, k) for i in loop.inputs for g in plant.model.inputs if g.name == i
+                    for k, n in enumerate(g.names)}
+        return outputs, commands, None
+    outputs = {o: (o, None) for o in loop.outputs}
+    commands = {n: (f"u{k}", None) for k, n in enumerate(loop.inputs)}
+    record = [f"plant.{o}" for o in loop.outputs] + [f"ctrl.u{k}" for k in range(len(loop.inputs))]
+    # a fuzzy controller's inputs at the edge of their universes (kinds that say it)
+    record += [f"ctrl.{p.name}" for p in d.blocks["ctrl"].outputs if p.name.startswith("edge")]
+    return outputs, commands, record
+
+
+def _response(loop: Loop, controller: str, v, res, status: str, outputs, commands, record,
+              targets, start, wall: float) -> dict:
+    """What :func:`run_loop` says of a run's result ``res`` (``res.time``,
+    ``res[signal]``): the step figures per output, the time at the input
+    limits and at the fuzzy universes' edges, the signals."""
+    own = own_controller(loop, controller)
 
     def column(prefix, where):
         port, k = where
@@ -318,12 +337,84 @@ def draw(loop: Loop, samples: int | None = None, seed: int | None = None) -> lis
 def _mc_chunk(item):
     path, controller, plants = item
     loop = load_loop(path)
-    out = []
-    for v in plants:
-        r = run_loop(loop, controller, v)
-        out.append({"parameters": v["parameters"], "figures": r["figures"],
-                    "saturation_s": r["saturation_s"]})
-    return out
+    runs = _on_one_loop(loop, controller, plants)
+    if runs is None:
+        runs = [run_loop(loop, controller, v) for v in plants]
+    return [{"parameters": v["parameters"], "figures": r["figures"],
+             "saturation_s": r["saturation_s"]} for v, r in zip(plants, runs)]
+
+
+class _Flight:
+    """One flight of a fused batch as :func:`_response` reads a result."""
+
+    def __init__(self, time, out: dict, b: int):
+        self.time, self._out, self._b = time, out, b
+
+    def __getitem__(self, name):
+        return self._out[name][self._b]
+
+    def __len__(self):
+        return len(self.time)
+
+
+def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
+    """The Monte Carlo's flights of one controller on one loop, built once:
+    where every sample changes only the plant's parameters (no operating
+    point to solve again, the same start outputs, a controller kind whose
+    model depends on the plant only through them: ``plant_free``), a CasADi
+    plant's flights are one fused batch and an FMU plant's run one after the
+    other on the same instances (the compiled executor); the figures are
+    :func:`run_loop`'s. None where a sample changes more, or the loop does
+    not fuse: the flights are then built one by one."""
+    from toolbox.control.kinds import KINDS
+    from toolbox.core import Master
+    from toolbox.core.fusion import FusedLoop, can_fuse
+    from toolbox.loops import _start_outputs
+
+    if own_controller(loop, controller) or loop.operating_point is not None or \
+            not KINDS[loop.controllers[controller]["kind"]].plant_free or not plants:
+        return None
+    d, plant, targets, start = loop_diagram(loop, controller, plants[0])
+    try:
+        outputs, commands, record = _signals(loop, controller, d, plant)
+        values = [{**loop.parameters, **p["parameters"]} for p in plants]
+        for vals in values[1:]:               # the start of each sample: the same?
+            for k, v in vals.items():
+                plant.set_param(k, v)
+            if _start_outputs(plant) != start:
+                return None
+        wall = time.perf_counter()
+        if loop.plant["fmu"] is None and can_fuse(d.build() if hasattr(d, "build") else d):
+            fused = FusedLoop.of(d, loop.step, record=record)
+            n = round(_stop(loop) / loop.step)
+            t, out = fused.batch(n, params=[{f"plant.{k}": v for k, v in vals.items()}
+                                            for vals in values])
+            runs = []
+            for b, p in enumerate(plants):
+                if not all(np.isfinite(out[r][b]).all() for r in out):
+                    runs.append(run_loop(loop, controller, p))   # diverged: as run_loop says it
+                    continue
+                runs.append(_response(loop, controller, p, _Flight(t, out, b), "finished",
+                                      outputs, commands, record, targets, start, wall))
+            return runs
+        m = Master(d, loop.step, algebraic=loop.algebraic)
+        runs = []
+        for vals, p in zip(values, plants):
+            for k, v in vals.items():
+                plant.set_param(k, v)
+            try:
+                res = m.run(_stop(loop), record=record)
+            except NonFiniteSignalError:
+                runs.append(run_loop(loop, controller, p))
+                continue
+            runs.append(_response(loop, controller, p, res, "finished", outputs, commands,
+                                  record, targets, start, wall))
+        return runs
+    finally:
+        for blk in d.blocks.values():
+            close = getattr(blk, "close", None)
+            if close:
+                close()
 
 
 def loop_montecarlo_study(loop_file, out, *, samples: int | None = None,
@@ -345,7 +436,8 @@ def loop_montecarlo_study(loop_file, out, *, samples: int | None = None,
                                  "NAME = [low, high]", "none")
     controllers = _chosen(loop, controllers)
     plants = draw(loop, samples, seed)
-    size = 25
+    # about two chunks per worker (a chunk's loop is built once where its samples allow)
+    size = max(25, math.ceil(len(plants) / (2 * (workers or os.cpu_count() or 1))))
     items = [(str(Path(loop_file).resolve()), c, plants[a:a + size]) for c in controllers
              for a in range(0, len(plants), size)]
     wall = time.perf_counter()

@@ -57,6 +57,11 @@ class LoopKind:
     notes : callable or None
         ``notes(loop, table, y0) -> [text]``: what the margins must say
         about its small-signal model at the operating point ``y0``.
+    plant_free : bool
+        Its model depends on the plant's parameters only through ``y0``
+        and the command at rest (``loop.bias``): a Monte Carlo whose
+        samples leave both as they are flies one controller on every
+        sample (a fused batch) instead of building one per sample.
     """
 
     name: str
@@ -71,6 +76,7 @@ class LoopKind:
     how: str = "the controller's own linearisation"
     notes: Callable | None = None
     extra_files: Callable | None = field(default=None)
+    plant_free: bool = False
 
     def schema(self) -> config.Table:
         return config.Table({"period": config.Number("s", gt=0, max=10.0, default=None,

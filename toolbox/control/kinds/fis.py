@@ -467,4 +467,4 @@ KIND = register_kind(LoopKind(
     tunable=("input_gains", "output_gain", "ki"), measured=measured, shifts=term_shifts,
     notes=notes,
     how="small-signal model (the fuzzy system's Jacobian at the operating point, by central "
-        "differences)"))
+        "differences)", plant_free=True))

@@ -137,4 +137,5 @@ def build(loop, name, c, y0, parameters, small_signal=False, export=False):
 KIND = register_kind(LoopKind(
     "fuzzy", __doc__.split("\n\n")[0], FIELDS, check, build,
     tunable=("kp", "ki", "kd", "s_e", "s_de", "g"),
-    how="small-signal model (the fuzzy module by its slopes at the origin)"))
+    how="small-signal model (the fuzzy module by its slopes at the origin)",
+    plant_free=True))

@@ -81,4 +81,4 @@ def build(loop, name, c, y0, parameters, small_signal=False, export=False):
 
 
 KIND = register_kind(LoopKind("pid", __doc__.split("\n\n")[0], FIELDS, check, build,
-                              tunable=("kp", "ki", "kd")))
+                              tunable=("kp", "ki", "kd"), plant_free=True))
