@@ -31,7 +31,6 @@ from pathlib import Path
 import fmpy
 import numpy as np
 from scipy.integrate import solve_ivp
-from targets import target
 
 from toolbox.fmi import FmuBlock
 from toolbox.fmi.examples import build_standalone
@@ -129,6 +128,8 @@ def main(argv=None) -> int:
         worst = max(worst, r)
         print(f"{name:<14} {a:10.3g} {b:10.3g} {r:9.6f} {apart:9.2g} {n:9d}  "
               + ("met (at least as accurate, to rounding)" if r <= 1 + 1e-6 else "not met"))
+        from targets import target      # here: the tests import this file as a module
+
         target(f"CVode error / FMPy's CVode error, {name}, rtol {args.rtol:g}", r, "x",
                at_most=1 + 1e-6, peer=f"FMPy's error {b:.3g}")
     print("ratio: ours / FMPy's; apart: the largest difference between the two runs; "
