@@ -27,7 +27,7 @@ from targets import target
 from toolbox.navigation import Sphere, plan_path
 from toolbox.navigation.geometry import shortest_length_around_sphere
 from toolbox.navigation.scenario import load_scenario
-from toolbox.navigation.study import random_sphere_scenarios
+from toolbox.navigation.study import random_field, random_sphere_scenarios
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -62,18 +62,6 @@ def rrt_star(P, G, C, Rg, budget):
     return ss.getSolutionPath().length()
 
 
-def _field(n, seed, size):
-    rng = np.random.default_rng(seed)
-    size = np.array(size)
-    P, G = np.array([5.0, 5.0, size[2] / 2]), np.array([size[0] - 5, size[1] - 5, size[2] / 2])
-    obs = []
-    while len(obs) < n:
-        c, r = rng.uniform(0, size), rng.uniform(1.0, 3.0)
-        if np.linalg.norm(c - P) > r + 3 and np.linalg.norm(c - G) > r + 3:
-            obs.append(Sphere(tuple(c), r))
-    return P, G, obs
-
-
 def scale() -> None:
     print("\nscale: spheres of radius 5 m in a row, 36 m apart, on the straight line")
     for n in (1, 2, 3, 4, 5, 10):
@@ -101,7 +89,7 @@ def scale() -> None:
     for n, size in ((1000, (120, 120, 60)), (3000, (300, 300, 100)), (10000, (300, 300, 100))):
         ts, met = [], []
         for seed in range(3):
-            P, G, obs = _field(n, seed, size)
+            P, G, obs = random_field(n, seed, size)
             t0 = time.perf_counter()
             p = plan_path(P, G, obs, spacing=1.0, margin=0.5)
             ts.append(time.perf_counter() - t0)

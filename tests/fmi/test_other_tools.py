@@ -277,24 +277,9 @@ def test_an_isolated_fmus_fatal_status_leaves_the_process_to_end_cleanly(tmp_pat
         assert out.stdout.strip().endswith("closed")
 
 
-AFTER = """
-import gc, os, sys
-from toolbox.core.compiled import _library
-from toolbox.fmi import FmuBlock
-_library("always")                       # the crash line's runtime, built if need be
-b = FmuBlock(sys.argv[1])
-b.start(0.0)
-u = {p.name: p.default for p in b.inputs}
-u["wire_boom[1]"] = 45.0
-try:
-    b.advance(0.0, 0.01, u)
-except Exception as exc:
-    print(type(exc).__name__, flush=True)
-b.close()
-del b
-gc.collect()
-os.abort()
-"""
+AFTER = ("from toolbox.core.compiled import _library\n"
+         "_library('always')       # the crash line's runtime, built if need be\n"
+         + FATAL + "del b\nimport gc, os\ngc.collect()\nsys.stdout.flush()\nos.abort()\n")
 
 
 def test_a_crash_after_an_fmus_fatal_status_is_not_blamed_on_that_fmu(tmp_path):
@@ -304,7 +289,8 @@ def test_a_crash_after_an_fmus_fatal_status_is_not_blamed_on_that_fmu(tmp_path):
     (or the garbage its freed memory then holds)."""
     out = subprocess.run([sys.executable, "-c", AFTER, str(crane_fmus()["MobileCrane"])],
                          capture_output=True, cwd=tmp_path, timeout=300)
-    assert out.returncode == -6 and out.stdout.decode() == "FmuError\n", out
+    text = out.stdout.decode()
+    assert out.returncode == -6 and text.startswith("FmuError") and text.endswith("closed\n"), out
     first = out.stderr.decode("utf-8", "replace").splitlines()[0]
     assert first == "toolbox: crashed (SIGABRT) in the toolbox's own process", first
 

@@ -14,27 +14,13 @@ from toolbox.navigation import Capsule, Cylinder, Sphere, plan_path
 from toolbox.navigation.geometry import spheres_hit
 from toolbox.navigation.planner import BoxIndex, path_clearance
 from toolbox.navigation.scenario import load_scenario
+from toolbox.navigation.study import random_field
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "studies" / "scenarios"
 
 
-def _field(n, seed, size=(120.0, 120.0, 60.0), kinds=("sphere",)):
-    rng = np.random.default_rng(seed)
-    size = np.array(size)
-    P, G = np.array([5.0, 5.0, size[2] / 2]), np.array([size[0] - 5, size[1] - 5, size[2] / 2])
-    obs = []
-    while len(obs) < n:
-        c, r = rng.uniform(0, size), rng.uniform(1.0, 3.0)
-        if np.linalg.norm(c - P) < r + 8 or np.linalg.norm(c - G) < r + 8:
-            continue
-        kind = kinds[len(obs) % len(kinds)]
-        if kind == "sphere":
-            obs.append(Sphere(tuple(c), r))
-        elif kind == "cylinder":
-            obs.append(Cylinder((c[0], c[1], max(0.0, c[2] - r)), r, 2 * r))
-        else:
-            obs.append(Capsule(tuple(c - (r, 0, 0)), tuple(c + (r, 0, 0)), r / 2))
-    return P, G, obs
+def _field(n, seed, kinds=("sphere",)):
+    return random_field(n, seed, kinds=kinds, clear=8.0)
 
 
 def test_the_grid_finds_what_a_scan_of_every_box_finds():

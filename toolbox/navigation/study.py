@@ -24,7 +24,7 @@ from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import load_scenario
 from toolbox.report import figure, output_folder, save, subplots, write_summary
 
-__all__ = ["plan_scenario", "plan_start", "random_sphere_scenarios"]
+__all__ = ["plan_scenario", "plan_start", "random_sphere_scenarios", "random_field"]
 
 
 def random_sphere_scenarios(n: int, seed: int = 0, margin: float = 0.5):
@@ -47,6 +47,33 @@ def random_sphere_scenarios(n: int, seed: int = 0, margin: float = 0.5):
             continue
         out.append((P, G, C, R, margin))
     return out
+
+
+def random_field(n: int, seed: int = 0, size=(120.0, 120.0, 60.0), kinds=("sphere",),
+                 clear: float = 3.0):
+    """``(P, G, obstacles)``: ``n`` obstacles of radius 1-3 m at random in a
+    box of ``size`` (m), none within ``clear`` m (plus its radius) of the
+    start ``P`` or the goal ``G`` (5 m in from opposite corners, at half
+    height); ``kinds`` in turn: spheres, vertical cylinders as tall as wide,
+    capsules along x. For the planner's scale figures and tests."""
+    from toolbox.navigation.geometry import Capsule, Cylinder, Sphere
+
+    rng = np.random.default_rng(seed)
+    size = np.array(size, float)
+    P, G = np.array([5.0, 5.0, size[2] / 2]), np.array([size[0] - 5, size[1] - 5, size[2] / 2])
+    obs = []
+    while len(obs) < n:
+        c, r = rng.uniform(0, size), rng.uniform(1.0, 3.0)
+        if np.linalg.norm(c - P) <= r + clear or np.linalg.norm(c - G) <= r + clear:
+            continue
+        kind = kinds[len(obs) % len(kinds)]
+        if kind == "sphere":
+            obs.append(Sphere(tuple(c), r))
+        elif kind == "cylinder":
+            obs.append(Cylinder((c[0], c[1], max(0.0, c[2] - r)), r, 2 * r))
+        else:
+            obs.append(Capsule(tuple(c - (r, 0, 0)), tuple(c + (r, 0, 0)), r / 2))
+    return P, G, obs
 
 
 def _check_ends(sc, start, method: str) -> None:
