@@ -198,6 +198,77 @@ def test_a_loop_is_compiled_when_it_runs_again_and_then_once_per_machine(tmp_pat
     assert len(list(tmp_path.glob("fused_*.so"))) == 2      # another controller: another one
 
 
+def _key(d, step):
+    import toolbox.core.fusion as fusion
+
+    m = Master(d, step, fuse=False)
+    m.system  # noqa: B018 - built
+    lay = fusion._layout(m.system, m._ratios)
+    return fusion._content_key(m.system, lay, step, fusion.schedule.superstep(m._ratios), False)
+
+
+def test_a_loop_built_before_is_loaded_by_its_content_without_building_its_graph(
+        tmp_path, monkeypatch):
+    """A new fused loop of the same diagram (as the next command makes it)
+    loads the library its content names without building the graph again,
+    and runs bit for bit as the first; a library gone from the cache is
+    built again."""
+    import toolbox.core.fusion as fusion
+
+    monkeypatch.setenv("TOOLBOX_CACHE", str(tmp_path))
+    first = Master(_multirate(), 0.01, fuse=True).run(1.2)
+    notes = list(tmp_path.glob("content_*.json"))
+    assert len(notes) == 1
+    real = fusion._superstep
+    monkeypatch.setattr(fusion, "_superstep", lambda *a, **k: pytest.fail("built again"))
+    second = Master(_multirate(), 0.01, fuse=True).run(1.2)
+    assert second.meta["fused"]
+    _assert_equal(first, second, tol=0.0)
+    for lib in tmp_path.glob("fused_*.so"):
+        lib.unlink()
+    monkeypatch.setattr(fusion, "_superstep", real)
+    third = Master(_multirate(), 0.01, fuse=True).run(1.2)
+    _assert_equal(first, third, tol=0.0)
+    assert len(list(tmp_path.glob("fused_*.so"))) == 1
+
+
+def test_the_content_key_changes_with_what_the_graph_computes():
+    """Another integrator, expression, wiring, input default or step: another
+    key; the same diagram built again: the same key."""
+    base = _key(_multirate(), 0.01)
+    assert _key(_multirate(), 0.01) == base
+    d = _multirate()
+    d.blocks["integ"].substeps = 4
+    assert _key(d, 0.01) != base
+    d = _multirate()
+    d.blocks["in"].f = lambda t: 0.2 * t
+    assert _key(d, 0.01) != base
+    assert _key(_multirate(), 0.005) != base
+    d = _multirate()                 # the sampler reads the integrator's state the other way
+    mb = ModelBuilder("hold", sample_period=0.02)
+    s_ = mb.state("s", 1, start=0.0)
+    w = mb.input("w", 2)
+    mb.update(s_, w[1] - w[0])
+    mb.output("s", s_)
+    d.blocks["hold"] = CasadiBlock(mb.build(), "hold")
+    assert _key(d, 0.01) != base
+    def lag(default):                # an input no wire feeds: its default is in the graph
+        mb = ModelBuilder("lag")
+        x = mb.state("x", 1, start=0.0)
+        u = mb.input("u", 1, default=default)
+        mb.derivative(x, u - x)
+        mb.output("y", x)
+        d = Diagram("lag")
+        d.add(CasadiBlock(mb.build(), "lag"), Constant("c", 1.0))
+        return d
+
+    one = _key(lag(0.5), 0.01)
+    assert _key(lag(0.7), 0.01) != one
+    d = lag(0.5)
+    d.connect("c.y", "lag.u")
+    assert _key(d, 0.01) != one
+
+
 def test_parameters_set_between_runs_count():
     d, *_ = build_case(Case("pid", "z", 1.0, stop=2.0))
     m = Master(d, 1e-3, fuse=True)

@@ -266,6 +266,28 @@ def test_a_static_mission_fuses_whole_with_the_same_flight():
         assert fused["seq.index"][-1] > (5 if mode == "spheres" else 2)
 
 
+def test_the_sequencers_settings_are_in_the_fused_loops_content_key():
+    """The cached fused mission is found by content: the same scenario and
+    settings give the same key, another acceptance radius or mode another."""
+    import toolbox.core.fusion as fusion
+    from toolbox.core import Master
+    from toolbox.navigation.mission import build_mission, mission_settings
+    from toolbox.navigation.scenario import load_scenario
+
+    sc = load_scenario("fig4_11")
+
+    def key(**over):
+        d, _, T = build_mission(sc, mission_settings(sc, over), jit=False)
+        m = Master(d, T, fuse=False)
+        lay = fusion._layout(m.system, m._ratios)
+        return fusion._content_key(m.system, lay, T, fusion.schedule.superstep(m._ratios),
+                                   True)
+
+    base = key()
+    assert base is not None and key() == base
+    assert key(radius=1.5) != base and key(mode="stop") != base
+
+
 def test_the_mission_command_flies_fused_with_its_arrival_check(monkeypatch):
     """``run_mission`` stops at the arrival (its ``stop_when``): compiled
     (``TOOLBOX_FUSE=1``) it runs as one fused loop that calls the check at

@@ -556,7 +556,7 @@ class CasadiBlock(Block):
             sample_period = model.sample_period
         super().__init__(name or model.name, params, sample_period=sample_period)
         self.substeps = int(substeps)
-        self._step_fun = rk4_step(model, self.substeps)
+        self._step_fun = self._step_sx = rk4_step(model, self.substeps)
         h_fun = model.h_fun
         # outputs and next state in one evaluation: the master advances a block
         # with the inputs its outputs were computed from, so _advance then only
@@ -622,8 +622,9 @@ class CasadiBlock(Block):
         from toolbox.core.fusion import Piece
 
         m = self.model
-        h_fun, step = m.h_fun, rk4_step(m, self.substeps)
+        h_fun, step = m.h_fun, self._step_sx
         outs = self._out_slices
+        made: dict = {}
 
         def stack(u):
             return ca.vertcat(*[u[g.name] for g in m.inputs]) if m.inputs else ca.MX(0, 1)
@@ -635,20 +636,26 @@ class CasadiBlock(Block):
         def advance(x, u, p, t, w, dt):
             return step(x, stack(u), p, dt)
 
-        # outputs and next state in one function of the model's own expressions:
-        # a discrete controller's update shares its outputs' nodes (evaluated once)
-        dt = ca.SX.sym("dt")
-        x_next = m.f if m.discrete else step(m.x, m.u, m.p, dt)
-        both_fun = ca.Function("both", [m.x, m.u, m.p, dt], [m.h, x_next])
-
         def both(x, u, p, t, w, dt_):
-            y, xn = both_fun(x, stack(u), p, dt_)
+            if not made:
+                # outputs and next state in one function of the model's own expressions:
+                # a discrete controller's update shares its outputs' nodes (evaluated once)
+                dt = ca.SX.sym("dt")
+                x_next = m.f if m.discrete else step(m.x, m.u, m.p, dt)
+                made["both"] = ca.Function("both", [m.x, m.u, m.p, dt], [m.h, x_next])
+            y, xn = made["both"](x, stack(u), p, dt_)
             return {name: y[a:b] for name, a, b, _ in outs}, xn
+
+        def key():
+            # what the functions compute: the model's expressions, the integrator
+            return "\n".join(["CasadiBlock", str(self.substeps), str(m.discrete), repr(outs),
+                              repr([g.name for g in m.inputs]), m.f_fun.serialize(),
+                              m.h_fun.serialize()])
 
         return Piece(self.x0.copy(), self._p.copy(), output, advance if m.nx else None,
                      p_names=tuple(m.param_names), current=lambda: (self.x0, self._p),
                      both=both if m.nx else None,
-                     set_state=self._take_state if m.nx else None)
+                     set_state=self._take_state if m.nx else None, key=key)
 
     def _take_state(self, x) -> None:
         """The state a fused run ended with (:class:`toolbox.core.fusion.Piece`)."""

@@ -25,7 +25,9 @@ states and noise seeds at once (CasADi ``map`` over threads).
 """
 from __future__ import annotations
 
+import functools
 import hashlib
+import inspect
 import os
 import shutil
 import tempfile
@@ -72,6 +74,8 @@ class Piece:
                                          # run ended with
     constant: bool = False               # outputs from its parameters only: no state, no
                                          # input, no time (it may join a group of any rate)
+    key: Callable | None = None          # () -> str: what its functions compute, x0, p and
+                                         # w aside (equal keys, equal graphs); None: unknown
 
 
 def _candidates() -> list[Path]:
@@ -442,6 +446,82 @@ def _superstep(system, lay: _Layout, h: float, M: int, states: bool = False) -> 
     return ca.Function("superstep", [X, P, T, W], outs, ["x", "p", "t", "w"], names)
 
 
+@functools.lru_cache(maxsize=None)
+def _source_digest(path: str) -> str:
+    """The content hash of a module's source file (a change of the code that
+    builds a graph is a change of the graph)."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return "unreadable " + path
+
+
+def _content_key(system, lay: _Layout, h: float, M: int, states: bool) -> str | None:
+    """A text that fixes the fused functions without building them: what
+    every piece computes (its :attr:`Piece.key`; None when one has none),
+    the wiring, the defaults of the inputs no wire feeds (constants of the
+    graph), the schedule's events and advances in order, the step, the
+    ratios, the signals returned, and the source of the modules that build
+    the graph (this one, the schedule's, each block's)."""
+    parts = [ca.__version__, str(CHUNK), str(states), repr(float(h)), str(M),
+             repr(lay.out_slots)]
+    mods = {inspect.getfile(schedule), __file__}
+    exposed = system.exposed_defaults_by_input()
+    for q in lay.names:
+        pc, blk = lay.pieces[q], system.blocks[q]
+        if pc.key is None:
+            return None
+        mods.add(inspect.getfile(type(blk)))
+        ports = [(p.name, p.size, p.kind, system.wires.get(f"{q}.{p.name}"),
+                  None if f"{q}.{p.name}" in system.wires else
+                  np.asarray(_default(system, exposed, q, p)).tolist()) for p in blk.inputs]
+        parts += [q, type(blk).__qualname__, str(lay.ratios[q]), repr(ports),
+                  repr([(p.name, p.size, p.kind) for p in blk.outputs]),
+                  repr((len(pc.x0), len(pc.p), pc.nw)), pc.key()]
+    sch = schedule.build(system, lay.ratios, h)
+    parts.append(repr([(e.name, e.ratio, e.kind, [(getattr(a, "name", a), b) for a, b in
+                                                  e.inputs]) for e in sch.evaluations]))
+    parts.append(repr([(a.name, a.ratio, a.final) for a in sch.advances]))
+    parts += [_source_digest(m) for m in sorted(mods)]
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:32]
+
+
+def _by_content(content: str) -> list | None:
+    """The fused functions built before for ``content`` (:func:`_content_key`),
+    loaded from the library its note in the cache names; None when there is
+    no note, or the library is gone or damaged (it is then built again)."""
+    import json
+
+    for folder in dict.fromkeys([cache_dir(), cache_dir(write=True)]):
+        note = folder / f"content_{content}.json"
+        try:
+            lib = folder / json.loads(note.read_text())["library"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if lib.parent != folder or not lib.is_file():
+            continue
+        found = _load(lib, lib.with_suffix(".index"))
+        if found is not None:
+            return found
+    return None
+
+
+def _remember(content: str, lib: Path) -> None:
+    """Note in the cache which library holds the functions of ``content``
+    (written whole or not at all)."""
+    import json
+
+    folder = cache_dir(write=True)
+    if lib.parent != folder:
+        return
+    tmp = folder / f".content_{content}.{os.getpid()}"
+    try:
+        tmp.write_text(json.dumps({"library": lib.name}))
+        os.replace(tmp, folder / f"content_{content}.json")
+    except OSError:
+        tmp.unlink(missing_ok=True)
+
+
 class _Column(Mapping):
     """The signals at one column ``c`` of a fused run's outputs ``y``, as
     the master's ``stop_when`` sees them (scalars as numbers of their
@@ -507,9 +587,18 @@ class FusedLoop:
     def _functions(self, states: bool) -> dict:
         """``{"chunk", "one"}`` (``"chunk_x"``, ``"one_x"`` with ``states``:
         returning the state at every step too): the compiled chunk of
-        :data:`CHUNK` super-steps and the single super-step."""
-        sup = _superstep(self.system, self.lay, self.h, self.M, states)
+        :data:`CHUNK` super-steps and the single super-step. Where every
+        piece says what it computes (:attr:`Piece.key`), the library built
+        before for the same content is loaded without building the graph
+        again (:func:`_content_key`)."""
         tag = "_x" if states else ""
+        names = (f"chunk{tag}", f"one{tag}")
+        content = _content_key(self.system, self.lay, self.h, self.M, states)
+        if content is not None:
+            found = _by_content(content)
+            if found is not None and len(found) == 2:
+                return dict(zip(names, found))
+        sup = _superstep(self.system, self.lay, self.h, self.M, states)
 
         def make():
             lay, out = self.lay, []
@@ -521,7 +610,10 @@ class FusedLoop:
             return out
 
         key = f"{CHUNK}\n{'states' * states}{sup.serialize()}"
-        return dict(zip((f"chunk{tag}", f"one{tag}"), compiled(key, make, "fused", self._when)))
+        fns, lib = compiled(key, make, "fused", self._when, with_path=True)
+        if content is not None and lib is not None:
+            _remember(content, lib)
+        return dict(zip(names, fns))
 
     @classmethod
     def of(cls, diagram, step: float, record: Sequence[str] | None = None) -> "FusedLoop":

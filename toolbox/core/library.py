@@ -48,7 +48,7 @@ class Constant(Block):
         value = np.asarray(self.value, float).ravel()
         return Piece(np.zeros(0), value.copy(), lambda x, u, p, t, w: {"y": p},
                      p_names=("value",), current=lambda: (np.zeros(0), self.value),
-                     constant=True)
+                     constant=True, key=lambda: f"Constant {value.size}")
 
 
 class Source(Block):
@@ -80,7 +80,14 @@ class Source(Block):
     def _fusion(self):
         from toolbox.core.fusion import Piece
 
-        return Piece(np.zeros(0), np.zeros(0), lambda x, u, p, t, w: {"y": self.f(t)})
+        def key():           # the expression of t, as CasADi writes it
+            import casadi as ca
+
+            t = ca.MX.sym("t")
+            return "Source " + ca.Function("f", [t], [ca.MX(self.f(t))]).serialize()
+
+        return Piece(np.zeros(0), np.zeros(0), lambda x, u, p, t, w: {"y": self.f(t)},
+                     key=key)
 
 
 class Step(Block):
@@ -268,4 +275,5 @@ class GaussianNoise(Block):
             return d[k].T
 
         return Piece(np.zeros(0), np.zeros(0), lambda x, u, p, t, w: {"y": u["u"] + w},
-                     nw=size, exogenous=exogenous, seed=self.seed)
+                     nw=size, exogenous=exogenous, seed=self.seed,
+                     key=lambda: f"GaussianNoise {size}")

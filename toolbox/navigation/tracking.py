@@ -308,9 +308,14 @@ class WaypointSequencer(Block):
             self.k = int(round(float(x[0])))
             self.dwell = float(x[1])
 
+        def key():                # every number the rules above read
+            return "\n".join(["WaypointSequencer", self.mode, repr(self.radius),
+                              repr(self.tol), repr(self.stop_speed), repr(self.dwell_time),
+                              np.asarray(wp, float).tobytes().hex()])
+
         # the state: the waypoint index and (stop mode) the time stopped there
         x0 = np.array([1.0 if last > 0 else 0.0, 0.0])
-        return Piece(x0, np.zeros(0), output, advance, both=both, set_state=set_state)
+        return Piece(x0, np.zeros(0), output, advance, both=both, set_state=set_state, key=key)
 
     def _sphere_rule(self, at, dist, last):
         """Spheres: :meth:`_next_index` in CasADi, at most ``B`` waypoints a
