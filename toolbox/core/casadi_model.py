@@ -557,6 +557,7 @@ class CasadiBlock(Block):
         super().__init__(name or model.name, params, sample_period=sample_period)
         self.substeps = int(substeps)
         self._step_fun = self._step_sx = rk4_step(model, self.substeps)
+        self._sx_substeps = self.substeps
         h_fun = model.h_fun
         # outputs and next state in one evaluation: the master advances a block
         # with the inputs its outputs were computed from, so _advance then only
@@ -622,6 +623,9 @@ class CasadiBlock(Block):
         from toolbox.core.fusion import Piece
 
         m = self.model
+        # the integrator the block steps with (built again if substeps changed since)
+        if self._sx_substeps != self.substeps:
+            self._step_sx, self._sx_substeps = rk4_step(m, self.substeps), self.substeps
         h_fun, step = m.h_fun, self._step_sx
         outs = self._out_slices
         made: dict = {}
