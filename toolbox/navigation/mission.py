@@ -228,8 +228,8 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
     holding = res["seq.holding"].astype(bool)
     moving_mask = (~holding[:upto]) & (t[:upto] > 1.0)
     sp = speed[:upto][moving_mask]
-    sep_static = {f"obstacle {k} ({type(s).__name__})":
-                  float(min(s.distance(p) for p in pos[::5])) for k, s in enumerate(sc.shapes)}
+    sep_static = {f"obstacle {k} ({type(s).__name__})": float(body_distances(s, pos[::5]).min())
+                  for k, s in enumerate(sc.shapes)}
     sep_moving = {}
     for j, ob in enumerate(sc.moving):
         centres = np.array([ob.at(ti) for ti in t])
