@@ -300,6 +300,26 @@ def test_a_monte_carlo_on_one_loop_gives_the_flights_built_one_by_one(tmp_path, 
                     assert fa["percentiles"][o][m][k] == pytest.approx(v, rel=1e-12, abs=1e-15)
 
 
+def test_a_run_that_is_not_whole_super_steps_is_flown_as_the_master_flies_it(tmp_path):
+    """5.005 s at 1 ms with a controller at 10 ms: not a whole number of the
+    fused loop's super-steps, so the samples of one loop are flown by the
+    master (as run_loop flies each), with run_loop's figures."""
+    from toolbox.analysis import loop_studies
+    from toolbox.analysis.loop_studies import draw
+
+    text = DCMOTOR.read_text().replace("duration = 5.0", "duration = 5.005")
+    assert text != DCMOTOR.read_text()
+    loop = load_loop(_loop(tmp_path, text))
+    plants = draw(loop, 3)
+    got = loop_studies._on_one_loop(loop, "pi", plants)
+    for r, p in zip(got, plants):
+        ref = run_loop(loop, "pi", p)
+        assert len(r["time"]) == len(ref["time"]) == 5006
+        for m, v in ref["figures"]["w"].items():
+            if isinstance(v, float):
+                assert r["figures"]["w"][m] == pytest.approx(v, rel=1e-12, abs=1e-15, nan_ok=True)
+
+
 def test_the_margins_of_the_sampled_loop_equal_python_controls_on_the_zoh_plant():
     """PI (forward-Euler integral: C(z) = kp + ki h / (z - 1)) and P on the
     ZOH-discretised motor, the loop written by hand here: python-control's

@@ -367,7 +367,7 @@ def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
     :func:`run_loop`'s. None where a sample changes more, or the loop does
     not fuse: the flights are then built one by one."""
     from toolbox.control.kinds import KINDS
-    from toolbox.core import Master
+    from toolbox.core import Master, schedule
     from toolbox.core.fusion import FusedLoop, can_fuse
     from toolbox.loops import _start_outputs
 
@@ -384,9 +384,13 @@ def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
             if _start_outputs(plant) != start:
                 return None
         wall = time.perf_counter()
-        if loop.plant["fmu"] is None and can_fuse(d.build() if hasattr(d, "build") else d):
+        m = Master(d, loop.step, algebraic=loop.algebraic)
+        n = round(_stop(loop) / loop.step)
+        # the master's own conditions for a fused run (every block fusable, no
+        # algebraic loop, a whole number of super-steps), else the master per flight
+        if loop.plant["fmu"] is None and can_fuse(m.system) and not m.system.loops and \
+                n % schedule.superstep(m._ratios) == 0:
             fused = FusedLoop.of(d, loop.step, record=record)
-            n = round(_stop(loop) / loop.step)
             t, out = fused.batch(n, params=[{f"plant.{k}": v for k, v in vals.items()}
                                             for vals in values])
             runs = []
@@ -397,7 +401,6 @@ def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
                 runs.append(_response(loop, controller, p, _Flight(t, out, b), "finished",
                                       outputs, commands, record, targets, start, wall))
             return runs
-        m = Master(d, loop.step, algebraic=loop.algebraic)
         runs = []
         for vals, p in zip(values, plants):
             for k, v in vals.items():
