@@ -367,8 +367,8 @@ def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
     :func:`run_loop`'s. None where a sample changes more, or the loop does
     not fuse: the flights are then built one by one."""
     from toolbox.control.kinds import KINDS
-    from toolbox.core import Master, schedule
-    from toolbox.core.fusion import FusedLoop, can_fuse
+    from toolbox.core import Master
+    from toolbox.core.fusion import FusedLoop
     from toolbox.loops import _start_outputs
 
     if own_controller(loop, controller) or loop.operating_point is not None or \
@@ -386,10 +386,7 @@ def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
         wall = time.perf_counter()
         m = Master(d, loop.step, algebraic=loop.algebraic)
         n = round(_stop(loop) / loop.step)
-        # the master's own conditions for a fused run (every block fusable, no
-        # algebraic loop, a whole number of super-steps), else the master per flight
-        if loop.plant["fmu"] is None and can_fuse(m.system) and not m.system.loops and \
-                n % schedule.superstep(m._ratios) == 0:
+        if loop.plant["fmu"] is None and m.fuses(n):       # else the master per flight
             fused = FusedLoop.of(d, loop.step, record=record)
             t, out = fused.batch(n, params=[{f"plant.{k}": v for k, v in vals.items()}
                                             for vals in values])

@@ -345,12 +345,21 @@ class Master:
         res.meta["executor"] = "fused loop"
         return res
 
+    def fuses(self, n_steps: int) -> bool:
+        """Whether a run of ``n_steps`` can be one fused loop
+        (:mod:`toolbox.core.fusion`): every block fusable, Gauss-Seidel, no
+        algebraic loop, a whole number of super-steps."""
+        from toolbox.core import fusion
+
+        return self.method == "gauss-seidel" and not self.system.loops and \
+            n_steps % schedule.superstep(self._ratios) == 0 and fusion.can_fuse(self.system)
+
     def _fused_loop(self, n_steps: int, stop_when):
         """The fused loop of this diagram (:mod:`toolbox.core.fusion`) when it
         can run this one: every block fusable, Gauss-Seidel, a whole number
         of super-steps (with ``stop_when``, once its stopping functions are
         compiled: under "auto" from the second such run on the machine)."""
-        if not self.fuse or self.method != "gauss-seidel" or self.system.loops:
+        if not self.fuse or not self.fuses(n_steps):
             return None
         from toolbox.core import fusion
 
@@ -359,7 +368,7 @@ class Master:
             when = "auto" if self.fuse == "auto" else "always"
             self._fused = fusion.fuse(self.system, self.step, self._ratios, when,
                                       states) or False
-        if self._fused is False or self._fused is fusion.NotYet or n_steps % self._fused.M:
+        if self._fused is False or self._fused is fusion.NotYet:
             return None
         try:
             self._fused.prepare(states)

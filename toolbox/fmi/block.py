@@ -724,11 +724,20 @@ class FmuBlock(_FmuBase):
                 self._fail(what, s)
 
     # ---------------------------------------------------------- lifecycle
-    def _start(self, t0: float) -> None:
+    def _in_fmu(self, fn, *args):
+        """``fn(*args)`` with the crash line and the watchdog naming this FMU
+        (:func:`_doing_fn`), and naming none after, however it ends."""
+        self._doing(self._who)
         try:
+            return fn(*args)
+        finally:
+            self._doing(None)
+
+    def _start(self, t0: float) -> None:
+        try:                       # _instantiate says this FMU runs (it makes its name)
             self._start_instance(t0)
         finally:
-            self._doing(None)    # whatever stopped it: the crash line names no FMU after
+            self._doing(None)      # whatever stopped it: the crash line names no FMU after
 
     def _start_instance(self, t0: float) -> None:
         if self._closed:
@@ -788,20 +797,12 @@ class FmuBlock(_FmuBase):
         """Only the outputs that depend on no input; the inputs are not set.
         Kept until the full evaluation at the same t, which then reads only
         the outputs that depend on the inputs."""
-        self._doing(self._who)
-        try:
-            y = self._get_groups(self._out_free)
-        finally:
-            self._doing(None)
+        y = self._in_fmu(self._get_groups, self._out_free)
         self._free_cache = (t, y)
         return y
 
     def _output(self, t: float, u: dict) -> dict:
-        self._doing(self._who)
-        try:
-            return self._evaluate(t, u)
-        finally:
-            self._doing(None)
+        return self._in_fmu(self._evaluate, t, u)
 
     def _evaluate(self, t: float, u: dict) -> dict:
         if self._direct and (self.recording == "toolbox" or not self._cs or
@@ -840,11 +841,7 @@ class FmuBlock(_FmuBase):
         super().advance(t, dt, u)
 
     def _advance(self, t: float, dt: float, u: dict) -> None:
-        self._doing(self._who)
-        try:
-            self._step(t, dt, u)
-        finally:
-            self._doing(None)
+        self._in_fmu(self._step, t, dt, u)
 
     def _step(self, t: float, dt: float, u: dict) -> None:
         self._t = t

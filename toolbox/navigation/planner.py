@@ -139,7 +139,7 @@ class _Grid:
     MAX_CELLS = 4096
 
     def __init__(self, lo: np.ndarray, hi: np.ndarray):
-        self.h = max(2.0 * float(np.median((hi - lo).max(axis=1))), 1e-9)
+        self.h = self._size(lo, hi)
         self.o = lo.min(axis=0)
         i0, i1 = self._cell(lo), self._cell(hi)
         self.n = i1.max(axis=0) + 1
@@ -161,10 +161,14 @@ class _Grid:
         self.keys, self.ids = keys[order], ids[order]
 
     @staticmethod
-    def fits(lo: np.ndarray, hi: np.ndarray) -> bool:
+    def _size(lo: np.ndarray, hi: np.ndarray) -> float:
+        """The cell's side (m): twice the median box's longest side."""
+        return max(2.0 * float(np.median((hi - lo).max(axis=1))), 1e-9)
+
+    @classmethod
+    def fits(cls, lo: np.ndarray, hi: np.ndarray) -> bool:
         """Whether a grid of these boxes has cell keys that fit in 63 bits."""
-        h = max(2.0 * float(np.median((hi - lo).max(axis=1))), 1e-9)
-        n = np.floor((hi.max(axis=0) - lo.min(axis=0)) / h) + 1
+        n = np.floor((hi.max(axis=0) - lo.min(axis=0)) / cls._size(lo, hi)) + 1
         return bool(np.all(np.isfinite(n)) and float(np.prod(n)) < 2.0 ** 62)
 
     def _cell(self, x):
@@ -440,36 +444,33 @@ def _enters(points, real, exclude=(), index: BoxIndex | None = None):
 
 
 def _enters_at_once(pts: np.ndarray, real, exclude, index: BoxIndex | None) -> bool:
-    """:func:`_enters` a shape at a time over all the segments whose boxes
-    overlap the shape's box (the one-segment-at-a-time form is the
-    reference: ``VECTOR = False``)."""
+    """:func:`_enters` over all the segments at once (the one-segment-at-a-
+    time form is the reference: ``VECTOR = False``): one broad phase of
+    every (segment, shape) pair whose boxes overlap, then the spheres' pairs
+    in one vector test and each other shape over its segments."""
     A, B = pts[:-1], pts[1:]
-    lo, hi = np.minimum(A, B), np.maximum(A, B)
-    if index is not None:
-        near = index.overlapping(pts.min(axis=0), pts.max(axis=0))
-    else:
-        near = range(len(real))
+    near = index.overlapping(pts.min(axis=0), pts.max(axis=0)) if index is not None \
+        else range(len(real))
     near = [k for k in near if k not in exclude]
-    balls = [k for k in near if type(real[k]) is Sphere]
-    if index is not None and len(balls) > 1:      # every (segment, sphere) pair at once
-        kb = np.array(balls)
-        seg, j = np.nonzero(np.all((lo[:, None] <= index.hi[kb]) & (hi[:, None] >= index.lo[kb]),
-                                   axis=2))
-        if len(seg):
-            C = np.array([real[k].c for k in balls])
-            R = np.array([real[k].radius for k in balls])
-            if not np.isnan(spheres_hit(A[seg], B[seg], C[j], R[j])[0]).all():
-                return True
-        near = [k for k in near if type(real[k]) is not Sphere]
-    for k in near:
-        if index is not None:
-            sel = np.flatnonzero(np.all((lo <= index.hi[k]) & (hi >= index.lo[k]), axis=1))
-            if not len(sel):
-                continue
-            a, b = A[sel], B[sel]
-        else:
-            a, b = A, B
-        if not np.isnan(real[k].segments_hit(a, b)[0]).all():
+    if not near:
+        return False
+    if index is not None:
+        kn = np.array(near)
+        lo, hi = np.minimum(A, B), np.maximum(A, B)
+        over = np.all((lo[:, None] <= index.hi[kn]) & (hi[:, None] >= index.lo[kn]), axis=2)
+    else:
+        over = np.ones((len(A), len(near)), bool)
+    ball = np.array([type(real[k]) is Sphere for k in near])
+    seg, j = np.nonzero(over[:, ball])
+    if len(seg):
+        balls = [real[k] for k, b_ in zip(near, ball) if b_]
+        C = np.array([s.c for s in balls])
+        R = np.array([s.radius for s in balls])
+        if not np.isnan(spheres_hit(A[seg], B[seg], C[j], R[j])[0]).all():
+            return True
+    for col in np.flatnonzero(~ball):
+        sel = np.flatnonzero(over[:, col])
+        if len(sel) and not np.isnan(real[near[col]].segments_hit(A[sel], B[sel])[0]).all():
             return True
     return False
 
