@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test fmus bench clean
+.PHONY: install demo test lint fmus bench clean
 
 install: $(STAMP)
 
@@ -23,6 +23,12 @@ demo: install
 test: install
 	@$(BIN)/python -m pytest -q; s=$$?; \
 	if [ $$s -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$s
+
+# ruff and mypy, as configured in pyproject.toml (CI runs it)
+lint: install
+	$(BIN)/python -m pip install --quiet -e '.[lint]'
+	$(BIN)/ruff check toolbox studies tests
+	$(BIN)/mypy
 
 fmus: install
 	$(BIN)/toolbox build-fmus --out fmus

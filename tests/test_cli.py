@@ -291,8 +291,9 @@ def test_example_fmus_are_rebuilt_when_their_sources_change(monkeypatch):
     sources give the same file; changed sources (a new digest) a new build,
     never a stale one; our stand-ins carry their own names, not the
     Reference FMUs'."""
-    import toolbox.fmi.examples as ex
     from fmpy import read_model_description
+
+    import toolbox.fmi.examples as ex
 
     a = Path(ex.resolve_example("example:vanderpol:2"))
     assert Path(ex.resolve_example("example:vanderpol:2")) == a

@@ -20,9 +20,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from toolbox import runtime
-
 from tests.processes import group_alive, toolbox, wait_until
+from toolbox import runtime
 
 
 # --------------------------------------------------------------- interrupts

@@ -19,13 +19,14 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from toolbox.errors import ToolboxError
 
-__all__ = ["ConfigError", "REQUIRED", "OMIT", "Number", "Text", "Flag", "Value", "Raw", "Vector", "ListOf", "Table",
-           "Tagged", "read_toml", "load", "check", "setting", "schema_of", "build", "units_of",
+__all__ = ["ConfigError", "REQUIRED", "OMIT", "Number", "Text", "Flag", "Value", "Raw", "Vector", "ListOf",
+           "Table", "Tagged", "read_toml", "load", "check", "setting", "schema_of", "build", "units_of",
            "show"]
 
 
@@ -348,9 +349,9 @@ def read_toml(path, what: str = "configuration") -> dict:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
+        at = raw[:exc.start].count(b"\n") + 1
         raise ConfigError(path, "", problem=f"not UTF-8 text (byte 0x{raw[exc.start]:02x}); "
-                          "save the file as UTF-8", line=line) from None
+                          "save the file as UTF-8", line=at) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -393,7 +394,7 @@ def schema_of(cls, *, partial: bool = False, extra: Mapping[str, Node] | None = 
     give ``choices``); a key left out takes the field's default, or stays
     out of the table with ``partial`` (for settings layered over others).
     The table itself may be left out (``table_default=dict``: all defaults)."""
-    fields = {}
+    fields: dict[str, Node] = {}
     for f in dataclasses.fields(cls):
         meta = f.metadata
         default = OMIT if partial else f.default

@@ -339,8 +339,8 @@ def mission_part(out: Path) -> dict:
                   "Fig. 4.15: the three starts flown with acceptance spheres (Sec. 4.4; "
                   "dashed: the planned waypoints)")
     keep = ("mode", "reached", "arrival_time_s", "path_length_flown_m", "tracking_error_rms_m",
-            "waypoint_miss_median_m", "waypoint_miss_max_m", "min_separation_m", "speed_mean_m_s", "speed_variation", "speed_cruise_m_s",
-            "speed_ripple", "wait_intervals_s", "waits", "planned_waits", "collisions",
+            "waypoint_miss_median_m", "waypoint_miss_max_m", "min_separation_m", "speed_mean_m_s", "speed_variation",
+            "speed_cruise_m_s", "speed_ripple", "wait_intervals_s", "waits", "planned_waits", "collisions",
             "planner_method", "real_time_factor", "target_moves",
             "speed_when_moving_on_max_m_s")
     return {k: {q: getattr(v, q) for q in keep} for k, v in res.items()}
@@ -897,10 +897,10 @@ def fuzzy_part(out: Path, figs: list) -> dict:
     """The fuzzy controller's ascending and descending steps (Figs. 4.5-4.10)."""
     from toolbox.analysis.metrics import step_metrics
     from toolbox.control.fuzzy_controller import FuzzyController
-    from toolbox.report import figure
     from toolbox.core import closed_loop
     from toolbox.core.library import Constant
     from toolbox.plants import CasadiBlock, model_kind
+    from toolbox.report import figure
 
     kind = model_kind("quadrotor")
     cases = {"ascending": ((0.0, 0.0, 0.0), (2.0, 3.0, 10.0)),

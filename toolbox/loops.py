@@ -838,8 +838,8 @@ def loop_diagram(loop: Loop, name: str, variant: dict | None = None):
     the step sizes, applied from t = 0. ``variant``: a ``[[variants]]``
     table (or a Monte Carlo draw: ``{"name", "parameters"}``)."""
     from toolbox.core import closed_loop
-    from toolbox.core.library import Constant
     from toolbox.core.casadi_model import CasadiBlock
+    from toolbox.core.library import Constant
 
     parameters = dict((variant or {}).get("parameters") or {})
     if own_controller(loop, name):

@@ -15,13 +15,13 @@ The ``toolbox`` command passes ``True`` unless ``--quiet`` is given.
 from __future__ import annotations
 
 import sys
-from typing import Callable, Union
+from collections.abc import Callable
 
 from toolbox.runtime import checkpoint
 
 __all__ = ["Progress", "pace", "progress_bar"]
 
-Progress = Union[bool, None, Callable[[int, int], None]]
+Progress = bool | None | Callable[[int, int], None]
 
 
 class _Bar:

@@ -391,7 +391,7 @@ def _stage_pid(prefix: str):                      # .NAME.<pid>-XXXX.partial, .N
 
 
 def _sweep(root: Path, pattern: str, owner) -> list[Path]:
-    removed = []
+    removed: list[Path] = []
     uid = os.getuid()
     try:
         candidates = list(root.glob(pattern))

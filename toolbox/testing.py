@@ -51,18 +51,18 @@ from __future__ import annotations
 import math
 import os
 import re
-import stat
 import time as _time
 import unicodedata
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from toolbox import config
-from toolbox.report import json_safe
 from toolbox.errors import ConfigurationError, ToolboxError
+from toolbox.report import json_safe
 
 __all__ = ["REQUIREMENTS", "StepResponse", "Verdict", "TestSpec", "step_response",
            "assert_step", "check", "load_spec", "run_spec", "junit_xml", "table"]

@@ -33,7 +33,6 @@ import tempfile
 import time
 
 import numpy as np
-
 from targets import target
 
 from toolbox.analysis.studies import Case, build_case

@@ -26,7 +26,6 @@ import argparse
 import math
 import sys
 import tempfile
-from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -128,7 +127,7 @@ def main(argv=None) -> int:
         worst = max(worst, r)
         print(f"{name:<14} {a:10.3g} {b:10.3g} {r:9.6f} {apart:9.2g} {n:9d}  "
               + ("met (at least as accurate, to rounding)" if r <= 1 + 1e-6 else "not met"))
-        from targets import target      # here: the tests import this file as a module
+        from targets import target  # here: the tests import this file as a module
 
         target(f"CVode error / FMPy's CVode error, {name}, rtol {args.rtol:g}", r, "x",
                at_most=1 + 1e-6, peer=f"FMPy's error {b:.3g}")

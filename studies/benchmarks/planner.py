@@ -33,7 +33,9 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 
 def rrt_star(P, G, C, Rg, budget):
-    from ompl import base as ob, geometric as og, util as ou
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
 
     ou.setLogLevel(ou.LogLevel.LOG_NONE)
     space = ob.RealVectorStateSpace(3)

@@ -129,7 +129,7 @@ def test_the_console_and_the_summary_name_every_run_that_did_not_settle(tmp_path
 
 
 def test_one_colour_per_controller_and_a_shade_for_its_tuned_gains():
-    from toolbox.analysis.studies import CaseResult, CaseFigures, colours
+    from toolbox.analysis.studies import CaseFigures, CaseResult, colours
 
     com = CaseFigures(0.0, 0.0, 0.0, [0, 0, 0], 0.0, "finished")
     rs = [CaseResult(Case(c, "x", 1.0, v, gains=g), Case(c, "x", 1.0, v, gains=g).name, {}, com)

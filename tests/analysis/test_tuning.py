@@ -9,9 +9,9 @@ import pytest
 
 from toolbox.analysis.metrics import integral_errors
 from toolbox.analysis.studies import Case, compare_cases, run_case
-from toolbox.control import make_controller
 from toolbox.analysis.tuning import evaluate, load_objective, run_cost, start_values, tune
 from toolbox.cli import main
+from toolbox.control import make_controller
 from toolbox.control.fuzzy_controller import GROUPS, apply_design, load_gains
 from toolbox.control.pid import load_pid_targets
 from toolbox.errors import ToolboxError

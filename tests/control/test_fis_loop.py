@@ -8,8 +8,6 @@ margins against python-control on the incremental PI it equals at small
 signals; the exported controller FMU in a plain FMPy loop against the
 toolbox's run; the tuned file reproducing its objective.
 """
-import copy
-import math
 import shutil
 from pathlib import Path
 
@@ -18,8 +16,14 @@ import pytest
 import scipy.linalg
 
 from toolbox import config
-from toolbox.analysis.loop_studies import (loop_cost, loop_margins, loop_margins_study,
-                                           loop_montecarlo_study, loop_tune, run_loop)
+from toolbox.analysis.loop_studies import (
+    loop_cost,
+    loop_margins,
+    loop_margins_study,
+    loop_montecarlo_study,
+    loop_tune,
+    run_loop,
+)
 from toolbox.cli import main
 from toolbox.control.fuzzy import FuzzySystem
 from toolbox.loops import load_loop

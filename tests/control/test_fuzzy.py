@@ -3,8 +3,17 @@ against exact values and symmetries of the dissertation's rule base."""
 import numpy as np
 import pytest
 
-from toolbox.control.fuzzy import (TABLE_4_1, FuzzyError, MamdaniModule, RuleBase,
-                                   Variable, seed_module, seed_terms, trapezoid, triangle)
+from toolbox.control.fuzzy import (
+    TABLE_4_1,
+    FuzzyError,
+    MamdaniModule,
+    RuleBase,
+    Variable,
+    seed_module,
+    seed_terms,
+    trapezoid,
+    triangle,
+)
 
 RNG = np.random.default_rng(7)
 

@@ -6,8 +6,13 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from toolbox.analysis.metrics import step_metrics
-from toolbox.control.fuzzy_controller import (DesignTargets, FuzzyController, design_gains,
-                                              load_gains, module_slope)
+from toolbox.control.fuzzy_controller import (
+    DesignTargets,
+    FuzzyController,
+    design_gains,
+    load_gains,
+    module_slope,
+)
 from toolbox.core import Diagram, Master
 from toolbox.core.library import Constant
 from toolbox.errors import FmuError

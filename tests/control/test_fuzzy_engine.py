@@ -21,14 +21,21 @@ import os
 import numpy as np
 import pytest
 
-from toolbox.control.fuzzy import (Activation, FuzzyError, FuzzySystem, InputVariable,
-                                   OutputVariable, RuleBlock, seed_module, seed_system)
+from toolbox.control.fuzzy import (
+    FuzzyError,
+    FuzzySystem,
+    InputVariable,
+    OutputVariable,
+    RuleBlock,
+    seed_module,
+    seed_system,
+)
 from toolbox.control.fuzzy.fcl import fcl_text, parse_fcl
 from toolbox.control.fuzzy.fis import fis_text, parse_fis
 from toolbox.control.fuzzy.fll import fll_text, parse_fll, read_fll
 from toolbox.control.fuzzy.rules import parse_rule
 from toolbox.control.fuzzy.system import Defuzzifier
-from toolbox.control.fuzzy.terms import Gaussian, Ramp, Trapezoid, Triangle
+from toolbox.control.fuzzy.terms import Trapezoid
 
 fl = pytest.importorskip("fuzzylite")
 

@@ -4,8 +4,14 @@ import pytest
 
 from toolbox.core import Block, Diagram, Master, Port, run_block
 from toolbox.core.library import Constant, FirstOrderLag, Gain, Integrator, Source, Sum
-from toolbox.errors import (AlgebraicLoopError, ConfigurationError, ParameterError, PortError,
-                            UnitError, WiringError)
+from toolbox.errors import (
+    AlgebraicLoopError,
+    ConfigurationError,
+    ParameterError,
+    PortError,
+    UnitError,
+    WiringError,
+)
 
 
 def test_blocks_are_ordered_along_feedthrough_not_insertion():

@@ -289,7 +289,7 @@ def test_a_batch_equals_its_single_runs():
         d, *_ = build_case(case)
         if mass is not None:
             d.blocks["plant"].set_param("m", mass)
-        for q, blk in d.blocks.items():
+        for _q, blk in d.blocks.items():
             if isinstance(blk, GaussianNoise):
                 blk.seed += seed_shift
         return d

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from toolbox.core import Block, Diagram, Master, Port
-from toolbox.core.library import (Constant, FirstOrderLag, Gain, Integrator, Source, Sum,
-                                  UnitDelay)
+from toolbox.core.library import Constant, FirstOrderLag, Gain, Integrator, Source, Sum, UnitDelay
 from toolbox.errors import BlockError, ConfigurationError, NonFiniteSignalError, PortError
 
 

@@ -42,8 +42,8 @@ def test_arrays_and_a_csv_input_equal_fmpy_in_both_interfaces(standalone, tmp_pa
     signal = np.array([(ti, np.array([cols[f"u[{i}]"][k] for i in range(3)]))
                        for k, ti in enumerate(t)], dtype=[("time", float), ("u", float, (3,))])
     for iface in ("cs", "me"):
-        assert main(["fmu", "simulate", path, "--interface", iface, "--input", str(csv), "--stop", "2", "--step", "0.01",
-                     "--out", str(tmp_path / f"{iface}.csv")]) == 0
+        assert main(["fmu", "simulate", path, "--interface", iface, "--input", str(csv), "--stop", "2",
+                     "--step", "0.01", "--out", str(tmp_path / f"{iface}.csv")]) == 0
         ours = np.genfromtxt(tmp_path / f"{iface}.csv", delimiter=",", names=True)
         kw = dict(fmi_type="ModelExchange", solver="Euler", step_size=0.01) \
             if iface == "me" else dict(fmi_type="CoSimulation")

@@ -123,8 +123,8 @@ def test_the_model_description_says_when_it_was_generated(tmp_path, monkeypatch)
 
     a = build_fmu(example_spec("lag"), tmp_path / "a.fmu")
     stamp = read_model_description(str(a)).generationDateAndTime
-    when = dt.datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=dt.timezone.utc)
-    assert abs((dt.datetime.now(dt.timezone.utc) - when).total_seconds()) < 600
+    when = dt.datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=dt.UTC)
+    assert abs((dt.datetime.now(dt.UTC) - when).total_seconds()) < 600
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
     b = build_fmu(example_spec("lag"), tmp_path / "b.fmu", fmi_version=3)
     assert read_model_description(str(b)).generationDateAndTime == "2023-11-14T22:13:20Z"

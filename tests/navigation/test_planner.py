@@ -10,8 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from toolbox.config import ConfigError
-from toolbox.navigation import (MovingSphere, PlanningError, Sphere, first_contact,
-                                plan_2d, plan_path)
+from toolbox.navigation import MovingSphere, PlanningError, Sphere, first_contact, plan_2d, plan_path
 from toolbox.navigation.geometry import shortest_length_around_sphere
 from toolbox.navigation.limit_cycle import field_direction
 from toolbox.navigation.scenario import load_scenario

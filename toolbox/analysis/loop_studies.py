@@ -571,7 +571,7 @@ def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
     model: the module replaced by its slopes at the origin), negative
     feedback. python-control's ``stability_margins`` on ``L(z)``; with several
     actuated inputs, one loop at a time (:func:`broken_at`: the others
-    closed), ``loops`` holding each and the top-level figures the first's.""" 
+    closed), ``loops`` holding each and the top-level figures the first's."""
     import casadi as ca
     import control
 

@@ -20,9 +20,9 @@ from toolbox.analysis.metrics import step_metrics
 from toolbox.analysis.sweep import run_parallel
 from toolbox.control import CONTROLLERS, make_controller
 from toolbox.core import Master
-from toolbox.plants.models import Variant
-from toolbox.files import atomic_write
 from toolbox.errors import ToolboxError
+from toolbox.files import atomic_write
+from toolbox.plants.models import Variant
 from toolbox.report import output_folder, save, subplots, write_summary
 
 __all__ = ["Case", "CaseFigures", "CaseResult", "CompareResult", "CONTROLLERS", "AXES",

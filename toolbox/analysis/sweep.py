@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import os
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from toolbox.errors import SimulationError
 from toolbox.runtime import checkpoint, held, worker_context
@@ -175,7 +176,8 @@ def _bar(total, progress, unit: str = "run"):
 
 def _dask(fn, cases, scheduler, client, progress, units, unit):
     try:
-        from distributed import Client, as_completed as dask_completed
+        from distributed import Client
+        from distributed import as_completed as dask_completed
     except ImportError:
         from toolbox.errors import ToolboxError
         raise ToolboxError("a Dask scheduler was named but dask.distributed is not installed: "

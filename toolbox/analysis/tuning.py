@@ -33,9 +33,9 @@ import numpy as np
 from toolbox import config
 from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, run_case
 from toolbox.control import controller_kind
+from toolbox.errors import ToolboxError
 from toolbox.files import atomic_write
 from toolbox.progress import pace
-from toolbox.errors import ToolboxError
 from toolbox.report import output_folder, save, subplots, write_summary
 
 __all__ = ["Objective", "load_objective", "default_objective", "start_values", "run_cost",

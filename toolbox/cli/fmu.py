@@ -4,8 +4,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from toolbox.errors import ToolboxError
 from toolbox.cli.common import _progress, _show
+from toolbox.errors import ToolboxError
 
 
 def add_parser(sub) -> None:

@@ -26,9 +26,7 @@ def add_parser(sub) -> None:
 
 def _test(args) -> int:
     from toolbox import testing
-    from toolbox.files import atomic_write
-
-    from toolbox.files import write_target
+    from toolbox.files import atomic_write, write_target
     from toolbox.report import check_output_folder
 
     anywhere = args.baselines_anywhere

@@ -5,7 +5,6 @@ import sys
 from pathlib import Path
 
 
-
 def add_parser(sub) -> None:
     ss = sub.add_parser("ssp", help="systems of FMUs as SSP files").add_subparsers(
         dest="ssp_command", required=True)

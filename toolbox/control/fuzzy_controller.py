@@ -49,9 +49,9 @@ Design procedure (:func:`design_gains`)
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Mapping
 
 import casadi as ca
 
@@ -59,8 +59,8 @@ from toolbox import config
 from toolbox.config import setting
 from toolbox.control.common import controller_io, finish_controller, wrap_angle
 from toolbox.control.fuzzy import seed_module
-from toolbox.errors import ToolboxError
 from toolbox.core.casadi_model import CasadiBlock, CasadiModel, ModelBuilder
+from toolbox.errors import ToolboxError
 from toolbox.plants.vehicle import load_vehicle, models_dir
 
 __all__ = ["DesignTargets", "design_gains", "load_gains", "write_gains", "module_slope",

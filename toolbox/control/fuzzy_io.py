@@ -18,8 +18,16 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox.control.fuzzy import (MF, FuzzyError, FuzzySystem, MamdaniModule, RuleBase,
-                                   Variable, module_from_system, module_system)
+from toolbox.control.fuzzy import (
+    MF,
+    FuzzyError,
+    FuzzySystem,
+    MamdaniModule,
+    RuleBase,
+    Variable,
+    module_from_system,
+    module_system,
+)
 
 __all__ = ["to_fis", "from_fis", "to_fcl", "from_fcl", "to_fll", "from_fll", "scaled_module",
            "controller_modules", "FORMATS", "export_module", "import_module"]

@@ -183,7 +183,7 @@ class Solver:
         """g(x): the tear slots set to ``x``, the loop's evaluations in order."""
         self._put(x)
         vals, run = self.vals, self.run
-        for q, blk, m, ins, outs, fn, b, _ in self.members:
+        for q, blk, _m, ins, outs, fn, b, _ in self.members:
             run.where = (q, "output")
             u = {n: vals[i] for n, i in ins}
             run.last_u[b] = u
@@ -236,7 +236,7 @@ class Solver:
         for (_, i), k in zip(self.tears, self.sizes):
             tangent[i] = np.eye(n)[o:o + k]
             o += k
-        for q, blk, m, ins, outs, fn, b, _ in self.members:
+        for q, blk, _m, ins, outs, _fn, _b, _ in self.members:
             fed = [(name, i) for name, i in ins if i in tangent]
             if not fed:
                 continue
@@ -245,7 +245,7 @@ class Solver:
             T = np.vstack([tangent[i] for _, i in fed])
             Y = D @ T
             r = 0
-            for name, i in outs:
+            for _name, i in outs:
                 k = int(np.size(self.vals[i]))
                 tangent[i] = Y[r:r + k]
                 r += k

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from typing import Any, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -248,6 +249,39 @@ class Block:
 
     def _stop(self) -> None:
         pass
+
+    # ------------------------------------------- optional hooks of the executors
+    # The master runs a diagram with the first executor that takes it (see
+    # ``Master.run``): the fused loop, the compiled loop, or Python. A block
+    # takes part in the first two through these hooks; the defaults opt out.
+
+    #: ``None``, or a method ``_fusion() -> Piece`` that describes the block
+    #: symbolically (:class:`toolbox.core.fusion.Piece`: its state, parameters
+    #: and CasADi functions of output and advance). A diagram fuses into one
+    #: compiled super-step only when every block has it; a block whose
+    #: settings forbid it sets it to ``None`` on the instance.
+    _fusion: Callable[[], Any] | None = None
+
+    def _native_ready(self) -> bool:
+        """Whether the compiled executor (:mod:`toolbox.core.compiled`) can
+        call this block's own C functions in its loop, with no Python per
+        step. Only an in-process FMU does; the default does not."""
+        return False
+
+    def _native_calls(self, what: str) -> list:
+        """The C calls of ``what`` (``"free"``, ``"all"``, ``"advance"``) for
+        the compiled executor, asked only of a block whose
+        :meth:`_native_ready` is true (see :meth:`toolbox.fmi.FmuBlock._native_calls`)."""
+        raise NotImplementedError(f"{type(self).__name__} has no native calls")
+
+    def _native_resume(self, t: float, inputs_set: bool, last_advance: float) -> None:
+        """Where the compiled executor hands the run back to Python at ``t``:
+        the block's own bookkeeping as the Python loop would have left it."""
+
+    def _native_status(self, call: str, status: int, t: float, dt: float,
+                       detail: dict | None = None) -> None:
+        """What the compiled executor stopped on (``status`` of ``call`` in the
+        step from ``t`` over ``dt``), raised as the Python loop would raise it."""
 
     def __repr__(self) -> str:
         return (f"<{type(self).__name__} '{self.name}': inputs {_describe(self.inputs)}; "

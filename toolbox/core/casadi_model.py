@@ -27,8 +27,9 @@ Build one with :class:`ModelBuilder`::
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -204,7 +205,7 @@ class ModelBuilder:
         self._claim(name, [n for n in names if n != name], "outputs")
         self._outputs.append((name, e, unit, doc, tuple(names)))
 
-    def build(self) -> "CasadiModel":
+    def build(self) -> CasadiModel:
         missing = [g.name for k, g in enumerate(self._states) if k not in self._deriv]
         if missing:
             what = "update" if self.sample_period is not None else "derivative"
@@ -346,7 +347,7 @@ class CasadiModel:
                           outputs=self.output_names, name=self.name, **kw)
 
     def linearized(self, x0=None, u0=None, params: Mapping[str, float] | None = None
-                   ) -> "CasadiModel":
+                   ) -> CasadiModel:
         """A model with the same names and ports whose dynamics and outputs are
         the exact linearisation at ``(x0, u0)``::
 

@@ -130,7 +130,7 @@ def eligible(system, group=None) -> bool:
                        for i in range(c.fn.n_out()))):
         return False
     native = [b for q, b in system.blocks.items() if q not in members]
-    return bool(native) and all(getattr(b, "_native_ready", lambda: False)() for b in native)
+    return bool(native) and all(b._native_ready() for b in native)
 
 
 def _address(fn) -> int:
@@ -174,7 +174,7 @@ class FmuLoop:
                 self._algebraic(ops, blk, m)
                 continue
             self._evaluation(ops, q, blk, m, ins, outs, kind)
-        for a, (q, blk, m, ins, final, _) in enumerate(advances):
+        for a, (q, blk, m, ins, _final, _) in enumerate(advances):
             if group is not None and blk is group:
                 self._group_advance(ops, group, m, ins, a)
                 continue

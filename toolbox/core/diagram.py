@@ -152,7 +152,7 @@ class Diagram(Block):
         exposed_out = {n: out_res[src] for n, src in self._out_map.items()}
         return leaves, wires, exposed_in, exposed_out
 
-    def build(self, algebraic: bool = False) -> "System":
+    def build(self, algebraic: bool = False) -> System:
         """Check the wiring and return the flat, ordered :class:`System`;
         ``algebraic``: keep its algebraic loops (each one a run of
         consecutive events, :attr:`System.loops`, for the master to iterate)
@@ -445,7 +445,7 @@ class System:
         # where each block's dependency on the loop comes from (an FMU's model
         # description, or what it leaves out)
         why = []
-        for i, (src, dst) in enumerate(links):
+        for i, (_src, dst) in enumerate(links):
             nxt_src = links[(i + 1) % len(links)][0]
             q, out = nxt_src.rsplit(".", 1)
             origin = leaves[q]._feedthrough_origin(out, dst.rsplit(".", 1)[1])

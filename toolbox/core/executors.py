@@ -70,7 +70,7 @@ class Run:
         self.where = ("", "start")  # block and phase, for the errors
         self.status = "finished"
         self.reason = f"reached stop_time {schedule.t(n_steps):g} s"
-        self.ending = None          # a SimulationTerminated a block's advance raised
+        self.ending: SimulationTerminated | None = None   # a SimulationTerminated a block's advance raised
         self.last_u: list = [None] * (len(blocks) + 1)
         self.solvers = [e.block for e in schedule.evaluations if e.kind == "loop"]
         for solver in self.solvers:      # an algebraic loop's passes write this run's slots
@@ -205,7 +205,7 @@ def _python_steps(run: Run) -> bool:
     h, t0, n_steps, jacobi = sch.h, sch.t0, run.n_steps, run.jacobi
     buf_items, last_u, stop_when, view = rec.items, run.last_u, run.stop_when, run.values_view
     group, R = run.group, run.R
-    prev = None
+    prev: list = []
     if group is not None:
         g_out = [(sch.index[o], r0, r1, s) for o, r0, r1, s in group.inner_outputs]
         g_in = [sch.index[i] for i in group.inner_inputs]

@@ -31,9 +31,9 @@ import inspect
 import os
 import shutil
 import tempfile
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
 
 import casadi as ca
 import numpy as np
@@ -446,7 +446,7 @@ def _superstep(system, lay: _Layout, h: float, M: int, states: bool = False) -> 
     return ca.Function("superstep", [X, P, T, W], outs, ["x", "p", "t", "w"], names)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _source_digest(path: str) -> str:
     """The content hash of a module's source file (a change of the code that
     builds a graph is a change of the graph)."""
@@ -616,7 +616,7 @@ class FusedLoop:
         return dict(zip(names, fns))
 
     @classmethod
-    def of(cls, diagram, step: float, record: Sequence[str] | None = None) -> "FusedLoop":
+    def of(cls, diagram, step: float, record: Sequence[str] | None = None) -> FusedLoop:
         """The fused loop of a diagram (or built system) at master step
         ``step`` (s); an error names the block that cannot fuse."""
         from toolbox.core.master import Master

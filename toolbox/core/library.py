@@ -6,7 +6,7 @@ unit.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -68,7 +68,7 @@ class Source(Block):
         self.f = f
         self.symbolic = bool(symbolic)
         if not self.symbolic:
-            self._fusion = None
+            self._fusion = None  # type: ignore[method-assign,assignment]  # a Python f: not fusable
 
     def _output(self, t, u):
         y = self.f(t)

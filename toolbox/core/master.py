@@ -51,8 +51,8 @@ from __future__ import annotations
 
 import math
 import time as _time
-from collections.abc import Mapping
-from typing import Any, Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
 
 from toolbox.core import schedule
 from toolbox.core.diagram import Diagram, System
@@ -176,7 +176,7 @@ class Master:
 
         env = os.environ.get("TOOLBOX_FUSE", "auto")
         self.fuse = {"0": False, "1": True}.get(env, "auto") if fuse is None else bool(fuse)
-        self._fused = None
+        self._fused: Any = None   # the fused loop, False when it does not fuse, or fusion.NotYet
         self._runs = 0
         self._ratios = schedule.ratios(self.system, self.step)
 
@@ -295,7 +295,7 @@ class Master:
                         "blocks": list(self.system.blocks)},
                   blocks=self.system.blocks, block_error=self._block_error)
         label = "python" if self._group_fusion() is None else "python, fused group"
-        executors = [PythonSteps(label)]
+        executors: list[PythonSteps | CompiledSteps] = [PythonSteps(label)]
         if self.fuse and stop_when is None:
             executors.insert(0, CompiledSteps(self._compiled_loop))
         return run.execute(executors)

@@ -9,7 +9,7 @@ or, at a non-finite value, its error with the partial result.
 """
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 

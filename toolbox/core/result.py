@@ -11,8 +11,9 @@ import csv
 import io
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -268,7 +269,7 @@ class Result:
         return buf.getvalue()
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "Result":
+    def load(cls, path: str | os.PathLike) -> Result:
         """Load a result saved by :meth:`save` (no pickle involved)."""
         path = Path(path)
         if not path.is_file():
@@ -308,7 +309,7 @@ class Result:
 
 
 def run_result(time, signals: Mapping[str, np.ndarray], status: str, reason: str, ports,
-               meta: Mapping[str, Any]) -> "Result":
+               meta: Mapping[str, Any]) -> Result:
     """The :class:`Result` of a run, as every executor of the master makes
     it: ``signals`` by path, their units and element labels from ``ports``
     (path -> :class:`~toolbox.core.ports.Port`)."""

@@ -15,8 +15,9 @@ it symbolically) and a diagram run as a block all step this one record.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -62,7 +63,7 @@ class Schedule:
     values: list
     evaluations: list
     advances: list
-    unwired: dict = None   # input path -> its constant slot (the inputs no wire feeds)
+    unwired: dict | None = None   # input path -> its constant slot (the inputs no wire feeds)
 
     def t(self, k: int) -> float:
         """The time of step ``k`` (s): ``t0 + k h``, as every executor computes it."""

@@ -1,7 +1,8 @@
 """A one-block harness: run a block on a sequence of inputs, no diagram."""
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 

@@ -9,7 +9,7 @@ a loop is wired the same way wherever it runs.
 """
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 from toolbox.core.block import Block
 from toolbox.core.diagram import Diagram

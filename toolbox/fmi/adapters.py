@@ -9,7 +9,7 @@ status above warning goes through ``fail(call, status)``, which raises.
 from __future__ import annotations
 
 import ctypes
-from typing import Callable
+from collections.abc import Callable
 
 __all__ = ["Fmi2", "Fmi3", "adapter_for"]
 
@@ -156,8 +156,13 @@ class Fmi2(_Adapter):
 
     def instantiate(self):
         from fmpy import calloc, free
-        from fmpy.fmi2 import (FMU2Model, FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions)
+        from fmpy.fmi2 import (
+            FMU2Model,
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+        )
         from fmpy.logging import addLoggerProxy
 
         cls = FMU2Model if self.me else FMU2Slave

@@ -45,8 +45,9 @@ import math
 import shutil
 import weakref
 from collections import deque
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -55,8 +56,7 @@ from toolbox.core.block import Block
 from toolbox.errors import ConfigurationError, FmuError, PortError, SimulationTerminated
 from toolbox.fmi.adapters import adapter_for
 from toolbox.fmi.archive import check_archive, extract_fmu
-from toolbox.fmi.description import (coerce_start, interface, read_description,
-                                     read_xml_attributes)
+from toolbox.fmi.description import coerce_start, interface, read_description, read_xml_attributes
 
 __all__ = ["FmuBlock", "read_description", "open_fmu"]
 

@@ -28,14 +28,14 @@ import re
 import shutil
 import uuid
 import zipfile
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 from xml.sax.saxutils import quoteattr
 
 from toolbox.core.ports import parse_unit
-from toolbox.files import atomic_write
 from toolbox.errors import FmuError
+from toolbox.files import atomic_write
 from toolbox.runtime import run_compiler, temp_dir
 
 __all__ = ["Variable", "FmuSpec", "build_fmu", "package_fmu", "wrapper_files", "find_compiler",
@@ -354,8 +354,8 @@ def _generation_time() -> str:
     import os
 
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    t = dt.datetime.fromtimestamp(int(epoch), dt.timezone.utc) if epoch and epoch.isdigit() \
-        else dt.datetime.now(dt.timezone.utc)
+    t = dt.datetime.fromtimestamp(int(epoch), dt.UTC) if epoch and epoch.isdigit() \
+        else dt.datetime.now(dt.UTC)
     return t.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 

@@ -16,9 +16,10 @@ from __future__ import annotations
 import re
 import zipfile
 import zlib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -102,8 +103,9 @@ def read_description(source, path: str | None = None):
     path : str, optional
         The FMU's name in messages (``source`` by default).
     """
-    from fmpy import read_model_description
     import xml.etree.ElementTree as ET
+
+    from fmpy import read_model_description
 
     source = Path(source)
     path = path or str(source)

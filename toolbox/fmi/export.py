@@ -26,9 +26,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from toolbox.core.casadi_model import CasadiModel, rk4_step
 from toolbox.errors import FmuError
 from toolbox.fmi.build import FmuSpec, Variable, build_fmu
-from toolbox.core.casadi_model import CasadiModel, rk4_step
 
 __all__ = ["export_fmu", "fmu_spec"]
 

@@ -22,7 +22,6 @@ transformations and parameter mappings are refused, naming the element.
 from __future__ import annotations
 
 import math
-
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -525,8 +524,8 @@ def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
            + (f'>\n{_algebraic_xml(algebraic)}  </ssd:DefaultExperiment>\n'
               if algebraic is not None else '/>\n')
            + "</ssd:SystemStructureDescription>\n")
-    from lxml import etree
     from fmpy.ssp.ssd import validate_tree
+    from lxml import etree
 
     validate_tree(etree.fromstring(xml.encode()), "SystemStructureDescription.xsd")
     buf = io.BytesIO()

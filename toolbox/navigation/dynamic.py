@@ -28,8 +28,8 @@ until none is left (a bounded number of rounds).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

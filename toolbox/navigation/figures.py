@@ -103,8 +103,8 @@ def methods_figure(sc, path: Path, start_index: int = 0, title: str = "") -> dic
                          "choice": {str(k): v for k, v in p.choice.items()}}
         if name == "extended":
             # Fig. 2.3: the 2D plan (A to B, dashed) at the start's altitude
-            from toolbox.navigation.limit_cycle import plan_2d
             from toolbox.navigation.extended import horizontal_circle
+            from toolbox.navigation.limit_cycle import plan_2d
 
             plan = plan_2d(start[:2], goal[:2], [horizontal_circle(s) for s in sc.shapes],
                            spacing=sc.spacing, margin=sc.margin).waypoints

@@ -199,7 +199,7 @@ class Sphere(_Shape):
         """``[lo, hi]``: the axis-aligned box around the shape (m)."""
         return np.array([self.c - self.radius, self.c + self.radius])
 
-    def inflated(self, margin: float) -> "Sphere":
+    def inflated(self, margin: float) -> Sphere:
         return Sphere(self.center, self.radius + margin)
 
     def surface(self, n: int = 24):
@@ -264,7 +264,7 @@ class Cylinder(_Shape):
         b, r = np.array(self.base_center), self.radius
         return np.array([b - [r, r, 0.0], b + [r, r, self.height]])
 
-    def inflated(self, margin: float) -> "Cylinder":
+    def inflated(self, margin: float) -> Cylinder:
         b = np.array(self.base_center) - np.array([0, 0, margin])
         return Cylinder(tuple(b), self.radius + margin, self.height + 2 * margin)
 
@@ -338,7 +338,7 @@ class Capsule(_Shape):
         a, b = np.array(self.p0), np.array(self.p1)
         return np.array([np.minimum(a, b) - self.radius, np.maximum(a, b) + self.radius])
 
-    def inflated(self, margin: float) -> "Capsule":
+    def inflated(self, margin: float) -> Capsule:
         return Capsule(self.p0, self.p1, self.radius + margin)
 
     def surface(self, n: int = 24):

@@ -18,7 +18,7 @@ the straight line to the goal no longer crosses its circle.
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 

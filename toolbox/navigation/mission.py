@@ -34,8 +34,8 @@ import numpy as np
 
 from toolbox import config
 from toolbox.core import Master
-from toolbox.files import atomic_write
 from toolbox.errors import ToolboxError
+from toolbox.files import atomic_write
 from toolbox.navigation.clearance import body_distances
 from toolbox.navigation.dynamic import plan_path
 from toolbox.navigation.scenario import MissionSettings, ScenarioError, load_scenario

@@ -51,8 +51,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -253,7 +253,7 @@ class BoxIndex:
             return np.flatnonzero(np.all((self.lo <= hi) & (self.hi >= lo), axis=1))
         return cand[np.all((self.lo[cand] <= hi) & (self.hi[cand] >= lo), axis=1)]
 
-    def subset(self, idx) -> "BoxIndex":
+    def subset(self, idx) -> BoxIndex:
         sub = BoxIndex(())
         sub.lo, sub.hi = self.lo[idx], self.hi[idx]
         return sub
@@ -646,7 +646,7 @@ def plan_static(start, goal, obstacles: Sequence, *, spacing: float = 1.0,
         segs.sort(key=lambda item: (round(item[0], 9), order.index(item[1])))
         best = None
         lengths = {}
-        for bound, name, seg in segs:
+        for _bound, name, seg in segs:
             try:
                 rest, ch = plan_from(seg[-1], depth + 1, done | {k}, max(0, branch - 1))
             except PlanningError:

@@ -2,7 +2,8 @@
 chapter 3, the DC motor) in :data:`MODELS`, and the ways to run a model
 (:data:`PLANTS`: ``native``, ``fmu``)."""
 from toolbox.core.casadi_model import CasadiBlock, CasadiModel, ModelBuilder, rk4_step
-from toolbox.plants import dc_motor as _dc_motor, quadrotor as _quadrotor
+from toolbox.plants import dc_motor as _dc_motor
+from toolbox.plants import quadrotor as _quadrotor
 from toolbox.plants.dc_motor import dc_motor
 from toolbox.plants.models import MODELS, ModelKind, Variant, model_kind, register_model
 from toolbox.plants.quadrotor import build_model, hover, quadrotor_block

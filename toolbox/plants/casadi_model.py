@@ -2,5 +2,4 @@
 used by control, export and fusion, not only by plants); this name stays for
 code written against it."""
 from toolbox.core.casadi_model import *  # noqa: F401,F403
-from toolbox.core.casadi_model import (CasadiBlock, CasadiModel, Group, ModelBuilder,  # noqa: F401
-                                       ParamSpec, rk4_step)
+from toolbox.core.casadi_model import CasadiBlock, CasadiModel, Group, ModelBuilder, ParamSpec, rk4_step  # noqa: F401

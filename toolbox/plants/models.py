@@ -10,9 +10,9 @@ loop file names it as ``model = "package.module:function"``.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping
 
 from toolbox.errors import ToolboxError
 

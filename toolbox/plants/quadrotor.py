@@ -39,7 +39,7 @@ Options:
 """
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import casadi as ca
 import numpy as np

@@ -5,8 +5,8 @@ elsewhere. Studies and missions take their plant from here."""
 from __future__ import annotations
 
 import shutil
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Callable, Mapping
 
 from toolbox.errors import ToolboxError
 
@@ -76,7 +76,6 @@ def _native(model, name, substeps, step, x0, jit):
 def _fmu(model, name, substeps, step, x0, jit):
     from toolbox.fmi import FmuBlock
     from toolbox.fmi.export import export_fmu
-
     from toolbox.runtime import temp_dir
 
     folder = temp_dir("plant")

@@ -17,14 +17,25 @@ max-min, centroid) is one instance: :func:`seed_system`. Its fast form,
 sets), is what the nine-module controller calls, and the engine chooses it
 itself for a system of that shape.
 """
-from toolbox.control.fuzzy.module import (MF, TABLE_4_1, TERMS, FuzzyError, MamdaniModule,
-                                          RuleBase, Variable, left_shoulder, module_from_system,
-                                          module_system, right_shoulder, seed_module,
-                                          seed_system, trapezoid, triangle)
-from toolbox.control.fuzzy.rules import (Activation, And, Conclusion, Not, Or, Prop, Rule,
-                                         RuleBlock)
-from toolbox.control.fuzzy.system import (MODES, Defuzzifier, FuzzySystem, InputVariable,
-                                          OutputVariable)
+from toolbox.control.fuzzy.module import (
+    MF,
+    TABLE_4_1,
+    TERMS,
+    FuzzyError,
+    MamdaniModule,
+    RuleBase,
+    Variable,
+    left_shoulder,
+    module_from_system,
+    module_system,
+    right_shoulder,
+    seed_module,
+    seed_system,
+    trapezoid,
+    triangle,
+)
+from toolbox.control.fuzzy.rules import Activation, And, Conclusion, Not, Or, Prop, Rule, RuleBlock
+from toolbox.control.fuzzy.system import MODES, Defuzzifier, FuzzySystem, InputVariable, OutputVariable
 from toolbox.control.fuzzy.terms import make_term
 
 __all__ = ["FuzzySystem", "InputVariable", "OutputVariable", "Defuzzifier", "RuleBlock", "Rule",

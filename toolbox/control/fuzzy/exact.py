@@ -357,7 +357,7 @@ def _bisector(segs, area, L):
     cum = 0.0 * area
     out = 0.0 * area + segs[-1][1]
     done = area != area if L.symbolic else np.zeros(np.shape(area), bool)
-    for x0, x1, f0, f1, A, M, cell, f in segs:
+    for x0, x1, f0, f1, A, _M, _cell, f in segs:
         r = half - cum
         hit = L.and_(L.not_(done), L.and_(cum + A >= half, A > 0))
         dx = x1 - x0

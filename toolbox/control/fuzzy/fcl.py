@@ -42,9 +42,8 @@ import math
 import re
 from pathlib import Path
 
-from toolbox.control.fuzzy.rules import Activation, And, Not, Or, Prop, RuleBlock, parse_rule
-from toolbox.control.fuzzy.system import (Defuzzifier, FuzzySystem, InputVariable,
-                                          OutputVariable)
+from toolbox.control.fuzzy.rules import RuleBlock, parse_rule
+from toolbox.control.fuzzy.system import Defuzzifier, FuzzySystem, InputVariable, OutputVariable
 from toolbox.control.fuzzy.terms import TERMS, Discrete, make_term
 
 __all__ = ["read_fcl", "write_fcl", "fcl_text", "parse_fcl"]
@@ -181,7 +180,7 @@ def parse_fcl(text: str, where: str = "FCL") -> FuzzySystem:
     variables = {x.name: list(x.terms) for x in (*inputs, *[o for o, _ in outs])}
     out_names = {o.name for o, _ in outs}
     rbs = []
-    for bname, n0, items in blocks:
+    for bname, _line, items in blocks:
         b = RuleBlock(bname)
         accu = None
         for n, st in items:

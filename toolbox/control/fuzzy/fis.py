@@ -29,10 +29,8 @@ import math
 import re
 from pathlib import Path
 
-from toolbox.control.fuzzy.rules import (Activation, And, Conclusion, Not, Or, Prop, Rule,
-                                         RuleBlock)
-from toolbox.control.fuzzy.system import (Defuzzifier, FuzzySystem, InputVariable,
-                                          OutputVariable)
+from toolbox.control.fuzzy.rules import And, Conclusion, Not, Or, Prop, Rule, RuleBlock
+from toolbox.control.fuzzy.system import Defuzzifier, FuzzySystem, InputVariable, OutputVariable
 from toolbox.control.fuzzy.terms import MATLAB, Constant, Linear, make_term
 
 __all__ = ["read_fis", "write_fis", "fis_text", "parse_fis"]

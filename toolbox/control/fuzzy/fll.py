@@ -14,12 +14,10 @@ the same.
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 
-from toolbox.control.fuzzy.rules import Activation, And, Not, Or, Prop, RuleBlock, parse_rule
-from toolbox.control.fuzzy.system import (Defuzzifier, FuzzySystem, InputVariable,
-                                          OutputVariable, WEIGHTED)
+from toolbox.control.fuzzy.rules import Activation, And, Not, Or, RuleBlock, parse_rule
+from toolbox.control.fuzzy.system import WEIGHTED, Defuzzifier, FuzzySystem, InputVariable, OutputVariable
 from toolbox.control.fuzzy.terms import make_term
 
 __all__ = ["read_fll", "write_fll", "fll_text", "parse_fll"]
@@ -71,7 +69,7 @@ def parse_fll(text: str, where: str = "FLL") -> FuzzySystem:
     for kind, sname, n0, items in sections:
         if kind == "Engine":
             name = sname
-            for n, k, v in items:
+            for _n, _k, v in items:
                 description = v
             continue
         if kind == "RuleBlock":
@@ -138,12 +136,12 @@ def parse_fll(text: str, where: str = "FLL") -> FuzzySystem:
     variables = {v.name: list(v.terms) for v in (*inputs, *outputs)}
     out_names = {o.name for o in outputs}
     blocks = []
-    for bname, n0, items in raw_blocks:
+    for bname, _line, items in raw_blocks:
         b = RuleBlock(bname)
         for n, k, v in items:
             try:
                 if k == "rule":
-                    b.rules.append(parse_rule(v, variables, out_names, where=f"rule"))
+                    b.rules.append(parse_rule(v, variables, out_names, where="rule"))
                 elif k in ("conjunction", "disjunction", "implication"):
                     setattr(b, k, None if v in ("", "none") else v)
                 elif k == "activation":

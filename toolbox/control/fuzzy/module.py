@@ -39,8 +39,8 @@ module's ``default`` (0.0 unless given) and
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -170,7 +170,7 @@ class RuleBase:
 
     @classmethod
     def from_table(cls, rows: Sequence[Sequence[str]], e: Variable, de: Variable,
-                   out: Variable) -> "RuleBase":
+                   out: Variable) -> RuleBase:
         """Rows indexed by the e-terms, columns by the de-terms (like Table 4.1);
         an entry is an output term name, or ``None``/``""`` for no rule."""
         if len(rows) != len(e.names):
@@ -188,7 +188,7 @@ class RuleBase:
 
     @classmethod
     def from_list(cls, rules: Sequence[tuple[str, str, str]], e: Variable, de: Variable,
-                  out: Variable) -> "RuleBase":
+                  out: Variable) -> RuleBase:
         """Rules as ``(e_term, de_term, out_term)`` triples."""
         table = -np.ones((len(e.names), len(de.names)), dtype=int)
         for rule in rules:
@@ -286,17 +286,17 @@ class MamdaniModule:
         return to_fll(self, path, name, resolution)
 
     @classmethod
-    def from_fis(cls, path) -> "MamdaniModule":
+    def from_fis(cls, path) -> MamdaniModule:
         from toolbox.control.fuzzy_io import from_fis
         return from_fis(path)
 
     @classmethod
-    def from_fcl(cls, path) -> "MamdaniModule":
+    def from_fcl(cls, path) -> MamdaniModule:
         from toolbox.control.fuzzy_io import from_fcl
         return from_fcl(path)
 
     @classmethod
-    def from_fll(cls, path) -> "MamdaniModule":
+    def from_fll(cls, path) -> MamdaniModule:
         from toolbox.control.fuzzy_io import from_fll
         return from_fll(path)
 
@@ -706,13 +706,12 @@ def mf_term(name: str, mf: MF, lo: float, hi: float):
     return Discrete(name, tuple(zip(map(float, xs), map(float, ys))))
 
 
-def module_system(module: "MamdaniModule", name: str = "module"):
+def module_system(module: MamdaniModule, name: str = "module"):
     """The module as a :class:`~toolbox.control.fuzzy.system.FuzzySystem`:
     two inputs bounded to their ranges (the module clips them), one output,
     one rule block of AND = min, implication = min, aggregation = max."""
-    from toolbox.control.fuzzy.rules import Conclusion, Prop, Rule, RuleBlock, And
-    from toolbox.control.fuzzy.system import (Defuzzifier, FuzzySystem, InputVariable,
-                                              OutputVariable)
+    from toolbox.control.fuzzy.rules import And, Conclusion, Prop, Rule, RuleBlock
+    from toolbox.control.fuzzy.system import Defuzzifier, FuzzySystem, InputVariable, OutputVariable
 
     def terms(v):
         return {t: mf_term(t, mf, v.lo, v.hi) for t, mf in v.terms.items()}
@@ -763,12 +762,11 @@ def _term_mf(term, lo, hi) -> MF:
     return MF(tuple(xs), tuple(ys))
 
 
-def module_from_system(system) -> "MamdaniModule":
+def module_from_system(system) -> MamdaniModule:
     """The system as a :class:`MamdaniModule`, where it is one: two inputs,
     one output, one rule block of single-set AND rules of weight 1 with min
     implication, max aggregation and a centroid, bisector or mean-of-maximum
     defuzzifier over piecewise-linear sets."""
-    from toolbox.control.fuzzy.rules import And, Prop
 
     why = _not_a_module(system)
     if why:

@@ -150,7 +150,7 @@ class Activation:
         return self.kind
 
     @classmethod
-    def parse(cls, text: str) -> "Activation":
+    def parse(cls, text: str) -> Activation:
         from toolbox.control.fuzzy.module import FuzzyError
 
         parts = text.split()

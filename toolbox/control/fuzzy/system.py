@@ -56,8 +56,7 @@ import numpy as np
 
 from toolbox.control.fuzzy.norms import HEDGES, SNORMS, TNORMS, norm_name
 from toolbox.control.fuzzy.ops import CA, NP
-from toolbox.control.fuzzy.rules import (Activation, And, Not, Or, Prop, Rule, RuleBlock,
-                                         parse_rule)
+from toolbox.control.fuzzy.rules import Activation, And, Not, Or, Prop, Rule, parse_rule
 from toolbox.control.fuzzy.terms import ABS_TOLERANCE, Constant, Function, Linear, Term
 
 __all__ = ["InputVariable", "OutputVariable", "Defuzzifier", "FuzzySystem", "MODES",
@@ -647,8 +646,13 @@ class FuzzySystem:
                          "exact")
 
     def _sampled(self, o, acts, L, mode, env, samples, zero):
-        from toolbox.control.fuzzy.sampled import (fl_defuzzify, fl_points, fl_right_points,
-                                                   matlab_defuzzify, matlab_points)
+        from toolbox.control.fuzzy.sampled import (
+            fl_defuzzify,
+            fl_points,
+            fl_right_points,
+            matlab_defuzzify,
+            matlab_points,
+        )
 
         dz = o.defuzzifier
         if not math.isfinite(o.lo + o.hi):
@@ -703,7 +707,7 @@ class FuzzySystem:
 
     # ---------------------------------------------------------------- files
     @classmethod
-    def from_file(cls, path) -> "FuzzySystem":
+    def from_file(cls, path) -> FuzzySystem:
         """Read a ``.fis`` (MATLAB), ``.fll`` (fuzzylite) or ``.fcl`` (IEC 61131-7) file."""
         from toolbox.control.fuzzy.formats import read
 

@@ -90,7 +90,7 @@ class Term:
         where it overrides it (Ramp, Concave)."""
         return self.mu(w, L, "fuzzylite")
 
-    def with_name(self, name: str) -> "Term":
+    def with_name(self, name: str) -> Term:
         from dataclasses import replace
 
         return replace(self, name=name)

@@ -15,8 +15,8 @@ duck-typed object (``path``, ``inputs``, ``outputs``, ``size``, ``step``,
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Callable, Mapping
 
 from toolbox import config
 from toolbox.errors import ToolboxError
@@ -103,4 +103,4 @@ def loop_controller_kind(name: str) -> LoopKind:
 
 
 # the kinds register themselves, in this order
-from toolbox.control.kinds import pid, lqr, fuzzy, fis  # noqa: E402,I001
+from toolbox.control.kinds import pid, lqr, fuzzy, fis  # noqa: E402,I001,F401

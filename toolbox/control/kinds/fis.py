@@ -53,8 +53,7 @@ import numpy as np
 
 from toolbox import config
 from toolbox.control.kinds import LoopKind, register_kind
-from toolbox.control.kinds.common import (bias, clip, commands, measurements, numbers, tunable,
-                                          tunable_limits)
+from toolbox.control.kinds.common import bias, clip, commands, measurements, numbers, tunable, tunable_limits
 
 __all__ = ["load_system", "signals_of", "small_signal"]
 

@@ -23,8 +23,7 @@ import numpy as np
 
 from toolbox import config
 from toolbox.control.kinds import LoopKind, register_kind
-from toolbox.control.kinds.common import (clip, commands, measurements, numbers, tunable,
-                                          tunable_limits)
+from toolbox.control.kinds.common import clip, commands, measurements, numbers, tunable, tunable_limits
 
 __all__ = ["lqr_gains"]
 

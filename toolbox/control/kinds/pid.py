@@ -15,8 +15,7 @@ import numpy as np
 
 from toolbox import config
 from toolbox.control.kinds import LoopKind, register_kind
-from toolbox.control.kinds.common import (bias, clip, commands, measurements, numbers, tunable,
-                                          tunable_limits)
+from toolbox.control.kinds.common import bias, clip, commands, measurements, numbers, tunable, tunable_limits
 
 _GAIN = "a number or a list (one per output)"
 FIELDS = {"kp": config.Raw(_GAIN, default=config.OMIT),

@@ -38,8 +38,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from toolbox.fmi.build import (FmuSpec, Variable, build_fmu, find_compiler, package_fmu,
-                                wrapper_files)
+from toolbox.fmi.build import FmuSpec, Variable, build_fmu, find_compiler, package_fmu, wrapper_files
 
 __all__ = ["EXAMPLES", "STANDALONE", "example_spec", "build_example", "build_standalone"]
 
