@@ -10,12 +10,11 @@ import numpy as np
 import pytest
 
 from toolbox.cli import main
-from toolbox.fmi.examples import build_example
 
 
 @pytest.fixture(scope="module")
-def lag_fmu(tmp_path_factory):
-    return build_example("lag", tmp_path_factory.mktemp("cli"), 2)
+def lag_fmu(example_fmu):
+    return example_fmu("lag")
 
 
 def test_fmu_info_lists_variables_and_default_experiment(lag_fmu, capsys):

@@ -2,7 +2,7 @@
 wrong pass, never a clobbered file, no hang, no traceback.
 
 Each test is one case a probe found; it failed before its fix. The
-expectations are the toolbox's own promises (README): a user's mistake is
+expectations are the toolbox's own promises (README and docs/guide): a user's mistake is
 one line and exit 2, a verdict holds only on finite numbers, an output is
 whole or absent, a signal ends a command at once.
 """
@@ -166,11 +166,8 @@ CALLS = {1: "GetContinuousStates", 2: None, 3: "GetEventIndicators"}
 
 
 @pytest.fixture(scope="module")
-def me_faulty(tmp_path_factory):
-    from toolbox.fmi.examples import build_standalone
-
-    out = tmp_path_factory.mktemp("me_faulty")
-    return {v: build_standalone("me_faulty", out, v) for v in (2, 3)}
+def me_faulty(example_fmu):
+    return {v: example_fmu("me_faulty", v) for v in (2, 3)}
 
 
 def _me_run(path, fail_call, solver, how):
@@ -212,10 +209,8 @@ def test_every_model_exchange_status_and_nan_indicator_stops_the_run(me_faulty, 
 
 # ------------------------------------------------------- fmu validate
 @pytest.fixture(scope="module")
-def lag_fmu(tmp_path_factory):
-    from toolbox.fmi.examples import build_example
-
-    return build_example("lag", tmp_path_factory.mktemp("lag"), 2)
+def lag_fmu(example_fmu):
+    return example_fmu("lag")
 
 
 def _rewrite(src, dst, change):
@@ -466,7 +461,7 @@ def test_an_unsafe_compile_cache_is_said_not_replaced_silently(tmp_path):
     cache = tmp_path / "cache"
     cache.mkdir()
     cache.chmod(0o777)                    # writable by others: never used
-    p = subprocess.run([sys.executable, "-c", "from toolbox.core.fusion import cache_dir; "
+    p = subprocess.run([sys.executable, "-c", "from toolbox.core.compile_cache import cache_dir; "
                         "print(cache_dir(write=True))"], capture_output=True, text=True,
                        env={**os.environ, "TOOLBOX_CACHE": str(cache)})
     assert p.returncode == 0 and str(cache) not in p.stdout
@@ -475,10 +470,8 @@ def test_an_unsafe_compile_cache_is_said_not_replaced_silently(tmp_path):
 
 # ------------------------------------------------------- signals, hangs, crashes
 @pytest.fixture(scope="module")
-def crash_fmu(tmp_path_factory):
-    from toolbox.fmi.examples import build_example
-
-    return build_example("crash", tmp_path_factory.mktemp("crash"), 2)
+def crash_fmu(example_fmu):
+    return example_fmu("crash")
 
 
 def _until_said(p, line: str) -> list:

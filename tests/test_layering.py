@@ -74,7 +74,8 @@ def test_generic_code_reaches_models_only_through_the_registry():
     (``toolbox.control``) and the plants package import a model module."""
     generic = [*sorted((ROOT / "analysis").glob("*.py")), *sorted((ROOT / "core").glob("*.py")),
                *sorted((ROOT / "navigation").glob("*.py")), *sorted((ROOT / "cli").glob("*.py")),
-               *(ROOT / f for f in ("loops.py", "testing.py", "demo.py", "report.py"))]
+               *sorted((ROOT / "testing").glob("*.py")),
+               *(ROOT / f for f in ("loops.py", "demo.py", "report.py"))]
     assert len(generic) > 20
     offenders = {str(f.relative_to(ROOT)): m for f in generic if (m := _model_imports(f))}
     assert offenders == {}

@@ -219,10 +219,8 @@ parameters = {{ J = 0.02 }}
 
 
 @pytest.fixture(scope="module")
-def motor_fmu(tmp_path_factory):
-    from toolbox.fmi.examples import build_standalone
-
-    return build_standalone("dc_motor", tmp_path_factory.mktemp("motor"), 2)
+def motor_fmu(example_fmu):
+    return example_fmu("dc_motor")
 
 
 def test_the_motor_fmu_and_the_casadi_motor_give_the_same_loops(tmp_path, motor_fmu):

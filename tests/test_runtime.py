@@ -233,9 +233,9 @@ def _cache_entry(folder: Path):
 
 
 _TWICE = ("import casadi as ca\n"
-          "from toolbox.core import fusion\n"
+          "from toolbox.core import compile_cache as cache\n"
           "x = ca.SX.sym('x')\n"
-          "f = fusion.compiled({key!r}, lambda: [ca.Function('twice', [x], [2 * x])], {name!r})[0]\n"
+          "f = cache.compiled({key!r}, lambda: [ca.Function('twice', [x], [2 * x])], {name!r})[0]\n"
           "print(float(f(5.0)))\n")
 
 
@@ -270,9 +270,9 @@ def test_a_damaged_cache_entry_is_rebuilt_never_loaded(tmp_path, damage):
     r = _child(cache)          # a library that was mapped would crash it (SIGBUS)
     assert r.returncode == 0 and r.stdout.strip() == "10.0", r.stderr[-2000:]
     assert json.loads(index.read_text())["functions"] == ["twice"]
-    from toolbox.core import fusion
+    from toolbox.core import compile_cache as cache
 
-    assert fusion._sha256(lib) == json.loads(index.read_text())["sha256"]
+    assert cache._sha256(lib) == json.loads(index.read_text())["sha256"]
 
 
 def test_a_cache_folder_someone_else_could_write_is_never_used(tmp_path, monkeypatch):
@@ -280,7 +280,7 @@ def test_a_cache_folder_someone_else_could_write_is_never_used(tmp_path, monkeyp
     library under the predictable name: the library's constructor would run
     if it were loaded. It is not: the toolbox compiles into a private folder
     of its own and says so once."""
-    from toolbox.core import fusion
+    from toolbox.core import compile_cache as cache
 
     marker = tmp_path / "planted_ran"
     planted_c = tmp_path / "planted.c"
@@ -296,7 +296,7 @@ def test_a_cache_folder_someone_else_could_write_is_never_used(tmp_path, monkeyp
     subprocess.run(["gcc", "-shared", "-fPIC", "-o", str(lib), str(planted_c)], check=True)
     x = ca.SX.sym("x")
     (shared / f"t_{digest}.index").write_text(json.dumps({
-        "sha256": fusion._sha256(lib), "functions": ["twice"]}))
+        "sha256": cache._sha256(lib), "functions": ["twice"]}))
     if os.getuid() == 0:
         os.chown(shared, 65534, 65534)            # another user's folder
         os.chmod(shared, 0o755)
@@ -314,11 +314,11 @@ def test_a_cache_folder_someone_else_could_write_is_never_used(tmp_path, monkeyp
     shutil.copy(lib, other_tmp / lib.name)
     shutil.copy(shared / f"t_{digest}.index", other_tmp / f"t_{digest}.index")
     monkeypatch.setattr(tempfile, "tempdir", None)
-    monkeypatch.setattr(fusion, "_FRESH", [])
-    f = fusion.compiled("key-p", lambda: [ca.Function("twice", [x], [2 * x])], "t")[0]
+    monkeypatch.setattr(cache, "_FRESH", [])
+    f = cache.compiled("key-p", lambda: [ca.Function("twice", [x], [2 * x])], "t")[0]
     assert float(f(4.0)) == 8.0
     assert not marker.exists()
-    used = fusion.cache_dir(write=True)
+    used = cache.cache_dir(write=True)
     assert used.name.startswith(f"toolbox-fusion-{os.getpid()}-")
     assert (used.stat().st_mode & 0o777) == 0o700
 
@@ -330,13 +330,13 @@ def test_a_read_only_warm_cache_is_used_as_it_is(tmp_path):
 
     cache = tmp_path / "ro"
     code = ("import casadi as ca, sys\n"
-            "from toolbox.core import fusion\n"
+            "from toolbox.core import compile_cache as cache\n"
             "x = ca.SX.sym('x')\n"
             "calls = []\n"
             "def make():\n"
             "    calls.append(1)\n"
             "    return [ca.Function('twice', [x], [2 * x])]\n"
-            "f = fusion.compiled('key-ro', make, 't')[0]\n"
+            "f = cache.compiled('key-ro', make, 't')[0]\n"
             "print(float(f(2.0)), len(calls))\n")
     env = {**os.environ, "TOOLBOX_CACHE": str(cache)}
     first = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)

@@ -16,8 +16,8 @@ T = 0.5
 
 
 @pytest.fixture(scope="module")
-def lag(tmp_path_factory):
-    return str(build_example("lag", tmp_path_factory.mktemp("lag"), 2))
+def lag(example_fmu):
+    return str(example_fmu("lag"))
 
 
 @pytest.fixture(scope="module")
@@ -431,7 +431,7 @@ def test_a_baseline_accepted_then_checked_passes_and_a_changed_parameter_fails(t
     spec.write_text(BASELINE.format(extra="start = { J = 0.0101 }",
                                     baseline='file = "base/motor.csv"'))
     assert main(["test", str(spec), "--junit", str(tmp_path / "j.xml")]) == 1
-    r = testing.step_response(fmu=testing._resolve_example("example:dc_motor:2"), input="V",
+    r = testing.step_response(fmu=testing.runs._resolve_example("example:dc_motor:2"), input="V",
                               output="w", duration=2.0, step=0.01, start={"J": 0.0101})
     off = np.abs(r.y["w"] - yb) > np.maximum(1e-6, 1e-4 * np.abs(yb))
     first = t[np.flatnonzero(off)[0]]

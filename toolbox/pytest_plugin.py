@@ -85,7 +85,7 @@ class SpecItem(pytest.Item):
                 signal.signal(signal.SIGTERM, old)
 
     def _run(self):
-        from toolbox.testing import _run_one, passed
+        from toolbox.testing.specs import _run_one, passed
 
         r = _run_one(self.spec)
         for v in r["verdicts"]:

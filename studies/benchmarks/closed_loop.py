@@ -17,7 +17,7 @@ Then a plant FMU (the exported quad-rotor) under the fuzzy controller:
 block by block, the master's Python loop with the fused group, and the
 compiled executor (``toolbox.core.compiled``: the FMU and the group in C),
 and a Monte Carlo of ``--flights`` flights over the plant FMU on two
-threads (``compiled.run_batch``).
+threads (``toolbox.core.master.run_batch``).
 
 Targets (this 2-core machine): fused loop real-time factor >= 3,000;
 3,000 Monte Carlo flights <= 30 s; the plant FMU with the fuzzy controller
@@ -37,7 +37,7 @@ from targets import target
 
 from toolbox.analysis.studies import Case, build_case
 from toolbox.core import Master
-from toolbox.core.fusion import FusedLoop
+from toolbox.core.fused_loop import FusedLoop
 
 STOP, STEP = 15.0, 0.01
 
@@ -105,8 +105,8 @@ def fmu_plant(args, peer_text: str) -> None:
     Python loop with the fused group, and the compiled executor (FMU and
     group in C); then a Monte Carlo of ``--flights`` flights over the plant
     FMU (the mass drawn in +-20 %) on two threads, wall time."""
-    from toolbox.core.compiled import run_batch
     from toolbox.core.master import Master as _M
+    from toolbox.core.master import run_batch
 
     steps = round(STOP / STEP)
     d = _fmu_diagram()

@@ -7,15 +7,14 @@ import pytest
 from toolbox.core import Diagram, Master
 from toolbox.errors import FmuError, NonFiniteSignalError
 from toolbox.fmi import FmuBlock
-from toolbox.fmi.examples import EXAMPLES, build_example
+from toolbox.fmi.examples import EXAMPLES
 
 H = 0.01
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fmus")
-    return {(n, v): build_example(n, out, v) for n in EXAMPLES for v in (2, 3)}
+def fmus(example_fmu):
+    return {(n, v): example_fmu(n, v) for n in EXAMPLES for v in (2, 3)}
 
 
 def chain(fmus, v, multirate=False):
@@ -159,7 +158,7 @@ def test_a_batch_on_threads_equals_the_runs_one_by_one(fmus):
     """``run_batch``: eight parameter sets over two threads (an FMU instance
     each): every result equals the same run alone, bitwise, and the runs did
     not share a state (each lag's gain shows in its own output)."""
-    from toolbox.core.compiled import run_batch
+    from toolbox.core.master import run_batch
 
     settings = [{"lag.k": 0.5 + 0.25 * i, "msd.c": 0.2 + 0.1 * i} for i in range(8)]
     res = run_batch(lambda: chain(fmus, 3), settings, 3.0, H, threads=2)
@@ -288,11 +287,8 @@ def test_a_non_finite_state_of_a_model_exchange_fmu_stops_both_loops_alike(fmus,
 
 
 @pytest.fixture(scope="module")
-def standalone(tmp_path_factory):
-    from toolbox.fmi.examples import build_standalone
-
-    out = tmp_path_factory.mktemp("standalone")
-    return {(n, v): build_standalone(n, out, v) for n in ("bouncing_ball", "vanderpol", "stair")
+def standalone(example_fmu):
+    return {(n, v): example_fmu(n, v) for n in ("bouncing_ball", "vanderpol", "stair")
             for v in (2, 3)}
 
 

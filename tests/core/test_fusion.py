@@ -11,7 +11,7 @@ import pytest
 
 from toolbox.analysis.studies import CONTROLLERS, Case, build_case
 from toolbox.core import Diagram, Master
-from toolbox.core.fusion import FusedLoop
+from toolbox.core.fused_loop import FusedLoop
 from toolbox.core.library import Constant, GaussianNoise, Source
 from toolbox.errors import NonFiniteSignalError
 from toolbox.plants import CasadiBlock, ModelBuilder, build_model
@@ -175,21 +175,21 @@ def test_a_loop_is_compiled_when_it_runs_again_and_then_once_per_machine(tmp_pat
     cost more than it saves); run again (in this process or another: a
     marker in the cache remembers), it is compiled, and every later run in
     any process loads it from the disk cache. fuse=True compiles at once."""
-    import toolbox.core.fusion as fusion
+    import toolbox.core.compile_cache as cache
 
     monkeypatch.setenv("TOOLBOX_CACHE", str(tmp_path))
-    monkeypatch.setattr(fusion, "_SEEN", set())         # a fresh process
+    monkeypatch.setattr(cache, "_SEEN", set())          # a fresh process
     case = Case("pid", "z", 1.0, stop=1.0)
     first = Master(build_case(case)[0], case.step).run(case.stop)
     assert not first.meta.get("fused") and not list(tmp_path.glob("fused_*.so"))
-    monkeypatch.setattr(fusion, "_SEEN", set())         # the next command: a new process
+    monkeypatch.setattr(cache, "_SEEN", set())          # the next command: a new process
     second = Master(build_case(case)[0], case.step).run(case.stop)
     assert second.meta.get("fused")
     libs = sorted(tmp_path.glob("fused_*.so"))
     assert len(libs) == 1
     _assert_equal(first, second)
     stamp = libs[0].stat().st_mtime_ns
-    monkeypatch.setattr(fusion, "_SEEN", set())         # another process: loads it
+    monkeypatch.setattr(cache, "_SEEN", set())          # another process: loads it
     for size in (0.5, 2.0):                 # another reference: same expression, a parameter
         res = Master(build_case(Case("pid", "z", size, stop=1.0))[0], case.step).run(1.0)
         assert res.meta["fused"]
@@ -199,12 +199,14 @@ def test_a_loop_is_compiled_when_it_runs_again_and_then_once_per_machine(tmp_pat
 
 
 def _key(d, step):
+    import toolbox.core.fused_loop as fused_loop
     import toolbox.core.fusion as fusion
+    from toolbox.core import schedule
 
-    m = Master(d, step, fuse=False)
-    m.system  # noqa: B018 - built
-    lay = fusion._layout(m.system, m._ratios)
-    return fusion._content_key(m.system, lay, step, fusion.schedule.superstep(m._ratios), False)
+    system, ratios = schedule.runnable(d, step)
+    lay = fusion._layout(system, ratios)
+    return fusion.content_key(system, lay, step, schedule.superstep(ratios), False,
+                              (fused_loop.__file__,))
 
 
 def test_a_loop_built_before_is_loaded_by_its_content_without_building_its_graph(
@@ -213,20 +215,20 @@ def test_a_loop_built_before_is_loaded_by_its_content_without_building_its_graph
     loads the library its content names without building the graph again,
     and runs bit for bit as the first; a library gone from the cache is
     built again."""
-    import toolbox.core.fusion as fusion
+    import toolbox.core.fused_loop as fused_loop
 
     monkeypatch.setenv("TOOLBOX_CACHE", str(tmp_path))
     first = Master(_multirate(), 0.01, fuse=True).run(1.2)
     notes = list(tmp_path.glob("content_*.json"))
     assert len(notes) == 1
-    real = fusion._superstep
-    monkeypatch.setattr(fusion, "_superstep", lambda *a, **k: pytest.fail("built again"))
+    real = fused_loop._superstep
+    monkeypatch.setattr(fused_loop, "_superstep", lambda *a, **k: pytest.fail("built again"))
     second = Master(_multirate(), 0.01, fuse=True).run(1.2)
     assert second.meta["fused"]
     _assert_equal(first, second, tol=0.0)
     for lib in tmp_path.glob("fused_*.so"):
         lib.unlink()
-    monkeypatch.setattr(fusion, "_superstep", real)
+    monkeypatch.setattr(fused_loop, "_superstep", real)
     third = Master(_multirate(), 0.01, fuse=True).run(1.2)
     _assert_equal(first, third, tol=0.0)
     assert len(list(tmp_path.glob("fused_*.so"))) == 1

@@ -2,14 +2,13 @@
 gcc against the FMI headers that FMPy ships."""
 import pytest
 
-from toolbox.fmi.examples import EXAMPLES, build_example
+from toolbox.fmi.examples import EXAMPLES
 
 
 @pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
+def fmus(example_fmu):
     """fmus[(name, version)] -> path of the built FMU."""
-    out = tmp_path_factory.mktemp("fmus")
-    return {(n, v): build_example(n, out, v) for n in EXAMPLES for v in (2, 3)}
+    return {(n, v): example_fmu(n, v) for n in EXAMPLES for v in (2, 3)}
 
 
 @pytest.fixture(params=[2, 3], ids=["fmi2", "fmi3"])
@@ -18,13 +17,12 @@ def version(request):
 
 
 @pytest.fixture(scope="session")
-def standalone(tmp_path_factory):
+def standalone(example_fmu):
     """standalone[(name, version)] -> path: FMUs with hand-written model
     descriptions, model exchange and co-simulation."""
-    from toolbox.fmi.examples import STANDALONE, build_standalone
+    from toolbox.fmi.examples import STANDALONE
 
-    out = tmp_path_factory.mktemp("standalone")
-    return {(n, v): build_standalone(n, out, v) for n, (_, vs) in STANDALONE.items() for v in vs}
+    return {(n, v): example_fmu(n, v) for n, (_, vs) in STANDALONE.items() for v in vs}
 
 
 def run_fmu(path, h, stop, **kw):

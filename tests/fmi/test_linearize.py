@@ -7,15 +7,13 @@ import pytest
 
 from toolbox.analysis.margins import hover_loop
 from toolbox.errors import FmuError, ToolboxError
-from toolbox.fmi.examples import build_standalone
 from toolbox.fmi.linearize import linearize_fmu
 from toolbox.plants import build_model, hover
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    d = tmp_path_factory.mktemp("lin")
-    return {(n, v): build_standalone(n, d, v) for n, v in
+def fmus(example_fmu):
+    return {(n, v): example_fmu(n, v) for n, v in
             (("vanderpol", 2), ("vanderpol", 3), ("statespace", 3), ("bouncing_ball", 2),
              ("bouncing_ball", 3))}
 

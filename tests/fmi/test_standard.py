@@ -71,7 +71,7 @@ def test_discrete_inputs_in_model_exchange_equal_fmpy(standalone, version, tmp_p
 
 
 def test_a_structural_parameter_is_set_in_configuration_mode(standalone, tmp_path):
-    """FMI 3 StateSpace with n = 4 (the README's example; FMPy 0.3.32 sets
+    """FMI 3 StateSpace with n = 4 (the simulation guide's example; FMPy 0.3.32 sets
     it outside configuration mode and the strict FMU refuses): four lags
     x' = u - x with u = 1, so y = k x = 2 (1 - exp(-t)) in every element
     (the FMU's co-simulation integrates with Euler at 1 ms)."""

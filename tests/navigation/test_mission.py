@@ -269,8 +269,9 @@ def test_a_static_mission_fuses_whole_with_the_same_flight():
 def test_the_sequencers_settings_are_in_the_fused_loops_content_key():
     """The cached fused mission is found by content: the same scenario and
     settings give the same key, another acceptance radius or mode another."""
+    import toolbox.core.fused_loop as fused_loop
     import toolbox.core.fusion as fusion
-    from toolbox.core import Master
+    from toolbox.core import schedule
     from toolbox.navigation.mission import build_mission, mission_settings
     from toolbox.navigation.scenario import load_scenario
 
@@ -278,10 +279,10 @@ def test_the_sequencers_settings_are_in_the_fused_loops_content_key():
 
     def key(**over):
         d, _, T = build_mission(sc, mission_settings(sc, over), jit=False)
-        m = Master(d, T, fuse=False)
-        lay = fusion._layout(m.system, m._ratios)
-        return fusion._content_key(m.system, lay, T, fusion.schedule.superstep(m._ratios),
-                                   True)
+        system, ratios = schedule.runnable(d, T)
+        lay = fusion._layout(system, ratios)
+        return fusion.content_key(system, lay, T, schedule.superstep(ratios), True,
+                                  (fused_loop.__file__,))
 
     base = key()
     assert base is not None and key() == base
@@ -293,12 +294,12 @@ def test_the_mission_command_flies_fused_with_its_arrival_check(monkeypatch):
     (``TOOLBOX_FUSE=1``) it runs as one fused loop that calls the check at
     every step, and gives the block-by-block mission's figures: the same
     arrival time and status, the flown length to 1e-9 m."""
-    from toolbox.core import fusion
+    from toolbox.core.fused_loop import FusedLoop
 
     runs = {}
     made = []
-    real = fusion.FusedLoop.run
-    monkeypatch.setattr(fusion.FusedLoop, "run",
+    real = FusedLoop.run
+    monkeypatch.setattr(FusedLoop, "run",
                         lambda self, *a, **k: made.append(k.get("stop_when")) or
                         real(self, *a, **k))
     for env in ("0", "1"):

@@ -368,7 +368,7 @@ def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
     not fuse: the flights are then built one by one."""
     from toolbox.control.kinds import KINDS
     from toolbox.core import Master
-    from toolbox.core.fusion import FusedLoop
+    from toolbox.core.fused_loop import FusedLoop
     from toolbox.loops import _start_outputs
 
     if own_controller(loop, controller) or loop.operating_point is not None or \

@@ -31,7 +31,7 @@ STEP_INFO = ("RiseTime", "SettlingTime", "SettlingMin", "SettlingMax", "Overshoo
 
 
 def integral_errors(t, e) -> tuple[float, float]:
-    """IAE = int |e| dt and ITAE = int t |e| dt (trapezoid rule)."""
+    """IAE = ``int |e| dt`` and ITAE = ``int t |e| dt`` (trapezoid rule)."""
     t = np.asarray(t, float)
     a = np.abs(np.asarray(e, float))
     return float(np.trapezoid(a, t)), float(np.trapezoid(t * a, t))

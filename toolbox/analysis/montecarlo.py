@@ -6,7 +6,7 @@ gives the number of flights, the seed, the step and the distributions
 (uniform, or normal clipped to bounds) of the mass and inertia factors and
 of a steady horizontal wind force; every flight also has seeded sensor
 noise. Each controller's flights run as batches of the fused closed loop
-(:meth:`toolbox.core.fusion.FusedLoop.batch`: controller at 100 Hz, plant
+(:meth:`toolbox.core.fused_loop.FusedLoop.batch`: controller at 100 Hz, plant
 RK4 at 1 kHz, one compiled call per chunk of flights), the chunks spread
 over local processes or a Dask cluster (:func:`toolbox.analysis.sweep.run_parallel`).
 
@@ -158,7 +158,7 @@ def run_chunk(task) -> list[dict]:
     task: ``(controller, study, draws, indices, keep)``); with ``keep`` the
     responses too."""
     from toolbox.analysis.metrics import step_metrics
-    from toolbox.core.fusion import FusedLoop
+    from toolbox.core.fused_loop import FusedLoop
 
     controller, study, draws, indices, keep = task
     key = (controller, study.stop, study.step, study.axis, study.size,

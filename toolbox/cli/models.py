@@ -169,6 +169,6 @@ def _build_fmus(args) -> int:
         print(f"wrote {path}")
     from toolbox.fmi.examples import build_standalone
 
-    # the plant of README "Your own plant": a motor as a modelling tool exports it
+    # the plant of docs/guide/own-plant.md: a motor as a modelling tool exports it
     print(f"wrote {build_standalone('dc_motor', out, 2)}")
     return 0

@@ -495,12 +495,12 @@ def rk4_step(model: CasadiModel, substeps: int = 10) -> ca.Function:
 
 def _jit(f: ca.Function) -> ca.Function:
     """``f`` compiled to machine code with the system C compiler, and cached
-    on disk by its expression (:func:`toolbox.core.fusion.compiled`: the
+    on disk by its expression (:func:`toolbox.core.compile_cache.compiled`: the
     compiler runs as a child process, so Ctrl-C reaches it, and once per
     expression on this machine)."""
     import shutil
 
-    from toolbox.core.fusion import compiled
+    from toolbox.core.compile_cache import compiled
     from toolbox.errors import ConfigurationError as _CE
 
     if shutil.which("gcc") is None and shutil.which("cc") is None:

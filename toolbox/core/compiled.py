@@ -3,7 +3,7 @@
 The master (:class:`toolbox.core.Master`) runs the FMU blocks of a diagram
 by calling their FMI functions from Python at every step, and its CasADi
 blocks through the compiled functions of a fused group
-(:class:`toolbox.core.fusion.FusedGroup`). For a diagram made of
+(:class:`toolbox.core.fused_group.FusedGroup`). For a diagram made of
 in-process FMUs (FMI 2 or 3; co-simulation, or model exchange under the
 block's fixed-step solver, Euler or RK4, without discrete inputs) with
 float, integer and boolean ports (scalars or vectors) and, optionally,
@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FmuLoop", "eligible", "run_batch"]
+__all__ = ["FmuLoop", "eligible"]
 
 _SOURCE = Path(__file__).with_name("c") / "tb_loop.c"
 _LIB: list = []             # the loaded runtime, once per process
@@ -66,11 +66,11 @@ LOOP_FAILED = {10: "not converged", 11: "singular", 12: "not finite"}
 
 def _library(when: str):
     """The compiled runtime (``c/tb_loop.c``, built into the fusion cache
-    once per machine; :class:`toolbox.core.fusion.NotYet` under
+    once per machine; :class:`toolbox.core.compile_cache.NotYet` under
     ``when="auto"`` the first time), loaded once per process."""
     if _LIB:
         return _LIB[1]
-    from toolbox.core.fusion import library
+    from toolbox.core.compile_cache import library
 
     text = _SOURCE.read_text()
     path, _ = library("tb_loop\n" + text, lambda: (text, ["tb_run"]), "tb_loop", when)
@@ -106,7 +106,7 @@ def crash_reporter():
     and SIGABRT; None where the runtime is not built yet (it is built the
     second time a compiled loop is asked for, :func:`_library`) or cannot
     be (no C compiler)."""
-    from toolbox.core.fusion import NotYet
+    from toolbox.core.compile_cache import NotYet
     from toolbox.errors import ConfigurationError
 
     try:
@@ -457,49 +457,3 @@ class FmuLoop:
             out[i] = P[off[i]:off[i + 1]].copy() if self.vector[i] else \
                 cast[self.kinds[i]](P[off[i]])
         return out
-
-
-def run_batch(build, settings, stop: float, step: float, *, threads: int = 2,
-              record=None, method: str = "gauss-seidel") -> list:
-    """Many runs of one diagram with different parameters, on ``threads``
-    threads: ``build()`` makes the diagram (its FMUs instantiated once per
-    thread: one instance each, from its own extracted copy), ``settings`` is
-    a list of ``{"block.parameter": value}``, one per run. Each run is a
-    :meth:`Master.run` to ``stop`` (s) at ``step`` (s), on the compiled
-    executor where the diagram allows (it releases the GIL for a chunk of
-    steps, so the threads run side by side). Returns the results in the
-    order of ``settings``; a run that fails returns its error (with its
-    partial ``result``) in its place."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from toolbox.core.master import Master
-    from toolbox.errors import ToolboxError
-
-    settings = list(settings)
-    out: list = [None] * len(settings)
-    shares = [list(range(i, len(settings), max(1, threads))) for i in range(max(1, threads))]
-
-    def work(share):
-        if not share:
-            return
-        d = build()
-        system = d.build() if hasattr(d, "build") else d
-        m = Master(system, step, method=method, fuse=True)
-        try:
-            for i in share:
-                for path, value in settings[i].items():
-                    q, name = path.split(".", 1)
-                    system.blocks[q].set_param(name, value)
-                try:
-                    out[i] = m.run(stop, record=record)
-                except ToolboxError as exc:
-                    out[i] = exc
-        finally:
-            for blk in system.blocks.values():
-                close = getattr(blk, "close", None)
-                if close is not None:
-                    close()
-
-    with ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
-        list(pool.map(work, shares))
-    return out

@@ -28,10 +28,16 @@ class Diagram(Block):
 
     Examples
     --------
-    >>> d = Diagram("loop")
-    >>> plant, ctrl = d.add(Plant("plant"), Controller("ctrl"))   # doctest: +SKIP
-    >>> d.connect("plant.y", "ctrl.y")                            # doctest: +SKIP
-    >>> d.connect("ctrl.u", "plant.u")                            # doctest: +SKIP
+    A constant speed into an integrator: the position grows as ``2 t``.
+
+    >>> from toolbox.core import Diagram, Master
+    >>> from toolbox.core.library import Constant, Integrator
+    >>> d = Diagram("ramp")
+    >>> speed, pos = d.add(Constant("v", 2.0, unit="m/s"), Integrator("x", unit="m", in_unit="m/s"))
+    >>> d.connect("v.y", "x.u")
+    >>> res = Master(d, step=0.1).run(1.0)
+    >>> round(float(res["x.y"][-1]), 12)   # ten steps of 0.2 m
+    2.0
 
     A diagram's own inputs and outputs are declared with :meth:`expose_input`
     and :meth:`expose_output`; a diagram run by the master directly has none,

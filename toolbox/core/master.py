@@ -61,7 +61,7 @@ from toolbox.core.result import Result
 from toolbox.core.schedule import Advance, Evaluation, Schedule
 from toolbox.errors import BlockError, ConfigurationError, PortError
 
-__all__ = ["Master", "run_steps", "check_memory", "MAX_STEPS"]
+__all__ = ["Master", "run_batch", "run_steps", "check_memory", "MAX_STEPS"]
 
 #: a run longer than this is refused: it would not end in a session
 MAX_STEPS = 10 ** 8
@@ -158,17 +158,7 @@ class Master:
             raise ConfigurationError("algebraic loops are solved with method 'gauss-seidel' "
                                      "only: under 'jacobi' every connection lags a step, so no "
                                      "loop is algebraic")
-        self.system = diagram.build(algebraic=self.algebraic is not None) \
-            if isinstance(diagram, Diagram) else diagram
-        if self.system.loops and self.algebraic is None:
-            raise ConfigurationError(f"system '{self.system.name}' was built with its algebraic "
-                                     "loops kept: give the master algebraic= to solve them")
-        missing = [n for n in self.system.exposed_in if self.system.exposed_defaults.get(n) is None]
-        if missing:
-            raise ConfigurationError(
-                f"diagram '{self.system.name}' has exposed inputs without defaults "
-                f"({', '.join(missing)}): the master has nothing to feed them; connect them "
-                "inside the diagram or give them a default")
+        self.system, self._ratios = schedule.runnable(diagram, step, self.algebraic is not None)
         self.step = float(step)
         self.method = method
         self.t0 = float(t0)
@@ -176,9 +166,8 @@ class Master:
 
         env = os.environ.get("TOOLBOX_FUSE", "auto")
         self.fuse = {"0": False, "1": True}.get(env, "auto") if fuse is None else bool(fuse)
-        self._fused: Any = None   # the fused loop, False when it does not fuse, or fusion.NotYet
+        self._fused: Any = None   # the fused loop, False when it does not fuse, or NotYet
         self._runs = 0
-        self._ratios = schedule.ratios(self.system, self.step)
 
     # ------------------------------------------------------------------ plan
     def _plan(self) -> Schedule:
@@ -210,19 +199,20 @@ class Master:
 
     def _group_fusion(self):
         """The fused group of this diagram's CasADi blocks when the diagram
-        does not fuse whole (:class:`toolbox.core.fusion.FusedGroup`)."""
+        does not fuse whole (:class:`toolbox.core.fused_group.FusedGroup`)."""
         if not self.fuse or self.method != "gauss-seidel" or self.system.loops:
             return None
-        from toolbox.core import fusion
+        from toolbox.core import fused_group
+        from toolbox.core.compile_cache import NotYet
 
         # asked once per run: under "auto" a group met for the first time runs
         # block by block this run and is compiled when the diagram runs again
-        if getattr(self, "_group", None) in (None, fusion.NotYet) and \
+        if getattr(self, "_group", None) in (None, NotYet) and \
                 getattr(self, "_group_run", None) != self._runs:
             self._group_run = self._runs
             when = "auto" if self.fuse == "auto" else "always"
-            self._group = fusion.group(self.system, self._ratios, self.step, when) or False
-        return self._group if isinstance(self._group, fusion.FusedGroup) else None
+            self._group = fused_group.group(self.system, self._ratios, self.step, when) or False
+        return self._group if isinstance(self._group, fused_group.FusedGroup) else None
 
     def _fused_plan(self, group, index, evals, advances):
         """The plans with the group's blocks replaced by its segments (one
@@ -349,30 +339,31 @@ class Master:
         """Whether a run of ``n_steps`` can be one fused loop
         (:mod:`toolbox.core.fusion`): every block fusable, Gauss-Seidel, no
         algebraic loop, a whole number of super-steps."""
-        from toolbox.core import fusion
+        from toolbox.core import fusion  # casadi, loaded only when a run may fuse
 
         return self.method == "gauss-seidel" and not self.system.loops and \
             n_steps % schedule.superstep(self._ratios) == 0 and fusion.can_fuse(self.system)
 
     def _fused_loop(self, n_steps: int, stop_when):
-        """The fused loop of this diagram (:mod:`toolbox.core.fusion`) when it
+        """The fused loop of this diagram (:mod:`toolbox.core.fused_loop`) when it
         can run this one: every block fusable, Gauss-Seidel, a whole number
         of super-steps (with ``stop_when``, once its stopping functions are
         compiled: under "auto" from the second such run on the machine)."""
         if not self.fuse or not self.fuses(n_steps):
             return None
-        from toolbox.core import fusion
+        from toolbox.core import fused_loop
+        from toolbox.core.compile_cache import NotYet
 
         states = stop_when is not None
-        if self._fused is None or self._fused is fusion.NotYet:
+        if self._fused is None or self._fused is NotYet:
             when = "auto" if self.fuse == "auto" else "always"
-            self._fused = fusion.fuse(self.system, self.step, self._ratios, when,
-                                      states) or False
-        if self._fused is False or self._fused is fusion.NotYet:
+            self._fused = fused_loop.fuse(self.system, self.step, self._ratios, when,
+                                          states) or False
+        if self._fused is False or self._fused is NotYet:
             return None
         try:
             self._fused.prepare(states)
-        except fusion.NotYet:
+        except NotYet:
             return None
         return self._fused
 
@@ -381,7 +372,8 @@ class Master:
         (:mod:`toolbox.core.compiled`) for this run, or None: a block it does
         not take, or under "auto" the first time on this machine (the runtime
         is built when a diagram runs again). Made after the blocks started."""
-        from toolbox.core import compiled, fusion
+        from toolbox.core import compiled
+        from toolbox.core.compile_cache import NotYet
 
         group = self._group_fusion()
         if not compiled.eligible(self.system, group) or any(
@@ -390,7 +382,7 @@ class Master:
         try:
             loop = compiled.FmuLoop(schedule, self.method == "jacobi", group,
                                     "auto" if self.fuse == "auto" else "always")
-        except fusion.NotYet:
+        except NotYet:
             return None
         loop.record_into(buf_items)
         return loop
@@ -409,3 +401,48 @@ class Master:
         err = BlockError(msg, block=q, time=t)
         err.result = partial("error", msg)
         return err
+
+
+def run_batch(build, settings, stop: float, step: float, *, threads: int = 2,
+              record=None, method: str = "gauss-seidel") -> list:
+    """Many runs of one diagram with different parameters, on ``threads``
+    threads: ``build()`` makes the diagram (its FMUs instantiated once per
+    thread: one instance each, from its own extracted copy), ``settings`` is
+    a list of ``{"block.parameter": value}``, one per run. Each run is a
+    :meth:`Master.run` to ``stop`` (s) at ``step`` (s), on the compiled
+    executor where the diagram allows (it releases the GIL for a chunk of
+    steps, so the threads run side by side). Returns the results in the
+    order of ``settings``; a run that fails returns its error (with its
+    partial ``result``) in its place."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from toolbox.errors import ToolboxError
+
+    settings = list(settings)
+    out: list = [None] * len(settings)
+    shares = [list(range(i, len(settings), max(1, threads))) for i in range(max(1, threads))]
+
+    def work(share):
+        if not share:
+            return
+        d = build()
+        system = d.build() if hasattr(d, "build") else d
+        m = Master(system, step, method=method, fuse=True)
+        try:
+            for i in share:
+                for path, value in settings[i].items():
+                    q, name = path.split(".", 1)
+                    system.blocks[q].set_param(name, value)
+                try:
+                    out[i] = m.run(stop, record=record)
+                except ToolboxError as exc:
+                    out[i] = exc
+        finally:
+            for blk in system.blocks.values():
+                close = getattr(blk, "close", None)
+                if close is not None:
+                    close()
+
+    with ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
+        list(pool.map(work, shares))
+    return out

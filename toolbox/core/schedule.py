@@ -88,6 +88,30 @@ class Schedule:
         return [a.name for a in self.advances if self.active(k, a.ratio)]
 
 
+def runnable(diagram, h: float, algebraic: bool = False):
+    """``(system, ratios)``: the built, checked system of ``diagram`` (a
+    ``Diagram``, or a ``System`` built already) and each block's
+    :func:`ratios` at master step ``h`` (s), as every executor runs it.
+    An error says what to change: a step that is not a positive number, a
+    system built with its algebraic loops kept that no solver is given for
+    (``algebraic``), exposed inputs with nothing to feed them."""
+    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+        raise ConfigurationError(f"step {h!r} must be a positive number of seconds")
+    from toolbox.core.diagram import Diagram
+
+    system = diagram.build(algebraic=algebraic) if isinstance(diagram, Diagram) else diagram
+    if system.loops and not algebraic:
+        raise ConfigurationError(f"system '{system.name}' was built with its algebraic "
+                                 "loops kept: give the master algebraic= to solve them")
+    missing = [n for n in system.exposed_in if system.exposed_defaults.get(n) is None]
+    if missing:
+        raise ConfigurationError(
+            f"diagram '{system.name}' has exposed inputs without defaults "
+            f"({', '.join(missing)}): the master has nothing to feed them; connect them "
+            "inside the diagram or give them a default")
+    return system, ratios(system, float(h))
+
+
 def ratios(system, h: float) -> dict[str, int]:
     """Each block's sample period in steps of ``h`` (s): 1 for a block
     without one; a period that is not a whole multiple of ``h`` is an

@@ -1,5 +1,5 @@
 """A DC motor: the toolbox's second plant, and the example of "your own
-plant" (README).
+plant" (docs/guide/own-plant.md).
 
 Armature and shaft::
 
