@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo test lint fmus bench clean
+.PHONY: install demo test test-fast lint docs fmus bench clean
 
 install: $(STAMP)
 
@@ -23,6 +23,17 @@ demo: install
 test: install
 	@$(BIN)/python -m pytest -q; s=$$?; \
 	if [ $$s -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$s
+
+# every module, without the tests marked slow or compile (pyproject.toml): about a minute
+test-fast: install
+	@$(BIN)/python -m pytest -q -m "not slow and not compile"; s=$$?; \
+	if [ $$s -eq 5 ]; then echo "make test-fast: pytest collected no tests" >&2; exit 1; fi; exit $$s
+
+# the reference: HTML and the docstrings' examples, warnings as errors (CI runs it)
+docs: install
+	$(BIN)/python -m pip install --quiet -e '.[docs]'
+	$(BIN)/python -m sphinx -b html -W --keep-going -q docs docs/_build/html
+	$(BIN)/python -m sphinx -b doctest -W --keep-going -q docs docs/_build/doctest
 
 # ruff and mypy, as configured in pyproject.toml (CI runs it)
 lint: install
@@ -49,4 +60,4 @@ bench: install
 	$(BIN)/python studies/benchmarks/table.py
 
 clean:
-	rm -rf studies/out fmus/*.fmu fmus/build .pytest_cache
+	rm -rf studies/out fmus/*.fmu fmus/build .pytest_cache docs/_build docs/_inventories
