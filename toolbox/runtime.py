@@ -54,6 +54,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from multiprocessing.context import ForkContext, ForkProcess
 from pathlib import Path
 
@@ -341,10 +342,14 @@ def run_compiler(cmd: list[str], *, tmp: str | os.PathLike | None = None,
     exception here kills the group at once, and so does the death of this
     process (SIGKILL included). ``tmp`` becomes the compiler's ``TMPDIR``
     (its ``cc*.s`` and ``cc*.o``), so nothing lands in the system's
-    temporary directory."""
+    temporary directory; a compiler killed here cannot remove its own, so
+    they are removed once its whole group is gone."""
     env = dict(os.environ)
+    before = None
     if tmp is not None:
         env["TMPDIR"] = str(tmp)
+        with contextlib.suppress(OSError):
+            before = set(os.listdir(tmp))
     proc = subprocess.Popen([sys.executable, "-I", "-S", "-c", _WATCH, str(os.getpid()), *cmd],
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env, cwd=cwd,
@@ -355,9 +360,39 @@ def run_compiler(cmd: list[str], *, tmp: str | os.PathLike | None = None,
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
+        if before is not None:
+            _remove_compiler_temps(proc.pid, Path(tmp), before)
         raise
     checkpoint()
     return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
+def _group_runs(group: int) -> bool:
+    """Whether a process of process group ``group`` is alive and not a zombie."""
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if len(fields) > 2 and fields[2] == str(group) and fields[0] not in "ZX":
+            return True
+    return False
+
+
+def _remove_compiler_temps(group: int, tmp: Path, before: set) -> None:
+    """Once no process of the killed compiler's group runs (cc1 and as die
+    a moment after the signal; a zombie writes nothing), remove the ``cc*``
+    files it made in ``tmp`` that were not there before it ran."""
+    deadline = time.monotonic() + 0.3
+    while _group_runs(group) and time.monotonic() < deadline:
+        time.sleep(0.005)
+    with contextlib.suppress(OSError):
+        for name in set(os.listdir(tmp)) - before:
+            if name.startswith("cc"):
+                with contextlib.suppress(OSError):
+                    (tmp / name).unlink()
 
 
 # ------------------------------------------------------------------- folders
