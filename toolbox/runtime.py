@@ -345,11 +345,11 @@ def run_compiler(cmd: list[str], *, tmp: str | os.PathLike | None = None,
     temporary directory; a compiler killed here cannot remove its own, so
     they are removed once its whole group is gone."""
     env = dict(os.environ)
-    before = None
-    if tmp is not None:
-        env["TMPDIR"] = str(tmp)
+    before, folder = None, Path(tmp) if tmp is not None else None
+    if folder is not None:
+        env["TMPDIR"] = str(folder)
         with contextlib.suppress(OSError):
-            before = set(os.listdir(tmp))
+            before = set(os.listdir(folder))
     proc = subprocess.Popen([sys.executable, "-I", "-S", "-c", _WATCH, str(os.getpid()), *cmd],
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env, cwd=cwd,
@@ -360,8 +360,8 @@ def run_compiler(cmd: list[str], *, tmp: str | os.PathLike | None = None,
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-        if before is not None:
-            _remove_compiler_temps(proc.pid, Path(tmp), before)
+        if folder is not None and before is not None:
+            _remove_compiler_temps(proc.pid, folder, before)
         raise
     checkpoint()
     return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
