@@ -17,6 +17,7 @@ def lag_fmu(example_fmu):
     return example_fmu("lag")
 
 
+@pytest.mark.slow
 def test_fmu_info_lists_variables_and_default_experiment(lag_fmu, capsys):
     assert main(["fmu", "info", str(lag_fmu)]) == 0
     out = capsys.readouterr().out
@@ -79,6 +80,8 @@ def test_linearize_prints_named_matrices_and_writes_json(tmp_path, capsys):
     assert doc["parameters"]["m"] == {"value": 0.65, "unit": "kg"}
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_export_writes_a_valid_fmu(tmp_path, capsys):
     from fmpy.validation import validate_fmu
 
@@ -130,6 +133,7 @@ def test_ctrl_c_stops_a_sweep_at_once(tmp_path):
     assert time.perf_counter() - t0 < 5.0  # not the remaining runs (about 60 s)
 
 
+@pytest.mark.slow
 def test_study_margins_prints_the_smallest_margins_and_writes_the_table(tmp_path, capsys):
     from toolbox.analysis.margins import hover_loop
 
@@ -174,6 +178,7 @@ def test_missions_and_plans_that_cannot_be_are_refused_before_anything_is_writte
     assert not (tmp_path / "m").exists() and not (tmp_path / "p").exists()
 
 
+@pytest.mark.slow
 def test_a_mission_too_short_to_fly_prints_dashes_not_a_traceback(tmp_path, capsys):
     short = tmp_path / "short.toml"
     short.write_text('start = [0.0, 0.0, 10.0]\ngoal = [50.0, 0.0, 10.0]\n[mission]\n'
@@ -201,6 +206,7 @@ def test_ctrl_c_ends_a_mission_at_once_with_one_line(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_closed_pipe_ends_the_printout_quietly(lag_fmu):
     import subprocess
     import sys
@@ -285,6 +291,7 @@ def test_example_names_are_accepted_wherever_an_fmu_path_is(capsys):
     assert "exists for FMI 3" in capsys.readouterr().err
 
 
+@pytest.mark.compile
 def test_example_fmus_are_rebuilt_when_their_sources_change(monkeypatch):
     """The built examples are kept per digest of their sources: the same
     sources give the same file; changed sources (a new digest) a new build,
@@ -303,6 +310,7 @@ def test_example_fmus_are_rebuilt_when_their_sources_change(monkeypatch):
     assert b != a and b.parent.name == "0" * 12 and b.is_file()
 
 
+@pytest.mark.slow
 def test_monte_carlo_counts_its_flights_on_a_terminal(tmp_path):
     """``toolbox study montecarlo`` under a pseudo-terminal draws its progress
     in flights (done / total, rate, time left): two different counts of the
@@ -334,6 +342,7 @@ def _line(total, unit):
     return LINE.format(total=total, unit=unit), LINE.format(total=total, unit=unit)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, counts, enough", [
     (["study", "compare", "--out", "out"], _bar(56, "run"), 0),
     (["tune", "--controller", "pid", "--max-evaluations", "3", "--out", "out"],

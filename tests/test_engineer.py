@@ -115,6 +115,7 @@ def stiff(tmp_path_factory):
     return d / "stiff.toml"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plant", ["nominal", "stiff"])
 def test_every_margin_of_the_motor_equals_python_controls_on_the_same_loop(plant, stiff):
     loop = load_loop(LOOPS / "dcmotor.toml" if plant == "nominal" else stiff)
@@ -142,6 +143,7 @@ def test_every_margin_of_the_motor_equals_python_controls_on_the_same_loop(plant
     assert sysd.nstates == 2
 
 
+@pytest.mark.slow
 def test_the_tanks_margins_at_their_operating_point_equal_python_controls():
     loop = load_loop(LOOPS / "two_tank.toml")
     P, h = tank_ss(), 1.0
@@ -165,6 +167,7 @@ def test_a_loop_without_integral_action_or_crossover_says_so(tmp_path):
     assert any("never crosses 1" in w and "below 1 throughout" in w for w in words)
 
 
+@pytest.mark.slow
 def test_a_linearisation_on_a_limit_is_said_and_not_halved(tmp_path):
     """The tanks without their operating point: linearised at q = 0, on the
     pump's lower limit; the margins are the unsaturated loop's (python-control
@@ -181,6 +184,7 @@ def test_a_linearisation_on_a_limit_is_said_and_not_halved(tmp_path):
 
 
 # ---------------------------------------------------------------- operating point
+@pytest.mark.compile
 def test_the_tanks_rest_at_their_equilibrium_until_the_step(tmp_path):
     loop = load_loop(LOOPS / "two_tank.toml")
     op = loop.operating()
@@ -222,6 +226,8 @@ def test_an_operating_point_that_cannot_be_is_one_line(tmp_path, capsys, table, 
     assert says in err and len(err.strip().splitlines()) == 1, err
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_an_fmu_plant_rests_at_its_operating_point(tmp_path):
     """The motor FMU (model exchange) held at w = 1 rad/s: Newton on its
     derivatives finds V = w (b R + K^2) / K and the current b w / K; the PI
@@ -253,6 +259,8 @@ def test_an_lqr_with_default_weights_settles_the_motors_step(tmp_path):
     assert abs(f["final_value"] - 1.0) < 1e-3 and math.isfinite(f["settling_to_target_s"])
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_fuzzy_pi_is_scaled_to_its_step_and_a_saturated_one_is_flagged(tmp_path, capsys):
     loop = load_loop(LOOPS / "dcmotor.toml")
     r = run_loop(loop, "fuzzy_pi")
@@ -271,6 +279,8 @@ def test_the_fuzzy_pi_is_scaled_to_its_step_and_a_saturated_one_is_flagged(tmp_p
 
 
 # ---------------------------------------------------------------- export
+@pytest.mark.compile
+@pytest.mark.slow
 def test_every_controller_exported_runs_in_fmpy_with_the_plant_fmu_as_in_the_toolbox(tmp_path):
     """Each controller of the motor's loop file as an FMU, driven by a plain
     FMPy loop with the motor FMU (co-simulation, 1 ms; the controller at its
@@ -336,6 +346,8 @@ def _page(folder: Path) -> str:
     return seen["dom"]
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_step_monte_carlo_and_test_pages_carry_their_numbers(tmp_path):
     """Read in headless Chromium: the step page its figures, the Monte Carlo
     page the failure rate per controller, the parameter ranges, the
@@ -372,6 +384,7 @@ def test_the_step_monte_carlo_and_test_pages_carry_their_numbers(tmp_path):
     assert "<td>FAIL</td>" in dom and "<td>pass</td>" in dom
 
 
+@pytest.mark.compile
 def test_the_loop_figure_carries_units_limits_and_distinct_curves():
     """Read from matplotlib's artists: every axis labelled with its unit,
     the supply's limits drawn on the command, the PI and the fuzzy PI (which

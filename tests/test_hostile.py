@@ -184,6 +184,7 @@ def _me_run(path, fail_call, solver, how):
         blk.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("solver,how", [("euler", "python"), ("rk4", "python"),
                                         ("euler", "compiled"), ("rk4", "compiled"),
@@ -222,6 +223,8 @@ def _rewrite(src, dst, change):
     return dst
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_validate_loads_the_binary_and_finds_what_a_schema_cannot(tmp_path, capsys, lag_fmu):
     import dataclasses
 
@@ -245,6 +248,7 @@ def test_validate_loads_the_binary_and_finds_what_a_schema_cannot(tmp_path, caps
 
 
 # ------------------------------------------------------- the pytest plugin
+@pytest.mark.slow
 def test_a_requirement_file_that_is_not_utf8_fails_collection(tmp_path):
     import subprocess
     import sys
@@ -280,6 +284,8 @@ def _loop(tmp_path, duration=0.5, extra=""):
     return p
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_variants_that_sanitise_alike_keep_their_own_files(tmp_path, capsys):
     import json
 
@@ -493,6 +499,7 @@ def _own_folders(folder: Path, pid: int) -> list:
     return list(Path(folder).glob(f"toolbox-*-{pid}-*"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fuse", ["0", "1"], ids=["python loop", "compiled loop"])
 def test_ctrl_c_in_a_slow_fmu_ends_at_the_next_step(tmp_path, crash_fmu, fuse, own_tmpdir):
     """20 ms per step: the compiled loop looks for the signal at every step
@@ -515,6 +522,7 @@ def test_ctrl_c_in_a_slow_fmu_ends_at_the_next_step(tmp_path, crash_fmu, fuse, o
     assert not (tmp_path / "r.csv").exists() and not _own_folders(own_tmpdir, p.pid)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_an_fmu_that_hangs_in_the_process_is_ended_by_the_watchdog(tmp_path, crash_fmu, sig,
                                                                     own_tmpdir):
@@ -533,6 +541,7 @@ def test_an_fmu_that_hangs_in_the_process_is_ended_by_the_watchdog(tmp_path, cra
     assert "--isolate" in line and not _own_folders(own_tmpdir, p.pid)
 
 
+@pytest.mark.slow
 def test_an_fmu_that_crashes_the_process_is_named(tmp_path, crash_fmu):
     import subprocess
     import sys
@@ -555,6 +564,8 @@ def _cpu(pid: int) -> float:
     return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_ctrl_c_inside_cvode_is_one_line_and_keeps_the_previous_output(tmp_path):
     """CVode calls back into Python (FMPy's ctypes callbacks), where an
     exception used to be printed and dropped: now the interrupt stops CVode
@@ -579,6 +590,7 @@ def test_ctrl_c_inside_cvode_is_one_line_and_keeps_the_previous_output(tmp_path)
     assert out.read_bytes() == before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_pytest_on_a_requirement_file_ends_at_a_signal_and_leaves_nothing(tmp_path, crash_fmu,
                                                                            sig, own_tmpdir):
@@ -610,6 +622,7 @@ def test_pytest_on_a_requirement_file_ends_at_a_signal_and_leaves_nothing(tmp_pa
     assert not _own_folders(own_tmpdir, p.pid)
 
 
+@pytest.mark.slow
 def test_ctrl_c_of_a_parallel_test_run_leaves_no_folder_of_its_workers(tmp_path, crash_fmu,
                                                                        own_tmpdir):
     """Two slow FMU tests in two pool workers: Ctrl-C kills the workers (they

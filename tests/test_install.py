@@ -33,6 +33,7 @@ def run(target, cwd, *args):
                           capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_the_wheel_runs_outside_the_repository(installed, tmp_path):
     env = {**os.environ, "PYTHONPATH": str(installed)}
     where = subprocess.run([sys.executable, "-c", "import toolbox.resources as r; "

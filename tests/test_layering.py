@@ -4,6 +4,8 @@ import ast
 from collections import defaultdict
 from pathlib import Path
 
+import pytest
+
 import toolbox
 
 ROOT = Path(toolbox.__file__).parent
@@ -32,6 +34,7 @@ def _edges():
     return edges
 
 
+@pytest.mark.slow
 def test_no_package_imports_another_that_imports_it_back():
     edges = _edges()
     assert edges["core"] and edges["fmi"]              # the parse found the imports

@@ -72,6 +72,7 @@ def test_proportional_control_ends_at_the_final_value_theorem_and_equals_the_sam
         assert r["figures"]["w"]["overshoot_of_target_percent"] < mine["Overshoot"]
 
 
+@pytest.mark.compile
 def test_pi_and_lqr_reach_zero_steady_state_error_in_every_variant():
     loop = load_loop(DCMOTOR)
     for v in (None, 0, 1):
@@ -100,6 +101,8 @@ def test_a_limit_saturates_and_is_reported(tmp_path):
     assert max(r["u"]["V"]) == pytest.approx(5.0) and r["saturation_s"]["V"] > 0.1
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_an_fmu_plant_goes_through_step_and_compare(tmp_path, capsys):
     """The toolbox's lag FMU (T dy/dt = k u - y; co-simulation) as a user's
     plant: PI control reaches the target, and the CLI runs both studies."""
@@ -166,6 +169,8 @@ def test_a_loop_file_with_a_mistake_is_one_line_naming_file_and_key(tmp_path, ca
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_an_lqr_on_a_co_simulation_only_fmu_says_what_is_missing(tmp_path, capsys):
     from toolbox.fmi.examples import build_example
 
@@ -223,6 +228,8 @@ def motor_fmu(example_fmu):
     return example_fmu("dc_motor")
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_motor_fmu_and_the_casadi_motor_give_the_same_loops(tmp_path, motor_fmu):
     """The motor FMU of our own C (model exchange, RK4 with 10 sub-steps: the
     CasADi block's integrator) against the CasADi motor, PI and LQR (the
@@ -245,6 +252,7 @@ def test_the_motor_fmu_and_the_casadi_motor_give_the_same_loops(tmp_path, motor_
     np.testing.assert_allclose(Kfmu, Kcas, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_a_monte_carlo_over_an_fmu_plant_reproduces_a_hand_run_flight(tmp_path, motor_fmu):
     from toolbox.analysis.loop_studies import draw, loop_montecarlo_study
 
@@ -265,6 +273,8 @@ def test_a_monte_carlo_over_an_fmu_plant_reproduces_a_hand_run_flight(tmp_path, 
         assert float(row[f"w.{m}"]) == hand["figures"]["w"][m]
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 @pytest.mark.parametrize("controllers", [["pi", "fuzzy_pi", "lqr"]])
 def test_a_monte_carlo_on_one_loop_gives_the_flights_built_one_by_one(tmp_path, monkeypatch,
                                                                        controllers):
@@ -342,6 +352,7 @@ def test_the_margins_of_the_sampled_loop_equal_python_controls_on_the_zoh_plant(
     assert np.abs(poles).max() > 1
 
 
+@pytest.mark.compile
 def test_a_requirement_file_names_a_loop_file_and_a_controller(tmp_path, capsys):
     """`toolbox test` on loop-file tests: the P's steady-state error under
     the weak magnet (K = 0.008) is 1 - kp G(0) / (1 + kp G(0))."""
@@ -375,6 +386,7 @@ steady_state_error_max = 0.001
            "lqr, fuzzy_pi" in capsys.readouterr().err
 
 
+@pytest.mark.compile
 def test_tune_a_loop_controller_and_use_its_table(tmp_path, capsys):
     """`toolbox tune --loop`: the objective does not rise, and the tuned
     table, pasted into the loop file, gives the objective the tuner reported."""
@@ -411,6 +423,7 @@ def test_a_model_that_is_no_model_function_is_one_line(tmp_path, capsys, model, 
     assert expected in err and len(err.strip().splitlines()) == 1, err
 
 
+@pytest.mark.compile
 def test_a_loop_that_blows_up_is_reported_as_diverged_not_as_an_error(tmp_path, capsys):
     """Positive feedback (kp < 0) on the motor: the speed grows without bound
     (to inf); the step says DIVERGED and exits 1, the comparison keeps the

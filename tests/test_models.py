@@ -33,6 +33,8 @@ def test_the_registry_holds_the_quadrotor_and_the_dc_motor_with_their_parameter_
     assert set(quad.controller_kinds()) == {"fuzzy", "fuzzy_i", "pid", "lqr"}
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_linearize_and_export_take_any_built_in_model(tmp_path, capsys):
     """`toolbox linearize dc_motor` gives the armature and shaft equations'
     matrices; `toolbox export dc_motor` an FMU that FMPy runs to the motor's
@@ -55,6 +57,7 @@ def test_linearize_and_export_take_any_built_in_model(tmp_path, capsys):
     assert "an option of the quadrotor model" in capsys.readouterr().err
 
 
+@pytest.mark.compile
 @pytest.mark.parametrize("controller,variant", [("pid", "wind"), ("fuzzy", "noise"),
                                                 ("lqr", "nominal"),
                                                 ("fuzzy_i", "thrust-limit")])
@@ -74,6 +77,7 @@ def test_the_quadrotor_loop_file_gives_the_comparisons_numbers(controller, varia
     assert set(r["common"]) == {"control_effort_N2s", "peak_tilt_rad", "time_in_saturation_s"}
 
 
+@pytest.mark.slow
 def test_the_quadrotor_loop_file_goes_through_compare_and_montecarlo(tmp_path):
     """Every variant of the file, and random vehicles: a heavier vehicle
     needs more thrust, so the fuzzy cascade (no integral) sags in z and
@@ -167,6 +171,7 @@ def _three_files(tmp_path, monkeypatch, **edits):
     return tmp_path / "loop.toml"
 
 
+@pytest.mark.slow
 def test_a_new_plant_is_three_files_its_model_its_parameters_its_loop(tmp_path, monkeypatch):
     """A user's model, parameter file and loop file, nothing else: the
     proportional loop ends at the final-value theorem's kp/(k + kp) of the
@@ -287,6 +292,8 @@ def test_a_quadrotor_loop_file_with_a_mistake_is_one_line(tmp_path, capsys, cont
     assert f"{loop}: {key}" in err and expected in err, err
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_objective_table_steers_the_tuner(tmp_path):
     """[objective] with no overshoot allowed and a heavy weight on it: the
     tuned PI of the motor overshoots less than the file's PI (1.5 % on the

@@ -27,6 +27,7 @@ def _snapshot(folder):
     return {p.name: p.read_bytes() for p in folder.iterdir()}
 
 
+@pytest.mark.slow
 def test_sigterm_at_any_point_leaves_the_old_output_or_the_new_one(tmp_path):
     out = tmp_path / "m"
     cmd = [sys.executable, "-m", "toolbox.cli", "mission", "--scenario", "fig4_11", "--out",
@@ -62,6 +63,7 @@ def test_sigterm_at_any_point_leaves_the_old_output_or_the_new_one(tmp_path):
     assert outcomes == {"old", "new"}, outcomes     # interrupted, then one to its end
 
 
+@pytest.mark.slow
 def test_reruns_write_the_same_summary_byte_for_byte(tmp_path):
     for k in (1, 2):
         run_mission("fig4_18", out=tmp_path / f"m{k}", stop_time=8.0, jit=False)
@@ -79,6 +81,7 @@ def test_reruns_write_the_same_summary_byte_for_byte(tmp_path):
     assert (tmp_path / "m1" / "summary.json").read_bytes() == before
 
 
+@pytest.mark.slow
 def test_a_folder_that_is_not_an_output_is_never_replaced(tmp_path, capsys):
     mine = tmp_path / "mine"
     mine.mkdir()
@@ -109,6 +112,7 @@ def test_outputs_have_the_modes_of_ordinary_files(tmp_path):
         assert f.stat().st_mode & 0o777 == 0o644, f
 
 
+@pytest.mark.slow
 def test_a_run_too_large_for_the_memory_is_refused(standalone_statespace, capsys, monkeypatch):
     """The recorded result must fit in half the memory available; the machine
     here has plenty, so a small one is what sysconf reports."""
@@ -131,6 +135,7 @@ def standalone_statespace(tmp_path):
     return build_standalone("statespace", tmp_path, 3)
 
 
+@pytest.mark.slow
 def test_every_csv_a_study_writes_is_numeric_and_matches_its_run(tmp_path):
     """Plan, comparison and requirement outputs: every CSV loads with
     numpy.loadtxt after its one header line, and a value of each matches the

@@ -3,12 +3,14 @@ is not switched and the user's open figures are not closed (a notebook
 keeps its own), and the plots are still written."""
 import matplotlib
 import matplotlib.pyplot as plt
+import pytest
 
 from toolbox.analysis.margins import margins_study
 from toolbox.navigation.mission import run_mission
 from toolbox.navigation.study import plan_scenario
 
 
+@pytest.mark.slow
 def test_plots_neither_switch_the_backend_nor_close_the_users_figures(tmp_path):
     old = matplotlib.get_backend()
     plt.switch_backend("svg")                  # the user's own choice

@@ -35,6 +35,7 @@ def files(tmp_path):
     return tmp_path
 
 
+@pytest.mark.compile
 def test_the_readme_python_examples_run_as_written(files, monkeypatch):
     """Each block on its own (a fresh namespace: a reader copies one), in one
     folder (a block may read a file an earlier one wrote)."""

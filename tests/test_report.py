@@ -48,6 +48,7 @@ def _parse(page: Path) -> _Links:
     return p
 
 
+@pytest.mark.slow
 @needs_browser
 def test_a_comparison_report_renders_with_every_figure_and_link(tmp_path):
     out = tmp_path / "cmp"
@@ -66,6 +67,7 @@ def test_a_comparison_report_renders_with_every_figure_and_link(tmp_path):
     assert "fuzzy against PID and LQR" in seen["dom"]
 
 
+@pytest.mark.slow
 @needs_browser
 def test_a_requirement_report_says_what_failed(tmp_path):
     spec = tmp_path / "s.toml"
@@ -89,6 +91,7 @@ rise_max_s = 0.5
     assert _parse(page).images == 1                          # plots/ of the test, embedded
 
 
+@pytest.mark.slow
 @needs_browser
 def test_a_broken_image_is_seen_by_the_check(tmp_path):
     """The page's own check works: an image that cannot load is counted."""
@@ -134,6 +137,7 @@ def test_markdown_tables_become_html_tables():
     json.dumps(out)      # plain text
 
 
+@pytest.mark.slow
 def test_results_display_themselves_in_a_notebook_without_pyplot():
     """Result and StepResponse give PNGs, a comparison an HTML table (what
     Jupyter shows for the last value of a cell), and none of it loads

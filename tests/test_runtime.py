@@ -25,6 +25,7 @@ from toolbox import runtime
 
 
 # --------------------------------------------------------------- interrupts
+@pytest.mark.slow
 def test_casadi_drops_ctrl_c_and_the_toolbox_still_sees_it():
     """CasADi's SWIG wrappers run Python helpers under a bare ``except:``: a
     KeyboardInterrupt raised there is taken for a failed overload match and
@@ -73,6 +74,7 @@ def test_casadi_drops_ctrl_c_and_the_toolbox_still_sees_it():
                     runtime.checkpoint()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, moments, span", [
     (["mission", "--scenario", "fig4_11"], 6, 1.5),
     (["study", "compare", "--workers", "2"], 4, 4.0),
@@ -181,6 +183,7 @@ def test_sigterm_while_the_compiler_runs_leaves_no_compiler_and_no_temporary_fil
     assert sorted(q.name for q in tmp_path.iterdir()) == ["big_unit.c", "started"]
 
 
+@pytest.mark.slow
 def test_sigkill_of_a_monte_carlo_leaves_no_process(tmp_path):
     out = tmp_path / "mc"
     p = toolbox(["study", "montecarlo", "--samples", "20000", "--controllers", "pid",
@@ -247,6 +250,7 @@ def _child(cache, key="key-1", name="t"):
                           env={**os.environ, "TOOLBOX_CACHE": str(cache)})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["truncated", "zeros", "random", "other", "index",
                                     "index-json"])
 def test_a_damaged_cache_entry_is_rebuilt_never_loaded(tmp_path, damage):
@@ -275,6 +279,7 @@ def test_a_damaged_cache_entry_is_rebuilt_never_loaded(tmp_path, damage):
     assert cache._sha256(lib) == json.loads(index.read_text())["sha256"]
 
 
+@pytest.mark.compile
 def test_a_cache_folder_someone_else_could_write_is_never_used(tmp_path, monkeypatch):
     """A folder owned by another user (or writable by others) holding a
     library under the predictable name: the library's constructor would run
@@ -323,6 +328,7 @@ def test_a_cache_folder_someone_else_could_write_is_never_used(tmp_path, monkeyp
     assert (used.stat().st_mode & 0o777) == 0o700
 
 
+@pytest.mark.slow
 def test_a_read_only_warm_cache_is_used_as_it_is(tmp_path):
     """A cache folder the user owns but cannot write (a shared, pre-built
     cache): loaded, not recompiled elsewhere."""
@@ -394,6 +400,7 @@ radius = 2.0
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["spheres", "cruise"])
 def test_a_flight_never_hides_a_collision(tmp_path, mode, capsys):
     """A head-on intruder exactly on the path. Whatever the flight does, the
@@ -440,6 +447,8 @@ def test_a_diverged_response_has_no_overshoot_figure():
 
 
 # ------------------------------------------------------------- progress
+@pytest.mark.compile
+@pytest.mark.slow
 def test_progress_reaches_a_callback_and_a_terminal_but_never_a_file(tmp_path):
     from toolbox.core import Diagram, Master
     from toolbox.fmi import FmuBlock
@@ -486,6 +495,8 @@ def test_progress_reaches_a_callback_and_a_terminal_but_never_a_file(tmp_path):
 
 
 # ------------------------------------------------------------- small holes
+@pytest.mark.compile
+@pytest.mark.slow
 def test_standard_output_on_a_full_device_is_one_line(tmp_path):
     from toolbox.fmi.examples import build_example
 
@@ -533,6 +544,7 @@ def test_a_spacing_longer_than_the_trip_is_refused(tmp_path, capsys):
            "goal, 100 m" in err
 
 
+@pytest.mark.slow
 def test_a_plan_with_ten_thousand_obstacles_draws_the_near_ones(tmp_path):
     """10,000 spheres: the figures draw the nearest as surfaces and the rest
     as points (drawing all took minutes and gigabytes); the path in the CSV

@@ -26,6 +26,7 @@ def lag_response(lag):
                                  step=0.001, start={"T": T}, target=1.0, name="lag")
 
 
+@pytest.mark.slow
 def test_metrics_of_a_first_order_lag_are_analytic(lag_response):
     m = lag_response.metrics["y"]
     assert m["overshoot_of_target_percent"] == 0.0
@@ -108,6 +109,7 @@ peak_tilt_max_rad = 0.01
 """
 
 
+@pytest.mark.slow
 def test_a_passing_and_a_failing_file_with_junit(tmp_path, capsys):
     good, bad = tmp_path / "good.toml", tmp_path / "bad.toml"
     good.write_text(SPEC.format(settling=2.0))
@@ -195,6 +197,8 @@ def test_a_file_that_is_not_utf8(tmp_path, capsys):
     assert f"{f}, line 2: not UTF-8 text (byte 0xff)" in capsys.readouterr().err
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_exported_fuzzy_controller_fmu_flies_as_the_native_block(tmp_path):
     from toolbox.control.fuzzy_controller import FuzzyController
     from toolbox.fmi.export import export_fmu
@@ -214,6 +218,8 @@ def test_the_exported_fuzzy_controller_fmu_flies_as_the_native_block(tmp_path):
     assert main(["test", str(spec)]) == 0
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_exported_plant_fmu_in_the_loop_gives_the_native_figures():
     a = testing.step_response(controller="pid", axis="z", size=1.0, duration=5.0)
     b = testing.step_response(controller="pid", plant="fmu", axis="z", size=1.0, duration=5.0)
@@ -265,6 +271,8 @@ def _lag_spec(lag, name, require, *, duration=5.0, target=None):
 
 
 # ------------------------------------------------------------ beyond a step at 0
+@pytest.mark.compile
+@pytest.mark.slow
 def test_a_feedthrough_step_starts_from_the_output_before_the_step(tmp_path):
     """y = k u: the initial value is k u0 (the output at the input's start
     value), not the already-stepped first sample; the jump is the response."""
@@ -288,6 +296,8 @@ def test_a_delayed_step_after_settling_has_the_lags_analytic_figures(lag):
     assert m["iae"] == pytest.approx(T, rel=1e-3)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_van_der_pol_free_response_has_its_limit_cycle_period(tmp_path):
     """No input: the oscillator from its start values; mu = 1 has the
     period 6.6633 s (the limit cycle's, known to 1e-4)."""
@@ -343,6 +353,8 @@ output = "y"
     assert len(err.strip().splitlines()) == 1 and f"{spec}: {key}" in err and expected in err, err
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_an_element_the_fmu_lacks_is_named_with_the_ports(tmp_path):
     from toolbox.errors import ConfigurationError
     from toolbox.fmi.examples import build_standalone
@@ -365,6 +377,7 @@ def test_k_selects_tests_by_name(tmp_path, capsys, lag):
     assert "no test matches -k 'nothing'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_pytest_collects_a_requirement_file(tmp_path, lag):
     """`pytest FILE.toml`: one item per [[test]]; a failure names the
     requirement, the measured value and the limit, with no toolbox frames;
@@ -483,6 +496,8 @@ def test_a_bad_baseline_is_one_line(tmp_path, capsys, extra, baseline, key, expe
         and expected in err, err
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_exported_plant_behaves_as_the_casadi_block_and_not_as_a_heavier_one(tmp_path):
     """The quad-rotor exported as an FMU against the CasADi model under the
     same thrust step on rotor 1 (ports by element, F[0] and pos[2]): equal

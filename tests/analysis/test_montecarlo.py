@@ -35,6 +35,7 @@ def test_the_draws_follow_the_study_file():
     assert not np.array_equal(draw(s, seed=2)["mass"], draw(s)["mass"][:s.samples])
 
 
+@pytest.mark.compile
 def test_a_flight_equals_the_same_flight_block_by_block():
     """Flight 3 of the batch (its mass, inertia, wind and noise seeds) flown
     alone through the master without fusion: the same figures."""
@@ -70,6 +71,7 @@ def test_failures_are_classified():
     assert all(math.isnan(r["settling_to_target_s"]) for r in rows)
 
 
+@pytest.mark.slow
 def test_the_command_writes_the_study_and_reruns_are_identical(tmp_path, capsys):
     args = ["study", "montecarlo", "--samples", "12", "--controllers", "pid,lqr", "--seed", "3"]
     assert main(args + ["--out", str(tmp_path / "a")]) == 0

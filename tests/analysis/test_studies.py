@@ -19,12 +19,15 @@ SMALL = [Case("fuzzy", "x", 1.0, stop=4.0), Case("pid", "yaw", 0.5, stop=4.0),
          Case("lqr", "xyz", 10.0, "gust", stop=6.0), Case("pid", "xyz", 10.0, "noise", stop=4.0)]
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_runs_are_reproducible_and_pool_equals_serial():
     serial = run_parallel(run_case, SMALL, workers=1, progress=False)
     pooled = run_parallel(run_case, SMALL, workers=2, progress=False)
     np.testing.assert_equal(_figures(serial), _figures(pooled))   # NaN equals NaN here
 
 
+@pytest.mark.slow
 def test_dask_path_gives_the_same_results_as_the_local_path():
     distributed = pytest.importorskip("distributed", reason="dask.distributed is a test "
                                       "dependency: `make install` installs it")
@@ -38,6 +41,7 @@ def test_dask_path_gives_the_same_results_as_the_local_path():
     np.testing.assert_equal(_figures(remote + by_address), _figures(local))
 
 
+@pytest.mark.slow
 def test_compare_writes_every_output(tmp_path):
     cases = [c for c in compare_cases() if c.variant in ("nominal", "wind")]
     summary = compare_study(tmp_path, workers=2, progress=False, cases=cases)
@@ -83,6 +87,7 @@ def test_a_heavier_vehicle_under_the_fuzzy_cascade_is_reported_not_settled():
     assert lqr.outcome in ("settled", "saturated")
 
 
+@pytest.mark.slow
 def test_a_comparison_without_an_xyz_step_and_a_failing_plot_keep_their_data(
         tmp_path, capsys, monkeypatch):
     """`--axis x`: no xyz chart, no crash; a plot that raises is named in
@@ -113,6 +118,7 @@ def test_a_comparison_without_an_xyz_step_and_a_failing_plot_keep_their_data(
         len(list((tmp_path / "b" / "responses").glob("*.csv"))) == 1
 
 
+@pytest.mark.slow
 def test_the_console_and_the_summary_name_every_run_that_did_not_settle(tmp_path, capsys):
     assert main(["--quiet", "study", "compare", "--axis", "xyz", "--controllers", "fuzzy,pid",
                  "--variants", "mass+30%,thrust-limit", "--out", str(tmp_path)]) == 0
@@ -141,6 +147,7 @@ def test_one_colour_per_controller_and_a_shade_for_its_tuned_gains():
     assert np.allclose(shade, 0.55 * np.array(col["pid"]) + 0.45)
 
 
+@pytest.mark.slow
 def test_a_study_files_compare_table_chooses_the_runs(tmp_path, capsys):
     """[compare] in a study file gives the controllers, step and variants;
     an option on the command line overrides its key; a bad key is one line."""

@@ -60,6 +60,8 @@ def test_the_objective_is_the_weighted_sum_the_file_describes(small):
     assert terms["cost"] == pytest.approx(expected, rel=2e-3)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_tune_improves_the_objective_and_the_gain_file_reproduces_it(small, tmp_path):
     lines = []
     s = tune("pid", tmp_path / "out", small, workers=1, progress=lines.append)
@@ -163,6 +165,7 @@ def test_compare_takes_the_tuned_gain_files_of_a_folder(tmp_path):
     assert tuned[0].label == "fuzzy_tuned_xyz_nominal"
 
 
+@pytest.mark.slow
 def test_margin_limits_add_the_penalty_of_the_loops_at_hover(small):
     from toolbox.analysis.margins import hover_loop
 
@@ -179,6 +182,7 @@ def test_margin_limits_add_the_penalty_of_the_loops_at_hover(small):
     assert J == pytest.approx(sum(r["cost"] for r in runs[:-1]) + 10.0 * margin["penalty"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["fuzzy", "fuzzy_i", "pid", "lqr"])
 def test_the_shipped_tuned_gains_score_what_their_header_says(controller):
     """models/*/<controller>_tuned.toml were made by `toolbox tune` on

@@ -47,6 +47,8 @@ def _motor_exact(h):
     return M[:2, :2], M[:2, 2]
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["gauss", "sugeno"])
 def test_the_fis_loop_equals_a_simulation_written_here(loop_dir, name):
     loop = load_loop(loop_dir / "dcmotor_fis.toml")
@@ -95,6 +97,7 @@ def test_the_sugeno_margins_equal_python_controls_on_its_small_signal_pi(loop_di
     assert m["closed_loop_stable"] and m["notes"] == [] and "Jacobian" in m["how"]
 
 
+@pytest.mark.slow
 def test_a_kink_or_a_flat_system_at_the_operating_point_is_said(loop_dir):
     """A dead zone at 0 (every slope 0) and a kink (one-sided slopes differ)."""
     (loop_dir / "dead.fll").write_text("""Engine: dead
@@ -154,6 +157,8 @@ RuleBlock: r
     assert s["controllers"]["pi"]["notes"] == []
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_exported_fis_controller_runs_in_fmpy_to_the_toolboxs_commands(loop_dir):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -188,6 +193,8 @@ def test_the_exported_fis_controller_runs_in_fmpy_to_the_toolboxs_commands(loop_
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_monte_carlo_and_tuning_take_a_fis_controller(loop_dir):
     import csv
 
@@ -256,6 +263,7 @@ def test_a_fis_controller_table_with_a_mistake_is_one_line(loop_dir, capsys, edi
     assert f"{loop_dir / 'bad.toml'}: {key}" in str(info.value)
 
 
+@pytest.mark.compile
 def test_a_controller_kind_registered_elsewhere_is_a_kind_of_every_loop_file(loop_dir):
     """A bang-bang controller, registered here: loop files, the step study and
     the tuner take it with nothing else changed."""
@@ -321,6 +329,7 @@ abs_tol = 1e-6
     assert "FAIL" in capsys.readouterr().out
 
 
+@pytest.mark.compile
 def test_terms_in_the_table_equal_the_same_terms_written_in_the_file(loop_dir):
     """``terms`` replaces a term's parameters (fuzzylite's order: a Gaussian's
     mean, then sigma): the loop equals the one whose FIS file says the same
@@ -341,6 +350,8 @@ def test_terms_in_the_table_equal_the_same_terms_written_in_the_file(loop_dir):
     assert np.max(np.abs(a["y"]["w"] - c["y"]["w"])) > 1e-3        # and it is another loop
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_tuning_moves_the_terms_on_request(loop_dir):
     path = loop_dir / "dcmotor_fis.toml"
     text = path.read_text()

@@ -31,6 +31,7 @@ def _skfuzzy_simulation(n_in=6001, n_out=2001):
     return skfuzzy_seed_simulation(n_in, n_out)
 
 
+@pytest.mark.slow
 def test_agrees_with_scikit_fuzzy_on_a_grid_including_outside_points(module):
     sim = _skfuzzy_simulation()
     worst = 0.0

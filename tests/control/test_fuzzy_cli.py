@@ -114,6 +114,7 @@ def test_import_describes_any_system_and_evaluates_it(capsys):
     assert value == pytest.approx(expected, rel=0, abs=1e-14)   # pyfuzzylite's sums differ in order
 
 
+@pytest.mark.slow
 def test_plot_draws_the_seed_and_prints_table_4_1(tmp_path):
     seed = tmp_path / "seed.fis"
     assert main(["fuzzy", "export", "--out", str(seed)]) == 0
@@ -146,6 +147,7 @@ def test_the_surface_at_the_sets_peaks_is_the_centroid_of_table_4_1s_set():
     assert (a, b, out) == ("e", "de", "u") and rows == table
 
 
+@pytest.mark.slow
 def test_a_system_whose_rules_are_not_a_table_is_listed_rule_by_rule(tmp_path):
     assert main(["fuzzy", "plot", TIPPER, "--out", str(tmp_path / "p")]) == 0
     text = (tmp_path / "p" / "rules.md").read_text()
@@ -186,6 +188,7 @@ def test_a_mistake_is_one_line_and_writes_nothing(tmp_path, capsys, args, says):
     assert sorted(p.name for p in tmp_path.iterdir()) == before
 
 
+@pytest.mark.slow
 def test_the_demo_writes_fig_4_4_and_table_4_1(tmp_path):
     """Fig. 4.4: three panels (e, de, u), seven sets each, named NB..PB at
     the peaks -1, -2/3, ..., 1 of the normalised universes; Table 4.1 as

@@ -55,6 +55,7 @@ def descending():
     return closed_loop((2, 3, 10), (0, 0, 0))
 
 
+@pytest.mark.compile
 @pytest.mark.parametrize("case", ["ascending", "descending"])
 def test_step_reaches_target_without_overshoot_and_axes_arrive_together(case, request):
     res = request.getfixturevalue(case)
@@ -122,6 +123,8 @@ def test_small_signal_slopes_match_the_pd_targets():
     assert -du2 == pytest.approx(expected_kp, rel=1e-4)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_controller_exports_as_an_fmu_that_matches_the_block(tmp_path):
     native = FuzzyController("ctrl")
     path = export_fmu(native.model, tmp_path / "fuzzy_controller.fmu", 2)
@@ -138,6 +141,7 @@ def test_controller_exports_as_an_fmu_that_matches_the_block(tmp_path):
         closed_loop((0, 0, 0), (1, 1, 1), stop=0.01, ctrl=wrong)
 
 
+@pytest.mark.slow
 def test_integral_action_removes_the_offsets_and_keeps_no_overshoot():
     """fuzzy_i (a PI velocity loop under the position modules): the plain
     controller stalls under mass +30 % and drifts under wind; with the
@@ -156,6 +160,8 @@ def test_integral_action_removes_the_offsets_and_keeps_no_overshoot():
             assert max(f["steady_state_error"] for f in plain.values()) > 0.5
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_integral_is_clamped_and_exports_like_the_block(tmp_path):
     from toolbox.control.fuzzy_controller import FuzzyIController
 

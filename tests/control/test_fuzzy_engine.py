@@ -98,6 +98,7 @@ def _same(a, b, span, tol):
     return np.all(d <= tol * max(span, 1.0)), float(np.nanmax(d, initial=0.0))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_every_fuzzylite_example_equals_pyfuzzylite(name):
     path = os.path.join(ROOT, name)
@@ -114,6 +115,7 @@ def test_every_fuzzylite_example_equals_pyfuzzylite(name):
         assert ok.all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_every_example_round_trips_through_fll_fis_and_fcl(name):
     system = read_fll(os.path.join(ROOT, name))
@@ -189,6 +191,7 @@ def _quad_reference(path, system, x):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
 @pytest.mark.parametrize("name", _centroid_examples())
 def test_exact_mode_equals_an_independent_integral(name, monkeypatch):
@@ -205,6 +208,7 @@ def test_exact_mode_equals_an_independent_integral(name, monkeypatch):
             assert abs(float(got[o]) - r) <= 1e-12 * span, (o, float(got[o]), r)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", [n for n in EXAMPLES if n not in SLOW_EXACT])
 def test_the_casadi_form_equals_numpy_in_every_mode(name):
     system = read_fll(os.path.join(ROOT, name))
@@ -372,6 +376,7 @@ RuleBlock: r
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("agg,imp,conj,disj", [
     ("Maximum", "Minimum", "Minimum", "Maximum"),
     ("AlgebraicSum", "AlgebraicProduct", "AlgebraicProduct", "AlgebraicSum"),
@@ -638,6 +643,7 @@ def test_the_engine_evaluates_vectorised_and_names_bad_inputs():
         s.evaluate([1.0, 2.0], mode="matlib")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["mam21", "mam22", "shower", "tank", "tank2", "tipper",
                                   "tipper1"])
 def test_matlab_mode_is_evalfis_written_out_on_matlabs_example_systems(name):

@@ -76,6 +76,7 @@ def _fuzzylite(text):
     return f
 
 
+@pytest.mark.slow
 def test_fuzzylite_agrees_with_our_fll_export_to_its_resolution(tmp_path):
     m = seed_module()
     g = np.linspace(-1, 1, 41)
@@ -92,6 +93,7 @@ def test_fuzzylite_agrees_with_our_fll_export_to_its_resolution(tmp_path):
     assert 8 < errs[0] / errs[1] < 32
 
 
+@pytest.mark.slow
 def test_a_system_fuzzylite_writes_imports_into_the_same_module(tmp_path):
     eng = fl.Engine(name="wash")
     dirt = fl.InputVariable("dirt", minimum=0.0, maximum=10.0, terms=[

@@ -81,6 +81,7 @@ def _fly(ctrl, plant_model, target, x0, u0):
     return Master(d, 0.001).run(6.0)["plant.pos"]
 
 
+@pytest.mark.compile
 @pytest.mark.parametrize("make", [PidController, LqrController], ids=["pid", "lqr"])
 def test_small_steps_agree_with_the_linearised_plant(make):
     model = build_model()

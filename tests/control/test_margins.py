@@ -60,6 +60,7 @@ def _compare(hand, mine):
     assert wcp == pytest.approx(mine["gain_crossover_rad_s"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_pid_z_and_yaw_loops_match_python_control_on_the_hand_built_axes():
     g, t, veh = design_pid(), PidTargets(), load_vehicle("os4").values()
     z = control.tf([1, 0], [1], T)
@@ -77,6 +78,7 @@ def test_pid_z_and_yaw_loops_match_python_control_on_the_hand_built_axes():
     _compare(C * Ppsi, hl.margins("u4"))
 
 
+@pytest.mark.slow
 def test_lqr_z_loop_matches_python_control_on_the_hand_built_axis():
     K = MIX @ design_lqr()[0]                 # u = MIX F, F = u0 - K dx
     kz, kv, ki = K[0, 2], K[0, 8], K[0, 14]
@@ -86,6 +88,7 @@ def test_lqr_z_loop_matches_python_control_on_the_hand_built_axis():
     _compare(control.ss(kz - ki * T / (z - 1)) * Pz + kv * Pv, hover_loop("lqr").margins("u1"))
 
 
+@pytest.mark.slow
 def test_fuzzy_small_signal_z_loop_is_the_modules_slope_times_the_gains():
     gains, targets = load_gains("seed")
     m = seed_module()
@@ -105,6 +108,7 @@ def test_fuzzy_small_signal_z_loop_is_the_modules_slope_times_the_gains():
     _compare(L, hl.margins("u1"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["pid", "lqr", "fuzzy"])
 def test_the_gain_margins_put_a_closed_loop_pole_on_the_unit_circle(name):
     hl = hover_loop(name)
@@ -140,6 +144,7 @@ def test_loop_margins_of_a_known_loop():
     assert mg["delay_margin_s"] == pytest.approx(math.radians(mg["phase_margin_deg"]) / wc)
 
 
+@pytest.mark.slow
 def test_margins_study_writes_the_table_and_the_bode_plots(tmp_path):
     s = margins_study(tmp_path, ("pid", "lqr"))
     table = (tmp_path / "table.md").read_text()

@@ -85,6 +85,8 @@ def test_a_nonlinear_loop_converges_by_newton_to_the_root():
     np.testing.assert_allclose(res["c.y"], root, rtol=1e-10)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_an_fmu_with_feedthrough_iterates_inside_the_loop(tmp_path, version):
     """Our gain FMU (y = k u, declared) in y = r - k y: set and get at one
@@ -155,6 +157,8 @@ def _bitwise(py, c):
     assert c.meta["algebraic_iterations"] == py.meta["algebraic_iterations"]
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["newton", "fixed-point"])
 def test_the_compiled_executor_iterates_a_loop_of_fmus_bitwise_as_the_python_loop(tmp_path,
                                                                                  method):
@@ -171,6 +175,8 @@ def test_the_compiled_executor_iterates_a_loop_of_fmus_bitwise_as_the_python_loo
     np.testing.assert_allclose(py["c.y"][-1], 1.2 / 1.5 * (1 - np.exp(-1.0)), rtol=1e-3)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_compiled_executor_stops_at_a_loop_that_does_not_converge(tmp_path):
     errors = _fmu_loop(tmp_path, {"s": ("sum2", {}), "g": ("gain", {"k": 3.0})},
                        [("g.y", "s.u2"), ("s.y", "g.u")], "s.u1",
@@ -179,6 +185,8 @@ def test_the_compiled_executor_stops_at_a_loop_that_does_not_converge(tmp_path):
     assert "algebraic loop through blocks s, g at t = 0 s: did not converge in 20" in errors[0]
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_two_tear_signals_iterate_bitwise_in_c_and_python(tmp_path):
     """Blocks added as s1, s2, g1, g2 on the cycle s1 -> g1 -> s2 -> g2 ->
     s1: s1 reads g2.y and s2 reads g1.y before they are written, two tear
@@ -193,6 +201,8 @@ def test_two_tear_signals_iterate_bitwise_in_c_and_python(tmp_path):
     np.testing.assert_allclose(py["s1.y"], 1.2 / (1 + 0.7 * 1.9), rtol=1e-9)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_newton_on_the_fmus_directional_derivatives_solves_a_linear_loop_in_one_update(
         tmp_path, version):

@@ -40,6 +40,7 @@ def _same(a, b):
         assert np.array_equal(a[s], b[s]), s            # bitwise: max |difference| = 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("v", [2, 3])
 @pytest.mark.parametrize("method", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("multirate", [False, True])
@@ -124,6 +125,8 @@ def test_stop_when_runs_in_python_with_the_same_result(fmus):
     _same(stop, ref)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_a_plant_fmu_with_a_compiled_controller_runs_in_c_bitwise(monkeypatch):
     """The exported quad-rotor FMU (vector ports) under the nine-module fuzzy
     controller and its reference (the fused group): the C loop calls the
@@ -154,6 +157,7 @@ def test_a_plant_fmu_with_a_compiled_controller_runs_in_c_bitwise(monkeypatch):
     np.testing.assert_allclose(c["plant.pos"][-1], target, rtol=0.01)
 
 
+@pytest.mark.slow
 def test_a_batch_on_threads_equals_the_runs_one_by_one(fmus):
     """``run_batch``: eight parameter sets over two threads (an FMU instance
     each): every result equals the same run alone, bitwise, and the runs did
@@ -174,6 +178,7 @@ def test_a_batch_on_threads_equals_the_runs_one_by_one(fmus):
     assert len({float(r["lag.y"][-1]) for r in res}) == len(settings)
 
 
+@pytest.mark.compile
 def test_a_loop_file_with_an_fmu_plant_runs_compiled(fmus, tmp_path, monkeypatch):
     """An engineer's loop file: the lag FMU (10 ms) under a PI controller at
     50 ms and its constant reference. The reference joins the controller's
@@ -238,6 +243,7 @@ def me_chain(fmus, motor_me, v, solver, multirate=False):
     return d
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("v", [2, 3])
 @pytest.mark.parametrize("solver", ["euler", "rk4"])
 @pytest.mark.parametrize("method,multirate", [("gauss-seidel", False), ("jacobi", False),
@@ -292,6 +298,7 @@ def standalone(example_fmu):
             for v in (2, 3)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("v", [2, 3])
 @pytest.mark.parametrize("solver", ["euler", "rk4"])
 @pytest.mark.parametrize("name,h,stop", [("bouncing_ball", 0.01, 3.0), ("vanderpol", 0.01, 10.0),
@@ -331,6 +338,8 @@ def test_cvode_stays_in_python(standalone):
     _same(a, b)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["fuzzy", "fuzzy_i", "pid", "lqr"])
 @pytest.mark.parametrize("variant", ["nominal", "gust", "noise", "thrust-limit"])
 def test_the_comparison_cases_on_the_plant_fmu_run_compiled_bitwise(controller, variant,

@@ -33,6 +33,8 @@ def _assert_equal(a, b, tol=1e-12):
         np.testing.assert_allclose(b[k], a[k], rtol=0, atol=tol, err_msg=k)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", list(CONTROLLERS))
 @pytest.mark.parametrize("variant", ["nominal", "gust", "noise", "thrust-limit"])
 def test_the_comparison_cases_fused_equal_the_master_to_1e_12(controller, variant):
@@ -75,6 +77,7 @@ def _multirate():
     return d
 
 
+@pytest.mark.compile
 def test_multi_rate_holds_and_seeded_noise_match_the_master():
     plain, fused = _both(_multirate, 0.01, 1.2)
     _assert_equal(plain, fused, tol=1e-13)
@@ -83,6 +86,7 @@ def test_multi_rate_holds_and_seeded_noise_match_the_master():
     assert np.all(s[1::2] == s[0:-1:2])
 
 
+@pytest.mark.compile
 def test_stop_when_ends_a_fused_run_where_the_master_ends_it():
     """``stop_when`` on the multi-rate diagram (super-step of 6 steps): the
     fused loop calls it at every step and stops at the same step as the
@@ -145,6 +149,7 @@ def test_the_noise_draws_are_the_blocks_own():
     np.testing.assert_array_equal(n.draws(5), np.array(seen))
 
 
+@pytest.mark.compile
 def test_a_divergence_stops_where_the_master_stops():
     """A plant with no thrust falls, then an unstable mode blows up: the
     fused run raises the master's error at the same sample, with the same
@@ -169,6 +174,8 @@ def test_a_divergence_stops_where_the_master_stops():
     _assert_equal(a.result, b.result, tol=1e-9 * np.abs(a.result["b.x"]).max())
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_a_loop_is_compiled_when_it_runs_again_and_then_once_per_machine(tmp_path,
                                                                           monkeypatch):
     """By default a loop run once runs block by block (the compiler would
@@ -209,6 +216,8 @@ def _key(d, step):
                               (fused_loop.__file__,))
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_a_loop_built_before_is_loaded_by_its_content_without_building_its_graph(
         tmp_path, monkeypatch):
     """A new fused loop of the same diagram (as the next command makes it)
@@ -282,6 +291,7 @@ def test_parameters_set_between_runs_count():
     assert heavy["plant.pos.z"][-1] < first["plant.pos.z"][-1]
 
 
+@pytest.mark.slow
 def test_a_batch_equals_its_single_runs():
     """Masses, wind forces and noise seeds varied across a batch: each
     flight equals its own fused run (which equals the master's)."""
@@ -311,6 +321,7 @@ def test_a_batch_equals_its_single_runs():
     assert not np.allclose(out["plant.pos"][0], out["plant.pos"][2])
 
 
+@pytest.mark.compile
 def test_diagrams_that_cannot_fuse_run_block_by_block():
     d = Diagram("py")
     d.add(Source("s", lambda t: t), Constant("c", 1.0))        # a plain Python function
@@ -322,6 +333,8 @@ def test_diagrams_that_cannot_fuse_run_block_by_block():
     assert not Master(d2, 0.01, fuse=False).run(0.1).meta.get("fused")
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_a_mission_fuses_its_controller_and_plant_and_flies_the_same(monkeypatch):
     """The waypoint sequencer and the traffic stay Python blocks; the
     controller and the plant run as a fused group (segments and one

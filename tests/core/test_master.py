@@ -204,6 +204,7 @@ def test_unit_delay_breaks_a_loop_and_delays_by_one_step():
     np.testing.assert_allclose(res["sum.y"], np.cumsum(res.time))
 
 
+@pytest.mark.compile
 def test_record_selects_signals_and_unknown_names_are_refused():
     d = Diagram()
     d.add(Constant("a", 1.0), Constant("b", np.ones(3)))

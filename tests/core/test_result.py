@@ -161,6 +161,8 @@ def test_atomic_writes_get_the_mode_of_an_ordinary_write(tmp_path):
         os.umask(mask)
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_an_interrupted_mission_leaves_the_previous_output_whole(tmp_path, monkeypatch):
     """The outputs are written into a temporary sibling folder put in place
     at the end: a run stopped while writing its plots leaves the previous
@@ -183,6 +185,7 @@ def test_an_interrupted_mission_leaves_the_previous_output_whole(tmp_path, monke
     assert [p.name for p in tmp_path.iterdir()] == ["m"]
 
 
+@pytest.mark.slow
 def test_a_result_as_a_data_frame_and_a_labelled_array():
     """pandas: time as the index, one column per element named as in the
     CSV; xarray: one variable per signal, elements along their own

@@ -13,6 +13,7 @@ from toolbox.core.library import Constant
 from toolbox.fmi import FmuBlock
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [1, 3, 5])
 def test_array_ports_take_their_size_from_the_structural_parameter(standalone, n):
     blk = FmuBlock(standalone["statespace", 3], "ss", start={"n": n}, params={"k": 3.0})

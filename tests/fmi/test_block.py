@@ -11,6 +11,7 @@ from toolbox.errors import AlgebraicLoopError, ParameterError
 from toolbox.fmi import FmuBlock
 
 
+@pytest.mark.slow
 def test_ports_units_parameters_and_feedthrough_come_from_the_description(fmus, version):
     msd = FmuBlock(fmus["msd", version])
     assert [p.name for p in msd.inputs] == ["F"]

@@ -32,6 +32,8 @@ def test_archive_layout_and_description(fmus, version):
     assert deps == {"x": [], "v": []}
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_builds_are_reproducible(tmp_path):
     a = build_fmu(example_spec("lag"), tmp_path / "a.fmu")
     b = build_fmu(example_spec("lag"), tmp_path / "b.fmu")
@@ -61,6 +63,8 @@ def test_no_compiler_is_a_clear_error(tmp_path):
         build_fmu(example_spec("lag"), tmp_path / "m.fmu", cc="no-such-cc")
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_compile_errors_are_reported_and_leave_no_file(tmp_path):
     spec = example_spec("lag")
     spec.model_c = spec.model_c.replace("return TB_OK;", "return TB_OK", 1)
@@ -116,6 +120,8 @@ def test_fmu_state_can_be_saved_restored_and_serialised(fmus, version):
     fmu.freeInstance()
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_model_description_says_when_it_was_generated(tmp_path, monkeypatch):
     """generationDateAndTime (UTC, ISO 8601): now, or SOURCE_DATE_EPOCH for a
     reproducible build; the GUID does not change with it."""
@@ -132,6 +138,8 @@ def test_the_model_description_says_when_it_was_generated(tmp_path, monkeypatch)
     assert read_model_description(str(c)).guid == read_model_description(str(a)).guid
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_one_wrapper_family_builds_every_fmu(fmus, standalone, version, tmp_path):
     """An example, a standalone FMU of another tool's kind and an exported
     CasADi model carry the same wrapper sources (toolbox/fmi/c), and no

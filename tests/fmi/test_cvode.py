@@ -36,6 +36,7 @@ def _ours(path, stop, h, **kw):
         blk.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(bench.CASES))
 @pytest.mark.parametrize("rtol", [1e-6, 1e-9])
 def test_cvode_is_as_accurate_as_fmpys_at_the_same_tolerance(standalone, name, rtol):

@@ -48,6 +48,7 @@ def flight(plant, stop=10.0):
     return Master(d, H).run(stop)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_validator_reports_no_problem(quad_fmus, version):
     assert validate_fmu(str(quad_fmus[version])) == []
@@ -69,6 +70,7 @@ def test_model_description(quad_fmus, model):
         assert "sources/model.c" in zf.namelist()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_fmu_matches_the_casadi_block_over_a_10_s_flight(model, quad_fmus, version):
     native = flight(CasadiBlock(model, "plant"))
@@ -214,6 +216,8 @@ def test_start_values_of_states_reach_the_fmu(model, quad_fmus):
         FmuBlock(quad_fmus[2], "plant", start={"nothing": 1.0})
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_an_exported_controller_driven_by_another_master_as_its_description_says(tmp_path):
     """`toolbox export controller` and the exported plant, run in a plain
     FMPy loop: setting the controller's inputs, reading its outputs, then
@@ -293,6 +297,8 @@ def test_an_exported_controller_driven_by_another_master_as_its_description_says
     assert np.abs(late - ours).max() > 1e-4           # 1e5 times the agreement above
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 def test_a_model_exchange_export_runs_in_fmpys_cvode_and_linearises_exactly(tmp_path, capsys,
                                                                            version):

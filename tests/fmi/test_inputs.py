@@ -72,6 +72,8 @@ def test_an_unknown_column_names_the_inputs(fmus, tmp_path, capsys):
     assert "column 'v' is not an input of the FMU; inputs: u" in capsys.readouterr().err
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_input_derivatives_interpolate_a_ramp_inside_each_step(tmp_path):
     """The ramp_lag example interpolates its input with the derivative it is
     given (canInterpolateInputs): on a ramp u = a t sampled at the
@@ -107,6 +109,8 @@ def test_input_derivatives_interpolate_a_ramp_inside_each_step(tmp_path):
     assert abs(held["y"][-1] - exact[-1]) > 1000 * abs(ours["y"][-1] - exact[-1])
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_input_derivatives_are_refused_where_the_fmu_cannot_take_them(tmp_path):
     from toolbox.errors import ConfigurationError
     from toolbox.fmi import FmuBlock

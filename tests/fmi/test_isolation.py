@@ -24,6 +24,7 @@ CRASHES = [(1, "crashed", "was killed by signal SIGSEGV"),
            (4, "timeout", "did not return from fmi2DoStep within the timeout of 10 s")]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode,status,words", CRASHES, ids=["segfault", "abort", "exit", "hang"])
 def test_a_crash_in_do_step_is_an_error_with_the_partial_result(fmus, mode, status, words):
     blk = FmuBlock(fmus["crash", 2], "c", {"mode": mode, "crash_time": 0.5}, isolate=True,
@@ -53,6 +54,7 @@ def test_a_crash_in_do_step_is_an_error_with_the_partial_result(fmus, mode, stat
     assert not folder.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,iface,h,stop", [("bouncing_ball", "me", 0.01, 3.0),
                                                ("stair", "cs", 0.1, 10.0),
                                                ("vanderpol", "cs", 0.01, 2.0)])
@@ -65,6 +67,7 @@ def test_isolated_results_equal_in_process(standalone, version, name, iface, h, 
         np.testing.assert_array_equal(a[k], b[k])
 
 
+@pytest.mark.slow
 def test_feedthrough_and_values_through_the_worker(standalone):
     blk = FmuBlock(standalone["feedthrough", 3], "f", isolate=True,
                    start={"String_input": "über", "Binary_input": b"\x07"})
@@ -78,6 +81,7 @@ def test_feedthrough_and_values_through_the_worker(standalone):
     blk.close()
 
 
+@pytest.mark.slow
 def test_an_fmu_error_in_the_worker_keeps_its_message(fmus):
     blk = FmuBlock(fmus["faulty", 3], "f", {"fail_time": 0.3, "fail_status": 3}, isolate=True)
     d = Diagram()
@@ -99,6 +103,7 @@ def _ours(folder, before):
     return set(glob.glob(os.path.join(folder, "toolbox-fmu-*"))) - before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)],
                          ids=["ctrl-c", "sigterm"])
 def test_a_hanging_run_stops_at_once_on_a_signal_and_leaves_nothing(fmus, sig, code,
@@ -116,6 +121,7 @@ def test_a_hanging_run_stops_at_once_on_a_signal_and_leaves_nothing(fmus, sig, c
     assert not _ours(own_tmpdir, before)
 
 
+@pytest.mark.slow
 def test_the_cli_reports_a_crash_in_one_line_and_keeps_the_samples(fmus, tmp_path):
     out = tmp_path / "c.csv"
     p = _cli(["fmu", "simulate", str(fmus["crash", 3]), "--start", "mode=1", "--isolate",
@@ -135,6 +141,7 @@ def test_without_isolation_a_timeout_is_refused(fmus):
         FmuBlock(fmus["lag", 2], timeout=10.0)
 
 
+@pytest.mark.slow
 def test_the_pipe_only_protocol_gives_the_same_results(standalone, fmus, monkeypatch):
     """Where stores may be reordered (not x86) both sides wait on the pipe
     alone; the results and the crash reports are the same."""

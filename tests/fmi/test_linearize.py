@@ -18,6 +18,7 @@ def fmus(example_fmu):
              ("bouncing_ball", 3))}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("method, tol", [("directional", 1e-15), ("differences", 1e-8)])
 def test_van_der_pol_jacobian_is_the_analytic_one(fmus, version, method, tol):
@@ -88,6 +89,8 @@ def test_get_and_set_fmu_state_of_the_standalone_wrapper_through_fmpy(fmus):
     assert moved == [0.25, -0.5] and back == [2.0, 0.0]       # the start values
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_a_cs_only_or_unknown_input_is_a_clear_error(fmus, tmp_path):
     from toolbox.fmi.export import export_fmu
 
@@ -98,6 +101,7 @@ def test_a_cs_only_or_unknown_input_is_a_clear_error(fmus, tmp_path):
         linearize_fmu(fmus["statespace", 3], inputs={"w": 1.0})
 
 
+@pytest.mark.slow
 def test_hover_loop_takes_the_plant_as_a_statespace():
     m = build_model()
     ss = m.linearize(*hover(m))

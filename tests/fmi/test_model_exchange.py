@@ -14,6 +14,7 @@ CASES = [("bouncing_ball", 0.01, 3.0, ("h", "v", "ticks")),
          ("vanderpol", 0.01, 10.0, ("x0", "x1", "positive"))]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,h,stop,outs", CASES, ids=[c[0] for c in CASES])
 def test_euler_equals_fmpy_euler(standalone, version, name, h, stop, outs):
     path = str(standalone[name, version])

@@ -72,6 +72,7 @@ def test_integer_boolean_and_string_variables_equal_fmpy(built, capsys):
     assert "message = '007 15'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_fmu_validate_applies_fmpys_rules_to_a_pythonfmu(built, tmp_path, capsys):
     """Integer, Boolean and String variables left continuous (PythonFMU's
     default) are what FMPy refuses: validate says so, as FMPy's own
@@ -168,6 +169,8 @@ def test_the_pythonfmu_plant_under_p_and_pi_equals_python_controls_zoh_loop(
     assert info["Overshoot"] > 1.0 if ki else info["Overshoot"] < 1e-9
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_a_stated_feedthrough_cannot_contradict_a_declared_one(tmp_path):
     """Our gain FMU declares y = k u (dependencies="u"): stating it free is
     refused, naming the description."""
@@ -216,6 +219,7 @@ print(json.dumps({"worst": worst, "n": len(ref.dtype.names) - 1,
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["DrivingForce", "MobileCrane"])
 @pytest.mark.parametrize("isolate", [False, True], ids=["in-process", "isolated"])
 def test_the_crane_fmus_run_and_equal_fmpy(tmp_path, name, isolate):
@@ -246,6 +250,7 @@ print("closed")
 """
 
 
+@pytest.mark.slow
 def test_an_fmus_fatal_status_carries_its_log_and_no_call_follows(tmp_path):
     """Every input of the crane set at once is what the crane refuses (its
     Python model asserts): the error carries the FMU's own words, and after
@@ -262,6 +267,7 @@ def test_an_fmus_fatal_status_carries_its_log_and_no_call_follows(tmp_path):
     assert out.stdout.strip().endswith("closed"), out
 
 
+@pytest.mark.slow
 def test_an_isolated_fmus_fatal_status_leaves_the_process_to_end_cleanly(tmp_path):
     """The same fatal status in a worker (isolate=True): the same error in
     the user's process, which ends with status 0 and nothing on stderr,
@@ -282,6 +288,7 @@ AFTER = ("from toolbox.core.compiled import _library\n"
          + FATAL + "del b\nimport gc, os\ngc.collect()\nsys.stdout.flush()\nos.abort()\n")
 
 
+@pytest.mark.slow
 def test_a_crash_after_an_fmus_fatal_status_is_not_blamed_on_that_fmu(tmp_path):
     """The crash line names the FMU only while it runs: after the crane's
     fatal status (an error out of its call) the block is freed, and a crash
@@ -295,6 +302,7 @@ def test_a_crash_after_an_fmus_fatal_status_is_not_blamed_on_that_fmu(tmp_path):
     assert first == "toolbox: crashed (SIGABRT) in the toolbox's own process", first
 
 
+@pytest.mark.slow
 def test_fmu_log_switches_categories_on_and_an_unknown_one_is_refused(built, tmp_path,
                                                                        capsys):
     """PythonFMU declares logStatusWarning ... logAll: a declared one is

@@ -169,6 +169,8 @@ def test_a_diagram_with_python_blocks_is_refused(chain):
         to_ssp(chain, "never.ssp")
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_mission_system_exports_and_flies_as_its_fmus(tmp_path):
     """The exported SSP flies the fuzzy climb to its reference in our master
     and in FMPy's simulate_ssp, which gives the system's own inputs 0: the
@@ -207,6 +209,8 @@ def test_ssd_times_and_ssv_values_are_checked_by_type(tmp_path, fmus, edit, matc
         load_ssp(_handmade(tmp_path, fmus, SSD.replace(*edit)))
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_an_ssp_carries_the_algebraic_loop_settings(fmus, tmp_path):
     """A summing junction and a gain FMU in a loop (e = r - k e): the SSD
     holds the toolbox's annotation (the SSP 1.0 schema and FMPy's reader

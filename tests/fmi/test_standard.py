@@ -191,6 +191,7 @@ def test_stop_zero_blames_the_stop_time(standalone, capsys):
     assert "--stop 0.0 must be after the start time 0.0 s" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_block_set_up_is_linear_in_the_number_of_ports():
     """100,000 outputs (a quadratic duplicate check took minutes); a
     duplicate among them is still found."""
@@ -274,6 +275,7 @@ def test_simulate_takes_fmpys_words_and_writes_what_fmpy_reads(standalone, tmp_p
     assert capsys.readouterr().out == f"toolbox {__version__}\n"
 
 
+@pytest.mark.slow
 def test_fmu_validate_names_every_problem(standalone, tmp_path, capsys):
     good = standalone["dc_motor", 2]
     assert main(["fmu", "validate", str(good)]) == 0

@@ -23,6 +23,7 @@ def _field(n, seed, kinds=("sphere",)):
     return random_field(n, seed, kinds=kinds, clear=8.0)
 
 
+@pytest.mark.slow
 def test_the_grid_finds_what_a_scan_of_every_box_finds():
     """Random boxes of mixed sizes (one spanning the whole field): every
     query box and every segment gets the indices a brute-force test over all
@@ -85,6 +86,7 @@ def _assert_same(a, b):
     assert b.clearance == pytest.approx(a.clearance, abs=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["fig2_2b", "fig2_5", "fig2_13", "fig4_11", "fig2_17"])
 def test_the_dissertations_scenarios_plan_the_same_paths(name, monkeypatch):
     sc = load_scenario(SCENARIOS / f"{name}.toml")
@@ -94,6 +96,7 @@ def test_the_dissertations_scenarios_plan_the_same_paths(name, monkeypatch):
         _assert_same(a, b)
 
 
+@pytest.mark.slow
 def test_a_row_of_spheres_plans_the_same_path(monkeypatch):
     """Four spheres of 3 m in a row, 20 m apart (the look-ahead compares
     whole paths over them): the same path, over each."""
@@ -104,6 +107,7 @@ def test_a_row_of_spheres_plans_the_same_path(monkeypatch):
     assert len(b.choice) == 4
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kinds", [("sphere",), ("sphere", "cylinder", "capsule")],
                          ids=["spheres", "mixed"])
 def test_random_fields_of_a_thousand_obstacles_plan_the_same_paths(kinds, monkeypatch):

@@ -93,6 +93,7 @@ def test_a_flights_collision_record_says_where_and_when_it_was_deepest():
     assert c["start_s"] == pytest.approx(5.0 - np.sqrt(1.5 ** 2 - 0.2 ** 2), abs=0.011)
 
 
+@pytest.mark.slow
 def test_every_chapter_row_of_planners_md_is_recomputed_from_its_csv(tmp_path):
     """planners.md's lengths and clearances, covers and bodies, recomputed
     from planners_paths.csv and the scenario files alone: the length from

@@ -82,6 +82,7 @@ def _chapter_cases():
         yield P, G, [Sphere(tuple(C), R)], 1.0, m, ("over", "beside", "plane", "horizontal")
 
 
+@pytest.mark.slow
 def test_ours_is_never_longer_than_the_extended_method():
     """On every scenario of the chapter and the random set: where the
     extended method of Sec. 2.3 (a different algorithm) plans, ours is no
@@ -105,6 +106,7 @@ def test_the_extended_method_says_why_it_cannot_go_round_a_capsule():
         plan_extended(sc.starts[0], sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin)
 
 
+@pytest.mark.slow
 def test_plan_method_from_the_command_line_and_the_scenario_file(tmp_path):
     from toolbox.cli import main
 
@@ -135,6 +137,8 @@ def test_the_dissertation_method_refuses_moving_obstacles_by_name(tmp_path, caps
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_mission_method_from_the_command_line(tmp_path, capsys):
     """``toolbox mission --method dissertation`` flies the text's plan (its
     summary says so, the planned length is the text's method's); with moving

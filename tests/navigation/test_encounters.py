@@ -45,6 +45,7 @@ def sample(path, t):
     return np.stack([np.interp(t, path.times, path.waypoints[:, i]) for i in range(3)], axis=1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("three_d", [False, True], ids=["2d", "3d"])
 @pytest.mark.parametrize("head_on", [True, False], ids=["head-on", "converging"])
 def test_random_encounters(head_on, three_d):

@@ -33,6 +33,7 @@ def _legend(ax) -> list:
     return [t.get_text() for t in leg.get_texts()] if leg else []
 
 
+@pytest.mark.slow
 def test_mission_figures_name_their_mode_mark_start_and_goal_and_share_a_scale(captured,
                                                                                tmp_path):
     from toolbox.navigation.mission import run_mission
@@ -51,6 +52,7 @@ def test_mission_figures_name_their_mode_mark_start_and_goal_and_share_a_scale(c
     assert limits["spheres"] == limits["stop"]
 
 
+@pytest.mark.slow
 def test_a_traffic_figure_says_wait_only_where_the_flight_waited(captured, tmp_path):
     from toolbox.navigation.mission import run_mission
 
@@ -80,6 +82,7 @@ def test_the_predicted_collision_is_drawn_where_the_planner_predicts_it(captured
     assert "this plan: 0 waits" in fig._suptitle.get_text()
 
 
+@pytest.mark.slow
 def test_fig_2_11_names_the_kept_path_and_both_lengths(captured, tmp_path):
     from toolbox.navigation.study import plan_scenario
 
@@ -106,6 +109,7 @@ def test_a_capsules_drawn_surface_holds_its_end_caps():
     assert pts[:, 0].min() == pytest.approx(-2.0) and pts[:, 0].max() == pytest.approx(12.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["fig2_2b", "fig2_4", "fig2_5"])
 def test_the_method_figures_axis_labels_do_not_overlap(name, monkeypatch, tmp_path):
     """The 3D panel's z label and the top view's y label, by their bounding
@@ -133,6 +137,8 @@ def test_the_method_figures_axis_labels_do_not_overlap(name, monkeypatch, tmp_pa
                                                      labels[j].get_text())
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_enlarged_views_show_where_the_spheres_cut_a_corner(tmp_path):
     """Figs. 4.12 and 4.16 side by side: by default the stretch is centred on
     the waypoint the sphere flight passes farthest from, so the sphere

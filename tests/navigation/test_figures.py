@@ -12,6 +12,7 @@ from toolbox.navigation.scenario import load_scenario
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_fig_2_2b_every_method_goes_round_the_three_buildings(tmp_path):
     """Fig. 2.2(b): towers far taller than the flight level, start and goal
     at one altitude. The extended method is then the 2D method (its
@@ -40,6 +41,7 @@ def test_fig_2_3_the_extended_path_is_its_2d_plan_lifted_by_psi(tmp_path):
     assert s["end_altitude_m"] == pytest.approx(sc.goal[2], abs=1e-12)
 
 
+@pytest.mark.slow
 def test_enlarged_views_stop_and_go_passes_every_waypoint_within_its_tolerance(tmp_path):
     """Figs. 4.12 and 4.16 on the first 60 s of Fig. 4.11's first start: in
     stop mode the target moves on only within ``stop_tolerance`` of a
@@ -60,6 +62,7 @@ def test_enlarged_views_stop_and_go_passes_every_waypoint_within_its_tolerance(t
     assert s["spheres"]["speed_min_m_s"] > 2 * s["stop"]["speed_min_m_s"]
 
 
+@pytest.mark.compile
 def test_a_mission_planned_by_the_dissertations_method_flies_that_plan():
     from toolbox.navigation.dissertation import plan_dissertation
 

@@ -12,6 +12,7 @@ SHAPES = [Sphere((1.0, 2.0, 3.0), 2.0), Cylinder((0.0, 0.0, -1.0), 1.5, 4.0),
           Capsule((-2.0, 0.0, 0.0), (3.0, 1.0, 1.0), 1.2)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape", SHAPES, ids=lambda s: type(s).__name__)
 def test_segment_hit_matches_sampling(shape):
     t = np.linspace(0, 1, 4001)

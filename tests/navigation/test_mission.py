@@ -60,6 +60,7 @@ def fig4_11_runs():
     return [run_mission(FIG4_11, start_index=i, jit=False) for i in range(3)]
 
 
+@pytest.mark.slow
 def test_fig_4_11_every_start_reaches_the_goal_outside_the_cover(fig4_11_runs):
     for s in fig4_11_runs:
         assert s.reached and s.final_distance_m < 1.0
@@ -68,6 +69,7 @@ def test_fig_4_11_every_start_reaches_the_goal_outside_the_cover(fig4_11_runs):
         assert s.tracking_error_max_m < 2.0
 
 
+@pytest.mark.slow
 def test_acceptance_spheres_beat_stop_and_go(fig4_11_runs, tmp_path):
     """Stop-and-go stops at every waypoint (below 0.02 m/s before the target
     moves on, Sec. 4.4); the spheres keep their speed, and arrive sooner."""
@@ -86,6 +88,7 @@ def test_acceptance_spheres_beat_stop_and_go(fig4_11_runs, tmp_path):
     assert spheres.arrival_time_s < 0.5 * stop.arrival_time_s
 
 
+@pytest.mark.slow
 def test_fig_4_18_waits_for_the_crossing_obstacle_then_arrives():
     """Sec. 4.5 flown with acceptance spheres: one wait "from around 20 sec to
     40 sec", "at the predicted position of a collision (43, 58, 61)"."""
@@ -107,6 +110,7 @@ def test_fig_4_18_waits_for_the_crossing_obstacle_then_arrives():
     assert s.min_separation_m["moving 0"] > 0.5          # the scenario's margin
 
 
+@pytest.mark.slow
 def test_fig_4_18_in_cruise_mode_passes_ahead_of_the_traffic_as_planned():
     """At the cruise speed the vehicle is past the crossing before the
     obstacle arrives: the planner (timed at that speed) predicts no wait and
@@ -129,6 +133,8 @@ def test_cruise_mode_flies_the_cruise_speed_without_ripple(fig4_11_runs):
     assert cruise.arrival_time_s < 0.7 * spheres.arrival_time_s
 
 
+@pytest.mark.compile
+@pytest.mark.slow
 def test_the_fmu_plant_flies_the_same_mission():
     native = run_mission(FIG4_11, start_index=1, jit=False, stop_time=60.0)
     fmu = run_mission(FIG4_11, start_index=1, jit=False, stop_time=60.0, plant="fmu")
@@ -177,6 +183,7 @@ def test_bad_mission_settings_are_named(tmp_path):
         run_mission(FIG4_11, jit=False, radius=0)
 
 
+@pytest.mark.slow
 def test_mission_command_writes_its_outputs(tmp_path, capsys):
     from toolbox.cli import main
 
@@ -195,6 +202,7 @@ def test_mission_command_writes_its_outputs(tmp_path, capsys):
     assert "reached True" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_head_on_traffic_the_plan_did_not_know_is_re_planned_in_flight():
     """The path is planned with no traffic; an intruder comes head-on, 1 m to
     the left of the line. The sequencer predicts the head-on contact in
@@ -238,6 +246,7 @@ def test_head_on_traffic_the_plan_did_not_know_is_re_planned_in_flight():
     assert np.linalg.norm(pos[-1] - goal) < 3.0
 
 
+@pytest.mark.compile
 def test_a_static_mission_fuses_whole_with_the_same_flight():
     """With no moving obstacles the sequencer (acceptance spheres, and
     stop-and-go) describes itself to loop fusion: the whole mission runs as
@@ -289,6 +298,7 @@ def test_the_sequencers_settings_are_in_the_fused_loops_content_key():
     assert key(radius=1.5) != base and key(mode="stop") != base
 
 
+@pytest.mark.slow
 def test_the_mission_command_flies_fused_with_its_arrival_check(monkeypatch):
     """``run_mission`` stops at the arrival (its ``stop_when``): compiled
     (``TOOLBOX_FUSE=1``) it runs as one fused loop that calls the check at

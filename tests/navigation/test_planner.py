@@ -85,6 +85,7 @@ def test_2d_bad_input():
 
 
 # ------------------------------------------------------------- 3D planner
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2 ** 31 - 1), n=st.integers(1, 3))
 def test_random_scenarios_reach_the_goal_outside_every_obstacle(seed, n):
@@ -111,6 +112,7 @@ def test_random_scenarios_reach_the_goal_outside_every_obstacle(seed, n):
     assert len(w) < 20 * np.linalg.norm(G - P) + 5000  # bounded
 
 
+@pytest.mark.slow
 def test_length_is_close_to_the_geometric_optimum_around_a_sphere():
     from toolbox.navigation.study import random_sphere_scenarios
 
@@ -124,6 +126,7 @@ def test_length_is_close_to_the_geometric_optimum_around_a_sphere():
     assert ratios.mean() <= 1.10 and ratios.max() <= 1.25, (ratios.mean(), ratios.max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["fig2_11", "fig2_12", "fig2_13"])
 def test_dissertation_scenarios_keep_the_shorter_candidate(name):
     sc = load_scenario(SCENARIOS / f"{name}.toml")
@@ -242,6 +245,7 @@ def test_scenario_errors_name_the_file_and_the_key(tmp_path):
         load_scenario(f)
 
 
+@pytest.mark.slow
 def test_plan_command_writes_its_outputs(tmp_path, capsys):
     import json
 
@@ -274,6 +278,7 @@ def test_crossing_in_2d_waits_and_two_moving_obstacles_are_resolved_pairwise():
     _assert_separated(path, SimpleNamespace(moving=[crossing, head_on], uav_radius=0.5))
 
 
+@pytest.mark.slow
 def test_ten_spheres_in_a_row_plan_with_the_cost_growing_linearly():
     import time
 
@@ -297,6 +302,7 @@ def test_ten_spheres_in_a_row_plan_with_the_cost_growing_linearly():
     assert steps[10] < 6 * steps[5]
 
 
+@pytest.mark.slow
 def test_a_thousand_random_obstacles_plan_and_keep_the_margin():
     rng = np.random.default_rng(3)
     P, G = np.array([5.0, 5.0, 30.0]), np.array([115.0, 115.0, 30.0])
@@ -390,6 +396,7 @@ def test_the_kept_candidate_is_never_drawn_as_not_kept():
     assert [name for name, _ in _others(p)] == ["beside"] and p.choice == {1: "over"}
 
 
+@pytest.mark.slow
 def test_the_limit_cycle_of_eq_2_10_has_its_analytic_radius_and_sense():
     """Fig. 2.1's dynamics in polar form: r' = r (1 - r^2), so r(t) =
     1 / sqrt(1 + (1/r0^2 - 1) e^(-2t)), and the angle turns at -s rad per
