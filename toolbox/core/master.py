@@ -147,8 +147,6 @@ class Master:
     def __init__(self, diagram: Diagram | System, step: float, *,
                  method: str = "gauss-seidel", t0: float = 0.0, fuse: bool | None = None,
                  algebraic=None):
-        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-            raise ConfigurationError(f"step {step!r} must be a positive number of seconds")
         if method not in ("gauss-seidel", "jacobi"):
             raise ConfigurationError(f"method {method!r} is not one of 'gauss-seidel', 'jacobi'")
         from toolbox.core import algebraic as alg
