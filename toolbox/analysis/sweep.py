@@ -59,8 +59,12 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
         own = pool is None
         if own:                 # no more processes than cases
             pool = local_pool(min(n, max(1, len(cases))))
+        procs: dict = {}        # the workers, kept to read how one died
         try:
-            futures = {pool.submit(fn, c): i for i, c in enumerate(cases)}
+            futures = {}
+            for i, c in enumerate(cases):
+                futures[pool.submit(fn, c)] = i
+                procs.update(getattr(pool, "_processes", None) or {})
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
                 checkpoint()
@@ -68,10 +72,10 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
         except BrokenProcessPool:
             # a worker died under a case (an FMU's code crashed it, or the kernel
             # killed it): one line saying so, not the pool's traceback
-            codes = [p.exitcode for p in list(getattr(pool, "_processes", {}).values())
-                     if p.exitcode not in (None, 0)]
+            procs.update(getattr(pool, "_processes", None) or {})
             stop_pool(pool)
-            how = _death(codes[0]) if codes else "died"
+            code = _crash_code(list(procs.values()))
+            how = _death(code) if code is not None else "died"
             raise SimulationError(f"a worker process {how} during the parallel runs: code "
                                   "that a case ran crashed it (an FMU, most likely; isolate "
                                   "it, or run with --workers 1 to see which case); the runs "
@@ -86,6 +90,23 @@ def run_parallel(fn: Callable[[Any], Any], cases: Sequence[Any], *,
         return results
     finally:
         bar.close()
+
+
+def _crash_code(procs) -> int | None:
+    """The exit code of the worker that broke the pool, once the pool is
+    stopped: its manager terminates the others (SIGTERM), :func:`stop_pool`
+    kills what is left (SIGKILL), and both reap them in their own time, so
+    wait up to 5 s for every code and prefer one they did not cause."""
+    import signal
+    import time
+
+    deadline = time.monotonic() + 5.0
+    while any(p.exitcode is None for p in procs) and time.monotonic() < deadline:
+        for p in procs:
+            p.join(timeout=0.05)
+    codes = [p.exitcode for p in procs if p.exitcode not in (None, 0)]
+    own = [c for c in codes if c not in (-signal.SIGTERM, -signal.SIGKILL)]
+    return (own or codes or [None])[0]
 
 
 def _death(code: int) -> str:
