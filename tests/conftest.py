@@ -1,6 +1,5 @@
 """Fixtures every test folder shares."""
 import os
-import sys
 import tempfile
 from pathlib import Path
 
@@ -46,26 +45,8 @@ def pytest_runtest_call(item):
         return
     from toolbox import runtime
 
-    calls = []
-    real = runtime.run_compiler
-
-    def counting(*a, **k):
-        calls.append(1)
-        return real(*a, **k)
-
-    runtime.run_compiler = counting
-    for mod in ("toolbox.core.compile_cache", "toolbox.fmi.build"):
-        m = sys.modules.get(mod)
-        if m is not None and getattr(m, "run_compiler", None) is real:
-            m.run_compiler = counting
-    try:
-        yield
-    finally:
-        runtime.run_compiler = real
-        for mod in ("toolbox.core.compile_cache", "toolbox.fmi.build"):
-            m = sys.modules.get(mod)
-            if m is not None and getattr(m, "run_compiler", None) is counting:
-                m.run_compiler = real
-        if calls:
-            with open(record, "a") as f:
-                f.write(item.nodeid + "\n")
+    before = runtime.compiler_runs
+    yield
+    if runtime.compiler_runs != before:
+        with open(record, "a") as f:
+            f.write(item.nodeid + "\n")

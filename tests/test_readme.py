@@ -74,8 +74,7 @@ def test_every_guide_is_in_the_docs_and_every_readme_link_resolves():
 
 
 def _readme_commands() -> list[list[str]]:
-    return [shlex.split(c) for c in re.findall(r"`(toolbox [^`]+)`", README.read_text())
-            if not c.endswith("...")]
+    return [shlex.split(c) for c in re.findall(r"`(toolbox [^`]+)`", README.read_text())]
 
 
 def test_the_readme_commands_are_the_command_lines():

@@ -334,6 +334,10 @@ sys.exit(subprocess.call(sys.argv[2:]))
 """
 
 
+#: compiler runs started by this process (the test suite's tiers read it)
+compiler_runs = 0
+
+
 def run_compiler(cmd: list[str], *, tmp: str | os.PathLike | None = None,
                  cwd: str | os.PathLike | None = None) -> subprocess.CompletedProcess:
     """Run a compiler command and return its result (text output captured).
@@ -344,6 +348,8 @@ def run_compiler(cmd: list[str], *, tmp: str | os.PathLike | None = None,
     (its ``cc*.s`` and ``cc*.o``), so nothing lands in the system's
     temporary directory; a compiler killed here cannot remove its own, so
     they are removed once its whole group is gone."""
+    global compiler_runs
+    compiler_runs += 1
     env = dict(os.environ)
     before, folder = None, Path(tmp) if tmp is not None else None
     if folder is not None:

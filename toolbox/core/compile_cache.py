@@ -206,10 +206,10 @@ def compiled(key: str, make: Callable[[], Sequence[ca.Function]], name: str = "f
 
 
 def by_content(content: str) -> list | None:
-    """The fused functions built before for ``content`` (a content key:
-    :func:`toolbox.core.fusion.content_key`),
-    loaded from the library its note in the cache names; None when there is
-    no note, or the library is gone or damaged (it is then built again)."""
+    """The fused functions built before for ``content`` (a key of
+    :func:`toolbox.core.fusion.content_key`), loaded from the library its
+    note in the cache names; None when there is no note, or the library is
+    gone or damaged (it is then built again)."""
     import json
 
     for folder in dict.fromkeys([cache_dir(), cache_dir(write=True)]):
