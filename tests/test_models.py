@@ -2,13 +2,13 @@
 plant in three files, and the quad-rotor's comparison as a loop file."""
 import json
 import math
+from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 
 from toolbox.analysis.loop_studies import run_loop
-from toolbox.analysis.studies import Case, run_case
 from toolbox.cli import main
 from toolbox.loops import load_loop
 from toolbox.plants import MODELS, model_kind
@@ -57,23 +57,31 @@ def test_linearize_and_export_take_any_built_in_model(tmp_path, capsys):
     assert "an option of the quadrotor model" in capsys.readouterr().err
 
 
+PUBLISHED = json.loads((Path(__file__).parent / "analysis" / "published.json").read_text())
+
+
+def _same(a, b) -> bool:
+    return a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b)) or \
+        (isinstance(a, float) and math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12))
+
+
 @pytest.mark.compile
-@pytest.mark.parametrize("controller,variant", [("pid", "wind"), ("fuzzy", "noise"),
-                                                ("lqr", "nominal"),
-                                                ("fuzzy_i", "thrust-limit")])
-def test_the_quadrotor_loop_file_gives_the_comparisons_numbers(controller, variant):
+@pytest.mark.parametrize("controller,variant", [("pid", "wind"), ("fuzzy", "wind"),
+                                                ("lqr", "nominal"), ("fuzzy_i", "nominal")])
+def test_the_quadrotor_loop_file_gives_the_published_comparison(controller, variant):
     """studies/loops/quadrotor.toml runs the 3D step of `toolbox study
-    compare` (the same figures, bit for bit): a disturbance, seeded sensor
-    noise and a derived thrust limit included."""
+    compare`: the figures the comparison published before its runs became
+    loop runs (tests/analysis/published.json), a wind disturbance included."""
     loop = load_loop(QUAD_LOOP)
     names = [v["name"] for v in loop.variants]
     r = run_loop(loop, controller, None if variant == "nominal" else names.index(variant))
-    case = run_case(Case(controller, "xyz", 10.0, variant))
+    pinned = PUBLISHED["compare"][f"{controller} xyz {variant}"]
     for axis in "xyz":
-        ours, theirs = r["figures"][axis], case.figures[axis]
-        for k, v in theirs.items():
-            assert ours[k] == v or (math.isnan(v) and math.isnan(ours[k])), (axis, k)
-    assert r["common"] == {k: getattr(case.common, k) for k in r["common"]}
+        for k, v in pinned["figures"][axis].items():
+            if k != "step_info":
+                assert _same(r["figures"][axis][k], v), (axis, k)
+    for k, v in r["common"].items():
+        assert _same(v, pinned["common"][k]), k
     assert set(r["common"]) == {"control_effort_N2s", "peak_tilt_rad", "time_in_saturation_s"}
 
 

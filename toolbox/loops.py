@@ -69,8 +69,9 @@ import numpy as np
 from toolbox import config
 from toolbox.errors import ConfigurationError, PortError, ToolboxError
 
-__all__ = ["Loop", "load_loop", "loop_diagram", "model_loop", "loop_kind", "own_controller",
-           "controller_model", "plant_linearization", "lqr_gains", "export_model", "KINDS"]
+__all__ = ["Loop", "load_loop", "loop_diagram", "model_loop", "model_case", "loop_kind",
+           "own_controller", "controller_model", "plant_linearization", "lqr_gains",
+           "export_model", "KINDS"]
 
 from toolbox.control.kinds import KINDS  # noqa: E402  (the registry of controller kinds)
 from toolbox.control.kinds.common import numbers as _numbers  # noqa: E402
@@ -829,7 +830,10 @@ def own_controller(loop: Loop, name: str) -> bool:
     """Whether controller ``name`` is one of a built-in model's own (its
     ``kind`` a name of the model's controller registry)."""
     kind = loop_kind(loop)
-    return kind is not None and loop.controllers[name]["kind"] in kind.controller_kinds()
+    if kind is None:
+        return False
+    k = loop.controllers[name]["kind"]
+    return k in kind.controller_kinds() or (k.endswith(".fmu") and bool(kind.controllers))
 
 
 def loop_diagram(loop: Loop, name: str, variant: dict | None = None):
@@ -890,17 +894,66 @@ def _own_loop(loop: Loop, name: str, variant, parameters):
     from toolbox.plants.models import Variant
 
     kind = loop_kind(loop)
-    c = loop.controllers[name]
-    ctrl = kind.controller_kinds()[c["kind"]]
+    ctrl = _own_block(kind, loop.controllers[name])
     var = (variant or {}).get("variant") or Variant((variant or {}).get("name", "nominal"), "")
     model = kind.build(parameter_set=loop.plant["parameter_file"] or "")
     start = _model_start(model)
     targets = {o: start[o] + s for o, s in zip(loop.outputs, loop.size)}
-    d, plant = model_loop(kind, ctrl.build("ctrl", c.get("gains", ctrl.default_gains), {}, False),
-                          targets, var, name=f"{Path(loop.path).stem}_{name}", step=loop.step,
-                          parameters={**loop.parameters, **parameters},
-                          parameter_set=loop.plant["parameter_file"] or "")
+    # every reference the controller takes: the step's outputs moved, the others at their start
+    ports = {q.name for q in ctrl.inputs}
+    held = {o: start[o] for o, (port, _) in kind.references.items()
+            if port in ports and o not in targets}
+    try:
+        d, plant = model_loop(kind, ctrl, {**targets, **held}, var,
+                              name=f"{Path(loop.path).stem}_{name}", step=loop.step,
+                              parameters={**loop.parameters, **parameters},
+                              parameter_set=loop.plant["parameter_file"] or "",
+                              plant=loop.plant.get("run_as") or "native",
+                              seed=int(loop.plant.get("seed") or 1))
+    except BaseException:
+        close = getattr(ctrl, "close", None)
+        if close:
+            close()
+        raise
     return d, plant, targets, {o: start[o] for o in loop.outputs}
+
+
+def _own_block(kind, c: dict):
+    """The block of a built-in model's own controller ``c`` (a table with
+    ``kind``, ``gains`` and, in a loop built in memory, ``design``), or of a
+    controller FMU with their ports (``kind`` its path)."""
+    own = kind.controller_kinds()
+    if c["kind"] in own:
+        k = own[c["kind"]]
+        return k.build("ctrl", c.get("gains") or k.default_gains, dict(c.get("design", ())),
+                       False)
+    from toolbox.control import make_controller  # checks the FMU for the controllers' ports
+
+    return make_controller(c["kind"], "ctrl")
+
+
+def model_case(kind, controller: str, steps: dict, *, duration: float, step: float = 1e-3,
+               gains: str = "", design=(), plant: str = "native", seed: int = 1,
+               name: str = "case") -> Loop:
+    """A loop of the built-in model ``kind`` (a
+    :class:`~toolbox.plants.models.ModelKind`) under one of its own
+    controllers, built in memory: what a loop file with ``builtin =`` says,
+    plus what only a program gives. ``controller``: a name of the model's
+    controller registry, or the path of a controller FMU with their ports;
+    ``steps``: ``{controlled output: step size}`` (the other references held
+    at their start); ``gains``: its gain file (name or path; "" the
+    default); ``design``: ``(parameter, value)`` pairs put into it;
+    ``plant``: how to run the model (:data:`toolbox.plants.PLANTS` or a
+    plant FMU); ``seed``: the sensor noise's. Run it with
+    :func:`toolbox.analysis.loop_studies.run_loop`: its one controller is
+    named by the stem of ``controller``."""
+    table = {"kind": controller, "gains": gains, "design": tuple(design)}
+    pl = {"builtin": kind.name, "parameter_file": "", "fmu": None, "model": None,
+          "inputs": list(kind.inputs), "outputs": list(steps), "step": step,
+          "run_as": plant, "seed": seed}
+    return Loop(name, name, pl, list(kind.inputs), list(steps), step, {}, {},
+                {Path(controller).stem: table}, [float(v) for v in steps.values()],
+                float(duration))
 
 
 def export_model(loop: Loop | str | Path, name: str):

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from toolbox.analysis.metrics import step_metrics
-from toolbox.errors import NonFiniteSignalError
+from toolbox.errors import NonFiniteSignalError, SimulationError
 from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controller, port_units
 from toolbox.progress import pace
 from toolbox.report import figure, output_folder, save, write_json
@@ -41,7 +41,10 @@ def known_controller(loop: Loop, controller) -> None:
 def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | None = None) -> dict:
     """One step response of the loop with ``controller`` under the variant
     of index ``variant`` (None: nominal; or a variant table ``{"name",
-    "parameters"}``, as a Monte Carlo draws them)."""
+    "parameters"}``, as a Monte Carlo draws them). A run that a non-finite
+    signal or a failing block stops is a diverged run (``status``), with
+    what was recorded up to there; ``result`` holds the master's
+    :class:`~toolbox.core.Result`."""
     from toolbox.core import Master
 
     loop = loop if isinstance(loop, Loop) else load_loop(loop)
@@ -54,7 +57,7 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
     status = "finished"
     try:
         res = Master(d, loop.step, algebraic=loop.algebraic).run(_stop(loop), record=record)
-    except NonFiniteSignalError as exc:    # the loop blew up: a diverged run, not an error
+    except SimulationError as exc:         # the loop blew up: a diverged run, not an error
         res, status = exc.result, f"diverged: {exc}"
         if res is None or len(res) < 2:
             raise
@@ -63,8 +66,8 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
             close = getattr(blk, "close", None)
             if close:
                 close()
-    return _response(loop, controller, v, res, status, outputs, commands, record, targets,
-                     start, wall)
+    return {**_response(loop, controller, v, res, status, outputs, commands, record, targets,
+                        start, wall), "result": res}
 
 
 def _stop(loop: Loop) -> float:
@@ -77,8 +80,10 @@ def _signals(loop: Loop, controller: str, d, plant):
     commands are (``name -> (port, element or None)``) and what it records
     (None: everything)."""
     if own_controller(loop, controller):  # a built-in model's controller: vector ports
-        outputs = {n: (g.name, k) for g in plant.model.outputs for k, n in enumerate(g.names)}
-        commands = {n: (i, k) for i in loop.inputs for g in plant.model.inputs if g.name == i
+        model = getattr(plant, "model", None) or loop_kind(loop).build(     # an FMU of it
+            parameter_set=loop.plant["parameter_file"] or "")
+        outputs = {n: (g.name, k) for g in model.outputs for k, n in enumerate(g.names)}
+        commands = {n: (i, k) for i in loop.inputs for g in model.inputs if g.name == i
                     for k, n in enumerate(g.names)}
         return outputs, commands, None
     outputs = {o: (o, None) for o in loop.outputs}

@@ -16,10 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox.analysis.metrics import step_metrics
 from toolbox.analysis.sweep import run_parallel
 from toolbox.control import CONTROLLERS, make_controller
-from toolbox.core import Master
 from toolbox.errors import ToolboxError
 from toolbox.files import atomic_write
 from toolbox.plants.models import Variant
@@ -27,7 +25,7 @@ from toolbox.report import output_folder, save, subplots, write_summary
 
 __all__ = ["Case", "CaseFigures", "CaseResult", "CompareResult", "CONTROLLERS", "AXES",
            "Variant", "VARIANTS", "OUTCOMES", "outcome", "make_controller", "run_case",
-           "step_study", "compare_cases", "select_cases", "compare_study", "tuned_gains"]
+           "case_loop", "step_study", "compare_cases", "select_cases", "compare_study", "tuned_gains"]
 
 AXES = ("x", "y", "z", "yaw", "xyz")
 
@@ -88,37 +86,22 @@ def _reference(case: Case):
 
 
 def build_case(case: Case):
-    """The diagram of a case, with its reference ``(ref, yaw)`` and the
-    plant's nominal parameters."""
+    """The diagram of a case (:func:`case_loop`), with its reference
+    ``(ref, yaw)`` and the plant's nominal parameters."""
+    from toolbox.loops import loop_diagram
     from toolbox.plants import model_kind
 
+    loop = case_loop(case)
+    d, *_ = loop_diagram(loop, next(iter(loop.controllers)), _variant(case))
+    ref, yaw = _reference(case)
+    return d, ref, yaw, model_kind("quadrotor").nominal()
+
+
+def _variant(case: Case) -> dict:
+    """The case's variant as a loop's variant table."""
     if case.variant not in VARIANTS:
         raise ToolboxError(f"unknown variant '{case.variant}': use one of {', '.join(VARIANTS)}")
-    kind = model_kind("quadrotor")
-    p = kind.nominal()
-    ref, yaw = _reference(case)
-    d = quad_loop(case.label, case.controller, ref, yaw, VARIANTS[case.variant], plant=case.plant,
-                  step=case.step, seed=case.seed, gains=case.gains, design=case.design)
-    return d, ref, yaw, p
-
-
-def quad_loop(name: str, controller: str, ref, yaw: float, variant: Variant, *,
-              plant: str = "native", step: float = 1e-3, seed: int = 1, gains: str = "",
-              design=()):
-    """The closed loop of a quad-rotor controller (a name of
-    :data:`CONTROLLERS` or a controller FMU) on the plant ``plant`` under
-    ``variant``, with the position reference ``ref`` (m) and the yaw
-    reference ``yaw`` (rad)."""
-    from toolbox.loops import model_loop
-    from toolbox.plants import model_kind
-
-    ctrl = make_controller(controller, gains=gains, design=design)
-    targets = dict(zip("xyz", ref))
-    if yaw != 0 or any(q.name == "yaw_ref" for q in ctrl.inputs):
-        targets["psi"] = yaw
-    d, _ = model_loop(model_kind("quadrotor"), ctrl, targets, variant, name=name, plant=plant,
-                      step=step, seed=seed)
-    return d
+    return {"name": case.variant, "parameters": {}, "variant": VARIANTS[case.variant]}
 
 
 @dataclass(frozen=True)
@@ -168,36 +151,37 @@ def outcome(figures: dict, common: CaseFigures) -> str:
     return "saturated" if common.time_in_saturation_s > 0 else "settled"
 
 
-def run_case(case: Case) -> CaseResult:
-    """Run one case; the figures per axis and the responses."""
-    from toolbox.errors import SimulationError
+def case_loop(case: Case):
+    """The case as a loop of the quad-rotor model (:func:`toolbox.loops.model_case`):
+    its controller, the step of the moving outputs (``psi`` for the yaw axis), its gains,
+    design, plant and seed; run by :func:`toolbox.analysis.loop_studies.run_loop`, the one
+    step engine of the loop files and of these studies."""
+    from toolbox.loops import model_case
     from toolbox.plants import model_kind
 
-    d, ref, yaw, p = build_case(case)
-    wall = time.perf_counter()
-    status = "finished"
-    try:
-        res = Master(d, case.step).run(case.stop)
-    except SimulationError as exc:       # diverged: keep what was recorded
-        res, status = exc.result, f"diverged: {exc}"
-    finally:
-        for blk in d.blocks.values():    # FMU blocks remove their extracted folders
-            if hasattr(blk, "close"):
-                blk.close()
-    wall = time.perf_counter() - wall
-    t = res.time
-    pos, att = res["plant.pos"], res["plant.att"]
-    figures = {}
-    moving = [k for k in range(3) if ref[k] != 0] if case.axis != "yaw" else []
-    for k in moving:
-        figures["xyz"[k]] = step_metrics(t, pos[:, k], 0.0, ref[k])
-    if case.axis == "yaw":
-        figures["yaw"] = step_metrics(t, att[:, 2], 0.0, yaw)
-    F = res["plant.thrust"]
-    common = CaseFigures(**model_kind("quadrotor").figures(res, p, case.step),
-                         final_position_m=pos[-1].tolist(),
+    ref, yaw = _reference(case)
+    steps = {"psi": yaw} if case.axis == "yaw" else \
+        {o: float(v) for o, v in zip("xyz", ref) if v != 0}
+    return model_case(model_kind("quadrotor"), case.controller, steps, duration=case.stop,
+                      step=case.step, gains=case.gains, design=case.design, plant=case.plant,
+                      seed=case.seed, name=case.label)
+
+
+def run_case(case: Case) -> CaseResult:
+    """Run one case; the figures per axis and the responses."""
+    from toolbox.analysis.loop_studies import run_loop
+
+    loop = case_loop(case)
+    r = run_loop(loop, next(iter(loop.controllers)), _variant(case))
+    res = r["result"]
+    ref, _ = _reference(case)
+    keep = ("final_value", "rest_drift")
+    figures = {"yaw" if o == "psi" else o: {k: v for k, v in f.items() if k not in keep}
+               for o, f in r["figures"].items()}
+    t, pos, att, F = res.time, res["plant.pos"], res["plant.att"], res["plant.thrust"]
+    common = CaseFigures(**r["common"], final_position_m=pos[-1].tolist(),
                          max_position_error_m=float(np.abs(pos - ref).max()),
-                         status=status, wall_time_s=wall)
+                         status=r["status"], wall_time_s=r["wall_s"])
     every = max(1, int(round(0.01 / case.step)))      # responses at 100 Hz
     responses = {"time": t[::every].tolist(), "pos": pos[::every].tolist(),
                  "att": att[::every].tolist(), "F": F[::every].tolist()}
