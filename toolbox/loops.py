@@ -123,6 +123,8 @@ SCHEMA = config.Table({
         "failure_penalty": config.Number("", min=0, default=1000.0, doc="a response that "
                                          "diverged or never reached 90 %"),
         "max_evaluations": config.Number(integer=True, min=1, max=100_000, default=60),
+        "initial_step": config.Number(gt=0, max=5, default=0.3, doc="the first simplex's "
+                                      "step in the log of every gain (0.3: a factor 1.35)"),
     }, default=dict),
     "solver": config.Table({
         "algebraic": config.Text(("error", "newton", "fixed-point"), default="error",

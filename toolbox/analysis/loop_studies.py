@@ -830,14 +830,15 @@ def loop_cost(runs: list[dict], objective: dict | None = None) -> float:
 def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = None,
               progress=None) -> dict:
     """Tune one controller of the loop file on :func:`loop_cost` over the
-    nominal plant and every variant: Nelder-Mead (SciPy) in the log of its
-    positive gains, from the file's values, between 1/100 and 100 times
-    them. Writes ``summary.json``, ``history.csv`` and
+    nominal plant and every variant: Nelder-Mead (SciPy, through
+    :func:`toolbox.analysis.search.minimise`, the search of ``toolbox tune``
+    too) in the log of its positive gains, from the file's values, between
+    1/100 and 100 times them. Writes ``summary.json``, ``history.csv`` and
     ``<controller>_tuned.toml`` (the controller's table, to paste into the
     loop file). ``progress(text)`` is called once per evaluation."""
     import copy
 
-    from scipy.optimize import minimize
+    from toolbox.analysis.search import minimise
 
     loop = load_loop(loop_file)
     if controller not in loop.controllers:
@@ -869,7 +870,6 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
     x0 = np.concatenate([np.log([get(base, k, i) for k, i in keys]), np.zeros(len(shifts))])
     lo = np.concatenate([x0[:ng] - math.log(100), np.full(len(shifts), -0.5)])
     hi = np.concatenate([x0[:ng] + math.log(100), np.full(len(shifts), 0.5)])
-    history = []
 
     def values(x):
         return [float(v) for v in np.exp(x[:ng])] + \
@@ -898,31 +898,26 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
     started = time.perf_counter()
 
     def f(x):
-        x = np.clip(x, lo, hi)
         trial = copy.copy(loop)
         trial.controllers = {**loop.controllers, controller: table_of(x)}
         try:
             runs = [run_loop(trial, controller, v) for v in [None, *range(len(loop.variants))]]
-            J = loop_cost(runs, loop.objective)
-        except Exception as exc:          # a gain set that cannot be designed (LQR), a term
-            J, runs = 1e6, exc            # moved out of its order
-        history.append((float(J), values(x), x.copy()))
-        if progress:
-            best = min(h[0] for h in history)
-            progress(f"{controller} {len(history)}/{max_evaluations} J {J:.4g} best {best:.4g} "
-                     + pace(len(history), max_evaluations, time.perf_counter() - started,
-                            "evaluation"))
-        return J
+            return loop_cost(runs, loop.objective), None
+        except Exception:                 # a gain set that cannot be designed (LQR), a term
+            return 1e6, None              # moved out of its order
 
-    J0 = f(x0)
-    options = {"maxfev": max(1, max_evaluations - 1), "xatol": 1e-3,
-               "fatol": 1e-6 * max(J0, 1.0)}
-    if shifts:       # SciPy's first simplex (5 %, 0.00025 at 0) for the gains, 5 % of the ranges
-        steps = [0.05 * v if v != 0 else 0.00025 for v in x0[:ng]] + [0.05] * len(shifts)
-        options["initial_simplex"] = np.vstack([x0] + [x0 + s * np.eye(len(x0))[k]
-                                                       for k, s in enumerate(steps)])
-    res = minimize(f, x0, method="Nelder-Mead", options=options)
-    best_J, best_v, best_x = min(history, key=lambda h: h[0])
+    def report(ev, best):
+        if progress:
+            progress(f"{controller} {ev.number}/{max_evaluations} J {ev.objective:.4g} best "
+                     f"{best.objective:.4g} " + pace(ev.number, max_evaluations,
+                                                    time.perf_counter() - started, "evaluation"))
+
+    # the first simplex: initial_step in the log of every gain (a factor 1.35 by default),
+    # a twentieth of its variable's range for every term parameter
+    steps = [float(loop.objective.get("initial_step", 0.3))] * ng + [0.05] * len(shifts)
+    found = minimise(f, x0, lo, hi, budget=int(max_evaluations), steps=steps, report=report)
+    J0, best_J, best_x = found.first.objective, found.best.objective, found.best.x
+    history = [(ev.objective, values(ev.x)) for ev in found.evaluations]
     tuned = table_of(best_x)
     names = [f"{k}[{i}]" if i >= 0 else k for k, i in keys] + \
         [f"terms.{n}[{i}]" for n, i, _, _ in shifts]
@@ -932,10 +927,10 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
                "objective_before": J0, "objective_after": best_J,
                "evaluations": len(history),
                "parameters": {n: {"before": a, "after": b}
-                              for n, a, b in zip(names, values(x0), best_v)},
-               "message": str(res.message)}
+                              for n, a, b in zip(names, values(x0), values(best_x))},
+               "message": found.message}
     lines = [",".join(["evaluation", "J", *names])]
-    lines += [",".join([str(k), repr(J), *map(repr, v)]) for k, (J, v, _) in enumerate(history)]
+    lines += [",".join([str(k), repr(J), *map(repr, v)]) for k, (J, v) in enumerate(history)]
     toml = [f"# {controller} tuned by toolbox tune --loop on {Path(loop_file).name}: objective "
             f"{J0:.6g} -> {best_J:.6g} in {len(history)} evaluations",
             f"[controllers.{controller}]"]

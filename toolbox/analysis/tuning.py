@@ -245,8 +245,7 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
 
     ``progress(text)`` is called once per evaluation (default: nothing).
     """
-    from scipy.optimize import minimize
-
+    from toolbox.analysis.search import minimise
     from toolbox.analysis.sweep import local_pool
 
     if controller not in CONTROLLERS:
@@ -266,48 +265,36 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
     lo = np.log([b[1] for b in bounds])
     hi = np.log([b[2] for b in bounds])
     x0 = np.log([start[n] for n in names])
-    history = []
-    best = {"J": math.inf}
     wall = time.perf_counter()
     say = progress or (lambda text: None)
 
     def design_of(x):
-        return {n: float(math.exp(v)) for n, v in zip(names, np.clip(x, lo, hi))}
+        return {n: float(math.exp(v)) for n, v in zip(names, x)}
 
     def f(x):
-        d = design_of(x)
-        if len(history) >= budget:          # Powell may overrun maxfev: stop scoring
-            return best["J"] + 1.0
-        J, runs = evaluate(controller, d, objective, gains=gains, pool=pool, keep=True)
-        history.append({"evaluation": len(history) + 1, "objective": J, "design": d,
-                        "runs": [{k: v for k, v in r.items() if k != "result"}
-                                 for r in runs]})
-        if J < best["J"]:
-            best.update(J=J, design=d, runs=runs)
-        if len(history) == 1:
-            best["first"] = runs
-        say(f"{controller} {len(history):3d}/{budget}  J {J:9.3f}  best {best['J']:9.3f}  "
-            + "  ".join(f"{n} {v:.4g}" for n, v in d.items()) + "  "
-            + pace(len(history), budget, time.perf_counter() - wall, "evaluation"))
-        return J
+        return evaluate(controller, design_of(x), objective, gains=gains, pool=pool, keep=True)
 
-    n = len(names)
+    def report(ev, best):
+        say(f"{controller} {ev.number:3d}/{budget}  J {ev.objective:9.3f}  best "
+            f"{best.objective:9.3f}  " + "  ".join(f"{n} {v:.4g}" for n, v in
+                                                    design_of(ev.x).items()) + "  "
+            + pace(ev.number, budget, time.perf_counter() - wall, "evaluation"))
+
     pool = local_pool(workers)
     try:
-        if objective.method == "Nelder-Mead":
-            simplex = [x0]
-            for i in range(n):
-                step = np.zeros(n)
-                step[i] = objective.initial_step if x0[i] + objective.initial_step <= hi[i] \
-                    else -objective.initial_step
-                simplex.append(x0 + step)
-            opt = {"maxfev": budget, "initial_simplex": np.array(simplex),
-                   "xatol": 1e-3, "fatol": 1e-4}
-        else:
-            opt = {"maxfev": budget, "xtol": 1e-3, "ftol": 1e-4}
-        minimize(f, x0, method=objective.method, bounds=list(zip(lo, hi)), options=opt)
+        found = minimise(f, x0, lo, hi, budget=budget, method=objective.method,
+                         steps=objective.initial_step if objective.method == "Nelder-Mead"
+                         else None, report=report)
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
+
+    def public(runs):
+        return [{k: v for k, v in r.items() if k != "result"} for r in runs]
+
+    history = [{"evaluation": ev.number, "objective": ev.objective, "design": design_of(ev.x),
+                "runs": public(ev.detail)} for ev in found.evaluations]
+    best = {"J": found.best.objective, "design": design_of(found.best.x),
+            "runs": found.best.detail, "first": found.first.detail}
     wall = time.perf_counter() - wall
     before, after = history[0]["objective"], best["J"]
     out = Path(out)
@@ -321,8 +308,7 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
                                    "lower": b_lo, "upper": b_hi}
                               for nm, b_lo, b_hi in bounds},
                "runs_before": history[0]["runs"],
-               "runs_after": [{k: v for k, v in r.items() if k != "result"}
-                              for r in best["runs"]],
+               "runs_after": public(best["runs"]),
                "history": history}
     rows = ["evaluation,objective," + ",".join(names)]
     rows += [f"{h['evaluation']},{h['objective']!r}," + ",".join(repr(h["design"][nm])
