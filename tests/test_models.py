@@ -86,6 +86,26 @@ def test_the_quadrotor_loop_file_gives_the_published_comparison(controller, vari
 
 
 @pytest.mark.slow
+def test_the_quadrotor_loop_files_margins_are_the_published_ones_at_the_plant_input(tmp_path):
+    """`toolbox study margins --loop studies/loops/quadrotor.toml`: the
+    model's own controllers analysed at hover, broken at u1..u4; the gain,
+    phase and delay margins `toolbox study margins` published
+    (tests/analysis/published.json), and every closed loop stable."""
+    assert main(["--quiet", "study", "margins", "--loop", str(QUAD_LOOP),
+                 "--out", str(tmp_path / "m")]) == 0
+    s = json.loads((tmp_path / "m" / "summary.json").read_text())["controllers"]
+    assert set(s) == {"fuzzy", "fuzzy_i", "pid", "lqr"}
+    for c, r in s.items():
+        assert r["closed_loop_stable"]
+        assert [m["input"] for m in r["loops"]] == ["u1", "u2", "u3", "u4"]
+        for m in r["loops"]:
+            pinned = PUBLISHED["margins"][c]["loops"][m["input"]]
+            for k in ("gain_margin", "gain_margin_lower", "phase_margin_deg", "delay_margin_s",
+                      "gain_crossover_rad_s"):
+                assert _same(m[k], pinned[k]), (c, m["input"], k)
+
+
+@pytest.mark.slow
 def test_the_quadrotor_loop_file_goes_through_compare_and_montecarlo(tmp_path):
     """Every variant of the file, and random vehicles: a heavier vehicle
     needs more thrust, so the fuzzy cascade (no integral) sags in z and

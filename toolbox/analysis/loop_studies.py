@@ -584,7 +584,8 @@ def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
 
     loop = loop if isinstance(loop, Loop) else load_loop(loop)
     known_controller(loop, controller)
-    _generic(loop, controller, "margins", "toolbox study margins --controller")
+    if own_controller(loop, controller):
+        return _own_margins(loop, controller)
     c = loop.controllers[controller]
     h = c["period"]
     A, B, C, D, names, x0, u0, y0 = plant_linearization(
@@ -633,6 +634,33 @@ def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
             "closed_loop_stable": bool(np.all(np.abs(cl) < 1)),
             "how": ck.how, "notes": notes,
             "L_all": [m["L"] for m in loops]}
+
+
+def _own_margins(loop: Loop, controller: str) -> dict:
+    """The margins of a built-in model's own controller: the quad-rotor's
+    hover analysis (:func:`toolbox.analysis.margins.hover_loop`, the only
+    built-in model with controllers), its loops broken at the mixer's inputs
+    u1..u4 (collective thrust, roll, pitch and yaw torque), every other loop
+    closed: the plant-input rows of ``toolbox study margins``."""
+    from toolbox.analysis.margins import hover_loop
+
+    kind = loop_kind(loop)
+    if kind.name != "quadrotor":
+        _generic(loop, controller, "margins", "toolbox study margins --controller")
+    c = loop.controllers[controller]
+    vehicle = loop.plant["parameter_file"] or kind.default_set
+    plant = None
+    if loop.parameters:                   # the file's [plant.parameters]: linearised there
+        model = kind.build(dict(loop.parameters), parameter_set=vehicle)
+        plant = model.linearize(*kind.trim(model))
+    hl = hover_loop(c["kind"], vehicle, gains=c.get("gains", ""), plant=plant)
+    loops = [_margins(hl.loop(p), p) for p in ("u1", "u2", "u3", "u4")]
+    return {"controller": controller, "kind": c["kind"], **loops[0],
+            "loops": [{k: v for k, v in m.items() if k != "L"} for m in loops],
+            "closed_loop_stable": bool(np.all(np.abs(hl.eigenvalues()) < 1)),
+            "how": f"the {kind.name} model's hover analysis ({hl.jacobian}); the loops broken "
+                   "at its mixer's inputs u1..u4 (toolbox study margins)",
+            "notes": [], "L_all": [m["L"] for m in loops]}
 
 
 def broken_at(G, i: int):
