@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from toolbox.analysis.metrics import integral_errors, step_metrics
+from toolbox.analysis.metrics import integral_errors, percentiles, step_metrics
 
 
 def second_order(t, zeta, wn):
@@ -73,3 +73,11 @@ def test_python_controls_figures_by_their_names_and_the_target_ones_by_theirs():
                                                            rel=1e-6)
     assert exact["step_info"]["SettlingTime"] == pytest.approx(exact["settling_to_target_s"],
                                                               abs=1e-3)
+
+
+def test_percentiles_of_the_finite_values():
+    """On 0, 1, ..., 100 the q-th percentile is q; NaN and infinities (a
+    diverged flight's figures) are left out; nothing finite gives None."""
+    values = [*range(101), math.nan, math.inf, -math.inf]
+    assert percentiles(values) == {"p5": 5.0, "p50": 50.0, "p95": 95.0}
+    assert percentiles([math.nan, math.inf]) is None and percentiles([]) is None

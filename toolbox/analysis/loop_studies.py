@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox.analysis.metrics import step_metrics
+from toolbox.analysis.metrics import percentiles, step_metrics
 from toolbox.errors import NonFiniteSignalError, SimulationError
 from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controller, port_units
 from toolbox.progress import pace
@@ -461,11 +461,7 @@ def loop_montecarlo_study(loop_file, out, *, samples: int | None = None,
         for o in loop.outputs:
             per[o] = {}
             for m in MC_METRICS:
-                vals = np.array([r["figures"][o][m] for r in rs], float)
-                vals = vals[np.isfinite(vals)]
-                per[o][m] = ({"p5": float(np.percentile(vals, 5)),
-                              "p50": float(np.percentile(vals, 50)),
-                              "p95": float(np.percentile(vals, 95))} if len(vals) else None)
+                per[o][m] = percentiles([r["figures"][o][m] for r in rs])
         figures[c] = {"failure_rate": len(failed) / len(rs), "failed_samples": failed,
                       "percentiles": per}
     summary = {"loop_file": str(loop_file), "title": loop.title, "samples": len(plants),

@@ -23,11 +23,22 @@ import math
 
 import numpy as np
 
-__all__ = ["step_metrics", "integral_errors", "STEP_INFO"]
+__all__ = ["step_metrics", "integral_errors", "percentiles", "STEP_INFO"]
 
 #: the keys of python-control's ``step_info`` kept in ``step_metrics(...)["step_info"]``
 STEP_INFO = ("RiseTime", "SettlingTime", "SettlingMin", "SettlingMax", "Overshoot",
              "Undershoot", "Peak", "PeakTime", "SteadyStateValue")
+
+
+def percentiles(values) -> dict | None:
+    """The 5th, 50th and 95th percentiles of the finite ``values`` (NumPy's
+    linear interpolation) as ``{"p5", "p50", "p95"}``; None if none is
+    finite. The summary of every Monte Carlo's figures."""
+    v = np.asarray(values, float).ravel()
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return None
+    return {f"p{q}": float(np.percentile(v, q)) for q in (5, 50, 95)}
 
 
 def integral_errors(t, e) -> tuple[float, float]:

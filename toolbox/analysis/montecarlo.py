@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from toolbox import config
+from toolbox.analysis.metrics import percentiles
 
 __all__ = ["MonteCarloStudy", "load_study", "draw", "run_chunk", "montecarlo_study",
            "METRICS"]
@@ -244,9 +245,7 @@ def _figures(rows: list[dict], study: MonteCarloStudy) -> ControllerFigures:
             reasons[why] = reasons.get(why, 0) + 1
     pct = {}
     for m in METRICS:
-        v = np.array([r[m] for r in good], float)
-        v = v[np.isfinite(v)]
-        pct[m] = {f"p{q}": (float(np.percentile(v, q)) if len(v) else None) for q in (5, 50, 95)}
+        pct[m] = percentiles([r[m] for r in good]) or dict.fromkeys(("p5", "p50", "p95"))
     worst = sorted(rows, key=lambda r: (not r["failed"], -np.nan_to_num(r["iae_m_s"],
                                                                           nan=np.inf)))
     return ControllerFigures(
