@@ -78,40 +78,65 @@ def add_parser(sub) -> None:
     mg.set_defaults(func=_study)
 
 
-def _loop_study(args, out: Path) -> int:
-    """``study step|compare --loop FILE``: the loop file's plant and
-    controllers (:mod:`toolbox.loops`)."""
-    from toolbox.analysis.loop_studies import loop_compare_study, loop_step_study
+def _names(args, choices: str = "") -> tuple | None:
+    """``--controllers A,B`` as names (None when not given); an empty list is refused."""
+    if getattr(args, "controllers", None) is None:
+        return None
+    names = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    if not names:
+        raise ToolboxError(f"--controllers {args.controllers!r} names no controller: give a "
+                           f"comma-separated list{' of ' + choices if choices else ''}")
+    return names
 
-    if args.study_command == "step":
-        s = loop_step_study(args.loop, out, controller=args.controller)
-        bad = []
-        for o, f in s["figures"].items():
-            if f["diverged"]:
-                bad.append(o)
-                print(f"{s['controller']} step of {o}: DIVERGED (final value "
-                      f"{_num(f['final_value'], '.4g')}, target {s['targets'][o]:.4g})")
-                continue
-            info = f.get("step_info", {})
-            print(f"{s['controller']} step of {o}: to the target: rise "
-                  f"{_num(f['rise_to_target_s'], '.3f')} s, settling "
-                  f"{_num(f['settling_to_target_s'], '.3f')} s, overshoot "
-                  f"{_num(f['overshoot_of_target_percent'], '.2f')} %, final value "
-                  f"{_num(f['final_value'], '.5g')} (target {s['targets'][o]:.5g}); "
-                  f"python-control's step_info: Overshoot {_num(info.get('Overshoot'), '.2f')} "
-                  f"%, SettlingTime {_num(info.get('SettlingTime'), '.3f')} s")
-        for n, t in s["saturation_s"].items():
-            print(f"  {n} at its limit {t:.3f} s")
-        print(f"outputs in {out.resolve()}")
-        return 1 if bad else 0
-    names = None
-    if getattr(args, "controllers", None) is not None:
-        names = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-        if not names:
-            raise ToolboxError(f"--controllers {args.controllers!r} names no controller")
+
+def _study(args) -> int:
+    """``toolbox study COMMAND``: the loop file's study with ``--loop``, else the quad-rotor's."""
+    loop = getattr(args, "loop", None) is not None
+    if loop and args.study_command == "compare":
+        given = [f"--{k}" for k in ("axis", "size", "variants", "study")
+                 if getattr(args, k, None) is not None]
+        if given:
+            return _fail(f"{given[0]}: a loop file gives its own step and variants; leave "
+                         "it out with --loop (--controllers picks among its controllers)")
+    run = {("step", True): _loop_step, ("compare", True): _loop_compare,
+           ("montecarlo", True): _loop_montecarlo, ("margins", True): _loop_margins,
+           ("step", False): _step, ("compare", False): _compare,
+           ("montecarlo", False): _montecarlo, ("margins", False): _margins}
+    return run[args.study_command, loop](args, Path(args.out))
+
+
+# ------------------------------------------------------------ on a loop file
+def _loop_step(args, out: Path) -> int:
+    """``study step --loop FILE``: the loop file's plant and controllers (:mod:`toolbox.loops`)."""
+    from toolbox.analysis.loop_studies import loop_step_study
+
+    s = loop_step_study(args.loop, out, controller=args.controller)
+    bad = []
+    for o, f in s["figures"].items():
+        if f["diverged"]:
+            bad.append(o)
+            print(f"{s['controller']} step of {o}: DIVERGED (final value "
+                  f"{_num(f['final_value'], '.4g')}, target {s['targets'][o]:.4g})")
+            continue
+        info = f.get("step_info", {})
+        print(f"{s['controller']} step of {o}: to the target: rise "
+              f"{_num(f['rise_to_target_s'], '.3f')} s, settling "
+              f"{_num(f['settling_to_target_s'], '.3f')} s, overshoot "
+              f"{_num(f['overshoot_of_target_percent'], '.2f')} %, final value "
+              f"{_num(f['final_value'], '.5g')} (target {s['targets'][o]:.5g}); "
+              f"python-control's step_info: Overshoot {_num(info.get('Overshoot'), '.2f')} "
+              f"%, SettlingTime {_num(info.get('SettlingTime'), '.3f')} s")
+    for n, t in s["saturation_s"].items():
+        print(f"  {n} at its limit {t:.3f} s")
+    print(f"outputs in {out.resolve()}")
+    return 1 if bad else 0
+
+
+def _loop_compare(args, out: Path) -> int:
+    from toolbox.analysis.loop_studies import loop_compare_study
+
     s = loop_compare_study(args.loop, out, workers=args.workers, scheduler=args.scheduler,
-                           progress=_progress(args), controllers=names)
-
+                           progress=_progress(args), controllers=_names(args))
     print(f"{s['title']}: {len(s['runs'])} runs ({len(s['controllers'])} controllers x "
           f"{len(s['variants'])} plants)")
     sys.stdout.write(_loop_table(s["runs"]))
@@ -133,148 +158,140 @@ def _loop_table(runs) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _study(args) -> int:
+def _loop_montecarlo(args, out: Path) -> int:
+    from toolbox.analysis.loop_studies import loop_montecarlo_study
+
+    s = loop_montecarlo_study(args.loop, out, samples=args.samples, seed=args.seed,
+                              controllers=_names(args), workers=args.workers,
+                              scheduler=args.scheduler, progress=_progress(args))
+    print(f"{s['title']}: {s['samples']} random plants per controller, seed {s['seed']}")
+    for c, f in s["controllers"].items():
+        parts = []
+        for o, per in f["percentiles"].items():
+            st = per["settling_to_target_s"]
+            parts.append(f"{o} settling median {_num(st and st['p50'], '.3g')} s "
+                         f"[{_num(st and st['p5'], '.3g')}, {_num(st and st['p95'], '.3g')}]")
+        print(f"  {c}: failed {100 * f['failure_rate']:.1f} %; " + "; ".join(parts))
+    print(f"outputs in {out.resolve()}")
+    return 0
+
+
+def _loop_margins(args, out: Path) -> int:
+    from toolbox.analysis.loop_studies import loop_margins_study
+
+    s = loop_margins_study(args.loop, out, _names(args))
+    for c, r in s["controllers"].items():
+        for m in r["loops"]:
+            at = f" at {m['input']}" if len(r["loops"]) > 1 else ""
+            print(f"{c}{at}: gain margin {m['gain_margin']:.3g}, phase margin "
+                  f"{m['phase_margin_deg']:.3g} deg at {m['gain_crossover_rad_s']:.3g} "
+                  f"rad/s, delay margin {m['delay_margin_s']:.3g} s"
+                  + ("" if r["closed_loop_stable"] else " (closed loop UNSTABLE)"))
+    print(f"table {out.resolve() / 'table.md'}")
+    return 0
+
+
+# ------------------------------------------------------------ on the quad-rotor
+def _step(args, out: Path) -> int:
+    import math
+
+    from toolbox.analysis import studies
+    from toolbox.control import CONTROLLERS
+
+    args.controller = args.controller or "fuzzy"
+    if args.controller not in CONTROLLERS and not args.controller.endswith(".fmu"):
+        return _fail(f"--controller {args.controller!r} is not one of "
+                     f"{', '.join(CONTROLLERS)} or a PATH.fmu (a loop file's controllers "
+                     "go with --loop FILE)")
+    limit = math.pi if args.axis == "yaw" else 1000.0
+    if not (math.isfinite(args.size) and 0 < abs(args.size) <= limit):
+        return _fail(f"--size {args.size}: give a non-zero step of at most {limit:g} "
+                     f"{'rad' if args.axis == 'yaw' else 'm'}")
+    summary = studies.step_study(args.controller, args.axis, args.size, out,
+                                 gains=args.gains or "", plant=args.plant)
+    diverged = []
+    for axis, f in summary.figures.items():
+        if f.get("diverged"):
+            diverged.append(axis)
+            print(f"{args.controller} step in {axis}: DIVERGED (ends "
+                  f"{_num(f['steady_state_error'], '.3g')} from the target)")
+            continue
+        print(f"{args.controller} step in {axis}: rise {_num(f['rise_to_target_s'], '.2f')} s, "
+              f"settling {_num(f['settling_to_target_s'], '.2f')} s, overshoot "
+              f"{_num(f['overshoot_of_target_percent'], '.1f')} %")
+    print(f"outputs in {out.resolve()}")
+    if diverged:
+        print(f"toolbox: the closed loop diverged in {', '.join(diverged)}: the figures "
+              "are no step response (summary.json: diverged)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _compare(args, out: Path) -> int:
     from toolbox.analysis import studies
 
-    out = Path(args.out)
-    if args.study_command == "margins" and getattr(args, "loop", None) is not None:
-        from toolbox.analysis.loop_studies import loop_margins_study
+    def listed(text):
+        return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
 
-        names = tuple(c.strip() for c in args.controllers.split(",") if c.strip()) \
-            if args.controllers else None
-        s = loop_margins_study(args.loop, out, names)
-        for c, r in s["controllers"].items():
-            for m in r["loops"]:
-                at = f" at {m['input']}" if len(r["loops"]) > 1 else ""
-                print(f"{c}{at}: gain margin {m['gain_margin']:.3g}, phase margin "
-                      f"{m['phase_margin_deg']:.3g} deg at {m['gain_crossover_rad_s']:.3g} "
-                      f"rad/s, delay margin {m['delay_margin_s']:.3g} s"
-                      + ("" if r["closed_loop_stable"] else " (closed loop UNSTABLE)"))
-        print(f"table {out.resolve() / 'table.md'}")
-        return 0
-    if args.study_command == "margins":
-        from toolbox.analysis.margins import margins_study
-
-        args.controllers = args.controllers or "fuzzy,fuzzy_i,pid,lqr"
-        gains = studies.tuned_gains(args.tuned) if args.tuned is not None else {}
-        summary = margins_study(out, tuple(args.controllers.split(",")), gains=gains)
-        for c, s in summary["controllers"].items():
-            worst = min(s["loops"].items(), key=lambda kv: kv[1]["gain_margin"])
-            pm = min(s["loops"].items(), key=lambda kv: abs(kv[1]["phase_margin_deg"]))
-            dm = min(s["loops"].items(), key=lambda kv: kv[1]["delay_margin_s"])
-            print(f"{c}: smallest gain margin {worst[1]['gain_margin']:.2f} at {worst[0]}, "
-                  f"smallest phase margin {pm[1]['phase_margin_deg']:.1f} deg at {pm[0]}, "
-                  f"smallest delay margin {1e3 * dm[1]['delay_margin_s']:.0f} ms at {dm[0]}")
-            lead = [(p, m) for p, m in s["loops"].items() if m["phase_margin_deg"] < 0]
-            if lead:           # table.md shows them: say what they are
-                print("  negative phase margins (a low-frequency crossover of a conditionally "
-                      "stable loop: a margin against phase lead, not lag): " + ", ".join(
-                          f"{p} {m['phase_margin_deg']:.1f} deg at "
-                          f"{m['gain_crossover_rad_s']:.2f} rad/s" for p, m in lead))
-        print(f"table {out.resolve() / 'table.md'}")
-        return 0
-    if args.study_command == "montecarlo" and getattr(args, "loop", None) is not None:
-        from toolbox.analysis.loop_studies import loop_montecarlo_study
-
-        names = None
-        if args.controllers is not None:
-            names = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-            if not names:
-                raise ToolboxError(f"--controllers {args.controllers!r} names no controller")
-        s = loop_montecarlo_study(args.loop, out, samples=args.samples, seed=args.seed,
-                                  controllers=names, workers=args.workers,
-                                  scheduler=args.scheduler, progress=_progress(args))
-        print(f"{s['title']}: {s['samples']} random plants per controller, seed {s['seed']}")
-        for c, f in s["controllers"].items():
-            parts = []
-            for o, per in f["percentiles"].items():
-                st = per["settling_to_target_s"]
-                parts.append(f"{o} settling median {_num(st and st['p50'], '.3g')} s "
-                             f"[{_num(st and st['p5'], '.3g')}, {_num(st and st['p95'], '.3g')}]")
-            print(f"  {c}: failed {100 * f['failure_rate']:.1f} %; " + "; ".join(parts))
-        print(f"outputs in {out.resolve()}")
-        return 0
-    if args.study_command == "montecarlo":
-        from toolbox.analysis.montecarlo import METRICS, montecarlo_study
-
-        args.controllers = args.controllers or "fuzzy,fuzzy_i,pid,lqr"
-
-        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
-        if not controllers:
-            raise ToolboxError(f"--controllers {args.controllers!r} names no controller: give "
-                               f"a comma-separated list of {_choices('controllers')}")
-        r = montecarlo_study(out, controllers=controllers, study=args.study,
-                             samples=args.samples, seed=args.seed, scheduler=args.scheduler,
-                             workers=args.workers, progress=_progress(args))
-        print(f"{r.samples} flights per controller, seed {r.seed}, in {r.wall_time_s:.1f} s")
-        for c, f in r.controllers.items():
-            pct = ", ".join(f"{m.split('_')[0]} {_num(f.percentiles[m]['p50'], '.3g')} "
-                            f"[{_num(f.percentiles[m]['p5'], '.3g')}, "
-                            f"{_num(f.percentiles[m]['p95'], '.3g')}]" for m in METRICS)
-            print(f"{c}: failed {100 * f.failure_rate:.1f} % "
-                  f"({', '.join(f'{k} {v}' for k, v in f.failures.items()) or 'none'}), "
-                  f"overshoot above the limit {100 * f.overshoot_above_limit_rate:.1f} %; "
-                  f"median [5 %, 95 %]: {pct}")
-        print(f"outputs in {out.resolve()}")
-        return 0
-    if getattr(args, "loop", None) is not None:
-        if args.study_command == "compare":
-            given = [f"--{k}" for k in ("axis", "size", "variants", "study")
-                     if getattr(args, k, None) is not None]
-            if given:
-                return _fail(f"{given[0]}: a loop file gives its own step and variants; leave "
-                             "it out with --loop (--controllers picks among its controllers)")
-        return _loop_study(args, out)
-    if args.study_command == "step":
-        import math
-
-        from toolbox.control import CONTROLLERS
-
-        args.controller = args.controller or "fuzzy"
-        if args.controller not in CONTROLLERS and not args.controller.endswith(".fmu"):
-            return _fail(f"--controller {args.controller!r} is not one of "
-                         f"{', '.join(CONTROLLERS)} or a PATH.fmu (a loop file's controllers "
-                         "go with --loop FILE)")
-        limit = math.pi if args.axis == "yaw" else 1000.0
-        if not (math.isfinite(args.size) and 0 < abs(args.size) <= limit):
-            return _fail(f"--size {args.size}: give a non-zero step of at most {limit:g} "
-                         f"{'rad' if args.axis == 'yaw' else 'm'}")
-        summary = studies.step_study(args.controller, args.axis, args.size, out,
-                                     gains=args.gains or "", plant=args.plant)
-        diverged = []
-        for axis, f in summary.figures.items():
-            if f.get("diverged"):
-                diverged.append(axis)
-                print(f"{args.controller} step in {axis}: DIVERGED (ends "
-                      f"{_num(f['steady_state_error'], '.3g')} from the target)")
-                continue
-            print(f"{args.controller} step in {axis}: rise {_num(f['rise_to_target_s'], '.2f')} s, "
-                  f"settling {_num(f['settling_to_target_s'], '.2f')} s, overshoot "
-                  f"{_num(f['overshoot_of_target_percent'], '.1f')} %")
-        if diverged:
-            print(f"outputs in {out.resolve()}")
-            print(f"toolbox: the closed loop diverged in {', '.join(diverged)}: the figures "
-                  "are no step response (summary.json: diverged)", file=sys.stderr)
-            return 1
-    else:
-        def listed(text):
-            return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
-
-        chosen = {"controllers": listed(args.controllers), "axis": args.axis,
-                  "size": args.size, "variants": listed(args.variants), "tuned": args.tuned}
-        if args.study is not None:           # the file's [compare], the options over it
-            chosen = {k: v if v is not None else studies.load_compare(args.study)[k]
-                      for k, v in chosen.items()}
-        cases = studies.select_cases(**chosen)
-        summary = studies.compare_study(out, scheduler=args.scheduler, workers=args.workers,
-                                        progress=_progress(args), cases=cases)
-        print(f"{len(summary.runs)} runs in {summary.wall_time_s:.1f} s: " + ", ".join(
-            f"{len(v)} {k}" for k, v in summary.outcomes.items()))
-        for k in ("not settled", "tumbled", "diverged"):
-            if k in summary.outcomes:
-                print(f"  {k}: {', '.join(summary.outcomes[k])}")
-        for f in summary.figures_failed:
-            print(f"toolbox: a figure failed and was left out (the data are written): {f}",
-                  file=sys.stderr)
+    chosen = {"controllers": listed(args.controllers), "axis": args.axis,
+              "size": args.size, "variants": listed(args.variants), "tuned": args.tuned}
+    if args.study is not None:           # the file's [compare], the options over it
+        chosen = {k: v if v is not None else studies.load_compare(args.study)[k]
+                  for k, v in chosen.items()}
+    cases = studies.select_cases(**chosen)
+    summary = studies.compare_study(out, scheduler=args.scheduler, workers=args.workers,
+                                    progress=_progress(args), cases=cases)
+    print(f"{len(summary.runs)} runs in {summary.wall_time_s:.1f} s: " + ", ".join(
+        f"{len(v)} {k}" for k, v in summary.outcomes.items()))
+    for k in ("not settled", "tumbled", "diverged"):
+        if k in summary.outcomes:
+            print(f"  {k}: {', '.join(summary.outcomes[k])}")
+    for f in summary.figures_failed:
+        print(f"toolbox: a figure failed and was left out (the data are written): {f}",
+              file=sys.stderr)
     print(f"outputs in {out.resolve()}")
+    return 0
+
+
+def _montecarlo(args, out: Path) -> int:
+    from toolbox.analysis.montecarlo import METRICS, montecarlo_study
+
+    controllers = _names(args, _choices("controllers")) or ("fuzzy", "fuzzy_i", "pid", "lqr")
+    r = montecarlo_study(out, controllers=controllers, study=args.study,
+                         samples=args.samples, seed=args.seed, scheduler=args.scheduler,
+                         workers=args.workers, progress=_progress(args))
+    print(f"{r.samples} flights per controller, seed {r.seed}, in {r.wall_time_s:.1f} s")
+    for c, f in r.controllers.items():
+        pct = ", ".join(f"{m.split('_')[0]} {_num(f.percentiles[m]['p50'], '.3g')} "
+                        f"[{_num(f.percentiles[m]['p5'], '.3g')}, "
+                        f"{_num(f.percentiles[m]['p95'], '.3g')}]" for m in METRICS)
+        print(f"{c}: failed {100 * f.failure_rate:.1f} % "
+              f"({', '.join(f'{k} {v}' for k, v in f.failures.items()) or 'none'}), "
+              f"overshoot above the limit {100 * f.overshoot_above_limit_rate:.1f} %; "
+              f"median [5 %, 95 %]: {pct}")
+    print(f"outputs in {out.resolve()}")
+    return 0
+
+
+def _margins(args, out: Path) -> int:
+    from toolbox.analysis import studies
+    from toolbox.analysis.margins import margins_study
+
+    controllers = _names(args, _choices("controllers")) or ("fuzzy", "fuzzy_i", "pid", "lqr")
+    gains = studies.tuned_gains(args.tuned) if args.tuned is not None else {}
+    summary = margins_study(out, controllers, gains=gains)
+    for c, s in summary["controllers"].items():
+        worst = min(s["loops"].items(), key=lambda kv: kv[1]["gain_margin"])
+        pm = min(s["loops"].items(), key=lambda kv: abs(kv[1]["phase_margin_deg"]))
+        dm = min(s["loops"].items(), key=lambda kv: kv[1]["delay_margin_s"])
+        print(f"{c}: smallest gain margin {worst[1]['gain_margin']:.2f} at {worst[0]}, "
+              f"smallest phase margin {pm[1]['phase_margin_deg']:.1f} deg at {pm[0]}, "
+              f"smallest delay margin {1e3 * dm[1]['delay_margin_s']:.0f} ms at {dm[0]}")
+        lead = [(p, m) for p, m in s["loops"].items() if m["phase_margin_deg"] < 0]
+        if lead:           # table.md shows them: say what they are
+            print("  negative phase margins (a low-frequency crossover of a conditionally "
+                  "stable loop: a margin against phase lead, not lag): " + ", ".join(
+                      f"{p} {m['phase_margin_deg']:.1f} deg at "
+                      f"{m['gain_crossover_rad_s']:.2f} rad/s" for p, m in lead))
+    print(f"table {out.resolve() / 'table.md'}")
     return 0
