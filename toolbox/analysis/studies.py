@@ -1,9 +1,11 @@
 """Control-design studies: step responses of the fuzzy, PID and LQR
 controllers on the same plant, and their comparison with robustness cases.
 
-A study is a list of :class:`Case`; :func:`run_case` builds the diagram
-(reference, noise, controller, plant, wind), runs it through the master
-and returns the figures and the responses. Cases are independent, so
+A study is a list of :class:`Case`; a case is a loop of the quad-rotor
+model (:func:`case_loop`, a :class:`toolbox.loops.Loop` built in memory),
+and :func:`run_case` runs it through
+:func:`toolbox.analysis.loop_studies.run_loop`, the engine of the loop files'
+studies too, and returns the figures and the responses. Cases are independent, so
 :func:`compare_study` runs them in parallel (:mod:`toolbox.analysis.sweep`)
 and gives the same numbers on every rerun (fixed seeds).
 """
