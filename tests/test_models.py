@@ -120,6 +120,29 @@ def test_the_quadrotor_loop_file_goes_through_compare_and_montecarlo(tmp_path):
     assert mc["fuzzy"]["failure_rate"] > 0
 
 
+@pytest.mark.slow
+def test_a_quadrotor_monte_carlo_sample_is_the_plain_run_on_its_vehicle(tmp_path):
+    """The model's own controllers in a loop file's Monte Carlo fly as one
+    fused batch (only the vehicle's parameters change between samples): each
+    sample's figures are those of the plain run, block by block, on the
+    vehicle it drew."""
+    import csv
+
+    from toolbox.analysis.loop_studies import loop_montecarlo_study
+
+    s = loop_montecarlo_study(QUAD_LOOP, tmp_path / "mc", samples=2, controllers=["pid"],
+                              workers=1, progress=False)
+    assert s["controllers"]["pid"]["failure_rate"] == 0.0
+    rows = list(csv.DictReader((tmp_path / "mc" / "samples.csv").open()))
+    assert len(rows) == 2
+    for row in rows:
+        vehicle = {k: float(row[k]) for k in ("m", "Ixx", "Iyy")}
+        r = run_loop(load_loop(QUAD_LOOP), "pid", {"name": "sample", "parameters": vehicle})
+        for o in "xyz":
+            for m in ("settling_to_target_s", "overshoot_of_target_percent", "iae"):
+                assert float(row[f"{o}.{m}"]) == pytest.approx(r["figures"][o][m], rel=1e-12)
+
+
 THREE_FILES = {
     "spring_mass.py": '''
 from toolbox.core.casadi_model import ModelBuilder

@@ -77,15 +77,16 @@ def _stop(loop: Loop) -> float:
 
 def _signals(loop: Loop, controller: str, d, plant):
     """``(outputs, commands, record)``: where a run's controlled outputs and
-    commands are (``name -> (port, element or None)``) and what it records
-    (None: everything)."""
+    commands are (``name -> (port, element or None)``) and what it records."""
     if own_controller(loop, controller):  # a built-in model's controller: vector ports
         model = getattr(plant, "model", None) or loop_kind(loop).build(     # an FMU of it
             parameter_set=loop.plant["parameter_file"] or "")
         outputs = {n: (g.name, k) for g in model.outputs for k, n in enumerate(g.names)}
         commands = {n: (i, k) for i in loop.inputs for g in model.inputs if g.name == i
                     for k, n in enumerate(g.names)}
-        return outputs, commands, None
+        # every output of the plant (the model's figures read them) and the commands
+        record = [f"plant.{g.name}" for g in model.outputs] + [f"ctrl.{i}" for i in loop.inputs]
+        return outputs, commands, record
     outputs = {o: (o, None) for o in loop.outputs}
     commands = {n: (f"u{k}", None) for k, n in enumerate(loop.inputs)}
     record = [f"plant.{o}" for o in loop.outputs] + [f"ctrl.u{k}" for k in range(len(loop.inputs))]
@@ -366,7 +367,8 @@ def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
     """The Monte Carlo's flights of one controller on one loop, built once:
     where every sample changes only the plant's parameters (no operating
     point to solve again, the same start outputs, a controller kind whose
-    model depends on the plant only through them: ``plant_free``), a CasADi
+    model depends on the plant only through them: ``plant_free``, or a
+    built-in model's own controller, designed on its gain file), a CasADi
     plant's flights are one fused batch and an FMU plant's run one after the
     other on the same instances (the compiled executor); the figures are
     :func:`run_loop`'s. None where a sample changes more, or the loop does
@@ -376,17 +378,20 @@ def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
     from toolbox.core.fused_loop import FusedLoop
     from toolbox.loops import _start_outputs
 
-    if own_controller(loop, controller) or loop.operating_point is not None or \
-            not KINDS[loop.controllers[controller]["kind"]].plant_free or not plants:
+    if loop.operating_point is not None or not plants:
+        return None
+    if not own_controller(loop, controller) and \
+            not KINDS[loop.controllers[controller]["kind"]].plant_free:
         return None
     d, plant, targets, start = loop_diagram(loop, controller, plants[0])
     try:
         outputs, commands, record = _signals(loop, controller, d, plant)
         values = [{**loop.parameters, **p["parameters"]} for p in plants]
+        first = _start_outputs(plant)         # its scalar outputs at the start
         for vals in values[1:]:               # the start of each sample: the same?
             for k, v in vals.items():
                 plant.set_param(k, v)
-            if _start_outputs(plant) != start:
+            if _start_outputs(plant) != first:
                 return None
         wall = time.perf_counter()
         m = Master(d, loop.step, algebraic=loop.algebraic)
