@@ -193,18 +193,18 @@ def test_the_tanks_rest_at_their_equilibrium_until_the_step(tmp_path):
     assert op.x == pytest.approx([0.2, 0.2], rel=1e-9)    # equal outlets: h1 = h2
     for c in ("pi", "lqr"):
         r = run_loop(loop, c)
-        before = r["time"] < loop.step_start
-        assert np.max(np.abs(r["y"]["h2"][before] - 0.2)) < 1e-12, c
-        assert np.allclose(r["u"]["q"][before], q_eq, rtol=1e-12), c
-        assert r["figures"]["h2"]["rest_drift"] < 1e-12
-        assert abs(r["figures"]["h2"]["final_value"] - 0.25) < 1e-3, c
+        before = r.time < loop.step_start
+        assert np.max(np.abs(r.y["h2"][before] - 0.2)) < 1e-12, c
+        assert np.allclose(r.u["q"][before], q_eq, rtol=1e-12), c
+        assert r.figures["h2"]["rest_drift"] < 1e-12
+        assert abs(r.figures["h2"]["final_value"] - 0.25) < 1e-3, c
     # without the operating point the controllers start from q = 0: the tanks drain
     text = (LOOPS / "two_tank.toml").read_text().replace("[operating_point]\ntrim = true",
                                                          "")
     shutil.copy(LOOPS / "two_tank.py", tmp_path / "two_tank.py")
     (tmp_path / "t.toml").write_text(text)
     r = run_loop(tmp_path / "t.toml", "pi")
-    assert np.min(r["y"]["h2"][r["time"] < 20.0]) < 0.2 - 1e-4
+    assert np.min(r.y["h2"][r.time < 20.0]) < 0.2 - 1e-4
 
 
 @pytest.mark.parametrize("table,says", [
@@ -245,8 +245,8 @@ def test_an_fmu_plant_rests_at_its_operating_point(tmp_path):
     assert op.all_inputs["V"] == pytest.approx(1.0 * (B * R + K ** 2) / K, rel=1e-8)
     assert dict(zip(op.state_names, op.x))["i"] == pytest.approx(B * 1.0 / K, rel=1e-8)
     r = run_loop(loop, "pi")
-    assert np.max(np.abs(r["y"]["w"][r["time"] < 0.5] - 1.0)) < 1e-9
-    assert r["figures"]["w"]["final_value"] == pytest.approx(2.0, abs=1e-3)
+    assert np.max(np.abs(r.y["w"][r.time < 0.5] - 1.0)) < 1e-9
+    assert r.figures["w"]["final_value"] == pytest.approx(2.0, abs=1e-3)
 
 
 # ---------------------------------------------------------------- defaults
@@ -255,7 +255,7 @@ def test_an_lqr_with_default_weights_settles_the_motors_step(tmp_path):
         "q = [0.0, 1.0]                # per state (i, w)\nq_integral = 100.0\nr = 0.01\n", "")
     assert "q_integral" not in text
     (tmp_path / "d.toml").write_text(text)
-    f = run_loop(tmp_path / "d.toml", "lqr")["figures"]["w"]
+    f = run_loop(tmp_path / "d.toml", "lqr").figures["w"]
     assert abs(f["final_value"] - 1.0) < 1e-3 and math.isfinite(f["settling_to_target_s"])
 
 
@@ -264,13 +264,13 @@ def test_an_lqr_with_default_weights_settles_the_motors_step(tmp_path):
 def test_the_fuzzy_pi_is_scaled_to_its_step_and_a_saturated_one_is_flagged(tmp_path, capsys):
     loop = load_loop(LOOPS / "dcmotor.toml")
     r = run_loop(loop, "fuzzy_pi")
-    assert r["universe_edge_s"] and all(v == 0.0 for v in r["universe_edge_s"].values())
+    assert r.universe_edge_s and all(v == 0.0 for v in r.universe_edge_s.values())
     text = (LOOPS / "dcmotor.toml").read_text().replace(
         "[controllers.fuzzy_pi]\nkind = \"fuzzy\"", "[controllers.fuzzy_pi]\nkind = \"fuzzy\"\n"
         "e_max = 1.0")
     (tmp_path / "s.toml").write_text(text)
     r = run_loop(tmp_path / "s.toml", "fuzzy_pi")
-    assert sum(r["universe_edge_s"].values()) > 0.0
+    assert sum(r.universe_edge_s.values()) > 0.0
     assert main(["study", "compare", "--loop", str(tmp_path / "s.toml"), "--controllers",
                  "fuzzy_pi,pi", "--workers", "1", "--out", str(tmp_path / "c")]) == 0
     table = (tmp_path / "c" / "table.md").read_text()
@@ -319,7 +319,7 @@ def test_every_controller_exported_runs_in_fmpy_with_the_plant_fmu_as_in_the_too
         p, pv = slave(plant, "plant")
         c, cv = slave(path, name)
         meas = loop.controllers[name].get("measurements", ["w"])
-        t, h, every = r["time"], 0.001, 10
+        t, h, every = r.time, 0.001, 10
         w = [p.getReal([pv["w"]])[0]]
         for k in range(len(t) - 1):
             if k % every == 0:
@@ -332,7 +332,7 @@ def test_every_controller_exported_runs_in_fmpy_with_the_plant_fmu_as_in_the_too
         for s in (p, c):
             s.terminate()
             s.freeInstance()
-        np.testing.assert_allclose(w, r["y"]["w"], rtol=0, atol=1e-9, err_msg=name)
+        np.testing.assert_allclose(w, r.y["w"], rtol=0, atol=1e-9, err_msg=name)
 
 
 # ---------------------------------------------------------------- reports

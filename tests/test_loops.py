@@ -51,11 +51,11 @@ def test_proportional_control_ends_at_the_final_value_theorem_and_equals_the_sam
     (feedback(kp c2d(G), 1)); it ends at kp G(0) / (1 + kp G(0))."""
     r = run_loop(_loop(tmp_path, P_ONLY.format(kp=kp)), "p")
     G0 = K / (B * R + K ** 2)
-    assert r["figures"]["w"]["final_value"] == pytest.approx(kp * G0 / (1 + kp * G0), rel=1e-6)
+    assert r.figures["w"]["final_value"] == pytest.approx(kp * G0 / (1 + kp * G0), rel=1e-6)
     Td = control.feedback(kp * control.c2d(motor_tf(), 0.01, "zoh"), 1)
     ts = np.arange(0, 1001) * 0.01
     _, yd = control.step_response(Td, ts)
-    ours = r["y"]["w"][::10]
+    ours = r.y["w"][::10]
     np.testing.assert_allclose(ours, yd, atol=1e-7)       # RK4 at 1 ms against exact ZOH
     # python-control's figures of python-control's own response, and the run's under
     # their names (overshoot and settling against the final value, not the target)
@@ -69,7 +69,7 @@ def test_proportional_control_ends_at_the_final_value_theorem_and_equals_the_sam
         assert mine[k] == pytest.approx(info[k], rel=1e-4, abs=1e-6), k
     if kp == 100.0:                    # the issue's P loop: 28.58 % of its final value
         assert mine["Overshoot"] == pytest.approx(28.58, abs=0.01)
-        assert r["figures"]["w"]["overshoot_of_target_percent"] < mine["Overshoot"]
+        assert r.figures["w"]["overshoot_of_target_percent"] < mine["Overshoot"]
 
 
 @pytest.mark.compile
@@ -78,7 +78,7 @@ def test_pi_and_lqr_reach_zero_steady_state_error_in_every_variant():
     for v in (None, 0, 1):
         for c in ("pi", "pid", "lqr", "fuzzy_pi"):
             r = run_loop(loop, c, v)
-            m = r["figures"]["w"]
+            m = r.figures["w"]
             assert abs(m["final_value"] - 1.0) < 2e-4, (c, v, m)
             assert not math.isnan(m["settling_to_target_s"]) and not m["diverged"]
 
@@ -98,7 +98,7 @@ def test_a_limit_saturates_and_is_reported(tmp_path):
     text = P_ONLY.format(kp=100.0).replace("step = 0.001\n",
                                            "step = 0.001\n[plant.limits]\nV = [-5.0, 5.0]\n")
     r = run_loop(_loop(tmp_path, text), "p")
-    assert max(r["u"]["V"]) == pytest.approx(5.0) and r["saturation_s"]["V"] > 0.1
+    assert max(r.u["V"]) == pytest.approx(5.0) and r.saturation_s["V"] > 0.1
 
 
 @pytest.mark.compile
@@ -242,12 +242,12 @@ def test_the_motor_fmu_and_the_casadi_motor_give_the_same_loops(tmp_path, motor_
     for c in ("pi", "lqr"):
         for v in (None, 0):
             a, b = run_loop(ours, c, v), run_loop(me, c, v)
-            n = len(b["time"])
-            np.testing.assert_allclose(b["y"]["w"], a["y"]["w"][:n], rtol=0, atol=1e-9)
-            np.testing.assert_allclose(b["u"]["V"], a["u"]["V"][:n], rtol=0, atol=1e-7)
+            n = len(b.time)
+            np.testing.assert_allclose(b.y["w"], a.y["w"][:n], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(b.u["V"], a.u["V"][:n], rtol=0, atol=1e-7)
     a, b = run_loop(ours, "pi"), run_loop(cs, "pi")
-    n = len(b["time"])
-    np.testing.assert_allclose(b["y"]["w"], a["y"]["w"][:n], rtol=0, atol=1e-3)
+    n = len(b.time)
+    np.testing.assert_allclose(b.y["w"], a.y["w"][:n], rtol=0, atol=1e-3)
     Kfmu, Kcas = lqr_gains(load_loop(me), "lqr")["K"], lqr_gains(ours, "lqr")["K"]
     np.testing.assert_allclose(Kfmu, Kcas, rtol=1e-9)
 
@@ -270,7 +270,7 @@ def test_a_monte_carlo_over_an_fmu_plant_reproduces_a_hand_run_flight(tmp_path, 
     row = dict(zip(header, rows[1 + 3].split(",")))
     assert float(row["J"]) == plants[3]["parameters"]["J"]
     for m in ("settling_to_target_s", "iae", "overshoot_of_target_percent"):
-        assert float(row[f"w.{m}"]) == hand["figures"]["w"][m]
+        assert float(row[f"w.{m}"]) == hand.figures["w"][m]
 
 
 @pytest.mark.compile
@@ -322,10 +322,10 @@ def test_a_run_that_is_not_whole_super_steps_is_flown_as_the_master_flies_it(tmp
     got = loop_studies._on_one_loop(loop, "pi", plants)
     for r, p in zip(got, plants):
         ref = run_loop(loop, "pi", p)
-        assert len(r["time"]) == len(ref["time"]) == 5006
-        for m, v in ref["figures"]["w"].items():
+        assert len(r.time) == len(ref.time) == 5006
+        for m, v in ref.figures["w"].items():
             if isinstance(v, float):
-                assert r["figures"]["w"][m] == pytest.approx(v, rel=1e-12, abs=1e-15, nan_ok=True)
+                assert r.figures["w"][m] == pytest.approx(v, rel=1e-12, abs=1e-15, nan_ok=True)
 
 
 def test_the_margins_of_the_sampled_loop_equal_python_controls_on_the_zoh_plant():
@@ -432,6 +432,6 @@ def test_a_loop_that_blows_up_is_reported_as_diverged_not_as_an_error(tmp_path, 
         "duration = 10.0", "duration = 20.0")
     loop = _loop(tmp_path, text)
     r = run_loop(loop, "p")
-    assert r["figures"]["w"]["diverged"] and math.isnan(r["figures"]["w"]["overshoot_of_target_percent"])
+    assert r.figures["w"]["diverged"] and math.isnan(r.figures["w"]["overshoot_of_target_percent"])
     assert main(["study", "step", "--loop", str(loop), "--out", str(tmp_path / "o")]) == 1
     assert "DIVERGED" in capsys.readouterr().out

@@ -79,10 +79,10 @@ def test_the_quadrotor_loop_file_gives_the_published_comparison(controller, vari
     for axis in "xyz":
         for k, v in pinned["figures"][axis].items():
             if k != "step_info":
-                assert _same(r["figures"][axis][k], v), (axis, k)
-    for k, v in r["common"].items():
+                assert _same(r.figures[axis][k], v), (axis, k)
+    for k, v in r.common.items():
         assert _same(v, pinned["common"][k]), k
-    assert set(r["common"]) == {"control_effort_N2s", "peak_tilt_rad", "time_in_saturation_s"}
+    assert set(r.common) == {"control_effort_N2s", "peak_tilt_rad", "time_in_saturation_s"}
 
 
 @pytest.mark.slow
@@ -140,7 +140,7 @@ def test_a_quadrotor_monte_carlo_sample_is_the_plain_run_on_its_vehicle(tmp_path
         r = run_loop(load_loop(QUAD_LOOP), "pid", {"name": "sample", "parameters": vehicle})
         for o in "xyz":
             for m in ("settling_to_target_s", "overshoot_of_target_percent", "iae"):
-                assert float(row[f"{o}.{m}"]) == pytest.approx(r["figures"][o][m], rel=1e-12)
+                assert float(row[f"{o}.{m}"]) == pytest.approx(r.figures[o][m], rel=1e-12)
 
 
 THREE_FILES = {
@@ -296,9 +296,9 @@ name = "heavy rotor"
     b.write_text(head.format(plant='model = "toolbox.plants.dc_motor:dc_motor"',
                              params="parameters = { J = 0.02 }"))
     ra, rb = run_loop(a, "pi", 0), run_loop(b, "pi", 0)
-    np.testing.assert_array_equal(ra["y"]["w"], rb["y"]["w"])
+    np.testing.assert_array_equal(ra.y["w"], rb.y["w"])
     nominal = run_loop(b, "pi")
-    assert not np.allclose(nominal["y"]["w"], rb["y"]["w"])
+    assert not np.allclose(nominal.y["w"], rb.y["w"])
 
 
 QUAD = """[plant]
@@ -356,7 +356,7 @@ def test_the_objective_table_steers_the_tuner(tmp_path):
     text += "\n[objective]\novershoot_limit = 0.0\novershoot_weight = 100.0\nmax_evaluations = 25\n"
     loop_file = tmp_path / "m.toml"
     loop_file.write_text(text)
-    before = run_loop(loop_file, "pi")["figures"]["w"]["overshoot_of_target_percent"]
+    before = run_loop(loop_file, "pi").figures["w"]["overshoot_of_target_percent"]
     s = loop_tune(loop_file, "pi", tmp_path / "t")
     assert s["evaluations"] == 25 and s["objective"]["overshoot_weight"] == 100.0
     tuned = json.loads((tmp_path / "t" / "summary.json").read_text())["parameters"]
@@ -365,7 +365,7 @@ def test_the_objective_table_steers_the_tuner(tmp_path):
                               "kp": [tuned["kp[0]"]["after"]], "ki": [tuned["ki[0]"]["after"]]}
     runs = [run_loop(loop, "pi", v) for v in (None, 0, 1)]
     assert loop_cost(runs, loop.objective) == pytest.approx(s["objective_after"], rel=1e-9)
-    after = runs[0]["figures"]["w"]["overshoot_of_target_percent"]
+    after = runs[0].figures["w"]["overshoot_of_target_percent"]
     assert before > 1.0 and after < before / 2, (before, after)
 
 

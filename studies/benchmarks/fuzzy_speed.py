@@ -92,7 +92,7 @@ def general_engine() -> None:
     rtf = {}
     for d in (5.0, 200.0):
         loop.duration = d
-        walls = [run_loop(loop, "gauss")["wall_s"] for _ in range(5)]
+        walls = [run_loop(loop, "gauss").wall_s for _ in range(5)]
         rtf[d] = (d, statistics.median(walls))
     (d1, w1), (d2, w2) = rtf[5.0], rtf[200.0]
     marginal = (d2 - d1) / (w2 - w1)

@@ -74,8 +74,8 @@ def test_the_fis_loop_equals_a_simulation_written_here(loop_dir, name):
             u = min(max(u + h * G * F, -24.0), 24.0)
             e_prev = e
         x = Ad @ x + Bd * u
-    np.testing.assert_allclose(r["y"]["w"], np.array(ws)[:len(r["y"]["w"])], atol=1e-9)
-    assert r["figures"]["w"]["reached"] and abs(r["figures"]["w"]["final_value"] - 1) < 1e-3
+    np.testing.assert_allclose(r.y["w"], np.array(ws)[:len(r.y["w"])], atol=1e-9)
+    assert r.figures["w"]["reached"] and abs(r.figures["w"]["final_value"] - 1) < 1e-3
 
 
 def test_the_sugeno_margins_equal_python_controls_on_its_small_signal_pi(loop_dir):
@@ -169,7 +169,7 @@ def test_the_exported_fis_controller_runs_in_fmpy_to_the_toolboxs_commands(loop_
         assert main(["export", "controller", "--loop", str(loop_dir / "dcmotor_fis.toml"),
                      "--controller", name, "--out", str(path)]) == 0
         r = run_loop(loop, name)
-        t, w, u = r["time"], r["y"]["w"], r["u"]["V"]
+        t, w, u = r.time, r.y["w"], r.u["V"]
         md = read_model_description(str(path))
         assert "read its outputs, then call doStep" in md.description
         vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -206,7 +206,7 @@ def test_monte_carlo_and_tuning_take_a_fis_controller(loop_dir):
     row = next(csv.DictReader((loop_dir / "mc" / "samples.csv").open()))
     plant = {k: float(row[k]) for k in ("J", "K", "b")}
     r = run_loop(load_loop(path), "sugeno", {"name": "sample 0", "parameters": plant})
-    assert float(row["w.settling_to_target_s"]) == pytest.approx(r["figures"]["w"]["settling_to_target_s"],
+    assert float(row["w.settling_to_target_s"]) == pytest.approx(r.figures["w"]["settling_to_target_s"],
                                                            abs=1e-12)
     t = loop_tune(path, "sugeno", loop_dir / "tune", max_evaluations=12)
     assert t["objective_after"] <= t["objective_before"]
@@ -295,7 +295,7 @@ def test_a_controller_kind_registered_elsewhere_is_a_kind_of_every_loop_file(loo
         # inside its band it is a proportional controller, kp = 60 V s/rad: the
         # speed settles where kp G(0) / (1 + kp G(0)) says, G(0) = K / (b R + K^2)
         g0 = 0.01 / (0.1 * 1.0 + 0.01 ** 2)
-        assert r["figures"]["w"]["final_value"] == pytest.approx(60 * g0 / (1 + 60 * g0),
+        assert r.figures["w"]["final_value"] == pytest.approx(60 * g0 / (1 + 60 * g0),
                                                                  rel=1e-3)
         t = loop_tune(loop_dir / "bb.toml", "bb", loop_dir / "t", max_evaluations=4)
         assert set(t["parameters"]) == {"level", "band"}
@@ -346,8 +346,8 @@ def test_terms_in_the_table_equal_the_same_terms_written_in_the_file(loop_dir):
                                                   'file = "edited.fis"'))
     a, b = run_loop(loop_dir / "a.toml", "gauss"), run_loop(loop_dir / "b.toml", "gauss")
     c = run_loop(loop_dir / "dcmotor_fis.toml", "gauss")
-    np.testing.assert_array_equal(a["y"]["w"], b["y"]["w"])
-    assert np.max(np.abs(a["y"]["w"] - c["y"]["w"])) > 1e-3        # and it is another loop
+    np.testing.assert_array_equal(a.y["w"], b.y["w"])
+    assert np.max(np.abs(a.y["w"] - c.y["w"])) > 1e-3        # and it is another loop
 
 
 @pytest.mark.compile

@@ -157,10 +157,10 @@ def test_the_pythonfmu_plant_under_p_and_pi_equals_python_controls_zoh_loop(
     Jacobian), the loop is python-control's sampled loop: the response at
     every sample, its final value and python-control's step figures."""
     r = run_loop(_loop(tmp_path, built["first_order"], extra), name)
-    ts = r["time"]
+    ts = r.time
     _, yd = control.step_response(_zoh_loop(kp, ki), ts)
-    np.testing.assert_allclose(r["y"]["y"], yd, rtol=1e-10, atol=1e-12)
-    fig = r["figures"]["y"]
+    np.testing.assert_allclose(r.y["y"], yd, rtol=1e-10, atol=1e-12)
+    fig = r.figures["y"]
     final = kp * K / (1 + kp * K) if not ki else 1.0
     assert fig["final_value"] == pytest.approx(final, rel=1e-3)
     info = control.step_info(yd, ts)

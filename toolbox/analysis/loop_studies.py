@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -25,8 +26,53 @@ from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controll
 from toolbox.progress import pace
 from toolbox.report import figure, output_folder, save, write_json
 
-__all__ = ["run_loop", "loop_step_study", "loop_compare_study", "loop_montecarlo_study", "draw",
+__all__ = ["LoopRun", "run_loop", "loop_step_study", "loop_compare_study", "loop_montecarlo_study", "draw",
            "loop_margins", "loop_margins_study", "loop_tune"]
+
+
+@dataclass(frozen=True)
+class LoopRun:
+    """One step response of a loop (:func:`run_loop`).
+
+    ``figures``: the step figures per controlled output
+    (:func:`toolbox.analysis.metrics.step_metrics`, with ``final_value``);
+    ``saturation_s``: the time each limited input spent at a limit (s);
+    ``universe_edge_s``: the time a fuzzy controller's inputs spent at the
+    edge of their universes (s); ``common``: a built-in model's own figures
+    (the quad-rotor's effort, peak tilt, time in saturation); ``targets``,
+    ``start``: the step's end and start per output; ``status``:
+    ``"finished"`` or ``"diverged: ..."``; ``time``, ``y``, ``u``: the
+    samples (s), the outputs and the commands by name; ``wall_s``: the
+    wall-clock time of the run (s); ``result``: the master's
+    :class:`~toolbox.core.Result` (None for a flight of a batch, or once
+    sent back from a worker)."""
+
+    loop: str
+    controller: str
+    kind: str
+    variant: str
+    figures: dict
+    saturation_s: dict
+    universe_edge_s: dict
+    common: dict
+    targets: dict
+    start: dict
+    status: str
+    time: np.ndarray
+    y: dict
+    u: dict
+    wall_s: float = 0.0
+    result: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def diverged(self) -> bool:
+        return any(m["diverged"] for m in self.figures.values())
+
+    def summary(self) -> dict:
+        """What ``summary.json`` holds of the run (no samples)."""
+        return {k: getattr(self, k) for k in ("loop", "controller", "kind", "variant", "status",
+                                              "figures", "saturation_s", "universe_edge_s",
+                                              "common", "targets", "start")}
 
 
 def known_controller(loop: Loop, controller) -> None:
@@ -38,7 +84,8 @@ def known_controller(loop: Loop, controller) -> None:
                            + ", ".join(loop.controllers))
 
 
-def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | None = None) -> dict:
+def run_loop(loop: Loop | str | Path, controller: str,
+             variant: int | dict | None = None) -> LoopRun:
     """One step response of the loop with ``controller`` under the variant
     of index ``variant`` (None: nominal; or a variant table ``{"name",
     "parameters"}``, as a Monte Carlo draws them). A run that a non-finite
@@ -66,8 +113,8 @@ def run_loop(loop: Loop | str | Path, controller: str, variant: int | dict | Non
             close = getattr(blk, "close", None)
             if close:
                 close()
-    return {**_response(loop, controller, v, res, status, outputs, commands, record, targets,
-                        start, wall), "result": res}
+    return replace(_response(loop, controller, v, res, status, outputs, commands, record,
+                             targets, start, wall), result=res)
 
 
 def _stop(loop: Loop) -> float:
@@ -96,7 +143,7 @@ def _signals(loop: Loop, controller: str, d, plant):
 
 
 def _response(loop: Loop, controller: str, v, res, status: str, outputs, commands, record,
-              targets, start, wall: float) -> dict:
+              targets, start, wall: float) -> LoopRun:
     """What :func:`run_loop` says of a run's result ``res`` (``res.time``,
     ``res[signal]``): the step figures per output, the time at the input
     limits and at the fuzzy universes' edges, the signals."""
@@ -140,54 +187,45 @@ def _response(loop: Loop, controller: str, v, res, status: str, outputs, command
     if own and loop_kind(loop).figures is not None:
         common = loop_kind(loop).figures(res, loop_kind(loop).nominal(
             loop.plant["parameter_file"] or ""), loop.step)
-    return {"loop": loop.title, "controller": controller,
-            "kind": loop.controllers[controller]["kind"],
-            "variant": v["name"] if v else "nominal", "figures": figures,
-            "saturation_s": saturation, "universe_edge_s": edge, "common": common,
-            "targets": targets, "start": start,
-            "status": status, "time": t, "y": y, "u": u,
-            "wall_s": time.perf_counter() - wall}
+    return LoopRun(loop.title, controller, loop.controllers[controller]["kind"],
+                   v["name"] if v else "nominal", figures, saturation, edge, common, targets,
+                   start, status, t, y, u, time.perf_counter() - wall)
 
 
-def _public(r: dict) -> dict:
-    return {k: r[k] for k in ("loop", "controller", "kind", "variant", "status", "figures",
-                              "saturation_s", "universe_edge_s", "common", "targets", "start")}
-
-
-def _csv(path: Path, r: dict) -> None:
-    cols = ["time"] + list(r["y"]) + list(r["u"])
-    data = np.column_stack([r["time"], *r["y"].values(), *r["u"].values()])
+def _csv(path: Path, r: LoopRun) -> None:
+    cols = ["time"] + list(r.y) + list(r.u)
+    data = np.column_stack([r.time, *r.y.values(), *r.u.values()])
     lines = [",".join(cols)] + [",".join(repr(float(v)) for v in row) for row in data]
     path.write_text("\n".join(lines) + "\n")
 
 
-def _plot(path: Path, runs: list[dict], title: str, loop: Loop | None = None) -> None:
+def _plot(path: Path, runs: list[LoopRun], title: str, loop: Loop | None = None) -> None:
     save(loop_figure(runs, title, loop), path)
 
 
-def loop_figure(runs: list[dict], title: str, loop: Loop | None = None):
+def loop_figure(runs: list[LoopRun], title: str, loop: Loop | None = None):
     """The outputs and the commands of ``runs`` against time, each axis with
     its unit (the plant's ports), the targets dotted, the input limits dashed;
     curves that lie on each other stay apart by their line styles."""
-    outputs = list(runs[0]["y"])
-    inputs = list(runs[0]["u"])
+    outputs = list(runs[0].y)
+    inputs = list(runs[0].u)
     units = port_units(loop) if loop is not None else {}
     fig = figure(figsize=(8, 2.6 * (len(outputs) + len(inputs))))
     axes = [fig.add_subplot(len(outputs) + len(inputs), 1, k + 1)
             for k in range(len(outputs) + len(inputs))]
     styles = ("-", "--", "-.", ":")
     for k, r in enumerate(runs):
-        label = r["controller"] + ("" if r["variant"] == "nominal" else f" ({r['variant']})")
+        label = r.controller + ("" if r.variant == "nominal" else f" ({r.variant})")
         style, width = styles[k % len(styles)], 1.6 - 0.25 * (k % len(styles))
         for ax, o in zip(axes, outputs):
-            ax.plot(r["time"], r["y"][o], lw=width, ls=style, label=label)
+            ax.plot(r.time, r.y[o], lw=width, ls=style, label=label)
         for ax, n in zip(axes[len(outputs):], inputs):
-            ax.plot(r["time"], r["u"][n], lw=width * 0.8, ls=style, label=label)
+            ax.plot(r.time, r.u[n], lw=width * 0.8, ls=style, label=label)
     def unit(n):
         return f" [{units[n]}]" if units.get(n) else ""
 
     for ax, o in zip(axes, outputs):
-        ax.axhline(runs[0]["targets"][o], color="k", lw=0.7, ls=":", label="target")
+        ax.axhline(runs[0].targets[o], color="k", lw=0.7, ls=":", label="target")
         ax.set_ylabel(o + unit(o))
         ax.grid(True, alpha=0.3)
     for ax, n in zip(axes[len(outputs):], inputs):
@@ -215,20 +253,19 @@ def loop_step_study(loop_file, out, controller: str | None = None) -> dict:
     loop = load_loop(loop_file)
     controller = controller or next(iter(loop.controllers))
     r = run_loop(loop, controller)
-    summary = {"loop_file": str(loop_file), **_public(r)}
+    summary = {"loop_file": str(loop_file), **r.summary()}
     with output_folder(out) as folder:
         _csv(folder / "response.csv", r)
         _plot(folder / "step.png", [r], f"{loop.title}: step of {', '.join(loop.outputs)}",
               loop)
-        (folder / "table.md").write_text(table([r]))
+        (folder / "table.md").write_text(table([r.summary()]))
         write_json(folder / "summary.json", summary)
     return summary
 
 
 def _task(item):
     path, controller, variant = item
-    r = run_loop(path, controller, variant)
-    return r
+    return replace(run_loop(path, controller, variant), result=None)   # not sent back
 
 
 def _chosen(loop: Loop, controllers) -> list:
@@ -257,17 +294,17 @@ def loop_compare_study(loop_file, out, *, workers: int | None = None, progress=T
     summary = {"loop_file": str(loop_file), "title": loop.title,
                "controllers": {c: loop.controllers[c]["kind"] for c in names},
                "variants": ["nominal"] + [v["name"] for v in loop.variants],
-               "runs": [_public(r) for r in runs]}
-    run_stems = file_stems([f"{r['controller']}_{r['variant']}" for r in runs])
+               "runs": [r.summary() for r in runs]}
+    run_stems = file_stems([f"{r.controller}_{r.variant}" for r in runs])
     plot_stems = file_stems(["steps"] + [f"steps_{v}" for v in summary["variants"][1:]])
     with output_folder(out) as folder:
         (folder / "runs").mkdir()
         for r, stem in zip(runs, run_stems):
             _csv(folder / "runs" / f"{stem}.csv", r)
         for vname, stem in zip(summary["variants"], plot_stems):
-            group = [r for r in runs if r["variant"] == vname]
+            group = [r for r in runs if r.variant == vname]
             _plot(folder / f"{stem}.png", group, f"{loop.title}: {vname}", loop)
-        (folder / "table.md").write_text(table(runs))
+        (folder / "table.md").write_text(table(summary["runs"]))
         write_json(folder / "summary.json", summary)
         write_json(folder / "timing.json", {"wall_time_s": wall})
     return summary
@@ -290,7 +327,7 @@ def file_stems(labels: list[str]) -> list[str]:
 
 
 def table(runs: list[dict]) -> str:
-    """One row per run and controlled output; a run that diverged or never
+    """One row per run (its :meth:`LoopRun.summary`) and controlled output; a run that diverged or never
     settled says so instead of showing figures that would mislead. The
     figures against the target first, then python-control's ``step_info``
     ones by its names (against the final value)."""
@@ -346,8 +383,8 @@ def _mc_chunk(item):
     runs = _on_one_loop(loop, controller, plants)
     if runs is None:
         runs = [run_loop(loop, controller, v) for v in plants]
-    return [{"parameters": v["parameters"], "figures": r["figures"],
-             "saturation_s": r["saturation_s"]} for v, r in zip(plants, runs)]
+    return [{"parameters": v["parameters"], "figures": r.figures,
+             "saturation_s": r.saturation_s} for v, r in zip(plants, runs)]
 
 
 class _Flight:
@@ -830,7 +867,7 @@ OBJECTIVE = {"itae_weight": 1.0, "overshoot_limit": 5.0, "overshoot_weight": 10.
              "settling_weight": 0.0, "saturation_weight": 0.0, "failure_penalty": 1000.0}
 
 
-def loop_cost(runs: list[dict], objective: dict | None = None) -> float:
+def loop_cost(runs: list[LoopRun], objective: dict | None = None) -> float:
     """The objective of :func:`loop_tune` (the loop file's ``[objective]``,
     defaults :data:`OBJECTIVE`): over the runs (nominal and every variant)
     and controlled outputs, ``itae_weight`` times the ITAE of the normalised
@@ -842,14 +879,14 @@ def loop_cost(runs: list[dict], objective: dict | None = None) -> float:
     w = {**OBJECTIVE, **{k: v for k, v in (objective or {}).items() if k in OBJECTIVE}}
     J = 0.0
     for r in runs:
-        J += w["saturation_weight"] * sum(r.get("saturation_s", {}).values())
-        for o, m in r["figures"].items():
+        J += w["saturation_weight"] * sum(r.saturation_s.values())
+        for o, m in r.figures.items():
             if m["diverged"] or not m["reached"]:
                 J += w["failure_penalty"]
                 continue
-            span = abs(r["targets"][o] - r["start"][o])
+            span = abs(r.targets[o] - r.start[o])
             settle = m["settling_to_target_s"] if math.isfinite(m["settling_to_target_s"]) else \
-                float(r["time"][-1] - r["time"][0])
+                float(r.time[-1] - r.time[0])
             J += (w["itae_weight"] * m["itae"] / span + w["settling_weight"] * settle
                   + w["overshoot_weight"] * max(0.0, m["overshoot_of_target_percent"]
                                                 - w["overshoot_limit"]))

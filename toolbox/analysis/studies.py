@@ -175,15 +175,15 @@ def run_case(case: Case) -> CaseResult:
 
     loop = case_loop(case)
     r = run_loop(loop, next(iter(loop.controllers)), _variant(case))
-    res = r["result"]
+    res = r.result
     ref, _ = _reference(case)
     keep = ("final_value", "rest_drift")
     figures = {"yaw" if o == "psi" else o: {k: v for k, v in f.items() if k not in keep}
-               for o, f in r["figures"].items()}
+               for o, f in r.figures.items()}
     t, pos, att, F = res.time, res["plant.pos"], res["plant.att"], res["plant.thrust"]
-    common = CaseFigures(**r["common"], final_position_m=pos[-1].tolist(),
+    common = CaseFigures(**r.common, final_position_m=pos[-1].tolist(),
                          max_position_error_m=float(np.abs(pos - ref).max()),
-                         status=r["status"], wall_time_s=r["wall_s"])
+                         status=r.status, wall_time_s=r.wall_s)
     every = max(1, int(round(0.01 / case.step)))      # responses at 100 Hz
     responses = {"time": t[::every].tolist(), "pos": pos[::every].tolist(),
                  "att": att[::every].tolist(), "F": F[::every].tolist()}

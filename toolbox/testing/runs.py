@@ -66,10 +66,10 @@ def _loopfile_step(name, loop, controller, variant):
         raise ConfigurationError(f"{loop}: no variant '{variant}'; it has nominal"
                                  + "".join(f", {n}" for n in names))
     r = run_loop(lp, controller, None if variant == "nominal" else names.index(variant))
-    sat = sum(r["saturation_s"].values()) if r["saturation_s"] else 0.0
-    resp = StepResponse(name, "loopfile", r["time"], r["y"], dict(r["start"]),
-                        dict(r["targets"]), r["figures"], saturation_s=sat)
-    if any(m["diverged"] for m in r["figures"].values()):
+    sat = sum(r.saturation_s.values()) if r.saturation_s else 0.0
+    resp = StepResponse(name, "loopfile", r.time, r.y, dict(r.start), dict(r.targets),
+                        r.figures, saturation_s=sat)
+    if r.diverged:
         resp.status = "diverged"
     return resp
 
