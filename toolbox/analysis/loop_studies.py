@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from toolbox.analysis.metrics import percentiles, step_metrics
+from toolbox.analysis.objective import RunRecord, Weights, run_terms
 from toolbox.errors import NonFiniteSignalError, SimulationError
 from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controller, port_units
 from toolbox.progress import pace
@@ -868,28 +869,23 @@ OBJECTIVE = {"itae_weight": 1.0, "overshoot_limit": 5.0, "overshoot_weight": 10.
 
 
 def loop_cost(runs: list[LoopRun], objective: dict | None = None) -> float:
-    """The objective of :func:`loop_tune` (the loop file's ``[objective]``,
-    defaults :data:`OBJECTIVE`): over the runs (nominal and every variant)
-    and controlled outputs, ``itae_weight`` times the ITAE of the normalised
-    error (s^2), plus ``overshoot_weight`` per percent of overshoot beyond
-    ``overshoot_limit``, plus ``settling_weight`` per second of settling
-    time (the run's length when it never settles), plus ``failure_penalty``
-    for a response that diverged or never reached 90 %; plus
-    ``saturation_weight`` per second an input spent at its limit."""
+    """The objective of :func:`loop_tune` over the runs (nominal and every
+    variant): the one objective of both tuners
+    (:func:`toolbox.analysis.objective.run_terms`) with the loop file's
+    ``[objective]`` weights (defaults :data:`OBJECTIVE`): ``itae_weight``
+    times the ITAE of the normalised error (s^2), ``overshoot_weight`` per
+    percent of overshoot beyond ``overshoot_limit``, ``settling_weight`` per
+    second of settling time (the run's length when it never settles),
+    ``saturation_weight`` per second an input spent at its limit, and
+    ``failure_penalty`` per output that diverged or never reached 90 %."""
     w = {**OBJECTIVE, **{k: v for k, v in (objective or {}).items() if k in OBJECTIVE}}
+    weights = Weights(**w)
     J = 0.0
     for r in runs:
-        J += w["saturation_weight"] * sum(r.saturation_s.values())
-        for o, m in r.figures.items():
-            if m["diverged"] or not m["reached"]:
-                J += w["failure_penalty"]
-                continue
-            span = abs(r.targets[o] - r.start[o])
-            settle = m["settling_to_target_s"] if math.isfinite(m["settling_to_target_s"]) else \
-                float(r.time[-1] - r.time[0])
-            J += (w["itae_weight"] * m["itae"] / span + w["settling_weight"] * settle
-                  + w["overshoot_weight"] * max(0.0, m["overshoot_of_target_percent"]
-                                                - w["overshoot_limit"]))
+        duration = float(r.time[-1] - r.time[0])
+        spans = {o: r.targets[o] - r.start[o] for o in r.figures}
+        J += run_terms(RunRecord(r.figures, spans, r.status, duration, r.saturation_s),
+                       weights)["cost"]
     return J
 
 

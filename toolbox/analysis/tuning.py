@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from toolbox import config
+from toolbox.analysis.objective import LIMITED, RunRecord, Weights, run_terms
 from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, run_case
 from toolbox.control import controller_kind
 from toolbox.errors import ToolboxError
@@ -67,6 +68,12 @@ class Objective:
     initial_step: float = 0.3
     path: str = ""
 
+    def weights(self) -> Weights:
+        """The weights of the one objective (:mod:`toolbox.analysis.objective`)."""
+        return Weights(itae_weight=self.itae_weight, effort_weight=self.effort_weight,
+                       penalty_weight=self.penalty_weight, failure_cost=self.failure_cost,
+                       limits=tuple((k, v) for k, v in self.limits if k in LIMITED))
+
     def bounds(self, controller: str) -> tuple:
         for c, b in self.parameters:
             if c == controller:
@@ -75,7 +82,6 @@ class Objective:
                            "add one with the parameters to tune and their bounds")
 
 
-_LIMITS = ("overshoot_of_target_percent", "peak_tilt_rad", "time_in_saturation_s")
 #: lower limits, on the loops broken at the plant inputs u1..u4 at hover
 _MARGINS = ("min_gain_margin", "min_phase_margin_deg")
 
@@ -146,30 +152,19 @@ def start_values(controller: str, names, gains: str = "") -> dict:
 
 
 def run_cost(result, objective: Objective) -> dict:
-    """The terms of the objective for one run's :class:`CaseResult`."""
-    case, figs, com = result.case, result.figures, result.common
+    """The terms of the objective for one run's :class:`CaseResult`
+    (:func:`toolbox.analysis.objective.run_terms`, the loop files' too)."""
+    case = result.case
     ref_sizes = {"x": 0.2, "y": 0.3, "z": 1.0} if case.axis == "xyz" else {}
-    itae = 0.0
-    reached = True
-    for ax, f in figs.items():
-        size = case.size * ref_sizes.get(ax, 1.0)
-        itae += f["itae"] / abs(size)
-        reached &= bool(f["reached"])
-    worst = {"overshoot_of_target_percent": max((f["overshoot_of_target_percent"] for f in figs.values()),
-                                      default=0.0),
-             "peak_tilt_rad": com.peak_tilt_rad,
-             "time_in_saturation_s": com.time_in_saturation_s}
-    penalty = sum(max(0.0, worst[k] / lim - 1.0) for k, lim in objective.limits
-                  if k in _LIMITS)
-    terms = {"itae_s2": itae, "effort_N2s": com.control_effort_N2s,
-             "penalty": penalty, **worst,
-             "failed": not reached or com.status != "finished"}
-    cost = (objective.itae_weight * itae + objective.effort_weight * terms["effort_N2s"]
-            + objective.penalty_weight * penalty)
-    if terms["failed"] or not math.isfinite(cost):
-        cost = objective.failure_cost
-    terms["cost"] = cost
-    return terms
+    spans = {ax: case.size * ref_sizes.get(ax, 1.0) for ax in result.figures}
+    com = result.common
+    record = RunRecord(result.figures, spans, com.status, case.stop,
+                       common={"control_effort_N2s": com.control_effort_N2s,
+                               "peak_tilt_rad": com.peak_tilt_rad,
+                               "time_in_saturation_s": com.time_in_saturation_s})
+    terms = run_terms(record, objective.weights())
+    return {k: terms[k] for k in ("itae_s2", "effort_N2s", "penalty", *LIMITED, "failed",
+                                  "cost")}
 
 
 def margin_cost(margins: dict, objective: Objective) -> dict:
