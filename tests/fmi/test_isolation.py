@@ -14,7 +14,7 @@ import pytest
 from tests.fmi.conftest import run_fmu
 from toolbox.core import Diagram, Master
 from toolbox.core.library import Constant
-from toolbox.errors import FmuError
+from toolbox.errors import ConfigurationError, FmuError
 from toolbox.fmi import FmuBlock
 from toolbox.fmi.isolated import IsolatedFmuBlock
 
@@ -22,6 +22,25 @@ CRASHES = [(1, "crashed", "was killed by signal SIGSEGV"),
            (2, "crashed", "was killed by signal SIGABRT"),
            (3, "crashed", "exited with status 3"),
            (4, "timeout", "did not return from fmi2DoStep within the timeout of 10 s")]
+
+
+def test_fmu_block_makes_an_fmu_block_in_process_or_isolated(standalone):
+    """FmuBlock(path) is an InProcessFmuBlock and FmuBlock(path, isolate=True)
+    an IsolatedFmuBlock: both are FmuBlocks (the constructor keeps its
+    word), and they give the same outputs of the same FMU."""
+    from toolbox.fmi import InProcessFmuBlock
+
+    path = standalone["feedthrough", 2]
+    here, there = FmuBlock(path, "a"), FmuBlock(path, "b", isolate=True)
+    try:
+        assert type(here) is InProcessFmuBlock and type(there) is IsolatedFmuBlock
+        assert isinstance(here, FmuBlock) and isinstance(there, FmuBlock)
+        assert [p.name for p in here.outputs] == [p.name for p in there.outputs]
+    finally:
+        here.close()
+        there.close()
+    with pytest.raises(ConfigurationError, match="IsolatedFmuBlock"):
+        InProcessFmuBlock(path, isolate=True)
 
 
 @pytest.mark.slow
@@ -135,8 +154,6 @@ def test_the_cli_reports_a_crash_in_one_line_and_keeps_the_samples(fmus, tmp_pat
 
 
 def test_without_isolation_a_timeout_is_refused(fmus):
-    from toolbox.errors import ConfigurationError
-
     with pytest.raises(ConfigurationError, match="timeout= needs isolate=True"):
         FmuBlock(fmus["lag", 2], timeout=10.0)
 

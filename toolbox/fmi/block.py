@@ -60,7 +60,7 @@ from toolbox.fmi.description import coerce_start, interface, read_description, r
 from toolbox.fmi.model_exchange import ModelExchange
 from toolbox.fmi.native import NativeHooks
 
-__all__ = ["FmuBlock", "read_description", "open_fmu"]
+__all__ = ["FmuBlock", "InProcessFmuBlock", "read_description", "open_fmu"]
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _NP = {"float": np.float64, "int": np.int64, "bool": np.bool_}
@@ -174,9 +174,100 @@ def _groups(adapter, specs) -> list[_Group]:
     return [_Group(adapter, a, s[0].port.kind, s) for a, s in by_access.items()]
 
 
-class _FmuBase(Block):
-    """What an in-process and an isolated FMU block share: the description,
-    the ports, value checks."""
+class FmuBlock(Block):
+    """An FMU as a block: ``FmuBlock(path, ...)`` makes an
+    :class:`InProcessFmuBlock` (the FMU's library loaded in this process),
+    or with ``isolate=True`` an :class:`~toolbox.fmi.isolated.IsolatedFmuBlock`
+    (in a worker process of its own); both are ``FmuBlock`` and share the
+    description, the ports and the value checks defined here.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+    name : str, optional
+        The block name; the model identifier by default.
+    params : mapping, optional
+        Values of parameters by name (unknown names are an error).
+    interface : {"cs", "me"}, optional
+        Co-simulation or model exchange; co-simulation when the FMU has both.
+    solver : {"euler", "rk4"}
+        Model exchange: the fixed-step solver.
+    substeps : int
+        Model exchange: solver steps per macro step.
+    rtol, atol, max_step : float, optional
+        ``solver="cvode"``: the relative tolerance (default: the default
+        experiment's, else 1e-6, as FMPy), the absolute one (default: each
+        state's nominal times ``rtol``, as FMPy) and the longest step in s
+        (default: none).
+    vectors : bool
+        Group structured array names (``pos[0]``, ``pos[1]``...) into one
+        vector port ``pos``. Dots in names become underscores in port names.
+    sample_period : float, optional
+        Step the FMU only every ``sample_period`` s (a whole multiple of the
+        master's step).
+    start : mapping, optional
+        Start values, by FMI name, of variables that are not ports:
+        structural parameters (which may size arrays), states, string and
+        binary inputs. Values are checked against the variable's type and
+        range.
+    isolate : bool
+        Run the FMU in a worker process of its own (see
+        :mod:`toolbox.fmi.isolated`); ``timeout`` (s) then bounds every FMI
+        call.
+    log_categories : None, "all" or list of str
+        The FMU's logging is on from instantiation; its error and warning
+        messages go into every error. Categories given here (of those its
+        description declares, or "all") are switched on with
+        ``fmiXSetDebugLogging`` and every message is also printed to stderr.
+    recording : {"toolbox", "fmpy"}
+        Co-simulation: the outputs at a communication point after that
+        point's inputs are set (``"toolbox"``, the default: an output with
+        direct feedthrough shows the input at the same time), or as the FMU
+        gives them after its step, before (``"fmpy"``: FMPy's
+        ``simulate_fmu``; the first point after the inputs, as FMPy sets
+        them in initialisation). Outputs without direct feedthrough are the
+        same either way.
+    input_derivatives : bool
+        FMI 2 co-simulation FMUs that declare ``canInterpolateInputs``: give
+        each step the first derivative of every float input (the slope from
+        the previous communication point, as FMPy's
+        ``set_input_derivatives`` on an input sampled there), so that the
+        FMU interpolates it inside the step; the inputs are held otherwise
+        (the default, and FMPy's).
+    feedthrough : None, False or mapping of str to list of str
+        For outputs whose dependencies the model description does not declare
+        (read as depending on every input, as PythonFMU's): ``False`` says no
+        output depends directly on an input, a mapping names the inputs each
+        output depends on. An output that declares its dependencies cannot be
+        stated otherwise.
+
+    Only the parameters and start values given are set (as FMPy does); every
+    other variable keeps the start value the FMU holds itself, and an input no
+    wire feeds that keeps its start value is never set.
+
+    Attributes
+    ----------
+    model_description : fmpy.model_description.ModelDescription
+    fmi_version : int
+        2 or 3.
+    interface : str
+        "cs" or "me".
+    skipped : list of str
+        Variables not exposed as ports (strings, binaries, clocks, array
+        parameters); :meth:`get` reads them.
+    """
+
+
+    def __new__(cls, *args, isolate: bool = False, **kwargs):
+        if cls is FmuBlock:              # the family: the in-process or the isolated block
+            if isolate:
+                from toolbox.fmi.isolated import IsolatedFmuBlock
+
+                cls = IsolatedFmuBlock
+            else:
+                cls = InProcessFmuBlock
+        return super().__new__(cls)
 
     def _describe(self, path, interface_kind, solver, substeps):
         if solver not in SOLVERS:
@@ -338,94 +429,11 @@ class _FmuBase(Block):
         return self._dir
 
 
-class FmuBlock(NativeHooks, ModelExchange, _FmuBase):
-    """An FMU as a block.
-
-    Parameters
-    ----------
-    path : str or Path
-        The ``.fmu`` file.
-    name : str, optional
-        The block name; the model identifier by default.
-    params : mapping, optional
-        Values of parameters by name (unknown names are an error).
-    interface : {"cs", "me"}, optional
-        Co-simulation or model exchange; co-simulation when the FMU has both.
-    solver : {"euler", "rk4"}
-        Model exchange: the fixed-step solver.
-    substeps : int
-        Model exchange: solver steps per macro step.
-    rtol, atol, max_step : float, optional
-        ``solver="cvode"``: the relative tolerance (default: the default
-        experiment's, else 1e-6, as FMPy), the absolute one (default: each
-        state's nominal times ``rtol``, as FMPy) and the longest step in s
-        (default: none).
-    vectors : bool
-        Group structured array names (``pos[0]``, ``pos[1]``...) into one
-        vector port ``pos``. Dots in names become underscores in port names.
-    sample_period : float, optional
-        Step the FMU only every ``sample_period`` s (a whole multiple of the
-        master's step).
-    start : mapping, optional
-        Start values, by FMI name, of variables that are not ports:
-        structural parameters (which may size arrays), states, string and
-        binary inputs. Values are checked against the variable's type and
-        range.
-    isolate : bool
-        Run the FMU in a worker process of its own (see
-        :mod:`toolbox.fmi.isolated`); ``timeout`` (s) then bounds every FMI
-        call.
-    log_categories : None, "all" or list of str
-        The FMU's logging is on from instantiation; its error and warning
-        messages go into every error. Categories given here (of those its
-        description declares, or "all") are switched on with
-        ``fmiXSetDebugLogging`` and every message is also printed to stderr.
-    recording : {"toolbox", "fmpy"}
-        Co-simulation: the outputs at a communication point after that
-        point's inputs are set (``"toolbox"``, the default: an output with
-        direct feedthrough shows the input at the same time), or as the FMU
-        gives them after its step, before (``"fmpy"``: FMPy's
-        ``simulate_fmu``; the first point after the inputs, as FMPy sets
-        them in initialisation). Outputs without direct feedthrough are the
-        same either way.
-    input_derivatives : bool
-        FMI 2 co-simulation FMUs that declare ``canInterpolateInputs``: give
-        each step the first derivative of every float input (the slope from
-        the previous communication point, as FMPy's
-        ``set_input_derivatives`` on an input sampled there), so that the
-        FMU interpolates it inside the step; the inputs are held otherwise
-        (the default, and FMPy's).
-    feedthrough : None, False or mapping of str to list of str
-        For outputs whose dependencies the model description does not declare
-        (read as depending on every input, as PythonFMU's): ``False`` says no
-        output depends directly on an input, a mapping names the inputs each
-        output depends on. An output that declares its dependencies cannot be
-        stated otherwise.
-
-    Only the parameters and start values given are set (as FMPy does); every
-    other variable keeps the start value the FMU holds itself, and an input no
-    wire feeds that keeps its start value is never set.
-
-    Attributes
-    ----------
-    model_description : fmpy.model_description.ModelDescription
-    fmi_version : int
-        2 or 3.
-    interface : str
-        "cs" or "me".
-    skipped : list of str
-        Variables not exposed as ports (strings, binaries, clocks, array
-        parameters); :meth:`get` reads them.
-    """
+class InProcessFmuBlock(NativeHooks, ModelExchange, FmuBlock):
+    """An FMU as a block in this process (FMPy loads its library): what
+    ``FmuBlock(path, ...)`` makes; its parameters are :class:`FmuBlock`'s."""
 
     _doing = staticmethod(lambda who: None)   # until an instance exists (_instantiate)
-
-    def __new__(cls, *args, isolate: bool = False, **kwargs):
-        if isolate and cls is FmuBlock:
-            from toolbox.fmi.isolated import IsolatedFmuBlock
-
-            return IsolatedFmuBlock(*args, **kwargs)
-        return super().__new__(cls)
 
     def __init__(self, path, name: str | None = None, params: Mapping[str, Any] | None = None,
                  *, interface: str | None = None, solver: str = "euler", substeps: int = 1,
@@ -438,6 +446,9 @@ class FmuBlock(NativeHooks, ModelExchange, _FmuBase):
         if recording not in ("toolbox", "fmpy"):
             raise ConfigurationError(f"recording {recording!r} is not 'toolbox' or 'fmpy'")
         self.recording = recording
+        if isolate:
+            raise ConfigurationError("InProcessFmuBlock runs the FMU in this process: make "
+                                     "FmuBlock(..., isolate=True) or an IsolatedFmuBlock")
         if timeout is not None:
             raise ConfigurationError("timeout= needs isolate=True: a call inside this process "
                                      "cannot be interrupted")
@@ -850,7 +861,7 @@ class FmuBlock(NativeHooks, ModelExchange, _FmuBase):
         """Whether the FMU gives the derivatives of its outputs by its inputs
         (``providesDirectionalDerivative(s)`` of the interface in use; an
         in-process block)."""
-        if type(self) is not FmuBlock:
+        if type(self) is not InProcessFmuBlock:
             return False
         if self.fmi_version == 2:
             iface = self.model_description.coSimulation if self.interface == "cs" else \

@@ -1,6 +1,6 @@
 """An FMU in a worker process of its own: the same block, over a pipe.
 
-``FmuBlock(path, ..., isolate=True)`` returns an :class:`IsolatedFmuBlock`.
+``FmuBlock(path, ..., isolate=True)`` makes an :class:`IsolatedFmuBlock`.
 The parent reads the model description and extracts the FMU (so it owns,
 and always removes, the folder); a worker process (``python -m
 toolbox.fmi.worker``) loads the binary into an ordinary in-process
@@ -56,7 +56,7 @@ import numpy as np
 
 from toolbox.errors import ConfigurationError, FmuError, SimulationTerminated
 from toolbox.fmi.archive import extract_fmu
-from toolbox.fmi.block import _FmuBase, _log_categories
+from toolbox.fmi.block import FmuBlock, _log_categories
 from toolbox.fmi.description import interface as describe
 
 __all__ = ["IsolatedFmuBlock", "Layout", "encode", "decode", "put_message", "get_message"]
@@ -172,12 +172,13 @@ def _cleanup(folder, state):
     shutil.rmtree(folder, ignore_errors=True)
 
 
-class IsolatedFmuBlock(_FmuBase):
-    """An :class:`~toolbox.fmi.FmuBlock` running in a worker process.
+class IsolatedFmuBlock(FmuBlock):
+    """An :class:`~toolbox.fmi.FmuBlock` running in a worker process: what
+    ``FmuBlock(path, ..., isolate=True)`` makes.
 
-    Takes the arguments of ``FmuBlock`` (without ``isolate``) and
-    ``timeout`` (s, the longest any call into the worker may take; None
-    waits for ever, and Ctrl-C still interrupts).
+    Takes the arguments of ``FmuBlock`` and ``timeout`` (s, the longest any
+    call into the worker may take; None waits for ever, and Ctrl-C still
+    interrupts).
     """
 
     def __init__(self, path, name: str | None = None, params: Mapping[str, Any] | None = None,
@@ -186,7 +187,11 @@ class IsolatedFmuBlock(_FmuBase):
                  sample_period: float | None = None, timeout: float | None = None,
                  log_categories=None, feedthrough=None, rtol: float | None = None,
                  atol: float | None = None, max_step: float | None = None,
-                 recording: str = "toolbox", input_derivatives: bool = False):
+                 recording: str = "toolbox", input_derivatives: bool = False,
+                 isolate: bool = True):
+        if not isolate:
+            raise ConfigurationError("IsolatedFmuBlock runs the FMU in a worker process: make "
+                                     "FmuBlock(...) for one in this process")
         if timeout is not None and not (isinstance(timeout, (int, float)) and
                                         math.isfinite(timeout) and timeout > 0):
             raise ConfigurationError(f"timeout {timeout!r} must be a positive number of seconds")

@@ -27,9 +27,9 @@ class NativeHooks:
         (``euler``, ``rk4``) and no discrete inputs (they are set in event
         mode); float, integer and boolean ports (scalars or vectors) of
         every FMI type but UInt64 (whose values a double does not hold)."""
-        from toolbox.fmi.block import FmuBlock  # a subclass may change what the C calls
+        from toolbox.fmi.block import InProcessFmuBlock  # a subclass may change the C calls
 
-        if type(self) is not FmuBlock or self._adapter is None or self.recording != "toolbox" \
+        if type(self) is not InProcessFmuBlock or self._adapter is None or self.recording != "toolbox" \
                 or self.input_derivatives:
             return False
         if self.interface == "me" and (self.solver not in ("euler", "rk4") or self._me_discrete):

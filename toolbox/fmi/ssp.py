@@ -405,9 +405,9 @@ def to_ssp(diagram: Diagram, path, *, start_time: float = 0.0,
     import zipfile
 
     from toolbox.files import atomic_write
-    from toolbox.fmi.block import _FmuBase
+    from toolbox.fmi.block import FmuBlock
 
-    others = [n for n, b in diagram.blocks.items() if not isinstance(b, _FmuBase)]
+    others = [n for n, b in diagram.blocks.items() if not isinstance(b, FmuBlock)]
     if others:
         raise FmuError(f"diagram '{diagram.name}' holds blocks that are not FMUs ("
                        f"{', '.join(others)}): an SSP holds FMUs only; export those blocks as "
