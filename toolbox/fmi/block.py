@@ -269,6 +269,14 @@ class FmuBlock(Block):
                 cls = InProcessFmuBlock
         return super().__new__(cls)
 
+    def get(self, name: str):
+        """The current value of any variable, by FMI name (each block of the family says how)."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Free the FMU's instance and remove its extracted folder; a second call does nothing."""
+        raise NotImplementedError
+
     def _describe(self, path, interface_kind, solver, substeps):
         if solver not in SOLVERS:
             raise ConfigurationError(f"solver {solver!r} is not one of {SOLVERS}")
