@@ -22,13 +22,13 @@ import numpy as np
 
 from toolbox.analysis.metrics import percentiles, step_metrics
 from toolbox.analysis.objective import RunRecord, Weights, run_terms
-from toolbox.errors import NonFiniteSignalError, SimulationError
+from toolbox.errors import SimulationError
 from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controller, port_units
 from toolbox.progress import pace
 from toolbox.report import figure, output_folder, save, write_json
 
-__all__ = ["LoopRun", "run_loop", "loop_step_study", "loop_compare_study", "loop_montecarlo_study", "draw",
-           "loop_margins", "loop_margins_study", "loop_tune"]
+__all__ = ["LoopRun", "run_loop", "loop_step_study", "loop_compare_study",
+           "loop_montecarlo_study", "draw", "loop_margins", "loop_margins_study", "loop_tune"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,7 @@ class LoopRun:
 
     @property
     def diverged(self) -> bool:
+        """Whether any controlled output diverged (or the run stopped)."""
         return any(m["diverged"] for m in self.figures.values())
 
     def summary(self) -> dict:
@@ -452,7 +453,7 @@ def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
                 plant.set_param(k, v)
             try:
                 res = m.run(_stop(loop), record=record)
-            except NonFiniteSignalError:
+            except SimulationError:       # diverged: flown again as run_loop reports it
                 runs.append(run_loop(loop, controller, p))
                 continue
             runs.append(_response(loop, controller, p, res, "finished", outputs, commands,

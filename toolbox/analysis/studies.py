@@ -27,7 +27,8 @@ from toolbox.report import output_folder, save, subplots, write_summary
 
 __all__ = ["Case", "CaseFigures", "CaseResult", "CompareResult", "CONTROLLERS", "AXES",
            "Variant", "VARIANTS", "OUTCOMES", "outcome", "make_controller", "run_case",
-           "case_loop", "step_study", "compare_cases", "select_cases", "compare_study", "tuned_gains"]
+           "case_loop", "step_study", "compare_cases", "select_cases", "compare_study",
+           "tuned_gains"]
 
 AXES = ("x", "y", "z", "yaw", "xyz")
 
