@@ -547,6 +547,49 @@ abs_tol = 1e-6
     assert "FAIL" in out and "largest deviation" in out
 
 
+@pytest.mark.slow
+def test_a_quadrotor_loop_file_test_measures_the_models_own_figures(tmp_path):
+    """A requirement test that names studies/loops/quadrotor.toml and one of
+    the model's own controllers measures its peak tilt and time in
+    saturation as a quad-rotor test does: PID in the file's wind variant
+    tilts 0.347 rad (the comparison's published figure), so a 0.3 rad limit
+    fails and 0.4 rad passes; a generic controller's loop file still refuses
+    the tilt requirement."""
+    from pathlib import Path
+
+    from toolbox.errors import ToolboxError
+
+    studies = Path(__file__).parents[1] / "studies" / "loops"
+    pinned = json.loads((Path(__file__).parent / "analysis" / "published.json").read_text())
+    tilt = pinned["compare"]["pid xyz wind"]["common"]["peak_tilt_rad"]
+    spec = tmp_path / "q.toml"
+    text = f"""[[test]]
+name = "pid in wind"
+loop = "{studies / 'quadrotor.toml'}"
+controller = "pid"
+variant = "wind"
+[test.require]
+peak_tilt_max_rad = LIMIT
+saturation_max_s = 0.0
+"""
+    results = {}
+    for limit in (0.3, 0.4):
+        spec.write_text(text.replace("LIMIT", str(limit)))
+        (results[limit],) = testing.run_spec(spec, workers=1)
+    tilt_0_3 = next(v for v in results[0.3]["verdicts"] if v.requirement == "peak_tilt_max_rad")
+    assert tilt_0_3.measured == pytest.approx(tilt, rel=1e-9) and not tilt_0_3.passed
+    assert results[0.4]["error"] is None and all(v.passed for v in results[0.4]["verdicts"])
+    spec.write_text(f"""[[test]]
+name = "pi"
+loop = "{studies / 'dcmotor.toml'}"
+controller = "pi"
+[test.require]
+peak_tilt_max_rad = 1.0
+""")
+    with pytest.raises(ToolboxError, match="applies to quad-rotor loops only"):
+        testing.load_spec(spec)
+
+
 STIFF = """
 [[test]]
 name = "stiff motor"

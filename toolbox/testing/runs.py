@@ -66,9 +66,11 @@ def _loopfile_step(name, loop, controller, variant):
         raise ConfigurationError(f"{loop}: no variant '{variant}'; it has nominal"
                                  + "".join(f", {n}" for n in names))
     r = run_loop(lp, controller, None if variant == "nominal" else names.index(variant))
-    sat = sum(r.saturation_s.values()) if r.saturation_s else 0.0
+    # a built-in model's own figures where it has them (the quad-rotor's), else the limits'
+    sat = r.common.get("time_in_saturation_s", sum(r.saturation_s.values()))
     resp = StepResponse(name, "loopfile", r.time, r.y, dict(r.start), dict(r.targets),
-                        r.figures, saturation_s=sat)
+                        r.figures, peak_tilt_rad=r.common.get("peak_tilt_rad"),
+                        saturation_s=sat)
     if r.diverged:
         resp.status = "diverged"
     return resp

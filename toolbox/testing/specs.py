@@ -120,8 +120,9 @@ def load_spec(path, *, baselines_anywhere: bool = False) -> list[TestSpec]:
                                      config.show(name))
         seen.add(name)
         req = args.pop("require")
+        model_figures = False
         if kind == "loopfile":
-            from toolbox.loops import load_loop
+            from toolbox.loops import load_loop, loop_kind, own_controller
 
             f = (p.parent / args["loop"]).resolve()
             if not f.is_file():
@@ -134,6 +135,8 @@ def load_spec(path, *, baselines_anywhere: bool = False) -> list[TestSpec]:
                                          f"{f.name}: one of " + ", ".join(lp.controllers),
                                          config.show(args["controller"]))
             args["loop"] = str(f)
+            model_figures = own_controller(lp, args["controller"]) and \
+                getattr(loop_kind(lp), "figures", None) is not None
         elif kind == "loop":
             args["controller"] = _choice_or_fmu(p, where, "controller", args["controller"],
                                                 CONTROLLERS)
@@ -165,7 +168,8 @@ def load_spec(path, *, baselines_anywhere: bool = False) -> list[TestSpec]:
                                              f"of {args['step']:g} s", f"{args['duration']:g}")
         for key in req:
             try:
-                _applicable(key, kind, args.get("axis", ""), where=where)
+                _applicable(key, kind, args.get("axis", ""), where=where,
+                            model_figures=model_figures)
             except ConfigurationError as exc:
                 raise config.ConfigError(p, f"{where}.require.{key}",
                                          problem=str(exc).split(": ", 1)[1]) from None

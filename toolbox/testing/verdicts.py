@@ -132,7 +132,8 @@ def check(resp: StepResponse, requirements: Mapping[str, float]) -> list[Verdict
     or infinite is a failure: nothing was measured to hold)."""
     out = []
     for key, limit in requirements.items():
-        _applicable(key, resp.kind, resp.axis, where="check()")
+        _applicable(key, resp.kind, resp.axis, where="check()",
+                    model_figures=resp.peak_tilt_rad is not None)
         value, where = resp.measured(key)
         ok = (value >= limit) if key in _LOWER else (value <= limit)
         out.append(Verdict(key, float(limit), value, where, bool(ok and math.isfinite(value))))
@@ -158,9 +159,12 @@ def assert_step(resp: StepResponse, **requirements: float) -> list[Verdict]:
     return verdicts
 
 
-def _applicable(key, kind, axis, *, where):
+def _applicable(key, kind, axis, *, where, model_figures: bool = False):
+    """Refuse a requirement the test cannot measure. ``model_figures``: a loop
+    file's test of a built-in model's own controller, whose run has the
+    model's figures (the quad-rotor's peak tilt and time in saturation)."""
     scope = REQUIREMENTS[key][2]
-    if kind == "loopfile" and key == "saturation_max_s":
+    if kind == "loopfile" and (key == "saturation_max_s" or scope == "loop" and model_figures):
         return
     if scope == "loop" and kind != "loop":
         raise ConfigurationError(f"{where}: '{key}' applies to quad-rotor loops only")
