@@ -143,6 +143,37 @@ def test_a_quadrotor_monte_carlo_sample_is_the_plain_run_on_its_vehicle(tmp_path
                 assert float(row[f"{o}.{m}"]) == pytest.approx(r.figures[o][m], rel=1e-12)
 
 
+@pytest.mark.slow
+def test_tuning_a_quadrotor_loop_files_own_controller_and_using_its_table(tmp_path):
+    """`toolbox tune --loop` on the model's own PID: its design parameters
+    (those studies/tune.toml bounds) searched on the file's runs and
+    objective; the objective does not rise, the gain file holds the tuned
+    values, and the table it writes, pasted into the loop file, gives the
+    objective the tuner reported."""
+    from toolbox.analysis.loop_studies import loop_cost
+    from toolbox.control import controller_kind
+
+    text = QUAD_LOOP.read_text()
+    loop_file = tmp_path / "q.toml"
+    loop_file.write_text(text[:text.index("[[variants]]")] + '[[variants]]\nname = "wind"\n')
+    assert main(["--quiet", "tune", "--loop", str(loop_file), "--controller", "pid",
+                 "--max-evaluations", "4", "--out", str(tmp_path / "t")]) == 0
+    s = json.loads((tmp_path / "t" / "summary.json").read_text())
+    assert s["evaluations"] == 4 and s["objective_after"] <= s["objective_before"]
+    values = controller_kind("pid").design_values(s["gain_file"])
+    for name, p in s["parameters"].items():
+        assert p["lower"] <= p["after"] <= p["upper"]
+        assert values[name] == pytest.approx(p["after"], rel=1e-12)
+    tuned = (tmp_path / "t" / "pid_tuned.toml").read_text()
+    start = text.index("[controllers.pid]")
+    end = text.index("[controllers.lqr]")
+    mine = tmp_path / "tuned.toml"
+    mine.write_text(loop_file.read_text().replace(text[start:end], tuned + "\n"))
+    loop = load_loop(mine)
+    runs = [run_loop(loop, "pid", v) for v in (None, 0)]
+    assert loop_cost(runs, loop.objective) == pytest.approx(s["objective_after"], rel=1e-9)
+
+
 THREE_FILES = {
     "spring_mass.py": '''
 from toolbox.core.casadi_model import ModelBuilder

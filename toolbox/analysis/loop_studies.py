@@ -898,7 +898,9 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
     too) in the log of its positive gains, from the file's values, between
     1/100 and 100 times them. Writes ``summary.json``, ``history.csv`` and
     ``<controller>_tuned.toml`` (the controller's table, to paste into the
-    loop file). ``progress(text)`` is called once per evaluation."""
+    loop file). A built-in model's own controller is tuned by its design
+    parameters instead (:func:`_own_tune`). ``progress(text)`` is called
+    once per evaluation."""
     import copy
 
     from toolbox.analysis.search import minimise
@@ -909,9 +911,10 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
 
         raise ToolboxError(f"{loop.path}: no controller '{controller}'; the file has "
                            + ", ".join(loop.controllers))
-    _generic(loop, controller, "tuning", "toolbox tune --controller")
     if max_evaluations is None:
         max_evaluations = loop.objective.get("max_evaluations", 60)
+    if own_controller(loop, controller):
+        return _own_tune(loop, loop_file, controller, out, int(max_evaluations), progress)
     base = loop.controllers[controller]
     keys = _tunable(base)
     from toolbox.control.kinds import KINDS
@@ -1002,6 +1005,92 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
     with output_folder(out) as folder:
         (folder / "history.csv").write_text("\n".join(lines) + "\n")
         (folder / f"{controller}_tuned.toml").write_text("\n".join(toml) + "\n")
+        write_json(folder / "summary.json", summary)
+    return summary
+
+
+def _own_tune(loop: Loop, loop_file, controller: str, out, budget: int, progress) -> dict:
+    """A built-in model's own controller tuned on the loop file's runs (nominal
+    and every variant) and ``[objective]``: the design parameters that
+    ``studies/tune.toml`` names for its kind, searched in their logarithms
+    within that file's bounds, from its gain file's values. Writes the tuned
+    gain file ``<controller>_gains.toml``, ``<controller>_tuned.toml`` (the
+    table naming it, to paste into the loop file), ``history.csv`` and
+    ``summary.json``."""
+    import copy
+
+    from toolbox.analysis.search import minimise
+    from toolbox.analysis.tuning import load_objective, start_values
+    from toolbox.errors import ToolboxError
+
+    c = loop.controllers[controller]
+    model = loop_kind(loop)
+    if c["kind"] not in model.controller_kinds():
+        raise ToolboxError(f"{loop.path}: controller '{controller}' is an FMU: it has no "
+                           "design parameters to tune")
+    kind = model.controller_kinds()[c["kind"]]
+    gains = c.get("gains") or kind.default_gains
+    objective = load_objective()
+    bounds = objective.bounds(c["kind"])
+    names = [b[0] for b in bounds]
+    start = start_values(c["kind"], names, gains)
+    for name, lo_b, hi_b in bounds:
+        if not lo_b <= start[name] <= hi_b:
+            raise ToolboxError(f"{loop.path}: controller '{controller}': the start of '{name}' "
+                               f"({start[name]:g}, from its gain file) is outside its bounds "
+                               f"[{lo_b:g}, {hi_b:g}] in '{objective.path}'")
+    lo, hi = np.log([b[1] for b in bounds]), np.log([b[2] for b in bounds])
+    x0 = np.log([start[n] for n in names])
+
+    def design(x) -> dict:
+        return {n: float(math.exp(v)) for n, v in zip(names, x)}
+
+    def f(x):
+        trial = copy.copy(loop)
+        trial.controllers = {**loop.controllers,
+                             controller: {**c, "design": tuple(sorted(design(x).items()))}}
+        try:
+            runs = [run_loop(trial, controller, v) for v in [None, *range(len(loop.variants))]]
+        except ToolboxError:              # a design that cannot be made (an LQR weight)
+            return 1e6, None
+        return loop_cost(runs, loop.objective), None
+
+    started = time.perf_counter()
+
+    def report(ev, best):
+        if progress:
+            progress(f"{controller} {ev.number}/{budget} J {ev.objective:.4g} best "
+                     f"{best.objective:.4g} " + pace(ev.number, budget,
+                                                    time.perf_counter() - started, "evaluation"))
+
+    found = minimise(f, x0, lo, hi, budget=budget, report=report,
+                     steps=float(loop.objective.get("initial_step", 0.3)))
+    J0, best = found.first.objective, found.best
+    tuned = design(best.x)
+    out = Path(out)
+    gain_file = out / f"{controller}_gains.toml"
+    summary = {"loop_file": str(loop_file), "controller": controller, "kind": c["kind"],
+               "objective": {**OBJECTIVE, **{k: v for k, v in loop.objective.items()
+                                             if k in OBJECTIVE}},
+               "objective_before": J0, "objective_after": best.objective,
+               "evaluations": len(found.evaluations), "bounds_file": objective.path,
+               "gain_file": str(gain_file.resolve()),
+               "parameters": {n: {"before": start[n], "after": tuned[n], "lower": b_lo,
+                                  "upper": b_hi} for n, b_lo, b_hi in bounds},
+               "message": found.message}
+    lines = [",".join(["evaluation", "J", *names])]
+    lines += [",".join([str(ev.number), repr(ev.objective), *(repr(v) for v in
+                                                              design(ev.x).values())])
+              for ev in found.evaluations]
+    header = [f"# {controller} ({c['kind']}) tuned by toolbox tune --loop on "
+              f"{Path(loop_file).name}: objective {J0:.6g} -> {best.objective:.6g} in "
+              f"{len(found.evaluations)} evaluations"]
+    table = [*header, f"[controllers.{controller}]", f"kind = {_toml(c['kind'])}",
+             f"gains = {_toml(str(gain_file.resolve()))}"]
+    with output_folder(out) as folder:
+        kind.write_gains(folder / gain_file.name, gains, tuned, header)
+        (folder / "history.csv").write_text("\n".join(lines) + "\n")
+        (folder / f"{controller}_tuned.toml").write_text("\n".join(table) + "\n")
         write_json(folder / "summary.json", summary)
     return summary
 
