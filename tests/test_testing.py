@@ -563,29 +563,21 @@ def test_a_quadrotor_loop_file_test_measures_the_models_own_figures(tmp_path):
     pinned = json.loads((Path(__file__).parent / "analysis" / "published.json").read_text())
     tilt = pinned["compare"]["pid xyz wind"]["common"]["peak_tilt_rad"]
     spec = tmp_path / "q.toml"
-    text = f"""[[test]]
-name = "pid in wind"
-loop = "{studies / 'quadrotor.toml'}"
-controller = "pid"
-variant = "wind"
-[test.require]
-peak_tilt_max_rad = LIMIT
-saturation_max_s = 0.0
-"""
+
+    def loop_test(loop, controller, variant, **require):
+        lines = ["[[test]]", f'name = "{controller} {variant}"', f'loop = "{loop}"',
+                 f'controller = "{controller}"', f'variant = "{variant}"', "[test.require]"]
+        spec.write_text("\n".join(lines + [f"{k} = {v}" for k, v in require.items()]) + "\n")
+
     results = {}
     for limit in (0.3, 0.4):
-        spec.write_text(text.replace("LIMIT", str(limit)))
+        loop_test(studies / "quadrotor.toml", "pid", "wind", peak_tilt_max_rad=limit,
+                  saturation_max_s=0.0)
         (results[limit],) = testing.run_spec(spec, workers=1)
     tilt_0_3 = next(v for v in results[0.3]["verdicts"] if v.requirement == "peak_tilt_max_rad")
     assert tilt_0_3.measured == pytest.approx(tilt, rel=1e-9) and not tilt_0_3.passed
     assert results[0.4]["error"] is None and all(v.passed for v in results[0.4]["verdicts"])
-    spec.write_text(f"""[[test]]
-name = "pi"
-loop = "{studies / 'dcmotor.toml'}"
-controller = "pi"
-[test.require]
-peak_tilt_max_rad = 1.0
-""")
+    loop_test(studies / "dcmotor.toml", "pi", "nominal", peak_tilt_max_rad=1.0)
     with pytest.raises(ToolboxError, match="applies to quad-rotor loops only"):
         testing.load_spec(spec)
 
