@@ -951,7 +951,6 @@ def model_case(kind, controller: str, steps: dict, *, duration: float, step: flo
     named by the stem of ``controller``."""
     table = {"kind": controller, "gains": gains, "design": tuple(design)}
     pl = {"builtin": kind.name, "parameter_file": "", "fmu": None, "model": None,
-          "inputs": list(kind.inputs), "outputs": list(steps), "step": step,
           "run_as": plant, "seed": seed}
     return Loop(name, name, pl, list(kind.inputs), list(steps), step, {}, {},
                 {Path(controller).stem: table}, [float(v) for v in steps.values()],

@@ -12,6 +12,7 @@ input (the time the command spent at a limit).
 """
 from __future__ import annotations
 
+import copy
 import math
 import os
 import time
@@ -879,8 +880,7 @@ def loop_cost(runs: list[LoopRun], objective: dict | None = None) -> float:
     second of settling time (the run's length when it never settles),
     ``saturation_weight`` per second an input spent at its limit, and
     ``failure_penalty`` per output that diverged or never reached 90 %."""
-    w = {**OBJECTIVE, **{k: v for k, v in (objective or {}).items() if k in OBJECTIVE}}
-    weights = Weights(**w)
+    weights = Weights(**_weights(objective))
     J = 0.0
     for r in runs:
         duration = float(r.time[-1] - r.time[0])
@@ -888,6 +888,45 @@ def loop_cost(runs: list[LoopRun], objective: dict | None = None) -> float:
         J += run_terms(RunRecord(r.figures, spans, r.status, duration, r.saturation_s),
                        weights)["cost"]
     return J
+
+
+def _weights(objective: dict | None) -> dict:
+    """A loop file's ``[objective]`` weights, :data:`OBJECTIVE` where it gives none."""
+    return {**OBJECTIVE, **{k: v for k, v in (objective or {}).items() if k in OBJECTIVE}}
+
+
+def _trial_cost(loop: Loop, controller: str, table: dict):
+    """``(J, None)``: :func:`loop_cost` of the loop with ``controller``'s
+    table replaced, over the nominal plant and every variant (the tuners'
+    objective); 1e6 for a table that cannot be built (an LQR design that
+    fails, a fuzzy term moved out of its order)."""
+    trial = copy.copy(loop)
+    trial.controllers = {**loop.controllers, controller: table}
+    try:
+        runs = [run_loop(trial, controller, v) for v in [None, *range(len(loop.variants))]]
+    except Exception:
+        return 1e6, None
+    return loop_cost(runs, loop.objective), None
+
+
+def _reporter(controller: str, budget: int, progress):
+    """The tuners' progress line after each evaluation (nothing without ``progress``)."""
+    started = time.perf_counter()
+
+    def report(ev, best):
+        if progress:
+            progress(f"{controller} {ev.number}/{budget} J {ev.objective:.4g} best "
+                     f"{best.objective:.4g} " + pace(ev.number, budget,
+                                                    time.perf_counter() - started, "evaluation"))
+    return report
+
+
+def _history_csv(names: list, found, values) -> str:
+    """``history.csv``: every evaluation's number, objective and ``values(x)``."""
+    lines = [",".join(["evaluation", "J", *names])]
+    lines += [",".join([str(ev.number), repr(ev.objective), *map(repr, values(ev.x))])
+              for ev in found.evaluations]
+    return "\n".join(lines) + "\n"
 
 
 def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = None,
@@ -901,8 +940,6 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
     loop file). A built-in model's own controller is tuned by its design
     parameters instead (:func:`_own_tune`). ``progress(text)`` is called
     once per evaluation."""
-    import copy
-
     from toolbox.analysis.search import minimise
 
     loop = load_loop(loop_file)
@@ -961,49 +998,30 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
                 terms[name][i] = p
         return c
 
-    started = time.perf_counter()
-
-    def f(x):
-        trial = copy.copy(loop)
-        trial.controllers = {**loop.controllers, controller: table_of(x)}
-        try:
-            runs = [run_loop(trial, controller, v) for v in [None, *range(len(loop.variants))]]
-            return loop_cost(runs, loop.objective), None
-        except Exception:                 # a gain set that cannot be designed (LQR), a term
-            return 1e6, None              # moved out of its order
-
-    def report(ev, best):
-        if progress:
-            progress(f"{controller} {ev.number}/{max_evaluations} J {ev.objective:.4g} best "
-                     f"{best.objective:.4g} " + pace(ev.number, max_evaluations,
-                                                    time.perf_counter() - started, "evaluation"))
-
     # the first simplex: initial_step in the log of every gain (a factor 1.35 by default),
     # a twentieth of its variable's range for every term parameter
     steps = [float(loop.objective.get("initial_step", 0.3))] * ng + [0.05] * len(shifts)
-    found = minimise(f, x0, lo, hi, budget=int(max_evaluations), steps=steps, report=report)
+    found = minimise(lambda x: _trial_cost(loop, controller, table_of(x)), x0, lo, hi,
+                     budget=int(max_evaluations), steps=steps,
+                     report=_reporter(controller, int(max_evaluations), progress))
     J0, best_J, best_x = found.first.objective, found.best.objective, found.best.x
-    history = [(ev.objective, values(ev.x)) for ev in found.evaluations]
     tuned = table_of(best_x)
     names = [f"{k}[{i}]" if i >= 0 else k for k, i in keys] + \
         [f"terms.{n}[{i}]" for n, i, _, _ in shifts]
     summary = {"loop_file": str(loop_file), "controller": controller,
-               "objective": {**OBJECTIVE, **{k: v for k, v in loop.objective.items()
-                                             if k in OBJECTIVE}},
+               "objective": _weights(loop.objective),
                "objective_before": J0, "objective_after": best_J,
-               "evaluations": len(history),
+               "evaluations": len(found.evaluations),
                "parameters": {n: {"before": a, "after": b}
                               for n, a, b in zip(names, values(x0), values(best_x))},
                "message": found.message}
-    lines = [",".join(["evaluation", "J", *names])]
-    lines += [",".join([str(k), repr(J), *map(repr, v)]) for k, (J, v) in enumerate(history)]
     toml = [f"# {controller} tuned by toolbox tune --loop on {Path(loop_file).name}: objective "
-            f"{J0:.6g} -> {best_J:.6g} in {len(history)} evaluations",
+            f"{J0:.6g} -> {best_J:.6g} in {len(found.evaluations)} evaluations",
             f"[controllers.{controller}]"]
     for k, v in tuned.items():
         toml.append(f"{k} = {_toml(v)}")
     with output_folder(out) as folder:
-        (folder / "history.csv").write_text("\n".join(lines) + "\n")
+        (folder / "history.csv").write_text(_history_csv(names, found, values))
         (folder / f"{controller}_tuned.toml").write_text("\n".join(toml) + "\n")
         write_json(folder / "summary.json", summary)
     return summary
@@ -1017,10 +1035,8 @@ def _own_tune(loop: Loop, loop_file, controller: str, out, budget: int, progress
     gain file ``<controller>_gains.toml``, ``<controller>_tuned.toml`` (the
     table naming it, to paste into the loop file), ``history.csv`` and
     ``summary.json``."""
-    import copy
-
     from toolbox.analysis.search import minimise
-    from toolbox.analysis.tuning import load_objective, start_values
+    from toolbox.analysis.tuning import design_box, load_objective
     from toolbox.errors import ToolboxError
 
     c = loop.controllers[controller]
@@ -1031,57 +1047,28 @@ def _own_tune(loop: Loop, loop_file, controller: str, out, budget: int, progress
     kind = model.controller_kinds()[c["kind"]]
     gains = c.get("gains") or kind.default_gains
     objective = load_objective()
-    bounds = objective.bounds(c["kind"])
+    bounds, start, x0, lo, hi = design_box(c["kind"], objective, gains)
     names = [b[0] for b in bounds]
-    start = start_values(c["kind"], names, gains)
-    for name, lo_b, hi_b in bounds:
-        if not lo_b <= start[name] <= hi_b:
-            raise ToolboxError(f"{loop.path}: controller '{controller}': the start of '{name}' "
-                               f"({start[name]:g}, from its gain file) is outside its bounds "
-                               f"[{lo_b:g}, {hi_b:g}] in '{objective.path}'")
-    lo, hi = np.log([b[1] for b in bounds]), np.log([b[2] for b in bounds])
-    x0 = np.log([start[n] for n in names])
 
     def design(x) -> dict:
         return {n: float(math.exp(v)) for n, v in zip(names, x)}
 
-    def f(x):
-        trial = copy.copy(loop)
-        trial.controllers = {**loop.controllers,
-                             controller: {**c, "design": tuple(sorted(design(x).items()))}}
-        try:
-            runs = [run_loop(trial, controller, v) for v in [None, *range(len(loop.variants))]]
-        except ToolboxError:              # a design that cannot be made (an LQR weight)
-            return 1e6, None
-        return loop_cost(runs, loop.objective), None
-
-    started = time.perf_counter()
-
-    def report(ev, best):
-        if progress:
-            progress(f"{controller} {ev.number}/{budget} J {ev.objective:.4g} best "
-                     f"{best.objective:.4g} " + pace(ev.number, budget,
-                                                    time.perf_counter() - started, "evaluation"))
-
-    found = minimise(f, x0, lo, hi, budget=budget, report=report,
-                     steps=float(loop.objective.get("initial_step", 0.3)))
+    found = minimise(lambda x: _trial_cost(loop, controller, {**c, "design": tuple(sorted(
+        design(x).items()))}), x0, lo, hi, budget=budget,
+        steps=float(loop.objective.get("initial_step", 0.3)),
+        report=_reporter(controller, budget, progress))
     J0, best = found.first.objective, found.best
     tuned = design(best.x)
     out = Path(out)
     gain_file = out / f"{controller}_gains.toml"
     summary = {"loop_file": str(loop_file), "controller": controller, "kind": c["kind"],
-               "objective": {**OBJECTIVE, **{k: v for k, v in loop.objective.items()
-                                             if k in OBJECTIVE}},
+               "objective": _weights(loop.objective),
                "objective_before": J0, "objective_after": best.objective,
                "evaluations": len(found.evaluations), "bounds_file": objective.path,
                "gain_file": str(gain_file.resolve()),
                "parameters": {n: {"before": start[n], "after": tuned[n], "lower": b_lo,
                                   "upper": b_hi} for n, b_lo, b_hi in bounds},
                "message": found.message}
-    lines = [",".join(["evaluation", "J", *names])]
-    lines += [",".join([str(ev.number), repr(ev.objective), *(repr(v) for v in
-                                                              design(ev.x).values())])
-              for ev in found.evaluations]
     header = [f"# {controller} ({c['kind']}) tuned by toolbox tune --loop on "
               f"{Path(loop_file).name}: objective {J0:.6g} -> {best.objective:.6g} in "
               f"{len(found.evaluations)} evaluations"]
@@ -1089,7 +1076,8 @@ def _own_tune(loop: Loop, loop_file, controller: str, out, budget: int, progress
              f"gains = {_toml(str(gain_file.resolve()))}"]
     with output_folder(out) as folder:
         kind.write_gains(folder / gain_file.name, gains, tuned, header)
-        (folder / "history.csv").write_text("\n".join(lines) + "\n")
+        (folder / "history.csv").write_text(_history_csv(names, found,
+                                                         lambda x: design(x).values()))
         (folder / f"{controller}_tuned.toml").write_text("\n".join(table) + "\n")
         write_json(folder / "summary.json", summary)
     return summary

@@ -72,8 +72,9 @@ def run_terms(run: RunRecord, w: Weights) -> dict:
     bad = [o for o, f in run.figures.items() if f["diverged"] or not f["reached"]]
     good = [o for o in run.figures if o not in bad]
     itae = sum(run.figures[o]["itae"] / abs(run.spans[o]) for o in good)
-    settling = sum(f["settling_to_target_s"] if math.isfinite(f["settling_to_target_s"])
-                   else run.duration for o, f in run.figures.items() if o in good)
+    settling = sum(run.figures[o]["settling_to_target_s"]
+                   if math.isfinite(run.figures[o]["settling_to_target_s"]) else run.duration
+                   for o in good)
     excess = sum(max(0.0, run.figures[o]["overshoot_of_target_percent"] - w.overshoot_limit)
                  for o in good)
     worst = {"overshoot_of_target_percent": max(

@@ -39,7 +39,8 @@ from toolbox.files import atomic_write
 from toolbox.progress import pace
 from toolbox.report import output_folder, save, subplots, write_summary
 
-__all__ = ["Objective", "load_objective", "default_objective", "start_values", "run_cost",
+__all__ = ["Objective", "load_objective", "default_objective", "start_values", "design_box",
+           "run_cost",
            "margin_cost", "plant_margins", "evaluate", "tune"]
 
 
@@ -151,6 +152,22 @@ def start_values(controller: str, names, gains: str = "") -> dict:
     return {n: float(values[n]) for n in names}
 
 
+def design_box(controller: str, objective: Objective, gains: str = ""):
+    """``(bounds, start, x0, lo, hi)``: the design parameters the objective
+    bounds for ``controller`` (``(name, lower, upper)``), their values in the
+    gain file (the start; one outside its bounds is an error), and the start
+    and the bounds in the logarithms the search moves in."""
+    bounds = objective.bounds(controller)
+    start = start_values(controller, [b[0] for b in bounds], gains)
+    for name, lo, hi in bounds:
+        if not lo <= start[name] <= hi:
+            raise ToolboxError(f"the start of '{name}' ({start[name]:g}, from the gain file) "
+                               f"is outside its bounds [{lo:g}, {hi:g}] in '{objective.path}': "
+                               "widen them")
+    return (bounds, start, np.log([start[b[0]] for b in bounds]), np.log([b[1] for b in bounds]),
+            np.log([b[2] for b in bounds]))
+
+
 def run_cost(result, objective: Objective) -> dict:
     """The terms of the objective for one run's :class:`CaseResult`
     (:func:`toolbox.analysis.objective.run_terms`, the loop files' too)."""
@@ -248,18 +265,9 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
                            f"{', '.join(CONTROLLERS)}")
     if not isinstance(objective, Objective):
         objective = load_objective(objective)
-    bounds = objective.bounds(controller)
+    bounds, start, x0, lo, hi = design_box(controller, objective, gains)
     names = [b[0] for b in bounds]
-    start = start_values(controller, names, gains)
-    for name, lo, hi in bounds:
-        if not lo <= start[name] <= hi:
-            raise ToolboxError(f"the start of '{name}' ({start[name]:g}, from the gain file) "
-                               f"is outside its bounds [{lo:g}, {hi:g}] in '{objective.path}': "
-                               "widen them")
     budget = int(max_evaluations or objective.max_evaluations)
-    lo = np.log([b[1] for b in bounds])
-    hi = np.log([b[2] for b in bounds])
-    x0 = np.log([start[n] for n in names])
     wall = time.perf_counter()
     say = progress or (lambda text: None)
 
