@@ -226,6 +226,19 @@ def test_an_operating_point_that_cannot_be_is_one_line(tmp_path, capsys, table, 
     assert says in err and len(err.strip().splitlines()) == 1, err
 
 
+def test_the_trim_of_a_casadi_plant_is_the_analytic_one_and_prints_nothing(tmp_path, capfd):
+    """KINSOL holds the motor at w = 1 rad/s: V = w (b R + K^2) / K, i = b w / K;
+    its internal warning (a step below its tolerance, which the residual
+    check after it covers) is not printed on the terminal."""
+    text = (LOOPS / "dcmotor.toml").read_text() + "\n[operating_point]\noutputs = { w = 1.0 }\n"
+    (tmp_path / "m.toml").write_text(text)
+    op = load_loop(tmp_path / "m.toml").operating()
+    assert op.all_inputs["V"] == pytest.approx((B * R + K ** 2) / K, rel=1e-9)
+    assert op.y["i"] == pytest.approx(B / K, rel=1e-9)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
 @pytest.mark.compile
 @pytest.mark.slow
 def test_an_fmu_plant_rests_at_its_operating_point(tmp_path):

@@ -81,7 +81,8 @@ def trim_model(model, params: dict, *, inputs: dict, outputs: dict, free: list,
                          [float((guess or {}).get(n, 0.0)) for n in free]])
     residual = ca.Function("r", [z], [g])
     sol, how = None, ""
-    for solver, opts in (("kinsol", {"strategy": "linesearch", "abstol": 1e-12}),
+    for solver, opts in (("kinsol", {"strategy": "linesearch", "abstol": 1e-12,
+                                     "disable_internal_warnings": True}),
                          ("newton", {"abstol": 1e-12, "max_iter": 200})):
         try:
             rf = ca.rootfinder("trim", solver, {"x": z, "g": g},
