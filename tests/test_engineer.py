@@ -380,12 +380,13 @@ def test_the_step_monte_carlo_and_test_pages_carry_their_numbers(tmp_path):
                  "--controllers", "p,pi", "--workers", "1", "--out", str(tmp_path / "mc")]) == 0
     dom = _page(tmp_path / "mc")
     s = json.loads((tmp_path / "mc" / "summary.json").read_text())
-    assert "failure rate [%]" in dom and "worst sample" in dom
+    assert "failed [%]" in dom and "worst flights" in dom
     for c, figs in s["controllers"].items():
         assert f"<td>{c}</td><td>{100 * figs['failure_rate']:.1f}</td>" in dom
-    for k, (lo, hi) in s["parameters"].items():
-        assert f"<td>{k}</td><td>{lo:.4g}</td><td>{hi:.4g}</td>" in dom
-    assert dom.count("<img") == 2                    # the distributions and the worst runs
+    for k, d in s["parameters"].items():
+        assert f"<td>{k}</td><td>uniform</td><td>{d['low']:.4g}</td><td>{d['high']:.4g}</td>" \
+            in dom
+    assert dom.count("<img") == 2                    # the box plots and the worst flights
     spec = tmp_path / "spec.toml"
     spec.write_text(f'[[test]]\nname = "pi step"\nloop = "{loop}"\ncontroller = "pi"\n'
                     "require = { overshoot_max_pct = 0.5, settling_max_s = 2.0 }\n")

@@ -254,15 +254,15 @@ def test_the_motor_fmu_and_the_casadi_motor_give_the_same_loops(tmp_path, motor_
 
 @pytest.mark.slow
 def test_a_monte_carlo_over_an_fmu_plant_reproduces_a_hand_run_flight(tmp_path, motor_fmu):
-    from toolbox.analysis.loop_studies import draw, loop_montecarlo_study
+    from toolbox.analysis.montecarlo import draw, montecarlo_study
 
     text = MOTOR_FMU.format(fmu=motor_fmu, interface="cs") + \
         "[montecarlo]\nsamples = 6\nseed = 4\n[montecarlo.parameters]\nJ = [0.008, 0.02]\n"
     loop_file = _loop(tmp_path, text)
-    s = loop_montecarlo_study(loop_file, tmp_path / "mc", controllers=["pi"], workers=2,
-                              progress=False)
+    s = montecarlo_study(loop_file, tmp_path / "mc", controllers=["pi"], workers=2,
+                         progress=False)
     assert s["samples"] == 6 and s["controllers"]["pi"]["failure_rate"] == 0.0
-    rows = (tmp_path / "mc" / "samples.csv").read_text().splitlines()
+    rows = (tmp_path / "mc" / "flights.csv").read_text().splitlines()
     header = rows[0].split(",")
     plants = draw(load_loop(loop_file))
     assert all(0.008 <= p["parameters"]["J"] <= 0.02 for p in plants)
@@ -283,43 +283,44 @@ def test_a_monte_carlo_on_one_loop_gives_the_flights_built_one_by_one(tmp_path, 
     the summary equals the one where every flight is built by run_loop."""
     import json
 
-    from toolbox.analysis import loop_studies
-    from toolbox.analysis.loop_studies import draw, loop_montecarlo_study
+    from toolbox.analysis import montecarlo
+    from toolbox.analysis.montecarlo import draw, montecarlo_study
 
     loop = load_loop(DCMOTOR)
     plants = draw(loop, 12)
-    assert loop_studies._on_one_loop(loop, "lqr", plants) is None
-    assert len(loop_studies._on_one_loop(loop, "pi", plants)) == 12
+    assert montecarlo._on_one_loop(loop, "lqr", plants, 0.02) is None
+    assert len(montecarlo._on_one_loop(loop, "pi", plants, 0.02)) == 12
     runs = {}
     for reuse in (True, False):
         if not reuse:
-            monkeypatch.setattr(loop_studies, "_on_one_loop", lambda *a: None)
-        loop_montecarlo_study(DCMOTOR, tmp_path / str(reuse), samples=12,
-                              controllers=controllers, workers=1, progress=False)
+            monkeypatch.setattr(montecarlo, "_on_one_loop", lambda *a: None)
+        montecarlo_study(DCMOTOR, tmp_path / str(reuse), samples=12,
+                         controllers=controllers, workers=1, progress=False)
         runs[reuse] = json.loads((tmp_path / str(reuse) / "summary.json").read_text())
     a, b = runs[True], runs[False]
     assert a["controllers"].keys() == b["controllers"].keys()
     for c in controllers:
         fa, fb = a["controllers"][c], b["controllers"][c]
         assert fa["failure_rate"] == fb["failure_rate"] and fa["worst"] == fb["worst"]
-        for o, per in fb["percentiles"].items():
-            for m, q in per.items():
-                for k, v in (q or {}).items():
-                    assert fa["percentiles"][o][m][k] == pytest.approx(v, rel=1e-12, abs=1e-15)
+        assert fa["percentiles"].keys() == fb["percentiles"].keys()
+        for m, q in fb["percentiles"].items():
+            for k, v in q.items():
+                assert fa["percentiles"][m][k] == (None if v is None else pytest.approx(
+                    v, rel=1e-12, abs=1e-15))
 
 
 def test_a_run_that_is_not_whole_super_steps_is_flown_as_the_master_flies_it(tmp_path):
     """5.005 s at 1 ms with a controller at 10 ms: not a whole number of the
     fused loop's super-steps, so the samples of one loop are flown by the
     master (as run_loop flies each), with run_loop's figures."""
-    from toolbox.analysis import loop_studies
-    from toolbox.analysis.loop_studies import draw
+    from toolbox.analysis import montecarlo
+    from toolbox.analysis.montecarlo import draw
 
     text = DCMOTOR.read_text().replace("duration = 5.0", "duration = 5.005")
     assert text != DCMOTOR.read_text()
     loop = load_loop(_loop(tmp_path, text))
     plants = draw(loop, 3)
-    got = loop_studies._on_one_loop(loop, "pi", plants)
+    got = montecarlo._on_one_loop(loop, "pi", plants, 0.02)
     for r, p in zip(got, plants):
         ref = run_loop(loop, "pi", p)
         assert len(r.time) == len(ref.time) == 5006

@@ -77,6 +77,22 @@ from toolbox.control.kinds import KINDS  # noqa: E402  (the registry of controll
 from toolbox.control.kinds.common import numbers as _numbers  # noqa: E402
 from toolbox.control.kinds.lqr import lqr_gains  # noqa: E402
 
+
+def _distribution(scales: bool = False) -> config.Table:
+    """A drawn value: ``uniform`` between ``low`` and ``high``, or ``normal``
+    (``mean``, ``std``) clipped to them; with ``scales``, a factor on the
+    named parameters' values."""
+    fields = {"dist": config.Text(("uniform", "normal"), default="uniform"),
+              "low": config.Number(), "high": config.Number(),
+              "mean": config.Number(default=config.OMIT),
+              "std": config.Number(min=0, default=config.OMIT)}
+    if scales:
+        fields["scales"] = config.ListOf(config.Text(nonempty=True), min_len=1,
+                                         default=config.OMIT, doc="parameters multiplied by "
+                                         "the drawn factor")
+    return config.Table(fields)
+
+
 SCHEMA = config.Table({
     "title": config.Text(default=""),
     "plant": config.Table({
@@ -142,7 +158,21 @@ SCHEMA = config.Table({
     "montecarlo": config.Table({
         "samples": config.Number(integer=True, min=1, max=1_000_000, default=100),
         "seed": config.Number(integer=True, min=0, default=1),
-        "parameters": config.Table(rest=config.Raw("[low, high]"), default=dict),
+        "parameters": config.Table(rest=config.Raw("[low, high] or { dist, low, high, mean, "
+                                                   "std, scales }"), default=dict),
+        "disturbance": config.Table({"force": _distribution(), "direction": _distribution()},
+                                    default=None, doc="a steady horizontal force into a "
+                                    "built-in model's disturbance input"),
+        "noise": config.Table(rest=config.Number(min=0), default=dict,
+                              doc="a built-in model's measured outputs: standard deviations"),
+        "failure": config.Table({
+            "settle_band": config.Number("", gt=0, lt=1, default=0.02, doc="not inside this "
+                                         "band of the step by the end: failed"),
+            "overshoot_limit": config.Number("%", min=0, default=5.0, doc="counted beside "
+                                             "the failures"),
+            "above": config.Table(rest=config.Number(), default=dict,
+                                  doc="a figure of the run above its limit: failed"),
+        }, default=dict),
     }, default=dict),
 })
 
@@ -163,7 +193,7 @@ class Loop:
     size: list                         # one per output
     duration: float
     variants: list = field(default_factory=list)
-    montecarlo: dict = field(default_factory=dict)   # samples, seed, parameters: name -> (lo, hi)
+    montecarlo: dict = field(default_factory=dict)   # [montecarlo], checked (_montecarlo)
     objective: dict = field(default_factory=dict)    # the weights of toolbox tune --loop
     operating_point: dict | None = None              # [operating_point], checked
     step_start: float = 0.0                          # s, when the step comes
@@ -291,17 +321,8 @@ def load_loop(path) -> Loop:
                                      "many inputs as outputs)", config.show(c["kind"]))
         ck.check(ctx, key, c)
         data["controllers"][name] = c
-    mc = data["montecarlo"]
-    ranges = {}
-    for name, v in mc["parameters"].items():
-        ok = isinstance(v, list) and len(v) == 2 and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-            for x in v)
-        if not ok or not v[0] <= v[1]:
-            raise config.ConfigError(path, f"montecarlo.parameters.{name}", "[low, high] with "
-                                     "low <= high (drawn uniformly between them)", config.show(v))
-        ranges[name] = (float(v[0]), float(v[1]))
-    mc = {"samples": mc["samples"], "seed": mc["seed"], "parameters": ranges}
+    mc = _montecarlo(path, data["montecarlo"], kind, {**file_values, **pl["parameters"]},
+                     pl["parameter_file"] or "")
     if pl["fmu"] is None:          # a CasADi model's parameters are real numbers
         where = [(f"plant.parameters.{n}", x) for n, x in pl["parameters"].items()]
         where += [(f"variants[{k}].parameters.{n}", x) for k, v in enumerate(data["variants"])
@@ -341,6 +362,57 @@ def load_loop(path) -> Loop:
                 list(pl["outputs"]), pl["step"], {**file_values, **pl["parameters"]}, limits,
                 data["controllers"], size, data["step"]["duration"], variants, mc,
                 data["objective"], op, float(data["step"]["start"]), dict(data["solver"]))
+
+
+def _montecarlo(path, mc: dict, kind, values: dict, parameter_set: str) -> dict:
+    """The ``[montecarlo]`` table, checked: every drawn parameter as a
+    distribution table (``[low, high]`` is uniform), in the file's order."""
+    drawn = {}
+    known = {**kind.nominal(parameter_set), **values} if kind is not None else None
+    for name, v in mc["parameters"].items():
+        key = f"montecarlo.parameters.{name}"
+        if isinstance(v, list):
+            ok = len(v) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                     and math.isfinite(x) for x in v)
+            if not ok:
+                raise config.ConfigError(path, key, "[low, high] (drawn uniformly between "
+                                         "them) or a table { dist, low, high, ... }",
+                                         config.show(v))
+            v = {"dist": "uniform", "low": float(v[0]), "high": float(v[1])}
+        drawn[name] = _checked_draw(path, key, _distribution(scales=True).check(
+            v, str(path), key))
+        for p in drawn[name].get("scales", ()):
+            if known is not None and p not in known:
+                raise config.ConfigError(path, f"{key}.scales", f"parameters of the {kind.name} "
+                                         "model: " + ", ".join(known), config.show(p))
+    mc = {**mc, "parameters": drawn}
+    if mc["disturbance"] is not None:
+        if kind is None or kind.disturbance is None:
+            raise config.ConfigError(path, "montecarlo.disturbance", problem="a steady force "
+                                     "needs a built-in model with a disturbance input "
+                                     "(builtin = \"quadrotor\": F_ext)")
+        mc["disturbance"] = {k: _checked_draw(path, f"montecarlo.disturbance.{k}", d)
+                             for k, d in mc["disturbance"].items()}
+    for sig in mc["noise"]:
+        if kind is None or sig not in kind.measured:
+            raise config.ConfigError(path, f"montecarlo.noise.{sig}", "a measured output of a "
+                                     "built-in model" + (": " + ", ".join(kind.measured)
+                                                         if kind is not None else ""),
+                                     config.show(sig))
+    return mc
+
+
+def _checked_draw(path, key: str, d: dict) -> dict:
+    if not d["low"] <= d["high"]:
+        raise config.ConfigError(path, key, "low <= high", f"low {d['low']:g}, "
+                                 f"high {d['high']:g}")
+    if d["dist"] == "normal" and not {"mean", "std"} <= set(d):
+        raise config.ConfigError(path, key, "mean and std for a normal distribution",
+                                 "no " + " and no ".join(k for k in ("mean", "std")
+                                                         if k not in d))
+    if "scales" in d and d["low"] <= 0:
+        raise config.ConfigError(path, f"{key}.low", "a factor > 0", f"{d['low']:g}")
+    return d
 
 
 def _check_operating(path, op, pl, kind):
@@ -850,6 +922,12 @@ def loop_diagram(loop: Loop, name: str, variant: dict | None = None):
     parameters = dict((variant or {}).get("parameters") or {})
     if own_controller(loop, name):
         return _own_loop(loop, name, variant, parameters)
+    if (variant or {}).get("force") is not None or (variant or {}).get("noise"):
+        raise ToolboxError(f"{loop.path}: controller '{name}' is a generic "
+                           f"{loop.controllers[name]['kind']}: a steady disturbance and sensor "
+                           "noise ([montecarlo.disturbance], [montecarlo.noise]) reach only the "
+                           f"{loop.plant['builtin']} model's own controllers; name those with "
+                           "--controllers")
     registered = (variant or {}).get("variant")
     if registered is not None:           # a model's variant that only changes parameters
         parameters = {**registered.plant_params(loop_kind(loop).nominal(
@@ -897,7 +975,9 @@ def _own_loop(loop: Loop, name: str, variant, parameters):
 
     kind = loop_kind(loop)
     ctrl = _own_block(kind, loop.controllers[name])
-    var = (variant or {}).get("variant") or Variant((variant or {}).get("name", "nominal"), "")
+    v = variant or {}
+    var = v.get("variant") or Variant(v.get("name", "nominal"), "", force=v.get("force"),
+                                      noise=tuple((v.get("noise") or {}).items()))
     model = kind.build(parameter_set=loop.plant["parameter_file"] or "")
     start = _model_start(model)
     targets = {o: start[o] + s for o, s in zip(loop.outputs, loop.size)}
@@ -911,7 +991,8 @@ def _own_loop(loop: Loop, name: str, variant, parameters):
                               parameters={**loop.parameters, **parameters},
                               parameter_set=loop.plant["parameter_file"] or "",
                               plant=loop.plant.get("run_as") or "native",
-                              seed=int(loop.plant.get("seed") or 1))
+                              seed=int(v["seed"] if v.get("seed") is not None
+                                       else loop.plant.get("seed") or 1))
     except BaseException:
         close = getattr(ctrl, "close", None)
         if close:
@@ -1063,7 +1144,8 @@ def model_loop(kind, ctrl, targets: dict, variant, *, name: str, plant: str = "n
     controllers (or an FMU with their ports), with the references
     ``targets`` (``{controlled output: value}``, the others 0) under
     ``variant`` (parameter changes, a disturbance into the model's
-    disturbance input, seeded sensor noise). ``plant``: how to run the model
+    disturbance input: a function of t, or a constant vector, a parameter of
+    a batch of flights; seeded sensor noise). ``plant``: how to run the model
     (:data:`toolbox.plants.PLANTS`, or a plant FMU's path)."""
     from toolbox.core import closed_loop
     from toolbox.core.library import Constant, GaussianNoise, Source
@@ -1104,8 +1186,10 @@ def model_loop(kind, ctrl, targets: dict, variant, *, name: str, plant: str = "n
             raise ToolboxError(f"plant '{plant}' has no input {kind.disturbance}: it cannot "
                                f"take the '{variant.name}' variant")
         size = next(g.size for g in model.inputs if g.name == kind.disturbance)
-        inputs[f"plant.{kind.disturbance}"] = Source("wind", variant.force, shape=(size,),
-                                                     unit="N", symbolic=True)
+        inputs[f"plant.{kind.disturbance}"] = Source(
+            "wind", variant.force, shape=(size,), unit="N", symbolic=True) \
+            if callable(variant.force) else Constant("wind", np.asarray(variant.force, float),
+                                                     unit="N")
     d = closed_loop(name, plant_blk, ctrl, measure=measure,
                     actuate={i: i for i in kind.inputs}, inputs=inputs, sensors=sensors)
     return d, plant_blk

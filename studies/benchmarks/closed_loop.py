@@ -181,16 +181,16 @@ def main() -> None:
                peer=peer_text)
         target(f"3D step, {c}, fused batch of {args.flights} on 2 threads, per core",
                rtf[2] / 2, "x real time", at_least=3000, peer=peer_text)
-    from toolbox.analysis.montecarlo import montecarlo_study
+    from toolbox.analysis.montecarlo import default_study, montecarlo_study
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        r = montecarlo_study(f"{tmp}/mc", controllers=("fuzzy", "pid", "lqr"),
+        r = montecarlo_study(default_study(), f"{tmp}/mc", controllers=("fuzzy", "pid", "lqr"),
                              samples=args.flights, progress=False)
         wall = time.perf_counter() - t0
     print(f"Monte Carlo: {3 * args.flights} flights of {STOP:g} s in {wall:.1f} s wall "
           f"(target <= 30 s for 3,000), failure rates "
-          + ", ".join(f"{c} {100 * f.failure_rate:.1f} %" for c, f in r.controllers.items()))
+          + ", ".join(f"{c} {100 * f['failure_rate']:.1f} %" for c, f in r["controllers"].items()))
     target(f"Monte Carlo study, 3 x {args.flights} flights of {STOP:g} s, wall (3,000: 30 s)",
            wall * 3000 / (3 * args.flights), "s per 3,000 flights", at_most=30, peer=peer_text)
     fmu_plant(args, peer_text)

@@ -26,8 +26,8 @@ from pathlib import Path
 
 from targets import target
 
-from toolbox.analysis import loop_studies
-from toolbox.analysis.loop_studies import draw, loop_montecarlo_study
+from toolbox.analysis import montecarlo
+from toolbox.analysis.montecarlo import draw, montecarlo_study
 from toolbox.fmi.examples import build_standalone
 from toolbox.loops import load_loop
 
@@ -37,24 +37,26 @@ LOOPS = Path(__file__).resolve().parents[1] / "loops"
 def per_flight(loop_file, samples: int, controllers, one_by_one: bool = False) -> float:
     """Wall seconds per flight as a worker of the study flies them (the
     flights and their figures, one chunk of ``samples`` per controller)."""
-    real = loop_studies._on_one_loop
+    real = montecarlo._on_one_loop
     if one_by_one:
-        loop_studies._on_one_loop = lambda *a: None
+        montecarlo._on_one_loop = lambda *a: None
     try:
-        plants = draw(load_loop(loop_file), samples)
+        loop = load_loop(loop_file)
+        flights = draw(loop, samples)
+        band = loop.montecarlo["failure"]["settle_band"]
         t0 = time.perf_counter()
         for c in controllers:
-            loop_studies._mc_chunk((str(loop_file), c, plants))
+            montecarlo._chunk((str(loop_file), c, flights, band))
         return (time.perf_counter() - t0) / (samples * len(controllers))
     finally:
-        loop_studies._on_one_loop = real
+        montecarlo._on_one_loop = real
 
 
 def study_per_flight(loop_file, out, samples: int, controllers) -> float:
     """Wall seconds per flight of the whole study (its files and plots too)."""
     t0 = time.perf_counter()
-    loop_montecarlo_study(loop_file, out, samples=samples, controllers=controllers, workers=1,
-                          progress=False)
+    montecarlo_study(loop_file, out, samples=samples, controllers=controllers, workers=1,
+                     progress=False)
     return (time.perf_counter() - t0) / (samples * len(controllers))
 
 

@@ -1,74 +1,112 @@
 """The Monte Carlo study: draws from the documented distributions, each
-flight's figures equal to the same flight run block by block, failures
-classified, reruns identical, bad study files refused with the key."""
+flight's figures equal to the same flight flown alone without fusion and
+worked out by hand, failures classified, reruns identical, bad study files
+refused with the key."""
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from toolbox.analysis import montecarlo
 from toolbox.analysis.metrics import step_metrics
-from toolbox.analysis.montecarlo import _diagram, draw, load_study, run_chunk
+from toolbox.analysis.montecarlo import default_study, draw, montecarlo_study
 from toolbox.cli import main
 from toolbox.config import ConfigError
 from toolbox.core import Master
-from toolbox.resources import studies_dir
+from toolbox.errors import ToolboxError
+from toolbox.loops import load_loop, loop_diagram
+from toolbox.plants import MODELS
 
-STUDY = (studies_dir() / "montecarlo.toml").read_text()
+STUDY = default_study().read_text()
+DCMOTOR = default_study().parent / "loops" / "dcmotor.toml"
 
 
-def test_the_draws_follow_the_study_file():
-    s = load_study()
-    d = draw(replace(s, samples=20000))
-    for name, spec in s.parameters.items():
-        v = d[name]
+def _study(tmp_path, *edits, name="mc.toml"):
+    text = STUDY
+    for a, b in edits:
+        assert a in text, a
+        text = text.replace(a, b)
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_the_draws_follow_the_study_file(tmp_path):
+    loop = load_loop(default_study())
+    mc = loop.montecarlo
+    nominal = MODELS["quadrotor"].nominal("os4")
+    flights = draw(loop, 20000)
+    for name, spec in mc["parameters"].items():
+        v = np.array([f["drawn"][name] for f in flights])
         assert v.min() >= spec["low"] and v.max() <= spec["high"]
-        if spec["dist"] == "uniform":        # mean and spread of a uniform law, 3 sigma
-            n, a, b = len(v), spec["low"], spec["high"]
-            assert abs(v.mean() - (a + b) / 2) < 3 * (b - a) / math.sqrt(12 * n)
-            assert v.std() == pytest.approx((b - a) / math.sqrt(12), rel=0.03)
-    again = draw(replace(s, samples=20000))
-    assert all(np.array_equal(d[k], again[k]) for k in d)
-    assert not np.array_equal(draw(s, seed=2)["mass"], draw(s)["mass"][:s.samples])
+        n, a, b = len(v), spec["low"], spec["high"]        # a uniform law's mean and spread
+        assert abs(v.mean() - (a + b) / 2) < 3 * (b - a) / math.sqrt(12 * n)
+        assert v.std() == pytest.approx((b - a) / math.sqrt(12), rel=0.03)
+        for f in flights[:50]:                              # a factor on the design values
+            for p in spec["scales"]:
+                assert f["parameters"][p] == nominal[p] * f["drawn"][name]
+    for f in flights[:50]:                                  # the wind: magnitude and direction
+        fx, fy, fz = f["force"]
+        assert math.hypot(fx, fy) == pytest.approx(f["drawn"]["force"], rel=1e-12)
+        assert fz == 0 and 0 <= f["drawn"]["direction"] <= 2 * math.pi
+        assert math.atan2(fy, fx) % (2 * math.pi) == pytest.approx(
+            f["drawn"]["direction"], abs=1e-9) or f["drawn"]["force"] == 0
+        assert f["noise"] == mc["noise"] and 0 <= f["seed"] < 2 ** 31
+    assert draw(loop, 20000) == flights
+    assert draw(loop, 10, seed=2) != flights[:10]
+
+
+def test_a_normal_law_is_clipped_to_its_bounds(tmp_path):
+    path = _study(tmp_path, ('mass = { dist = "uniform", low = 0.7, high = 1.3,',
+                             'mass = { dist = "normal", mean = 1.0, std = 0.2, low = 0.7, '
+                             'high = 1.3,'))
+    v = np.array([f["drawn"]["mass"] for f in draw(load_loop(path), 20000)])
+    assert v.min() == 0.7 and v.max() == 1.3
+    # the share clipped at each bound: P(Z > 1.5) = 0.0668 for a standard normal
+    tail = 0.5 * math.erfc(1.5 / math.sqrt(2))
+    for share in ((v == 0.7).mean(), (v == 1.3).mean()):
+        assert share == pytest.approx(tail, abs=4 * math.sqrt(tail * (1 - tail) / len(v)))
 
 
 @pytest.mark.compile
-def test_a_flight_equals_the_same_flight_block_by_block():
-    """Flight 3 of the batch (its mass, inertia, wind and noise seeds) flown
-    alone through the master without fusion: the same figures."""
-    s = replace(load_study(), stop=6.0)
-    draws = draw(s, n=8)
-    (row,) = [r for r in run_chunk(("pid", s, draws, list(range(8)), True)) if r["flight"] == 3]
-    d, ref, p = _diagram("pid", s)
-    plant = d.blocks["plant"]
-    plant.set_param("m", p["m"] * draws["mass"][3])
-    for k in ("Ixx", "Iyy", "Izz"):
-        plant.set_param(k, p[k] * draws["inertia"][3])
-    f, a = draws["wind_force"][3], draws["wind_direction"][3]
-    d.blocks["wind"].value = np.array([f * math.cos(a), f * math.sin(a), 0.0])
-    for k, q in enumerate(q for q in d.blocks if q.startswith("noise_")):
-        d.blocks[q].seed = int(draws["noise_seed"][3]) * 10 + k
-    res = Master(d, s.step, fuse=False).run(s.stop)
-    np.testing.assert_allclose(np.array(row["response"]["pos"]), res["plant.pos"], rtol=0,
-                               atol=1e-12)
-    figs = [step_metrics(res.time, res["plant.pos"][:, k], 0.0, ref[k]) for k in range(3)]
-    assert row["overshoot_of_target_percent"] == pytest.approx(max(m["overshoot_of_target_percent"] for m in figs),
-                                                     abs=1e-9)
-    assert row["iae_m_s"] == pytest.approx(sum(m["iae"] for m in figs), rel=1e-12)
-    assert row["peak_tilt_rad"] == pytest.approx(np.abs(res["plant.att"][:, :2]).max(),
-                                                 abs=1e-12)
+def test_a_flight_equals_the_same_flight_flown_alone(tmp_path):
+    """Flight 3 of the batch (its vehicle, wind and noise seeds) flown alone
+    through the master without fusion: the same response; its figures
+    worked out by hand from that response."""
+    path = _study(tmp_path, ("duration = 15.0", "duration = 6.0"))
+    loop = load_loop(path)
+    flights = draw(loop, 8)
+    batch = montecarlo._on_one_loop(loop, "pid", flights, 0.02)
+    row = montecarlo.flight_figures(loop, batch[3])
+    d, _, targets, _ = loop_diagram(loop, "pid", flights[3])
+    res = Master(d, loop.step, fuse=False).run(6.0)
+    pos, att, F = res["plant.pos"], res["plant.att"], res["plant.thrust"]
+    np.testing.assert_allclose(np.column_stack([batch[3].y[o] for o in "xyz"]), pos,
+                               rtol=0, atol=1e-12)
+    figs = [step_metrics(res.time, pos[:, k], 0.0, targets[o]) for k, o in enumerate("xyz")]
+    assert row["overshoot_of_target_percent"] == pytest.approx(
+        max(m["overshoot_of_target_percent"] for m in figs), abs=1e-9)
+    assert row["iae"] == pytest.approx(sum(m["iae"] for m in figs), rel=1e-12)
+    assert row["peak_tilt_rad"] == pytest.approx(np.abs(att[:, :2]).max(), abs=1e-12)
+    hover = flights[3]["parameters"]["m"] * MODELS["quadrotor"].nominal("os4")["g"] / 4
+    effort = np.trapezoid(((F - hover) ** 2).sum(axis=1), res.time)
+    assert row["control_effort_N2s"] == pytest.approx(effort, rel=1e-9)
+    assert flights[3]["force"] != [0.0, 0.0, 0.0]
 
 
-def test_failures_are_classified():
-    s = load_study()
-    strict = replace(s, stop=4.0, failure={**s.failure, "max_tilt": 0.05})
-    rows = run_chunk(("lqr", strict, draw(strict, n=4), list(range(4)), False))
+def test_failures_are_classified(tmp_path):
+    path = _study(tmp_path, ("duration = 15.0", "duration = 4.0"),
+                  ("peak_tilt_rad = 1.2", "peak_tilt_rad = 0.05"))
+    loop = load_loop(path)
+    rows = montecarlo._chunk((str(path), "lqr", draw(loop, 4), 0.02))
     # 4 s is too short to settle a 10 m step; every flight tilts past 0.05 rad
-    assert all(r["failed"] and set(r["reasons"]) == {"not settled", "tumbling"} for r in rows)
-    assert all(math.isnan(r["settling_to_target_s"]) for r in rows)
+    for r in rows:
+        assert montecarlo._reasons(r, loop, loop.montecarlo["failure"]) == [
+            "not settled", "peak_tilt_rad above 0.05"]
+        assert math.isnan(r["figures"]["settling_to_target_s"])
 
 
 @pytest.mark.slow
@@ -83,8 +121,9 @@ def test_the_command_writes_the_study_and_reruns_are_identical(tmp_path, capsys)
     s = json.loads(a)
     assert set(s["controllers"]) == {"pid", "lqr"} and s["samples"] == 12
     pid = s["controllers"]["pid"]
-    assert 0 <= pid["failure_rate"] <= 1 and set(pid["percentiles"]) == {
-        "settling_to_target_s", "overshoot_of_target_percent", "iae_m_s", "peak_tilt_rad", "effort_N2s"}
+    per = {f"{o}.{m}" for o in "xyz" for m in montecarlo.PER_OUTPUT}
+    assert 0 <= pid["failure_rate"] <= 1 and set(pid["percentiles"]) == per | set(
+        montecarlo.ACROSS) | {"control_effort_N2s", "peak_tilt_rad", "time_in_saturation_s"}
     p = pid["percentiles"]["settling_to_target_s"]
     assert p["p5"] <= p["p50"] <= p["p95"]
     rows = (tmp_path / "a" / "flights.csv").read_text().splitlines()
@@ -94,21 +133,58 @@ def test_the_command_writes_the_study_and_reruns_are_identical(tmp_path, capsys)
 
 
 @pytest.mark.parametrize("edit, message", [
-    (('mass = { dist = "uniform", low = 0.7, high = 1.3 }',
-      'mass = { dist = "uniform", low = 1.3, high = 0.7 }'),
+    (('mass = { dist = "uniform", low = 0.7, high = 1.3,',
+      'mass = { dist = "uniform", low = 1.3, high = 0.7,'),
      "montecarlo.parameters.mass: expected low <= high; given low 1.3, high 0.7"),
-    (('mass = { dist = "uniform", low = 0.7, high = 1.3 }',
-      'mass = { dist = "normal", low = 0.7, high = 1.3, mean = 1.0 }'),
+    (('mass = { dist = "uniform", low = 0.7, high = 1.3,',
+      'mass = { dist = "normal", low = 0.7, high = 1.3, mean = 1.0,'),
      "montecarlo.parameters.mass: expected mean and std for a normal distribution; given no std"),
     (("samples = 1000", "samples = 10.5"),
      "montecarlo.samples: expected a whole number >= 1 and <= 1e+06; given 10.5"),
     (('mass = { dist = "uniform"', 'mass = { dist = "beta"'),
      'montecarlo.parameters.mass.dist: expected one of "uniform", "normal"; given "beta"'),
+    (('scales = ["m"]', 'scales = ["mass"]'),
+     'montecarlo.parameters.mass.scales: expected parameters of the quadrotor model: '),
+    (('low = 0.7, high = 1.3, scales = ["m"]', 'low = 0.0, high = 1.3, scales = ["m"]'),
+     "montecarlo.parameters.mass.low: expected a factor > 0; given 0"),
+    (("pos = 0.02     # m", "gps = 0.02"),
+     'montecarlo.noise.gps: expected a measured output of a built-in model: pos, vel, att, '
+     'rates; given "gps"'),
 ])
 def test_bad_study_files_name_the_key(tmp_path, edit, message):
-    f = tmp_path / "mc.toml"
-    assert edit[0] in STUDY
-    f.write_text(STUDY.replace(*edit))
-    with pytest.raises(ConfigError, match="mc.toml: " + message.replace("(", r"\(")
-                       .replace(")", r"\)").replace("[", r"\[").replace("+", r"\+")):
-        load_study(f)
+    path = _study(tmp_path, edit)
+    with pytest.raises(ConfigError) as e:
+        load_loop(path)
+    assert str(e.value).startswith(f"{path}: {message}")
+
+
+def test_a_disturbance_needs_a_model_with_a_disturbance_input(tmp_path):
+    path = tmp_path / "motor.toml"
+    path.write_text(DCMOTOR.read_text() + "[montecarlo.disturbance]\n"
+                    "force = { low = 0.0, high = 1.0 }\ndirection = { low = 0.0, high = 1.0 }\n")
+    with pytest.raises(ConfigError, match="montecarlo.disturbance: a steady force needs a "
+                                          "built-in model with a disturbance input"):
+        load_loop(path)
+
+
+def test_a_limit_on_a_figure_the_flights_lack_is_refused_before_they_fly(tmp_path):
+    path = _study(tmp_path, ("peak_tilt_rad = 1.2", "peak_roll_rad = 1.2"))
+    with pytest.raises(ConfigError, match=r"montecarlo\.failure\.above\.peak_roll_rad: expected "
+                                          r"a figure of a flight: x\.settling_to_target_s, "):
+        montecarlo_study(path, tmp_path / "out", samples=2, controllers=["pid"], workers=1,
+                         progress=False)
+    assert not (tmp_path / "out").exists()
+
+
+def test_noise_on_a_generic_controller_is_refused(tmp_path):
+    """The built-in DC motor's generic PI takes no sensor noise (only a
+    model's own controllers have the noise blocks): one line naming it."""
+    path = tmp_path / "motor.toml"
+    path.write_text('[plant]\nbuiltin = "dc_motor"\ninputs = ["V"]\noutputs = ["w"]\n'
+                    'step = 0.001\n[controllers.pi]\nkind = "pid"\nperiod = 0.01\nkp = 1.0\n'
+                    'ki = 2.0\n[step]\nsize = 1.0\nduration = 1.0\n[montecarlo]\nsamples = 2\n'
+                    '[montecarlo.noise]\nw = 0.01\n')
+    with pytest.raises(ToolboxError, match="controller 'pi' is a generic pid: a steady "
+                                           "disturbance and sensor noise"):
+        montecarlo_study(path, tmp_path / "out", workers=1, progress=False)
+    assert not (tmp_path / "out").exists()

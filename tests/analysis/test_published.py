@@ -30,7 +30,7 @@ def _summary(folder: Path) -> dict:
 def current(tmp: Path) -> dict:
     """Every pinned figure, computed now (``tmp``: where the studies write)."""
     from toolbox.analysis.margins import margins_study
-    from toolbox.analysis.montecarlo import montecarlo_study
+    from toolbox.analysis.montecarlo import default_study, montecarlo_study
     from toolbox.analysis.studies import Case, run_case
     from toolbox.analysis.tuning import evaluate, load_objective, start_values
     from toolbox.navigation.mission import run_mission
@@ -48,8 +48,8 @@ def current(tmp: Path) -> dict:
     names = [b[0] for b in objective.bounds("pid")]
     J, runs = evaluate("pid", start_values("pid", names), objective, workers=1)
     out["tuning"] = {"J": J, "runs": runs}
-    montecarlo_study(tmp / "mc", samples=8, seed=3, workers=1, progress=False)
-    out["montecarlo"] = _summary(tmp / "mc")
+    montecarlo_study(default_study(), tmp / "mc", samples=8, seed=3, workers=1, progress=False)
+    out["montecarlo"] = {k: v for k, v in _summary(tmp / "mc").items() if k != "loop_file"}
     run_mission("fig4_11", out=tmp / "mission")
     out["mission"] = _summary(tmp / "mission")
     return json.loads(json.dumps(out, default=str))     # as the file holds them

@@ -20,7 +20,6 @@ from toolbox.analysis.loop_studies import (
     loop_cost,
     loop_margins,
     loop_margins_study,
-    loop_montecarlo_study,
     loop_tune,
     run_loop,
 )
@@ -199,11 +198,13 @@ def test_monte_carlo_and_tuning_take_a_fis_controller(loop_dir):
     import csv
 
     path = loop_dir / "dcmotor_fis.toml"
-    s = loop_montecarlo_study(path, loop_dir / "mc", samples=3, controllers=["sugeno"],
-                              workers=1, progress=False)
+    from toolbox.analysis.montecarlo import montecarlo_study
+
+    s = montecarlo_study(path, loop_dir / "mc", samples=3, controllers=["sugeno"],
+                         workers=1, progress=False)
     assert s["controllers"]["sugeno"]["failure_rate"] == 0.0
     # a sample is the plain run on its drawn plant
-    row = next(csv.DictReader((loop_dir / "mc" / "samples.csv").open()))
+    row = next(csv.DictReader((loop_dir / "mc" / "flights.csv").open()))
     plant = {k: float(row[k]) for k in ("J", "K", "b")}
     r = run_loop(load_loop(path), "sugeno", {"name": "sample 0", "parameters": plant})
     assert float(row["w.settling_to_target_s"]) == pytest.approx(r.figures["w"]["settling_to_target_s"],

@@ -14,22 +14,21 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from toolbox.analysis.metrics import percentiles, step_metrics
+from toolbox.analysis.metrics import step_metrics
 from toolbox.analysis.objective import RunRecord, Weights, run_terms
 from toolbox.errors import SimulationError
 from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controller, port_units
 from toolbox.progress import pace
 from toolbox.report import figure, output_folder, save, write_json
 
-__all__ = ["LoopRun", "run_loop", "loop_step_study", "loop_compare_study",
-           "loop_montecarlo_study", "draw", "loop_margins", "loop_margins_study", "loop_tune"]
+__all__ = ["LoopRun", "run_loop", "loop_step_study", "loop_compare_study", "loop_margins",
+           "loop_margins_study", "loop_tune"]
 
 
 @dataclass(frozen=True)
@@ -41,7 +40,10 @@ class LoopRun:
     ``saturation_s``: the time each limited input spent at a limit (s);
     ``universe_edge_s``: the time a fuzzy controller's inputs spent at the
     edge of their universes (s); ``common``: a built-in model's own figures
-    (the quad-rotor's effort, peak tilt, time in saturation); ``targets``,
+    (the quad-rotor's effort, peak tilt, time in saturation; the effort
+    about the hover of the vehicle with the file's and a drawn variant's
+    parameters, where a named model variant's scaling, as the comparison
+    publishes it, is not applied); ``targets``,
     ``start``: the step's end and start per output; ``status``:
     ``"finished"`` or ``"diverged: ..."``; ``time``, ``y``, ``u``: the
     samples (s), the outputs and the commands by name; ``wall_s``: the
@@ -88,10 +90,12 @@ def known_controller(loop: Loop, controller) -> None:
 
 
 def run_loop(loop: Loop | str | Path, controller: str,
-             variant: int | dict | None = None) -> LoopRun:
+             variant: int | dict | None = None, *, settling: float = 0.02) -> LoopRun:
     """One step response of the loop with ``controller`` under the variant
     of index ``variant`` (None: nominal; or a variant table ``{"name",
-    "parameters"}``, as a Monte Carlo draws them). A run that a non-finite
+    "parameters"}``, a Monte Carlo's flight:
+    :func:`toolbox.analysis.montecarlo.draw`); ``settling``: the settling
+    band, a fraction of the step. A run that a non-finite
     signal or a failing block stops is a diverged run (``status``), with
     what was recorded up to there; ``result`` holds the master's
     :class:`~toolbox.core.Result`."""
@@ -117,7 +121,7 @@ def run_loop(loop: Loop | str | Path, controller: str,
             if close:
                 close()
     return replace(_response(loop, controller, v, res, status, outputs, commands, record,
-                             targets, start, wall), result=res)
+                             targets, start, wall, settling), result=res)
 
 
 def _stop(loop: Loop) -> float:
@@ -146,7 +150,7 @@ def _signals(loop: Loop, controller: str, d, plant):
 
 
 def _response(loop: Loop, controller: str, v, res, status: str, outputs, commands, record,
-              targets, start, wall: float) -> LoopRun:
+              targets, start, wall: float, settling: float = 0.02) -> LoopRun:
     """What :func:`run_loop` says of a run's result ``res`` (``res.time``,
     ``res[signal]``): the step figures per output, the time at the input
     limits and at the fuzzy universes' edges, the signals."""
@@ -162,7 +166,8 @@ def _response(loop: Loop, controller: str, v, res, status: str, outputs, command
     figures = {}
     after = t >= loop.step_start - 1e-12 * max(1.0, loop.step_start)   # from the step on
     for o in loop.outputs:
-        m = step_metrics(t[after] - loop.step_start, y[o][after], start[o], targets[o])
+        m = step_metrics(t[after] - loop.step_start, y[o][after], start[o], targets[o],
+                         settling=settling)
         if loop.step_start > 0:               # how far the loop moved while it rested
             m["rest_drift"] = float(np.max(np.abs(y[o][~after] - start[o]))) \
                 if np.any(~after) else 0.0
@@ -187,9 +192,11 @@ def _response(loop: Loop, controller: str, v, res, status: str, outputs, command
             edge[f"input {name[len('ctrl.edge'):]}"] = float(
                 np.asarray(res[name], float).sum() * h)
     common = {}
-    if own and loop_kind(loop).figures is not None:
-        common = loop_kind(loop).figures(res, loop_kind(loop).nominal(
-            loop.plant["parameter_file"] or ""), loop.step)
+    if own and loop_kind(loop).figures is not None:     # about the vehicle flown (a draw's)
+        if "_nominal" not in loop._ops:                  # its parameter file, read once
+            loop._ops["_nominal"] = loop_kind(loop).nominal(loop.plant["parameter_file"] or "")
+        common = loop_kind(loop).figures(res, {**loop._ops["_nominal"], **loop.parameters,
+                                               **((v or {}).get("parameters") or {})}, loop.step)
     return LoopRun(loop.title, controller, loop.controllers[controller]["kind"],
                    v["name"] if v else "nominal", figures, saturation, edge, common, targets,
                    start, status, t, y, u, time.perf_counter() - wall)
@@ -360,237 +367,6 @@ def table(runs: list[dict]) -> str:
                         f"{num(info.get('SettlingTime'), '.3f')} |"
                         + "".join(f" {num(r.get('common', {}).get(k), '.4g')} |" for k in extra))
     return "\n".join(rows) + "\n"
-
-
-# ---------------------------------------------------------------- Monte Carlo
-#: metrics summarised by percentiles
-MC_METRICS = ("settling_to_target_s", "overshoot_of_target_percent", "iae", "steady_state_error")
-
-
-def draw(loop: Loop, samples: int | None = None, seed: int | None = None) -> list[dict]:
-    """The Monte Carlo's plants: ``samples`` parameter sets, each parameter of
-    ``[montecarlo.parameters]`` uniform between its bounds (seeded), on top of
-    the file's ``[plant.parameters]``."""
-    mc = loop.montecarlo
-    n = samples or mc.get("samples", 100)
-    rng = np.random.default_rng(seed if seed is not None else mc.get("seed", 1))
-    names = sorted(mc.get("parameters", {}))
-    values = {k: rng.uniform(*mc["parameters"][k], size=n) for k in names}
-    return [{"name": f"sample {i}", "parameters": {k: float(values[k][i]) for k in names}}
-            for i in range(n)]
-
-
-def _mc_chunk(item):
-    path, controller, plants = item
-    loop = load_loop(path)
-    runs = _on_one_loop(loop, controller, plants)
-    if runs is None:
-        runs = [run_loop(loop, controller, v) for v in plants]
-    return [{"parameters": v["parameters"], "figures": r.figures,
-             "saturation_s": r.saturation_s} for v, r in zip(plants, runs)]
-
-
-class _Flight:
-    """One flight of a fused batch as :func:`_response` reads a result."""
-
-    def __init__(self, time, out: dict, b: int):
-        self.time, self._out, self._b = time, out, b
-
-    def __getitem__(self, name):
-        return self._out[name][self._b]
-
-    def __len__(self):
-        return len(self.time)
-
-
-def _on_one_loop(loop: Loop, controller: str, plants: list) -> list | None:
-    """The Monte Carlo's flights of one controller on one loop, built once:
-    where every sample changes only the plant's parameters (no operating
-    point to solve again, the same start outputs, a controller kind whose
-    model depends on the plant only through them: ``plant_free``, or a
-    built-in model's own controller, designed on its gain file), a CasADi
-    plant's flights are one fused batch and an FMU plant's run one after the
-    other on the same instances (the compiled executor); the figures are
-    :func:`run_loop`'s. None where a sample changes more, or the loop does
-    not fuse: the flights are then built one by one."""
-    from toolbox.control.kinds import KINDS
-    from toolbox.core import Master
-    from toolbox.core.fused_loop import FusedLoop
-    from toolbox.loops import _start_outputs
-
-    if loop.operating_point is not None or not plants:
-        return None
-    if not own_controller(loop, controller) and \
-            not KINDS[loop.controllers[controller]["kind"]].plant_free:
-        return None
-    d, plant, targets, start = loop_diagram(loop, controller, plants[0])
-    try:
-        outputs, commands, record = _signals(loop, controller, d, plant)
-        values = [{**loop.parameters, **p["parameters"]} for p in plants]
-        first = _start_outputs(plant)         # its scalar outputs at the start
-        for vals in values[1:]:               # the start of each sample: the same?
-            for k, v in vals.items():
-                plant.set_param(k, v)
-            if _start_outputs(plant) != first:
-                return None
-        wall = time.perf_counter()
-        m = Master(d, loop.step, algebraic=loop.algebraic)
-        n = round(_stop(loop) / loop.step)
-        if loop.plant["fmu"] is None and m.fuses(n):       # else the master per flight
-            fused = FusedLoop.of(d, loop.step, record=record)
-            t, out = fused.batch(n, params=[{f"plant.{k}": v for k, v in vals.items()}
-                                            for vals in values])
-            runs = []
-            for b, p in enumerate(plants):
-                if not all(np.isfinite(out[r][b]).all() for r in out):
-                    runs.append(run_loop(loop, controller, p))   # diverged: as run_loop says it
-                    continue
-                runs.append(_response(loop, controller, p, _Flight(t, out, b), "finished",
-                                      outputs, commands, record, targets, start, wall))
-            return runs
-        runs = []
-        for vals, p in zip(values, plants):
-            for k, v in vals.items():
-                plant.set_param(k, v)
-            try:
-                res = m.run(_stop(loop), record=record)
-            except SimulationError:       # diverged: flown again as run_loop reports it
-                runs.append(run_loop(loop, controller, p))
-                continue
-            runs.append(_response(loop, controller, p, res, "finished", outputs, commands,
-                                  record, targets, start, wall))
-        return runs
-    finally:
-        for blk in d.blocks.values():
-            close = getattr(blk, "close", None)
-            if close:
-                close()
-
-
-def loop_montecarlo_study(loop_file, out, *, samples: int | None = None,
-                          seed: int | None = None, controllers=None, workers: int | None = None,
-                          scheduler: str | None = None, progress=True) -> dict:
-    """Every controller of the loop file (or ``controllers``) on ``samples``
-    random plants (:func:`draw`), block by block over worker processes (an
-    FMU plant included): per controller the failure rate (a response that
-    diverged or did not settle in the 2 % band by the end), and the 5th,
-    50th and 95th percentiles of settling time, overshoot, IAE and
-    steady-state error per output; ``summary.json``, ``samples.csv``."""
-    from toolbox.analysis.sweep import run_parallel
-
-    loop = load_loop(loop_file)
-    if not loop.montecarlo.get("parameters"):
-        from toolbox import config
-
-        raise config.ConfigError(loop.path, "montecarlo.parameters", "parameters to draw: "
-                                 "NAME = [low, high]", "none")
-    controllers = _chosen(loop, controllers)
-    plants = draw(loop, samples, seed)
-    # about two chunks per worker (a chunk's loop is built once where its samples allow)
-    size = max(25, math.ceil(len(plants) / (2 * (workers or os.cpu_count() or 1))))
-    items = [(str(Path(loop_file).resolve()), c, plants[a:a + size]) for c in controllers
-             for a in range(0, len(plants), size)]
-    wall = time.perf_counter()
-    results = run_parallel(_mc_chunk, items, workers=workers, scheduler=scheduler,
-                           progress=progress, units=[len(it[2]) for it in items],
-                           unit="flight")
-    wall = time.perf_counter() - wall
-    rows = {c: [] for c in controllers}
-    for (_, c, _), r in zip(items, results):
-        rows[c].extend(r)
-    figures = {}
-    for c, rs in rows.items():
-        failed = [i for i, r in enumerate(rs) if any(
-            m["diverged"] or math.isnan(m["settling_to_target_s"]) for m in r["figures"].values())]
-        per = {}
-        for o in loop.outputs:
-            per[o] = {}
-            for m in MC_METRICS:
-                per[o][m] = percentiles([r["figures"][o][m] for r in rs])
-        figures[c] = {"failure_rate": len(failed) / len(rs), "failed_samples": failed,
-                      "percentiles": per}
-    summary = {"loop_file": str(loop_file), "title": loop.title, "samples": len(plants),
-               "seed": seed if seed is not None else loop.montecarlo.get("seed", 1),
-               "parameters": {k: list(v) for k, v in loop.montecarlo["parameters"].items()},
-               "controllers": figures}
-    names = sorted(loop.montecarlo["parameters"])
-    cols = ["controller", "sample", *names] + [f"{o}.{m}" for o in loop.outputs
-                                               for m in MC_METRICS]
-    lines = [",".join(cols)]
-    for c, rs in rows.items():
-        for i, r in enumerate(rs):
-            lines.append(",".join([c, str(i), *(repr(r["parameters"][k]) for k in names),
-                                   *(repr(float(r["figures"][o][m])) for o in loop.outputs
-                                     for m in MC_METRICS)]))
-    worst = {}
-    for c, rs in rows.items():                # the run of largest IAE, or a failed one
-        key = [(i in figures[c]["failed_samples"], max(r["figures"][o]["iae"]
-                                                       for o in loop.outputs)) for i, r in
-               enumerate(rs)]
-        i = int(max(range(len(rs)), key=lambda j: key[j]))
-        worst[c] = {"sample": i, "parameters": rs[i]["parameters"]}
-        figures[c]["worst"] = worst[c]
-    with output_folder(out) as folder:
-        (folder / "samples.csv").write_text("\n".join(lines) + "\n")
-        (folder / "table.md").write_text(_mc_table(loop, summary))
-        _mc_plot(folder / "distributions.png", loop, rows)
-        worst_runs = [run_loop(loop, c, {"name": f"{c}: worst sample {w['sample']}",
-                                         "parameters": w["parameters"]})
-                      for c, w in worst.items()]
-        _plot(folder / "worst.png", worst_runs, f"{loop.title}: the worst sample per "
-              "controller", loop)
-        write_json(folder / "summary.json", summary)
-        write_json(folder / "timing.json", {"wall_time_s": wall})
-    return summary
-
-
-def _mc_table(loop: Loop, summary: dict) -> str:
-    """The Monte Carlo's page: failure rate per controller, the parameter
-    ranges, the percentiles per metric, the worst sample."""
-    def num(v, f=".4g"):
-        return "-" if v is None else format(v, f)
-
-    lines = [f"# {summary['samples']} random plants per controller (seed {summary['seed']})",
-             "", "| parameter | low | high |", "|---|---|---|"]
-    lines += [f"| {k} | {v[0]:.4g} | {v[1]:.4g} |" for k, v in summary["parameters"].items()]
-    lines += ["", "| controller | failure rate [%] | failed samples | worst sample |",
-              "|---|---|---|---|"]
-    for c, f in summary["controllers"].items():
-        w = f["worst"]
-        lines.append(f"| {c} | {100 * f['failure_rate']:.1f} | "
-                     f"{', '.join(map(str, f['failed_samples'][:12])) or '-'} | "
-                     f"{w['sample']} ({', '.join(f'{k} {v:.4g}' for k, v in w['parameters'].items())}) |")
-    lines += ["", "| controller | output | metric | 5 % | median | 95 % |",
-              "|---|---|---|---|---|---|"]
-    for c, f in summary["controllers"].items():
-        for o, per in f["percentiles"].items():
-            for m, q in per.items():
-                lines.append(f"| {c} | {o} | {m} | {num(q and q['p5'])} | "
-                             f"{num(q and q['p50'])} | {num(q and q['p95'])} |")
-    return "\n".join(lines) + "\n"
-
-
-def _mc_plot(path: Path, loop: Loop, rows: dict) -> None:
-    """The metrics' distributions: one panel per metric, a histogram per controller."""
-    fig = figure(figsize=(9, 2.6 * len(MC_METRICS)))
-    axes = fig.subplots(len(MC_METRICS), 1, squeeze=False)[:, 0]
-    units = {"settling_to_target_s": "s", "overshoot_of_target_percent": "%",
-             "iae": "unit s", "steady_state_error": "unit"}
-    for ax, m in zip(axes, MC_METRICS):
-        for c, rs in rows.items():
-            for o in loop.outputs:
-                v = np.array([r["figures"][o][m] for r in rs], float)
-                v = v[np.isfinite(v)]
-                if v.size:
-                    ax.hist(v, bins=30, alpha=0.5, label=f"{c}" + (f" {o}" if len(
-                        loop.outputs) > 1 else ""))
-        ax.set_xlabel(f"{m} [{units[m]}]")
-        ax.set_ylabel("samples")
-        ax.legend(fontsize=7)
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title(f"{loop.title}: Monte Carlo distributions", fontsize=9)
-    fig.tight_layout()
-    save(fig, path)
 
 
 # ---------------------------------------------------------------- margins

@@ -1,371 +1,516 @@
-"""Monte Carlo robustness study: thousands of flights per controller with
-the plant's parameters, the wind and the sensor noise drawn at random.
+"""The Monte Carlo robustness study of a loop file: every controller on many
+random plants, one engine for every plant (an FMU, a CasADi model, a
+built-in model under its own controllers).
 
-The study file (``studies/montecarlo.toml``, a ``[montecarlo]`` table)
-gives the number of flights, the seed, the step and the distributions
-(uniform, or normal clipped to bounds) of the mass and inertia factors and
-of a steady horizontal wind force; every flight also has seeded sensor
-noise. Each controller's flights run as batches of the fused closed loop
-(:meth:`toolbox.core.fused_loop.FusedLoop.batch`: controller at 100 Hz, plant
-RK4 at 1 kHz, one compiled call per chunk of flights), the chunks spread
-over local processes or a Dask cluster (:func:`toolbox.analysis.sweep.run_parallel`).
+A loop file's ``[montecarlo]`` table gives the flights::
 
-Per controller: the failure rate (not settled inside the band by the end,
-tumbling past the tilt limit, or saturated longer than the limit; each
-kind counted), the rate of overshoot above the limit, and the 5th, 50th
-and 95th percentiles of settling time, overshoot, IAE, peak tilt and
-control effort; ``summary.json`` (the same for the same seed),
-``flights.csv`` (every flight's parameters and figures), ``metrics.png``
-(box plots, the controllers side by side) and ``worst.png`` (the worst
-flights' responses).
+    [montecarlo]
+    samples = 1000
+    seed = 1
+    [montecarlo.parameters]           # drawn independently, in this order
+    J = [0.008, 0.02]                 # a parameter, uniform between low and high
+    mass = { dist = "normal", mean = 1.0, std = 0.1, low = 0.7, high = 1.3,
+             scales = ["m"] }         # a factor on parameters' values, normal clipped
+    [montecarlo.disturbance]          # a built-in model's disturbance input: a steady
+    force = { low = 0.0, high = 1.0 }                # horizontal force, N
+    direction = { low = 0.0, high = 6.283185307179586 }   # rad from +x
+    [montecarlo.noise]                # a built-in model's measured outputs, seeded per flight
+    pos = 0.02
+    [montecarlo.failure]
+    settle_band = 0.02                # not inside this band of the step by the end: failed
+    overshoot_limit = 5.0             # %: counted beside the failures
+    [montecarlo.failure.above]        # a figure of the flight above its limit: failed
+    peak_tilt_rad = 1.2
+
+``studies/montecarlo.toml`` is the quad-rotor's study in this form (mass and
+inertia factors, wind, sensor noise, tumbling and saturation limits).
+
+Each flight is :func:`~toolbox.analysis.loop_studies.run_loop`'s step
+response on the drawn plant; where the samples change only the plant's
+parameters, a disturbance value and noise seeds, a controller's flights are
+one batch of the fused closed loop (one compiled call per chunk of flights,
+:meth:`toolbox.core.fused_loop.FusedLoop.batch`), or run one after the other
+on the same instances (an FMU plant); the chunks spread over local processes
+or a Dask cluster (:func:`toolbox.analysis.sweep.run_parallel`).
+
+A flight's figures: per controlled output ``OUTPUT.settling_to_target_s``,
+``.overshoot_of_target_percent``, ``.iae``, ``.steady_state_error``; across
+the outputs the slowest settling, the largest overshoot, the summed IAE and
+the largest steady-state error under the same names without the output; a
+built-in model's own figures (the quad-rotor's ``control_effort_N2s``,
+``peak_tilt_rad``, ``time_in_saturation_s``); ``saturation_s.INPUT`` per
+limited input. Per controller: the failure rate and the reasons counted
+(``diverged``, ``not settled``, ``NAME above LIMIT``), the rate of overshoot
+above the limit, the 5th, 50th and 95th percentiles of every figure over the
+flights that did not fail, and the three worst flights (failed first, then
+the largest IAE). Written: ``summary.json`` (the same for the same seed),
+``timing.json``, ``flights.csv`` (every flight's draws and figures),
+``table.md``, ``metrics.png`` (box plots, the controllers side by side) and
+``worst.png`` (each controller's worst flight).
 """
 from __future__ import annotations
 
+import hashlib
 import math
+import os
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from toolbox import config
+from toolbox.analysis.loop_studies import LoopRun, _chosen, _plot, _response, _signals, _stop, run_loop
 from toolbox.analysis.metrics import percentiles
+from toolbox.errors import SimulationError
+from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controller
+from toolbox.report import figure, output_folder, save, write_json
 
-__all__ = ["MonteCarloStudy", "load_study", "draw", "run_chunk", "montecarlo_study",
-           "METRICS"]
+__all__ = ["default_study", "draw", "flight_figures", "montecarlo_study", "ACROSS",
+           "PER_OUTPUT"]
 
-#: the figures per flight: key -> (label, unit)
-METRICS = {"settling_to_target_s": ("settling time (2 %, slowest axis)", "s"),
-           "overshoot_of_target_percent": ("overshoot (largest axis)", "%"),
-           "iae_m_s": ("IAE (sum over the axes)", "m s"),
-           "peak_tilt_rad": ("peak tilt", "rad"),
-           "effort_N2s": ("control effort", "N2 s")}
-#: flights per batch (one compiled call per chunk of super-steps for all of them)
+#: the figures of each controlled output
+PER_OUTPUT = ("settling_to_target_s", "overshoot_of_target_percent", "iae",
+              "steady_state_error")
+#: the figures across the controlled outputs: how each is summed up
+ACROSS = {"settling_to_target_s": "the slowest output", "overshoot_of_target_percent":
+          "the largest", "iae": "the sum", "steady_state_error": "the largest magnitude"}
+#: flights per chunk at most (a chunk is one batch, built once)
 BATCH = 100
-_LOOPS: dict = {}            # per process: the fused loop of each controller and study
-
-
-def _dist():
-    return config.Table({"dist": config.Text(("uniform", "normal")),
-                         "low": config.Number(), "high": config.Number(),
-                         "mean": config.Number(default=config.OMIT),
-                         "std": config.Number(min=0, default=config.OMIT)})
-
-
-PARAMETERS = ("mass", "inertia", "wind_force", "wind_direction")
-
-
-def study_schema() -> config.Table:
-    return config.Table({"montecarlo": config.Table({
-        "samples": config.Number(integer=True, min=1, max=1_000_000, default=1000),
-        "seed": config.Number(integer=True, min=0, default=1),
-        "stop": config.Number("s", gt=0, max=600, default=15.0),
-        "axis": config.Text(("x", "y", "z", "xyz"), default="xyz"),
-        "size": config.Number("m", nonzero=True, min=-100, max=100, default=10.0),
-        "parameters": config.Table({k: _dist() for k in PARAMETERS}),
-        "noise": config.Table({k: config.Number(u, min=0) for k, u in
-                               (("pos", "m"), ("vel", "m/s"), ("att", "rad"),
-                                ("rates", "rad/s"))}),
-        "failure": config.Table({
-            "settle_band": config.Number(gt=0, lt=1, default=0.02),
-            "max_tilt": config.Number("rad", gt=0, default=1.2),
-            "max_saturation": config.Number("s", min=0, default=1.0),
-            "overshoot_limit": config.Number("%", min=0, default=5.0)})})})
-
-
-@dataclass(frozen=True)
-class MonteCarloStudy:
-    """A study file, checked."""
-
-    samples: int
-    seed: int
-    stop: float
-    axis: str
-    size: float
-    parameters: dict
-    noise: dict
-    failure: dict
-    path: str = ""
-    step: float = 0.01           # s: the controller's period; the plant's RK4 at 1 kHz
 
 
 def default_study() -> Path:
+    """``studies/montecarlo.toml``: the quad-rotor's Monte Carlo as a loop file."""
     from toolbox.resources import studies_dir
 
     return studies_dir() / "montecarlo.toml"
 
 
-def load_study(path=None) -> MonteCarloStudy:
-    """The study file (default ``studies/montecarlo.toml``), checked."""
-    path = Path(path) if path is not None else default_study()
-    data = config.load(path, study_schema(), "Monte Carlo study")["montecarlo"]
-    for name, d in data["parameters"].items():
-        where = f"montecarlo.parameters.{name}"
-        if not d["low"] <= d["high"]:
-            raise config.ConfigError(path, where, "low <= high",
-                                     f"low {d['low']:g}, high {d['high']:g}")
-        if d["dist"] == "normal" and not {"mean", "std"} <= set(d):
-            raise config.ConfigError(path, where, "mean and std for a normal distribution",
-                                     "no " + " and no ".join(k for k in ("mean", "std")
-                                                             if k not in d))
-        if name in ("mass", "inertia") and d["low"] <= 0:
-            raise config.ConfigError(path, f"{where}.low", "a factor > 0", f"{d['low']:g}")
-    return MonteCarloStudy(path=str(path), **data)
+# ---------------------------------------------------------------- the draws
+def _sample(rng, d: dict, n: int) -> np.ndarray:
+    if d["dist"] == "uniform":
+        return rng.uniform(d["low"], d["high"], n)
+    return np.clip(rng.normal(d["mean"], d["std"], n), d["low"], d["high"])
 
 
-def draw(study: MonteCarloStudy, n: int | None = None, seed: int | None = None) -> dict:
-    """``{parameter: array (n,)}``, independent draws (the study's seed), and
-    ``noise_seed`` per flight."""
-    n = study.samples if n is None else n
-    rng = np.random.default_rng(study.seed if seed is None else seed)
-    out = {}
-    for name in PARAMETERS:
-        d = study.parameters[name]
-        if d["dist"] == "uniform":
-            out[name] = rng.uniform(d["low"], d["high"], n)
-        else:
-            out[name] = np.clip(rng.normal(d["mean"], d["std"], n), d["low"], d["high"])
-    out["noise_seed"] = rng.integers(0, 2 ** 31, n)
+def _base_values(loop: Loop, names) -> dict:
+    """The values the drawn factors scale: the file's, else the model's."""
+    known = dict(loop.parameters)
+    if any(p not in known for p in names):
+        if loop.plant["builtin"] is not None:
+            known = {**loop_kind(loop).nominal(loop.plant["parameter_file"] or ""), **known}
+        elif loop.plant["model"] is not None:
+            from toolbox.loops import plant_model
+
+            model = plant_model(loop)
+            known = {**dict(zip(model.param_names, model.p_values())), **known}
+    for p in names:
+        if p not in known:
+            raise config.ConfigError(loop.path, "montecarlo.parameters", f"a value of {p} in "
+                                     "[plant.parameters] (a drawn factor scales it)", "none")
+    return known
+
+
+def draw(loop: Loop, samples: int | None = None, seed: int | None = None) -> list[dict]:
+    """The Monte Carlo's flights: per flight ``{"name", "parameters" (the
+    plant's values), "drawn" (each drawn value by its name), "force" (the
+    disturbance: [fx, fy, 0] N), "noise" (standard deviations), "seed" (the
+    noise's)}``, the last three where the file has them; drawn from the
+    file's seed in the file's order (the parameters, the disturbance's force
+    and direction, then one noise seed per flight)."""
+    mc = loop.montecarlo
+    n = samples or mc["samples"]
+    rng = np.random.default_rng(mc["seed"] if seed is None else seed)
+    values = {name: _sample(rng, d, n) for name, d in mc["parameters"].items()}
+    dist = mc["disturbance"]
+    wind = {k: _sample(rng, dist[k], n) for k in ("force", "direction")} if dist else None
+    noise_seed = rng.integers(0, 2 ** 31, n)
+    base = _base_values(loop, [p for d in mc["parameters"].values() for p in d.get("scales", ())])
+    flights = []
+    for i in range(n):
+        params, drawn = {}, {}
+        for name, d in mc["parameters"].items():
+            x = drawn[name] = float(values[name][i])
+            if "scales" in d:
+                params.update({p: _times(base[p], x) for p in d["scales"]})
+            else:
+                params[name] = x
+        f: dict = {"name": f"sample {i}", "parameters": params, "drawn": drawn}
+        if wind is not None:
+            force, angle = float(wind["force"][i]), float(wind["direction"][i])
+            drawn.update({"force": force, "direction": angle})
+            f["force"] = [force * math.cos(angle), force * math.sin(angle), 0.0]
+        if mc["noise"]:
+            f["noise"], f["seed"] = dict(mc["noise"]), int(noise_seed[i])
+        flights.append(f)
+    return flights
+
+
+def _times(value, factor: float):
+    v = np.asarray(value, float) * factor
+    return float(v) if v.ndim == 0 else v.tolist()
+
+
+# ---------------------------------------------------------------- the flights
+def flight_figures(loop: Loop, r: LoopRun) -> dict:
+    """A flight's figures by name (the module's list), from its run."""
+    figs: dict = {}
+    for o in loop.outputs:
+        for m in PER_OUTPUT:
+            figs[f"{o}.{m}"] = float(r.figures[o][m])
+    for m in ACROSS:
+        v = np.array([figs[f"{o}.{m}"] for o in loop.outputs])
+        figs[m] = math.nan if np.isnan(v).any() else float(
+            v.sum() if m == "iae" else np.abs(v).max() if m == "steady_state_error" else v.max())
+    figs.update({k: float(v) for k, v in r.common.items()})
+    figs.update({f"saturation_s.{k}": float(v) for k, v in r.saturation_s.items()})
+    return figs
+
+
+_LOOPS: dict = {}        # per process: the loop files read, by path and content
+
+
+def _chunk(item) -> list[dict]:
+    """A worker's task ``(loop file, controller, flights, settle band)``:
+    per flight ``{"figures", "diverged"}``. The loop is read once per process
+    and content (it keeps its built batch: :func:`_on_one_loop`)."""
+    path, controller, flights, band = item
+    key = (path, hashlib.sha256(Path(path).read_bytes()).hexdigest())
+    if key not in _LOOPS:
+        _LOOPS.clear()
+        _LOOPS[key] = load_loop(path)
+    loop = _LOOPS[key]
+    runs = _on_one_loop(loop, controller, flights, band)
+    if runs is None:
+        runs = [run_loop(loop, controller, f, settling=band) for f in flights]
+    return [{"figures": flight_figures(loop, r), "diverged": r.status != "finished"
+             or r.diverged} for r in runs]
+
+
+class _Flight:
+    """One flight of a fused batch as :func:`_response` reads a result."""
+
+    def __init__(self, time, out: dict, b: int):
+        self.time, self._out, self._b = time, out, b
+
+    def __getitem__(self, name):
+        return self._out[name][self._b]
+
+    def __len__(self):
+        return len(self.time)
+
+
+def _noise_blocks(loop: Loop, d) -> list:
+    """``(block, k)`` of the diagram's sensor noise (its seed: a flight's times 10 plus k)."""
+    if loop.plant["builtin"] is None:
+        return []
+    return [(f"noise_{sig}", k) for k, sig in enumerate(loop_kind(loop).measured)
+            if f"noise_{sig}" in d.blocks]
+
+
+def _on_one_loop(loop: Loop, controller: str, flights: list, band: float) -> list | None:
+    """The flights of one controller on one loop, built once: where every
+    flight changes only the plant's parameters, the disturbance's value and
+    the noise seeds (no operating point to solve again, the same start
+    outputs, a controller kind whose model depends on the plant only through
+    them: ``plant_free``, or a built-in model's own controller, designed on
+    its gain file), a CasADi plant's flights are one fused batch (built once
+    per loop: ``loop`` keeps it) and an FMU plant's run one after the other
+    on the same instances (the compiled executor); the figures are
+    :func:`run_loop`'s. None where a flight changes more, or the loop does
+    not fuse: the flights are then built one by one."""
+    from toolbox.control.kinds import KINDS
+
+    if loop.operating_point is not None or not flights:
+        return None
+    if not own_controller(loop, controller) and \
+            not KINDS[loop.controllers[controller]["kind"]].plant_free:
+        return None
+    built = loop._ops.get(("_batch", controller))
+    if built is None:
+        built = _build(loop, controller, flights, band)
+        if not isinstance(built, _Batch):
+            return built                   # None, or the flights flown by the master
+        loop._ops[("_batch", controller)] = built
+    return built.fly(flights, band) if built.same_start(loop, flights) else None
+
+
+class _Batch:
+    """A loop's fused closed loop for a batch of flights, and what reads them."""
+
+    def __init__(self, loop, controller, fused, plant, signals, targets, start, noise):
+        from toolbox.loops import _start_outputs
+
+        self.loop, self.controller, self.fused, self.plant = loop, controller, fused, plant
+        self.signals, self.targets, self.start, self.noise = signals, targets, start, noise
+
+        self.first = _start_outputs(plant)
+
+    def same_start(self, loop: Loop, flights: list) -> bool:
+        """Whether every flight starts where the first did (its plant's outputs)."""
+        from toolbox.loops import _start_outputs
+
+        for f in flights:
+            for k, v in {**loop.parameters, **f["parameters"]}.items():
+                self.plant.set_param(k, v)
+            if _start_outputs(self.plant) != self.first:
+                return False
+        return True
+
+    def fly(self, flights: list, band: float) -> list:
+        loop, wall = self.loop, time.perf_counter()
+        n = round(_stop(loop) / loop.step)
+        seeds = [{blk: f["seed"] * 10 + k for blk, k in self.noise} if "seed" in f else {}
+                 for f in flights]
+        params = [{**{f"plant.{k}": v for k, v in {**loop.parameters, **f["parameters"]}.items()},
+                   **({"wind": f["force"]} if f.get("force") is not None else {})}
+                  for f in flights]
+        t, out = self.fused.batch(n, seeds=seeds, params=params)
+        runs = []
+        for b, f in enumerate(flights):
+            if all(np.isfinite(out[r][b]).all() for r in out):
+                outputs, commands, record = self.signals
+                runs.append(_response(loop, self.controller, f, _Flight(t, out, b), "finished",
+                                      outputs, commands, record, self.targets, self.start,
+                                      wall, band))
+            else:                     # diverged: flown again, as run_loop says it
+                runs.append(run_loop(loop, self.controller, f, settling=band))
+        return runs
+
+
+def _build(loop: Loop, controller: str, flights: list, band: float):
+    """The loop's :class:`_Batch` where it fuses (a CasADi plant); else the
+    flights flown one after the other by the master on one set of blocks
+    (an FMU plant), or None where they do not start alike."""
+    from toolbox.core import Master
+    from toolbox.core.fused_loop import FusedLoop
+    from toolbox.loops import _start_outputs
+
+    d, plant, targets, start = loop_diagram(loop, controller, flights[0])
+    kept = False
+    try:
+        signals = _signals(loop, controller, d, plant)
+        outputs, commands, record = signals
+        m = Master(d, loop.step, algebraic=loop.algebraic)
+        n = round(_stop(loop) / loop.step)
+        noise = _noise_blocks(loop, d)
+        if loop.plant["fmu"] is None and m.fuses(n):
+            batch = _Batch(loop, controller, FusedLoop.of(d, loop.step, record=record),
+                           plant, signals, targets, start, noise)
+            kept = True                # its blocks live on in the batch: not closed
+            return batch
+        first = _start_outputs(plant)
+        for f in flights:                  # the start of each flight: the same?
+            for k, v in {**loop.parameters, **f["parameters"]}.items():
+                plant.set_param(k, v)
+            if _start_outputs(plant) != first:
+                return None
+        wall = time.perf_counter()
+        runs = []
+        for f in flights:
+            for k, v in {**loop.parameters, **f["parameters"]}.items():
+                plant.set_param(k, v)
+            if f.get("force") is not None:
+                d.blocks["wind"].value = np.asarray(f["force"], float)
+            for blk, k in noise:
+                d.blocks[blk].seed = f["seed"] * 10 + k
+            try:
+                res = m.run(_stop(loop), record=record)
+            except SimulationError:       # diverged: flown again as run_loop reports it
+                runs.append(run_loop(loop, controller, f, settling=band))
+                continue
+            runs.append(_response(loop, controller, f, res, "finished", outputs, commands,
+                                  record, targets, start, wall, band))
+        return runs
+    finally:
+        for blk in d.blocks.values() if not kept else ():
+            close = getattr(blk, "close", None)
+            if close:
+                close()
+
+
+# ---------------------------------------------------------------- the study
+def _reasons(row: dict, loop: Loop, failure: dict) -> list[str]:
+    figs = row["figures"]
+    out = ["diverged"] if row["diverged"] else []
+    if any(math.isnan(figs[f"{o}.settling_to_target_s"]) for o in loop.outputs):
+        out.append("not settled")
+    out += [f"{name} above {limit:g}" for name, limit in failure["above"].items()
+            if not figs[name] <= limit]
     return out
 
 
-# ------------------------------------------------------------ one chunk
-def _diagram(controller: str, study: MonteCarloStudy):
-    from toolbox.analysis.studies import Case, build_case
-    from toolbox.core.library import Constant
-
-    case = Case(controller, study.axis, study.size, "noise", stop=study.stop, step=study.step)
-    d, ref, _, p = build_case(case)
-    for sig, std in study.noise.items():
-        if f"noise_{sig}" in d.blocks:
-            d.blocks[f"noise_{sig}"].std[:] = std
-    d.add(Constant("wind", np.zeros(3), unit="N"))
-    d.connect("wind.y", "plant.F_ext")
-    return d, ref, p
-
-
-def _flight_params(draws: dict, i: int, p: dict, noise_blocks) -> tuple[dict, dict]:
-    a, f = draws["wind_direction"][i], draws["wind_force"][i]
-    params = {"plant.m": p["m"] * draws["mass"][i],
-              **{f"plant.{k}": p[k] * draws["inertia"][i] for k in ("Ixx", "Iyy", "Izz")},
-              "wind": [f * math.cos(a), f * math.sin(a), 0.0]}
-    base = int(draws["noise_seed"][i])
-    seeds = {q: base * 10 + k for k, q in enumerate(noise_blocks)}
-    return params, seeds
-
-
-def run_chunk(task) -> list[dict]:
-    """The figures of flights ``indices`` of one controller (a worker's
-    task: ``(controller, study, draws, indices, keep)``); with ``keep`` the
-    responses too."""
-    from toolbox.analysis.metrics import step_metrics
-    from toolbox.core.fused_loop import FusedLoop
-
-    controller, study, draws, indices, keep = task
-    key = (controller, study.stop, study.step, study.axis, study.size,
-           tuple(sorted(study.noise.items())))
-    if key not in _LOOPS:                # built once per process (the compiled code is cached)
-        d, ref, p = _diagram(controller, study)
-        loop = FusedLoop.of(d, study.step, record=("plant.pos", "plant.att", "plant.thrust",
-                                                   "plant.saturation"))
-        _LOOPS[key] = (loop, ref, p, [q for q in loop.system.blocks if q.startswith("noise_")])
-    loop, ref, p, noise = _LOOPS[key]
-    flights = [_flight_params(draws, i, p, noise) for i in indices]
-    n = round(study.stop / study.step)
-    t, out = loop.batch(n, params=[f[0] for f in flights], seeds=[f[1] for f in flights],
-                        threads=1)
-    pos, att, F = out["plant.pos"], out["plant.att"], out["plant.thrust"]
-    sat = out["plant.saturation"]
-    fail = study.failure
-    moving = [k for k in range(3) if ref[k] != 0]
-    rows = []
-    for b, i in enumerate(indices):
-        hover = flights[b][0]["plant.m"] * p["g"] / 4
-        finite = bool(np.isfinite(pos[b]).all() and np.isfinite(att[b]).all())
-        tilt = float(np.nanmax(np.abs(att[b, :, :2]))) if finite else math.inf
-        figs = [step_metrics(t, pos[b, :, k], 0.0, ref[k], settling=fail["settle_band"])
-                for k in moving] if finite else []
-        settled = finite and all(math.isfinite(f["settling_to_target_s"]) for f in figs)
-        sat_s = float(np.any(np.abs(sat[b]) > 1e-9, axis=1).sum() * study.step) if finite \
-            else math.inf
-        reasons = [r for r, bad in (("diverged", not finite), ("not settled", not settled),
-                                    ("tumbling", tilt > fail["max_tilt"]),
-                                    ("saturated", sat_s > fail["max_saturation"])) if bad]
-        row = {"flight": int(i), "mass_factor": float(draws["mass"][i]),
-               "inertia_factor": float(draws["inertia"][i]),
-               "wind_force_N": float(draws["wind_force"][i]),
-               "wind_direction_rad": float(draws["wind_direction"][i]),
-               "noise_seed": int(draws["noise_seed"][i]),
-               "settling_to_target_s": max(f["settling_to_target_s"] for f in figs) if settled else math.nan,
-               "overshoot_of_target_percent": max(f["overshoot_of_target_percent"] for f in figs) if finite
-               else math.nan,
-               "iae_m_s": sum(f["iae"] for f in figs) if finite else math.nan,
-               "peak_tilt_rad": tilt,
-               "effort_N2s": float(np.trapezoid(((F[b] - hover) ** 2).sum(axis=1), t))
-               if finite else math.nan,
-               "saturation_s": sat_s, "failed": bool(reasons), "reasons": reasons}
-        if keep:
-            row["response"] = {"time": t.tolist(), "pos": pos[b].tolist()}
-        rows.append(row)
-    return rows
-
-
-# ---------------------------------------------------------------- study
-@dataclass
-class ControllerFigures:
-    """One controller's flights, summed up."""
-
-    flights: int
-    failure_rate: float
-    failures: dict                      # reason -> count
-    overshoot_above_limit_rate: float
-    percentiles: dict                   # metric -> {"p5", "p50", "p95"} over the good flights
-    worst: list = field(default_factory=list)     # flight numbers, worst first
-
-
-@dataclass
-class MonteCarloResult:
-    study: str
-    samples: int
-    seed: int
-    stop_s: float
-    step_s: float
-    distributions: dict
-    noise: dict
-    failure_limits: dict
-    controllers: dict                   # name -> ControllerFigures
-    wall_time_s: float = 0.0
-
-
-def _figures(rows: list[dict], study: MonteCarloStudy) -> ControllerFigures:
-    good = [r for r in rows if not r["failed"]]
-    reasons: dict = {}
+def _summed_up(rows: list[dict], failure: dict) -> dict:
+    """One controller's flights: failures, percentiles over the good ones, the worst."""
+    good = [r for r in rows if not r["reasons"]]
+    counted: dict = {}
     for r in rows:
         for why in r["reasons"]:
-            reasons[why] = reasons.get(why, 0) + 1
-    pct = {}
-    for m in METRICS:
-        pct[m] = percentiles([r[m] for r in good]) or dict.fromkeys(("p5", "p50", "p95"))
-    worst = sorted(rows, key=lambda r: (not r["failed"], -np.nan_to_num(r["iae_m_s"],
-                                                                          nan=np.inf)))
-    return ControllerFigures(
-        flights=len(rows), failure_rate=sum(r["failed"] for r in rows) / len(rows),
-        failures=dict(sorted(reasons.items())),
-        overshoot_above_limit_rate=sum(np.nan_to_num(r["overshoot_of_target_percent"], nan=np.inf)
-                                       > study.failure["overshoot_limit"] for r in rows)
-        / len(rows),
-        percentiles=pct, worst=[r["flight"] for r in worst[:3]])
+            counted[why] = counted.get(why, 0) + 1
+    names = list(rows[0]["figures"])
+    worst = sorted(range(len(rows)), key=lambda i: (not rows[i]["reasons"], -np.nan_to_num(
+        rows[i]["figures"]["iae"], nan=np.inf)))
+    over = [np.nan_to_num(r["figures"]["overshoot_of_target_percent"], nan=np.inf)
+            > failure["overshoot_limit"] for r in rows]
+    return {"flights": len(rows),
+            "failure_rate": sum(bool(r["reasons"]) for r in rows) / len(rows),
+            "failures": dict(sorted(counted.items())),
+            "failed_samples": [i for i, r in enumerate(rows) if r["reasons"]],
+            "overshoot_above_limit_rate": float(sum(over) / len(rows)),
+            "percentiles": {m: percentiles([r["figures"][m] for r in good])
+                            or dict.fromkeys(("p5", "p50", "p95")) for m in names},
+            "worst": worst[:3]}
 
 
-def montecarlo_study(out, *, controllers=("fuzzy", "fuzzy_i", "pid", "lqr"),
-                     study: MonteCarloStudy | str | Path | None = None,
-                     samples: int | None = None, seed: int | None = None,
-                     scheduler: str | None = None, workers: int | None = None,
-                     progress: bool = True) -> MonteCarloResult:
-    """Run the study (``samples`` and ``seed`` override the file's) and write
-    its outputs to ``out`` (as a whole: :func:`toolbox.report.output_folder`)."""
-    from dataclasses import replace
+def _check_limits(loop: Loop, rows: list[dict]) -> None:
+    """Refuse a failure limit on a figure the flights do not have."""
+    for name in loop.montecarlo["failure"]["above"]:
+        if name not in rows[0]["figures"]:
+            raise config.ConfigError(loop.path, f"montecarlo.failure.above.{name}",
+                                     "a figure of a flight: " + ", ".join(rows[0]["figures"]),
+                                     config.show(name))
 
+
+def montecarlo_study(loop_file, out, *, samples: int | None = None, seed: int | None = None,
+                     controllers=None, workers: int | None = None,
+                     scheduler: str | None = None, progress=True) -> dict:
+    """Every controller of the loop file (or ``controllers``) on the file's
+    random plants (:func:`draw`; ``samples`` and ``seed`` override its),
+    written to ``out`` as a whole (:func:`toolbox.report.output_folder`);
+    returns ``summary.json``'s contents and ``wall_time_s``, the flights' wall-clock time."""
     from toolbox.analysis.sweep import run_parallel
-    from toolbox.control import controller_kind
-    from toolbox.report import output_folder, write_summary
 
-    if not isinstance(study, MonteCarloStudy):
-        study = load_study(study)
+    loop = load_loop(loop_file)
+    mc = loop.montecarlo
+    if not (mc["parameters"] or mc["disturbance"] or mc["noise"]):
+        raise config.ConfigError(loop.path, "montecarlo.parameters", "something to draw: "
+                                 "NAME = [low, high], [montecarlo.disturbance] or "
+                                 "[montecarlo.noise]", "none")
     if samples is not None:
-        study = replace(study, samples=int(config.check(
-            samples, config.Number(integer=True, min=1, max=1_000_000), "--samples")))
+        samples = int(config.check(samples, config.Number(integer=True, min=1,
+                                                          max=1_000_000), "--samples"))
     if seed is not None:
-        study = replace(study, seed=int(config.check(seed, config.Number(integer=True, min=0),
-                                                     "--seed")))
-    for c in controllers:
-        controller_kind(c)
-    draws = draw(study)
+        seed = int(config.check(seed, config.Number(integer=True, min=0), "--seed"))
+    controllers = _chosen(loop, controllers)
+    if not controllers:
+        raise config.ConfigError("--controllers", "", "at least one controller of the loop "
+                                 "file: " + ", ".join(loop.controllers), "none")
+    flights = draw(loop, samples, seed)
+    band = mc["failure"]["settle_band"]
+    path = str(Path(loop_file).resolve())
     wall = time.perf_counter()
-    for c in controllers:       # compiled here once (cached): the workers load them
-        run_chunk((c, study, draws, [0], False))
-    chunks = [(c, study, draws, list(range(a, min(a + BATCH, study.samples))), False)
-              for c in controllers for a in range(0, study.samples, BATCH)]
-    results = run_parallel(run_chunk, chunks, scheduler=scheduler, workers=workers,
-                           progress=progress, units=[len(ch[3]) for ch in chunks],
+    first = {c: _chunk((path, c, flights[:1], band)) for c in controllers}   # compiled here once
+    _check_limits(loop, first[controllers[0]])
+    # about two chunks per worker, at most BATCH flights each
+    size = max(1, min(BATCH, math.ceil(len(flights) / (2 * (workers or os.cpu_count() or 1)))))
+    items = [(path, c, flights[a:a + size], band) for c in controllers
+             for a in range(0, len(flights), size)]
+    results = run_parallel(_chunk, items, workers=workers, scheduler=scheduler,
+                           progress=progress, units=[len(it[2]) for it in items],
                            unit="flight")
-    rows = {c: [] for c in controllers}
-    for (c, *_), r in zip(chunks, results):
-        rows[c].extend(r)
-    figures = {c: _figures(rows[c], study) for c in controllers}
-    worst = {c: run_chunk((c, study, draws, figures[c].worst, True)) for c in controllers}
     wall = time.perf_counter() - wall
-    result = MonteCarloResult(Path(study.path).name, study.samples, study.seed, study.stop,
-                              study.step, study.parameters, study.noise, study.failure,
-                              figures, wall)
-    with output_folder(out) as folder:
-        _write_flights(folder / "flights.csv", rows)
-        _plot_metrics(folder / "metrics.png", rows, study)
-        _plot_worst(folder / "worst.png", worst, study)
-        write_summary(folder, result)
-    return result
-
-
-def _write_flights(path, rows) -> None:
-    from toolbox.files import atomic_write
-
-    cols = ["controller", "flight", "mass_factor", "inertia_factor", "wind_force_N",
-            "wind_direction_rad", "noise_seed", *METRICS, "saturation_s", "failed", "reasons"]
-    lines = [",".join(cols)]
-    for c, rs in rows.items():
+    rows: dict = {c: [] for c in controllers}
+    for (_, c, _, _), r in zip(items, results):
+        rows[c].extend(r)
+    for rs in rows.values():
         for r in rs:
-            vals = [c] + [repr(r[k]) if isinstance(r[k], float) else str(r[k])
-                          for k in cols[1:-1]] + [";".join(r["reasons"])]
-            lines.append(",".join(vals))
-    atomic_write(path, "\n".join(lines) + "\n")
+            r["reasons"] = _reasons(r, loop, mc["failure"])
+    summary = {"loop_file": str(loop_file), "title": loop.title, "samples": len(flights),
+               "seed": mc["seed"] if seed is None else seed,
+               "parameters": mc["parameters"], "disturbance": mc["disturbance"],
+               "noise": mc["noise"], "failure": mc["failure"],
+               "controllers": {c: _summed_up(rs, mc["failure"]) for c, rs in rows.items()}}
+    with output_folder(out) as folder:
+        (folder / "flights.csv").write_text(_flights_csv(flights, rows))
+        (folder / "table.md").write_text(_table(loop, summary))
+        _plot_metrics(folder / "metrics.png", loop, rows)
+        worst = [run_loop(loop, c, {**flights[w], "name": f"worst flight {w}"}, settling=band)
+                 for c, f in summary["controllers"].items() for w in f["worst"][:1]]
+        _plot(folder / "worst.png", worst, f"{loop.title}: the worst flight per controller",
+              loop)
+        write_json(folder / "summary.json", summary)
+        write_json(folder / "timing.json", {"wall_time_s": wall})
+    return {**summary, "wall_time_s": wall}
 
 
-def _plot_metrics(path, rows, study) -> None:
-    from toolbox.report import save, subplots
+# ---------------------------------------------------------------- the outputs
+def _flights_csv(flights: list[dict], rows: dict) -> str:
+    drawn = list(flights[0]["drawn"])
+    seeds = ["noise_seed"] if "seed" in flights[0] else []
+    figs = list(next(iter(rows.values()))[0]["figures"])
+    lines = [",".join(["controller", "flight", *drawn, *seeds, *figs, "failed", "reasons"])]
+    for c, rs in rows.items():
+        for i, r in enumerate(rs):
+            f = flights[i]
+            lines.append(",".join([c, str(i), *(repr(f["drawn"][k]) for k in drawn),
+                                   *(str(f["seed"]) for _ in seeds),
+                                   *(repr(r["figures"][k]) for k in figs),
+                                   str(bool(r["reasons"])), ";".join(r["reasons"])]))
+    return "\n".join(lines) + "\n"
 
+
+def _table(loop: Loop, summary: dict) -> str:
+    """The study's page: what is drawn, the failures, the percentiles."""
+    def num(v, f=".4g"):
+        return "-" if v is None else format(v, f)
+
+    lines = [f"# {loop.title}: {summary['samples']} flights per controller (seed "
+             f"{summary['seed']})", "", "| drawn | distribution | low | high |", "|---|---|---|---|"]
+    drawn = dict(summary["parameters"])
+    drawn.update({f"disturbance {k}": d for k, d in (summary["disturbance"] or {}).items()})
+    for k, d in drawn.items():
+        law = "uniform" if d["dist"] == "uniform" else f"normal ({d['mean']:.4g}, {d['std']:.4g})"
+        scales = f", a factor on {', '.join(d['scales'])}" if "scales" in d else ""
+        lines.append(f"| {k} | {law}{scales} | {d['low']:.4g} | {d['high']:.4g} |")
+    if summary["noise"]:
+        lines += ["", "Sensor noise (standard deviations): " + ", ".join(
+            f"{k} {v:g}" for k, v in summary["noise"].items())]
+    lines += ["", "| controller | failed [%] | reasons | overshoot above "
+              f"{summary['failure']['overshoot_limit']:g} % [%] | worst flights |",
+              "|---|---|---|---|---|"]
+    for c, f in summary["controllers"].items():
+        reasons = ", ".join(f"{k} {v}" for k, v in f["failures"].items()) or "-"
+        lines.append(f"| {c} | {100 * f['failure_rate']:.1f} | {reasons} | "
+                     f"{100 * f['overshoot_above_limit_rate']:.1f} | "
+                     f"{', '.join(map(str, f['worst']))} |")
+    lines += ["", "Percentiles over the flights that did not fail:", "",
+              "| controller | figure | 5 % | median | 95 % |", "|---|---|---|---|---|"]
+    for c, f in summary["controllers"].items():
+        for m, q in f["percentiles"].items():
+            lines.append(f"| {c} | {m} | {num(q['p5'])} | {num(q['p50'])} | {num(q['p95'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def _plot_metrics(path: Path, loop: Loop, rows: dict) -> None:
+    """Box plots of the figures across the outputs and the model's own, the
+    controllers side by side (whiskers 5-95 %; failed flights marked)."""
     names = list(rows)
-    fig, axes = subplots(1, len(METRICS), figsize=(3.0 * len(METRICS), 3.6))
-    for ax, (m, (label, unit)) in zip(axes, METRICS.items()):
+    figs = list(rows[names[0]][0]["figures"])
+    shown = [m for m in figs if m in ACROSS or "." not in m]
+    fig = figure(figsize=(3.0 * len(shown), 3.6))
+    axes = fig.subplots(1, len(shown), squeeze=False)[0]
+    for ax, m in zip(axes, shown):
         data = []
         for c in names:
-            v = np.array([r[m] for r in rows[c] if not r["failed"]], float)
-            data.append(v[np.isfinite(v)] if len(v) else np.zeros(0))
+            v = np.array([r["figures"][m] for r in rows[c] if not r["reasons"]], float)
+            data.append(v[np.isfinite(v)])
         ax.boxplot([d if len(d) else [np.nan] for d in data], whis=(5, 95), showfliers=False)
         for k, c in enumerate(names, start=1):
-            bad = np.array([r[m] for r in rows[c] if r["failed"]], float)
-            shown = bad[np.isfinite(bad)]
-            if len(shown):                       # failed flights, where the figure exists
-                ax.plot(np.full(len(shown), k), shown, "x", color="tab:red", ms=4,
-                        label="failed flights" if k == 1 else None)
-            n_bad = int(sum(r["failed"] for r in rows[c]))
+            bad = np.array([r["figures"][m] for r in rows[c] if r["reasons"]], float)
+            bad = bad[np.isfinite(bad)]
+            if len(bad):
+                ax.plot(np.full(len(bad), k), bad, "x", color="tab:red", ms=4)
+            n_bad = sum(bool(r["reasons"]) for r in rows[c])
             if n_bad:
                 note = f"all {n_bad}\nfailed" if n_bad == len(rows[c]) else f"{n_bad} failed"
                 ax.text(k, 0.98, note, transform=ax.get_xaxis_transform(), ha="center",
                         va="top", fontsize=6, color="tab:red")
         ax.set_xticks(range(1, len(names) + 1), names, rotation=30, fontsize=7)
-        ax.set_title(f"{label} [{unit}]", fontsize=8)
+        ax.set_title(m + (f" ({ACROSS[m]})" if m in ACROSS and len(loop.outputs) > 1 else ""),
+                     fontsize=8)
         ax.grid(True, axis="y", alpha=0.3)
-    rates = ", ".join(f"{c} {100 * sum(r['failed'] for r in rows[c]) / len(rows[c]):.1f} %"
+    rates = ", ".join(f"{c} {100 * sum(bool(r['reasons']) for r in rows[c]) / len(rows[c]):.1f} %"
                       for c in names)
-    fig.suptitle(f"{study.samples} flights per controller (boxes: the good flights, whiskers "
-                 f"5-95 %; x: failed flights); failure rates: {rates}", fontsize=9)
-    fig.tight_layout()
-    save(fig, path)
-
-
-def _plot_worst(path, worst, study) -> None:
-    from toolbox.report import save, subplots
-
-    fig, axes = subplots(1, len(worst), figsize=(3.6 * len(worst), 3.2), squeeze=False)
-    for ax, (c, rs) in zip(axes[0], worst.items()):
-        for r in rs:
-            t = np.array(r["response"]["time"])
-            d = np.linalg.norm(np.array(r["response"]["pos"]), axis=1)
-            ax.plot(t, d, label=f"#{r['flight']}" + (" (failed)" if r["failed"] else ""))
-        ax.set_title(f"{c}: worst flights", fontsize=8)
-        ax.set_xlabel("t [s]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-    axes[0][0].set_ylabel("distance from start [m]")
+    fig.suptitle(f"{loop.title}: {len(rows[names[0]])} flights per controller (boxes: the "
+                 f"good flights, whiskers 5-95 %; x: failed); failed: {rates}", fontsize=9)
     fig.tight_layout()
     save(fig, path)

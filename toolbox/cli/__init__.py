@@ -10,8 +10,9 @@ Sub-commands:
 - ``toolbox linearize MODEL [--vehicle NAME] [--at trim] [--out FILE.json]``.
 - ``toolbox study step --controller fuzzy|fuzzy_i|pid|lqr --axis x|y|z|yaw|xyz [--size M] --out DIR``.
 - ``toolbox study compare --out DIR [--tuned [DIR]] [--scheduler tcp://HOST:PORT] [--workers N]``.
-- ``toolbox study montecarlo --samples N [--controllers fuzzy,pid,lqr] [--seed S]
-  [--study FILE] [--scheduler ADDR] --out DIR``: robustness over random plants, wind, noise.
+- ``toolbox study montecarlo [--loop FILE] --samples N [--controllers fuzzy,pid,lqr] [--seed S]
+  [--scheduler ADDR] --out DIR``: robustness over random plants, wind, noise (default
+  ``studies/montecarlo.toml``).
 - ``toolbox tune --controller fuzzy|fuzzy_i|pid|lqr [--objective FILE.toml]
   [--max-evaluations N] --out DIR``: tune a controller on the common objective.
 - ``toolbox study margins [--controllers fuzzy,pid,...] [--tuned [DIR]] --out DIR``:

@@ -54,13 +54,13 @@ def add_parser(sub) -> None:
     cp.set_defaults(func=_study)
     mc = st.add_parser("montecarlo", help="robustness: many flights with random mass, inertia, "
                        "wind and sensor noise")
-    mc.add_argument("--samples", type=int, help="flights per controller (default: the study's)")
-    mc.add_argument("--loop", type=Path, help="a loop file: its controllers on random plants "
-                    "drawn from its [montecarlo.parameters]")
+    mc.add_argument("--samples", type=int, help="flights per controller (default: the file's)")
+    mc.add_argument("--loop", type=Path, help="a loop file: its controllers on the random "
+                    "plants of its [montecarlo] (default studies/montecarlo.toml, the "
+                    "quad-rotor's study)")
     mc.add_argument("--controllers", default=None,
                     help="comma-separated (default: all)")
-    mc.add_argument("--seed", type=int, help="random seed (default: the study's)")
-    mc.add_argument("--study", type=Path, help="study file (default studies/montecarlo.toml)")
+    mc.add_argument("--seed", type=int, help="random seed (default: the file's)")
     mc.add_argument("--scheduler", help="tcp://HOST:PORT of a Dask scheduler")
     mc.add_argument("--workers", type=int, help="local processes (default: all cores)")
     mc.add_argument("--out", type=Path, default=Path("studies/out/montecarlo"),
@@ -99,7 +99,7 @@ def _study(args) -> int:
             return _fail(f"{given[0]}: a loop file gives its own step and variants; leave "
                          "it out with --loop (--controllers picks among its controllers)")
     run = {("step", True): _loop_step, ("compare", True): _loop_compare,
-           ("montecarlo", True): _loop_montecarlo, ("margins", True): _loop_margins,
+           ("montecarlo", True): _montecarlo, ("margins", True): _loop_margins,
            ("step", False): _step, ("compare", False): _compare,
            ("montecarlo", False): _montecarlo, ("margins", False): _margins}
     return run[args.study_command, loop](args, Path(args.out))
@@ -158,20 +158,25 @@ def _loop_table(runs) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _loop_montecarlo(args, out: Path) -> int:
-    from toolbox.analysis.loop_studies import loop_montecarlo_study
+def _montecarlo(args, out: Path) -> int:
+    """``study montecarlo [--loop FILE]``: the file's flights (default the quad-rotor's study)."""
+    from toolbox.analysis.montecarlo import ACROSS, default_study, montecarlo_study
 
-    s = loop_montecarlo_study(args.loop, out, samples=args.samples, seed=args.seed,
-                              controllers=_names(args), workers=args.workers,
-                              scheduler=args.scheduler, progress=_progress(args))
-    print(f"{s['title']}: {s['samples']} random plants per controller, seed {s['seed']}")
+    loop = args.loop if args.loop is not None else default_study()
+    s = montecarlo_study(loop, out, samples=args.samples, seed=args.seed,
+                         controllers=_names(args), workers=args.workers,
+                         scheduler=args.scheduler, progress=_progress(args))
+    print(f"{s['title']}: {s['samples']} flights per controller, seed {s['seed']}, "
+          f"in {s['wall_time_s']:.1f} s")
     for c, f in s["controllers"].items():
-        parts = []
-        for o, per in f["percentiles"].items():
-            st = per["settling_to_target_s"]
-            parts.append(f"{o} settling median {_num(st and st['p50'], '.3g')} s "
-                         f"[{_num(st and st['p5'], '.3g')}, {_num(st and st['p95'], '.3g')}]")
-        print(f"  {c}: failed {100 * f['failure_rate']:.1f} %; " + "; ".join(parts))
+        shown = [m for m in f["percentiles"] if m in ACROSS or "." not in m]
+        pct = ", ".join(f"{m} {_num(f['percentiles'][m]['p50'], '.3g')} "
+                        f"[{_num(f['percentiles'][m]['p5'], '.3g')}, "
+                        f"{_num(f['percentiles'][m]['p95'], '.3g')}]" for m in shown)
+        print(f"  {c}: failed {100 * f['failure_rate']:.1f} % "
+              f"({', '.join(f'{k} {v}' for k, v in f['failures'].items()) or 'none'}), "
+              f"overshoot above the limit {100 * f['overshoot_above_limit_rate']:.1f} %; "
+              f"median [5 %, 95 %]: {pct}")
     print(f"outputs in {out.resolve()}")
     return 0
 
@@ -249,26 +254,6 @@ def _compare(args, out: Path) -> int:
     for f in summary.figures_failed:
         print(f"toolbox: a figure failed and was left out (the data are written): {f}",
               file=sys.stderr)
-    print(f"outputs in {out.resolve()}")
-    return 0
-
-
-def _montecarlo(args, out: Path) -> int:
-    from toolbox.analysis.montecarlo import METRICS, montecarlo_study
-
-    controllers = _names(args, _choices("controllers")) or ("fuzzy", "fuzzy_i", "pid", "lqr")
-    r = montecarlo_study(out, controllers=controllers, study=args.study,
-                         samples=args.samples, seed=args.seed, scheduler=args.scheduler,
-                         workers=args.workers, progress=_progress(args))
-    print(f"{r.samples} flights per controller, seed {r.seed}, in {r.wall_time_s:.1f} s")
-    for c, f in r.controllers.items():
-        pct = ", ".join(f"{m.split('_')[0]} {_num(f.percentiles[m]['p50'], '.3g')} "
-                        f"[{_num(f.percentiles[m]['p5'], '.3g')}, "
-                        f"{_num(f.percentiles[m]['p95'], '.3g')}]" for m in METRICS)
-        print(f"{c}: failed {100 * f.failure_rate:.1f} % "
-              f"({', '.join(f'{k} {v}' for k, v in f.failures.items()) or 'none'}), "
-              f"overshoot above the limit {100 * f.overshoot_above_limit_rate:.1f} %; "
-              f"median [5 %, 95 %]: {pct}")
     print(f"outputs in {out.resolve()}")
     return 0
 

@@ -10,7 +10,7 @@ loop file names it as ``model = "package.module:function"``.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,9 +31,10 @@ class Variant:
     derived : callable or None
         ``derived(p) -> {parameter: value}`` from the nominal values ``p``
         (the quad-rotor's thrust limit as a multiple of hover).
-    force : callable or None
+    force : callable, array or None
         ``force(t)`` into the model's disturbance input, written with CasADi
-        functions so that it also takes a symbol (the loop then fuses).
+        functions so that it also takes a symbol (the loop then fuses); or a
+        constant force (a Monte Carlo flight's steady wind).
     noise : tuple of (output, standard deviation)
         Gaussian noise on measured outputs, seeded.
     """
@@ -42,7 +43,7 @@ class Variant:
     doc: str
     scale: tuple = ()
     derived: Callable | None = None
-    force: Callable | None = None
+    force: Callable | Sequence[float] | None = None
     noise: tuple = ()
 
     def plant_params(self, p: Mapping) -> dict:
