@@ -70,7 +70,7 @@ from toolbox import config
 from toolbox.errors import ConfigurationError, PortError, ToolboxError
 
 __all__ = ["Loop", "load_loop", "loop_diagram", "model_loop", "model_case", "loop_kind",
-           "own_controller", "controller_model", "plant_linearization", "lqr_gains",
+           "own_controller", "own_block", "controller_model", "plant_linearization", "lqr_gains",
            "export_model", "KINDS"]
 
 from toolbox.control.kinds import KINDS  # noqa: E402  (the registry of controller kinds)
@@ -974,7 +974,7 @@ def _own_loop(loop: Loop, name: str, variant, parameters):
     from toolbox.plants.models import Variant
 
     kind = loop_kind(loop)
-    ctrl = _own_block(kind, loop.controllers[name])
+    ctrl = own_block(kind, loop.controllers[name])
     v = variant or {}
     var = v.get("variant") or Variant(v.get("name", "nominal"), "", force=v.get("force"),
                                       noise=tuple((v.get("noise") or {}).items()))
@@ -1001,18 +1001,19 @@ def _own_loop(loop: Loop, name: str, variant, parameters):
     return d, plant, targets, {o: start[o] for o in loop.outputs}
 
 
-def _own_block(kind, c: dict):
-    """The block of a built-in model's own controller ``c`` (a table with
-    ``kind``, ``gains`` and, in a loop built in memory, ``design``), or of a
-    controller FMU with their ports (``kind`` its path)."""
+def own_block(kind, c: dict, *, jit: bool = False):
+    """The block ``ctrl`` of a built-in model's own controller ``c`` (a
+    loop file's table: ``kind``, ``gains`` and, in a loop built in memory,
+    ``design``), or of a controller FMU with their ports (``kind`` its
+    path); ``jit`` compiles its CasADi functions."""
     own = kind.controller_kinds()
     if c["kind"] in own:
         k = own[c["kind"]]
         return k.build("ctrl", c.get("gains") or k.default_gains, dict(c.get("design", ())),
-                       False)
+                       jit)
     from toolbox.control import make_controller  # checks the FMU for the controllers' ports
 
-    return make_controller(c["kind"], "ctrl")
+    return make_controller(c["kind"], "ctrl", jit=jit)
 
 
 def model_case(kind, controller: str, steps: dict, *, duration: float, step: float = 1e-3,

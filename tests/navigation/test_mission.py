@@ -148,6 +148,70 @@ def test_linear_controllers_fly_the_mission_by_name(controller):
     assert s.reached and s.controller == controller
 
 
+QUAD_LOOP = SCENARIOS.parent / "loops" / "quadrotor.toml"
+
+
+def test_a_loop_files_controller_flies_the_mission_as_the_one_by_name(tmp_path):
+    """``--loop studies/loops/quadrotor.toml --controller pid`` is the design
+    vehicle under the design PID: the flight of ``--controller pid``; a
+    scenario's ``[vehicle]`` naming the same file flies it too."""
+    by_name = run_mission(FIG4_11, controller="pid", jit=False, stop_time=15.0)
+    by_loop = run_mission(FIG4_11, loop=QUAD_LOOP, controller="pid", jit=False, stop_time=15.0)
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(FIG4_11.read_text() + f'\n[vehicle]\nloop = "{QUAD_LOOP}"\n'
+                        'controller = "pid"\n')
+    by_scenario = run_mission(scenario, jit=False, stop_time=15.0)
+    for s in (by_loop, by_scenario):
+        assert s.controller == "pid" and s.loop_file == str(QUAD_LOOP)
+        assert s.path_length_flown_m == by_name.path_length_flown_m
+        assert s.final_distance_m == by_name.final_distance_m
+    assert by_name.loop_file is None
+
+
+def test_a_loop_files_vehicle_and_gains_are_the_ones_flown(tmp_path):
+    """A heavier vehicle and another gain file in the loop file: the plant
+    block has the file's mass and the controller the gain file's targets."""
+    from toolbox.control.pid import load_pid_targets
+    from toolbox.navigation.mission import build_mission, mission_settings, vehicle
+    from toolbox.navigation.scenario import load_scenario
+    from toolbox.resources import models_dir
+
+    gains = tmp_path / "slow.toml"
+    gains.write_text((models_dir() / "control" / "pid.toml").read_text())
+    loop = tmp_path / "heavy.toml"
+    loop.write_text(QUAD_LOOP.read_text().replace(
+        'kind = "pid"                    # gains = "pid" (models/control/pid.toml)',
+        f'kind = "pid"\ngains = "{gains}"') + "\n[plant.parameters]\nm = 0.8\n")
+    sc = load_scenario(FIG4_11)
+    v = vehicle(sc, "pid", loop, jit=False)
+    assert v.loop == str(loop) and v.parameters == {"m": 0.8}
+    assert dict(zip(v.model.param_names, v.model.p_values()))["m"] == 0.8
+    assert v.block.targets == load_pid_targets(str(gains))
+    d, _, _ = build_mission(sc, mission_settings(sc), plant="native", jit=False, flown=v)
+    assert d.blocks["plant"].p["m"] == 0.8
+    heavy = run_mission(FIG4_11, loop=loop, controller="pid", jit=False, stop_time=15.0)
+    design = run_mission(FIG4_11, controller="pid", jit=False, stop_time=15.0)
+    assert heavy.path_length_flown_m != design.path_length_flown_m
+
+
+@pytest.mark.parametrize("text, says", [
+    ('[vehicle]\nloop = "nowhere.toml"\n', "vehicle.loop: expected a loop file that exists"),
+    ('[vehicle]\nloop = "{motor}"\n', "a mission flies the built-in quad-rotor"),
+    ('[vehicle]\nloop = "{quad}"\ncontroller = "pi"\n', "no controller 'pi'; the file has "
+     "fuzzy, fuzzy_i, pid, lqr"),
+])
+def test_a_vehicle_that_cannot_fly_is_one_line(tmp_path, capsys, text, says):
+    from toolbox.cli import main
+
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(FIG4_11.read_text() + "\n" + text.format(
+        motor=SCENARIOS.parent / "loops" / "dcmotor.toml", quad=QUAD_LOOP))
+    assert main(["mission", "--scenario", str(scenario), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert says in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
 def test_jit_blocks_equal_the_interpreted_ones():
     from toolbox.core import Diagram, Master
     from toolbox.core.library import Constant

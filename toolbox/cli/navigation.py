@@ -22,9 +22,13 @@ def add_parser(sub) -> None:
     mi = sub.add_parser("mission", help="fly a scenario: planner, sequencer, controller, plant")
     mi.add_argument("--scenario", type=Path, required=True, help="a scenario file, or its "
                     "name in studies/scenarios (fig4_11 ...)")
-    mi.add_argument("--controller", default="fuzzy", type=_named("controllers"),
-                    metavar=_choices("controllers") + "|PATH.fmu",
-                    help="a controller of the registry or a controller FMU")
+    mi.add_argument("--controller", default=None,
+                    metavar=_choices("controllers") + "|PATH.fmu|NAME",
+                    help="a controller of the registry or a controller FMU (default fuzzy); "
+                    "with --loop, one of the loop file's controllers (default its first)")
+    mi.add_argument("--loop", type=Path, help="a loop file of the built-in quad-rotor: its "
+                    "vehicle ([plant] parameter_file, [plant.parameters]) and controllers "
+                    "(gains included) fly the mission; default the scenario's [vehicle]")
     mi.add_argument("--plant", default="native", type=_named("plants"),
                     metavar=_choices("plants") + "|PATH.fmu",
                     help="native (the CasADi block) or fmu (exported here)")
@@ -61,7 +65,8 @@ def _plan(args) -> int:
 def _mission(args) -> int:
     from toolbox.navigation.mission import run_mission
 
-    s = run_mission(args.scenario, controller=args.controller, plant=args.plant, out=args.out,
+    s = run_mission(args.scenario, controller=args.controller, loop=args.loop, plant=args.plant,
+                    out=args.out,
                     progress=_progress(args), method=args.method, mode=args.mode,
                     radius=args.radius,
                     start_index=args.start_index, cruise_speed=args.speed,

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +42,8 @@ from toolbox.navigation.scenario import MissionSettings, ScenarioError, load_sce
 from toolbox.navigation.tracking import MovingObstacles, WaypointSequencer
 from toolbox.report import figure, output_folder, save, subplots, write_summary
 
-__all__ = ["build_mission", "run_mission", "mission_settings", "MissionResult", "RECORD"]
+__all__ = ["build_mission", "run_mission", "mission_settings", "vehicle", "Vehicle",
+           "MissionResult", "RECORD"]
 
 #: the signals a mission records (the others are checked for NaN per chunk)
 RECORD = ["plant.pos", "plant.vel", "seq.ref", "seq.holding", "plant.saturation"]
@@ -72,16 +73,67 @@ def mission_settings(sc, overrides=None) -> MissionSettings:
     return cfg
 
 
-def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
-                  jit: bool = True, method: str | None = None):
+@dataclass(frozen=True)
+class Vehicle:
+    """What a mission flies: the controller's block and name, the vehicle's
+    model, the loop file they come from (None: by name) and the parameter
+    values it changes."""
+
+    block: object
+    model: object
+    controller: str
+    loop: str | None = None
+    parameters: dict = field(default_factory=dict)
+
+
+def vehicle(sc, controller: str | None = None, loop=None, *, jit: bool = True) -> Vehicle:
+    """The controller and the vehicle a mission flies. A loop file
+    (``loop``, else the scenario's ``[vehicle] loop``) of the built-in
+    quad-rotor gives both: its parameter set and ``[plant.parameters]``,
+    and its controller ``controller`` (default: the file's first, or the
+    scenario's ``[vehicle] controller``), gains included. Without one,
+    ``controller`` names a kind of :data:`toolbox.control.CONTROLLERS` (or a
+    controller FMU; default ``fuzzy``) on the design vehicle."""
+    from toolbox.control import make_controller
+    from toolbox.plants import model_kind
+
+    kind = model_kind("quadrotor")
+    if loop is None and sc.vehicle is not None:
+        loop, controller = sc.vehicle["loop"], controller or sc.vehicle["controller"]
+    if loop is None:
+        name = controller or "fuzzy"
+        return Vehicle(make_controller(name, jit=jit), kind.build(), name)
+    from toolbox.loops import Loop, load_loop, own_block
+
+    lp = loop if isinstance(loop, Loop) else load_loop(loop)
+    if lp.plant["builtin"] != kind.name:
+        raise ToolboxError(f"{lp.path}: a mission flies the built-in quad-rotor: give a loop "
+                           "file with builtin = \"quadrotor\" (this one's plant is "
+                           f"{lp.plant['fmu'] or lp.plant['model'] or lp.plant['builtin']})")
+    name = controller or next(iter(lp.controllers))
+    if name not in lp.controllers:
+        raise ToolboxError(f"{lp.path}: no controller '{name}'; the file has "
+                           + ", ".join(lp.controllers))
+    changes = dict(lp.parameters)
+    model = kind.build(changes, parameter_set=lp.plant["parameter_file"] or "")
+    return Vehicle(own_block(kind, lp.controllers[name], jit=jit), model, name, lp.path,
+                   changes)
+
+
+def build_mission(sc, cfg, *, controller: str | None = None, loop=None,
+                  plant: str = "native", jit: bool = True, method: str | None = None,
+                  flown: Vehicle | None = None):
     """The mission diagram and the planned path; ``method`` (``enhanced``
     or ``dissertation``, the scenario's ``[planner] method`` by default)
-    plans it (:func:`toolbox.navigation.study.plan_start`)."""
-    from toolbox.control import make_controller
+    plans it (:func:`toolbox.navigation.study.plan_start`); ``controller``
+    and ``loop``: the controller and the vehicle (:func:`vehicle`), or
+    ``flown``, the vehicle built."""
     from toolbox.core import closed_loop
     from toolbox.navigation.study import plan_start
     from toolbox.plants import make_plant, model_kind
 
+    v = flown if flown is not None else vehicle(sc, controller, loop, jit=jit)
+    ctrl = v.block
     start = sc.starts[cfg.start_index]
     if (method or sc.method) == "enhanced":
         path = plan_path(start, sc.goal, sc.shapes, spacing=sc.spacing, margin=sc.margin,
@@ -90,11 +142,11 @@ def build_mission(sc, cfg, *, controller: str = "fuzzy", plant: str = "native",
                          candidates=sc.candidates, accel=sc.accel, ground=sc.ground)
     else:
         path = plan_start(sc, start, method)
-    ctrl = make_controller(controller, jit=jit)
     T = ctrl.sample_period
     kind = model_kind("quadrotor")
-    plant_block = make_plant(plant, kind.build(), substeps=10, step=T, jit=jit,
-                             x0=dict(zip("xyz", map(float, start))))
+    plant_block = make_plant(plant, v.model, substeps=10, step=T, jit=jit,
+                             x0=dict(zip("xyz", map(float, start))),
+                             params=v.parameters if str(plant).endswith(".fmu") else None)
     seq = WaypointSequencer("seq", path.waypoints, radius=cfg.radius, mode=cfg.mode,
                             stop_tolerance=cfg.stop_tolerance, stop_speed=cfg.stop_speed,
                             dwell=cfg.stop_dwell, moving=sc.moving,
@@ -191,19 +243,23 @@ class MissionResult:
     #: every time the target moved on to the next waypoint: how many, and the
     #: vehicle's largest speed at those moments (stop mode: below stop_speed)
     target_moves: int = 0
+    #: the loop file whose vehicle and controller flew (None: the controller by name)
+    loop_file: str | None = None
     speed_when_moving_on_max_m_s: float | None = None
 
 
-def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
+def run_mission(scenario, *, controller: str | None = None, loop=None, plant: str = "native",
                 out: Path | None = None, progress: bool = False, jit: bool = True,
                 method: str | None = None, **overrides) -> MissionResult:
     """Fly a scenario's mission; see the module docs for the figures.
+    ``controller`` and ``loop``: what flies (:func:`vehicle`: a loop file's
+    vehicle and controller, or a controller by name, ``fuzzy`` by default);
     ``jit`` compiles the CasADi blocks to machine code (module docs);
     ``method`` names the planner (:func:`build_mission`)."""
     sc = load_scenario(scenario)
     cfg = mission_settings(sc, overrides)
-    d, path, T = build_mission(sc, cfg, controller=controller, plant=plant,
-                               jit=jit, method=method)
+    craft = vehicle(sc, controller, loop, jit=jit)
+    d, path, T = build_mission(sc, cfg, plant=plant, jit=jit, method=method, flown=craft)
     goal = sc.goal
     arrival_r = cfg.arrival_radius
     stop = T * math.ceil(cfg.stop_time / T - 1e-9)
@@ -251,7 +307,7 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
             w["predicted_vehicle_m"] = [float(v) for v in c.point]
         waits.append(w)
     summary = MissionResult(
-        scenario=sc.name, controller=controller, plant=plant, mode=cfg.mode,
+        scenario=sc.name, controller=craft.controller, plant=plant, mode=cfg.mode,
         planner_method=method or sc.method,
         cruise_speed_m_s=cfg.cruise_speed, acceptance_radius_m=cfg.radius,
         start_m=wp[0].tolist(), goal_m=goal.tolist(),
@@ -280,7 +336,7 @@ def run_mission(scenario, *, controller: str = "fuzzy", plant: str = "native",
         collisions=collisions(t, pos, sc),
         simulated_s=float(t[-1]), status=res.status, wall_s=wall,
         real_time_factor=float(t[-1] / wall) if wall > 0 else None,
-        **_moving_on(res, speed))
+        loop_file=craft.loop, **_moving_on(res, speed))
     if out is not None:
         with output_folder(out) as folder:
             _write(folder, sc, path, res, summary)

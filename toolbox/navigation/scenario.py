@@ -106,6 +106,11 @@ SCHEMA = config.Table({
         "horizon": config.Number("s", gt=0, default=None),
         "accel": config.Number("m/s2", gt=0, default=None)}, default=dict),
     "mission": config.schema_of(MissionSettings, partial=True),
+    "vehicle": config.Table({
+        "loop": config.Text(nonempty=True, doc="a loop file of the built-in quad-rotor "
+                            "(relative to the scenario): its vehicle and controllers"),
+        "controller": config.Text(nonempty=True, default=None, doc="one of the loop file's "
+                                  "controllers (default: its first)")}, default=None),
 })
 
 
@@ -132,6 +137,8 @@ class Scenario:
     ground: float | None = 0.0    # m
     #: per shape the planner sees: (its obstacle's index, "name (type)", cover kind or None)
     owners: list = field(default_factory=list)
+    #: ``[vehicle]``: the loop file flown (a path) and its controller (None: the first)
+    vehicle: dict | None = None
 
     def depths(self, points) -> dict:
         """The path ``points`` against every body and every cover of a box
@@ -198,8 +205,15 @@ def load_scenario(file) -> Scenario:
     if moving and dyn["speed"] is None:
         raise config.ConfigError(path, "dynamics.speed", "the vehicle's speed in m/s: moving "
                                  "obstacles need it", "nothing (missing)")
+    vehicle = data["vehicle"]
+    if vehicle is not None:
+        loop = (path.parent / vehicle["loop"]).resolve()
+        if not loop.is_file():
+            raise config.ConfigError(path, "vehicle.loop", "a loop file that exists (paths are "
+                                     "relative to the scenario)", config.show(vehicle["loop"]))
+        vehicle = {**vehicle, "loop": str(loop)}
     return Scenario(meta["name"] or path.stem, str(path), starts, np.array(data["goal"]),
                     obstacles, shapes, moving, planner["spacing"], planner["margin"],
                     tuple(planner["candidates"]), dyn["speed"], dyn["uav_radius"],
                     dyn["horizon"], dyn["accel"], meta["description"], meta["source"],
-                    data["mission"], planner["method"], planner["ground"], owners)
+                    data["mission"], planner["method"], planner["ground"], owners, vehicle)
