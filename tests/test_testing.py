@@ -547,6 +547,49 @@ abs_tol = 1e-6
     assert "FAIL" in out and "largest deviation" in out
 
 
+def _embedded(loop_text: str) -> str:
+    """A loop file's tables as ``[test.loop]`` of the last ``[[test]]``."""
+    out = ["[test.loop]"]
+    for line in loop_text.splitlines():
+        if line.startswith("[["):
+            line = "[[test.loop." + line[2:]
+        elif line.startswith("["):
+            line = "[test.loop." + line[1:]
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def test_a_test_may_embed_its_loop_and_measures_what_the_file_gives(tmp_path):
+    """The DC motor's loop file embedded as [test.loop] (its model found as
+    the file names it) measures what the same test naming the file does, in
+    every variant; an error in the embedded tables names the test's key."""
+    from pathlib import Path
+
+    loop = Path(__file__).parents[1] / "studies" / "loops" / "dcmotor.toml"
+    head = ('[[test]]\nname = "pi {v}"\ncontroller = "pi"\nvariant = "{v}"\n'
+            "[test.require]\novershoot_max_pct = 50.0\nsettling_max_s = 4.0\n")
+    named = tmp_path / "named.toml"
+    inline = tmp_path / "inline.toml"
+    variants = ("nominal", "heavy rotor")
+    named.write_text("".join(head.format(v=v).replace("[test.require]", f'loop = "{loop}"\n'
+                                                      "[test.require]") for v in variants))
+    inline.write_text("".join(head.format(v=v) + _embedded(loop.read_text()) for v in variants))
+    a, b = (testing.run_spec(f, workers=1) for f in (named, inline))
+    assert len(a) == len(b) == 2
+    for x, y in zip(a, b):
+        assert x["error"] is None and y["error"] is None
+        assert [(v.requirement, v.measured, v.passed) for v in x["verdicts"]] == \
+            [(v.requirement, v.measured, v.passed) for v in y["verdicts"]]
+    assert a[1]["verdicts"][1].measured != a[0]["verdicts"][1].measured   # the heavier rotor
+    inline.write_text(head.format(v="nominal") + _embedded(loop.read_text()).replace(
+        'inputs = ["V"]', 'inputs = ["volts"]'))
+    from toolbox.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"inline\.toml: test 'pi nominal'\.loop\.plant\."
+                                          r"limits\.V: expected an actuated input: one of volts"):
+        testing.load_spec(inline)
+
+
 @pytest.mark.slow
 def test_a_quadrotor_loop_file_test_measures_the_models_own_figures(tmp_path):
     """A requirement test that names studies/loops/quadrotor.toml and one of

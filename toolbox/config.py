@@ -63,6 +63,7 @@ class ConfigError(ToolboxError, ValueError):
                  *, problem: str | None = None, line: int | None = None):
         self.file, self.key, self.expected, self.given, self.line = \
             str(file), key, expected, given, line
+        self.problem = problem
         where = f"{file}" + (f", line {line}" if line is not None else "") + \
             (f": {key}" if key else "")
         text = f"{where}: {problem if problem is not None else 'expected ' + str(expected)}"

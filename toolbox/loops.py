@@ -69,7 +69,7 @@ import numpy as np
 from toolbox import config
 from toolbox.errors import ConfigurationError, PortError, ToolboxError
 
-__all__ = ["Loop", "load_loop", "loop_diagram", "model_loop", "model_case", "loop_kind",
+__all__ = ["Loop", "load_loop", "embedded_loop", "loop_diagram", "model_loop", "model_case", "loop_kind",
            "own_controller", "own_block", "controller_model", "plant_linearization", "lqr_gains",
            "export_model", "KINDS"]
 
@@ -241,7 +241,26 @@ class Loop:
 def load_loop(path) -> Loop:
     """Read and check a loop file; every error names the file and the key."""
     path = Path(path)
-    data = config.load(path, SCHEMA, "loop file")
+    return _loop(config.load(path, SCHEMA, "loop file"), path)
+
+
+def embedded_loop(table: dict, path, key: str) -> Loop:
+    """A loop file embedded as the table ``key`` of the file ``path`` (a
+    requirement file's ``[test.loop]``): its paths relative to that file,
+    every error naming the file and the key below ``key``."""
+    path = Path(path)
+    try:
+        return _loop(SCHEMA.check(table, str(path), key), path)
+    except config.ConfigError as exc:
+        if exc.file != str(path) or exc.key.startswith(key):
+            raise
+        raise config.ConfigError(exc.file, f"{key}.{exc.key}" if exc.key else key,
+                                 exc.expected, exc.given, problem=exc.problem,
+                                 line=exc.line) from None
+
+
+def _loop(data: dict, path: Path) -> Loop:
+    """The loop of a checked loop-file table ``data`` read from ``path``."""
     pl = data["plant"]
     given = [k for k in ("fmu", "model", "builtin") if pl[k] is not None]
     if len(given) != 1:

@@ -19,12 +19,16 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
                   fmu: str | None = None, input: str | None = None, output: str | None = None,
                   step: float | None = None, start: Mapping[str, Any] | None = None,
                   target: float | None = None, name: str = "step",
-                  loop: str | None = None, step_time: float = 0.0, settle: float = 0.0,
+                  loop: str | Mapping | None = None, step_time: float = 0.0,
+                  settle: float = 0.0,
                   stimulus: str = "step", table=None, model: str | None = None,
                   solver: Mapping[str, Any] | None = None) -> StepResponse:
     """Run one step and measure it.
 
-    Either a quad-rotor loop (``controller``: ``fuzzy``, ``pid``, ``lqr`` or
+    Either a loop file's step (``loop``: its path, or ``{"table", "path",
+    "key"}``, its tables embedded in the file ``path`` as ``key``;
+    ``controller`` one of its controllers, ``variant`` one of its variants),
+    a quad-rotor loop (``controller``: ``fuzzy``, ``pid``, ``lqr`` or
     a controller FMU's path; ``plant``: ``native``, ``fmu`` or a plant FMU's
     path; ``axis`` x, y, z, yaw or xyz; ``size`` m, rad for yaw; ``variant``
     one of the comparison study's), or a plain FMU (``fmu``): ``input``
@@ -58,9 +62,11 @@ def _loopfile_step(name, loop, controller, variant):
     """A loop file's step (:mod:`toolbox.loops`) with one of its controllers,
     nominal or under one of its variants (by name)."""
     from toolbox.analysis.loop_studies import run_loop
-    from toolbox.loops import load_loop
+    from toolbox.loops import embedded_loop, load_loop
 
-    lp = load_loop(loop)
+    lp = embedded_loop(loop["table"], loop["path"], loop["key"]) if isinstance(loop, dict) \
+        else load_loop(loop)
+    loop = lp.path if not isinstance(loop, dict) else f"{loop['path']}: {loop['key']}"
     names = [v["name"] for v in lp.variants]
     if variant not in ("nominal", *names):
         raise ConfigurationError(f"{loop}: no variant '{variant}'; it has nominal"

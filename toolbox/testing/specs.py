@@ -83,7 +83,8 @@ def spec_schema() -> dict:
         "target": config.Number(default=config.OMIT),
         "fmi": config.Number(integer=True, min=2, max=3, default=2)})
     loopfile = config.Table({
-        **common, "loop": config.Text(nonempty=True, doc="a loop file, relative to this one"),
+        **common, "loop": config.Raw("a loop file, relative to this one, or a loop file's "
+                                     "tables embedded as [test.loop]"),
         "controller": config.Text(nonempty=True, doc="a controller of the loop file"),
         "variant": config.Text(nonempty=True, default="nominal"), "baseline": recorded})
     return {"loop": loop, "fmu": fmu, "loopfile": loopfile}
@@ -122,19 +123,26 @@ def load_spec(path, *, baselines_anywhere: bool = False) -> list[TestSpec]:
         req = args.pop("require")
         model_figures = False
         if kind == "loopfile":
-            from toolbox.loops import load_loop, loop_kind, own_controller
+            from toolbox.loops import embedded_loop, load_loop, loop_kind, own_controller
 
-            f = (p.parent / args["loop"]).resolve()
-            if not f.is_file():
-                raise config.ConfigError(p, f"{where}.loop", "a loop file that exists (paths "
-                                         "are relative to the requirement file)",
-                                         config.show(args["loop"]))
-            lp = load_loop(f)
+            if isinstance(args["loop"], dict):     # the loop's tables, embedded
+                key = f"{where}.loop"
+                lp = embedded_loop(args["loop"], p, key)
+                args["loop"], named = {"table": args["loop"], "path": str(p), "key": key}, key
+            elif isinstance(args["loop"], str) and args["loop"]:
+                f = (p.parent / args["loop"]).resolve()
+                if not f.is_file():
+                    raise config.ConfigError(p, f"{where}.loop", "a loop file that exists "
+                                             "(paths are relative to the requirement file)",
+                                             config.show(args["loop"]))
+                lp, args["loop"], named = load_loop(f), str(f), f.name
+            else:
+                raise config.ConfigError(p, f"{where}.loop", "a loop file's path or its tables "
+                                         "([test.loop])", config.show(args["loop"]))
             if args["controller"] not in lp.controllers:
                 raise config.ConfigError(p, f"{where}.controller", "a controller of "
-                                         f"{f.name}: one of " + ", ".join(lp.controllers),
+                                         f"{named}: one of " + ", ".join(lp.controllers),
                                          config.show(args["controller"]))
-            args["loop"] = str(f)
             model_figures = own_controller(lp, args["controller"]) and \
                 getattr(loop_kind(lp), "figures", None) is not None
         elif kind == "loop":
