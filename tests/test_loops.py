@@ -261,7 +261,7 @@ def test_a_monte_carlo_over_an_fmu_plant_reproduces_a_hand_run_flight(tmp_path, 
     loop_file = _loop(tmp_path, text)
     s = montecarlo_study(loop_file, tmp_path / "mc", controllers=["pi"], workers=2,
                          progress=False)
-    assert s["samples"] == 6 and s["controllers"]["pi"]["failure_rate"] == 0.0
+    assert s.samples == 6 and s.controllers["pi"].failure_rate == 0.0
     rows = (tmp_path / "mc" / "flights.csv").read_text().splitlines()
     header = rows[0].split(",")
     plants = draw(load_loop(loop_file))

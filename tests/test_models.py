@@ -132,7 +132,7 @@ def test_a_quadrotor_monte_carlo_sample_is_the_plain_run_on_its_vehicle(tmp_path
 
     s = montecarlo_study(QUAD_LOOP, tmp_path / "mc", samples=2, controllers=["pid"],
                          workers=1, progress=False)
-    assert s["controllers"]["pid"]["failure_rate"] == 0.0
+    assert s.controllers["pid"].failure_rate == 0.0
     rows = list(csv.DictReader((tmp_path / "mc" / "flights.csv").open()))
     assert len(rows) == 2
     for row in rows:

@@ -227,11 +227,11 @@ def montecarlo_part(out: Path, samples: int = 100) -> dict:
     from toolbox.analysis.montecarlo import default_study, montecarlo_study
 
     r = montecarlo_study(default_study(), out, samples=samples, progress=False)
-    return {"samples": r["samples"], "wall_time_s": r["wall_time_s"],
-            "controllers": {c: {"failure_rate": f["failure_rate"], "failures": f["failures"],
-                                "overshoot_above_limit_rate": f["overshoot_above_limit_rate"],
-                                "settling_to_target_s": f["percentiles"]["settling_to_target_s"]}
-                            for c, f in r["controllers"].items()}}
+    return {"samples": r.samples, "wall_time_s": r.wall_time_s,
+            "controllers": {c: {"failure_rate": f.failure_rate, "failures": f.failures,
+                                "overshoot_above_limit_rate": f.overshoot_above_limit_rate,
+                                "settling_to_target_s": f.percentiles["settling_to_target_s"]}
+                            for c, f in r.controllers.items()}}
 
 
 def tune_part(out: Path) -> dict:

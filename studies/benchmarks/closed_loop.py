@@ -190,7 +190,7 @@ def main() -> None:
         wall = time.perf_counter() - t0
     print(f"Monte Carlo: {3 * args.flights} flights of {STOP:g} s in {wall:.1f} s wall "
           f"(target <= 30 s for 3,000), failure rates "
-          + ", ".join(f"{c} {100 * f['failure_rate']:.1f} %" for c, f in r["controllers"].items()))
+          + ", ".join(f"{c} {100 * f.failure_rate:.1f} %" for c, f in r.controllers.items()))
     target(f"Monte Carlo study, 3 x {args.flights} flights of {STOP:g} s, wall (3,000: 30 s)",
            wall * 3000 / (3 * args.flights), "s per 3,000 flights", at_most=30, peer=peer_text)
     fmu_plant(args, peer_text)

@@ -202,7 +202,7 @@ def test_monte_carlo_and_tuning_take_a_fis_controller(loop_dir):
 
     s = montecarlo_study(path, loop_dir / "mc", samples=3, controllers=["sugeno"],
                          workers=1, progress=False)
-    assert s["controllers"]["sugeno"]["failure_rate"] == 0.0
+    assert s.controllers["sugeno"].failure_rate == 0.0
     # a sample is the plain run on its drawn plant
     row = next(csv.DictReader((loop_dir / "mc" / "flights.csv").open()))
     plant = {k: float(row[k]) for k in ("J", "K", "b")}

@@ -54,6 +54,7 @@ import hashlib
 import math
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -63,10 +64,10 @@ from toolbox.analysis.loop_studies import LoopRun, _chosen, _plot, _response, _s
 from toolbox.analysis.metrics import percentiles
 from toolbox.errors import SimulationError
 from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controller
-from toolbox.report import figure, output_folder, save, write_json
+from toolbox.report import figure, output_folder, save, write_summary
 
-__all__ = ["default_study", "draw", "flight_figures", "montecarlo_study", "ACROSS",
-           "PER_OUTPUT"]
+__all__ = ["default_study", "draw", "flight_figures", "montecarlo_study", "MonteCarloResult",
+           "ControllerFigures", "ACROSS", "PER_OUTPUT"]
 
 #: the figures of each controlled output
 PER_OUTPUT = ("settling_to_target_s", "overshoot_of_target_percent", "iae",
@@ -329,6 +330,40 @@ def _build(loop: Loop, controller: str, flights: list, band: float):
 
 
 # ---------------------------------------------------------------- the study
+@dataclass(frozen=True)
+class ControllerFigures:
+    """One controller's flights, summed up: the failure rate and the failures
+    by reason, the flights that failed, the rate of overshoot above the
+    limit, the percentiles (``{"p5", "p50", "p95"}``) of every figure over
+    the good flights, and the three worst flights (failed first, then the
+    largest IAE)."""
+
+    flights: int
+    failure_rate: float
+    failures: dict
+    failed_samples: list
+    overshoot_above_limit_rate: float
+    percentiles: dict
+    worst: list
+
+
+@dataclass(frozen=True)
+class MonteCarloResult:
+    """A Monte Carlo study: what it drew and each controller's figures;
+    ``summary.json`` holds it, ``timing.json`` the wall-clock time."""
+
+    loop_file: str
+    title: str
+    samples: int
+    seed: int
+    parameters: dict                  # name -> distribution, as the file gives it
+    disturbance: dict | None
+    noise: dict
+    failure: dict
+    controllers: dict                 # name -> ControllerFigures
+    wall_time_s: float = 0.0
+
+
 def _reasons(row: dict, loop: Loop, failure: dict) -> list[str]:
     figs = row["figures"]
     out = ["diverged"] if row["diverged"] else []
@@ -339,7 +374,7 @@ def _reasons(row: dict, loop: Loop, failure: dict) -> list[str]:
     return out
 
 
-def _summed_up(rows: list[dict], failure: dict) -> dict:
+def _summed_up(rows: list[dict], failure: dict) -> ControllerFigures:
     """One controller's flights: failures, percentiles over the good ones, the worst."""
     good = [r for r in rows if not r["reasons"]]
     counted: dict = {}
@@ -351,14 +386,12 @@ def _summed_up(rows: list[dict], failure: dict) -> dict:
         rows[i]["figures"]["iae"], nan=np.inf)))
     over = [np.nan_to_num(r["figures"]["overshoot_of_target_percent"], nan=np.inf)
             > failure["overshoot_limit"] for r in rows]
-    return {"flights": len(rows),
-            "failure_rate": sum(bool(r["reasons"]) for r in rows) / len(rows),
-            "failures": dict(sorted(counted.items())),
-            "failed_samples": [i for i, r in enumerate(rows) if r["reasons"]],
-            "overshoot_above_limit_rate": float(sum(over) / len(rows)),
-            "percentiles": {m: percentiles([r["figures"][m] for r in good])
-                            or dict.fromkeys(("p5", "p50", "p95")) for m in names},
-            "worst": worst[:3]}
+    return ControllerFigures(
+        len(rows), sum(bool(r["reasons"]) for r in rows) / len(rows),
+        dict(sorted(counted.items())), [i for i, r in enumerate(rows) if r["reasons"]],
+        float(sum(over) / len(rows)),
+        {m: percentiles([r["figures"][m] for r in good]) or dict.fromkeys(("p5", "p50", "p95"))
+         for m in names}, worst[:3])
 
 
 def _check_limits(loop: Loop, rows: list[dict]) -> None:
@@ -372,11 +405,10 @@ def _check_limits(loop: Loop, rows: list[dict]) -> None:
 
 def montecarlo_study(loop_file, out, *, samples: int | None = None, seed: int | None = None,
                      controllers=None, workers: int | None = None,
-                     scheduler: str | None = None, progress=True) -> dict:
+                     scheduler: str | None = None, progress=True) -> MonteCarloResult:
     """Every controller of the loop file (or ``controllers``) on the file's
     random plants (:func:`draw`; ``samples`` and ``seed`` override its),
-    written to ``out`` as a whole (:func:`toolbox.report.output_folder`);
-    returns ``summary.json``'s contents and ``wall_time_s``, the flights' wall-clock time."""
+    written to ``out`` as a whole (:func:`toolbox.report.output_folder`)."""
     from toolbox.analysis.sweep import run_parallel
 
     loop = load_loop(loop_file)
@@ -414,22 +446,20 @@ def montecarlo_study(loop_file, out, *, samples: int | None = None, seed: int | 
     for rs in rows.values():
         for r in rs:
             r["reasons"] = _reasons(r, loop, mc["failure"])
-    summary = {"loop_file": str(loop_file), "title": loop.title, "samples": len(flights),
-               "seed": mc["seed"] if seed is None else seed,
-               "parameters": mc["parameters"], "disturbance": mc["disturbance"],
-               "noise": mc["noise"], "failure": mc["failure"],
-               "controllers": {c: _summed_up(rs, mc["failure"]) for c, rs in rows.items()}}
+    result = MonteCarloResult(
+        str(loop_file), loop.title, len(flights), mc["seed"] if seed is None else seed,
+        mc["parameters"], mc["disturbance"], mc["noise"], mc["failure"],
+        {c: _summed_up(rs, mc["failure"]) for c, rs in rows.items()}, wall)
     with output_folder(out) as folder:
         (folder / "flights.csv").write_text(_flights_csv(flights, rows))
-        (folder / "table.md").write_text(_table(loop, summary))
+        (folder / "table.md").write_text(_table(loop, result))
         _plot_metrics(folder / "metrics.png", loop, rows)
         worst = [run_loop(loop, c, {**flights[w], "name": f"worst flight {w}"}, settling=band)
-                 for c, f in summary["controllers"].items() for w in f["worst"][:1]]
+                 for c, f in result.controllers.items() for w in f.worst[:1]]
         _plot(folder / "worst.png", worst, f"{loop.title}: the worst flight per controller",
               loop)
-        write_json(folder / "summary.json", summary)
-        write_json(folder / "timing.json", {"wall_time_s": wall})
-    return {**summary, "wall_time_s": wall}
+        write_summary(folder, result)
+    return result
 
 
 # ---------------------------------------------------------------- the outputs
@@ -448,34 +478,34 @@ def _flights_csv(flights: list[dict], rows: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _table(loop: Loop, summary: dict) -> str:
+def _table(loop: Loop, result: MonteCarloResult) -> str:
     """The study's page: what is drawn, the failures, the percentiles."""
     def num(v, f=".4g"):
         return "-" if v is None else format(v, f)
 
-    lines = [f"# {loop.title}: {summary['samples']} flights per controller (seed "
-             f"{summary['seed']})", "", "| drawn | distribution | low | high |", "|---|---|---|---|"]
-    drawn = dict(summary["parameters"])
-    drawn.update({f"disturbance {k}": d for k, d in (summary["disturbance"] or {}).items()})
+    lines = [f"# {loop.title}: {result.samples} flights per controller (seed "
+             f"{result.seed})", "", "| drawn | distribution | low | high |", "|---|---|---|---|"]
+    drawn = dict(result.parameters)
+    drawn.update({f"disturbance {k}": d for k, d in (result.disturbance or {}).items()})
     for k, d in drawn.items():
         law = "uniform" if d["dist"] == "uniform" else f"normal ({d['mean']:.4g}, {d['std']:.4g})"
         scales = f", a factor on {', '.join(d['scales'])}" if "scales" in d else ""
         lines.append(f"| {k} | {law}{scales} | {d['low']:.4g} | {d['high']:.4g} |")
-    if summary["noise"]:
+    if result.noise:
         lines += ["", "Sensor noise (standard deviations): " + ", ".join(
-            f"{k} {v:g}" for k, v in summary["noise"].items())]
+            f"{k} {v:g}" for k, v in result.noise.items())]
     lines += ["", "| controller | failed [%] | reasons | overshoot above "
-              f"{summary['failure']['overshoot_limit']:g} % [%] | worst flights |",
+              f"{result.failure['overshoot_limit']:g} % [%] | worst flights |",
               "|---|---|---|---|---|"]
-    for c, f in summary["controllers"].items():
-        reasons = ", ".join(f"{k} {v}" for k, v in f["failures"].items()) or "-"
-        lines.append(f"| {c} | {100 * f['failure_rate']:.1f} | {reasons} | "
-                     f"{100 * f['overshoot_above_limit_rate']:.1f} | "
-                     f"{', '.join(map(str, f['worst']))} |")
+    for c, f in result.controllers.items():
+        reasons = ", ".join(f"{k} {v}" for k, v in f.failures.items()) or "-"
+        lines.append(f"| {c} | {100 * f.failure_rate:.1f} | {reasons} | "
+                     f"{100 * f.overshoot_above_limit_rate:.1f} | "
+                     f"{', '.join(map(str, f.worst))} |")
     lines += ["", "Percentiles over the flights that did not fail:", "",
               "| controller | figure | 5 % | median | 95 % |", "|---|---|---|---|---|"]
-    for c, f in summary["controllers"].items():
-        for m, q in f["percentiles"].items():
+    for c, f in result.controllers.items():
+        for m, q in f.percentiles.items():
             lines.append(f"| {c} | {m} | {num(q['p5'])} | {num(q['p50'])} | {num(q['p95'])} |")
     return "\n".join(lines) + "\n"
 

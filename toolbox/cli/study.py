@@ -166,16 +166,16 @@ def _montecarlo(args, out: Path) -> int:
     s = montecarlo_study(loop, out, samples=args.samples, seed=args.seed,
                          controllers=_names(args), workers=args.workers,
                          scheduler=args.scheduler, progress=_progress(args))
-    print(f"{s['title']}: {s['samples']} flights per controller, seed {s['seed']}, "
-          f"in {s['wall_time_s']:.1f} s")
-    for c, f in s["controllers"].items():
-        shown = [m for m in f["percentiles"] if m in ACROSS or "." not in m]
-        pct = ", ".join(f"{m} {_num(f['percentiles'][m]['p50'], '.3g')} "
-                        f"[{_num(f['percentiles'][m]['p5'], '.3g')}, "
-                        f"{_num(f['percentiles'][m]['p95'], '.3g')}]" for m in shown)
-        print(f"  {c}: failed {100 * f['failure_rate']:.1f} % "
-              f"({', '.join(f'{k} {v}' for k, v in f['failures'].items()) or 'none'}), "
-              f"overshoot above the limit {100 * f['overshoot_above_limit_rate']:.1f} %; "
+    print(f"{s.title}: {s.samples} flights per controller, seed {s.seed}, "
+          f"in {s.wall_time_s:.1f} s")
+    for c, f in s.controllers.items():
+        shown = [m for m in f.percentiles if m in ACROSS or "." not in m]
+        pct = ", ".join(f"{m} {_num(f.percentiles[m]['p50'], '.3g')} "
+                        f"[{_num(f.percentiles[m]['p5'], '.3g')}, "
+                        f"{_num(f.percentiles[m]['p95'], '.3g')}]" for m in shown)
+        print(f"  {c}: failed {100 * f.failure_rate:.1f} % "
+              f"({', '.join(f'{k} {v}' for k, v in f.failures.items()) or 'none'}), "
+              f"overshoot above the limit {100 * f.overshoot_above_limit_rate:.1f} %; "
               f"median [5 %, 95 %]: {pct}")
     print(f"outputs in {out.resolve()}")
     return 0
