@@ -25,3 +25,18 @@ def test_every_public_module_is_in_the_api_reference():
     assert sorted(public - documented) == []
     for name in sorted(documented):
         importlib.import_module(name)           # ModuleNotFoundError names a stale page
+
+
+def test_the_anti_windup_table_is_every_kinds_own_word():
+    """docs/architecture.md's table has one row per registered controller
+    kind, the generic ones and the quad-rotor's own, and each row's
+    anti-windup is the one the kind declares (``anti_windup``)."""
+    from toolbox.control import CONTROLLERS
+    from toolbox.control.kinds import KINDS
+
+    text = (DOCS / "architecture.md").read_text()
+    rows = dict(re.findall(r"^\| (`kind = \"\w+\"`|quad-rotor `\w+`) \| [^|]+ \| (.+) \|$", text,
+                           re.M))
+    want = {f'`kind = "{k}"`': v.anti_windup for k, v in KINDS.items()}
+    want.update({f"quad-rotor `{k}`": v.anti_windup for k, v in CONTROLLERS.items()})
+    assert all(want.values()) and rows == want

@@ -143,6 +143,23 @@ def test_a_quadrotor_monte_carlo_sample_is_the_plain_run_on_its_vehicle(tmp_path
                 assert float(row[f"{o}.{m}"]) == pytest.approx(r.figures[o][m], rel=1e-12)
 
 
+def test_a_generic_kind_on_the_quadrotor_is_refused_with_its_own_kinds(tmp_path):
+    """One set of kinds per plant (kinds_for): the quad-rotor takes its own."""
+    from toolbox.config import ConfigError
+    from toolbox.control.kinds import KINDS, kinds_for
+    from toolbox.plants import MODELS
+
+    assert list(kinds_for(MODELS["quadrotor"])) == ["fuzzy", "fuzzy_i", "pid", "lqr"]
+    assert kinds_for(MODELS["dc_motor"]) is KINDS and kinds_for() is KINDS
+    loop = tmp_path / "q.toml"
+    loop.write_text(QUAD_LOOP.read_text().replace('kind = "fuzzy_i"', 'kind = "fis"'))
+    with pytest.raises(ConfigError, match=r'controllers\.fuzzy_i\.kind: expected one of the '
+                       r'quadrotor model\'s own controllers: "fuzzy", "fuzzy_i", "pid", "lqr" '
+                       r'\(they drive its vector ports; the generic kinds control scalar '
+                       r'outputs\); given "fis"'):
+        load_loop(loop)
+
+
 @pytest.mark.slow
 def test_tuning_a_quadrotor_loop_files_own_controller_and_using_its_table(tmp_path):
     """`toolbox tune --loop` on the model's own PID: its design parameters

@@ -38,10 +38,12 @@ The plant is one of ``fmu = "PATH.fmu"``, ``model = "package.module:function"``
 of ``models/<model>/*.toml``; units checked against the model's; a built-in
 model takes the name of one of its files), under ``[plant.parameters]``.
 
-On a built-in model, ``kind`` may name one of the model's own controllers
-(the quad-rotor's ``fuzzy``, ``fuzzy_i``, ``pid``, ``lqr`` of
-:mod:`toolbox.control`: vector ports, sampled at their gain file's period,
-``gains = "NAME"`` for another gain file), and a ``[[variants]]`` table
+A plant takes one set of controller kinds
+(:func:`toolbox.control.kinds.kinds_for`): on a built-in model with
+controllers of its own, ``kind`` names one of them (the quad-rotor's
+``fuzzy``, ``fuzzy_i``, ``pid``, ``lqr`` of :mod:`toolbox.control`: vector
+ports, sampled at their gain file's period, ``gains = "NAME"`` for another
+gain file); on every other plant a generic kind (below). A ``[[variants]]`` table
 without parameters names one of the model's variants (disturbances and
 sensor noise included). :func:`model_loop` wires those loops; the
 quad-rotor's comparison builds its runs with it too.
@@ -51,7 +53,7 @@ Generic controllers are the kinds of :data:`toolbox.control.kinds.KINDS`
 compile like the quad-rotor's): ``pid``, ``lqr``, ``fuzzy`` (the
 dissertation's module) and ``fis`` (any fuzzy system in a FIS, FLL or FCL
 file); each kind's module documents its keys, and a kind registered there
-is a kind of every loop file.
+is a kind of every loop file whose plant takes the generic kinds.
 """
 from __future__ import annotations
 
@@ -291,7 +293,7 @@ def _loop(data: dict, path: Path) -> Loop:
         raise config.ConfigError(path, "controllers", "at least one [controllers.NAME] table",
                                  "none")
     kind = _builtin(path, pl)
-    own = kind.controller_kinds() if kind is not None else {}
+    own = kind.controller_kinds() if kind is not None else {}   # then the kinds it takes
     file_values = _parameter_file(path, pl, kind)
     size = _numbers(data["step"]["size"], n_out, path, "step.size", "one per output")
     if any(s == 0 for s in size):
@@ -312,9 +314,15 @@ def _loop(data: dict, path: Path) -> Loop:
         if raw.get("kind") in own:
             data["controllers"][name] = _check_own(path, key, raw, pl, kind, limits)
             continue
+        if own:                   # one registry per plant (kinds_for): the model's own
+            raise config.ConfigError(path, f"{key}.kind", f"one of the {kind.name} model's own "
+                                     "controllers: " + ", ".join(f'"{k}"' for k in own) +
+                                     " (they drive its vector ports; the generic kinds "
+                                     "control scalar outputs)", "nothing (missing)"
+                                     if "kind" not in raw else config.show(raw["kind"]))
         if raw.get("kind") not in KINDS:
             raise config.ConfigError(path, f"{key}.kind", "one of " + ", ".join(
-                f'"{k}"' for k in (*KINDS, *own)), "nothing (missing)" if "kind" not in raw
+                f'"{k}"' for k in KINDS), "nothing (missing)" if "kind" not in raw
                 else config.show(raw["kind"]))
         if "gains" in raw:
             raise config.ConfigError(path, f"{key}.gains", "no gain file (a gain file is for "
@@ -418,6 +426,12 @@ def _montecarlo(path, mc: dict, kind, values: dict, parameter_set: str) -> dict:
                                      "built-in model" + (": " + ", ".join(kind.measured)
                                                          if kind is not None else ""),
                                      config.show(sig))
+    if (mc["noise"] or mc["disturbance"]) and not kind.controller_kinds():
+        raise config.ConfigError(path, "montecarlo.noise" if mc["noise"] else
+                                 "montecarlo.disturbance", problem="sensor noise and a steady "
+                                 "disturbance reach a built-in model's own controllers (the "
+                                 f"quadrotor's); the {kind.name} model's controllers are the "
+                                 "generic kinds: draw its parameters instead")
     return mc
 
 
@@ -944,9 +958,8 @@ def loop_diagram(loop: Loop, name: str, variant: dict | None = None):
     if (variant or {}).get("force") is not None or (variant or {}).get("noise"):
         raise ToolboxError(f"{loop.path}: controller '{name}' is a generic "
                            f"{loop.controllers[name]['kind']}: a steady disturbance and sensor "
-                           "noise ([montecarlo.disturbance], [montecarlo.noise]) reach only the "
-                           f"{loop.plant['builtin']} model's own controllers; name those with "
-                           "--controllers")
+                           "noise reach only a built-in model's own controllers (the "
+                           "quadrotor's)")
     registered = (variant or {}).get("variant")
     if registered is not None:           # a model's variant that only changes parameters
         parameters = {**registered.plant_params(loop_kind(loop).nominal(

@@ -176,15 +176,19 @@ def test_a_limit_on_a_figure_the_flights_lack_is_refused_before_they_fly(tmp_pat
     assert not (tmp_path / "out").exists()
 
 
-def test_noise_on_a_generic_controller_is_refused(tmp_path):
-    """The built-in DC motor's generic PI takes no sensor noise (only a
-    model's own controllers have the noise blocks): one line naming it."""
+def test_noise_on_a_plant_of_generic_controllers_is_refused(tmp_path):
+    """The built-in DC motor's controllers are generic kinds, which take no
+    sensor noise (only a model's own controllers have the noise blocks)."""
     path = tmp_path / "motor.toml"
     path.write_text('[plant]\nbuiltin = "dc_motor"\ninputs = ["V"]\noutputs = ["w"]\n'
                     'step = 0.001\n[controllers.pi]\nkind = "pid"\nperiod = 0.01\nkp = 1.0\n'
                     'ki = 2.0\n[step]\nsize = 1.0\nduration = 1.0\n[montecarlo]\nsamples = 2\n'
                     '[montecarlo.noise]\nw = 0.01\n')
+    with pytest.raises(ConfigError, match="montecarlo.noise: sensor noise and a steady "
+                                          "disturbance reach a built-in model's own controllers"):
+        load_loop(path)
+    flight = {"name": "noisy", "parameters": {}, "noise": {"w": 0.01}, "seed": 3}
+    path.write_text(path.read_text().split("[montecarlo]")[0])
     with pytest.raises(ToolboxError, match="controller 'pi' is a generic pid: a steady "
-                                           "disturbance and sensor noise"):
-        montecarlo_study(path, tmp_path / "out", workers=1, progress=False)
-    assert not (tmp_path / "out").exists()
+                                           "disturbance and sensor noise reach only"):
+        loop_diagram(load_loop(path), "pi", flight)

@@ -31,6 +31,9 @@ class ControllerKind:
         Where its gain files live under ``models/`` (``fuzzy``, ``control``).
     default_gains : str
         The gain file used when none is given.
+    anti_windup : str
+        How its integral action keeps from winding up at the rotors' limits
+        (``docs/architecture.md`` lists every kind's).
     build : callable
         ``build(name, gains, design, jit) -> Block``.
     design_values : callable
@@ -50,6 +53,7 @@ class ControllerKind:
     doc: str
     folder: str
     default_gains: str
+    anti_windup: str
     build: Callable
     design_values: Callable
     write_gains: Callable
@@ -196,13 +200,17 @@ def _fuzzy(integral: bool):
 
 
 register_controller(ControllerKind(
-    "fuzzy", "nine-module Mamdani fuzzy cascade (chapter 4)", "fuzzy", "seed", *_fuzzy(False)))
+    "fuzzy", "nine-module Mamdani fuzzy cascade (chapter 4)", "fuzzy", "seed",
+    "no integral", *_fuzzy(False)))
 register_controller(ControllerKind(
     "fuzzy_i", "the fuzzy cascade with integral action in its velocity loops", "fuzzy", "seed",
-    *_fuzzy(True)))
+    "the integral clamped to the module's output range and frozen while the velocity module "
+    "is at its limit", *_fuzzy(True)))
 register_controller(ControllerKind(
     "pid", "cascaded PID by pole placement on the hover linearisation", "control", "pid",
+    "back-calculation: the integrators are driven back by (limited - unlimited) / Tt",
     *_linear("pid")))
 register_controller(ControllerKind(
     "lqr", "LQR with position integral on the hover linearisation (python-control)", "control",
-    "lqr", *_linear("lqr")))
+    "lqr", "the integral clamped to `integral_limit`; the position error limited (a reference "
+    "governor)", *_linear("lqr")))

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from toolbox import config
 from toolbox.errors import ToolboxError
 
-__all__ = ["LoopKind", "KINDS", "register_kind", "loop_controller_kind"]
+__all__ = ["LoopKind", "KINDS", "register_kind", "kinds_for", "loop_controller_kind"]
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,9 @@ class LoopKind:
     notes : callable or None
         ``notes(loop, table, y0) -> [text]``: what the margins must say
         about its small-signal model at the operating point ``y0``.
+    anti_windup : str
+        How its integral action keeps from winding up at an input limit
+        (``docs/architecture.md`` lists every kind's).
     plant_free : bool
         Its model depends on the plant's parameters only through ``y0``
         and the command at rest (``loop.bias``): a Monte Carlo whose
@@ -77,6 +80,7 @@ class LoopKind:
     notes: Callable | None = None
     extra_files: Callable | None = field(default=None)
     plant_free: bool = False
+    anti_windup: str = ""
 
     def schema(self) -> config.Table:
         return config.Table({"period": config.Number("s", gt=0, max=10.0, default=None,
@@ -94,6 +98,17 @@ def register_kind(kind: LoopKind) -> LoopKind:
     """Add (or replace) a controller kind."""
     KINDS[kind.name] = kind
     return kind
+
+
+def kinds_for(model=None) -> Mapping:
+    """The controller kinds a plant takes, by name: a built-in model's own
+    (:meth:`toolbox.plants.models.ModelKind.controller_kinds`: they drive
+    its vector ports) where it has them, the generic kinds of :data:`KINDS`
+    (scalar outputs) for every other plant. So a name means one controller
+    on a given plant: ``pid`` is the quad-rotor's cascade on the quad-rotor,
+    the single-loop PID of :mod:`toolbox.control.kinds.pid` elsewhere."""
+    own = model.controller_kinds() if model is not None else {}
+    return own or KINDS
 
 
 def loop_controller_kind(name: str) -> LoopKind:

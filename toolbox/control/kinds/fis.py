@@ -466,4 +466,5 @@ KIND = register_kind(LoopKind(
     tunable=("input_gains", "output_gain", "ki"), measured=measured, shifts=term_shifts,
     notes=notes,
     how="small-signal model (the fuzzy system's Jacobian at the operating point, by central "
-        "differences)", plant_free=True))
+        "differences)", plant_free=True,
+    anti_windup="`pi`: the velocity form's output limit; `pd+i`: clamping, as the PID"))

@@ -136,4 +136,5 @@ KIND = register_kind(LoopKind(
     "fuzzy", __doc__.split("\n\n")[0], FIELDS, check, build,
     tunable=("kp", "ki", "kd", "s_e", "s_de", "g"),
     how="small-signal model (the fuzzy module by its slopes at the origin)",
-    plant_free=True))
+    plant_free=True, anti_windup="PD: none needed; PI (`integral = true`): the velocity form, "
+    "whose output limit is its anti-windup"))

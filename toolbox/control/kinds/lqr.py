@@ -145,4 +145,6 @@ def build(loop, name, c, y0, parameters, small_signal=False, export=False):
 
 
 KIND = register_kind(LoopKind("lqr", __doc__.split("\n\n")[0], FIELDS, check, build,
-                              tunable=("q", "q_integral", "r"), measured=measured, square=False))
+                              tunable=("q", "q_integral", "r"), measured=measured, square=False,
+                              anti_windup="the integral of the error is frozen while a "
+                              "command is saturated"))

@@ -80,4 +80,6 @@ def build(loop, name, c, y0, parameters, small_signal=False, export=False):
 
 
 KIND = register_kind(LoopKind("pid", __doc__.split("\n\n")[0], FIELDS, check, build,
-                              tunable=("kp", "ki", "kd"), plant_free=True))
+                              tunable=("kp", "ki", "kd"), plant_free=True,
+                              anti_windup="clamping: the integral is held while the command "
+                              "sits at a `[plant.limits]` bound it pushes further into"))
