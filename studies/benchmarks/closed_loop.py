@@ -19,6 +19,11 @@ compiled executor (``toolbox.core.compiled``: the FMU and the group in C),
 and a Monte Carlo of ``--flights`` flights over the plant FMU on two
 threads (``toolbox.core.master.run_batch``).
 
+The floor beside them: the quad-rotor alone fused under its hover thrust
+(its 10 RK4 sub-steps per 10 ms step), its SX instructions per step and
+their cost; each loop's instruction count at that cost is the fastest its
+arithmetic allows (``FusedLoop.instructions``).
+
 Targets (this 2-core machine): fused loop real-time factor >= 3,000;
 3,000 Monte Carlo flights <= 30 s; the plant FMU with the fuzzy controller
 compiled >= 1,000. Medians of repeats; the machine is shared.
@@ -36,8 +41,10 @@ import numpy as np
 from targets import target
 
 from toolbox.analysis.studies import Case, build_case
-from toolbox.core import Master
+from toolbox.core import Diagram, Master
 from toolbox.core.fused_loop import FusedLoop
+from toolbox.core.library import Constant
+from toolbox.plants import CasadiBlock
 
 STOP, STEP = 15.0, 0.01
 
@@ -63,6 +70,22 @@ def _median_time(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def plant_alone(repeats: int) -> tuple[float, int]:
+    """The floor of every fused flight: the quad-rotor alone (10 RK4 steps
+    of 1 ms per 10 ms step) fused under its hover thrust, in us per step,
+    and its SX instructions per step."""
+    from toolbox.plants import hover, model_kind
+
+    model = model_kind("quadrotor").build()
+    d = Diagram("plant_alone")
+    d.add(Constant("F", hover(model)[1], unit="N"), CasadiBlock(model, "plant", substeps=10))
+    d.connect("F.y", "plant.F")
+    m = Master(d, STEP)
+    m.run(STOP)
+    t = _median_time(lambda: m.run(STOP), repeats)
+    return 1e6 * t / round(STOP / STEP), FusedLoop.of(d, STEP).instructions()
 
 
 def rotorpy_rtf(repeats: int) -> float | None:
@@ -160,6 +183,9 @@ def main() -> None:
     peer_text = ("RotorPy not installed (make bench installs it)" if peer is None else
                  f"RotorPy hover-to-point {peer:.1f} x real time")
     single = {"fuzzy": 3000, "fuzzy_i": 3000, "pid": 5000, "lqr": 5000}
+    us_plant, n_plant = plant_alone(args.repeats)
+    ns = 1e3 * us_plant / n_plant                # per instruction, at the plant's own rate
+    floors = {}
     for c in single:
         plain = Master(_diagram(c, jit=True), STEP, fuse=False)
         d = _diagram(c, jit=False)
@@ -177,10 +203,18 @@ def main() -> None:
         rtf = [STOP / t_a, STOP / t_b, STOP * args.flights / t_c]
         print(f"{c:<10} {us[0]:>15.1f} {us[1]:>14.2f} {us[2]:>21.2f} {rtf[0]:>11.0f} "
               f"{rtf[1]:>10.0f} {rtf[2]:>10.0f}")
+        n = loop.instructions()
+        floors[c] = (n, STEP / (n * ns * 1e-9))
+        floor = (f"floor {floors[c][1]:.0f} x: {n} instructions per step at the plant "
+                 f"alone's {ns:.3f} ns each; {peer_text}")
         target(f"3D step, {c}, one fused flight", rtf[1], "x real time", at_least=single[c],
-               peer=peer_text)
+               peer=floor)
         target(f"3D step, {c}, fused batch of {args.flights} on 2 threads, per core",
-               rtf[2] / 2, "x real time", at_least=3000, peer=peer_text)
+               rtf[2] / 2, "x real time", at_least=3000, peer=floor)
+    print(f"floor: the quad-rotor alone fused under its hover thrust {us_plant:.2f} us per "
+          f"step ({STEP / (us_plant * 1e-6):.0f} x real time), {n_plant} SX instructions, "
+          f"{ns:.3f} ns each; with a controller, at that rate: " + ", ".join(
+              f"{c} {n} instructions, {f:.0f} x" for c, (n, f) in floors.items()))
     from toolbox.analysis.montecarlo import default_study, montecarlo_study
 
     with tempfile.TemporaryDirectory() as tmp:

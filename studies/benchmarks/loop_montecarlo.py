@@ -60,6 +60,22 @@ def study_per_flight(loop_file, out, samples: int, controllers) -> float:
     return (time.perf_counter() - t0) / (samples * len(controllers))
 
 
+def arithmetic(loop_file, samples: int, controllers) -> tuple[float, int]:
+    """The floor of the fused batch: its compiled calls alone (no figures),
+    seconds per flight, and the SX instructions per super-step of the first
+    controller's loop."""
+    loop = load_loop(loop_file)
+    flights = draw(loop, samples)
+    montecarlo._on_one_loop(loop, controllers[0], flights[:2], 0.02)     # built (cached code)
+    fused = loop._ops[("_batch", controllers[0])].fused
+    n = round(loop.duration / loop.step)
+    params = [{f"plant.{k}": v for k, v in {**loop.parameters, **f["parameters"]}.items()}
+              for f in flights]
+    t0 = time.perf_counter()
+    fused.batch(n, params=params)
+    return (time.perf_counter() - t0) / samples, fused.instructions()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--samples", type=int, default=400)
@@ -89,8 +105,14 @@ def main() -> None:
                   f"the whole study {1e3 * whole:.2f} ms per flight")
             peer = f"each flight built one by one {1e3 * slow:.1f} ms ({5.0 / slow:.0f} x)"
             if label == "CasADi plant":
+                t_calc, n_ins = arithmetic(loop_file, args.samples, controllers)
+                print(f"  floor: the compiled batch alone {1e3 * t_calc:.2f} ms per flight "
+                      f"({5.0 / t_calc:.0f} x), {n_ins} SX instructions per 10 ms ({controllers[0]}"
+                      ": 10 plant steps of 10 RK4 sub-steps)")
                 target("loop-file Monte Carlo, CasADi plant, fused batch, per core",
-                       5.0 / fast, "x real time", at_least=3000, peer=peer)
+                       5.0 / fast, "x real time", at_least=3000,
+                       peer=f"floor: the compiled batch alone {5.0 / t_calc:.0f} x ({n_ins} "
+                       f"instructions per 10 ms); {peer}")
             elif label.endswith("ME"):
                 target("loop-file Monte Carlo, FMU plant (model exchange, RK4 at 1 ms), per 5 s "
                        "flight, one core", 1e3 * fast, "ms", at_most=5.0, peer=peer)

@@ -364,3 +364,19 @@ def test_a_mission_fuses_its_controller_and_plant_and_flies_the_same(monkeypatch
     _assert_equal(ends[False][0], ends[True][0])
     assert ends[True][0].time[-1] == pytest.approx(23.37)
     np.testing.assert_allclose(ends[True][1], ends[False][1], rtol=0, atol=1e-12)
+
+
+def test_a_super_steps_instructions_grow_by_the_same_count_per_rk4_substep():
+    """The arithmetic of a fused step (the benchmarks' floor): the DC motor
+    under a constant voltage costs the same number of instructions more for
+    every RK4 sub-step added."""
+    from toolbox.plants.dc_motor import dc_motor
+
+    def count(n):
+        d = Diagram("m")
+        d.add(Constant("V", 1.0, unit="V"), CasadiBlock(dc_motor(), "plant", substeps=n))
+        d.connect("V.y", "plant.V")
+        return FusedLoop.of(d, 0.001).instructions()
+
+    n5, n10, n15 = count(5), count(10), count(15)
+    assert n10 - n5 == n15 - n10 > 0

@@ -216,6 +216,12 @@ class FusedLoop:
         at = None if stop is None else stop(n_steps, y[:, :1])
         return x, np.hstack(ys), None if at is None else n_steps
 
+    def instructions(self) -> int:
+        """The scalar (SX) instructions of one super-step: the arithmetic a
+        step costs at least, whatever runs it (the benchmarks' floor)."""
+        sup = _superstep(self.system, self.lay, self.h, self.M, False)
+        return int(sup.expand().n_instructions())
+
     def run(self, n_steps: int, *, t0: float = 0.0, record: Sequence[str] | None = None,
             method: str = "gauss-seidel", progress=False, stop_when=None):
         """The :class:`Result` the master gives for the same run
