@@ -14,6 +14,15 @@ import termios
 import time
 
 
+def _as_from_a_shell():
+    """preexec_fn: the ending signals at their default actions, as a shell
+    starts a command, whatever the test process holds (a signal this
+    process ignores would be ignored by the command too)."""
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
+
+
 def under_terminal(args, cwd, *, counts: str, enough: int = 0,
                    timeout: float = 900.0) -> tuple[int, str, set]:
     """Run ``python -m toolbox.cli ARGS`` under a pseudo-terminal; return
@@ -25,7 +34,7 @@ def under_terminal(args, cwd, *, counts: str, enough: int = 0,
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))
     proc = subprocess.Popen([sys.executable, "-m", "toolbox.cli", *args], stdin=slave,
                             stdout=slave, stderr=slave, cwd=cwd, close_fds=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_as_from_a_shell)
     os.close(slave)
     data, seen, sent = b"", set(), False
     end = time.monotonic() + timeout

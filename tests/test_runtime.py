@@ -34,6 +34,15 @@ def test_casadi_drops_ctrl_c_and_the_toolbox_still_sees_it():
     seen, and checkpoint() raises it."""
     x = ca.MX.sym("x", 3, 4)
     main_id = threading.main_thread().ident
+    # Python's own handler to start from, whatever the test process holds
+    held = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _casadi_drops_and_the_toolbox_sees(x, main_id)
+    finally:
+        signal.signal(signal.SIGINT, held)
+
+
+def _casadi_drops_and_the_toolbox_sees(x, main_id):
 
     def trial() -> bool:
         """True when the SIGINT surfaced as KeyboardInterrupt. The loop runs
