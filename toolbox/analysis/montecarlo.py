@@ -235,6 +235,23 @@ def _on_one_loop(loop: Loop, controller: str, flights: list, band: float) -> lis
     return built.fly(flights, band) if built.same_start(loop, flights) else None
 
 
+def _plant_values(loop: Loop, flight: dict) -> dict:
+    """The plant's parameter values in ``flight``: the file's, then the draw's."""
+    return {**loop.parameters, **flight["parameters"]}
+
+
+def _start_alike(loop: Loop, plant, flights: list, first: dict) -> bool:
+    """Whether every flight's plant starts where ``first`` says (its scalar outputs)."""
+    from toolbox.loops import _start_outputs
+
+    for f in flights:
+        for k, v in _plant_values(loop, f).items():
+            plant.set_param(k, v)
+        if _start_outputs(plant) != first:
+            return False
+    return True
+
+
 class _Batch:
     """A loop's fused closed loop for a batch of flights, and what reads them."""
 
@@ -243,33 +260,25 @@ class _Batch:
 
         self.loop, self.controller, self.fused, self.plant = loop, controller, fused, plant
         self.signals, self.targets, self.start, self.noise = signals, targets, start, noise
-
         self.first = _start_outputs(plant)
 
     def same_start(self, loop: Loop, flights: list) -> bool:
-        """Whether every flight starts where the first did (its plant's outputs)."""
-        from toolbox.loops import _start_outputs
-
-        for f in flights:
-            for k, v in {**loop.parameters, **f["parameters"]}.items():
-                self.plant.set_param(k, v)
-            if _start_outputs(self.plant) != self.first:
-                return False
-        return True
+        """Whether every flight starts where the first one built did."""
+        return _start_alike(loop, self.plant, flights, self.first)
 
     def fly(self, flights: list, band: float) -> list:
         loop, wall = self.loop, time.perf_counter()
         n = round(_stop(loop) / loop.step)
         seeds = [{blk: f["seed"] * 10 + k for blk, k in self.noise} if "seed" in f else {}
                  for f in flights]
-        params = [{**{f"plant.{k}": v for k, v in {**loop.parameters, **f["parameters"]}.items()},
+        params = [{**{f"plant.{k}": v for k, v in _plant_values(loop, f).items()},
                    **({"wind": f["force"]} if f.get("force") is not None else {})}
                   for f in flights]
         t, out = self.fused.batch(n, seeds=seeds, params=params)
+        outputs, commands, record = self.signals
         runs = []
         for b, f in enumerate(flights):
             if all(np.isfinite(out[r][b]).all() for r in out):
-                outputs, commands, record = self.signals
                 runs.append(_response(loop, self.controller, f, _Flight(t, out, b), "finished",
                                       outputs, commands, record, self.targets, self.start,
                                       wall, band))
@@ -299,16 +308,12 @@ def _build(loop: Loop, controller: str, flights: list, band: float):
                            plant, signals, targets, start, noise)
             kept = True                # its blocks live on in the batch: not closed
             return batch
-        first = _start_outputs(plant)
-        for f in flights:                  # the start of each flight: the same?
-            for k, v in {**loop.parameters, **f["parameters"]}.items():
-                plant.set_param(k, v)
-            if _start_outputs(plant) != first:
-                return None
+        if not _start_alike(loop, plant, flights, _start_outputs(plant)):
+            return None
         wall = time.perf_counter()
         runs = []
         for f in flights:
-            for k, v in {**loop.parameters, **f["parameters"]}.items():
+            for k, v in _plant_values(loop, f).items():
                 plant.set_param(k, v)
             if f.get("force") is not None:
                 d.blocks["wind"].value = np.asarray(f["force"], float)
