@@ -1102,9 +1102,14 @@ def export_model(loop: Loop | str | Path, name: str):
 
 
 def port_units(loop: Loop) -> dict:
-    """The units of the plant's ports, by name (read once per loop)."""
+    """The units of the plant's ports, by name (read once per loop); a
+    built-in model's by its ports' and their elements' names (``pos``, ``x``)."""
+    if "_units" not in loop._ops and own_controller_plant(loop):
+        model = loop_kind(loop).build(parameter_set=loop.plant["parameter_file"] or "")
+        loop._ops["_units"] = {n: g.unit for g in (*model.inputs, *model.outputs)
+                               for n in (g.name, *g.names)}
     if "_units" not in loop._ops:
-        blk = plant_block(loop) if not own_controller_plant(loop) else None
+        blk = plant_block(loop)
         try:
             loop._ops["_units"] = {p.name: p.unit for p in (*blk.inputs, *blk.outputs)} \
                 if blk is not None else {}

@@ -192,3 +192,17 @@ def test_noise_on_a_plant_of_generic_controllers_is_refused(tmp_path):
     with pytest.raises(ToolboxError, match="controller 'pi' is a generic pid: a steady "
                                            "disturbance and sensor noise reach only"):
         loop_diagram(load_loop(path), "pi", flight)
+
+
+def test_every_figure_is_drawn_with_its_unit():
+    """The box plots' units: a figure's by its name, an IAE in the outputs'
+    unit times s (the quad-rotor's positions in m; the motor's speed in rad/s
+    gives rad), the ports of a built-in model by their elements' names."""
+    from toolbox.loops import port_units
+
+    quad, motor = load_loop(default_study()), load_loop(DCMOTOR)
+    assert (port_units(quad)["x"], port_units(quad)["F"]) == ("m", "N")
+    assert [montecarlo._unit(quad, m) for m in (
+        "settling_to_target_s", "overshoot_of_target_percent", "iae", "z.steady_state_error",
+        "control_effort_N2s", "peak_tilt_rad")] == ["s", "%", "m s", "m", "N2 s", "rad"]
+    assert [montecarlo._unit(motor, m) for m in ("w.iae", "saturation_s.V")] == ["rad", "s"]

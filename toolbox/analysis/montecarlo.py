@@ -515,6 +515,24 @@ def _table(loop: Loop, result: MonteCarloResult) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _unit(loop: Loop, figure: str) -> str:
+    """A figure's unit: by its name's ending, or the controlled outputs'
+    (an output's unit for its IAE, in unit s, and its error)."""
+    from toolbox.loops import port_units
+
+    for end, unit in (("_s", "s"), ("_percent", "%"), ("_rad", "rad"), ("_N2s", "N2 s")):
+        if figure.endswith(end) or figure.startswith("saturation_s."):
+            return "s" if figure.startswith("saturation_s.") else unit
+    output, _, what = figure.rpartition(".")
+    units = port_units(loop)
+    found = {units.get(o, "") for o in ([output] if output else loop.outputs)}
+    u = found.pop() if len(found) == 1 else ""
+    u = u or "output unit"
+    if what != "iae":
+        return u
+    return u[:-2] if u.endswith("/s") else f"{u} s"         # the integral over time
+
+
 def _plot_metrics(path: Path, loop: Loop, rows: dict) -> None:
     """Box plots of the figures across the outputs and the model's own, the
     controllers side by side (whiskers 5-95 %; failed flights marked)."""
@@ -540,8 +558,8 @@ def _plot_metrics(path: Path, loop: Loop, rows: dict) -> None:
                 ax.text(k, 0.98, note, transform=ax.get_xaxis_transform(), ha="center",
                         va="top", fontsize=6, color="tab:red")
         ax.set_xticks(range(1, len(names) + 1), names, rotation=30, fontsize=7)
-        ax.set_title(m + (f" ({ACROSS[m]})" if m in ACROSS and len(loop.outputs) > 1 else ""),
-                     fontsize=8)
+        ax.set_title(f"{m} [{_unit(loop, m)}]" + (f" ({ACROSS[m]})" if m in ACROSS and
+                                                   len(loop.outputs) > 1 else ""), fontsize=8)
         ax.grid(True, axis="y", alpha=0.3)
     rates = ", ".join(f"{c} {100 * sum(bool(r['reasons']) for r in rows[c]) / len(rows[c]):.1f} %"
                       for c in names)
