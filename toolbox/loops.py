@@ -72,7 +72,7 @@ from toolbox import config
 from toolbox.errors import ConfigurationError, PortError, ToolboxError
 
 __all__ = ["Loop", "load_loop", "embedded_loop", "loop_diagram", "model_loop", "model_case", "loop_kind",
-           "own_controller", "own_block", "controller_model", "plant_linearization", "lqr_gains",
+           "known_controller", "own_controller", "own_block", "controller_model", "plant_linearization", "lqr_gains",
            "export_model", "KINDS"]
 
 from toolbox.control.kinds import KINDS  # noqa: E402  (the registry of controller kinds)
@@ -324,11 +324,10 @@ def _loop(data: dict, path: Path) -> Loop:
             raise config.ConfigError(path, f"{key}.kind", "one of " + ", ".join(
                 f'"{k}"' for k in KINDS), "nothing (missing)" if "kind" not in raw
                 else config.show(raw["kind"]))
-        if "gains" in raw:
+        if "gains" in raw:               # (own controllers were taken above)
             raise config.ConfigError(path, f"{key}.gains", "no gain file (a gain file is for "
-                                     "a built-in model's own controllers: "
-                                     + (", ".join(own) or "this plant has none") + ")",
-                                     config.show(raw["gains"]))
+                                     "a built-in model's own controllers: this plant has "
+                                     "none)", config.show(raw["gains"]))
         c = tagged.check(raw, str(path), key)
         ck = KINDS[c["kind"]]
         if c["period"] is None:
@@ -647,12 +646,12 @@ def _variant(path, k, v, kind, own, controllers) -> dict:
     if kind is None or v["name"] not in kind.variants:
         return v
     var = kind.variants[v["name"]]
-    generic = [c for c, t in controllers.items() if t["kind"] not in own]
-    if (var.force is not None or var.noise) and generic:
+    if (var.force is not None or var.noise) and not own:    # its controllers: generic kinds
         raise config.ConfigError(path, f"variants[{k}].name", given=config.show(v["name"]),
                                  problem=f"the {kind.name} variant '{v['name']}' has a "
-                                 "disturbance or sensor noise, which only the model's own "
-                                 f"controllers take (not {generic[0]}): give parameters instead")
+                                 "disturbance or sensor noise, which only a model's own "
+                                 f"controllers take (not {next(iter(controllers))}): give "
+                                 "parameters instead")
     v["variant"] = var
     return v
 
@@ -913,9 +912,7 @@ def controller_model(loop: Loop, name: str, y0=None, parameters: dict | None = N
     ``small_signal``: the kind's small-signal model (the margins');
     ``export``: its gains, limits and period as parameters (a kind whose
     builder takes ``export``)."""
-    if name not in loop.controllers:
-        raise ToolboxError(f"{loop.path}: no controller '{name}'; the file has "
-                           + ", ".join(loop.controllers))
+    known_controller(loop, name)
     c = loop.controllers[name]
     build = KINDS[c["kind"]].build
     if export:
@@ -933,6 +930,13 @@ def measured(loop: Loop, name: str) -> list:
 
 
 # ---------------------------------------------------------------- wiring
+def known_controller(loop: Loop, name: str) -> None:
+    """Refuse a controller the loop file does not have, naming those it has."""
+    if name not in loop.controllers:
+        raise ToolboxError(f"{loop.path}: no controller '{name}'; the file has "
+                           + ", ".join(loop.controllers))
+
+
 def own_controller(loop: Loop, name: str) -> bool:
     """Whether controller ``name`` is one of a built-in model's own (its
     ``kind`` a name of the model's controller registry)."""
@@ -1076,9 +1080,7 @@ def export_model(loop: Loop | str | Path, name: str):
     made of (``toolbox export controller --loop``), started where the loop
     starts (its measured outputs at the plant's start values)."""
     loop = loop if isinstance(loop, Loop) else load_loop(loop)
-    if name not in loop.controllers:
-        raise ToolboxError(f"{loop.path}: no controller '{name}'; the file has "
-                           + ", ".join(loop.controllers))
+    known_controller(loop, name)
     if own_controller(loop, name):
         kind = loop.controllers[name]["kind"]
         raise ToolboxError(f"{loop.path}: controller '{name}' is the {loop.plant['builtin']} "

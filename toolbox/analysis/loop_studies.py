@@ -23,7 +23,7 @@ import numpy as np
 from toolbox.analysis.metrics import step_metrics
 from toolbox.analysis.objective import RunRecord, Weights, run_terms
 from toolbox.errors import SimulationError
-from toolbox.loops import Loop, load_loop, loop_diagram, loop_kind, own_controller, port_units
+from toolbox.loops import Loop, known_controller, load_loop, loop_diagram, loop_kind, own_controller, port_units
 from toolbox.progress import pace
 from toolbox.report import figure, output_folder, save, write_json
 
@@ -78,15 +78,6 @@ class LoopRun:
         return {k: getattr(self, k) for k in ("loop", "controller", "kind", "variant", "status",
                                               "figures", "saturation_s", "universe_edge_s",
                                               "common", "targets", "start")}
-
-
-def known_controller(loop: Loop, controller) -> None:
-    """Refuse a controller the loop file does not have, naming those it has."""
-    if controller not in loop.controllers:
-        from toolbox.errors import ToolboxError
-
-        raise ToolboxError(f"{loop.path}: no controller '{controller}'; the file has "
-                           + ", ".join(loop.controllers))
 
 
 def run_loop(loop: Loop | str | Path, controller: str,
@@ -719,11 +710,7 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
     from toolbox.analysis.search import minimise
 
     loop = load_loop(loop_file)
-    if controller not in loop.controllers:
-        from toolbox.errors import ToolboxError
-
-        raise ToolboxError(f"{loop.path}: no controller '{controller}'; the file has "
-                           + ", ".join(loop.controllers))
+    known_controller(loop, controller)
     if max_evaluations is None:
         max_evaluations = loop.objective.get("max_evaluations", 60)
     if own_controller(loop, controller):

@@ -428,9 +428,6 @@ def montecarlo_study(loop_file, out, *, samples: int | None = None, seed: int | 
     if seed is not None:
         seed = int(config.check(seed, config.Number(integer=True, min=0), "--seed"))
     controllers = _chosen(loop, controllers)
-    if not controllers:
-        raise config.ConfigError("--controllers", "", "at least one controller of the loop "
-                                 "file: " + ", ".join(loop.controllers), "none")
     flights = draw(loop, samples, seed)
     band = mc["failure"]["settle_band"]
     path = str(Path(loop_file).resolve())
@@ -477,7 +474,7 @@ def _flights_csv(flights: list[dict], rows: dict) -> str:
         for i, r in enumerate(rs):
             f = flights[i]
             lines.append(",".join([c, str(i), *(repr(f["drawn"][k]) for k in drawn),
-                                   *(str(f["seed"]) for _ in seeds),
+                                   *([str(f["seed"])] if seeds else []),
                                    *(repr(r["figures"][k]) for k in figs),
                                    str(bool(r["reasons"])), ";".join(r["reasons"])]))
     return "\n".join(lines) + "\n"
@@ -520,9 +517,11 @@ def _unit(loop: Loop, figure: str) -> str:
     (an output's unit for its IAE, in unit s, and its error)."""
     from toolbox.loops import port_units
 
+    if figure.startswith("saturation_s."):
+        return "s"
     for end, unit in (("_s", "s"), ("_percent", "%"), ("_rad", "rad"), ("_N2s", "N2 s")):
-        if figure.endswith(end) or figure.startswith("saturation_s."):
-            return "s" if figure.startswith("saturation_s.") else unit
+        if figure.endswith(end):
+            return unit
     output, _, what = figure.rpartition(".")
     units = port_units(loop)
     found = {units.get(o, "") for o in ([output] if output else loop.outputs)}

@@ -103,7 +103,7 @@ def vehicle(sc, controller: str | None = None, loop=None, *, jit: bool = True) -
     if loop is None:
         name = controller or "fuzzy"
         return Vehicle(make_controller(name, jit=jit), kind.build(), name)
-    from toolbox.loops import Loop, load_loop, own_block
+    from toolbox.loops import Loop, known_controller, load_loop, own_block
 
     lp = loop if isinstance(loop, Loop) else load_loop(loop)
     if lp.plant["builtin"] != kind.name:
@@ -111,9 +111,7 @@ def vehicle(sc, controller: str | None = None, loop=None, *, jit: bool = True) -
                            "file with builtin = \"quadrotor\" (this one's plant is "
                            f"{lp.plant['fmu'] or lp.plant['model'] or lp.plant['builtin']})")
     name = controller or next(iter(lp.controllers))
-    if name not in lp.controllers:
-        raise ToolboxError(f"{lp.path}: no controller '{name}'; the file has "
-                           + ", ".join(lp.controllers))
+    known_controller(lp, name)
     changes = dict(lp.parameters)
     model = kind.build(changes, parameter_set=lp.plant["parameter_file"] or "")
     return Vehicle(own_block(kind, lp.controllers[name], jit=jit), model, name, lp.path,
