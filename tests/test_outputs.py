@@ -157,9 +157,9 @@ def test_every_csv_a_study_writes_is_numeric_and_matches_its_run(tmp_path):
         assert data.size and np.all(np.isfinite(data)), f
     wp = np.loadtxt(tmp_path / "p" / "waypoints.csv", delimiter=",", skiprows=1, ndmin=2)
     np.testing.assert_allclose(wp[0, -3:], load_scenario("fig2_11").starts[0], atol=1e-9)
-    resp = np.loadtxt(next((tmp_path / "c" / "responses").glob("*.csv")), delimiter=",",
+    resp = np.loadtxt(next((tmp_path / "c" / "runs").glob("*.csv")), delimiter=",",
                       skiprows=1)
-    assert resp[-1, 0] == pytest.approx(15.0, abs=0.011)     # the case's stop, at 100 Hz
+    assert resp[-1, 0] == pytest.approx(15.0, abs=1e-9)      # the case's stop
     lag = np.loadtxt(next((tmp_path / "t" / "responses").glob("*.csv")), delimiter=",",
                      skiprows=1)
     assert lag[-1, 0] == pytest.approx(2.0) and lag[-1, 1] == pytest.approx(1 - np.exp(-2.0),

@@ -61,7 +61,7 @@ def test_a_comparison_report_renders_with_every_figure_and_link(tmp_path):
     assert parsed.images == len(list(out.glob("*.png"))) >= 1
     for href in parsed.links:
         assert (out / href).is_file(), href
-    assert {"summary.json", "table.md", "responses/fuzzy_z_nominal.csv"} <= set(parsed.links)
+    assert {"summary.json", "table.md", "runs/fuzzy_z_1_nominal.csv"} <= set(parsed.links)
     # the table, as a table: one row per run
     assert seen["dom"].count("<td>settled</td>") == 2
     assert "fuzzy against PID and LQR" in seen["dom"]

@@ -141,12 +141,13 @@ def _run(out: Path, done=lambda n=1: None) -> dict:
     summary["fuzzy_module"] = fig4_4_part(out, figs)
     summary["fuzzy_steps"] = fuzzy_part(out, figs)
     done()
-    from toolbox.analysis.studies import compare_study
+    from toolbox.analysis.studies import compare_cases, compare_study
 
-    cmp = compare_study(out / "compare", progress=False, tuned="")
+    cases = compare_cases(tuned="")
+    cmp = compare_study(out / "compare", progress=False, cases=cases)
     summary["compare"] = {"runs": len(cmp.runs), "wall_time_s": cmp.wall_time_s,
                           "table": str(out / "compare" / "table.md"),
-                          "outcomes": cmp.outcomes, "objective": tuned_part(cmp.runs)}
+                          "outcomes": cmp.outcomes, "objective": tuned_part(cases, cmp.runs)}
     done()
     summary["tune_pid"] = tune_part(out / "tune_pid")
     done()
@@ -184,7 +185,7 @@ def _run(out: Path, done=lambda n=1: None) -> dict:
     return summary
 
 
-def tuned_part(runs) -> dict:
+def tuned_part(cases, runs) -> dict:
     """The common objective of ``toolbox tune`` (``studies/tune.toml``) for
     each controller, design rule against tuned, from the comparison's runs
     (the same runs the tuner scored, so the tuned figures are the tuner's)."""
@@ -193,12 +194,11 @@ def tuned_part(runs) -> dict:
     obj = load_objective()
     wanted = {(a, float(s), v) for a, s, v in obj.runs}
     out, gains = {}, {}
-    for r in runs:
-        c = r.case
+    for c, r in zip(cases, runs):
         if (c.axis, float(c.size), c.variant) in wanted and c.stop == obj.stop:
-            out.setdefault(r.name, 0.0)
-            out[r.name] += run_cost(r, obj)["cost"]
-            gains[r.name] = (c.controller, c.gains, tuple(map(tuple, c.design)))
+            out.setdefault(c.name, 0.0)
+            out[c.name] += run_cost(r, obj)["cost"]
+            gains[c.name] = (c.controller, c.gains, tuple(map(tuple, c.design)))
     for name, task in gains.items():          # the margin terms, as the tuner adds them
         out[name] += margin_cost(plant_margins(task), obj)["cost"]
     return out
@@ -208,14 +208,14 @@ def dcmotor_part(out: Path) -> dict:
     """The second plant, through a loop file only (``studies/loops/dcmotor.toml``):
     P, PI, PID, LQR and fuzzy PI compared on a 1 rad/s speed step, nominal,
     with a heavier rotor and a weaker magnet, and their margins."""
-    from toolbox.analysis.loop_studies import loop_compare_study, loop_margins_study, table
+    from toolbox.analysis.compare import loop_compare_study, table
+    from toolbox.analysis.loop_studies import loop_margins_study
 
     loop = studies_dir() / "loops" / "dcmotor.toml"
     s = loop_compare_study(loop, out / "compare", progress=False)
     m = loop_margins_study(loop, out / "margins")
-    return {"loop_file": str(loop), "runs": len(s["runs"]),
-            "table": str(out / "compare" / "table.md"), "table_md": table(
-                [dict(r, y=None) for r in s["runs"]]),
+    return {"loop_file": str(loop), "runs": len(s.rows),
+            "table": str(out / "compare" / "table.md"), "table_md": table(s.rows),
             "margins": {c: {"gain_margin": v["gain_margin"],
                             "phase_margin_deg": v["phase_margin_deg"]}
                         for c, v in m["controllers"].items()}}

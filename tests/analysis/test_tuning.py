@@ -4,11 +4,10 @@ loaded back, and bad objective files refused with the file and the key."""
 import json
 from dataclasses import replace
 
-import numpy as np
 import pytest
 
 from toolbox.analysis.metrics import integral_errors
-from toolbox.analysis.studies import Case, compare_cases, run_case
+from toolbox.analysis.studies import Case, case_run, compare_cases
 from toolbox.analysis.tuning import evaluate, load_objective, run_cost, start_values, tune
 from toolbox.cli import main
 from toolbox.control import make_controller
@@ -49,14 +48,13 @@ def small(tmp_path):
 
 
 def test_the_objective_is_the_weighted_sum_the_file_describes(small):
-    r = run_case(Case("pid", "z", 1.0, stop=6.0))
+    r = case_run(Case("pid", "z", 1.0, stop=6.0))
     terms = run_cost(r, small)
-    t = np.array(r.responses["time"])
-    z = np.array(r.responses["pos"])[:, 2]
-    _, itae = integral_errors(t, 1.0 - z)                    # 100 Hz copy of the response
+    t, z = r.time[::10], r.y["z"][::10]
+    _, itae = integral_errors(t, 1.0 - z)                    # a 100 Hz copy of the response
     assert terms["itae_s2"] == pytest.approx(itae, rel=2e-3)
     over = max(0.0, z.max() - 1.0) * 100
-    expected = itae + 0.5 * r.common.control_effort_N2s + 10.0 * max(0.0, over / 5 - 1)
+    expected = itae + 0.5 * r.common["control_effort_N2s"] + 10.0 * max(0.0, over / 5 - 1)
     assert terms["cost"] == pytest.approx(expected, rel=2e-3)
 
 
@@ -162,7 +160,7 @@ def test_compare_takes_the_tuned_gain_files_of_a_folder(tmp_path):
     cases = compare_cases(tuned=tmp_path)
     tuned = [c for c in cases if c.gains]
     assert len(tuned) == 4 * 9 and tuned[0].name == "fuzzy (tuned)"
-    assert tuned[0].label == "fuzzy_tuned_xyz_nominal"
+    assert tuned[0].label == "fuzzy_tuned_xyz_10_nominal"
 
 
 @pytest.mark.slow

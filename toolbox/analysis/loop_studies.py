@@ -1,13 +1,16 @@
-"""Step and comparison studies on a loop file (:mod:`toolbox.loops`): any
-plant, the controllers the file names, the step it asks for, under each of
-its variants.
+"""Loop files' runs and studies (:mod:`toolbox.loops`): any plant, the
+controllers the file names, the step it asks for, under each of its
+variants. :func:`run_loop` flies one step response, the one engine of every
+study (the step studies and comparisons of :mod:`toolbox.analysis.compare`,
+the Monte Carlo, the tuners, requirement runs); the margins and the tuning
+of a loop file's controllers are here.
 
-``summary.json`` of a step study has ``figures`` keyed by controlled output
+A run's ``figures`` are keyed by controlled output
 (against the target: ``rise_to_target_s``, ``settling_to_target_s``,
 ``overshoot_of_target_percent``, ``steady_state_error``, ``iae``, ``itae``,
 ``peak_time_s``, ``reached``, ``diverged``, ``final_value``; and
 ``step_info``, python-control's figures by its names, against the final
-value: :mod:`toolbox.analysis.metrics`) and ``saturation_s`` per limited
+value: :mod:`toolbox.analysis.metrics`), with ``saturation_s`` per limited
 input (the time the command spent at a limit).
 """
 from __future__ import annotations
@@ -27,8 +30,8 @@ from toolbox.loops import Loop, known_controller, load_loop, loop_diagram, loop_
 from toolbox.progress import pace
 from toolbox.report import figure, output_folder, save, write_json
 
-__all__ = ["LoopRun", "run_loop", "loop_step_study", "loop_compare_study", "loop_margins",
-           "loop_margins_study", "loop_tune"]
+__all__ = ["LoopRun", "run_loop", "loop_figure", "file_stems", "loop_margins", "loop_margins_study",
+           "loop_tune"]
 
 
 @dataclass(frozen=True)
@@ -248,67 +251,12 @@ def loop_figure(runs: list[LoopRun], title: str, loop: Loop | None = None):
     return fig
 
 
-def loop_step_study(loop_file, out, controller: str | None = None) -> dict:
-    """The step of the loop file with one controller (the first of the file
-    by default): ``summary.json``, ``response.csv``, ``step.png``."""
-    loop = load_loop(loop_file)
-    controller = controller or next(iter(loop.controllers))
-    r = run_loop(loop, controller)
-    summary = {"loop_file": str(loop_file), **r.summary()}
-    with output_folder(out) as folder:
-        _csv(folder / "response.csv", r)
-        _plot(folder / "step.png", [r], f"{loop.title}: step of {', '.join(loop.outputs)}",
-              loop)
-        (folder / "table.md").write_text(table([r.summary()]))
-        write_json(folder / "summary.json", summary)
-    return summary
-
-
-def _task(item):
-    path, controller, variant = item
-    return replace(run_loop(path, controller, variant), result=None)   # not sent back
-
-
 def _chosen(loop: Loop, controllers) -> list:
     """The controllers a study runs: those named (each one the file has), or all."""
     names = list(controllers or loop.controllers)
     for c in names:
         known_controller(loop, c)
     return names
-
-
-def loop_compare_study(loop_file, out, *, workers: int | None = None, progress=True,
-                       scheduler: str | None = None, controllers=None) -> dict:
-    """Every controller of the loop file under the nominal plant and every
-    variant: ``summary.json`` (every run's figures), ``table.md``, one CSV
-    per run, ``steps.png`` (nominal) and one figure per variant."""
-    from toolbox.analysis.sweep import run_parallel
-
-    loop = load_loop(loop_file)
-    variants = [None] + list(range(len(loop.variants)))
-    names = _chosen(loop, controllers)
-    # a worker elsewhere (Dask) finds the file by its full path
-    items = [(str(Path(loop_file).resolve()), c, v) for v in variants for c in names]
-    wall = time.perf_counter()
-    runs = run_parallel(_task, items, workers=workers, progress=progress, scheduler=scheduler)
-    wall = time.perf_counter() - wall
-    summary = {"loop_file": str(loop_file), "title": loop.title,
-               "controllers": {c: loop.controllers[c]["kind"] for c in names},
-               "variants": ["nominal"] + [v["name"] for v in loop.variants],
-               "runs": [r.summary() for r in runs]}
-    run_stems = file_stems([f"{r.controller}_{r.variant}" for r in runs])
-    plot_stems = file_stems(["steps"] + [f"steps_{v}" for v in summary["variants"][1:]])
-    with output_folder(out) as folder:
-        (folder / "runs").mkdir()
-        for r, stem in zip(runs, run_stems):
-            _csv(folder / "runs" / f"{stem}.csv", r)
-        for vname, stem in zip(summary["variants"], plot_stems):
-            group = [r for r in runs if r.variant == vname]
-            _plot(folder / f"{stem}.png", group, f"{loop.title}: {vname}", loop)
-        (folder / "table.md").write_text(table(summary["runs"]))
-        write_json(folder / "summary.json", summary)
-        write_json(folder / "timing.json", {"wall_time_s": wall})
-    return summary
 
 
 def file_stems(labels: list[str]) -> list[str]:
@@ -325,39 +273,6 @@ def file_stems(labels: list[str]) -> list[str]:
         used.add(stem.lower())
         out.append(stem)
     return out
-
-
-def table(runs: list[dict]) -> str:
-    """One row per run (its :meth:`LoopRun.summary`) and controlled output; a run that diverged or never
-    settled says so instead of showing figures that would mislead. The
-    figures against the target first, then python-control's ``step_info``
-    ones by its names (against the final value)."""
-    def num(v, f):
-        return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, f)
-
-    extra = list(dict.fromkeys(k for r in runs for k in r.get("common", {})))
-    rows = ["| controller | variant | output | status | rise to target [s] | settling to "
-            "target [s] | overshoot of target [%] | final value | steady-state error | IAE | "
-            "Overshoot [%] | SettlingTime [s] |" + "".join(f" {k} |" for k in extra),
-            "|---|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * len(extra)]
-    for r in runs:
-        for o, m in r["figures"].items():
-            status = "diverged" if m["diverged"] else "not settled" if math.isnan(
-                m["settling_to_target_s"]) else "settled"
-            at_edge = sum(r.get("universe_edge_s", {}).values())
-            if at_edge > 0:              # a fuzzy controller outside the universe it was scaled to
-                status += f", fuzzy inputs at their universe's edge {at_edge:.3g} s"
-            info = m.get("step_info", {})
-            rows.append(f"| {r['controller']} | {r['variant']} | {o} | {status} | "
-                        f"{num(m['rise_to_target_s'], '.3f')} | "
-                        f"{num(m['settling_to_target_s'], '.3f')} | "
-                        f"{num(m['overshoot_of_target_percent'], '.2f')} | "
-                        f"{num(m['final_value'], '.5g')} | "
-                        f"{num(m['steady_state_error'], '.3g')} | {num(m['iae'], '.4g')} | "
-                        f"{num(info.get('Overshoot'), '.2f')} | "
-                        f"{num(info.get('SettlingTime'), '.3f')} |"
-                        + "".join(f" {num(r.get('common', {}).get(k), '.4g')} |" for k in extra))
-    return "\n".join(rows) + "\n"
 
 
 # ---------------------------------------------------------------- margins

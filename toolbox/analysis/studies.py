@@ -1,34 +1,34 @@
-"""Control-design studies: step responses of the fuzzy, PID and LQR
-controllers on the same plant, and their comparison with robustness cases.
+"""The quad-rotor's step studies and comparison: the fuzzy, PID and LQR
+controllers on the same plant, with robustness cases.
 
-A study is a list of :class:`Case`; a case is a loop of the quad-rotor
-model (:func:`case_loop`, a :class:`toolbox.loops.Loop` built in memory),
-and :func:`run_case` runs it through
-:func:`toolbox.analysis.loop_studies.run_loop`, the engine of the loop files'
-studies too, and returns the figures and the responses. Cases are independent, so
-:func:`compare_study` runs them in parallel (:mod:`toolbox.analysis.sweep`)
-and gives the same numbers on every rerun (fixed seeds).
+A study is a list of :class:`Case` (a controller, a step along an axis, a
+variant): the short form of a loop of the quad-rotor model
+(:func:`case_loop`, a :class:`toolbox.loops.Loop` built in memory).
+:func:`run_case` flies it through
+:func:`toolbox.analysis.loop_studies.run_loop`, the engine of the loop
+files' studies, and :func:`compare_study` compares cases through
+:func:`toolbox.analysis.compare.compare`, the loop files' comparison: the
+same outputs, in parallel (:mod:`toolbox.analysis.sweep`), the same numbers
+on every rerun (fixed seeds).
 """
 from __future__ import annotations
 
-import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from toolbox.analysis.sweep import run_parallel
+from toolbox.analysis.compare import OUTCOMES, TUMBLE_RAD, CompareItem, Comparison, compare, outcome, table, write_step
+from toolbox.analysis.loop_studies import LoopRun, run_loop
 from toolbox.control import CONTROLLERS, make_controller
 from toolbox.errors import ToolboxError
-from toolbox.files import atomic_write
 from toolbox.plants.models import Variant
-from toolbox.report import output_folder, save, subplots, write_summary
+from toolbox.report import save
 
-__all__ = ["Case", "CaseFigures", "CaseResult", "CompareResult", "CONTROLLERS", "AXES",
-           "Variant", "VARIANTS", "OUTCOMES", "outcome", "make_controller", "run_case",
-           "case_loop", "step_study", "compare_cases", "select_cases", "compare_study",
-           "tuned_gains"]
+__all__ = ["Case", "CaseFigures", "CaseResult", "CONTROLLERS", "AXES", "Variant", "VARIANTS",
+           "OUTCOMES", "TUMBLE_RAD", "outcome", "make_controller", "run_case", "case_run",
+           "case_item", "case_loop", "step_label", "step_study", "compare_cases", "select_cases",
+           "compare_study", "tuned_gains"]
 
 AXES = ("x", "y", "z", "yaw", "xyz")
 
@@ -69,9 +69,11 @@ class Case:
 
     @property
     def label(self) -> str:
+        """The case in file names and a comparison's outcomes: controller,
+        gains, axis, size, variant (``pid_tuned_xyz_10_wind``)."""
         c = Path(self.controller).stem if self.controller.endswith(".fmu") else self.controller
         g = f"_{Path(self.gains).stem.removeprefix(c + '_')}" if self.gains else ""
-        return f"{c}{g}_{self.axis}_{self.variant}"
+        return f"{c}{g}_{self.axis}_{self.size:g}_{self.variant}"
 
 
 def _reference(case: Case):
@@ -133,25 +135,15 @@ class CaseResult:
     responses: dict = field(default_factory=dict, metadata={"summary": False}, repr=False)
     outcome: str = ""            # settled, saturated, not settled, tumbled or diverged
 
+    def _repr_html_(self) -> str:
+        """Jupyter shows a case's run as its row of a comparison's table."""
+        from toolbox.report_html import markdown_to_html
 
-#: a vehicle whose roll or pitch passed this has tipped over (rad)
-TUMBLE_RAD = math.pi / 2
-OUTCOMES = ("settled", "saturated", "not settled", "tumbled", "diverged")
-
-
-def outcome(figures: dict, common: CaseFigures) -> str:
-    """What became of a run, worst first: ``diverged`` (the run stopped or a
-    response left the step's range), ``tumbled`` (roll or pitch beyond
-    pi/2), ``not settled`` (an axis never entered its 2 % band for good),
-    ``saturated`` (settled, with a rotor at its limit for a while) or
-    ``settled``."""
-    if common.status != "finished" or any(f.get("diverged") for f in figures.values()):
-        return "diverged"
-    if common.peak_tilt_rad > TUMBLE_RAD:
-        return "tumbled"
-    if any(math.isnan(f["settling_to_target_s"]) for f in figures.values()):
-        return "not settled"
-    return "saturated" if common.time_in_saturation_s > 0 else "settled"
+        common = {k: v for k, v in vars(self.common).items()
+                  if k in ("control_effort_N2s", "peak_tilt_rad", "time_in_saturation_s")}
+        return markdown_to_html(table([{"controller": self.name, "variant": self.case.variant,
+                                        "status": self.common.status, "figures": self.figures,
+                                        "common": common, "outcome": self.outcome}]))
 
 
 def case_loop(case: Case):
@@ -167,15 +159,31 @@ def case_loop(case: Case):
         {o: float(v) for o, v in zip("xyz", ref) if v != 0}
     return model_case(model_kind("quadrotor"), case.controller, steps, duration=case.stop,
                       step=case.step, gains=case.gains, design=case.design, plant=case.plant,
-                      seed=case.seed, name=case.label)
+                      seed=case.seed, name=case.label.replace(".", "_"))
+
+
+def case_item(case: Case) -> CompareItem:
+    """The case as a run of a comparison (:func:`toolbox.analysis.compare.compare`)."""
+    loop = case_loop(case)
+    return CompareItem(loop, next(iter(loop.controllers)), _variant(case), step_label(case),
+                       case.label, case.name)
+
+
+def step_label(case: Case) -> str:
+    """The step of a case as tables show it: ``x 1``, ``yaw 0.5``, ``xyz 10``
+    (m, rad for yaw; an xyz step of size s goes to (0.2, 0.3, 1.0) s)."""
+    return f"{case.axis} {case.size:g}"
+
+
+def case_run(case: Case) -> LoopRun:
+    """Fly one case: :func:`toolbox.analysis.loop_studies.run_loop` of its loop."""
+    item = case_item(case)
+    return run_loop(item.loop, item.controller, item.variant)
 
 
 def run_case(case: Case) -> CaseResult:
     """Run one case; the figures per axis and the responses."""
-    from toolbox.analysis.loop_studies import run_loop
-
-    loop = case_loop(case)
-    r = run_loop(loop, next(iter(loop.controllers)), _variant(case))
+    r = case_run(case)
     res = r.result
     ref, _ = _reference(case)
     keep = ("final_value", "rest_drift")
@@ -188,25 +196,18 @@ def run_case(case: Case) -> CaseResult:
     every = max(1, int(round(0.01 / case.step)))      # responses at 100 Hz
     responses = {"time": t[::every].tolist(), "pos": pos[::every].tolist(),
                  "att": att[::every].tolist(), "F": F[::every].tolist()}
-    return CaseResult(case, case.name, figures, common, responses, outcome(figures, common))
+    return CaseResult(case, case.name, figures, common, responses, outcome(r.summary()))
 
 
-def _write_case_csv(out: Path, r: CaseResult) -> None:
-    resp = r.responses
-    rows = ["time,pos.x,pos.y,pos.z,att.roll,att.pitch,att.yaw,F.F1,F.F2,F.F3,F.F4"]
-    for t, p, a, f in zip(resp["time"], resp["pos"], resp["att"], resp["F"]):
-        rows.append(",".join(repr(float(v)) for v in [t, *p, *a, *f]))
-    atomic_write(out / "responses" / f"{r.case.label}.csv", "\n".join(rows) + "\n")
-
-
-def step_study(controller: str, axis: str, size: float, out: Path, **kw) -> CaseResult:
-    """One step response: figures to ``summary.json``, a CSV and a plot."""
-    r = run_case(Case(controller, axis, size, **kw))
-    with output_folder(out) as folder:
-        _write_case_csv(folder, r)
-        _plot_overlay(folder / f"step_{axis}.png", [r], axis)
-        write_summary(folder, r)
-    return r
+def step_study(controller: str, axis: str, size: float, out: Path, **kw) -> dict:
+    """One step response of the quad-rotor, written as a loop file's step
+    study is (:func:`toolbox.analysis.compare.write_step`): ``summary.json``
+    (the case, the figures per output, the outcome), ``response.csv``,
+    ``step.png``, ``table.md``."""
+    case = Case(controller, axis, size, **kw)
+    r = case_run(case)
+    return write_step(out, r, case_loop(case), f"{case.name}: step {step_label(case)}, "
+                      f"{case.variant}", {"case": vars(case)})
 
 
 def compare_cases(size: float = 1.0, tuned: str | Path | None = None) -> list[Case]:
@@ -290,222 +291,24 @@ def tuned_gains(folder: str | Path = "") -> dict:
     return out
 
 
-@dataclass(frozen=True)
-class CompareResult:
-    """The comparison: every run, and the variants it used."""
-
-    study: str
-    variants: dict
-    runs: list
-    wall_time_s: float = 0.0
-    outcomes: dict = field(default_factory=dict)     # outcome -> [run labels]
-    figures_failed: list = field(default_factory=list)
-
-
-def _repr_html_(self) -> str:
-    """Jupyter shows a comparison as its table."""
-    from toolbox.report_html import markdown_to_html
-
-    runs = self.runs if isinstance(self, CompareResult) else [self]
-    return markdown_to_html(_table(runs))
-
-
-CompareResult._repr_html_ = _repr_html_
-CaseResult._repr_html_ = _repr_html_
-
-
 def compare_study(out: Path, *, scheduler: str | None = None, workers: int | None = None,
                   progress: bool = True, cases: list[Case] | None = None,
-                  tuned: str | Path | None = None) -> CompareResult:
-    """Run the comparison and write ``summary.json``, ``table.md``, one CSV
-    per run, then the plots (``tuned``: as :func:`compare_cases`; ``cases``:
-    any list of :class:`Case`, e.g. from :func:`select_cases`). The data are
-    written first; a plot that fails is named in ``figures_failed`` and
-    costs no data."""
+                  tuned: str | Path | None = None) -> Comparison:
+    """Run the comparison through :func:`toolbox.analysis.compare.compare`
+    and write its outputs (``tuned``: as :func:`compare_cases`; ``cases``: any
+    list of :class:`Case`, e.g. from :func:`select_cases`); a run's label is
+    its case's (:attr:`Case.label`), its step :func:`step_label`."""
     cases = cases or compare_cases(tuned=tuned)
-    wall = time.perf_counter()
-    results = run_parallel(run_case, cases, scheduler=scheduler, workers=workers,
-                           progress=progress)
-    wall = time.perf_counter() - wall
-    outcomes = {o: [r.case.label for r in results if r.outcome == o] for o in OUTCOMES}
-    summary = CompareResult("fuzzy against PID and LQR on the quad-rotor (OS4)",
-                            {k: v.doc for k, v in VARIANTS.items()}, results, wall,
-                            {k: v for k, v in outcomes.items() if v})
-    with output_folder(out) as folder:
-        for r in results:
-            _write_case_csv(folder, r)
-        atomic_write(folder / "table.md", _table(results))
-        write_summary(folder, summary)
-        failed = []
-        for name, draw in _plots(folder, results):
-            try:
-                draw()
-            except Exception as exc:      # a figure is not worth the runs: keep the data
-                failed.append(f"{name}: {type(exc).__name__}: {exc}")
-        if failed:
-            summary = CompareResult(summary.study, summary.variants, results, wall,
-                                    summary.outcomes, failed)
-            write_summary(folder, summary)
-    return summary
-
-
-def _plots(folder: Path, results):
-    """``(file name, draw)`` of every figure the runs give."""
-    groups = {}
-    for r in results:
-        if r.case.variant == "nominal":
-            groups.setdefault((r.case.axis, r.case.size), []).append(r)
-    sizes = {}
-    for axis, size in groups:
-        sizes.setdefault(axis, []).append(size)
-    for (axis, size), rs in groups.items():
-        name = f"step_{axis}.png" if len(sizes[axis]) == 1 else f"step_{axis}_{size:g}.png"
-        yield name, (lambda rs=rs, name=name, axis=axis: _plot_overlay(folder / name, rs, axis))
-    if any(r.case.axis == "xyz" for r in results):
-        yield "figures.png", lambda: _plot_chart(folder / "figures.png", results)
-
-
-def _num(v, spec: str) -> str:
-    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
-
-
-def _table(results) -> str:
-    head = ("| controller | step | size | variant | axis | status | rise s | settle s | "
-            "overshoot % | IAE | effort N2s | peak tilt rad | sat s |")
-    lines = ["# Fuzzy against PID and LQR", "",
-             "Sizes in m (rad for yaw); an xyz step of size s goes to (0.2, 0.3, 1.0) s. "
-             "Status: settled, saturated (settled, a rotor at its limit for a while), not "
-             "settled (no 2 % settling by the end: '-'), tumbled (roll or pitch beyond pi/2), "
-             "diverged (the figures describe no step response).", "",
-             head, "|" + "---|" * 13]
-    for r in results:
-        c, com = r.case, r.common
-        for ax, f in r.figures.items():
-            lines.append(f"| {r.name} | {c.axis} | {c.size:g} | {c.variant} | {ax} | "
-                         f"{r.outcome} | {_num(f['rise_to_target_s'], '.2f')} | "
-                         f"{_num(f['settling_to_target_s'], '.2f')} | "
-                         f"{_num(f['overshoot_of_target_percent'], '.1f')} | {f['iae']:.3f} | "
-                         f"{com.control_effort_N2s:.3f} | {com.peak_tilt_rad:.3f} | "
-                         f"{com.time_in_saturation_s:.2f} |")
-    return "\n".join(lines) + "\n"
-
-
-def colours(results) -> dict:
-    """One colour per controller across a study's figures; a tuned or other
-    gain file's variant a lighter shade of it."""
-    from matplotlib import colormaps
-    from matplotlib.colors import to_rgb
-
-    base = list(dict.fromkeys(Path(r.case.controller).stem for r in results))
-    cmap = colormaps["tab10"]
-    out = {}
-    for r in results:
-        c = Path(r.case.controller).stem
-        rgb = np.array(to_rgb(cmap(base.index(c) % 10)))
-        out[r.name] = tuple(rgb if r.name == c else 0.55 * rgb + 0.45)
-    return out
-
-
-def _plot_overlay(path: Path, results, axis: str) -> None:
-    col = colours(results)
-    fig, ax = subplots(figsize=(8, 3.8))
-    size = results[0].case.size
-    ref, yaw = _reference(Case("x", axis, size))
-    target = yaw if axis == "yaw" else float(np.linalg.norm(ref))
-    ax.axhline(target, color="k", lw=0.8, ls=":", label="target")
-    ax.axhspan(target * 0.98, target * 1.02, color="k", alpha=0.08, lw=0, label="2 % band")
-    for r in results:
-        t = np.array(r.responses["time"])
-        if axis == "yaw":
-            y = np.array(r.responses["att"])[:, 2]
-        elif axis == "xyz":
-            y = np.linalg.norm(np.array(r.responses["pos"]), axis=1)
-        else:
-            y = np.array(r.responses["pos"])[:, "xyz".index(axis)]
-        label = r.name + ("" if r.outcome in ("settled", "saturated") else f" ({r.outcome})")
-        ax.plot(t, y, label=label, color=col[r.name], ls="--" if "(" in r.name else "-")
-    lo, hi = ax.get_ylim()
-    span = abs(target)
-    ax.set_ylim(max(lo, -1.5 * span), min(hi, 2.5 * span))     # a tumble leaves the frame
-    ax.set_xlabel("t [s]")
-    what = {"yaw": "yaw [rad]", "xyz": "distance from the start [m]"}.get(axis, f"{axis} [m]")
-    ax.set_ylabel(what)
-    goal = f"{size:g} rad" if axis == "yaw" else (
-        f"({', '.join(f'{v:g}' for v in ref)}) m" if axis == "xyz" else f"{size:g} m")
-    ax.set_title(f"step in {axis} to {goal}, nominal plant", fontsize=9)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
-    fig.tight_layout()
-    save(fig, path)
+    return compare([case_item(c) for c in cases], out,
+                   title="fuzzy against PID and LQR on the quad-rotor (OS4)",
+                   variants={k: v.doc for k, v in VARIANTS.items()},
+                   about={"cases": [vars(c) for c in cases]}, workers=workers,
+                   progress=progress, scheduler=scheduler)
 
 
 def _finish(fig, ax, path) -> None:
     """Grid, legend, layout; the figure written (atomically) and closed."""
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    save(fig, path)
-
-
-#: overshoot bars are drawn up to this (%); a larger value is written on its bar
-OVERSHOOT_CAP = 100.0
-
-
-def _plot_chart(path: Path, results) -> None:
-    """Settling time and overshoot of the 3D steps under each variant: an
-    unsettled run is a hatched bar to the top marked "not settled", an
-    overshoot beyond the cap a hatched bar at the cap with its value."""
-    xyz = [r for r in results if r.case.axis == "xyz"]
-    by_size = {}
-    for r in xyz:
-        by_size.setdefault(r.case.size, set()).add(r.case.variant)
-    size = max(by_size, key=lambda k: (len(by_size[k]), k))   # the step the variants ran
-    xyz = [r for r in xyz if r.case.size == size]
-    variants = [v for v in VARIANTS if any(r.case.variant == v for r in xyz)]
-    names = list(dict.fromkeys(r.name for r in xyz))
-    col = colours(xyz)
-    stop = max(r.case.stop for r in xyz)
-    fig, axes = subplots(1, 2, figsize=(12, 4.2))
-    width = 0.8 / len(names)
-    for i, c in enumerate(names):
-        x = np.arange(len(variants)) + (i - (len(names) - 1) / 2) * width
-        for j, v in enumerate(variants):
-            r = next((r for r in xyz if r.name == c and r.case.variant == v), None)
-            if r is None:
-                continue
-            ts = [f["settling_to_target_s"] for f in r.figures.values()]
-            os_ = [f["overshoot_of_target_percent"] for f in r.figures.values()]
-            label = c if j == 0 else None
-            if any(math.isnan(t) for t in ts) or r.outcome in ("diverged", "tumbled"):
-                axes[0].bar(x[j], stop, width, color=col[c], alpha=0.35, hatch="//",
-                            edgecolor=col[c], label=label)
-                axes[0].text(x[j], stop, "not settled" if r.outcome == "not settled" else
-                             r.outcome, ha="center", va="bottom", fontsize=6, rotation=90)
-            else:
-                axes[0].bar(x[j], max(ts), width, color=col[c], label=label)
-            if any(math.isnan(o) for o in os_):
-                axes[1].text(x[j], 0, "-", ha="center", va="bottom", fontsize=7)
-                continue
-            o = max(os_)
-            if o > OVERSHOOT_CAP:
-                axes[1].bar(x[j], OVERSHOOT_CAP, width, color=col[c], hatch="xx",
-                            edgecolor="k", lw=0.3, label=label)
-                axes[1].text(x[j], OVERSHOOT_CAP, f"{o:.0f}", ha="center", va="bottom",
-                             fontsize=5, rotation=90)
-            else:
-                axes[1].bar(x[j], o, width, color=col[c], label=label)
-    axes[0].axhline(stop, color="k", lw=0.6, ls=":")
-    axes[0].set_ylim(0, stop * 1.35)
-    axes[1].set_ylim(0, OVERSHOOT_CAP * 1.25)
-    for ax, name in zip(axes, (f"settling time (2 %) [s]; hatched: not settled by {stop:g} s",
-                               f"overshoot [%]; hatched: beyond {OVERSHOOT_CAP:g} %, value "
-                               "written")):
-        ax.set_xticks(np.arange(len(variants)), variants, rotation=35, ha="right", fontsize=7)
-        ax.set_ylabel(name, fontsize=8)
-        ax.grid(True, axis="y", alpha=0.3)
-    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    step = ", ".join(f"{v:g}" for v in _reference(Case("x", "xyz", size))[0])
-    fig.suptitle(f"3D step to ({step}) m: the worst axis of each run, under the robustness "
-                 "variants", fontsize=9)
     fig.tight_layout()
     save(fig, path)

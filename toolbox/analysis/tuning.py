@@ -25,14 +25,15 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from toolbox import config
+from toolbox.analysis.loop_studies import LoopRun
 from toolbox.analysis.objective import LIMITED, RunRecord, Weights, run_terms
-from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, run_case
+from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, case_run
 from toolbox.control import controller_kind
 from toolbox.errors import ToolboxError
 from toolbox.files import atomic_write
@@ -168,17 +169,15 @@ def design_box(controller: str, objective: Objective, gains: str = ""):
             np.log([b[2] for b in bounds]))
 
 
-def run_cost(result, objective: Objective) -> dict:
-    """The terms of the objective for one run's :class:`CaseResult`
-    (:func:`toolbox.analysis.objective.run_terms`, the loop files' too)."""
-    case = result.case
-    ref_sizes = {"x": 0.2, "y": 0.3, "z": 1.0} if case.axis == "xyz" else {}
-    spans = {ax: case.size * ref_sizes.get(ax, 1.0) for ax in result.figures}
-    com = result.common
-    record = RunRecord(result.figures, spans, com.status, case.stop,
-                       common={"control_effort_N2s": com.control_effort_N2s,
-                               "peak_tilt_rad": com.peak_tilt_rad,
-                               "time_in_saturation_s": com.time_in_saturation_s})
+def run_cost(run: LoopRun, objective: Objective) -> dict:
+    """The terms of the objective for one run of the objective's length
+    (a quad-rotor case's :class:`~toolbox.analysis.loop_studies.LoopRun`:
+    :func:`toolbox.analysis.studies.case_run`, or a comparison's run), by
+    :func:`toolbox.analysis.objective.run_terms`, the loop files' too; each
+    output's span is its step, target less start."""
+    spans = {o: abs(run.targets[o] - run.start[o]) for o in run.figures}
+    record = RunRecord(run.figures, spans, run.status, objective.stop,
+                       common=dict(run.common))
     terms = run_terms(record, objective.weights())
     return {k: terms[k] for k in ("itae_s2", "effort_N2s", "penalty", *LIMITED, "failed",
                                   "cost")}
@@ -217,7 +216,9 @@ def plant_margins(task) -> dict:
 
 
 def _task(item):
-    return run_case(item) if isinstance(item, Case) else plant_margins(item)
+    if isinstance(item, Case):
+        return replace(case_run(item), result=None)      # the samples, not the master's result
+    return plant_margins(item)
 
 
 def evaluate(controller: str, design: dict, objective: Objective, *, gains: str = "",
@@ -239,8 +240,7 @@ def evaluate(controller: str, design: dict, objective: Objective, *, gains: str 
             runs.append({"axis": "hover", "variant": "margins at u1..u4",
                          **margin_cost(r, objective)})
             continue
-        terms = {"axis": r.case.axis, "variant": r.case.variant,
-                 **run_cost(r, objective)}
+        terms = {"axis": item.axis, "variant": item.variant, **run_cost(r, objective)}
         if keep:
             terms["result"] = r
         runs.append(terms)
@@ -360,9 +360,9 @@ def _plot_steps(path, controller, first, best):
     fig, axes = subplots(1, len(first), figsize=(3.2 * len(first), 3.0), squeeze=False)
     for ax, r0, r1 in zip(axes[0], first, best):
         for r, style, what in ((r0, "--", "before"), (r1, "-", "after")):
-            resp = r["result"].responses
-            t = np.array(resp["time"])
-            ax.plot(t, np.linalg.norm(np.array(resp["pos"]), axis=1), style, label=what)
+            run = r["result"]
+            moved = [run.y[o] - run.start[o] for o in run.y]
+            ax.plot(run.time, np.linalg.norm(moved, axis=0), style, label=what)
         ax.set_title(f"{r0['axis']} {r0['variant']}", fontsize=8)
         ax.set_xlabel("t [s]")
         ax.grid(True, alpha=0.3)

@@ -108,7 +108,7 @@ def _study(args) -> int:
 # ------------------------------------------------------------ on a loop file
 def _loop_step(args, out: Path) -> int:
     """``study step --loop FILE``: the loop file's plant and controllers (:mod:`toolbox.loops`)."""
-    from toolbox.analysis.loop_studies import loop_step_study
+    from toolbox.analysis.compare import loop_step_study
 
     s = loop_step_study(args.loop, out, controller=args.controller)
     bad = []
@@ -133,13 +133,14 @@ def _loop_step(args, out: Path) -> int:
 
 
 def _loop_compare(args, out: Path) -> int:
-    from toolbox.analysis.loop_studies import loop_compare_study
+    from toolbox.analysis.compare import loop_compare_study
 
     s = loop_compare_study(args.loop, out, workers=args.workers, scheduler=args.scheduler,
                            progress=_progress(args), controllers=_names(args))
-    print(f"{s['title']}: {len(s['runs'])} runs ({len(s['controllers'])} controllers x "
-          f"{len(s['variants'])} plants)")
-    sys.stdout.write(_loop_table(s["runs"]))
+    print(f"{s.title}: {len(s.rows)} runs ({len(s.about['controllers'])} controllers x "
+          f"{len(s.variants)} plants)")
+    sys.stdout.write(_loop_table(s.rows))
+    _failed_figures(s)
     print(f"outputs in {out.resolve()}")
     return 0
 
@@ -215,7 +216,7 @@ def _step(args, out: Path) -> int:
     summary = studies.step_study(args.controller, args.axis, args.size, out,
                                  gains=args.gains or "", plant=args.plant)
     diverged = []
-    for axis, f in summary.figures.items():
+    for axis, f in summary["figures"].items():
         if f.get("diverged"):
             diverged.append(axis)
             print(f"{args.controller} step in {axis}: DIVERGED (ends "
@@ -251,11 +252,15 @@ def _compare(args, out: Path) -> int:
     for k in ("not settled", "tumbled", "diverged"):
         if k in summary.outcomes:
             print(f"  {k}: {', '.join(summary.outcomes[k])}")
-    for f in summary.figures_failed:
-        print(f"toolbox: a figure failed and was left out (the data are written): {f}",
-              file=sys.stderr)
+    _failed_figures(summary)
     print(f"outputs in {out.resolve()}")
     return 0
+
+
+def _failed_figures(comparison) -> None:
+    for f in comparison.figures_failed:
+        print(f"toolbox: a figure failed and was left out (the data are written): {f}",
+              file=sys.stderr)
 
 
 def _margins(args, out: Path) -> int:

@@ -40,6 +40,7 @@ Options:
 from __future__ import annotations
 
 from collections.abc import Mapping
+from functools import partial
 
 import casadi as ca
 import numpy as np
@@ -188,10 +189,10 @@ def _gust(t):
     return ca.vertcat(a, 0.0, 0.0)
 
 
-def _thrust_limit(factor: float):
-    def derived(p):
-        return {"F_max": factor * p["m"] * p["g"] / 4}
-    return derived
+def _thrust_limit(factor: float, p) -> dict:
+    """The rotors' thrust limit at ``factor`` times hover (a module function,
+    so that a variant pickles: a comparison sends it to its workers)."""
+    return {"F_max": factor * p["m"] * p["g"] / 4}
 
 
 def _variants() -> dict:
@@ -215,7 +216,7 @@ def _variants() -> dict:
                 "(seeded)", noise=(("pos", 0.02), ("vel", 0.05), ("att", 0.005),
                                    ("rates", 0.02))),
         Variant("thrust-limit", "rotor thrust limited to 1.5 times hover",
-                derived=_thrust_limit(1.5)),
+                derived=partial(_thrust_limit, 1.5)),
     )}
 
 
