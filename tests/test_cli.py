@@ -142,7 +142,7 @@ def test_study_margins_prints_the_smallest_margins_and_writes_the_table(tmp_path
     hl = hover_loop("pid")
     gm = min(hl.margins(p)["gain_margin"] for p in hl.points)
     assert f"pid: smallest gain margin {gm:.2f}" in out
-    assert (tmp_path / "table.md").is_file() and (tmp_path / "bode_plant_input.png").is_file()
+    assert (tmp_path / "table.md").is_file() and (tmp_path / "bode.png").is_file()
     assert main(["study", "margins", "--controllers", "pid,nope", "--out",
                  str(tmp_path / "x")]) == 2
     assert "unknown controller 'nope'" in capsys.readouterr().err

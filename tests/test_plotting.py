@@ -23,7 +23,7 @@ def test_plots_neither_switch_the_backend_nor_close_the_users_figures(tmp_path):
         assert matplotlib.get_backend() == "svg"
         # none of the user's figures closed, none of ours left open in pyplot
         assert plt.fignum_exists(mine.number) and plt.get_fignums() == open_before
-        for f in ("plan/paths.png", "plan/views.png", "margins/bode_plant_input.png",
+        for f in ("plan/paths.png", "plan/views.png", "margins/bode.png",
                   "mission/mission_3d.png", "mission/mission_traffic.png"):
             assert (tmp_path / f).stat().st_size > 1000
         plt.close(mine)

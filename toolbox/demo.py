@@ -251,14 +251,12 @@ def margins_part(out: Path) -> dict:
     res = {}
     for label, folder, gains in (("design", out, None), ("tuned", out / "tuned", tuned_gains())):
         s = margins_study(folder, gains=gains)
-        res[label] = {c: {"smallest_gain_margin": min(m["gain_margin"]
-                                                      for m in v["loops"].values()),
+        res[label] = {c: {"smallest_gain_margin": min(m["gain_margin"] for m in v["loops"]),
                           "smallest_phase_margin_deg": min(abs(m["phase_margin_deg"])
-                                                           for m in v["loops"].values()),
-                          "plant_input": {p: {"gain_margin": v["loops"][p]["gain_margin"],
-                                              "phase_margin_deg":
-                                                  v["loops"][p]["phase_margin_deg"]}
-                                          for p in ("u1", "u2", "u4")}}
+                                                           for m in v["loops"]),
+                          "plant_input": {m["input"]: {"gain_margin": m["gain_margin"],
+                                                       "phase_margin_deg": m["phase_margin_deg"]}
+                                          for m in v["loops"] if m["input"] in ("u1", "u2", "u4")}}
                       for c, v in s["controllers"].items()}
     return res
 

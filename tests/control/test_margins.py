@@ -148,11 +148,14 @@ def test_loop_margins_of_a_known_loop():
 def test_margins_study_writes_the_table_and_the_bode_plots(tmp_path):
     s = margins_study(tmp_path, ("pid", "lqr"))
     table = (tmp_path / "table.md").read_text()
-    pid = s["controllers"]["pid"]["loops"]["u1"]
-    assert f"| pid | u1 | {pid['gain_margin']:.2f} |" in table
-    assert set(s["controllers"]["lqr"]["loops"]) >= {"u1", "pos_z", "rates_roll"}
-    assert "rates_roll" not in s["controllers"]["pid"]["loops"]    # PID does not read rates
-    for f in ("bode_plant_input.png", "bode_measurements.png", "summary.json"):
+    loops = {c: {m["input"]: m for m in r["loops"]} for c, r in s["controllers"].items()}
+    pid = loops["pid"]["u1"]
+    assert f"| pid | pid | u1 | {pid['gain_margin']:.3g} | {pid['gain_margin_dB']:.1f} |" in table
+    assert pid["gain_margin"] == hover_loop("pid").margins("u1")["gain_margin"]
+    assert set(loops["lqr"]) >= {"u1", "pos_z", "rates_roll"}
+    assert "rates_roll" not in loops["pid"]                  # PID does not read rates
+    assert [m["where"] for m in s["controllers"]["pid"]["loops"][:5]] == ["input"] * 4 + ["measurement"]
+    for f in ("bode.png", "bode_measurements.png", "summary.json"):
         assert (tmp_path / f).stat().st_size > 1000
 
 

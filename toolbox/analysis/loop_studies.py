@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from toolbox.analysis.margins import hover_margins, margin_record, write_margins
 from toolbox.analysis.metrics import step_metrics
 from toolbox.analysis.objective import RunRecord, Weights, run_terms
 from toolbox.errors import SimulationError
@@ -346,27 +347,26 @@ def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
     G = -Kc * Pd                            # u -> y -> u as a negative-feedback loop
     cl = control.feedback(Pd, -Kc)          # u = Kc y
     cl = np.linalg.eigvals(cl.A) if cl.nstates else np.zeros(0)
-    loops = [_margins(broken_at(G, i), name) for i, name in enumerate(loop.inputs)]
+    loops = [margin_record(broken_at(G, i), name) for i, name in enumerate(loop.inputs)]
     from toolbox.control.kinds import KINDS
 
     ck = KINDS[c["kind"]]
     notes = ck.notes(loop, c, y0[rows] if len(y0) == len(names) else None) if ck.notes else []
     notes = at_limit + notes
-    return {"controller": controller, "kind": c["kind"], **loops[0],
+    return {"controller": controller, "kind": c["kind"],
+            **{k: v for k, v in loops[0].items() if k != "L"},
             "loops": [{k: v for k, v in m.items() if k != "L"} for m in loops],
             "closed_loop_stable": bool(np.all(np.abs(cl) < 1)),
-            "how": ck.how, "notes": notes,
-            "L_all": [m["L"] for m in loops]}
+            "closed_loop_spectral_radius": float(np.abs(cl).max()) if cl.size else 0.0,
+            "how": ck.how, "notes": notes, "L_all": [m["L"] for m in loops]}
 
 
 def _own_margins(loop: Loop, controller: str) -> dict:
     """The margins of a built-in model's own controller: the quad-rotor's
-    hover analysis (:func:`toolbox.analysis.margins.hover_loop`, the only
+    hover analysis (:func:`toolbox.analysis.margins.hover_margins`, the only
     built-in model with controllers), its loops broken at the mixer's inputs
     u1..u4 (collective thrust, roll, pitch and yaw torque), every other loop
     closed: the plant-input rows of ``toolbox study margins``."""
-    from toolbox.analysis.margins import hover_loop
-
     kind = loop_kind(loop)
     if kind.name != "quadrotor":
         _generic(loop, controller, "margins", "toolbox study margins --controller")
@@ -376,14 +376,11 @@ def _own_margins(loop: Loop, controller: str) -> dict:
     if loop.parameters:                   # the file's [plant.parameters]: linearised there
         model = kind.build(dict(loop.parameters), parameter_set=vehicle)
         plant = model.linearize(*kind.trim(model))
-    hl = hover_loop(c["kind"], vehicle, gains=c.get("gains", ""), plant=plant)
-    loops = [_margins(hl.loop(p), p) for p in ("u1", "u2", "u3", "u4")]
-    return {"controller": controller, "kind": c["kind"], **loops[0],
-            "loops": [{k: v for k, v in m.items() if k != "L"} for m in loops],
-            "closed_loop_stable": bool(np.all(np.abs(hl.eigenvalues()) < 1)),
-            "how": f"the {kind.name} model's hover analysis ({hl.jacobian}); the loops broken "
-                   "at its mixer's inputs u1..u4 (toolbox study margins)",
-            "notes": [], "L_all": [m["L"] for m in loops]}
+    r = hover_margins(c["kind"], vehicle, gains=c.get("gains", ""), plant=plant,
+                      points=("u1", "u2", "u3", "u4"))
+    return {**r, "controller": controller, "kind": c["kind"],
+            "how": f"the {kind.name} model's hover analysis ({r['jacobian']}); the loops broken "
+                   "at its mixer's inputs u1..u4 (toolbox study margins)"}
 
 
 def broken_at(G, i: int):
@@ -406,44 +403,6 @@ def broken_at(G, i: int):
                       Dii - Dio @ M @ Doi, G.dt)
 
 
-def _margins(L, name: str) -> dict:
-    """The margins of the SISO loop ``L`` at input ``name``: every crossover
-    up to the Nyquist frequency (:func:`toolbox.analysis.margins.loop_margins`,
-    the one implementation of the quad-rotor's and the loop files' margins),
-    with what the numbers alone do not say in ``words``: a loop without
-    integral action, a gain that never crosses 1."""
-    from toolbox.analysis.margins import loop_margins as frequency_margins
-
-    m = frequency_margins(L)
-    A, B, C, D = (np.asarray(x, float) for x in (L.A, L.B, L.C, L.D))
-    words = []
-    integrating = L.nstates and np.min(np.abs(np.linalg.eigvals(A) - 1.0)) < 1e-9
-    if not integrating:
-        dc = float((C @ np.linalg.solve(np.eye(A.shape[0]) - A, B) + D)[0, 0]) if L.nstates \
-            else float(D[0, 0])
-        words.append(f"no integral action in the loop: its gain at zero frequency is "
-                     f"{dc:.4g} ({20 * math.log10(abs(dc)) if dc else -math.inf:.1f} dB), so a "
-                     f"step leaves a steady-state error of {1 / (1 + dc):.3g} of its size"
-                     if 1 + dc != 0 else "no integral action in the loop")
-    if not m["gain_crossovers_rad_s"]:
-        w = np.array([1e-6, math.pi / L.dt])
-        from toolbox.analysis.margins import _response
-
-        above = np.abs(_response(L, w[-1:]))[0] > 1
-        words.append("the loop gain never crosses 1 up to the Nyquist frequency "
-                     f"({'above' if above else 'below'} 1 throughout): there is no gain "
-                     "crossover, so no phase or delay margin")
-    return {"input": name, "gain_margin": float(m["gain_margin"]),
-            "gain_margin_lower": float(m["gain_margin_lower"]),
-            "phase_margin_deg": float(m["phase_margin_deg"]),
-            "stability_margin": float(m["modulus_margin"]),
-            "phase_crossover_rad_s": float(m["phase_crossover_rad_s"]),
-            "gain_crossover_rad_s": float(m["gain_crossover_rad_s"]),
-            "delay_margin_s": float(m["delay_margin_s"]),
-            "gain_crossovers_rad_s": m["gain_crossovers_rad_s"],
-            "phase_margins_deg": m["phase_margins_deg"], "words": words, "L": L}
-
-
 def _used_states(A, B, C):
     """The states that reach the output: a state that no output reads and
     no other state reads (a PID's integrator when ki = 0) is left out, so
@@ -459,75 +418,15 @@ def _used_states(A, B, C):
 
 
 def loop_margins_study(loop_file, out, controllers=None) -> dict:
-    """Margins of every controller of the loop file (or ``controllers``):
-    ``summary.json``, ``table.md`` and ``bode.png``."""
+    """Margins of every controller of the loop file (or ``controllers``),
+    written by :func:`toolbox.analysis.margins.write_margins` as the
+    quad-rotor's are: ``summary.json``, ``table.md`` and ``bode.png``."""
     loop = load_loop(loop_file)
     names = list(controllers or loop.controllers)
     for c in names:                       # all named before any is analysed
         known_controller(loop, c)
-    res = [loop_margins(loop, c) for c in names]
-    rows = ["| controller | kind | input | gain margin | lower gain margin | phase margin "
-            "[deg] | gain crossover [rad/s] | delay margin [s] | closed loop |",
-            "|---|---|---|---|---|---|---|---|---|"]
-    for r in res:
-        for m in r["loops"]:
-            rows.append(f"| {r['controller']} | {r['kind']} | {m['input']} | "
-                        f"{m['gain_margin']:.3g} | {m['gain_margin_lower']:.3g} | "
-                        f"{m['phase_margin_deg']:.3g} | {m['gain_crossover_rad_s']:.3g} | "
-                        f"{m['delay_margin_s']:.3g} | "
-                        f"{'stable' if r['closed_loop_stable'] else 'UNSTABLE'} |")
-    rows += ["", "Gain margin: the factor above 1 that brings the loop to instability; lower: "
-             "the factor below 1 that does (a loop stable only above a gain); python-control's "
-             "gain margin is the one of the two nearer 1.", ""]
-    rows += [f"- {r['controller']}: {r['how']}" for r in res]
-    rows += [f"- {r['controller']}{' at ' + m['input'] if len(r['loops']) > 1 else ''}: "
-             f"{w}" for r in res for m in r["loops"] for w in m["words"]]
-    rows += [f"- {r['controller']}: note: {n}" for r in res for n in r["notes"]]
-    summary = {"loop_file": str(loop_file), "title": loop.title,
-               "controllers": {r["controller"]: {k: v for k, v in r.items()
-                                                 if k not in ("L", "L_all")} for r in res}}
-    with output_folder(out) as folder:
-        _bode(folder / "bode.png", res, loop.title)
-        (folder / "table.md").write_text("\n".join(rows) + "\n")
-        write_json(folder / "summary.json", summary)
-    return summary
-
-
-def _bode(path: Path, res: list, title: str) -> None:
-    fig = figure(figsize=(8, 6))
-    ag, ap = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
-    from toolbox.analysis.margins import _response
-
-    crossings = [x for r in res for m in r["loops"] for x in m["gain_crossovers_rad_s"]]
-    w_lo = min([1e-2] + [0.1 * x for x in crossings if x > 0])
-    styles = ("-", "--", "-.", ":")             # curves that lie on each other stay apart
-    k = 0
-    for r in res:
-        for L, m in zip(r["L_all"], r["loops"]):
-            w = np.logspace(np.log10(w_lo), np.log10(np.pi / L.dt) - 1e-6, 600)
-            resp = _response(L, w)
-            style, width = styles[k % len(styles)], 2.2 - 0.4 * (k % len(styles))
-            k += 1
-            name = r["controller"] + (f" at {m['input']}" if len(r["loops"]) > 1 else "")
-            mag = np.abs(resp)
-            # a controller with no slope there (a dead zone) has |L| = 0: not drawn
-            db = np.where(mag > 0, 20 * np.log10(np.where(mag > 0, mag, 1.0)), np.nan)
-            label = f"{name} (GM {m['gain_margin']:.3g}, PM {m['phase_margin_deg']:.3g} deg)" \
-                if np.any(mag > 0) else f"{name} (no loop gain: not drawn)"
-            ag.semilogx(w, db, label=label, ls=style, lw=width)
-            ap.semilogx(w, np.degrees(np.unwrap(np.angle(resp))), label=name, ls=style,
-                        lw=width)
-    ag.axhline(0, color="k", lw=0.7)
-    ap.axhline(-180, color="k", lw=0.7, ls=":")
-    ag.set_ylabel("|L| [dB]")
-    ap.set_ylabel("arg L [deg]")
-    ap.set_xlabel("frequency [rad/s]")
-    ag.legend(fontsize=7)
-    ag.set_title(f"{title}: loop broken at the actuated input", fontsize=9)
-    for ax in (ag, ap):
-        ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    save(fig, path)
+    return write_margins(out, loop.title, [loop_margins(loop, c) for c in names],
+                         {"loop_file": str(loop_file)})
 
 
 # ---------------------------------------------------------------- tuning

@@ -49,7 +49,8 @@ import numpy as np
 from toolbox.errors import ToolboxError
 from toolbox.report import output_folder, save, subplots, write_summary
 
-__all__ = ["HoverLoop", "hover_loop", "POINTS", "loop_margins", "margins_study"]
+__all__ = ["HoverLoop", "hover_loop", "POINTS", "loop_margins", "margin_record", "hover_margins",
+           "margins_study", "write_margins", "point_words", "bode_phase"]
 
 _MEAS = ("pos", "vel", "att", "rates")
 _AXES = {"pos": ("x", "y", "z"), "vel": ("x", "y", "z"), "att": ("roll", "pitch", "yaw"),
@@ -390,64 +391,129 @@ def hover_loop(controller="fuzzy", vehicle: str = "os4", *, gains: str = "",
                      list(plant.state_labels) + znames, holds, how, used)
 
 
+def margin_record(L, name: str, where: str = "input") -> dict:
+    """The margins of the SISO loop ``L`` broken at ``name`` (an actuated
+    input, or a measurement: ``where``): every figure of
+    :func:`loop_margins`, the one implementation of the quad-rotor's and the
+    loop files' margins, with what the numbers alone do not say in
+    ``words`` (a loop without integral action, a gain that never crosses 1),
+    and ``L`` itself (not in ``summary.json``)."""
+    m = loop_margins(L)
+    A, B, C, D = (np.asarray(x, float) for x in (L.A, L.B, L.C, L.D))
+    words = []
+    integrating = L.nstates and np.min(np.abs(np.linalg.eigvals(A) - 1.0)) < 1e-9
+    if not integrating:
+        dc = float((C @ np.linalg.solve(np.eye(A.shape[0]) - A, B) + D)[0, 0]) if L.nstates \
+            else float(D[0, 0])
+        words.append(f"no integral action in the loop: its gain at zero frequency is "
+                     f"{dc:.4g} ({20 * math.log10(abs(dc)) if dc else -math.inf:.1f} dB), so a "
+                     f"step leaves a steady-state error of {1 / (1 + dc):.3g} of its size"
+                     if 1 + dc != 0 else "no integral action in the loop")
+    if not m["gain_crossovers_rad_s"]:
+        above = np.abs(_response(L, np.array([math.pi / L.dt])))[0] > 1
+        words.append("the loop gain never crosses 1 up to the Nyquist frequency "
+                     f"({'above' if above else 'below'} 1 throughout): there is no gain "
+                     "crossover, so no phase or delay margin")
+    figures = {k: [float(x) for x in v] if isinstance(v, list) else float(v)
+               for k, v in m.items()}
+    return {"input": name, "where": where, **figures, "words": words, "L": L}
+
+
+def hover_margins(controller: str, vehicle: str = "os4", *, gains: str = "", design=(),
+                  plant=None, points=None) -> dict:
+    """The margins of a quad-rotor controller at hover (:func:`hover_loop`):
+    one :func:`margin_record` per breaking point (``points``, default every
+    one the controller has: the plant inputs u1..u4, then the measurements
+    it reads), every other loop closed; the record a loop file's controller
+    gets too (:func:`toolbox.analysis.loop_studies.loop_margins`: the first
+    loop's figures at the top), with the closed loop's spectral radius, the
+    sample period, the Jacobians used and the hold states."""
+    hl = hover_loop(controller, vehicle, gains=gains, design=design, plant=plant)
+    loops = [margin_record(hl.loop(p), p, "input" if p in POINT_WORDS else "measurement")
+             for p in (points or hl.points)]
+    eig = np.abs(hl.eigenvalues())
+    return {"controller": controller, "kind": controller,
+            **{k: v for k, v in loops[0].items() if k != "L"},
+            "loops": [{k: v for k, v in m.items() if k != "L"} for m in loops],
+            "closed_loop_stable": bool(np.all(eig < 1)),
+            "closed_loop_spectral_radius": float(eig.max()), "sample_period_s": hl.T,
+            "jacobian": hl.jacobian,
+            "hold_states": [hl.state_names[hl.Ad.shape[0] + i] for i in hl.holds],
+            "how": f"the quad-rotor's hover analysis ({hl.jacobian} Jacobians), discrete at "
+                   f"{hl.T:g} s; each loop broken with every other loop closed",
+            "notes": [], "L_all": [m["L"] for m in loops]}
+
+
+#: the measurements whose loops the quad-rotor's margins draw (bode_measurements.png)
+DRAWN_MEASUREMENTS = ("pos_x", "pos_z", "vel_x", "vel_z", "att_roll", "att_yaw")
+
+
 def margins_study(out, controllers=("fuzzy", "fuzzy_i", "pid", "lqr"), *,
                   gains: dict | None = None) -> dict:
-    """Margins of every loop of every controller: ``summary.json``,
-    ``table.md`` and Bode plots (``bode_plant_input.png``,
-    ``bode_measurements.png``) in ``out``."""
-    loops, summary = {}, {"study": "loop margins at hover (loops broken one at a time, "
-                                   "every other loop closed)", "controllers": {}}
-    for c in controllers:
-        hl = hover_loop(c, gains=(gains or {}).get(c, ""))
-        loops[c] = hl
-        eig = hl.eigenvalues()
-        summary["controllers"][c] = {
-            "sample_period_s": hl.T, "jacobian": hl.jacobian,
-            "closed_loop_spectral_radius": float(np.abs(eig).max()),
-            "hold_states": [hl.state_names[hl.Ad.shape[0] + i] for i in hl.holds],
-            "loops": {p: hl.margins(p) for p in hl.points}}
+    """Margins of every loop of every quad-rotor controller at hover
+    (:func:`hover_margins`), written as a loop file's margins are
+    (:func:`write_margins`): ``summary.json``, ``table.md``, ``bode.png``
+    (the plant inputs u1..u4) and ``bode_measurements.png``."""
+    results = [hover_margins(c, gains=(gains or {}).get(c, "")) for c in controllers]
+    return write_margins(out, "quad-rotor (OS4) at hover", results,
+                         measured=DRAWN_MEASUREMENTS)
+
+
+def write_margins(out, title: str, results: list, about: dict | None = None,
+                  measured=()) -> dict:
+    """The margins study's outputs, for loop files and the quad-rotor alike:
+    ``summary.json`` (``about``, the title, each controller's record without
+    its loops' ``L``), ``table.md`` (a row per controller and loop, what
+    the figures mean, the words and notes), ``bode.png`` (a panel per
+    actuated input, every controller on it) and, for the ``measured``
+    points any controller has, ``bode_measurements.png``."""
+    summary = {**(about or {}), "title": title,
+               "controllers": {r["controller"]: {k: v for k, v in r.items() if k != "L_all"}
+                               for r in results}}
+    inputs = list(dict.fromkeys(m["input"] for r in results for m in r["loops"]
+                                if m["where"] == "input"))
+    seen = {m["input"] for r in results for m in r["loops"]}
     with output_folder(out) as folder:
-        _write_margins(folder, summary, loops)
+        (folder / "table.md").write_text(_margins_table(title, results))
+        _bode(folder / "bode.png", results, inputs, title)
+        if any(p in seen for p in measured):
+            _bode(folder / "bode_measurements.png", results, [p for p in measured if p in seen],
+                  title)
+        write_summary(folder, summary)
     return summary
-
-
-def _write_margins(out, summary, loops):
-    from toolbox.files import atomic_write
-
-    atomic_write(out / "table.md", _margins_table(summary))
-    _bode(out / "bode_plant_input.png", loops, ("u1", "u2", "u3", "u4"))
-    _bode(out / "bode_measurements.png", loops, ("pos_x", "pos_z", "vel_x", "vel_z",
-                                                 "att_roll", "att_yaw"))
-    write_summary(out, summary)
 
 
 def _fmt(v, spec):
     return "inf" if v == math.inf else ("-inf" if v == -math.inf else format(v, spec))
 
 
-def _margins_table(summary) -> str:
-    lines = ["# Loop margins at hover", "",
+def _margins_table(title: str, results: list) -> str:
+    lines = [f"# Loop margins: {title}", "",
              "Each loop broken at one point with every other loop closed; discrete at the "
-             "controller's period. GM: gain margin, PM: phase margin, DM: delay margin "
-             "(smallest pure delay that destabilises). GM low: the gain reduction that "
-             "destabilises a conditionally stable loop (0: none). u1..u4: plant input (thrust, "
-             "roll, pitch, yaw torque); pos/vel/att/rates: measurements at each cascade level. "
-             "A negative PM is read at a low-frequency gain crossover of a conditionally "
-             "stable loop (python-control's convention, PM = arg L + 180 in [-180, 180)): "
-             "the loop tolerates that much phase lead there; its delay margin (DM) still "
-             "bounds the lag.",
-             "",
-             "| controller | loop | GM | GM dB | GM low | PM deg | DM ms | w_gc rad/s | "
-             "w_pc rad/s |", "|" + "---|" * 9]
-    for c, s in summary["controllers"].items():
-        for p, m in s["loops"].items():
-            lines.append(f"| {c} | {p} | {_fmt(m['gain_margin'], '.2f')} | "
-                         f"{_fmt(m['gain_margin_dB'], '.1f')} | "
-                         f"{_fmt(m['gain_margin_lower'], '.2f')} | "
+             "controller's period. GM: gain margin, the factor above 1 that brings the loop to "
+             "instability; GM low: the factor below 1 that does (a loop stable only above a "
+             "gain; 0: none); PM: phase margin; DM: delay margin (the smallest pure delay "
+             "that destabilises). A negative PM is read at a low-frequency gain crossover of "
+             "a conditionally stable loop (python-control's convention, PM = arg L + 180 in "
+             "[-180, 180)): the loop tolerates that much phase lead there; its delay margin "
+             "still bounds the lag.", "",
+             "| controller | kind | loop | GM | GM dB | GM low | PM deg | DM ms | w_gc rad/s | "
+             "w_pc rad/s | closed loop |", "|" + "---|" * 11]
+    for r in results:
+        for m in r["loops"]:
+            lines.append(f"| {r['controller']} | {r['kind']} | {m['input']} | "
+                         f"{_fmt(m['gain_margin'], '.3g')} | {_fmt(m['gain_margin_dB'], '.1f')} | "
+                         f"{_fmt(m['gain_margin_lower'], '.3g')} | "
                          f"{_fmt(m['phase_margin_deg'], '.1f')} | "
-                         f"{_fmt(1e3 * m['delay_margin_s'], '.0f')} | "
-                         f"{_fmt(m['gain_crossover_rad_s'], '.2f')} | "
-                         f"{_fmt(m['phase_crossover_rad_s'], '.2f')} |")
+                         f"{_fmt(1e3 * m['delay_margin_s'], '.3g')} | "
+                         f"{_fmt(m['gain_crossover_rad_s'], '.3g')} | "
+                         f"{_fmt(m['phase_crossover_rad_s'], '.3g')} | "
+                         f"{'stable' if r['closed_loop_stable'] else 'UNSTABLE'} |")
+    lines.append("")
+    lines += [f"- {r['controller']}: {r['how']}" for r in results]
+    lines += [f"- {r['controller']}{' at ' + m['input'] if len(r['loops']) > 1 else ''}: {w}"
+              for r in results for m in r["loops"] for w in m["words"]]
+    lines += [f"- {r['controller']}: note: {n}" for r in results for n in r["notes"]]
     return "\n".join(lines) + "\n"
 
 
@@ -458,11 +524,14 @@ _SIGNAL_WORDS = {"pos": "position", "vel": "velocity", "att": "attitude", "rates
 
 
 def point_words(p: str) -> str:
-    """``u2`` -> "the roll torque u2", ``vel_x`` -> "the x velocity measurement"."""
+    """``u2`` -> "the roll torque u2", ``vel_x`` -> "the x velocity
+    measurement", a loop file's input ``V`` -> "the input V"."""
     if p in POINT_WORDS:
         return POINT_WORDS[p]
     g, _, a = p.partition("_")
-    return f"the {a} {_SIGNAL_WORDS.get(g, g)} measurement"
+    if g not in _SIGNAL_WORDS:
+        return f"the input {p}"
+    return f"the {a} {_SIGNAL_WORDS[g]} measurement"
 
 
 def bode_phase(resp, w, wgc: float | None = None) -> np.ndarray:
@@ -477,26 +546,31 @@ def bode_phase(resp, w, wgc: float | None = None) -> np.ndarray:
     return ph - 360.0 * math.floor(ref / 360.0) - 360.0
 
 
-def _bode(path, loops, points):
-    """|L| and arg L of every controller at each breaking point, with the
-    gain margin (at the phase crossover: a bar from |L| up to 0 dB) and the
-    phase margin (at the gain crossover: a bar from -180 deg to arg L)
-    marked as python-control's Bode plots mark them."""
-    fig, axes = subplots(2, len(points), figsize=(3.4 * len(points), 5.6), sharex=True,
-                         squeeze=False)
+def _bode(path, results: list, points: list, title: str):
+    """|L| and arg L of every controller at each breaking point (a panel
+    each), with the gain margin (at the phase crossover: a bar from |L| up
+    to 0 dB) and the phase margin (at the gain crossover: a bar from -180
+    deg to arg L) marked as python-control's Bode plots mark them; a loop
+    without gain (a dead zone) is named and not drawn."""
     from matplotlib import colormaps
 
+    fig, axes = subplots(2, len(points), figsize=(max(6.0, 3.4 * len(points)), 5.6),
+                         sharex=True, squeeze=False)
     cmap = colormaps["tab10"]
-    colour = {c: cmap(i % 10) for i, c in enumerate(loops)}
+    colour = {r["controller"]: cmap(i % 10) for i, r in enumerate(results)}
     for j, p in enumerate(points):
-        for c, hl in loops.items():
-            if p not in hl.points:
+        for r in results:
+            at = [k for k, m in enumerate(r["loops"]) if m["input"] == p]
+            if not at:
                 continue
-            L = hl.loop(p)
-            m = loop_margins(L)
-            w = np.logspace(-2, np.log10(math.pi / hl.T) - 1e-3, 400)
+            L, m = r["L_all"][at[0]], r["loops"][at[0]]
+            w_lo = min([1e-2] + [0.1 * x for x in m["gain_crossovers_rad_s"] if x > 0])
+            w = np.logspace(np.log10(w_lo), np.log10(math.pi / L.dt) - 1e-3, 400)
             resp = _response(L, w)
-            col = colour[c]
+            col, c = colour[r["controller"]], r["controller"]
+            if not np.any(np.abs(resp) > 0):
+                axes[0][j].plot([], [], color=col, label=f"{c} (no loop gain: not drawn)")
+                continue
             mag = 20 * np.log10(np.abs(resp) + 1e-300)
             ph = bode_phase(resp, w, m["gain_crossover_rad_s"])
             gm, pm = m["gain_margin"], m["phase_margin_deg"]
@@ -522,7 +596,7 @@ def _bode(path, loops, points):
             a.grid(True, which="both", alpha=0.3)
     axes[0][0].set_ylabel("|L| [dB]")
     axes[1][0].set_ylabel("arg L [deg]")
-    fig.suptitle("Bode plots of the loop at hover: bars mark the gain margin (at the phase "
+    fig.suptitle(f"{title}: Bode plots of the loops; bars mark the gain margin (at the phase "
                  "crossover) and the phase margin (at the gain crossover)", fontsize=9)
     fig.tight_layout()
     save(fig, path)

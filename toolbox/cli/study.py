@@ -271,13 +271,14 @@ def _margins(args, out: Path) -> int:
     gains = studies.tuned_gains(args.tuned) if args.tuned is not None else {}
     summary = margins_study(out, controllers, gains=gains)
     for c, s in summary["controllers"].items():
-        worst = min(s["loops"].items(), key=lambda kv: kv[1]["gain_margin"])
-        pm = min(s["loops"].items(), key=lambda kv: abs(kv[1]["phase_margin_deg"]))
-        dm = min(s["loops"].items(), key=lambda kv: kv[1]["delay_margin_s"])
+        loops = {m["input"]: m for m in s["loops"]}
+        worst = min(loops.items(), key=lambda kv: kv[1]["gain_margin"])
+        pm = min(loops.items(), key=lambda kv: abs(kv[1]["phase_margin_deg"]))
+        dm = min(loops.items(), key=lambda kv: kv[1]["delay_margin_s"])
         print(f"{c}: smallest gain margin {worst[1]['gain_margin']:.2f} at {worst[0]}, "
               f"smallest phase margin {pm[1]['phase_margin_deg']:.1f} deg at {pm[0]}, "
               f"smallest delay margin {1e3 * dm[1]['delay_margin_s']:.0f} ms at {dm[0]}")
-        lead = [(p, m) for p, m in s["loops"].items() if m["phase_margin_deg"] < 0]
+        lead = [(p, m) for p, m in loops.items() if m["phase_margin_deg"] < 0]
         if lead:           # table.md shows them: say what they are
             print("  negative phase margins (a low-frequency crossover of a conditionally "
                   "stable loop: a margin against phase lead, not lag): " + ", ".join(
