@@ -61,7 +61,6 @@ def step_response(*, controller: str | None = None, plant: str = "native", axis:
 def _loopfile_step(name, loop, controller, variant):
     """A loop file's step (:mod:`toolbox.loops`) with one of its controllers,
     nominal or under one of its variants (by name)."""
-    from toolbox.analysis.loop_studies import run_loop
     from toolbox.loops import embedded_loop, load_loop
 
     lp = embedded_loop(loop["table"], loop["path"], loop["key"]) if isinstance(loop, dict) \
@@ -71,39 +70,47 @@ def _loopfile_step(name, loop, controller, variant):
     if variant not in ("nominal", *names):
         raise ConfigurationError(f"{loop}: no variant '{variant}'; it has nominal"
                                  + "".join(f", {n}" for n in names))
-    r = run_loop(lp, controller, None if variant == "nominal" else names.index(variant))
-    # a built-in model's own figures where it has them (the quad-rotor's), else the limits'
-    sat = r.common.get("time_in_saturation_s", sum(r.saturation_s.values()))
-    resp = StepResponse(name, "loopfile", r.time, r.y, dict(r.start), dict(r.targets),
-                        r.figures, peak_tilt_rad=r.common.get("peak_tilt_rad"),
-                        saturation_s=sat)
-    if r.diverged:
-        resp.status = "diverged"
-    return resp
+    return _run_step(name, "loopfile", lp, controller,
+                     None if variant == "nominal" else names.index(variant))
 
 
 def _loop_step(name, controller, plant, axis, size, variant, duration):
-    from toolbox.analysis.studies import Case, run_case
+    """The quad-rotor's short form (controller, plant, axis, size, variant):
+    its case's loop (:func:`toolbox.analysis.studies.case_item`), run as a
+    loop file's step is; the responses at 100 Hz, as its baselines were
+    recorded, the yaw step's output named ``yaw``."""
+    from toolbox.analysis.studies import Case, case_item
 
-    r = run_case(Case(controller, axis, float(size), variant, stop=float(duration),
-                      plant=plant))
-    resp = r.responses
-    t = np.asarray(resp["time"])
-    pos, att = np.asarray(resp["pos"]), np.asarray(resp["att"])
-    y, target = {}, {}
-    for s in r.figures:
-        y[s] = att[:, 2] if s == "yaw" else pos[:, "xyz".index(s)]
-        target[s] = float(size) if s == "yaw" else _axis_target(axis, size, s)
-    com = r.common
-    return StepResponse(name, "loop", t, y, {s: 0.0 for s in y}, target, r.figures,
-                        com.peak_tilt_rad, com.time_in_saturation_s, com.status,
-                        "rad" if axis == "yaw" else "m", axis)
+    item = case_item(Case(controller, axis, float(size), variant, stop=float(duration),
+                          plant=plant))
+    return _run_step(name, "loop", item.loop, item.controller, item.variant,
+                     every=max(1, int(round(0.01 / item.loop.step))), rename={"psi": "yaw"},
+                     unit="rad" if axis == "yaw" else "m", axis=axis)
 
 
-def _axis_target(axis, size, s):
-    if axis == "xyz":
-        return float(size) * {"x": 0.2, "y": 0.3, "z": 1.0}[s]
-    return float(size)
+def _run_step(name, kind, lp, controller, variant, *, every: int = 1, rename=None,
+              unit: str = "", axis: str = ""):
+    """The :class:`StepResponse` of one run of a loop
+    (:func:`toolbox.analysis.loop_studies.run_loop`): every ``every``-th
+    sample, the outputs renamed by ``rename``; a built-in model's own
+    figures where it has them (the quad-rotor's tilt and rotor saturation),
+    else the time at the input limits."""
+    from toolbox.analysis.loop_studies import run_loop
+
+    r = run_loop(lp, controller, variant)
+    rename = rename or {}
+
+    def named(d):
+        return {rename.get(k, k): v for k, v in d.items()}
+
+    sat = r.common.get("time_in_saturation_s", sum(r.saturation_s.values()))
+    resp = StepResponse(name, kind, r.time[::every], named({o: y[::every] for o, y in r.y.items()}),
+                        named(r.start), named(r.targets), named(r.figures),
+                        peak_tilt_rad=r.common.get("peak_tilt_rad"), saturation_s=sat,
+                        status=r.status, unit=unit, axis=axis)
+    if r.diverged and r.status == "finished":     # an output left the step's range
+        resp.status = "diverged"
+    return resp
 
 
 def stimulus_function(kind: str, u0: float, size: float, at: float, table=None):
