@@ -502,14 +502,6 @@ def _reporter(controller: str, budget: int, progress):
     return report
 
 
-def _history_csv(names: list, found, values) -> str:
-    """``history.csv``: every evaluation's number, objective and ``values(x)``."""
-    lines = [",".join(["evaluation", "J", *names])]
-    lines += [",".join([str(ev.number), repr(ev.objective), *map(repr, values(ev.x))])
-              for ev in found.evaluations]
-    return "\n".join(lines) + "\n"
-
-
 def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = None,
               progress=None) -> dict:
     """Tune one controller of the loop file on :func:`loop_cost` over the
@@ -598,7 +590,7 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
     for k, v in tuned.items():
         toml.append(f"{k} = {_toml(v)}")
     with output_folder(out) as folder:
-        (folder / "history.csv").write_text(_history_csv(names, found, values))
+        (folder / "history.csv").write_text(found.history_csv(names, values))
         (folder / f"{controller}_tuned.toml").write_text("\n".join(toml) + "\n")
         write_json(folder / "summary.json", summary)
     return summary
@@ -612,8 +604,7 @@ def _own_tune(loop: Loop, loop_file, controller: str, out, budget: int, progress
     gain file ``<controller>_gains.toml``, ``<controller>_tuned.toml`` (the
     table naming it, to paste into the loop file), ``history.csv`` and
     ``summary.json``."""
-    from toolbox.analysis.search import minimise
-    from toolbox.analysis.tuning import design_box, load_objective
+    from toolbox.analysis.tuning import design_search, load_objective
     from toolbox.errors import ToolboxError
 
     c = loop.controllers[controller]
@@ -621,40 +612,31 @@ def _own_tune(loop: Loop, loop_file, controller: str, out, budget: int, progress
     if c["kind"] not in model.controller_kinds():
         raise ToolboxError(f"{loop.path}: controller '{controller}' is an FMU: it has no "
                            "design parameters to tune")
-    kind = model.controller_kinds()[c["kind"]]
-    gains = c.get("gains") or kind.default_gains
-    objective = load_objective()
-    bounds, start, x0, lo, hi = design_box(c["kind"], objective, gains)
-    names = [b[0] for b in bounds]
-
-    def design(x) -> dict:
-        return {n: float(math.exp(v)) for n, v in zip(names, x)}
-
-    found = minimise(lambda x: _trial_cost(loop, controller, {**c, "design": tuple(sorted(
-        design(x).items()))}), x0, lo, hi, budget=budget,
-        steps=float(loop.objective.get("initial_step", 0.3)),
-        report=_reporter(controller, budget, progress))
-    J0, best = found.first.objective, found.best
-    tuned = design(best.x)
+    gains = c.get("gains") or model.controller_kinds()[c["kind"]].default_gains
+    box = design_search(controller, c["kind"], gains, load_objective(), lambda d: _trial_cost(
+        loop, controller, {**c, "design": tuple(sorted(d.items()))}), budget=budget,
+        steps=float(loop.objective.get("initial_step", 0.3)), progress=progress)
+    found = box.found
     out = Path(out)
     gain_file = out / f"{controller}_gains.toml"
+    tuned = box.design(found.best.x)
     summary = {"loop_file": str(loop_file), "controller": controller, "kind": c["kind"],
                "objective": _weights(loop.objective),
-               "objective_before": J0, "objective_after": best.objective,
-               "evaluations": len(found.evaluations), "bounds_file": objective.path,
+               "objective_before": found.first.objective, "objective_after": found.best.objective,
+               "evaluations": len(found.evaluations), "bounds_file": load_objective().path,
                "gain_file": str(gain_file.resolve()),
-               "parameters": {n: {"before": start[n], "after": tuned[n], "lower": b_lo,
-                                  "upper": b_hi} for n, b_lo, b_hi in bounds},
+               "parameters": {n: {"before": box.start[n], "after": tuned[n], "lower": b_lo,
+                                  "upper": b_hi} for n, b_lo, b_hi in box.bounds},
                "message": found.message}
     header = [f"# {controller} ({c['kind']}) tuned by toolbox tune --loop on "
-              f"{Path(loop_file).name}: objective {J0:.6g} -> {best.objective:.6g} in "
-              f"{len(found.evaluations)} evaluations"]
+              f"{Path(loop_file).name}: objective {found.first.objective:.6g} -> "
+              f"{found.best.objective:.6g} in {len(found.evaluations)} evaluations"]
     table = [*header, f"[controllers.{controller}]", f"kind = {_toml(c['kind'])}",
              f"gains = {_toml(str(gain_file.resolve()))}"]
     with output_folder(out) as folder:
-        kind.write_gains(folder / gain_file.name, gains, tuned, header)
-        (folder / "history.csv").write_text(_history_csv(names, found,
-                                                         lambda x: design(x).values()))
+        box.write_gains(folder / gain_file.name, c["kind"], gains, header)
+        (folder / "history.csv").write_text(found.history_csv(
+            box.names, lambda x: box.design(x).values()))
         (folder / f"{controller}_tuned.toml").write_text("\n".join(table) + "\n")
         write_json(folder / "summary.json", summary)
     return summary

@@ -44,6 +44,14 @@ class Search:
         """The evaluation at the start point."""
         return self.evaluations[0]
 
+    def history_csv(self, names: list, values: Callable) -> str:
+        """``history.csv`` of every tuner: each evaluation's number, its
+        objective ``J`` and ``values(x)``, the parameters by ``names``."""
+        lines = [",".join(["evaluation", "J", *names])]
+        lines += [",".join([str(ev.number), repr(ev.objective), *map(repr, values(ev.x))])
+                  for ev in self.evaluations]
+        return "\n".join(lines) + "\n"
+
 
 def minimise(f: Callable, x0, lo, hi, *, budget: int, steps=None, method: str = "Nelder-Mead",
              xatol: float = 1e-3, fatol: float = 1e-4, report: Callable | None = None) -> Search:

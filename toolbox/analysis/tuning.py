@@ -33,6 +33,7 @@ import numpy as np
 from toolbox import config
 from toolbox.analysis.loop_studies import LoopRun
 from toolbox.analysis.objective import LIMITED, RunRecord, Weights, run_terms
+from toolbox.analysis.search import Search, minimise
 from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, case_run
 from toolbox.control import controller_kind
 from toolbox.errors import ToolboxError
@@ -41,7 +42,7 @@ from toolbox.progress import pace
 from toolbox.report import output_folder, save, subplots, write_summary
 
 __all__ = ["Objective", "load_objective", "default_objective", "start_values", "design_box",
-           "run_cost",
+           "DesignSearch", "design_search", "run_cost",
            "margin_cost", "plant_margins", "evaluate", "tune"]
 
 
@@ -169,6 +170,62 @@ def design_box(controller: str, objective: Objective, gains: str = ""):
             np.log([b[2] for b in bounds]))
 
 
+@dataclass(frozen=True)
+class DesignSearch:
+    """A search of a model controller's design parameters
+    (:func:`design_search`): the search, the bounds ``(name, lower, upper)``
+    and the start values."""
+
+    found: Search
+    bounds: list
+    start: dict
+
+    @property
+    def names(self) -> list:
+        return [b[0] for b in self.bounds]
+
+    def design(self, x) -> dict:
+        """The design parameters at the point ``x`` (their logarithms)."""
+        return {n: float(math.exp(v)) for n, v in zip(self.names, x)}
+
+    def write_gains(self, path, kind: str, gains: str, header: list) -> Path:
+        """The gain file of the best design: ``gains`` (default the kind's)
+        with the tuned parameters, ``header`` and the tuned values as its
+        first comments."""
+        k = controller_kind(kind)
+        best = self.design(self.found.best.x)
+        header = [*header, f"# J from {self.found.first.objective:.6g} to "
+                  f"{self.found.best.objective:.6g} in {len(self.found.evaluations)} "
+                  "evaluations. Tuned: " + ", ".join(f"{n} = {v:.6g}" for n, v in best.items())]
+        return k.write_gains(path, gains or k.default_gains, best, header)
+
+
+def design_search(controller: str, kind: str, gains: str, objective: Objective, cost, *,
+                  budget: int, steps, method: str = "Nelder-Mead", progress=None) -> DesignSearch:
+    """Search the design parameters of the model controller ``kind`` (named
+    ``controller`` in the progress lines) that ``objective`` bounds, in their
+    logarithms within its bounds, from the gain file's values
+    (:func:`design_box`), minimising ``cost(design) -> (J, detail)`` with
+    :func:`toolbox.analysis.search.minimise`: the one driver of
+    ``toolbox tune`` and of ``toolbox tune --loop`` on a model's own
+    controller. ``progress(text)`` after each evaluation: its number, J,
+    the best, the design and the time left."""
+    bounds, start, x0, lo, hi = design_box(kind, objective, gains)
+    box = DesignSearch(Search(), bounds, start)
+    wall = time.perf_counter()
+
+    def report(ev, best):
+        if progress:
+            progress(f"{controller} {ev.number:3d}/{budget}  J {ev.objective:9.3f}  best "
+                     f"{best.objective:9.3f}  " + "  ".join(f"{n} {v:.4g}" for n, v in
+                                                         box.design(ev.x).items()) + "  "
+                     + pace(ev.number, budget, time.perf_counter() - wall, "evaluation"))
+
+    found = minimise(lambda x: cost(box.design(x)), x0, lo, hi, budget=budget, method=method,
+                     steps=steps, report=report)
+    return replace(box, found=found)
+
+
 def run_cost(run: LoopRun, objective: Objective) -> dict:
     """The terms of the objective for one run of the objective's length
     (a quad-rotor case's :class:`~toolbox.analysis.loop_studies.LoopRun`:
@@ -257,7 +314,6 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
 
     ``progress(text)`` is called once per evaluation (default: nothing).
     """
-    from toolbox.analysis.search import minimise
     from toolbox.analysis.sweep import local_pool
 
     if controller not in CONTROLLERS:
@@ -265,31 +321,17 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
                            f"{', '.join(CONTROLLERS)}")
     if not isinstance(objective, Objective):
         objective = load_objective(objective)
-    bounds, start, x0, lo, hi = design_box(controller, objective, gains)
-    names = [b[0] for b in bounds]
     budget = int(max_evaluations or objective.max_evaluations)
     wall = time.perf_counter()
-    say = progress or (lambda text: None)
-
-    def design_of(x):
-        return {n: float(math.exp(v)) for n, v in zip(names, x)}
-
-    def f(x):
-        return evaluate(controller, design_of(x), objective, gains=gains, pool=pool, keep=True)
-
-    def report(ev, best):
-        say(f"{controller} {ev.number:3d}/{budget}  J {ev.objective:9.3f}  best "
-            f"{best.objective:9.3f}  " + "  ".join(f"{n} {v:.4g}" for n, v in
-                                                    design_of(ev.x).items()) + "  "
-            + pace(ev.number, budget, time.perf_counter() - wall, "evaluation"))
-
     pool = local_pool(workers)
     try:
-        found = minimise(f, x0, lo, hi, budget=budget, method=objective.method,
-                         steps=objective.initial_step if objective.method == "Nelder-Mead"
-                         else None, report=report)
+        box = design_search(controller, controller, gains, objective, lambda d: evaluate(
+            controller, d, objective, gains=gains, pool=pool, keep=True), budget=budget,
+            steps=objective.initial_step if objective.method == "Nelder-Mead" else None,
+            method=objective.method, progress=progress)
     finally:
         pool.shutdown(wait=False, cancel_futures=True)
+    found, bounds, start, names, design_of = box.found, box.bounds, box.start, box.names, box.design
 
     def public(runs):
         return [{k: v for k, v in r.items() if k != "result"} for r in runs]
@@ -313,30 +355,18 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
                "runs_before": history[0]["runs"],
                "runs_after": public(best["runs"]),
                "history": history}
-    rows = ["evaluation,objective," + ",".join(names)]
-    rows += [f"{h['evaluation']},{h['objective']!r}," + ",".join(repr(h["design"][nm])
-                                                                 for nm in names)
-             for h in history]
+    header = [f"# {controller}, tuned by `toolbox tune --controller {controller}` on the "
+              f"objective '{Path(objective.path).name}' ({objective.method}).",
+              "# Load it by name from models/ (copy it there) or by path."]
     with output_folder(out) as folder:
-        _write_gains(controller, folder / gain_file.name, gains, best["design"], objective,
-                     before, after, len(history))
-        atomic_write(folder / "history.csv", "\n".join(rows) + "\n")
+        box.write_gains(folder / gain_file.name, controller, gains, header)
+        atomic_write(folder / "history.csv", found.history_csv(
+            names, lambda x: design_of(x).values()))
         _plot_progress(folder / "progress.png", controller, history)
         _plot_steps(folder / "steps.png", controller, [r for r in best["first"] if "result" in r],
                     [r for r in best["runs"] if "result" in r])
         write_summary(folder, summary)
     return summary
-
-
-def _write_gains(controller, path, gains, design, objective, before, after, evaluations):
-    header = [f"# {controller}, tuned by `toolbox tune --controller {controller}` on the "
-              f"objective '{Path(objective.path).name}':",
-              f"# J from {before:.4f} to {after:.4f} in {evaluations} evaluations "
-              f"({objective.method}). Tuned: " + ", ".join(f"{k} = {v:.6g}"
-                                                           for k, v in design.items()),
-              "# Load it by name from models/ (copy it there) or by path."]
-    kind = controller_kind(controller)
-    return kind.write_gains(path, gains or kind.default_gains, design, header)
 
 
 def _plot_progress(path, controller, history):
