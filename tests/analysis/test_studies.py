@@ -56,7 +56,7 @@ def test_compare_writes_every_output(tmp_path):
     labels = [c.label for c in cases]
     assert len(set(labels)) == len(labels)
     assert sorted(p.stem for p in (tmp_path / "runs").glob("*.csv")) == sorted(
-        label.replace(".", "_").replace("+", "_").replace("%", "_") for label in labels)
+        label.replace(".", "_").replace("%", "_") for label in labels)
     data = json.loads((tmp_path / "summary.json").read_text())
     run = next(r for r in data["runs"] if r["label"] == "pid_x_1_nominal")
     assert run["controller"] == "pid" and run["step"] == "x 1" and run["variant"] == "nominal"

@@ -31,13 +31,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from toolbox.analysis.loop_studies import LoopRun, _chosen, _csv, file_stems, loop_figure, run_loop
+from toolbox.analysis.loop_studies import LoopRun, _chosen, _csv, loop_figure, run_loop
 from toolbox.analysis.sweep import run_parallel
 from toolbox.loops import Loop, load_loop
 from toolbox.report import output_folder, save, subplots, write_json
 
 __all__ = ["OUTCOMES", "TUMBLE_RAD", "CompareItem", "Comparison", "outcome", "compare",
-           "loop_compare_study", "loop_step_study", "write_step", "table", "colours"]
+           "loop_compare_study", "loop_step_study", "write_step", "table", "colours", "file_stems"]
 
 #: a vehicle whose roll or pitch passed this has tipped over (rad)
 TUMBLE_RAD = math.pi / 2
@@ -205,7 +205,15 @@ def loop_compare_study(loop_file, out, *, workers: int | None = None, progress=T
              "controllers": {c: loop.controllers[c]["kind"] for c in names}}
     return compare(items, out, title=loop.title, about=about, workers=workers,
                    progress=progress, scheduler=scheduler,
-                   variants={v["name"]: v.get("doc", "") for v in loop.variants})
+                   variants={v["name"]: _what(v) for v in loop.variants})
+
+
+def _what(v: dict) -> str:
+    """What a loop file's variant changes, in words: the model's variant's
+    own words where it names one, else its parameters."""
+    if v.get("variant") is not None:
+        return v["variant"].doc
+    return ", ".join(f"{k} = {x:g}" for k, x in (v.get("parameters") or {}).items())
 
 
 def write_step(out, run: LoopRun, loop: Loop, title: str, about: dict | None = None) -> dict:
@@ -231,6 +239,23 @@ def loop_step_study(loop_file, out, controller: str | None = None) -> dict:
     r = run_loop(loop, controller)
     return write_step(out, r, loop, f"{loop.title}: step of {', '.join(loop.outputs)}",
                       {"loop_file": str(loop_file)})
+
+
+def file_stems(labels: list[str]) -> list[str]:
+    """A file name stem per label (letters, digits, ``-`` and ``+`` kept, the
+    rest ``_``: ``pid_xyz_10_mass+30%`` gives ``pid_xyz_10_mass+30_``),
+    distinct even where two labels sanitise alike ("v 1", "v_1": ``v_1``,
+    ``v_1_2``)."""
+    out, used = [], set()
+    for label in labels:
+        base = "".join(ch if ch.isalnum() or ch in "-+" else "_" for ch in label)[:80] or "_"
+        stem, n = base, 1
+        while stem.lower() in used:            # case-insensitive file systems too
+            n += 1
+            stem = f"{base}_{n}"
+        used.add(stem.lower())
+        out.append(stem)
+    return out
 
 
 def _num(v, f: str) -> str:

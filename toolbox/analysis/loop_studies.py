@@ -31,7 +31,7 @@ from toolbox.loops import Loop, known_controller, load_loop, loop_diagram, loop_
 from toolbox.progress import pace
 from toolbox.report import figure, output_folder, save, write_json
 
-__all__ = ["LoopRun", "run_loop", "loop_figure", "file_stems", "loop_margins", "loop_margins_study",
+__all__ = ["LoopRun", "run_loop", "loop_figure", "loop_margins", "loop_margins_study",
            "loop_tune"]
 
 
@@ -258,22 +258,6 @@ def _chosen(loop: Loop, controllers) -> list:
     for c in names:
         known_controller(loop, c)
     return names
-
-
-def file_stems(labels: list[str]) -> list[str]:
-    """A file name stem per label (letters and digits kept, the rest ``_``),
-    distinct even where two labels sanitise alike ("v 1", "v_1": ``v_1``,
-    ``v_1_2``)."""
-    out, used = [], set()
-    for label in labels:
-        base = "".join(ch if ch.isalnum() else "_" for ch in label)[:80] or "_"
-        stem, n = base, 1
-        while stem.lower() in used:            # case-insensitive file systems too
-            n += 1
-            stem = f"{base}_{n}"
-        used.add(stem.lower())
-        out.append(stem)
-    return out
 
 
 # ---------------------------------------------------------------- margins
