@@ -62,3 +62,12 @@ def test_the_quadrotors_case_and_its_loop_file_give_the_same_row(tmp_path):
     saved = json.loads((tmp_path / "loop" / "summary.json").read_text())
     assert [(r["label"], r["outcome"]) for r in saved["runs"]] == [
         (r["label"], r["outcome"]) for r in loop.rows] and saved["controllers"] == {"pid": "pid"}
+
+
+def test_a_comparison_of_no_runs_is_refused_before_any_output(tmp_path):
+    from toolbox.analysis.compare import compare
+    from toolbox.errors import ToolboxError
+
+    with pytest.raises(ToolboxError, match="a comparison of no runs"):
+        compare([], tmp_path / "c", title="nothing")
+    assert not (tmp_path / "c").exists()

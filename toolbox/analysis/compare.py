@@ -33,6 +33,7 @@ import numpy as np
 
 from toolbox.analysis.loop_studies import LoopRun, _chosen, _csv, loop_figure, run_loop
 from toolbox.analysis.sweep import run_parallel
+from toolbox.errors import ToolboxError
 from toolbox.loops import Loop, load_loop
 from toolbox.report import output_folder, save, subplots, write_json
 
@@ -126,6 +127,8 @@ def compare(items, out, *, title: str, variants: dict | None = None, about: dict
     ``variants``: what each variant changes, by name; ``about``: what
     ``summary.json`` says first (the loop file, the controllers)."""
     items = [CompareItem(*i) for i in items]
+    if not items:
+        raise ToolboxError("a comparison of no runs: give at least one (loop, controller)")
     wall = time.perf_counter()
     runs = run_parallel(_task, items, workers=workers, progress=progress, scheduler=scheduler)
     wall = time.perf_counter() - wall
