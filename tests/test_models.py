@@ -98,8 +98,9 @@ def test_the_quadrotor_loop_files_margins_are_the_published_ones_at_the_plant_in
     for c, r in s.items():
         assert r["closed_loop_stable"]
         assert [m["input"] for m in r["loops"]] == ["u1", "u2", "u3", "u4"]
+        published = {q["input"]: q for q in PUBLISHED["margins"][c]["loops"]}
         for m in r["loops"]:
-            pinned = PUBLISHED["margins"][c]["loops"][m["input"]]
+            pinned = published[m["input"]]
             for k in ("gain_margin", "gain_margin_lower", "phase_margin_deg", "delay_margin_s",
                       "gain_crossover_rad_s"):
                 assert _same(m[k], pinned[k]), (c, m["input"], k)
