@@ -613,9 +613,10 @@ def _own_tune(loop: Loop, loop_file, controller: str, out, budget: int, progress
                                   "upper": b_hi} for n, b_lo, b_hi in box.bounds},
                "message": found.message}
     header = [f"# {controller} ({c['kind']}) tuned by toolbox tune --loop on "
-              f"{Path(loop_file).name}: objective {found.first.objective:.6g} -> "
-              f"{found.best.objective:.6g} in {len(found.evaluations)} evaluations"]
-    table = [*header, f"[controllers.{controller}]", f"kind = {_toml(c['kind'])}",
+              f"{Path(loop_file).name}"]
+    table = [f"{header[0]}: objective {found.first.objective:.6g} -> "
+             f"{found.best.objective:.6g} in {len(found.evaluations)} evaluations",
+             f"[controllers.{controller}]", f"kind = {_toml(c['kind'])}",
              f"gains = {_toml(str(gain_file.resolve()))}"]
     with output_folder(out) as folder:
         box.write_gains(folder / gain_file.name, c["kind"], gains, header)

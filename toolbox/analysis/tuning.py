@@ -273,8 +273,11 @@ def plant_margins(task) -> dict:
 
 
 def _task(item):
-    if isinstance(item, Case):
-        return replace(case_run(item), result=None)      # the samples, not the master's result
+    if isinstance(item, Case):       # the figures, and the samples at 100 Hz for the plots
+        r = case_run(item)
+        every = max(1, int(round(0.01 / item.step)))
+        return replace(r, time=r.time[::every], y={o: v[::every] for o, v in r.y.items()},
+                       u={n: v[::every] for n, v in r.u.items()}, result=None)
     return plant_margins(item)
 
 
