@@ -23,12 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from toolbox.analysis.margins import hover_margins, margin_record, write_margins
+from toolbox.analysis.margins import controller_record, hover_margins, margin_record, write_margins
 from toolbox.analysis.metrics import step_metrics
 from toolbox.analysis.objective import RunRecord, Weights, run_terms
 from toolbox.errors import SimulationError
 from toolbox.loops import Loop, known_controller, load_loop, loop_diagram, loop_kind, own_controller, port_units
-from toolbox.progress import pace
 from toolbox.report import figure, output_folder, save, write_json
 
 __all__ = ["LoopRun", "run_loop", "loop_figure", "loop_margins", "loop_margins_study",
@@ -76,6 +75,16 @@ class LoopRun:
     def diverged(self) -> bool:
         """Whether any controlled output diverged (or the run stopped)."""
         return any(m["diverged"] for m in self.figures.values())
+
+    def sampled(self, period: float) -> LoopRun:
+        """The run with its samples every ``period`` s (a whole number of
+        the run's steps; the figures stay those of every sample) and
+        without the master's result: what a plot or a baseline at 100 Hz
+        keeps."""
+        h = float(self.time[1] - self.time[0]) if len(self.time) > 1 else period
+        every = max(1, int(round(period / h)))
+        return replace(self, time=self.time[::every], y={o: v[::every] for o, v in self.y.items()},
+                       u={n: v[::every] for n, v in self.u.items()}, result=None)
 
     def summary(self) -> dict:
         """What ``summary.json`` holds of the run (no samples)."""
@@ -337,12 +346,7 @@ def loop_margins(loop: Loop | str | Path, controller: str) -> dict:
     ck = KINDS[c["kind"]]
     notes = ck.notes(loop, c, y0[rows] if len(y0) == len(names) else None) if ck.notes else []
     notes = at_limit + notes
-    return {"controller": controller, "kind": c["kind"],
-            **{k: v for k, v in loops[0].items() if k != "L"},
-            "loops": [{k: v for k, v in m.items() if k != "L"} for m in loops],
-            "closed_loop_stable": bool(np.all(np.abs(cl) < 1)),
-            "closed_loop_spectral_radius": float(np.abs(cl).max()) if cl.size else 0.0,
-            "how": ck.how, "notes": notes, "L_all": [m["L"] for m in loops]}
+    return controller_record(controller, c["kind"], loops, cl, ck.how, notes)
 
 
 def _own_margins(loop: Loop, controller: str) -> dict:
@@ -474,18 +478,6 @@ def _trial_cost(loop: Loop, controller: str, table: dict):
     return loop_cost(runs, loop.objective), None
 
 
-def _reporter(controller: str, budget: int, progress):
-    """The tuners' progress line after each evaluation (nothing without ``progress``)."""
-    started = time.perf_counter()
-
-    def report(ev, best):
-        if progress:
-            progress(f"{controller} {ev.number}/{budget} J {ev.objective:.4g} best "
-                     f"{best.objective:.4g} " + pace(ev.number, budget,
-                                                    time.perf_counter() - started, "evaluation"))
-    return report
-
-
 def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = None,
               progress=None) -> dict:
     """Tune one controller of the loop file on :func:`loop_cost` over the
@@ -497,7 +489,7 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
     loop file). A built-in model's own controller is tuned by its design
     parameters instead (:func:`_own_tune`). ``progress(text)`` is called
     once per evaluation."""
-    from toolbox.analysis.search import minimise
+    from toolbox.analysis.search import minimise, reporter
 
     loop = load_loop(loop_file)
     known_controller(loop, controller)
@@ -554,13 +546,14 @@ def loop_tune(loop_file, controller: str, out, *, max_evaluations: int | None = 
     # the first simplex: initial_step in the log of every gain (a factor 1.35 by default),
     # a twentieth of its variable's range for every term parameter
     steps = [float(loop.objective.get("initial_step", 0.3))] * ng + [0.05] * len(shifts)
-    found = minimise(lambda x: _trial_cost(loop, controller, table_of(x)), x0, lo, hi,
-                     budget=int(max_evaluations), steps=steps,
-                     report=_reporter(controller, int(max_evaluations), progress))
-    J0, best_J, best_x = found.first.objective, found.best.objective, found.best.x
-    tuned = table_of(best_x)
     names = [f"{k}[{i}]" if i >= 0 else k for k, i in keys] + \
         [f"terms.{n}[{i}]" for n, i, _, _ in shifts]
+    found = minimise(lambda x: _trial_cost(loop, controller, table_of(x)), x0, lo, hi,
+                     budget=int(max_evaluations), steps=steps,
+                     report=reporter(controller, int(max_evaluations), progress,
+                                     lambda x: dict(zip(names, values(x)))))
+    J0, best_J, best_x = found.first.objective, found.best.objective, found.best.x
+    tuned = table_of(best_x)
     summary = {"loop_file": str(loop_file), "controller": controller,
                "objective": _weights(loop.objective),
                "objective_before": J0, "objective_after": best_J,

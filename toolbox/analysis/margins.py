@@ -49,7 +49,7 @@ import numpy as np
 from toolbox.errors import ToolboxError
 from toolbox.report import output_folder, save, subplots, write_summary
 
-__all__ = ["HoverLoop", "hover_loop", "POINTS", "loop_margins", "margin_record", "hover_margins",
+__all__ = ["HoverLoop", "hover_loop", "POINTS", "loop_margins", "margin_record", "controller_record", "hover_margins",
            "margins_study", "write_margins", "point_words", "bode_phase"]
 
 _MEAS = ("pos", "vel", "att", "rates")
@@ -431,17 +431,28 @@ def hover_margins(controller: str, vehicle: str = "os4", *, gains: str = "", des
     hl = hover_loop(controller, vehicle, gains=gains, design=design, plant=plant)
     loops = [margin_record(hl.loop(p), p, "input" if p in POINT_WORDS else "measurement")
              for p in (points or hl.points)]
-    eig = np.abs(hl.eigenvalues())
-    return {"controller": controller, "kind": controller,
+    return controller_record(
+        controller, controller, loops, hl.eigenvalues(),
+        f"the quad-rotor's hover analysis ({hl.jacobian} Jacobians), discrete at {hl.T:g} s; "
+        "each loop broken with every other loop closed", sample_period_s=hl.T,
+        jacobian=hl.jacobian, hold_states=[hl.state_names[hl.Ad.shape[0] + i] for i in hl.holds])
+
+
+def controller_record(controller: str, kind: str, loops: list, eigenvalues, how: str,
+                      notes=(), **extra) -> dict:
+    """One controller's margins, the record of every margins study: the
+    first loop's figures at the top (a single-input loop's margins read
+    straight), ``loops`` (each :func:`margin_record` without its ``L``),
+    whether the closed loop (its ``eigenvalues``, discrete) is stable and its
+    spectral radius, ``how`` it was analysed, ``notes``, ``extra`` figures,
+    and ``L_all``, the loops' transfers (not in ``summary.json``)."""
+    eig = np.abs(np.asarray(eigenvalues, complex))
+    return {"controller": controller, "kind": kind,
             **{k: v for k, v in loops[0].items() if k != "L"},
             "loops": [{k: v for k, v in m.items() if k != "L"} for m in loops],
             "closed_loop_stable": bool(np.all(eig < 1)),
-            "closed_loop_spectral_radius": float(eig.max()), "sample_period_s": hl.T,
-            "jacobian": hl.jacobian,
-            "hold_states": [hl.state_names[hl.Ad.shape[0] + i] for i in hl.holds],
-            "how": f"the quad-rotor's hover analysis ({hl.jacobian} Jacobians), discrete at "
-                   f"{hl.T:g} s; each loop broken with every other loop closed",
-            "notes": [], "L_all": [m["L"] for m in loops]}
+            "closed_loop_spectral_radius": float(eig.max()) if eig.size else 0.0,
+            "how": how, "notes": list(notes), **extra, "L_all": [m["L"] for m in loops]}
 
 
 #: the measurements whose loops the quad-rotor's margins draw (bode_measurements.png)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Evaluation", "Search", "minimise"]
+__all__ = ["Evaluation", "Search", "minimise", "reporter"]
 
 
 @dataclass(frozen=True)
@@ -113,3 +113,23 @@ def minimise(f: Callable, x0, lo, hi, *, budget: int, steps=None, method: str = 
     res = minimize(g, x0, method=method, bounds=list(zip(lo, hi)), options=options)
     search.message = str(res.message)
     return search
+
+
+def reporter(label: str, budget: int, progress: Callable | None, values: Callable | None = None):
+    """The tuners' one progress line, a ``report`` for :func:`minimise`:
+    after each evaluation, ``progress(text)`` with its number of
+    ``budget``, J, the best J, ``values(x)`` (``{name: value}``) and the
+    rate and time left; nothing without ``progress``."""
+    import time
+
+    from toolbox.progress import pace
+
+    started = time.perf_counter()
+
+    def report(ev: Evaluation, best: Evaluation) -> None:
+        if progress:
+            shown = "".join(f"  {n} {v:.4g}" for n, v in (values(ev.x) if values else {}).items())
+            progress(f"{label} {ev.number:3d}/{budget}  J {ev.objective:9.4g}  best "
+                     f"{best.objective:9.4g}{shown}  "
+                     + pace(ev.number, budget, time.perf_counter() - started, "evaluation"))
+    return report

@@ -23,7 +23,6 @@ from toolbox.analysis.loop_studies import LoopRun, run_loop
 from toolbox.control import CONTROLLERS, make_controller
 from toolbox.errors import ToolboxError
 from toolbox.plants.models import Variant
-from toolbox.report import save
 
 __all__ = ["Case", "CaseFigures", "CaseResult", "CONTROLLERS", "AXES", "Variant", "VARIANTS",
            "OUTCOMES", "TUMBLE_RAD", "outcome", "make_controller", "run_case", "case_run",
@@ -304,11 +303,3 @@ def compare_study(out: Path, *, scheduler: str | None = None, workers: int | Non
                    variants={k: v.doc for k, v in VARIANTS.items()},
                    about={"cases": [vars(c) for c in cases]}, workers=workers,
                    progress=progress, scheduler=scheduler)
-
-
-def _finish(fig, ax, path) -> None:
-    """Grid, legend, layout; the figure written (atomically) and closed."""
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    save(fig, path)

@@ -33,12 +33,11 @@ import numpy as np
 from toolbox import config
 from toolbox.analysis.loop_studies import LoopRun
 from toolbox.analysis.objective import LIMITED, RunRecord, Weights, run_terms
-from toolbox.analysis.search import Search, minimise
+from toolbox.analysis.search import Search, minimise, reporter
 from toolbox.analysis.studies import AXES, CONTROLLERS, VARIANTS, Case, case_run
 from toolbox.control import controller_kind
 from toolbox.errors import ToolboxError
 from toolbox.files import atomic_write
-from toolbox.progress import pace
 from toolbox.report import output_folder, save, subplots, write_summary
 
 __all__ = ["Objective", "load_objective", "default_objective", "start_values", "design_box",
@@ -212,17 +211,8 @@ def design_search(controller: str, kind: str, gains: str, objective: Objective, 
     the best, the design and the time left."""
     bounds, start, x0, lo, hi = design_box(kind, objective, gains)
     box = DesignSearch(Search(), bounds, start)
-    wall = time.perf_counter()
-
-    def report(ev, best):
-        if progress:
-            progress(f"{controller} {ev.number:3d}/{budget}  J {ev.objective:9.3f}  best "
-                     f"{best.objective:9.3f}  " + "  ".join(f"{n} {v:.4g}" for n, v in
-                                                         box.design(ev.x).items()) + "  "
-                     + pace(ev.number, budget, time.perf_counter() - wall, "evaluation"))
-
     found = minimise(lambda x: cost(box.design(x)), x0, lo, hi, budget=budget, method=method,
-                     steps=steps, report=report)
+                     steps=steps, report=reporter(controller, budget, progress, box.design))
     return replace(box, found=found)
 
 
@@ -274,10 +264,7 @@ def plant_margins(task) -> dict:
 
 def _task(item):
     if isinstance(item, Case):       # the figures, and the samples at 100 Hz for the plots
-        r = case_run(item)
-        every = max(1, int(round(0.01 / item.step)))
-        return replace(r, time=r.time[::every], y={o: v[::every] for o, v in r.y.items()},
-                       u={n: v[::every] for n, v in r.u.items()}, result=None)
+        return case_run(item).sampled(0.01)
     return plant_margins(item)
 
 
@@ -372,10 +359,15 @@ def tune(controller: str, out: str | Path, objective: Objective | str | Path | N
     return summary
 
 
+def _finish(fig, ax, path) -> None:
+    """Grid, legend, layout; the figure written (atomically) and closed."""
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    save(fig, path)
+
+
 def _plot_progress(path, controller, history):
-
-    from toolbox.analysis.studies import _finish
-
     J = np.array([h["objective"] for h in history])
     fig, ax = subplots(figsize=(6, 3.2))
     k = np.arange(1, len(J) + 1)

@@ -83,28 +83,28 @@ def _loop_step(name, controller, plant, axis, size, variant, duration):
 
     item = case_item(Case(controller, axis, float(size), variant, stop=float(duration),
                           plant=plant))
-    return _run_step(name, "loop", item.loop, item.controller, item.variant,
-                     every=max(1, int(round(0.01 / item.loop.step))), rename={"psi": "yaw"},
-                     unit="rad" if axis == "yaw" else "m", axis=axis)
+    return _run_step(name, "loop", item.loop, item.controller, item.variant, period=0.01,
+                     rename={"psi": "yaw"}, unit="rad" if axis == "yaw" else "m", axis=axis)
 
 
-def _run_step(name, kind, lp, controller, variant, *, every: int = 1, rename=None,
+def _run_step(name, kind, lp, controller, variant, *, period: float | None = None, rename=None,
               unit: str = "", axis: str = ""):
     """The :class:`StepResponse` of one run of a loop
-    (:func:`toolbox.analysis.loop_studies.run_loop`): every ``every``-th
-    sample, the outputs renamed by ``rename``; a built-in model's own
+    (:func:`toolbox.analysis.loop_studies.run_loop`): its samples every
+    ``period`` s (None: all), the outputs renamed by ``rename``; a built-in model's own
     figures where it has them (the quad-rotor's tilt and rotor saturation),
     else the time at the input limits."""
     from toolbox.analysis.loop_studies import run_loop
 
     r = run_loop(lp, controller, variant)
+    r = r.sampled(period) if period else r
     rename = rename or {}
 
     def named(d):
         return {rename.get(k, k): v for k, v in d.items()}
 
     sat = r.common.get("time_in_saturation_s", sum(r.saturation_s.values()))
-    resp = StepResponse(name, kind, r.time[::every], named({o: y[::every] for o, y in r.y.items()}),
+    resp = StepResponse(name, kind, r.time, named(r.y),
                         named(r.start), named(r.targets), named(r.figures),
                         peak_tilt_rad=r.common.get("peak_tilt_rad"), saturation_s=sat,
                         status=r.status, unit=unit, axis=axis)
